@@ -1,0 +1,628 @@
+"""Typed, frozen configuration of every paper and SPEC value.
+
+Each field carries its own documentation in ``field(metadata=...)``: ``doc`` (what it is, with
+unit), ``src`` (the paper equation label, ``[P ...]``, or the SPEC section and tag, ``[A]``
+assumed / ``[X]`` inconsistency resolved) and the admissible range that :func:`validate`
+enforces. :func:`describe` prints them all; ``docs/deviations.md`` lists every ``[A]``/``[X]``.
+
+Build a config from defaults (``Config()``), from a preset (``Config.preset("ideal")``), or
+from a ``params.yaml``-style mapping (``Config.from_dict(d)`` / ``load_config(path)``); every
+path validates and raises :class:`ConfigError` naming the field and the allowed range.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    "ConfigError",
+    "AirframeConfig",
+    "CorridorConfig",
+    "TrafficConfig",
+    "DynamicsConfig",
+    "ProcessNoiseConfig",
+    "SurveillanceConfig",
+    "SensingConfig",
+    "SafetyConfig",
+    "RewardConfig",
+    "EnvConfig",
+    "DQNConfig",
+    "TrainConfig",
+    "EvalConfig",
+    "AnalysisConfig",
+    "Config",
+    "load_config",
+    "validate",
+    "describe",
+    "PRESETS",
+]
+
+
+class ConfigError(ValueError):
+    """An invalid configuration value; the message names the field and the allowed range."""
+
+
+def param(
+    default: Any,
+    doc: str,
+    src: str,
+    *,
+    lo: float | None = None,
+    hi: float | None = None,
+    lo_open: bool = False,
+    hi_open: bool = False,
+    choices: tuple[Any, ...] | None = None,
+) -> Any:
+    """A dataclass field that documents itself and declares its admissible range."""
+    meta = {"doc": doc, "src": src, "lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open,
+            "choices": choices}
+    if isinstance(default, (list, dict)) or dataclasses.is_dataclass(default):
+        return field(default_factory=lambda: default, metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def _range_text(meta: Mapping[str, Any]) -> str:
+    if meta.get("choices") is not None:
+        return "one of " + ", ".join(repr(c) for c in meta["choices"])
+    lo, hi = meta.get("lo"), meta.get("hi")
+    left = "(" if meta.get("lo_open") else "["
+    right = ")" if meta.get("hi_open") else "]"
+    lo_s = "-inf" if lo is None else f"{lo:g}"
+    hi_s = "inf" if hi is None else f"{hi:g}"
+    if lo is None:
+        left = "("
+    if hi is None:
+        right = ")"
+    return f"{left}{lo_s}, {hi_s}{right}"
+
+
+def _check_scalar(name: str, value: Any, meta: Mapping[str, Any]) -> None:
+    if meta.get("choices") is not None:
+        if value not in meta["choices"]:
+            raise ConfigError(f"{name} = {value!r} is not allowed; allowed: {_range_text(meta)}")
+        return
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return
+    if not math.isfinite(value):
+        raise ConfigError(f"{name} = {value!r} must be finite; allowed range {_range_text(meta)}")
+    lo, hi = meta.get("lo"), meta.get("hi")
+    bad = (lo is not None and (value <= lo if meta.get("lo_open") else value < lo)) or (
+        hi is not None and (value >= hi if meta.get("hi_open") else value > hi)
+    )
+    if bad:
+        raise ConfigError(f"{name} = {value!r} is out of range; allowed range {_range_text(meta)}")
+
+
+def _check_type(name: str, value: Any, tp: Any) -> Any:
+    """Check (and lightly coerce: list -> tuple, int -> float) ``value`` against ``tp``."""
+    origin = typing.get_origin(tp)
+    if tp is Any:
+        return value
+    if origin in (typing.Union, types.UnionType):
+        errors = []
+        for arg in typing.get_args(tp):
+            if arg is type(None):
+                if value is None:
+                    return None
+                continue
+            try:
+                return _check_type(name, value, arg)
+            except ConfigError as err:
+                errors.append(str(err))
+        raise ConfigError(f"{name} = {value!r} has the wrong type; expected {tp}")
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{name} = {value!r} has the wrong type; expected a sequence {tp}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_check_type(f"{name}[{i}]", v, args[0]) for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ConfigError(f"{name} = {value!r} must have exactly {len(args)} entries")
+        return tuple(_check_type(f"{name}[{i}]", v, a) for i, (v, a) in enumerate(zip(value, args)))
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{name} = {value!r} has the wrong type; expected true/false")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                return int(value)
+            raise ConfigError(f"{name} = {value!r} has the wrong type; expected an integer")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{name} = {value!r} has the wrong type; expected a number")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{name} = {value!r} has the wrong type; expected a string")
+        return value
+    return value
+
+
+class _Section:
+    """Mixin: validation on construction, ``from_dict`` with unknown-key errors, ``to_dict``."""
+
+    def __post_init__(self) -> None:
+        hints = typing.get_type_hints(type(self))
+        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+            value = getattr(self, f.name)
+            tp = hints[f.name]
+            if dataclasses.is_dataclass(value):
+                continue
+            name = f"{type(self).__name__}.{f.name}"
+            coerced = _check_type(name, value, tp)
+            if coerced is not value:
+                object.__setattr__(self, f.name, coerced)
+            if isinstance(coerced, tuple):
+                for i, v in enumerate(coerced):
+                    _check_scalar(f"{name}[{i}]", v, f.metadata)
+            else:
+                _check_scalar(name, coerced, f.metadata)
+        self._check()
+
+    def _check(self) -> None:  # cross-field rules, overridden where needed
+        pass
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any] | None, *, base: Any = None, path: str = "") -> Any:
+        """Build from a mapping; keys not given keep ``base``'s (or the default) value."""
+        base = base if base is not None else cls()
+        if data is None:
+            return base
+        prefix = path or cls.__name__
+        if not isinstance(data, Mapping):
+            raise ConfigError(f"{prefix} must be a mapping, got {type(data).__name__}")
+        names = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+        unknown = sorted(set(data) - set(names))
+        if unknown:
+            raise ConfigError(
+                f"unknown key(s) {unknown} in {prefix}; allowed keys: {sorted(names)}"
+            )
+        changes: dict[str, Any] = {}
+        for key, value in data.items():
+            current = getattr(base, key)
+            if dataclasses.is_dataclass(current):
+                changes[key] = type(current).from_dict(value, base=current, path=f"{prefix}.{key}")
+            else:
+                changes[key] = value
+        try:
+            return dataclasses.replace(base, **changes)
+        except ConfigError as err:
+            raise ConfigError(f"{prefix}: {err}") from None
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+            v = getattr(self, f.name)
+            if dataclasses.is_dataclass(v):
+                out[f.name] = v.to_dict()
+            elif isinstance(v, tuple):
+                out[f.name] = list(v)
+            else:
+                out[f.name] = v
+        return out
+
+    def replace(self, **changes: Any) -> Any:
+        return dataclasses.replace(self, **changes)  # type: ignore[type-var]
+
+
+# --------------------------------------------------------------------------------------------
+# Aircraft
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class AirframeConfig(_Section):
+    """One aircraft type: kinematic limits (SPEC §3-4) and rotor/energy model (SPEC §6)."""
+
+    name: str = param("uav", "type name", "SPEC §3", choices=("uav", "evtol"))
+    nominal_speed_mps: float = param(7.0, "nominal speed V0 (m/s)", "P eq:nominal_speed",
+                                     lo=0.0, lo_open=True)
+    bank_angle_deg: float = param(20.0, "maximum bank angle phi (deg)", "P eq:bank_angle_type",
+                                  lo=0.0, hi=89.0, lo_open=True)
+    gamma_max_deg: float = param(10.0, "maximum |flight-path angle| (deg)", "P eq:gamma_type",
+                                 lo=0.0, hi=89.0, lo_open=True)
+    gamma_step_deg: float = param(-3.0, "signed flight-path increment of the vertical maneuver "
+                                  "(deg): +3 climb (eVTOL), -3 descend (UAV)",
+                                  "P eq:updated_gamma, tab:action_space", lo=-30.0, hi=30.0)
+    layer_z_m: float = param(150.0, "altitude of the layer centre (m)", "P §Airspace Corridor",
+                             lo=0.0)
+    mass_kg: float = param(4.9, "mass m (kg), DJI M210-class quadrotor", "SPEC §6 [A]",
+                           lo=0.0, lo_open=True)
+    n_rotors: int = param(4, "number of rotors n", "SPEC §6 [A]", lo=1)
+    rotor_radius_m: float = param(0.2675, "rotor radius (m)", "SPEC §6 [A]", lo=0.0, lo_open=True)
+    energy_max_j: float = param(1.26e6, "usable battery energy E_max (J)", "SPEC §6 [A]",
+                                lo=0.0, lo_open=True)
+    air_density: float = param(1.225, "air density rho (kg/m^3)", "SPEC §6 [A]",
+                               lo=0.0, lo_open=True)
+    profile_drag_coef: float = param(0.012, "blade profile drag coefficient delta",
+                                     "SPEC §6 [A]", lo=0.0)
+    solidity: float = param(0.05, "rotor solidity s", "SPEC §6 [A]", lo=0.0, hi=1.0)
+    thrust_coef: float = param(0.005, "thrust coefficient C_T", "SPEC §6 [A]",
+                               lo=0.0, lo_open=True)
+    induced_k: float = param(0.1, "induced power correction k", "SPEC §6 [A]", lo=0.0)
+    s_fp_par_m2: float = param(0.0038, "per-rotor flat-plate area, forward flight (m^2)",
+                               "SPEC §6 [A]", lo=0.0)
+    s_fp_perp_m2: float = param(0.0056, "per-rotor flat-plate area, vertical flight (m^2)",
+                                "SPEC §6 [A]", lo=0.0)
+    gravity: float = param(9.80665, "gravitational acceleration g (m/s^2)",
+                           "P eq:speed_turn_rate", lo=0.0, lo_open=True)
+
+    @property
+    def weight_n(self) -> float:
+        """W = m g (N)."""
+        return self.mass_kg * self.gravity
+
+    @property
+    def disk_area_m2(self) -> float:
+        """A = pi r^2, one rotor's disk area (m^2)."""
+        return math.pi * self.rotor_radius_m**2
+
+    @property
+    def rotor_load_n(self) -> float:
+        """W_r = W / n (N)."""
+        return self.weight_n / self.n_rotors
+
+    @property
+    def hover_induced_velocity(self) -> float:
+        """v0 = sqrt(W / (2 n rho A)) (m/s), momentum theory [SPEC §6 A]."""
+        return math.sqrt(self.weight_n / (2 * self.n_rotors * self.air_density * self.disk_area_m2))
+
+
+UAV = AirframeConfig()
+EVTOL = AirframeConfig(
+    name="evtol", nominal_speed_mps=26.0, bank_angle_deg=15.0, gamma_max_deg=15.0,
+    gamma_step_deg=3.0, layer_z_m=450.0, mass_kg=600.0, n_rotors=16, rotor_radius_m=0.8,
+    energy_max_j=61.2e6, s_fp_par_m2=0.0625, s_fp_perp_m2=0.125,
+)
+
+
+# --------------------------------------------------------------------------------------------
+# Environment
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class CorridorConfig(_Section):
+    """Corridor geometry (SPEC §1-2)."""
+
+    entry_lat_deg: float = param(41.15, "latitude of the corridor entry (deg)", "SPEC §1 [A]",
+                                 lo=-90.0, hi=90.0)
+    entry_lon_deg: float = param(-81.36, "longitude of the corridor entry (deg)", "SPEC §1 [A]",
+                                 lo=-180.0, hi=180.0)
+    bearing_deg: float = param(0.0, "bearing of lane A (entry to exit), clockwise from north "
+                               "(deg); 0 = north-bound, so lane A runs along +y", "SPEC §1 [A]",
+                               lo=-360.0, hi=360.0)
+    length_m: float = param(2000.0, "lane length L_c (m)", "P eq:lane_containment",
+                            lo=0.0, lo_open=True)
+    lane_width_m: float = param(50.0, "lane width W_c (m)", "P eq:lane_containment",
+                                lo=0.0, lo_open=True)
+    lane_height_m: float = param(50.0, "lane height H_c (m)", "P eq:lane_containment",
+                                 lo=0.0, lo_open=True)
+    lane_gap_m: float = param(0.0, "extra lateral gap between adjacent lanes (m)",
+                              "SPEC §2 [A]", lo=0.0)
+    uav_layer_z_m: float = param(150.0, "UAV layer centre altitude (m)", "P §Airspace Corridor",
+                                 lo=0.0)
+    evtol_layer_z_m: float = param(450.0, "eVTOL layer centre altitude (m)",
+                                   "P §Airspace Corridor", lo=0.0)
+
+
+@dataclass(frozen=True)
+class TrafficConfig(_Section):
+    """Traffic generation (SPEC §3, P eq:aircraft_counts ... eq:initial_energy)."""
+
+    train_count_min: int = param(4, "minimum aircraft per type in training", "P eq:aircraft_counts",
+                                 lo=0)
+    train_count_max: int = param(18, "maximum aircraft per type in training",
+                                 "P eq:aircraft_counts", lo=0)
+    buffer_m: float = param(300.0, "L_buf, length not used for placement (m)",
+                            "P eq:usable_length_spacing", lo=0.0)
+    min_spacing_m: float = param(300.0, "Delta_min, minimum initial spacing (m)",
+                                 "P eq:minimum_spacing_rule", lo=0.0)
+    start_offset_m: float = param(100.0, "l_0, offset of the first slot from the lane start (m)",
+                                  "P eq:longitudinal_initial_distance", lo=0.0)
+    jitter_m: float = param(20.0, "half-width of the uniform longitudinal jitter (m)",
+                            "P eq:longitudinal_initial_distance", lo=0.0)
+    speed_factor_min: float = param(0.9, "lower bound of eta (initial speed factor)",
+                                    "P eq:initial_speed", lo=0.0, lo_open=True)
+    speed_factor_max: float = param(1.1, "upper bound of eta", "P eq:initial_speed",
+                                    lo=0.0, lo_open=True)
+    energy_ratio_min: float = param(0.6, "lower bound of the initial energy ratio rho_i",
+                                    "P eq:initial_energy", lo=0.0, hi=1.0, lo_open=True)
+    energy_ratio_max: float = param(1.0, "upper bound of rho_i", "P eq:initial_energy",
+                                    lo=0.0, hi=1.0, lo_open=True)
+    lane_assignment: str = param("round_robin", "how aircraft of a type are dealt to the four "
+                                 "lanes of their layer: round-robin in a random lane order",
+                                 "SPEC §3 [A]", choices=("round_robin",))
+
+    def _check(self) -> None:
+        if self.train_count_min > self.train_count_max:
+            raise ConfigError("TrafficConfig.train_count_min must be <= train_count_max")
+        if self.speed_factor_min > self.speed_factor_max:
+            raise ConfigError("TrafficConfig.speed_factor_min must be <= speed_factor_max")
+        if self.energy_ratio_min > self.energy_ratio_max:
+            raise ConfigError("TrafficConfig.energy_ratio_min must be <= energy_ratio_max")
+
+
+@dataclass(frozen=True)
+class DynamicsConfig(_Section):
+    """Action effects (SPEC §4, §8)."""
+
+    dt_s: float = param(1.0, "time step Delta t (s)", "P eq:position_update", lo=0.0, lo_open=True)
+    speed_rates: tuple[float, ...] = param(
+        (-0.05, -0.10, -0.15, -0.20, 0.05, 0.10, 0.15, 0.20),
+        "speed-control fractions alpha of actions 6..13", "P eq:speed_control_rates",
+        lo=-0.99, hi=10.0)
+    speed_min_factor: float = param(0.5, "speed lower bound as a fraction of V0, applied after "
+                                    "every action", "SPEC §4 [A]", lo=0.0, lo_open=True)
+    speed_max_factor: float = param(1.5, "speed upper bound as a fraction of V0", "SPEC §4 [A]",
+                                    lo=0.0, lo_open=True)
+
+    def _check(self) -> None:
+        if len(self.speed_rates) != 8:
+            raise ConfigError("DynamicsConfig.speed_rates must have exactly 8 entries (actions 6..13)")
+        if self.speed_min_factor >= self.speed_max_factor:
+            raise ConfigError("DynamicsConfig.speed_min_factor must be < speed_max_factor")
+
+
+@dataclass(frozen=True)
+class ProcessNoiseConfig(_Section):
+    """Process uncertainty (P eq:uncertain_velocity_update); magnitudes are SPEC §5 [A]."""
+
+    drag_coef: float = param(0.01, "velocity drag factor c_d", "P eq:uncertain_velocity_update",
+                             lo=0.0, hi=1.0, hi_open=True)
+    sigma_wind_mps: float = param(0.5, "wind std sigma_w (m/s)", "SPEC §5 [A]", lo=0.0)
+    sigma_actuator: float = param(0.02, "multiplicative actuator std sigma_a", "SPEC §5 [A]",
+                                  lo=0.0)
+    sigma_model_mps: float = param(0.1, "additive model std sigma_m (m/s)", "SPEC §5 [A]", lo=0.0)
+
+
+@dataclass(frozen=True)
+class SurveillanceConfig(_Section):
+    """Observation degradation (SPEC §5, P eq:self_observations ... eq:dropout_probability)."""
+
+    sigma_pos_self_m: float = param(5.0, "own position noise sigma_p,self (m)", "SPEC §5 [A]",
+                                    lo=0.0)
+    sigma_pos_neighbor_m: float = param(10.0, "neighbour position noise (m)", "SPEC §5 [A]",
+                                        lo=0.0)
+    sigma_speed_mps: float = param(0.2, "speed measurement noise sigma_V (m/s)", "SPEC §5 [A]",
+                                   lo=0.0)
+    sigma_heading_deg: float = param(1.0, "heading noise sigma_psi (deg)", "SPEC §5 [A]", lo=0.0)
+    sigma_gamma_deg: float = param(0.5, "flight-path-angle noise sigma_gamma (deg)",
+                                   "SPEC §5 [A]", lo=0.0)
+    sigma_energy_rel: float = param(0.01, "relative energy noise", "SPEC §5 [A]", lo=0.0)
+    tau_max_s: float = param(0.5, "maximum communication delay tau_max (s); tau ~ U(0, tau_max)",
+                             "P eq:delayed_neighbor_position", lo=0.0)
+    p_dropout: float = param(0.05, "probability that a neighbour entry is dropped",
+                             "P eq:dropout_probability", lo=0.0, hi=1.0)
+
+
+@dataclass(frozen=True)
+class SensingConfig(_Section):
+    """Observation layout (SPEC §7)."""
+
+    k_neighbors: int = param(3, "number of neighbour slots K", "P eq:complete_state", lo=1)
+    r_local_m: float = param(1500.0, "local observation radius (m), on true distance",
+                             "P eq:neighbor_set", lo=0.0, lo_open=True)
+    include_separation: bool = param(False, "append the separation threshold to the observation "
+                                     "(ablation; off in the paper)", "SPEC §7 [A]")
+
+
+@dataclass(frozen=True)
+class SafetyConfig(_Section):
+    """LOS and collision (SPEC §9)."""
+
+    d_col_m: float = param(10.0, "collision distance D_col (m)", "P §Results, "
+                           "eq:pairwise_collision_indicator", lo=0.0, lo_open=True)
+    train_dmin_min_m: float = param(150.0, "lower bound of the training D_min draw (m)",
+                                    "P eq:training_minimum_separation", lo=0.0, lo_open=True)
+    train_dmin_max_m: float = param(350.0, "upper bound of the training D_min draw (m)",
+                                    "P eq:training_minimum_separation", lo=0.0, lo_open=True)
+    collision_ends_flight: bool = param(True, "a collided aircraft ends its flight",
+                                        "SPEC §9 [A]")
+
+    def _check(self) -> None:
+        if self.train_dmin_min_m > self.train_dmin_max_m:
+            raise ConfigError("SafetyConfig.train_dmin_min_m must be <= train_dmin_max_m")
+        if self.d_col_m >= self.train_dmin_min_m:
+            raise ConfigError(
+                f"SafetyConfig.d_col_m = {self.d_col_m} must be < every D_min "
+                f"(train_dmin_min_m = {self.train_dmin_min_m}); "
+                "P eq:pairwise_collision_indicator requires D_col < D_min"
+            )
+
+
+@dataclass(frozen=True)
+class RewardConfig(_Section):
+    """Reward weights (P eq:expanded_reward, SPEC §10)."""
+
+    w_alignment: float = param(1.5, "weight of alpha = v_hat . d", "P eq:lateral_reward")
+    in_lane: float = param(0.2, "reward while inside the assigned lane", "P eq:lane_reward")
+    out_of_lane: float = param(-1.0, "reward while outside the assigned lane", "P eq:lane_reward")
+    los_penalty: float = param(10.0, "penalty per LOS partner", "P eq:safety_penalties")
+    collision_penalty: float = param(30.0, "penalty per collision partner",
+                                     "P eq:safety_penalties")
+    valid_exit_in_lane: bool = param(True, "the step on which an aircraft leaves through its "
+                                     "lane's exit face counts as inside the lane",
+                                     "docs/deviations.md D3 [A]")
+
+
+@dataclass(frozen=True)
+class EnvConfig(_Section):
+    """Everything the simulator needs (SPEC §1-11)."""
+
+    corridor: CorridorConfig = param(CorridorConfig(), "corridor geometry", "SPEC §2")
+    traffic: TrafficConfig = param(TrafficConfig(), "traffic generation", "SPEC §3")
+    dynamics: DynamicsConfig = param(DynamicsConfig(), "action effects", "SPEC §4")
+    process_noise: ProcessNoiseConfig = param(ProcessNoiseConfig(), "process uncertainty",
+                                              "SPEC §5")
+    surveillance: SurveillanceConfig = param(SurveillanceConfig(), "observation degradation",
+                                             "SPEC §5")
+    sensing: SensingConfig = param(SensingConfig(), "observation layout", "SPEC §7")
+    safety: SafetyConfig = param(SafetyConfig(), "LOS and collision", "SPEC §9")
+    reward: RewardConfig = param(RewardConfig(), "reward weights", "SPEC §10")
+    uav: AirframeConfig = param(UAV, "UAV airframe", "SPEC §6")
+    evtol: AirframeConfig = param(EVTOL, "eVTOL airframe", "SPEC §6")
+    horizon: int = param(50, "steps per episode T", "P eq:num_timesteps", lo=1)
+
+    def _check(self) -> None:
+        if self.uav.name != "uav" or self.evtol.name != "evtol":
+            raise ConfigError("EnvConfig.uav.name must be 'uav' and EnvConfig.evtol.name 'evtol'")
+
+
+# --------------------------------------------------------------------------------------------
+# Learning, evaluation, analysis
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class DQNConfig(_Section):
+    """DQN learner (SPEC §12, P §DQN Architecture, §Training Procedure)."""
+
+    hidden: tuple[int, ...] = param((128, 128), "hidden layer widths", "P tab:dqn_architecture",
+                                    lo=1)
+    n_actions: int = param(14, "number of discrete actions", "SPEC §8 [X1]", choices=(14,))
+    lr: float = param(1e-4, "Adam learning rate", "P eq:learning_rate", lo=0.0, lo_open=True)
+    gamma: float = param(0.99, "discount factor", "P eq:discount_factor", lo=0.0, hi=1.0)
+    batch_size: int = param(64, "mini-batch size", "P eq:batch_size", lo=1)
+    buffer_capacity: int = param(50_000, "replay capacity per policy",
+                                 "P eq:replay_buffer_capacity", lo=1)
+    learning_starts: int = param(1_000, "transitions in a buffer before its policy learns",
+                                 "SPEC §12 [A]", lo=1)
+    train_every: int = param(1, "environment steps between gradient steps", "SPEC §12 [A]", lo=1)
+    target_sync_episodes: int = param(50, "episodes between target-network syncs",
+                                      "P eq:target_update_interval", lo=1)
+    eps_start: float = param(1.0, "epsilon_0", "P eq:epsilon_decay [A value]", lo=0.0, hi=1.0)
+    eps_min: float = param(0.05, "epsilon_min", "P eq:epsilon_decay [A value]", lo=0.0, hi=1.0)
+    eps_decay: float = param(0.9995, "beta, per-episode decay", "P eq:epsilon_decay [A value]",
+                             lo=0.0, hi=1.0, lo_open=True)
+    grad_clip: float = param(0.0, "max gradient norm (0 = none; the paper uses none)",
+                             "SPEC §12 [A]", lo=0.0)
+
+
+@dataclass(frozen=True)
+class TrainConfig(_Section):
+    """Training run (SPEC §12)."""
+
+    episodes: int = param(20_000, "training episodes N_ep", "P eq:num_training_episodes", lo=1)
+    seed: int = param(42, "master seed", "P §Solution Algorithm", lo=0)
+    checkpoint_every: int = param(1_000, "episodes between atomic checkpoints", "issue 3", lo=1)
+    parallel_episodes: int = param(1, "episodes collected at once (1 = the paper's protocol; "
+                                   ">1 is an opt-in speed departure)", "docs/deviations.md [A]",
+                                   lo=1)
+    surveillance: str = param("paper", "surveillance preset during training", "SPEC §5",
+                              choices=("paper", "ideal"))
+    torch_threads: int = param(1, "torch intra-op threads (1 is fastest for these tiny nets)",
+                               "issue 3", lo=1)
+    convergence_window: int = param(100, "moving-average window (episodes)",
+                                    "P §Training Convergence Check", lo=1)
+    convergence_lag: int = param(10, "episodes between the two compared moving averages "
+                                 "(19,990 vs 20,000)", "P §Training Convergence Check", lo=1)
+    convergence_tol: float = param(0.03, "relative-change threshold for convergence",
+                                   "P §Training Convergence Check", lo=0.0)
+
+
+@dataclass(frozen=True)
+class EvalConfig(_Section):
+    """Testing protocol (SPEC §13)."""
+
+    densities: tuple[int, ...] = param((4, 6, 8, 10, 12, 14, 16, 18, 20, 24), "total aircraft N",
+                                       "P eq:test_density_levels", lo=2)
+    separations_m: tuple[float, ...] = param(
+        (150.0, 175.0, 200.0, 225.0, 250.0, 275.0, 300.0, 325.0, 350.0),
+        "minimum-separation thresholds s (m)", "P eq:test_separation_levels", lo=0.0, lo_open=True)
+    episodes: int = param(50, "test episodes per scenario", "P §Testing Procedure", lo=1)
+    seed: int = param(20_260_000, "master seed for testing (disjoint from training seeds)",
+                      "SPEC §13 [A]", lo=0)
+    workers: int = param(2, "processes over which scenarios are spread", "issue 4", lo=1)
+
+
+@dataclass(frozen=True)
+class AnalysisConfig(_Section):
+    """Analysis choices (SPEC §14)."""
+
+    collision_weight: float = param(10.0, "a collision counts as this many LOS events in the "
+                                    "safety score", "SPEC §14 [A]", lo=0.0)
+    cv_threshold: float = param(0.10, "stability threshold on the CV", "P §Testing Stability",
+                                lo=0.0)
+    duration_bins: tuple[int, ...] = param((1, 3, 5), "upper edges (s) of the LOS duration bins "
+                                           "1 s, 2-3 s, 4-5 s; longer is '>5 s'",
+                                           "P fig_los_duration_frequency", lo=1)
+    test_ma_window: int = param(5, "moving-average window of the testing-reward figure",
+                                "P fig_test_reward", lo=1)
+
+
+@dataclass(frozen=True)
+class Config(_Section):
+    """The whole package configuration; sections mirror ``params.yaml``."""
+
+    env: EnvConfig = param(EnvConfig(), "simulator", "SPEC §1-11")
+    dqn: DQNConfig = param(DQNConfig(), "learner", "SPEC §12")
+    train: TrainConfig = param(TrainConfig(), "training run", "SPEC §12")
+    evaluate: EvalConfig = param(EvalConfig(), "testing protocol", "SPEC §13")
+    analysis: AnalysisConfig = param(AnalysisConfig(), "analysis", "SPEC §14")
+
+    @classmethod
+    def preset(cls, name: str) -> Config:
+        """``paper`` (degraded surveillance, SPEC §5) or ``ideal`` (no observation degradation)."""
+        if name not in PRESETS:
+            raise ConfigError(f"unknown surveillance preset {name!r}; allowed: {sorted(PRESETS)}")
+        base = cls()
+        return base.replace(env=base.env.replace(surveillance=PRESETS[name]))
+
+
+IDEAL_SURVEILLANCE = SurveillanceConfig(
+    sigma_pos_self_m=0.0, sigma_pos_neighbor_m=0.0, sigma_speed_mps=0.0, sigma_heading_deg=0.0,
+    sigma_gamma_deg=0.0, sigma_energy_rel=0.0, tau_max_s=0.0, p_dropout=0.0,
+)
+PRESETS: dict[str, SurveillanceConfig] = {"paper": SurveillanceConfig(),
+                                          "ideal": IDEAL_SURVEILLANCE}
+
+
+def surveillance_preset(name: str) -> SurveillanceConfig:
+    """The observation-degradation settings of preset ``name`` (``paper`` or ``ideal``)."""
+    if name not in PRESETS:
+        raise ConfigError(f"unknown surveillance preset {name!r}; allowed: {sorted(PRESETS)}")
+    return PRESETS[name]
+
+
+def validate(cfg: Any) -> Any:
+    """Re-run every check of ``cfg`` (construction already validates; this is for clarity)."""
+    return dataclasses.replace(cfg)
+
+
+def load_config(path: str | Path, section: str | None = None, base: Config | None = None) -> Config:
+    """Read a ``params.yaml``; ``section`` picks a top-level key holding the config mapping.
+
+    Keys of the file that are not config sections (for example pipeline-only keys) must be
+    listed under ``section``; unknown keys inside a config section raise :class:`ConfigError`.
+    """
+    import yaml
+
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"params file {p} does not exist")
+    with p.open() as fh:
+        data = yaml.safe_load(fh) or {}
+    if section is not None:
+        if section not in data:
+            raise ConfigError(f"params file {p} has no section {section!r}")
+        data = data[section]
+    return Config.from_dict(data, base=base, path=str(p.name))
+
+
+def describe(cfg: Any = None, prefix: str = "") -> list[tuple[str, Any, str, str, str]]:
+    """(dotted name, value, doc, source, allowed range) for every leaf field of ``cfg``."""
+    cfg = cfg if cfg is not None else Config()
+    rows: list[tuple[str, Any, str, str, str]] = []
+    for f in dataclasses.fields(cfg):
+        v = getattr(cfg, f.name)
+        name = f"{prefix}{f.name}"
+        if dataclasses.is_dataclass(v):
+            rows.extend(describe(v, prefix=name + "."))
+        else:
+            rows.append((name, v, f.metadata.get("doc", ""), f.metadata.get("src", ""),
+                         _range_text(f.metadata)))
+    return rows
