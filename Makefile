@@ -1,0 +1,56 @@
+# aamrepro: one entry point for install, reproduction, tests, lint and benchmarks.
+# Every target that runs Python goes through the project venv (.venv), installed from the
+# exact lock in constraints.txt.
+
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+# Re-install when the package metadata or the lock changes.
+STAMP  := $(VENV)/.aamrepro-installed
+
+.DEFAULT_GOAL := help
+.PHONY: help venv reproduce reproduce-fast test lint bench clean
+
+help:
+	@echo "make venv            create .venv and install aamrepro[test] from constraints.txt"
+	@echo "make reproduce       full pipeline (dvc repro): train, evaluate, figures, report"
+	@echo "make reproduce-fast  the fast profile of the pipeline (scripts/fast_profile.sh)"
+	@echo "make test            the test suite (pytest, including the notebook check)"
+	@echo "make lint            ruff check aamrepro tests benchmarks"
+	@echo "make bench           run every benchmarks/bench_*.py"
+	@echo "make clean           remove caches and build artefacts (keeps .venv and runs/)"
+
+venv: $(STAMP)
+
+# torch first, alone, so that the locked CPU build (torch==2.13.0) is what gets resolved.
+$(STAMP): pyproject.toml constraints.txt
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install -c constraints.txt torch==2.13.0
+	$(BIN)/pip install -c constraints.txt -e '.[test]'
+	touch $@
+
+reproduce: venv
+	$(BIN)/dvc repro
+
+# The exact fast-profile command (dvc repro with the fast params) is filled in by the
+# pipeline engineer inside scripts/fast_profile.sh.
+reproduce-fast: venv
+	bash scripts/fast_profile.sh
+
+test: venv
+	$(BIN)/python -m pytest -q
+
+lint: venv
+	$(BIN)/ruff check aamrepro tests benchmarks
+
+bench: venv
+	@set -e; found=0; \
+	for f in benchmarks/bench_*.py; do \
+		[ -e "$$f" ] || continue; \
+		found=1; echo "== $$f"; $(BIN)/python "$$f"; \
+	done; \
+	[ $$found -eq 1 ] || echo "no benchmarks/bench_*.py found"
+
+clean:
+	rm -rf build dist .pytest_cache .ruff_cache .hypothesis .nbtest *.egg-info
+	find . -path ./$(VENV) -prune -o -type d -name __pycache__ -prune -exec rm -rf {} +
