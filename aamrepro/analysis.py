@@ -1,0 +1,619 @@
+"""Analysis of the evaluation tables (SPEC §9, §14, §16; paper §Results).
+
+Pure functions on numpy arrays and the tidy tables that :mod:`aamrepro.evaluate` writes
+(``scenarios``, ``episodes``, ``events``, ``steps``; schemas in ``docs/architecture.md``):
+
+- pair events on distance series (:func:`events_from_distances`, SPEC §9 [A] "events"),
+- LOS duration bins 1 s, 2-3 s, 4-5 s, > 5 s (paper fig_los_duration_frequency, SPEC §14),
+- action-class shares in SAFE vs LOS agent-steps (paper fig_action_selection, claims C5/C6),
+- mean observed-risk reduction by action class (paper §Conclusion, claim C7),
+- Pareto scores, front and labels (paper fig_pareto_optimal, SPEC §14 [A], claim C8),
+- testing-reward stability CVs (paper tab:testing_reward_stability, claim C9),
+- the training convergence check (paper §Training Convergence Check, claim C10),
+- the representative two-agent LOS encounter (paper figs. trajectory / speed / distance),
+- metrics from the air-traffic literature that the paper does not report: LOS severity,
+  share of episodes with zero LOS, collisions per 1,000 flight hours.
+
+Nothing here draws random numbers; every function is deterministic in its inputs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+__all__ = [
+    "SCENARIO_KEYS",
+    "RUN_KEYS",
+    "CLASS_NAMES",
+    "STATE_NAMES",
+    "events_from_distances",
+    "duration_bin_labels",
+    "duration_bin",
+    "duration_histogram",
+    "action_shares",
+    "risk_reduction",
+    "pareto_front",
+    "pareto_labels",
+    "pareto_scores",
+    "pareto_set",
+    "stability_table",
+    "moving_average",
+    "ConvergenceResult",
+    "convergence_check",
+    "select_encounter",
+    "encounter_steps",
+    "los_severity",
+    "zero_los_share",
+    "flight_hours",
+    "collisions_per_1000_fh",
+    "literature_metrics",
+    "spearman",
+    "scenario_grid",
+    "ACTION_COUNT_COLUMNS",
+]
+
+#: Keys that identify one evaluated scenario on every result table (docs/architecture.md).
+SCENARIO_KEYS: tuple[str, ...] = ("policy", "surveillance", "n_agents", "separation_m")
+#: Keys that identify one evaluated grid (a policy pair under one surveillance preset).
+RUN_KEYS: tuple[str, ...] = ("policy", "surveillance")
+#: Action classes of SPEC §8 (same order as ``aamrepro.core.CLASS_NAMES``).
+CLASS_NAMES: tuple[str, ...] = ("maintain", "turn", "vertical", "landing", "speed")
+#: Agent-step states of the action-share analysis (SPEC §14).
+STATE_NAMES: tuple[str, ...] = ("SAFE", "LOS")
+#: Per-class action-count columns of the scenarios / episodes tables; every agent-step that
+#: acted chooses exactly one action, so their sum is the number of active agent-steps.
+ACTION_COUNT_COLUMNS: tuple[str, ...] = ("n_maintain", "n_turn", "n_vertical",
+                                         "n_emergency_landing", "n_controlled_landing", "n_speed")
+
+
+def _keys_present(df: pd.DataFrame, keys: Sequence[str] | None) -> list[str]:
+    """The grouping keys of ``keys`` that ``df`` actually has (hand-made tables may omit some)."""
+    if keys is None:
+        return []
+    return [k for k in keys if k in df.columns]
+
+
+# --------------------------------------------------------------------------------------------
+# Pair events on distance series (SPEC §9 [A])
+# --------------------------------------------------------------------------------------------
+def _pair_events(flags: np.ndarray, distance: np.ndarray | None) -> dict[str, np.ndarray]:
+    """Maximal runs of True along axis 0 of ``flags (T, B, P)``, via :mod:`aamrepro.safety`.
+
+    Imported lazily so that the table-level analysis works without the simulator stack.
+    """
+    from aamrepro import safety
+
+    return safety.pair_events(flags, distance)
+
+
+def events_from_distances(dist: np.ndarray, threshold: float | np.ndarray,
+                          dt: float = 1.0) -> pd.DataFrame:
+    """Pair events (maximal runs with ``dist < threshold``) of hand-made distance series.
+
+    ``dist`` is ``(T,)`` (one pair) or ``(T, P)`` (P pairs), the true distance at each step.
+    ``threshold`` is a scalar, ``(P,)`` (one threshold per pair) or ``(P, 2)`` (the two
+    aircraft's own D_min): for a mixed pair either side's LOS counts (SPEC §9), i.e. the pair
+    is in LOS while ``d < max(D_min,i, D_min,j)``, so the pair threshold is the larger one.
+
+    Returns one row per event: ``pair``, ``start`` (first step index), ``duration_s``
+    (run length x ``dt``), ``min_distance_m``, ``threshold_m``, ``open_at_end`` (the run
+    reaches the last step, so its true duration is unknown: right-censored).
+    """
+    d = np.asarray(dist, dtype=float)
+    if d.ndim == 1:
+        d = d[:, None]
+    if d.ndim != 2:
+        raise ValueError(f"dist must be (T,) or (T, P), got shape {np.shape(dist)}")
+    n_pairs = d.shape[1]
+    thr = np.asarray(threshold, dtype=float)
+    if thr.ndim == 0:
+        thr = np.full(n_pairs, float(thr))
+    elif thr.ndim == 2:
+        if thr.shape != (n_pairs, 2):
+            raise ValueError(f"a (P, 2) threshold must be ({n_pairs}, 2), got {thr.shape}")
+        thr = thr.max(axis=1)
+    elif thr.shape != (n_pairs,):
+        raise ValueError(f"threshold must be scalar, ({n_pairs},) or ({n_pairs}, 2); "
+                         f"got {thr.shape}")
+    flags = d < thr[None, :]
+    ev = _pair_events(flags[:, None, :], d[:, None, :])
+    # safety.pair_events reports durations in steps x its own dt; rebuild from the run length
+    # so that this wrapper honours any dt without depending on the default there.
+    length = np.asarray(ev["duration"], dtype=float)
+    out = pd.DataFrame({
+        "pair": np.asarray(ev["p"], dtype=np.int64),
+        "start": np.asarray(ev["start"], dtype=np.int64),
+        "duration_s": length * dt,
+        "min_distance_m": np.asarray(ev["min_distance"], dtype=float),
+        "threshold_m": thr[np.asarray(ev["p"], dtype=np.int64)],
+        "open_at_end": np.asarray(ev["open_at_end"], dtype=bool),
+    })
+    return out.sort_values(["pair", "start"], kind="stable").reset_index(drop=True)
+
+
+# --------------------------------------------------------------------------------------------
+# LOS duration bins (paper fig_los_duration_frequency, claim C4)
+# --------------------------------------------------------------------------------------------
+def duration_bin_labels(edges: Sequence[int] = (1, 3, 5)) -> list[str]:
+    """Labels of the duration bins with upper edges ``edges`` (s): ``1 s, 2-3 s, 4-5 s, >5 s``.
+
+    Bin k holds durations in ``(edges[k-1], edges[k]]`` (the first ``(0, edges[0]]``), and the
+    last bin everything above ``edges[-1]``; with Delta t = 1 s durations are whole seconds.
+    """
+    e = [int(x) for x in edges]
+    if any(b <= a for a, b in zip(e, e[1:])) or (e and e[0] < 1):
+        raise ValueError(f"duration bin edges must be increasing positive integers, got {edges}")
+    labels = []
+    prev = 0
+    for hi in e:
+        lo = prev + 1
+        labels.append(f"{hi} s" if lo == hi else f"{lo}-{hi} s")
+        prev = hi
+    labels.append(f">{e[-1]} s")
+    return labels
+
+
+def duration_bin(durations: np.ndarray | Sequence[float],
+                 edges: Sequence[int] = (1, 3, 5)) -> np.ndarray:
+    """Bin index (0 .. len(edges)) of each duration (s); see :func:`duration_bin_labels`."""
+    return np.searchsorted(np.asarray(edges, dtype=float), np.asarray(durations, dtype=float),
+                           side="left")
+
+
+def duration_histogram(events: pd.DataFrame, edges: Sequence[int] = (1, 3, 5),
+                       by: Sequence[str] | None = SCENARIO_KEYS, kind: str | None = "los",
+                       index: pd.DataFrame | None = None) -> pd.DataFrame:
+    """LOS-event counts per duration bin and group (paper fig_los_duration_frequency).
+
+    ``events`` is an events table (``duration_s``, optionally ``kind``); ``kind`` filters it
+    (``None`` keeps all). Events still open at the episode end are counted in the bin of their
+    observed (censored) duration, as a figure of the recorded runs would show them.
+    ``index`` (a table of the ``by`` keys) adds groups without any event as zero rows.
+    Returns ``by`` + one column per bin label + ``total``.
+    """
+    labels = duration_bin_labels(edges)
+    ev = events
+    if kind is not None and "kind" in ev.columns:
+        ev = ev[ev["kind"] == kind]
+    keys = _keys_present(ev, by)
+    codes = duration_bin(ev["duration_s"].to_numpy(), edges)
+    tmp = ev[keys].copy()
+    tmp["bin"] = pd.Categorical.from_codes(codes, categories=labels)
+    if keys:
+        counts = tmp.groupby(keys + ["bin"], observed=False).size().unstack("bin", fill_value=0)
+        counts = counts.reindex(columns=labels, fill_value=0).reset_index()
+    else:
+        counts = pd.DataFrame([tmp["bin"].value_counts().reindex(labels, fill_value=0)])
+    counts.columns.name = None
+    if index is not None and keys:
+        base = index[keys].drop_duplicates()
+        counts = base.merge(counts, on=keys, how="left")
+        counts[labels] = counts[labels].fillna(0)
+    counts[labels] = counts[labels].astype(np.int64)
+    counts["total"] = counts[labels].sum(axis=1)
+    return counts.reset_index(drop=True)
+
+
+# --------------------------------------------------------------------------------------------
+# Action shares and risk reduction (paper fig_action_selection, claims C5-C7)
+# --------------------------------------------------------------------------------------------
+def action_shares(steps: pd.DataFrame, by: Sequence[str] | None = None) -> pd.DataFrame:
+    """Share of each action class in SAFE vs LOS agent-steps (SPEC §14, claims C5/C6).
+
+    ``steps`` has one row per agent-step in which the agent chose an action, with
+    ``action_class`` (a name of :data:`CLASS_NAMES`) and ``los`` (the agent was in LOS with at
+    least one aircraft at the step it chose the action). Shares are within each state (and
+    group of ``by``), over all five classes, so every state's shares sum to 1 (or are NaN
+    when the state has no agent-steps). Returns ``by`` + ``state``, ``action_class``,
+    ``count``, ``share``.
+    """
+    keys = _keys_present(steps, by)
+    unknown = set(steps["action_class"].unique()) - set(CLASS_NAMES)
+    if unknown:
+        raise ValueError(f"unknown action classes {sorted(unknown)}; expected {CLASS_NAMES}")
+    tmp = steps[keys].copy()
+    tmp["state"] = pd.Categorical(np.where(steps["los"].to_numpy(bool), "LOS", "SAFE"),
+                                  categories=STATE_NAMES)
+    tmp["action_class"] = pd.Categorical(steps["action_class"], categories=CLASS_NAMES)
+    counts = tmp.groupby(keys + ["state", "action_class"], observed=False).size()
+    counts = counts.rename("count").reset_index()
+    totals = counts.groupby(keys + ["state"], observed=False)["count"].transform("sum")
+    counts["share"] = counts["count"] / totals.where(totals > 0)
+    counts["state"] = counts["state"].astype(str)
+    counts["action_class"] = counts["action_class"].astype(str)
+    counts["count"] = counts["count"].astype(np.int64)
+    return counts
+
+
+def risk_reduction(steps: pd.DataFrame, by: Sequence[str] | None = None,
+                   at_risk_only: bool = True, split_state: bool = False) -> pd.DataFrame:
+    """Mean observed-risk reduction ``risk - risk_next`` per action class (SPEC §9, claim C7).
+
+    ``risk`` is the observed LOS risk of the agent when it chose the action and ``risk_next``
+    the same agent's observed risk one step later (NaN where the agent had left; such rows are
+    dropped). With ``at_risk_only`` (default) only agent-steps with ``risk > 0`` enter, because
+    an agent with no observed neighbour inside D_min has no risk to reduce and would only add
+    zeros (docs/deviations.md). Returns ``by`` (+ ``state``) + ``action_class``,
+    ``mean_reduction``, ``std_reduction``, ``n``.
+    """
+    keys = _keys_present(steps, by)
+    df = steps[np.isfinite(steps["risk_next"].to_numpy(float))]
+    if at_risk_only:
+        df = df[df["risk"].to_numpy(float) > 0]
+    tmp = df[keys].copy()
+    if split_state:
+        tmp["state"] = pd.Categorical(np.where(df["los"].to_numpy(bool), "LOS", "SAFE"),
+                                      categories=STATE_NAMES)
+    tmp["action_class"] = pd.Categorical(df["action_class"], categories=CLASS_NAMES)
+    tmp["reduction"] = df["risk"].to_numpy(float) - df["risk_next"].to_numpy(float)
+    group = keys + (["state"] if split_state else []) + ["action_class"]
+    g = tmp.groupby(group, observed=False)["reduction"]
+    out = pd.DataFrame({"mean_reduction": g.mean(), "std_reduction": g.std(ddof=1),
+                        "n": g.size()}).reset_index()
+    for col in ("state", "action_class"):
+        if col in out.columns:
+            out[col] = out[col].astype(str)
+    out["n"] = out["n"].astype(np.int64)
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Pareto analysis (paper fig_pareto_optimal, SPEC §14 [A], claim C8)
+# --------------------------------------------------------------------------------------------
+def pareto_front(capacity: np.ndarray | Sequence[float],
+                 safety: np.ndarray | Sequence[float]) -> np.ndarray:
+    """Boolean mask of the Pareto-optimal points when both objectives are maximised.
+
+    A point is dominated when another point is >= in both objectives and > in at least one
+    (SPEC §14). Ties are kept: identical points (duplicates) do not dominate each other, so all
+    copies of a non-dominated point are on the front.
+    """
+    a = np.asarray(capacity, dtype=float)
+    b = np.asarray(safety, dtype=float)
+    if a.shape != b.shape or a.ndim != 1:
+        raise ValueError("capacity and safety must be 1-D arrays of equal length")
+    ge = (a[None, :] >= a[:, None]) & (b[None, :] >= b[:, None])  # [i, j]: j >= i in both
+    gt = (a[None, :] > a[:, None]) | (b[None, :] > b[:, None])
+    dominated = (ge & gt).any(axis=1)
+    return ~dominated
+
+
+def pareto_labels(capacity: np.ndarray | Sequence[float], safety: np.ndarray | Sequence[float],
+                  front: np.ndarray | None = None) -> np.ndarray:
+    """``dominated`` / ``safety_dominant`` / ``capacity_dominant`` per point (paper F3 colours).
+
+    The paper colours front points blue (safety-dominant) or yellow (capacity-dominant) without
+    a definition [A]: a front point is safety-dominant when its safety score >= its capacity
+    score (it lies on or below the diagonal of the safety-capacity plane), otherwise
+    capacity-dominant (docs/deviations.md).
+    """
+    a = np.asarray(capacity, dtype=float)
+    b = np.asarray(safety, dtype=float)
+    on = pareto_front(a, b) if front is None else np.asarray(front, dtype=bool)
+    return np.where(~on, "dominated", np.where(b >= a, "safety_dominant", "capacity_dominant"))
+
+
+def pareto_scores(scenarios: pd.DataFrame, collision_weight: float = 10.0,
+                  by: Sequence[str] | None = RUN_KEYS) -> pd.DataFrame:
+    """Capacity and safety scores, front and labels of every scenario (SPEC §14 [A]).
+
+    From the ``type == "all"`` rows of a scenarios table, per grid (``by``, default policy x
+    surveillance): capacity = N / max N; burden = mean LOS events per episode +
+    ``collision_weight`` x mean collisions per episode; safety = 1 - burden / max burden over
+    the grid (1 everywhere when the grid has no event at all). Returns the scenario keys +
+    ``capacity``, ``safety``, ``burden``, ``pareto``, ``label``.
+    """
+    df = scenarios
+    if "type" in df.columns:
+        df = df[df["type"] == "all"]
+    keys = _keys_present(df, by)
+    cols = [k for k in SCENARIO_KEYS if k in df.columns]
+    out = df[cols].copy().reset_index(drop=True)
+    ep = df["episodes"].to_numpy(float)
+    burden = (df["los_events"].to_numpy(float)
+              + collision_weight * df["collisions"].to_numpy(float)) / ep
+    out["burden"] = burden
+    out["capacity"] = np.nan
+    out["safety"] = np.nan
+    out["pareto"] = False
+    out["label"] = "dominated"
+    groups = out.groupby(keys, sort=False).indices if keys else {(): np.arange(len(out))}
+    for idx in groups.values():
+        n = out["n_agents"].to_numpy(float)[idx]
+        bur = burden[idx]
+        cap = n / n.max()
+        worst = bur.max()
+        saf = 1.0 - bur / worst if worst > 0 else np.ones_like(bur)
+        front = pareto_front(cap, saf)
+        out.loc[idx, "capacity"] = cap
+        out.loc[idx, "safety"] = saf
+        out.loc[idx, "pareto"] = front
+        out.loc[idx, "label"] = pareto_labels(cap, saf, front)
+    out["pareto"] = out["pareto"].astype(bool)
+    return out
+
+
+def pareto_set(scores: pd.DataFrame) -> list[tuple[int, float]]:
+    """The Pareto-optimal ``(n_agents, separation_m)`` pairs of one grid, sorted."""
+    front = scores[scores["pareto"]]
+    return sorted({(int(n), float(s)) for n, s in zip(front["n_agents"], front["separation_m"])})
+
+
+# --------------------------------------------------------------------------------------------
+# Stability and convergence (paper tab:testing_reward_stability, §Training Convergence Check)
+# --------------------------------------------------------------------------------------------
+def stability_table(episodes: pd.DataFrame, by: Sequence[str] | None = SCENARIO_KEYS,
+                    column: str = "reward", cv_threshold: float = 0.10) -> pd.DataFrame:
+    """Mean, sample std (ddof = 1) and CV of the episode rewards per scenario (claim C9).
+
+    ``cv = std / mean`` is the signed coefficient of variation; ``cv_abs = std / |mean|`` is
+    what the verdict uses: ``stable`` iff ``cv_abs < cv_threshold`` (paper: CV < 10 %). The
+    paper's rewards are all positive, where the two agree; with a negative mean the signed CV
+    would be negative and trivially "< 10 %", so the magnitude is the meaningful measure
+    (docs/deviations.md). A zero mean gives an infinite CV (not stable); one episode gives NaN.
+    """
+    keys = _keys_present(episodes, by)
+    g = episodes.groupby(keys, sort=True)[column] if keys else None
+    if g is not None:
+        out = pd.DataFrame({"episodes": g.size(), "mean": g.mean(), "std": g.std(ddof=1)})
+        out = out.reset_index()
+    else:
+        x = episodes[column].to_numpy(float)
+        out = pd.DataFrame({"episodes": [x.size], "mean": [x.mean()],
+                            "std": [x.std(ddof=1) if x.size > 1 else np.nan]})
+    mean = out["mean"].to_numpy(float)
+    std = out["std"].to_numpy(float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out["cv"] = np.where(mean != 0, std / np.where(mean != 0, mean, 1.0), np.inf)
+        out["cv_abs"] = np.where(mean != 0, std / np.abs(np.where(mean != 0, mean, 1.0)), np.inf)
+    out.loc[~np.isfinite(std), ["cv", "cv_abs"]] = np.nan
+    out["stable"] = (out["cv_abs"] < cv_threshold).fillna(False).astype(bool)
+    out["episodes"] = out["episodes"].astype(np.int64)
+    return out
+
+
+def moving_average(x: np.ndarray | Sequence[float], window: int,
+                   min_periods: int | None = 1) -> np.ndarray:
+    """Trailing moving average: value e = mean of x[e-window+1 .. e] (fewer at the start).
+
+    ``min_periods=None`` requires a full window (NaN before it), as the convergence check does.
+    """
+    s = pd.Series(np.asarray(x, dtype=float))
+    mp = window if min_periods is None else min_periods
+    return s.rolling(window, min_periods=mp).mean().to_numpy()
+
+
+@dataclass(frozen=True)
+class ConvergenceResult:
+    """The training convergence check (paper §Training Convergence Check, claim C10)."""
+
+    episode_before: int  # 1-based episode number E - lag (paper: 19,990)
+    episode_end: int  # 1-based episode number E (paper: 20,000)
+    ma_before: float
+    ma_end: float
+    rel_change: float  # |ma_end - ma_before| / |ma_before|
+    tol: float
+    converged: bool
+    ma_first: float  # first full-window moving average (paper: about -20,000)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def convergence_check(rewards: np.ndarray | Sequence[float], window: int = 100, lag: int = 10,
+                      tol: float = 0.03) -> ConvergenceResult:
+    """Relative change of the ``window``-episode moving average between episodes E-lag and E.
+
+    E is the last episode; the paper compares episodes 19,990 and 20,000 of 20,000 with a
+    100-episode window and calls training converged when the change is < 3 %. The change is
+    relative to the earlier value, in magnitude: ``|MA_E - MA_{E-lag}| / |MA_{E-lag}|``.
+    Needs at least ``window + lag`` episodes so that both averages use full windows.
+    """
+    r = np.asarray(rewards, dtype=float)
+    if r.ndim != 1 or r.size < window + lag:
+        raise ValueError(f"the convergence check needs >= window + lag = {window + lag} "
+                         f"episode rewards, got {r.size}")
+    ma = moving_average(r, window, min_periods=None)
+    end, before = ma[-1], ma[-1 - lag]
+    rel = abs(end - before) / abs(before) if before != 0 else np.inf
+    return ConvergenceResult(episode_before=r.size - lag, episode_end=r.size,
+                             ma_before=float(before), ma_end=float(end), rel_change=float(rel),
+                             tol=float(tol), converged=bool(rel < tol),
+                             ma_first=float(ma[window - 1]))
+
+
+# --------------------------------------------------------------------------------------------
+# Representative two-agent LOS encounter (paper figs. trajectory, speed, distance)
+# --------------------------------------------------------------------------------------------
+def select_encounter(events: pd.DataFrame, steps: pd.DataFrame | None = None,
+                     scenarios: Sequence[tuple[int, float]] | None = None) -> pd.Series | None:
+    """The longest resolved LOS event without collision (SPEC §14), or ``None``.
+
+    Candidates are LOS events that are not open at the episode end (so the LOS was resolved)
+    in episodes where neither aircraft of the pair took part in a collision event. With
+    ``steps`` the candidates are restricted to the episodes recorded there (the Pareto runs),
+    and neither aircraft may have the ``collided`` status in them; ``scenarios`` restricts to
+    given ``(n_agents, separation_m)`` pairs. Ties in duration are broken deterministically:
+    larger minimum distance (a cleaner resolution), then scenario keys, episode, start, i, j.
+    """
+    ep_keys = [k for k in SCENARIO_KEYS if k in events.columns] + ["episode"]
+    los = events[(events["kind"] == "los") & ~events["open_at_end"].astype(bool)]
+    if scenarios is not None:
+        want = {(int(n), float(s)) for n, s in scenarios}
+        mask = [(int(n), float(s)) in want for n, s in zip(los["n_agents"], los["separation_m"])]
+        los = los[np.asarray(mask, dtype=bool)]
+    # Aircraft that took part in a collision, per episode: (episode keys..., agent).
+    col = events[events["kind"] == "collision"]
+    bad = pd.concat([col[ep_keys + ["i"]].rename(columns={"i": "agent"}),
+                     col[ep_keys + ["j"]].rename(columns={"j": "agent"})])
+    if steps is not None:
+        step_keys = [k for k in ep_keys if k in steps.columns]
+        recorded = steps[step_keys].drop_duplicates()
+        los = los.merge(recorded, on=step_keys, how="inner")
+        if "status" in steps.columns:
+            collided = steps[steps["status"].astype(str) == "collided"]
+            bad = pd.concat([bad, collided[step_keys + ["agent"]]])
+    bad = bad.drop_duplicates()
+    for side in ("i", "j"):
+        if len(los) == 0:
+            break
+        m = los.merge(bad.rename(columns={"agent": side}), on=ep_keys + [side], how="left",
+                      indicator=True)
+        los = m[m["_merge"] == "left_only"].drop(columns="_merge")
+    if len(los) == 0:
+        return None
+    order = ["duration_s", "min_distance_m"] + ep_keys + ["start", "i", "j"]
+    asc = [False, False] + [True] * (len(order) - 2)
+    return los.sort_values(order, ascending=asc, kind="stable").iloc[0]
+
+
+def encounter_steps(steps: pd.DataFrame, event: pd.Series | dict[str, Any]) -> pd.DataFrame:
+    """The step records of the two aircraft of ``event`` in its episode, with their distance.
+
+    Returns the rows of agents ``i`` and ``j`` (sorted by ``t``, ``agent``) with an added
+    ``pair_distance_m``: the true distance between the two at each step's start (NaN once one
+    of them has left).
+    """
+    e = dict(event)
+    keys = [k for k in SCENARIO_KEYS + ("episode",) if k in steps.columns and k in e]
+    mask = np.ones(len(steps), dtype=bool)
+    for k in keys:
+        mask &= (steps[k] == e[k]).to_numpy()
+    mask &= steps["agent"].isin([int(e["i"]), int(e["j"])]).to_numpy()
+    sub = steps[mask].sort_values(["t", "agent"], kind="stable").reset_index(drop=True)
+    pos = sub.pivot_table(index="t", columns="agent", values=["x", "y", "z"])
+    if {int(e["i"]), int(e["j"])} <= set(sub["agent"].unique()):
+        d = np.sqrt(sum((pos[(c, int(e["i"]))] - pos[(c, int(e["j"]))]) ** 2
+                        for c in ("x", "y", "z")))
+        sub["pair_distance_m"] = sub["t"].map(d).astype(float)
+    else:
+        sub["pair_distance_m"] = np.nan
+    return sub
+
+
+# --------------------------------------------------------------------------------------------
+# Literature metrics (issue 4: beside the paper's)
+# --------------------------------------------------------------------------------------------
+def los_severity(events: pd.DataFrame) -> pd.Series:
+    """LOS severity ``1 - d_min / D_min`` per LOS event, in [0, 1] (0 = grazing, 1 = contact).
+
+    ``d_min`` is the event's minimum true distance, ``D_min`` its pair threshold.
+    """
+    los = events[events["kind"] == "los"] if "kind" in events.columns else events
+    return (1.0 - los["min_distance_m"] / los["threshold_m"]).rename("severity")
+
+
+def zero_los_share(episodes: pd.DataFrame,
+                   by: Sequence[str] | None = SCENARIO_KEYS) -> pd.DataFrame:
+    """Share of episodes without any LOS event, per group of ``by``."""
+    keys = _keys_present(episodes, by)
+    z = (episodes["los_events"].to_numpy() == 0).astype(float)
+    tmp = episodes[keys].copy()
+    tmp["zero_los_share"] = z
+    if not keys:
+        return pd.DataFrame({"zero_los_share": [z.mean() if z.size else np.nan]})
+    return tmp.groupby(keys, sort=True)["zero_los_share"].mean().reset_index()
+
+
+def flight_hours(table: pd.DataFrame, dt: float = 1.0) -> np.ndarray:
+    """Flight hours of each row: active agent-steps x Delta t / 3600.
+
+    Active agent-steps are the sum of the action-count columns (each active agent chooses one
+    action per step).
+    """
+    steps = table[list(ACTION_COUNT_COLUMNS)].to_numpy(float).sum(axis=1)
+    return steps * dt / 3600.0
+
+
+def collisions_per_1000_fh(collisions: float | np.ndarray, hours: float | np.ndarray) -> Any:
+    """Collision (pair) events per 1,000 flight hours; NaN where no hour was flown."""
+    c = np.asarray(collisions, dtype=float)
+    h = np.asarray(hours, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.where(h > 0, 1000.0 * c / np.where(h > 0, h, 1.0), np.nan)
+    return out if out.ndim else float(out)
+
+
+def literature_metrics(scenarios: pd.DataFrame, episodes: pd.DataFrame, events: pd.DataFrame,
+                       dt: float = 1.0, by: Sequence[str] | None = SCENARIO_KEYS
+                       ) -> pd.DataFrame:
+    """Per group of ``by``: LOS severity (mean, max), zero-LOS episode share, flight hours,
+    collision events per 1,000 flight hours, LOS events per flight hour.
+
+    Uses the ``type == "all"`` rows of ``scenarios``; pass ``by=RUN_KEYS`` for whole grids.
+    """
+    sc = scenarios[scenarios["type"] == "all"] if "type" in scenarios.columns else scenarios
+    keys = _keys_present(sc, by)
+    tmp = sc[keys].copy()
+    tmp["flight_hours"] = flight_hours(sc, dt)
+    tmp["collisions"] = sc["collisions"].to_numpy(float)
+    tmp["los_events"] = sc["los_events"].to_numpy(float)
+    if keys:
+        out = tmp.groupby(keys, sort=True)[["flight_hours", "collisions", "los_events"]].sum()
+        out = out.reset_index()
+    else:
+        out = pd.DataFrame([tmp[["flight_hours", "collisions", "los_events"]].sum()])
+    out["collisions_per_1000_fh"] = collisions_per_1000_fh(out["collisions"].to_numpy(),
+                                                           out["flight_hours"].to_numpy())
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out["los_events_per_fh"] = np.where(out["flight_hours"] > 0,
+                                            out["los_events"] / out["flight_hours"], np.nan)
+    sev_ev = events[events["kind"] == "los"]
+    sev = sev_ev[_keys_present(sev_ev, keys)].copy()
+    sev["severity"] = los_severity(sev_ev).to_numpy()
+    if keys and len(sev):
+        g = sev.groupby(keys, sort=True)["severity"]
+        s = pd.DataFrame({"severity_mean": g.mean(), "severity_max": g.max()}).reset_index()
+        out = out.merge(s, on=keys, how="left")
+    elif len(sev):
+        out["severity_mean"] = sev["severity"].mean()
+        out["severity_max"] = sev["severity"].max()
+    else:
+        out["severity_mean"] = np.nan
+        out["severity_max"] = np.nan
+    z = zero_los_share(episodes, keys if keys else None)
+    if keys:
+        out = out.merge(z, on=keys, how="left")
+    else:
+        out["zero_los_share"] = z["zero_los_share"].iloc[0]
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Grid summaries (paper figLOS, claims C3/C12)
+# --------------------------------------------------------------------------------------------
+def _rank(x: np.ndarray) -> np.ndarray:
+    """Average ranks (ties share the mean rank), as Spearman's rho needs."""
+    return pd.Series(x).rank(method="average").to_numpy(float)
+
+
+def spearman(x: np.ndarray | Sequence[float], y: np.ndarray | Sequence[float]) -> float:
+    """Spearman rank correlation (Pearson on average ranks); NaN if either side is constant."""
+    rx, ry = _rank(np.asarray(x, dtype=float)), _rank(np.asarray(y, dtype=float))
+    if rx.size < 2 or np.ptp(rx) == 0 or np.ptp(ry) == 0:
+        return float("nan")
+    return float(np.corrcoef(rx, ry)[0, 1])
+
+
+def scenario_grid(scenarios: pd.DataFrame, column: str = "los_events", per_episode: bool = True,
+                  type_: str = "all") -> pd.DataFrame:
+    """``column`` as an N x s table (rows n_agents, columns separation_m), for heat maps (F2).
+
+    Expects one grid (one policy and surveillance); ``per_episode`` divides by ``episodes``.
+    """
+    df = scenarios[scenarios["type"] == type_] if "type" in scenarios.columns else scenarios
+    run_keys = _keys_present(df, RUN_KEYS)
+    if run_keys and len(df[run_keys].drop_duplicates()) > 1:
+        raise ValueError("scenario_grid expects one grid, got several policy/surveillance "
+                         "combinations; filter first")
+    val = df[column].to_numpy(float)
+    if per_episode:
+        val = val / df["episodes"].to_numpy(float)
+    tmp = df[["n_agents", "separation_m"]].copy()
+    tmp["value"] = val
+    return tmp.pivot(index="n_agents", columns="separation_m", values="value").sort_index()
