@@ -41,7 +41,7 @@ test: venv
 	$(BIN)/python -m pytest -q
 
 lint: venv
-	$(BIN)/ruff check aamrepro tests benchmarks
+	$(BIN)/ruff check $(wildcard aamrepro tests benchmarks)
 
 bench: venv
 	@set -e; found=0; \
