@@ -348,27 +348,35 @@ class PowerModel:
         out = (fwd, turn, _vertical(c, vz, 1.0), _vertical(c, vz, -1.0))
         return np.stack([np.broadcast_to(p, shape) for p in out])
 
+    def gather(self, kind: npt.ArrayLike) -> _Gathered:
+        """Per-agent coefficients of ``kind`` (cache them while the types do not change)."""
+        return self._gather(np.asarray(kind, dtype=np.intp))
+
     def action_power(self, kind: npt.ArrayLike, action: npt.ArrayLike, v_h: npt.ArrayLike,
-                     v_z: npt.ArrayLike) -> npt.NDArray[np.float64]:
+                     v_z: npt.ArrayLike, gathered: _Gathered | None = None
+                     ) -> npt.NDArray[np.float64]:
         """Power (W) of each agent for its action, eq:power_action_selection.
 
         ``kind`` type index (0 UAV, 1 eVTOL), ``action`` the 0-13 action index of SPEC §8,
         ``v_h`` the horizontal speed |v_xy| and ``v_z`` the vertical velocity (m/s; |v_z| is
         used), all broadcast to one shape, which the result has. The speeds are whatever the
-        caller passes; the simulator passes those after the action and the velocity update.
-        Fully vectorised, no loop over agents: one gather of the per-type constants, the
-        forward power (turn adds (n - 1) P2 to it) and one vertical power whose sign (climb or
-        descent) is picked per agent, then a select. Inactive agents must be given a valid
-        action (for example 0) and masked by the caller.
+        caller passes. ``gathered`` may pass :meth:`gather` of ``kind`` to skip the per-call
+        gather. Fully vectorised, no loop over agents: the forward power (turn adds (n - 1) P2
+        to it) and one vertical power whose sign (climb or descent) is picked per agent, then a
+        select. Inactive agents must be given a valid action (for example 0) and masked by the
+        caller.
         """
         k = np.asarray(kind, dtype=np.intp)
         pk = self.power_kind(k, action)
-        c = self._gather(k)
+        c = gathered if gathered is not None else self._gather(k)
         vh = np.abs(np.asarray(v_h, dtype=np.float64))
         vz = np.abs(np.asarray(v_z, dtype=np.float64))
         p1, p2, p3, p4 = _forward_terms(c, vh)
         fwd = p1 + p2 + p3 + p4
-        turn = fwd + (c.n_rotors - 1.0) * p2
-        vertical = _vertical(c, vz, np.where(pk == CLIMB, 1.0, -1.0))
-        out = np.where(pk >= CLIMB, vertical, np.where(pk == TURN, turn, fwd))
+        out = np.where(pk == TURN, fwd + (c.n_rotors - 1.0) * p2, fwd)
+        out = np.array(np.broadcast_to(out, pk.shape))
+        vert = pk >= CLIMB
+        if vert.any():  # rare: compute the vertical formulas only where needed
+            cv = _Gathered(*(np.broadcast_to(f, vert.shape)[vert] for f in c))
+            out[vert] = _vertical(cv, np.broadcast_to(vz, vert.shape)[vert], np.where(pk[vert] == CLIMB, 1.0, -1.0))
         return np.asarray(out, dtype=np.float64)

@@ -1,0 +1,54 @@
+"""The discrete action space (paper Table tab:action_space, eq:action_space; SPEC §8 [X1, X2]).
+
+The paper's table numbers the actions 1-14, eq:action_space says {0..13} and the DQN section
+says six outputs. Here: 14 actions, indices 0-13 in the table's order; ``PAPER_NUMBER`` keeps
+the table's numbering for reports.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "N_ACTIONS", "ACTION_NAMES", "PAPER_NUMBER", "CLASS_NAMES", "ACTION_CLASS",
+    "MAINTAIN", "TURN_LEFT", "TURN_RIGHT", "VERTICAL", "EMERGENCY_LANDING",
+    "CONTROLLED_LANDING", "SPEED_ACTIONS", "check_actions",
+]
+
+MAINTAIN, TURN_LEFT, TURN_RIGHT, VERTICAL, EMERGENCY_LANDING, CONTROLLED_LANDING = range(6)
+SPEED_ACTIONS = tuple(range(6, 14))
+N_ACTIONS = 14
+
+ACTION_NAMES: tuple[str, ...] = (
+    "maintain", "turn_left", "turn_right", "vertical", "emergency_landing",
+    "controlled_landing", "speed_-5%", "speed_-10%", "speed_-15%", "speed_-20%",
+    "speed_+5%", "speed_+10%", "speed_+15%", "speed_+20%",
+)
+#: The paper's Table tab:action_space numbers each action one higher (SPEC X2).
+PAPER_NUMBER = np.arange(1, N_ACTIONS + 1)
+
+CLASS_NAMES: tuple[str, ...] = ("maintain", "turn", "vertical", "landing", "speed")
+#: Analysis class of each action (SPEC §8): maintain {0}, turn {1,2}, vertical {3},
+#: landing {4,5}, speed {6..13}.
+ACTION_CLASS = np.array([0, 1, 1, 2, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4], dtype=np.int8)
+
+
+def check_actions(actions: object, shape: tuple[int, ...]) -> np.ndarray:
+    """Validate an action array: integer dtype, the expected shape, every value in 0..13.
+
+    Raises ``ValueError`` naming what is wrong (shape, dtype or the offending values).
+    """
+    a = np.asarray(actions)
+    if a.shape != tuple(shape):
+        raise ValueError(f"actions has shape {a.shape}; expected {tuple(shape)} (batch, agents)")
+    if a.dtype.kind not in "iu":
+        if a.dtype.kind == "f" and a.size and np.all(np.isfinite(a)) and np.all(a == np.round(a)):
+            a = a.astype(np.int64)
+        elif a.size:
+            raise ValueError(f"actions must be integers in 0..{N_ACTIONS - 1}; got dtype {a.dtype}")
+        else:
+            a = a.astype(np.int64)
+    if a.size and (a.min() < 0 or a.max() >= N_ACTIONS):
+        bad = np.unique(a[(a < 0) | (a >= N_ACTIONS)])[:5]
+        raise ValueError(f"actions out of range: {bad.tolist()}; allowed 0..{N_ACTIONS - 1}")
+    return a.astype(np.intp, copy=False)

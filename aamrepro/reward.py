@@ -1,0 +1,35 @@
+"""The reward (paper eq:expanded_reward; SPEC §10).
+
+R = w_a alpha + r_in I_lane + r_out (1 - I_lane) - c_L L_i - c_C C_i with alpha = v_hat . d_i
+(eq:destination_alignment), v_hat the true unit velocity (eq:unit_velocity) and d_i the direction
+of the assigned lane. Defaults: 1.5, 0.2, -1.0, 10, 30.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from aamrepro.config import RewardConfig
+
+__all__ = ["alignment", "reward", "max_step_reward"]
+
+
+def alignment(vel: np.ndarray, lane_dir: np.ndarray) -> np.ndarray:
+    """eq:destination_alignment: alpha = (v / |v|) . d (0 for a zero velocity)."""
+    x, y, z = vel[..., 0], vel[..., 1], vel[..., 2]
+    speed = np.sqrt(x * x + y * y + z * z)
+    dot = x * lane_dir[..., 0] + y * lane_dir[..., 1] + z * lane_dir[..., 2]
+    return np.divide(dot, speed, out=np.zeros_like(dot), where=speed > 0)
+
+
+def reward(alpha: np.ndarray, in_lane: np.ndarray, los_count: np.ndarray,
+           collision_count: np.ndarray, rc: RewardConfig) -> np.ndarray:
+    """eq:expanded_reward, term by term (eq:lateral_reward, eq:lane_reward, eq:safety_penalties)."""
+    lane = np.where(in_lane, rc.in_lane, rc.out_of_lane)
+    return (rc.w_alignment * alpha + lane - rc.los_penalty * los_count
+            - rc.collision_penalty * collision_count)
+
+
+def max_step_reward(rc: RewardConfig) -> float:
+    """The per-agent, per-step upper bound: perfectly aligned, in lane, no LOS (SPEC X3: 1.7)."""
+    return rc.w_alignment + max(rc.in_lane, rc.out_of_lane)

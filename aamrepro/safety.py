@@ -1,0 +1,117 @@
+"""Safety metrics: distances, LOS and collision matrices, run/event extraction, observed risk.
+
+Paper §Safety Metrics (eq:aircraft_pair_distance ... eq:agent_collision_count); SPEC §9.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "pairwise_distance",
+    "los_matrices",
+    "runs",
+    "pair_events",
+    "observed_risk",
+    "upper_pairs",
+]
+
+
+def pairwise_distance(pos: np.ndarray) -> np.ndarray:
+    """eq:aircraft_pair_distance: d_ij = |p_j - p_i| for (..., N, 3) positions -> (..., N, N).
+
+    Component-wise: a reduction over a trailing axis of length 3 is several times slower in
+    numpy than three broadcast differences.
+    """
+    x, y, z = pos[..., 0], pos[..., 1], pos[..., 2]
+    dx = x[..., None, :] - x[..., :, None]
+    dy = y[..., None, :] - y[..., :, None]
+    dz = z[..., None, :] - z[..., :, None]
+    dx *= dx
+    dy *= dy
+    dz *= dz
+    dx += dy
+    dx += dz
+    return np.sqrt(dx, out=dx)
+
+
+def los_matrices(dist: np.ndarray, dmin: np.ndarray, present: np.ndarray,
+                 d_col: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """LOS and collision indicators among the aircraft flagged ``present`` (..., N).
+
+    Returns ``(los_dir, los_pair, col_pair)``: ``los_dir[i, j]`` is eq:pairwise_los_indicator,
+    d_ij < D_min of i's type (so L_i = los_dir.sum(-1), eq:agent_los_count); ``los_pair`` is the
+    symmetric "either side's threshold" pair flag used for events (SPEC §9 [A]); ``col_pair`` is
+    eq:pairwise_collision_indicator, d_ij < D_col.
+    """
+    n = dist.shape[-1]
+    both = present[..., :, None] & present[..., None, :] & ~np.eye(n, dtype=bool)
+    los_dir = (dist < dmin[..., :, None]) & both
+    los_pair = los_dir | np.swapaxes(los_dir, -1, -2)
+    col_pair = (dist < d_col) & both
+    return los_dir, los_pair, col_pair
+
+
+def upper_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Index arrays (i, j) of the unordered pairs i < j of n aircraft."""
+    return np.triu_indices(n, k=1)
+
+
+def runs(flags: np.ndarray) -> tuple[tuple[np.ndarray, ...], np.ndarray, np.ndarray, np.ndarray]:
+    """Maximal runs of True along axis 0 of ``flags`` (T, ...).
+
+    Returns ``(where, start, length, open_at_end)``: ``where`` is a tuple of index arrays into the
+    trailing axes, one entry per run; ``start`` the first step; ``length`` the number of steps;
+    ``open_at_end`` whether the run reaches the last step (it may continue past the episode).
+    Vectorised: one pass of ``np.diff`` over the padded series.
+    """
+    f = np.asarray(flags, dtype=bool)
+    t = f.shape[0]
+    moved = np.moveaxis(f, 0, -1).reshape(-1, t)
+    pad = np.zeros((moved.shape[0], 1), dtype=np.int8)
+    edges = np.diff(np.concatenate([pad, moved.astype(np.int8), pad], axis=1), axis=1)
+    row_s, start = np.nonzero(edges == 1)
+    row_e, stop = np.nonzero(edges == -1)
+    # nonzero is row-major, so starts and stops of a row come out in matching order.
+    assert np.array_equal(row_s, row_e)
+    where = np.unravel_index(row_s, f.shape[1:]) if f.ndim > 1 else ()
+    length = stop - start
+    return where, start, length, stop == t
+
+
+def pair_events(flags: np.ndarray, distance: np.ndarray | None = None,
+                dt: float = 1.0) -> dict[str, np.ndarray]:
+    """Pair events (SPEC §9 [A]): maximal runs of consecutive steps in which a pair is flagged.
+
+    ``flags`` (T, B, P) for P pairs of B episodes; ``distance`` (T, B, P) optional, for each
+    event's minimum distance. Returns 1-D arrays ``b, p, start, duration`` (s),
+    ``min_distance`` (NaN without distances) and ``open_at_end``.
+    """
+    flags = np.asarray(flags, dtype=bool)
+    if flags.ndim != 3:
+        raise ValueError(f"flags must have shape (T, B, P); got {flags.shape}")
+    (b, p), start, length, open_end = runs(flags)
+    if distance is not None and b.size:
+        distance = np.asarray(distance, dtype=float)
+        if distance.shape != flags.shape:
+            raise ValueError(f"distance shape {distance.shape} != flags shape {flags.shape}")
+        masked = np.where(flags, distance, np.inf)
+        # Minimum over each run: a cumulative minimum that restarts at run starts would need a
+        # loop; instead gather the (short) runs with a padded index grid.
+        steps = start[:, None] + np.arange(int(length.max()))[None, :]
+        valid = steps < (start + length)[:, None]
+        vals = masked[np.minimum(steps, flags.shape[0] - 1), b[:, None], p[:, None]]
+        min_d = np.where(valid, vals, np.inf).min(axis=1)
+    else:
+        min_d = np.full(b.shape, np.nan)
+    return {"b": b, "p": p, "start": start, "duration": length * dt, "min_distance": min_d,
+            "open_at_end": open_end}
+
+
+def observed_risk(rel_dist: np.ndarray, valid: np.ndarray, dmin: np.ndarray) -> np.ndarray:
+    """Observed LOS risk (SPEC §9 [A]): sum over observed neighbours of max(0, 1 - d_hat / D_min).
+
+    ``rel_dist`` (..., K) observed distances, ``valid`` (..., K) slot filled, ``dmin`` (...).
+    """
+    r = np.maximum(0.0, 1.0 - rel_dist / dmin[..., None])
+    return np.where(valid, r, 0.0).sum(-1)
