@@ -1,0 +1,851 @@
+"""Figures F1-F10 and tables T1-T5 of the paper (SPEC §15), drawn from tidy result tables.
+
+Every figure function takes tidy tables (the parquet schemas of ``docs/architecture.md``) or
+plain arrays and returns a :class:`matplotlib.figure.Figure`. Figures are built without
+``pyplot`` on the Agg canvas, so nothing here touches global matplotlib state or needs a
+display; :func:`save_figure` writes PNG and PDF atomically. Table writers return a
+:class:`pandas.DataFrame` and :func:`write_table` writes it as CSV and Markdown atomically.
+
+Styling (SPEC §15): Pareto plot with dominated points grey, safety-dominant blue,
+capacity-dominant yellow and the front in red; trajectory markers circle = maintain,
+triangle = speed control, star = turn (square = vertical, cross = landing); every axis label
+carries its unit.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import tempfile
+from collections.abc import Iterator, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+import numpy as np
+import pandas as pd
+import seaborn as sns
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+
+from aamrepro import analysis
+from aamrepro.actions import ACTION_CLASS, ACTION_NAMES, CLASS_NAMES, PAPER_NUMBER
+
+__all__ = [
+    "CLASS_NAMES",
+    "CLASS_MARKERS",
+    "CLASS_COLORS",
+    "PARETO_COLORS",
+    "PAPER_ACTIONS",
+    "new_figure",
+    "save_figure",
+    "write_table",
+    "to_markdown",
+    "notebook_config",
+    "plot_corridor",
+    "corridor_lanes",
+    "plot_los_heatmap",
+    "plot_pareto",
+    "plot_action_shares",
+    "plot_encounter_trajectories",
+    "plot_encounter_speeds",
+    "plot_encounter_distance",
+    "plot_los_duration",
+    "plot_training_reward",
+    "plot_test_rewards",
+    "table_action_space",
+    "table_dqn_architecture",
+    "table_hyperparameters",
+    "table_scenario_grid",
+    "table_stability",
+    "scenario_label",
+]
+
+# --------------------------------------------------------------------------------------------
+# Style
+# --------------------------------------------------------------------------------------------
+#: Trajectory markers (SPEC §15: circle maintain, triangle speed, star turn).
+CLASS_MARKERS: dict[str, str] = {"maintain": "o", "speed": "^", "turn": "*", "vertical": "s",
+                                 "landing": "X"}
+CLASS_COLORS: dict[str, str] = {"maintain": "#7f7f7f", "turn": "#d62728", "vertical": "#2ca02c",
+                                "landing": "#9467bd", "speed": "#ff7f0e"}
+#: Pareto categories (SPEC §15).
+PARETO_COLORS: dict[str, str] = {"dominated": "#9e9e9e", "safety_dominant": "#1f77b4",
+                                 "capacity_dominant": "#f2c200", "front": "#d62728"}
+PARETO_LABELS: dict[str, str] = {"dominated": "dominated", "safety_dominant": "safety-dominant",
+                                 "capacity_dominant": "capacity-dominant"}
+AGENT_COLORS: tuple[str, str] = ("#1f77b4", "#d62728")
+TYPE_COLORS: dict[str, str] = {"uav": "#1f77b4", "evtol": "#ff7f0e"}
+DURATION_COLORS: tuple[str, ...] = ("#c6dbef", "#6baed6", "#2171b5", "#08306b")
+
+_RC: dict[str, Any] = {
+    "axes.titlesize": 11,
+    "axes.labelsize": 10,
+    "xtick.labelsize": 9,
+    "ytick.labelsize": 9,
+    "legend.fontsize": 9,
+    "figure.dpi": 100,
+    "savefig.dpi": 200,
+    "pdf.fonttype": 42,
+    "svg.hashsalt": "aamrepro",
+}
+
+
+@contextlib.contextmanager
+def _style() -> Iterator[None]:
+    """The package style (seaborn ``whitegrid``), applied only while a figure is built."""
+    with matplotlib.rc_context(sns.axes_style("whitegrid")), matplotlib.rc_context(_RC):
+        yield
+
+
+def new_figure(figsize: tuple[float, float] = (6.4, 4.4)) -> Figure:
+    """A figure on the Agg canvas (no pyplot, no global state)."""
+    fig = Figure(figsize=figsize, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def scenario_label(n_agents: Any, separation_m: Any) -> str:
+    """``"N=4, s=175 m"`` for a scenario key."""
+    return f"N={int(n_agents)}, s={float(separation_m):g} m"
+
+
+# --------------------------------------------------------------------------------------------
+# Atomic writers
+# --------------------------------------------------------------------------------------------
+def _atomic_write(path: Path, write: Any) -> None:
+    """Call ``write(tmp_path)`` on a temporary file beside ``path`` and rename it over ``path``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        write(tmp)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def save_figure(fig: Figure, path_stem: str | Path, formats: Sequence[str] = ("png", "pdf"),
+                dpi: int = 200) -> list[Path]:
+    """Write ``fig`` as ``<path_stem>.png`` and ``.pdf`` atomically; return the paths.
+
+    Metadata that changes from run to run (creation date, software version) is left out, so
+    the same figure gives the same bytes.
+    """
+    stem = Path(path_stem)
+    if stem.suffix.lower() in {".png", ".pdf"}:
+        stem = stem.with_suffix("")
+    written: list[Path] = []
+    for fmt in formats:
+        target = stem.with_name(stem.name + "." + fmt)
+        meta: dict[str, Any] = {"Software": None} if fmt == "png" else {}
+        if fmt == "pdf":
+            meta = {"CreationDate": None, "ModDate": None, "Producer": None, "Creator": None}
+
+        def _write(tmp: str, fmt: str = fmt, meta: dict[str, Any] = meta) -> None:
+            fig.savefig(tmp, format=fmt, dpi=dpi, metadata=meta)
+
+        _atomic_write(target, _write)
+        written.append(target)
+    return written
+
+
+def _md_cell(value: Any, float_format: str) -> str:
+    if isinstance(value, (bool, np.bool_)):
+        return "yes" if value else "no"
+    if isinstance(value, (float, np.floating)):
+        return "" if math.isnan(float(value)) else format(float(value), float_format)
+    return str(value).replace("|", "\\|").replace("\n", " ")
+
+
+def to_markdown(df: pd.DataFrame, float_format: str = ".4g", title: str | None = None) -> str:
+    """A GitHub-flavoured Markdown table of ``df`` (its index is dropped)."""
+    cols = [str(c) for c in df.columns]
+    lines = []
+    if title:
+        lines += [f"**{title}**", ""]
+    lines.append("| " + " | ".join(cols) + " |")
+    aligns = ["---:" if pd.api.types.is_numeric_dtype(df[c]) and not pd.api.types.is_bool_dtype(
+        df[c]) else ":---" for c in df.columns]
+    lines.append("|" + "|".join(aligns) + "|")
+    for row in df.itertuples(index=False):
+        lines.append("| " + " | ".join(_md_cell(v, float_format) for v in row) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def write_table(df: pd.DataFrame, path_stem: str | Path, *, title: str | None = None,
+                float_format: str = ".4g") -> list[Path]:
+    """Write ``df`` as ``<path_stem>.csv`` and ``<path_stem>.md`` atomically; return the paths."""
+    stem = Path(path_stem)
+    if stem.suffix.lower() in {".csv", ".md"}:
+        stem = stem.with_suffix("")
+    csv_path = stem.with_name(stem.name + ".csv")
+    md_path = stem.with_name(stem.name + ".md")
+    _atomic_write(csv_path, lambda tmp: df.to_csv(tmp, index=False))
+    text = to_markdown(df, float_format=float_format, title=title)
+    _atomic_write(md_path, lambda tmp: Path(tmp).write_text(text))
+    return [csv_path, md_path]
+
+
+# --------------------------------------------------------------------------------------------
+# Notebook helper
+# --------------------------------------------------------------------------------------------
+def _merge(base: Mapping[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in extra.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), Mapping):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def notebook_config(params_file: str | Path | None = None,
+                    overrides: Mapping[str, Any] | str | None = None) -> tuple[Any, dict[str, Any]]:
+    """The :class:`~aamrepro.config.Config` and the ``pipeline:`` section a notebook runs with.
+
+    ``params_file`` is a ``params.yaml`` (config sections ``env``, ``dqn``, ``train``,
+    ``evaluate``, ``analysis`` plus an optional top-level ``pipeline:`` section of
+    notebook-only values); empty or ``None`` means the package defaults. ``overrides`` is a
+    nested mapping (or its YAML text, as papermill may pass it) laid over the file, for
+    example ``{"train": {"episodes": 3}}``; unknown keys raise
+    :class:`~aamrepro.config.ConfigError`.
+    """
+    import yaml
+
+    from aamrepro.config import Config, ConfigError
+
+    data: dict[str, Any] = {}
+    if params_file:
+        p = Path(params_file)
+        if not p.is_file():
+            raise ConfigError(f"params file {p} does not exist")
+        data = yaml.safe_load(p.read_text()) or {}
+        if not isinstance(data, dict):
+            raise ConfigError(f"params file {p} must hold a mapping")
+    if isinstance(overrides, str):
+        overrides = yaml.safe_load(overrides) or {}
+    if overrides:
+        data = _merge(data, overrides)
+    pipeline = dict(data.pop("pipeline", None) or {})
+    return Config.from_dict(data), pipeline
+
+
+# --------------------------------------------------------------------------------------------
+# F1 corridor
+# --------------------------------------------------------------------------------------------
+# Corner order of :meth:`aamrepro.corridor.Corridor.corners`: for l in (0, L) for w in (-, +)
+# for h in (-, +); the six faces of the prism in that order.
+_BOX_FACES = ((0, 1, 3, 2), (4, 5, 7, 6), (0, 2, 6, 4), (1, 3, 7, 5), (0, 1, 5, 4), (2, 3, 7, 6))
+
+
+def _box_corners(entry: np.ndarray, exit_: np.ndarray, width: float, height: float) -> np.ndarray:
+    """The 8 corners of a lane prism from its entry/exit centre points (SPEC §2 lane frame).
+
+    Same order as :meth:`aamrepro.corridor.Corridor.corners`.
+    """
+    d = (exit_ - entry) / np.linalg.norm(exit_ - entry)
+    u = np.array([0.0, 0.0, 1.0])
+    s = np.cross(d, u)
+    s = s / np.linalg.norm(s)
+    hw, hh = width / 2.0, height / 2.0
+    face = [(-hw, -hh), (-hw, hh), (hw, -hh), (hw, hh)]
+    return np.array([p + a * s + b * u for p in (entry, exit_) for a, b in face])
+
+
+def corridor_lanes(corridor: Any) -> list[dict[str, Any]]:
+    """The eight lanes of an :class:`aamrepro.corridor.Corridor` as :func:`plot_corridor` input."""
+    from aamrepro.core import TYPE_NAMES
+    from aamrepro.corridor import LANE_NAMES
+
+    return [{"name": lane, "layer": layer, "corners": corridor.corners(t, k)}
+            for t, layer in enumerate(TYPE_NAMES) for k, lane in enumerate(LANE_NAMES)]
+
+
+def plot_corridor(lanes: Any, *, title: str | None = None,
+                  vertical_exaggeration: float = 2.0) -> Figure:
+    """F1: the corridor's eight lane prisms in 3-D.
+
+    ``lanes``: an :class:`aamrepro.corridor.Corridor`, or one mapping per lane with ``name``
+    (e.g. ``"cruise_A"``), ``layer`` (``"uav"`` / ``"evtol"``) and either ``corners``
+    (8 x 3, m, in :meth:`~aamrepro.corridor.Corridor.corners` order: the lane's own entry face
+    first) or ``entry``/``exit`` (3-vectors, m, centreline end points) with
+    ``width``/``height`` (m). An arrow at each lane's entry shows its direction of travel.
+    """
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    if hasattr(lanes, "corners"):
+        lanes = corridor_lanes(lanes)
+
+    with _style():
+        fig = new_figure((8.0, 6.4))
+        ax = fig.add_subplot(projection="3d")
+        allc = []
+        for lane in lanes:
+            if "corners" in lane:
+                corners = np.asarray(lane["corners"], dtype=float).reshape(8, 3)
+            else:
+                corners = _box_corners(np.asarray(lane["entry"], float),
+                                       np.asarray(lane["exit"], float),
+                                       float(lane["width"]), float(lane["height"]))
+            allc.append(corners)
+            layer = str(lane.get("layer", "uav"))
+            name = str(lane.get("name", ""))
+            passing = "passing" in name
+            color = TYPE_COLORS.get(layer, "#7f7f7f")
+            faces = [[corners[i] for i in f] for f in _BOX_FACES]
+            ax.add_collection3d(Poly3DCollection(faces, facecolor=color,
+                                                 alpha=0.10 if passing else 0.25,
+                                                 edgecolor=color, linewidth=0.6))
+            entry_c = corners[:4].mean(axis=0)
+            exit_c = corners[4:].mean(axis=0)
+            vec = (exit_c - entry_c) * 0.25
+            ax.quiver(*entry_c, *vec, color=color, arrow_length_ratio=0.3, linewidth=1.2)
+            ax.text(*(corners[4:].mean(axis=0) + np.array([0.0, 0.0, 40.0])),
+                    name.replace("_", " "), fontsize=7, color="0.2")
+        pts = np.concatenate(allc) if allc else np.zeros((1, 3))
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        span = np.maximum(hi - lo, 1.0)
+        ax.set_xlim(lo[0] - 0.1 * span[0], hi[0] + 0.1 * span[0])
+        ax.set_ylim(lo[1] - 0.02 * span[1], hi[1] + 0.02 * span[1])
+        ax.set_zlim(0.0, hi[2] + 0.15 * span[2])
+        xy = max(span[0], span[1])
+        ax.set_box_aspect((max(span[0] / xy, 0.35), span[1] / xy,
+                           min(1.0, vertical_exaggeration * (hi[2] + 0.15 * span[2]) / xy)))
+        ax.set_xlabel("East x (m)")
+        ax.set_ylabel("North y (m)")
+        ax.set_zlabel("Altitude z (m)")
+        handles = [Line2D([], [], color=TYPE_COLORS["uav"], lw=6, alpha=0.5,
+                          label="UAV layer lanes"),
+                   Line2D([], [], color=TYPE_COLORS["evtol"], lw=6, alpha=0.5,
+                          label="eVTOL layer lanes")]
+        ax.legend(handles=handles, loc="upper left")
+        ax.set_title(title or "Structured air corridor: two layers x four lanes")
+        ax.view_init(elev=22, azim=-60)
+    return fig
+
+
+# --------------------------------------------------------------------------------------------
+# F2 LOS heat map
+# --------------------------------------------------------------------------------------------
+def _select(df: pd.DataFrame, **keys: Any) -> pd.DataFrame:
+    out = df
+    for k, v in keys.items():
+        if v is not None and k in out.columns:
+            out = out[out[k] == v]
+    return out
+
+
+def plot_los_heatmap(scenarios: pd.DataFrame, *, value: str = "los_events",
+                     per_episode: bool = True, policy: str | None = None,
+                     surveillance: str | None = None, type_: str = "all",
+                     title: str | None = None) -> Figure:
+    """F2: ``value`` (LOS pair events by default) over the N x s grid, one cell per scenario.
+
+    ``scenarios`` is the ``scenarios.parquet`` table of one grid (filter it, or give
+    ``policy`` / ``surveillance``); the grid comes from :func:`aamrepro.analysis.scenario_grid`
+    on the ``type == type_`` rows. ``per_episode`` (default) shows the mean per episode,
+    otherwise the total over all episodes of the scenario.
+    """
+    df = _select(scenarios, policy=policy, surveillance=surveillance)
+    if df.empty:
+        raise ValueError("no scenario rows left after filtering")
+    grid = analysis.scenario_grid(df, column=value, per_episode=per_episode, type_=type_)
+    grid = grid.sort_index().sort_index(axis=1)
+    grid.columns = [f"{c:g}" for c in grid.columns]
+    rows = df[df["type"] == type_] if "type" in df.columns else df
+    n_ep = int(rows["episodes"].max()) if "episodes" in rows.columns else None
+    unit = "mean per episode" if per_episode else (
+        f"total over {n_ep} episodes" if n_ep is not None else "total")
+    what = "LOS events" if value == "los_events" else value.replace("_", " ")
+    with _style():
+        fig = new_figure((8.0, 5.6))
+        ax = fig.add_subplot()
+        vals = grid.to_numpy(dtype=float)
+        integral = np.allclose(vals[np.isfinite(vals)], np.round(vals[np.isfinite(vals)]))
+        sns.heatmap(grid, ax=ax, annot=True, fmt=".0f" if integral else ".1f", cmap="rocket_r",
+                    linewidths=0.5, annot_kws={"fontsize": 7},
+                    cbar_kws={"label": f"{what} ({unit})"})
+        ax.invert_yaxis()
+        ax.set_xlabel("Minimum-separation threshold s (m)")
+        ax.set_ylabel("Number of agents N")
+        ax.set_title(title or f"{what[0].upper() + what[1:]} over the testing grid")
+    return fig
+
+
+# --------------------------------------------------------------------------------------------
+# F3 Pareto
+# --------------------------------------------------------------------------------------------
+def plot_pareto(pareto: pd.DataFrame, *, safety: str = "safety",
+                capacity: str = "capacity", optimal: str = "pareto",
+                category: str = "label", annotate: bool = True,
+                title: str | None = None) -> Figure:
+    """F3: safety score (x) against capacity score (y) for every scenario.
+
+    ``pareto``: one grid of :func:`aamrepro.analysis.pareto_scores` (``n_agents``,
+    ``separation_m``, ``safety``, ``capacity``, boolean ``pareto`` and ``label`` in
+    ``dominated`` / ``safety_dominant`` / ``capacity_dominant``; a missing ``label`` is
+    computed with :func:`aamrepro.analysis.pareto_labels`).
+    Dominated points are grey, safety-dominant blue, capacity-dominant yellow, and the front
+    (Pareto-optimal points joined in order of safety) red.
+    """
+    df = pareto.copy()
+    if category not in df.columns:
+        df[category] = analysis.pareto_labels(df[capacity], df[safety], df[optimal])
+    with _style():
+        fig = new_figure((7.0, 5.4))
+        ax = fig.add_subplot()
+        for cat in ("dominated", "safety_dominant", "capacity_dominant"):
+            sub = df[df[category] == cat]
+            if sub.empty:
+                continue
+            ax.scatter(sub[safety], sub[capacity], s=36 if cat == "dominated" else 70,
+                       color=PARETO_COLORS[cat], edgecolor="0.25", linewidth=0.5,
+                       label=PARETO_LABELS[cat], zorder=3 if cat == "dominated" else 4)
+        front = df[df[optimal].astype(bool)].sort_values([safety, capacity],
+                                                         ascending=[True, False])
+        if not front.empty:
+            ax.plot(front[safety], front[capacity], color=PARETO_COLORS["front"], lw=1.8,
+                    zorder=2, label="Pareto front")
+            if annotate and {"n_agents", "separation_m"} <= set(front.columns):
+                for _, r in front.iterrows():
+                    ax.annotate(f"({int(r['n_agents'])}, {r['separation_m']:g})",
+                                (r[safety], r[capacity]), textcoords="offset points",
+                                xytext=(6, 4), fontsize=8, color="0.15")
+        ax.set_xlabel("Safety score (1 = fewest weighted LOS events; dimensionless)")
+        ax.set_ylabel("Capacity score (N / max N; dimensionless)")
+        ax.set_title(title or "Pareto analysis of the testing scenarios")
+        ax.legend(loc="lower left")
+    return fig
+
+
+# --------------------------------------------------------------------------------------------
+# F4 action shares
+# --------------------------------------------------------------------------------------------
+def plot_action_shares(shares: pd.DataFrame, *, state: str = "state",
+                       action_class: str = "action_class", share: str = "share",
+                       title: str | None = None) -> Figure:
+    """F4: share of each action class in SAFE and in LOS agent-steps (grouped bars, %).
+
+    ``shares``: tidy rows ``state`` (``SAFE`` / ``LOS``), ``action_class`` (name), ``share``
+    (a fraction in [0, 1] summing to 1 within a state; percentages > 1 are accepted as is).
+    """
+    df = shares.copy()
+    df[state] = df[state].astype(str).str.upper()
+    if df[share].max() <= 1.0 + 1e-9:
+        df[share] = 100.0 * df[share]
+    order = [c for c in CLASS_NAMES if c in set(df[action_class])] + sorted(
+        set(df[action_class]) - set(CLASS_NAMES))
+    states = [s for s in ("SAFE", "LOS") if s in set(df[state])]
+    with _style():
+        fig = new_figure((7.0, 4.6))
+        ax = fig.add_subplot()
+        sns.barplot(data=df, x=action_class, y=share, hue=state, order=order, hue_order=states,
+                    palette={"SAFE": "#4c9be8", "LOS": "#e8574c"}, ax=ax, errorbar=None)
+        for cont in ax.containers:
+            ax.bar_label(cont, fmt="%.0f%%", fontsize=8, padding=1)
+        ax.set_xlabel("Action class")
+        ax.set_ylabel("Share of agent-steps (%)")
+        ax.set_ylim(0, max(100.0, float(df[share].max()) * 1.1))
+        ax.legend(title="State")
+        ax.set_title(title or "Action shares in SAFE and LOS states")
+    return fig
+
+
+# --------------------------------------------------------------------------------------------
+# F5-F7 two-agent encounter
+# --------------------------------------------------------------------------------------------
+def _class_name(values: pd.Series) -> pd.Series:
+    if pd.api.types.is_numeric_dtype(values):
+        return values.astype(int).map(lambda i: CLASS_NAMES[i] if 0 <= i < len(CLASS_NAMES)
+                                      else str(i))
+    return values.astype(str)
+
+
+def _agents(steps: pd.DataFrame, agent: str) -> list[Any]:
+    agents = list(pd.unique(steps[agent]))
+    if len(agents) != 2:
+        raise ValueError(f"an encounter needs exactly two agents, got {agents}")
+    return agents
+
+
+def _class_legend(ax: Any, classes: Sequence[str], agents: Sequence[str],
+                  loc: str = "best") -> None:
+    handles = [Line2D([], [], color=c, lw=2, label=a) for a, c in zip(agents, AGENT_COLORS)]
+    handles += [Line2D([], [], ls="", marker=CLASS_MARKERS.get(k, "o"), color="0.3",
+                       markersize=9 if k == "turn" else 7, label=k) for k in classes]
+    ax.legend(handles=handles, loc=loc, fontsize=8)
+
+
+def _agent_labels(agents: Sequence[Any], labels: Sequence[str] | None) -> list[str]:
+    if labels is not None:
+        return list(labels)
+    return [f"Agent {chr(65 + k)} (#{a})" for k, a in enumerate(agents)]
+
+
+def plot_encounter_trajectories(steps: pd.DataFrame, *, agent: str = "agent",
+                                action_class: str = "action_class",
+                                labels: Sequence[str] | None = None,
+                                title: str | None = None) -> Figure:
+    """F5: the two agents' ground tracks (x, y) with one marker per step by action class
+    (circle maintain, triangle speed control, star turn).
+
+    ``steps``: ``steps.parquet`` rows of one episode and exactly two agents (``t``, ``x``,
+    ``y``, ``action_class`` as class index or name).
+    """
+    agents = _agents(steps, agent)
+    names = _agent_labels(agents, labels)
+    with _style():
+        fig = new_figure((6.0, 6.4))
+        ax = fig.add_subplot()
+        seen: list[str] = []
+        for a, color in zip(agents, AGENT_COLORS):
+            sub = steps[steps[agent] == a].sort_values("t")
+            ax.plot(sub["x"], sub["y"], color=color, lw=1.2, alpha=0.8)
+            cls = _class_name(sub[action_class])
+            for k in [c for c in CLASS_NAMES if c in set(cls)] + sorted(set(cls) -
+                                                                        set(CLASS_NAMES)):
+                m = cls == k
+                ax.scatter(sub["x"][m], sub["y"][m], marker=CLASS_MARKERS.get(k, "o"),
+                           s=90 if k == "turn" else 36, color=color, edgecolor="0.15",
+                           linewidth=0.4, zorder=3)
+                if k not in seen:
+                    seen.append(k)
+        ax.set_xlabel("East x (m)")
+        ax.set_ylabel("North y (m)")
+        _class_legend(ax, seen, names)
+        ax.set_title(title or "Two-agent LOS encounter: trajectories")
+    return fig
+
+
+def plot_encounter_speeds(steps: pd.DataFrame, *, agent: str = "agent",
+                          action_class: str = "action_class",
+                          labels: Sequence[str] | None = None,
+                          title: str | None = None) -> Figure:
+    """F6: the two agents' speeds |v| (m/s) over time, markers by selected action class."""
+    agents = _agents(steps, agent)
+    names = _agent_labels(agents, labels)
+    with _style():
+        fig = new_figure((7.0, 4.4))
+        ax = fig.add_subplot()
+        seen: list[str] = []
+        for a, color in zip(agents, AGENT_COLORS):
+            sub = steps[steps[agent] == a].sort_values("t")
+            speed = np.sqrt(sub["vx"] ** 2 + sub["vy"] ** 2 + sub["vz"] ** 2)
+            ax.plot(sub["t"], speed, color=color, lw=1.2)
+            cls = _class_name(sub[action_class])
+            for k in sorted(set(cls), key=lambda c: (c not in CLASS_NAMES, c)):
+                m = (cls == k).to_numpy()
+                ax.scatter(sub["t"].to_numpy()[m], speed.to_numpy()[m],
+                           marker=CLASS_MARKERS.get(k, "o"), s=90 if k == "turn" else 36,
+                           color=color, edgecolor="0.15", linewidth=0.4, zorder=3)
+                if k not in seen:
+                    seen.append(k)
+        ax.set_xlabel("Time step t (s)")
+        ax.set_ylabel("Speed |v| (m/s)")
+        _class_legend(ax, seen, names)
+        ax.set_title(title or "Two-agent LOS encounter: speeds and selected actions")
+    return fig
+
+
+def plot_encounter_distance(distance: pd.DataFrame, *, threshold_m: float,
+                            collision_m: float = 10.0, title: str | None = None) -> Figure:
+    """F7: pairwise distance (m) over time with the LOS threshold and collision lines.
+
+    ``distance``: columns ``t`` (s) and ``distance_m``, or the output of
+    :func:`aamrepro.analysis.encounter_steps` (its ``pair_distance_m``, one value per ``t``).
+    """
+    if "distance_m" not in distance.columns:
+        distance = (distance[["t", "pair_distance_m"]].dropna().drop_duplicates("t")
+                    .rename(columns={"pair_distance_m": "distance_m"}))
+    distance = distance.sort_values("t")
+    with _style():
+        fig = new_figure((7.0, 4.4))
+        ax = fig.add_subplot()
+        ax.plot(distance["t"], distance["distance_m"], color="0.15", lw=1.8, marker="o",
+                markersize=3, label="pairwise distance")
+        ax.axhline(threshold_m, color="#ff7f0e", ls="--", lw=1.4,
+                   label=f"minimum separation D_min = {threshold_m:g} m")
+        ax.axhline(collision_m, color="#d62728", ls=":", lw=1.4,
+                   label=f"collision threshold D_col = {collision_m:g} m")
+        los = distance["distance_m"] < threshold_m
+        if los.any():
+            ax.fill_between(distance["t"], 0, threshold_m, where=los.to_numpy(),
+                            color="#ff7f0e", alpha=0.08, step="mid", label="in LOS")
+        ax.set_ylim(0, max(float(distance["distance_m"].max()), threshold_m) * 1.12)
+        ax.set_xlabel("Time step t (s)")
+        ax.set_ylabel("Pairwise distance (m)")
+        ax.legend(loc="best")
+        ax.set_title(title or "Two-agent LOS encounter: pairwise distance")
+    return fig
+
+
+# --------------------------------------------------------------------------------------------
+# F8 LOS duration bins
+# --------------------------------------------------------------------------------------------
+def plot_los_duration(hist: pd.DataFrame, *, labels: Sequence[str] | None = None,
+                      title: str | None = None) -> Figure:
+    """F8: LOS events per configuration as stacked bars split by duration bin.
+
+    ``hist``: :func:`aamrepro.analysis.duration_histogram` output, one row per configuration
+    (``n_agents``, ``separation_m``) with one count column per bin label (``1 s``, ``2-3 s``,
+    ``4-5 s``, ``>5 s``; pass ``labels`` for other bins). Bar height = all LOS events of the
+    configuration.
+    """
+    labels = list(labels) if labels is not None else analysis.duration_bin_labels()
+    df = hist.sort_values(["n_agents", "separation_m"]).reset_index(drop=True)
+    names = [scenario_label(n, s) for n, s in zip(df["n_agents"], df["separation_m"])]
+    colors = list(DURATION_COLORS) if len(labels) <= len(DURATION_COLORS) else \
+        sns.color_palette("Blues", len(labels))
+    with _style():
+        fig = new_figure((7.6, 4.8))
+        ax = fig.add_subplot()
+        bottom = np.zeros(len(df))
+        x = np.arange(len(df))
+        for k, b in enumerate(labels):
+            vals = df[b].to_numpy(dtype=float)
+            ax.bar(x, vals, bottom=bottom, color=colors[k], edgecolor="0.3", linewidth=0.4,
+                   label=str(b))
+            bottom += vals
+        for xi, tot in zip(x, bottom):
+            ax.text(xi, tot, f"{tot:.0f}", ha="center", va="bottom", fontsize=8)
+        ax.set_xticks(x, names, rotation=30, ha="right")
+        ax.set_xlabel("Traffic configuration (number of agents N, threshold s)")
+        ax.set_ylabel("LOS events (count)")
+        ax.legend(title="LOS duration")
+        ax.set_title(title or "LOS-event frequency and duration")
+    return fig
+
+
+# --------------------------------------------------------------------------------------------
+# F9, F10 rewards
+# --------------------------------------------------------------------------------------------
+def plot_training_reward(log: pd.DataFrame, *, episode: str = "episode", reward: str = "reward",
+                         window: int = 100, title: str | None = None) -> Figure:
+    """F9: the per-episode training reward (summed over agents and steps) and its
+    ``window``-episode moving average."""
+    df = log.sort_values(episode)
+    ma = analysis.moving_average(df[reward].to_numpy(float), window)
+    with _style():
+        fig = new_figure((7.6, 4.4))
+        ax = fig.add_subplot()
+        ax.plot(df[episode], df[reward], color="#9ecae1", lw=0.6, alpha=0.8,
+                label="episode reward")
+        ax.plot(df[episode], ma, color="#08519c", lw=2.0,
+                label=f"{window}-episode moving average")
+        ax.axhline(0.0, color="0.4", lw=0.8, ls=":")
+        ax.set_xlabel("Training episode")
+        ax.set_ylabel("Total episode reward (sum over agents and steps)")
+        ax.legend(loc="lower right")
+        ax.set_title(title or f"Training reward over {len(df):,} episodes")
+    return fig
+
+
+def plot_test_rewards(episodes: pd.DataFrame, *, configs: Sequence[tuple[int, float]] | None
+                      = None, reward: str = "reward", window: int = 5, ncols: int = 3,
+                      title: str | None = None) -> Figure:
+    """F10: testing reward of every episode and its ``window``-episode moving average, one
+    panel per configuration (``n_agents``, ``separation_m``), e.g. the Pareto set.
+
+    ``episodes``: the ``episodes.parquet`` table; ``configs`` picks and orders the panels
+    (default: every configuration in the table).
+    """
+    if configs is None:
+        keys = episodes[["n_agents", "separation_m"]].drop_duplicates().sort_values(
+            ["n_agents", "separation_m"])
+        configs = [(int(n), float(s)) for n, s in keys.itertuples(index=False)]
+    configs = list(configs)
+    if not configs:
+        raise ValueError("no configuration to plot")
+    ncols = max(1, min(ncols, len(configs)))
+    nrows = math.ceil(len(configs) / ncols)
+    with _style():
+        fig = new_figure((3.4 * ncols + 0.6, 2.7 * nrows + 0.6))
+        axes = fig.subplots(nrows, ncols, squeeze=False, sharex=True)
+        for k, (n, s) in enumerate(configs):
+            ax = axes[k // ncols][k % ncols]
+            sub = episodes[(episodes["n_agents"] == n) &
+                           np.isclose(episodes["separation_m"], s)].sort_values("episode")
+            ep = sub["episode"].to_numpy() + (1 if sub["episode"].min() == 0 else 0)
+            ax.plot(ep, sub[reward], color="#9ecae1", marker="o", markersize=2.5, lw=0.8,
+                    label="episode reward")
+            ax.plot(ep, analysis.moving_average(sub[reward].to_numpy(float), window),
+                    color="#08519c",
+                    lw=1.8, label=f"{window}-episode moving average")
+            ax.set_title(scenario_label(n, s), fontsize=10)
+            if k % ncols == 0:
+                ax.set_ylabel("Episode reward")
+            if k // ncols == nrows - 1:
+                ax.set_xlabel("Test episode")
+        for k in range(len(configs), nrows * ncols):
+            axes[k // ncols][k % ncols].set_visible(False)
+        axes[0][0].legend(loc="lower right", fontsize=7)
+        fig.suptitle(title or "Testing reward over repeated episodes")
+    return fig
+
+
+# --------------------------------------------------------------------------------------------
+# Tables T1-T5
+# --------------------------------------------------------------------------------------------
+#: The paper's Table (tab:action_space) descriptions, in code order 0-13 (SPEC §8, X2).
+PAPER_ACTIONS: tuple[str, ...] = (
+    "Maintain current heading and speed",
+    "Turn left",
+    "Turn right",
+    "Vertical maneuver",
+    "Emergency landing",
+    "Controlled landing",
+    "Decrease current speed by 5%",
+    "Decrease current speed by 10%",
+    "Decrease current speed by 15%",
+    "Decrease current speed by 20%",
+    "Increase current speed by 5%",
+    "Increase current speed by 10%",
+    "Increase current speed by 15%",
+    "Increase current speed by 20%",
+)
+def table_action_space(cfg: Any = None) -> pd.DataFrame:
+    """T1: the 14 actions with the code index (0-13), the paper's number (1-14, SPEC X2),
+    the paper's description, the action class and its effect under ``cfg`` (a Config)."""
+    from aamrepro.config import Config
+
+    cfg = cfg if cfg is not None else Config()
+    env = cfg.env
+    names, classes, class_names = ACTION_NAMES, [int(c) for c in ACTION_CLASS], CLASS_NAMES
+    rates = env.dynamics.speed_rates
+    effects = [
+        "keep heading and speed",
+        f"rotate heading left by g tan(phi)/V per step (phi = {env.evtol.bank_angle_deg:g} deg "
+        f"eVTOL, {env.uav.bank_angle_deg:g} deg UAV)",
+        "rotate heading right by g tan(phi)/V per step",
+        f"flight-path angle {env.evtol.gamma_step_deg:+g} deg (eVTOL) / "
+        f"{env.uav.gamma_step_deg:+g} deg (UAV), clipped to +-gamma_max",
+        "end normal flight (emergency landing)",
+        "end normal flight (controlled landing)",
+    ] + [f"V <- V (1 {'+' if r > 0 else '-'} {abs(r):g})" for r in rates]
+    return pd.DataFrame({
+        "code": list(range(14)),
+        "paper_number": [int(n) for n in PAPER_NUMBER],
+        "name": list(names),
+        "description (paper)": list(PAPER_ACTIONS),
+        "class": [class_names[c] for c in classes],
+        "effect (this replication)": effects,
+    })
+
+
+def table_dqn_architecture(cfg: Any = None) -> pd.DataFrame:
+    """T2: the policy network layer by layer (each of the UAV and eVTOL DQNs), with the
+    paper's sizes beside ours (the paper's output layer says 6: SPEC X1/X5)."""
+    from aamrepro.config import Config
+
+    cfg = cfg if cfg is not None else Config()
+    k = cfg.env.sensing.k_neighbors
+    d_in = 7 + 7 * k + (1 if cfg.env.sensing.include_separation else 0)
+    hidden = list(cfg.dqn.hidden)
+    paper_hidden = [128, 128]
+    rows = [("Input layer", d_in, 28, "state vector (SPEC §7), fixed input scaling")]
+    for i, h in enumerate(hidden):
+        rows.append((f"Hidden layer {i + 1}", h, paper_hidden[i] if i < 2 else None,
+                     "fully connected, ReLU"))
+    rows.append(("Output layer", cfg.dqn.n_actions, 6,
+                 "linear, one Q-value per action (paper text says 6: SPEC X1/X5)"))
+    df = pd.DataFrame(rows, columns=["layer", "neurons", "neurons (paper)", "notes"])
+    df["neurons (paper)"] = df["neurons (paper)"].astype("Int64")
+    return df
+
+
+def table_hyperparameters(cfg: Any = None) -> pd.DataFrame:
+    """T3: training hyper-parameters of ``cfg`` beside the paper's Table tab:training_
+    hyperparameters, plus the values the paper leaves open (marked [A])."""
+    from aamrepro.config import Config
+
+    cfg = cfg if cfg is not None else Config()
+    d, t = cfg.dqn, cfg.train
+    rows: list[tuple[str, Any, str, str]] = [
+        ("Training episodes", f"{t.episodes:,}", "20,000", "P"),
+        ("Time steps per episode", str(cfg.env.horizon), "50", "P"),
+        ("Batch size", str(d.batch_size), "64", "P"),
+        ("Learning rate", f"{d.lr:g}", "1e-4", "P"),
+        ("Discount factor", f"{d.gamma:g}", "0.99", "P"),
+        ("Replay buffer capacity", f"{d.buffer_capacity:,}", "50,000", "P"),
+        ("Target-network update interval", f"every {d.target_sync_episodes} episodes",
+         "every 50 episodes", "P"),
+        ("Hidden layers", " x ".join(str(h) for h in d.hidden), "128 x 128", "P"),
+        ("Optimiser", "Adam", "Adam", "P"),
+        ("epsilon_0 / epsilon_min / beta", f"{d.eps_start:g} / {d.eps_min:g} / {d.eps_decay:g}",
+         "not given", "A"),
+        ("Learning starts (transitions)", f"{d.learning_starts:,}", "not given", "A"),
+        ("Gradient steps per env step", f"1 per {d.train_every}", "not given", "A"),
+        ("Gradient clipping", "none" if d.grad_clip == 0 else f"{d.grad_clip:g}", "not given",
+         "A"),
+        ("Seed", str(t.seed), "42", "P"),
+        ("Parallel episodes", str(t.parallel_episodes), "1", "A" if t.parallel_episodes > 1
+         else "P"),
+        ("Convergence check", f"{t.convergence_window}-ep MA, lag {t.convergence_lag}, "
+         f"tol {t.convergence_tol:.0%}", "100-ep MA, 19,990 vs 20,000, 3%", "P"),
+    ]
+    return pd.DataFrame(rows, columns=["parameter", "value", "paper", "source"])
+
+
+def table_scenario_grid(cfg: Any = None) -> pd.DataFrame:
+    """T4: the testing grid, one row per density N and one column per threshold s (m)."""
+    from aamrepro.config import Config
+
+    ev = (cfg if cfg is not None else Config()).evaluate
+    rows = []
+    for n in ev.densities:
+        row: dict[str, Any] = {"number of agents": n}
+        for s in ev.separations_m:
+            row[f"{s:g} m"] = f"({n},{s:g})"
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+#: The paper's Table tab:testing_reward_stability: (N, s) -> (mean, std, CV %).
+PAPER_STABILITY: dict[tuple[int, float], tuple[float, float, float]] = {
+    (4, 175.0): (1146.962, 74.694, 6.512),
+    (6, 150.0): (1231.422, 69.946, 5.680),
+    (16, 150.0): (2363.857, 81.233, 3.436),
+    (18, 150.0): (2006.712, 71.497, 3.563),
+    (20, 150.0): (2454.078, 87.355, 3.560),
+    (24, 150.0): (2188.306, 86.455, 3.951),
+}
+
+
+def table_stability(stability: pd.DataFrame, *, cv_threshold: float = 0.10,
+                    with_paper: bool = True) -> pd.DataFrame:
+    """T5: mean, std, CV (%) and the stability verdict per configuration.
+
+    ``stability``: :func:`aamrepro.analysis.stability_table` output (``n_agents``,
+    ``separation_m``, ``mean``, ``std``, ``cv_abs``, ``stable``), or per-episode rows
+    (``episodes.parquet`` with ``reward``), which are passed through it first.
+    ``with_paper`` adds the paper's values for the configurations it reports.
+    """
+    df = stability
+    if "mean" not in df.columns:
+        df = analysis.stability_table(df, by=("n_agents", "separation_m"),
+                                      cv_threshold=cv_threshold)
+    out = pd.DataFrame({
+        "scenario": [f"{int(n)} agents, sep={s:g}" for n, s in zip(df["n_agents"],
+                                                                   df["separation_m"])],
+        "n_agents": df["n_agents"].astype(int).to_numpy(),
+        "separation_m": df["separation_m"].astype(float).to_numpy(),
+        "mean reward": df["mean"].to_numpy(dtype=float),
+        "std. dev.": df["std"].to_numpy(dtype=float),
+        "CV (%)": 100.0 * df["cv_abs"].to_numpy(dtype=float),
+        "stable?": np.where(df["stable"].to_numpy(dtype=bool), "yes", "no"),
+    })
+    if with_paper:
+        keys = list(zip(out["n_agents"], out["separation_m"]))
+        nan3 = (np.nan, np.nan, np.nan)
+        out["paper mean"] = [PAPER_STABILITY.get(k, nan3)[0] for k in keys]
+        out["paper std"] = [PAPER_STABILITY.get(k, nan3)[1] for k in keys]
+        out["paper CV (%)"] = [PAPER_STABILITY.get(k, nan3)[2] for k in keys]
+    return out.sort_values(["n_agents", "separation_m"]).reset_index(drop=True)

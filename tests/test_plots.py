@@ -1,0 +1,289 @@
+"""Figures F1-F10 and tables T1-T5 on small synthetic tables (schemas of docs/architecture.md)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from matplotlib.figure import Figure
+
+from aamrepro import analysis, plots
+from aamrepro.config import Config
+from aamrepro.corridor import Corridor
+
+DENSITIES = (4, 8, 12)
+SEPS = (150.0, 250.0, 350.0)
+
+
+# --------------------------------------------------------------------------------------------
+# synthetic tables
+# --------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def scenarios() -> pd.DataFrame:
+    rng = np.random.default_rng(0)
+    rows = []
+    for n in DENSITIES:
+        for s in SEPS:
+            for t in ("uav", "evtol", "all"):
+                rows.append({"policy": "dqn", "surveillance": "paper", "n_agents": n,
+                             "separation_m": s, "type": t, "episodes": 5,
+                             "los_events": int(n * s / 100 + rng.integers(0, 3)),
+                             "collisions": int(n == 12 and s == 350.0)})
+    return pd.DataFrame(rows)
+
+
+@pytest.fixture(scope="module")
+def episodes() -> pd.DataFrame:
+    rng = np.random.default_rng(1)
+    rows = []
+    for n, s in [(4, 150.0), (8, 250.0), (12, 150.0), (12, 350.0)]:
+        for e in range(12):
+            rows.append({"policy": "dqn", "surveillance": "paper", "n_agents": n,
+                         "separation_m": s, "episode": e,
+                         "reward": 100.0 * n + rng.normal(0, 20), "los_events": 1})
+    return pd.DataFrame(rows)
+
+
+def _encounter_steps() -> pd.DataFrame:
+    rows = []
+    classes = ["maintain", "speed", "turn", "maintain", "speed", "turn", "maintain", "maintain"]
+    for k, agent in enumerate((3, 7)):
+        for t in range(8):
+            rows.append({"episode": 2, "t": t, "agent": agent, "type": "evtol",
+                         "x": (-1) ** k * (60.0 - 5 * t), "y": 100.0 + 26.0 * t + 5 * k,
+                         "z": 450.0, "vx": 0.5, "vy": 26.0 - k * 0.3 * t, "vz": 0.0,
+                         "action_class": classes[(t + k) % len(classes)]})
+    return pd.DataFrame(rows)
+
+
+def _ylabels(fig: Figure) -> list[str]:
+    return [ax.get_ylabel() for ax in fig.axes]
+
+
+def _xlabels(fig: Figure) -> list[str]:
+    return [ax.get_xlabel() for ax in fig.axes]
+
+
+# --------------------------------------------------------------------------------------------
+# figures
+# --------------------------------------------------------------------------------------------
+def test_f1_corridor_from_corridor_object() -> None:
+    corr = Corridor.from_local()
+    fig = plots.plot_corridor(corr)
+    ax = fig.axes[0]
+    assert ax.name == "3d"
+    assert "(m)" in ax.get_xlabel() and "(m)" in ax.get_ylabel() and "(m)" in ax.get_zlabel()
+    # 8 lane prisms (one Poly3DCollection each) + 8 direction arrows
+    polys = [c for c in ax.collections if type(c).__name__ == "Poly3DCollection"]
+    assert len(polys) == 8
+    lanes = plots.corridor_lanes(corr)
+    assert len(lanes) == 8 and {ln["layer"] for ln in lanes} == {"uav", "evtol"}
+
+
+def test_f1_corridor_from_endpoints() -> None:
+    lanes = [{"name": "cruise_A", "layer": "uav", "entry": [0, 0, 150], "exit": [0, 2000, 150],
+              "width": 50, "height": 50},
+             {"name": "cruise_B", "layer": "evtol", "entry": [75, 2000, 450],
+              "exit": [75, 0, 450], "width": 50, "height": 50}]
+    fig = plots.plot_corridor(lanes)
+    polys = [c for c in fig.axes[0].collections if type(c).__name__ == "Poly3DCollection"]
+    assert len(polys) == 2
+    # corners built from end points agree with the Corridor's own corners
+    corr = Corridor.from_local()
+    p1, p2 = corr.p1[0, 0], corr.p2[0, 0]
+    np.testing.assert_allclose(plots._box_corners(p1, p2, 50.0, 50.0), corr.corners(0, 0),
+                               atol=1e-9)
+
+
+def test_f2_heatmap(scenarios: pd.DataFrame) -> None:
+    fig = plots.plot_los_heatmap(scenarios)
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "Minimum-separation threshold s (m)"
+    assert ax.get_ylabel() == "Number of agents N"
+    assert len(ax.texts) == len(DENSITIES) * len(SEPS)  # one annotation per scenario
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["150", "250", "350"]
+    cbar = fig.axes[1]
+    assert "LOS events" in cbar.get_ylabel()
+    fig2 = plots.plot_los_heatmap(scenarios, per_episode=False)
+    assert "total over 5 episodes" in fig2.axes[1].get_ylabel()
+
+
+def test_f3_pareto(scenarios: pd.DataFrame) -> None:
+    scores = analysis.pareto_scores(scenarios)
+    fig = plots.plot_pareto(scores)
+    ax = fig.axes[0]
+    assert ax.get_xlabel().startswith("Safety score")
+    assert ax.get_ylabel().startswith("Capacity score")
+    n_front = int(scores["pareto"].sum())
+    assert len(ax.lines) == 1 and len(ax.lines[0].get_xdata()) == n_front
+    assert ax.lines[0].get_color() == plots.PARETO_COLORS["front"]
+    offsets = sum(len(c.get_offsets()) for c in ax.collections)
+    assert offsets == len(scores)
+    colors = {tuple(np.round(c.get_facecolor()[0][:3], 3)) for c in ax.collections}
+    assert (0.62, 0.62, 0.62) in {tuple(np.round(np.array(c), 2)) for c in colors}
+    assert len(ax.texts) == n_front  # each front point annotated "(N, s)"
+    # without a label column the categories are derived
+    fig2 = plots.plot_pareto(scores.drop(columns="label"))
+    assert sum(len(c.get_offsets()) for c in fig2.axes[0].collections) == len(scores)
+
+
+def test_f4_action_shares() -> None:
+    steps = pd.DataFrame({"action_class": ["maintain"] * 8 + ["turn", "speed"] * 3 +
+                          ["vertical"] * 2, "los": [False] * 8 + [True] * 6 + [False, True]})
+    shares = analysis.action_shares(steps)
+    fig = plots.plot_action_shares(shares)
+    ax = fig.axes[0]
+    assert ax.get_ylabel() == "Share of agent-steps (%)"
+    assert ax.get_xlabel() == "Action class"
+    assert len(ax.patches) >= 2 * 5  # 5 classes x 2 states (legend patches may add more)
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["SAFE", "LOS"]
+
+
+def test_f5_f6_f7_encounter() -> None:
+    steps = _encounter_steps()
+    f5 = plots.plot_encounter_trajectories(steps)
+    ax = f5.axes[0]
+    assert ax.get_xlabel() == "East x (m)" and ax.get_ylabel() == "North y (m)"
+    assert len(ax.lines) == 2
+    markers = {c.get_paths()[0].vertices.shape[0] for c in ax.collections}
+    assert len(ax.collections) == 2 * 3 and len(markers) == 3  # 3 classes x 2 agents
+    legend = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert {"maintain", "speed", "turn"} <= set(legend)
+    with pytest.raises(ValueError, match="exactly two agents"):
+        plots.plot_encounter_trajectories(steps[steps["agent"] == 3])
+
+    f6 = plots.plot_encounter_speeds(steps)
+    assert f6.axes[0].get_ylabel() == "Speed |v| (m/s)"
+    assert f6.axes[0].get_xlabel() == "Time step t (s)"
+    assert len(f6.axes[0].lines) == 2
+
+    ev = {"episode": 2, "i": 3, "j": 7}
+    enc = analysis.encounter_steps(steps, ev)
+    f7 = plots.plot_encounter_distance(enc, threshold_m=300.0)
+    ax7 = f7.axes[0]
+    assert ax7.get_ylabel() == "Pairwise distance (m)"
+    assert len(ax7.lines) == 3  # distance, D_min, D_col
+    assert len(ax7.lines[0].get_xdata()) == 8
+    labels = [t.get_text() for t in ax7.get_legend().get_texts()]
+    assert any("300 m" in t for t in labels) and any("10 m" in t for t in labels)
+
+
+def test_f8_duration_bars() -> None:
+    events = pd.DataFrame({"n_agents": [4, 4, 4, 8, 8, 8, 8], "separation_m": [150.0] * 7,
+                           "duration_s": [1, 1, 3, 1, 5, 9, 2], "kind": "los"})
+    hist = analysis.duration_histogram(events)
+    fig = plots.plot_los_duration(hist)
+    ax = fig.axes[0]
+    assert ax.get_ylabel() == "LOS events (count)"
+    assert len(ax.patches) == 2 * 4  # 2 configurations x 4 bins
+    assert [t.get_text() for t in ax.texts] == ["3", "4"]  # bar totals
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["1 s", "2-3 s", "4-5 s",
+                                                                   ">5 s"]
+
+
+def test_f9_training_reward() -> None:
+    log = pd.DataFrame({"episode": np.arange(1, 301),
+                        "reward": np.linspace(-2000, 300, 300)})
+    fig = plots.plot_training_reward(log, window=100)
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "Training episode"
+    assert "reward" in ax.get_ylabel().lower()
+    assert len(ax.lines) == 3  # raw, moving average, zero line
+    ma = ax.lines[1].get_ydata()
+    np.testing.assert_allclose(ma[-1], log["reward"].iloc[-100:].mean())
+
+
+def test_f10_test_rewards(episodes: pd.DataFrame) -> None:
+    configs = [(4, 150.0), (12, 150.0), (12, 350.0)]
+    fig = plots.plot_test_rewards(episodes, configs=configs, window=5)
+    visible = [ax for ax in fig.axes if ax.get_visible()]
+    assert len(visible) == 3
+    assert [ax.get_title() for ax in visible] == [plots.scenario_label(*c) for c in configs]
+    assert all(len(ax.lines) == 2 for ax in visible)
+    assert visible[0].get_ylabel() == "Episode reward"
+    fig_all = plots.plot_test_rewards(episodes)
+    assert len([ax for ax in fig_all.axes if ax.get_visible()]) == 4
+
+
+def test_save_figure_writes_png_and_pdf(tmp_path: Path) -> None:
+    import matplotlib.image as mpimg
+
+    fig = plots.plot_training_reward(pd.DataFrame({"episode": [1, 2, 3],
+                                                   "reward": [1.0, 2.0, 3.0]}))
+    paths = plots.save_figure(fig, tmp_path / "sub" / "F9_training_reward")
+    assert [p.name for p in paths] == ["F9_training_reward.png", "F9_training_reward.pdf"]
+    img = mpimg.imread(paths[0])
+    assert min(img.shape[:2]) >= 300
+    assert paths[1].read_bytes().startswith(b"%PDF")
+    assert not [p for p in (tmp_path / "sub").iterdir() if p.name.startswith(".")]
+    # deterministic bytes (no timestamps)
+    again = plots.save_figure(fig, tmp_path / "again")
+    assert again[0].read_bytes() == paths[0].read_bytes()
+    assert again[1].read_bytes() == paths[1].read_bytes()
+
+
+# --------------------------------------------------------------------------------------------
+# tables
+# --------------------------------------------------------------------------------------------
+def test_t1_action_space() -> None:
+    t1 = plots.table_action_space()
+    assert len(t1) == 14
+    assert list(t1["code"]) == list(range(14))
+    assert list(t1["paper_number"]) == list(range(1, 15))
+    assert t1.loc[0, "class"] == "maintain" and t1.loc[13, "class"] == "speed"
+    assert t1.loc[9, "description (paper)"] == "Decrease current speed by 20%"
+
+
+def test_t2_t3_t4_from_config() -> None:
+    cfg = Config()
+    t2 = plots.table_dqn_architecture(cfg)
+    assert list(t2["neurons"]) == [28, 128, 128, 14]
+    assert list(t2["neurons (paper)"]) == [28, 128, 128, 6]
+    t3 = plots.table_hyperparameters(cfg)
+    vals = dict(zip(t3["parameter"], t3["value"]))
+    assert vals["Training episodes"] == "20,000" and vals["Batch size"] == "64"
+    small = cfg.replace(train=cfg.train.replace(episodes=7))
+    assert dict(zip(plots.table_hyperparameters(small)["parameter"],
+                    plots.table_hyperparameters(small)["value"]))["Training episodes"] == "7"
+    t4 = plots.table_scenario_grid(cfg)
+    assert t4.shape == (10, 10)
+    assert t4.iloc[0, 1] == "(4,150)" and t4.iloc[-1, -1] == "(24,350)"
+
+
+def test_t5_stability(episodes: pd.DataFrame) -> None:
+    st = analysis.stability_table(episodes, by=("n_agents", "separation_m"))
+    t5 = plots.table_stability(st)
+    assert list(t5.columns[:7]) == ["scenario", "n_agents", "separation_m", "mean reward",
+                                    "std. dev.", "CV (%)", "stable?"]
+    g = episodes.groupby(["n_agents", "separation_m"])["reward"]
+    np.testing.assert_allclose(t5["CV (%)"], 100 * (g.std(ddof=1) / g.mean()).to_numpy())
+    assert set(t5["stable?"]) <= {"yes", "no"}
+    row = t5[(t5["n_agents"] == 4) & (t5["separation_m"] == 150.0)]
+    assert np.isnan(row["paper mean"].iloc[0])
+    # raw episode rows are aggregated the same way
+    pd.testing.assert_frame_equal(plots.table_stability(episodes), t5)
+
+
+def test_write_table_csv_and_markdown(tmp_path: Path) -> None:
+    t5 = pd.DataFrame({"scenario": ["4 agents, sep=175"], "CV (%)": [6.512], "ok": [True]})
+    csv, md = plots.write_table(t5, tmp_path / "T5_stability", title="T5")
+    assert pd.read_csv(csv).shape == (1, 3)
+    text = md.read_text()
+    assert text.startswith("**T5**")
+    assert "| scenario | CV (%) | ok |" in text and "| 4 agents, sep=175 | 6.512 | yes |" in text
+
+
+def test_notebook_config(tmp_path: Path) -> None:
+    p = tmp_path / "params.yaml"
+    p.write_text("train:\n  episodes: 9\npipeline:\n  figures_dir: figs\n")
+    cfg, pipe = plots.notebook_config(p, {"dqn": {"batch_size": 8}})
+    assert cfg.train.episodes == 9 and cfg.dqn.batch_size == 8
+    assert pipe == {"figures_dir": "figs"}
+    cfg2, _ = plots.notebook_config("", "train: {episodes: 3}")
+    assert cfg2.train.episodes == 3
+    from aamrepro.config import ConfigError
+
+    with pytest.raises(ConfigError, match="unknown key"):
+        plots.notebook_config("", {"train": {"nope": 1}})
