@@ -364,7 +364,8 @@ class DynamicsConfig(_Section):
 
     def _check(self) -> None:
         if len(self.speed_rates) != 8:
-            raise ConfigError("DynamicsConfig.speed_rates must have exactly 8 entries (actions 6..13)")
+            raise ConfigError(
+                "DynamicsConfig.speed_rates must have exactly 8 entries (actions 6..13)")
         if self.speed_min_factor >= self.speed_max_factor:
             raise ConfigError("DynamicsConfig.speed_min_factor must be < speed_max_factor")
 
