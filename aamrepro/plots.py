@@ -269,8 +269,8 @@ def corridor_lanes(corridor: Any) -> list[dict[str, Any]]:
             for t, layer in enumerate(TYPE_NAMES) for k, lane in enumerate(LANE_NAMES)]
 
 
-def plot_corridor(lanes: Any, *, title: str | None = None,
-                  vertical_exaggeration: float = 2.0) -> Figure:
+def plot_corridor(lanes: Any, *, aircraft: pd.DataFrame | None = None,
+                  title: str | None = None, vertical_exaggeration: float = 2.0) -> Figure:
     """F1: the corridor's eight lane prisms in 3-D.
 
     ``lanes``: an :class:`aamrepro.corridor.Corridor`, or one mapping per lane with ``name``
@@ -278,6 +278,8 @@ def plot_corridor(lanes: Any, *, title: str | None = None,
     (8 x 3, m, in :meth:`~aamrepro.corridor.Corridor.corners` order: the lane's own entry face
     first) or ``entry``/``exit`` (3-vectors, m, centreline end points) with
     ``width``/``height`` (m). An arrow at each lane's entry shows its direction of travel.
+    ``aircraft`` (optional; columns ``x``, ``y``, ``z`` in m and ``type``) is drawn as points,
+    for example an episode's initial traffic. The axes are not to scale.
     """
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
@@ -310,6 +312,21 @@ def plot_corridor(lanes: Any, *, title: str | None = None,
             ax.quiver(*entry_c, *vec, color=color, arrow_length_ratio=0.3, linewidth=1.2)
             ax.text(*(corners[4:].mean(axis=0) + np.array([0.0, 0.0, 40.0])),
                     name.replace("_", " "), fontsize=7, color="0.2")
+        handles = [Line2D([], [], color=TYPE_COLORS["uav"], lw=6, alpha=0.5,
+                          label="UAV layer lanes"),
+                   Line2D([], [], color=TYPE_COLORS["evtol"], lw=6, alpha=0.5,
+                          label="eVTOL layer lanes")]
+        if aircraft is not None and len(aircraft):
+            for typ, marker in (("uav", "o"), ("evtol", "^")):
+                sub = aircraft[aircraft["type"].astype(str) == typ]
+                if len(sub):
+                    ax.scatter(sub["x"], sub["y"], sub["z"], marker=marker, s=22,
+                               color=TYPE_COLORS[typ], edgecolor="0.1", linewidth=0.5,
+                               depthshade=False)
+                    handles.append(Line2D([], [], ls="", marker=marker, color=TYPE_COLORS[typ],
+                                          markeredgecolor="0.1",
+                                          label=f"{'UAV' if typ == 'uav' else 'eVTOL'} "
+                                                f"aircraft ({len(sub)})"))
         pts = np.concatenate(allc) if allc else np.zeros((1, 3))
         lo, hi = pts.min(axis=0), pts.max(axis=0)
         span = np.maximum(hi - lo, 1.0)
@@ -322,12 +339,8 @@ def plot_corridor(lanes: Any, *, title: str | None = None,
         ax.set_xlabel("East x (m)")
         ax.set_ylabel("North y (m)")
         ax.set_zlabel("Altitude z (m)")
-        handles = [Line2D([], [], color=TYPE_COLORS["uav"], lw=6, alpha=0.5,
-                          label="UAV layer lanes"),
-                   Line2D([], [], color=TYPE_COLORS["evtol"], lw=6, alpha=0.5,
-                          label="eVTOL layer lanes")]
         ax.legend(handles=handles, loc="upper left")
-        ax.set_title(title or "Structured air corridor: two layers x four lanes")
+        ax.set_title(title or "Structured air corridor: two layers x four lanes (not to scale)")
         ax.view_init(elev=22, azim=-60)
     return fig
 

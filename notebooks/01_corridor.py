@@ -1,0 +1,86 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#   kernelspec:
+#     display_name: Python 3 (ipykernel)
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 01 — The structured air corridor (F1) and the action space (T1)
+#
+# The corridor of SPEC §1–2: two layers (UAV at 150 m, eVTOL at 450 m), four lanes each
+# (cruise-A, passing-A, passing-B, cruise-B), every lane a 2,000 m × 50 m × 50 m prism,
+# projected from geodetic waypoints with pyproj. One sampled test episode's initial traffic is
+# drawn on top. Everything is computed by `aamrepro.corridor` / `aamrepro.core`; this notebook
+# only draws and writes.
+
+# %% tags=["parameters"]
+params_file = ""  # params.yaml of the pipeline; empty: package defaults (aamrepro.config.Config())
+overrides = {}  # nested config values laid over params_file, e.g. {"env": {"corridor": {"lane_gap_m": 10}}}
+figures_dir = "runs/smoke/figures"  # where F1 and T1 are written
+sample_n_agents = 12  # aircraft of the sampled initial traffic (N // 2 eVTOL, the rest UAV)
+sample_seed = 0  # seed of the sampled traffic
+
+# %%
+from pathlib import Path
+
+import numpy as np
+from IPython.display import Image, display
+
+from aamrepro import plots
+from aamrepro.core import TYPE_NAMES, Simulator
+
+cfg, pipeline = plots.notebook_config(params_file, overrides)
+figures = Path(figures_dir)
+sim = Simulator(cfg.env)
+corridor = sim.corridor
+print("corridor entry (lat, lon):", corridor.geodetic)
+print("lane length (m):", corridor.axis_length, " half span (m):", corridor.half_span)
+
+# %% [markdown]
+# ## Lanes and their frames
+
+# %%
+import pandas as pd
+
+from aamrepro.corridor import LANE_NAMES
+
+lanes = pd.DataFrame([
+    {"layer": TYPE_NAMES[t], "lane": LANE_NAMES[k],
+     "P1 (m)": np.round(corridor.p1[t, k], 1).tolist(),
+     "P2 (m)": np.round(corridor.p2[t, k], 1).tolist(),
+     "d": np.round(corridor.d[t, k], 3).tolist(), "s": np.round(corridor.s[t, k], 3).tolist(),
+     "L_c (m)": round(float(corridor.length[t, k]), 2)}
+    for t in range(2) for k in range(4)])
+lanes
+
+# %% [markdown]
+# ## F1: corridor architecture with a sampled initial traffic
+
+# %%
+rng = np.random.default_rng(sample_seed)
+n_evtol = sample_n_agents // 2
+state = sim.reset(rng, n_evtol=n_evtol, n_uav=sample_n_agents - n_evtol, separation_m=250.0)
+present = state.present[0]
+aircraft = pd.DataFrame({"x": state.pos[0, present, 0], "y": state.pos[0, present, 1],
+                         "z": state.pos[0, present, 2],
+                         "type": [TYPE_NAMES[k] for k in state.kind[0, present]]})
+fig = plots.plot_corridor(corridor, aircraft=aircraft)
+paths = plots.save_figure(fig, figures / "F1_corridor")
+display(Image(filename=str(paths[0]), width=700))
+
+# %% [markdown]
+# ## T1: action space (code 0–13 beside the paper's numbering 1–14, SPEC X2)
+
+# %%
+t1 = plots.table_action_space(cfg)
+plots.write_table(t1, figures / "T1_action_space",
+                  title="T1 Discrete action space (code 0-13; paper numbering 1-14)")
+t1
