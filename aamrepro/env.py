@@ -1,0 +1,330 @@
+"""The PettingZoo ``ParallelEnv`` over one episode of the vectorised :class:`Simulator`.
+
+One ``step`` is one simulator step of SPEC §4: the live agents' actions (SPEC §8, indices 0-13)
+are applied simultaneously, the world advances by dt, every agent's reward (SPEC §10), safety
+counts (SPEC §9) and termination (SPEC §11) are returned, and the survivors observe the new state
+(SPEC §5, §7). Observations are the raw d_s = 28 vector of SPEC §7 (float32, SI units; 29 with
+the separation ablation); the policy's fixed input scaling lives in the policy, not here.
+
+Conventions (the simulator's, documented here for users of the wrapper):
+
+- Agents are ``evtol_0 .. evtol_{n_evtol-1}, uav_0 .. uav_{n_uav-1}``, the simulator's slot
+  order (eVTOLs first, eq:aircraft_type_assignment). ``possible_agents`` never changes;
+  ``agents`` shrinks as aircraft finish (land, exit, collide, run out of energy).
+- ``step`` returns entries for exactly the agents alive at the start of the step. An agent that
+  finished during the step has ``terminations[agent] = True`` and an all-zero observation
+  (SPEC §11: terminal transitions use y = r, so it is never bootstrapped). At the horizon T
+  (SPEC §11, 50 steps) every agent still flying gets ``truncations[agent] = True`` with its
+  real observation (truncation bootstraps).
+- Randomness: the env owns one ``numpy.random.Generator``; ``reset(seed=s)`` replaces it by
+  ``np.random.default_rng(s)``, ``reset()`` keeps drawing from it (the first seedless reset
+  uses ``make_env``'s ``seed``). Nothing touches numpy's global RNG.
+"""
+
+from __future__ import annotations
+
+import numbers
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from aamrepro import safety
+from aamrepro.actions import ACTION_NAMES, N_ACTIONS
+from aamrepro.config import Config, ConfigError, EnvConfig, surveillance_preset
+from aamrepro.core import ACTIVE, EVTOL, STATUS_NAMES, TYPE_NAMES, UAV, SimState, Simulator
+from aamrepro.corridor import LANE_NAMES
+from aamrepro.reward import alignment
+from aamrepro.sensing import Observation
+
+__all__ = ["CorridorParallelEnv", "make_env", "ENV_NAME"]
+
+ENV_NAME = "aamrepro_corridor_v0"
+
+
+def _check_count(name: str, value: object) -> int:
+    """A non-negative Python/numpy integer (bools rejected)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
+        raise ValueError(f"{name} = {value!r} must be a non-negative integer")
+    if value < 0:
+        raise ValueError(f"{name} = {value!r} must be a non-negative integer (>= 0)")
+    return int(value)
+
+
+class CorridorParallelEnv(ParallelEnv):
+    """Multi-agent corridor conflict resolution (SPEC §1-11) as a PettingZoo ParallelEnv.
+
+    Built by :func:`make_env`; see the module docstring for the step, termination and seeding
+    conventions. Per-agent infos (after ``reset`` and every ``step``) hold:
+
+    ``type`` ("evtol"/"uav"), ``lane`` (a name of ``LANE_NAMES``), ``slot`` (simulator index),
+    ``t`` (steps taken), ``position`` and ``velocity`` (true, (3,) float64, m and m/s, local ENU),
+    ``energy`` (true, J), ``in_lane`` (I_lane as rewarded, SPEC §10), ``out_of_corridor``
+    (SPEC §2), ``los_count`` (L_i) and ``collision_count`` (C_i) (SPEC §9), ``status`` (a name of
+    ``STATUS_NAMES``: active, valid_exit, invalid_exit, emergency_landing, controlled_landing,
+    collided, energy_depleted), ``dmin_m`` (the agent's own LOS threshold), ``alignment``
+    (alpha = v_hat . d, SPEC §10), ``risk`` (observed LOS risk of the observation just returned,
+    SPEC §9 [A]; 0 once finished), ``power_w`` (power drawn in the step, SPEC §6) and ``action``
+    (the action index applied in the step; -1 after ``reset``).
+    """
+
+    metadata: dict[str, Any] = {"name": ENV_NAME, "render_modes": ["ansi"]}
+
+    def __init__(self, n_evtol: int, n_uav: int, separation_m: float | None = None,
+                 cfg: EnvConfig | None = None, seed: int | None = None,
+                 render_mode: str | None = None) -> None:
+        self.n_evtol = _check_count("n_evtol", n_evtol)
+        self.n_uav = _check_count("n_uav", n_uav)
+        if self.n_evtol + self.n_uav < 1:
+            raise ValueError("an episode needs at least one aircraft (n_evtol + n_uav >= 1)")
+        self.cfg = cfg if cfg is not None else EnvConfig()
+        if not isinstance(self.cfg, EnvConfig):
+            raise TypeError(f"cfg must be an EnvConfig, got {type(self.cfg).__name__}")
+        d_col = self.cfg.safety.d_col_m
+        if separation_m is not None:
+            if isinstance(separation_m, (bool, np.bool_)) or not isinstance(separation_m,
+                                                                              numbers.Real):
+                raise ValueError(f"separation_m = {separation_m!r} must be None (training draw) "
+                                 f"or a number of metres > D_col = {d_col:g} m")
+            separation_m = float(separation_m)
+            if not np.isfinite(separation_m) or separation_m <= d_col:
+                raise ValueError(f"separation_m = {separation_m!r} must be finite and > D_col = "
+                                 f"{d_col:g} m")
+        self.separation_m = separation_m
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode = {render_mode!r}; allowed: None or "
+                             f"{self.metadata['render_modes']}")
+        self.render_mode = render_mode
+
+        self.sim = Simulator(self.cfg)
+        self.horizon = int(self.cfg.horizon)
+        # Feasibility check up front (the traffic error does not depend on the draw), on a
+        # throwaway generator so the env's own stream is untouched.
+        self.sim.reset(np.random.default_rng(0), self.n_evtol, self.n_uav, self.separation_m)
+
+        self.possible_agents: list[str] = (
+            [f"evtol_{i}" for i in range(self.n_evtol)] + [f"uav_{i}" for i in range(self.n_uav)])
+        self.agents: list[str] = []
+        self._slot: dict[str, int] = {a: i for i, a in enumerate(self.possible_agents)}
+        self.obs_dim = int(self.sim.obs_dim)
+        # Built once: observation_space(agent) / action_space(agent) return these objects.
+        self.observation_spaces: dict[str, spaces.Box] = {
+            a: spaces.Box(-np.inf, np.inf, (self.obs_dim,), np.float32)
+            for a in self.possible_agents}
+        self.action_spaces: dict[str, spaces.Discrete] = {
+            a: spaces.Discrete(N_ACTIONS) for a in self.possible_agents}
+        n = len(self.possible_agents)
+        self.state_space = spaces.Box(-np.inf, np.inf, (6 * n,), np.float32)
+
+        self._rng = np.random.default_rng(seed)
+        self._state: SimState | None = None
+        self._obs: Observation | None = None
+
+    # ------------------------------------------------------------------ spaces
+    def observation_space(self, agent: str) -> spaces.Box:
+        """``Box(-inf, inf, (d_s,), float32)``, d_s = 28 (SPEC §7); the same object every call."""
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Discrete:
+        """``Discrete(14)`` in the order of SPEC §8; the same object every call."""
+        return self.action_spaces[agent]
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, seed: int | None = None,
+              options: dict[str, Any] | None = None) -> tuple[dict[str, np.ndarray],
+                                                               dict[str, dict[str, Any]]]:
+        """Draw a new episode (SPEC §3 traffic, thresholds as in training when ``separation_m``
+        is None, SPEC §9) and return ``(observations, infos)`` for every agent.
+
+        ``seed`` re-seeds the env's generator; ``options`` is accepted and ignored.
+        """
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        state = self.sim.reset(self._rng, self.n_evtol, self.n_uav, self.separation_m)
+        expect = np.array([EVTOL] * self.n_evtol + [UAV] * self.n_uav)
+        if not np.array_equal(state.kind[0], expect):  # the naming relies on the slot order
+            raise RuntimeError("Simulator slot order is not eVTOLs first, then UAVs")
+        obs = self.sim.observe(state, self._rng)
+        self._state, self._obs = state, obs
+        self.agents = list(self.possible_agents)
+
+        n = len(self.possible_agents)
+        kind = state.kind[0].astype(np.intp)
+        lane = state.lane[0].astype(np.intp)
+        corr = self.sim.corridor
+        active = state.active[0]
+        in_lane = corr.in_lane(corr.lane_coords(state.pos[0], kind, lane)) & active
+        ooc = corr.out_of_corridor(state.pos[0], kind) & active
+        alpha = alignment(state.vel[0], corr.d[kind, lane])
+        dist = state.dist[0] if state.dist is not None else safety.pairwise_distance(state.pos[0])
+        los_dir, _, col = safety.los_matrices(dist, state.dmin[0], active,
+                                              self.cfg.safety.d_col_m)
+        per = {
+            "in_lane": in_lane, "out_of_corridor": ooc, "alignment": alpha,
+            "los_count": np.count_nonzero(los_dir, -1),
+            "collision_count": np.count_nonzero(col, -1),
+            "power": np.zeros(n), "action": np.full(n, -1),
+        }
+        observations = {a: obs.obs[0, self._slot[a]].copy() for a in self.agents}
+        infos = {a: self._info(a, per) for a in self.agents}
+        return observations, infos
+
+    # ------------------------------------------------------------------ step
+    def _parse_actions(self, actions: dict[str, Any]) -> np.ndarray:
+        """Validate ``actions`` and return the (1, N) action array of the simulator."""
+        if not isinstance(actions, dict):
+            raise ValueError(f"actions must be a dict agent -> int in 0..{N_ACTIONS - 1}, got "
+                             f"{type(actions).__name__}")
+        unknown = [a for a in actions if a not in self._slot]
+        if unknown:
+            raise ValueError(f"unknown agent(s) {unknown!r}; agents are {self.possible_agents}")
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ValueError(f"no action for live agent(s) {missing}; every live agent needs an "
+                             f"action in 0..{N_ACTIONS - 1}")
+        out = np.zeros((1, len(self.possible_agents)), dtype=np.intp)
+        for agent in self.agents:  # actions of agents that already finished are ignored
+            value = actions[agent]
+            if isinstance(value, np.ndarray) and value.shape in ((), (1,)):
+                value = value.reshape(()).item() if value.dtype.kind in "iu" else value
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
+                raise ValueError(f"action of {agent} = {value!r} ({type(value).__name__}) must be "
+                                 f"an integer in 0..{N_ACTIONS - 1}")
+            if not 0 <= int(value) < N_ACTIONS:
+                raise ValueError(f"action of {agent} = {int(value)} is out of range; allowed "
+                                 f"0..{N_ACTIONS - 1}")
+            out[0, self._slot[agent]] = int(value)
+        return out
+
+    def step(self, actions: dict[str, Any]) -> tuple[
+            dict[str, np.ndarray], dict[str, float], dict[str, bool], dict[str, bool],
+            dict[str, dict[str, Any]]]:
+        """One simulator step (SPEC §4) for the live agents; returns
+        ``(observations, rewards, terminations, truncations, infos)`` for the agents alive at
+        the start of the step, then removes the ones that terminated or were truncated."""
+        if self._state is None:
+            raise RuntimeError("call reset() before step()")
+        if not self.agents:
+            raise RuntimeError("the episode is over (no live agents); call reset()")
+        a = self._parse_actions(actions)
+        state, res = self.sim.step(self._state, a, self._rng)
+        obs = self.sim.observe(state, self._rng)
+        self._state, self._obs = state, obs
+
+        per = {
+            "in_lane": res.in_lane[0], "out_of_corridor": res.out_of_corridor[0],
+            "alignment": res.alignment[0], "los_count": res.los_count[0],
+            "collision_count": res.collision_count[0], "power": res.power[0], "action": a[0],
+        }
+        live = self.agents
+        done = res.done[0]
+        truncated = bool(res.truncated)
+        observations, rewards, terminations, truncations, infos = {}, {}, {}, {}, {}
+        for agent in live:
+            i = self._slot[agent]
+            observations[agent] = obs.obs[0, i].copy()
+            rewards[agent] = float(res.reward[0, i])
+            terminations[agent] = bool(done[i])
+            truncations[agent] = truncated and not bool(done[i])
+            infos[agent] = self._info(agent, per)
+        self.agents = [ag for ag in live if not (terminations[ag] or truncations[ag])]
+        return observations, rewards, terminations, truncations, infos
+
+    def _info(self, agent: str, per: dict[str, np.ndarray]) -> dict[str, Any]:
+        """The per-agent info dict of the current state (see the class docstring)."""
+        s, o = self._state, self._obs
+        assert s is not None and o is not None
+        i = self._slot[agent]
+        return {
+            "type": TYPE_NAMES[int(s.kind[0, i])],
+            "lane": LANE_NAMES[int(s.lane[0, i])],
+            "slot": i,
+            "t": int(s.t),
+            "position": s.pos[0, i].copy(),
+            "velocity": s.vel[0, i].copy(),
+            "energy": float(s.energy[0, i]),
+            "in_lane": bool(per["in_lane"][i]),
+            "out_of_corridor": bool(per["out_of_corridor"][i]),
+            "los_count": int(per["los_count"][i]),
+            "collision_count": int(per["collision_count"][i]),
+            "status": STATUS_NAMES[int(s.status[0, i])],
+            "dmin_m": float(s.dmin[0, i]),
+            "alignment": float(per["alignment"][i]),
+            "risk": float(o.risk[0, i]),
+            "power_w": float(per["power"][i]),
+            "action": int(per["action"][i]),
+        }
+
+    # ------------------------------------------------------------------ extras
+    def state(self) -> np.ndarray:
+        """Global state: true positions (N x 3) then true velocities (N x 3), flattened, float32
+        (SI, local ENU; finished aircraft keep their last values)."""
+        if self._state is None:
+            raise RuntimeError("call reset() before state()")
+        s = self._state
+        return np.concatenate([s.pos[0].ravel(), s.vel[0].ravel()]).astype(np.float32)
+
+    def render(self) -> str | None:
+        """``render_mode="ansi"``: a one-line-per-aircraft text summary; otherwise None."""
+        if self.render_mode != "ansi" or self._state is None:
+            return None
+        s = self._state
+        lines = [f"t = {s.t}/{self.horizon}, live {len(self.agents)}/{len(self.possible_agents)}"]
+        for agent in self.possible_agents:
+            i = self._slot[agent]
+            x, y, z = s.pos[0, i]
+            lines.append(f"{agent:>9} {LANE_NAMES[int(s.lane[0, i])]:>9} "
+                         f"({x:8.1f}, {y:8.1f}, {z:6.1f}) m  |v| = "
+                         f"{np.linalg.norm(s.vel[0, i]):5.1f} m/s  "
+                         f"{STATUS_NAMES[int(s.status[0, i])]}")
+        return "\n".join(lines)
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+    @property
+    def active_mask(self) -> np.ndarray:
+        """(N,) bool, slots still flying (``status == ACTIVE``)."""
+        if self._state is None:
+            return np.zeros(len(self.possible_agents), dtype=bool)
+        return self._state.status[0] == ACTIVE
+
+    @property
+    def action_names(self) -> tuple[str, ...]:
+        """Names of the 14 actions (SPEC §8)."""
+        return ACTION_NAMES
+
+
+def make_env(n_evtol: int, n_uav: int, separation_m: float | None = None,
+             surveillance: str | None = "paper", seed: int | None = None,
+             config: EnvConfig | Config | None = None,
+             render_mode: str | None = None) -> CorridorParallelEnv:
+    """The corridor ParallelEnv with ``n_evtol`` eVTOLs and ``n_uav`` UAVs.
+
+    ``separation_m``: None draws D_min,eVTOL and D_min,UAV ~ U(150, 350) m per episode as in
+    training (SPEC §9); a number applies one threshold to both types (testing, SPEC §13).
+    ``surveillance``: preset ``"paper"`` (degraded, SPEC §5) or ``"ideal"`` (no observation
+    noise, delay or dropout), applied on top of ``config``; None keeps ``config``'s own.
+    ``config``: an ``EnvConfig`` or a full ``Config`` (its ``env`` section); default values
+    otherwise. ``seed`` seeds the env's generator for the first seedless ``reset``.
+
+    Raises ``ConfigError`` (a ``ValueError``) for an unknown preset, ``ValueError`` for negative
+    or non-integer counts, a bad separation or traffic that cannot be placed (SPEC §3).
+    """
+    if config is None:
+        cfg = EnvConfig()
+    elif isinstance(config, Config):
+        cfg = config.env
+    elif isinstance(config, EnvConfig):
+        cfg = config
+    else:
+        raise TypeError(f"config must be an EnvConfig, a Config or None, got "
+                        f"{type(config).__name__}")
+    if surveillance is not None:
+        if not isinstance(surveillance, str):
+            raise ConfigError(f"surveillance = {surveillance!r} must be a preset name "
+                              "('paper' or 'ideal') or None")
+        cfg = cfg.replace(surveillance=surveillance_preset(surveillance))
+    return CorridorParallelEnv(n_evtol, n_uav, separation_m=separation_m, cfg=cfg, seed=seed,
+                               render_mode=render_mode)

@@ -1,0 +1,254 @@
+"""The PettingZoo wrapper (issue 2 item 7; SPEC §7-11): API conformance, seeding, determinism,
+spaces, names, errors, ideal-surveillance observations, landing terminations, horizon."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from gymnasium import spaces
+from pettingzoo.test import parallel_api_test, parallel_seed_test
+
+from aamrepro import make_env
+from aamrepro.actions import CONTROLLED_LANDING, EMERGENCY_LANDING, MAINTAIN, N_ACTIONS
+from aamrepro.config import Config, ConfigError, EnvConfig, SensingConfig
+from aamrepro.env import ENV_NAME, CorridorParallelEnv
+
+
+def _random_actions(env: CorridorParallelEnv, rng: np.random.Generator,
+                    allowed: np.ndarray | None = None) -> dict[str, int]:
+    choices = np.arange(N_ACTIONS) if allowed is None else allowed
+    return {a: int(rng.choice(choices)) for a in env.agents}
+
+
+def _equal(a: object, b: object) -> bool:
+    """Exact, recursive equality of nested dicts of arrays/scalars/strings."""
+    if isinstance(a, dict):
+        return (isinstance(b, dict) and a.keys() == b.keys()
+                and all(_equal(a[k], b[k]) for k in a))
+    if isinstance(a, (tuple, list)):
+        return (isinstance(b, type(a)) and len(a) == len(b)
+                and all(_equal(x, y) for x, y in zip(a, b)))
+    return bool(np.array_equal(np.asarray(a), np.asarray(b)))
+
+
+def test_parallel_api_test() -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the API test reports soft failures as warnings
+        parallel_api_test(make_env(3, 4, seed=0), num_cycles=60)
+        parallel_api_test(make_env(2, 2, separation_m=200.0, surveillance="ideal", seed=1),
+                          num_cycles=60)
+
+
+def test_parallel_seed_test() -> None:
+    parallel_seed_test(lambda: make_env(4, 4, seed=3), num_cycles=60)
+    parallel_seed_test(lambda: make_env(3, 5, separation_m=250.0), num_cycles=60)
+
+
+def test_multistep_determinism_all_fields() -> None:
+    """Two envs, same seed, 50 steps of the same seeded-random actions: every returned field is
+    identical (np.array_equal on each value, infos included)."""
+    envs = [make_env(6, 6, seed=123), make_env(6, 6, seed=123)]
+    outs = [e.reset() for e in envs]
+    assert _equal(outs[0], outs[1])
+    # landing actions are rare so that the episode lasts the horizon with most agents alive
+    allowed = np.array([0, 1, 2, 3, 6, 7, 8, 9, 10, 11, 12, 13])
+    rngs = [np.random.default_rng(7), np.random.default_rng(7)]
+    steps = 0
+    while envs[0].agents:
+        acts = [_random_actions(e, r, allowed) for e, r in zip(envs, rngs)]
+        assert acts[0] == acts[1]
+        r0, r1 = envs[0].step(acts[0]), envs[1].step(acts[1])
+        for d0, d1 in zip(r0, r1):
+            assert d0.keys() == d1.keys()
+            for agent in d0:
+                assert _equal(d0[agent], d1[agent]), agent
+        assert envs[0].agents == envs[1].agents
+        assert np.array_equal(envs[0].state(), envs[1].state())
+        steps += 1
+    assert steps == 50
+    # a different seed gives a different episode
+    other = make_env(6, 6, seed=124)
+    assert not _equal(other.reset()[0], make_env(6, 6, seed=123).reset()[0])
+
+
+def test_reset_seeding_semantics() -> None:
+    env = make_env(3, 3, seed=5)
+    first, _ = env.reset()  # make_env's seed
+    again, _ = env.reset(seed=5)
+    assert _equal(first, again)
+    nxt, _ = env.reset()  # keeps the stream going: a new episode
+    assert not _equal(first, nxt)
+    assert _equal(make_env(3, 3).reset(seed=5)[0], first)
+
+
+def test_spaces_cached_and_shapes() -> None:
+    env = make_env(2, 3, seed=0)
+    for agent in env.possible_agents:
+        obs_space, act_space = env.observation_space(agent), env.action_space(agent)
+        assert obs_space is env.observation_space(agent)
+        assert act_space is env.action_space(agent)
+        assert isinstance(obs_space, spaces.Box) and obs_space.shape == (28,)
+        assert obs_space.dtype == np.float32
+        assert np.all(np.isneginf(obs_space.low)) and np.all(np.isposinf(obs_space.high))
+        assert isinstance(act_space, spaces.Discrete) and act_space.n == 14
+    obs, _ = env.reset()
+    for agent, o in obs.items():
+        assert o.dtype == np.float32 and o.shape == (28,)
+        assert env.observation_space(agent).contains(o)
+    assert env.metadata["name"] == ENV_NAME
+    assert env.state().shape == env.state_space.shape == (30,)
+    ablation = EnvConfig().replace(sensing=SensingConfig(include_separation=True))
+    env29 = make_env(2, 2, separation_m=175.0, config=ablation, seed=0)
+    assert env29.observation_space("uav_0").shape == (29,)
+    obs29, _ = env29.reset()
+    assert obs29["uav_0"].shape == (29,) and obs29["uav_0"][-1] == np.float32(175.0)
+
+
+def test_names_and_order() -> None:
+    env = make_env(3, 2, seed=0)
+    assert env.possible_agents == ["evtol_0", "evtol_1", "evtol_2", "uav_0", "uav_1"]
+    assert env.agents == []
+    _, infos = env.reset()
+    assert env.agents == env.possible_agents and env.agents is not env.possible_agents
+    assert [infos[a]["type"] for a in env.agents] == ["evtol"] * 3 + ["uav"] * 2
+    assert make_env(0, 2).possible_agents == ["uav_0", "uav_1"]
+    assert make_env(1, 0).possible_agents == ["evtol_0"]
+
+
+def test_infos_content() -> None:
+    env = make_env(4, 4, separation_m=200.0, seed=2)
+    _, infos = env.reset()
+    keys = {"type", "lane", "position", "velocity", "energy", "in_lane", "out_of_corridor",
+            "los_count", "collision_count", "status", "dmin_m", "alignment", "risk", "action"}
+    for info in infos.values():
+        assert keys <= info.keys()
+        assert info["status"] == "active" and info["action"] == -1
+        assert info["in_lane"] and not info["out_of_corridor"]
+        assert info["dmin_m"] == 200.0 and info["position"].shape == (3,)
+    _, rewards, _, _, infos = env.step({a: 10 for a in env.agents})
+    for agent, info in infos.items():
+        assert info["action"] == 10 and info["t"] == 1
+        assert np.isfinite(rewards[agent]) and isinstance(rewards[agent], float)
+
+
+def test_bad_actions() -> None:
+    env = make_env(2, 2, seed=0)
+    env.reset()
+    good = {a: 0 for a in env.agents}
+    with pytest.raises(ValueError, match="unknown agent.*'uav_9'"):
+        env.step({**good, "uav_9": 0})
+    with pytest.raises(ValueError, match=r"uav_1 = 14 is out of range; allowed 0\.\.13"):
+        env.step({**good, "uav_1": 14})
+    with pytest.raises(ValueError, match=r"evtol_0 = -1 is out of range; allowed 0\.\.13"):
+        env.step({**good, "evtol_0": -1})
+    for bad in (1.0, 2.5, "3", None, True, np.array([1, 2])):
+        with pytest.raises(ValueError, match=r"action of uav_0 .* must be an integer in 0\.\.13"):
+            env.step({**good, "uav_0": bad})
+    missing = dict(good)
+    del missing["evtol_1"]
+    with pytest.raises(ValueError, match="no action for live agent.*evtol_1"):
+        env.step(missing)
+    # numpy integers (what Discrete.sample gives) and 0-d integer arrays are accepted
+    env.step({**good, "uav_0": np.int64(6), "uav_1": np.array(7)})
+    with pytest.raises(RuntimeError, match="reset"):
+        make_env(1, 1).step({"evtol_0": 0, "uav_0": 0})
+
+
+def test_bad_construction() -> None:
+    with pytest.raises(ConfigError, match="unknown surveillance preset 'foggy'"):
+        make_env(2, 2, surveillance="foggy")
+    with pytest.raises(ValueError, match="n_evtol = -1 must be a non-negative integer"):
+        make_env(-1, 2)
+    with pytest.raises(ValueError, match="n_uav = 2.5 must be a non-negative integer"):
+        make_env(2, 2.5)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="at least one aircraft"):
+        make_env(0, 0)
+    with pytest.raises(ValueError, match="do not fit"):
+        make_env(40, 2)
+    with pytest.raises(ValueError, match="separation_m .* > D_col"):
+        make_env(2, 2, separation_m=5.0)
+    with pytest.raises(ValueError, match="separation_m"):
+        make_env(2, 2, separation_m=float("nan"))
+    with pytest.raises(ValueError, match="separation_m"):
+        make_env(2, 2, separation_m="200")  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="config"):
+        make_env(2, 2, config={"horizon": 10})  # type: ignore[arg-type]
+
+
+def test_config_forms() -> None:
+    short = Config().replace(env=EnvConfig().replace(horizon=5))
+    env = make_env(1, 1, config=short, seed=0)
+    env.reset()
+    for _ in range(5):
+        _, _, term, trunc, _ = env.step({a: MAINTAIN for a in env.agents})
+    assert all(trunc.values()) and env.agents == []
+    assert make_env(1, 1, config=short.env).horizon == 5
+    assert make_env(1, 1, surveillance="ideal").cfg.surveillance.p_dropout == 0.0
+
+
+def test_ideal_observation_self_part_is_true_state() -> None:
+    env = make_env(3, 3, surveillance="ideal", seed=9)
+    obs, infos = env.reset()
+    for _ in range(3):
+        for agent in env.agents:
+            info = infos[agent]
+            np.testing.assert_allclose(obs[agent][0:3], info["position"], rtol=1e-6)
+            np.testing.assert_allclose(obs[agent][3:6], info["velocity"], rtol=1e-5,
+                                       atol=1e-5)
+            np.testing.assert_allclose(obs[agent][6], info["energy"], rtol=1e-6)
+        obs, _, _, _, infos = env.step({a: 1 for a in env.agents})
+
+
+def test_landing_terminates_and_removes() -> None:
+    env = make_env(2, 2, seed=4)
+    env.reset()
+    acts = {"evtol_0": EMERGENCY_LANDING, "uav_1": CONTROLLED_LANDING, "evtol_1": 0, "uav_0": 0}
+    obs, rewards, term, trunc, infos = env.step(acts)
+    assert set(obs) == set(term) == {"evtol_0", "evtol_1", "uav_0", "uav_1"}
+    assert term["evtol_0"] and term["uav_1"]
+    assert not trunc["evtol_0"] and not trunc["uav_1"]
+    assert infos["evtol_0"]["status"] == "emergency_landing"
+    assert infos["uav_1"]["status"] == "controlled_landing"
+    assert not np.any(obs["evtol_0"]) and infos["evtol_0"]["risk"] == 0.0
+    assert env.agents == ["evtol_1", "uav_0"]
+    # actions for finished agents are ignored; live agents still need theirs
+    obs, _, term, _, _ = env.step({"evtol_1": 0, "uav_0": 0, "evtol_0": 3})
+    assert set(obs) == {"evtol_1", "uav_0"}
+    env.step({a: EMERGENCY_LANDING for a in env.agents})
+    assert env.agents == []
+    with pytest.raises(RuntimeError, match="episode is over"):
+        env.step({})
+
+
+def test_truncates_after_horizon() -> None:
+    env = make_env(4, 4, separation_m=150.0, seed=11)
+    env.reset()
+    for t in range(1, 51):
+        live = list(env.agents)
+        assert live, f"all agents finished before the horizon at step {t}"
+        _, _, term, trunc, infos = env.step({a: MAINTAIN for a in live})
+        assert set(trunc) == set(live)
+        if t < 50:
+            assert not any(trunc.values())
+    assert all(trunc[a] != term[a] for a in trunc)
+    assert any(trunc.values())
+    assert all(info["t"] == 50 for info in infos.values())
+    assert env.agents == []
+    # reset revives everyone
+    env.reset()
+    assert env.agents == env.possible_agents
+
+
+def test_render_and_state() -> None:
+    env = make_env(1, 2, seed=0, render_mode="ansi")
+    env.reset()
+    text = env.render()
+    assert isinstance(text, str) and "evtol_0" in text and "uav_1" in text
+    assert make_env(1, 1).render() is None
+    env.step({a: 0 for a in env.agents})
+    st = env.state()
+    assert st.dtype == np.float32 and np.all(np.isfinite(st))
+    with pytest.raises(ValueError, match="render_mode"):
+        make_env(1, 1, render_mode="human")
