@@ -1,0 +1,324 @@
+"""Evaluation policies: the trained DQNs and three baselines the paper never ran (issue 4).
+
+Every policy has the interface of :class:`Policy`: ``act(obs, kind, active, rng) -> actions``
+on the raw observation of SPEC §7, vectorised over B episodes x N agents, so that
+:mod:`aamrepro.evaluate` steps any of them through the same grid with the same seeds and the
+same degraded observations.
+
+- :class:`MaintainPolicy` - action 0 always (no conflict resolution at all).
+- :class:`RandomPolicy` - uniform over the 14 actions, from the explicit Generator.
+- :class:`GeometricResolver` - state-based conflict detection with a lookahead (closest point
+  of approach on the observed relative state) and a Modified-Voltage-Potential resolution
+  (Hoekstra et al., 2002; Eby, 1994) mapped to the nearest discrete action.
+- :class:`DQNPolicy` - the frozen greedy Q-networks of :mod:`aamrepro.dqn` (paper §Testing
+  Procedure: no exploration, no learning).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from aamrepro.actions import MAINTAIN, N_ACTIONS, TURN_LEFT, TURN_RIGHT, VERTICAL
+from aamrepro.config import EnvConfig
+
+__all__ = [
+    "Policy",
+    "MaintainPolicy",
+    "RandomPolicy",
+    "GeometricResolver",
+    "DQNPolicy",
+    "make_policy",
+    "BASELINES",
+]
+
+UAV, EVTOL = 0, 1  # type indices of aamrepro.core (kept local: no simulator import needed)
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """What :mod:`aamrepro.evaluate` needs of a policy.
+
+    ``act`` gets the raw observations ``obs (B, N, d_s)`` (float32, SI units, SPEC §7),
+    ``kind (B, N)`` int8 type index (0 UAV, 1 eVTOL) and ``active (B, N)`` bool, plus an explicit
+    Generator (only stochastic policies draw from it), and returns ``(B, N)`` integer actions in
+    0..13 (entries of inactive slots are ignored by the simulator). ``name`` labels the result
+    tables' ``policy`` column.
+    """
+
+    name: str
+
+    def act(self, obs: np.ndarray, kind: np.ndarray, active: np.ndarray,
+            rng: np.random.Generator) -> np.ndarray: ...
+
+
+class MaintainPolicy:
+    """Maintain-only baseline: action 0 (maintain) for every agent, every step."""
+
+    name = "maintain"
+
+    def act(self, obs: np.ndarray, kind: np.ndarray, active: np.ndarray,
+            rng: np.random.Generator) -> np.ndarray:
+        return np.zeros(np.shape(active), dtype=np.intp)
+
+
+class RandomPolicy:
+    """Uniform random baseline over ``actions`` (default all 14, landings included).
+
+    Draws one integer per slot and step from the explicit Generator, active or not, so the
+    stream does not depend on which agents are still flying.
+    """
+
+    name = "random"
+
+    def __init__(self, actions: Sequence[int] | None = None) -> None:
+        self.actions = np.arange(N_ACTIONS) if actions is None else np.asarray(actions, np.intp)
+        if self.actions.size == 0 or self.actions.min() < 0 or self.actions.max() >= N_ACTIONS:
+            raise ValueError(f"actions must be a non-empty subset of 0..{N_ACTIONS - 1}")
+
+    def act(self, obs: np.ndarray, kind: np.ndarray, active: np.ndarray,
+            rng: np.random.Generator) -> np.ndarray:
+        idx = rng.integers(0, self.actions.size, size=np.shape(active))
+        return self.actions[idx]
+
+
+class GeometricResolver:
+    """State-based conflict detection and MVP resolution on the degraded observation only.
+
+    Detection (per observed neighbour j of agent i): the neighbour's delayed position is
+    extrapolated by its reported delay (``p_j + v_j tau``, the observation carries tau), then
+    the closest point of approach of the straight-line relative motion within the lookahead:
+    ``t* = clip(-r.v / |v|^2, 0, lookahead)``, miss vector ``m = r + v t*``. A conflict is
+    ``|m| < threshold_m``. The observation does not contain the separation threshold (SPEC §7),
+    so the resolver assumes one: by default the upper training value, D_min = 350 m (SPEC §9),
+    which covers every test threshold.
+
+    Resolution (Modified Voltage Potential): for every conflict, displace the own aircraft
+    against the miss vector by the intrusion ``threshold - |m|`` at the CPA, i.e. a velocity
+    change ``-(threshold - |m|) m_hat / max(t*, t_min)``; the changes of all conflicts are summed
+    (full responsibility for each aircraft; both sides of a pair resolve). An exactly head-on
+    geometry (``|m|`` ~ 0) displaces to the own right, as both aircraft do, which separates
+    them. The desired velocity ``v + dv`` is then mapped to the nearest of the discrete actions
+    maintain, turn left/right, vertical, speed -20 % .. +20 % (landing is never chosen), with the
+    post-action velocities computed by :func:`aamrepro.dynamics.apply_actions` from the
+    observed own velocity. Without conflict and with ``recover`` the target is the nominal
+    speed along the corridor axis in the own direction of travel (heading recovery after a
+    resolution, using only the static corridor map); without ``recover`` it is maintain.
+
+    Fully vectorised over B x N x K; no Python loop over agents.
+    """
+
+    name = "geometric"
+
+    def __init__(self, env: EnvConfig | None = None, lookahead_s: float = 20.0,
+                 threshold_m: float | None = None, t_min_s: float | None = None,
+                 recover: bool = True, axis_d: np.ndarray | None = None) -> None:
+        from aamrepro.dynamics import KinematicParams
+
+        self.env = env if env is not None else EnvConfig()
+        if lookahead_s <= 0:
+            raise ValueError(f"lookahead_s = {lookahead_s} must be > 0")
+        self.lookahead_s = float(lookahead_s)
+        self.threshold_m = float(threshold_m if threshold_m is not None
+                                 else self.env.safety.train_dmin_max_m)
+        if self.threshold_m <= 0:
+            raise ValueError(f"threshold_m = {self.threshold_m} must be > 0")
+        self.kp = KinematicParams.from_config(self.env)
+        self.t_min_s = float(t_min_s if t_min_s is not None else self.env.dynamics.dt_s)
+        self.recover = bool(recover)
+        self.k = self.env.sensing.k_neighbors
+        if axis_d is None and recover:
+            axis_d = self._corridor_axis(self.env)
+        self.axis_d = None if axis_d is None else np.asarray(axis_d, dtype=float)
+        # Candidate actions: maintain, turns, vertical, the eight speed changes (no landing).
+        self.candidates = np.array([MAINTAIN, TURN_LEFT, TURN_RIGHT, VERTICAL, *range(6, 14)],
+                                   dtype=np.intp)
+
+    @staticmethod
+    def _corridor_axis(env: EnvConfig) -> np.ndarray:
+        from aamrepro.corridor import Corridor
+
+        return Corridor.from_config(env).axis_d
+
+    def resolution(self, obs: np.ndarray, active: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """``(dv (B, N, 3), in_conflict (B, N))``: the summed MVP velocity change per agent."""
+        o = np.asarray(obs, dtype=float)
+        b, n = o.shape[:2]
+        v_own = o[..., 3:6]
+        nb = o[..., 7:7 + 7 * self.k].reshape(b, n, self.k, 7)
+        # An empty slot is zero-padded (SPEC §7); a real neighbour never has an all-zero state.
+        valid = np.any(nb[..., :6] != 0.0, axis=-1) & active[..., None]
+        v_j = nb[..., 3:6]
+        rel = nb[..., 0:3] + v_j * nb[..., 6:7]  # undo the reported delay (eq:delayed_...)
+        rv = v_j - v_own[..., None, :]
+        rv2 = (rv * rv).sum(-1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_cpa = np.where(rv2 > 1e-12, -(rel * rv).sum(-1) / np.where(rv2 > 1e-12, rv2, 1.0),
+                             0.0)
+        t_cpa = np.clip(t_cpa, 0.0, self.lookahead_s)
+        miss = rel + rv * t_cpa[..., None]
+        dm = np.sqrt((miss * miss).sum(-1))
+        conflict = valid & (dm < self.threshold_m)
+        # Direction of the miss vector; head-on fallback: the intruder counts as on the own
+        # left, so the own aircraft displaces to its right (both do: they separate).
+        vh = v_own.copy()
+        vh[..., 2] = 0.0
+        vh_norm = np.sqrt((vh * vh).sum(-1, keepdims=True))
+        left = np.stack([-vh[..., 1], vh[..., 0], np.zeros_like(vh[..., 0])], -1)
+        left = left / np.where(vh_norm > 0, vh_norm, 1.0)
+        small = dm < 1e-6
+        with np.errstate(divide="ignore", invalid="ignore"):
+            m_hat = np.where(small[..., None], left[..., None, :],
+                             miss / np.where(small, 1.0, dm)[..., None])
+        intrusion = np.where(conflict, self.threshold_m - dm, 0.0)
+        dv = -(intrusion / np.maximum(t_cpa, self.t_min_s))[..., None] * m_hat
+        return dv.sum(axis=2), conflict.any(axis=-1)
+
+    def target_velocity(self, obs: np.ndarray, kind: np.ndarray, active: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray]:
+        """``(target (B, N, 3), in_conflict (B, N))``: the velocity the resolver steers for."""
+        v_own = np.asarray(obs, dtype=float)[..., 3:6]
+        dv, conflict = self.resolution(obs, active)
+        target = v_own + dv
+        if self.recover and self.axis_d is not None:
+            sign = np.where((v_own * self.axis_d).sum(-1) >= 0, 1.0, -1.0)
+            v0 = self.kp.v0[np.asarray(kind, dtype=np.intp)]
+            nominal = (sign * v0)[..., None] * self.axis_d
+            target = np.where(conflict[..., None], target, nominal)
+        return target, conflict
+
+    def candidate_velocities(self, v_own: np.ndarray, kind: np.ndarray) -> np.ndarray:
+        """Post-action velocity (B, N, C, 3) of every candidate action, from the observed own
+        velocity, with the simulator's own action formulas (SPEC §4; same result as
+        :func:`aamrepro.dynamics.apply_actions`, computed per action without masking)."""
+        from aamrepro import dynamics
+
+        kp = self.kp
+        v = np.array(v_own, dtype=float)
+        # Inactive slots have zero observations; a unit velocity keeps the turn-rate formula
+        # finite (their action is ignored anyway).
+        speed = np.sqrt((v * v).sum(-1))
+        v[speed < 1e-9] = (0.0, 1.0, 0.0)
+        speed = np.maximum(speed, 1e-9)
+        theta = dynamics.turn_rate(speed, kp.tan_bank[kind], kp.g) * kp.dt
+        cands = [v, dynamics.turn(v, theta), dynamics.turn(v, -theta),
+                 dynamics.vertical_maneuver(v, kp.gamma_step[kind], kp.gamma_max[kind])]
+        out = np.stack(cands, axis=-2)  # (B, N, 4, 3)
+        factors = kp.speed_factor[self.candidates[4:]]  # (8,)
+        out = np.concatenate([out, v[..., None, :] * factors[:, None]], axis=-2)
+        v_min = kp.v_min[kind][..., None]
+        v_max = kp.v_max[kind][..., None]
+        return dynamics.clip_speed(out, v_min, v_max)
+
+    def act(self, obs: np.ndarray, kind: np.ndarray, active: np.ndarray,
+            rng: np.random.Generator) -> np.ndarray:
+        kind = np.asarray(kind, dtype=np.intp)
+        active = np.asarray(active, dtype=bool)
+        v_own = np.asarray(obs, dtype=float)[..., 3:6]
+        target, conflict = self.target_velocity(obs, kind, active)
+        v_after = self.candidate_velocities(v_own, kind)
+        err = ((v_after - target[:, :, None, :]) ** 2).sum(-1)
+        best = self.candidates[np.argmin(err, axis=-1)]  # ties -> the first: maintain
+        if not self.recover:
+            best = np.where(conflict, best, MAINTAIN)
+        return np.where(active, best, MAINTAIN).astype(np.intp)
+
+
+class DQNPolicy:
+    """The frozen, greedy UAV and eVTOL Q-networks (paper §Testing Procedure).
+
+    ``nets`` maps the type index to a callable ``Q(x) -> (M, 14)`` on the scaled observation,
+    ``obs_scale`` to that type's fixed multiplicative input scaling (SPEC §7 [A]). Greedy:
+    ``argmax_a Q`` (ties -> the lowest index, torch's argmax rule). Torch runs without autograd.
+    """
+
+    name = "dqn"
+
+    def __init__(self, nets: dict[int, Any], obs_scale: dict[int, np.ndarray],
+                 name: str = "dqn") -> None:
+        if set(nets) != {UAV, EVTOL} or set(obs_scale) != {UAV, EVTOL}:
+            raise ValueError("DQNPolicy needs a network and an obs_scale for both types "
+                             "(0 = UAV, 1 = eVTOL)")
+        self.nets = nets
+        self.obs_scale = {k: np.asarray(v, dtype=np.float32) for k, v in obs_scale.items()}
+        self.name = name
+        for net in nets.values():
+            if hasattr(net, "eval"):
+                net.eval()
+
+    @classmethod
+    def from_files(cls, uav_path: str | Path, evtol_path: str | Path,
+                   name: str = "dqn") -> DQNPolicy:
+        """Load the ``policy_uav.pt`` / ``policy_evtol.pt`` files that :mod:`aamrepro.train`
+        saves (a state_dict, the DQN config and the obs_scale)."""
+        from aamrepro import dqn
+
+        nets: dict[int, Any] = {}
+        scales: dict[int, np.ndarray] = {}
+        for kind, path in ((UAV, uav_path), (EVTOL, evtol_path)):
+            net, scale = dqn.load_policy(path)
+            nets[kind] = net
+            scales[kind] = np.asarray(scale, dtype=np.float32)
+        return cls(nets, scales, name=name)
+
+    @classmethod
+    def random_init(cls, env: EnvConfig | None = None, seed: int = 0,
+                    name: str = "dqn_random") -> DQNPolicy:
+        """Randomly initialised networks of the paper's architecture (benchmarks, tests)."""
+        import torch
+
+        from aamrepro import dqn
+        from aamrepro.config import DQNConfig
+        from aamrepro.core import Simulator
+
+        env = env if env is not None else EnvConfig()
+        sim = Simulator(env)
+        cfg = DQNConfig()
+        torch.manual_seed(seed)
+        nets = {k: dqn.QNetwork(sim.obs_dim, cfg.n_actions, cfg.hidden) for k in (UAV, EVTOL)}
+        scales = {k: sim.obs_scale(k) for k in (UAV, EVTOL)}
+        return cls(nets, scales, name=name)
+
+    def act(self, obs: np.ndarray, kind: np.ndarray, active: np.ndarray,
+            rng: np.random.Generator) -> np.ndarray:
+        import torch
+
+        obs = np.asarray(obs, dtype=np.float32)
+        kind = np.asarray(kind)
+        out = np.zeros(kind.shape, dtype=np.intp)
+        with torch.inference_mode():
+            for k, net in self.nets.items():
+                m = (kind == k) & active
+                if not m.any():
+                    continue
+                x = torch.from_numpy(np.ascontiguousarray(obs[m] * self.obs_scale[k]))
+                out[m] = net(x).argmax(dim=-1).numpy()
+        return out
+
+
+BASELINES: tuple[str, ...] = ("maintain", "random", "geometric")
+
+
+def make_policy(name: str, env: EnvConfig | None = None, *, uav_path: str | Path | None = None,
+                evtol_path: str | Path | None = None, **kwargs: Any) -> Policy:
+    """A policy by name: ``maintain``, ``random``, ``geometric`` (kwargs go to the resolver),
+    ``dqn`` (needs ``uav_path`` and ``evtol_path``) or ``dqn_random`` (untrained networks)."""
+    if name == "maintain":
+        return MaintainPolicy()
+    if name == "random":
+        return RandomPolicy(**kwargs)
+    if name == "geometric":
+        return GeometricResolver(env, **kwargs)
+    if name == "dqn":
+        if uav_path is None or evtol_path is None:
+            raise ValueError("policy 'dqn' needs uav_path and evtol_path (policy_uav.pt, "
+                             "policy_evtol.pt)")
+        return DQNPolicy.from_files(uav_path, evtol_path)
+    if name == "dqn_random":
+        return DQNPolicy.random_init(env, **kwargs)
+    raise ValueError(f"unknown policy {name!r}; allowed: maintain, random, geometric, dqn, "
+                     "dqn_random")

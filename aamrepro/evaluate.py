@@ -1,0 +1,573 @@
+"""The testing grid (paper §Testing Procedure, SPEC §13) and its tidy result tables.
+
+90 scenarios (``EvalConfig.densities`` x ``EvalConfig.separations_m``) x 50 episodes x T = 50
+steps with a frozen policy (the greedy DQNs or a baseline of :mod:`aamrepro.baselines`) under a
+surveillance preset (``paper`` degraded, or ``ideal``). All episodes of a scenario are stepped
+together as one batch (B = episodes); scenarios are spread over ``EvalConfig.workers``
+processes. The test split is N_eVTOL = N // 2, N_UAV = N - N // 2 (SPEC §3).
+
+Seeds: scenario k of the configured grid (row-major: densities outer, separations inner) draws
+from ``np.random.SeedSequence([EvalConfig.seed, k])``, spawned into a simulator stream (reset,
+observe, step) and a policy stream. The evaluation seed is disjoint from the training seed
+(SPEC §13), and every policy meets the same initial traffic and noise draws as long as it takes
+the same actions (common random numbers across policies for the reset). Same seed, same
+config -> identical tables.
+
+Tables (schemas: ``docs/architecture.md``, column lists :data:`SCHEMAS`):
+``scenarios`` (scenario x type in uav / evtol / all), ``episodes``, ``events`` (pair events),
+``steps`` (per agent-step, for selected scenarios: by default the Pareto set, which needs a
+first pass over the grid, then a re-run of those scenarios with identical seeds).
+
+Definitions used in the tables (docs/deviations.md):
+
+- ``start`` of an event is the index t of the first step whose outcome (true positions after
+  the step, SPEC §4 (7)) shows the pair in LOS / collision; ``duration_s`` = run length x dt.
+- a step record at t holds the true state at the START of step t (when the action was chosen:
+  position, velocity, energy, observed ``risk``), the action, and the outcome of the step
+  (``alignment``, ``in_lane``, ``out_of_corridor``, ``reward``, ``los_count``, ``status``
+  after the step). ``los`` = the agent was in LOS with >= 1 aircraft at the step it chose the
+  action: the L_i of the previous step's outcome, or at t = 0 the LOS on the initial positions.
+  ``risk_next`` is the same agent's observed risk one step later (NaN once it has left).
+- out-of-track / out-of-corridor events are maximal runs of such agent-steps of one agent.
+- ``valid_exits``, ``invalid_exits``, ``energy_depleted`` count aircraft by their final status.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import sys
+from collections.abc import Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from aamrepro.config import PRESETS, Config, ConfigError, EnvConfig, EvalConfig
+
+__all__ = [
+    "SCHEMAS",
+    "TABLES",
+    "Scenario",
+    "grid_scenarios",
+    "scenario_rngs",
+    "run_scenario",
+    "EvalResult",
+    "evaluate",
+    "record_steps",
+    "write_tables",
+    "load_tables",
+    "simulator_for",
+]
+
+_KEYS = ["policy", "surveillance", "n_agents", "separation_m"]
+_COUNTS = ["n_maintain", "n_turn", "n_vertical", "n_emergency_landing", "n_controlled_landing",
+           "n_speed", "out_of_track_steps", "out_of_track_events", "out_of_corridor_steps",
+           "out_of_corridor_events"]
+
+#: Exact column lists of the result tables (docs/architecture.md, "Result tables").
+SCHEMAS: dict[str, list[str]] = {
+    "scenarios": _KEYS + ["type", "episodes", "los_events", "los_agent_steps", "collisions",
+                          *_COUNTS, "valid_exits", "invalid_exits", "energy_depleted",
+                          "reward_mean", "reward_std"],
+    "episodes": _KEYS + ["episode", "reward", "reward_uav", "reward_evtol", "los_events",
+                         "los_agent_steps", "collisions", *_COUNTS],
+    "events": _KEYS + ["episode", "i", "j", "type_i", "type_j", "kind", "start", "duration_s",
+                       "min_distance_m", "threshold_m", "open_at_end"],
+    "steps": _KEYS + ["episode", "t", "agent", "type", "x", "y", "z", "vx", "vy", "vz", "energy",
+                      "action", "action_class", "risk", "risk_next", "alignment", "in_lane",
+                      "out_of_corridor", "status", "reward", "los", "los_count"],
+}
+TABLES: tuple[str, ...] = ("scenarios", "episodes", "events", "steps")
+
+# Action-count columns: (column, predicate on the action index).
+_ACTION_COUNTS = (("n_maintain", lambda a: a == 0), ("n_turn", lambda a: (a == 1) | (a == 2)),
+                  ("n_vertical", lambda a: a == 3), ("n_emergency_landing", lambda a: a == 4),
+                  ("n_controlled_landing", lambda a: a == 5), ("n_speed", lambda a: a >= 6))
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One test scenario: its index in the configured grid (which fixes its seed), N and s."""
+
+    index: int
+    n_agents: int
+    separation_m: float
+
+
+def grid_scenarios(cfg: EvalConfig) -> list[Scenario]:
+    """The grid of SPEC §13, row-major (densities outer, separations inner)."""
+    out = []
+    for n in cfg.densities:
+        for s in cfg.separations_m:
+            out.append(Scenario(len(out), int(n), float(s)))
+    return out
+
+
+def _select(cfg: EvalConfig, pairs: Iterable[tuple[int, float]] | None) -> list[Scenario]:
+    grid = grid_scenarios(cfg)
+    if pairs is None:
+        return grid
+    lookup = {(sc.n_agents, sc.separation_m): sc for sc in grid}
+    out = []
+    for n, s in pairs:
+        key = (int(n), float(s))
+        if key not in lookup:
+            raise ValueError(f"scenario (N={n}, s={s}) is not in the configured grid "
+                             f"densities={cfg.densities} x separations_m={cfg.separations_m}; "
+                             "its seed is defined by its grid index")
+        out.append(lookup[key])
+    return sorted(set(out), key=lambda sc: sc.index)
+
+
+def scenario_rngs(seed: int, index: int) -> tuple[np.random.Generator, np.random.Generator]:
+    """``(simulator, policy)`` Generators of scenario ``index``: SeedSequence([seed, index])."""
+    sim_ss, pol_ss = np.random.SeedSequence([int(seed), int(index)]).spawn(2)
+    return np.random.default_rng(sim_ss), np.random.default_rng(pol_ss)
+
+
+def simulator_for(cfg: Config | EnvConfig, surveillance: str = "paper") -> Any:
+    """The simulator of ``cfg`` under the surveillance preset ``surveillance``."""
+    from aamrepro.core import Simulator
+
+    env = cfg.env if isinstance(cfg, Config) else cfg
+    if surveillance not in PRESETS:
+        raise ConfigError(f"unknown surveillance preset {surveillance!r}; "
+                          f"allowed: {sorted(PRESETS)}")
+    return Simulator(env.replace(surveillance=PRESETS[surveillance]))
+
+
+def _empty(table: str) -> pd.DataFrame:
+    return pd.DataFrame({c: [] for c in SCHEMAS[table]})
+
+
+def _per_agent_run_counts(flags: np.ndarray) -> np.ndarray:
+    """Number of maximal True runs along axis 0 of ``flags (T, B, N)``, per (B, N)."""
+    from aamrepro.safety import runs
+
+    t, b, n = flags.shape
+    (bi, ni), _, _, _ = runs(flags)
+    return np.bincount(bi * n + ni, minlength=b * n).reshape(b, n)
+
+
+def run_scenario(sim: Any, policy: Any, sc: Scenario, episodes: int, seed: int, *,
+                 record: bool = False, policy_name: str | None = None,
+                 surveillance: str = "paper") -> dict[str, pd.DataFrame]:
+    """All ``episodes`` of one scenario as one batch; returns the four tables' rows.
+
+    ``record`` adds the per-step records (the ``steps`` table); it changes no random draw that
+    the other tables depend on, so a re-run with ``record=True`` reproduces them exactly.
+    """
+    from aamrepro import safety
+    from aamrepro.actions import ACTION_CLASS, CLASS_NAMES
+    from aamrepro.core import (
+        ENERGY_DEPLETED,
+        INVALID_EXIT,
+        STATUS_NAMES,
+        TYPE_NAMES,
+        VALID_EXIT,
+    )
+    from aamrepro.traffic import test_counts
+
+    name = policy_name if policy_name is not None else getattr(policy, "name", "policy")
+    rng_sim, rng_pol = scenario_rngs(seed, sc.index)
+    n_evtol, n_uav = test_counts(sc.n_agents)
+    state = sim.reset(rng_sim, np.full(episodes, n_evtol), np.full(episodes, n_uav),
+                      sc.separation_m)
+    b, n = state.shape
+    horizon = sim.cfg.horizon
+    dt = sim.cfg.dynamics.dt_s
+    d_col = sim.cfg.safety.d_col_m
+    iu, ju = np.triu_indices(n, k=1)
+    kind = state.kind.astype(np.intp)
+    present = state.present.copy()
+    dmin = state.dmin
+
+    shp = (horizon, b, n)
+    acted = np.zeros(shp, dtype=bool)
+    act = np.zeros(shp, dtype=np.int8)
+    rew = np.zeros(shp)
+    losc = np.zeros(shp, dtype=np.int16)
+    inl = np.zeros(shp, dtype=bool)
+    ooc = np.zeros(shp, dtype=bool)
+    losp = np.zeros((horizon, b, iu.size), dtype=bool)
+    colp = np.zeros((horizon, b, iu.size), dtype=bool)
+    dist = np.zeros((horizon, b, iu.size))
+    if record:
+        pos_r = np.zeros((horizon, b, n, 3))
+        vel_r = np.zeros((horizon, b, n, 3))
+        energy_r = np.zeros(shp)
+        risk_r = np.zeros(shp)
+        risk_next = np.full(shp, np.nan)
+        align_r = np.zeros(shp)
+        status_r = np.zeros(shp, dtype=np.int8)
+        los_before = np.zeros(shp, dtype=bool)
+        d0 = safety.pairwise_distance(state.pos)
+        los_dir0, _, _ = safety.los_matrices(d0, dmin, state.active, d_col)
+        los_prev = los_dir0.any(-1)
+
+    obs = sim.observe(state, rng_sim)
+    t_end = horizon
+    for t in range(horizon):
+        if not state.active.any():  # every aircraft has left: the episode batch is over
+            t_end = t
+            break
+        a = np.asarray(policy.act(obs.obs, state.kind, state.active, rng_pol))
+        new, res = sim.step(state, a, rng_sim)
+        acted[t] = res.acted
+        act[t] = np.where(res.acted, a, 0)
+        rew[t] = res.reward
+        losc[t] = res.los_count
+        inl[t] = res.in_lane
+        ooc[t] = res.out_of_corridor
+        losp[t] = res.los_pair[:, iu, ju]
+        colp[t] = res.collision_pair[:, iu, ju]
+        dist[t] = res.distance[:, iu, ju]
+        if record:
+            pos_r[t], vel_r[t], energy_r[t] = state.pos, state.vel, state.energy
+            risk_r[t] = obs.risk
+            align_r[t] = res.alignment
+            status_r[t] = res.status
+            los_before[t] = los_prev
+            los_prev = res.los_count > 0
+        state = new
+        # The observation after the last step is needed only for risk_next; it is the last
+        # draw of the stream, so skipping it does not change anything else.
+        if t < horizon - 1 or record:
+            obs = sim.observe(state, rng_sim)
+            if record:
+                risk_next[t] = np.where(state.active, obs.risk, np.nan)
+
+    sl = slice(0, t_end)
+    acted, act, rew, losc, inl, ooc = (x[sl] for x in (acted, act, rew, losc, inl, ooc))
+    final_status = state.status
+
+    # ---------------------------------------------------------------- pair events
+    ev_parts = []
+    ev_counts: dict[str, np.ndarray] = {}
+    for kind_name, flags in (("los", losp[sl]), ("collision", colp[sl])):
+        e = safety.pair_events(flags, dist[sl], dt=dt)
+        eb, ep = e["b"], e["p"]
+        ei, ej = iu[ep], ju[ep]
+        ti, tj = kind[eb, ei], kind[eb, ej]
+        thr = (np.maximum(dmin[eb, ei], dmin[eb, ej]) if kind_name == "los"
+               else np.full(eb.size, d_col))
+        ev_parts.append(pd.DataFrame({
+            "episode": eb.astype(np.int64), "i": ei.astype(np.int64), "j": ej.astype(np.int64),
+            "type_i": np.asarray(TYPE_NAMES)[ti], "type_j": np.asarray(TYPE_NAMES)[tj],
+            "kind": kind_name, "start": e["start"].astype(np.int64),
+            "duration_s": e["duration"].astype(float),
+            "min_distance_m": e["min_distance"].astype(float), "threshold_m": thr.astype(float),
+            "open_at_end": e["open_at_end"].astype(bool),
+        }))
+        # Per type: a pair event counts if at least one aircraft of the pair is of that type.
+        for tname, tk in (("uav", 0), ("evtol", 1), ("all", None)):
+            m = np.ones(eb.size, dtype=bool) if tk is None else (ti == tk) | (tj == tk)
+            ev_counts[f"{kind_name}:{tname}"] = np.bincount(eb[m], minlength=b)
+
+    # ---------------------------------------------------------------- per agent, per episode
+    per_agent: dict[str, np.ndarray] = {}
+    for col, pred in _ACTION_COUNTS:
+        per_agent[col] = (acted & pred(act)).sum(0)
+    per_agent["los_agent_steps"] = (acted & (losc > 0)).sum(0)
+    oot = acted & ~inl
+    per_agent["out_of_track_steps"] = oot.sum(0)
+    per_agent["out_of_track_events"] = _per_agent_run_counts(oot)
+    per_agent["out_of_corridor_steps"] = ooc.sum(0)
+    per_agent["out_of_corridor_events"] = _per_agent_run_counts(ooc)
+    per_agent["reward"] = rew.sum(0)
+    per_agent["valid_exits"] = (final_status == VALID_EXIT) & present
+    per_agent["invalid_exits"] = (final_status == INVALID_EXIT) & present
+    per_agent["energy_depleted"] = (final_status == ENERGY_DEPLETED) & present
+
+    masks = {"uav": present & (kind == 0), "evtol": present & (kind == 1), "all": present}
+
+    def per_episode(col: str, tname: str) -> np.ndarray:
+        return np.where(masks[tname], per_agent[col], 0).sum(-1)
+
+    keys = {"policy": name, "surveillance": surveillance, "n_agents": np.int64(sc.n_agents),
+            "separation_m": float(sc.separation_m)}
+
+    ep_df = pd.DataFrame({
+        **{k: [v] * b for k, v in keys.items()},
+        "episode": np.arange(b, dtype=np.int64),
+        "reward": per_episode("reward", "all"),
+        "reward_uav": per_episode("reward", "uav"),
+        "reward_evtol": per_episode("reward", "evtol"),
+        "los_events": ev_counts["los:all"].astype(np.int64),
+        "los_agent_steps": per_episode("los_agent_steps", "all").astype(np.int64),
+        "collisions": ev_counts["collision:all"].astype(np.int64),
+        **{c: per_episode(c, "all").astype(np.int64) for c in _COUNTS},
+    })
+
+    sc_rows = []
+    for tname in ("uav", "evtol", "all"):
+        r_ep = per_episode("reward", tname)
+        row: dict[str, Any] = dict(keys)
+        row["type"] = tname
+        row["episodes"] = np.int64(b)
+        row["los_events"] = np.int64(ev_counts[f"los:{tname}"].sum())
+        row["los_agent_steps"] = np.int64(per_episode("los_agent_steps", tname).sum())
+        row["collisions"] = np.int64(ev_counts[f"collision:{tname}"].sum())
+        for c in (*_COUNTS, "valid_exits", "invalid_exits", "energy_depleted"):
+            row[c] = np.int64(per_episode(c, tname).sum())
+        row["reward_mean"] = float(r_ep.mean())
+        row["reward_std"] = float(r_ep.std(ddof=1)) if b > 1 else float("nan")
+        sc_rows.append(row)
+    sc_df = pd.DataFrame(sc_rows)
+
+    ev_df = pd.concat(ev_parts, ignore_index=True)
+    for k, v in reversed(list(keys.items())):
+        ev_df.insert(0, k, v)
+    ev_df = ev_df.sort_values(["episode", "kind", "i", "j", "start"], kind="stable")
+
+    out = {"scenarios": sc_df[SCHEMAS["scenarios"]],
+           "episodes": ep_df[SCHEMAS["episodes"]],
+           "events": ev_df[SCHEMAS["events"]].reset_index(drop=True)}
+
+    if record:
+        tt, bb, nn = np.nonzero(acted)
+        a_r = act[tt, bb, nn].astype(np.int64)
+        st = pd.DataFrame({
+            **{k: [v] * tt.size for k, v in keys.items()},
+            "episode": bb.astype(np.int64), "t": tt.astype(np.int64), "agent": nn.astype(np.int64),
+            "type": np.asarray(TYPE_NAMES)[kind[bb, nn]],
+            "x": pos_r[tt, bb, nn, 0], "y": pos_r[tt, bb, nn, 1], "z": pos_r[tt, bb, nn, 2],
+            "vx": vel_r[tt, bb, nn, 0], "vy": vel_r[tt, bb, nn, 1], "vz": vel_r[tt, bb, nn, 2],
+            "energy": energy_r[tt, bb, nn], "action": a_r,
+            "action_class": np.asarray(CLASS_NAMES)[ACTION_CLASS[a_r]],
+            "risk": risk_r[tt, bb, nn], "risk_next": risk_next[tt, bb, nn],
+            "alignment": align_r[tt, bb, nn], "in_lane": inl[tt, bb, nn],
+            "out_of_corridor": ooc[tt, bb, nn],
+            "status": np.asarray(STATUS_NAMES)[status_r[tt, bb, nn]],
+            "reward": rew[tt, bb, nn], "los": los_before[tt, bb, nn],
+            "los_count": losc[tt, bb, nn].astype(np.int64),
+        })
+        out["steps"] = st.sort_values(["episode", "t", "agent"], kind="stable")[
+            SCHEMAS["steps"]].reset_index(drop=True)
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Grid driver
+# --------------------------------------------------------------------------------------------
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(policy: Any, env: EnvConfig, surveillance: str, episodes: int, seed: int,
+                 name: str) -> None:
+    """Per-process state: one simulator and one policy, built once (not per scenario)."""
+    if "torch" in sys.modules:
+        import torch
+
+        torch.set_num_threads(1)  # one process per core; intra-op threads would oversubscribe
+    _WORKER.update(sim=simulator_for(env, surveillance), policy=policy, episodes=episodes,
+                   seed=seed, name=name, surveillance=surveillance)
+
+
+def _worker_run(sc: Scenario, record: bool) -> tuple[int, dict[str, pd.DataFrame]]:
+    w = _WORKER
+    return sc.index, run_scenario(w["sim"], w["policy"], sc, w["episodes"], w["seed"],
+                                  record=record, policy_name=w["name"],
+                                  surveillance=w["surveillance"])
+
+
+def _mp_context(start_method: str | None) -> Any:
+    """``fork`` is fast; with torch already loaded in the parent, a forked child can deadlock
+    in torch's OpenMP pool, so use ``forkserver`` (torch preloaded once) in that case."""
+    if start_method is None:
+        if "torch" in sys.modules or "fork" not in mp.get_all_start_methods():
+            start_method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
+        else:
+            start_method = "fork"
+    ctx = mp.get_context(start_method)
+    if start_method == "forkserver":
+        ctx.set_forkserver_preload(["aamrepro.evaluate", "aamrepro.baselines", "torch"])
+    return ctx
+
+
+def _run_many(policy: Any, cfg: Config, scenarios: Sequence[Scenario], record: set[int],
+              surveillance: str, name: str, workers: int, progress: bool,
+              start_method: str | None) -> dict[int, dict[str, pd.DataFrame]]:
+    from tqdm.auto import tqdm
+
+    ev = cfg.evaluate
+    results: dict[int, dict[str, pd.DataFrame]] = {}
+    bar = tqdm(total=len(scenarios), desc=f"evaluate {name}/{surveillance}", disable=not progress,
+               unit="scenario")
+    # Big scenarios first: the pool then ends with small ones and the cores finish together.
+    order = sorted(scenarios, key=lambda sc: (-sc.n_agents, sc.index))
+    if workers <= 1 or len(scenarios) <= 1:
+        _init_worker(policy, cfg.env, surveillance, ev.episodes, ev.seed, name)
+        try:
+            for sc in order:
+                idx, res = _worker_run(sc, sc.index in record)
+                results[idx] = res
+                bar.update()
+        finally:
+            _WORKER.clear()
+    else:
+        with ProcessPoolExecutor(max_workers=min(workers, len(scenarios)),
+                                 mp_context=_mp_context(start_method), initializer=_init_worker,
+                                 initargs=(policy, cfg.env, surveillance, ev.episodes, ev.seed,
+                                           name)) as pool:
+            futures = [pool.submit(_worker_run, sc, sc.index in record) for sc in order]
+            for fut in as_completed(futures):
+                idx, res = fut.result()
+                results[idx] = res
+                bar.update()
+    bar.close()
+    return results
+
+
+def _concat(parts: Sequence[pd.DataFrame], table: str) -> pd.DataFrame:
+    parts = [p for p in parts if len(p)]
+    if not parts:
+        return _empty(table)
+    return pd.concat(parts, ignore_index=True)[SCHEMAS[table]]
+
+
+@dataclass
+class EvalResult:
+    """The four tables of one evaluated grid (one policy under one surveillance preset)."""
+
+    scenarios: pd.DataFrame
+    episodes: pd.DataFrame
+    events: pd.DataFrame
+    steps: pd.DataFrame
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def tables(self) -> dict[str, pd.DataFrame]:
+        return {t: getattr(self, t) for t in TABLES}
+
+    def write(self, out_dir: str | Path) -> Path:
+        return write_tables(self, out_dir)
+
+    @classmethod
+    def load(cls, out_dir: str | Path) -> EvalResult:
+        return load_tables(out_dir)
+
+
+def evaluate(policy: Any, cfg: Config | None = None, *, surveillance: str = "paper",
+             scenarios: Iterable[tuple[int, float]] | None = None,
+             record_steps: str | Iterable[tuple[int, float]] | None = "pareto",
+             workers: int | None = None, progress: bool = True, policy_name: str | None = None,
+             out_dir: str | Path | None = None, start_method: str | None = None) -> EvalResult:
+    """Evaluate ``policy`` on the testing grid of ``cfg.evaluate`` (SPEC §13).
+
+    ``scenarios`` restricts to ``(n_agents, separation_m)`` pairs of the configured grid (each
+    keeps the seed of its grid index). ``record_steps``: ``"pareto"`` (default) records the
+    per-step table for the Pareto-optimal scenarios of this run (a first pass without records,
+    the Pareto analysis with ``cfg.analysis.collision_weight``, then a re-run of those
+    scenarios with identical seeds; the re-run must reproduce the first pass exactly, or a
+    ``RuntimeError`` is raised); an explicit list of pairs records those in the single pass;
+    ``None`` records none. ``workers`` defaults to ``cfg.evaluate.workers``. With ``out_dir``
+    the tables are written there (atomically).
+    """
+    cfg = cfg if cfg is not None else Config()
+    name = policy_name if policy_name is not None else getattr(policy, "name", "policy")
+    workers = cfg.evaluate.workers if workers is None else int(workers)
+    selected = _select(cfg.evaluate, scenarios)
+    pareto_mode = isinstance(record_steps, str)
+    if pareto_mode and record_steps != "pareto":
+        raise ValueError(f"record_steps = {record_steps!r}; use 'pareto', None or a list of "
+                         "(n_agents, separation_m) pairs")
+    record: set[int] = set()
+    if record_steps is not None and not pareto_mode:
+        record = {sc.index for sc in _select(cfg.evaluate, record_steps)}
+        missing = record - {sc.index for sc in selected}
+        if missing:
+            raise ValueError("record_steps names scenarios that are not being evaluated")
+    res = _run_many(policy, cfg, selected, record, surveillance, name, workers, progress,
+                    start_method)
+    order = sorted(res)
+    tables = {t: _concat([res[i][t] for i in order if t in res[i]], t)
+              for t in ("scenarios", "episodes", "events")}
+    steps = _concat([res[i]["steps"] for i in order if "steps" in res[i]], "steps")
+    pareto_pairs: list[tuple[int, float]] = []
+    if pareto_mode:
+        from aamrepro.analysis import pareto_scores, pareto_set
+
+        scores = pareto_scores(tables["scenarios"], cfg.analysis.collision_weight)
+        pareto_pairs = pareto_set(scores)
+        rerun = _select(cfg.evaluate, pareto_pairs)
+        res2 = _run_many(policy, cfg, rerun, {sc.index for sc in rerun}, surveillance, name,
+                         workers, progress, start_method)
+        for sc in rerun:
+            for t in ("scenarios", "episodes", "events"):
+                if not res2[sc.index][t].equals(res[sc.index][t]):
+                    raise RuntimeError(f"re-running scenario (N={sc.n_agents}, "
+                                       f"s={sc.separation_m}) to record its steps did not "
+                                       f"reproduce its {t} table: the policy or simulator is "
+                                       "not deterministic in its seeds")
+        steps = _concat([res2[i]["steps"] for i in sorted(res2)], "steps")
+    meta = {
+        "policy": name, "surveillance": surveillance,
+        "evaluate": cfg.evaluate.to_dict(), "analysis": cfg.analysis.to_dict(),
+        "env": cfg.env.replace(surveillance=PRESETS[surveillance]).to_dict(),
+        "record_steps": "pareto" if pareto_mode else
+        ([] if record_steps is None else sorted([(int(n), float(s)) for n, s in record_steps])),
+        "steps_recorded_for": sorted(
+            (int(n), float(s)) for n, s in
+            steps[["n_agents", "separation_m"]].drop_duplicates().itertuples(index=False)),
+        "pareto_set": pareto_pairs,
+    }
+    result = EvalResult(tables["scenarios"], tables["episodes"], tables["events"], steps, meta)
+    if out_dir is not None:
+        write_tables(result, out_dir)
+    return result
+
+
+def record_steps(policy: Any, cfg: Config | None, pairs: Iterable[tuple[int, float]], *,
+                 surveillance: str = "paper", workers: int | None = None,
+                 progress: bool = False, policy_name: str | None = None) -> pd.DataFrame:
+    """Re-run just the scenarios ``pairs`` with their grid seeds and return their steps table.
+
+    The seeds are those of the full-grid run, so the records belong to exactly the episodes
+    that the run's scenarios / episodes / events tables describe.
+    """
+    res = evaluate(policy, cfg, surveillance=surveillance, scenarios=list(pairs),
+                   record_steps=list(pairs), workers=workers, progress=progress,
+                   policy_name=policy_name)
+    return res.steps
+
+
+# --------------------------------------------------------------------------------------------
+# Atomic parquet I/O
+# --------------------------------------------------------------------------------------------
+def _atomic_write_bytes(path: Path, write: Any) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def write_tables(result: EvalResult, out_dir: str | Path) -> Path:
+    """Write ``<table>.parquet`` for the four tables and ``meta.json``, each atomically
+    (a temporary file in the same folder, then ``os.replace``)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    for t, df in result.tables().items():
+        _atomic_write_bytes(out / f"{t}.parquet", lambda p, df=df: df.to_parquet(p, index=False))
+    text = json.dumps(result.meta, indent=2, sort_keys=True, default=str)
+    _atomic_write_bytes(out / "meta.json", lambda p: p.write_text(text))
+    return out
+
+
+def load_tables(out_dir: str | Path) -> EvalResult:
+    """Read a folder written by :func:`write_tables`."""
+    d = Path(out_dir)
+    tables = {}
+    for t in TABLES:
+        p = d / f"{t}.parquet"
+        tables[t] = pd.read_parquet(p) if p.exists() else _empty(t)
+    meta_p = d / "meta.json"
+    meta = json.loads(meta_p.read_text()) if meta_p.exists() else {}
+    return EvalResult(**tables, meta=meta)

@@ -1,0 +1,60 @@
+"""Benchmark: the full testing grid (90 scenarios x 50 episodes x 50 steps) for one policy pair.
+
+Target (issue 4): <= 30 s on the 2-core reference machine. Uses the trained policies when
+``--uav``/``--evtol`` are given, otherwise randomly initialised DQNs of the paper's
+architecture (``--policy`` chooses a baseline instead). The Pareto re-run that records the
+steps table is part of the default evaluation and is timed too (``--no-steps`` skips it).
+
+    python benchmarks/bench_eval.py [--policy dqn_random|maintain|random|geometric]
+                                    [--uav policy_uav.pt --evtol policy_evtol.pt]
+                                    [--workers 2] [--surveillance paper|ideal] [--no-steps]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from aamrepro.baselines import make_policy
+from aamrepro.config import Config
+from aamrepro.evaluate import evaluate
+
+
+def main(argv: list[str] | None = None) -> float:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--policy", default="dqn_random",
+                    choices=["dqn", "dqn_random", "maintain", "random", "geometric"])
+    ap.add_argument("--uav", type=Path, default=None)
+    ap.add_argument("--evtol", type=Path, default=None)
+    ap.add_argument("--workers", type=int, default=None)
+    ap.add_argument("--surveillance", default="paper", choices=["paper", "ideal"])
+    ap.add_argument("--no-steps", action="store_true", help="skip the Pareto steps re-run")
+    args = ap.parse_args(argv)
+
+    cfg = Config()
+    name = args.policy
+    if args.uav is not None and args.evtol is not None:
+        name = "dqn"
+    policy = make_policy(name, cfg.env, uav_path=args.uav, evtol_path=args.evtol)
+    workers = args.workers if args.workers is not None else cfg.evaluate.workers
+    t0 = time.perf_counter()
+    res = evaluate(policy, cfg, surveillance=args.surveillance,
+                   record_steps=None if args.no_steps else "pareto", workers=workers,
+                   progress=False)
+    wall = time.perf_counter() - t0
+    n_sc = res.scenarios["n_agents"].size // 3
+    print(f"bench_eval: policy={name} surveillance={args.surveillance} workers={workers} "
+          f"cores={os.cpu_count()} scenarios={n_sc} episodes={cfg.evaluate.episodes} "
+          f"steps={cfg.env.horizon} steps_rows={len(res.steps)} "
+          f"pareto={res.meta['pareto_set']}")
+    print(f"bench_eval: full grid in {wall:.1f} s (target <= 30 s)")
+    return wall
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,120 @@
+"""Tests of aamrepro.baselines: interface, vectorised candidates, the scripted head-on encounter."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from aamrepro.baselines import (
+    GeometricResolver,
+    MaintainPolicy,
+    Policy,
+    RandomPolicy,
+    make_policy,
+)
+from aamrepro.config import EnvConfig
+from aamrepro.core import ACTIVE, EVTOL, UAV, SimState, Simulator
+from aamrepro.dynamics import KinematicParams, apply_actions
+
+
+@pytest.fixture(scope="module")
+def sim() -> Simulator:
+    return Simulator()
+
+
+def test_protocol_and_simple_baselines() -> None:
+    kind = np.zeros((2, 3), dtype=np.int8)
+    active = np.array([[True, True, False], [True, False, False]])
+    obs = np.zeros((2, 3, 28), dtype=np.float32)
+    for pol in (MaintainPolicy(), RandomPolicy(), GeometricResolver()):
+        assert isinstance(pol, Policy)
+        a = pol.act(obs, kind, active, np.random.default_rng(0))
+        assert a.shape == (2, 3) and a.dtype.kind in "iu"
+        assert a.min() >= 0 and a.max() <= 13
+    assert not MaintainPolicy().act(obs, kind, active, np.random.default_rng(0)).any()
+    r1 = RandomPolicy().act(obs, kind, active, np.random.default_rng(5))
+    r2 = RandomPolicy().act(obs, kind, active, np.random.default_rng(5))
+    assert np.array_equal(r1, r2)  # the explicit Generator fixes the draw
+    sub = RandomPolicy(actions=[0, 1, 2]).act(np.zeros((50, 20, 28)), np.zeros((50, 20)),
+                                               np.ones((50, 20), bool), np.random.default_rng(1))
+    assert set(np.unique(sub)) == {0, 1, 2}
+    with pytest.raises(ValueError):
+        RandomPolicy(actions=[14])
+    with pytest.raises(ValueError):
+        make_policy("nope")
+    with pytest.raises(ValueError):
+        make_policy("dqn")
+
+
+def test_candidate_velocities_match_simulator_dynamics() -> None:
+    env = EnvConfig()
+    res = GeometricResolver(env, recover=False)
+    rng = np.random.default_rng(2)
+    b, n = 3, 4
+    kind = rng.integers(0, 2, (b, n))
+    v0 = np.where(kind == EVTOL, 26.0, 7.0)
+    v = rng.normal(0, 1, (b, n, 3)) * 0.3 * v0[..., None]
+    v[..., 1] += v0
+    cand = res.candidate_velocities(v, kind)
+    kp = KinematicParams.from_config(env)
+    for c, a in enumerate(res.candidates):
+        ref = apply_actions(v, np.full((b, n), a), kind, kp)
+        np.testing.assert_allclose(cand[:, :, c], ref, rtol=1e-12, atol=1e-12)
+
+
+def test_resolver_no_neighbour_no_conflict() -> None:
+    res = GeometricResolver(recover=False)
+    obs = np.zeros((1, 2, 28), dtype=np.float32)
+    obs[0, :, 4] = 26.0  # flying north, nobody observed
+    a = res.act(obs, np.ones((1, 2), np.int8), np.ones((1, 2), bool), np.random.default_rng())
+    assert not a.any()
+    # a neighbour 1 km ahead, head-on: a conflict within the 20 s lookahead (CPA at ~19 s)
+    obs[0, 0, 7:14] = [0.0, 1000.0, 0.0, 0.0, -26.0, 0.0, 0.0]
+    dv, conflict = res.resolution(obs, np.ones((1, 2), bool))
+    assert conflict.tolist() == [[True, False]]
+    assert dv[0, 0, 0] > 0  # exactly head-on: displace to the own right (+x when flying +y)
+    a = res.act(obs, np.ones((1, 2), np.int8), np.ones((1, 2), bool), np.random.default_rng())
+    assert a[0, 0] == 2 and a[0, 1] == 0  # turn right; the other agent has no conflict
+    # beyond the lookahead (CPA at ~38 s): no conflict
+    obs[0, 0, 8] = 2000.0
+    assert not res.resolution(obs, np.ones((1, 2), bool))[1].any()
+
+
+def _head_on_state(sim: Simulator, kind: int = EVTOL) -> SimState:
+    """Two aircraft of one type on the same lane line (cruise-A centreline), 1 km apart,
+    flying towards each other at the nominal speed."""
+    c = sim.corridor
+    d = c.d[kind, 0]
+    v0 = (sim.cfg.evtol if kind == EVTOL else sim.cfg.uav).nominal_speed_mps
+    e_max = (sim.cfg.evtol if kind == EVTOL else sim.cfg.uav).energy_max_j
+    length = 1000.0 if kind == EVTOL else 300.0
+    pos = np.array([[c.p1[kind, 0] + 400.0 * d, c.p1[kind, 0] + (400.0 + length) * d]])
+    vel = np.array([[v0 * d, -v0 * d]])
+    return SimState(pos=pos, vel=vel, energy=np.full((1, 2), e_max),
+                    kind=np.full((1, 2), kind, np.int8), lane=np.array([[0, 3]], np.int8),
+                    status=np.full((1, 2), ACTIVE, np.int8), dmin=np.full((1, 2), 150.0), t=0)
+
+
+def _min_distance(sim: Simulator, policy: Policy, state: SimState, seed: int) -> float:
+    rng = np.random.default_rng(seed)
+    prng = np.random.default_rng(seed + 1000)
+    best = np.inf
+    for _ in range(sim.cfg.horizon):
+        if not state.active.all():
+            break
+        obs = sim.observe(state, rng)
+        a = policy.act(obs.obs, state.kind, state.active, prng)
+        state, res = sim.step(state, a, rng)
+        best = min(best, float(res.distance[0, 0, 1]))
+    return best
+
+
+@pytest.mark.parametrize("kind", [EVTOL, UAV])
+def test_resolver_separates_scripted_head_on(sim: Simulator, kind: int) -> None:
+    resolver = GeometricResolver(sim.cfg)
+    for seed in range(3):
+        d_maintain = _min_distance(sim, MaintainPolicy(), _head_on_state(sim, kind), seed)
+        d_resolve = _min_distance(sim, resolver, _head_on_state(sim, kind), seed)
+        assert d_resolve > d_maintain
+        assert d_resolve > 100.0  # the MVP displacement opens most of the assumed 350 m
+        assert d_maintain < 100.0  # maintain-only flies (nearly) through each other

@@ -1,0 +1,163 @@
+"""Tests of aamrepro.evaluate: a small grid end to end, schemas, determinism, consistency."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from aamrepro.analysis import pareto_scores, pareto_set
+from aamrepro.baselines import GeometricResolver, MaintainPolicy, RandomPolicy
+from aamrepro.config import Config, EvalConfig
+from aamrepro.evaluate import (
+    SCHEMAS,
+    Scenario,
+    evaluate,
+    grid_scenarios,
+    load_tables,
+    record_steps,
+    run_scenario,
+    scenario_rngs,
+    simulator_for,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def cfg() -> Config:
+    """2 scenarios x 3 episodes (issue 4: a small evaluation runs end to end)."""
+    return Config().replace(evaluate=EvalConfig(densities=(4, 6), separations_m=(150.0,),
+                                                episodes=3, seed=7, workers=1))
+
+
+@pytest.fixture(scope="module")
+def result(cfg: Config):  # noqa: ANN201 - EvalResult
+    return evaluate(RandomPolicy(), cfg, progress=False)
+
+
+def test_tables_have_exactly_the_documented_columns(result) -> None:  # noqa: ANN001
+    for name in ("scenarios", "episodes", "events", "steps"):
+        assert list(getattr(result, name).columns) == SCHEMAS[name], name
+    assert len(result.scenarios) == 2 * 3  # 2 scenarios x (uav, evtol, all)
+    assert set(result.scenarios["type"]) == {"uav", "evtol", "all"}
+    assert len(result.episodes) == 2 * 3
+    assert len(result.steps) > 0
+    assert set(result.events["kind"]) <= {"los", "collision"}
+
+
+def test_documented_columns_appear_in_architecture_doc() -> None:
+    doc = (ROOT / "docs" / "architecture.md").read_text()
+    named = set(re.findall(r"`([a-z_]+)`", doc))
+    for table, cols in SCHEMAS.items():
+        missing = [c for c in cols if c not in named]
+        assert not missing, f"{table}: {missing} not in docs/architecture.md"
+
+
+def test_counts_are_consistent_across_tables(result) -> None:  # noqa: ANN001
+    sc = result.scenarios[result.scenarios["type"] == "all"].set_index("n_agents")
+    ep = result.episodes.groupby("n_agents").sum(numeric_only=True)
+    ev = result.events
+    for n in (4, 6):
+        assert sc.loc[n, "los_events"] == ((ev["n_agents"] == n) & (ev["kind"] == "los")).sum()
+        assert sc.loc[n, "collisions"] == ((ev["n_agents"] == n)
+                                           & (ev["kind"] == "collision")).sum()
+        for c in ("los_events", "collisions", "n_turn", "out_of_track_events",
+                  "out_of_corridor_steps"):
+            assert sc.loc[n, c] == ep.loc[n, c]
+        assert sc.loc[n, "reward_mean"] == pytest.approx(ep.loc[n, "reward"] / 3)
+    # per-type rewards add up; a per-type pair-event count is at least its share of the total
+    by_type = result.scenarios.pivot(index="n_agents", columns="type", values="reward_mean")
+    np.testing.assert_allclose(by_type["uav"] + by_type["evtol"], by_type["all"])
+    both = result.scenarios.pivot(index="n_agents", columns="type", values="los_events")
+    assert ((both["uav"] + both["evtol"]) >= both["all"]).all()
+    assert (both[["uav", "evtol"]].max(axis=1) <= both["all"]).all()
+    # steps of the recorded scenarios match the episode counts; test split N//2 eVTOLs
+    st = result.steps
+    for n in st["n_agents"].unique():
+        s = st[st["n_agents"] == n]
+        e = result.episodes[result.episodes["n_agents"] == n].set_index("episode")
+        per_ep = s.groupby("episode")
+        assert (per_ep["action"].apply(lambda a: (a == 0).sum()) == e["n_maintain"]).all()
+        assert (per_ep["los_count"].apply(lambda c: (c > 0).sum()) == e["los_agent_steps"]).all()
+        np.testing.assert_allclose(per_ep["reward"].sum(), e["reward"])
+        cnt = s[s["t"] == 0].groupby(["episode", "type"])["agent"].nunique().unstack()
+        assert (cnt["evtol"] == n // 2).all() and (cnt["uav"] == n - n // 2).all()
+    # events: i < j, durations positive, thresholds per kind
+    assert (ev["i"] < ev["j"]).all() and (ev["duration_s"] >= 1).all()
+    assert (ev.loc[ev["kind"] == "los", "threshold_m"] == 150.0).all()
+    assert (ev.loc[ev["kind"] == "los", "min_distance_m"] < 150.0).all()
+
+
+def test_same_seed_identical_tables(cfg: Config, result) -> None:  # noqa: ANN001
+    again = evaluate(RandomPolicy(), cfg, progress=False)
+    for name in ("scenarios", "episodes", "events", "steps"):
+        pd.testing.assert_frame_equal(getattr(result, name), getattr(again, name))
+    other = evaluate(RandomPolicy(), cfg.replace(evaluate=cfg.evaluate.replace(seed=8)),
+                     record_steps=None, progress=False)
+    assert not other.episodes["reward"].equals(result.episodes["reward"])
+
+
+def test_process_pool_matches_in_process(cfg: Config, result) -> None:  # noqa: ANN001
+    pooled = evaluate(RandomPolicy(), cfg, workers=2, progress=False)
+    for name in ("scenarios", "episodes", "events", "steps"):
+        pd.testing.assert_frame_equal(getattr(result, name), getattr(pooled, name))
+
+
+def test_pareto_steps_and_record_helper(cfg: Config, result) -> None:  # noqa: ANN001
+    pairs = pareto_set(pareto_scores(result.scenarios, cfg.analysis.collision_weight))
+    assert result.meta["pareto_set"] == pairs
+    recorded = sorted(set(zip(result.steps["n_agents"], result.steps["separation_m"])))
+    assert recorded == pairs
+    again = record_steps(RandomPolicy(), cfg, pairs[:1])
+    mine = result.steps[(result.steps["n_agents"] == pairs[0][0])].reset_index(drop=True)
+    pd.testing.assert_frame_equal(again, mine)
+    explicit = evaluate(RandomPolicy(), cfg, record_steps=[(6, 150.0)], progress=False)
+    assert set(explicit.steps["n_agents"]) == {6}
+    pd.testing.assert_frame_equal(explicit.episodes, result.episodes)
+    with pytest.raises(ValueError):
+        evaluate(RandomPolicy(), cfg, scenarios=[(5, 150.0)], progress=False)
+
+
+def test_recording_does_not_change_results(cfg: Config) -> None:
+    sim = simulator_for(cfg, "paper")
+    sc = Scenario(1, 6, 150.0)
+    a = run_scenario(sim, GeometricResolver(cfg.env), sc, 3, 11, record=False)
+    b = run_scenario(sim, GeometricResolver(cfg.env), sc, 3, 11, record=True)
+    for t in ("scenarios", "episodes", "events"):
+        pd.testing.assert_frame_equal(a[t], b[t])
+    st = b["steps"]
+    # risk_next of (t, agent) is the risk of (t + 1, agent) while the agent still flies
+    nxt = st[["episode", "agent", "t", "risk"]].assign(t=st["t"] - 1)
+    m = st.merge(nxt, on=["episode", "agent", "t"], suffixes=("", "_later"))
+    np.testing.assert_allclose(m["risk_next"], m["risk_later"])
+    # 'los' at t >= 1 is the previous step's outcome
+    prev = st[["episode", "agent", "t", "los_count"]].assign(t=st["t"] + 1)
+    m2 = st.merge(prev, on=["episode", "agent", "t"], suffixes=("", "_prev"))
+    assert (m2["los"] == (m2["los_count_prev"] > 0)).all()
+
+
+def test_write_and_load_atomic(tmp_path: Path, cfg: Config) -> None:
+    res = evaluate(MaintainPolicy(), cfg, surveillance="ideal", record_steps=None,
+                   progress=False, out_dir=tmp_path / "run")
+    files = sorted(p.name for p in (tmp_path / "run").iterdir())
+    assert files == ["episodes.parquet", "events.parquet", "meta.json", "scenarios.parquet",
+                     "steps.parquet"]
+    back = load_tables(tmp_path / "run")
+    for name in ("scenarios", "episodes", "events", "steps"):
+        assert list(getattr(back, name).columns) == SCHEMAS[name]
+    pd.testing.assert_frame_equal(back.scenarios, res.scenarios)
+    assert back.meta["surveillance"] == "ideal" and set(back.scenarios["policy"]) == {"maintain"}
+    assert len(back.steps) == 0
+
+
+def test_seeds_and_grid() -> None:
+    grid = grid_scenarios(EvalConfig())
+    assert len(grid) == 90 and grid[0] == Scenario(0, 4, 150.0) and grid[-1].n_agents == 24
+    a1, p1 = scenario_rngs(1, 3)
+    a2, p2 = scenario_rngs(1, 3)
+    assert a1.random() == a2.random() and p1.random() == p2.random()
+    assert scenario_rngs(1, 4)[0].random() != scenario_rngs(1, 3)[0].random()
