@@ -15,6 +15,7 @@ carries its unit.
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import os
 import tempfile
@@ -42,6 +43,7 @@ __all__ = [
     "new_figure",
     "save_figure",
     "write_table",
+    "write_json",
     "to_markdown",
     "notebook_config",
     "plot_corridor",
@@ -55,6 +57,7 @@ __all__ = [
     "plot_los_duration",
     "plot_training_reward",
     "plot_test_rewards",
+    "plot_policy_comparison",
     "table_action_space",
     "table_dqn_architecture",
     "table_hyperparameters",
@@ -192,6 +195,32 @@ def write_table(df: pd.DataFrame, path_stem: str | Path, *, title: str | None = 
     text = to_markdown(df, float_format=float_format, title=title)
     _atomic_write(md_path, lambda tmp: Path(tmp).write_text(text))
     return [csv_path, md_path]
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, Mapping):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    return obj
+
+
+def write_json(obj: Any, path: str | Path) -> Path:
+    """Write ``obj`` as indented JSON atomically (numpy values converted, NaN/inf -> null),
+    for example a DVC metrics file."""
+    target = Path(path)
+    text = json.dumps(_jsonable(obj), indent=2, sort_keys=True) + "\n"
+    _atomic_write(target, lambda tmp: Path(tmp).write_text(text))
+    return target
 
 
 # --------------------------------------------------------------------------------------------
@@ -701,6 +730,31 @@ def plot_test_rewards(episodes: pd.DataFrame, *, configs: Sequence[tuple[int, fl
             axes[k // ncols][k % ncols].set_visible(False)
         axes[0][0].legend(loc="lower right", fontsize=7)
         fig.suptitle(title or "Testing reward over repeated episodes")
+    return fig
+
+
+def plot_policy_comparison(scenarios: pd.DataFrame, *, value: str = "los_events",
+                           title: str | None = None) -> Figure:
+    """Policies side by side (DQN, baselines, DQN under ideal surveillance): mean ``value`` per
+    episode against N, averaged over the thresholds s; one line per policy x surveillance.
+
+    ``scenarios``: concatenated ``scenarios.parquet`` tables of several runs (``type ==
+    "all"`` rows are used).
+    """
+    df = scenarios[scenarios["type"] == "all"] if "type" in scenarios.columns else scenarios
+    df = df.assign(per_ep=df[value] / df["episodes"],
+                   run=df["policy"].astype(str) + " (" + df["surveillance"].astype(str) + ")")
+    g = df.groupby(["run", "n_agents"], sort=True)["per_ep"].mean().reset_index()
+    what = "LOS events" if value == "los_events" else value.replace("_", " ")
+    with _style():
+        fig = new_figure((7.0, 4.6))
+        ax = fig.add_subplot()
+        for run, sub in g.groupby("run", sort=True):
+            ax.plot(sub["n_agents"], sub["per_ep"], marker="o", lw=1.6, label=str(run))
+        ax.set_xlabel("Number of agents N")
+        ax.set_ylabel(f"{what} per episode (mean over s)")
+        ax.legend(title="policy (surveillance)")
+        ax.set_title(title or f"{what[0].upper() + what[1:]}: DQN against baselines")
     return fig
 
 

@@ -1,0 +1,67 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#   kernelspec:
+#     display_name: Python 3 (ipykernel)
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 04 — Pareto analysis of the grid (F3)
+#
+# Capacity score N / max N against safety score 1 − (weighted LOS events per episode) / max,
+# collisions weighted as `analysis.collision_weight` LOS events (SPEC §14 [A]); the front keeps
+# ties. Computed by `aamrepro.analysis.pareto_scores`; the paper's set (claim C8) is shown
+# beside ours.
+
+# %% tags=["parameters"]
+params_file = ""  # params.yaml of the pipeline; empty: package defaults
+overrides = {}  # nested config values laid over params_file
+eval_dir = "runs/smoke/data/eval/dqn"  # tables of 03_evaluate_grid
+analysis_dir = "runs/smoke/data/analysis"  # pareto.csv / .md
+figures_dir = "runs/smoke/figures"  # F3
+metrics_file = "runs/smoke/data/metrics/pareto.json"  # DVC metrics
+
+# %%
+from pathlib import Path
+
+from IPython.display import Image, display
+
+from aamrepro import analysis, plots
+from aamrepro.evaluate import load_tables
+
+cfg, pipeline = plots.notebook_config(params_file, overrides)
+if not (Path(eval_dir) / "scenarios.parquet").is_file():
+    raise FileNotFoundError(f"{eval_dir} holds no evaluation tables: run 03_evaluate_grid first")
+res = load_tables(eval_dir)
+scores = analysis.pareto_scores(res.scenarios, cfg.analysis.collision_weight)
+plots.write_table(scores, Path(analysis_dir) / "pareto",
+                  title="Pareto scores of every scenario (SPEC §14)")
+scores.sort_values(["pareto", "capacity"], ascending=False).head(12)
+
+# %% [markdown]
+# ## F3: Pareto plot
+
+# %%
+fig = plots.plot_pareto(scores)
+paths = plots.save_figure(fig, Path(figures_dir) / "F3_pareto")
+display(Image(filename=str(paths[0]), width=650))
+
+# %%
+PAPER_PARETO = [(4, 175.0), (6, 150.0), (16, 150.0), (18, 150.0), (20, 150.0), (24, 150.0)]
+ours = analysis.pareto_set(scores)
+metrics = {
+    "pareto_set": [[n, s] for n, s in ours],
+    "n_pareto": len(ours),
+    "paper_pareto_set": [[n, s] for n, s in PAPER_PARETO],
+    "shared_with_paper": len(set(ours) & set(PAPER_PARETO)),
+    "collision_weight": cfg.analysis.collision_weight,
+}
+plots.write_json(metrics, metrics_file)
+metrics

@@ -1,0 +1,87 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#   kernelspec:
+#     display_name: Python 3 (ipykernel)
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 05 — Testing stability of the Pareto configurations (F10, T5)
+#
+# For every Pareto-optimal configuration of `04_pareto`: the 50 test-episode rewards, their
+# mean, sample std (ddof = 1) and coefficient of variation; stable if CV < 10 %
+# (`aamrepro.analysis.stability_table`), beside the paper's Table tab:testing_reward_stability.
+
+# %% tags=["parameters"]
+params_file = ""  # params.yaml of the pipeline; empty: package defaults
+overrides = {}  # nested config values laid over params_file
+eval_dir = "runs/smoke/data/eval/dqn"  # tables of 03_evaluate_grid
+analysis_dir = "runs/smoke/data/analysis"  # reads pareto.csv, writes stability.csv
+figures_dir = "runs/smoke/figures"  # F10 and T5
+metrics_file = "runs/smoke/data/metrics/stability.json"  # DVC metrics
+plots_file = "runs/smoke/data/plots/test_rewards.csv"  # DVC plots data (episode rewards)
+
+# %%
+from pathlib import Path
+
+import pandas as pd
+from IPython.display import Image, display
+
+from aamrepro import analysis, plots
+from aamrepro.evaluate import load_tables
+
+cfg, pipeline = plots.notebook_config(params_file, overrides)
+if not (Path(eval_dir) / "scenarios.parquet").is_file():
+    raise FileNotFoundError(f"{eval_dir} holds no evaluation tables: run 03_evaluate_grid first")
+res = load_tables(eval_dir)
+pareto = pd.read_csv(Path(analysis_dir) / "pareto.csv")
+pset = analysis.pareto_set(pareto)
+keys = pd.DataFrame(pset, columns=["n_agents", "separation_m"])
+eps = res.episodes.merge(keys, on=["n_agents", "separation_m"], how="inner")
+print("Pareto configurations:", pset)
+
+# %% [markdown]
+# ## T5: stability table
+
+# %%
+st = analysis.stability_table(eps, cv_threshold=cfg.analysis.cv_threshold)
+plots.write_table(st, Path(analysis_dir) / "stability", title="Testing-reward stability")
+t5 = plots.table_stability(st, cv_threshold=cfg.analysis.cv_threshold)
+plots.write_table(t5, Path(figures_dir) / "T5_stability",
+                  title="T5 Testing reward stability (CV = std / |mean|, ddof = 1)")
+t5
+
+# %% [markdown]
+# ## F10: testing reward per episode with a moving average
+
+# %%
+fig = plots.plot_test_rewards(eps, configs=pset, window=cfg.analysis.test_ma_window)
+paths = plots.save_figure(fig, Path(figures_dir) / "F10_test_reward")
+display(Image(filename=str(paths[0]), width=800))
+
+# %%
+curve = eps[["n_agents", "separation_m", "episode", "reward"]].copy()
+curve["config"] = [plots.scenario_label(n, s) for n, s in zip(curve["n_agents"],
+                                                            curve["separation_m"])]
+curve["moving_average"] = curve.groupby("config")["reward"].transform(
+    lambda r: pd.Series(analysis.moving_average(r.to_numpy(float), cfg.analysis.test_ma_window),
+                        index=r.index))
+Path(plots_file).parent.mkdir(parents=True, exist_ok=True)
+curve.to_csv(plots_file, index=False)
+metrics = {
+    "configs": len(st),
+    "cv_min_pct": float(100 * st["cv_abs"].min()),
+    "cv_max_pct": float(100 * st["cv_abs"].max()),
+    "all_stable": bool(st["stable"].all()),
+    "reward_mean_min": float(st["mean"].min()),
+    "reward_mean_max": float(st["mean"].max()),
+}
+plots.write_json(metrics, metrics_file)
+metrics

@@ -1,0 +1,99 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#   kernelspec:
+#     display_name: Python 3 (ipykernel)
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 06 — Action use in SAFE vs LOS states and LOS durations (F4, F8)
+#
+# Over the per-step records of the Pareto configurations (`steps` of `03_evaluate_grid`):
+# the share of each action class among agent-steps in which the agent was SAFE or in LOS
+# when it chose the action (claims C5, C6), the mean observed-risk reduction by class (C7),
+# and the LOS pair events of each Pareto configuration by duration bin (C4). All numbers come
+# from `aamrepro.analysis`.
+
+# %% tags=["parameters"]
+params_file = ""  # params.yaml of the pipeline; empty: package defaults
+overrides = {}  # nested config values laid over params_file
+eval_dir = "runs/smoke/data/eval/dqn"  # tables of 03_evaluate_grid
+analysis_dir = "runs/smoke/data/analysis"  # reads pareto.csv; writes shares, risk, bins
+figures_dir = "runs/smoke/figures"  # F4 and F8
+metrics_file = "runs/smoke/data/metrics/actions_los.json"  # DVC metrics
+
+# %%
+from pathlib import Path
+
+import pandas as pd
+from IPython.display import Image, display
+
+from aamrepro import analysis, plots
+from aamrepro.evaluate import load_tables
+
+cfg, pipeline = plots.notebook_config(params_file, overrides)
+if not (Path(eval_dir) / "scenarios.parquet").is_file():
+    raise FileNotFoundError(f"{eval_dir} holds no evaluation tables: run 03_evaluate_grid first")
+res = load_tables(eval_dir)
+out, figures = Path(analysis_dir), Path(figures_dir)
+pset = analysis.pareto_set(pd.read_csv(out / "pareto.csv"))
+keys = pd.DataFrame(pset, columns=["n_agents", "separation_m"])
+steps = res.steps.merge(keys, on=["n_agents", "separation_m"], how="inner")
+events = res.events.merge(keys, on=["n_agents", "separation_m"], how="inner")
+print(f"{len(steps):,} agent-steps and {len(events):,} pair events in {len(pset)} Pareto configurations")
+
+# %% [markdown]
+# ## F4: action shares, SAFE vs LOS
+
+# %%
+shares = analysis.action_shares(steps)
+plots.write_table(shares, out / "action_shares", title="Action-class shares in SAFE and LOS agent-steps")
+fig = plots.plot_action_shares(shares)
+paths = plots.save_figure(fig, figures / "F4_action_shares")
+display(Image(filename=str(paths[0]), width=650))
+shares.pivot(index="action_class", columns="state", values="share")
+
+# %% [markdown]
+# ## Observed-risk reduction by action class (claim C7)
+
+# %%
+risk = analysis.risk_reduction(steps)
+plots.write_table(risk, out / "risk_reduction", title="Mean observed-risk reduction by action class")
+risk
+
+# %% [markdown]
+# ## F8: LOS-event frequency and duration
+
+# %%
+hist = analysis.duration_histogram(events, edges=cfg.analysis.duration_bins,
+                                   by=("n_agents", "separation_m"), index=keys)
+labels = analysis.duration_bin_labels(cfg.analysis.duration_bins)
+plots.write_table(hist, out / "duration_bins", title="LOS events by duration bin")
+fig = plots.plot_los_duration(hist, labels=labels)
+paths = plots.save_figure(fig, figures / "F8_los_duration")
+display(Image(filename=str(paths[0]), width=650))
+hist
+
+# %%
+share = {f"{st.lower()}_{c}": float(v) for st, c, v in
+         zip(shares["state"], shares["action_class"], shares["share"].fillna(0.0))}
+red = dict(zip(risk["action_class"], risk["mean_reduction"]))
+first_bin_largest = [bool(r[labels[0]] >= max(r[b] for b in labels[1:]))
+                     for _, r in hist.iterrows() if r["total"] > 0]
+metrics = {
+    "shares": share,
+    "landing_actions": int((steps["action_class"] == "landing").sum()),
+    "risk_reduction_turn": red.get("turn"),
+    "risk_reduction_vertical": red.get("vertical"),
+    "first_bin_largest_in_every_config": bool(all(first_bin_largest)) if first_bin_largest else None,
+    "los_events_pareto": int(hist["total"].sum()),
+}
+plots.write_json(metrics, metrics_file)
+metrics

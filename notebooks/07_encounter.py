@@ -1,0 +1,108 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#   kernelspec:
+#     display_name: Python 3 (ipykernel)
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 07 — A representative two-agent LOS encounter (F5, F6, F7)
+#
+# Picked automatically (`aamrepro.analysis.select_encounter`): the longest LOS event that was
+# resolved before the episode ended, with no collision of either aircraft, among the Pareto
+# runs. Its two aircraft's trajectories (circles maintain, triangles speed control, stars
+# turn), speeds and pairwise distance against D_min and D_col.
+
+# %% tags=["parameters"]
+params_file = ""  # params.yaml of the pipeline; empty: package defaults
+overrides = {}  # nested config values laid over params_file
+eval_dir = "runs/smoke/data/eval/dqn"  # tables of 03_evaluate_grid
+analysis_dir = "runs/smoke/data/analysis"  # reads pareto.csv; writes encounter.csv
+figures_dir = "runs/smoke/figures"  # F5, F6, F7
+metrics_file = "runs/smoke/data/metrics/encounter.json"  # DVC metrics
+margin_s = 10  # steps shown before the LOS starts and after it ends
+
+# %%
+from pathlib import Path
+
+import pandas as pd
+from IPython.display import Image, display
+
+from aamrepro import analysis, plots
+from aamrepro.evaluate import load_tables
+
+cfg, pipeline = plots.notebook_config(params_file, overrides)
+if not (Path(eval_dir) / "scenarios.parquet").is_file():
+    raise FileNotFoundError(f"{eval_dir} holds no evaluation tables: run 03_evaluate_grid first")
+res = load_tables(eval_dir)
+out, figures = Path(analysis_dir), Path(figures_dir)
+pset = analysis.pareto_set(pd.read_csv(out / "pareto.csv"))
+event = analysis.select_encounter(res.events, res.steps, scenarios=pset)
+how = "longest resolved LOS event without collision in the Pareto runs"
+if event is None:  # no resolved LOS at all: fall back to any LOS event of the recorded runs
+    los = res.events[res.events["kind"] == "los"].merge(
+        res.steps[["n_agents", "separation_m", "episode"]].drop_duplicates(),
+        on=["n_agents", "separation_m", "episode"])
+    if los.empty:
+        raise RuntimeError("no LOS event in the recorded (Pareto) runs: nothing to show")
+    event = los.sort_values(["duration_s", "min_distance_m"], ascending=[False, False]).iloc[0]
+    how = "longest LOS event of the recorded runs (none was resolved without collision)"
+print(how)
+event
+
+# %%
+enc = analysis.encounter_steps(res.steps, event)
+t0 = int(event["start"]) - margin_s
+t1 = int(event["start"]) + int(event["duration_s"] / cfg.env.dynamics.dt_s) + margin_s
+enc = enc[(enc["t"] >= t0) & (enc["t"] <= t1)]
+plots.write_table(enc, out / "encounter", title="Two-agent encounter: step records")
+labels = [f"Agent A (#{int(event['i'])}, {event['type_i']})",
+          f"Agent B (#{int(event['j'])}, {event['type_j']})"]
+scenario = plots.scenario_label(event["n_agents"], event["separation_m"])
+print(scenario, "episode", int(event["episode"]))
+
+# %% [markdown]
+# ## F5: trajectories
+
+# %%
+fig = plots.plot_encounter_trajectories(enc, labels=labels,
+                                        title=f"Two-agent LOS encounter ({scenario}): trajectories")
+paths = plots.save_figure(fig, figures / "F5_encounter_trajectories")
+display(Image(filename=str(paths[0]), width=500))
+
+# %% [markdown]
+# ## F6: speeds and actions
+
+# %%
+fig = plots.plot_encounter_speeds(enc, labels=labels,
+                                  title=f"Two-agent LOS encounter ({scenario}): speeds and actions")
+paths = plots.save_figure(fig, figures / "F6_encounter_speeds")
+display(Image(filename=str(paths[0]), width=650))
+
+# %% [markdown]
+# ## F7: pairwise distance
+
+# %%
+fig = plots.plot_encounter_distance(enc, threshold_m=float(event["threshold_m"]),
+                                    collision_m=cfg.env.safety.d_col_m,
+                                    title=f"Two-agent LOS encounter ({scenario}): pairwise distance")
+paths = plots.save_figure(fig, figures / "F7_encounter_distance")
+display(Image(filename=str(paths[0]), width=650))
+
+# %%
+metrics = {
+    "selection": how,
+    "n_agents": int(event["n_agents"]), "separation_m": float(event["separation_m"]),
+    "episode": int(event["episode"]), "i": int(event["i"]), "j": int(event["j"]),
+    "start": int(event["start"]), "duration_s": float(event["duration_s"]),
+    "min_distance_m": float(event["min_distance_m"]), "threshold_m": float(event["threshold_m"]),
+}
+plots.write_json(metrics, metrics_file)
+metrics

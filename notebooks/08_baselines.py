@@ -1,0 +1,93 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#   kernelspec:
+#     display_name: Python 3 (ipykernel)
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 08 — Baselines the paper never ran
+#
+# The same grid, seeds and degraded observations as `03_evaluate_grid`, with the policies of
+# `aamrepro.baselines`: maintain-only, uniform random and the geometric (MVP-style) resolver;
+# and the trained DQNs under the `ideal` surveillance preset, to measure what the degradation
+# costs. Literature metrics (LOS severity, zero-LOS episode share, collisions per 1,000
+# flight hours) from `aamrepro.analysis.literature_metrics`.
+
+# %% tags=["parameters"]
+params_file = ""  # params.yaml of the pipeline; empty: package defaults
+overrides = {"evaluate": {"densities": [4, 8], "separations_m": [150.0, 300.0], "episodes": 3, "workers": 1}}  # smoke size; the pipeline passes {}
+train_dir = "runs/smoke/data/train"  # policies of 02_train
+eval_dir = "runs/smoke/data/eval/dqn"  # the DQN grid of 03_evaluate_grid
+baselines_dir = "runs/smoke/data/baselines"  # one folder of tables per run
+analysis_dir = "runs/smoke/data/analysis"  # policy_comparison.csv / .md
+figures_dir = "runs/smoke/figures"  # comparison figure
+metrics_file = "runs/smoke/data/metrics/baselines.json"  # DVC metrics
+baselines = ["maintain", "random", "geometric"]  # aamrepro.baselines.BASELINES
+dqn_ideal = True  # also evaluate the DQNs under ideal surveillance
+progress = False  # tqdm progress bar
+
+# %%
+from pathlib import Path
+
+import pandas as pd
+from IPython.display import Image, display
+
+from aamrepro import analysis, plots
+from aamrepro.baselines import make_policy
+from aamrepro.evaluate import evaluate, load_tables
+
+cfg, pipeline = plots.notebook_config(params_file, overrides)
+root, train = Path(baselines_dir), Path(train_dir)
+if not (Path(eval_dir) / "scenarios.parquet").is_file():
+    raise FileNotFoundError(f"{eval_dir} holds no evaluation tables: run 03_evaluate_grid first")
+runs = {"dqn": load_tables(eval_dir)}
+for name in baselines:
+    runs[name] = evaluate(make_policy(name, cfg.env), cfg, record_steps=None, progress=progress,
+                          policy_name=name, out_dir=root / name)
+if dqn_ideal:
+    dqn = make_policy("dqn", cfg.env, uav_path=train / "policy_uav.pt",
+                      evtol_path=train / "policy_evtol.pt")
+    runs["dqn_ideal"] = evaluate(dqn, cfg, surveillance="ideal", record_steps=None,
+                                 progress=progress, policy_name="dqn", out_dir=root / "dqn_ideal")
+list(runs)
+
+# %% [markdown]
+# ## Policy comparison over the whole grid
+
+# %%
+scenarios = pd.concat([r.scenarios for r in runs.values()], ignore_index=True)
+episodes = pd.concat([r.episodes for r in runs.values()], ignore_index=True)
+events = pd.concat([r.events for r in runs.values()], ignore_index=True)
+lit = analysis.literature_metrics(scenarios, episodes, events, dt=cfg.env.dynamics.dt_s,
+                                  by=analysis.RUN_KEYS)
+totals = (scenarios[scenarios["type"] == "all"]
+          .groupby(list(analysis.RUN_KEYS))[["episodes", "los_events", "collisions",
+                                              "out_of_corridor_events"]].sum().reset_index())
+totals["los_events_per_episode"] = totals["los_events"] / totals["episodes"]
+reward = episodes.groupby(list(analysis.RUN_KEYS))["reward"].mean().rename("reward_mean")
+comparison = totals.merge(lit.drop(columns=["collisions", "los_events"]), on=list(analysis.RUN_KEYS)).merge(
+    reward.reset_index(), on=list(analysis.RUN_KEYS))
+plots.write_table(comparison, Path(analysis_dir) / "policy_comparison",
+                  title="DQN against baselines and ideal surveillance (whole grid)")
+comparison
+
+# %%
+fig = plots.plot_policy_comparison(scenarios)
+paths = plots.save_figure(fig, Path(figures_dir) / "X1_policy_comparison")
+display(Image(filename=str(paths[0]), width=650))
+
+# %%
+metrics = {f"{p}_{s}": {"los_events_per_episode": float(r["los_events_per_episode"]),
+                         "collisions": int(r["collisions"]), "reward_mean": float(r["reward_mean"])}
+           for p, s, r in zip(comparison["policy"], comparison["surveillance"],
+                              comparison.to_dict("records"))}
+plots.write_json(metrics, metrics_file)
+metrics
