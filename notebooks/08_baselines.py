@@ -30,7 +30,7 @@ baselines_dir = "runs/smoke/data/baselines"  # one folder of tables per run
 analysis_dir = "runs/smoke/data/analysis"  # policy_comparison.csv / .md
 figures_dir = "runs/smoke/figures"  # comparison figure
 metrics_file = "runs/smoke/data/metrics/baselines.json"  # DVC metrics
-baselines = ["maintain", "random", "geometric"]  # aamrepro.baselines.BASELINES
+baselines = "maintain,random,geometric"  # comma-separated names of aamrepro.baselines.BASELINES
 dqn_ideal = True  # also evaluate the DQNs under ideal surveillance
 progress = False  # tqdm progress bar
 
@@ -49,7 +49,7 @@ root, train = Path(baselines_dir), Path(train_dir)
 if not (Path(eval_dir) / "scenarios.parquet").is_file():
     raise FileNotFoundError(f"{eval_dir} holds no evaluation tables: run 03_evaluate_grid first")
 runs = {"dqn": load_tables(eval_dir)}
-for name in baselines:
+for name in [b.strip() for b in baselines.split(",") if b.strip()]:
     runs[name] = evaluate(make_policy(name, cfg.env), cfg, record_steps=None, progress=progress,
                           policy_name=name, out_dir=root / name)
 if dqn_ideal:

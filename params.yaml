@@ -1,0 +1,153 @@
+# Parameters of the DVC pipeline (dvc.yaml) at paper scale.
+#
+# The sections env / dqn / train / evaluate / analysis are aamrepro.config.Config, field by
+# field (unknown keys are errors; `python -c "import aamrepro.config as c; [print(r) for r in
+# c.describe()]"` documents every field with its unit, source and allowed range). The values
+# below are the package defaults, i.e. the paper's values and the SPEC's documented
+# assumptions [A] (docs/deviations.md). `pipeline:` holds notebook-only values that are not
+# part of Config.
+#
+# Change a value here (or `dvc exp run -S train.episodes=5000`) and `dvc repro` re-runs only
+# the stages that depend on it. The fast profile (params-fast.yaml, scripts/fast_profile.sh)
+# lays a few smaller values over this file.
+env:
+  corridor:
+    entry_lat_deg: 41.15
+    entry_lon_deg: -81.36
+    bearing_deg: 0.0
+    length_m: 2000.0
+    lane_width_m: 50.0
+    lane_height_m: 50.0
+    lane_gap_m: 0.0
+    uav_layer_z_m: 150.0
+    evtol_layer_z_m: 450.0
+  traffic:
+    train_count_min: 4
+    train_count_max: 18
+    buffer_m: 300.0
+    min_spacing_m: 300.0
+    start_offset_m: 100.0
+    jitter_m: 20.0
+    speed_factor_min: 0.9
+    speed_factor_max: 1.1
+    energy_ratio_min: 0.6
+    energy_ratio_max: 1.0
+    lane_assignment: round_robin
+  dynamics:
+    dt_s: 1.0
+    speed_rates: [-0.05, -0.1, -0.15, -0.2, 0.05, 0.1, 0.15, 0.2]
+    speed_min_factor: 0.5
+    speed_max_factor: 1.5
+  process_noise:
+    drag_coef: 0.01
+    sigma_wind_mps: 0.5
+    sigma_actuator: 0.02
+    sigma_model_mps: 0.1
+  surveillance:
+    sigma_pos_self_m: 5.0
+    sigma_pos_neighbor_m: 10.0
+    sigma_speed_mps: 0.2
+    sigma_heading_deg: 1.0
+    sigma_gamma_deg: 0.5
+    sigma_energy_rel: 0.01
+    tau_max_s: 0.5
+    p_dropout: 0.05
+  sensing:
+    k_neighbors: 3
+    r_local_m: 1500.0
+    include_separation: false
+  safety:
+    d_col_m: 10.0
+    train_dmin_min_m: 150.0
+    train_dmin_max_m: 350.0
+    collision_ends_flight: true
+  reward:
+    w_alignment: 1.5
+    in_lane: 0.2
+    out_of_lane: -1.0
+    los_penalty: 10.0
+    collision_penalty: 30.0
+    valid_exit_in_lane: true
+  uav:
+    name: uav
+    nominal_speed_mps: 7.0
+    bank_angle_deg: 20.0
+    gamma_max_deg: 10.0
+    gamma_step_deg: -3.0
+    layer_z_m: 150.0
+    mass_kg: 4.9
+    n_rotors: 4
+    rotor_radius_m: 0.2675
+    energy_max_j: 1260000.0
+    air_density: 1.225
+    profile_drag_coef: 0.012
+    solidity: 0.05
+    thrust_coef: 0.005
+    induced_k: 0.1
+    s_fp_par_m2: 0.0038
+    s_fp_perp_m2: 0.0056
+    gravity: 9.80665
+  evtol:
+    name: evtol
+    nominal_speed_mps: 26.0
+    bank_angle_deg: 15.0
+    gamma_max_deg: 15.0
+    gamma_step_deg: 3.0
+    layer_z_m: 450.0
+    mass_kg: 600.0
+    n_rotors: 16
+    rotor_radius_m: 0.8
+    energy_max_j: 61200000.0
+    air_density: 1.225
+    profile_drag_coef: 0.012
+    solidity: 0.05
+    thrust_coef: 0.005
+    induced_k: 0.1
+    s_fp_par_m2: 0.0625
+    s_fp_perp_m2: 0.125
+    gravity: 9.80665
+  horizon: 50
+dqn:
+  hidden: [128, 128]
+  n_actions: 14
+  lr: 0.0001
+  gamma: 0.99
+  batch_size: 64
+  buffer_capacity: 50000
+  learning_starts: 1000
+  train_every: 1
+  target_sync_episodes: 50
+  eps_start: 1.0
+  eps_min: 0.05
+  eps_decay: 0.9995
+  grad_clip: 0.0
+train:
+  episodes: 20000
+  seed: 42
+  checkpoint_every: 1000
+  parallel_episodes: 1
+  surveillance: paper
+  torch_threads: 1
+  convergence_window: 100
+  convergence_lag: 10
+  convergence_tol: 0.03
+evaluate:
+  densities: [4, 6, 8, 10, 12, 14, 16, 18, 20, 24]
+  separations_m: [150.0, 175.0, 200.0, 225.0, 250.0, 275.0, 300.0, 325.0, 350.0]
+  episodes: 50
+  seed: 20260000
+  workers: 2
+analysis:
+  collision_weight: 10.0
+  cv_threshold: 0.1
+  duration_bins: [1, 3, 5]
+  test_ma_window: 5
+
+# Notebook-only values (not aamrepro.config fields); dvc.yaml passes them to papermill.
+pipeline:
+  surveillance: paper            # observation preset of the main evaluation grid (03)
+  baselines: maintain,random,geometric   # baseline policies evaluated on the grid (08)
+  dqn_ideal: true                # also evaluate the trained DQNs under ideal surveillance (08)
+  encounter_margin_s: 10         # steps shown before / after the representative LOS event (07)
+  corridor_sample_n_agents: 12   # aircraft of the sampled traffic drawn in F1 (01)
+  corridor_sample_seed: 0        # seed of that sample (01)
