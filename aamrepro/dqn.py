@@ -1,0 +1,566 @@
+"""Deep Q-learning for the two aircraft types (SPEC §12, paper §DQN Architecture, §Training).
+
+Read top to bottom, as in CleanRL:
+
+1. :func:`epsilon` -- the exploration schedule eps_e = max(eps_min, eps0 * beta^e)
+   (eq:epsilon_decay).
+2. :class:`QNetwork` -- the reference policy module, MLP 28 -> 128 -> 128 -> 14 with ReLU
+   (tab:dqn_architecture, SPEC §8 [X1]) and the fixed per-type input scaling of SPEC §7 as a
+   non-trainable buffer ``obs_scale`` multiplied on the input. This is what is saved, loaded and
+   evaluated.
+3. :class:`ReplayBuffer` -- a preallocated ring buffer of (S, a, r, S', d) transitions
+   (eq:replay_transition), filled many agents at a time, sampled uniformly from an explicit
+   ``numpy.random.Generator``.
+4. :class:`DQNLearner` -- K independent DQNs (here K = 2: UAV and eVTOL) whose parameters are
+   stacked so that one batched matmul serves both; the update minimises the squared TD error
+   (eq:dqn_training_loss) against the target network (eq:dqn_training_target), with y = r for
+   terminal transitions (eq:terminal_target); Adam, lr 1e-4, gamma 0.99, batch 64.
+5. Batched greedy / epsilon-greedy action selection (eq:greedy_action, eq:epsilon_greedy), in
+   numpy on live views of the weights (no copy, never stale).
+
+Why the learner is not two ``nn.Module`` + ``torch.optim.Adam`` pairs: the paper's training is
+2 million gradient steps of a tiny network, where per-op and autograd overheads dominate. The
+learner therefore
+
+* keeps policy k's parameters as row k of one (K, P) tensor, so every layer is one ``bmm`` for
+  all policies; rows never interact (each row's loss depends only on its own parameters, and the
+  total loss is the sum of the per-policy mean losses), so this is *exactly* K independent DQNs;
+* writes the backward pass of the 3-layer MLP by hand (four matmuls and two ReLU masks per
+  policy) into a preallocated gradient tensor, instead of building an autograd graph per step;
+* runs Adam through the kernel behind ``torch.optim.Adam(fused=True)`` with one state (moments
+  and step count) per policy row; a policy that is not learning yet (its buffer holds fewer
+  than ``learning_starts`` transitions) is left out of the Adam call, so neither its weights nor
+  its Adam state move -- precisely what an independent optimiser that is not stepped does.
+
+``tests/test_dqn.py`` checks the equivalence against two plain ``nn.Module`` DQNs with
+``torch.optim.Adam`` on the same batches, to float tolerance.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from aamrepro.config import DQNConfig
+
+__all__ = [
+    "OBS_DIM",
+    "epsilon",
+    "QNetwork",
+    "ReplayBuffer",
+    "DQNLearner",
+    "numpy_forward",
+    "save_policy",
+    "load_policy",
+    "denormals_flushed",
+]
+
+#: d_s of SPEC §7 (7 self features + K = 3 neighbours x 7).
+OBS_DIM = 28
+
+
+@contextlib.contextmanager
+def denormals_flushed() -> Iterator[None]:
+    """Flush subnormal floats to zero (CPU FTZ/DAZ) inside the block, then restore the default.
+
+    Adam's moments of parameters whose gradient is often exactly zero (dead ReLUs, always-zero
+    inputs) decay geometrically into the subnormal range, where x86 arithmetic is ~100x slower;
+    a 2,000-update run then takes minutes instead of seconds. Flushing them changes values only
+    below 1.2e-38 and keeps every run deterministic. PyTorch's default (off) is restored.
+    """
+    torch.set_flush_denormal(True)
+    try:
+        yield
+    finally:
+        torch.set_flush_denormal(False)
+
+
+# --------------------------------------------------------------------------------------------
+# 1. Exploration schedule
+# --------------------------------------------------------------------------------------------
+def epsilon(episode: int | np.ndarray, cfg: DQNConfig) -> float | np.ndarray:
+    """eps_e = max(eps_min, eps0 * beta^e) (eq:epsilon_decay).
+
+    ``episode`` is the paper's 1-based index e = 1, ..., N_ep (eq:training_episode_index), so
+    the first episode already explores with eps0 * beta.
+    """
+    e = np.asarray(episode, dtype=np.float64)
+    if np.any(e < 1):
+        raise ValueError(f"episode = {episode!r}; the paper's index starts at 1 "
+                         "(eq:training_episode_index)")
+    eps = np.maximum(cfg.eps_min, cfg.eps_start * np.power(cfg.eps_decay, e))
+    return float(eps) if eps.ndim == 0 else eps
+
+
+# --------------------------------------------------------------------------------------------
+# 2. Q-network (reference module; what is saved and evaluated)
+# --------------------------------------------------------------------------------------------
+class QNetwork(nn.Module):
+    """Q(S, .; theta): obs -> 14 Q-values (eq:q_function, eq:dqn_mapping, tab:dqn_architecture).
+
+    ``obs_scale`` is the fixed per-type input scaling of SPEC §7 [A] (positions / L_c,
+    velocities / V0, energy / E_max, tau / tau_max), a registered *buffer*: it travels with the
+    state_dict but is never trained. The network sees ``obs * obs_scale``; callers pass raw
+    SI observations.
+    """
+
+    def __init__(self, obs_scale: np.ndarray | torch.Tensor | None = None,
+                 obs_dim: int = OBS_DIM, hidden: Sequence[int] = (128, 128),
+                 n_actions: int = 14) -> None:
+        super().__init__()
+        scale = torch.ones(obs_dim) if obs_scale is None else torch.as_tensor(
+            np.asarray(obs_scale, dtype=np.float32))
+        if scale.shape != (obs_dim,):
+            raise ValueError(f"obs_scale has shape {tuple(scale.shape)}; expected ({obs_dim},)")
+        self.register_buffer("obs_scale", scale.clone())
+        sizes = [obs_dim, *hidden, n_actions]
+        layers: list[nn.Module] = []
+        for i in range(len(sizes) - 1):
+            layers.append(nn.Linear(sizes[i], sizes[i + 1]))
+            if i < len(sizes) - 2:
+                layers.append(nn.ReLU())
+        self.net = nn.Sequential(*layers)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.net(obs * self.obs_scale)
+
+    @property
+    def linears(self) -> list[nn.Linear]:
+        return [m for m in self.net if isinstance(m, nn.Linear)]
+
+
+def numpy_forward(weights: Sequence[np.ndarray], biases: Sequence[np.ndarray],
+                  obs_scale: np.ndarray, obs: np.ndarray) -> np.ndarray:
+    """The Q-network in numpy: ``weights[l]`` is (in, out) (``x @ W``), ReLU between layers.
+
+    Small-batch inference (a dozen agents per step) is several times cheaper in numpy than
+    through torch's dispatcher; results equal :class:`QNetwork` to float tolerance.
+    """
+    h = np.asarray(obs, dtype=np.float32) * obs_scale
+    last = len(weights) - 1
+    for i, (w, b) in enumerate(zip(weights, biases)):
+        h = h @ w
+        h += b
+        if i < last:
+            np.maximum(h, 0.0, out=h)
+    return h
+
+
+def save_policy(path: str | Path, net: QNetwork, **extra: Any) -> None:
+    """Write a policy file: ``state_dict``, ``obs_scale``, architecture and ``extra`` (e.g. the
+    config dict it was trained under). Atomic: written beside ``path`` and renamed."""
+    hidden = [m.out_features for m in net.linears[:-1]]
+    payload = {"state_dict": net.state_dict(), "obs_scale": net.obs_scale.clone(),
+               "obs_dim": net.linears[0].in_features, "hidden": hidden,
+               "n_actions": net.linears[-1].out_features, **extra}
+    atomic_torch_save(payload, path)
+
+
+def load_policy(path: str | Path) -> QNetwork:
+    """Read a file written by :func:`save_policy` into a :class:`QNetwork` in eval mode."""
+    payload = torch.load(Path(path), map_location="cpu", weights_only=True)
+    net = QNetwork(payload["obs_scale"], obs_dim=int(payload["obs_dim"]),
+                   hidden=tuple(int(h) for h in payload["hidden"]),
+                   n_actions=int(payload["n_actions"]))
+    net.load_state_dict(payload["state_dict"])
+    return net.eval()
+
+
+def atomic_torch_save(obj: Any, path: str | Path) -> None:
+    """``torch.save`` to a temporary file in the same directory, then ``os.replace``: a reader
+    never sees a half-written file, and a crash leaves the previous version intact."""
+    import os
+    import tempfile
+
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            torch.save(obj, fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+# --------------------------------------------------------------------------------------------
+# 3. Replay buffer
+# --------------------------------------------------------------------------------------------
+class ReplayBuffer:
+    """Preallocated ring buffer of transitions (S, a, r, S', d) (eq:replay_transition).
+
+    ``terminal`` is d: True only when the agent's flight ended in that step (landing, exit,
+    collision, energy); a transition cut by the horizon T is stored with terminal False so that
+    it bootstraps (SPEC §11 [A]). When full, the oldest transitions are overwritten.
+    """
+
+    def __init__(self, capacity: int, obs_dim: int = OBS_DIM) -> None:
+        if capacity < 1:
+            raise ValueError(f"capacity = {capacity}; must be >= 1")
+        self.capacity = int(capacity)
+        self.obs_dim = int(obs_dim)
+        self.obs = np.zeros((capacity, obs_dim), dtype=np.float32)
+        self.next_obs = np.zeros((capacity, obs_dim), dtype=np.float32)
+        self.action = np.zeros(capacity, dtype=np.int64)
+        self.reward = np.zeros(capacity, dtype=np.float32)
+        self.terminal = np.zeros(capacity, dtype=bool)
+        self.pos = 0  # next slot to write
+        self.size = 0  # filled slots
+
+    def __len__(self) -> int:
+        return self.size
+
+    def add_batch(self, obs: np.ndarray, action: np.ndarray, reward: np.ndarray,
+                  next_obs: np.ndarray, terminal: np.ndarray) -> None:
+        """Append n transitions at once (all agents of one type in one step), oldest first."""
+        action = np.asarray(action).reshape(-1)
+        n = action.shape[0]
+        if n == 0:
+            return
+        obs = np.asarray(obs, dtype=np.float32).reshape(n, self.obs_dim)
+        next_obs = np.asarray(next_obs, dtype=np.float32).reshape(n, self.obs_dim)
+        reward = np.asarray(reward, dtype=np.float32).reshape(n)
+        terminal = np.asarray(terminal, dtype=bool).reshape(n)
+        if n > self.capacity:  # only the newest `capacity` survive; write just those
+            skip = n - self.capacity
+            self.pos = (self.pos + skip) % self.capacity
+            self.size = self.capacity
+            obs, action, reward = obs[skip:], action[skip:], reward[skip:]
+            next_obs, terminal = next_obs[skip:], terminal[skip:]
+            n = self.capacity
+        idx = (self.pos + np.arange(n)) % self.capacity
+        self.obs[idx] = obs
+        self.action[idx] = action
+        self.reward[idx] = reward
+        self.next_obs[idx] = next_obs
+        self.terminal[idx] = terminal
+        self.pos = int((self.pos + n) % self.capacity)
+        self.size = int(min(self.size + n, self.capacity))
+
+    def sample_indices(self, rng: np.random.Generator, batch_size: int) -> np.ndarray:
+        """Uniform indices into the filled part, with replacement (as CleanRL / SB3 sample)."""
+        if self.size == 0:
+            raise ValueError("cannot sample from an empty replay buffer")
+        return rng.integers(0, self.size, size=batch_size)
+
+    def state_dict(self) -> dict[str, Any]:
+        """Only the filled part is stored (a checkpoint early in training stays small)."""
+        n = self.size
+        return {"capacity": self.capacity, "obs_dim": self.obs_dim, "pos": self.pos,
+                "size": n, "obs": torch.from_numpy(self.obs[:n].copy()),
+                "next_obs": torch.from_numpy(self.next_obs[:n].copy()),
+                "action": torch.from_numpy(self.action[:n].copy()),
+                "reward": torch.from_numpy(self.reward[:n].copy()),
+                "terminal": torch.from_numpy(self.terminal[:n].copy())}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        if int(state["capacity"]) != self.capacity or int(state["obs_dim"]) != self.obs_dim:
+            raise ValueError(f"buffer state is for capacity {state['capacity']} / obs_dim "
+                             f"{state['obs_dim']}, not {self.capacity} / {self.obs_dim}")
+        n = int(state["size"])
+        for name in ("obs", "next_obs", "action", "reward", "terminal"):
+            arr = getattr(self, name)
+            arr[:] = 0
+            arr[:n] = state[name].numpy()
+        self.pos, self.size = int(state["pos"]), n
+
+
+# --------------------------------------------------------------------------------------------
+# 4. Learner: K independent DQNs, stacked
+# --------------------------------------------------------------------------------------------
+def _linear_init(fan_in: int, fan_out: int, generator: torch.Generator
+                 ) -> tuple[torch.Tensor, torch.Tensor]:
+    """PyTorch's default ``nn.Linear`` initialisation, from an explicit generator.
+
+    kaiming_uniform(a=sqrt(5)) gives weights ~ U(-1/sqrt(fan_in), 1/sqrt(fan_in)), and the bias
+    uses the same bound; drawn here without the global RNG. Returned weight is (in, out).
+    """
+    bound = 1.0 / np.sqrt(fan_in)
+    w = (torch.rand(fan_out, fan_in, generator=generator) * 2 - 1) * bound
+    b = (torch.rand(fan_out, generator=generator) * 2 - 1) * bound
+    return w.t().contiguous(), b
+
+
+class DQNLearner:
+    """K independent DQN policies (k = 0: UAV, k = 1: eVTOL) updated together.
+
+    Memory layout: one (2K, P) tensor ``self.rows`` holds every parameter; row k < K is policy
+    k's online network theta_k, row K + k its target network theta^-_k. ``self.params`` and
+    ``self.target`` are the two halves. Per layer l, ``self.w[l]`` (2K, in, out) and
+    ``self.b[l]`` (2K, 1, out) are views into it, so *one* ``baddbmm`` per layer evaluates the
+    online networks on S and the target networks on S' of every policy at once. ``np_weights``
+    / ``np_biases`` see the online rows from numpy (action selection always uses the current
+    weights, with no copy to refresh).
+
+    One :meth:`update` is one gradient step for every policy whose buffer holds at least
+    ``cfg.learning_starts`` transitions; the others are untouched (weights and Adam state).
+    """
+
+    def __init__(self, obs_scales: np.ndarray, cfg: DQNConfig | None = None,
+                 generator: torch.Generator | None = None) -> None:
+        self.cfg = cfg if cfg is not None else DQNConfig()
+        scales = np.asarray(obs_scales, dtype=np.float32)
+        if scales.ndim != 2:
+            raise ValueError(f"obs_scales has shape {scales.shape}; expected (K, obs_dim)")
+        self.k, self.obs_dim = scales.shape
+        self.sizes = [self.obs_dim, *self.cfg.hidden, self.cfg.n_actions]
+        self.n_layers = len(self.sizes) - 1
+        k, bsz = self.k, self.cfg.batch_size
+        if generator is None:
+            generator = torch.Generator().manual_seed(0)
+
+        # ---- parameters, packed per row as W_0, b_0, W_1, b_1, ... with W_l (in, out)
+        self._shapes = []
+        for i in range(self.n_layers):
+            self._shapes += [(self.sizes[i], self.sizes[i + 1]), (1, self.sizes[i + 1])]
+        self.n_params = sum(a * b for a, b in self._shapes)
+        self.rows = torch.zeros(2 * k, self.n_params)
+        self.params, self.target = self.rows[:k], self.rows[k:]
+        self.w, self.b = self._views(self.rows, 2 * k)
+        self.grads = torch.zeros(k, self.n_params)
+        self.grad_w, self.grad_b = self._views(self.grads, k)
+        for row in range(k):  # policy by policy, layer by layer: same draws as K nn.Modules
+            for i in range(self.n_layers):
+                w, b = _linear_init(self.sizes[i], self.sizes[i + 1], generator)
+                self.w[i][row].copy_(w)
+                self.b[i][row, 0].copy_(b)
+        self.sync_target()
+        self.np_weights = [w.numpy()[:k] for w in self.w]
+        self.np_biases = [b.numpy()[:k, 0, :] for b in self.b]
+        self.obs_scales = scales.copy()
+        self._scale2 = np.concatenate([scales, scales])[:, None, :]  # for S (online) and S'
+
+        # ---- Adam state, one per policy row (moments and step count), as torch.optim.Adam
+        self.exp_avg = torch.zeros(k, self.n_params)
+        self.exp_avg_sq = torch.zeros(k, self.n_params)
+        self.adam_steps = [torch.zeros((), dtype=torch.float32) for _ in range(k)]
+        self.n_updates = np.zeros(k, dtype=np.int64)
+        self._adam_lists: dict[tuple[int, ...], tuple[list[torch.Tensor], ...]] = {}
+
+        # ---- preallocated batch and work tensors: nothing is allocated per update.
+        # Rows [0, K) of the input are S of each policy's batch, rows [K, 2K) its S'.
+        # The numpy arrays are filled by sampling; the torch tensors share their memory.
+        self._in_np = np.zeros((2 * k, bsz, self.obs_dim), dtype=np.float32)
+        self._act_np = np.zeros((k, bsz, 1), dtype=np.int64)
+        self._rew_np = np.zeros((k, bsz, 1), dtype=np.float32)
+        self._disc_np = np.zeros((k, bsz, 1), dtype=np.float32)  # gamma * (1 - d)
+        self._in = torch.from_numpy(self._in_np)
+        self._act = torch.from_numpy(self._act_np)
+        self._rew = torch.from_numpy(self._rew_np)
+        self._disc = torch.from_numpy(self._disc_np)
+        self._h = [torch.zeros(2 * k, bsz, s) for s in self.sizes[1:-1]]  # post-ReLU
+        self._dh = [torch.zeros(k, bsz, s) for s in self.sizes[1:-1]]
+        self._q = torch.zeros(2 * k, bsz, self.cfg.n_actions)
+        self._dq = torch.zeros(k, bsz, self.cfg.n_actions)
+        self._tmax = torch.zeros(k, bsz, 1)
+        self._y = torch.zeros(k, bsz, 1)
+        self._qa = torch.zeros(k, bsz, 1)
+        self._td = torch.zeros(k, bsz, 1)
+        self._sq = torch.zeros(k, 1, 1)
+        # transposed views used by the backward pass, made once
+        self._in_t = self._in[:k].transpose(1, 2)
+        self._h_t = [h[:k].transpose(1, 2) for h in self._h]
+        self._w_t = [w[:k].transpose(1, 2) for w in self.w]
+
+    def _views(self, flat: torch.Tensor, n: int) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
+        views, off = [], 0
+        for a, b in self._shapes:
+            views.append(flat[:, off:off + a * b].view(n, a, b))
+            off += a * b
+        return views[0::2], views[1::2]
+
+    # ---------------------------------------------------------------- action selection
+    def q_values(self, k: int, obs: np.ndarray) -> np.ndarray:
+        """Q(S, .; theta_k) for a batch of raw observations (n, obs_dim), numpy, float32."""
+        return numpy_forward([w[k] for w in self.np_weights], [b[k] for b in self.np_biases],
+                             self.obs_scales[k], obs)
+
+    def greedy(self, k: int, obs: np.ndarray) -> np.ndarray:
+        """a* = argmax_a Q(S, a; theta_k) for every row of ``obs`` (eq:greedy_action)."""
+        if len(obs) == 0:
+            return np.zeros(0, dtype=np.int64)
+        return np.argmax(self.q_values(k, obs), axis=1)
+
+    def epsilon_greedy(self, k: int, obs: np.ndarray, eps: float,
+                       rng: np.random.Generator) -> np.ndarray:
+        """eq:epsilon_greedy for every agent independently: a uniformly random action with
+        probability eps, else the greedy one. Always draws n uniforms then n actions, so the
+        random stream does not depend on the network's output."""
+        n = len(obs)
+        explore = rng.random(n) < eps
+        random_a = rng.integers(0, self.cfg.n_actions, size=n)
+        if n == 0 or explore.all():
+            return random_a
+        return np.where(explore, random_a, self.greedy(k, obs))
+
+    # ---------------------------------------------------------------- learning
+    def ready(self, buffers: Sequence[ReplayBuffer]) -> list[int]:
+        """Policies whose buffer holds >= learning_starts transitions (SPEC §12 [A])."""
+        return [k for k, b in enumerate(buffers) if len(b) >= self.cfg.learning_starts]
+
+    def sample(self, buffers: Sequence[ReplayBuffer], rng: np.random.Generator,
+               policies: Sequence[int]) -> None:
+        """Draw one uniform mini-batch per policy in ``policies`` into the batch tensors."""
+        gamma = np.float32(self.cfg.gamma)
+        for k in policies:
+            buf = buffers[k]
+            idx = buf.sample_indices(rng, self.cfg.batch_size)
+            np.take(buf.obs, idx, axis=0, out=self._in_np[k])
+            np.take(buf.next_obs, idx, axis=0, out=self._in_np[self.k + k])
+            np.take(buf.action, idx, out=self._act_np[k, :, 0])
+            np.take(buf.reward, idx, out=self._rew_np[k, :, 0])
+            self._disc_np[k, :, 0] = np.where(buf.terminal[idx], np.float32(0.0), gamma)
+
+    def set_batch(self, k: int, obs: np.ndarray, action: np.ndarray, reward: np.ndarray,
+                  next_obs: np.ndarray, terminal: np.ndarray) -> None:
+        """Load an explicit mini-batch for policy k (tests; same layout as :meth:`sample`)."""
+        self._in_np[k] = obs
+        self._in_np[self.k + k] = next_obs
+        self._act_np[k, :, 0] = action
+        self._rew_np[k, :, 0] = reward
+        self._disc_np[k, :, 0] = np.where(np.asarray(terminal, dtype=bool), 0.0,
+                                          self.cfg.gamma)
+
+    def update(self, buffers: Sequence[ReplayBuffer], rng: np.random.Generator
+               ) -> np.ndarray:
+        """One gradient step per ready policy; returns the per-policy loss (NaN if skipped)."""
+        policies = self.ready(buffers)
+        if not policies:
+            return np.full(self.k, np.nan)
+        self.sample(buffers, rng, policies)
+        return self.step(policies)
+
+    @torch.no_grad()
+    def step(self, policies: Sequence[int]) -> np.ndarray:
+        """Squared TD loss, manual backward and Adam on the loaded batch, for ``policies``.
+
+        y = r + gamma * max_a' Q(S', a'; theta^-)       (eq:dqn_training_target)
+        y = r                      if S' is terminal     (eq:terminal_target: gamma (1-d) = 0)
+        L = mean_batch [y - Q(S, a; theta)]^2             (eq:dqn_training_loss)
+
+        All K rows are computed (one bmm per layer serves every policy); only the rows in
+        ``policies`` are stepped by Adam, the others are left exactly as they were. The batch
+        is consumed (scaled in place); sample or set a new one before the next call.
+        """
+        k, last = self.k, self.n_layers - 1
+        # fixed input scaling obs * obs_scale (QNetwork.forward), in place on the batch
+        np.multiply(self._in_np, self._scale2, out=self._in_np)
+
+        # -- forward: online rows on S, target rows on S', one baddbmm per layer
+        h = self._in
+        for i in range(last):
+            torch.baddbmm(self.b[i], h, self.w[i], out=self._h[i])
+            h = self._h[i].relu_()
+        torch.baddbmm(self.b[last], h, self.w[last], out=self._q)
+        q, q_next = self._q[:k], self._q[k:]
+
+        # -- y = r + gamma (1 - d) max_a' Q(S', a'; theta^-); TD error Q(S, a) - y
+        torch.amax(q_next, dim=2, keepdim=True, out=self._tmax)
+        torch.addcmul(self._rew, self._disc, self._tmax, out=self._y)
+        torch.gather(q, 2, self._act, out=self._qa)
+        torch.sub(self._qa, self._y, out=self._td)
+        torch.bmm(self._td.transpose(1, 2), self._td, out=self._sq)  # sum of squared TD
+
+        # -- backward of sum_k mean_b (Q_k - y_k)^2: dL/dQ(S,a) = 2 (Q - y) / B, 0 elsewhere
+        self._dq.zero_().scatter_(2, self._act, self._td).mul_(2.0 / self.cfg.batch_size)
+        g = self._dq
+        for i in range(last, -1, -1):
+            inp_t = self._in_t if i == 0 else self._h_t[i - 1]
+            torch.bmm(inp_t, g, out=self.grad_w[i])
+            torch.sum(g, dim=1, keepdim=True, out=self.grad_b[i])
+            if i > 0:
+                dh = self._dh[i - 1]
+                torch.bmm(g, self._w_t[i], out=dh)
+                # ReLU backward as autograd does it: keep the gradient where the output > 0
+                torch.ops.aten.threshold_backward.grad_input(dh, self._h[i - 1][:k], 0.0,
+                                                             grad_input=dh)
+                g = dh
+
+        if self.cfg.grad_clip > 0:  # per policy, as torch.nn.utils.clip_grad_norm_
+            norm = torch.linalg.vector_norm(self.grads, dim=1, keepdim=True)
+            self.grads.mul_(torch.clamp(self.cfg.grad_clip / (norm + 1e-6), max=1.0))
+
+        self._adam(tuple(policies))
+        self.n_updates[list(policies)] += 1
+        loss = np.full(self.k, np.nan)
+        loss[list(policies)] = self._sq.numpy()[list(policies), 0, 0] / self.cfg.batch_size
+        return loss
+
+    def _adam(self, policies: tuple[int, ...]) -> None:
+        """Adam on the rows in ``policies`` with the kernel of ``torch.optim.Adam(fused=True)``.
+
+        Called directly (rather than through ``torch.optim.Adam.step``) because the optimiser's
+        Python bookkeeping costs more than the kernel on these 22k-parameter rows; the
+        arithmetic is the same (tests compare with ``torch.optim.Adam``). Each row has its own
+        step count, so the bias corrections are those of an independent optimiser.
+        """
+        lists = self._adam_lists.get(policies)
+        if lists is None:
+            lists = ([self.params[k] for k in policies], [self.grads[k] for k in policies],
+                     [self.exp_avg[k] for k in policies],
+                     [self.exp_avg_sq[k] for k in policies],
+                     [self.adam_steps[k] for k in policies])
+            self._adam_lists[policies] = lists
+        params, grads, m, v, steps = lists
+        torch._foreach_add_(steps, 1)
+        torch._fused_adam_(params, grads, m, v, [], steps, lr=self.cfg.lr, beta1=0.9,
+                           beta2=0.999, weight_decay=0.0, eps=1e-8, amsgrad=False,
+                           maximize=False)
+
+    def sync_target(self) -> None:
+        """theta^- <- theta for every policy (every ``target_sync_episodes`` episodes)."""
+        self.target.copy_(self.params)
+
+    # ---------------------------------------------------------------- export / checkpoint
+    def policy(self, k: int) -> QNetwork:
+        """Policy k as a plain :class:`QNetwork` (a copy; weights transposed to (out, in))."""
+        net = QNetwork(self.obs_scales[k], obs_dim=self.obs_dim, hidden=self.cfg.hidden,
+                       n_actions=self.cfg.n_actions)
+        with torch.no_grad():
+            for lin, w, b in zip(net.linears, self.w, self.b):
+                lin.weight.copy_(w[k].t())
+                lin.bias.copy_(b[k, 0])
+        return net
+
+    def load_policy_weights(self, k: int, net: QNetwork, target: bool = True) -> None:
+        """Copy a :class:`QNetwork`'s weights into row k (and into its target if asked)."""
+        with torch.no_grad():
+            for i, lin in enumerate(net.linears):
+                self.w[i][k].copy_(lin.weight.t())
+                self.b[i][k, 0].copy_(lin.bias)
+            if target:
+                self.target[k].copy_(self.params[k])
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"params": self.params.clone(), "target": self.target.clone(),
+                "exp_avg": self.exp_avg.clone(), "exp_avg_sq": self.exp_avg_sq.clone(),
+                "adam_steps": torch.stack(self.adam_steps).clone(),
+                "n_updates": torch.from_numpy(self.n_updates.copy()),
+                "obs_scales": torch.from_numpy(self.obs_scales.copy()),
+                "sizes": list(self.sizes)}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        if list(state["sizes"]) != self.sizes or tuple(state["params"].shape) != (
+                self.k, self.n_params):
+            raise ValueError(f"learner state has layer sizes {state['sizes']} for "
+                             f"{tuple(state['params'].shape)[0]} policies; this learner has "
+                             f"{self.sizes} for {self.k}")
+        # copy_ keeps every view (and the numpy views) pointing at the same memory
+        self.params.copy_(state["params"])
+        self.target.copy_(state["target"])
+        self.exp_avg.copy_(state["exp_avg"])
+        self.exp_avg_sq.copy_(state["exp_avg_sq"])
+        for k in range(self.k):
+            self.adam_steps[k].copy_(state["adam_steps"][k])
+        self.n_updates[:] = state["n_updates"].numpy()
+        self.obs_scales[:] = state["obs_scales"].numpy()
+        self._scale2[:, 0, :] = np.concatenate([self.obs_scales, self.obs_scales])
