@@ -431,15 +431,18 @@ def convergence_check(rewards: np.ndarray | Sequence[float], window: int = 100, 
 # Representative two-agent LOS encounter (paper figs. trajectory, speed, distance)
 # --------------------------------------------------------------------------------------------
 def select_encounter(events: pd.DataFrame, steps: pd.DataFrame | None = None,
-                     scenarios: Sequence[tuple[int, float]] | None = None) -> pd.Series | None:
+                     scenarios: Sequence[tuple[int, float]] | None = None,
+                     dt: float = 1.0) -> pd.Series | None:
     """The longest resolved LOS event without collision (SPEC §14), or ``None``.
 
-    Candidates are LOS events that are not open at the episode end (so the LOS was resolved)
-    in episodes where neither aircraft of the pair took part in a collision event. With
-    ``steps`` the candidates are restricted to the episodes recorded there (the Pareto runs),
-    and neither aircraft may have the ``collided`` status in them; ``scenarios`` restricts to
-    given ``(n_agents, separation_m)`` pairs. Ties in duration are broken deterministically:
-    larger minimum distance (a cleaner resolution), then scenario keys, episode, start, i, j.
+    Candidates are LOS events that are not open at the episode end in episodes where neither
+    aircraft of the pair took part in a collision event. With ``steps`` the candidates are
+    restricted to the episodes recorded there (the Pareto runs), neither aircraft may have the
+    ``collided`` status in them, and the LOS must have been resolved in flight: both aircraft
+    still fly the step after the run ended (a run that ends because one of them left the
+    airspace is not a resolution). ``scenarios`` restricts to given ``(n_agents,
+    separation_m)`` pairs. Ties in duration are broken deterministically: larger minimum
+    distance (a cleaner resolution), then scenario keys, episode, start, i, j.
     """
     ep_keys = [k for k in SCENARIO_KEYS if k in events.columns] + ["episode"]
     los = events[(events["kind"] == "los") & ~events["open_at_end"].astype(bool)]
@@ -465,6 +468,14 @@ def select_encounter(events: pd.DataFrame, steps: pd.DataFrame | None = None,
         m = los.merge(bad.rename(columns={"agent": side}), on=ep_keys + [side], how="left",
                       indicator=True)
         los = m[m["_merge"] == "left_only"].drop(columns="_merge")
+    if steps is not None and len(los):
+        step_keys = [k for k in ep_keys if k in steps.columns]
+        flying = steps[step_keys + ["agent", "t"]].drop_duplicates()
+        los = los.assign(_after=(los["start"] + np.rint(los["duration_s"] / dt)).astype(np.int64))
+        for side in ("i", "j"):
+            los = los.merge(flying.rename(columns={"agent": side, "t": "_after"}),
+                            on=step_keys + [side, "_after"], how="inner")
+        los = los.drop(columns="_after")
     if len(los) == 0:
         return None
     order = ["duration_s", "min_distance_m"] + ep_keys + ["start", "i", "j"]

@@ -231,72 +231,101 @@ class GeometricResolver:
 class DQNPolicy:
     """The frozen, greedy UAV and eVTOL Q-networks (paper §Testing Procedure).
 
-    ``nets`` maps the type index to a callable ``Q(x) -> (M, 14)`` on the scaled observation,
-    ``obs_scale`` to that type's fixed multiplicative input scaling (SPEC §7 [A]). Greedy:
-    ``argmax_a Q`` (ties -> the lowest index, torch's argmax rule). Torch runs without autograd.
+    Holds, per type index, the layer weights ``(in, out)``, biases and the fixed input scaling
+    ``obs_scale`` (SPEC §7 [A]) of a :class:`aamrepro.dqn.QNetwork`, and evaluates the network
+    with :func:`aamrepro.dqn.numpy_forward` (equal to the torch module to float tolerance, and
+    several times cheaper for these small batches; it also keeps torch out of the evaluation
+    worker processes). Greedy: ``argmax_a Q`` (ties -> the lowest index, as torch's argmax).
+    No exploration, no learning.
     """
 
     name = "dqn"
 
-    def __init__(self, nets: dict[int, Any], obs_scale: dict[int, np.ndarray],
+    def __init__(self, params: dict[int, tuple[list[np.ndarray], list[np.ndarray], np.ndarray]],
                  name: str = "dqn") -> None:
-        if set(nets) != {UAV, EVTOL} or set(obs_scale) != {UAV, EVTOL}:
-            raise ValueError("DQNPolicy needs a network and an obs_scale for both types "
-                             "(0 = UAV, 1 = eVTOL)")
-        self.nets = nets
-        self.obs_scale = {k: np.asarray(v, dtype=np.float32) for k, v in obs_scale.items()}
+        if set(params) != {UAV, EVTOL}:
+            raise ValueError("DQNPolicy needs the parameters of both types (0 = UAV, 1 = eVTOL)")
+        self.params = {k: ([np.ascontiguousarray(w, dtype=np.float32) for w in ws],
+                           [np.asarray(b, dtype=np.float32) for b in bs],
+                           np.asarray(scale, dtype=np.float32))
+                       for k, (ws, bs, scale) in params.items()}
         self.name = name
-        for net in nets.values():
-            if hasattr(net, "eval"):
-                net.eval()
+
+    @staticmethod
+    def _from_network(net: Any) -> tuple[list[np.ndarray], list[np.ndarray], np.ndarray]:
+        lins = net.linears
+        ws = [lin.weight.detach().cpu().numpy().T.copy() for lin in lins]
+        bs = [lin.bias.detach().cpu().numpy().copy() for lin in lins]
+        return ws, bs, net.obs_scale.detach().cpu().numpy().copy()
+
+    @classmethod
+    def from_networks(cls, uav_net: Any, evtol_net: Any, name: str = "dqn") -> DQNPolicy:
+        """From two :class:`aamrepro.dqn.QNetwork` modules (their obs_scale included)."""
+        return cls({UAV: cls._from_network(uav_net), EVTOL: cls._from_network(evtol_net)},
+                   name=name)
 
     @classmethod
     def from_files(cls, uav_path: str | Path, evtol_path: str | Path,
                    name: str = "dqn") -> DQNPolicy:
         """Load the ``policy_uav.pt`` / ``policy_evtol.pt`` files that :mod:`aamrepro.train`
-        saves (a state_dict, the DQN config and the obs_scale)."""
+        writes with :func:`aamrepro.dqn.save_policy` (state_dict, obs_scale, architecture)."""
         from aamrepro import dqn
 
-        nets: dict[int, Any] = {}
-        scales: dict[int, np.ndarray] = {}
-        for kind, path in ((UAV, uav_path), (EVTOL, evtol_path)):
-            net, scale = dqn.load_policy(path)
-            nets[kind] = net
-            scales[kind] = np.asarray(scale, dtype=np.float32)
-        return cls(nets, scales, name=name)
+        for p in (uav_path, evtol_path):
+            if not Path(p).is_file():
+                raise FileNotFoundError(f"policy file {p} does not exist")
+        return cls.from_networks(dqn.load_policy(uav_path), dqn.load_policy(evtol_path), name)
 
     @classmethod
     def random_init(cls, env: EnvConfig | None = None, seed: int = 0,
                     name: str = "dqn_random") -> DQNPolicy:
-        """Randomly initialised networks of the paper's architecture (benchmarks, tests)."""
-        import torch
-
-        from aamrepro import dqn
+        """Untrained networks of the paper's architecture (28 -> 128 -> 128 -> 14), initialised
+        like ``nn.Linear`` (U(-1/sqrt(fan_in), 1/sqrt(fan_in))) from an explicit Generator;
+        for benchmarks and tests."""
         from aamrepro.config import DQNConfig
         from aamrepro.core import Simulator
 
-        env = env if env is not None else EnvConfig()
-        sim = Simulator(env)
+        sim = Simulator(env if env is not None else EnvConfig())
         cfg = DQNConfig()
-        torch.manual_seed(seed)
-        nets = {k: dqn.QNetwork(sim.obs_dim, cfg.n_actions, cfg.hidden) for k in (UAV, EVTOL)}
-        scales = {k: sim.obs_scale(k) for k in (UAV, EVTOL)}
-        return cls(nets, scales, name=name)
+        rng = np.random.default_rng(seed)
+        sizes = [sim.obs_dim, *cfg.hidden, cfg.n_actions]
+        params = {}
+        for k in (UAV, EVTOL):
+            ws, bs = [], []
+            for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
+                bound = 1.0 / np.sqrt(fan_in)
+                ws.append(rng.uniform(-bound, bound, (fan_in, fan_out)).astype(np.float32))
+                bs.append(rng.uniform(-bound, bound, fan_out).astype(np.float32))
+            params[k] = (ws, bs, sim.obs_scale(k))
+        return cls(params, name=name)
+
+    def q_values(self, kind_index: int, obs: np.ndarray) -> np.ndarray:
+        """Q(S, .) of type ``kind_index`` for raw observations ``obs (M, d_s)``.
+
+        The arithmetic of :func:`aamrepro.dqn.numpy_forward` (``x * obs_scale``, then
+        ``x @ W + b`` with ReLU between layers), restated here so that an evaluation worker
+        never imports torch (tests compare it with the torch module).
+        """
+        ws, bs, scale = self.params[kind_index]
+        h = np.asarray(obs, dtype=np.float32) * scale
+        last = len(ws) - 1
+        for i, (w, b) in enumerate(zip(ws, bs)):
+            h = h @ w
+            h += b
+            if i < last:
+                np.maximum(h, 0.0, out=h)
+        return h
 
     def act(self, obs: np.ndarray, kind: np.ndarray, active: np.ndarray,
             rng: np.random.Generator) -> np.ndarray:
-        import torch
-
         obs = np.asarray(obs, dtype=np.float32)
         kind = np.asarray(kind)
+        active = np.asarray(active, dtype=bool)
         out = np.zeros(kind.shape, dtype=np.intp)
-        with torch.inference_mode():
-            for k, net in self.nets.items():
-                m = (kind == k) & active
-                if not m.any():
-                    continue
-                x = torch.from_numpy(np.ascontiguousarray(obs[m] * self.obs_scale[k]))
-                out[m] = net(x).argmax(dim=-1).numpy()
+        for k in (UAV, EVTOL):
+            m = (kind == k) & active
+            if m.any():
+                out[m] = np.argmax(self.q_values(k, obs[m]), axis=-1)
         return out
 
 

@@ -358,13 +358,71 @@ def run_scenario(sim: Any, policy: Any, sc: Scenario, episodes: int, seed: int, 
 _WORKER: dict[str, Any] = {}
 
 
+def _openblas_libs() -> list[Any]:
+    """The OpenBLAS libraries loaded in this process (numpy's bundled one), via ctypes."""
+    import ctypes
+
+    libs = []
+    try:
+        with open("/proc/self/maps") as fh:
+            fields = (line.split() for line in fh)
+            paths = {f[-1] for f in fields
+                     if len(f) >= 6 and "openblas" in f[-1].lower() and ".so" in f[-1]}
+    except OSError:
+        return libs
+    for path in sorted(paths):
+        if not path.startswith("/"):
+            continue
+        try:
+            libs.append(ctypes.CDLL(path))
+        except OSError:
+            continue
+    return libs
+
+
+_BLAS_SET = ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads",
+             "openblas_set_num_threads64_", "openblas_set_num_threads")
+_BLAS_GET = ("scipy_openblas_get_num_threads64_", "scipy_openblas_get_num_threads",
+             "openblas_get_num_threads64_", "openblas_get_num_threads")
+
+
+def set_blas_threads(n: int | None) -> int | None:
+    """Set numpy's OpenBLAS thread count (as threadpoolctl would); returns the previous count.
+
+    The DQN forward pass is a few small matmuls per step; with one evaluation process per core,
+    OpenBLAS's own threads only contend for the same cores (measured: about 10x slower on a
+    loaded 2-core machine), so every worker runs single-threaded BLAS. A no-op (returning
+    None) where no OpenBLAS is found.
+    """
+    import ctypes
+
+    if n is None:
+        return None
+    previous = None
+    for lib in _openblas_libs():
+        for get_name in _BLAS_GET:
+            fn = getattr(lib, get_name, None)
+            if fn is not None:
+                fn.restype = ctypes.c_int
+                previous = int(fn()) if previous is None else previous
+                break
+        for set_name in _BLAS_SET:
+            fn = getattr(lib, set_name, None)
+            if fn is not None:
+                fn.argtypes = [ctypes.c_int]
+                fn(int(n))
+                break
+    return previous
+
+
 def _init_worker(policy: Any, env: EnvConfig, surveillance: str, episodes: int, seed: int,
                  name: str) -> None:
     """Per-process state: one simulator and one policy, built once (not per scenario)."""
-    if "torch" in sys.modules:
+    set_blas_threads(1)
+    if "torch" in sys.modules:  # a torch-based policy: one thread per worker process
         import torch
 
-        torch.set_num_threads(1)  # one process per core; intra-op threads would oversubscribe
+        torch.set_num_threads(1)
     _WORKER.update(sim=simulator_for(env, surveillance), policy=policy, episodes=episodes,
                    seed=seed, name=name, surveillance=surveillance)
 
@@ -377,17 +435,15 @@ def _worker_run(sc: Scenario, record: bool) -> tuple[int, dict[str, pd.DataFrame
 
 
 def _mp_context(start_method: str | None) -> Any:
-    """``fork`` is fast; with torch already loaded in the parent, a forked child can deadlock
-    in torch's OpenMP pool, so use ``forkserver`` (torch preloaded once) in that case."""
+    """``fork`` where available (workers start at once and inherit the imported modules).
+
+    The policies of :mod:`aamrepro.baselines` (the DQN adapter included) run in numpy, so a
+    forked worker never enters torch's OpenMP pool; pass ``start_method="spawn"`` for a policy
+    that runs torch in the workers.
+    """
     if start_method is None:
-        if "torch" in sys.modules or "fork" not in mp.get_all_start_methods():
-            start_method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
-        else:
-            start_method = "fork"
-    ctx = mp.get_context(start_method)
-    if start_method == "forkserver":
-        ctx.set_forkserver_preload(["aamrepro.evaluate", "aamrepro.baselines", "torch"])
-    return ctx
+        start_method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
+    return mp.get_context(start_method)
 
 
 def _run_many(policy: Any, cfg: Config, scenarios: Sequence[Scenario], record: set[int],
@@ -402,6 +458,8 @@ def _run_many(policy: Any, cfg: Config, scenarios: Sequence[Scenario], record: s
     # Big scenarios first: the pool then ends with small ones and the cores finish together.
     order = sorted(scenarios, key=lambda sc: (-sc.n_agents, sc.index))
     if workers <= 1 or len(scenarios) <= 1:
+        blas_before = set_blas_threads(1)
+        torch_before = sys.modules["torch"].get_num_threads() if "torch" in sys.modules else None
         _init_worker(policy, cfg.env, surveillance, ev.episodes, ev.seed, name)
         try:
             for sc in order:
@@ -410,6 +468,9 @@ def _run_many(policy: Any, cfg: Config, scenarios: Sequence[Scenario], record: s
                 bar.update()
         finally:
             _WORKER.clear()
+            set_blas_threads(blas_before)  # leave the caller's thread settings as they were
+            if torch_before is not None:
+                sys.modules["torch"].set_num_threads(torch_before)
     else:
         with ProcessPoolExecutor(max_workers=min(workers, len(scenarios)),
                                  mp_context=_mp_context(start_method), initializer=_init_worker,

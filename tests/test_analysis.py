@@ -268,12 +268,22 @@ def _events_table() -> pd.DataFrame:
     return pd.DataFrame(rows, columns=cols)
 
 
+def _flying(episode: int, agents: list[int], ts: list[int]) -> pd.DataFrame:
+    rows = [(4, 150.0, episode, a, t, "active") for a in agents for t in ts]
+    return pd.DataFrame(rows, columns=["n_agents", "separation_m", "episode", "agent", "t",
+                                       "status"])
+
+
 def test_select_encounter_longest_resolved_without_collision() -> None:
     ev = _events_table()
-    steps = pd.DataFrame({"n_agents": [4, 4], "separation_m": [150.0, 150.0],
-                          "episode": [0, 1], "agent": [0, 0], "status": ["active", "active"]})
+    # agents 0-3 fly every step of episodes 0 and 1
+    steps = pd.concat([_flying(0, [0, 1, 2, 3], list(range(20))),
+                       _flying(1, [0, 1, 2, 3], list(range(20)))])
     best = an.select_encounter(ev, steps)
     assert (best["episode"], best["i"], best["j"]) == (1, 0, 1)
+    # if agent 1 left at the step the event ended (t = 6), that LOS was not resolved in flight
+    left = steps[~((steps["episode"] == 1) & (steps["agent"] == 1) & (steps["t"] >= 6))]
+    assert an.select_encounter(ev, left) is None
     # without the steps restriction, the 6-agent event (7 s) wins
     assert an.select_encounter(ev)["n_agents"] == 6
     assert an.select_encounter(ev, scenarios=[(4, 150.0)])["episode"] == 1

@@ -118,3 +118,37 @@ def test_resolver_separates_scripted_head_on(sim: Simulator, kind: int) -> None:
         assert d_resolve > d_maintain
         assert d_resolve > 100.0  # the MVP displacement opens most of the assumed 350 m
         assert d_maintain < 100.0  # maintain-only flies (nearly) through each other
+
+
+def test_dqn_policy_matches_torch_network_and_files(tmp_path, sim: Simulator) -> None:  # noqa: ANN001
+    import torch
+
+    from aamrepro import dqn
+    from aamrepro.baselines import DQNPolicy
+
+    gen = torch.Generator().manual_seed(3)
+    nets = {}
+    for k in (UAV, EVTOL):
+        net = dqn.QNetwork(sim.obs_scale(k))
+        with torch.no_grad():
+            for p in net.parameters():
+                p.copy_(torch.rand(p.shape, generator=gen) - 0.5)
+        nets[k] = net.eval()
+        dqn.save_policy(tmp_path / f"policy_{k}.pt", net)
+    rng = np.random.default_rng(0)
+    state = sim.reset(rng, np.full(4, 3), np.full(4, 3), 200.0)
+    obs = sim.observe(state, rng).obs
+    pol = DQNPolicy.from_files(tmp_path / "policy_0.pt", tmp_path / "policy_1.pt")
+    a = pol.act(obs, state.kind, state.active, rng)
+    with torch.no_grad():
+        for k in (UAV, EVTOL):
+            m = state.kind == k
+            ref = nets[k](torch.from_numpy(obs[m])).argmax(-1).numpy()
+            assert np.array_equal(a[m], ref)
+    assert np.array_equal(a, DQNPolicy.from_networks(nets[UAV], nets[EVTOL]).act(
+        obs, state.kind, state.active, rng))
+    r1 = DQNPolicy.random_init(seed=1).act(obs, state.kind, state.active, rng)
+    r2 = DQNPolicy.random_init(seed=1).act(obs, state.kind, state.active, rng)
+    assert np.array_equal(r1, r2) and r1.max() <= 13
+    with pytest.raises(FileNotFoundError):
+        DQNPolicy.from_files(tmp_path / "missing.pt", tmp_path / "policy_1.pt")
