@@ -513,6 +513,11 @@ class TrainConfig(_Section):
     parallel_episodes: int = param(1, "episodes collected at once (1 = the paper's protocol; "
                                    ">1 is an opt-in speed departure)", "docs/deviations.md [A]",
                                    lo=1)
+    parallel_grad_steps: str = param(
+        "per_episode", "gradient steps per policy per batched environment step when "
+        "parallel_episodes > 1: 'per_episode' = one per episode of the batch (the paper's "
+        "ratio of updates to transitions), 'per_batch' = one", "docs/deviations.md [A]",
+        choices=("per_episode", "per_batch"))
     surveillance: str = param("paper", "surveillance preset during training", "SPEC §5",
                               choices=("paper", "ideal"))
     torch_threads: int = param(1, "torch intra-op threads (1 is fastest for these tiny nets)",
