@@ -1,0 +1,141 @@
+"""Tests of aamrepro.reward: every case of eq:expanded_reward by hand (SPEC §10)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from aamrepro.config import EnvConfig, ProcessNoiseConfig, RewardConfig
+from aamrepro.core import ACTIVE, UAV, VALID_EXIT, SimState, Simulator
+from aamrepro.corridor import Corridor
+from aamrepro.reward import alignment, max_step_reward, reward
+
+RC = RewardConfig()
+NO_NOISE = ProcessNoiseConfig(sigma_wind_mps=0.0, sigma_actuator=0.0, sigma_model_mps=0.0)
+
+
+def r1(alpha, in_lane, los=0, col=0, rc=RC):
+    return float(reward(np.array(alpha), np.array(in_lane), np.array(los), np.array(col), rc))
+
+
+def test_alignment_by_hand():
+    d = np.array([0.0, 1.0, 0.0])
+    assert alignment(np.array([0.0, 26.0, 0.0]), d) == 1.0
+    assert alignment(np.array([0.0, -7.0, 0.0]), d) == -1.0
+    assert alignment(np.array([7.0, 0.0, 0.0]), d) == 0.0
+    assert alignment(np.array([3.0, 4.0, 0.0]), d) == pytest.approx(0.8, abs=1e-15)
+    assert alignment(np.array([0.0, 3.0, 4.0]), d) == pytest.approx(0.6, abs=1e-15)
+    assert alignment(np.zeros(3), d) == 0.0
+    out = alignment(np.array([[0.0, 2.0, 0.0], [2.0, 0.0, 0.0]]), np.array([[0.0, -1.0, 0.0],
+                                                                            [1.0, 0.0, 0.0]]))
+    np.testing.assert_array_equal(out, [-1.0, 1.0])
+
+
+def test_every_reward_case_by_hand():
+    # aligned, in lane: 1.5 * 1 + 0.2 = 1.7
+    assert r1(1.0, True) == pytest.approx(1.7, abs=1e-12)
+    # reversed, in lane: -1.5 + 0.2 = -1.3
+    assert r1(-1.0, True) == pytest.approx(-1.5 + 0.2, abs=1e-12)
+    # aligned, out of lane: 1.5 - 1.0 = 0.5
+    assert r1(1.0, False) == pytest.approx(0.5, abs=1e-12)
+    # perpendicular, out of lane: 0 - 1.0
+    assert r1(0.0, False) == pytest.approx(-1.0, abs=1e-12)
+    # partial alignment 0.8, in lane: 1.2 + 0.2 = 1.4
+    assert r1(0.8, True) == pytest.approx(1.4, abs=1e-12)
+    # two LOS partners: 1.7 - 2 * 10 = -18.3
+    assert r1(1.0, True, los=2) == pytest.approx(-18.3, abs=1e-12)
+    # a collision (with its LOS): 1.7 - 10 - 30 = -38.3
+    assert r1(1.0, True, los=1, col=1) == pytest.approx(-38.3, abs=1e-12)
+    # a collision term alone: 1.7 - 30 = -28.3
+    assert r1(1.0, True, col=1) == pytest.approx(-28.3, abs=1e-12)
+    # everything at once: reversed, out of lane, 3 LOS, 2 collisions: -1.5 - 1 - 30 - 60
+    assert r1(-1.0, False, los=3, col=2) == pytest.approx(-92.5, abs=1e-12)
+
+
+def test_reward_weights_come_from_the_config():
+    rc = RewardConfig(w_alignment=2.0, in_lane=0.5, out_of_lane=-3.0, los_penalty=1.0,
+                      collision_penalty=4.0)
+    assert r1(1.0, True, rc=rc) == pytest.approx(2.5)
+    assert r1(0.5, False, los=1, col=1, rc=rc) == pytest.approx(1.0 - 3.0 - 1.0 - 4.0)
+
+
+def test_reward_is_vectorised():
+    out = reward(np.array([[1.0, -1.0], [1.0, 0.0]]), np.array([[True, True], [False, False]]),
+                 np.array([[0, 0], [2, 0]]), np.array([[0, 0], [0, 1]]), RC)
+    np.testing.assert_allclose(out, [[1.7, -1.3], [0.5 - 20.0, -1.0 - 30.0]], atol=1e-12)
+
+
+def test_max_step_reward():
+    assert max_step_reward(RC) == pytest.approx(1.7, abs=1e-12)
+    assert max_step_reward(RewardConfig(in_lane=-2.0)) == pytest.approx(1.5 - 1.0)
+
+
+# ------------------------------------------------------------------------------------------
+# the rewards the simulator hands out
+# ------------------------------------------------------------------------------------------
+CORRIDOR = Corridor.from_local()
+
+
+def _sim(valid_exit_in_lane=True):
+    cfg = EnvConfig().replace(process_noise=NO_NOISE,
+                              reward=RewardConfig(valid_exit_in_lane=valid_exit_in_lane))
+    return Simulator(cfg, CORRIDOR)
+
+
+def _state(kind, lane, lwh, vel, dmin=200.0):
+    kind = np.array([kind], dtype=np.int8)
+    lane = np.array([lane], dtype=np.int8)
+    pos = CORRIDOR.from_lane_coords(np.array([lwh], dtype=float), kind.astype(int),
+                                    lane.astype(int))
+    n = kind.shape[1]
+    return SimState(pos=pos, vel=np.array([vel], dtype=float), energy=np.full((1, n), 1.0e6),
+                    kind=kind, lane=lane, status=np.zeros((1, n), dtype=np.int8),
+                    dmin=np.full((1, n), dmin))
+
+
+def test_simulator_rewards_each_case():
+    sim = _sim()
+    rng = np.random.default_rng(0)
+    # UAVs in cruise_A (d = +y): 0 aligned in lane, 1 flying backwards in lane,
+    # 2 aligned 30 m off its centreline; far apart (> 350 m) so no LOS
+    st = _state([UAV] * 3, [0, 0, 0], [[100.0, 0, 0], [800.0, 0, 0], [1500.0, 30.0, 0]],
+                [[0, 7.0, 0], [0, -7.0, 0], [0, 7.0, 0]])
+    _, res = sim.step(st, np.zeros((1, 3), int), rng)
+    np.testing.assert_allclose(res.reward[0], [1.7, -1.3, 0.5], atol=1e-12)
+    np.testing.assert_array_equal(res.in_lane[0], [True, True, False])
+    np.testing.assert_array_equal(res.los_count[0], 0)
+    # three aircraft 100 m and 90 m apart: each has two LOS partners (D_min 200 m)
+    st = _state([UAV] * 3, [0, 0, 0], [[500.0, 0, 0], [600.0, 0, 0], [690.0, 0, 0]],
+                [[0, 7.0, 0]] * 3)
+    _, res = sim.step(st, np.zeros((1, 3), int), rng)
+    np.testing.assert_array_equal(res.los_count[0], [2, 2, 2])
+    np.testing.assert_allclose(res.reward[0], [-18.3] * 3, atol=1e-9)
+    # a collision: 4 m apart -> 1 LOS partner and 1 collision partner each
+    st = _state([UAV] * 2, [0, 0], [[500.0, 0, 0], [504.0, 0, 0]], [[0, 7.0, 0]] * 2)
+    _, res = sim.step(st, np.zeros((1, 2), int), rng)
+    np.testing.assert_array_equal(res.collision_count[0], [1, 1])
+    np.testing.assert_allclose(res.reward[0], [-38.3, -38.3], atol=1e-9)
+
+
+@pytest.mark.parametrize("flag,expected", [(True, 1.7), (False, 0.5)])
+def test_valid_exit_step_counts_in_lane_per_config(flag, expected):
+    sim = _sim(valid_exit_in_lane=flag)
+    # l = 1995 + 0.99 * 7 = 2001.93 > L_c on the centreline: a valid exit this step
+    st = _state([UAV], [0], [[1995.0, 0, 0]], [[0, 7.0, 0]])
+    new, res = sim.step(st, np.zeros((1, 1), int), np.random.default_rng(0))
+    assert new.status[0, 0] == VALID_EXIT
+    assert res.in_lane[0, 0] == flag
+    assert res.reward[0, 0] == pytest.approx(expected, abs=1e-12)
+    # no reward after leaving
+    _, res2 = sim.step(new, np.zeros((1, 1), int), np.random.default_rng(0))
+    assert res2.reward[0, 0] == 0.0 and not res2.acted[0, 0]
+
+
+def test_b_lane_alignment_uses_the_lane_direction():
+    sim = _sim()
+    # cruise_B flies -y: a south-bound UAV is aligned
+    st = _state([UAV], [3], [[1000.0, 0, 0]], [[0, -7.0, 0]])
+    new, res = sim.step(st, np.zeros((1, 1), int), np.random.default_rng(0))
+    assert res.alignment[0, 0] == pytest.approx(1.0, abs=1e-12)
+    assert res.reward[0, 0] == pytest.approx(1.7, abs=1e-12)
+    assert new.status[0, 0] == ACTIVE
