@@ -39,6 +39,9 @@ learner therefore
 from __future__ import annotations
 
 import contextlib
+import io
+import os
+import tempfile
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -59,6 +62,8 @@ __all__ = [
     "save_policy",
     "load_policy",
     "denormals_flushed",
+    "atomic_write_bytes",
+    "atomic_torch_save",
 ]
 
 #: d_s of SPEC §7 (7 self features + K = 3 neighbours x 7).
@@ -172,24 +177,29 @@ def load_policy(path: str | Path) -> QNetwork:
     return net.eval()
 
 
-def atomic_torch_save(obj: Any, path: str | Path) -> None:
-    """``torch.save`` to a temporary file in the same directory, then ``os.replace``: a reader
+def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+    """Write ``data`` to a temporary file beside ``path``, fsync, then ``os.replace``: a reader
     never sees a half-written file, and a crash leaves the previous version intact."""
-    import os
-    import tempfile
-
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as fh:
-            torch.save(obj, fh)
+            fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
+        os.chmod(tmp, 0o644)  # mkstemp creates 0600; outputs are ordinary readable files
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def atomic_torch_save(obj: Any, path: str | Path) -> None:
+    """``torch.save`` with :func:`atomic_write_bytes`."""
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    atomic_write_bytes(path, buf.getvalue())
 
 
 # --------------------------------------------------------------------------------------------

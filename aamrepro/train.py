@@ -1,0 +1,488 @@
+"""Two-policy DQN training at paper scale (SPEC §12, paper §Training Procedure).
+
+``train(config, seed, out_dir)`` runs the paper's protocol: episode after episode, draw the
+traffic (N_eVTOL, N_UAV ~ U_Z(4, 18), per-type D_min ~ U(150, 350) m), fly T = 50 steps in which
+every active aircraft observes, acts epsilon-greedily with its type's policy and writes its
+transition to its type's replay buffer; after every environment step each policy whose buffer
+holds >= ``learning_starts`` transitions takes one gradient step; the target networks are
+synced every ``target_sync_episodes`` episodes and epsilon decays per episode
+(eq:epsilon_decay).
+
+Outputs in ``out_dir`` (each written atomically: temporary file in the same directory, then
+``os.replace``; nothing half-written is ever where a later stage reads):
+
+* ``policy_uav.pt``, ``policy_evtol.pt`` -- :func:`aamrepro.dqn.save_policy` files (state_dict,
+  obs_scale, architecture, the config dict they were trained under);
+* ``train_log.csv`` -- one row per episode (:data:`LOG_COLUMNS`);
+* ``metrics.json`` -- convergence check of SPEC §12 (relative change of the 100-episode moving
+  average between episodes E - 10 and E), wall time, throughput;
+* ``checkpoint.pt`` -- everything needed to continue bit-identically: networks, targets, Adam
+  states, replay buffers, every RNG state, the episode index and the log so far.
+
+While training runs, the log grows in ``train_log.partial.csv`` (appended and flushed every
+episode, for watching progress); ``train_log.csv`` appears only when training has finished.
+
+Randomness: one ``numpy.random.SeedSequence(seed)`` spawns independent Generators for the
+scenario draws (counts, thresholds, traffic), the flight (observation and process noise),
+exploration and replay sampling, plus the seed of the torch Generator that initialises the
+networks. No global RNG is used; torch runs with deterministic algorithms.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import time
+from collections import deque
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from aamrepro import traffic
+from aamrepro.config import IDEAL_SURVEILLANCE, Config, ConfigError
+from aamrepro.core import (
+    CONTROLLED_LANDED,
+    EMERGENCY_LANDED,
+    EVTOL,
+    TYPE_NAMES,
+    UAV,
+    VALID_EXIT,
+    Simulator,
+)
+from aamrepro.dqn import (
+    DQNLearner,
+    ReplayBuffer,
+    atomic_torch_save,
+    atomic_write_bytes,
+    denormals_flushed,
+    epsilon,
+    save_policy,
+)
+
+__all__ = ["train", "TrainResult", "PhaseTimer", "LOG_COLUMNS", "OUTPUT_FILES",
+           "CHECKPOINT_NAME", "rng_streams"]
+
+#: Per-episode log columns. Rewards are summed over the episode's agents and steps; LOS events
+#: and collisions are pair events (maximal runs of consecutive steps, SPEC §9 [A]); losses are
+#: the mean squared TD error over the episode's gradient steps (NaN before learning starts).
+LOG_COLUMNS: tuple[str, ...] = (
+    "episode", "n_agents", "n_uav", "n_evtol", "steps", "total_reward", "reward_uav",
+    "reward_evtol", "los_events", "los_agent_steps", "collisions", "landings", "valid_exits",
+    "epsilon", "loss_uav", "loss_evtol", "updates_uav", "updates_evtol",
+)
+_INT_COLUMNS = {"episode", "n_agents", "n_uav", "n_evtol", "steps", "los_events",
+                "los_agent_steps", "collisions", "landings", "valid_exits", "updates_uav",
+                "updates_evtol"}
+
+CHECKPOINT_NAME = "checkpoint.pt"
+PARTIAL_LOG_NAME = "train_log.partial.csv"
+OUTPUT_FILES: dict[str, str] = {"policy_uav": "policy_uav.pt", "policy_evtol": "policy_evtol.pt",
+                                "log": "train_log.csv", "metrics": "metrics.json"}
+_CHECKPOINT_FORMAT = 1
+#: Config fields that may differ between a checkpoint and the run that resumes it: they do not
+#: change the trajectory of the episodes already run (``episodes`` may be raised to extend).
+_RESUMABLE_CHANGES = {"episodes", "checkpoint_every"}
+
+
+# --------------------------------------------------------------------------------------------
+# Small helpers
+# --------------------------------------------------------------------------------------------
+class PhaseTimer:
+    """Optional profiler: wall seconds accumulated per phase of the training loop.
+
+    ``lap(name)`` charges the time since the previous lap to ``name``. Phases: ``reset``,
+    ``observe``, ``act``, ``env_step``, ``buffer``, ``learn``, ``log``.
+    """
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+        self._last = time.perf_counter()
+
+    def start(self) -> None:
+        self._last = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.seconds[name] = self.seconds.get(name, 0.0) + (now - self._last)
+        self._last = now
+
+    def shares(self) -> dict[str, float]:
+        total = sum(self.seconds.values())
+        return {k: v / total for k, v in self.seconds.items()} if total > 0 else {}
+
+
+class _NoTimer:
+    def start(self) -> None:
+        pass
+
+    def lap(self, name: str) -> None:
+        pass
+
+
+def _format_value(col: str, v: float) -> str:
+    # repr of a float round-trips exactly, so a resumed log is byte-identical
+    if col in _INT_COLUMNS:
+        return str(int(v))
+    return repr(float(v))
+
+
+def _csv_text(rows: list[tuple[float, ...]], header: bool = True) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    if header:
+        w.writerow(LOG_COLUMNS)
+    for row in rows:
+        w.writerow([_format_value(c, v) for c, v in zip(LOG_COLUMNS, row)])
+    return buf.getvalue()
+
+
+def rng_streams(seed: int) -> dict[str, Any]:
+    """Independent random streams derived from ``seed`` (numpy SeedSequence.spawn).
+
+    ``scenario``: counts, thresholds and traffic at reset; ``flight``: observation and process
+    noise; ``explore``: epsilon-greedy; ``replay``: mini-batch sampling; ``torch``: network
+    initialisation. Separate streams keep, for example, the sequence of training scenarios
+    independent of how often the learner samples.
+    """
+    ss = np.random.SeedSequence(seed)
+    scenario, flight, explore, replay, init = ss.spawn(5)
+    gen = torch.Generator()
+    gen.manual_seed(int(init.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1)))
+    return {"scenario": np.random.default_rng(scenario), "flight": np.random.default_rng(flight),
+            "explore": np.random.default_rng(explore), "replay": np.random.default_rng(replay),
+            "torch": gen}
+
+
+@contextmanager
+def _torch_settings(threads: int) -> Iterator[None]:
+    """Deterministic algorithms, ``threads`` intra-op threads and flushed subnormals for the
+    duration of training; the caller's settings are restored afterwards."""
+    prev_threads = torch.get_num_threads()
+    prev_det = torch.are_deterministic_algorithms_enabled()
+    torch.set_num_threads(threads)
+    torch.use_deterministic_algorithms(True)
+    try:
+        with denormals_flushed():
+            yield
+    finally:
+        torch.use_deterministic_algorithms(prev_det)
+        torch.set_num_threads(prev_threads)
+
+
+def _config_diff(saved: dict[str, Any], now: dict[str, Any], prefix: str = "") -> list[str]:
+    out = []
+    for key in sorted(set(saved) | set(now)):
+        a, b = saved.get(key), now.get(key)
+        name = f"{prefix}{key}"
+        if isinstance(a, dict) and isinstance(b, dict):
+            out += _config_diff(a, b, name + ".")
+        elif a != b:
+            out.append(f"{name}: checkpoint {a!r}, now {b!r}")
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Result
+# --------------------------------------------------------------------------------------------
+@dataclass
+class TrainResult:
+    """What :func:`train` produced; paths point into ``out_dir``."""
+
+    out_dir: Path
+    episodes: int
+    metrics: dict[str, Any]
+    paths: dict[str, Path]
+    learner: DQNLearner = field(repr=False)
+    timer: PhaseTimer | None = field(default=None, repr=False)
+
+    def read_log(self) -> Any:
+        """The per-episode log as a pandas DataFrame."""
+        import pandas as pd
+
+        return pd.read_csv(self.paths["log"])
+
+
+# --------------------------------------------------------------------------------------------
+# Training
+# --------------------------------------------------------------------------------------------
+def train(config: Config, seed: int | None = None, out_dir: str | Path = "runs/train",
+          resume: bool = False, *, progress: bool = True, profiler: PhaseTimer | None = None,
+          on_episode: Callable[[dict[str, Any]], None] | None = None) -> TrainResult:
+    """Train the UAV and eVTOL DQN policies together (SPEC §12) and write the outputs.
+
+    Parameters
+    ----------
+    config : the full :class:`~aamrepro.config.Config` (``env``, ``dqn``, ``train`` are used).
+    seed : master seed; ``None`` uses ``config.train.seed`` (the paper's 42).
+    out_dir : output directory; created if missing (its parent must exist).
+    resume : continue from ``out_dir/checkpoint.pt`` if there is one; the result is then
+        bit-identical to an uninterrupted run. Without a checkpoint, training starts afresh.
+        ``resume=False`` starts afresh and removes previous outputs of ``out_dir``.
+    progress : show a tqdm bar with the 100-episode moving-average reward.
+    profiler : a :class:`PhaseTimer` that accumulates wall time per phase (benchmarks).
+    on_episode : called after each episode with ``{"episode", "row", "learner"}`` (tests,
+        notebooks); an exception raised there stops training like a kill would.
+    """
+    tc, dc = config.train, config.dqn
+    seed = tc.seed if seed is None else int(seed)
+    if seed < 0:
+        raise ConfigError(f"seed = {seed} is out of range; allowed range [0, inf)")
+    out = Path(out_dir)
+    if not out.parent.exists():
+        raise FileNotFoundError(f"the parent directory of out_dir {out} does not exist: "
+                                f"{out.parent}")
+    out.mkdir(exist_ok=True)
+    paths = {k: out / v for k, v in OUTPUT_FILES.items()}
+    paths["checkpoint"] = out / CHECKPOINT_NAME
+    paths["partial_log"] = out / PARTIAL_LOG_NAME
+
+    env_cfg = config.env
+    if tc.surveillance == "ideal":
+        env_cfg = env_cfg.replace(surveillance=IDEAL_SURVEILLANCE)
+    sim = Simulator(env_cfg)
+    kinds = (UAV, EVTOL)  # learner row k serves aircraft type k (0 = UAV, 1 = eVTOL)
+    scales = np.stack([sim.obs_scale(k) for k in kinds])
+
+    with _torch_settings(tc.torch_threads):
+        rngs = rng_streams(seed)
+        learner = DQNLearner(scales, dc, generator=rngs["torch"])
+        buffers = [ReplayBuffer(dc.buffer_capacity, sim.obs_dim) for _ in kinds]
+        rows: list[tuple[float, ...]] = []
+        start_episode, wall_before = 0, 0.0
+        cfg_dict = config.to_dict()
+
+        if resume and paths["checkpoint"].exists():
+            ck = torch.load(paths["checkpoint"], map_location="cpu", weights_only=True)
+            if ck.get("format") != _CHECKPOINT_FORMAT or ck["seed"] != seed:
+                raise ValueError(f"checkpoint {paths['checkpoint']} is for seed {ck.get('seed')}"
+                                 f" (format {ck.get('format')}); this run has seed {seed}")
+            saved_cfg = {**ck["config"], "train": {k: v for k, v in ck["config"]["train"].items()
+                                                   if k not in _RESUMABLE_CHANGES}}
+            now_cfg = {**cfg_dict, "train": {k: v for k, v in cfg_dict["train"].items()
+                                             if k not in _RESUMABLE_CHANGES}}
+            diff = _config_diff(saved_cfg, now_cfg)
+            if diff:
+                raise ConfigError("cannot resume: the config differs from the checkpoint's in "
+                                  + "; ".join(diff))
+            learner.load_state_dict(ck["learner"])
+            for buf, state in zip(buffers, ck["buffers"]):
+                buf.load_state_dict(state)
+            for name in ("scenario", "flight", "explore", "replay"):
+                rngs[name].bit_generator.state = ck["rng"][name]
+            rngs["torch"].set_state(ck["rng"]["torch"])
+            start_episode = int(ck["episode"])
+            rows = [tuple(r) for r in ck["log"].tolist()]
+            wall_before = float(ck["wall_time_s"])
+            if start_episode > tc.episodes:
+                raise ConfigError(f"train.episodes = {tc.episodes} is below the "
+                                  f"{start_episode} episodes already in the checkpoint")
+        else:
+            for key in ("checkpoint", "partial_log", *OUTPUT_FILES):
+                paths[key].unlink(missing_ok=True)  # never mix files of two runs
+
+        # the partial log always restarts from what the checkpoint knows
+        atomic_write_bytes(paths["partial_log"], _csv_text(rows).encode())
+        t0 = time.perf_counter()
+
+        def elapsed() -> float:
+            return wall_before + (time.perf_counter() - t0)
+
+        def checkpoint(episode: int) -> None:
+            state = {
+                "format": _CHECKPOINT_FORMAT, "seed": seed, "config": cfg_dict,
+                "episode": episode,
+                "log": torch.tensor(rows, dtype=torch.float64).reshape(-1, len(LOG_COLUMNS)),
+                "learner": learner.state_dict(), "buffers": [b.state_dict() for b in buffers],
+                "rng": {**{n: rngs[n].bit_generator.state
+                           for n in ("scenario", "flight", "explore", "replay")},
+                        "torch": rngs["torch"].get_state()},
+                "wall_time_s": elapsed(),
+            }
+            atomic_torch_save(state, paths["checkpoint"])
+            last_checkpoint[0] = episode
+
+        last_checkpoint = [start_episode if resume else -1]
+        timer: PhaseTimer | _NoTimer = profiler if profiler is not None else _NoTimer()
+        recent = deque((r[LOG_COLUMNS.index("total_reward")] for r in rows),
+                       maxlen=tc.convergence_window)
+        bar = _progress_bar(tc.episodes, start_episode, progress)
+        log_fh = paths["partial_log"].open("a", newline="")
+        try:
+            episode = start_episode
+            while episode < tc.episodes:
+                b = min(tc.parallel_episodes, tc.episodes - episode)
+                ep_idx = np.arange(episode + 1, episode + b + 1)  # 1-based (eq:training_ep...)
+                batch_rows = _run_batch(sim, learner, buffers, rngs, ep_idx, config, timer)
+                for e, row in zip(ep_idx.tolist(), batch_rows):
+                    rows.append(row)
+                    recent.append(row[LOG_COLUMNS.index("total_reward")])
+                    log_fh.write(_csv_text([row], header=False))
+                    if e % dc.target_sync_episodes == 0:  # theta^- <- theta every 50 episodes
+                        learner.sync_target()
+                    if on_episode is not None:
+                        on_episode({"episode": e, "row": dict(zip(LOG_COLUMNS, row)),
+                                    "learner": learner})
+                log_fh.flush()
+                episode += b
+                if bar is not None:
+                    bar.update(b)
+                    bar.set_postfix_str(f"MA{tc.convergence_window}={np.mean(recent):.1f} "
+                                        f"eps={batch_rows[-1][LOG_COLUMNS.index('epsilon')]:.3f}",
+                                        refresh=False)
+                if (episode // tc.checkpoint_every) > ((episode - b) // tc.checkpoint_every):
+                    checkpoint(episode)
+                timer.lap("log")
+        finally:
+            log_fh.close()
+            if bar is not None:
+                bar.close()
+
+        if last_checkpoint[0] != tc.episodes or not paths["checkpoint"].exists():
+            checkpoint(tc.episodes)  # the final state, so a longer run can resume from it
+        wall = elapsed()
+        metrics = _metrics(rows, config, seed, wall, learner, start_episode)
+        extra = {"config": cfg_dict, "seed": seed, "episodes": tc.episodes}
+        for k in kinds:
+            save_policy(paths[f"policy_{TYPE_NAMES[k]}"], learner.policy(k),
+                        kind=TYPE_NAMES[k], **extra)
+        atomic_write_bytes(paths["log"], _csv_text(rows).encode())
+        atomic_write_bytes(paths["metrics"], (json.dumps(metrics, indent=2) + "\n").encode())
+        paths["partial_log"].unlink(missing_ok=True)
+        return TrainResult(out_dir=out, episodes=tc.episodes, metrics=metrics, paths=paths,
+                           learner=learner, timer=profiler)
+
+
+def _progress_bar(total: int, initial: int, enabled: bool) -> Any:
+    if not enabled:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, initial=initial, desc="train", unit="ep", mininterval=1.0)
+
+
+def _run_batch(sim: Simulator, learner: DQNLearner, buffers: list[ReplayBuffer],
+               rngs: dict[str, Any], ep_idx: np.ndarray, config: Config,
+               timer: PhaseTimer | _NoTimer) -> list[tuple[float, ...]]:
+    """Run ``len(ep_idx)`` episodes side by side (1 = the paper's protocol); one log row each.
+
+    Per step (SPEC §4): every active agent observes; each type's agents act with that type's
+    policy, epsilon-greedily with their episode's epsilon; the step is applied; every agent
+    that flew writes (S, a, r, S', d) to its type's buffer, with S' the observation of the new
+    state (zeros for an agent that left, which is then terminal, eq:terminal_target) and d False
+    at the horizon (truncation bootstraps, SPEC §11 [A]); then the gradient steps.
+    """
+    tc, dc = config.train, config.dqn
+    b = len(ep_idx)
+    timer.start()
+    n_evtol, n_uav = traffic.sample_training_counts(rngs["scenario"], sim.cfg, size=b)
+    state = sim.reset(rngs["scenario"], n_evtol, n_uav, separation_m=None)
+    timer.lap("reset")
+    eps_ep = np.asarray(epsilon(ep_idx, dc), dtype=np.float64)
+    kind = state.kind
+    present = state.present
+    of_kind = [present & (kind == k) for k in (UAV, EVTOL)]
+    eps_slot = np.broadcast_to(eps_ep[:, None], kind.shape)
+    grad_steps = b if (b > 1 and tc.parallel_grad_steps == "per_episode") else 1
+
+    reward_k = np.zeros((2, b))
+    los_events = np.zeros(b, dtype=np.int64)
+    col_events = np.zeros(b, dtype=np.int64)
+    los_agent_steps = np.zeros(b, dtype=np.int64)
+    steps = np.zeros(b, dtype=np.int64)
+    loss_sum = np.zeros(2)
+    loss_n = np.zeros(2, dtype=np.int64)
+    prev_los = np.zeros(state.shape + (state.shape[1],), dtype=bool)
+    prev_col = np.zeros_like(prev_los)
+
+    obs = sim.observe(state, rngs["flight"]).obs
+    timer.lap("observe")
+    for _t in range(sim.cfg.horizon):
+        active = state.active
+        if not active.any():
+            break
+        actions = np.zeros(state.shape, dtype=np.int64)
+        masks = [active & m for m in of_kind]
+        for k, m in enumerate(masks):
+            if m.any():
+                actions[m] = learner.epsilon_greedy(k, obs[m], eps_slot[m], rngs["explore"])
+        timer.lap("act")
+        state, res = sim.step(state, actions, rngs["flight"])
+        timer.lap("env_step")
+        next_obs = sim.observe(state, rngs["flight"]).obs
+        timer.lap("observe")
+        for k, m in enumerate(masks):  # m == acted & type k
+            if m.any():
+                buffers[k].add_batch(obs[m], actions[m], res.reward[m], next_obs[m],
+                                     res.terminal[m])
+                reward_k[k] += np.where(m, res.reward, 0.0).sum(axis=1)
+        steps += active.any(axis=1)
+        los_events += (res.los_pair & ~prev_los).sum(axis=(1, 2)) // 2
+        col_events += (res.collision_pair & ~prev_col).sum(axis=(1, 2)) // 2
+        los_agent_steps += ((res.los_count > 0) & res.acted).sum(axis=1)
+        prev_los, prev_col = res.los_pair, res.collision_pair
+        timer.lap("buffer")
+        for _ in range(grad_steps):
+            loss = learner.update(buffers, rngs["replay"])
+            ok = ~np.isnan(loss)
+            loss_sum[ok] += loss[ok]
+            loss_n[ok] += 1
+        timer.lap("learn")
+        obs = next_obs
+
+    status = state.status
+    landings = ((status == EMERGENCY_LANDED) | (status == CONTROLLED_LANDED)).sum(axis=1)
+    exits = (status == VALID_EXIT).sum(axis=1)
+    mean_loss = np.where(loss_n > 0, loss_sum / np.maximum(loss_n, 1), np.nan)
+    out = []
+    for j in range(b):
+        nu, ne = int(n_uav[j]), int(n_evtol[j])
+        ru, re = float(reward_k[UAV, j]), float(reward_k[EVTOL, j])
+        out.append((float(ep_idx[j]), nu + ne, nu, ne, int(steps[j]), ru + re, ru, re,
+                    int(los_events[j]), int(los_agent_steps[j]), int(col_events[j]),
+                    int(landings[j]), int(exits[j]), float(eps_ep[j]),
+                    float(mean_loss[UAV]), float(mean_loss[EVTOL]),
+                    int(loss_n[UAV]), int(loss_n[EVTOL])))
+    return out
+
+
+def _metrics(rows: list[tuple[float, ...]], config: Config, seed: int, wall: float,
+             learner: DQNLearner, start_episode: int) -> dict[str, Any]:
+    """metrics.json: convergence check (SPEC §12, paper §Training Convergence Check) and
+    run facts. ``wall_time_s`` sums the wall time of every session of a resumed run."""
+    from aamrepro.analysis import convergence_check, moving_average
+
+    tc = config.train
+    rewards = np.array([r[LOG_COLUMNS.index("total_reward")] for r in rows], dtype=float)
+    ma = moving_average(rewards, tc.convergence_window) if rewards.size else np.zeros(0)
+    m: dict[str, Any] = {
+        "episodes": len(rows), "seed": seed,
+        "final_moving_average": float(ma[-1]) if ma.size else None,
+        "moving_average_window": tc.convergence_window,
+        "convergence_lag": tc.convergence_lag, "convergence_tol": tc.convergence_tol,
+    }
+    try:
+        conv = convergence_check(rewards, tc.convergence_window, tc.convergence_lag,
+                                 tc.convergence_tol)
+        m.update({"ma_before": conv.ma_before, "ma_end": conv.ma_end,
+                  "episode_before": conv.episode_before, "episode_end": conv.episode_end,
+                  "relative_change": conv.rel_change if math.isfinite(conv.rel_change)
+                  else None, "converged": conv.converged, "ma_first": conv.ma_first})
+    except ValueError as err:  # too few episodes for two full windows
+        m.update({"relative_change": None, "converged": None, "convergence_note": str(err)})
+    m.update({
+        "wall_time_s": wall, "episodes_per_s": len(rows) / wall if wall > 0 else None,
+        "resumed_from_episode": start_episode,
+        "gradient_steps": {TYPE_NAMES[k]: int(learner.n_updates[k]) for k in (UAV, EVTOL)},
+        "final_epsilon": rows[-1][LOG_COLUMNS.index("epsilon")] if rows else None,
+        "parallel_episodes": tc.parallel_episodes,
+        "parallel_grad_steps": tc.parallel_grad_steps,
+        "torch_threads": tc.torch_threads,
+    })
+    return m
