@@ -570,6 +570,13 @@ class Config(_Section):
     evaluate: EvalConfig = param(EvalConfig(), "testing protocol", "SPEC §13")
     analysis: AnalysisConfig = param(AnalysisConfig(), "analysis", "SPEC §14")
 
+    def _check(self) -> None:
+        d_col = self.env.safety.d_col_m
+        bad = [s for s in self.evaluate.separations_m if s <= d_col]
+        if bad:
+            raise ConfigError(f"Config.evaluate.separations_m = {bad} must all be > "
+                              f"env.safety.d_col_m = {d_col} m (D_col < D_min)")
+
     @classmethod
     def preset(cls, name: str) -> Config:
         """``paper`` (degraded surveillance, SPEC §5) or ``ideal`` (no observation degradation)."""

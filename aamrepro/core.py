@@ -81,6 +81,9 @@ class SimState:
         return self.status.shape  # type: ignore[return-value]
 
     def replace(self, **changes: object) -> SimState:
+        """A copy with some fields changed; new positions drop the cached distance matrix."""
+        if "pos" in changes and "dist" not in changes:
+            changes["dist"] = None
         return dataclasses.replace(self, **changes)
 
 
