@@ -53,6 +53,7 @@ __all__ = [
     "collisions_per_1000_fh",
     "literature_metrics",
     "spearman",
+    "within_group_spearman",
     "scenario_grid",
     "ACTION_COUNT_COLUMNS",
 ]
@@ -609,6 +610,25 @@ def spearman(x: np.ndarray | Sequence[float], y: np.ndarray | Sequence[float]) -
     if rx.size < 2 or np.ptp(rx) == 0 or np.ptp(ry) == 0:
         return float("nan")
     return float(np.corrcoef(rx, ry)[0, 1])
+
+
+def within_group_spearman(scenarios: pd.DataFrame, column: str, along: str, within: str,
+                          per_episode: bool = True, type_: str = "all") -> float:
+    """Mean Spearman rho of ``column`` against ``along`` inside each level of ``within``.
+
+    "LOS events rise with s" (claim C3) is a trend along s at fixed N: the rho of each N row of
+    the grid, averaged, so the much larger effect of N does not mask (or fake) the s trend.
+    Rows (groups) whose values are constant give NaN and are left out; NaN if none is left.
+    """
+    df = scenarios[scenarios["type"] == type_] if "type" in scenarios.columns else scenarios
+    val = df[column].to_numpy(float)
+    if per_episode:
+        val = val / df["episodes"].to_numpy(float)
+    tmp = pd.DataFrame({"along": df[along].to_numpy(float), "within": df[within].to_numpy(),
+                        "value": val})
+    rhos = [spearman(g["along"], g["value"]) for _, g in tmp.groupby("within", sort=True)]
+    rhos = [r for r in rhos if np.isfinite(r)]
+    return float(np.mean(rhos)) if rhos else float("nan")
 
 
 def scenario_grid(scenarios: pd.DataFrame, column: str = "los_events", per_episode: bool = True,
