@@ -20,7 +20,7 @@ from typing import Any
 from aamrepro.config import Config, ConfigError
 
 __all__ = ["main", "build_parser", "load_params", "COMMANDS", "add_train_command",
-           "InputError"]
+           "add_evaluate_command", "add_report_command", "InputError"]
 
 #: Top-level keys of a params file that are not config sections and are ignored here
 #: (``pipeline:`` holds notebook-only values of the DVC pipeline, see params.yaml).
@@ -143,10 +143,188 @@ def run_train(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------------------------
+# evaluate (aamrepro.evaluate, issue 4)
+# --------------------------------------------------------------------------------------------
+def _scenario_pairs(value: str) -> list[tuple[int, float]]:
+    """``"4:175,6:150"`` -> [(4, 175.0), (6, 150.0)]."""
+    pairs = []
+    for item in (v.strip() for v in value.split(",")):
+        if not item:
+            continue
+        try:
+            n, s = item.split(":")
+            pairs.append((int(n), float(s)))
+        except ValueError:
+            raise InputError(f"scenario {item!r}: expected N:S, e.g. 4:175") from None
+    return pairs
+
+
+def add_evaluate_command(sub: Any) -> None:
+    """``evaluate``: the 90-scenario testing grid (aamrepro.evaluate.evaluate)."""
+    p = sub.add_parser(
+        "evaluate", help="evaluate a policy on the testing grid (SPEC §13)",
+        description="Run the testing grid of evaluate.densities x evaluate.separations_m, "
+                    "evaluate.episodes episodes each (all stepped as one batch), with frozen "
+                    "greedy DQNs or a baseline, under a surveillance preset; scenarios are "
+                    "spread over evaluate.workers processes. Writes the tidy tables "
+                    "scenarios/episodes/events/steps.parquet and meta.json to OUT "
+                    "(schemas: docs/architecture.md).",
+        epilog="Examples: python -m aamrepro evaluate --params params.yaml --policy dqn "
+               "--train-dir data/train --out data/eval/dqn;  python -m aamrepro evaluate "
+               "--policy geometric --out data/baselines/geometric --record-steps none")
+    p.add_argument("--params", metavar="FILE", default=None,
+                   help="params YAML (config sections at top level; 'pipeline:' is ignored); "
+                        "default: the package defaults (the paper's grid)")
+    p.add_argument("--section", metavar="KEY", default=None,
+                   help="read the config sections from this top-level key of --params")
+    p.add_argument("--out", metavar="DIR", required=True,
+                   help="output directory for the tables; created if missing, its parent must "
+                        "exist")
+    p.add_argument("--policy", default="dqn",
+                   choices=["dqn", "maintain", "random", "geometric", "dqn_random"],
+                   help="dqn: the trained policies (--train-dir or --uav/--evtol); maintain: "
+                        "action 0 always; random: uniform over the 14 actions; geometric: CPA "
+                        "detection + MVP resolution on the degraded observation; dqn_random: "
+                        "untrained networks (default: dqn)")
+    p.add_argument("--train-dir", metavar="DIR", default=None,
+                   help="folder with policy_uav.pt and policy_evtol.pt (output of 'train')")
+    p.add_argument("--uav", metavar="FILE", default=None, help="UAV policy file (instead of "
+                                                               "--train-dir)")
+    p.add_argument("--evtol", metavar="FILE", default=None, help="eVTOL policy file")
+    p.add_argument("--surveillance", default="paper", choices=["paper", "ideal"],
+                   help="observation preset: paper (degraded, SPEC §5) or ideal (no "
+                        "observation noise, delay or dropout); default paper")
+    p.add_argument("--record-steps", default="pareto", metavar="WHICH",
+                   help="per-step records: 'pareto' (the Pareto set of this run, found by a "
+                        "first pass and re-run with identical seeds; default), 'none', or a "
+                        "list N:S,N:S of scenarios")
+    p.add_argument("--scenarios", default=None, metavar="N:S,...",
+                   help="evaluate only these scenarios of the configured grid (each keeps its "
+                        "grid seed)")
+    p.add_argument("--episodes", type=int, default=None, metavar="E",
+                   help="override evaluate.episodes (paper: 50)")
+    p.add_argument("--seed", type=int, default=None, metavar="S",
+                   help="override evaluate.seed (must differ from the training seed)")
+    p.add_argument("--workers", type=int, default=None, metavar="W",
+                   help="override evaluate.workers (processes)")
+    p.add_argument("--policy-name", default=None, metavar="NAME",
+                   help="label of the 'policy' column (default: the --policy value)")
+    p.add_argument("--no-progress", action="store_true", help="no tqdm progress bar")
+    p.set_defaults(func=run_evaluate)
+
+
+def run_evaluate(args: argparse.Namespace) -> int:
+    from aamrepro.baselines import make_policy
+    from aamrepro.evaluate import evaluate
+
+    out = _out_dir(args.out)
+    cfg = load_params(args.params, args.section)
+    changes = {k: v for k, v in (("episodes", args.episodes), ("seed", args.seed),
+                                 ("workers", args.workers)) if v is not None}
+    if changes:
+        cfg = cfg.replace(evaluate=cfg.evaluate.replace(**changes))
+    uav, evtol = args.uav, args.evtol
+    if args.policy == "dqn":
+        if args.train_dir is not None:
+            uav = uav or str(Path(args.train_dir) / "policy_uav.pt")
+            evtol = evtol or str(Path(args.train_dir) / "policy_evtol.pt")
+        if uav is None or evtol is None:
+            raise InputError("--policy dqn needs --train-dir DIR or both --uav and --evtol")
+        for f in (uav, evtol):
+            if not Path(f).is_file():
+                raise InputError(f"policy file {f} does not exist (run 'train' first)")
+    policy = make_policy(args.policy, cfg.env, uav_path=uav, evtol_path=evtol)
+    rec: Any = args.record_steps.strip().lower()
+    if rec == "none":
+        rec = None
+    elif rec != "pareto":
+        rec = _scenario_pairs(args.record_steps)
+    scen = _scenario_pairs(args.scenarios) if args.scenarios else None
+    try:
+        res = evaluate(policy, cfg, surveillance=args.surveillance, scenarios=scen,
+                       record_steps=rec, progress=not args.no_progress,
+                       policy_name=args.policy_name or args.policy, out_dir=out)
+    except ValueError as err:
+        if isinstance(err, ConfigError):
+            raise
+        raise InputError(str(err)) from None
+    allr = res.scenarios[res.scenarios["type"] == "all"]
+    print(f"evaluated {len(allr)} scenarios x {cfg.evaluate.episodes} episodes "
+          f"({args.policy}, {args.surveillance}): {int(allr['los_events'].sum())} LOS events, "
+          f"{int(allr['collisions'].sum())} collisions; Pareto set {res.meta['pareto_set']}; "
+          f"steps recorded for {res.meta['steps_recorded_for']}; tables in {out}")
+    return 0
+
+
+# --------------------------------------------------------------------------------------------
+# report (aamrepro.report, issue 4)
+# --------------------------------------------------------------------------------------------
+def add_report_command(sub: Any) -> None:
+    """``report``: docs/replication_report.md + .json (aamrepro.report.make_report)."""
+    p = sub.add_parser(
+        "report", help="write the replication report (claims C1-C12 with verdicts)",
+        description="Set every quantitative claim of the paper (SPEC §16) beside our number "
+                    "and compute the verdict from the evaluation tables; add T5 beside the "
+                    "paper's, the DQN-vs-baselines table (and ideal vs degraded "
+                    "surveillance), the reward bound X3 and docs/deviations.md.",
+        epilog="Example: python -m aamrepro report --eval data/eval/dqn --baselines-dir "
+               "data/baselines --train-dir data/train")
+    p.add_argument("--params", metavar="FILE", default=None,
+                   help="params YAML (analysis thresholds, horizon); default: package defaults")
+    p.add_argument("--section", metavar="KEY", default=None,
+                   help="read the config sections from this top-level key of --params")
+    p.add_argument("--eval", metavar="DIR", required=True, dest="eval_dir",
+                   help="tables of the main run (the trained DQNs, paper surveillance)")
+    p.add_argument("--others", metavar="DIR", nargs="*", default=[],
+                   help="further runs for the comparison table (baselines, dqn under ideal)")
+    p.add_argument("--baselines-dir", metavar="DIR", default=None,
+                   help="add every sub-folder of DIR that holds a scenarios.parquet")
+    p.add_argument("--train-dir", metavar="DIR", default=None,
+                   help="training output with train_log.csv (claim C10); omitted: C10 is "
+                        "'not comparable'")
+    p.add_argument("--deviations", metavar="FILE", default="docs/deviations.md",
+                   help="deviations file included in the report (default docs/deviations.md)")
+    p.add_argument("--md", metavar="FILE", default="docs/replication_report.md",
+                   help="Markdown output (default docs/replication_report.md)")
+    p.add_argument("--json", metavar="FILE", default="docs/replication_report.json",
+                   help="JSON output (default docs/replication_report.json)")
+    p.set_defaults(func=run_report)
+
+
+def run_report(args: argparse.Namespace) -> int:
+    from aamrepro.report import make_report
+
+    cfg = load_params(args.params, args.section)
+    if not (Path(args.eval_dir) / "scenarios.parquet").is_file():
+        raise InputError(f"--eval {args.eval_dir} holds no scenarios.parquet (run 'evaluate')")
+    others = [Path(d) for d in args.others]
+    for d in others:
+        if not (d / "scenarios.parquet").is_file():
+            raise InputError(f"--others {d} holds no scenarios.parquet")
+    if args.baselines_dir is not None:
+        root = Path(args.baselines_dir)
+        if not root.is_dir():
+            raise InputError(f"--baselines-dir {root} is not a directory")
+        others += sorted(d for d in root.iterdir() if (d / "scenarios.parquet").is_file())
+    if args.train_dir is not None and not Path(args.train_dir).is_dir():
+        raise InputError(f"--train-dir {args.train_dir} is not a directory")
+    for f in (args.md, args.json):
+        if not Path(f).resolve().parent.is_dir():
+            raise InputError(f"output {f}: the parent directory does not exist")
+    dev = args.deviations if Path(args.deviations).is_file() else None
+    report = make_report(args.eval_dir, cfg, other_dirs=others, train_dir=args.train_dir,
+                         deviations_path=dev, md_path=args.md, json_path=args.json)
+    counts = ", ".join(f"{k}: {v}" for k, v in report["verdict_counts"].items())
+    print(f"report written to {args.md} and {args.json} ({counts})")
+    return 0
+
+
+# --------------------------------------------------------------------------------------------
 # parser and entry point
 # --------------------------------------------------------------------------------------------
 #: One registration function per sub-command (see the module docstring).
-COMMANDS: list[Callable[[Any], None]] = [add_train_command]
+COMMANDS: list[Callable[[Any], None]] = [add_train_command, add_evaluate_command,
+                                              add_report_command]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -215,3 +215,29 @@ def test_load_training_rewards(tmp_path: Path) -> None:
     pd.DataFrame({"episode": [2, 1], "reward": [5.0, 3.0]}).to_csv(tmp_path / "log.csv",
                                                                    index=False)
     assert rp.load_training_rewards(tmp_path).tolist() == [3.0, 5.0]
+
+
+def test_cli_evaluate_then_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from aamrepro.cli import main
+
+    ev = tmp_path / "eval"
+    rc = main(["evaluate", "--policy", "maintain", "--out", str(ev), "--scenarios",
+               "4:150,6:150", "--episodes", "2", "--workers", "1", "--no-progress"])
+    assert rc == 0 and (ev / "scenarios.parquet").is_file()
+    base = tmp_path / "baselines" / "random"
+    base.parent.mkdir()
+    assert main(["evaluate", "--policy", "random", "--out", str(base), "--scenarios", "4:150",
+                 "--episodes", "2", "--workers", "1", "--record-steps", "none",
+                 "--no-progress"]) == 0
+    md, js = tmp_path / "r.md", tmp_path / "r.json"
+    assert main(["report", "--eval", str(ev), "--baselines-dir", str(tmp_path / "baselines"),
+                 "--md", str(md), "--json", str(js)]) == 0
+    out = json.loads(js.read_text())
+    assert [p["policy"] for p in out["policies"]] == ["maintain", "random"]
+    assert "| C1 |" in md.read_text()
+    capsys.readouterr()
+    assert main(["evaluate", "--policy", "dqn", "--out", str(tmp_path / "x")]) == 2
+    assert "needs --train-dir" in capsys.readouterr().err
+    assert main(["evaluate", "--policy", "maintain", "--out", str(tmp_path / "y"),
+                 "--scenarios", "5:150"]) == 2
+    assert main(["report", "--eval", str(tmp_path / "missing")]) == 2
