@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import sys
 import time
 from pathlib import Path
@@ -42,17 +43,26 @@ def main(argv: list[str] | None = None) -> float:
         name = "dqn"
     policy = make_policy(name, cfg.env, uav_path=args.uav, evtol_path=args.evtol)
     workers = args.workers if args.workers is not None else cfg.evaluate.workers
+    def cpu() -> float:
+        self_, kids = (resource.getrusage(w) for w in (resource.RUSAGE_SELF,
+                                                       resource.RUSAGE_CHILDREN))
+        return self_.ru_utime + self_.ru_stime + kids.ru_utime + kids.ru_stime
+
+    c0 = cpu()
     t0 = time.perf_counter()
     res = evaluate(policy, cfg, surveillance=args.surveillance,
                    record_steps=None if args.no_steps else "pareto", workers=workers,
                    progress=False)
     wall = time.perf_counter() - t0
+    cpu_s = cpu() - c0  # the pool's workers are reaped children by now
     n_sc = res.scenarios["n_agents"].size // 3
     print(f"bench_eval: policy={name} surveillance={args.surveillance} workers={workers} "
           f"cores={os.cpu_count()} scenarios={n_sc} episodes={cfg.evaluate.episodes} "
           f"steps={cfg.env.horizon} steps_rows={len(res.steps)} "
           f"pareto={res.meta['pareto_set']}")
-    print(f"bench_eval: full grid in {wall:.1f} s (target <= 30 s)")
+    print(f"bench_eval: full grid in {wall:.1f} s wall (target <= 30 s); {cpu_s:.1f} CPU-s "
+          f"in all processes, i.e. about {cpu_s / max(workers, 1):.1f} s on {workers} idle "
+          f"cores; load average {os.getloadavg()[0]:.2f}")
     return wall
 
 
