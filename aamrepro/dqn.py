@@ -144,8 +144,9 @@ def numpy_forward(weights: Sequence[np.ndarray], biases: Sequence[np.ndarray],
                   obs_scale: np.ndarray, obs: np.ndarray) -> np.ndarray:
     """The Q-network in numpy: ``weights[l]`` is (in, out) (``x @ W``), ReLU between layers.
 
-    Small-batch inference (a dozen agents per step) is several times cheaper in numpy than
-    through torch's dispatcher; results equal :class:`QNetwork` to float tolerance.
+    A torch-free forward for tools that only evaluate; equals :class:`QNetwork` to float
+    tolerance. Set OPENBLAS_NUM_THREADS=1 before numpy is imported when calling it in a loop:
+    OpenBLAS otherwise threads even ~100 x 128 matmuls, which is much slower on a busy CPU.
     """
     h = np.asarray(obs, dtype=np.float32) * obs_scale
     last = len(weights) - 1
@@ -247,12 +248,16 @@ class ReplayBuffer:
             obs, action, reward = obs[skip:], action[skip:], reward[skip:]
             next_obs, terminal = next_obs[skip:], terminal[skip:]
             n = self.capacity
-        idx = (self.pos + np.arange(n)) % self.capacity
-        self.obs[idx] = obs
-        self.action[idx] = action
-        self.reward[idx] = reward
-        self.next_obs[idx] = next_obs
-        self.terminal[idx] = terminal
+        # at most two contiguous slices (before and after the wrap): cheaper than fancy indexing
+        first = min(n, self.capacity - self.pos)
+        for dst, src in ((slice(self.pos, self.pos + first), slice(0, first)),
+                         (slice(0, n - first), slice(first, n))):
+            if src.stop > src.start:
+                self.obs[dst] = obs[src]
+                self.action[dst] = action[src]
+                self.reward[dst] = reward[src]
+                self.next_obs[dst] = next_obs[src]
+                self.terminal[dst] = terminal[src]
         self.pos = int((self.pos + n) % self.capacity)
         self.size = int(min(self.size + n, self.capacity))
 
@@ -347,7 +352,11 @@ class DQNLearner:
         self.np_weights = [w.numpy()[:k] for w in self.w]
         self.np_biases = [b.numpy()[:k, 0, :] for b in self.b]
         self.obs_scales = scales.copy()
+        self._scale_t = torch.from_numpy(self.obs_scales)  # shares obs_scales' memory
         self._scale2 = np.concatenate([scales, scales])[:, None, :]  # for S (online) and S'
+        # per-policy (W, b) views of the online rows, for action selection
+        self._policy_views = [[(w[row], b[row, 0]) for w, b in zip(self.w, self.b)]
+                              for row in range(k)]
 
         # ---- Adam state, one per policy row (moments and step count), as torch.optim.Adam
         self.exp_avg = torch.zeros(k, self.n_params)
@@ -390,9 +399,20 @@ class DQNLearner:
 
     # ---------------------------------------------------------------- action selection
     def q_values(self, k: int, obs: np.ndarray) -> np.ndarray:
-        """Q(S, .; theta_k) for a batch of raw observations (n, obs_dim), numpy, float32."""
-        return numpy_forward([w[k] for w in self.np_weights], [b[k] for b in self.np_biases],
-                             self.obs_scales[k], obs)
+        """Q(S, .; theta_k) for a batch of raw observations (n, obs_dim), float32 numpy.
+
+        Runs ``addmm`` on live views of policy k's online weights (no copy to refresh after an
+        update). Measured alternative: the same in numpy is no faster for the dozen-to-hundred
+        agents of a step with single-threaded BLAS, and numpy's OpenBLAS, which spawns threads
+        for such matmuls unless OPENBLAS_NUM_THREADS=1, was 5-50x slower on a busy 2-core
+        machine; torch obeys ``torch.set_num_threads``.
+        """
+        x = torch.from_numpy(np.ascontiguousarray(obs, dtype=np.float32)) * self._scale_t[k]
+        layers = self._policy_views[k]
+        for w, b in layers[:-1]:
+            x = torch.addmm(b, x, w).relu_()
+        w, b = layers[-1]
+        return torch.addmm(b, x, w).numpy()
 
     def greedy(self, k: int, obs: np.ndarray) -> np.ndarray:
         """a* = argmax_a Q(S, a; theta_k) for every row of ``obs`` (eq:greedy_action)."""

@@ -98,18 +98,20 @@ class PhaseTimer:
     """Optional profiler: wall seconds accumulated per phase of the training loop.
 
     ``lap(name)`` charges the time since the previous lap to ``name``. Phases: ``reset``,
-    ``observe``, ``act``, ``env_step``, ``buffer``, ``learn``, ``log``.
+    ``observe``, ``act``, ``env_step``, ``buffer``, ``learn``, ``log``. ``clock`` may be
+    ``time.thread_time`` (CPU time of the training thread) to profile on a busy machine.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, clock: Callable[[], float] = time.perf_counter) -> None:
         self.seconds: dict[str, float] = {}
-        self._last = time.perf_counter()
+        self.clock = clock
+        self._last = clock()
 
     def start(self) -> None:
-        self._last = time.perf_counter()
+        self._last = self.clock()
 
     def lap(self, name: str) -> None:
-        now = time.perf_counter()
+        now = self.clock()
         self.seconds[name] = self.seconds.get(name, 0.0) + (now - self._last)
         self._last = now
 
@@ -389,7 +391,7 @@ def _run_batch(sim: Simulator, learner: DQNLearner, buffers: list[ReplayBuffer],
     present = state.present
     of_kind = [present & (kind == k) for k in (UAV, EVTOL)]
     eps_slot = np.broadcast_to(eps_ep[:, None], kind.shape)
-    grad_steps = b if (b > 1 and tc.parallel_grad_steps == "per_episode") else 1
+    per_episode = tc.parallel_grad_steps == "per_episode"
 
     reward_k = np.zeros((2, b))
     los_events = np.zeros(b, dtype=np.int64)
@@ -428,6 +430,10 @@ def _run_batch(sim: Simulator, learner: DQNLearner, buffers: list[ReplayBuffer],
         los_agent_steps += ((res.los_count > 0) & res.acted).sum(axis=1)
         prev_los, prev_col = res.los_pair, res.collision_pair
         timer.lap("buffer")
+        # one gradient step per policy per environment step (SPEC §12); with B episodes at
+        # once, 'per_episode' takes one per episode still flying, keeping the paper's ratio
+        # of gradient steps to environment steps
+        grad_steps = int(active.any(axis=1).sum()) if per_episode else 1
         for _ in range(grad_steps):
             loss = learner.update(buffers, rngs["replay"])
             ok = ~np.isnan(loss)
