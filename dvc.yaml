@@ -46,7 +46,8 @@ stages:
     cmd: >-
       bash scripts/run_notebook.sh notebooks/02_train.py notebooks/executed/02_train.ipynb
       -p params_file params.yaml -y "overrides: {}"
-      -p out_dir data/train -p run_training True -p draw False
+      -p out_dir data/train -p run_training True -p draw False -p resume True -p progress True
+      --log-output
     deps:
       - notebooks/02_train.py
       - scripts/run_notebook.sh
@@ -68,7 +69,10 @@ stages:
       - dqn
       - train
     outs:
-      - data/train
+      # persist: a killed `dvc repro` resumes from data/train/checkpoint.pt (bit-identical to an
+      # uninterrupted run); a checkpoint of another config is discarded (02_train).
+      - data/train:
+          persist: true
       - notebooks/executed/02_train.ipynb
   training_curve:
     desc: F9 training reward with its moving average, T2 DQN architecture, T3 hyper-parameters
@@ -306,8 +310,9 @@ stages:
       bash scripts/run_notebook.sh notebooks/09_report.py notebooks/executed/09_report.ipynb
       -p params_file params.yaml -y "overrides: {}"
       -p train_dir data/train -p eval_dir data/eval/dqn -p baselines_dir data/baselines
-      -p analysis_dir data/analysis -p figures_dir figures -p report_md docs/replication_report.md
+      -p report_md docs/replication_report.md
       -p report_json docs/replication_report.json -p metrics_file data/metrics/report.json
+      -p deviations_file docs/deviations.md
     deps:
       - notebooks/09_report.py
       - scripts/run_notebook.sh
@@ -318,13 +323,12 @@ stages:
       - data/train
       - data/eval/dqn
       - data/baselines
-      - data/analysis/pareto.csv
-      - data/analysis/stability.csv
-      - data/analysis/action_shares.csv
-      - data/analysis/risk_reduction.csv
-      - data/analysis/duration_bins.csv
+      - aamrepro/config.py
+      - aamrepro/actions.py
     params:
       - analysis
+      - env
+      - train
     outs:
       - docs/replication_report.md:
           cache: false

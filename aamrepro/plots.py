@@ -416,6 +416,7 @@ def plot_los_heatmap(scenarios: pd.DataFrame, *, value: str = "los_events",
                     linewidths=0.5, annot_kws={"fontsize": 7},
                     cbar_kws={"label": f"{what} ({unit})"})
         ax.invert_yaxis()
+        ax.tick_params(axis="y", labelrotation=0)
         ax.set_xlabel("Minimum-separation threshold s (m)")
         ax.set_ylabel("Number of agents N")
         ax.set_title(title or f"{what[0].upper() + what[1:]} over the testing grid")
@@ -751,6 +752,7 @@ def plot_policy_comparison(scenarios: pd.DataFrame, *, value: str = "los_events"
         ax = fig.add_subplot()
         for run, sub in g.groupby("run", sort=True):
             ax.plot(sub["n_agents"], sub["per_ep"], marker="o", lw=1.6, label=str(run))
+        ax.set_xticks(sorted(g["n_agents"].unique()))
         ax.set_xlabel("Number of agents N")
         ax.set_ylabel(f"{what} per episode (mean over s)")
         ax.legend(title="policy (surveillance)")

@@ -22,7 +22,7 @@
 
 # %% tags=["parameters"]
 params_file = ""  # params.yaml of the pipeline; empty: package defaults
-overrides = {"evaluate": {"densities": [4, 8], "separations_m": [150.0, 300.0], "episodes": 3, "workers": 1}}  # smoke size; the pipeline passes {}
+overrides = {"evaluate": {"densities": [4, 8], "separations_m": [150.0, 300.0], "episodes": 2, "workers": 1}}  # smoke size; the pipeline passes {}
 train_dir = "runs/smoke/data/train"  # policy_uav.pt and policy_evtol.pt of 02_train
 eval_dir = "runs/smoke/data/eval/dqn"  # where the result tables are written
 figures_dir = "runs/smoke/figures"  # F2 and T4

@@ -23,7 +23,7 @@
 
 # %% tags=["parameters"]
 params_file = ""  # params.yaml of the pipeline; empty: package defaults
-overrides = {"evaluate": {"densities": [4, 8], "separations_m": [150.0, 300.0], "episodes": 3, "workers": 1}}  # smoke size; the pipeline passes {}
+overrides = {"evaluate": {"densities": [6], "separations_m": [150.0, 300.0], "episodes": 2, "workers": 1}}  # smoke size; the pipeline passes {}
 train_dir = "runs/smoke/data/train"  # policies of 02_train
 eval_dir = "runs/smoke/data/eval/dqn"  # the DQN grid of 03_evaluate_grid
 baselines_dir = "runs/smoke/data/baselines"  # one folder of tables per run

@@ -287,3 +287,20 @@ def test_notebook_config(tmp_path: Path) -> None:
 
     with pytest.raises(ConfigError, match="unknown key"):
         plots.notebook_config("", {"train": {"nope": 1}})
+
+
+def test_policy_comparison(scenarios: pd.DataFrame) -> None:
+    other = scenarios.assign(policy="maintain", los_events=scenarios["los_events"] * 2)
+    fig = plots.plot_policy_comparison(pd.concat([scenarios, other]))
+    ax = fig.axes[0]
+    assert len(ax.lines) == 2
+    assert ax.get_xlabel() == "Number of agents N"
+    assert "per episode" in ax.get_ylabel()
+
+
+def test_write_json_handles_numpy_and_nan(tmp_path: Path) -> None:
+    import json
+
+    p = plots.write_json({"a": np.int64(3), "b": np.float32(0.5), "c": float("nan"),
+                          "d": np.array([1, 2]), "e": (np.bool_(True),)}, tmp_path / "m.json")
+    assert json.loads(p.read_text()) == {"a": 3, "b": 0.5, "c": None, "d": [1, 2], "e": [True]}

@@ -1,0 +1,106 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#   kernelspec:
+#     display_name: Python 3 (ipykernel)
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 02 — Two-policy DQN training (F9, T2, T3)
+#
+# The UAV and eVTOL policies trained together as the paper does (SPEC §12): episodes of
+# T = 50 steps with random traffic (N_eVTOL, N_UAV ~ U_Z(4, 18)) and thresholds
+# (D_min ~ U(150, 350) m), ε-greedy actions, one gradient step per policy per environment step,
+# target networks synced every 50 episodes. `aamrepro.train.train` writes the policies, the
+# per-episode log (`train_log.csv`), `metrics.json` (convergence check) and a checkpoint.
+#
+# The pipeline runs this notebook twice: stage `train` (`run_training=True, draw=False`) and
+# stage `training_curve` (`run_training=False, draw=True`), so that restyling F9 never
+# retrains.
+
+# %% tags=["parameters"]
+params_file = ""  # params.yaml of the pipeline; empty: package defaults
+overrides = {"train": {"episodes": 6, "checkpoint_every": 3, "convergence_window": 3, "convergence_lag": 1}, "dqn": {"learning_starts": 64, "batch_size": 16, "buffer_capacity": 4000}}  # smoke size; the pipeline passes {}
+out_dir = "runs/smoke/data/train"  # policies, log, metrics, checkpoint
+run_training = True  # train (else only read out_dir)
+resume = True  # continue from out_dir/checkpoint.pt when it matches this config
+progress = True  # tqdm progress bar
+draw = True  # draw F9 and write T2, T3 and the metrics
+figures_dir = "runs/smoke/figures"  # F9, T2, T3
+metrics_file = "runs/smoke/data/metrics/train.json"  # DVC metrics (convergence check)
+plots_file = "runs/smoke/data/plots/training_reward.csv"  # DVC plots data
+
+# %%
+import json
+from pathlib import Path
+
+import pandas as pd
+from IPython.display import Image, display
+
+from aamrepro import analysis, plots
+
+cfg, pipeline = plots.notebook_config(params_file, overrides)
+out = Path(out_dir)
+tc = cfg.train
+print(f"{tc.episodes:,} episodes x {cfg.env.horizon} steps, seed {tc.seed}, "
+      f"{tc.parallel_episodes} episode(s) at a time")
+
+# %% [markdown]
+# ## Training
+
+# %%
+if run_training:
+    from aamrepro.train import train  # torch is imported only when training
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        result = train(cfg, seed=tc.seed, out_dir=out, resume=resume, progress=progress)
+    except ValueError as err:  # a checkpoint of another config or seed: start afresh
+        if not resume:
+            raise
+        print(f"not resuming ({err}); training afresh")
+        result = train(cfg, seed=tc.seed, out_dir=out, resume=False, progress=progress)
+    print(json.dumps(result.metrics, indent=1)[:1500])
+
+# %% [markdown]
+# ## F9: training reward and its moving average
+
+# %%
+if draw:
+    if not (out / "train_log.csv").is_file():
+        raise FileNotFoundError(f"{out} holds no train_log.csv: run the train stage first")
+    log = pd.read_csv(out / "train_log.csv")
+    train_metrics = json.loads((out / "metrics.json").read_text())
+    fig = plots.plot_training_reward(log, reward="total_reward", window=tc.convergence_window)
+    paths = plots.save_figure(fig, Path(figures_dir) / "F9_training_reward")
+    display(Image(filename=str(paths[0]), width=700))
+    curve = pd.DataFrame({
+        "episode": log["episode"], "reward": log["total_reward"],
+        "moving_average": analysis.moving_average(log["total_reward"].to_numpy(float),
+                                                  tc.convergence_window)})
+    Path(plots_file).parent.mkdir(parents=True, exist_ok=True)
+    curve.to_csv(plots_file, index=False)
+    plots.write_json(train_metrics, metrics_file)
+    print({k: train_metrics.get(k) for k in ("episodes", "final_moving_average", "ma_first",
+                                             "relative_change", "converged", "wall_time_s")})
+
+# %% [markdown]
+# ## T2: DQN architecture, T3: training hyper-parameters
+
+# %%
+if draw:
+    t2 = plots.table_dqn_architecture(cfg)
+    plots.write_table(t2, Path(figures_dir) / "T2_dqn_architecture",
+                      title="T2 DQN architecture (each of the UAV and eVTOL policies)")
+    t3 = plots.table_hyperparameters(cfg)
+    plots.write_table(t3, Path(figures_dir) / "T3_hyperparameters",
+                      title="T3 Training hyper-parameters (P: paper, A: assumed here)")
+    display(t2)
+    display(t3)
