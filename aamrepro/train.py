@@ -232,10 +232,12 @@ def train(config: Config, seed: int | None = None, out_dir: str | Path = "runs/t
     on_episode : called after each episode with ``{"episode", "row", "learner"}`` (tests,
         notebooks); an exception raised there stops training like a kill would.
     """
-    tc, dc = config.train, config.dqn
-    seed = tc.seed if seed is None else int(seed)
+    seed = config.train.seed if seed is None else int(seed)
     if seed < 0:
         raise ConfigError(f"seed = {seed} is out of range; allowed range [0, inf)")
+    if seed != config.train.seed:  # the saved config then records the seed actually used
+        config = config.replace(train=config.train.replace(seed=seed))
+    tc, dc = config.train, config.dqn
     out = Path(out_dir)
     if not out.parent.exists():
         raise FileNotFoundError(f"the parent directory of out_dir {out} does not exist: "
