@@ -647,8 +647,16 @@ def build_report(primary: Any, cfg: Config | None = None, *, others: Sequence[An
                        else 0,
                        "LOS": int(cnt.loc[a, "LOS"]) if a in cnt.index and "LOS" in cnt
                        else 0} for a in range(len(ACTION_NAMES))]
+    caveats = []
+    c2 = next(c for c in claims if c.id == "C2")
+    if np.isfinite(c2.ours["share"]) and c2.ours["share"] > 0.01:
+        caveats.append(
+            f"{c2.ours['share']:.1%} of the main run's actions are landings, which end flights "
+            "early: few collisions, short LOS events and low out-of-corridor counts then say "
+            "little about conflict resolution (C1, C4, C12 must be read with C2).")
     report = {
         "title": "Replication report",
+        "caveats": caveats,
         "run": {"policy": pol_name, "surveillance": surv,
                 "scenarios": int(len(sc_all)), "episodes": int(sc_all["episodes"].sum()),
                 "episodes_per_scenario": int(sc_all["episodes"].max()) if len(sc_all) else 0,
@@ -692,6 +700,8 @@ def render_markdown(report: dict[str, Any]) -> str:
           f"{run['seed']}; training log: "
           + (f"{run['training_episodes']:,} episodes." if run["training_episodes"]
              else "not given."), ""]
+    if report.get("caveats"):
+        L += [f"**Caveat:** {c}" for c in report["caveats"]] + [""]
     counts = report["verdict_counts"]
     L += ["Verdicts: " + ", ".join(f"{v} {counts.get(v, 0)}" for v in
                                    (REPRODUCED, PARTLY, NOT_REPRODUCED, NOT_COMPARABLE)) + ".",
