@@ -114,7 +114,7 @@ CLAIM_TEXT: dict[str, str] = {
     "C10": "Training moving average from about -20,000 to a stable positive range; final "
            "relative change 2.76 % < 3 %",
     "C11": "Mean test rewards 1147-2454 (see X3)",
-    "C12": "Out-of-corridor events grow with N more than with s",
+    "C12": "Out-of-corridor events (boundary violations) grow with N more than with s",
 }
 
 #: Verdict rules (thresholds of the computed verdicts); rendered into the report.
@@ -155,8 +155,9 @@ RULE_TEXT: list[str] = [
     "C11: not comparable where the paper's mean exceeds the reward bound of X3; otherwise "
     "reproduced if our means on the paper's configurations are within {reward_rel_tol:.0%} of "
     "the paper's, partly if at least half are.",
-    "C12: reproduced if out-of-corridor events rise with N (rho >= {trend_rho_min}) and more "
-    "strongly than with s; partly if the N trend is the stronger but below the threshold.",
+    "C12: boundary violations = out-of-corridor events + invalid exits (SPEC §11 counts them "
+    "together); reproduced if they rise with N (rho >= {trend_rho_min}) and more strongly than "
+    "with s; partly if the N trend is the stronger but below the threshold.",
 ]
 
 
@@ -476,13 +477,19 @@ def _c11(stab_all: pd.DataFrame, bound_per_agent_step: float, horizon: int,
 
 
 def _c12(sc: pd.DataFrame) -> Claim:
-    rho_n, rho_s = _trend(sc, "out_of_corridor_events")
+    # "Corridor-boundary violations": out-of-corridor events plus invalid exits, which SPEC §11
+    # counts with them (an invalid exit leaves the corridor other than through the exit face).
+    sc = sc.assign(boundary_events=sc["out_of_corridor_events"] + sc["invalid_exits"])
+    rho_n, rho_s = _trend(sc, "boundary_events")
+    allr = _all_rows(sc)
     ours = {"rho_n": rho_n, "rho_s": rho_s,
-            "events": int(_all_rows(sc)["out_of_corridor_events"].sum())}
+            "out_of_corridor_events": int(allr["out_of_corridor_events"].sum()),
+            "invalid_exits": int(allr["invalid_exits"].sum())}
     text = f"rho(N) = {_num(rho_n, 2)}, rho(s) = {_num(rho_s, 2)}"
     if not (np.isfinite(rho_n) or np.isfinite(rho_s)):
         return Claim("C12", CLAIM_TEXT["C12"], PAPER["C12"], ours, "N more than s", text,
-                     NOT_COMPARABLE, "out-of-corridor events do not vary over the grid")
+                     NOT_COMPARABLE, "out-of-corridor events and invalid exits do not vary over "
+                     "the grid")
     # no variation along one axis (NaN) counts as no trend along it
     rn = rho_n if np.isfinite(rho_n) else 0.0
     rs = rho_s if np.isfinite(rho_s) else 0.0
