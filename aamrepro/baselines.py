@@ -103,10 +103,11 @@ class GeometricResolver:
     geometry (``|m|`` ~ 0) displaces to the own right, as both aircraft do, which separates
     them. The desired velocity ``v + dv`` is then mapped to the nearest of the discrete actions
     maintain, turn left/right, vertical, speed -20 % .. +20 % (landing is never chosen), with the
-    post-action velocities computed by :func:`aamrepro.dynamics.apply_actions` from the
-    observed own velocity. Without conflict and with ``recover`` the target is the nominal
-    speed along the corridor axis in the own direction of travel (heading recovery after a
-    resolution, using only the static corridor map); without ``recover`` it is maintain.
+    post-action velocities of the simulator's action formulas (:meth:`candidate_velocities`,
+    equal to :func:`aamrepro.dynamics.apply_actions`) applied to the observed own velocity.
+    Without conflict and with ``recover`` the target is the nominal speed along the corridor
+    axis in the own direction of travel (heading recovery after a resolution, using only the
+    static corridor map); without ``recover`` it is maintain.
 
     Fully vectorised over B x N x K; no Python loop over agents.
     """
@@ -201,9 +202,8 @@ class GeometricResolver:
         v = np.array(v_own, dtype=float)
         # Inactive slots have zero observations; a unit velocity keeps the turn-rate formula
         # finite (their action is ignored anyway).
+        v[np.sqrt((v * v).sum(-1)) < 1e-9] = (0.0, 1.0, 0.0)
         speed = np.sqrt((v * v).sum(-1))
-        v[speed < 1e-9] = (0.0, 1.0, 0.0)
-        speed = np.maximum(speed, 1e-9)
         theta = dynamics.turn_rate(speed, kp.tan_bank[kind], kp.g) * kp.dt
         cands = [v, dynamics.turn(v, theta), dynamics.turn(v, -theta),
                  dynamics.vertical_maneuver(v, kp.gamma_step[kind], kp.gamma_max[kind])]
