@@ -416,10 +416,14 @@ def set_blas_threads(n: int | None) -> int | None:
 
 
 def _init_worker(policy: Any, env: EnvConfig, surveillance: str, episodes: int, seed: int,
-                 name: str) -> None:
-    """Per-process state: one simulator and one policy, built once (not per scenario)."""
+                 name: str, torch_threads: bool = True) -> None:
+    """Per-process state: one simulator and one policy, built once (not per scenario).
+
+    ``torch_threads``: also limit torch to one thread; not in a forked child, which must not
+    call into a torch runtime inherited from its parent.
+    """
     set_blas_threads(1)
-    if "torch" in sys.modules:  # a torch-based policy: one thread per worker process
+    if torch_threads and "torch" in sys.modules:  # a torch-based policy: one thread each
         import torch
 
         torch.set_num_threads(1)
@@ -472,10 +476,11 @@ def _run_many(policy: Any, cfg: Config, scenarios: Sequence[Scenario], record: s
             if torch_before is not None:
                 sys.modules["torch"].set_num_threads(torch_before)
     else:
-        with ProcessPoolExecutor(max_workers=min(workers, len(scenarios)),
-                                 mp_context=_mp_context(start_method), initializer=_init_worker,
+        ctx = _mp_context(start_method)
+        with ProcessPoolExecutor(max_workers=min(workers, len(scenarios)), mp_context=ctx,
+                                 initializer=_init_worker,
                                  initargs=(policy, cfg.env, surveillance, ev.episodes, ev.seed,
-                                           name)) as pool:
+                                           name, ctx.get_start_method() != "fork")) as pool:
             futures = [pool.submit(_worker_run, sc, sc.index in record) for sc in order]
             for fut in as_completed(futures):
                 idx, res = fut.result()
