@@ -19,18 +19,22 @@ stages:
     deps:
       - notebooks/01_corridor.py
       - scripts/run_notebook.sh
-      - aamrepro/plots.py
       - aamrepro/__init__.py
       - aamrepro/actions.py
+      - aamrepro/analysis.py
       - aamrepro/config.py
       - aamrepro/core.py
       - aamrepro/corridor.py
+      - aamrepro/draws.py
       - aamrepro/dynamics.py
+      - aamrepro/pipeline.py
+      - aamrepro/plots.py
       - aamrepro/power.py
       - aamrepro/reward.py
       - aamrepro/safety.py
       - aamrepro/sensing.py
       - aamrepro/traffic.py
+      - aamrepro/workspace.py
     params:
       - env
       - pipeline.corridor_sample_n_agents
@@ -51,19 +55,23 @@ stages:
     deps:
       - notebooks/02_train.py
       - scripts/run_notebook.sh
-      - aamrepro/train.py
-      - aamrepro/dqn.py
       - aamrepro/__init__.py
       - aamrepro/actions.py
+      - aamrepro/analysis.py
       - aamrepro/config.py
       - aamrepro/core.py
       - aamrepro/corridor.py
+      - aamrepro/dqn.py
+      - aamrepro/draws.py
       - aamrepro/dynamics.py
+      - aamrepro/pipeline.py
       - aamrepro/power.py
       - aamrepro/reward.py
       - aamrepro/safety.py
       - aamrepro/sensing.py
       - aamrepro/traffic.py
+      - aamrepro/train.py
+      - aamrepro/workspace.py
     params:
       - env
       - dqn
@@ -85,9 +93,24 @@ stages:
     deps:
       - notebooks/02_train.py
       - scripts/run_notebook.sh
-      - aamrepro/plots.py
+      - aamrepro/__init__.py
+      - aamrepro/actions.py
       - aamrepro/analysis.py
       - aamrepro/config.py
+      - aamrepro/core.py
+      - aamrepro/corridor.py
+      - aamrepro/dqn.py
+      - aamrepro/draws.py
+      - aamrepro/dynamics.py
+      - aamrepro/pipeline.py
+      - aamrepro/plots.py
+      - aamrepro/power.py
+      - aamrepro/reward.py
+      - aamrepro/safety.py
+      - aamrepro/sensing.py
+      - aamrepro/traffic.py
+      - aamrepro/train.py
+      - aamrepro/workspace.py
       - data/train
     params:
       - dqn
@@ -115,22 +138,25 @@ stages:
     deps:
       - notebooks/03_evaluate_grid.py
       - scripts/run_notebook.sh
-      - aamrepro/plots.py
-      - aamrepro/analysis.py
-      - aamrepro/evaluate.py
-      - aamrepro/baselines.py
-      - aamrepro/dqn.py
       - aamrepro/__init__.py
       - aamrepro/actions.py
+      - aamrepro/analysis.py
+      - aamrepro/baselines.py
       - aamrepro/config.py
       - aamrepro/core.py
       - aamrepro/corridor.py
+      - aamrepro/dqn.py
+      - aamrepro/draws.py
       - aamrepro/dynamics.py
+      - aamrepro/evaluate.py
+      - aamrepro/pipeline.py
+      - aamrepro/plots.py
       - aamrepro/power.py
       - aamrepro/reward.py
       - aamrepro/safety.py
       - aamrepro/sensing.py
       - aamrepro/traffic.py
+      - aamrepro/workspace.py
       - data/train
     params:
       - env
@@ -156,9 +182,23 @@ stages:
     deps:
       - notebooks/04_pareto.py
       - scripts/run_notebook.sh
-      - aamrepro/plots.py
+      - aamrepro/__init__.py
+      - aamrepro/actions.py
       - aamrepro/analysis.py
+      - aamrepro/config.py
+      - aamrepro/core.py
+      - aamrepro/corridor.py
+      - aamrepro/draws.py
+      - aamrepro/dynamics.py
       - aamrepro/evaluate.py
+      - aamrepro/pipeline.py
+      - aamrepro/plots.py
+      - aamrepro/power.py
+      - aamrepro/reward.py
+      - aamrepro/safety.py
+      - aamrepro/sensing.py
+      - aamrepro/traffic.py
+      - aamrepro/workspace.py
       - data/eval/dqn
     params:
       - analysis.collision_weight
@@ -180,9 +220,23 @@ stages:
     deps:
       - notebooks/05_stability.py
       - scripts/run_notebook.sh
-      - aamrepro/plots.py
+      - aamrepro/__init__.py
+      - aamrepro/actions.py
       - aamrepro/analysis.py
+      - aamrepro/config.py
+      - aamrepro/core.py
+      - aamrepro/corridor.py
+      - aamrepro/draws.py
+      - aamrepro/dynamics.py
       - aamrepro/evaluate.py
+      - aamrepro/pipeline.py
+      - aamrepro/plots.py
+      - aamrepro/power.py
+      - aamrepro/reward.py
+      - aamrepro/safety.py
+      - aamrepro/sensing.py
+      - aamrepro/traffic.py
+      - aamrepro/workspace.py
       - data/eval/dqn
       - data/analysis/pareto.csv
     params:
@@ -209,9 +263,23 @@ stages:
     deps:
       - notebooks/06_actions_los.py
       - scripts/run_notebook.sh
-      - aamrepro/plots.py
+      - aamrepro/__init__.py
+      - aamrepro/actions.py
       - aamrepro/analysis.py
+      - aamrepro/config.py
+      - aamrepro/core.py
+      - aamrepro/corridor.py
+      - aamrepro/draws.py
+      - aamrepro/dynamics.py
       - aamrepro/evaluate.py
+      - aamrepro/pipeline.py
+      - aamrepro/plots.py
+      - aamrepro/power.py
+      - aamrepro/reward.py
+      - aamrepro/safety.py
+      - aamrepro/sensing.py
+      - aamrepro/traffic.py
+      - aamrepro/workspace.py
       - data/eval/dqn
       - data/analysis/pareto.csv
     params:
@@ -240,9 +308,23 @@ stages:
     deps:
       - notebooks/07_encounter.py
       - scripts/run_notebook.sh
-      - aamrepro/plots.py
+      - aamrepro/__init__.py
+      - aamrepro/actions.py
       - aamrepro/analysis.py
+      - aamrepro/config.py
+      - aamrepro/core.py
+      - aamrepro/corridor.py
+      - aamrepro/draws.py
+      - aamrepro/dynamics.py
       - aamrepro/evaluate.py
+      - aamrepro/pipeline.py
+      - aamrepro/plots.py
+      - aamrepro/power.py
+      - aamrepro/reward.py
+      - aamrepro/safety.py
+      - aamrepro/sensing.py
+      - aamrepro/traffic.py
+      - aamrepro/workspace.py
       - data/eval/dqn
       - data/analysis/pareto.csv
     params:
@@ -272,22 +354,25 @@ stages:
     deps:
       - notebooks/08_baselines.py
       - scripts/run_notebook.sh
-      - aamrepro/plots.py
-      - aamrepro/analysis.py
-      - aamrepro/evaluate.py
-      - aamrepro/baselines.py
-      - aamrepro/dqn.py
       - aamrepro/__init__.py
       - aamrepro/actions.py
+      - aamrepro/analysis.py
+      - aamrepro/baselines.py
       - aamrepro/config.py
       - aamrepro/core.py
       - aamrepro/corridor.py
+      - aamrepro/dqn.py
+      - aamrepro/draws.py
       - aamrepro/dynamics.py
+      - aamrepro/evaluate.py
+      - aamrepro/pipeline.py
+      - aamrepro/plots.py
       - aamrepro/power.py
       - aamrepro/reward.py
       - aamrepro/safety.py
       - aamrepro/sensing.py
       - aamrepro/traffic.py
+      - aamrepro/workspace.py
       - data/train
       - data/eval/dqn
     params:
@@ -316,15 +401,28 @@ stages:
     deps:
       - notebooks/09_report.py
       - scripts/run_notebook.sh
-      - aamrepro/report.py
+      - aamrepro/__init__.py
+      - aamrepro/actions.py
       - aamrepro/analysis.py
+      - aamrepro/config.py
+      - aamrepro/core.py
+      - aamrepro/corridor.py
+      - aamrepro/draws.py
+      - aamrepro/dynamics.py
       - aamrepro/evaluate.py
+      - aamrepro/pipeline.py
+      - aamrepro/plots.py
+      - aamrepro/power.py
+      - aamrepro/report.py
+      - aamrepro/reward.py
+      - aamrepro/safety.py
+      - aamrepro/sensing.py
+      - aamrepro/traffic.py
+      - aamrepro/workspace.py
       - docs/deviations.md
       - data/train
       - data/eval/dqn
       - data/baselines
-      - aamrepro/config.py
-      - aamrepro/actions.py
     params:
       - analysis
       - env

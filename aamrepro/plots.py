@@ -45,7 +45,6 @@ __all__ = [
     "write_table",
     "write_json",
     "to_markdown",
-    "notebook_config",
     "plot_corridor",
     "corridor_lanes",
     "plot_los_heatmap",
@@ -221,50 +220,6 @@ def write_json(obj: Any, path: str | Path) -> Path:
     text = json.dumps(_jsonable(obj), indent=2, sort_keys=True) + "\n"
     _atomic_write(target, lambda tmp: Path(tmp).write_text(text))
     return target
-
-
-# --------------------------------------------------------------------------------------------
-# Notebook helper
-# --------------------------------------------------------------------------------------------
-def _merge(base: Mapping[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for k, v in extra.items():
-        if isinstance(v, Mapping) and isinstance(out.get(k), Mapping):
-            out[k] = _merge(out[k], v)
-        else:
-            out[k] = v
-    return out
-
-
-def notebook_config(params_file: str | Path | None = None,
-                    overrides: Mapping[str, Any] | str | None = None) -> tuple[Any, dict[str, Any]]:
-    """The :class:`~aamrepro.config.Config` and the ``pipeline:`` section a notebook runs with.
-
-    ``params_file`` is a ``params.yaml`` (config sections ``env``, ``dqn``, ``train``,
-    ``evaluate``, ``analysis`` plus an optional top-level ``pipeline:`` section of
-    notebook-only values); empty or ``None`` means the package defaults. ``overrides`` is a
-    nested mapping (or its YAML text, as papermill may pass it) laid over the file, for
-    example ``{"train": {"episodes": 3}}``; unknown keys raise
-    :class:`~aamrepro.config.ConfigError`.
-    """
-    import yaml
-
-    from aamrepro.config import Config, ConfigError
-
-    data: dict[str, Any] = {}
-    if params_file:
-        p = Path(params_file)
-        if not p.is_file():
-            raise ConfigError(f"params file {p} does not exist")
-        data = yaml.safe_load(p.read_text()) or {}
-        if not isinstance(data, dict):
-            raise ConfigError(f"params file {p} must hold a mapping")
-    if isinstance(overrides, str):
-        overrides = yaml.safe_load(overrides) or {}
-    if overrides:
-        data = _merge(data, overrides)
-    pipeline = dict(data.pop("pipeline", None) or {})
-    return Config.from_dict(data), pipeline
 
 
 # --------------------------------------------------------------------------------------------

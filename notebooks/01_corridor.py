@@ -36,8 +36,9 @@ from IPython.display import Image, display
 
 from aamrepro import plots
 from aamrepro.core import TYPE_NAMES, Simulator
+from aamrepro.pipeline import notebook_config
 
-cfg, pipeline = plots.notebook_config(params_file, overrides)
+cfg, pipeline = notebook_config(params_file, overrides)
 figures = Path(figures_dir)
 sim = Simulator(cfg.env)
 corridor = sim.corridor

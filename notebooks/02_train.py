@@ -44,9 +44,9 @@ from pathlib import Path
 import pandas as pd
 from IPython.display import Image, display
 
-from aamrepro import analysis, plots
+from aamrepro.pipeline import notebook_config
 
-cfg, pipeline = plots.notebook_config(params_file, overrides)
+cfg, pipeline = notebook_config(params_file, overrides)
 out = Path(out_dir)
 tc = cfg.train
 print(f"{tc.episodes:,} episodes x {cfg.env.horizon} steps, seed {tc.seed}, "
@@ -74,6 +74,8 @@ if run_training:
 
 # %%
 if draw:
+    from aamrepro import analysis, plots  # only the drawing stage depends on the plotting code
+
     if not (out / "train_log.csv").is_file():
         raise FileNotFoundError(f"{out} holds no train_log.csv: run the train stage first")
     log = pd.read_csv(out / "train_log.csv")

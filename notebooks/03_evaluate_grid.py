@@ -39,8 +39,9 @@ from IPython.display import Image, display
 from aamrepro import analysis, plots
 from aamrepro.baselines import make_policy
 from aamrepro.evaluate import evaluate
+from aamrepro.pipeline import notebook_config
 
-cfg, pipeline = plots.notebook_config(params_file, overrides)
+cfg, pipeline = notebook_config(params_file, overrides)
 train, figures = Path(train_dir), Path(figures_dir)
 ev = cfg.evaluate
 print(f"grid: {len(ev.densities)} densities x {len(ev.separations_m)} thresholds, "

@@ -37,8 +37,9 @@ from IPython.display import Image, display
 
 from aamrepro import analysis, plots
 from aamrepro.evaluate import load_tables
+from aamrepro.pipeline import notebook_config
 
-cfg, pipeline = plots.notebook_config(params_file, overrides)
+cfg, pipeline = notebook_config(params_file, overrides)
 if not (Path(eval_dir) / "scenarios.parquet").is_file():
     raise FileNotFoundError(f"{eval_dir} holds no evaluation tables: run 03_evaluate_grid first")
 res = load_tables(eval_dir)

@@ -43,8 +43,9 @@ from IPython.display import Image, display
 from aamrepro import analysis, plots
 from aamrepro.baselines import make_policy
 from aamrepro.evaluate import evaluate, load_tables
+from aamrepro.pipeline import notebook_config
 
-cfg, pipeline = plots.notebook_config(params_file, overrides)
+cfg, pipeline = notebook_config(params_file, overrides)
 root, train = Path(baselines_dir), Path(train_dir)
 if not (Path(eval_dir) / "scenarios.parquet").is_file():
     raise FileNotFoundError(f"{eval_dir} holds no evaluation tables: run 03_evaluate_grid first")

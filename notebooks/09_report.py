@@ -37,9 +37,10 @@ from pathlib import Path
 from IPython.display import Markdown, display
 
 from aamrepro import plots
+from aamrepro.pipeline import notebook_config
 from aamrepro.report import make_report
 
-cfg, pipeline = plots.notebook_config(params_file, overrides)
+cfg, pipeline = notebook_config(params_file, overrides)
 others = sorted(p for p in Path(baselines_dir).iterdir() if (p / "scenarios.parquet").is_file()) \
     if Path(baselines_dir).is_dir() else []
 deviations = deviations_file if Path(deviations_file).is_file() else None

@@ -15,6 +15,7 @@ import pytest
 import yaml
 
 from aamrepro import plots
+from aamrepro.pipeline import module_closure, notebook_config, stage_module_deps
 
 ROOT = Path(__file__).resolve().parents[1]
 DVC_YAML = yaml.safe_load((ROOT / "dvc.yaml").read_text())
@@ -49,17 +50,33 @@ def png_size(path: Path) -> tuple[int, int]:
 # fast checks of the declaration
 # --------------------------------------------------------------------------------------------
 def test_params_files_are_valid_configs() -> None:
-    cfg, pipe = plots.notebook_config(ROOT / "params.yaml")
+    cfg, pipe = notebook_config(ROOT / "params.yaml")
     from aamrepro.config import Config
 
     assert cfg == Config(), "params.yaml should hold the paper-scale package defaults"
     for key in ("baselines", "dqn_ideal", "surveillance", "encounter_margin_s"):
         assert key in pipe
     fast = yaml.safe_load((ROOT / "params-fast.yaml").read_text())
-    cfg_fast, _ = plots.notebook_config(ROOT / "params.yaml", fast)
+    cfg_fast, _ = notebook_config(ROOT / "params.yaml", fast)
     assert cfg_fast.train.episodes < cfg.train.episodes
     assert cfg_fast.train.episodes >= cfg_fast.train.convergence_window + \
         cfg_fast.train.convergence_lag
+
+
+def test_notebook_config(tmp_path: Path) -> None:
+    from aamrepro.config import ConfigError
+
+    p = tmp_path / "params.yaml"
+    p.write_text("train:\n  episodes: 9\npipeline:\n  figures_dir: figs\n")
+    cfg, pipe = notebook_config(p, {"dqn": {"batch_size": 8}})
+    assert cfg.train.episodes == 9 and cfg.dqn.batch_size == 8
+    assert pipe == {"figures_dir": "figs"}
+    cfg2, _ = notebook_config("", "train: {episodes: 3}")
+    assert cfg2.train.episodes == 3
+    with pytest.raises(ConfigError, match="unknown key"):
+        notebook_config("", {"train": {"nope": 1}})
+    with pytest.raises(ConfigError, match="does not exist"):
+        notebook_config(tmp_path / "missing.yaml")
 
 
 def test_stage_params_exist_in_params_yaml() -> None:
@@ -160,3 +177,22 @@ def test_fast_profile_is_up_to_date_and_reports(fast_run: Path) -> None:
     assert metrics, "dvc metrics show found nothing"
     dvc("plots", "show", "-o", "plots_html")
     assert (fast_run / "plots_html" / "index.html").stat().st_size > 0
+
+
+
+def test_stage_deps_cover_the_modules_their_notebook_imports() -> None:
+    """A stage re-runs when any aamrepro module its notebook loads (transitively) changes
+    (fix with ``python scripts/sync_dvc_deps.py``)."""
+    for name, st in STAGES.items():
+        deps = st.get("deps", [])
+        nbs = [d for d in deps if d.startswith("notebooks/")]
+        missing = sorted(set(stage_module_deps(name, nbs, ROOT)) - set(deps))
+        assert not missing, (f"stage {name}: add {missing} to its deps in dvc.yaml "
+                             "(python scripts/sync_dvc_deps.py)")
+
+
+def test_module_closure_follows_imports() -> None:
+    mods = module_closure(["notebooks/04_pareto.py"], ROOT)
+    assert {"aamrepro/__init__.py", "aamrepro/analysis.py", "aamrepro/evaluate.py",
+            "aamrepro/pipeline.py", "aamrepro/config.py", "aamrepro/core.py"} <= mods
+    assert "aamrepro/train.py" not in mods

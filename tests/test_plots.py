@@ -275,19 +275,6 @@ def test_write_table_csv_and_markdown(tmp_path: Path) -> None:
     assert "| scenario | CV (%) | ok |" in text and "| 4 agents, sep=175 | 6.512 | yes |" in text
 
 
-def test_notebook_config(tmp_path: Path) -> None:
-    p = tmp_path / "params.yaml"
-    p.write_text("train:\n  episodes: 9\npipeline:\n  figures_dir: figs\n")
-    cfg, pipe = plots.notebook_config(p, {"dqn": {"batch_size": 8}})
-    assert cfg.train.episodes == 9 and cfg.dqn.batch_size == 8
-    assert pipe == {"figures_dir": "figs"}
-    cfg2, _ = plots.notebook_config("", "train: {episodes: 3}")
-    assert cfg2.train.episodes == 3
-    from aamrepro.config import ConfigError
-
-    with pytest.raises(ConfigError, match="unknown key"):
-        plots.notebook_config("", {"train": {"nope": 1}})
-
 
 def test_policy_comparison(scenarios: pd.DataFrame) -> None:
     other = scenarios.assign(policy="maintain", los_events=scenarios["los_events"] * 2)

@@ -1,0 +1,136 @@
+"""Helpers for the notebooks of the DVC pipeline (``notebooks/``, ``dvc.yaml``).
+
+The notebooks stay thin: they call the library and use :func:`notebook_config` to read the
+pipeline's ``params.yaml`` (the :class:`~aamrepro.config.Config` sections plus the
+notebook-only ``pipeline:`` section) with optional overrides, as papermill passes them.
+This module imports nothing heavy, so a stage that only trains does not depend on the
+plotting code.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from aamrepro.config import Config, ConfigError
+
+__all__ = ["notebook_config", "merge", "module_imports", "module_closure", "stage_module_deps",
+           "OPTIONAL_MODULES", "STAGE_EXCEPTIONS"]
+
+
+def merge(base: Mapping[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
+    """Deep merge: ``extra`` laid over ``base`` (mappings merge key by key, anything else is
+    replaced); neither input is modified."""
+    out = dict(base)
+    for k, v in extra.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), Mapping):
+            out[k] = merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def notebook_config(params_file: str | Path | None = None,
+                    overrides: Mapping[str, Any] | str | None = None
+                    ) -> tuple[Config, dict[str, Any]]:
+    """The :class:`~aamrepro.config.Config` and the ``pipeline:`` section a notebook runs with.
+
+    ``params_file`` is a ``params.yaml`` (config sections ``env``, ``dqn``, ``train``,
+    ``evaluate``, ``analysis`` plus an optional top-level ``pipeline:`` section of
+    notebook-only values); empty or ``None`` means the package defaults. ``overrides`` is a
+    nested mapping (or its YAML text) laid over the file, for example
+    ``{"train": {"episodes": 3}}``. Unknown config keys raise
+    :class:`~aamrepro.config.ConfigError` naming the key and the allowed ones.
+    """
+    import yaml
+
+    data: dict[str, Any] = {}
+    if params_file:
+        p = Path(params_file)
+        if not p.is_file():
+            raise ConfigError(f"params file {p} does not exist")
+        data = yaml.safe_load(p.read_text()) or {}
+        if not isinstance(data, dict):
+            raise ConfigError(f"params file {p} must hold a mapping")
+    if isinstance(overrides, str):
+        overrides = yaml.safe_load(overrides) or {}
+    if overrides:
+        if not isinstance(overrides, Mapping):
+            raise ConfigError(f"overrides must be a mapping, got {type(overrides).__name__}")
+        data = merge(data, overrides)
+    pipeline = dict(data.pop("pipeline", None) or {})
+    return Config.from_dict(data), pipeline
+
+
+#: Modules a notebook may import without its stage listing them as deps (see
+#: :func:`stage_module_deps`): the PettingZoo wrapper, which no notebook steps through.
+OPTIONAL_MODULES: frozenset[str] = frozenset({"aamrepro/env.py"})
+#: Per-stage exceptions: stage ``train`` runs ``02_train`` with ``draw=False``, so the
+#: drawing cells (and with them ``aamrepro/plots.py``) never run there; restyling a figure
+#: must not retrain.
+STAGE_EXCEPTIONS: dict[str, frozenset[str]] = {"train": frozenset({"aamrepro/plots.py"})}
+
+
+def module_imports(path: str | Path, root: str | Path) -> set[str]:
+    """The aamrepro module files (paths relative to ``root``) that the Python source at
+    ``path`` imports (``import aamrepro.x``, ``from aamrepro import x``,
+    ``from aamrepro.x import y``; relative imports inside the package too)."""
+    import ast
+
+    root = Path(root)
+    path = Path(path)
+    tree = ast.parse(path.read_text())
+    pkg = None
+    try:
+        rel = path.resolve().relative_to(root.resolve())
+        if rel.parts and rel.parts[0] == "aamrepro":
+            pkg = ".".join(rel.parts[:-1])
+    except ValueError:
+        pass
+    mods: set[str] = set()
+    for node in ast.walk(tree):
+        names: list[str] = []
+        if isinstance(node, ast.ImportFrom):
+            module = node.module or ""
+            if node.level and pkg:
+                base = pkg.split(".")[: len(pkg.split(".")) - node.level + 1]
+                module = ".".join(base + ([module] if module else []))
+            if module == "aamrepro":
+                names = [f"aamrepro.{a.name}" for a in node.names]
+            elif module.startswith("aamrepro."):
+                names = [module] + [f"{module}.{a.name}" for a in node.names]
+        elif isinstance(node, ast.Import):
+            names = [a.name for a in node.names if a.name.split(".")[0] == "aamrepro"]
+        for name in names:
+            parts = Path(*name.split("."))
+            for cand in (parts.with_suffix(".py"), parts / "__init__.py"):
+                if (root / cand).is_file():
+                    mods.add(cand.as_posix())
+    return mods
+
+
+def module_closure(paths: set[str] | list[str], root: str | Path) -> set[str]:
+    """Every aamrepro module file that importing the sources ``paths`` (relative to ``root``)
+    loads: their imports, transitively, plus the package ``__init__.py`` (which any import of
+    an aamrepro module runs first) and what it imports."""
+    root = Path(root)
+    direct: set[str] = set()
+    for p in paths:
+        direct |= module_imports(root / p, root)
+    seen: set[str] = set()
+    todo = sorted(direct) + (["aamrepro/__init__.py"] if direct else [])
+    while todo:
+        p = todo.pop()
+        if p in seen:
+            continue
+        seen.add(p)
+        todo += sorted(module_imports(root / p, root) - seen)
+    return seen
+
+
+def stage_module_deps(stage: str, notebooks: list[str], root: str | Path) -> list[str]:
+    """The aamrepro modules a dvc.yaml stage that runs ``notebooks`` must list as deps."""
+    need = module_closure(notebooks, root) - OPTIONAL_MODULES - STAGE_EXCEPTIONS.get(stage,
+                                                                                   frozenset())
+    return sorted(need)
