@@ -385,6 +385,7 @@ class DQNLearner:
         self._qa = torch.zeros(k, bsz, 1)
         self._td = torch.zeros(k, bsz, 1)
         self._sq = torch.zeros(k, 1, 1)
+        self._sq_np = self._sq.numpy()
         # transposed views used by the backward pass, made once
         self._in_t = self._in[:k].transpose(1, 2)
         self._h_t = [h[:k].transpose(1, 2) for h in self._h]
@@ -444,6 +445,7 @@ class DQNLearner:
         for k in policies:
             buf = buffers[k]
             idx = buf.sample_indices(rng, self.cfg.batch_size)
+            # np.take with out= writes straight into the (torch-shared) batch arrays
             np.take(buf.obs, idx, axis=0, out=self._in_np[k])
             np.take(buf.next_obs, idx, axis=0, out=self._in_np[self.k + k])
             np.take(buf.action, idx, out=self._act_np[k, :, 0])
@@ -520,9 +522,11 @@ class DQNLearner:
             self.grads.mul_(torch.clamp(self.cfg.grad_clip / (norm + 1e-6), max=1.0))
 
         self._adam(tuple(policies))
-        self.n_updates[list(policies)] += 1
+        sq = self._sq_np.reshape(-1)
         loss = np.full(self.k, np.nan)
-        loss[list(policies)] = self._sq.numpy()[list(policies), 0, 0] / self.cfg.batch_size
+        for k in policies:
+            self.n_updates[k] += 1
+            loss[k] = sq[k] / self.cfg.batch_size
         return loss
 
     def _adam(self, policies: tuple[int, ...]) -> None:

@@ -1,0 +1,87 @@
+"""Cost of one gradient step for both policies: the textbook DQN vs aamrepro's stacked learner.
+
+* ``plain``: two ``QNetwork`` + target + ``torch.optim.Adam`` (autograd, default foreach),
+  the CleanRL formulation, one policy after the other;
+* ``plain-fused``: the same with ``Adam(fused=True)``;
+* ``stacked``: :class:`aamrepro.dqn.DQNLearner` (one bmm per layer for both policies and
+  their targets, manual backward, per-row fused Adam), sampling included.
+
+Both run on full 50,000-transition buffers with batch 64, interleaved, best of several
+repeats, in CPU time of this thread (wall time on a shared machine is noise). Prints
+microseconds per update pair (the paper's training does about 1 million of them).
+
+    .venv/bin/python benchmarks/bench_learner.py
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import torch
+
+from aamrepro.config import DQNConfig
+from aamrepro.dqn import OBS_DIM, DQNLearner, QNetwork, ReplayBuffer, denormals_flushed
+
+
+def main(n: int = 300, repeats: int = 5) -> None:
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(0)
+    cap, bsz = 50_000, 64
+    bufs = [ReplayBuffer(cap) for _ in range(2)]
+    for b in bufs:
+        b.add_batch(rng.standard_normal((cap, OBS_DIM)), rng.integers(0, 14, cap),
+                    rng.standard_normal(cap), rng.standard_normal((cap, OBS_DIM)),
+                    rng.random(cap) < 0.05)
+    scales = np.full((2, OBS_DIM), 0.5, np.float32)
+    learner = DQNLearner(scales, DQNConfig(), torch.Generator().manual_seed(0))
+
+    def make_plain(fused: bool) -> list[tuple[QNetwork, QNetwork, torch.optim.Optimizer]]:
+        out = []
+        for k in range(2):
+            q, tgt = learner.policy(k), learner.policy(k)
+            opt = torch.optim.Adam(q.parameters(), lr=1e-4, fused=fused or None)
+            out.append((q, tgt, opt))
+        return out
+
+    def plain_update(nets: list) -> None:  # noqa: ANN001
+        for k, (q, tgt, opt) in enumerate(nets):
+            buf = bufs[k]
+            idx = buf.sample_indices(rng, bsz)
+            obs, nxt = torch.from_numpy(buf.obs[idx]), torch.from_numpy(buf.next_obs[idx])
+            act, rew = torch.from_numpy(buf.action[idx]), torch.from_numpy(buf.reward[idx])
+            done = torch.from_numpy(buf.terminal[idx].astype(np.float32))
+            with torch.no_grad():
+                y = rew + 0.99 * (1 - done) * tgt(nxt).max(1).values
+            qa = q(obs).gather(1, act[:, None]).squeeze(1)
+            loss = torch.nn.functional.mse_loss(qa, y)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+
+    plain, plain_fused = make_plain(False), make_plain(True)
+    variants = {
+        "plain": (lambda: plain_update(plain)),
+        "plain-fused": (lambda: plain_update(plain_fused)),
+        "stacked": (lambda: learner.update(bufs, rng)),
+    }
+    best = {k: np.inf for k in variants}
+    with denormals_flushed():
+        for f in variants.values():  # warm up
+            for _ in range(50):
+                f()
+        for _ in range(repeats):
+            for name, f in variants.items():
+                t = time.thread_time()
+                for _ in range(n):
+                    f()
+                best[name] = min(best[name], (time.thread_time() - t) / n * 1e6)
+    print("bench_learner: one gradient step for both policies (batch 64), CPU us, best of "
+          f"{repeats}x{n}")
+    for name, us in best.items():
+        print(f"  {name:<12s} {us:7.0f} us   ({us / best['stacked']:.2f}x stacked)")
+    print(f"  1e6 update pairs (paper scale) with 'stacked': {best['stacked']:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
