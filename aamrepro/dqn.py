@@ -15,16 +15,18 @@ Read top to bottom, as in CleanRL:
    stacked so that one batched matmul serves both; the update minimises the squared TD error
    (eq:dqn_training_loss) against the target network (eq:dqn_training_target), with y = r for
    terminal transitions (eq:terminal_target); Adam, lr 1e-4, gamma 0.99, batch 64.
-5. Batched greedy / epsilon-greedy action selection (eq:greedy_action, eq:epsilon_greedy), in
-   numpy on live views of the weights (no copy, never stale).
+5. Batched greedy / epsilon-greedy action selection (eq:greedy_action, eq:epsilon_greedy): one
+   call per policy per step for all of its agents, on live views of the weights (no copy,
+   never stale).
 
 Why the learner is not two ``nn.Module`` + ``torch.optim.Adam`` pairs: the paper's training is
 2 million gradient steps of a tiny network, where per-op and autograd overheads dominate. The
 learner therefore
 
-* keeps policy k's parameters as row k of one (K, P) tensor, so every layer is one ``bmm`` for
-  all policies; rows never interact (each row's loss depends only on its own parameters, and the
-  total loss is the sum of the per-policy mean losses), so this is *exactly* K independent DQNs;
+* keeps policy k's parameters as row k of one (2K, P) tensor whose rows K..2K-1 are the target
+  networks, so every layer is one ``bmm`` for all policies and targets; rows never interact
+  (each row's loss depends only on its own parameters, and the total loss is the sum of the
+  per-policy mean losses), so this is *exactly* K independent DQNs;
 * writes the backward pass of the 3-layer MLP by hand (four matmuls and two ReLU masks per
   policy) into a preallocated gradient tensor, instead of building an autograd graph per step;
 * runs Adam through the kernel behind ``torch.optim.Adam(fused=True)`` with one state (moments
@@ -33,7 +35,13 @@ learner therefore
   its Adam state move -- precisely what an independent optimiser that is not stepped does.
 
 ``tests/test_dqn.py`` checks the equivalence against two plain ``nn.Module`` DQNs with
-``torch.optim.Adam`` on the same batches, to float tolerance.
+``torch.optim.Adam`` on the same batches, to float tolerance; ``benchmarks/bench_learner.py``
+measures both (the stacked learner is about 3-4x cheaper per update pair).
+
+Run the learner with one torch thread (``train.torch_threads``, default 1) inside
+:func:`denormals_flushed`, as :func:`aamrepro.train.train` does: with torch's default of one
+thread per core, OpenMP workers spin between these tiny ops and, on a busy machine, make every
+update many times slower.
 """
 
 from __future__ import annotations
@@ -312,9 +320,9 @@ class DQNLearner:
     k's online network theta_k, row K + k its target network theta^-_k. ``self.params`` and
     ``self.target`` are the two halves. Per layer l, ``self.w[l]`` (2K, in, out) and
     ``self.b[l]`` (2K, 1, out) are views into it, so *one* ``baddbmm`` per layer evaluates the
-    online networks on S and the target networks on S' of every policy at once. ``np_weights``
-    / ``np_biases`` see the online rows from numpy (action selection always uses the current
-    weights, with no copy to refresh).
+    online networks on S and the target networks on S' of every policy at once. Action
+    selection reads the online rows through views, so it always sees the current weights;
+    ``np_weights`` / ``np_biases`` are the same memory seen from numpy (:func:`numpy_forward`).
 
     One :meth:`update` is one gradient step for every policy whose buffer holds at least
     ``cfg.learning_starts`` transitions; the others are untouched (weights and Adam state).
