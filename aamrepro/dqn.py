@@ -114,6 +114,19 @@ def epsilon(episode: int | np.ndarray, cfg: DQNConfig) -> float | np.ndarray:
 # --------------------------------------------------------------------------------------------
 # 2. Q-network (reference module; what is saved and evaluated)
 # --------------------------------------------------------------------------------------------
+def _linear_init(fan_in: int, fan_out: int, generator: torch.Generator
+                 ) -> tuple[torch.Tensor, torch.Tensor]:
+    """PyTorch's default ``nn.Linear`` initialisation, from an explicit generator.
+
+    kaiming_uniform(a=sqrt(5)) gives weights ~ U(-1/sqrt(fan_in), 1/sqrt(fan_in)), and the bias
+    uses the same bound; drawn here without the global RNG. Returned weight is (in, out).
+    """
+    bound = 1.0 / np.sqrt(fan_in)
+    w = (torch.rand(fan_out, fan_in, generator=generator) * 2 - 1) * bound
+    b = (torch.rand(fan_out, generator=generator) * 2 - 1) * bound
+    return w.t().contiguous(), b
+
+
 class QNetwork(nn.Module):
     """Q(S, .; theta): obs -> 14 Q-values (eq:q_function, eq:dqn_mapping, tab:dqn_architecture).
 
@@ -121,12 +134,17 @@ class QNetwork(nn.Module):
     velocities / V0, energy / E_max, tau / tau_max), a registered *buffer*: it travels with the
     state_dict but is never trained. The network sees ``obs * obs_scale``; callers pass raw
     SI observations.
+
+    The layers are initialised as ``nn.Linear`` does by default, but from ``generator`` (a
+    fresh one seeded 0 when ``None``), never from torch's global RNG.
     """
 
     def __init__(self, obs_scale: np.ndarray | torch.Tensor | None = None,
                  obs_dim: int = OBS_DIM, hidden: Sequence[int] = (128, 128),
-                 n_actions: int = 14) -> None:
+                 n_actions: int = 14, generator: torch.Generator | None = None) -> None:
         super().__init__()
+        if generator is None:
+            generator = torch.Generator().manual_seed(0)
         scale = torch.ones(obs_dim) if obs_scale is None else torch.as_tensor(
             np.asarray(obs_scale, dtype=np.float32))
         if scale.shape != (obs_dim,):
@@ -135,7 +153,12 @@ class QNetwork(nn.Module):
         sizes = [obs_dim, *hidden, n_actions]
         layers: list[nn.Module] = []
         for i in range(len(sizes) - 1):
-            layers.append(nn.Linear(sizes[i], sizes[i + 1]))
+            lin = nn.utils.skip_init(nn.Linear, sizes[i], sizes[i + 1])
+            w, b = _linear_init(sizes[i], sizes[i + 1], generator)
+            with torch.no_grad():
+                lin.weight.copy_(w.t())
+                lin.bias.copy_(b)
+            layers.append(lin)
             if i < len(sizes) - 2:
                 layers.append(nn.ReLU())
         self.net = nn.Sequential(*layers)
@@ -300,19 +323,6 @@ class ReplayBuffer:
 # --------------------------------------------------------------------------------------------
 # 4. Learner: K independent DQNs, stacked
 # --------------------------------------------------------------------------------------------
-def _linear_init(fan_in: int, fan_out: int, generator: torch.Generator
-                 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """PyTorch's default ``nn.Linear`` initialisation, from an explicit generator.
-
-    kaiming_uniform(a=sqrt(5)) gives weights ~ U(-1/sqrt(fan_in), 1/sqrt(fan_in)), and the bias
-    uses the same bound; drawn here without the global RNG. Returned weight is (in, out).
-    """
-    bound = 1.0 / np.sqrt(fan_in)
-    w = (torch.rand(fan_out, fan_in, generator=generator) * 2 - 1) * bound
-    b = (torch.rand(fan_out, generator=generator) * 2 - 1) * bound
-    return w.t().contiguous(), b
-
-
 class DQNLearner:
     """K independent DQN policies (k = 0: UAV, k = 1: eVTOL) updated together.
 

@@ -82,11 +82,19 @@ def test_qnetwork_architecture_and_fixed_scaling() -> None:
     assert "obs_scale" in net.state_dict()
     assert all(p.shape != (OBS_DIM,) or p is not net.obs_scale for p in net.parameters())
     assert "obs_scale" not in dict(net.named_parameters())
-    x = torch.randn(5, OBS_DIM)
+    x = torch.randn(5, OBS_DIM, generator=torch.Generator().manual_seed(0))
     expected = net.net(x * torch.from_numpy(scale))
     torch.testing.assert_close(net(x), expected)
     with pytest.raises(ValueError, match="shape"):
         QNetwork(np.ones(5))
+    # initialised like nn.Linear (U(+-1/sqrt(fan_in))) from an explicit generator only
+    state = torch.random.get_rng_state()
+    a = QNetwork(generator=torch.Generator().manual_seed(1))
+    b = QNetwork(generator=torch.Generator().manual_seed(1))
+    assert torch.equal(torch.random.get_rng_state(), state)  # global RNG untouched
+    assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(),
+                                                 b.state_dict().values()))
+    assert a.linears[1].weight.abs().max() <= 1 / math.sqrt(128)
 
 
 def test_numpy_inference_equals_torch_forward() -> None:
