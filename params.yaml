@@ -126,6 +126,7 @@ train:
   seed: 42
   checkpoint_every: 1000
   parallel_episodes: 1
+  parallel_grad_steps: per_episode
   surveillance: paper
   torch_threads: 1
   convergence_window: 100

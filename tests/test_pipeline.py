@@ -63,6 +63,25 @@ def test_params_files_are_valid_configs() -> None:
         cfg_fast.train.convergence_lag
 
 
+def test_params_yaml_lists_every_config_field() -> None:
+    """params.yaml documents the paper-scale run completely: every Config field, at its
+    default (add a new field to params.yaml when adding it to aamrepro.config)."""
+    from aamrepro.config import Config
+
+    def missing(ref: dict[str, Any], got: dict[str, Any], pre: str = "") -> list[str]:
+        out = []
+        for k, v in ref.items():
+            if k not in got:
+                out.append(pre + k)
+            elif isinstance(v, dict):
+                out += missing(v, got[k], f"{pre}{k}.")
+        return out
+
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    absent = missing(Config().to_dict(), params)
+    assert not absent, f"params.yaml lacks {absent}"
+
+
 def test_notebook_config(tmp_path: Path) -> None:
     from aamrepro.config import ConfigError
 
