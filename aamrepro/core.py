@@ -10,6 +10,7 @@ agents or episodes; episodes of different sizes share a batch through ``ABSENT``
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,12 +23,13 @@ from aamrepro.actions import (
     CONTROLLED_LANDING,
     EMERGENCY_LANDING,
     N_ACTIONS,
+    VERTICAL,
     check_actions,
 )
 from aamrepro.config import EnvConfig, SurveillanceConfig
-from aamrepro.corridor import LANE_NAMES, Corridor
-from aamrepro.power import PowerModel
-from aamrepro.reward import alignment, reward
+from aamrepro.corridor import LANE_DIRECTION, LANE_NAMES, Corridor
+from aamrepro.power import CLIMB, PowerModel
+from aamrepro.reward import reward
 
 __all__ = [
     "UAV", "EVTOL", "TYPE_NAMES", "ACTION_NAMES", "ACTION_CLASS", "CLASS_NAMES", "LANE_NAMES",
@@ -43,6 +45,15 @@ ACTIVE, VALID_EXIT, INVALID_EXIT, EMERGENCY_LANDED, CONTROLLED_LANDED = 0, 1, 2,
 COLLIDED, ENERGY_DEPLETED, ABSENT = 5, 6, 7
 STATUS_NAMES: tuple[str, ...] = ("active", "valid_exit", "invalid_exit", "emergency_landing",
                                  "controlled_landing", "collided", "energy_depleted", "absent")
+
+@functools.lru_cache(maxsize=16)
+def _diag_index(b: int, n: int) -> np.ndarray:
+    """Flat indices of the i == j entries of a partner-major (N, B N) matrix."""
+    ar = np.arange(b * n)
+    idx = (ar % n) * (b * n) + ar
+    idx.setflags(write=False)
+    return idx
+
 
 #: tau_max of the paper preset; the policy's input scaling uses it under every preset so that a
 #: policy trained under degraded surveillance sees identically scaled inputs under ``ideal``.
@@ -89,14 +100,30 @@ class SimState:
 
 @dataclass(frozen=True)
 class _AgentConsts:
-    """Per-aircraft constants of a batch (they depend only on ``kind`` and ``lane``, which never
-    change during an episode); built once per batch and reused by every step."""
+    """Per-aircraft constants of a batch, flat over the M = B N slots (they depend only on
+    ``kind`` and ``lane``, which never change during an episode); built once per batch and
+    reused by every step."""
 
     kind: np.ndarray  # the arrays these were built from (identity-checked)
     lane: np.ndarray
-    kp: dynamics.KinematicParams
-    power: object
-    lane_dir: np.ndarray  # (B, N, 3)
+    kp: dynamics.KinematicParams  # (M,) fields
+    power: object  # PowerModel.gather, (M,) fields
+    climb_sign: np.ndarray  # (M,) +1 where the vertical maneuver uses the climb formula, else -1
+    lane_dir: np.ndarray  # (3, M) direction d of the assigned lane
+    lane_dir_z: bool  # any lane direction with a vertical component
+    layer_z: np.ndarray  # (M,) altitude of the aircraft's layer
+    lane_a: np.ndarray  # (M,) bool, lane flown entry -> exit
+    lane_sign: np.ndarray  # (M,) +1 (A) / -1 (B)
+    lane_off: np.ndarray  # (M,) lateral offset of the lane centre from the axis
+
+
+@dataclass(frozen=True)
+class _SepConsts:
+    """Per-batch LOS thresholds in the partner-major layout of :func:`safety.distance_jmajor`."""
+
+    dmin: np.ndarray  # the array these were built from (identity-checked)
+    row: np.ndarray  # (M,) D_min of each observer
+    pair: np.ndarray | None  # (N, M) max(D_min,i, D_min,j) ("either side"), None if uniform
 
 
 @dataclass(frozen=True)
@@ -134,16 +161,37 @@ class Simulator:
         self.obs_dim = sensing.obs_dim(self.cfg.sensing)
         self.e_max = np.array([self.cfg.uav.energy_max_j, self.cfg.evtol.energy_max_j])
         self._consts: _AgentConsts | None = None
+        self._sep: _SepConsts | None = None
 
     def _agent_consts(self, state: SimState) -> _AgentConsts:
         c = self._consts
         if c is None or c.kind is not state.kind or c.lane is not state.lane:
-            kind = state.kind.astype(np.intp)
-            lane = state.lane.astype(np.intp)
-            c = _AgentConsts(kind=state.kind, lane=state.lane, kp=self.kp.gather(kind),
-                             power=self.power_model.gather(kind),
-                             lane_dir=self.corridor.d[kind, lane])
+            kind = state.kind.reshape(-1).astype(np.intp)
+            lane = state.lane.reshape(-1).astype(np.intp)
+            cor = self.corridor
+            climbs = self.power_model.power_kind_table[:, VERTICAL] == CLIMB
+            lane_dir = np.ascontiguousarray(cor.d[kind, lane].T)
+            c = _AgentConsts(
+                kind=state.kind, lane=state.lane, kp=self.kp.gather(kind),
+                power=self.power_model.gather(kind),
+                climb_sign=np.where(climbs[kind], 1.0, -1.0),
+                lane_dir=lane_dir, lane_dir_z=bool(np.any(lane_dir[2] != 0)),
+                layer_z=cor.layer_z[kind], lane_a=LANE_DIRECTION[lane] > 0,
+                lane_sign=LANE_DIRECTION[lane].astype(float), lane_off=cor.lane_offsets[lane])
             self._consts = c
+        return c
+
+    def _sep_consts(self, state: SimState) -> _SepConsts:
+        c = self._sep
+        if c is None or c.dmin is not state.dmin:
+            b, n = state.shape
+            dmin = np.asarray(state.dmin, dtype=float)
+            pair = None
+            if not np.all(dmin == dmin[:, :1]):
+                # pair[j, b N + i] = max(D_min of i, D_min of j) within episode b
+                pair = np.maximum(dmin[None, :, :], dmin.T[:, :, None]).reshape(n, b * n)
+            c = _SepConsts(dmin=state.dmin, row=dmin.reshape(-1), pair=pair)
+            self._sep = c
         return c
 
     # ------------------------------------------------------------------ configuration views
@@ -223,71 +271,150 @@ class Simulator:
     def step(self, state: SimState, actions: np.ndarray,
              rng: np.random.Generator) -> tuple[SimState, StepResult]:
         """Steps (3)-(9) for all episodes at once. ``actions`` (B, N) ints in 0..13; entries of
-        inactive slots are ignored."""
+        inactive slots are ignored.
+
+        Internally the M = B N slots are flat and vectors component-major (3, M); the new
+        ``pos``/``vel`` are (B, N, 3) views of such buffers, and ``distance``, ``los_pair`` and
+        ``collision_pair`` (B, N, N) views of the partner-major matrices of
+        :func:`safety.distance_jmajor` (the values are those of the documented layout).
+        """
         a = check_actions(actions, state.shape)
-        acted = state.active
-        a = np.where(acted, a, 0)
-        kind = state.kind
-        consts = self._agent_consts(state)
+        b, n = state.shape
+        m = b * n
+        acted = state.status.reshape(m) == ACTIVE
+        all_acted = bool(acted.all())
+        a = a.reshape(m)
+        if not all_acted:
+            a = np.where(acted, a, 0)
+        idle = None if all_acted else ~acted
+        c = self._agent_consts(state)
+        sep = self._sep_consts(state)
         dt = self.kp.dt
+        pos_t = state.pos.reshape(m, 3).T
+        vel_t = state.vel.reshape(m, 3).T
+        groups = dynamics.ActionGroups.of(a)
 
         # (3)-(5) dynamics
-        vel_a = dynamics.apply_actions(state.vel, a, None, consts.kp)
-        vel_n = dynamics.process_update(vel_a, rng, self.cfg.process_noise)
-        vel_n = np.where(acted[..., None], vel_n, state.vel)
-        pos_n = np.where(acted[..., None], state.pos + vel_n * dt, state.pos)
+        vel_a = dynamics.apply_actions_t(vel_t, a, c.kp, groups)
+        vel_n = dynamics.process_update_t(vel_a, dynamics.process_normals(rng, m),
+                                          self.cfg.process_noise)
+        if idle is not None:
+            np.copyto(vel_n, vel_t, where=idle)
+        pos_n = pos_t + vel_n if dt == 1.0 else pos_t + vel_n * dt
+        if idle is not None:
+            np.copyto(pos_n, pos_t, where=idle)
 
         # (6) energy, at the post-action velocity (docs/deviations.md D4)
-        v_h = np.hypot(vel_a[..., 0], vel_a[..., 1])
-        power = self.power_model.action_power(kind, a, v_h, vel_a[..., 2], consts.power)
-        power = np.where(acted, power, 0.0)
-        energy_n = state.energy - power * dt
+        v_h = np.hypot(vel_a[0], vel_a[1])
+        vert = groups.members(VERTICAL, CONTROLLED_LANDING + 1)  # 3, then the landings 4, 5
+        vsign = np.full(vert.size, -1.0)
+        n_vert = groups.counts[VERTICAL]
+        if n_vert:
+            vsign[:n_vert] = c.climb_sign[vert[:n_vert]]
+        power = self.power_model.grouped_power(v_h, vel_a[2], c.power,
+                                               groups.members(1, VERTICAL), vert, vsign)
+        if idle is not None:
+            power[idle] = 0.0
+        energy_n = state.energy.reshape(m) - (power if dt == 1.0 else power * dt)
 
         # (7) safety on the new true positions, among the aircraft that flew this step
-        dist = safety.pairwise_distance(pos_n)
-        los_dir, los_pair, col_pair = safety.los_matrices(dist, state.dmin, acted,
-                                                          self.cfg.safety.d_col_m)
-        los_count = np.count_nonzero(los_dir, axis=-1)
-        col_count = np.count_nonzero(col_pair, axis=-1)
+        dist3 = safety.distance_jmajor(pos_n, b, n)  # [j, b, i] = d_ij
+        dist = dist3.reshape(n, m)
+        diag = _diag_index(b, n)
+        both = None
+        if idle is not None:
+            act2 = acted.reshape(b, n)
+            both = (act2[None, :, :] & act2.T[:, :, None]).reshape(n, m)
+        los = dist < sep.row  # los[j, i] = d_ij < D_min of i (eq:pairwise_los_indicator)
+        los.reshape(-1)[diag] = False
+        if both is not None:
+            los &= both
+        if sep.pair is None:
+            los_pair = los
+        else:
+            los_pair = dist < sep.pair
+            los_pair.reshape(-1)[diag] = False
+            if both is not None:
+                los_pair &= both
+        col = dist < self.cfg.safety.d_col_m  # eq:pairwise_collision_indicator
+        col.reshape(-1)[diag] = False
+        if both is not None:
+            col &= both
+        los_count = safety.count_partners(los)
+        col_count = safety.count_partners(col)
 
-        # corridor status
-        caxis = self.corridor.corridor_coords(pos_n, kind)
-        lwh = self.corridor.lane_coords_from_axis(caxis, state.lane)
-        in_lane = self.corridor.in_lane(lwh)
-        valid_exit, invalid_exit = self.corridor.exit_status(lwh)
+        # corridor status (Corridor.corridor_coords / lane_coords_from_axis / in_lane /
+        # exit_status / out_of_corridor_axis, on flat component arrays)
+        cor = self.corridor
+        rx = pos_n[0] - cor.entry_xy[0]
+        ry = pos_n[1] - cor.entry_xy[1]
+        l_ax = rx * cor.axis_d[0] + ry * cor.axis_d[1]
+        w_ax = rx * cor.axis_s[0] + ry * cor.axis_s[1]
+        h_abs = np.abs(pos_n[2] - c.layer_z)
+        length = cor.axis_length
+        ell = np.where(c.lane_a, l_ax, length - l_ax)
+        w_abs = np.abs(c.lane_sign * (w_ax - c.lane_off))
+        lat_ok = (w_abs <= cor.lane_width / 2) & (h_abs <= cor.lane_height / 2)
+        inside_l = (ell >= 0) & (ell <= length)  # the same as 0 <= l_ax <= L_c, exactly
+        in_lane = inside_l & lat_ok
+        beyond = ell > length
+        valid_exit = beyond & lat_ok
+        invalid_exit = (beyond & ~lat_ok) | (ell < 0)
         if self.cfg.reward.valid_exit_in_lane:
-            in_lane = in_lane | valid_exit
-        in_lane &= acted
-        ooc = self.corridor.out_of_corridor_axis(caxis) & acted
+            in_lane |= valid_exit
+        ooc = inside_l & ((np.abs(w_ax) > cor.half_span) | (h_abs > cor.lane_height / 2))
+        if idle is not None:
+            in_lane &= acted
+            ooc &= acted
+            valid_exit &= acted
+            invalid_exit &= acted
 
-        # (8) reward
-        alpha = np.where(acted, alignment(vel_n, consts.lane_dir), 0.0)
-        r = np.where(acted, reward(alpha, in_lane, los_count, col_count, self.cfg.reward), 0.0)
+        # (8) reward (reward.alignment on the flat components, then reward.reward)
+        d = c.lane_dir
+        dot = vel_n[0] * d[0] + vel_n[1] * d[1]
+        if c.lane_dir_z:
+            dot += vel_n[2] * d[2]
+        speed = dynamics._norm_t(vel_n)
+        alpha = np.divide(dot, speed, out=np.zeros_like(dot), where=speed > 0)
+        if idle is not None:
+            alpha[idle] = 0.0
+        r = reward(alpha, in_lane, los_count, col_count, self.cfg.reward)
+        if idle is not None:
+            r[idle] = 0.0
 
-        # (9) terminations, in priority order
-        status = state.status.copy()
-        collided = acted & (col_count > 0) & self.cfg.safety.collision_ends_flight
-        rules = (
-            (collided, COLLIDED),
-            (acted & (a == EMERGENCY_LANDING), EMERGENCY_LANDED),
-            (acted & (a == CONTROLLED_LANDING), CONTROLLED_LANDED),
-            (acted & (energy_n <= 0), ENERGY_DEPLETED),
-            (acted & valid_exit, VALID_EXIT),
-            (acted & invalid_exit, INVALID_EXIT),
-        )
-        for mask, code in reversed(rules):  # highest priority written last
-            status = np.where(mask, code, status)
-        done = acted & (status != ACTIVE)
+        # (9) terminations, in priority order (highest priority written last)
+        status = state.status.reshape(m).copy()
+        np.copyto(status, INVALID_EXIT, where=invalid_exit)
+        np.copyto(status, VALID_EXIT, where=valid_exit)
+        depleted = energy_n <= 0
+        if idle is not None:
+            depleted &= acted
+        np.copyto(status, ENERGY_DEPLETED, where=depleted)
+        if groups.counts[CONTROLLED_LANDING]:
+            np.copyto(status, CONTROLLED_LANDED, where=a == CONTROLLED_LANDING)
+        if groups.counts[EMERGENCY_LANDING]:
+            np.copyto(status, EMERGENCY_LANDED, where=a == EMERGENCY_LANDING)
+        if self.cfg.safety.collision_ends_flight:
+            np.copyto(status, COLLIDED, where=col_count > 0)
+        done = status != ACTIVE
+        if idle is not None:
+            done &= acted
 
         t = state.t + 1
-        new = SimState(pos=pos_n, vel=vel_n, energy=energy_n, kind=state.kind, lane=state.lane,
-                       status=status.astype(np.int8), dmin=state.dmin, t=t, dist=dist)
+        bn, bnn = (b, n), (n, b, n)
+        status = status.reshape(bn)
+        new = SimState(pos=pos_n.T.reshape(b, n, 3), vel=vel_n.T.reshape(b, n, 3),
+                       energy=energy_n.reshape(bn), kind=state.kind, lane=state.lane,
+                       status=status, dmin=state.dmin, t=t, dist=dist3.transpose(1, 0, 2))
         res = StepResult(
-            reward=r, los_count=np.where(acted, los_count, 0),
-            collision_count=np.where(acted, col_count, 0), los_pair=los_pair,
-            collision_pair=col_pair, distance=dist, in_lane=in_lane, out_of_corridor=ooc,
-            alignment=alpha, acted=acted, done=done, terminal=done, power=power,
-            status=new.status, truncated=t >= self.cfg.horizon,
+            reward=r.reshape(bn), los_count=los_count.reshape(bn),
+            collision_count=col_count.reshape(bn),
+            los_pair=los_pair.reshape(bnn).transpose(1, 0, 2),
+            collision_pair=col.reshape(bnn).transpose(1, 0, 2), distance=new.dist,
+            in_lane=in_lane.reshape(bn), out_of_corridor=ooc.reshape(bn),
+            alignment=alpha.reshape(bn), acted=acted.reshape(bn), done=done.reshape(bn),
+            terminal=done.reshape(bn), power=power.reshape(bn), status=status,
+            truncated=t >= self.cfg.horizon,
         )
         return new, res
 

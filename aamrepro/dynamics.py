@@ -7,10 +7,12 @@ small arrays indexed by the type index (0 = UAV, 1 = eVTOL).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from aamrepro import draws
 from aamrepro.actions import TURN_LEFT, TURN_RIGHT, VERTICAL
 from aamrepro.config import EnvConfig, ProcessNoiseConfig
 
@@ -20,10 +22,15 @@ __all__ = [
     "turn",
     "heading_and_gamma",
     "vertical_maneuver",
+    "vertical_maneuver_t",
     "change_speed",
     "clip_speed",
+    "ActionGroups",
     "apply_actions",
+    "apply_actions_t",
     "process_update",
+    "process_update_t",
+    "process_normals",
 ]
 
 
@@ -95,15 +102,35 @@ def heading_and_gamma(vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return psi, gamma
 
 
+def vertical_maneuver_t(vel_t: np.ndarray, gamma_step: np.ndarray,
+                        gamma_max: np.ndarray) -> np.ndarray:
+    """:func:`vertical_maneuver` on component-major velocities (3, ...); returns (3, ...)."""
+    x, y, z = vel_t[0], vel_t[1], vel_t[2]
+    speed = _norm_t(vel_t)
+    psi = np.arctan2(y, x)
+    gamma = np.arctan2(z, np.hypot(x, y))
+    g_new = gamma + gamma_step
+    np.minimum(np.maximum(g_new, -gamma_max, out=g_new), gamma_max, out=g_new)  # np.clip
+    out = np.empty(vel_t.shape, dtype=np.result_type(vel_t, float))
+    cg = np.cos(g_new)
+    np.multiply(cg, np.cos(psi), out=out[0])
+    np.multiply(cg, np.sin(psi), out=out[1])
+    np.sin(g_new, out=out[2])
+    out *= speed
+    return out
+
+
 def vertical_maneuver(vel: np.ndarray, gamma_step: np.ndarray,
                       gamma_max: np.ndarray) -> np.ndarray:
     """eq:updated_gamma and eq:vertical_maneuver_velocity: gamma <- clip(gamma + delta), speed and
-    heading kept."""
-    speed = _norm(vel)
-    psi, gamma = heading_and_gamma(vel)
-    g_new = np.clip(gamma + gamma_step, -gamma_max, gamma_max)
-    cg = np.cos(g_new)
-    return speed[..., None] * np.stack([cg * np.cos(psi), cg * np.sin(psi), np.sin(g_new)], -1)
+    heading kept (gamma and the heading psi from eq:heading_flight_path_angles)."""
+    vel = np.asarray(vel, dtype=float)
+    shape = np.broadcast_shapes(vel.shape[:-1], np.shape(gamma_step), np.shape(gamma_max))
+    m = math.prod(shape)
+    vt = np.broadcast_to(vel, (*shape, 3)).reshape(m, 3).T
+    gs, gm = (np.broadcast_to(np.asarray(x, dtype=float), shape).reshape(m)
+              for x in (gamma_step, gamma_max))
+    return np.ascontiguousarray(vertical_maneuver_t(vt, gs, gm).T).reshape(*shape, 3)
 
 
 def change_speed(vel: np.ndarray, factor: np.ndarray) -> np.ndarray:
@@ -119,6 +146,86 @@ def clip_speed(vel: np.ndarray, v_min: np.ndarray, v_max: np.ndarray) -> np.ndar
     return vel * scale[..., None]
 
 
+def _norm_t(v: np.ndarray) -> np.ndarray:
+    """|v| of component-major vectors (3, ...), in the same operation order as :func:`_norm`."""
+    x, y, z = v[0], v[1], v[2]
+    out = x * x
+    if not isinstance(out, np.ndarray):  # a single vector
+        return np.sqrt(out + y * y + z * z)
+    out += y * y
+    out += z * z
+    return np.sqrt(out, out=out)
+
+
+@dataclass(frozen=True)
+class ActionGroups:
+    """Aircraft grouped by action, so that each action's formula runs on its own members only.
+
+    ``members(a0, a1)`` are the flat indices of the aircraft whose action is in ``a0 .. a1 - 1``,
+    in increasing action order (a stable argsort of the actions); ``counts[a]`` how many took
+    action ``a``.
+    """
+
+    counts: tuple[int, ...]
+    start: tuple[int, ...]
+    order: np.ndarray | None  # None when nobody needs a per-action formula (all maintain)
+
+    @classmethod
+    def of(cls, actions: np.ndarray) -> ActionGroups:
+        """Group flat (M,) integer actions in 0..13."""
+        counts = tuple(np.bincount(actions, minlength=14).tolist())
+        start = [0]
+        for c in counts:
+            start.append(start[-1] + c)
+        order = None
+        if counts[0] != actions.size:  # a stable radix sort on bytes
+            order = np.argsort(actions.astype(np.uint8), kind="stable")
+        return cls(counts=counts, start=tuple(start), order=order)
+
+    def count(self, a0: int, a1: int) -> int:
+        return self.start[a1] - self.start[a0]
+
+    def members(self, a0: int, a1: int) -> np.ndarray:
+        if self.order is None:
+            return np.zeros(0, dtype=np.intp)
+        return self.order[self.start[a0]:self.start[a1]]
+
+
+def apply_actions_t(vel_t: np.ndarray, actions: np.ndarray, kp: KinematicParams,
+                    groups: ActionGroups | None = None) -> np.ndarray:
+    """:func:`apply_actions` on component-major velocities ``vel_t`` (3, M) with flat (M,)
+    actions and per-aircraft constants ``kp`` (:meth:`KinematicParams.gather` of a flat (M,)
+    kind). Returns a new (3, M) array; the simulator's hot path.
+
+    Each formula runs on the aircraft taking that action only (no trigonometry for maintain or
+    speed control); the arithmetic of every formula is that of :func:`turn`,
+    :func:`vertical_maneuver`, :func:`change_speed` and :func:`clip_speed`.
+    """
+    g = groups if groups is not None else ActionGroups.of(actions)
+    out = vel_t.copy()
+    if g.count(TURN_LEFT, TURN_RIGHT + 1):
+        it = g.members(TURN_LEFT, TURN_RIGHT + 1)  # left turns first, then right turns
+        vt = vel_t[:, it]
+        theta = turn_rate(_norm_t(vt), kp.tan_bank[it], kp.g) * kp.dt
+        n_left = g.counts[TURN_LEFT]
+        theta[n_left:] *= -1.0  # eq:turn_velocity: left = +theta, right = -theta
+        c, s = np.cos(theta), np.sin(theta)
+        out[0, it] = c * vt[0] - s * vt[1]
+        out[1, it] = s * vt[0] + c * vt[1]
+    if g.counts[VERTICAL]:
+        iv = g.members(VERTICAL, VERTICAL + 1)
+        out[:, iv] = vertical_maneuver_t(vel_t[:, iv], kp.gamma_step[iv], kp.gamma_max[iv])
+    if g.count(6, 14):  # change_speed; the factor is exactly 1 for every other action
+        out *= kp.speed_factor[actions]
+    # Maintain and the landings leave v unchanged; the bound applies to everyone (clip_speed;
+    # where the speed is 0 the vector stays 0 whatever the scale).
+    speed = _norm_t(out)
+    scale = np.minimum(np.maximum(speed, kp.v_min), kp.v_max)  # np.clip
+    np.divide(scale, speed, out=scale, where=speed > 0)
+    out *= scale
+    return out
+
+
 def apply_actions(vel: np.ndarray, actions: np.ndarray, kind: np.ndarray | None,
                   kp: KinematicParams) -> np.ndarray:
     """Post-action velocity v^a for every aircraft (step (3) of SPEC §4).
@@ -126,31 +233,50 @@ def apply_actions(vel: np.ndarray, actions: np.ndarray, kind: np.ndarray | None,
     ``kp`` is either the per-type table (then ``kind`` gives each aircraft's type) or its
     per-aircraft :meth:`KinematicParams.gather` (then ``kind`` is None). Maintain and both
     landings leave the velocity as is (landing ends the flight at the end of the step); the speed
-    bound is applied after every action.
+    bound is applied after every action. (Flattens and calls :func:`apply_actions_t`.)
     """
-    actions = np.asarray(actions)
+    vel = np.asarray(vel, dtype=float)
+    actions = np.asarray(actions, dtype=np.intp)
     if kind is not None:
         kp = kp.gather(kind)
-    out = vel.copy()
+    shape = vel.shape
+    m = int(np.prod(shape[:-1], dtype=np.int64))
+    flat = [np.broadcast_to(np.asarray(f), shape[:-1]).reshape(m)
+            for f in (kp.v0, kp.tan_bank, kp.gamma_max, kp.gamma_step, kp.v_min, kp.v_max)]
+    kpf = KinematicParams(*flat, speed_factor=kp.speed_factor, g=kp.g, dt=kp.dt)
+    a = np.broadcast_to(actions, shape[:-1]).reshape(m)
+    out = apply_actions_t(vel.reshape(m, 3).T, a, kpf)
+    return np.ascontiguousarray(out.T).reshape(shape)
 
-    is_turn = (actions == TURN_LEFT) | (actions == TURN_RIGHT)
-    if is_turn.any():
-        speed = _norm(vel[is_turn])
-        theta = turn_rate(speed, kp.tan_bank[is_turn], kp.g) * kp.dt
-        theta = np.where(actions[is_turn] == TURN_LEFT, theta, -theta)
-        out[is_turn] = turn(vel[is_turn], theta)
 
-    is_vert = actions == VERTICAL
-    if is_vert.any():
-        out[is_vert] = vertical_maneuver(vel[is_vert], kp.gamma_step[is_vert],
-                                         kp.gamma_max[is_vert])
+def process_update_t(vel_t: np.ndarray, z: np.ndarray, noise: ProcessNoiseConfig) -> np.ndarray:
+    """eq:uncertain_velocity_update on component-major velocities ``vel_t`` (3, ...) with the
+    standard normals ``z`` (3, 3, ...) of (w, eta^a, eta^m), float32. Returns a new array.
 
-    is_speed = actions >= 6
-    if is_speed.any():
-        out[is_speed] = change_speed(vel[is_speed], kp.speed_factor[actions[is_speed]])
+    Same operation order as written, v = (1 - c_d)[(v^a + w)(1 + eta^a) + eta^m]; a term whose
+    sigma is zero is skipped (adding 0 or multiplying by 1 exactly).
+    """
+    out = np.array(vel_t, dtype=np.float64)
+    t = np.empty(z.shape[1:], dtype=np.float32)
+    if noise.sigma_wind_mps:
+        np.multiply(z[0], noise.sigma_wind_mps, out=t)
+        out += t
+    if noise.sigma_actuator:
+        np.multiply(z[1], noise.sigma_actuator, out=t)
+        t += np.float32(1.0)
+        out *= t
+    if noise.sigma_model_mps:
+        np.multiply(z[2], noise.sigma_model_mps, out=t)
+        out += t
+    out *= 1.0 - noise.drag_coef
+    return out
 
-    # Maintain and the landings leave v unchanged; the bound applies to everyone.
-    return clip_speed(out, kp.v_min, kp.v_max)
+
+def process_normals(rng: np.random.Generator, m: int) -> np.ndarray:
+    """The (3, 3, m) float32 standard normals of :func:`process_update_t` for m aircraft: one
+    draw whatever the sigmas, so the stream does not depend on which terms are zero."""
+    n = 9 * m
+    return draws.normals(draws.raw_bits(rng, n + n % 2))[:n].reshape(3, 3, m)
 
 
 def process_update(vel_a: np.ndarray, rng: np.random.Generator,
@@ -158,11 +284,11 @@ def process_update(vel_a: np.ndarray, rng: np.random.Generator,
     """eq:uncertain_velocity_update: v_{t+1} = (1 - c_d) [(v^a + w) (1 + eta^a) + eta^m].
 
     w ~ N(0, sigma_w^2 I), eta^a ~ N(0, sigma_a^2 I), eta^m ~ N(0, sigma_m^2 I)
-    (eq:process_noise_distributions). One draw of shape (3, *vel.shape) keeps the RNG stream
-    independent of which terms are zero.
+    (eq:process_noise_distributions), float32 draws (:mod:`aamrepro.draws`); one draw of
+    9 x (number of aircraft) normals keeps the RNG stream independent of which terms are zero.
     """
-    z = rng.standard_normal((3, *vel_a.shape), dtype=np.float32)
-    w = noise.sigma_wind_mps * z[0]
-    eta_a = noise.sigma_actuator * z[1]
-    eta_m = noise.sigma_model_mps * z[2]
-    return (1.0 - noise.drag_coef) * ((vel_a + w) * (1.0 + eta_a) + eta_m)
+    vel_a = np.asarray(vel_a, dtype=float)
+    shape = vel_a.shape
+    m = int(np.prod(shape[:-1], dtype=np.int64))
+    out = process_update_t(vel_a.reshape(m, 3).T, process_normals(rng, m), noise)
+    return np.ascontiguousarray(out.T).reshape(shape)

@@ -140,7 +140,7 @@ def _forward_terms(c: PowerCoefficients | _Gathered, v: np.ndarray
     return p1, p2, p3, p4
 
 
-def _vertical(c: PowerCoefficients | _Gathered, v: np.ndarray, sign: FloatOrArray
+def _vertical(c: PowerCoefficients | _Gathered | _VerticalCoefs, v: np.ndarray, sign: FloatOrArray
               ) -> np.ndarray:
     """eq:vertical_power_up (sign = +1) or eq:vertical_power_down (sign = -1), per element."""
     v2 = v * v
@@ -280,6 +280,17 @@ class _Gathered(NamedTuple):
 _FIELDS: tuple[str, ...] = _Gathered._fields
 
 
+class _VerticalCoefs(NamedTuple):
+    """The fields of :class:`PowerCoefficients` that :func:`_vertical` reads, per agent."""
+
+    p_blade: np.ndarray
+    p_induced: np.ndarray
+    half_weight: np.ndarray
+    c_perp: np.ndarray
+    s_ratio: np.ndarray
+    two_w_nrhoa: np.ndarray
+
+
 class PowerModel:
     """Per-agent power of eq:power_action_selection for the two aircraft types.
 
@@ -361,22 +372,48 @@ class PowerModel:
         ``v_h`` the horizontal speed |v_xy| and ``v_z`` the vertical velocity (m/s; |v_z| is
         used), all broadcast to one shape, which the result has. The speeds are whatever the
         caller passes. ``gathered`` may pass :meth:`gather` of ``kind`` to skip the per-call
-        gather. Fully vectorised, no loop over agents: the forward power (turn adds (n - 1) P2
-        to it) and one vertical power whose sign (climb or descent) is picked per agent, then a
-        select. Inactive agents must be given a valid action (for example 0) and masked by the
-        caller.
+        gather. Fully vectorised, no loop over agents (:meth:`grouped_power`). Inactive agents
+        must be given a valid action (for example 0) and masked by the caller.
         """
         k = np.asarray(kind, dtype=np.intp)
         pk = self.power_kind(k, action)
         c = gathered if gathered is not None else self._gather(k)
-        vh = np.abs(np.asarray(v_h, dtype=np.float64))
-        vz = np.abs(np.asarray(v_z, dtype=np.float64))
+        shape = pk.shape
+        m = pk.size
+        c = _Gathered(*(np.broadcast_to(np.asarray(f, dtype=np.float64), shape).reshape(m)
+                        for f in c))
+        vh = np.broadcast_to(np.asarray(v_h, dtype=np.float64), shape).reshape(m)
+        vz = np.broadcast_to(np.asarray(v_z, dtype=np.float64), shape).reshape(m)
+        pkf = pk.reshape(m)
+        turn = np.flatnonzero(pkf == TURN)
+        vert = np.flatnonzero(pkf >= CLIMB)
+        sign = np.where(pkf[vert] == CLIMB, 1.0, -1.0)
+        return self.grouped_power(vh, vz, c, turn, vert, sign).reshape(shape)
+
+    def grouped_power(self, v_h: np.ndarray, v_z: np.ndarray, gathered: _Gathered,
+                      turn: np.ndarray, vertical: np.ndarray, vertical_sign: np.ndarray
+                      ) -> npt.NDArray[np.float64]:
+        """eq:power_action_selection for flat (M,) agents whose groups the caller knows.
+
+        ``v_h``, ``v_z`` (M,) speeds as in :meth:`action_power`; ``gathered`` the per-agent
+        coefficients (fields of shape (M,)); ``turn`` the indices of the agents flying the turn
+        formula; ``vertical`` those flying a vertical formula, with ``vertical_sign`` +1 for
+        climb (eq:vertical_power_up) and -1 for descent (eq:vertical_power_down). Everyone else
+        flies forward (eq:forward_power_total). The simulator's hot path: the forward power of
+        everyone, then the turn term ((n - 1) P2) and the vertical formulas on their members
+        only.
+        """
+        c = gathered
+        vh = np.abs(v_h)
         p1, p2, p3, p4 = _forward_terms(c, vh)
-        fwd = p1 + p2 + p3 + p4
-        out = np.where(pk == TURN, fwd + (c.n_rotors - 1.0) * p2, fwd)
-        out = np.array(np.broadcast_to(out, pk.shape))
-        vert = pk >= CLIMB
-        if vert.any():  # rare: compute the vertical formulas only where needed
-            cv = _Gathered(*(np.broadcast_to(f, vert.shape)[vert] for f in c))
-            out[vert] = _vertical(cv, np.broadcast_to(vz, vert.shape)[vert], np.where(pk[vert] == CLIMB, 1.0, -1.0))
-        return np.asarray(out, dtype=np.float64)
+        out = p1 + p2
+        out += p3
+        out += p4
+        if turn.size:
+            out[turn] += (c.n_rotors[turn] - 1.0) * p2[turn]
+        if vertical.size:
+            cv = _VerticalCoefs(c.p_blade[vertical], c.p_induced[vertical],
+                                c.half_weight[vertical], c.c_perp[vertical],
+                                c.s_ratio[vertical], c.two_w_nrhoa[vertical])
+            out[vertical] = _vertical(cv, np.abs(v_z[vertical]), vertical_sign)
+        return out

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from aamrepro import workspace
+
 __all__ = [
     "pairwise_distance",
     "los_matrices",
@@ -14,6 +16,8 @@ __all__ = [
     "pair_events",
     "observed_risk",
     "upper_pairs",
+    "distance_jmajor",
+    "count_partners",
 ]
 
 
@@ -33,6 +37,37 @@ def pairwise_distance(pos: np.ndarray) -> np.ndarray:
     dx += dy
     dx += dz
     return np.sqrt(dx, out=dx)
+
+
+def distance_jmajor(pos_t: np.ndarray, b: int, n: int) -> np.ndarray:
+    """eq:aircraft_pair_distance for B episodes of N aircraft in the simulator's internal layout.
+
+    ``pos_t`` (3, B*N) component-major positions. Returns ``D`` (N, B, N) with
+    ``D[j, b, i] = d_ij`` of episode b, so that the partners j of an observer i run along the
+    leading axis (reductions over partners are then contiguous vector operations) and, the
+    matrix being symmetric, ``D.transpose(1, 0, 2)`` is the usual (B, N, N) distance matrix. Same
+    operation order as :func:`pairwise_distance` (so the same values, bit for bit).
+    """
+    out = tmp = None
+    for c in range(3):
+        x = pos_t[c].reshape(b, n)
+        if out is None:
+            out = np.subtract(x[None, :, :], x.T[:, :, None])
+            out *= out
+        else:
+            if tmp is None:
+                tmp = workspace.scratch("safety.distance", out.shape, out.dtype)
+            np.subtract(x[None, :, :], x.T[:, :, None], out=tmp)
+            tmp *= tmp
+            out += tmp
+    return np.sqrt(out, out=out)
+
+
+def count_partners(flags: np.ndarray) -> np.ndarray:
+    """Number of True entries along axis 0 of a bool array (partners per observer), as intp."""
+    if flags.shape[0] < 256:
+        return np.add.reduce(flags.view(np.uint8), axis=0, dtype=np.uint8).astype(np.intp)
+    return np.count_nonzero(flags, axis=0)
 
 
 def los_matrices(dist: np.ndarray, dmin: np.ndarray, present: np.ndarray,

@@ -16,13 +16,15 @@ Decisions recorded in docs/deviations.md:
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
+from aamrepro import draws, safety, workspace
 from aamrepro.config import SensingConfig, SurveillanceConfig
 from aamrepro.dynamics import heading_and_gamma
-from aamrepro.safety import observed_risk, pairwise_distance
 
 __all__ = ["Observation", "SELF_DIM", "NEIGHBOR_DIM", "obs_dim", "observed_velocity", "observe"]
 
@@ -60,80 +62,223 @@ def observed_velocity(vel: np.ndarray, z: np.ndarray, surv: SurveillanceConfig) 
                                         np.sin(g_hat)], -1)
 
 
+_ALL = np.uint64(0xFFFF_FFFF_FFFF_FFFF)
+#: Up to this many observers (B N) sort with np.sort (few calls); above, vectorised minimum
+#: passes and a sorting network over the K slots (few passes over long rows).
+_SMALL_M = 128
+
+
+class _Layout(NamedTuple):
+    """Index tables of a (B, N) batch (built once per shape, read-only)."""
+
+    ar: np.ndarray  # (M,) 0..M-1, M = B N (observer slots, episode-major)
+    base: np.ndarray  # (M,) b N: the first slot of the observer's episode
+    idx_mask: np.uint64  # low bits of a selection key holding the partner index j
+    clear: np.uint64  # ~idx_mask
+    jm: np.ndarray  # (N, M) uint64: j, or all ones on the diagonal (not one's own neighbour)
+
+
+@functools.lru_cache(maxsize=16)
+def _layout(b: int, n: int) -> _Layout:
+    m = b * n
+    ar = np.arange(m)
+    i_of = ar % n
+    nbits = max(1, (n - 1).bit_length())
+    idx_mask = np.uint64((1 << nbits) - 1)
+    jm = np.repeat(np.arange(n, dtype=np.uint64)[:, None], m, axis=1)
+    jm[i_of, ar] = _ALL
+    base = ar - i_of
+    for arr in (ar, base, jm):
+        arr.setflags(write=False)
+    return _Layout(ar=ar, base=base, idx_mask=idx_mask, clear=~idx_mask, jm=jm)
+
+
+def _sort_slots(km: np.ndarray) -> np.ndarray:
+    """Sort (K, M) keys along the K axis: np.sort for few columns, else an odd-even
+    transposition network (K rounds of vectorised compare-exchange), in place."""
+    k, m = km.shape
+    if m <= _SMALL_M:
+        return np.sort(km, axis=0)
+    for r in range(k):
+        lo, hi = km[r % 2:k - 1:2], km[r % 2 + 1:k:2]
+        if lo.shape[0]:
+            t = np.minimum(lo, hi)
+            np.maximum(lo, hi, out=hi)
+            lo[...] = t
+    return km
+
+
+def _select(dist_j: np.ndarray, active: np.ndarray, all_active: bool, lay: _Layout, k: int,
+            r_local: float, drop: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Neighbour slots of every observer: eq:neighbor_set, then dropout, packed.
+
+    ``dist_j`` (N, M) true distances, partner-major (``dist_j[j, b N + i] = d_ij``); ``drop``
+    (K, M) bool, slot k of the K nearest dropped (eq:dropout_probability), or None. Returns
+    ``(cand, keep)``, both (K, M): the partner index j of each slot and whether the slot is
+    filled; the filled slots come first, nearest first.
+
+    The K nearest active partners on true distance are found on uint64 keys: the distance's bit
+    pattern (monotone for non-negative floats) with the partner index in its lowest bits, so
+    that a minimum or a sort of the keys also names the partner (this coarsens distances by at
+    most 2^6 ulp ~ 1e-14 relative: exact ties and near-ties go to the lower index). Then a slot
+    beyond R_local, without a partner, dropped or of an inactive observer gets the all-ones key
+    and sorting the K slot keys packs the survivors first.
+    """
+    n, m = dist_j.shape
+    key = np.bitwise_and(dist_j.view(np.uint64), lay.clear,
+                         out=workspace.scratch("sensing.key", dist_j.shape, np.uint64))
+    key |= lay.jm
+    if not all_active:
+        jj, bb = np.nonzero(~active.reshape(-1, n).T)  # inactive partners (j, b)
+        key.reshape(n, -1, n)[jj, bb] = _ALL
+    if m <= _SMALL_M:
+        km = np.sort(key, axis=0)[:k]
+        if km.shape[0] < k:  # fewer aircraft than slots
+            km = np.concatenate([km, np.full((k - km.shape[0], m), _ALL)])
+    else:
+        km = np.empty((k, m), dtype=np.uint64)
+        flat = key.reshape(-1)
+        for s in range(k):
+            np.minimum.reduce(key, axis=0, out=km[s])
+            if s + 1 < k:
+                j = np.bitwise_and(km[s], lay.idx_mask).astype(np.intp)
+                j *= m
+                j += lay.ar
+                np.put(flat, j, _ALL, mode="clip")  # taken: out of the next pass
+    cand = np.bitwise_and(km, lay.idx_mask).astype(np.intp)
+    gone = dist_j.reshape(-1).take(cand * m + lay.ar, mode="clip") > r_local
+    if drop is not None:
+        gone |= drop
+    if not all_active:
+        gone |= ~active.reshape(m)
+    np.putmask(km, gone, _ALL)
+    km = _sort_slots(km)
+    keep = km != _ALL
+    cand = np.bitwise_and(km, lay.idx_mask, out=km).astype(np.intp)
+    return cand, keep
+
+
 def observe(pos: np.ndarray, vel: np.ndarray, energy: np.ndarray, active: np.ndarray,
             dmin: np.ndarray, rng: np.random.Generator, surv: SurveillanceConfig,
             sens: SensingConfig, dist: np.ndarray | None = None) -> Observation:
     """Observations of all B x N slots; inactive slots get all-zero rows.
 
-    ``dist`` (B, N, N) may pass the true distance matrix of ``pos`` when the caller has it.
-    Random draws per step, in this fixed order and independent of the values (so the stream does
-    not depend on which aircraft are active): self (B, N, 7) normals; dropout uniforms (B, N, K);
-    delays (B, N, K); neighbour position normals (B, N, K, 3).
+    ``dist`` (B, N, N) may pass the true distance matrix of ``pos`` when the caller has it
+    (symmetric; the simulator passes a view of :func:`aamrepro.safety.distance_jmajor`).
+
+    Random draws per step, one block in this fixed order, of a size that depends only on
+    (B, N, K) and not on the values, the sigmas or which aircraft are active (so the stream
+    stays aligned across surveillance presets): 7 + 3K float32 standard normals per slot
+    (self position 3, speed/heading/flight-path angle 3, energy 1, then K x 3 neighbour position
+    noises), then 2K float32 uniforms per slot (K dropout, K delay). See :mod:`aamrepro.draws`.
+    Noise terms whose sigma is zero are skipped (the draws are still made).
+
+    Arithmetic: the observation is float32, and so is its noise arithmetic (trigonometry of
+    the observed velocity included); relative positions start from the float64 difference of
+    the true positions. The neighbour selection uses float64 true distances.
     """
     b, n = active.shape
     k = sens.k_neighbors
-    z_self = rng.standard_normal((b, n, 7))
-    u_drop = rng.random((b, n, k))
-    u_tau = rng.random((b, n, k))
-    z_nbr = rng.standard_normal((b, n, k, 3))
+    m = b * n
+    lay = _layout(b, n)
+    width = obs_dim(sens)
+    n_norm = (SELF_DIM + 3 * k) * m
+    n_norm_even = n_norm + n_norm % 2
+    bits = draws.raw_bits(rng, n_norm_even + 2 * k * m)
+    sig_v = (surv.sigma_speed_mps, surv.sigma_heading_deg, surv.sigma_gamma_deg)
+    if (surv.sigma_pos_self_m or surv.sigma_pos_neighbor_m or surv.sigma_energy_rel
+            or any(sig_v)):
+        z = draws.normals(bits[:n_norm_even])[:n_norm].reshape(SELF_DIM + 3 * k, m)
+    u = bits[n_norm_even:].reshape(2 * k, m)
 
-    # eq:self_observations, eq:self_position_noise_distribution, eq:observed_velocity_vector
-    p_hat = pos + surv.sigma_pos_self_m * z_self[..., 0:3]
-    v_hat = observed_velocity(vel, z_self[..., 3:6], surv)
-    e_hat = energy * (1.0 + surv.sigma_energy_rel * z_self[..., 6])
+    act = active.reshape(m)
+    all_active = bool(act.all())
+    pos_t = pos.reshape(m, 3).T
+    vel_t = vel.reshape(m, 3).T
+    obs_t = np.empty((width, m), dtype=np.float32)
 
-    # eq:neighbor_set on true distance, K nearest, nearest first.
-    if dist is None:
-        dist = pairwise_distance(pos)
-    ok = active[:, :, None] & active[:, None, :]
-    ok[:, np.arange(n), np.arange(n)] = False
-    ok &= dist <= sens.r_local_m
-    key = np.where(ok, dist, np.inf)
-    kk = min(k, n)
-    if n > kk:
-        cand = np.argpartition(key, kk - 1, axis=-1)[..., :kk]
+    # eq:self_observations, eq:self_position_noise_distribution
+    e_self = None
+    if surv.sigma_pos_self_m:
+        e_self = np.multiply(z[0:3], surv.sigma_pos_self_m)
+        np.add(pos_t, e_self, out=obs_t[0:3])
     else:
-        cand = np.broadcast_to(np.arange(n), (b, n, n)).copy()
-    bi = np.arange(b)[:, None, None]
-    ni = np.arange(n)[None, :, None]
-    cand_key = key[bi, ni, cand]
-    order = np.argsort(cand_key, axis=-1, kind="stable")
-    cand = np.take_along_axis(cand, order, -1)
-    valid = np.isfinite(np.take_along_axis(cand_key, order, -1))
-    if kk < k:  # fewer aircraft than slots
-        cand = np.concatenate([cand, np.zeros((b, n, k - kk), dtype=cand.dtype)], -1)
-        valid = np.concatenate([valid, np.zeros((b, n, k - kk), dtype=bool)], -1)
-
-    # eq:dropout_probability, then pack the survivors nearest first.
-    keep = valid & (u_drop >= surv.p_dropout)
-    if not keep.all():
-        pack = np.argsort(~keep, axis=-1, kind="stable")
-        cand = np.take_along_axis(cand, pack, -1)
-        keep = np.take_along_axis(keep, pack, -1)
-
-    # eq:delayed_neighbor_position, eq:neighbor_position_noise (tau and noise stay per slot).
-    tau = surv.tau_max_s * u_tau
-    p_j = pos[bi, cand]
-    v_j = v_hat[bi, cand]
-    rel = p_j - v_j * tau[..., None] + surv.sigma_pos_neighbor_m * z_nbr - p_hat[:, :, None, :]
-
-    keep &= active[:, :, None]
-    width = SELF_DIM + NEIGHBOR_DIM * k + int(sens.include_separation)
-    obs = np.zeros((b, n, width), dtype=np.float32)
-    obs[..., 0:3] = p_hat
-    obs[..., 3:6] = v_hat
-    obs[..., 6] = e_hat
-    nbr = obs[..., SELF_DIM:SELF_DIM + NEIGHBOR_DIM * k].reshape(b, n, k, NEIGHBOR_DIM)
-    nbr[..., 0:3] = rel
-    nbr[..., 3:6] = v_j
-    nbr[..., 6] = tau
-    nbr *= keep[..., None]
+        obs_t[0:3] = pos_t
+    # eq:observed_velocity_vector from noisy (V, psi, gamma), in float32
+    if any(sig_v):
+        v = vel_t.astype(np.float32)
+        sq = v * v
+        h2 = sq[0] + sq[1]
+        speed = np.sqrt(h2 + sq[2])
+        ang = np.empty((2, m), dtype=np.float32)
+        np.arctan2(v[1], v[0], out=ang[0])
+        np.arctan2(v[2], np.sqrt(h2, out=h2), out=ang[1])
+        if surv.sigma_speed_mps:
+            speed += np.multiply(z[3], surv.sigma_speed_mps)
+        if surv.sigma_heading_deg or surv.sigma_gamma_deg:
+            sig = np.radians([[surv.sigma_heading_deg], [surv.sigma_gamma_deg]]).astype(np.float32)
+            ang += z[4:6] * sig
+        cos, sin = np.cos(ang), np.sin(ang)
+        cos[1] *= speed  # V cos(gamma)
+        np.multiply(cos[1], cos[0], out=obs_t[3])
+        np.multiply(cos[1], sin[0], out=obs_t[4])
+        np.multiply(speed, sin[1], out=obs_t[5])
+    else:
+        obs_t[3:6] = vel_t
+    if surv.sigma_energy_rel:
+        f = np.multiply(z[6], surv.sigma_energy_rel)
+        f += np.float32(1.0)
+        np.multiply(energy.reshape(m), f, out=obs_t[6])
+    else:
+        obs_t[6] = energy.reshape(m)
     if sens.include_separation:
-        obs[..., -1] = dmin
-    obs *= active[..., None]
+        obs_t[-1] = dmin.reshape(m)
 
-    rx, ry, rz = rel[..., 0], rel[..., 1], rel[..., 2]
-    rel_dist = np.sqrt(rx * rx + ry * ry + rz * rz)
-    risk = observed_risk(rel_dist, keep, np.maximum(dmin, 1e-9))
+    # eq:neighbor_set on true distance, K nearest, nearest first; eq:dropout_probability;
+    # the survivors packed nearest first.
+    if dist is None:
+        dist_j = safety.distance_jmajor(pos_t, b, n).reshape(n, m)
+    else:
+        dist_j = np.ascontiguousarray(np.asarray(dist, dtype=np.float64).transpose(1, 0, 2)
+                                      ).reshape(n, m)
+    drop = None
+    if surv.p_dropout:
+        drop = draws.uniforms(u[:k]) < np.float32(surv.p_dropout)
+    cand, keep = _select(dist_j, active, all_active, lay, k, sens.r_local_m, drop)
+
+    # eq:delayed_neighbor_position, eq:neighbor_position_noise (tau and noise stay per slot):
+    # rel = p_j - v_hat_j tau + eps_p - p_hat_i, built as (p_j - p_i) - v_hat_j tau + eps_p - e_i.
+    glob = cand + lay.base
+    nbr = obs_t[SELF_DIM:SELF_DIM + NEIGHBOR_DIM * k].reshape(k, NEIGHBOR_DIM, m)
+    rel = nbr[:, 0:3]
+    np.subtract(pos_t.take(glob, axis=1, mode="clip").transpose(1, 0, 2), pos_t, out=rel)
+    nbr[:, 3:6] = obs_t[3:6].take(glob, axis=1, mode="clip").transpose(1, 0, 2)
+    if surv.tau_max_s:
+        tau = draws.uniforms(u[k:], out=nbr[:, 6])
+        tau *= np.float32(surv.tau_max_s)
+        rel -= nbr[:, 3:6] * nbr[:, 6:7]
+    else:
+        nbr[:, 6] = 0.0
+    if surv.sigma_pos_neighbor_m:
+        rel += z[SELF_DIM:].reshape(k, 3, m) * np.float32(surv.sigma_pos_neighbor_m)
+    if e_self is not None:
+        rel -= e_self
+    np.multiply(nbr, keep[:, None, :], out=nbr)
+    if not all_active:
+        np.multiply(obs_t, act, out=obs_t)
+
+    # observed LOS risk on the observed distances (safety.observed_risk, per slot)
+    sq = rel * rel
+    d_hat = sq[:, 0] + sq[:, 1]
+    d_hat += sq[:, 2]
+    np.sqrt(d_hat, out=d_hat)
+    r = np.divide(d_hat, np.maximum(dmin.reshape(m), 1e-9))
+    np.subtract(1.0, r, out=r)
+    np.maximum(r, 0.0, out=r)
+    r *= keep
+    risk = np.add.reduce(r, axis=0)
+
     neighbors = np.where(keep, cand, -1)
-    return Observation(obs=obs, risk=risk, neighbors=neighbors)
+    return Observation(obs=np.ascontiguousarray(obs_t.T).reshape(b, n, width),
+                       risk=risk.reshape(b, n),
+                       neighbors=np.ascontiguousarray(neighbors.T).reshape(b, n, k))
