@@ -17,15 +17,10 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from aamrepro.config import Config, ConfigError
+from aamrepro.config import Config, ConfigError, load_config
 
 __all__ = ["main", "build_parser", "load_params", "COMMANDS", "add_train_command",
            "add_evaluate_command", "add_report_command", "InputError"]
-
-#: Top-level keys of a params file that are not config sections and are ignored here
-#: (``pipeline:`` holds notebook-only values of the DVC pipeline, see params.yaml).
-NON_CONFIG_KEYS = ("pipeline",)
-
 
 class InputError(ValueError):
     """A bad command-line input (path, option value) that is not a config field."""
@@ -34,35 +29,14 @@ class InputError(ValueError):
 def load_params(path: str | Path | None, section: str | None = None) -> Config:
     """The :class:`Config` of a params file (YAML); ``None`` gives the package defaults.
 
-    The file holds the config sections (``env``, ``dqn``, ``train``, ``evaluate``,
-    ``analysis``) at top level or under the top-level key ``section``; a top-level
-    ``pipeline:`` key is ignored. Unknown keys and out-of-range values raise
-    :class:`~aamrepro.config.ConfigError` naming the field.
+    See :func:`aamrepro.config.load_config` (a top-level ``pipeline:`` key is ignored; unknown
+    keys and out-of-range values raise :class:`~aamrepro.config.ConfigError`).
     """
-    if path is None:
-        if section is not None:
-            raise InputError("--section needs --params")
-        return Config()
-    import yaml
-
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(f"params file {p} does not exist")
-    try:
-        data = yaml.safe_load(p.read_text()) or {}
-    except yaml.YAMLError as err:
-        raise ConfigError(f"params file {p} is not valid YAML: {err}") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"params file {p} must hold a mapping of config sections")
-    if section is not None:
-        if section not in data:
-            raise ConfigError(f"params file {p} has no top-level section {section!r}; "
-                              f"it has {sorted(data)}")
-        data = data[section]
-        if not isinstance(data, dict):
-            raise ConfigError(f"section {section!r} of {p} must be a mapping")
-    data = {k: v for k, v in data.items() if k not in NON_CONFIG_KEYS}
-    return Config.from_dict(data, path=p.name if section is None else f"{p.name}:{section}")
+    if path is None and section is not None:
+        raise InputError("--section needs --params")
+    if path is not None and not Path(path).is_file():
+        raise InputError(f"params file {path} does not exist")
+    return load_config(path, section)
 
 
 def _out_dir(value: str) -> Path:

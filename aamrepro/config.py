@@ -39,6 +39,9 @@ __all__ = [
     "AnalysisConfig",
     "Config",
     "load_config",
+    "read_params",
+    "merge_params",
+    "NON_CONFIG_KEYS",
     "validate",
     "describe",
     "PRESETS",
@@ -606,24 +609,62 @@ def validate(cfg: Any) -> Any:
     return dataclasses.replace(cfg)
 
 
-def load_config(path: str | Path, section: str | None = None, base: Config | None = None) -> Config:
-    """Read a ``params.yaml``; ``section`` picks a top-level key holding the config mapping.
+#: Top-level keys of a params file that are not config sections (``pipeline:`` holds the
+#: notebook-only values of the DVC pipeline, see params.yaml); :func:`load_config` skips them.
+NON_CONFIG_KEYS: tuple[str, ...] = ("pipeline",)
 
-    Keys of the file that are not config sections (for example pipeline-only keys) must be
-    listed under ``section``; unknown keys inside a config section raise :class:`ConfigError`.
-    """
+
+def read_params(path: str | Path, section: str | None = None) -> dict[str, Any]:
+    """The raw mapping of a params YAML file (or of its top-level key ``section``)."""
     import yaml
 
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"params file {p} does not exist")
-    with p.open() as fh:
-        data = yaml.safe_load(fh) or {}
+    try:
+        data = yaml.safe_load(p.read_text()) or {}
+    except yaml.YAMLError as err:
+        raise ConfigError(f"params file {p} is not valid YAML: {err}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"params file {p} must hold a mapping of config sections")
     if section is not None:
         if section not in data:
-            raise ConfigError(f"params file {p} has no section {section!r}")
+            raise ConfigError(f"params file {p} has no top-level section {section!r}; "
+                              f"it has {sorted(data)}")
         data = data[section]
-    return Config.from_dict(data, base=base, path=str(p.name))
+        if not isinstance(data, dict):
+            raise ConfigError(f"section {section!r} of {p} must be a mapping")
+    return data
+
+
+def merge_params(base: Mapping[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
+    """Deep merge of params mappings: ``extra`` laid over ``base`` key by key."""
+    out = dict(base)
+    for k, v in extra.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), Mapping):
+            out[k] = merge_params(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def load_config(path: str | Path | None, section: str | None = None, base: Config | None = None,
+                overrides: Mapping[str, Any] | None = None) -> Config:
+    """The :class:`Config` of a ``params.yaml`` (``None``: the package defaults).
+
+    The config sections (``env``, ``dqn``, ``train``, ``evaluate``, ``analysis``) sit at top
+    level or under the top-level key ``section``; keys in :data:`NON_CONFIG_KEYS` are skipped;
+    ``overrides`` (a nested mapping) is laid over the file. Unknown keys and out-of-range values
+    raise :class:`ConfigError` naming the field.
+    """
+    data: dict[str, Any] = {} if path is None else read_params(path, section)
+    if overrides:
+        if not isinstance(overrides, Mapping):
+            raise ConfigError(f"overrides must be a mapping, got {type(overrides).__name__}")
+        data = merge_params(data, overrides)
+    data = {k: v for k, v in data.items() if k not in NON_CONFIG_KEYS}
+    name = "Config" if path is None else Path(path).name + (f":{section}" if section else "")
+    return Config.from_dict(data, base=base, path=name)
 
 
 def describe(cfg: Any = None, prefix: str = "") -> list[tuple[str, Any, str, str, str]]:

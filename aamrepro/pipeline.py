@@ -13,22 +13,10 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from aamrepro.config import Config, ConfigError
+from aamrepro.config import Config, load_config, read_params
 
-__all__ = ["notebook_config", "merge", "module_imports", "module_closure", "stage_module_deps",
+__all__ = ["notebook_config", "module_imports", "module_closure", "stage_module_deps",
            "OPTIONAL_MODULES", "STAGE_EXCEPTIONS"]
-
-
-def merge(base: Mapping[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
-    """Deep merge: ``extra`` laid over ``base`` (mappings merge key by key, anything else is
-    replaced); neither input is modified."""
-    out = dict(base)
-    for k, v in extra.items():
-        if isinstance(v, Mapping) and isinstance(out.get(k), Mapping):
-            out[k] = merge(out[k], v)
-        else:
-            out[k] = v
-    return out
 
 
 def notebook_config(params_file: str | Path | None = None,
@@ -45,22 +33,14 @@ def notebook_config(params_file: str | Path | None = None,
     """
     import yaml
 
-    data: dict[str, Any] = {}
-    if params_file:
-        p = Path(params_file)
-        if not p.is_file():
-            raise ConfigError(f"params file {p} does not exist")
-        data = yaml.safe_load(p.read_text()) or {}
-        if not isinstance(data, dict):
-            raise ConfigError(f"params file {p} must hold a mapping")
     if isinstance(overrides, str):
         overrides = yaml.safe_load(overrides) or {}
-    if overrides:
-        if not isinstance(overrides, Mapping):
-            raise ConfigError(f"overrides must be a mapping, got {type(overrides).__name__}")
-        data = merge(data, overrides)
-    pipeline = dict(data.pop("pipeline", None) or {})
-    return Config.from_dict(data), pipeline
+    path = params_file or None
+    raw = read_params(path) if path is not None else {}
+    pipeline = dict(raw.get("pipeline") or {})
+    if overrides and isinstance(overrides, Mapping):
+        pipeline.update(overrides.get("pipeline") or {})
+    return load_config(path, overrides=overrides), pipeline
 
 
 #: Modules a notebook may import without its stage listing them as deps (see

@@ -65,13 +65,7 @@ from pathlib import Path
 
 import yaml
 
-
-def merge(base, extra):
-    out = dict(base)
-    for k, v in extra.items():
-        out[k] = merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
-
+from aamrepro.config import merge_params as merge
 
 base = yaml.safe_load(Path("params.yaml").read_text()) or {}
 extra = yaml.safe_load(Path(sys.argv[1]).read_text()) or {}

@@ -173,8 +173,12 @@ def test_load_config_section_and_empty_file(tmp_path):
     assert load_config(p, section="aamrepro").env.horizon == 20
     with pytest.raises(ConfigError, match="section 'nope'"):
         load_config(p, section="nope")
-    with pytest.raises(ConfigError, match="pipeline"):  # pipeline keys are not config keys
-        load_config(p)
+    with pytest.raises(ConfigError, match=r"unknown key\(s\) \['aamrepro'\]"):
+        load_config(p)  # 'pipeline' is skipped (NON_CONFIG_KEYS); other unknown keys are not
+    both = tmp_path / "both.yaml"
+    both.write_text(yaml.safe_dump({"pipeline": {"out": "runs"}, "env": {"horizon": 7}}))
+    assert load_config(both).env.horizon == 7
+    assert load_config(both, overrides={"env": {"horizon": 9}}).env.horizon == 9
     empty = tmp_path / "empty.yaml"
     empty.write_text("")
     assert load_config(empty) == Config()
