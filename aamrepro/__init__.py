@@ -6,6 +6,15 @@ status constants are importable from the top level; everything else lives in mod
 what they hold (see docs/architecture.md).
 """
 
+import os as _os
+
+# The networks and arrays here are tiny: a multi-threaded BLAS spends more time spinning and
+# synchronising than computing (measured 5-50x slower under load). Set before numpy loads its
+# BLAS; a user who imported numpy first keeps their setting.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    _os.environ.setdefault(_var, "1")
+
+# ruff: noqa: E402 - the imports below must follow the thread settings
 from aamrepro.actions import ACTION_CLASS, ACTION_NAMES, CLASS_NAMES, N_ACTIONS
 from aamrepro.config import Config, ConfigError, EnvConfig, load_config
 from aamrepro.core import (
