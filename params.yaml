@@ -121,6 +121,7 @@ dqn:
   eps_min: 0.05
   eps_decay: 0.9995
   grad_clip: 0.0
+  allowed_actions: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13]  # no_landing ablation: drop 4, 5 (D13)
 train:
   episodes: 20000
   seed: 42

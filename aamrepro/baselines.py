@@ -235,14 +235,17 @@ class DQNPolicy:
     ``obs_scale`` (SPEC §7 [A]) of a :class:`aamrepro.dqn.QNetwork`, and evaluates the network
     with :func:`aamrepro.dqn.numpy_forward` (equal to the torch module to float tolerance, and
     several times cheaper for these small batches; it also keeps torch out of the evaluation
-    worker processes). Greedy: ``argmax_a Q`` (ties -> the lowest index, as torch's argmax).
+    worker processes). Greedy: ``argmax_a Q`` over ``allowed_actions`` (ties -> the lowest
+    index, as torch's argmax); the paper's agents select "the action with the highest Q-value
+    among the allowed actions". ``allowed_actions`` (default all 14) is the set saved with the
+    policies (``dqn.allowed_actions``, docs/deviations.md D13); both types use the same set.
     No exploration, no learning.
     """
 
     name = "dqn"
 
     def __init__(self, params: dict[int, tuple[list[np.ndarray], list[np.ndarray], np.ndarray]],
-                 name: str = "dqn") -> None:
+                 name: str = "dqn", allowed_actions: Sequence[int] | None = None) -> None:
         if set(params) != {UAV, EVTOL}:
             raise ValueError("DQNPolicy needs the parameters of both types (0 = UAV, 1 = eVTOL)")
         self.params = {k: ([np.ascontiguousarray(w, dtype=np.float32) for w in ws],
@@ -250,6 +253,25 @@ class DQNPolicy:
                            np.asarray(scale, dtype=np.float32))
                        for k, (ws, bs, scale) in params.items()}
         self.name = name
+        n_out = {int(ws[-1].shape[-1]) for ws, _, _ in self.params.values()}
+        if len(n_out) != 1:
+            raise ValueError(f"the two networks have different output sizes {sorted(n_out)}")
+        n_actions = n_out.pop()
+        if allowed_actions is None:
+            allowed = np.arange(n_actions)
+        else:
+            vals = [int(a) for a in allowed_actions]
+            allowed = np.array(sorted(set(vals)), dtype=np.intp)
+            if allowed.size == 0 or allowed.size != len(vals) or allowed[0] < 0 or \
+                    allowed[-1] >= n_actions:
+                raise ValueError(f"allowed_actions {vals} must be a non-empty set of distinct "
+                                 f"actions in [0, {n_actions - 1}]")
+        self.allowed_actions: tuple[int, ...] = tuple(int(a) for a in allowed)
+        # additive mask (0 allowed, -inf not), None when every action is allowed
+        self._q_mask: np.ndarray | None = None
+        if allowed.size != n_actions:
+            self._q_mask = np.full(n_actions, -np.inf, dtype=np.float32)
+            self._q_mask[allowed] = 0.0
 
     @staticmethod
     def _from_network(net: Any) -> tuple[list[np.ndarray], list[np.ndarray], np.ndarray]:
@@ -260,15 +282,25 @@ class DQNPolicy:
 
     @classmethod
     def from_networks(cls, uav_net: Any, evtol_net: Any, name: str = "dqn") -> DQNPolicy:
-        """From two :class:`aamrepro.dqn.QNetwork` modules (their obs_scale included)."""
+        """From two :class:`aamrepro.dqn.QNetwork` modules (their obs_scale and
+        ``allowed_actions`` included; the two must allow the same actions)."""
+        sets = [getattr(net, "allowed_actions", None) for net in (uav_net, evtol_net)]
+        sets = [None if a is None else tuple(sorted(int(x) for x in a)) for a in sets]
+        n_out = [net.linears[-1].out_features for net in (uav_net, evtol_net)]
+        full = [tuple(range(n)) if a is None else a for a, n in zip(sets, n_out)]
+        if full[0] != full[1]:
+            raise ValueError(f"the UAV policy allows actions {list(full[0])} but the eVTOL "
+                             f"policy allows {list(full[1])}; both must be trained with the "
+                             "same dqn.allowed_actions")
         return cls({UAV: cls._from_network(uav_net), EVTOL: cls._from_network(evtol_net)},
-                   name=name)
+                   name=name, allowed_actions=full[0])
 
     @classmethod
     def from_files(cls, uav_path: str | Path, evtol_path: str | Path,
                    name: str = "dqn") -> DQNPolicy:
         """Load the ``policy_uav.pt`` / ``policy_evtol.pt`` files that :mod:`aamrepro.train`
-        writes with :func:`aamrepro.dqn.save_policy` (state_dict, obs_scale, architecture)."""
+        writes with :func:`aamrepro.dqn.save_policy` (state_dict, obs_scale, architecture,
+        allowed actions; the two files must allow the same actions)."""
         from aamrepro import dqn
 
         for p in (uav_path, evtol_path):
@@ -325,7 +357,10 @@ class DQNPolicy:
         for k in (UAV, EVTOL):
             m = (kind == k) & active
             if m.any():
-                out[m] = np.argmax(self.q_values(k, obs[m]), axis=-1)
+                q = self.q_values(k, obs[m])
+                if self._q_mask is not None:
+                    q += self._q_mask  # disallowed actions -> -inf: never the argmax
+                out[m] = np.argmax(q, axis=-1)
         return out
 
 

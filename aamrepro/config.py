@@ -504,6 +504,31 @@ class DQNConfig(_Section):
                              lo=0.0, hi=1.0, lo_open=True)
     grad_clip: float = param(0.0, "max gradient norm (0 = none; the paper uses none)",
                              "SPEC §12 [A]", lo=0.0)
+    allowed_actions: tuple[int, ...] = param(
+        tuple(range(14)), "actions the policies may choose (SPEC §8 indices 0..13; must include "
+        "0 = maintain): epsilon-greedy draws uniformly among them, the greedy action and the TD "
+        "target's max are taken over them only. Default: all 14 (SPEC); the no_landing "
+        "ablation leaves out 4 and 5", "docs/deviations.md D13 [A]", lo=0, hi=13)
+
+    def _check(self) -> None:
+        acts = self.allowed_actions
+        field_range = f"allowed: a non-empty set of distinct actions in [0, {self.n_actions - 1}]"
+        if not acts:
+            raise ConfigError(f"DQNConfig.allowed_actions = [] is empty; {field_range} "
+                              "that includes 0 (maintain)")
+        if len(set(acts)) != len(acts):
+            dup = sorted({a for a in acts if acts.count(a) > 1})
+            raise ConfigError(f"DQNConfig.allowed_actions = {list(acts)} repeats {dup}; "
+                              f"{field_range}")
+        bad = [a for a in acts if not 0 <= a < self.n_actions]
+        if bad:
+            raise ConfigError(f"DQNConfig.allowed_actions = {list(acts)} has {bad} outside "
+                              f"[0, {self.n_actions - 1}]; {field_range}")
+        if 0 not in acts:
+            raise ConfigError(f"DQNConfig.allowed_actions = {list(acts)} must include 0 "
+                              f"(maintain); {field_range}")
+        if list(acts) != sorted(acts):  # one canonical order: the same set gives the same run
+            object.__setattr__(self, "allowed_actions", tuple(sorted(acts)))
 
 
 @dataclass(frozen=True)

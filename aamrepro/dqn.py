@@ -19,6 +19,13 @@ Read top to bottom, as in CleanRL:
    call per policy per step for all of its agents, on live views of the weights (no copy,
    never stale).
 
+Allowed actions (``dqn.allowed_actions``, docs/deviations.md D13): the paper's agents choose
+"the action with the highest Q-value among the allowed actions". Exploration draws uniformly
+among the allowed actions, the greedy action is the argmax over them and the TD target's
+max_a' is taken over them (the others masked to -inf). The set travels with a saved policy
+(:func:`save_policy` / :func:`load_policy`, ``QNetwork.allowed_actions``). The default, all 14,
+takes exactly the code path of an unmasked DQN, so its results are bit-identical to it.
+
 Why the learner is not two ``nn.Module`` + ``torch.optim.Adam`` pairs: the paper's training is
 2 million gradient steps of a tiny network, where per-op and autograd overheads dominate. The
 learner therefore
@@ -67,6 +74,8 @@ __all__ = [
     "ReplayBuffer",
     "DQNLearner",
     "numpy_forward",
+    "greedy_actions",
+    "allowed_action_mask",
     "save_policy",
     "load_policy",
     "denormals_flushed",
@@ -76,6 +85,38 @@ __all__ = [
 
 #: d_s of SPEC §7 (7 self features + K = 3 neighbours x 7).
 OBS_DIM = 28
+
+
+def _allowed_tuple(allowed: Sequence[int] | np.ndarray | torch.Tensor | None,
+                   n_actions: int) -> tuple[int, ...]:
+    """The allowed set as a sorted tuple of distinct ints in [0, n_actions); None = all."""
+    if allowed is None:
+        return tuple(range(n_actions))
+    vals = [int(a) for a in np.asarray(allowed).reshape(-1)]
+    out = tuple(sorted(set(vals)))
+    if not out or len(out) != len(vals) or out[0] < 0 or out[-1] >= n_actions:
+        raise ValueError(f"allowed actions {vals} must be a non-empty set of distinct actions "
+                         f"in [0, {n_actions - 1}]")
+    return out
+
+
+def allowed_action_mask(allowed: Sequence[int] | None, n_actions: int = 14) -> np.ndarray:
+    """Boolean (n_actions,) mask of the allowed actions (``None`` = all allowed)."""
+    mask = np.zeros(n_actions, dtype=bool)
+    mask[list(_allowed_tuple(allowed, n_actions))] = True
+    return mask
+
+
+def greedy_actions(q: np.ndarray, allowed: Sequence[int] | None = None) -> np.ndarray:
+    """argmax over the last axis of ``q`` among the ``allowed`` actions (``None`` = all; ties
+    -> the lowest index, as np/torch argmax). Disallowed actions are never returned, whatever
+    their Q-value."""
+    q = np.asarray(q)
+    n = q.shape[-1]
+    allowed_t = _allowed_tuple(allowed, n)
+    if len(allowed_t) == n:
+        return np.argmax(q, axis=-1)
+    return np.argmax(np.where(allowed_action_mask(allowed_t, n), q, -np.inf), axis=-1)
 
 
 @contextlib.contextmanager
@@ -137,12 +178,19 @@ class QNetwork(nn.Module):
 
     The layers are initialised as ``nn.Linear`` does by default, but from ``generator`` (a
     fresh one seeded 0 when ``None``), never from torch's global RNG.
+
+    ``allowed_actions`` (default all) is the set the policy chooses from (``dqn.allowed_actions``,
+    docs/deviations.md D13): :meth:`forward` returns all Q-values, :meth:`greedy` the argmax
+    over the allowed ones. It is a plain attribute (not in the state_dict); :func:`save_policy`
+    stores it beside the weights.
     """
 
     def __init__(self, obs_scale: np.ndarray | torch.Tensor | None = None,
                  obs_dim: int = OBS_DIM, hidden: Sequence[int] = (128, 128),
-                 n_actions: int = 14, generator: torch.Generator | None = None) -> None:
+                 n_actions: int = 14, generator: torch.Generator | None = None,
+                 allowed_actions: Sequence[int] | None = None) -> None:
         super().__init__()
+        self.allowed_actions = _allowed_tuple(allowed_actions, n_actions)
         if generator is None:
             generator = torch.Generator().manual_seed(0)
         scale = torch.ones(obs_dim) if obs_scale is None else torch.as_tensor(
@@ -166,18 +214,28 @@ class QNetwork(nn.Module):
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.net(obs * self.obs_scale)
 
+    @torch.no_grad()
+    def greedy(self, obs: np.ndarray | torch.Tensor) -> np.ndarray:
+        """The greedy action among ``allowed_actions`` for every row of raw ``obs``."""
+        x = torch.as_tensor(np.asarray(obs, dtype=np.float32))
+        return greedy_actions(self(x).numpy(), self.allowed_actions)
+
     @property
     def linears(self) -> list[nn.Linear]:
         return [m for m in self.net if isinstance(m, nn.Linear)]
 
 
 def numpy_forward(weights: Sequence[np.ndarray], biases: Sequence[np.ndarray],
-                  obs_scale: np.ndarray, obs: np.ndarray) -> np.ndarray:
+                  obs_scale: np.ndarray, obs: np.ndarray,
+                  allowed_actions: Sequence[int] | None = None) -> np.ndarray:
     """The Q-network in numpy: ``weights[l]`` is (in, out) (``x @ W``), ReLU between layers.
 
     A torch-free forward for tools that only evaluate; equals :class:`QNetwork` to float
-    tolerance. Set OPENBLAS_NUM_THREADS=1 before numpy is imported when calling it in a loop:
-    OpenBLAS otherwise threads even ~100 x 128 matmuls, which is much slower on a busy CPU.
+    tolerance. With ``allowed_actions`` (e.g. a loaded network's ``allowed_actions``), the
+    Q-values of the other actions are set to -inf, so an argmax never picks them; ``None`` (or
+    all actions) returns the plain Q-values. Set OPENBLAS_NUM_THREADS=1 before numpy is
+    imported when calling it in a loop: OpenBLAS otherwise threads even ~100 x 128 matmuls,
+    which is much slower on a busy CPU.
     """
     h = np.asarray(obs, dtype=np.float32) * obs_scale
     last = len(weights) - 1
@@ -186,25 +244,56 @@ def numpy_forward(weights: Sequence[np.ndarray], biases: Sequence[np.ndarray],
         h += b
         if i < last:
             np.maximum(h, 0.0, out=h)
+    if allowed_actions is not None:
+        mask = allowed_action_mask(allowed_actions, h.shape[-1])
+        if not mask.all():
+            h[..., ~mask] = -np.inf
     return h
 
 
+def _config_allowed(payload: dict[str, Any]) -> list[int] | None:
+    cfg = payload.get("config")
+    if isinstance(cfg, dict) and isinstance(cfg.get("dqn"), dict):
+        allowed = cfg["dqn"].get("allowed_actions")
+        return None if allowed is None else [int(a) for a in allowed]
+    return None
+
+
 def save_policy(path: str | Path, net: QNetwork, **extra: Any) -> None:
-    """Write a policy file: ``state_dict``, ``obs_scale``, architecture and ``extra`` (e.g. the
-    config dict it was trained under). Atomic: written beside ``path`` and renamed."""
+    """Write a policy file: ``state_dict``, ``obs_scale``, architecture, ``allowed_actions``
+    and ``extra`` (e.g. the config dict it was trained under, whose
+    ``dqn.allowed_actions`` must then equal the network's). Atomic: written beside ``path``
+    and renamed."""
     hidden = [m.out_features for m in net.linears[:-1]]
+    allowed = list(net.allowed_actions)
     payload = {"state_dict": net.state_dict(), "obs_scale": net.obs_scale.clone(),
                "obs_dim": net.linears[0].in_features, "hidden": hidden,
-               "n_actions": net.linears[-1].out_features, **extra}
+               "n_actions": net.linears[-1].out_features, "allowed_actions": allowed, **extra}
+    from_cfg = _config_allowed(payload)
+    if from_cfg is not None and sorted(from_cfg) != allowed:
+        raise ValueError(f"the network allows actions {allowed} but its config says "
+                         f"dqn.allowed_actions = {from_cfg}")
     atomic_torch_save(payload, path)
 
 
 def load_policy(path: str | Path) -> QNetwork:
-    """Read a file written by :func:`save_policy` into a :class:`QNetwork` in eval mode."""
+    """Read a file written by :func:`save_policy` into a :class:`QNetwork` in eval mode.
+
+    Its ``allowed_actions`` come from the file's ``allowed_actions`` entry or, failing that, the
+    saved config's ``dqn.allowed_actions`` (all actions if neither is there: files written
+    before the field existed); a file where the two disagree is refused.
+    """
     payload = torch.load(Path(path), map_location="cpu", weights_only=True)
+    n_actions = int(payload["n_actions"])
+    stored, from_cfg = payload.get("allowed_actions"), _config_allowed(payload)
+    if stored is not None and from_cfg is not None and \
+            _allowed_tuple(stored, n_actions) != _allowed_tuple(from_cfg, n_actions):
+        raise ValueError(f"policy file {path}: allowed_actions {list(stored)} disagrees with "
+                         f"its config's dqn.allowed_actions {from_cfg}")
+    allowed = stored if stored is not None else from_cfg
     net = QNetwork(payload["obs_scale"], obs_dim=int(payload["obs_dim"]),
                    hidden=tuple(int(h) for h in payload["hidden"]),
-                   n_actions=int(payload["n_actions"]))
+                   n_actions=n_actions, allowed_actions=allowed)
     net.load_state_dict(payload["state_dict"])
     return net.eval()
 
@@ -336,6 +425,9 @@ class DQNLearner:
 
     One :meth:`update` is one gradient step for every policy whose buffer holds at least
     ``cfg.learning_starts`` transitions; the others are untouched (weights and Adam state).
+
+    ``cfg.allowed_actions`` restricts every policy's choices (exploration, greedy action, the
+    target's max); with all 14 allowed (the default) no mask is applied at all.
     """
 
     def __init__(self, obs_scales: np.ndarray, cfg: DQNConfig | None = None,
@@ -404,6 +496,8 @@ class DQNLearner:
         self._td = torch.zeros(k, bsz, 1)
         self._sq = torch.zeros(k, 1, 1)
         self._sq_np = self._sq.numpy()
+        self._qn_masked = torch.zeros(k, bsz, self.cfg.n_actions)  # target Q with -inf masks
+        self._mask_key: tuple[int, ...] | None = None
         # transposed views used by the backward pass, made once
         self._in_t = self._in[:k].transpose(1, 2)
         self._h_t = [h[:k].transpose(1, 2) for h in self._h]
@@ -417,6 +511,23 @@ class DQNLearner:
         return views[0::2], views[1::2]
 
     # ---------------------------------------------------------------- action selection
+    def _masks(self) -> tuple[np.ndarray, np.ndarray | None, torch.Tensor | None]:
+        """(allowed actions as int64 array, additive numpy mask, additive torch mask) for
+        ``self.cfg.allowed_actions``; the masks (0 where allowed, -inf elsewhere) are ``None``
+        when every action is allowed. Recomputed only when ``self.cfg`` changes the set."""
+        key = tuple(self.cfg.allowed_actions)
+        if key != self._mask_key:
+            allowed = np.asarray(_allowed_tuple(key, self.cfg.n_actions), dtype=np.int64)
+            if len(allowed) == self.cfg.n_actions:
+                np_mask, t_mask = None, None
+            else:
+                np_mask = np.full(self.cfg.n_actions, -np.inf, dtype=np.float32)
+                np_mask[allowed] = 0.0
+                t_mask = torch.from_numpy(np_mask.copy()).view(1, 1, -1)
+            self._mask_cache = (allowed, np_mask, t_mask)
+            self._mask_key = key
+        return self._mask_cache
+
     def q_values(self, k: int, obs: np.ndarray) -> np.ndarray:
         """Q(S, .; theta_k) for a batch of raw observations (n, obs_dim), float32 numpy.
 
@@ -434,19 +545,28 @@ class DQNLearner:
         return torch.addmm(b, x, w).numpy()
 
     def greedy(self, k: int, obs: np.ndarray) -> np.ndarray:
-        """a* = argmax_a Q(S, a; theta_k) for every row of ``obs`` (eq:greedy_action)."""
+        """a* = argmax_a Q(S, a; theta_k) over the allowed actions, for every row of ``obs``
+        (eq:greedy_action; ties -> the lowest index)."""
         if len(obs) == 0:
             return np.zeros(0, dtype=np.int64)
-        return np.argmax(self.q_values(k, obs), axis=1)
+        q = self.q_values(k, obs)
+        np_mask = self._masks()[1]
+        if np_mask is not None:
+            q += np_mask  # q is a fresh array; disallowed actions become -inf
+        return np.argmax(q, axis=1)
 
-    def epsilon_greedy(self, k: int, obs: np.ndarray, eps: float,
+    def epsilon_greedy(self, k: int, obs: np.ndarray, eps: float | np.ndarray,
                        rng: np.random.Generator) -> np.ndarray:
-        """eq:epsilon_greedy for every agent independently: a uniformly random action with
-        probability eps, else the greedy one. Always draws n uniforms then n actions, so the
-        random stream does not depend on the network's output."""
+        """eq:epsilon_greedy for every agent independently: with probability eps an action drawn
+        uniformly among the allowed ones, else the greedy one. Always draws n uniforms then n
+        actions, so the random stream does not depend on the network's output (with all 14
+        allowed, the draw is ``integers(0, 14)`` itself)."""
         n = len(obs)
+        allowed, np_mask, _ = self._masks()
         explore = rng.random(n) < eps
-        random_a = rng.integers(0, self.cfg.n_actions, size=n)
+        random_a = rng.integers(0, len(allowed), size=n)
+        if np_mask is not None:
+            random_a = allowed[random_a]
         if n == 0 or explore.all():
             return random_a
         return np.where(explore, random_a, self.greedy(k, obs))
@@ -493,7 +613,7 @@ class DQNLearner:
     def step(self, policies: Sequence[int]) -> np.ndarray:
         """Squared TD loss, manual backward and Adam on the loaded batch, for ``policies``.
 
-        y = r + gamma * max_a' Q(S', a'; theta^-)       (eq:dqn_training_target)
+        y = r + gamma * max_a' Q(S', a'; theta^-)       (eq:dqn_training_target; a' allowed)
         y = r                      if S' is terminal     (eq:terminal_target: gamma (1-d) = 0)
         L = mean_batch [y - Q(S, a; theta)]^2             (eq:dqn_training_loss)
 
@@ -513,7 +633,10 @@ class DQNLearner:
         torch.baddbmm(self.b[last], h, self.w[last], out=self._q)
         q, q_next = self._q[:k], self._q[k:]
 
-        # -- y = r + gamma (1 - d) max_a' Q(S', a'; theta^-); TD error Q(S, a) - y
+        # -- y = r + gamma (1 - d) max_a' Q(S', a'; theta^-) over the allowed a'; TD error
+        t_mask = self._masks()[2]
+        if t_mask is not None:
+            q_next = torch.add(q_next, t_mask, out=self._qn_masked)  # disallowed -> -inf
         torch.amax(q_next, dim=2, keepdim=True, out=self._tmax)
         torch.addcmul(self._rew, self._disc, self._tmax, out=self._y)
         torch.gather(q, 2, self._act, out=self._qa)
@@ -576,7 +699,7 @@ class DQNLearner:
     def policy(self, k: int) -> QNetwork:
         """Policy k as a plain :class:`QNetwork` (a copy; weights transposed to (out, in))."""
         net = QNetwork(self.obs_scales[k], obs_dim=self.obs_dim, hidden=self.cfg.hidden,
-                       n_actions=self.cfg.n_actions)
+                       n_actions=self.cfg.n_actions, allowed_actions=self.cfg.allowed_actions)
         with torch.no_grad():
             for lin, w, b in zip(net.linears, self.w, self.b):
                 lin.weight.copy_(w[k].t())

@@ -152,3 +152,49 @@ def test_dqn_policy_matches_torch_network_and_files(tmp_path, sim: Simulator) ->
     assert np.array_equal(r1, r2) and r1.max() <= 13
     with pytest.raises(FileNotFoundError):
         DQNPolicy.from_files(tmp_path / "missing.pt", tmp_path / "policy_1.pt")
+
+
+def test_dqn_policy_respects_the_saved_allowed_actions(tmp_path, sim: Simulator) -> None:  # noqa: ANN001
+    import torch
+
+    from aamrepro import dqn
+    from aamrepro.baselines import DQNPolicy
+
+    no_landing = tuple(a for a in range(14) if a not in (4, 5))
+    gen = torch.Generator().manual_seed(4)
+    nets = {}
+    for k in (UAV, EVTOL):
+        net = dqn.QNetwork(sim.obs_scale(k), allowed_actions=no_landing)
+        with torch.no_grad():
+            for p in net.parameters():
+                p.copy_(torch.rand(p.shape, generator=gen) - 0.5)
+            net.linears[-1].bias[4] += 1e6  # a landing has the highest Q for every input
+            net.linears[-1].bias[11] += 1e5  # the best allowed action
+        nets[k] = net.eval()
+        dqn.save_policy(tmp_path / f"nl_{k}.pt", net)
+    rng = np.random.default_rng(0)
+    state = sim.reset(rng, np.full(3, 3), np.full(3, 2), 200.0)
+    obs = sim.observe(state, rng).obs
+    pol = DQNPolicy.from_files(tmp_path / "nl_0.pt", tmp_path / "nl_1.pt")
+    assert pol.allowed_actions == no_landing
+    a = pol.act(obs, state.kind, state.active, rng)
+    assert (a[state.active] == 11).all()
+    for k in (UAV, EVTOL):  # the unmasked argmax would have landed everyone
+        m = state.kind == k
+        assert (pol.q_values(k, obs[m]).argmax(-1) == 4).all()
+        np.testing.assert_array_equal(a[m], nets[k].greedy(obs[m]))
+    # the same networks with every action allowed land; the constructor takes the set too
+    for net in nets.values():
+        net.allowed_actions = tuple(range(14))
+    full = DQNPolicy.from_networks(nets[UAV], nets[EVTOL])
+    assert (full.act(obs, state.kind, state.active, rng)[state.active] == 4).all()
+    assert (DQNPolicy(full.params, allowed_actions=no_landing).act(
+        obs, state.kind, state.active, rng)[state.active] == 11).all()
+    # two files that disagree are refused
+    dqn.save_policy(tmp_path / "all_1.pt", nets[EVTOL])
+    with pytest.raises(ValueError, match="same dqn.allowed_actions"):
+        DQNPolicy.from_files(tmp_path / "nl_0.pt", tmp_path / "all_1.pt")
+    with pytest.raises(ValueError, match="distinct"):
+        DQNPolicy(full.params, allowed_actions=(0, 0, 3))
+    with pytest.raises(ValueError, match="distinct"):
+        DQNPolicy(full.params, allowed_actions=(0, 14))

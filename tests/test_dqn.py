@@ -21,6 +21,7 @@ from aamrepro.dqn import (
     ReplayBuffer,
     denormals_flushed,
     epsilon,
+    greedy_actions,
     load_policy,
     numpy_forward,
     save_policy,
@@ -423,3 +424,219 @@ def test_save_and_load_policy(tmp_path) -> None:  # noqa: ANN001
     assert payload["kind"] == "evtol" and payload["config"]["dqn"]["lr"] == 1e-4
     torch.testing.assert_close(payload["obs_scale"], torch.from_numpy(lrn.obs_scales[1]))
     assert [p.name for p in tmp_path.iterdir()] == ["policy.pt"]  # no temp file left
+
+
+# ------------------------------------------------------------------------ allowed actions (D13)
+NO_LANDING = tuple(a for a in range(N_ACT) if a not in (4, 5))
+
+
+def favour(lrn: DQNLearner, actions: tuple[int, ...], by: float = 1e3) -> None:
+    """Raise the last-layer bias of ``actions`` in every row (online and target), so that
+    they have the highest Q-value for every input."""
+    with torch.no_grad():
+        for a in actions:
+            lrn.b[-1][:, 0, a] += by
+
+
+@pytest.mark.parametrize(("value", "match"), [
+    ([], "empty"),
+    ([0, 3, 3], "repeats"),
+    ([0, 14], r"allowed_actions\[1\] = 14 is out of range; allowed range \[0, 13\]"),
+    ([0, -1], r"allowed_actions\[1\] = -1 is out of range"),
+    ([1, 2, 3], r"must include 0 \(maintain\).*\[0, 13\]"),
+    ([0, 2.5], "wrong type"),
+    (7, "wrong type"),
+])
+def test_allowed_actions_validation(value: object, match: str) -> None:
+    from aamrepro.config import Config, ConfigError
+
+    with pytest.raises(ConfigError, match=r"DQNConfig\.allowed_actions") as err:
+        DQNConfig(allowed_actions=value)
+    assert err.match(match)
+    with pytest.raises(ConfigError, match="allowed_actions"):  # from a params mapping too
+        Config.from_dict({"dqn": {"allowed_actions": value}})
+
+
+def test_allowed_actions_default_and_canonical_order() -> None:
+    assert DQNConfig().allowed_actions == tuple(range(14))
+    assert DQNConfig(allowed_actions=[5, 0, 13]).allowed_actions == (0, 5, 13)  # sorted
+    assert DQNConfig(allowed_actions=[0]).allowed_actions == (0,)
+    assert DQNConfig(allowed_actions=NO_LANDING).to_dict()["allowed_actions"] == list(NO_LANDING)
+
+
+def test_epsilon_greedy_never_picks_a_disallowed_action() -> None:
+    lrn = make_learner(allowed_actions=NO_LANDING)
+    favour(lrn, (4, 5))  # the greedy choice would be a landing if it were allowed
+    rng = np.random.default_rng(8)
+    obs = rng.standard_normal((4000, OBS_DIM)).astype(np.float32)
+    for k in range(2):
+        for eps in (1.0, 0.5, 0.05, 0.0):
+            a = lrn.epsilon_greedy(k, obs, eps, rng)
+            assert not np.isin(a, (4, 5)).any()
+        rand = lrn.epsilon_greedy(k, obs, 1.0, rng)
+        counts = np.bincount(rand, minlength=N_ACT)
+        assert set(np.flatnonzero(counts)) == set(NO_LANDING)  # every allowed one is drawn
+        # uniform over the 12 allowed: 4000 / 12 = 333 each (binomial sd ~ 17.6)
+        assert np.all(np.abs(counts[list(NO_LANDING)] - 4000 / 12) < 6 * 17.6)
+    eps_vec = np.linspace(0.0, 1.0, len(obs))  # per-agent epsilons, as train passes them
+    assert not np.isin(lrn.epsilon_greedy(0, obs, eps_vec, rng), (4, 5)).any()
+    # the random stream consumed does not depend on the allowed set: n uniforms + n integers
+    full = make_learner()
+    r1, r2 = np.random.default_rng(5), np.random.default_rng(5)
+    lrn.epsilon_greedy(0, obs, 0.3, r1)
+    full.epsilon_greedy(0, obs, 0.3, r2)
+    assert r1.random() == r2.random()
+
+
+def test_greedy_is_the_best_allowed_action() -> None:
+    masked, full = make_learner(allowed_actions=NO_LANDING), make_learner()
+    favour(masked, (4,))
+    favour(full, (4,))
+    favour(masked, (9,), by=10.0)  # the best allowed action: 9 (second highest Q)
+    favour(full, (9,), by=10.0)
+    obs = np.random.default_rng(1).standard_normal((64, OBS_DIM)).astype(np.float32)
+    for k in range(2):
+        q = masked.q_values(k, obs)
+        assert (q.argmax(1) == 4).all()  # a disallowed action has the highest Q ...
+        assert (masked.greedy(k, obs) == 9).all()  # ... and is never chosen
+        assert (full.greedy(k, obs) == 4).all()  # with all 14 allowed, it would be
+        assert (masked.epsilon_greedy(k, obs, 0.0, np.random.default_rng(0)) == 9).all()
+    # without the bias trick: the argmax of Q over the allowed columns, on random weights
+    plain = make_learner(seed=5, allowed_actions=(0, 2, 7, 13))
+    q = plain.q_values(0, obs)
+    cols = np.array([0, 2, 7, 13])
+    np.testing.assert_array_equal(plain.greedy(0, obs), cols[q[:, cols].argmax(1)])
+    # the exported network and the numpy path choose the same way
+    net = masked.policy(1)
+    assert net.allowed_actions == NO_LANDING
+    assert (net.greedy(obs) == 9).all()
+    ws = [m.weight.detach().numpy().T for m in net.linears]
+    bs = [m.bias.detach().numpy() for m in net.linears]
+    qn = numpy_forward(ws, bs, net.obs_scale.numpy(), obs, allowed_actions=NO_LANDING)
+    assert np.isneginf(qn[:, [4, 5]]).all() and np.isfinite(qn[:, list(NO_LANDING)]).all()
+    assert (qn.argmax(1) == 9).all()
+    q_full = numpy_forward(ws, bs, net.obs_scale.numpy(), obs)
+    assert (greedy_actions(q_full, NO_LANDING) == 9).all()
+    assert (greedy_actions(q_full) == 4).all()
+
+
+def test_target_max_is_over_the_allowed_actions() -> None:
+    """y = r + gamma max_{a' allowed} Q(S', a'; theta^-): the landings' larger target values
+    must not enter the bootstrap."""
+    lrn = make_learner(batch_size=4, allowed_actions=NO_LANDING)
+    c = torch.linspace(-1.0, 2.5, N_ACT)
+    c[4], c[5] = 10.0, 9.0  # the largest target values belong to disallowed actions
+    lrn.target.zero_()
+    for k in range(2):
+        lrn.b[-1][2 + k, 0].copy_(c)
+    rng = np.random.default_rng(0)
+    obs = rng.standard_normal((4, OBS_DIM)).astype(np.float32)
+    reward = np.array([1.0, -2.0, 0.5, 3.0], np.float32)
+    terminal = np.array([True, False, False, True])
+    for k in range(2):
+        lrn.set_batch(k, obs, np.array([0, 3, 13, 7]), reward, obs, terminal)
+    lrn.step((0, 1))
+    expected = np.array([1.0, -2.0 + 0.99 * 2.5, 0.5 + 0.99 * 2.5, 3.0], np.float32)
+    np.testing.assert_allclose(lrn._y.numpy()[:, :, 0], [expected, expected], rtol=1e-6)
+
+
+def test_masked_gradient_equals_autograd_with_masked_target() -> None:
+    lrn = make_learner(k=1, allowed_actions=NO_LANDING)
+    favour(lrn, (4, 5), by=5.0)
+    net, target = lrn.policy(0), lrn.policy(0)
+    rng = np.random.default_rng(3)
+    obs, _, rew, nxt, term = random_batch(rng)
+    act = rng.choice(NO_LANDING, size=len(rew))
+    lrn.set_batch(0, obs, act, rew, nxt, term)
+    loss = lrn.step((0,))
+    cols = torch.tensor(NO_LANDING)
+    with torch.no_grad():
+        tq = target(torch.from_numpy(nxt))
+        assert (tq.argmax(1) >= 4).all() and (tq.argmax(1) <= 5).all()
+        y = torch.from_numpy(rew) + 0.99 * tq[:, cols].max(1).values * (
+            1 - torch.from_numpy(term.astype(np.float32)))
+    q = net(torch.from_numpy(obs)).gather(1, torch.from_numpy(act)[:, None]).squeeze(1)
+    ref = torch.nn.functional.mse_loss(q, y)
+    ref.backward()
+    assert loss[0] == pytest.approx(float(ref.detach()), rel=1e-5)
+    for i, lin in enumerate(net.linears):
+        torch.testing.assert_close(lrn.grad_w[i][0].t(), lin.weight.grad, rtol=1e-4, atol=1e-6)
+        torch.testing.assert_close(lrn.grad_b[i][0, 0], lin.bias.grad, rtol=1e-4, atol=1e-6)
+
+
+def _reference_run(cfg: DQNConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, DQNLearner]:
+    """A fixed sequence of epsilon-greedy choices, buffer writes, updates and syncs."""
+    scales = np.linspace(0.5, 2.0, 2 * OBS_DIM, dtype=np.float32).reshape(2, OBS_DIM)
+    lrn = DQNLearner(scales, cfg, torch.Generator().manual_seed(7))
+    rng = np.random.default_rng(11)
+    bufs = [ReplayBuffer(500), ReplayBuffer(500)]
+    acts, losses = [], []
+    for t in range(40):
+        for k in range(2):
+            obs = rng.standard_normal((9, OBS_DIM)).astype(np.float32)
+            a = lrn.epsilon_greedy(k, obs, np.full(9, 0.5), rng)
+            acts.append(a)
+            bufs[k].add_batch(obs, a, rng.standard_normal(9).astype(np.float32),
+                              rng.standard_normal((9, OBS_DIM)).astype(np.float32),
+                              rng.random(9) < 0.2)
+        losses.append(lrn.update(bufs, rng))
+        if t % 10 == 9:
+            lrn.sync_target()
+    greedy = lrn.greedy(0, rng.standard_normal((50, OBS_DIM)).astype(np.float32))
+    return np.concatenate(acts).astype(np.int64), greedy.astype(np.int64), np.array(losses), lrn
+
+
+def test_default_allowed_actions_reproduce_the_unmasked_learner() -> None:
+    """All 14 allowed (the default) is the unmasked DQN exactly: the pinned values were
+    recorded with the code before ``allowed_actions`` existed (same seeds, same sequence)."""
+    import hashlib
+
+    cfg = DQNConfig(learning_starts=32, batch_size=16)
+    acts, greedy, losses, lrn = _reference_run(cfg)
+    assert lrn._masks()[1] is None and lrn._masks()[2] is None  # no mask on the default path
+    digest = hashlib.sha256(acts.tobytes() + greedy.tobytes()).hexdigest()
+    assert digest == "b7ecb3a78a102497aa9744db9e6bd275c057db3eee2ea064fee8d2e4da90ae10"
+    assert acts[:20].tolist() == [6, 6, 4, 2, 5, 6, 6, 5, 6, 13, 5, 3, 9, 1, 13, 6, 10, 5, 6, 5]
+    assert lrn.n_updates.tolist() == [37, 37]
+    assert float(np.nansum(losses)) == pytest.approx(69.09324768185616, rel=1e-5)
+    assert float(lrn.rows.double().abs().sum()) == pytest.approx(4653.861961254833, rel=1e-6)
+    # the same set spelled out (in any order) is the same run, bit for bit
+    acts2, greedy2, losses2, lrn2 = _reference_run(
+        cfg.replace(allowed_actions=tuple(reversed(range(14)))))
+    np.testing.assert_array_equal(acts2, acts)
+    np.testing.assert_array_equal(losses2, losses)
+    assert torch.equal(lrn2.rows, lrn.rows) and torch.equal(lrn2.exp_avg_sq, lrn.exp_avg_sq)
+    # a restricted set gives a different run that never chose a landing
+    acts3, greedy3, _, _ = _reference_run(cfg.replace(allowed_actions=NO_LANDING))
+    assert not np.isin(acts3, (4, 5)).any() and not np.isin(greedy3, (4, 5)).any()
+
+
+def test_allowed_actions_saved_and_loaded_with_the_policy(tmp_path) -> None:  # noqa: ANN001
+    lrn = make_learner(allowed_actions=NO_LANDING)
+    favour(lrn, (5,))
+    cfg = {"dqn": DQNConfig(allowed_actions=NO_LANDING).to_dict()}
+    save_policy(tmp_path / "p.pt", lrn.policy(0), config=cfg)
+    payload = torch.load(tmp_path / "p.pt", weights_only=True)
+    assert payload["allowed_actions"] == list(NO_LANDING)
+    net = load_policy(tmp_path / "p.pt")
+    assert net.allowed_actions == NO_LANDING
+    obs = np.random.default_rng(0).standard_normal((30, OBS_DIM)).astype(np.float32)
+    np.testing.assert_array_equal(net.greedy(obs), lrn.greedy(0, obs))
+    assert not np.isin(net.greedy(obs), (4, 5)).any()
+    # a network and a config that disagree are refused, on save and on load
+    with pytest.raises(ValueError, match="allowed_actions"):
+        save_policy(tmp_path / "bad.pt", lrn.policy(0), config={"dqn": DQNConfig().to_dict()})
+    payload["config"] = {"dqn": DQNConfig().to_dict()}
+    torch.save(payload, tmp_path / "bad.pt")
+    with pytest.raises(ValueError, match="disagrees"):
+        load_policy(tmp_path / "bad.pt")
+    # only the config carries it: taken from there; neither: all actions (older files)
+    del payload["allowed_actions"]
+    payload["config"] = cfg
+    torch.save(payload, tmp_path / "cfg_only.pt")
+    assert load_policy(tmp_path / "cfg_only.pt").allowed_actions == NO_LANDING
+    del payload["config"]
+    torch.save(payload, tmp_path / "old.pt")
+    assert load_policy(tmp_path / "old.pt").allowed_actions == tuple(range(14))
+    with pytest.raises(ValueError, match="distinct"):
+        QNetwork(allowed_actions=(0, 14))

@@ -147,6 +147,30 @@ def test_parallel_episodes_departure(tmp_path: Path) -> None:
             .transform("max")).all()
 
 
+def test_no_landing_ablation_never_lands(tmp_path: Path) -> None:
+    """dqn.allowed_actions without 4 and 5 (docs/deviations.md D13): no aircraft ever lands,
+    no landing enters a buffer, and the saved policies carry the set; the default run, with
+    nearly random actions early on, does land."""
+    no_landing = [a for a in range(14) if a not in (4, 5)]
+    base = tiny_config(episodes=6, parallel_episodes=2)
+    cfg = base.replace(dqn=base.dqn.replace(allowed_actions=no_landing))
+    res = run(tmp_path, "nl", cfg, seed=2)
+    log = res.read_log()
+    assert (log["landings"] == 0).all()
+    assert (log["updates_uav"] > 0).any()  # it did learn
+    ck = torch.load(res.paths["checkpoint"], weights_only=True)
+    for buf in ck["buffers"]:
+        assert len(buf["action"]) > 0 and not np.isin(buf["action"].numpy(), (4, 5)).any()
+    for kind in ("uav", "evtol"):
+        payload = torch.load(tmp_path / "nl" / f"policy_{kind}.pt", weights_only=True)
+        assert payload["allowed_actions"] == no_landing
+        assert payload["config"]["dqn"]["allowed_actions"] == no_landing
+        assert load_policy(tmp_path / "nl" / f"policy_{kind}.pt").allowed_actions == tuple(
+            no_landing)
+    default = run(tmp_path, "all", base, seed=2).read_log()
+    assert default["landings"].sum() > 0
+
+
 # ------------------------------------------------------------------------ determinism, resume
 def test_same_seed_same_run(tmp_path: Path) -> None:
     a, b = run(tmp_path, "a", seed=5), run(tmp_path, "b", seed=5)
