@@ -32,6 +32,8 @@ CLASS_NAMES: tuple[str, ...] = ("maintain", "turn", "vertical", "landing", "spee
 #: landing {4,5}, speed {6..13}.
 ACTION_CLASS = np.array([0, 1, 1, 2, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4], dtype=np.int8)
 
+_N_ACTIONS_U = np.array(N_ACTIONS, dtype=np.uintp)
+
 
 def check_actions(actions: object, shape: tuple[int, ...]) -> np.ndarray:
     """Validate an action array: integer dtype, the expected shape, every value in 0..13.
@@ -48,7 +50,9 @@ def check_actions(actions: object, shape: tuple[int, ...]) -> np.ndarray:
             raise ValueError(f"actions must be integers in 0..{N_ACTIONS - 1}; got dtype {a.dtype}")
         else:
             a = a.astype(np.int64)
-    if a.size and (a.min() < 0 or a.max() >= N_ACTIONS):
+    a = a.astype(np.intp, copy=False)
+    # one pass: a negative action wraps around to a huge unsigned value
+    if a.size and np.count_nonzero(a.view(np.uintp) >= _N_ACTIONS_U):
         bad = np.unique(a[(a < 0) | (a >= N_ACTIONS)])[:5]
         raise ValueError(f"actions out of range: {bad.tolist()}; allowed 0..{N_ACTIONS - 1}")
-    return a.astype(np.intp, copy=False)
+    return a

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -111,10 +112,9 @@ class _AgentConsts:
     climb_sign: np.ndarray  # (M,) +1 where the vertical maneuver uses the climb formula, else -1
     lane_dir: np.ndarray  # (3, M) direction d of the assigned lane
     lane_dir_z: bool  # any lane direction with a vertical component
-    layer_z: np.ndarray  # (M,) altitude of the aircraft's layer
-    lane_a: np.ndarray  # (M,) bool, lane flown entry -> exit
-    lane_sign: np.ndarray  # (M,) +1 (A) / -1 (B)
-    lane_off: np.ndarray  # (M,) lateral offset of the lane centre from the axis
+    geo_off: np.ndarray  # (4, M) offsets of the corridor geometry rows (Simulator._geo)
+    ell_sign: np.ndarray  # (M,) +1 (lane A, l = l_ax) / -1 (lane B, l = L_c - l_ax)
+    ell_ofs: np.ndarray  # (M,) 0 (A) / L_c (B)
 
 
 @dataclass(frozen=True)
@@ -162,6 +162,25 @@ class Simulator:
         self.e_max = np.array([self.cfg.uav.energy_max_j, self.cfg.evtol.energy_max_j])
         self._consts: _AgentConsts | None = None
         self._sep: _SepConsts | None = None
+        cor = self.corridor
+        # corridor geometry of the step as one product: rows (w_ax, z, w_ax, l_ax) of A p, from
+        # which per-aircraft offsets give the lane's lateral offset w, the height h above the
+        # layer, the corridor's lateral offset w_ax and the axis coordinate l_ax
+        # (Corridor.corridor_coords and lane_coords_from_axis, regrouped)
+        ad = np.array([cor.axis_d[0], cor.axis_d[1], 0.0])
+        sd = np.array([cor.axis_s[0], cor.axis_s[1], 0.0])
+        self._geo = np.stack([sd, [0.0, 0.0, 1.0], sd, ad])
+        entry = np.array([cor.entry_xy[0], cor.entry_xy[1], 0.0])
+        self._geo_entry = self._geo @ entry
+        f64 = np.float64
+        self._k = SimpleNamespace(  # 0-d arrays: bound faster than Python floats by numpy
+            active=np.array(ACTIVE, dtype=np.int8), zero=np.array(0.0),
+            length=np.array(cor.axis_length),
+            lat=np.array([[cor.lane_width / 2], [cor.lane_height / 2], [cor.half_span]]),
+            d_col=np.array(self.cfg.safety.d_col_m, dtype=f64),
+            dt=None if self.kp.dt == 1.0 else np.array(self.kp.dt),
+            codes={code: np.array(code, dtype=np.int8) for code in range(len(STATUS_NAMES))},
+        )
 
     def _agent_consts(self, state: SimState) -> _AgentConsts:
         c = self._consts
@@ -171,13 +190,17 @@ class Simulator:
             cor = self.corridor
             climbs = self.power_model.power_kind_table[:, VERTICAL] == CLIMB
             lane_dir = np.ascontiguousarray(cor.d[kind, lane].T)
+            lane_a = LANE_DIRECTION[lane] > 0
+            geo_off = np.repeat(self._geo_entry[:, None], kind.size, axis=1)
+            geo_off[0] += cor.lane_offsets[lane]
+            geo_off[1] += cor.layer_z[kind]
             c = _AgentConsts(
                 kind=state.kind, lane=state.lane, kp=self.kp.gather(kind),
                 power=self.power_model.gather(kind),
                 climb_sign=np.where(climbs[kind], 1.0, -1.0),
-                lane_dir=lane_dir, lane_dir_z=bool(np.any(lane_dir[2] != 0)),
-                layer_z=cor.layer_z[kind], lane_a=LANE_DIRECTION[lane] > 0,
-                lane_sign=LANE_DIRECTION[lane].astype(float), lane_off=cor.lane_offsets[lane])
+                lane_dir=lane_dir, lane_dir_z=bool(np.any(lane_dir[2] != 0)), geo_off=geo_off,
+                ell_sign=np.where(lane_a, 1.0, -1.0),
+                ell_ofs=np.where(lane_a, 0.0, cor.axis_length))
             self._consts = c
         return c
 
@@ -281,15 +304,15 @@ class Simulator:
         a = check_actions(actions, state.shape)
         b, n = state.shape
         m = b * n
-        acted = state.status.reshape(m) == ACTIVE
-        all_acted = bool(acted.all())
+        k = self._k
+        acted = state.status.reshape(m) == k.active
+        idle = None if np.count_nonzero(acted) == m else ~acted
         a = a.reshape(m)
-        if not all_acted:
-            a = np.where(acted, a, 0)
-        idle = None if all_acted else ~acted
+        if idle is not None:
+            a = a.copy()
+            a[idle] = 0
         c = self._agent_consts(state)
         sep = self._sep_consts(state)
-        dt = self.kp.dt
         pos_t = state.pos.reshape(m, 3).T
         vel_t = state.vel.reshape(m, 3).T
         groups = dynamics.ActionGroups.of(a)
@@ -300,22 +323,21 @@ class Simulator:
                                           self.cfg.process_noise)
         if idle is not None:
             np.copyto(vel_n, vel_t, where=idle)
-        pos_n = pos_t + vel_n if dt == 1.0 else pos_t + vel_n * dt
+        pos_n = pos_t + (vel_n if k.dt is None else vel_n * k.dt)
         if idle is not None:
             np.copyto(pos_n, pos_t, where=idle)
 
         # (6) energy, at the post-action velocity (docs/deviations.md D4)
-        v_h = np.hypot(vel_a[0], vel_a[1])
         vert = groups.members(VERTICAL, CONTROLLED_LANDING + 1)  # 3, then the landings 4, 5
         vsign = np.full(vert.size, -1.0)
         n_vert = groups.counts[VERTICAL]
         if n_vert:
             vsign[:n_vert] = c.climb_sign[vert[:n_vert]]
-        power = self.power_model.grouped_power(v_h, vel_a[2], c.power,
+        power = self.power_model.grouped_power(np.hypot(vel_a[0], vel_a[1]), vel_a[2], c.power,
                                                groups.members(1, VERTICAL), vert, vsign)
         if idle is not None:
             power[idle] = 0.0
-        energy_n = state.energy.reshape(m) - (power if dt == 1.0 else power * dt)
+        energy_n = state.energy.reshape(m) - (power if k.dt is None else power * k.dt)
 
         # (7) safety on the new true positions, among the aircraft that flew this step
         dist3 = safety.distance_jmajor(pos_n, b, n)  # [j, b, i] = d_ij
@@ -324,7 +346,9 @@ class Simulator:
         both = None
         if idle is not None:
             act2 = acted.reshape(b, n)
-            both = (act2[None, :, :] & act2.T[:, :, None]).reshape(n, m)
+            both = np.empty((n, b, n), dtype=bool)  # C order (a broadcast would be (B, N, N))
+            np.logical_and(act2[None, :, :], act2.T[:, :, None], out=both)
+            both = both.reshape(n, m)
         los = dist < sep.row  # los[j, i] = d_ij < D_min of i (eq:pairwise_los_indicator)
         los.reshape(-1)[diag] = False
         if both is not None:
@@ -336,33 +360,32 @@ class Simulator:
             los_pair.reshape(-1)[diag] = False
             if both is not None:
                 los_pair &= both
-        col = dist < self.cfg.safety.d_col_m  # eq:pairwise_collision_indicator
+        col = dist < k.d_col  # eq:pairwise_collision_indicator
         col.reshape(-1)[diag] = False
         if both is not None:
             col &= both
         los_count = safety.count_partners(los)
         col_count = safety.count_partners(col)
 
-        # corridor status (Corridor.corridor_coords / lane_coords_from_axis / in_lane /
-        # exit_status / out_of_corridor_axis, on flat component arrays)
-        cor = self.corridor
-        rx = pos_n[0] - cor.entry_xy[0]
-        ry = pos_n[1] - cor.entry_xy[1]
-        l_ax = rx * cor.axis_d[0] + ry * cor.axis_d[1]
-        w_ax = rx * cor.axis_s[0] + ry * cor.axis_s[1]
-        h_abs = np.abs(pos_n[2] - c.layer_z)
-        length = cor.axis_length
-        ell = np.where(c.lane_a, l_ax, length - l_ax)
-        w_abs = np.abs(c.lane_sign * (w_ax - c.lane_off))
-        lat_ok = (w_abs <= cor.lane_width / 2) & (h_abs <= cor.lane_height / 2)
-        inside_l = (ell >= 0) & (ell <= length)  # the same as 0 <= l_ax <= L_c, exactly
+        # corridor status (Corridor.lane_coords_from_axis / in_lane / exit_status /
+        # out_of_corridor_axis on the rows of one product, see __init__)
+        geo = np.matmul(self._geo, pos_n)
+        geo -= c.geo_off  # rows: w (lane), h, w_ax, l_ax
+        ell = geo[3] * c.ell_sign
+        ell += c.ell_ofs
+        ok = np.abs(geo[0:3], out=geo[0:3]) <= k.lat  # |w| <= W/2, |h| <= H/2, |w_ax| <= span
+        behind = ell < k.zero
+        beyond = ell > k.length
+        lat_ok = ok[0] & ok[1]
+        inside_l = ~(behind | beyond)
         in_lane = inside_l & lat_ok
-        beyond = ell > length
         valid_exit = beyond & lat_ok
-        invalid_exit = (beyond & ~lat_ok) | (ell < 0)
+        invalid_exit = beyond & ~lat_ok
+        invalid_exit |= behind
         if self.cfg.reward.valid_exit_in_lane:
             in_lane |= valid_exit
-        ooc = inside_l & ((np.abs(w_ax) > cor.half_span) | (h_abs > cor.lane_height / 2))
+        ooc = ~(ok[1] & ok[2])
+        ooc &= inside_l
         if idle is not None:
             in_lane &= acted
             ooc &= acted
@@ -371,11 +394,12 @@ class Simulator:
 
         # (8) reward (reward.alignment on the flat components, then reward.reward)
         d = c.lane_dir
-        dot = vel_n[0] * d[0] + vel_n[1] * d[1]
+        dot = vel_n[0] * d[0]
+        dot += vel_n[1] * d[1]
         if c.lane_dir_z:
             dot += vel_n[2] * d[2]
         speed = dynamics._norm_t(vel_n)
-        alpha = np.divide(dot, speed, out=np.zeros_like(dot), where=speed > 0)
+        alpha = np.divide(dot, speed, out=dot, where=speed > k.zero)  # v = 0: dot = 0
         if idle is not None:
             alpha[idle] = 0.0
         r = reward(alpha, in_lane, los_count, col_count, self.cfg.reward)
@@ -383,26 +407,28 @@ class Simulator:
             r[idle] = 0.0
 
         # (9) terminations, in priority order (highest priority written last)
+        codes = k.codes
         status = state.status.reshape(m).copy()
-        np.copyto(status, INVALID_EXIT, where=invalid_exit)
-        np.copyto(status, VALID_EXIT, where=valid_exit)
-        depleted = energy_n <= 0
+        np.copyto(status, codes[INVALID_EXIT], where=invalid_exit)
+        np.copyto(status, codes[VALID_EXIT], where=valid_exit)
+        depleted = energy_n <= k.zero
         if idle is not None:
             depleted &= acted
-        np.copyto(status, ENERGY_DEPLETED, where=depleted)
+        np.copyto(status, codes[ENERGY_DEPLETED], where=depleted)
         if groups.counts[CONTROLLED_LANDING]:
-            np.copyto(status, CONTROLLED_LANDED, where=a == CONTROLLED_LANDING)
+            np.copyto(status, codes[CONTROLLED_LANDED], where=a == CONTROLLED_LANDING)
         if groups.counts[EMERGENCY_LANDING]:
-            np.copyto(status, EMERGENCY_LANDED, where=a == EMERGENCY_LANDING)
+            np.copyto(status, codes[EMERGENCY_LANDED], where=a == EMERGENCY_LANDING)
         if self.cfg.safety.collision_ends_flight:
-            np.copyto(status, COLLIDED, where=col_count > 0)
-        done = status != ACTIVE
+            np.copyto(status, codes[COLLIDED], where=col_count.astype(bool))
+        done = status != k.active
         if idle is not None:
             done &= acted
 
         t = state.t + 1
         bn, bnn = (b, n), (n, b, n)
         status = status.reshape(bn)
+        done = done.reshape(bn)
         new = SimState(pos=pos_n.T.reshape(b, n, 3), vel=vel_n.T.reshape(b, n, 3),
                        energy=energy_n.reshape(bn), kind=state.kind, lane=state.lane,
                        status=status, dmin=state.dmin, t=t, dist=dist3.transpose(1, 0, 2))
@@ -412,9 +438,8 @@ class Simulator:
             los_pair=los_pair.reshape(bnn).transpose(1, 0, 2),
             collision_pair=col.reshape(bnn).transpose(1, 0, 2), distance=new.dist,
             in_lane=in_lane.reshape(bn), out_of_corridor=ooc.reshape(bn),
-            alignment=alpha.reshape(bn), acted=acted.reshape(bn), done=done.reshape(bn),
-            terminal=done.reshape(bn), power=power.reshape(bn), status=status,
-            truncated=t >= self.cfg.horizon,
+            alignment=alpha.reshape(bn), acted=acted.reshape(bn), done=done, terminal=done,
+            power=power.reshape(bn), status=status, truncated=t >= self.cfg.horizon,
         )
         return new, res
 

@@ -16,12 +16,18 @@ latter:
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-__all__ = ["raw_bits", "uniforms", "normals"]
+__all__ = ["raw_bits", "uniforms", "below", "normals"]
 
-_U_SCALE = np.float32(2.0**-24)
-_ANGLE_SCALE = np.float32(2.0 * np.pi * 2.0**-24)
+# 0-d array constants: numpy binds them faster than Python scalars in small-array arithmetic
+_SHIFT = np.array(8, dtype=np.uint32)
+_ONE_24 = np.array(1 << 24, dtype=np.uint32)
+_U_SCALE = np.array(2.0**-24, dtype=np.float32)
+_ANGLE_SCALE = np.array(2.0 * np.pi * 2.0**-24, dtype=np.float32)
+_MINUS_TWO = np.array(-2.0, dtype=np.float32)
 
 
 def raw_bits(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -29,10 +35,17 @@ def raw_bits(rng: np.random.Generator, n: int) -> np.ndarray:
     return rng.bit_generator.random_raw((n + 1) // 2).view(np.uint32)[:n]
 
 
-def uniforms(bits: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-    """float32 uniforms on [0, 1) (grid 2**-24) from 32-bit words, elementwise."""
-    return np.multiply(np.right_shift(bits, 8), _U_SCALE, out=out, dtype=np.float32,
-                       casting="unsafe")
+def uniforms(bits: np.ndarray, out: np.ndarray | None = None, high: float = 1.0) -> np.ndarray:
+    """float32 uniforms on [0, high) (grid high 2**-24) from 32-bit words, elementwise."""
+    u = (bits >> _SHIFT).astype(np.float32)  # exact: < 2**24
+    scale = _U_SCALE if high == 1.0 else np.array(high * 2.0**-24, dtype=np.float32)
+    return np.multiply(u, scale, out=out if out is not None else u)
+
+
+def below(bits: np.ndarray, p: float) -> np.ndarray:
+    """``uniforms(bits) < p``, elementwise, in integer arithmetic: u = k 2**-24 < p exactly
+    when the integer k < ceil(p 2**24)."""
+    return (bits >> _SHIFT) < np.array(math.ceil(p * 2**24), dtype=np.uint32)
 
 
 def normals(bits: np.ndarray) -> np.ndarray:
@@ -46,13 +59,14 @@ def normals(bits: np.ndarray) -> np.ndarray:
     if n % 2:
         raise ValueError(f"Box-Muller needs an even number of words; got {n}")
     h = n // 2
-    k = np.right_shift(bits, 8)
-    r = np.multiply(k[:h], -_U_SCALE, dtype=np.float32, casting="unsafe")
-    r += np.float32(1.0)  # exact: (2**24 - k) 2**-24 in (0, 1]
+    k = bits >> _SHIFT
+    r = (_ONE_24 - k[:h]).astype(np.float32)  # exact: 2**24 (1 - u) in (0, 2**24]
+    r *= _U_SCALE
     np.log(r, out=r)
-    r *= np.float32(-2.0)
+    r *= _MINUS_TWO
     np.sqrt(r, out=r)
-    ang = np.multiply(k[h:], _ANGLE_SCALE, dtype=np.float32, casting="unsafe")
+    ang = k[h:].astype(np.float32)
+    ang *= _ANGLE_SCALE
     out = np.empty(n, dtype=np.float32)
     np.cos(ang, out=out[:h])
     np.sin(ang, out=out[h:])

@@ -7,8 +7,11 @@ small arrays indexed by the type index (0 = UAV, 1 = eVTOL).
 
 from __future__ import annotations
 
+import functools
+import itertools
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -147,18 +150,19 @@ def clip_speed(vel: np.ndarray, v_min: np.ndarray, v_max: np.ndarray) -> np.ndar
 
 
 def _norm_t(v: np.ndarray) -> np.ndarray:
-    """|v| of component-major vectors (3, ...), in the same operation order as :func:`_norm`."""
-    x, y, z = v[0], v[1], v[2]
-    out = x * x
-    if not isinstance(out, np.ndarray):  # a single vector
-        return np.sqrt(out + y * y + z * z)
-    out += y * y
-    out += z * z
-    return np.sqrt(out, out=out)
+    """|v| of component-major vectors (3, ...): sqrt((x x + y y) + z z), the operation order of
+    :func:`_norm` (a reduction over the leading axis adds its rows in order)."""
+    s = np.add.reduce(v * v, axis=0)
+    if not isinstance(s, np.ndarray):  # a single vector
+        return np.sqrt(s)
+    return np.sqrt(s, out=s)
 
 
-@dataclass(frozen=True)
-class ActionGroups:
+_ZERO = np.array(0.0)
+_ONE = np.array(1.0)
+
+
+class ActionGroups(NamedTuple):
     """Aircraft grouped by action, so that each action's formula runs on its own members only.
 
     ``members(a0, a1)`` are the flat indices of the aircraft whose action is in ``a0 .. a1 - 1``,
@@ -173,22 +177,24 @@ class ActionGroups:
     @classmethod
     def of(cls, actions: np.ndarray) -> ActionGroups:
         """Group flat (M,) integer actions in 0..13."""
-        counts = tuple(np.bincount(actions, minlength=14).tolist())
-        start = [0]
-        for c in counts:
-            start.append(start[-1] + c)
+        counts = np.bincount(actions, minlength=14).tolist()
+        start = [0, *itertools.accumulate(counts)]
         order = None
         if counts[0] != actions.size:  # a stable radix sort on bytes
             order = np.argsort(actions.astype(np.uint8), kind="stable")
-        return cls(counts=counts, start=tuple(start), order=order)
+        return cls(tuple(counts), tuple(start), order)
 
     def count(self, a0: int, a1: int) -> int:
         return self.start[a1] - self.start[a0]
 
     def members(self, a0: int, a1: int) -> np.ndarray:
         if self.order is None:
-            return np.zeros(0, dtype=np.intp)
+            return _NO_MEMBERS
         return self.order[self.start[a0]:self.start[a1]]
+
+
+_NO_MEMBERS = np.zeros(0, dtype=np.intp)
+_NO_MEMBERS.setflags(write=False)
 
 
 def apply_actions_t(vel_t: np.ndarray, actions: np.ndarray, kp: KinematicParams,
@@ -202,13 +208,13 @@ def apply_actions_t(vel_t: np.ndarray, actions: np.ndarray, kp: KinematicParams,
     :func:`vertical_maneuver`, :func:`change_speed` and :func:`clip_speed`.
     """
     g = groups if groups is not None else ActionGroups.of(actions)
-    out = vel_t.copy()
+    out = vel_t if g.counts[0] == actions.size else vel_t.copy()  # read-only when all maintain
     if g.count(TURN_LEFT, TURN_RIGHT + 1):
         it = g.members(TURN_LEFT, TURN_RIGHT + 1)  # left turns first, then right turns
         vt = vel_t[:, it]
         theta = turn_rate(_norm_t(vt), kp.tan_bank[it], kp.g) * kp.dt
         n_left = g.counts[TURN_LEFT]
-        theta[n_left:] *= -1.0  # eq:turn_velocity: left = +theta, right = -theta
+        np.negative(theta[n_left:], out=theta[n_left:])  # eq:turn_velocity: left +, right -
         c, s = np.cos(theta), np.sin(theta)
         out[0, it] = c * vt[0] - s * vt[1]
         out[1, it] = s * vt[0] + c * vt[1]
@@ -221,9 +227,8 @@ def apply_actions_t(vel_t: np.ndarray, actions: np.ndarray, kp: KinematicParams,
     # where the speed is 0 the vector stays 0 whatever the scale).
     speed = _norm_t(out)
     scale = np.minimum(np.maximum(speed, kp.v_min), kp.v_max)  # np.clip
-    np.divide(scale, speed, out=scale, where=speed > 0)
-    out *= scale
-    return out
+    np.divide(scale, speed, out=scale, where=speed > _ZERO)
+    return out * scale
 
 
 def apply_actions(vel: np.ndarray, actions: np.ndarray, kind: np.ndarray | None,
@@ -249,26 +254,36 @@ def apply_actions(vel: np.ndarray, actions: np.ndarray, kind: np.ndarray | None,
     return np.ascontiguousarray(out.T).reshape(shape)
 
 
-def process_update_t(vel_t: np.ndarray, z: np.ndarray, noise: ProcessNoiseConfig) -> np.ndarray:
-    """eq:uncertain_velocity_update on component-major velocities ``vel_t`` (3, ...) with the
-    standard normals ``z`` (3, 3, ...) of (w, eta^a, eta^m), float32. Returns a new array.
+@functools.lru_cache(maxsize=64)
+def _noise_consts(noise: ProcessNoiseConfig) -> tuple[np.ndarray, tuple[bool, bool, bool],
+                                                        np.ndarray]:
+    """(sigma_w, sigma_a, sigma_m) as a (3, 1, 1) array, which are non-zero, and 1 - c_d."""
+    sig = (noise.sigma_wind_mps, noise.sigma_actuator, noise.sigma_model_mps)
+    arr = np.array(sig).reshape(3, 1, 1)
+    arr.setflags(write=False)
+    return arr, tuple(bool(x) for x in sig), np.array(1.0 - noise.drag_coef)
 
-    Same operation order as written, v = (1 - c_d)[(v^a + w)(1 + eta^a) + eta^m]; a term whose
-    sigma is zero is skipped (adding 0 or multiplying by 1 exactly).
+
+def process_update_t(vel_t: np.ndarray, z: np.ndarray, noise: ProcessNoiseConfig) -> np.ndarray:
+    """eq:uncertain_velocity_update on component-major velocities ``vel_t`` (3, M) with the
+    standard normals ``z`` (3, 3, M) of (w, eta^a, eta^m). Returns a new array.
+
+    Same operation order as written, v = (1 - c_d)[(v^a + w)(1 + eta^a) + eta^m], in float64
+    (a float32 ``z`` is converted once); a term whose sigma is zero is skipped (adding 0 or
+    multiplying by 1 exactly).
     """
-    out = np.array(vel_t, dtype=np.float64)
-    t = np.empty(z.shape[1:], dtype=np.float32)
-    if noise.sigma_wind_mps:
-        np.multiply(z[0], noise.sigma_wind_mps, out=t)
-        out += t
-    if noise.sigma_actuator:
-        np.multiply(z[1], noise.sigma_actuator, out=t)
-        t += np.float32(1.0)
-        out *= t
-    if noise.sigma_model_mps:
-        np.multiply(z[2], noise.sigma_model_mps, out=t)
-        out += t
-    out *= 1.0 - noise.drag_coef
+    sig, nonzero, drag = _noise_consts(noise)
+    if not any(nonzero):
+        return vel_t * drag
+    t = z.astype(np.float64)
+    t *= sig  # w, eta^a, eta^m
+    out = vel_t + t[0] if nonzero[0] else np.array(vel_t, dtype=np.float64)
+    if nonzero[1]:
+        t[1] += _ONE
+        out *= t[1]
+    if nonzero[2]:
+        out += t[2]
+    out *= drag
     return out
 
 

@@ -118,25 +118,38 @@ class PowerCoefficients:
 # --------------------------------------------------------------------------------------------
 # Kernels on coefficients (floats or per-agent gathered arrays, broadcast with v)
 # --------------------------------------------------------------------------------------------
-def _induced_factor(v: np.ndarray, inv_2v0sq: FloatOrArray) -> np.ndarray:
+def _induced_factor(v: np.ndarray, inv_2v0sq: FloatOrArray, v2: np.ndarray | None = None
+                    ) -> np.ndarray:
     """sqrt(sqrt(1 + V^4/(4 v0^4)) - V^2/(2 v0^2)) of eq:forward_power_terms34.
 
     Computed in the algebraically identical form 1 / sqrt(sqrt(1 + x^2) + x) with
     x = V^2 / (2 v0^2): (sqrt(1 + x^2) - x)(sqrt(1 + x^2) + x) = 1. The written difference
     loses all significant digits to cancellation once x is large (it is ~1/(2x) while both
     operands are ~x), the sum does not. (Should x^2 overflow, far beyond any flyable speed, the
-    result is 0, the correct limit.)
+    result is 0, the correct limit.) ``v2`` may pass V^2 when the caller has it.
     """
-    x = v * v * inv_2v0sq
-    return 1.0 / np.sqrt(np.sqrt(1.0 + x * x) + x)
+    x = (v * v if v2 is None else v2) * inv_2v0sq
+    q = x * x
+    if not isinstance(q, np.ndarray):  # scalars
+        return 1.0 / np.sqrt(np.sqrt(1.0 + q) + x)
+    q += _ONE
+    np.sqrt(q, out=q)
+    q += x
+    np.sqrt(q, out=q)
+    return np.divide(_ONE, q, out=q)
+
+
+_ONE = np.array(1.0)
 
 
 def _forward_terms(c: PowerCoefficients | _Gathered, v: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    v = np.asarray(v, dtype=np.float64)
+    v2 = v * v
     p1 = np.asarray(c.p_blade, dtype=np.float64)
-    p2 = c.c2 * v * v
-    p3 = c.p_induced * _induced_factor(v, c.inv_2v0sq)
-    p4 = c.c4 * v * v * v
+    p2 = c.c2 * v2
+    p3 = c.p_induced * _induced_factor(v, c.inv_2v0sq, v2)
+    p4 = c.c4 * v2 * v
     return p1, p2, p3, p4
 
 

@@ -48,17 +48,22 @@ def distance_jmajor(pos_t: np.ndarray, b: int, n: int) -> np.ndarray:
     matrix being symmetric, ``D.transpose(1, 0, 2)`` is the usual (B, N, N) distance matrix. Same
     operation order as :func:`pairwise_distance` (so the same values, bit for bit).
     """
-    out = tmp = None
+    if b * n * n <= 4096:  # small: one broadcast over the three components (few calls)
+        p = pos_t.reshape(3, b, n)
+        diff = np.empty((3, n, b, n))
+        np.subtract(p[:, None, :, :], p.transpose(0, 2, 1)[:, :, :, None], out=diff)
+        diff *= diff
+        out = np.add.reduce(diff, axis=0)  # adds the components in order, as below
+        return np.sqrt(out, out=out)
+    # explicit C-order buffers: numpy would lay a broadcast's result out in (B, N, N) order
+    out = np.empty((n, b, n))
+    tmp = workspace.scratch("safety.distance", out.shape, out.dtype)
     for c in range(3):
         x = pos_t[c].reshape(b, n)
-        if out is None:
-            out = np.subtract(x[None, :, :], x.T[:, :, None])
-            out *= out
-        else:
-            if tmp is None:
-                tmp = workspace.scratch("safety.distance", out.shape, out.dtype)
-            np.subtract(x[None, :, :], x.T[:, :, None], out=tmp)
-            tmp *= tmp
+        dst = out if c == 0 else tmp
+        np.subtract(x[None, :, :], x.T[:, :, None], out=dst)
+        dst *= dst
+        if c:
             out += tmp
     return np.sqrt(out, out=out)
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from types import SimpleNamespace
 from typing import NamedTuple
 
 import numpy as np
@@ -125,17 +126,23 @@ def _select(dist_j: np.ndarray, active: np.ndarray, all_active: bool, lay: _Layo
     and sorting the K slot keys packs the survivors first.
     """
     n, m = dist_j.shape
-    key = np.bitwise_and(dist_j.view(np.uint64), lay.clear,
-                         out=workspace.scratch("sensing.key", dist_j.shape, np.uint64))
+    bits = dist_j.view(np.uint64)
+    if m <= _SMALL_M:
+        key = bits & lay.clear
+    else:
+        key = np.bitwise_and(bits, lay.clear,
+                             out=workspace.scratch("sensing.key", dist_j.shape, np.uint64))
     key |= lay.jm
     if not all_active:
         jj, bb = np.nonzero(~active.reshape(-1, n).T)  # inactive partners (j, b)
         key.reshape(n, -1, n)[jj, bb] = _ALL
-    if m <= _SMALL_M:
+    if m <= _SMALL_M:  # few observers: R_local on the keys, then one sort
+        np.putmask(key, dist_j > r_local, _ALL)
         km = np.sort(key, axis=0)[:k]
         if km.shape[0] < k:  # fewer aircraft than slots
             km = np.concatenate([km, np.full((k - km.shape[0], m), _ALL)])
-    else:
+        gone = drop
+    else:  # K passes of a vectorised minimum, each taking its partner out of the next one
         km = np.empty((k, m), dtype=np.uint64)
         flat = key.reshape(-1)
         for s in range(k):
@@ -144,18 +151,41 @@ def _select(dist_j: np.ndarray, active: np.ndarray, all_active: bool, lay: _Layo
                 j = np.bitwise_and(km[s], lay.idx_mask).astype(np.intp)
                 j *= m
                 j += lay.ar
-                np.put(flat, j, _ALL, mode="clip")  # taken: out of the next pass
-    cand = np.bitwise_and(km, lay.idx_mask).astype(np.intp)
-    gone = dist_j.reshape(-1).take(cand * m + lay.ar, mode="clip") > r_local
-    if drop is not None:
-        gone |= drop
+                np.put(flat, j, _ALL, mode="clip")
+        cand = np.bitwise_and(km, lay.idx_mask).astype(np.intp)
+        gone = dist_j.reshape(-1).take(cand * m + lay.ar, mode="clip") > r_local
+        if drop is not None:
+            gone |= drop
     if not all_active:
-        gone |= ~active.reshape(m)
-    np.putmask(km, gone, _ALL)
-    km = _sort_slots(km)
+        inactive = ~active.reshape(m)
+        gone = inactive if gone is None else gone | inactive
+    if gone is not None:
+        np.copyto(km, _ALL, where=gone)
+        km = _sort_slots(km)
     keep = km != _ALL
     cand = np.bitwise_and(km, lay.idx_mask, out=km).astype(np.intp)
     return cand, keep
+
+
+@functools.lru_cache(maxsize=64)
+def _surv_consts(surv: SurveillanceConfig, sens: SensingConfig) -> SimpleNamespace:
+    """0-d / small float32 arrays of a surveillance setting (bound faster than Python floats)."""
+    f32 = np.float32
+    sig_v = (surv.sigma_speed_mps, surv.sigma_heading_deg, surv.sigma_gamma_deg)
+    return SimpleNamespace(
+        normals=bool(surv.sigma_pos_self_m or surv.sigma_pos_neighbor_m or surv.sigma_energy_rel
+                     or any(sig_v)),
+        pos_self=np.array(surv.sigma_pos_self_m, f32) if surv.sigma_pos_self_m else None,
+        pos_nbr=np.array(surv.sigma_pos_neighbor_m, f32) if surv.sigma_pos_neighbor_m else None,
+        speed=np.array(surv.sigma_speed_mps, f32) if surv.sigma_speed_mps else None,
+        angles=(np.radians([[surv.sigma_heading_deg], [surv.sigma_gamma_deg]]).astype(f32)
+                if surv.sigma_heading_deg or surv.sigma_gamma_deg else None),
+        velocity=any(sig_v),
+        energy=np.array(surv.sigma_energy_rel, f32) if surv.sigma_energy_rel else None,
+        tau=bool(surv.tau_max_s), drop=bool(surv.p_dropout),
+        one=np.array(1.0, f32), zero=np.array(0.0), one64=np.array(1.0),
+        r_local=np.array(sens.r_local_m), tiny=np.array(1e-9),
+    )
 
 
 def observe(pos: np.ndarray, vel: np.ndarray, energy: np.ndarray, active: np.ndarray,
@@ -174,60 +204,60 @@ def observe(pos: np.ndarray, vel: np.ndarray, energy: np.ndarray, active: np.nda
     Noise terms whose sigma is zero are skipped (the draws are still made).
 
     Arithmetic: the observation is float32, and so is its noise arithmetic (trigonometry of
-    the observed velocity included); relative positions start from the float64 difference of
-    the true positions. The neighbour selection uses float64 true distances.
+    the observed velocity included); a relative position is the float64 true neighbour position
+    minus the observer's own observed position. The neighbour selection uses float64 true
+    distances.
     """
     b, n = active.shape
     k = sens.k_neighbors
     m = b * n
     lay = _layout(b, n)
+    cs = _surv_consts(surv, sens)
     width = obs_dim(sens)
     n_norm = (SELF_DIM + 3 * k) * m
-    n_norm_even = n_norm + n_norm % 2
-    bits = draws.raw_bits(rng, n_norm_even + 2 * k * m)
-    sig_v = (surv.sigma_speed_mps, surv.sigma_heading_deg, surv.sigma_gamma_deg)
-    if (surv.sigma_pos_self_m or surv.sigma_pos_neighbor_m or surv.sigma_energy_rel
-            or any(sig_v)):
-        z = draws.normals(bits[:n_norm_even])[:n_norm].reshape(SELF_DIM + 3 * k, m)
-    u = bits[n_norm_even:].reshape(2 * k, m)
+    n_even = n_norm + n_norm % 2
+    bits = draws.raw_bits(rng, n_even + 2 * k * m)
+    if cs.normals:
+        z = draws.normals(bits[:n_even])[:n_norm].reshape(SELF_DIM + 3 * k, m)
+    u = bits[n_even:].reshape(2 * k, m)  # dropout, delay
 
     act = active.reshape(m)
-    all_active = bool(act.all())
+    all_active = np.count_nonzero(act) == m
     pos_t = pos.reshape(m, 3).T
     vel_t = vel.reshape(m, 3).T
     obs_t = np.empty((width, m), dtype=np.float32)
 
     # eq:self_observations, eq:self_position_noise_distribution
-    e_self = None
-    if surv.sigma_pos_self_m:
-        e_self = np.multiply(z[0:3], surv.sigma_pos_self_m)
-        np.add(pos_t, e_self, out=obs_t[0:3])
+    if cs.pos_self is not None:
+        np.add(pos_t, z[0:3] * cs.pos_self, out=obs_t[0:3])
     else:
         obs_t[0:3] = pos_t
     # eq:observed_velocity_vector from noisy (V, psi, gamma), in float32
-    if any(sig_v):
-        v = vel_t.astype(np.float32)
+    if cs.velocity:
+        v = obs_t[3:6]
+        v[...] = vel_t
         sq = v * v
         h2 = sq[0] + sq[1]
-        speed = np.sqrt(h2 + sq[2])
-        ang = np.empty((2, m), dtype=np.float32)
-        np.arctan2(v[1], v[0], out=ang[0])
-        np.arctan2(v[2], np.sqrt(h2, out=h2), out=ang[1])
-        if surv.sigma_speed_mps:
-            speed += np.multiply(z[3], surv.sigma_speed_mps)
-        if surv.sigma_heading_deg or surv.sigma_gamma_deg:
-            sig = np.radians([[surv.sigma_heading_deg], [surv.sigma_gamma_deg]]).astype(np.float32)
-            ang += z[4:6] * sig
+        x = np.empty((2, m), dtype=np.float32)
+        x[0] = v[0]
+        np.sqrt(h2, out=x[1])
+        ang = np.arctan2(v[1:3], x)  # psi = atan2(vy, vx), gamma = atan2(vz, |v_xy|)
+        h2 += sq[2]
+        speed = np.sqrt(h2, out=h2)
+        if cs.speed is not None:
+            speed += z[3] * cs.speed
+        if cs.angles is not None:
+            ang += z[4:6] * cs.angles
         cos, sin = np.cos(ang), np.sin(ang)
         cos[1] *= speed  # V cos(gamma)
-        np.multiply(cos[1], cos[0], out=obs_t[3])
-        np.multiply(cos[1], sin[0], out=obs_t[4])
-        np.multiply(speed, sin[1], out=obs_t[5])
+        np.multiply(cos[1], cos[0], out=v[0])
+        np.multiply(cos[1], sin[0], out=v[1])
+        np.multiply(speed, sin[1], out=v[2])
     else:
         obs_t[3:6] = vel_t
-    if surv.sigma_energy_rel:
-        f = np.multiply(z[6], surv.sigma_energy_rel)
-        f += np.float32(1.0)
+    if cs.energy is not None:
+        f = z[6] * cs.energy
+        f += cs.one
         np.multiply(energy.reshape(m), f, out=obs_t[6])
     else:
         obs_t[6] = energy.reshape(m)
@@ -242,39 +272,35 @@ def observe(pos: np.ndarray, vel: np.ndarray, energy: np.ndarray, active: np.nda
         dist_j = np.ascontiguousarray(np.asarray(dist, dtype=np.float64).transpose(1, 0, 2)
                                       ).reshape(n, m)
     drop = None
-    if surv.p_dropout:
-        drop = draws.uniforms(u[:k]) < np.float32(surv.p_dropout)
-    cand, keep = _select(dist_j, active, all_active, lay, k, sens.r_local_m, drop)
+    if cs.drop:
+        drop = draws.below(u[:k], surv.p_dropout)
+    cand, keep = _select(dist_j, active, all_active, lay, k, cs.r_local, drop)
 
     # eq:delayed_neighbor_position, eq:neighbor_position_noise (tau and noise stay per slot):
-    # rel = p_j - v_hat_j tau + eps_p - p_hat_i, built as (p_j - p_i) - v_hat_j tau + eps_p - e_i.
+    # rel = p_j - v_hat_j tau + eps_p - p_hat_i
     glob = cand + lay.base
     nbr = obs_t[SELF_DIM:SELF_DIM + NEIGHBOR_DIM * k].reshape(k, NEIGHBOR_DIM, m)
     rel = nbr[:, 0:3]
-    np.subtract(pos_t.take(glob, axis=1, mode="clip").transpose(1, 0, 2), pos_t, out=rel)
-    nbr[:, 3:6] = obs_t[3:6].take(glob, axis=1, mode="clip").transpose(1, 0, 2)
-    if surv.tau_max_s:
-        tau = draws.uniforms(u[k:], out=nbr[:, 6])
-        tau *= np.float32(surv.tau_max_s)
-        rel -= nbr[:, 3:6] * nbr[:, 6:7]
+    np.subtract(pos_t.take(glob, axis=1, mode="clip").transpose(1, 0, 2), obs_t[0:3], out=rel)
+    v_j = nbr[:, 3:6]
+    v_j[...] = obs_t[3:6].take(glob, axis=1, mode="clip").transpose(1, 0, 2)
+    if cs.tau:
+        draws.uniforms(u[k:], out=nbr[:, 6], high=surv.tau_max_s)
+        rel -= v_j * nbr[:, 6:7]
     else:
         nbr[:, 6] = 0.0
-    if surv.sigma_pos_neighbor_m:
-        rel += z[SELF_DIM:].reshape(k, 3, m) * np.float32(surv.sigma_pos_neighbor_m)
-    if e_self is not None:
-        rel -= e_self
+    if cs.pos_nbr is not None:
+        rel += z[SELF_DIM:].reshape(k, 3, m) * cs.pos_nbr
     np.multiply(nbr, keep[:, None, :], out=nbr)
     if not all_active:
         np.multiply(obs_t, act, out=obs_t)
 
     # observed LOS risk on the observed distances (safety.observed_risk, per slot)
-    sq = rel * rel
-    d_hat = sq[:, 0] + sq[:, 1]
-    d_hat += sq[:, 2]
+    d_hat = np.add.reduce(rel * rel, axis=1)
     np.sqrt(d_hat, out=d_hat)
-    r = np.divide(d_hat, np.maximum(dmin.reshape(m), 1e-9))
-    np.subtract(1.0, r, out=r)
-    np.maximum(r, 0.0, out=r)
+    r = np.divide(d_hat, np.maximum(dmin.reshape(m), cs.tiny))
+    np.subtract(cs.one64, r, out=r)
+    np.maximum(r, cs.zero, out=r)
     r *= keep
     risk = np.add.reduce(r, axis=0)
 
