@@ -6,7 +6,10 @@
 #   dvc repro -s pareto        # one stage
 #   dvc metrics show / dvc plots show
 # Outputs: data/ (tables, metrics, plot data), figures/ (F1-F10 PNG+PDF, T1-T5 CSV+Markdown),
-# docs/replication_report.md/.json. See README.md "Where each figure and table comes from".
+# docs/replication_report.md/.json. The *_no_landing stages repeat train ... encounter for the
+# ablation `no_landing` (landing actions not allowed, params.yaml pipeline.no_landing) into
+# data/train_no_landing, data/eval_no_landing, data/analysis/no_landing, figures/no_landing.
+# See README.md "Where each figure and table comes from".
 
 stages:
   corridor:
@@ -389,8 +392,319 @@ stages:
       - notebooks/executed/08_baselines.ipynb
     metrics:
       - data/metrics/baselines.json
+  # ---- Ablation `no_landing` (docs/deviations.md D13): the landing actions 4, 5 are not allowed.
+  # The same notebooks with `-p ablation no_landing` (the block pipeline.no_landing of
+  # params.yaml laid over the config) and their own folders: data/train_no_landing,
+  # data/eval_no_landing, data/analysis/no_landing, data/metrics/no_landing, figures/no_landing.
+  # Only these stages (and the report) depend on pipeline.no_landing.
+  train_no_landing:
+    desc: "ablation no_landing: two-policy DQN training without the landing actions"
+    cmd: >-
+      bash scripts/run_notebook.sh notebooks/02_train.py notebooks/executed/no_landing/02_train.ipynb
+      -p params_file params.yaml -y "overrides: {}" -p ablation no_landing
+      -p out_dir data/train_no_landing -p run_training True -p draw False -p resume True
+      -p progress True --log-output
+    deps:
+      - notebooks/02_train.py
+      - scripts/run_notebook.sh
+      - aamrepro/__init__.py
+      - aamrepro/actions.py
+      - aamrepro/analysis.py
+      - aamrepro/config.py
+      - aamrepro/core.py
+      - aamrepro/corridor.py
+      - aamrepro/dqn.py
+      - aamrepro/draws.py
+      - aamrepro/dynamics.py
+      - aamrepro/pipeline.py
+      - aamrepro/power.py
+      - aamrepro/reward.py
+      - aamrepro/safety.py
+      - aamrepro/sensing.py
+      - aamrepro/traffic.py
+      - aamrepro/train.py
+      - aamrepro/workspace.py
+    params:
+      - env
+      - dqn
+      - train
+      - pipeline.no_landing
+    outs:
+      - data/train_no_landing:
+          persist: true
+      - notebooks/executed/no_landing/02_train.ipynb
+  training_curve_no_landing:
+    desc: "ablation no_landing: F9 training reward, T2, T3"
+    cmd: >-
+      bash scripts/run_notebook.sh notebooks/02_train.py notebooks/executed/no_landing/02_train_curve.ipynb
+      -p params_file params.yaml -y "overrides: {}" -p ablation no_landing
+      -p out_dir data/train_no_landing -p run_training False -p draw True
+      -p figures_dir figures/no_landing -p metrics_file data/metrics/no_landing/train.json
+      -p plots_file data/plots/no_landing/training_reward.csv
+    deps:
+      - notebooks/02_train.py
+      - scripts/run_notebook.sh
+      - aamrepro/__init__.py
+      - aamrepro/actions.py
+      - aamrepro/analysis.py
+      - aamrepro/config.py
+      - aamrepro/core.py
+      - aamrepro/corridor.py
+      - aamrepro/dqn.py
+      - aamrepro/draws.py
+      - aamrepro/dynamics.py
+      - aamrepro/pipeline.py
+      - aamrepro/plots.py
+      - aamrepro/power.py
+      - aamrepro/reward.py
+      - aamrepro/safety.py
+      - aamrepro/sensing.py
+      - aamrepro/traffic.py
+      - aamrepro/train.py
+      - aamrepro/workspace.py
+      - data/train_no_landing
+    params:
+      - dqn
+      - train
+      - env.horizon
+      - env.sensing
+      - pipeline.no_landing
+    outs:
+      - figures/no_landing/F9_training_reward.png
+      - figures/no_landing/F9_training_reward.pdf
+      - figures/no_landing/T2_dqn_architecture.csv
+      - figures/no_landing/T2_dqn_architecture.md
+      - figures/no_landing/T3_hyperparameters.csv
+      - figures/no_landing/T3_hyperparameters.md
+      - notebooks/executed/no_landing/02_train_curve.ipynb
+      - data/plots/no_landing/training_reward.csv
+    metrics:
+      - data/metrics/no_landing/train.json
+  evaluate_no_landing:
+    desc: "ablation no_landing: the testing grid with its frozen greedy policies; F2, T4"
+    cmd: >-
+      bash scripts/run_notebook.sh notebooks/03_evaluate_grid.py notebooks/executed/no_landing/03_evaluate_grid.ipynb
+      -p params_file params.yaml -y "overrides: {}" -p ablation no_landing
+      -p train_dir data/train_no_landing -p eval_dir data/eval_no_landing
+      -p figures_dir figures/no_landing -p metrics_file data/metrics/no_landing/evaluate.json
+      -p policy dqn -p policy_name dqn_no_landing -p surveillance ${pipeline.surveillance}
+    deps:
+      - notebooks/03_evaluate_grid.py
+      - scripts/run_notebook.sh
+      - aamrepro/__init__.py
+      - aamrepro/actions.py
+      - aamrepro/analysis.py
+      - aamrepro/baselines.py
+      - aamrepro/config.py
+      - aamrepro/core.py
+      - aamrepro/corridor.py
+      - aamrepro/dqn.py
+      - aamrepro/draws.py
+      - aamrepro/dynamics.py
+      - aamrepro/evaluate.py
+      - aamrepro/pipeline.py
+      - aamrepro/plots.py
+      - aamrepro/power.py
+      - aamrepro/reward.py
+      - aamrepro/safety.py
+      - aamrepro/sensing.py
+      - aamrepro/traffic.py
+      - aamrepro/workspace.py
+      - data/train_no_landing
+    params:
+      - env
+      - evaluate
+      - analysis.collision_weight
+      - pipeline.surveillance
+      - pipeline.no_landing
+    outs:
+      - data/eval_no_landing
+      - figures/no_landing/F2_los_grid.png
+      - figures/no_landing/F2_los_grid.pdf
+      - figures/no_landing/T4_scenario_grid.csv
+      - figures/no_landing/T4_scenario_grid.md
+      - notebooks/executed/no_landing/03_evaluate_grid.ipynb
+    metrics:
+      - data/metrics/no_landing/evaluate.json
+  pareto_no_landing:
+    desc: "ablation no_landing: Pareto scores and front; F3"
+    cmd: >-
+      bash scripts/run_notebook.sh notebooks/04_pareto.py notebooks/executed/no_landing/04_pareto.ipynb
+      -p params_file params.yaml -y "overrides: {}" -p ablation no_landing
+      -p eval_dir data/eval_no_landing -p analysis_dir data/analysis/no_landing
+      -p figures_dir figures/no_landing -p metrics_file data/metrics/no_landing/pareto.json
+    deps:
+      - notebooks/04_pareto.py
+      - scripts/run_notebook.sh
+      - aamrepro/__init__.py
+      - aamrepro/actions.py
+      - aamrepro/analysis.py
+      - aamrepro/config.py
+      - aamrepro/core.py
+      - aamrepro/corridor.py
+      - aamrepro/draws.py
+      - aamrepro/dynamics.py
+      - aamrepro/evaluate.py
+      - aamrepro/pipeline.py
+      - aamrepro/plots.py
+      - aamrepro/power.py
+      - aamrepro/reward.py
+      - aamrepro/safety.py
+      - aamrepro/sensing.py
+      - aamrepro/traffic.py
+      - aamrepro/workspace.py
+      - data/eval_no_landing
+    params:
+      - analysis.collision_weight
+      - pipeline.no_landing
+    outs:
+      - data/analysis/no_landing/pareto.csv
+      - data/analysis/no_landing/pareto.md
+      - figures/no_landing/F3_pareto.png
+      - figures/no_landing/F3_pareto.pdf
+      - notebooks/executed/no_landing/04_pareto.ipynb
+    metrics:
+      - data/metrics/no_landing/pareto.json
+  stability_no_landing:
+    desc: "ablation no_landing: testing-reward stability of its Pareto configurations; F10, T5"
+    cmd: >-
+      bash scripts/run_notebook.sh notebooks/05_stability.py notebooks/executed/no_landing/05_stability.ipynb
+      -p params_file params.yaml -y "overrides: {}" -p ablation no_landing
+      -p eval_dir data/eval_no_landing -p analysis_dir data/analysis/no_landing
+      -p figures_dir figures/no_landing -p metrics_file data/metrics/no_landing/stability.json
+      -p plots_file data/plots/no_landing/test_rewards.csv
+    deps:
+      - notebooks/05_stability.py
+      - scripts/run_notebook.sh
+      - aamrepro/__init__.py
+      - aamrepro/actions.py
+      - aamrepro/analysis.py
+      - aamrepro/config.py
+      - aamrepro/core.py
+      - aamrepro/corridor.py
+      - aamrepro/draws.py
+      - aamrepro/dynamics.py
+      - aamrepro/evaluate.py
+      - aamrepro/pipeline.py
+      - aamrepro/plots.py
+      - aamrepro/power.py
+      - aamrepro/reward.py
+      - aamrepro/safety.py
+      - aamrepro/sensing.py
+      - aamrepro/traffic.py
+      - aamrepro/workspace.py
+      - data/eval_no_landing
+      - data/analysis/no_landing/pareto.csv
+    params:
+      - analysis.cv_threshold
+      - analysis.test_ma_window
+      - pipeline.no_landing
+    outs:
+      - data/analysis/no_landing/stability.csv
+      - data/analysis/no_landing/stability.md
+      - figures/no_landing/T5_stability.csv
+      - figures/no_landing/T5_stability.md
+      - figures/no_landing/F10_test_reward.png
+      - figures/no_landing/F10_test_reward.pdf
+      - notebooks/executed/no_landing/05_stability.ipynb
+      - data/plots/no_landing/test_rewards.csv
+    metrics:
+      - data/metrics/no_landing/stability.json
+  actions_los_no_landing:
+    desc: "ablation no_landing: action shares SAFE vs LOS, risk reduction, LOS durations; F4, F8"
+    cmd: >-
+      bash scripts/run_notebook.sh notebooks/06_actions_los.py notebooks/executed/no_landing/06_actions_los.ipynb
+      -p params_file params.yaml -y "overrides: {}" -p ablation no_landing
+      -p eval_dir data/eval_no_landing -p analysis_dir data/analysis/no_landing
+      -p figures_dir figures/no_landing -p metrics_file data/metrics/no_landing/actions_los.json
+    deps:
+      - notebooks/06_actions_los.py
+      - scripts/run_notebook.sh
+      - aamrepro/__init__.py
+      - aamrepro/actions.py
+      - aamrepro/analysis.py
+      - aamrepro/config.py
+      - aamrepro/core.py
+      - aamrepro/corridor.py
+      - aamrepro/draws.py
+      - aamrepro/dynamics.py
+      - aamrepro/evaluate.py
+      - aamrepro/pipeline.py
+      - aamrepro/plots.py
+      - aamrepro/power.py
+      - aamrepro/reward.py
+      - aamrepro/safety.py
+      - aamrepro/sensing.py
+      - aamrepro/traffic.py
+      - aamrepro/workspace.py
+      - data/eval_no_landing
+      - data/analysis/no_landing/pareto.csv
+    params:
+      - analysis.duration_bins
+      - pipeline.no_landing
+    outs:
+      - data/analysis/no_landing/action_shares.csv
+      - data/analysis/no_landing/action_shares.md
+      - data/analysis/no_landing/risk_reduction.csv
+      - data/analysis/no_landing/risk_reduction.md
+      - data/analysis/no_landing/duration_bins.csv
+      - data/analysis/no_landing/duration_bins.md
+      - figures/no_landing/F4_action_shares.png
+      - figures/no_landing/F4_action_shares.pdf
+      - figures/no_landing/F8_los_duration.png
+      - figures/no_landing/F8_los_duration.pdf
+      - notebooks/executed/no_landing/06_actions_los.ipynb
+    metrics:
+      - data/metrics/no_landing/actions_los.json
+  encounter_no_landing:
+    desc: "ablation no_landing: representative two-agent LOS encounter; F5, F6, F7"
+    cmd: >-
+      bash scripts/run_notebook.sh notebooks/07_encounter.py notebooks/executed/no_landing/07_encounter.ipynb
+      -p params_file params.yaml -y "overrides: {}" -p ablation no_landing
+      -p eval_dir data/eval_no_landing -p analysis_dir data/analysis/no_landing
+      -p figures_dir figures/no_landing -p metrics_file data/metrics/no_landing/encounter.json
+      -p margin_s ${pipeline.encounter_margin_s}
+    deps:
+      - notebooks/07_encounter.py
+      - scripts/run_notebook.sh
+      - aamrepro/__init__.py
+      - aamrepro/actions.py
+      - aamrepro/analysis.py
+      - aamrepro/config.py
+      - aamrepro/core.py
+      - aamrepro/corridor.py
+      - aamrepro/draws.py
+      - aamrepro/dynamics.py
+      - aamrepro/evaluate.py
+      - aamrepro/pipeline.py
+      - aamrepro/plots.py
+      - aamrepro/power.py
+      - aamrepro/reward.py
+      - aamrepro/safety.py
+      - aamrepro/sensing.py
+      - aamrepro/traffic.py
+      - aamrepro/workspace.py
+      - data/eval_no_landing
+      - data/analysis/no_landing/pareto.csv
+    params:
+      - env.safety.d_col_m
+      - env.dynamics.dt_s
+      - pipeline.encounter_margin_s
+      - pipeline.no_landing
+    outs:
+      - data/analysis/no_landing/encounter.csv
+      - data/analysis/no_landing/encounter.md
+      - figures/no_landing/F5_encounter_trajectories.png
+      - figures/no_landing/F5_encounter_trajectories.pdf
+      - figures/no_landing/F6_encounter_speeds.png
+      - figures/no_landing/F6_encounter_speeds.pdf
+      - figures/no_landing/F7_encounter_distance.png
+      - figures/no_landing/F7_encounter_distance.pdf
+      - notebooks/executed/no_landing/07_encounter.ipynb
+    metrics:
+      - data/metrics/no_landing/encounter.json
   report:
-    desc: "docs/replication_report.md (+ .json): claims C1-C12 with our values and verdicts"
+    desc: "docs/replication_report.md (+ .json): claims C1-C12 with computed verdicts, primary run and no_landing ablation"
     cmd: >-
       bash scripts/run_notebook.sh notebooks/09_report.py notebooks/executed/09_report.ipynb
       -p params_file params.yaml -y "overrides: {}"
@@ -398,6 +712,7 @@ stages:
       -p report_md docs/replication_report.md
       -p report_json docs/replication_report.json -p metrics_file data/metrics/report.json
       -p deviations_file docs/deviations.md
+      -y "ablations: {no_landing: {train_dir: data/train_no_landing, eval_dir: data/eval_no_landing}}"
     deps:
       - notebooks/09_report.py
       - scripts/run_notebook.sh
@@ -423,10 +738,13 @@ stages:
       - data/train
       - data/eval/dqn
       - data/baselines
+      - data/train_no_landing
+      - data/eval_no_landing
     params:
       - analysis
       - env
       - train
+      - pipeline.no_landing
     outs:
       - docs/replication_report.md:
           cache: false
@@ -469,3 +787,26 @@ plots:
   - figures/F9_training_reward.png
   - figures/F10_test_reward.png
   - figures/X1_policy_comparison.png
+  # the no_landing ablation
+  - data/plots/no_landing/training_reward.csv:
+      x: episode
+      y: [reward, moving_average]
+      title: F9 Training reward, ablation no_landing
+      x_label: episode
+      y_label: reward
+  - data/plots/no_landing/test_rewards.csv:
+      x: episode
+      y: reward
+      template: linear
+      title: F10 Testing reward of the Pareto configurations, ablation no_landing
+      x_label: test episode
+      y_label: episode reward
+  - figures/no_landing/F2_los_grid.png
+  - figures/no_landing/F3_pareto.png
+  - figures/no_landing/F4_action_shares.png
+  - figures/no_landing/F5_encounter_trajectories.png
+  - figures/no_landing/F6_encounter_speeds.png
+  - figures/no_landing/F7_encounter_distance.png
+  - figures/no_landing/F8_los_duration.png
+  - figures/no_landing/F9_training_reward.png
+  - figures/no_landing/F10_test_reward.png

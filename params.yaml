@@ -153,3 +153,12 @@ pipeline:
   encounter_margin_s: 10         # steps shown before / after the representative LOS event (07)
   corridor_sample_n_agents: 12   # aircraft of the sampled traffic drawn in F1 (01)
   corridor_sample_seed: 0        # seed of that sample (01)
+  # Ablation `no_landing` (docs/deviations.md D13): the landing actions 4 (emergency) and
+  # 5 (controlled) are not allowed, neither in training nor in testing (the paper reports no
+  # landing ever chosen and tested "the action with the highest Q-value among the allowed
+  # actions"). Laid over the config sections above by the *_no_landing stages only (the
+  # notebooks' `ablation` parameter), so changing it re-runs only them. parallel_episodes is
+  # an opt-in departure for time (D13).
+  no_landing:
+    dqn: {allowed_actions: [0, 1, 2, 3, 6, 7, 8, 9, 10, 11, 12, 13]}
+    train: {parallel_episodes: 8}

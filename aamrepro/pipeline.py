@@ -9,25 +9,32 @@ plotting code.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from aamrepro.config import Config, load_config, read_params
+from aamrepro.config import Config, ConfigError, load_config, merge_params, read_params
 
-__all__ = ["notebook_config", "module_imports", "module_closure", "stage_module_deps",
-           "OPTIONAL_MODULES", "STAGE_EXCEPTIONS"]
+__all__ = ["notebook_config", "ablation_overrides", "CONFIG_SECTIONS", "module_imports",
+           "module_closure", "stage_module_deps", "OPTIONAL_MODULES", "STAGE_EXCEPTIONS"]
+
+#: The top-level params.yaml sections that are :class:`~aamrepro.config.Config` fields.
+CONFIG_SECTIONS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(Config))
 
 
 def notebook_config(params_file: str | Path | None = None,
-                    overrides: Mapping[str, Any] | str | None = None
-                    ) -> tuple[Config, dict[str, Any]]:
+                    overrides: Mapping[str, Any] | str | None = None,
+                    ablation: str | None = None) -> tuple[Config, dict[str, Any]]:
     """The :class:`~aamrepro.config.Config` and the ``pipeline:`` section a notebook runs with.
 
     ``params_file`` is a ``params.yaml`` (config sections ``env``, ``dqn``, ``train``,
     ``evaluate``, ``analysis`` plus an optional top-level ``pipeline:`` section of
-    notebook-only values); empty or ``None`` means the package defaults. ``overrides`` is a
-    nested mapping (or its YAML text) laid over the file, for example
+    notebook-only values); empty or ``None`` means the package defaults. ``ablation`` names a
+    block of ``pipeline:`` (for example ``no_landing``) whose config sections are laid over the
+    file first: the ablation's departures from the primary run, kept in one place so that
+    only the ablation's stages depend on them (:func:`ablation_overrides`). ``overrides`` is
+    a nested mapping (or its YAML text) laid over both, for example
     ``{"train": {"episodes": 3}}``. Unknown config keys raise
     :class:`~aamrepro.config.ConfigError` naming the key and the allowed ones.
     """
@@ -40,16 +47,41 @@ def notebook_config(params_file: str | Path | None = None,
     pipeline = dict(raw.get("pipeline") or {})
     if overrides and isinstance(overrides, Mapping):
         pipeline.update(overrides.get("pipeline") or {})
+    if ablation:
+        extra = ablation_overrides(pipeline, ablation)
+        if overrides and isinstance(overrides, Mapping):
+            extra = merge_params(extra, overrides)
+        overrides = extra
     return load_config(path, overrides=overrides), pipeline
+
+
+def ablation_overrides(pipeline: Mapping[str, Any], name: str) -> dict[str, Any]:
+    """The config overrides of the ablation ``name``: the block ``pipeline.<name>`` of
+    ``params.yaml``, a mapping of config sections (``dqn``, ``train``, ...) laid over the
+    primary run's values. Raises :class:`~aamrepro.config.ConfigError` if there is no such
+    block or it holds something other than config sections."""
+    block = pipeline.get(name)
+    if not isinstance(block, Mapping):
+        have = sorted(k for k, v in pipeline.items() if isinstance(v, Mapping))
+        raise ConfigError(f"params.yaml has no ablation block pipeline.{name}; "
+                          f"it has {have or 'none'}")
+    bad = sorted(set(block) - set(CONFIG_SECTIONS))
+    if bad:
+        raise ConfigError(f"ablation block pipeline.{name} holds {bad}; allowed: config "
+                          f"sections {list(CONFIG_SECTIONS)}")
+    return {k: dict(v) if isinstance(v, Mapping) else v for k, v in block.items()}
 
 
 #: Modules a notebook may import without its stage listing them as deps (see
 #: :func:`stage_module_deps`): the PettingZoo wrapper, which no notebook steps through.
 OPTIONAL_MODULES: frozenset[str] = frozenset({"aamrepro/env.py"})
-#: Per-stage exceptions: stage ``train`` runs ``02_train`` with ``draw=False``, so the
-#: drawing cells (and with them ``aamrepro/plots.py``) never run there; restyling a figure
-#: must not retrain.
-STAGE_EXCEPTIONS: dict[str, frozenset[str]] = {"train": frozenset({"aamrepro/plots.py"})}
+#: Per-stage exceptions: stages ``train`` and ``train_no_landing`` run ``02_train`` with
+#: ``draw=False``, so the drawing cells (and with them ``aamrepro/plots.py``) never run there;
+#: restyling a figure must not retrain.
+STAGE_EXCEPTIONS: dict[str, frozenset[str]] = {
+    "train": frozenset({"aamrepro/plots.py"}),
+    "train_no_landing": frozenset({"aamrepro/plots.py"}),
+}
 
 
 def module_imports(path: str | Path, root: str | Path) -> set[str]:

@@ -785,6 +785,24 @@ def table_dqn_architecture(cfg: Any = None) -> pd.DataFrame:
     return df
 
 
+def _allowed_text(d: Any) -> str:
+    """The allowed actions of a DQN config: "all 14" or "0-3, 6-13 (not 4, 5)"."""
+    allowed = tuple(d.allowed_actions)
+    if allowed == tuple(range(d.n_actions)):
+        return f"all {d.n_actions}"
+    runs: list[str] = []
+    start = prev = allowed[0]
+    for a in (*allowed[1:], None):
+        if a is not None and a == prev + 1:
+            prev = a
+            continue
+        runs.append(str(start) if start == prev else f"{start}-{prev}")
+        if a is not None:
+            start = prev = a
+    missing = [str(a) for a in range(d.n_actions) if a not in allowed]
+    return f"{', '.join(runs)} (not {', '.join(missing)})"
+
+
 def table_hyperparameters(cfg: Any = None) -> pd.DataFrame:
     """T3: training hyper-parameters of ``cfg`` beside the paper's Table tab:training_
     hyperparameters, plus the values the paper leaves open (marked [A])."""
@@ -812,6 +830,8 @@ def table_hyperparameters(cfg: Any = None) -> pd.DataFrame:
         ("Seed", str(t.seed), "42", "P"),
         ("Parallel episodes", str(t.parallel_episodes), "1", "A" if t.parallel_episodes > 1
          else "P"),
+        ("Allowed actions", _allowed_text(d), "all 14 (test: \"among the allowed actions\")",
+         "P" if tuple(d.allowed_actions) == tuple(range(d.n_actions)) else "A"),
         ("Convergence check", f"{t.convergence_window}-ep MA, lag {t.convergence_lag}, "
          f"tol {t.convergence_tol:.0%}", "100-ep MA, 19,990 vs 20,000, 3%", "P"),
     ]

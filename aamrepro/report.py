@@ -13,7 +13,14 @@ the DQNs under ``ideal`` surveillance, and the training log, and returns a JSON-
 - the DQN against the baselines (and DQN under ``ideal`` vs ``paper`` surveillance: what the
   degradation costs), with the literature metrics of :mod:`aamrepro.analysis`;
 - the reward bound of SPEC X3 and the other inconsistencies X1-X6;
-- the text of ``docs/deviations.md``.
+- the text of ``docs/deviations.md``;
+- ``ablations``: for each ablation run (for example ``no_landing``: the landing actions not
+  allowed, docs/deviations.md D13), the same claims C1-C12 computed from its own tables, its
+  T5 beside the paper's, the config fields it changes, and a computed comparison with the
+  primary run (landing share, LOS events and collisions per episode, mean reward, ...).
+
+The primary run is SPEC's replication; the report states its result first, then the
+ablations'.
 
 :func:`render_markdown` turns the dict into ``docs/replication_report.md``; :func:`write_report`
 writes both files atomically. The output holds no timestamp, so the same tables give the same
@@ -45,6 +52,8 @@ __all__ = [
     "PAPER_T5",
     "RULES",
     "Claim",
+    "Ablation",
+    "ABLATION_TITLES",
     "build_report",
     "render_markdown",
     "write_report",
@@ -600,48 +609,147 @@ def _reward_bound(cfg: Config, primary: Any) -> dict[str, Any]:
 # --------------------------------------------------------------------------------------------
 # Build, render, write
 # --------------------------------------------------------------------------------------------
-def build_report(primary: Any, cfg: Config | None = None, *, others: Sequence[Any] = (),
-                 training_rewards: np.ndarray | Sequence[float] | None = None,
-                 deviations_md: str | None = None,
-                 paper_means: dict[tuple[int, float], float] | None = None) -> dict[str, Any]:
-    """The report as a JSON-able dict (see the module docstring).
+@dataclass
+class Ablation:
+    """One ablation run for the report: its evaluation tables (an
+    :class:`aamrepro.evaluate.EvalResult`), its config, its training rewards (claim C10)."""
 
-    ``primary`` is the :class:`aamrepro.evaluate.EvalResult` of the main run (the claims are
-    about it: the trained DQNs under ``paper`` surveillance); ``others`` are further runs
-    (baselines, the DQNs under ``ideal``) for the comparison table; ``training_rewards`` the
-    per-episode total training reward (claim C10); ``paper_means`` overrides the paper's T5
-    means for claim C11 (tests).
-    """
-    cfg = cfg if cfg is not None else Config()
+    name: str
+    tables: Any
+    cfg: Config | None = None
+    training_rewards: np.ndarray | Sequence[float] | None = None
+    title: str | None = None
+
+
+#: Section titles of the known ablations ("Ablation: <title>"); others use their name.
+ABLATION_TITLES: dict[str, str] = {"no_landing": "landing actions not allowed"}
+
+#: The metrics of the primary-vs-ablation comparison (keys of :func:`_policy_table` rows):
+#: (key, label, digits, percent?).
+COMPARE_METRICS: list[tuple[str, str, int, bool]] = [
+    ("landing_share", "landing share of all actions", 2, True),
+    ("los_events_per_episode", "LOS events per episode", 2, False),
+    ("collisions_per_episode", "collision events per episode", 4, False),
+    ("los_agent_step_share", "LOS agent-step share", 1, True),
+    ("out_of_corridor_per_episode", "out-of-corridor events per episode", 2, False),
+    ("valid_exit_share", "valid exits (share of aircraft)", 1, True),
+    ("reward_mean", "mean episode reward", 1, False),
+]
+
+
+def _evaluate_claims(tables: Any, cfg: Config, rewards: np.ndarray | None,
+                     paper_means: dict[tuple[int, float], float] | None) -> dict[str, Any]:
+    """Claims C1-C12 of one run and what they are computed from."""
     ac = cfg.analysis
-    sc = primary.scenarios
+    sc = tables.scenarios
     sc_all = _all_rows(sc)
     scores = an.pareto_scores(sc, ac.collision_weight)
     ours_pareto = an.pareto_set(scores)
-    stab_all = an.stability_table(primary.episodes, by=("n_agents", "separation_m"),
+    stab_all = an.stability_table(tables.episodes, by=("n_agents", "separation_m"),
                                   cv_threshold=ac.cv_threshold)
     stab_pareto = _in_pairs(stab_all, ours_pareto)
-    steps = _in_pairs(primary.steps, ours_pareto)
+    steps = _in_pairs(tables.steps, ours_pareto)
     shares = an.action_shares(steps) if len(steps) else pd.DataFrame(
         {"state": [], "action_class": [], "count": [], "share": []})
-    rewards = None if training_rewards is None else np.asarray(training_rewards, dtype=float)
-
     claims = [
-        _c1(sc_all), _c2(sc_all), _c3(sc), _c4(primary.events, ours_pareto, ac.duration_bins),
+        _c1(sc_all), _c2(sc_all), _c3(sc), _c4(tables.events, ours_pareto, ac.duration_bins),
         _shares_claim("C5", shares, "SAFE"), _shares_claim("C6", shares, "LOS"), _c7(steps),
         _c8(ours_pareto), _c9(stab_pareto, ac.cv_threshold), _c10(rewards, cfg),
-        _c11(stab_all, _reward_bound(cfg, primary)["per_agent_step_bound"], cfg.env.horizon,
+        _c11(stab_all, _reward_bound(cfg, tables)["per_agent_step_bound"], cfg.env.horizon,
              paper_means if paper_means is not None else PAPER["C11"]),
         _c12(sc),
     ]
-    runs = [primary, *others]
-    policies = _policy_table(runs, cfg.env.dynamics.dt_s)
-    meta = primary.meta if isinstance(getattr(primary, "meta", None), dict) else {}
-    pol_name = str(sc["policy"].iloc[0]) if len(sc) else "?"
-    surv = str(sc["surveillance"].iloc[0]) if len(sc) else "?"
     counts: dict[str, int] = {}
     for c in claims:
         counts[c.verdict] = counts.get(c.verdict, 0) + 1
+    meta = tables.meta if isinstance(getattr(tables, "meta", None), dict) else {}
+    run = {"policy": str(sc["policy"].iloc[0]) if len(sc) else "?",
+           "surveillance": str(sc["surveillance"].iloc[0]) if len(sc) else "?",
+           "scenarios": int(len(sc_all)), "episodes": int(sc_all["episodes"].sum()),
+           "episodes_per_scenario": int(sc_all["episodes"].max()) if len(sc_all) else 0,
+           "horizon": cfg.env.horizon, "seed": meta.get("evaluate", {}).get("seed"),
+           "pareto_set": ours_pareto,
+           "training_episodes": None if rewards is None else int(rewards.size)}
+    return {"claims": claims, "counts": counts, "run": run, "steps": steps,
+            "stab_all": stab_all, "stab_pareto": stab_pareto}
+
+
+def _config_changes(base: Config, other: Config) -> list[dict[str, Any]]:
+    """The config fields (dotted names) whose value differs between ``base`` and ``other``."""
+    def flat(d: dict[str, Any], pre: str = "") -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for k, v in d.items():
+            if isinstance(v, dict):
+                out.update(flat(v, f"{pre}{k}."))
+            else:
+                out[pre + k] = v
+        return out
+
+    a, b = flat(_jsonable(base.to_dict())), flat(_jsonable(other.to_dict()))
+    return [{"field": k, "primary": a.get(k), "ablation": b.get(k)}
+            for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
+
+
+def _label_run(tables: Any, policy: str) -> Any:
+    """``tables`` with its ``policy`` column set to ``policy`` (for the comparison table)."""
+    from types import SimpleNamespace
+
+    def relabel(df: pd.DataFrame) -> pd.DataFrame:
+        return df.assign(policy=policy) if "policy" in df.columns else df
+
+    return SimpleNamespace(scenarios=relabel(tables.scenarios),
+                           episodes=relabel(tables.episodes), events=relabel(tables.events),
+                           steps=relabel(tables.steps), meta=getattr(tables, "meta", {}))
+
+
+def _compare_text(name: str, primary: dict[str, Any], ablation: dict[str, Any],
+                  primary_claims: Sequence[Claim], ablation_claims: Sequence[Claim]) -> str:
+    """The one-paragraph summary of the primary-vs-ablation difference (all computed)."""
+    def fmt(key: str, digits: int, pct: bool) -> tuple[str, str]:
+        a, b = primary.get(key), ablation.get(key)
+        f = (lambda x: _pct(x, digits)) if pct else (lambda x: _num(x, digits))
+        return f(a), f(b)
+
+    parts = []
+    for key, label, digits, pct in COMPARE_METRICS:
+        a, b = fmt(key, digits, pct)
+        parts.append(f"{label} from {a} to {b}")
+    changed = [(p, q) for p, q in zip(primary_claims, ablation_claims) if p.verdict != q.verdict]
+    text = (f"Against the primary run, the ablation `{name}` changes the "
+            + ", ".join(parts[:-1]) + f", and the {parts[-1]} (whole grid). ")
+    if changed:
+        text += ("Verdicts that differ: " + "; ".join(
+            f"{p.id} {p.verdict} -> {q.verdict}" for p, q in changed)
+            + f"; the other {len(primary_claims) - len(changed)} claims keep their verdict.")
+    else:
+        text += "Every claim keeps its verdict."
+    return text
+
+
+def build_report(primary: Any, cfg: Config | None = None, *, others: Sequence[Any] = (),
+                 training_rewards: np.ndarray | Sequence[float] | None = None,
+                 deviations_md: str | None = None,
+                 paper_means: dict[tuple[int, float], float] | None = None,
+                 ablations: Sequence[Ablation] = ()) -> dict[str, Any]:
+    """The report as a JSON-able dict (see the module docstring).
+
+    ``primary`` is the :class:`aamrepro.evaluate.EvalResult` of the main run (the claims are
+    about it: the trained DQNs under ``paper`` surveillance, SPEC's defaults); ``others`` are
+    further runs (baselines, the DQNs under ``ideal``) for the comparison table;
+    ``training_rewards`` the per-episode total training reward (claim C10); ``paper_means``
+    overrides the paper's T5 means for claim C11 (tests). Each of ``ablations`` gets the same
+    claims C1-C12 computed from its own tables (with its own config), its T5 beside the
+    paper's, and a computed comparison with the primary run (key ``ablations``).
+    """
+    cfg = cfg if cfg is not None else Config()
+    ac = cfg.analysis
+    rewards = None if training_rewards is None else np.asarray(training_rewards, dtype=float)
+    main = _evaluate_claims(primary, cfg, rewards, paper_means)
+    claims, counts, steps = main["claims"], main["counts"], main["steps"]
+    stab_all, stab_pareto = main["stab_all"], main["stab_pareto"]
+    pol_name = main["run"]["policy"]
+    runs = [primary, *others]
+    policies = _policy_table(runs, cfg.env.dynamics.dt_s)
     action_use = None
     if len(steps):
         from aamrepro.actions import ACTION_NAMES, PAPER_NUMBER
@@ -660,16 +768,49 @@ def build_report(primary: Any, cfg: Config | None = None, *, others: Sequence[An
         caveats.append(
             f"{c2.ours['share']:.1%} of the main run's actions are landings, which end flights "
             "early: few collisions, short LOS events and low out-of-corridor counts then say "
-            "little about conflict resolution (C1, C4, C12 must be read with C2).")
+            "little about conflict resolution (C1, C4, C12 must be read with C2)."
+            + (" The ablation `no_landing` below shows the result with the landing actions "
+               "not allowed." if any(a.name == "no_landing" for a in ablations) else ""))
+
+    primary_row = _policy_table([primary], cfg.env.dynamics.dt_s)[0]
+    abl_out: dict[str, Any] = {}
+    for ab in ablations:
+        acfg = ab.cfg if ab.cfg is not None else cfg
+        arew = None if ab.training_rewards is None else np.asarray(ab.training_rewards, float)
+        res = _evaluate_claims(ab.tables, acfg, arew, paper_means)
+        row = _policy_table([ab.tables], acfg.env.dynamics.dt_s)[0]
+        # the ablation's row in the comparison table, under a name of its own
+        key = (res["run"]["policy"], res["run"]["surveillance"])
+        if key in {(p["policy"], p["surveillance"]) for p in policies}:
+            label = f"{res['run']['policy']}_{ab.name}"
+            policies += _policy_table([_label_run(ab.tables, label)], acfg.env.dynamics.dt_s)
+        else:
+            policies.append(row)
+        comparison = {k: {"primary": primary_row.get(k), "ablation": row.get(k),
+                          "difference": (float(row[k]) - float(primary_row[k]))
+                          if row.get(k) is not None and primary_row.get(k) is not None
+                          else None}
+                      for k, *_ in COMPARE_METRICS}
+        abl_out[ab.name] = {
+            "name": ab.name,
+            "title": ab.title or ABLATION_TITLES.get(ab.name, ab.name),
+            "config_changes": _config_changes(cfg, acfg),
+            "run": res["run"],
+            "verdict_counts": res["counts"],
+            "claims": [c.to_dict() for c in res["claims"]],
+            "t5_paper_configs": _t5(res["stab_all"], acfg.analysis.cv_threshold),
+            "t5_our_pareto": res["stab_pareto"].to_dict("records"),
+            "comparison": comparison,
+            "changed_verdicts": [{"id": p.id, "primary": p.verdict, "ablation": q.verdict}
+                                 for p, q in zip(claims, res["claims"])
+                                 if p.verdict != q.verdict],
+            "summary": _compare_text(ab.name, primary_row, row, claims, res["claims"]),
+        }
+
     report = {
         "title": "Replication report",
         "caveats": caveats,
-        "run": {"policy": pol_name, "surveillance": surv,
-                "scenarios": int(len(sc_all)), "episodes": int(sc_all["episodes"].sum()),
-                "episodes_per_scenario": int(sc_all["episodes"].max()) if len(sc_all) else 0,
-                "horizon": cfg.env.horizon, "seed": meta.get("evaluate", {}).get("seed"),
-                "pareto_set": ours_pareto,
-                "training_episodes": None if rewards is None else int(rewards.size)},
+        "run": main["run"],
         "verdict_counts": counts,
         "claims": [c.to_dict() for c in claims],
         "t5_paper_configs": _t5(stab_all, ac.cv_threshold),
@@ -678,6 +819,7 @@ def build_report(primary: Any, cfg: Config | None = None, *, others: Sequence[An
         "degradation": _degradation(policies, pol_name),
         "reward_bound": _reward_bound(cfg, primary),
         "action_use": action_use,
+        "ablations": abl_out,
         "rules": dict(RULES),
         "rule_text": [t.format(**RULES) for t in RULE_TEXT],
         "deviations_md": deviations_md,
@@ -694,46 +836,106 @@ def _md_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> list[str]
     return out
 
 
+def _verdict_line(counts: dict[str, int]) -> str:
+    return "Verdicts: " + ", ".join(f"{v} {counts.get(v, 0)}" for v in
+                                    (REPRODUCED, PARTLY, NOT_REPRODUCED, NOT_COMPARABLE)) + "."
+
+
+def _run_line(run: dict[str, Any]) -> str:
+    return (f"policy `{run['policy']}`, surveillance `{run['surveillance']}`, "
+            f"{run['scenarios']} scenarios x {run['episodes_per_scenario']} episodes x "
+            f"{run['horizon']} steps ({run['episodes']:,} episodes), evaluation seed "
+            f"{run['seed']}; training log: "
+            + (f"{run['training_episodes']:,} episodes." if run["training_episodes"]
+               else "not given."))
+
+
+def _claims_md(claims: Sequence[dict[str, Any]]) -> list[str]:
+    return _md_table(["id", "claim", "paper", "ours", "verdict", "why"],
+                     [(c["id"], c["claim"], c["paper_text"], c["ours_text"],
+                       f"**{c['verdict']}**", c["why"]) for c in claims])
+
+
+def _t5_md(t5_paper: Sequence[dict[str, Any]], t5_ours: Sequence[dict[str, Any]],
+           pareto: Sequence[Sequence[Any]]) -> list[str]:
+    L = _md_table(["N", "s (m)", "paper mean", "paper std", "paper CV", "paper stable",
+                   "our mean", "our std", "our CV", "our stable"],
+                  [(r["n_agents"], _num(r["separation_m"], 0), _num(r["paper_mean"]),
+                    _num(r["paper_std"]), _pct(r["paper_cv"], 3), _num(r["paper_stable"]),
+                    _num(r["ours_mean"]), _num(r["ours_std"]), _pct(r["ours_cv"], 3),
+                    _num(r["ours_stable"])) for r in t5_paper])
+    L += ["", f"Our Pareto set ({_pairs_text([tuple(p) for p in pareto])}):", ""]
+    L += _md_table(["N", "s (m)", "mean", "std", "CV", "stable"],
+                   [(r["n_agents"], _num(r["separation_m"], 0), _num(r["mean"]), _num(r["std"]),
+                     _pct(r["cv_abs"], 3), _num(r["stable"])) for r in t5_ours])
+    return L
+
+
+def _changes_text(changes: Sequence[dict[str, Any]]) -> str:
+    def val(v: Any) -> str:
+        if isinstance(v, list) and len(v) > 4 and v == list(range(v[0], v[0] + len(v))):
+            return f"{v[0]}..{v[-1]}"
+        return json.dumps(v) if isinstance(v, (list, dict)) else str(v)
+
+    if not changes:
+        return "no config change"
+    return "; ".join(f"`{c['field']}` = {val(c['ablation'])} (primary: {val(c['primary'])})"
+                     for c in changes)
+
+
+def _ablation_md(ab: dict[str, Any]) -> list[str]:
+    L = [f"## Ablation: {ab['title']}", "",
+         f"Ablation `{ab['name']}`, the same pipeline with these departures from the primary "
+         f"run: {_changes_text(ab['config_changes'])}. Run: {_run_line(ab['run'])}", "",
+         _verdict_line(ab["verdict_counts"]), ""]
+    L += [f"### Claims C1-C12: ablation `{ab['name']}`", ""]
+    L += _claims_md(ab["claims"]) + [""]
+    L += [f"### T5: testing-reward stability, ablation `{ab['name']}`", ""]
+    L += _t5_md(ab["t5_paper_configs"], ab["t5_our_pareto"], ab["run"]["pareto_set"]) + [""]
+    L += ["### Primary run against the ablation (whole grid)", ""]
+    rows = []
+    for key, label, digits, pct in COMPARE_METRICS:
+        v = ab["comparison"][key]
+        f = (lambda x, d=digits: _pct(x, d)) if pct else (lambda x, d=digits: _num(x, d))
+        diff = v["difference"]
+        rows.append((label, f(v["primary"]), f(v["ablation"]),
+                     ("n/a" if diff is None else
+                      (f"{100 * diff:+.{digits}f} pp" if pct else f"{diff:+,.{digits}f}"))))
+    L += _md_table(["metric", "primary", f"ablation `{ab['name']}`", "ablation - primary"],
+                   rows)
+    L += ["", ab["summary"], ""]
+    return L
+
+
 def render_markdown(report: dict[str, Any]) -> str:
     """``docs/replication_report.md`` from :func:`build_report`'s dict."""
     run = report["run"]
+    ablations = list((report.get("ablations") or {}).values())
     L: list[str] = [f"# {report['title']}", ""]
     L += ["Generated by `aamrepro.report` from the evaluation tables; every number and verdict "
           "below is computed from them (the paper's values are quoted constants). Re-running "
           "the pipeline regenerates this file.", ""]
-    L += [f"Main run: policy `{run['policy']}`, surveillance `{run['surveillance']}`, "
-          f"{run['scenarios']} scenarios x {run['episodes_per_scenario']} episodes x "
-          f"{run['horizon']} steps ({run['episodes']:,} episodes), evaluation seed "
-          f"{run['seed']}; training log: "
-          + (f"{run['training_episodes']:,} episodes." if run["training_episodes"]
-             else "not given."), ""]
+    if ablations:
+        L += ["## Summary: the primary result (SPEC), then the ablation"
+              + ("s" if len(ablations) > 1 else ""), ""]
+    L += [("**Primary result** (SPEC's defaults). " if ablations else "")
+          + f"Main run: {_run_line(run)}", "", _verdict_line(report["verdict_counts"]), ""]
     if report.get("caveats"):
         L += [f"**Caveat:** {c}" for c in report["caveats"]] + [""]
-    counts = report["verdict_counts"]
-    L += ["Verdicts: " + ", ".join(f"{v} {counts.get(v, 0)}" for v in
-                                   (REPRODUCED, PARTLY, NOT_REPRODUCED, NOT_COMPARABLE)) + ".",
-          ""]
+    for ab in ablations:
+        L += [f"**Ablation `{ab['name']}`: {ab['title']}** "
+              f"({_changes_text(ab['config_changes'])}). "
+              + _verdict_line(ab["verdict_counts"]), "", ab["summary"], ""]
 
-    L += ["## Claims C1-C12 (SPEC §16)", ""]
-    L += _md_table(["id", "claim", "paper", "ours", "verdict", "why"],
-                   [(c["id"], c["claim"], c["paper_text"], c["ours_text"], f"**{c['verdict']}**",
-                     c["why"]) for c in report["claims"]])
+    L += ["## Claims C1-C12 (SPEC §16)" + (": primary run" if ablations else ""), ""]
+    L += _claims_md(report["claims"])
     L += [""]
 
     L += ["## T5: testing-reward stability", "",
           "The paper's six configurations (tab:testing_reward_stability) beside ours on the "
           "same configurations. CV = sample std (ddof = 1) / |mean| of the 50 episode rewards; "
           "stable if < 10 %.", ""]
-    L += _md_table(["N", "s (m)", "paper mean", "paper std", "paper CV", "paper stable",
-                    "our mean", "our std", "our CV", "our stable"],
-                   [(r["n_agents"], _num(r["separation_m"], 0), _num(r["paper_mean"]),
-                     _num(r["paper_std"]), _pct(r["paper_cv"], 3), _num(r["paper_stable"]),
-                     _num(r["ours_mean"]), _num(r["ours_std"]), _pct(r["ours_cv"], 3),
-                     _num(r["ours_stable"])) for r in report["t5_paper_configs"]])
-    L += ["", f"Our Pareto set ({_pairs_text([tuple(p) for p in run['pareto_set']])}):", ""]
-    L += _md_table(["N", "s (m)", "mean", "std", "CV", "stable"],
-                   [(r["n_agents"], _num(r["separation_m"], 0), _num(r["mean"]), _num(r["std"]),
-                     _pct(r["cv_abs"], 3), _num(r["stable"])) for r in report["t5_our_pareto"]])
+    L += _t5_md(report["t5_paper_configs"], report["t5_our_pareto"], run["pareto_set"])
     L += [""]
 
     L += ["## DQN against baselines (whole grid)", "",
@@ -792,6 +994,8 @@ def render_markdown(report: dict[str, Any]) -> str:
                        [(a["index"], a["paper_number"], a["name"], _num(a["SAFE"]),
                          _num(a["LOS"])) for a in report["action_use"]])
         L += [""]
+    for ab in ablations:
+        L += _ablation_md(ab)
     L += ["## Verdict rules", ""] + [f"- {t}" for t in report["rule_text"]] + [""]
     L += ["## Deviations (docs/deviations.md)", ""]
     dev = report.get("deviations_md")
@@ -854,18 +1058,34 @@ def make_report(eval_dir: str | Path, cfg: Config | None = None, *,
                 other_dirs: Sequence[str | Path] = (), train_dir: str | Path | None = None,
                 deviations_path: str | Path | None = "docs/deviations.md",
                 md_path: str | Path = "docs/replication_report.md",
-                json_path: str | Path = "docs/replication_report.json") -> dict[str, Any]:
-    """Load the tables written by :func:`aamrepro.evaluate.evaluate` and write the report."""
+                json_path: str | Path = "docs/replication_report.json",
+                ablations: Sequence[dict[str, Any]] = ()) -> dict[str, Any]:
+    """Load the tables written by :func:`aamrepro.evaluate.evaluate` and write the report.
+
+    ``ablations``: one mapping per ablation with ``name``, ``eval_dir`` (its evaluation
+    tables), optionally ``train_dir`` (its training log, claim C10), ``cfg`` (its
+    :class:`Config`; default ``cfg``) and ``title``.
+    """
     from aamrepro.evaluate import load_tables
 
     primary = load_tables(eval_dir)
     if len(primary.scenarios) == 0:
         raise FileNotFoundError(f"{eval_dir} holds no evaluation tables (scenarios.parquet)")
     others = [load_tables(d) for d in other_dirs]
+    abl = []
+    for a in ablations:
+        tables = load_tables(a["eval_dir"])
+        if len(tables.scenarios) == 0:
+            raise FileNotFoundError(f"ablation {a['name']}: {a['eval_dir']} holds no "
+                                    "evaluation tables (scenarios.parquet)")
+        abl.append(Ablation(name=str(a["name"]), tables=tables, cfg=a.get("cfg"),
+                            training_rewards=load_training_rewards(a.get("train_dir")),
+                            title=a.get("title")))
     dev = None
     if deviations_path is not None and Path(deviations_path).is_file():
         dev = Path(deviations_path).read_text()
     report = build_report(primary, cfg, others=others,
-                          training_rewards=load_training_rewards(train_dir), deviations_md=dev)
+                          training_rewards=load_training_rewards(train_dir), deviations_md=dev,
+                          ablations=abl)
     write_report(report, md_path, json_path)
     return report

@@ -24,10 +24,14 @@
 # The pipeline runs this notebook twice: stage `train` (`run_training=True, draw=False`) and
 # stage `training_curve` (`run_training=False, draw=True`), so that restyling F9 never
 # retrains.
+# The `no_landing` ablation runs it the same way (stages `train_no_landing`,
+# `training_curve_no_landing`) with `ablation=no_landing`: the block `pipeline.no_landing` of
+# params.yaml (landing actions 4, 5 not allowed) laid over the config.
 
 # %% tags=["parameters"]
 params_file = ""  # params.yaml of the pipeline; empty: package defaults
 overrides = {"train": {"episodes": 6, "checkpoint_every": 3, "convergence_window": 3, "convergence_lag": 1}, "dqn": {"learning_starts": 64, "batch_size": 16, "buffer_capacity": 4000}}  # smoke size; the pipeline passes {}
+ablation = ""  # a block of params.yaml pipeline: laid over the config, e.g. no_landing (empty: the primary run)
 out_dir = "runs/smoke/data/train"  # policies, log, metrics, checkpoint
 run_training = True  # train (else only read out_dir)
 resume = True  # continue from out_dir/checkpoint.pt when it matches this config
@@ -46,11 +50,12 @@ from IPython.display import Image, display
 
 from aamrepro.pipeline import notebook_config
 
-cfg, pipeline = notebook_config(params_file, overrides)
+cfg, pipeline = notebook_config(params_file, overrides, ablation)
 out = Path(out_dir)
 tc = cfg.train
 print(f"{tc.episodes:,} episodes x {cfg.env.horizon} steps, seed {tc.seed}, "
       f"{tc.parallel_episodes} episode(s) at a time")
+print("allowed actions:", list(cfg.dqn.allowed_actions), f"({ablation or 'primary run'})")
 
 # %% [markdown]
 # ## Training

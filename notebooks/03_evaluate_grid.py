@@ -19,15 +19,20 @@
 # N ∈ {4,…,20,24} × s ∈ {150,…,350} m (SPEC §13), 50 episodes each, with the seeds of
 # `EvalConfig.seed` (disjoint from training). `aamrepro.evaluate.evaluate` writes the tidy
 # tables (`scenarios`, `episodes`, `events`, `steps` for the Pareto set) to `eval_dir`.
+# The pipeline runs it for the primary policies (stage `evaluate`) and for those of the
+# `no_landing` ablation (stage `evaluate_no_landing`: `ablation=no_landing`, policy column
+# `dqn_no_landing`, same seeds), each with the step records of its own Pareto set.
 
 # %% tags=["parameters"]
 params_file = ""  # params.yaml of the pipeline; empty: package defaults
 overrides = {"evaluate": {"densities": [4, 8], "separations_m": [150.0, 300.0], "episodes": 2, "workers": 1}}  # smoke size; the pipeline passes {}
+ablation = ""  # a block of params.yaml pipeline: laid over the config, e.g. no_landing (empty: the primary run)
 train_dir = "runs/smoke/data/train"  # policy_uav.pt and policy_evtol.pt of 02_train
 eval_dir = "runs/smoke/data/eval/dqn"  # where the result tables are written
 figures_dir = "runs/smoke/figures"  # F2 and T4
 metrics_file = "runs/smoke/data/metrics/evaluate.json"  # DVC metrics of the grid
 policy = "dqn"  # "dqn": the trained policies in train_dir; or a baseline name (maintain, random, geometric, dqn_random)
+policy_name = ""  # the policy column of the tables, e.g. dqn_no_landing (empty: policy)
 surveillance = "paper"  # observation preset: paper (degraded) or ideal
 progress = False  # tqdm progress bar
 
@@ -41,7 +46,7 @@ from aamrepro.baselines import make_policy
 from aamrepro.evaluate import evaluate
 from aamrepro.pipeline import notebook_config
 
-cfg, pipeline = notebook_config(params_file, overrides)
+cfg, pipeline = notebook_config(params_file, overrides, ablation)
 train, figures = Path(train_dir), Path(figures_dir)
 ev = cfg.evaluate
 print(f"grid: {len(ev.densities)} densities x {len(ev.separations_m)} thresholds, "
@@ -51,10 +56,16 @@ print(f"grid: {len(ev.densities)} densities x {len(ev.separations_m)} thresholds
 if policy == "dqn":
     pol = make_policy("dqn", cfg.env, uav_path=train / "policy_uav.pt",
                       evtol_path=train / "policy_evtol.pt")
+    # the saved policies carry the actions they may choose; they must be this run's
+    saved, want = tuple(pol.allowed_actions), tuple(cfg.dqn.allowed_actions)
+    if saved != want:
+        raise ValueError(f"the policies in {train} allow actions {list(saved)}, this run's "
+                         f"config {list(want)}: train them with the same config first")
+    print("allowed actions:", list(saved))
 else:
     pol = make_policy(policy, cfg.env)
 result = evaluate(pol, cfg, surveillance=surveillance, record_steps="pareto",
-                  progress=progress, policy_name=policy, out_dir=eval_dir)
+                  progress=progress, policy_name=policy_name or policy, out_dir=eval_dir)
 print("Pareto set (steps recorded):", result.meta["pareto_set"])
 result.scenarios[result.scenarios["type"] == "all"].head()
 

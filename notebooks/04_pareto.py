@@ -19,10 +19,15 @@
 # collisions weighted as `analysis.collision_weight` LOS events (SPEC §14 [A]); the front keeps
 # ties. Computed by `aamrepro.analysis.pareto_scores`; the paper's set (claim C8) is shown
 # beside ours.
+#
+# Stage `pareto_no_landing` runs it on the tables of the `no_landing` ablation
+# (`data/eval_no_landing`; analysis under `data/analysis/no_landing/`, figures under
+# `figures/no_landing/`).
 
 # %% tags=["parameters"]
 params_file = ""  # params.yaml of the pipeline; empty: package defaults
 overrides = {}  # nested config values laid over params_file
+ablation = ""  # a block of params.yaml pipeline: laid over the config, e.g. no_landing (empty: the primary run)
 eval_dir = "runs/smoke/data/eval/dqn"  # tables of 03_evaluate_grid
 analysis_dir = "runs/smoke/data/analysis"  # pareto.csv / .md
 figures_dir = "runs/smoke/figures"  # F3
@@ -37,7 +42,7 @@ from aamrepro import analysis, plots
 from aamrepro.evaluate import load_tables
 from aamrepro.pipeline import notebook_config
 
-cfg, pipeline = notebook_config(params_file, overrides)
+cfg, pipeline = notebook_config(params_file, overrides, ablation)
 if not (Path(eval_dir) / "scenarios.parquet").is_file():
     raise FileNotFoundError(f"{eval_dir} holds no evaluation tables: run 03_evaluate_grid first")
 res = load_tables(eval_dir)

@@ -20,10 +20,15 @@
 # when it chose the action (claims C5, C6), the mean observed-risk reduction by class (C7),
 # and the LOS pair events of each Pareto configuration by duration bin (C4). All numbers come
 # from `aamrepro.analysis`.
+#
+# Stage `actions_los_no_landing` runs it on the tables of the `no_landing` ablation
+# (`data/eval_no_landing`; analysis under `data/analysis/no_landing/`, figures under
+# `figures/no_landing/`).
 
 # %% tags=["parameters"]
 params_file = ""  # params.yaml of the pipeline; empty: package defaults
 overrides = {}  # nested config values laid over params_file
+ablation = ""  # a block of params.yaml pipeline: laid over the config, e.g. no_landing (empty: the primary run)
 eval_dir = "runs/smoke/data/eval/dqn"  # tables of 03_evaluate_grid
 analysis_dir = "runs/smoke/data/analysis"  # reads pareto.csv; writes shares, risk, bins
 figures_dir = "runs/smoke/figures"  # F4 and F8
@@ -39,7 +44,7 @@ from aamrepro import analysis, plots
 from aamrepro.evaluate import load_tables
 from aamrepro.pipeline import notebook_config
 
-cfg, pipeline = notebook_config(params_file, overrides)
+cfg, pipeline = notebook_config(params_file, overrides, ablation)
 if not (Path(eval_dir) / "scenarios.parquet").is_file():
     raise FileNotFoundError(f"{eval_dir} holds no evaluation tables: run 03_evaluate_grid first")
 res = load_tables(eval_dir)

@@ -19,10 +19,15 @@
 # resolved before the episode ended, with no collision of either aircraft, among the Pareto
 # runs. Its two aircraft's trajectories (circles maintain, triangles speed control, stars
 # turn), speeds and pairwise distance against D_min and D_col.
+#
+# Stage `encounter_no_landing` runs it on the tables of the `no_landing` ablation
+# (`data/eval_no_landing`; analysis under `data/analysis/no_landing/`, figures under
+# `figures/no_landing/`).
 
 # %% tags=["parameters"]
 params_file = ""  # params.yaml of the pipeline; empty: package defaults
 overrides = {}  # nested config values laid over params_file
+ablation = ""  # a block of params.yaml pipeline: laid over the config, e.g. no_landing (empty: the primary run)
 eval_dir = "runs/smoke/data/eval/dqn"  # tables of 03_evaluate_grid
 analysis_dir = "runs/smoke/data/analysis"  # reads pareto.csv; writes encounter.csv
 figures_dir = "runs/smoke/figures"  # F5, F6, F7
@@ -39,7 +44,7 @@ from aamrepro import analysis, plots
 from aamrepro.evaluate import load_tables
 from aamrepro.pipeline import notebook_config
 
-cfg, pipeline = notebook_config(params_file, overrides)
+cfg, pipeline = notebook_config(params_file, overrides, ablation)
 if not (Path(eval_dir) / "scenarios.parquet").is_file():
     raise FileNotFoundError(f"{eval_dir} holds no evaluation tables: run 03_evaluate_grid first")
 res = load_tables(eval_dir)

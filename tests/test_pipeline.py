@@ -82,6 +82,95 @@ def test_params_yaml_lists_every_config_field() -> None:
     assert not absent, f"params.yaml lacks {absent}"
 
 
+#: The ablation `no_landing`: each of its stages and the primary stage it repeats.
+ABLATION = "no_landing"
+ABLATION_STAGES: dict[str, str] = {
+    f"{primary}_{ABLATION}": primary
+    for primary in ("train", "training_curve", "evaluate", "pareto", "stability",
+                    "actions_los", "encounter")
+}
+ABLATION_DIRS = ("data/train_no_landing", "data/eval_no_landing", "data/analysis/no_landing/",
+                 "data/metrics/no_landing/", "data/plots/no_landing/", "figures/no_landing/",
+                 "notebooks/executed/no_landing/")
+
+
+def ablation_path(path: str) -> str:
+    """Where the ablation's stage writes what the primary stage writes at ``path``."""
+    for src, dst in (("data/train", "data/train_no_landing"),
+                     ("data/eval/dqn", "data/eval_no_landing")):
+        if path == src:
+            return dst
+    for folder in ("data/analysis/", "data/metrics/", "data/plots/", "figures/",
+                   "notebooks/executed/"):
+        if path.startswith(folder):
+            return folder + ABLATION + "/" + path[len(folder):]
+    raise AssertionError(f"no ablation folder for {path}")
+
+
+def test_ablation_params() -> None:
+    """pipeline.no_landing of params.yaml: the landing actions 4, 5 left out, parallel
+    training; nothing else differs from the primary (SPEC) run."""
+    from aamrepro.config import Config, ConfigError
+
+    cfg, _ = notebook_config(ROOT / "params.yaml")
+    abl, _ = notebook_config(ROOT / "params.yaml", None, ABLATION)
+    assert abl.dqn.allowed_actions == (0, 1, 2, 3, 6, 7, 8, 9, 10, 11, 12, 13)
+    assert cfg.dqn.allowed_actions == tuple(range(14))
+    assert abl.train.parallel_episodes == 8
+    back = abl.replace(dqn=abl.dqn.replace(allowed_actions=cfg.dqn.allowed_actions),
+                       train=abl.train.replace(parallel_episodes=cfg.train.parallel_episodes))
+    assert back == cfg == Config()
+    # the notebook's own overrides still win over the ablation's
+    abl2, _ = notebook_config(ROOT / "params.yaml", {"train": {"parallel_episodes": 2}},
+                              ABLATION)
+    assert abl2.train.parallel_episodes == 2 and abl2.dqn.allowed_actions == abl.dqn.allowed_actions
+    with pytest.raises(ConfigError, match="no ablation block pipeline.nope"):
+        notebook_config(ROOT / "params.yaml", None, "nope")
+    # the fast profile's ablation is tiny and still long enough for the convergence check
+    fast = yaml.safe_load((ROOT / "params-fast.yaml").read_text())
+    from aamrepro.config import merge_params
+
+    merged = merge_params(yaml.safe_load((ROOT / "params.yaml").read_text()), fast)
+    blk = merged["pipeline"][ABLATION]
+    assert blk["dqn"]["allowed_actions"] == list(abl.dqn.allowed_actions)
+    fast_cfg, _ = notebook_config(ROOT / "params.yaml", fast)
+    fast_abl, _ = notebook_config(ROOT / "params.yaml", merge_params(fast, blk))
+    assert fast_abl.train.episodes <= fast_cfg.train.episodes
+    assert fast_abl.train.episodes >= fast_abl.train.convergence_window + \
+        fast_abl.train.convergence_lag
+
+
+def test_ablation_stages_repeat_the_primary_ones() -> None:
+    """Every *_no_landing stage runs its primary stage's notebook with `-p ablation
+    no_landing`, writes only under the ablation's folders, and is the only kind of stage
+    (with the report) that depends on pipeline.no_landing."""
+    for name, primary in ABLATION_STAGES.items():
+        st, pst = STAGES[name], STAGES[primary]
+        nb = [d for d in st["deps"] if d.startswith("notebooks/")]
+        assert nb == [d for d in pst["deps"] if d.startswith("notebooks/")], name
+        assert f"-p ablation {ABLATION}" in st["cmd"], name
+        assert f"pipeline.{ABLATION}" in st["params"], name
+        assert set(pst.get("params", [])) <= set(st["params"]), name
+        # the primary stage's outputs, in the ablation's folders
+        outs = _paths(st.get("outs")) + _paths(st.get("metrics"))
+        assert sorted(outs) == sorted(ablation_path(o) for o in
+                                      _paths(pst.get("outs")) + _paths(pst.get("metrics"))), name
+        assert all(o.startswith(ABLATION_DIRS) for o in outs), (name, outs)
+        data_deps = [d for d in st["deps"] if d.startswith("data/")]
+        assert data_deps == [ablation_path(d) for d in pst["deps"] if d.startswith("data/")]
+    for name, st in STAGES.items():
+        if name not in ABLATION_STAGES and name != "report":
+            assert not any(str(p).startswith(f"pipeline.{ABLATION}") for p in
+                           st.get("params", [])), name
+    rep = STAGES["report"]
+    assert {"data/train_no_landing", "data/eval_no_landing"} <= set(rep["deps"])
+    assert f"pipeline.{ABLATION}" in rep["params"] and "ablations:" in rep["cmd"]
+    names = {Path(p).name for p in declared_outputs() if p.startswith("figures/no_landing/")}
+    for k in range(2, 11):
+        assert any(n.startswith(f"F{k}_") and n.endswith(".png") for n in names), f"F{k}"
+    assert {"T5_stability.csv", "T5_stability.md"} <= names
+
+
 def test_notebook_config(tmp_path: Path) -> None:
     from aamrepro.config import ConfigError
 
@@ -197,6 +286,50 @@ def test_fast_profile_is_up_to_date_and_reports(fast_run: Path) -> None:
     dvc("plots", "show", "-o", "plots_html")
     assert (fast_run / "plots_html" / "index.html").stat().st_size > 0
 
+
+
+@pytest.mark.pipeline
+def test_fast_profile_runs_the_ablation(fast_run: Path) -> None:
+    """The no_landing ablation: its policies never land, its report section has computed
+    verdicts, and changing its parameters re-runs only its stages (and the report)."""
+    ev = json.loads((fast_run / "data/metrics/no_landing/evaluate.json").read_text())
+    assert ev["landing_actions"] == 0 and ev["episodes"] > 0
+    sc = __import__("pandas").read_parquet(fast_run / "data/eval_no_landing/scenarios.parquet")
+    assert set(sc["policy"]) == {"dqn_no_landing"}
+    assert int(sc["n_emergency_landing"].sum() + sc["n_controlled_landing"].sum()) == 0
+    t3 = (fast_run / "figures/no_landing/T3_hyperparameters.md").read_text()
+    assert "0-3, 6-13 (not 4, 5)" in t3
+    for name in ("F2_los_grid", "F3_pareto", "F4_action_shares", "F8_los_duration",
+                 "F5_encounter_trajectories", "F9_training_reward", "F10_test_reward"):
+        w, h = png_size(fast_run / "figures" / ABLATION / f"{name}.png")
+        assert w >= 300 and h >= 300, name
+    report = json.loads((fast_run / "docs/replication_report.json").read_text())
+    sec = report["ablations"][ABLATION]
+    assert [c["id"] for c in sec["claims"]] == [f"C{i}" for i in range(1, 13)]
+    assert sum(sec["verdict_counts"].values()) == 12
+    c2 = {c["id"]: c for c in sec["claims"]}["C2"]
+    assert c2["ours"]["landing_actions"] == 0 and c2["verdict"] == "reproduced"
+    assert sec["run"]["training_episodes"] > 0
+    md = (fast_run / "docs/replication_report.md").read_text()
+    assert "\n## Ablation: landing actions not allowed\n" in md
+    assert md.index("**Primary result**") < md.index(f"**Ablation `{ABLATION}`")
+    rep_metrics = json.loads((fast_run / "data/metrics/report.json").read_text())
+    assert rep_metrics["ablations"][ABLATION]["verdict_counts"] == sec["verdict_counts"]
+
+    env = dict(os.environ, PATH=f"{ROOT / '.venv' / 'bin'}{os.pathsep}{os.environ['PATH']}")
+    params = fast_run / "params.yaml"
+    text = params.read_text()
+    try:
+        data = yaml.safe_load(text)
+        data["pipeline"][ABLATION]["train"]["episodes"] += 1
+        params.write_text(yaml.safe_dump(data, sort_keys=False))
+        proc = subprocess.run(["dvc", "status", "--json"], cwd=fast_run, env=env,
+                              capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        changed = {k.split(":")[-1] for k in json.loads(proc.stdout)}
+    finally:
+        params.write_text(text)
+    assert changed == set(ABLATION_STAGES) | {"report"}, changed
 
 
 def test_stage_deps_cover_the_modules_their_notebook_imports() -> None:

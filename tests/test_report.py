@@ -241,3 +241,85 @@ def test_cli_evaluate_then_report(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert main(["evaluate", "--policy", "maintain", "--out", str(tmp_path / "y"),
                  "--scenarios", "5:150"]) == 2
     assert main(["report", "--eval", str(tmp_path / "missing")]) == 2
+
+
+def _ablation_cfg() -> Config:
+    cfg = Config()
+    return cfg.replace(train=cfg.train.replace(parallel_episodes=8))
+
+
+def test_ablation_section_has_its_own_computed_verdicts(tmp_path: Path) -> None:
+    main = synth(landing=5_000)  # landings dominate the primary run: C2 not reproduced
+    abl_tables = synth(collisions=40)  # no landing, but many collisions: C1 not reproduced
+    ab = rp.Ablation("no_landing", abl_tables, cfg=_ablation_cfg(),
+                     training_rewards=training_log(positive=False))
+    out = rp.build_report(main, Config(), training_rewards=training_log(), ablations=[ab])
+    prim = {c["id"]: c["verdict"] for c in out["claims"]}
+    sec = out["ablations"]["no_landing"]
+    abl = {c["id"]: c["verdict"] for c in sec["claims"]}
+    assert [c["id"] for c in sec["claims"]] == [f"C{i}" for i in range(1, 13)]
+    assert prim["C2"] == rp.NOT_REPRODUCED and abl["C2"] == rp.REPRODUCED
+    assert prim["C1"] == rp.REPRODUCED and abl["C1"] == rp.NOT_REPRODUCED
+    assert prim["C10"] == rp.REPRODUCED and abl["C10"] == rp.PARTLY  # its own training log
+    # the verdicts are the ones the ablation's tables give on their own
+    assert abl == verdicts(abl_tables, training_rewards=training_log(positive=False))
+    assert sum(sec["verdict_counts"].values()) == 12
+    assert {(d["id"], d["primary"], d["ablation"]) for d in sec["changed_verdicts"]} >= {
+        ("C1", rp.REPRODUCED, rp.NOT_REPRODUCED), ("C2", rp.NOT_REPRODUCED, rp.REPRODUCED),
+        ("C10", rp.REPRODUCED, rp.PARTLY)}
+    assert sec["title"] == "landing actions not allowed"
+    assert {c["field"] for c in sec["config_changes"]} == {"train.parallel_episodes"}
+    cmp_ = sec["comparison"]
+    assert cmp_["landing_share"]["primary"] > 0.01 and cmp_["landing_share"]["ablation"] == 0
+    assert cmp_["landing_share"]["difference"] == pytest.approx(
+        -cmp_["landing_share"]["primary"])
+    assert "C2 not reproduced -> reproduced" in sec["summary"]
+    assert "landing share of all actions from 1.89 % to 0.00 %" in sec["summary"]
+    t5 = {(r["n_agents"], r["separation_m"]): r for r in sec["t5_paper_configs"]}
+    assert t5[(4, 175.0)]["paper_mean"] == pytest.approx(1146.962)
+    assert np.isfinite(t5[(4, 175.0)]["ours_mean"])
+    # the ablation (same policy name as the primary) gets a row of its own in the comparison
+    assert [p["policy"] for p in out["policies"]] == ["dqn", "dqn_no_landing"]
+    assert "ablation `no_landing` below" in out["caveats"][0]
+
+    rp.write_report(out, tmp_path / "r.md", tmp_path / "r.json")
+    md = (tmp_path / "r.md").read_text()
+    # the top says the primary result first, then the ablation's, before any claim table
+    top = md[:md.index("## Claims C1-C12")]
+    assert top.index("**Primary result**") < top.index("**Ablation `no_landing`")
+    assert "C2 not reproduced -> reproduced" in top
+    assert md.count("| C2 |") == 2 and "\n## Ablation: landing actions not allowed\n" in md
+    assert md.index("## Ablation: landing actions not allowed") < md.index("## Verdict rules")
+    assert "### T5: testing-reward stability, ablation `no_landing`" in md
+    assert "`train.parallel_episodes` = 8 (primary: 1)" in md
+    back = json.loads((tmp_path / "r.json").read_text())
+    assert list(back["ablations"]) == ["no_landing"]
+    assert back["ablations"]["no_landing"]["verdict_counts"] == sec["verdict_counts"]
+
+
+def test_report_without_ablations() -> None:
+    out = rp.build_report(synth(), Config())
+    assert out["ablations"] == {}
+    md = rp.render_markdown(out)
+    assert "## Ablation" not in md and "**Primary result**" not in md
+
+
+def test_make_report_with_an_ablation(tmp_path: Path) -> None:
+    from aamrepro.evaluate import EvalResult, write_tables
+
+    for name, t in (("main", synth(landing=5_000)), ("abl", synth())):
+        write_tables(EvalResult(t.scenarios, t.episodes, t.events, t.steps, t.meta),
+                     tmp_path / name)
+    pd.DataFrame({"episode": np.arange(2_000), "total_reward": training_log()}).to_csv(
+        tmp_path / "train_log.csv", index=False)
+    out = rp.make_report(tmp_path / "main", Config(), deviations_path=None,
+                         md_path=tmp_path / "r.md", json_path=tmp_path / "r.json",
+                         ablations=[{"name": "no_landing", "eval_dir": tmp_path / "abl",
+                                     "train_dir": tmp_path, "cfg": _ablation_cfg()}])
+    sec = out["ablations"]["no_landing"]
+    assert sec["run"]["training_episodes"] == 2_000
+    assert {c["id"]: c["verdict"] for c in sec["claims"]}["C2"] == rp.REPRODUCED
+    with pytest.raises(FileNotFoundError, match="ablation no_landing"):
+        rp.make_report(tmp_path / "main", Config(), deviations_path=None,
+                       md_path=tmp_path / "r.md", json_path=tmp_path / "r.json",
+                       ablations=[{"name": "no_landing", "eval_dir": tmp_path / "none"}])
