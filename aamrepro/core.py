@@ -16,7 +16,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from aamrepro import dynamics, safety, sensing, traffic
+from aamrepro import dynamics, safety, sensing, traffic, workspace
 from aamrepro.actions import (
     ACTION_CLASS,
     ACTION_NAMES,
@@ -46,6 +46,16 @@ ACTIVE, VALID_EXIT, INVALID_EXIT, EMERGENCY_LANDED, CONTROLLED_LANDED = 0, 1, 2,
 COLLIDED, ENERGY_DEPLETED, ABSENT = 5, 6, 7
 STATUS_NAMES: tuple[str, ...] = ("active", "valid_exit", "invalid_exit", "emergency_landing",
                                  "controlled_landing", "collided", "energy_depleted", "absent")
+
+def _build(cls, **fields):
+    """An instance of the frozen dataclass ``cls`` from all of its fields, without the generated
+    ``__init__`` (which sets each field through ``object.__setattr__``: ~10 us for StepResult's 16
+    fields, a few percent of a small step). The instance is the same: frozen, compared and
+    printed by its fields."""
+    obj = object.__new__(cls)
+    obj.__dict__.update(fields)
+    return obj
+
 
 @functools.lru_cache(maxsize=16)
 def _diag_index(b: int, n: int) -> np.ndarray:
@@ -343,27 +353,24 @@ class Simulator:
         dist3 = safety.distance_jmajor(pos_n, b, n)  # [j, b, i] = d_ij
         dist = dist3.reshape(n, m)
         diag = _diag_index(b, n)
-        both = None
+        near = dist  # distances of the pairs that flew; the others set to +inf
         if idle is not None:
-            act2 = acted.reshape(b, n)
-            both = np.empty((n, b, n), dtype=bool)  # C order (a broadcast would be (B, N, N))
-            np.logical_and(act2[None, :, :], act2.T[:, :, None], out=both)
-            both = both.reshape(n, m)
-        los = dist < sep.row  # los[j, i] = d_ij < D_min of i (eq:pairwise_los_indicator)
+            near = workspace.scratch("core.near", dist.shape, dist.dtype)
+            np.copyto(near, dist)
+            gone = np.flatnonzero(idle)
+            j, eb = gone % n, gone // n
+            near3 = near.reshape(n, b, n)
+            near3[j, eb] = np.inf  # as partner
+            near3[:, eb, j] = np.inf  # as observer
+        los = near < sep.row  # los[j, i] = d_ij < D_min of i (eq:pairwise_los_indicator)
         los.reshape(-1)[diag] = False
-        if both is not None:
-            los &= both
         if sep.pair is None:
             los_pair = los
         else:
-            los_pair = dist < sep.pair
+            los_pair = near < sep.pair
             los_pair.reshape(-1)[diag] = False
-            if both is not None:
-                los_pair &= both
-        col = dist < k.d_col  # eq:pairwise_collision_indicator
+        col = near < k.d_col  # eq:pairwise_collision_indicator
         col.reshape(-1)[diag] = False
-        if both is not None:
-            col &= both
         los_count = safety.count_partners(los)
         col_count = safety.count_partners(col)
 
@@ -373,11 +380,14 @@ class Simulator:
         geo -= c.geo_off  # rows: w (lane), h, w_ax, l_ax
         ell = geo[3] * c.ell_sign
         ell += c.ell_ofs
+        if idle is not None:
+            ell[idle] = np.nan  # every test on l below is False for the aircraft that did not fly
         ok = np.abs(geo[0:3], out=geo[0:3]) <= k.lat  # |w| <= W/2, |h| <= H/2, |w_ax| <= span
         behind = ell < k.zero
         beyond = ell > k.length
         lat_ok = ok[0] & ok[1]
-        inside_l = ~(behind | beyond)
+        inside_l = ell <= k.length
+        inside_l &= ~behind
         in_lane = inside_l & lat_ok
         valid_exit = beyond & lat_ok
         invalid_exit = beyond & ~lat_ok
@@ -386,11 +396,6 @@ class Simulator:
             in_lane |= valid_exit
         ooc = ~(ok[1] & ok[2])
         ooc &= inside_l
-        if idle is not None:
-            in_lane &= acted
-            ooc &= acted
-            valid_exit &= acted
-            invalid_exit &= acted
 
         # (8) reward (reward.alignment on the flat components, then reward.reward)
         d = c.lane_dir
@@ -411,10 +416,7 @@ class Simulator:
         status = state.status.reshape(m).copy()
         np.copyto(status, codes[INVALID_EXIT], where=invalid_exit)
         np.copyto(status, codes[VALID_EXIT], where=valid_exit)
-        depleted = energy_n <= k.zero
-        if idle is not None:
-            depleted &= acted
-        np.copyto(status, codes[ENERGY_DEPLETED], where=depleted)
+        np.copyto(status, codes[ENERGY_DEPLETED], where=energy_n <= k.zero)
         if groups.counts[CONTROLLED_LANDING]:
             np.copyto(status, codes[CONTROLLED_LANDED], where=a == CONTROLLED_LANDING)
         if groups.counts[EMERGENCY_LANDING]:
@@ -422,17 +424,19 @@ class Simulator:
         if self.cfg.safety.collision_ends_flight:
             np.copyto(status, codes[COLLIDED], where=col_count.astype(bool))
         done = status != k.active
-        if idle is not None:
+        if idle is not None:  # a finished aircraft keeps its status (e.g. depleted energy)
+            np.copyto(status, state.status.reshape(m), where=idle)
             done &= acted
 
         t = state.t + 1
         bn, bnn = (b, n), (n, b, n)
         status = status.reshape(bn)
         done = done.reshape(bn)
-        new = SimState(pos=pos_n.T.reshape(b, n, 3), vel=vel_n.T.reshape(b, n, 3),
-                       energy=energy_n.reshape(bn), kind=state.kind, lane=state.lane,
-                       status=status, dmin=state.dmin, t=t, dist=dist3.transpose(1, 0, 2))
-        res = StepResult(
+        new = _build(SimState, pos=pos_n.T.reshape(b, n, 3), vel=vel_n.T.reshape(b, n, 3),
+                     energy=energy_n.reshape(bn), kind=state.kind, lane=state.lane,
+                     status=status, dmin=state.dmin, t=t, dist=dist3.transpose(1, 0, 2))
+        res = _build(
+            StepResult,
             reward=r.reshape(bn), los_count=los_count.reshape(bn),
             collision_count=col_count.reshape(bn),
             los_pair=los_pair.reshape(bnn).transpose(1, 0, 2),

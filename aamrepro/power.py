@@ -408,7 +408,8 @@ class PowerModel:
                       ) -> npt.NDArray[np.float64]:
         """eq:power_action_selection for flat (M,) agents whose groups the caller knows.
 
-        ``v_h``, ``v_z`` (M,) speeds as in :meth:`action_power`; ``gathered`` the per-agent
+        ``v_h`` (M,) horizontal speeds (>= 0), ``v_z`` (M,) vertical velocities (|v_z| is
+        used); ``gathered`` the per-agent
         coefficients (fields of shape (M,)); ``turn`` the indices of the agents flying the turn
         formula; ``vertical`` those flying a vertical formula, with ``vertical_sign`` +1 for
         climb (eq:vertical_power_up) and -1 for descent (eq:vertical_power_down). Everyone else
@@ -417,8 +418,7 @@ class PowerModel:
         only.
         """
         c = gathered
-        vh = np.abs(v_h)
-        p1, p2, p3, p4 = _forward_terms(c, vh)
+        p1, p2, p3, p4 = _forward_terms(c, v_h)
         out = p1 + p2
         out += p3
         out += p4

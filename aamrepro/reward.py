@@ -7,6 +7,8 @@ of the assigned lane. Defaults: 1.5, 0.2, -1.0, 10, 30.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from aamrepro.config import RewardConfig
@@ -22,12 +24,19 @@ def alignment(vel: np.ndarray, lane_dir: np.ndarray) -> np.ndarray:
     return np.divide(dot, speed, out=np.zeros_like(dot), where=speed > 0)
 
 
+@functools.lru_cache(maxsize=64)
+def _weights(rc: RewardConfig) -> tuple[np.ndarray, ...]:
+    """The weights as 0-d arrays (numpy binds them faster than Python floats)."""
+    return tuple(np.array(float(w)) for w in (rc.w_alignment, rc.in_lane, rc.out_of_lane,
+                                                rc.los_penalty, rc.collision_penalty))
+
+
 def reward(alpha: np.ndarray, in_lane: np.ndarray, los_count: np.ndarray,
            collision_count: np.ndarray, rc: RewardConfig) -> np.ndarray:
     """eq:expanded_reward, term by term (eq:lateral_reward, eq:lane_reward, eq:safety_penalties)."""
-    lane = np.where(in_lane, rc.in_lane, rc.out_of_lane)
-    return (rc.w_alignment * alpha + lane - rc.los_penalty * los_count
-            - rc.collision_penalty * collision_count)
+    w_a, r_in, r_out, c_los, c_col = _weights(rc)
+    lane = np.where(in_lane, r_in, r_out)
+    return w_a * alpha + lane - c_los * los_count - c_col * collision_count
 
 
 def max_step_reward(rc: RewardConfig) -> float:

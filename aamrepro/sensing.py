@@ -134,8 +134,8 @@ def _select(dist_j: np.ndarray, active: np.ndarray, all_active: bool, lay: _Layo
                              out=workspace.scratch("sensing.key", dist_j.shape, np.uint64))
     key |= lay.jm
     if not all_active:
-        jj, bb = np.nonzero(~active.reshape(-1, n).T)  # inactive partners (j, b)
-        key.reshape(n, -1, n)[jj, bb] = _ALL
+        gone_at = np.flatnonzero(~active.reshape(m))  # inactive partners b N + j
+        key.reshape(n, -1, n)[gone_at % n, gone_at // n] = _ALL
     if m <= _SMALL_M:  # few observers: R_local on the keys, then one sort
         np.putmask(key, dist_j > r_local, _ALL)
         km = np.sort(key, axis=0)[:k]
@@ -203,10 +203,10 @@ def observe(pos: np.ndarray, vel: np.ndarray, energy: np.ndarray, active: np.nda
     noises), then 2K float32 uniforms per slot (K dropout, K delay). See :mod:`aamrepro.draws`.
     Noise terms whose sigma is zero are skipped (the draws are still made).
 
-    Arithmetic: the observation is float32, and so is its noise arithmetic (trigonometry of
-    the observed velocity included); a relative position is the float64 true neighbour position
-    minus the observer's own observed position. The neighbour selection uses float64 true
-    distances.
+    Arithmetic: the observation is float32, and so is its arithmetic (positions rounded to
+    float32 first, trigonometry of the observed velocity included); a relative position is the
+    neighbour's delayed, noisy position minus the observer's own observed position. The
+    neighbour selection uses the float64 true distances.
     """
     b, n = active.shape
     k = sens.k_neighbors
@@ -227,11 +227,12 @@ def observe(pos: np.ndarray, vel: np.ndarray, energy: np.ndarray, active: np.nda
     vel_t = vel.reshape(m, 3).T
     obs_t = np.empty((width, m), dtype=np.float32)
 
-    # eq:self_observations, eq:self_position_noise_distribution
+    # eq:self_observations, eq:self_position_noise_distribution (float32 from here on)
+    p_self = obs_t[0:3]
+    p_self[...] = pos_t
+    pos32 = p_self.copy() if cs.pos_self is not None else p_self  # true positions
     if cs.pos_self is not None:
-        np.add(pos_t, z[0:3] * cs.pos_self, out=obs_t[0:3])
-    else:
-        obs_t[0:3] = pos_t
+        p_self += z[0:3] * cs.pos_self
     # eq:observed_velocity_vector from noisy (V, psi, gamma), in float32
     if cs.velocity:
         v = obs_t[3:6]
@@ -281,7 +282,7 @@ def observe(pos: np.ndarray, vel: np.ndarray, energy: np.ndarray, active: np.nda
     glob = cand + lay.base
     nbr = obs_t[SELF_DIM:SELF_DIM + NEIGHBOR_DIM * k].reshape(k, NEIGHBOR_DIM, m)
     rel = nbr[:, 0:3]
-    np.subtract(pos_t.take(glob, axis=1, mode="clip").transpose(1, 0, 2), obs_t[0:3], out=rel)
+    np.subtract(pos32.take(glob, axis=1, mode="clip").transpose(1, 0, 2), p_self, out=rel)
     v_j = nbr[:, 3:6]
     v_j[...] = obs_t[3:6].take(glob, axis=1, mode="clip").transpose(1, 0, 2)
     if cs.tau:
@@ -291,9 +292,11 @@ def observe(pos: np.ndarray, vel: np.ndarray, energy: np.ndarray, active: np.nda
         nbr[:, 6] = 0.0
     if cs.pos_nbr is not None:
         rel += z[SELF_DIM:].reshape(k, 3, m) * cs.pos_nbr
-    np.multiply(nbr, keep[:, None, :], out=nbr)
+    np.multiply(nbr, keep[:, None, :], out=nbr)  # keep is False for inactive observers
     if not all_active:
-        np.multiply(obs_t, act, out=obs_t)
+        np.multiply(obs_t[:SELF_DIM], act, out=obs_t[:SELF_DIM])
+        if sens.include_separation:
+            obs_t[-1] *= act
 
     # observed LOS risk on the observed distances (safety.observed_risk, per slot)
     d_hat = np.add.reduce(rel * rel, axis=1)
