@@ -15,8 +15,10 @@ Conventions:
   "active" column gives the mean fraction of slots still flying, the same for both
   implementations because both run the same kind of episodes;
 - timings are wall clock, the best of ``--repeats`` runs of ``--steps`` steps from a fresh
-  reset (paper surveillance and process noise on); the loop runs one episode at a time (its
-  per-agent cost does not depend on B), so its rate is N x steps / time;
+  reset (paper surveillance and process noise on); the rate from this process's CPU time is
+  shown beside it in parentheses (less sensitive to other processes on a shared machine); the
+  loop runs one episode at a time (its per-agent cost does not depend on B), so its rate is
+  N x steps / time;
 - the agreement check runs both implementations from the same states, step after step, with
   the noise off (``ideal`` surveillance, zero process-noise sigmas), and prints the largest
   differences.
@@ -270,22 +272,24 @@ def _actions(rng: np.random.Generator, mode: str, steps: int, b: int, n: int) ->
 
 
 def time_vectorised(sim: Simulator, b: int, n: int, mode: str, steps: int, repeats: int
-                    ) -> tuple[float, float]:
-    """(seconds per step, mean active fraction): best of ``repeats`` fresh runs."""
-    best, active = math.inf, 0.0
+                    ) -> tuple[float, float, float]:
+    """(wall seconds per step, CPU seconds per step, mean active fraction): best of
+    ``repeats`` fresh runs."""
+    best, best_cpu, active = math.inf, math.inf, 0.0
     for r in range(repeats):
         rng = np.random.default_rng(1000 + r)
         st = sim.reset(rng, np.full(b, n // 2), np.full(b, n - n // 2))
         acts = _actions(rng, mode, steps, b, n)
         live = 0
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         for t in range(steps):
             sim.observe(st, rng)
             st, res = sim.step(st, acts[t], rng)
             live += int(res.acted.sum())
         best = min(best, time.perf_counter() - t0)
+        best_cpu = min(best_cpu, time.process_time() - c0)
         active = live / (steps * b * n)
-    return best / steps, active
+    return best / steps, best_cpu / steps, active
 
 
 def time_loop(sim: Simulator, n: int, mode: str, steps: int, repeats: int) -> float:
@@ -377,19 +381,19 @@ def main(argv: list[str] | None = None) -> int:
           f"load={os.getloadavg()[0]:.2f} repeats={args.repeats} steps={args.steps} "
           "(wall clock, best of repeats; paper surveillance and process noise)")
     header = (f"{'B x N':>8} {'actions':>9} {'active':>6} {'vectorised/s':>13} {'ms/step':>8} "
-              f"{'loop/s':>9} {'ms/step':>8} {'ratio':>7} {'target':>10}")
+              f"{'(CPU/s)':>11} {'loop/s':>9} {'ms/step':>8} {'ratio':>7} {'target':>10}")
     print(header)
     print("-" * len(header))
     targets = {(50, 24): 1_000_000, (1, 36): 100_000}
     for (b, n), target in targets.items():
         for mode in ("maintain", "random"):
-            sec, active = time_vectorised(sim, b, n, mode, args.steps, args.repeats)
+            sec, cpu, active = time_vectorised(sim, b, n, mode, args.steps, args.repeats)
             sec_l = time_loop(sim, n, mode, args.steps, args.loop_repeats)
             rate, rate_l = b * n / sec, n / sec_l
             ok = "ok" if rate >= target else "MISSED"
             print(f"{f'{b} x {n}':>8} {mode:>9} {active:>6.2f} {rate:>13,.0f} {sec * 1e3:>8.3f} "
-                  f"{rate_l:>9,.0f} {sec_l * 1e3:>8.2f} {rate / rate_l:>6.0f}x "
-                  f"{target:>9,} {ok}")
+                  f"{f'({b * n / cpu:,.0f})':>11} {rate_l:>9,.0f} {sec_l * 1e3:>8.2f} "
+                  f"{rate / rate_l:>6.0f}x {target:>9,} {ok}")
     if not args.no_check:
         chk = check_agreement()
         print("\nagreement, loop vs vectorised, noise off (3 x 24, 50 steps from the same states):")
