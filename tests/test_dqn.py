@@ -7,7 +7,6 @@ definition (two nn.Module DQNs with torch.optim.Adam) and to problems with known
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
 
 import numpy as np
 import pytest
@@ -30,14 +29,7 @@ from aamrepro.dqn import (
 N_ACT = 14
 
 
-@pytest.fixture(autouse=True)
-def one_torch_thread() -> Iterator[None]:
-    """Train as the package does (train.torch_threads = 1): torch's default of one thread per
-    core spins OpenMP workers that make these tiny updates many times slower on a busy CPU."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")  # tests/conftest.py
 
 
 def make_learner(k: int = 2, seed: int = 0, **cfg: object) -> DQNLearner:
