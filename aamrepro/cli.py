@@ -256,6 +256,11 @@ def add_report_command(sub: Any) -> None:
     p.add_argument("--train-dir", metavar="DIR", default=None,
                    help="training output with train_log.csv (claim C10); omitted: C10 is "
                         "'not comparable'")
+    p.add_argument("--ablation", metavar=("NAME", "EVAL_DIR"), nargs="+", action="append",
+                   default=[],
+                   help="an ablation section: NAME EVAL_DIR [TRAIN_DIR]; NAME's overrides are "
+                        "read from the params file's pipeline.NAME block (e.g. no_landing); "
+                        "repeatable")
     p.add_argument("--deviations", metavar="FILE", default="docs/deviations.md",
                    help="deviations file included in the report (default docs/deviations.md)")
     p.add_argument("--md", metavar="FILE", default="docs/replication_report.md",
@@ -285,9 +290,24 @@ def run_report(args: argparse.Namespace) -> int:
     for f in (args.md, args.json):
         if not Path(f).resolve().parent.is_dir():
             raise InputError(f"output {f}: the parent directory does not exist")
+    ablations = []
+    for spec in args.ablation:
+        if len(spec) not in (2, 3):
+            raise InputError(f"--ablation {' '.join(spec)}: give NAME EVAL_DIR [TRAIN_DIR]")
+        name, eval_dir, *train = spec
+        if not (Path(eval_dir) / "scenarios.parquet").is_file():
+            raise InputError(f"--ablation {name}: {eval_dir} holds no scenarios.parquet")
+        if train and not Path(train[0]).is_dir():
+            raise InputError(f"--ablation {name}: {train[0]} is not a directory")
+        from aamrepro.pipeline import notebook_config
+
+        ab_cfg = notebook_config(args.params, None, name)[0] if args.params else cfg
+        ablations.append({"name": name, "eval_dir": eval_dir, "cfg": ab_cfg,
+                          **({"train_dir": train[0]} if train else {})})
     dev = args.deviations if Path(args.deviations).is_file() else None
     report = make_report(args.eval_dir, cfg, other_dirs=others, train_dir=args.train_dir,
-                         deviations_path=dev, md_path=args.md, json_path=args.json)
+                         deviations_path=dev, md_path=args.md, json_path=args.json,
+                         ablations=ablations)
     counts = ", ".join(f"{k}: {v}" for k, v in report["verdict_counts"].items())
     print(f"report written to {args.md} and {args.json} ({counts})")
     return 0

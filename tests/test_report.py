@@ -241,6 +241,15 @@ def test_cli_evaluate_then_report(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert main(["evaluate", "--policy", "maintain", "--out", str(tmp_path / "y"),
                  "--scenarios", "5:150"]) == 2
     assert main(["report", "--eval", str(tmp_path / "missing")]) == 2
+    # an ablation section from the command line (here: the random run as the "ablation")
+    assert main(["report", "--eval", str(ev), "--ablation", "no_landing", str(base),
+                 "--md", str(md), "--json", str(js)]) == 0
+    assert list(json.loads(js.read_text())["ablations"]) == ["no_landing"]
+    assert "Ablation" in md.read_text()
+    capsys.readouterr()
+    assert main(["report", "--eval", str(ev), "--ablation", "no_landing"]) == 2
+    assert "NAME EVAL_DIR" in capsys.readouterr().err
+    assert main(["report", "--eval", str(ev), "--ablation", "x", str(tmp_path / "nope")]) == 2
 
 
 def _ablation_cfg() -> Config:
