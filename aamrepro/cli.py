@@ -59,6 +59,17 @@ def _replace_train(cfg: Config, **changes: Any) -> Config:
 # --------------------------------------------------------------------------------------------
 # train
 # --------------------------------------------------------------------------------------------
+def _add_params_options(p: argparse.ArgumentParser, what: str) -> None:
+    """``--params`` and ``--section``, shared by every sub-command that reads a config."""
+    p.add_argument("--params", metavar="FILE", default=None,
+                   help=f"params YAML ({what}); config sections at top level, unknown keys are "
+                        "errors, a top-level 'pipeline:' key is ignored; default: the package "
+                        "defaults (the paper's values)")
+    p.add_argument("--section", metavar="KEY", default=None,
+                   help="read the config sections from this top-level key of --params "
+                        "instead of from the top level")
+
+
 def add_train_command(sub: Any) -> None:
     """``train``: two-policy DQN training (aamrepro.train.train)."""
     p = sub.add_parser(
@@ -69,13 +80,7 @@ def add_train_command(sub: Any) -> None:
         epilog="Outputs in OUT: policy_uav.pt, policy_evtol.pt, train_log.csv, metrics.json, "
                "checkpoint.pt (and train_log.partial.csv while running). Example: "
                "python -m aamrepro train --params params.yaml --out runs/paper")
-    p.add_argument("--params", metavar="FILE", default=None,
-                   help="params YAML with the config sections env/dqn/train/evaluate/analysis "
-                        "(unknown keys are errors; a top-level 'pipeline:' key is ignored); "
-                        "default: the package defaults, i.e. the paper's values")
-    p.add_argument("--section", metavar="KEY", default=None,
-                   help="read the config sections from this top-level key of --params "
-                        "instead of from the top level")
+    _add_params_options(p, "env, dqn, train sections are used")
     p.add_argument("--out", metavar="DIR", required=True,
                    help="output directory; created if missing, its parent must exist")
     p.add_argument("--episodes", type=int, default=None, metavar="N",
@@ -146,11 +151,7 @@ def add_evaluate_command(sub: Any) -> None:
         epilog="Examples: python -m aamrepro evaluate --params params.yaml --policy dqn "
                "--train-dir data/train --out data/eval/dqn;  python -m aamrepro evaluate "
                "--policy geometric --out data/baselines/geometric --record-steps none")
-    p.add_argument("--params", metavar="FILE", default=None,
-                   help="params YAML (config sections at top level; 'pipeline:' is ignored); "
-                        "default: the package defaults (the paper's grid)")
-    p.add_argument("--section", metavar="KEY", default=None,
-                   help="read the config sections from this top-level key of --params")
+    _add_params_options(p, "env, evaluate sections are used")
     p.add_argument("--out", metavar="DIR", required=True,
                    help="output directory for the tables; created if missing, its parent must "
                         "exist")
@@ -243,10 +244,7 @@ def add_report_command(sub: Any) -> None:
                     "surveillance), the reward bound X3 and docs/deviations.md.",
         epilog="Example: python -m aamrepro report --eval data/eval/dqn --baselines-dir "
                "data/baselines --train-dir data/train")
-    p.add_argument("--params", metavar="FILE", default=None,
-                   help="params YAML (analysis thresholds, horizon); default: package defaults")
-    p.add_argument("--section", metavar="KEY", default=None,
-                   help="read the config sections from this top-level key of --params")
+    _add_params_options(p, "analysis thresholds and the horizon are used")
     p.add_argument("--eval", metavar="DIR", required=True, dest="eval_dir",
                    help="tables of the main run (the trained DQNs, paper surveillance)")
     p.add_argument("--others", metavar="DIR", nargs="*", default=[],
