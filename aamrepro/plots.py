@@ -488,6 +488,20 @@ def _agent_labels(agents: Sequence[Any], labels: Sequence[str] | None) -> list[s
     return [f"Agent {chr(65 + k)} (#{a})" for k, a in enumerate(agents)]
 
 
+def _class_scatter(ax: Any, x: pd.Series, y: pd.Series, cls: pd.Series, color: Any,
+                   seen: list[str]) -> None:
+    """One marker per step by action class (SPEC §15: circle maintain, triangle speed, star
+    turn), classes in CLASS_NAMES order; appends newly drawn classes to ``seen`` (legend)."""
+    present = set(cls)
+    for k in [c for c in CLASS_NAMES if c in present] + sorted(present - set(CLASS_NAMES)):
+        m = (cls == k).to_numpy()
+        ax.scatter(x.to_numpy()[m], y.to_numpy()[m], marker=CLASS_MARKERS.get(k, "o"),
+                   s=90 if k == "turn" else 36, color=color, edgecolor="0.15", linewidth=0.4,
+                   zorder=3)
+        if k not in seen:
+            seen.append(k)
+
+
 def plot_encounter_trajectories(steps: pd.DataFrame, *, agent: str = "agent",
                                 action_class: str = "action_class",
                                 labels: Sequence[str] | None = None,
@@ -507,15 +521,7 @@ def plot_encounter_trajectories(steps: pd.DataFrame, *, agent: str = "agent",
         for a, color in zip(agents, AGENT_COLORS):
             sub = steps[steps[agent] == a].sort_values("t")
             ax.plot(sub["x"], sub["y"], color=color, lw=1.2, alpha=0.8)
-            cls = _class_name(sub[action_class])
-            for k in [c for c in CLASS_NAMES if c in set(cls)] + sorted(set(cls) -
-                                                                        set(CLASS_NAMES)):
-                m = cls == k
-                ax.scatter(sub["x"][m], sub["y"][m], marker=CLASS_MARKERS.get(k, "o"),
-                           s=90 if k == "turn" else 36, color=color, edgecolor="0.15",
-                           linewidth=0.4, zorder=3)
-                if k not in seen:
-                    seen.append(k)
+            _class_scatter(ax, sub["x"], sub["y"], _class_name(sub[action_class]), color, seen)
         ax.set_xlabel("East x (m)")
         ax.set_ylabel("North y (m)")
         _class_legend(ax, seen, names)
@@ -538,14 +544,7 @@ def plot_encounter_speeds(steps: pd.DataFrame, *, agent: str = "agent",
             sub = steps[steps[agent] == a].sort_values("t")
             speed = np.sqrt(sub["vx"] ** 2 + sub["vy"] ** 2 + sub["vz"] ** 2)
             ax.plot(sub["t"], speed, color=color, lw=1.2)
-            cls = _class_name(sub[action_class])
-            for k in sorted(set(cls), key=lambda c: (c not in CLASS_NAMES, c)):
-                m = (cls == k).to_numpy()
-                ax.scatter(sub["t"].to_numpy()[m], speed.to_numpy()[m],
-                           marker=CLASS_MARKERS.get(k, "o"), s=90 if k == "turn" else 36,
-                           color=color, edgecolor="0.15", linewidth=0.4, zorder=3)
-                if k not in seen:
-                    seen.append(k)
+            _class_scatter(ax, sub["t"], speed, _class_name(sub[action_class]), color, seen)
         ax.set_xlabel("Time step t (s)")
         ax.set_ylabel("Speed |v| (m/s)")
         _class_legend(ax, seen, names)
