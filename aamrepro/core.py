@@ -16,7 +16,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from aamrepro import dynamics, safety, sensing, traffic, workspace
+from aamrepro import dynamics, safety, sensing, traffic
 from aamrepro.actions import (
     ACTION_CLASS,
     ACTION_NAMES,
@@ -352,25 +352,26 @@ class Simulator:
         # (7) safety on the new true positions, among the aircraft that flew this step
         dist3 = safety.distance_jmajor(pos_n, b, n)  # [j, b, i] = d_ij
         dist = dist3.reshape(n, m)
+        # pairs that count: both flew this step and i != j. With everyone flying, the diagonal
+        # is cleared by index; otherwise one (N, B, N) mask (partner side by np.repeat, which
+        # is several times cheaper than an & with an operand broadcast along the inner axis),
+        # rather than a copy of the distances with +inf at the aircraft that did not fly
+        los = np.less(dist, sep.row)  # los[j, i] = d_ij < D_min of i (eq:pairwise_los_indicator)
+        los_pair = los if sep.pair is None else np.less(dist, sep.pair)
+        col = np.less(dist, k.d_col)  # eq:pairwise_collision_indicator
+        flags = (los, col) if sep.pair is None else (los, los_pair, col)
         diag = _diag_index(b, n)
-        near = dist  # distances of the pairs that flew; the others set to +inf
-        if idle is not None:
-            near = workspace.scratch("core.near", dist.shape, dist.dtype)
-            np.copyto(near, dist)
-            gone = np.flatnonzero(idle)
-            j, eb = gone % n, gone // n
-            near3 = near.reshape(n, b, n)
-            near3[j, eb] = np.inf  # as partner
-            near3[:, eb, j] = np.inf  # as observer
-        los = near < sep.row  # los[j, i] = d_ij < D_min of i (eq:pairwise_los_indicator)
-        los.reshape(-1)[diag] = False
-        if sep.pair is None:
-            los_pair = los
+        if idle is None:
+            for f in flags:
+                f.reshape(-1)[diag] = False
         else:
-            los_pair = near < sep.pair
-            los_pair.reshape(-1)[diag] = False
-        col = near < k.d_col  # eq:pairwise_collision_indicator
-        col.reshape(-1)[diag] = False
+            act2 = acted.reshape(b, n)
+            pair_ok = np.repeat(act2.T.reshape(-1), n).reshape(n, m)  # partner j flew
+            ok3 = pair_ok.reshape(n, b, n)
+            ok3 &= act2  # observer i flew
+            pair_ok.reshape(-1)[diag] = False
+            for f in flags:
+                f &= pair_ok
         los_count = safety.count_partners(los)
         col_count = safety.count_partners(col)
 
