@@ -69,6 +69,7 @@ stages:
       - aamrepro/dynamics.py
       - aamrepro/pipeline.py
       - aamrepro/power.py
+      - aamrepro/qnet.py
       - aamrepro/reward.py
       - aamrepro/safety.py
       - aamrepro/sensing.py
@@ -108,6 +109,7 @@ stages:
       - aamrepro/pipeline.py
       - aamrepro/plots.py
       - aamrepro/power.py
+      - aamrepro/qnet.py
       - aamrepro/reward.py
       - aamrepro/safety.py
       - aamrepro/sensing.py
@@ -155,6 +157,7 @@ stages:
       - aamrepro/pipeline.py
       - aamrepro/plots.py
       - aamrepro/power.py
+      - aamrepro/qnet.py
       - aamrepro/reward.py
       - aamrepro/safety.py
       - aamrepro/sensing.py
@@ -371,6 +374,7 @@ stages:
       - aamrepro/pipeline.py
       - aamrepro/plots.py
       - aamrepro/power.py
+      - aamrepro/qnet.py
       - aamrepro/reward.py
       - aamrepro/safety.py
       - aamrepro/sensing.py
@@ -418,6 +422,7 @@ stages:
       - aamrepro/dynamics.py
       - aamrepro/pipeline.py
       - aamrepro/power.py
+      - aamrepro/qnet.py
       - aamrepro/reward.py
       - aamrepro/safety.py
       - aamrepro/sensing.py
@@ -456,6 +461,7 @@ stages:
       - aamrepro/pipeline.py
       - aamrepro/plots.py
       - aamrepro/power.py
+      - aamrepro/qnet.py
       - aamrepro/reward.py
       - aamrepro/safety.py
       - aamrepro/sensing.py
@@ -505,6 +511,7 @@ stages:
       - aamrepro/pipeline.py
       - aamrepro/plots.py
       - aamrepro/power.py
+      - aamrepro/qnet.py
       - aamrepro/reward.py
       - aamrepro/safety.py
       - aamrepro/sensing.py

@@ -22,6 +22,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from aamrepro import qnet
 from aamrepro.actions import MAINTAIN, N_ACTIONS, TURN_LEFT, TURN_RIGHT, VERTICAL
 from aamrepro.config import EnvConfig
 
@@ -233,7 +234,7 @@ class DQNPolicy:
 
     Holds, per type index, the layer weights ``(in, out)``, biases and the fixed input scaling
     ``obs_scale`` (SPEC §7 [A]) of a :class:`aamrepro.dqn.QNetwork`, and evaluates the network
-    with :func:`aamrepro.dqn.numpy_forward` (equal to the torch module to float tolerance, and
+    with :func:`aamrepro.qnet.numpy_forward` (equal to the torch module to float tolerance, and
     several times cheaper for these small batches; it also keeps torch out of the evaluation
     worker processes). Greedy: ``argmax_a Q`` over ``allowed_actions`` (ties -> the lowest
     index, as torch's argmax); the paper's agents select "the action with the highest Q-value
@@ -257,15 +258,7 @@ class DQNPolicy:
         if len(n_out) != 1:
             raise ValueError(f"the two networks have different output sizes {sorted(n_out)}")
         n_actions = n_out.pop()
-        if allowed_actions is None:
-            allowed = np.arange(n_actions)
-        else:
-            vals = [int(a) for a in allowed_actions]
-            allowed = np.array(sorted(set(vals)), dtype=np.intp)
-            if allowed.size == 0 or allowed.size != len(vals) or allowed[0] < 0 or \
-                    allowed[-1] >= n_actions:
-                raise ValueError(f"allowed_actions {vals} must be a non-empty set of distinct "
-                                 f"actions in [0, {n_actions - 1}]")
+        allowed = np.asarray(qnet.allowed_tuple(allowed_actions, n_actions), dtype=np.intp)
         self.allowed_actions: tuple[int, ...] = tuple(int(a) for a in allowed)
         # additive mask (0 allowed, -inf not), None when every action is allowed
         self._q_mask: np.ndarray | None = None
@@ -334,19 +327,11 @@ class DQNPolicy:
     def q_values(self, kind_index: int, obs: np.ndarray) -> np.ndarray:
         """Q(S, .) of type ``kind_index`` for raw observations ``obs (M, d_s)``.
 
-        The arithmetic of :func:`aamrepro.dqn.numpy_forward` (``x * obs_scale``, then
-        ``x @ W + b`` with ReLU between layers), restated here so that an evaluation worker
-        never imports torch (tests compare it with the torch module).
+        :func:`aamrepro.qnet.numpy_forward` (torch-free, so that an evaluation worker never
+        imports torch; tests compare it with the torch module).
         """
         ws, bs, scale = self.params[kind_index]
-        h = np.asarray(obs, dtype=np.float32) * scale
-        last = len(ws) - 1
-        for i, (w, b) in enumerate(zip(ws, bs)):
-            h = h @ w
-            h += b
-            if i < last:
-                np.maximum(h, 0.0, out=h)
-        return h
+        return qnet.numpy_forward(ws, bs, scale, obs)
 
     def act(self, obs: np.ndarray, kind: np.ndarray, active: np.ndarray,
             rng: np.random.Generator) -> np.ndarray:

@@ -66,6 +66,8 @@ import torch
 from torch import nn
 
 from aamrepro.config import DQNConfig
+from aamrepro.qnet import allowed_action_mask, greedy_actions, numpy_forward
+from aamrepro.qnet import allowed_tuple as _allowed_tuple
 
 __all__ = [
     "OBS_DIM",
@@ -85,38 +87,6 @@ __all__ = [
 
 #: d_s of SPEC §7 (7 self features + K = 3 neighbours x 7).
 OBS_DIM = 28
-
-
-def _allowed_tuple(allowed: Sequence[int] | np.ndarray | torch.Tensor | None,
-                   n_actions: int) -> tuple[int, ...]:
-    """The allowed set as a sorted tuple of distinct ints in [0, n_actions); None = all."""
-    if allowed is None:
-        return tuple(range(n_actions))
-    vals = [int(a) for a in np.asarray(allowed).reshape(-1)]
-    out = tuple(sorted(set(vals)))
-    if not out or len(out) != len(vals) or out[0] < 0 or out[-1] >= n_actions:
-        raise ValueError(f"allowed actions {vals} must be a non-empty set of distinct actions "
-                         f"in [0, {n_actions - 1}]")
-    return out
-
-
-def allowed_action_mask(allowed: Sequence[int] | None, n_actions: int = 14) -> np.ndarray:
-    """Boolean (n_actions,) mask of the allowed actions (``None`` = all allowed)."""
-    mask = np.zeros(n_actions, dtype=bool)
-    mask[list(_allowed_tuple(allowed, n_actions))] = True
-    return mask
-
-
-def greedy_actions(q: np.ndarray, allowed: Sequence[int] | None = None) -> np.ndarray:
-    """argmax over the last axis of ``q`` among the ``allowed`` actions (``None`` = all; ties
-    -> the lowest index, as np/torch argmax). Disallowed actions are never returned, whatever
-    their Q-value."""
-    q = np.asarray(q)
-    n = q.shape[-1]
-    allowed_t = _allowed_tuple(allowed, n)
-    if len(allowed_t) == n:
-        return np.argmax(q, axis=-1)
-    return np.argmax(np.where(allowed_action_mask(allowed_t, n), q, -np.inf), axis=-1)
 
 
 @contextlib.contextmanager
@@ -223,32 +193,6 @@ class QNetwork(nn.Module):
     @property
     def linears(self) -> list[nn.Linear]:
         return [m for m in self.net if isinstance(m, nn.Linear)]
-
-
-def numpy_forward(weights: Sequence[np.ndarray], biases: Sequence[np.ndarray],
-                  obs_scale: np.ndarray, obs: np.ndarray,
-                  allowed_actions: Sequence[int] | None = None) -> np.ndarray:
-    """The Q-network in numpy: ``weights[l]`` is (in, out) (``x @ W``), ReLU between layers.
-
-    A torch-free forward for tools that only evaluate; equals :class:`QNetwork` to float
-    tolerance. With ``allowed_actions`` (e.g. a loaded network's ``allowed_actions``), the
-    Q-values of the other actions are set to -inf, so an argmax never picks them; ``None`` (or
-    all actions) returns the plain Q-values. Set OPENBLAS_NUM_THREADS=1 before numpy is
-    imported when calling it in a loop: OpenBLAS otherwise threads even ~100 x 128 matmuls,
-    which is much slower on a busy CPU.
-    """
-    h = np.asarray(obs, dtype=np.float32) * obs_scale
-    last = len(weights) - 1
-    for i, (w, b) in enumerate(zip(weights, biases)):
-        h = h @ w
-        h += b
-        if i < last:
-            np.maximum(h, 0.0, out=h)
-    if allowed_actions is not None:
-        mask = allowed_action_mask(allowed_actions, h.shape[-1])
-        if not mask.all():
-            h[..., ~mask] = -np.inf
-    return h
 
 
 def _config_allowed(payload: dict[str, Any]) -> list[int] | None:

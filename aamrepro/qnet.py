@@ -1,0 +1,78 @@
+"""The Q-network's numpy side: forward pass, allowed-action sets and the greedy argmax.
+
+Torch-free on purpose: evaluation workers (:class:`aamrepro.baselines.DQNPolicy`) evaluate the
+trained networks with :func:`numpy_forward` and never import torch, while :mod:`aamrepro.dqn`
+(which trains them) re-exports these same functions. One forward pass, one allowed-set rule.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+__all__ = ["allowed_tuple", "allowed_action_mask", "greedy_actions", "numpy_forward"]
+
+
+def allowed_tuple(allowed: Sequence[int] | np.ndarray | Any | None,
+                  n_actions: int) -> tuple[int, ...]:
+    """The allowed set as a sorted tuple of distinct ints in [0, n_actions); None = all.
+
+    Raises ``ValueError`` naming the set and the allowed range for an empty set, a repeated
+    action or an action outside [0, n_actions - 1] (docs/deviations.md D13).
+    """
+    if allowed is None:
+        return tuple(range(n_actions))
+    vals = [int(a) for a in np.asarray(allowed).reshape(-1)]
+    out = tuple(sorted(set(vals)))
+    if not out or len(out) != len(vals) or out[0] < 0 or out[-1] >= n_actions:
+        raise ValueError(f"allowed actions {vals} must be a non-empty set of distinct actions "
+                         f"in [0, {n_actions - 1}]")
+    return out
+
+
+def allowed_action_mask(allowed: Sequence[int] | None, n_actions: int = 14) -> np.ndarray:
+    """Boolean (n_actions,) mask of the allowed actions (``None`` = all allowed)."""
+    mask = np.zeros(n_actions, dtype=bool)
+    mask[list(allowed_tuple(allowed, n_actions))] = True
+    return mask
+
+
+def greedy_actions(q: np.ndarray, allowed: Sequence[int] | None = None) -> np.ndarray:
+    """argmax over the last axis of ``q`` among the ``allowed`` actions (eq:greedy_action;
+    ``None`` = all; ties -> the lowest index, as np/torch argmax). Disallowed actions are never
+    returned, whatever their Q-value."""
+    q = np.asarray(q)
+    n = q.shape[-1]
+    allowed_t = allowed_tuple(allowed, n)
+    if len(allowed_t) == n:
+        return np.argmax(q, axis=-1)
+    return np.argmax(np.where(allowed_action_mask(allowed_t, n), q, -np.inf), axis=-1)
+
+
+def numpy_forward(weights: Sequence[np.ndarray], biases: Sequence[np.ndarray],
+                  obs_scale: np.ndarray, obs: np.ndarray,
+                  allowed_actions: Sequence[int] | None = None) -> np.ndarray:
+    """Q(S, .) of the MLP of tab:dqn_architecture: ``x = obs * obs_scale`` (SPEC §7 [A]), then
+    ``x @ W + b`` per layer (``weights[l]`` is (in, out)) with ReLU between layers.
+
+    Equals :class:`aamrepro.dqn.QNetwork` to float tolerance (tests compare them). With
+    ``allowed_actions`` (e.g. a loaded network's ``allowed_actions``), the Q-values of the
+    other actions are set to -inf, so an argmax never picks them; ``None`` (or all actions)
+    returns the plain Q-values. Set OPENBLAS_NUM_THREADS=1 before numpy is imported when
+    calling it in a loop: OpenBLAS otherwise threads even ~100 x 128 matmuls, which is much
+    slower on a busy CPU.
+    """
+    h = np.asarray(obs, dtype=np.float32) * obs_scale
+    last = len(weights) - 1
+    for i, (w, b) in enumerate(zip(weights, biases)):
+        h = h @ w
+        h += b
+        if i < last:
+            np.maximum(h, 0.0, out=h)
+    if allowed_actions is not None:
+        mask = allowed_action_mask(allowed_actions, h.shape[-1])
+        if not mask.all():
+            h[..., ~mask] = -np.inf
+    return h
