@@ -628,12 +628,20 @@ def write_tables(result: EvalResult, out_dir: str | Path) -> Path:
 
 
 def load_tables(out_dir: str | Path) -> EvalResult:
-    """Read a folder written by :func:`write_tables`."""
+    """Read a folder written by :func:`write_tables`.
+
+    Raises ``FileNotFoundError`` naming the folder and the missing files when any of the four
+    tables or ``meta.json`` is absent (:func:`write_tables` always writes all five, so a
+    partial folder is never read as an empty result).
+    """
     d = Path(out_dir)
-    tables = {}
-    for t in TABLES:
-        p = d / f"{t}.parquet"
-        tables[t] = pd.read_parquet(p) if p.exists() else _empty(t)
-    meta_p = d / "meta.json"
-    meta = json.loads(meta_p.read_text()) if meta_p.exists() else {}
+    names = [f"{t}.parquet" for t in TABLES] + ["meta.json"]
+    missing = [f for f in names if not (d / f).is_file()]
+    if missing:
+        raise FileNotFoundError(f"{d} holds no complete evaluation tables (missing "
+                                f"{', '.join(missing)}): run the evaluation first (notebook "
+                                "03_evaluate_grid, dvc stage 'evaluate', or `python -m "
+                                "aamrepro evaluate`)")
+    tables = {t: pd.read_parquet(d / f"{t}.parquet") for t in TABLES}
+    meta = json.loads((d / "meta.json").read_text())
     return EvalResult(**tables, meta=meta)

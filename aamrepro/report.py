@@ -1074,7 +1074,10 @@ def make_report(eval_dir: str | Path, cfg: Config | None = None, *,
     others = [load_tables(d) for d in other_dirs]
     abl = []
     for a in ablations:
-        tables = load_tables(a["eval_dir"])
+        try:
+            tables = load_tables(a["eval_dir"])
+        except FileNotFoundError as exc:
+            raise FileNotFoundError(f"ablation {a['name']}: {exc}") from None
         if len(tables.scenarios) == 0:
             raise FileNotFoundError(f"ablation {a['name']}: {a['eval_dir']} holds no "
                                     "evaluation tables (scenarios.parquet)")

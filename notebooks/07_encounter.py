@@ -45,8 +45,6 @@ from aamrepro.evaluate import load_tables
 from aamrepro.pipeline import notebook_config
 
 cfg, pipeline = notebook_config(params_file, overrides, ablation)
-if not (Path(eval_dir) / "scenarios.parquet").is_file():
-    raise FileNotFoundError(f"{eval_dir} holds no evaluation tables: run 03_evaluate_grid first")
 res = load_tables(eval_dir)
 out, figures = Path(analysis_dir), Path(figures_dir)
 pset = analysis.pareto_set(pd.read_csv(out / "pareto.csv"))

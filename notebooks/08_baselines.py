@@ -47,8 +47,6 @@ from aamrepro.pipeline import notebook_config
 
 cfg, pipeline = notebook_config(params_file, overrides)
 root, train = Path(baselines_dir), Path(train_dir)
-if not (Path(eval_dir) / "scenarios.parquet").is_file():
-    raise FileNotFoundError(f"{eval_dir} holds no evaluation tables: run 03_evaluate_grid first")
 runs = {"dqn": load_tables(eval_dir)}
 for name in [b.strip() for b in baselines.split(",") if b.strip()]:
     runs[name] = evaluate(make_policy(name, cfg.env), cfg, record_steps=None, progress=progress,

@@ -154,6 +154,16 @@ def test_write_and_load_atomic(tmp_path: Path, cfg: Config) -> None:
     assert len(back.steps) == 0
 
 
+def test_load_tables_names_missing_files(tmp_path: Path, cfg: Config) -> None:
+    with pytest.raises(FileNotFoundError, match=r"missing scenarios\.parquet, .*meta\.json"):
+        load_tables(tmp_path / "nowhere")
+    evaluate(MaintainPolicy(), cfg, surveillance="ideal", record_steps=None, progress=False,
+             out_dir=tmp_path / "run")
+    (tmp_path / "run" / "events.parquet").unlink()  # a partial folder is never read as empty
+    with pytest.raises(FileNotFoundError, match=r"missing events\.parquet\)"):
+        load_tables(tmp_path / "run")
+
+
 def test_seeds_and_grid() -> None:
     grid = grid_scenarios(EvalConfig())
     assert len(grid) == 90 and grid[0] == Scenario(0, 4, 150.0) and grid[-1].n_agents == 24
