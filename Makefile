@@ -32,8 +32,8 @@ $(STAMP): pyproject.toml constraints.txt
 reproduce: venv
 	$(BIN)/dvc repro
 
-# The exact fast-profile command (dvc repro with the fast params) is filled in by the
-# pipeline engineer inside scripts/fast_profile.sh.
+# The pipeline at small size (params-fast.yaml laid over params.yaml) in a scratch copy;
+# outputs land in runs/fast/ (see scripts/fast_profile.sh).
 reproduce-fast: venv
 	bash scripts/fast_profile.sh
 

@@ -120,21 +120,35 @@ def test_resolver_separates_scripted_head_on(sim: Simulator, kind: int) -> None:
         assert d_maintain < 100.0  # maintain-only flies (nearly) through each other
 
 
-def test_dqn_policy_matches_torch_network_and_files(tmp_path, sim: Simulator) -> None:  # noqa: ANN001
+def random_networks(tmp_path, prefix: str, sim: Simulator, seed: int,  # noqa: ANN001
+                    allowed_actions: tuple[int, ...] | None = None,
+                    bias_boost: dict[int, float] | None = None) -> dict:
+    """UAV and eVTOL QNetworks with U(-0.5, 0.5) weights from ``seed`` (plus ``bias_boost``
+    added to output biases), saved as ``{prefix}_0.pt`` / ``{prefix}_1.pt`` in tmp_path."""
     import torch
 
     from aamrepro import dqn
-    from aamrepro.baselines import DQNPolicy
 
-    gen = torch.Generator().manual_seed(3)
+    gen = torch.Generator().manual_seed(seed)
     nets = {}
     for k in (UAV, EVTOL):
-        net = dqn.QNetwork(sim.obs_scale(k))
+        net = dqn.QNetwork(sim.obs_scale(k), allowed_actions=allowed_actions)
         with torch.no_grad():
             for p in net.parameters():
                 p.copy_(torch.rand(p.shape, generator=gen) - 0.5)
+            for a, by in (bias_boost or {}).items():
+                net.linears[-1].bias[a] += by
         nets[k] = net.eval()
-        dqn.save_policy(tmp_path / f"policy_{k}.pt", net)
+        dqn.save_policy(tmp_path / f"{prefix}_{k}.pt", net)
+    return nets
+
+
+def test_dqn_policy_matches_torch_network_and_files(tmp_path, sim: Simulator) -> None:  # noqa: ANN001
+    import torch
+
+    from aamrepro.baselines import DQNPolicy
+
+    nets = random_networks(tmp_path, "policy", sim, seed=3)
     rng = np.random.default_rng(0)
     state = sim.reset(rng, np.full(4, 3), np.full(4, 3), 200.0)
     obs = sim.observe(state, rng).obs
@@ -155,23 +169,14 @@ def test_dqn_policy_matches_torch_network_and_files(tmp_path, sim: Simulator) ->
 
 
 def test_dqn_policy_respects_the_saved_allowed_actions(tmp_path, sim: Simulator) -> None:  # noqa: ANN001
-    import torch
 
     from aamrepro import dqn
     from aamrepro.baselines import DQNPolicy
 
     no_landing = tuple(a for a in range(14) if a not in (4, 5))
-    gen = torch.Generator().manual_seed(4)
-    nets = {}
-    for k in (UAV, EVTOL):
-        net = dqn.QNetwork(sim.obs_scale(k), allowed_actions=no_landing)
-        with torch.no_grad():
-            for p in net.parameters():
-                p.copy_(torch.rand(p.shape, generator=gen) - 0.5)
-            net.linears[-1].bias[4] += 1e6  # a landing has the highest Q for every input
-            net.linears[-1].bias[11] += 1e5  # the best allowed action
-        nets[k] = net.eval()
-        dqn.save_policy(tmp_path / f"nl_{k}.pt", net)
+    # a landing has the highest Q for every input, 11 the best allowed action
+    nets = random_networks(tmp_path, "nl", sim, seed=4, allowed_actions=no_landing,
+                           bias_boost={4: 1e6, 11: 1e5})
     rng = np.random.default_rng(0)
     state = sim.reset(rng, np.full(3, 3), np.full(3, 2), 200.0)
     obs = sim.observe(state, rng).obs

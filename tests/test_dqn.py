@@ -179,22 +179,28 @@ def test_buffer_samples_only_filled_part() -> None:
 
 
 # ------------------------------------------------------------------------ targets
-def test_terminal_and_bootstrap_targets_hand_checked() -> None:
-    """y = r + gamma max_a' Q(S', a'; theta^-) (eq:dqn_training_target), y = r when terminal
-    (eq:terminal_target); a horizon-truncated transition is stored non-terminal, bootstraps."""
-    lrn = make_learner(batch_size=4)
-    # target network = constant output c: zero weights, last bias c -> max_a' Q' = 2.5
-    c = torch.linspace(-1.0, 2.5, N_ACT)
+def step_with_constant_target(lrn: DQNLearner, c: torch.Tensor) -> None:
+    """One step of both policies on the same 4-transition batch (rewards 1, -2, 0.5, 3; rows
+    0 and 3 terminal) against target networks whose output is the constant vector ``c``."""
     lrn.target.zero_()
     for k in range(2):
         lrn.b[-1][2 + k, 0].copy_(c)
     rng = np.random.default_rng(0)
     obs = rng.standard_normal((4, OBS_DIM)).astype(np.float32)
     reward = np.array([1.0, -2.0, 0.5, 3.0], np.float32)
-    terminal = np.array([True, False, False, True])  # row 2: truncated at T -> False
+    terminal = np.array([True, False, False, True])
     for k in range(2):
         lrn.set_batch(k, obs, np.array([0, 3, 13, 7]), reward, obs, terminal)
     lrn.step((0, 1))
+
+
+def test_terminal_and_bootstrap_targets_hand_checked() -> None:
+    """y = r + gamma max_a' Q(S', a'; theta^-) (eq:dqn_training_target), y = r when terminal
+    (eq:terminal_target); a horizon-truncated transition is stored non-terminal, bootstraps."""
+    lrn = make_learner(batch_size=4)
+    # target network = constant output c: zero weights, last bias c -> max_a' Q' = 2.5;
+    # rows 0 and 3 terminal, row 2 truncated at T -> stored non-terminal
+    step_with_constant_target(lrn, torch.linspace(-1.0, 2.5, N_ACT))
     expected = np.array([1.0, -2.0 + 0.99 * 2.5, 0.5 + 0.99 * 2.5, 3.0], np.float32)
     np.testing.assert_allclose(lrn._y.numpy()[:, :, 0], [expected, expected], rtol=1e-6)
 
@@ -518,16 +524,7 @@ def test_target_max_is_over_the_allowed_actions() -> None:
     lrn = make_learner(batch_size=4, allowed_actions=NO_LANDING)
     c = torch.linspace(-1.0, 2.5, N_ACT)
     c[4], c[5] = 10.0, 9.0  # the largest target values belong to disallowed actions
-    lrn.target.zero_()
-    for k in range(2):
-        lrn.b[-1][2 + k, 0].copy_(c)
-    rng = np.random.default_rng(0)
-    obs = rng.standard_normal((4, OBS_DIM)).astype(np.float32)
-    reward = np.array([1.0, -2.0, 0.5, 3.0], np.float32)
-    terminal = np.array([True, False, False, True])
-    for k in range(2):
-        lrn.set_batch(k, obs, np.array([0, 3, 13, 7]), reward, obs, terminal)
-    lrn.step((0, 1))
+    step_with_constant_target(lrn, c)
     expected = np.array([1.0, -2.0 + 0.99 * 2.5, 0.5 + 0.99 * 2.5, 3.0], np.float32)
     np.testing.assert_allclose(lrn._y.numpy()[:, :, 0], [expected, expected], rtol=1e-6)
 
