@@ -16,7 +16,7 @@ help:
 	@echo "make reproduce       full pipeline (dvc repro): train, evaluate, figures, report"
 	@echo "make reproduce-fast  the fast profile of the pipeline (scripts/fast_profile.sh)"
 	@echo "make test            the test suite (pytest, including the notebook check)"
-	@echo "make lint            ruff check aamrepro tests benchmarks"
+	@echo "make lint            ruff check aamrepro tests benchmarks notebooks scripts"
 	@echo "make bench           run every benchmarks/bench_*.py"
 	@echo "make clean           remove caches and build artefacts (keeps .venv and runs/)"
 
@@ -41,7 +41,7 @@ test: venv
 	$(BIN)/python -m pytest -q
 
 lint: venv
-	$(BIN)/ruff check $(wildcard aamrepro tests benchmarks)
+	$(BIN)/ruff check $(wildcard aamrepro tests benchmarks notebooks scripts)
 
 bench: venv
 	@set -e; found=0; \

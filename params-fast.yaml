@@ -1,5 +1,5 @@
 # The fast profile: values laid over params.yaml (a deep merge; keys not named here keep their
-# params.yaml value) so that the whole pipeline runs in about two minutes on a 2-core laptop.
+# params.yaml value) so that the whole pipeline runs in about three minutes on a 2-core laptop.
 # Used by scripts/fast_profile.sh (`make reproduce-fast`) and by tests/test_pipeline.py.
 # The numbers it produces check the machinery; they are not for comparing with the paper.
 train:

@@ -24,7 +24,10 @@ import numpy as np
 
 from aamrepro import qnet
 from aamrepro.actions import MAINTAIN, N_ACTIONS, TURN_LEFT, TURN_RIGHT, VERTICAL
-from aamrepro.config import EnvConfig
+from aamrepro.config import DQNConfig, EnvConfig
+from aamrepro.core import EVTOL, UAV, Simulator
+from aamrepro.corridor import Corridor
+from aamrepro.dynamics import KinematicParams
 
 __all__ = [
     "Policy",
@@ -35,8 +38,6 @@ __all__ = [
     "make_policy",
     "BASELINES",
 ]
-
-UAV, EVTOL = 0, 1  # type indices of aamrepro.core (kept local: no simulator import needed)
 
 
 @runtime_checkable
@@ -118,8 +119,6 @@ class GeometricResolver:
     def __init__(self, env: EnvConfig | None = None, lookahead_s: float = 20.0,
                  threshold_m: float | None = None, t_min_s: float | None = None,
                  recover: bool = True, axis_d: np.ndarray | None = None) -> None:
-        from aamrepro.dynamics import KinematicParams
-
         self.env = env if env is not None else EnvConfig()
         if lookahead_s <= 0:
             raise ValueError(f"lookahead_s = {lookahead_s} must be > 0")
@@ -141,8 +140,6 @@ class GeometricResolver:
 
     @staticmethod
     def _corridor_axis(env: EnvConfig) -> np.ndarray:
-        from aamrepro.corridor import Corridor
-
         return Corridor.from_config(env).axis_d
 
     def resolution(self, obs: np.ndarray, active: np.ndarray
@@ -205,7 +202,7 @@ class GeometricResolver:
         # finite (their action is ignored anyway).
         v[np.sqrt((v * v).sum(-1)) < 1e-9] = (0.0, 1.0, 0.0)
         speed = np.sqrt((v * v).sum(-1))
-        theta = dynamics.turn_rate(speed, kp.tan_bank[kind], kp.g) * kp.dt
+        theta = dynamics.turn_rate(speed, kp.tan_bank[kind], kp.g[kind]) * kp.dt
         cands = [v, dynamics.turn(v, theta), dynamics.turn(v, -theta),
                  dynamics.vertical_maneuver(v, kp.gamma_step[kind], kp.gamma_max[kind])]
         out = np.stack(cands, axis=-2)  # (B, N, 4, 3)
@@ -235,12 +232,12 @@ class DQNPolicy:
     Holds, per type index, the layer weights ``(in, out)``, biases and the fixed input scaling
     ``obs_scale`` (SPEC §7 [A]) of a :class:`aamrepro.dqn.QNetwork`, and evaluates the network
     with :func:`aamrepro.qnet.numpy_forward` (equal to the torch module to float tolerance, and
-    several times cheaper for these small batches; it also keeps torch out of the evaluation
-    worker processes). Greedy: ``argmax_a Q`` over ``allowed_actions`` (ties -> the lowest
-    index, as torch's argmax); the paper's agents select "the action with the highest Q-value
-    among the allowed actions". ``allowed_actions`` (default all 14) is the set saved with the
-    policies (``dqn.allowed_actions``, docs/deviations.md D13); both types use the same set.
-    No exploration, no learning.
+    cheaper than calling the torch module for these small batches; it also keeps torch out of
+    the evaluation worker processes). Greedy: ``argmax_a Q`` over ``allowed_actions`` (ties ->
+    the lowest index, as torch's argmax); the paper's agents select "the action with the
+    highest Q-value among the allowed actions". ``allowed_actions`` (default all 14) is the set
+    saved with the policies (``dqn.allowed_actions``, docs/deviations.md D13); both types use
+    the same set. No exploration, no learning.
     """
 
     name = "dqn"
@@ -258,13 +255,9 @@ class DQNPolicy:
         if len(n_out) != 1:
             raise ValueError(f"the two networks have different output sizes {sorted(n_out)}")
         n_actions = n_out.pop()
-        allowed = np.asarray(qnet.allowed_tuple(allowed_actions, n_actions), dtype=np.intp)
-        self.allowed_actions: tuple[int, ...] = tuple(int(a) for a in allowed)
+        self.allowed_actions: tuple[int, ...] = qnet.allowed_tuple(allowed_actions, n_actions)
         # additive mask (0 allowed, -inf not), None when every action is allowed
-        self._q_mask: np.ndarray | None = None
-        if allowed.size != n_actions:
-            self._q_mask = np.full(n_actions, -np.inf, dtype=np.float32)
-            self._q_mask[allowed] = 0.0
+        self._q_mask = qnet.additive_mask(self.allowed_actions, n_actions)
 
     @staticmethod
     def _from_network(net: Any) -> tuple[list[np.ndarray], list[np.ndarray], np.ndarray]:
@@ -277,10 +270,8 @@ class DQNPolicy:
     def from_networks(cls, uav_net: Any, evtol_net: Any, name: str = "dqn") -> DQNPolicy:
         """From two :class:`aamrepro.dqn.QNetwork` modules (their obs_scale and
         ``allowed_actions`` included; the two must allow the same actions)."""
-        sets = [getattr(net, "allowed_actions", None) for net in (uav_net, evtol_net)]
-        sets = [None if a is None else tuple(sorted(int(x) for x in a)) for a in sets]
-        n_out = [net.linears[-1].out_features for net in (uav_net, evtol_net)]
-        full = [tuple(range(n)) if a is None else a for a, n in zip(sets, n_out)]
+        full = [qnet.allowed_tuple(getattr(net, "allowed_actions", None),
+                                   net.linears[-1].out_features) for net in (uav_net, evtol_net)]
         if full[0] != full[1]:
             raise ValueError(f"the UAV policy allows actions {list(full[0])} but the eVTOL "
                              f"policy allows {list(full[1])}; both must be trained with the "
@@ -307,9 +298,6 @@ class DQNPolicy:
         """Untrained networks of the paper's architecture (28 -> 128 -> 128 -> 14), initialised
         like ``nn.Linear`` (U(-1/sqrt(fan_in), 1/sqrt(fan_in))) from an explicit Generator;
         for benchmarks and tests."""
-        from aamrepro.config import DQNConfig
-        from aamrepro.core import Simulator
-
         sim = Simulator(env if env is not None else EnvConfig())
         cfg = DQNConfig()
         rng = np.random.default_rng(seed)

@@ -48,12 +48,13 @@ def _out_dir(value: str) -> Path:
     return out
 
 
-def _replace_train(cfg: Config, **changes: Any) -> Config:
-    """``cfg`` with ``train`` fields replaced (``None`` = keep); validation names the field."""
+def _replace_section(cfg: Config, section: str, **changes: Any) -> Config:
+    """``cfg`` with fields of ``section`` replaced (``None`` = keep); validation names the
+    field."""
     changes = {k: v for k, v in changes.items() if v is not None}
     if not changes:
         return cfg
-    return cfg.replace(train=cfg.train.replace(**changes))
+    return cfg.replace(**{section: getattr(cfg, section).replace(**changes)})
 
 
 # --------------------------------------------------------------------------------------------
@@ -106,7 +107,7 @@ def run_train(args: argparse.Namespace) -> int:
 
     out = _out_dir(args.out)
     cfg = load_params(args.params, args.section)
-    cfg = _replace_train(cfg, episodes=args.episodes, seed=args.seed,
+    cfg = _replace_section(cfg, "train", episodes=args.episodes, seed=args.seed,
                          checkpoint_every=args.checkpoint_every,
                          parallel_episodes=args.parallel_episodes, torch_threads=args.threads)
     result = train(cfg, cfg.train.seed, out, resume=args.resume, progress=not args.no_progress)
@@ -194,10 +195,8 @@ def run_evaluate(args: argparse.Namespace) -> int:
 
     out = _out_dir(args.out)
     cfg = load_params(args.params, args.section)
-    changes = {k: v for k, v in (("episodes", args.episodes), ("seed", args.seed),
-                                 ("workers", args.workers)) if v is not None}
-    if changes:
-        cfg = cfg.replace(evaluate=cfg.evaluate.replace(**changes))
+    cfg = _replace_section(cfg, "evaluate", episodes=args.episodes, seed=args.seed,
+                           workers=args.workers)
     uav, evtol = args.uav, args.evtol
     if args.policy == "dqn":
         if args.train_dir is not None:
@@ -205,9 +204,6 @@ def run_evaluate(args: argparse.Namespace) -> int:
             evtol = evtol or str(Path(args.train_dir) / "policy_evtol.pt")
         if uav is None or evtol is None:
             raise InputError("--policy dqn needs --train-dir DIR or both --uav and --evtol")
-        for f in (uav, evtol):
-            if not Path(f).is_file():
-                raise InputError(f"policy file {f} does not exist (run 'train' first)")
     policy = make_policy(args.policy, cfg.env, uav_path=uav, evtol_path=evtol)
     rec: Any = args.record_steps.strip().lower()
     if rec == "none":
@@ -269,15 +265,11 @@ def add_report_command(sub: Any) -> None:
 
 
 def run_report(args: argparse.Namespace) -> int:
+    from aamrepro.pipeline import notebook_config
     from aamrepro.report import make_report
 
     cfg = load_params(args.params, args.section)
-    if not (Path(args.eval_dir) / "scenarios.parquet").is_file():
-        raise InputError(f"--eval {args.eval_dir} holds no scenarios.parquet (run 'evaluate')")
-    others = [Path(d) for d in args.others]
-    for d in others:
-        if not (d / "scenarios.parquet").is_file():
-            raise InputError(f"--others {d} holds no scenarios.parquet")
+    others = [Path(d) for d in args.others]  # make_report's load_tables names missing files
     if args.baselines_dir is not None:
         root = Path(args.baselines_dir)
         if not root.is_dir():
@@ -293,13 +285,12 @@ def run_report(args: argparse.Namespace) -> int:
         if len(spec) not in (2, 3):
             raise InputError(f"--ablation {' '.join(spec)}: give NAME EVAL_DIR [TRAIN_DIR]")
         name, eval_dir, *train = spec
-        if not (Path(eval_dir) / "scenarios.parquet").is_file():
-            raise InputError(f"--ablation {name}: {eval_dir} holds no scenarios.parquet")
         if train and not Path(train[0]).is_dir():
             raise InputError(f"--ablation {name}: {train[0]} is not a directory")
-        from aamrepro.pipeline import notebook_config
-
-        ab_cfg = notebook_config(args.params, None, name)[0] if args.params else cfg
+        # the ablation's block of the same params file (and section); without a file there is
+        # no block, and the ablation's tables are reported under the primary config
+        ab_cfg = (notebook_config(args.params, None, name, section=args.section)[0]
+                  if args.params else cfg)
         ablations.append({"name": name, "eval_dir": eval_dir, "cfg": ab_cfg,
                           **({"train_dir": train[0]} if train else {})})
     dev = args.deviations if Path(args.deviations).is_file() else None

@@ -66,7 +66,7 @@ import torch
 from torch import nn
 
 from aamrepro.config import DQNConfig
-from aamrepro.qnet import allowed_action_mask, greedy_actions, numpy_forward
+from aamrepro.qnet import additive_mask, allowed_action_mask, greedy_actions, numpy_forward
 from aamrepro.qnet import allowed_tuple as _allowed_tuple
 
 __all__ = [
@@ -364,8 +364,7 @@ class DQNLearner:
     ``self.target`` are the two halves. Per layer l, ``self.w[l]`` (2K, in, out) and
     ``self.b[l]`` (2K, 1, out) are views into it, so *one* ``baddbmm`` per layer evaluates the
     online networks on S and the target networks on S' of every policy at once. Action
-    selection reads the online rows through views, so it always sees the current weights;
-    ``np_weights`` / ``np_biases`` are the same memory seen from numpy (:func:`numpy_forward`).
+    selection reads the online rows through views, so it always sees the current weights.
 
     One :meth:`update` is one gradient step for every policy whose buffer holds at least
     ``cfg.learning_starts`` transitions; the others are untouched (weights and Adam state).
@@ -403,8 +402,6 @@ class DQNLearner:
                 self.w[i][row].copy_(w)
                 self.b[i][row, 0].copy_(b)
         self.sync_target()
-        self.np_weights = [w.numpy()[:k] for w in self.w]
-        self.np_biases = [b.numpy()[:k, 0, :] for b in self.b]
         self.obs_scales = scales.copy()
         self._scale_t = torch.from_numpy(self.obs_scales)  # shares obs_scales' memory
         self._scale2 = np.concatenate([scales, scales])[:, None, :]  # for S (online) and S'
@@ -462,12 +459,8 @@ class DQNLearner:
         key = tuple(self.cfg.allowed_actions)
         if key != self._mask_key:
             allowed = np.asarray(_allowed_tuple(key, self.cfg.n_actions), dtype=np.int64)
-            if len(allowed) == self.cfg.n_actions:
-                np_mask, t_mask = None, None
-            else:
-                np_mask = np.full(self.cfg.n_actions, -np.inf, dtype=np.float32)
-                np_mask[allowed] = 0.0
-                t_mask = torch.from_numpy(np_mask.copy()).view(1, 1, -1)
+            np_mask = additive_mask(key, self.cfg.n_actions)
+            t_mask = None if np_mask is None else torch.from_numpy(np_mask.copy()).view(1, 1, -1)
             self._mask_cache = (allowed, np_mask, t_mask)
             self._mask_key = key
         return self._mask_cache
@@ -649,15 +642,6 @@ class DQNLearner:
                 lin.weight.copy_(w[k].t())
                 lin.bias.copy_(b[k, 0])
         return net
-
-    def load_policy_weights(self, k: int, net: QNetwork, target: bool = True) -> None:
-        """Copy a :class:`QNetwork`'s weights into row k (and into its target if asked)."""
-        with torch.no_grad():
-            for i, lin in enumerate(net.linears):
-                self.w[i][k].copy_(lin.weight.t())
-                self.b[i][k, 0].copy_(lin.bias)
-            if target:
-                self.target[k].copy_(self.params[k])
 
     def state_dict(self) -> dict[str, Any]:
         return {"params": self.params.clone(), "target": self.target.clone(),

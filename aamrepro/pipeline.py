@@ -25,7 +25,8 @@ CONFIG_SECTIONS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(Conf
 
 def notebook_config(params_file: str | Path | None = None,
                     overrides: Mapping[str, Any] | str | None = None,
-                    ablation: str | None = None) -> tuple[Config, dict[str, Any]]:
+                    ablation: str | None = None,
+                    section: str | None = None) -> tuple[Config, dict[str, Any]]:
     """The :class:`~aamrepro.config.Config` and the ``pipeline:`` section a notebook runs with.
 
     ``params_file`` is a ``params.yaml`` (config sections ``env``, ``dqn``, ``train``,
@@ -36,14 +37,15 @@ def notebook_config(params_file: str | Path | None = None,
     only the ablation's stages depend on them (:func:`ablation_overrides`). ``overrides`` is
     a nested mapping (or its YAML text) laid over both, for example
     ``{"train": {"episodes": 3}}``. Unknown config keys raise
-    :class:`~aamrepro.config.ConfigError` naming the key and the allowed ones.
+    :class:`~aamrepro.config.ConfigError` naming the key and the allowed ones. ``section``
+    reads everything under that top-level key of the file instead (as ``load_config``).
     """
     import yaml
 
     if isinstance(overrides, str):
         overrides = yaml.safe_load(overrides) or {}
     path = params_file or None
-    raw = read_params(path) if path is not None else {}
+    raw = read_params(path, section) if path is not None else {}
     pipeline = dict(raw.get("pipeline") or {})
     if overrides and isinstance(overrides, Mapping):
         pipeline.update(overrides.get("pipeline") or {})
@@ -52,7 +54,7 @@ def notebook_config(params_file: str | Path | None = None,
         if overrides and isinstance(overrides, Mapping):
             extra = merge_params(extra, overrides)
         overrides = extra
-    return load_config(path, overrides=overrides), pipeline
+    return load_config(path, section, overrides=overrides), pipeline
 
 
 def ablation_overrides(pipeline: Mapping[str, Any], name: str) -> dict[str, Any]:

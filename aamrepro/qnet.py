@@ -12,7 +12,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["allowed_tuple", "allowed_action_mask", "greedy_actions", "numpy_forward"]
+__all__ = ["allowed_tuple", "allowed_action_mask", "additive_mask", "greedy_actions",
+           "numpy_forward"]
 
 
 def allowed_tuple(allowed: Sequence[int] | np.ndarray | Any | None,
@@ -39,6 +40,16 @@ def allowed_action_mask(allowed: Sequence[int] | None, n_actions: int = 14) -> n
     return mask
 
 
+def additive_mask(allowed: Sequence[int] | None, n_actions: int = 14) -> np.ndarray | None:
+    """float32 (n_actions,) mask to add to Q-values: 0 where allowed, -inf elsewhere, so that an
+    argmax never picks a disallowed action; ``None`` when every action is allowed (no mask, the
+    unmasked code path of D13)."""
+    mask = allowed_action_mask(allowed, n_actions)
+    if mask.all():
+        return None
+    return np.where(mask, np.float32(0.0), np.float32(-np.inf)).astype(np.float32)
+
+
 def greedy_actions(q: np.ndarray, allowed: Sequence[int] | None = None) -> np.ndarray:
     """argmax over the last axis of ``q`` among the ``allowed`` actions (eq:greedy_action;
     ``None`` = all; ties -> the lowest index, as np/torch argmax). Disallowed actions are never
@@ -60,9 +71,8 @@ def numpy_forward(weights: Sequence[np.ndarray], biases: Sequence[np.ndarray],
     Equals :class:`aamrepro.dqn.QNetwork` to float tolerance (tests compare them). With
     ``allowed_actions`` (e.g. a loaded network's ``allowed_actions``), the Q-values of the
     other actions are set to -inf, so an argmax never picks them; ``None`` (or all actions)
-    returns the plain Q-values. Set OPENBLAS_NUM_THREADS=1 before numpy is imported when
-    calling it in a loop: OpenBLAS otherwise threads even ~100 x 128 matmuls, which is much
-    slower on a busy CPU.
+    returns the plain Q-values. (``import aamrepro`` sets OPENBLAS_NUM_THREADS=1 unless it is
+    set: OpenBLAS would otherwise thread even ~100 x 128 matmuls, much slower on a busy CPU.)
     """
     h = np.asarray(obs, dtype=np.float32) * obs_scale
     last = len(weights) - 1
@@ -71,8 +81,7 @@ def numpy_forward(weights: Sequence[np.ndarray], biases: Sequence[np.ndarray],
         h += b
         if i < last:
             np.maximum(h, 0.0, out=h)
-    if allowed_actions is not None:
-        mask = allowed_action_mask(allowed_actions, h.shape[-1])
-        if not mask.all():
-            h[..., ~mask] = -np.inf
+    mask = None if allowed_actions is None else additive_mask(allowed_actions, h.shape[-1])
+    if mask is not None:
+        h += mask
     return h

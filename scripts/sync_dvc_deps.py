@@ -5,8 +5,9 @@
 
 A stage's deps must include every aamrepro module its notebook loads (transitively), so that
 changing one re-runs the stage (tests/test_pipeline.py checks this). Only the
-``aamrepro/...`` entries of each ``deps:`` list are rewritten; notebooks, scripts, data and
-docs entries are kept as they are, in place.
+``aamrepro/...`` entries of each ``deps:`` list are rewritten; the list is written back as
+the other entries (notebooks, scripts), then the modules, then the ``data/`` and ``docs/``
+entries.
 """
 
 from __future__ import annotations

@@ -151,7 +151,8 @@ def test_bad_actions() -> None:
     with pytest.raises(ValueError, match="no action for live agent.*evtol_1"):
         env.step(missing)
     # numpy integers (what Discrete.sample gives) and 0-d integer arrays are accepted
-    env.step({**good, "uav_0": np.int64(6), "uav_1": np.array(7)})
+    _, _, _, _, infos = env.step({**good, "uav_0": np.int64(6), "uav_1": np.array(7)})
+    assert infos["uav_0"]["action"] == 6 and infos["uav_1"]["action"] == 7
     with pytest.raises(RuntimeError, match="reset"):
         make_env(1, 1).step({"evtol_0": 0, "uav_0": 0})
 

@@ -50,11 +50,19 @@ def test_tables_have_exactly_the_documented_columns(result) -> None:  # noqa: AN
 
 
 def test_documented_columns_appear_in_architecture_doc() -> None:
+    """Every column of each table is named in that table's own entry of the doc (the scenario
+    keys in the line above the entries)."""
     doc = (ROOT / "docs" / "architecture.md").read_text()
-    named = set(re.findall(r"`([a-z_]+)`", doc))
+    section = doc[doc.index("## Result tables"):]
+    section = section[:section.index("\n## ", 1)]
+    keys = set(re.findall(r"`([a-z_]+)`", section.split("\n- ")[0]))
+    entries = {m.group(1): m.group(2) for m in
+               re.finditer(r"^- `(\w+)\.parquet`(.*?)(?=^- |\Z)", section, re.M | re.S)}
+    assert set(entries) == set(SCHEMAS)
     for table, cols in SCHEMAS.items():
+        named = keys | set(re.findall(r"`([a-z_]+)`", entries[table]))
         missing = [c for c in cols if c not in named]
-        assert not missing, f"{table}: {missing} not in docs/architecture.md"
+        assert not missing, f"{table}: {missing} not in its docs/architecture.md entry"
 
 
 def test_counts_are_consistent_across_tables(result) -> None:  # noqa: ANN001

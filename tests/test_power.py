@@ -208,6 +208,10 @@ def test_shapes_and_scalar_types() -> None:
 # PowerModel
 # --------------------------------------------------------------------------------------------
 MODEL = power.PowerModel(UAV, EVTOL)
+#: eq:power_action_selection written out per type (UAV 0, eVTOL 1) and action 0..13: 0 forward,
+#: 1 turn, 2 climb, 3 descent; the vertical maneuver climbs for the eVTOL (gamma step >= 0) and
+#: descends for the UAV under the default airframes; landings descend; speed changes fly forward
+EXPECTED_KIND = {0: [0, 1, 1, 3, 3, 3] + [0] * 8, 1: [0, 1, 1, 2, 3, 3] + [0] * 8}
 
 
 @pytest.mark.parametrize("kind", [0, 1], ids=NAMES)
@@ -223,8 +227,7 @@ def test_action_power_selects_equation(kind: int) -> None:
     for a in range(6, 14):
         want[a] = power.forward_power(af, v_h)
     np.testing.assert_allclose(got, [want[a] for a in actions], rtol=RTOL)
-    expected_kind = [0, 1, 1, 2 if kind == 1 else 3, 3, 3] + [0] * 8
-    assert MODEL.power_kind(np.full(14, kind), actions).tolist() == expected_kind
+    assert MODEL.power_kind(np.full(14, kind), actions).tolist() == EXPECTED_KIND[kind]
 
 
 def test_action_power_mixed_batch_shape() -> None:
@@ -291,6 +294,6 @@ def test_action_power_property(data: st.DataObject) -> None:
     assert np.all(np.isfinite(got)) and np.all(got > 0)
     fns = (power.forward_power, power.turn_power, power.climb_power, power.descent_power)
     for i in range(n):
-        pk = MODEL.power_kind(kind[i], action[i])
+        pk = EXPECTED_KIND[int(kind[i])][int(action[i])]  # not the model's own dispatch
         v = v_h[i] if pk in (power.FORWARD, power.TURN) else abs(v_z[i])
         assert got[i] == pytest.approx(fns[pk](afs[kind[i]], v), rel=RTOL)
