@@ -74,7 +74,6 @@ env:
     bank_angle_deg: 20.0
     gamma_max_deg: 10.0
     gamma_step_deg: -3.0
-    layer_z_m: 150.0
     mass_kg: 4.9
     n_rotors: 4
     rotor_radius_m: 0.2675
@@ -93,7 +92,6 @@ env:
     bank_angle_deg: 15.0
     gamma_max_deg: 15.0
     gamma_step_deg: 3.0
-    layer_z_m: 450.0
     mass_kg: 600.0
     n_rotors: 16
     rotor_radius_m: 0.8

@@ -43,6 +43,8 @@ __all__ = [
     "merge_params",
     "NON_CONFIG_KEYS",
     "validate",
+    "apply_surveillance",
+    "surveillance_preset",
     "describe",
     "PRESETS",
 ]
@@ -109,7 +111,6 @@ def _check_type(name: str, value: Any, tp: Any) -> Any:
     if tp is Any:
         return value
     if origin in (typing.Union, types.UnionType):
-        errors = []
         for arg in typing.get_args(tp):
             if arg is type(None):
                 if value is None:
@@ -117,8 +118,8 @@ def _check_type(name: str, value: Any, tp: Any) -> Any:
                 continue
             try:
                 return _check_type(name, value, arg)
-            except ConfigError as err:
-                errors.append(str(err))
+            except ConfigError:
+                pass
         raise ConfigError(f"{name} = {value!r} has the wrong type; expected {tp}")
     if origin is tuple:
         args = typing.get_args(tp)
@@ -234,8 +235,6 @@ class AirframeConfig(_Section):
     gamma_step_deg: float = param(-3.0, "signed flight-path increment of the vertical maneuver "
                                   "(deg): +3 climb (eVTOL), -3 descend (UAV)",
                                   "P eq:updated_gamma, tab:action_space", lo=-30.0, hi=30.0)
-    layer_z_m: float = param(150.0, "altitude of the layer centre (m)", "P §Airspace Corridor",
-                             lo=0.0)
     mass_kg: float = param(4.9, "mass m (kg), DJI M210-class quadrotor", "SPEC §6 [A]",
                            lo=0.0, lo_open=True)
     n_rotors: int = param(4, "number of rotors n", "SPEC §6 [A]", lo=1)
@@ -281,7 +280,7 @@ class AirframeConfig(_Section):
 UAV = AirframeConfig()
 EVTOL = AirframeConfig(
     name="evtol", nominal_speed_mps=26.0, bank_angle_deg=15.0, gamma_max_deg=15.0,
-    gamma_step_deg=3.0, layer_z_m=450.0, mass_kg=600.0, n_rotors=16, rotor_radius_m=0.8,
+    gamma_step_deg=3.0, mass_kg=600.0, n_rotors=16, rotor_radius_m=0.8,
     energy_max_j=61.2e6, s_fp_par_m2=0.0625, s_fp_perp_m2=0.125,
 )
 
@@ -627,6 +626,20 @@ def surveillance_preset(name: str) -> SurveillanceConfig:
     if name not in PRESETS:
         raise ConfigError(f"unknown surveillance preset {name!r}; allowed: {sorted(PRESETS)}")
     return PRESETS[name]
+
+
+def apply_surveillance(env: EnvConfig, name: str) -> EnvConfig:
+    """``env`` under surveillance preset ``name`` (decision D33).
+
+    ``paper`` returns ``env`` unchanged: its configured ``env.surveillance`` (whose defaults
+    are the degraded settings of SPEC §5) is kept. ``ideal`` returns ``env`` with
+    :data:`IDEAL_SURVEILLANCE` (no observation degradation).
+    """
+    if name not in PRESETS:
+        raise ConfigError(f"unknown surveillance preset {name!r}; allowed: {sorted(PRESETS)}")
+    if name == "ideal":
+        return env.replace(surveillance=IDEAL_SURVEILLANCE)
+    return env
 
 
 def validate(cfg: Any) -> Any:

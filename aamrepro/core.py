@@ -49,7 +49,7 @@ STATUS_NAMES: tuple[str, ...] = ("active", "valid_exit", "invalid_exit", "emerge
 
 def _build(cls, **fields):
     """An instance of the frozen dataclass ``cls`` from all of its fields, without the generated
-    ``__init__`` (which sets each field through ``object.__setattr__``: ~10 us for StepResult's 16
+    ``__init__`` (which sets each field through ``object.__setattr__``: ~10 us for StepResult's 14
     fields, a few percent of a small step). The instance is the same: frozen, compared and
     printed by its fields."""
     obj = object.__new__(cls)
@@ -151,10 +151,15 @@ class StepResult:
     alignment: np.ndarray  # (B, N) alpha
     acted: np.ndarray  # (B, N) bool, active at the start of the step
     done: np.ndarray  # (B, N) bool, left the flight during this step
-    terminal: np.ndarray  # (B, N) bool, y = r targets (every way of leaving is terminal)
     power: np.ndarray  # (B, N) W
     status: np.ndarray  # (B, N) new status
     truncated: bool  # the horizon T was reached
+
+    @property
+    def terminal(self) -> np.ndarray:
+        """(B, N) bool, the slots whose DQN target is y = r: the same array as ``done``, since
+        every way of leaving the flight is terminal (D20); reaching the horizon is not."""
+        return self.done
 
 
 class Simulator:
@@ -169,7 +174,6 @@ class Simulator:
         self.kp = dynamics.KinematicParams.from_config(self.cfg)
         self.power_model = PowerModel(self.cfg.uav, self.cfg.evtol)
         self.obs_dim = sensing.obs_dim(self.cfg.sensing)
-        self.e_max = np.array([self.cfg.uav.energy_max_j, self.cfg.evtol.energy_max_j])
         self._consts: _AgentConsts | None = None
         self._sep: _SepConsts | None = None
         cor = self.corridor
@@ -443,7 +447,7 @@ class Simulator:
             los_pair=los_pair.reshape(bnn).transpose(1, 0, 2),
             collision_pair=col.reshape(bnn).transpose(1, 0, 2), distance=new.dist,
             in_lane=in_lane.reshape(bn), out_of_corridor=ooc.reshape(bn),
-            alignment=alpha.reshape(bn), acted=acted.reshape(bn), done=done, terminal=done,
+            alignment=alpha.reshape(bn), acted=acted.reshape(bn), done=done,
             power=power.reshape(bn), status=status, truncated=t >= self.cfg.horizon,
         )
         return new, res

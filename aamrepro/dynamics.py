@@ -48,7 +48,7 @@ class KinematicParams:
     v_min: np.ndarray  # speed bounds (m/s), SPEC §4 [A]
     v_max: np.ndarray
     speed_factor: np.ndarray  # (14,) 1 + alpha_a, 1 for non-speed actions, eq:speed_control_rates
-    g: float
+    g: np.ndarray  # gravitational acceleration (m/s^2) of each type's airframe, eq:speed_turn_rate
     dt: float
 
     def gather(self, kind: np.ndarray) -> KinematicParams:
@@ -58,7 +58,7 @@ class KinematicParams:
         return KinematicParams(v0=self.v0[k], tan_bank=self.tan_bank[k],
                                gamma_max=self.gamma_max[k], gamma_step=self.gamma_step[k],
                                v_min=self.v_min[k], v_max=self.v_max[k],
-                               speed_factor=self.speed_factor, g=self.g, dt=self.dt)
+                               speed_factor=self.speed_factor, g=self.g[k], dt=self.dt)
 
     @classmethod
     def from_config(cls, cfg: EnvConfig) -> KinematicParams:
@@ -74,7 +74,7 @@ class KinematicParams:
             v_min=cfg.dynamics.speed_min_factor * v0,
             v_max=cfg.dynamics.speed_max_factor * v0,
             speed_factor=factor,
-            g=cfg.uav.gravity,
+            g=np.array([a.gravity for a in afs]),
             dt=cfg.dynamics.dt_s,
         )
 
@@ -84,7 +84,7 @@ def _norm(v: np.ndarray) -> np.ndarray:
     return np.sqrt(x * x + y * y + z * z)
 
 
-def turn_rate(speed: np.ndarray, tan_bank: np.ndarray, g: float) -> np.ndarray:
+def turn_rate(speed: np.ndarray, tan_bank: np.ndarray, g: float | np.ndarray) -> np.ndarray:
     """eq:speed_turn_rate: omega = g tan(phi) / V (rad/s)."""
     return g * tan_bank / speed
 
@@ -212,7 +212,7 @@ def apply_actions_t(vel_t: np.ndarray, actions: np.ndarray, kp: KinematicParams,
     if g.count(TURN_LEFT, TURN_RIGHT + 1):
         it = g.members(TURN_LEFT, TURN_RIGHT + 1)  # left turns first, then right turns
         vt = vel_t[:, it]
-        theta = turn_rate(_norm_t(vt), kp.tan_bank[it], kp.g) * kp.dt
+        theta = turn_rate(_norm_t(vt), kp.tan_bank[it], kp.g[it]) * kp.dt
         n_left = g.counts[TURN_LEFT]
         np.negative(theta[n_left:], out=theta[n_left:])  # eq:turn_velocity: left +, right -
         c, s = np.cos(theta), np.sin(theta)
@@ -247,8 +247,8 @@ def apply_actions(vel: np.ndarray, actions: np.ndarray, kind: np.ndarray | None,
     shape = vel.shape
     m = int(np.prod(shape[:-1], dtype=np.int64))
     flat = [np.broadcast_to(np.asarray(f), shape[:-1]).reshape(m)
-            for f in (kp.v0, kp.tan_bank, kp.gamma_max, kp.gamma_step, kp.v_min, kp.v_max)]
-    kpf = KinematicParams(*flat, speed_factor=kp.speed_factor, g=kp.g, dt=kp.dt)
+            for f in (kp.v0, kp.tan_bank, kp.gamma_max, kp.gamma_step, kp.v_min, kp.v_max, kp.g)]
+    kpf = KinematicParams(*flat[:6], speed_factor=kp.speed_factor, g=flat[6], dt=kp.dt)
     a = np.broadcast_to(actions, shape[:-1]).reshape(m)
     out = apply_actions_t(vel.reshape(m, 3).T, a, kpf)
     return np.ascontiguousarray(out.T).reshape(shape)

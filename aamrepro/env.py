@@ -32,7 +32,7 @@ from pettingzoo import ParallelEnv
 
 from aamrepro import safety
 from aamrepro.actions import ACTION_NAMES, N_ACTIONS
-from aamrepro.config import Config, ConfigError, EnvConfig, surveillance_preset
+from aamrepro.config import Config, ConfigError, EnvConfig, apply_surveillance
 from aamrepro.core import ACTIVE, EVTOL, STATUS_NAMES, TYPE_NAMES, UAV, SimState, Simulator
 from aamrepro.corridor import LANE_NAMES
 from aamrepro.reward import alignment
@@ -157,8 +157,7 @@ class CorridorParallelEnv(ParallelEnv):
         in_lane = corr.in_lane(corr.lane_coords(state.pos[0], kind, lane)) & active
         ooc = corr.out_of_corridor(state.pos[0], kind) & active
         alpha = alignment(state.vel[0], corr.d[kind, lane])
-        dist = state.dist[0] if state.dist is not None else safety.pairwise_distance(state.pos[0])
-        los_dir, _, col = safety.los_matrices(dist, state.dmin[0], active,
+        los_dir, _, col = safety.los_matrices(state.dist[0], state.dmin[0], active,
                                               self.cfg.safety.d_col_m)
         per = {
             "in_lane": in_lane, "out_of_corridor": ooc, "alignment": alpha,
@@ -304,8 +303,9 @@ def make_env(n_evtol: int, n_uav: int, separation_m: float | None = None,
 
     ``separation_m``: None draws D_min,eVTOL and D_min,UAV ~ U(150, 350) m per episode as in
     training (SPEC §9); a number applies one threshold to both types (testing, SPEC §13).
-    ``surveillance``: preset ``"paper"`` (degraded, SPEC §5) or ``"ideal"`` (no observation
-    noise, delay or dropout), applied on top of ``config``; None keeps ``config``'s own.
+    ``surveillance``: preset ``"paper"`` (keeps ``config``'s configured surveillance, whose
+    defaults are the degraded settings of SPEC §5) or ``"ideal"`` (no observation noise, delay
+    or dropout); None behaves as ``"paper"`` (D33, :func:`aamrepro.config.apply_surveillance`).
     ``config``: an ``EnvConfig`` or a full ``Config`` (its ``env`` section); default values
     otherwise. ``seed`` seeds the env's generator for the first seedless ``reset``.
 
@@ -325,6 +325,6 @@ def make_env(n_evtol: int, n_uav: int, separation_m: float | None = None,
         if not isinstance(surveillance, str):
             raise ConfigError(f"surveillance = {surveillance!r} must be a preset name "
                               "('paper' or 'ideal') or None")
-        cfg = cfg.replace(surveillance=surveillance_preset(surveillance))
+        cfg = apply_surveillance(cfg, surveillance)
     return CorridorParallelEnv(n_evtol, n_uav, separation_m=separation_m, cfg=cfg, seed=seed,
                                render_mode=render_mode)

@@ -14,8 +14,8 @@ SPEC keeps on purpose:
 
 Which speed ``V`` is (SPEC §6 [A]): in the forward and turn formulas the horizontal speed
 ``|v_xy|``; in the vertical formulas (climb, descent, landing) the vertical speed ``|v_z|``.
-The caller chooses the instant; the simulator uses the velocity after the action is applied
-and after the velocity update (SPEC §4, step (6) after (3)-(4)). ``v0`` is the hover induced
+The caller chooses the instant; the simulator uses the post-action velocity ``v^a`` (after the
+action is applied, before process noise; decision D4). ``v0`` is the hover induced
 velocity ``sqrt(W / (2 n rho A))`` (:attr:`AirframeConfig.hover_induced_velocity`).
 
 :class:`PowerModel` is the vectorised hot path: it gathers precomputed per-type constants and

@@ -46,7 +46,7 @@ import numpy as np
 import torch
 
 from aamrepro import traffic
-from aamrepro.config import IDEAL_SURVEILLANCE, Config, ConfigError
+from aamrepro.config import Config, ConfigError, apply_surveillance
 from aamrepro.core import (
     CONTROLLED_LANDED,
     EMERGENCY_LANDED,
@@ -67,7 +67,7 @@ from aamrepro.dqn import (
 )
 
 __all__ = ["train", "TrainResult", "PhaseTimer", "LOG_COLUMNS", "OUTPUT_FILES",
-           "CHECKPOINT_NAME", "rng_streams"]
+           "CHECKPOINT_NAME", "rng_streams", "CheckpointMismatch"]
 
 #: Per-episode log columns. Rewards are summed over the episode's agents and steps; LOS events
 #: and collisions are pair events (maximal runs of consecutive steps, SPEC §9 [A]); losses are
@@ -89,6 +89,11 @@ _CHECKPOINT_FORMAT = 1
 #: Config fields that may differ between a checkpoint and the run that resumes it: they do not
 #: change the trajectory of the episodes already run (``episodes`` may be raised to extend).
 _RESUMABLE_CHANGES = {"episodes", "checkpoint_every"}
+
+
+class CheckpointMismatch(ConfigError):
+    """``resume=True`` found a checkpoint that this run cannot continue: another checkpoint
+    format, seed or config, or more episodes already run than ``train.episodes``."""
 
 
 # --------------------------------------------------------------------------------------------
@@ -247,10 +252,7 @@ def train(config: Config, seed: int | None = None, out_dir: str | Path = "runs/t
     paths["checkpoint"] = out / CHECKPOINT_NAME
     paths["partial_log"] = out / PARTIAL_LOG_NAME
 
-    env_cfg = config.env
-    if tc.surveillance == "ideal":
-        env_cfg = env_cfg.replace(surveillance=IDEAL_SURVEILLANCE)
-    sim = Simulator(env_cfg)
+    sim = Simulator(apply_surveillance(config.env, tc.surveillance))
     kinds = (UAV, EVTOL)  # learner row k serves aircraft type k (0 = UAV, 1 = eVTOL)
     scales = np.stack([sim.obs_scale(k) for k in kinds])
 
@@ -265,16 +267,17 @@ def train(config: Config, seed: int | None = None, out_dir: str | Path = "runs/t
         if resume and paths["checkpoint"].exists():
             ck = torch.load(paths["checkpoint"], map_location="cpu", weights_only=True)
             if ck.get("format") != _CHECKPOINT_FORMAT or ck["seed"] != seed:
-                raise ValueError(f"checkpoint {paths['checkpoint']} is for seed {ck.get('seed')}"
-                                 f" (format {ck.get('format')}); this run has seed {seed}")
+                raise CheckpointMismatch(f"checkpoint {paths['checkpoint']} is for seed "
+                                         f"{ck.get('seed')} (format {ck.get('format')}); this "
+                                         f"run has seed {seed}")
             saved_cfg = {**ck["config"], "train": {k: v for k, v in ck["config"]["train"].items()
                                                    if k not in _RESUMABLE_CHANGES}}
             now_cfg = {**cfg_dict, "train": {k: v for k, v in cfg_dict["train"].items()
                                              if k not in _RESUMABLE_CHANGES}}
             diff = _config_diff(saved_cfg, now_cfg)
             if diff:
-                raise ConfigError("cannot resume: the config differs from the checkpoint's in "
-                                  + "; ".join(diff))
+                raise CheckpointMismatch("cannot resume: the config differs from the "
+                                         "checkpoint's in " + "; ".join(diff))
             learner.load_state_dict(ck["learner"])
             for buf, state in zip(buffers, ck["buffers"]):
                 buf.load_state_dict(state)
@@ -285,8 +288,8 @@ def train(config: Config, seed: int | None = None, out_dir: str | Path = "runs/t
             rows = [tuple(r) for r in ck["log"].tolist()]
             wall_before = float(ck["wall_time_s"])
             if start_episode > tc.episodes:
-                raise ConfigError(f"train.episodes = {tc.episodes} is below the "
-                                  f"{start_episode} episodes already in the checkpoint")
+                raise CheckpointMismatch(f"train.episodes = {tc.episodes} is below the "
+                                         f"{start_episode} episodes already in the checkpoint")
         else:
             for key in ("checkpoint", "partial_log", *OUTPUT_FILES):
                 paths[key].unlink(missing_ok=True)  # never mix files of two runs
@@ -432,10 +435,14 @@ def _run_batch(sim: Simulator, learner: DQNLearner, buffers: list[ReplayBuffer],
         los_agent_steps += ((res.los_count > 0) & res.acted).sum(axis=1)
         prev_los, prev_col = res.los_pair, res.collision_pair
         timer.lap("buffer")
-        # one gradient step per policy per environment step (SPEC §12); with B episodes at
-        # once, 'per_episode' takes one per episode still flying, keeping the paper's ratio
-        # of gradient steps to environment steps
-        grad_steps = int(active.any(axis=1).sum()) if per_episode else 1
+        # one gradient step per policy per environment step (SPEC §12), or per
+        # dqn.train_every-th step of the episode (0-based _t); with B episodes at once,
+        # 'per_episode' takes one per episode still flying, keeping the paper's ratio of
+        # gradient steps to environment steps
+        if _t % dc.train_every == 0:
+            grad_steps = int(active.any(axis=1).sum()) if per_episode else 1
+        else:
+            grad_steps = 0
         for _ in range(grad_steps):
             loss = learner.update(buffers, rngs["replay"])
             ok = ~np.isnan(loss)

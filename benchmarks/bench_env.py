@@ -170,7 +170,7 @@ class LoopSim:
             # (3) the action's effect on the velocity (eq:turn_velocity ... speed bounds)
             if a in (TURN_LEFT, TURN_RIGHT):
                 speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-                theta = dynamics.turn_rate(speed, kp.tan_bank[kind], kp.g) * dt
+                theta = dynamics.turn_rate(speed, kp.tan_bank[kind], kp.g[kind]) * dt
                 if a == TURN_RIGHT:
                     theta = -theta
                 c, s = math.cos(theta), math.sin(theta)

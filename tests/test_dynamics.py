@@ -49,7 +49,25 @@ def test_kinematic_constants_by_hand():
     np.testing.assert_allclose(KP.v_max, [10.5, 39.0])
     np.testing.assert_allclose(KP.speed_factor,
                                [1, 1, 1, 1, 1, 1, 0.95, 0.90, 0.85, 0.80, 1.05, 1.10, 1.15, 1.20])
-    assert KP.g == G and KP.dt == 1.0
+    np.testing.assert_array_equal(KP.g, [G, G])  # each airframe's own g
+    assert KP.dt == 1.0
+
+
+def test_each_type_turns_with_its_own_gravity():
+    """KinematicParams.g is per type (as the power model's weight m g): an eVTOL with g' turns
+    at g' tan(phi) / V, the UAV beside it at the UAV's g."""
+    cfg = CFG.replace(evtol=CFG.evtol.replace(gravity=2 * G))
+    kp = KinematicParams.from_config(cfg)
+    np.testing.assert_array_equal(kp.g, [G, 2 * G])
+    kind = np.array([UAV, EVTOL])
+    np.testing.assert_array_equal(kp.gather(kind).g, [G, 2 * G])
+    vel = np.array([[7.0, 0.0, 0.0], [26.0, 0.0, 0.0]])
+    out = apply_actions(vel, np.array([1, 1]), kind, kp)  # turn left
+    np.testing.assert_array_equal(out[UAV], act(vel[UAV], 1, UAV))
+    theta = 2 * G * math.tan(15 * DEG) / 26.0
+    np.testing.assert_allclose(out[EVTOL], [26 * math.cos(theta), 26 * math.sin(theta), 0.0],
+                               rtol=1e-12)
+    assert not np.allclose(out[EVTOL], act(vel[EVTOL], 1, EVTOL))
 
 
 def test_turn_rate_by_hand():

@@ -20,7 +20,7 @@ import yaml
 from aamrepro.cli import load_params, main
 from aamrepro.config import Config, ConfigError
 from aamrepro.dqn import epsilon, load_policy
-from aamrepro.train import CHECKPOINT_NAME, LOG_COLUMNS, PhaseTimer, train
+from aamrepro.train import CHECKPOINT_NAME, LOG_COLUMNS, CheckpointMismatch, PhaseTimer, train
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -121,6 +121,57 @@ def test_target_sync_cadence(tmp_path: Path) -> None:
             assert synced, episode  # theta^- <- theta after every 2nd episode
         elif updates > 0 and episode > 1:
             assert not synced, episode  # between syncs the online network moves away
+
+
+def test_train_every_thins_gradient_steps(tmp_path: Path) -> None:
+    """dqn.train_every = 2: gradient steps only on episode steps _t with _t % 2 == 0."""
+    counts = {}
+    for te in (1, 2):
+        cfg = tiny_config()
+        cfg = cfg.replace(dqn=cfg.dqn.replace(train_every=te))
+        res = run(tmp_path, f"te{te}", cfg)
+        log = res.read_log()
+        for kind, k in (("uav", 0), ("evtol", 1)):
+            assert log[f"updates_{kind}"].sum() == res.metrics["gradient_steps"][kind]
+            assert res.metrics["gradient_steps"][kind] == res.learner.n_updates[k]
+            # at most one per train_every-th step of the episode: ceil(steps / te)
+            assert (log[f"updates_{kind}"] <= -(-log["steps"] // te)).all()
+        counts[te] = np.array([res.metrics["gradient_steps"][kind] for kind in ("uav", "evtol")])
+    assert (counts[1] > 0).all() and (counts[2] > 0).all()
+    ratio = counts[2] / counts[1]
+    assert ((ratio > 0.4) & (ratio < 0.6)).all(), counts  # about half
+
+
+@pytest.mark.parametrize("preset, sigma", [("paper", 20.0), ("ideal", 0.0)])
+def test_surveillance_preset_meaning_is_shared(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                               preset: str, sigma: float) -> None:
+    """D33: 'paper' keeps the configured env.surveillance, 'ideal' zeroes it, everywhere."""
+    import aamrepro.train as train_mod
+    from aamrepro.config import apply_surveillance
+    from aamrepro.core import Simulator
+    from aamrepro.env import make_env
+    from aamrepro.evaluate import simulator_for
+
+    cfg = tiny_config(episodes=1, surveillance=preset)
+    cfg = cfg.replace(env=cfg.env.replace(
+        surveillance=cfg.env.surveillance.replace(sigma_pos_self_m=20.0)))
+    assert apply_surveillance(cfg.env, preset).surveillance.sigma_pos_self_m == sigma
+    assert simulator_for(cfg, preset).cfg.surveillance.sigma_pos_self_m == sigma
+    assert simulator_for(cfg.env, preset).cfg.surveillance.sigma_pos_self_m == sigma
+    env = make_env(2, 2, surveillance=preset, config=cfg)
+    assert env.sim.cfg.surveillance.sigma_pos_self_m == sigma
+    built: list[Simulator] = []
+
+    class Recording(Simulator):
+        def __init__(self, *a: object, **kw: object) -> None:
+            super().__init__(*a, **kw)
+            built.append(self)
+
+    monkeypatch.setattr(train_mod, "Simulator", Recording)
+    run(tmp_path, preset, cfg)
+    assert built and all(s.cfg.surveillance.sigma_pos_self_m == sigma for s in built)
+    with pytest.raises(ConfigError, match="'ideal'.*'paper'"):
+        apply_surveillance(cfg.env, "foggy")
 
 
 def test_parallel_episodes_departure(tmp_path: Path) -> None:
@@ -228,6 +279,22 @@ def test_resume_rejects_a_different_config(tmp_path: Path) -> None:
         train(other, 0, tmp_path / "r", resume=True, progress=False)
     with pytest.raises(ValueError, match="seed"):
         train(tiny_config(episodes=3), 9, tmp_path / "r", resume=True, progress=False)
+
+
+def test_resume_mismatch_raises_checkpoint_mismatch(tmp_path: Path) -> None:
+    """Only a checkpoint that cannot be continued raises CheckpointMismatch (a ConfigError, so
+    a ValueError): 02_train retrains afresh on it and on nothing else."""
+    run(tmp_path, "m", tiny_config(episodes=3))
+    with pytest.raises(CheckpointMismatch, match="seed") as info:
+        train(tiny_config(episodes=3), 9, tmp_path / "m", resume=True, progress=False)
+    assert isinstance(info.value, ConfigError) and isinstance(info.value, ValueError)
+    other = tiny_config(episodes=3)
+    with pytest.raises(CheckpointMismatch, match="dqn.lr"):
+        train(other.replace(dqn=other.dqn.replace(lr=1e-3)), 0, tmp_path / "m", resume=True,
+              progress=False)
+    with pytest.raises(CheckpointMismatch, match="below"):
+        train(tiny_config(episodes=2), 0, tmp_path / "m", resume=True, progress=False)
+    assert (tmp_path / "m" / CHECKPOINT_NAME).exists()  # nothing was deleted
 
 
 def test_resume_without_checkpoint_starts_afresh(tmp_path: Path) -> None:
