@@ -30,6 +30,8 @@ stages:
       - aamrepro/corridor.py
       - aamrepro/draws.py
       - aamrepro/dynamics.py
+      - aamrepro/files.py
+      - aamrepro/paper.py
       - aamrepro/pipeline.py
       - aamrepro/plots.py
       - aamrepro/power.py
@@ -67,6 +69,8 @@ stages:
       - aamrepro/dqn.py
       - aamrepro/draws.py
       - aamrepro/dynamics.py
+      - aamrepro/files.py
+      - aamrepro/paper.py
       - aamrepro/pipeline.py
       - aamrepro/power.py
       - aamrepro/qnet.py
@@ -106,6 +110,8 @@ stages:
       - aamrepro/dqn.py
       - aamrepro/draws.py
       - aamrepro/dynamics.py
+      - aamrepro/files.py
+      - aamrepro/paper.py
       - aamrepro/pipeline.py
       - aamrepro/plots.py
       - aamrepro/power.py
@@ -154,6 +160,8 @@ stages:
       - aamrepro/draws.py
       - aamrepro/dynamics.py
       - aamrepro/evaluate.py
+      - aamrepro/files.py
+      - aamrepro/paper.py
       - aamrepro/pipeline.py
       - aamrepro/plots.py
       - aamrepro/power.py
@@ -197,6 +205,8 @@ stages:
       - aamrepro/draws.py
       - aamrepro/dynamics.py
       - aamrepro/evaluate.py
+      - aamrepro/files.py
+      - aamrepro/paper.py
       - aamrepro/pipeline.py
       - aamrepro/plots.py
       - aamrepro/power.py
@@ -235,6 +245,8 @@ stages:
       - aamrepro/draws.py
       - aamrepro/dynamics.py
       - aamrepro/evaluate.py
+      - aamrepro/files.py
+      - aamrepro/paper.py
       - aamrepro/pipeline.py
       - aamrepro/plots.py
       - aamrepro/power.py
@@ -278,6 +290,8 @@ stages:
       - aamrepro/draws.py
       - aamrepro/dynamics.py
       - aamrepro/evaluate.py
+      - aamrepro/files.py
+      - aamrepro/paper.py
       - aamrepro/pipeline.py
       - aamrepro/plots.py
       - aamrepro/power.py
@@ -323,6 +337,8 @@ stages:
       - aamrepro/draws.py
       - aamrepro/dynamics.py
       - aamrepro/evaluate.py
+      - aamrepro/files.py
+      - aamrepro/paper.py
       - aamrepro/pipeline.py
       - aamrepro/plots.py
       - aamrepro/power.py
@@ -371,10 +387,13 @@ stages:
       - aamrepro/draws.py
       - aamrepro/dynamics.py
       - aamrepro/evaluate.py
+      - aamrepro/files.py
+      - aamrepro/paper.py
       - aamrepro/pipeline.py
       - aamrepro/plots.py
       - aamrepro/power.py
       - aamrepro/qnet.py
+      - aamrepro/report.py
       - aamrepro/reward.py
       - aamrepro/safety.py
       - aamrepro/sensing.py
@@ -420,6 +439,8 @@ stages:
       - aamrepro/dqn.py
       - aamrepro/draws.py
       - aamrepro/dynamics.py
+      - aamrepro/files.py
+      - aamrepro/paper.py
       - aamrepro/pipeline.py
       - aamrepro/power.py
       - aamrepro/qnet.py
@@ -458,6 +479,8 @@ stages:
       - aamrepro/dqn.py
       - aamrepro/draws.py
       - aamrepro/dynamics.py
+      - aamrepro/files.py
+      - aamrepro/paper.py
       - aamrepro/pipeline.py
       - aamrepro/plots.py
       - aamrepro/power.py
@@ -508,6 +531,8 @@ stages:
       - aamrepro/draws.py
       - aamrepro/dynamics.py
       - aamrepro/evaluate.py
+      - aamrepro/files.py
+      - aamrepro/paper.py
       - aamrepro/pipeline.py
       - aamrepro/plots.py
       - aamrepro/power.py
@@ -552,6 +577,8 @@ stages:
       - aamrepro/draws.py
       - aamrepro/dynamics.py
       - aamrepro/evaluate.py
+      - aamrepro/files.py
+      - aamrepro/paper.py
       - aamrepro/pipeline.py
       - aamrepro/plots.py
       - aamrepro/power.py
@@ -592,6 +619,8 @@ stages:
       - aamrepro/draws.py
       - aamrepro/dynamics.py
       - aamrepro/evaluate.py
+      - aamrepro/files.py
+      - aamrepro/paper.py
       - aamrepro/pipeline.py
       - aamrepro/plots.py
       - aamrepro/power.py
@@ -636,6 +665,8 @@ stages:
       - aamrepro/draws.py
       - aamrepro/dynamics.py
       - aamrepro/evaluate.py
+      - aamrepro/files.py
+      - aamrepro/paper.py
       - aamrepro/pipeline.py
       - aamrepro/plots.py
       - aamrepro/power.py
@@ -683,6 +714,8 @@ stages:
       - aamrepro/draws.py
       - aamrepro/dynamics.py
       - aamrepro/evaluate.py
+      - aamrepro/files.py
+      - aamrepro/paper.py
       - aamrepro/pipeline.py
       - aamrepro/plots.py
       - aamrepro/power.py
@@ -732,6 +765,8 @@ stages:
       - aamrepro/draws.py
       - aamrepro/dynamics.py
       - aamrepro/evaluate.py
+      - aamrepro/files.py
+      - aamrepro/paper.py
       - aamrepro/pipeline.py
       - aamrepro/plots.py
       - aamrepro/power.py

@@ -26,6 +26,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from aamrepro import safety
+
 __all__ = [
     "SCENARIO_KEYS",
     "RUN_KEYS",
@@ -35,6 +37,7 @@ __all__ = [
     "duration_bin_labels",
     "duration_bin",
     "duration_histogram",
+    "first_bin_largest",
     "action_shares",
     "risk_reduction",
     "pareto_front",
@@ -82,16 +85,6 @@ def _keys_present(df: pd.DataFrame, keys: Sequence[str] | None) -> list[str]:
 # --------------------------------------------------------------------------------------------
 # Pair events on distance series (SPEC §9 [A])
 # --------------------------------------------------------------------------------------------
-def _pair_events(flags: np.ndarray, distance: np.ndarray | None) -> dict[str, np.ndarray]:
-    """Maximal runs of True along axis 0 of ``flags (T, B, P)``, via :mod:`aamrepro.safety`.
-
-    Imported lazily so that the table-level analysis works without the simulator stack.
-    """
-    from aamrepro import safety
-
-    return safety.pair_events(flags, distance)
-
-
 def events_from_distances(dist: np.ndarray, threshold: float | np.ndarray,
                           dt: float = 1.0) -> pd.DataFrame:
     """Pair events (maximal runs with ``dist < threshold``) of hand-made distance series.
@@ -122,14 +115,11 @@ def events_from_distances(dist: np.ndarray, threshold: float | np.ndarray,
         raise ValueError(f"threshold must be scalar, ({n_pairs},) or ({n_pairs}, 2); "
                          f"got {thr.shape}")
     flags = d < thr[None, :]
-    ev = _pair_events(flags[:, None, :], d[:, None, :])
-    # safety.pair_events reports durations in steps x its own dt; rebuild from the run length
-    # so that this wrapper honours any dt without depending on the default there.
-    length = np.asarray(ev["duration"], dtype=float)
+    ev = safety.pair_events(flags[:, None, :], d[:, None, :], dt=dt)
     out = pd.DataFrame({
         "pair": np.asarray(ev["p"], dtype=np.int64),
         "start": np.asarray(ev["start"], dtype=np.int64),
-        "duration_s": length * dt,
+        "duration_s": np.asarray(ev["duration"], dtype=float),
         "min_distance_m": np.asarray(ev["min_distance"], dtype=float),
         "threshold_m": thr[np.asarray(ev["p"], dtype=np.int64)],
         "open_at_end": np.asarray(ev["open_at_end"], dtype=bool),
@@ -198,6 +188,23 @@ def duration_histogram(events: pd.DataFrame, edges: Sequence[int] = (1, 3, 5),
     counts[labels] = counts[labels].astype(np.int64)
     counts["total"] = counts[labels].sum(axis=1)
     return counts.reset_index(drop=True)
+
+
+def first_bin_largest(hist: pd.DataFrame, labels: Sequence[str]) -> np.ndarray:
+    """Whether the first duration bin is strictly the largest, per group with any event.
+
+    ``hist`` is a :func:`duration_histogram` table, ``labels`` its bin labels
+    (:func:`duration_bin_labels`). Returns one bool per row of ``hist`` with ``total > 0``
+    (in row order): ``True`` where the count of ``labels[0]`` exceeds every other bin's count
+    (a tie is not "largest"; claim C4). With a single bin every such row is ``True``.
+    """
+    labels = list(labels)
+    with_events = hist[hist["total"] > 0]
+    first = with_events[labels[0]].to_numpy()
+    if len(labels) < 2 or not len(with_events):
+        return np.ones(len(with_events), dtype=bool)
+    others = with_events[labels[1:]].to_numpy().max(axis=1)
+    return np.asarray(first > others, dtype=bool)
 
 
 # --------------------------------------------------------------------------------------------

@@ -55,8 +55,6 @@ from __future__ import annotations
 
 import contextlib
 import io
-import os
-import tempfile
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -66,6 +64,7 @@ import torch
 from torch import nn
 
 from aamrepro.config import DQNConfig
+from aamrepro.files import atomic_write_bytes
 from aamrepro.qnet import additive_mask, allowed_action_mask, greedy_actions, numpy_forward
 from aamrepro.qnet import allowed_tuple as _allowed_tuple
 
@@ -240,24 +239,6 @@ def load_policy(path: str | Path) -> QNetwork:
                    n_actions=n_actions, allowed_actions=allowed)
     net.load_state_dict(payload["state_dict"])
     return net.eval()
-
-
-def atomic_write_bytes(path: str | Path, data: bytes) -> None:
-    """Write ``data`` to a temporary file beside ``path``, fsync, then ``os.replace``: a reader
-    never sees a half-written file, and a crash leaves the previous version intact."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; outputs are ordinary readable files
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def atomic_torch_save(obj: Any, path: str | Path) -> None:

@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import json
 import multiprocessing as mp
-import os
 import sys
 from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -47,7 +46,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from aamrepro.config import PRESETS, Config, ConfigError, EnvConfig, EvalConfig
+from aamrepro.config import Config, EnvConfig, EvalConfig, apply_surveillance
+from aamrepro.files import atomic_write
 
 __all__ = [
     "SCHEMAS",
@@ -131,14 +131,15 @@ def scenario_rngs(seed: int, index: int) -> tuple[np.random.Generator, np.random
 
 
 def simulator_for(cfg: Config | EnvConfig, surveillance: str = "paper") -> Any:
-    """The simulator of ``cfg`` under the surveillance preset ``surveillance``."""
+    """The simulator of ``cfg`` under the surveillance preset ``surveillance``.
+
+    ``paper`` keeps ``cfg``'s configured ``env.surveillance``; ``ideal`` removes every
+    observation degradation (:func:`aamrepro.config.apply_surveillance`, D33).
+    """
     from aamrepro.core import Simulator
 
     env = cfg.env if isinstance(cfg, Config) else cfg
-    if surveillance not in PRESETS:
-        raise ConfigError(f"unknown surveillance preset {surveillance!r}; "
-                          f"allowed: {sorted(PRESETS)}")
-    return Simulator(env.replace(surveillance=PRESETS[surveillance]))
+    return Simulator(apply_surveillance(env, surveillance))
 
 
 def _empty(table: str) -> pd.DataFrame:
@@ -206,8 +207,7 @@ def run_scenario(sim: Any, policy: Any, sc: Scenario, episodes: int, seed: int, 
         align_r = np.zeros(shp)
         status_r = np.zeros(shp, dtype=np.int8)
         los_before = np.zeros(shp, dtype=bool)
-        d0 = safety.pairwise_distance(state.pos)
-        los_dir0, _, _ = safety.los_matrices(d0, dmin, state.active, d_col)
+        los_dir0, _, _ = safety.los_matrices(state.dist, dmin, state.active, d_col)
         los_prev = los_dir0.any(-1)
 
     obs = sim.observe(state, rng_sim)
@@ -510,13 +510,6 @@ class EvalResult:
     def tables(self) -> dict[str, pd.DataFrame]:
         return {t: getattr(self, t) for t in TABLES}
 
-    def write(self, out_dir: str | Path) -> Path:
-        return write_tables(self, out_dir)
-
-    @classmethod
-    def load(cls, out_dir: str | Path) -> EvalResult:
-        return load_tables(out_dir)
-
 
 def evaluate(policy: Any, cfg: Config | None = None, *, surveillance: str = "paper",
              scenarios: Iterable[tuple[int, float]] | None = None,
@@ -574,7 +567,7 @@ def evaluate(policy: Any, cfg: Config | None = None, *, surveillance: str = "pap
     meta = {
         "policy": name, "surveillance": surveillance,
         "evaluate": cfg.evaluate.to_dict(), "analysis": cfg.analysis.to_dict(),
-        "env": cfg.env.replace(surveillance=PRESETS[surveillance]).to_dict(),
+        "env": apply_surveillance(cfg.env, surveillance).to_dict(),
         "record_steps": "pareto" if pareto_mode else
         ([] if record_steps is None else sorted([(int(n), float(s)) for n, s in record_steps])),
         "steps_recorded_for": sorted(
@@ -605,25 +598,15 @@ def record_steps(policy: Any, cfg: Config | None, pairs: Iterable[tuple[int, flo
 # --------------------------------------------------------------------------------------------
 # Atomic parquet I/O
 # --------------------------------------------------------------------------------------------
-def _atomic_write_bytes(path: Path, write: Any) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-
-
 def write_tables(result: EvalResult, out_dir: str | Path) -> Path:
     """Write ``<table>.parquet`` for the four tables and ``meta.json``, each atomically
     (a temporary file in the same folder, then ``os.replace``)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     for t, df in result.tables().items():
-        _atomic_write_bytes(out / f"{t}.parquet", lambda p, df=df: df.to_parquet(p, index=False))
+        atomic_write(out / f"{t}.parquet", lambda p, df=df: df.to_parquet(p, index=False))
     text = json.dumps(result.meta, indent=2, sort_keys=True, default=str)
-    _atomic_write_bytes(out / "meta.json", lambda p: p.write_text(text))
+    atomic_write(out / "meta.json", lambda p: p.write_text(text))
     return out
 
 

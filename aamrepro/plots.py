@@ -17,8 +17,6 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-import os
-import tempfile
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -32,12 +30,14 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from aamrepro import analysis
-from aamrepro.actions import ACTION_CLASS, ACTION_NAMES, CLASS_NAMES, PAPER_NUMBER
+from aamrepro.actions import ACTION_CLASS, ACTION_NAMES, CLASS_NAMES, N_ACTIONS, PAPER_NUMBER
+from aamrepro.files import atomic_write
+from aamrepro.paper import PAPER_T5
+from aamrepro.sensing import obs_dim
 
 __all__ = [
     "CLASS_NAMES",
     "CLASS_MARKERS",
-    "CLASS_COLORS",
     "PARETO_COLORS",
     "PAPER_ACTIONS",
     "new_figure",
@@ -71,8 +71,6 @@ __all__ = [
 #: Trajectory markers (SPEC §15: circle maintain, triangle speed, star turn).
 CLASS_MARKERS: dict[str, str] = {"maintain": "o", "speed": "^", "turn": "*", "vertical": "s",
                                  "landing": "X"}
-CLASS_COLORS: dict[str, str] = {"maintain": "#7f7f7f", "turn": "#d62728", "vertical": "#2ca02c",
-                                "landing": "#9467bd", "speed": "#ff7f0e"}
 #: Pareto categories (SPEC §15).
 PARETO_COLORS: dict[str, str] = {"dominated": "#9e9e9e", "safety_dominant": "#1f77b4",
                                  "capacity_dominant": "#f2c200", "front": "#d62728"}
@@ -117,23 +115,6 @@ def scenario_label(n_agents: Any, separation_m: Any) -> str:
 # --------------------------------------------------------------------------------------------
 # Atomic writers
 # --------------------------------------------------------------------------------------------
-def _atomic_write(path: Path, write: Any) -> None:
-    """Call ``write(tmp_path)`` on a temporary file beside ``path`` and rename it over ``path``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        write(tmp)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-
-
 def save_figure(fig: Figure, path_stem: str | Path, formats: Sequence[str] = ("png", "pdf"),
                 dpi: int = 200) -> list[Path]:
     """Write ``fig`` as ``<path_stem>.png`` and ``.pdf`` atomically; return the paths.
@@ -154,7 +135,7 @@ def save_figure(fig: Figure, path_stem: str | Path, formats: Sequence[str] = ("p
         def _write(tmp: str, fmt: str = fmt, meta: dict[str, Any] = meta) -> None:
             fig.savefig(tmp, format=fmt, dpi=dpi, metadata=meta)
 
-        _atomic_write(target, _write)
+        atomic_write(target, _write)
         written.append(target)
     return written
 
@@ -190,9 +171,9 @@ def write_table(df: pd.DataFrame, path_stem: str | Path, *, title: str | None = 
         stem = stem.with_suffix("")
     csv_path = stem.with_name(stem.name + ".csv")
     md_path = stem.with_name(stem.name + ".md")
-    _atomic_write(csv_path, lambda tmp: df.to_csv(tmp, index=False))
+    atomic_write(csv_path, lambda tmp: df.to_csv(tmp, index=False))
     text = to_markdown(df, float_format=float_format, title=title)
-    _atomic_write(md_path, lambda tmp: Path(tmp).write_text(text))
+    atomic_write(md_path, lambda tmp: Path(tmp).write_text(text))
     return [csv_path, md_path]
 
 
@@ -218,7 +199,7 @@ def write_json(obj: Any, path: str | Path) -> Path:
     for example a DVC metrics file."""
     target = Path(path)
     text = json.dumps(_jsonable(obj), indent=2, sort_keys=True) + "\n"
-    _atomic_write(target, lambda tmp: Path(tmp).write_text(text))
+    atomic_write(target, lambda tmp: Path(tmp).write_text(text))
     return target
 
 
@@ -754,7 +735,7 @@ def table_action_space(cfg: Any = None) -> pd.DataFrame:
         "end normal flight (controlled landing)",
     ] + [f"V <- V (1 {'+' if r > 0 else '-'} {abs(r):g})" for r in rates]
     return pd.DataFrame({
-        "code": list(range(14)),
+        "code": list(range(N_ACTIONS)),
         "paper_number": [int(n) for n in PAPER_NUMBER],
         "name": list(names),
         "description (paper)": list(PAPER_ACTIONS),
@@ -769,8 +750,7 @@ def table_dqn_architecture(cfg: Any = None) -> pd.DataFrame:
     from aamrepro.config import Config
 
     cfg = cfg if cfg is not None else Config()
-    k = cfg.env.sensing.k_neighbors
-    d_in = 7 + 7 * k + (1 if cfg.env.sensing.include_separation else 0)
+    d_in = obs_dim(cfg.env.sensing)  # eq:state_dimension
     hidden = list(cfg.dqn.hidden)
     paper_hidden = [128, 128]
     rows = [("Input layer", d_in, 28, "state vector (SPEC §7), fixed input scaling")]
@@ -851,15 +831,10 @@ def table_scenario_grid(cfg: Any = None) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-#: The paper's Table tab:testing_reward_stability: (N, s) -> (mean, std, CV %).
+#: The paper's Table tab:testing_reward_stability: (N, s) -> (mean, std, CV %), from
+#: :data:`aamrepro.paper.PAPER_T5` (which also holds the paper's stability verdict).
 PAPER_STABILITY: dict[tuple[int, float], tuple[float, float, float]] = {
-    (4, 175.0): (1146.962, 74.694, 6.512),
-    (6, 150.0): (1231.422, 69.946, 5.680),
-    (16, 150.0): (2363.857, 81.233, 3.436),
-    (18, 150.0): (2006.712, 71.497, 3.563),
-    (20, 150.0): (2454.078, 87.355, 3.560),
-    (24, 150.0): (2188.306, 86.455, 3.951),
-}
+    k: (mean, std, cv) for k, (mean, std, cv, _stable) in PAPER_T5.items()}
 
 
 def table_stability(stability: pd.DataFrame, *, cv_threshold: float = 0.10,

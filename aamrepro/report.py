@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -42,6 +41,8 @@ import pandas as pd
 
 from aamrepro import analysis as an
 from aamrepro.config import Config
+from aamrepro.files import atomic_write_text
+from aamrepro.paper import PAPER, PAPER_T5  # re-exported: report.PAPER, report.PAPER_T5
 
 __all__ = [
     "REPRODUCED",
@@ -58,6 +59,8 @@ __all__ = [
     "render_markdown",
     "write_report",
     "load_training_rewards",
+    "policy_table",
+    "POLICY_COLUMNS",
     "make_report",
 ]
 
@@ -67,49 +70,9 @@ NOT_REPRODUCED = "not reproduced"
 NOT_COMPARABLE = "not comparable"
 
 # --------------------------------------------------------------------------------------------
-# The paper's values (quoted from shared/paper: §Results, tab:testing_reward_stability,
-# §Conclusion; SPEC §16)
+# The claims (the paper's values are in aamrepro.paper, quoted from shared/paper: §Results,
+# tab:testing_reward_stability, §Conclusion; SPEC §16)
 # --------------------------------------------------------------------------------------------
-#: T5 = tab:testing_reward_stability: (N, s) -> (mean reward, std, CV %, stable).
-PAPER_T5: dict[tuple[int, float], tuple[float, float, float, bool]] = {
-    (4, 175.0): (1146.962, 74.694, 6.512, True),
-    (6, 150.0): (1231.422, 69.946, 5.680, True),
-    (16, 150.0): (2363.857, 81.233, 3.436, True),
-    (18, 150.0): (2006.712, 71.497, 3.563, True),
-    (20, 150.0): (2454.078, 87.355, 3.560, True),
-    (24, 150.0): (2188.306, 86.455, 3.951, True),
-}
-
-PAPER: dict[str, Any] = {
-    # C1: "No collision occurred in any scenario except the case with 14 agents and a 350 m
-    # minimum-separation threshold, where one collision was recorded."
-    "C1": {"collisions": 1, "where": [(14, 350.0)]},
-    # C2: "No emergency landing or controlled landing action was selected."
-    "C2": {"landing_actions": 0},
-    # C3: "LOS events generally increased with aircraft density ... also increased as the
-    # minimum-separation threshold became larger" (figLOS).
-    "C3": {"rises_with_n": True, "rises_with_s": True},
-    # C4: "The 1-s category remained the largest in every case" (fig_los_duration_frequency).
-    "C4": {"one_second_largest_share": 1.0},
-    # C5 / C6: fig_action_selection, §Action Selection and LOS Characteristics.
-    "C5": {"maintain": 0.79, "turn": 0.07, "vertical": 0.12, "landing": 0.0, "speed": 0.02},
-    "C6": {"maintain": 0.29, "turn": 0.33, "vertical": 0.13, "landing": 0.0, "speed": 0.25},
-    # C7: "Turning produced a slightly greater average LOS-risk reduction than vertical
-    # maneuvering" (§Conclusion).
-    "C7": {"turn_beats_vertical": True},
-    # C8: the table's six (SPEC X4).
-    "C8": sorted(PAPER_T5),
-    # C9: "The CV values ranged from 3.436% to 6.512%" (all < 10 %).
-    "C9": {"cv_min": 0.03436, "cv_max": 0.06512, "all_stable": True},
-    # C10: "approximately -20,000" at the start; "relative change ... approximately 2.76%".
-    "C10": {"ma_start": -20_000.0, "rel_change": 0.0276, "tol": 0.03, "episodes": 20_000},
-    # C11: the mean test rewards of T5.
-    "C11": {k: v[0] for k, v in PAPER_T5.items()},
-    # C12: "Corridor-boundary violations were more closely related to aircraft density than to
-    # the minimum-separation threshold."
-    "C12": {"n_more_than_s": True},
-}
-
 CLAIM_TEXT: dict[str, str] = {
     "C1": "One collision in the whole grid (14 agents, 350 m)",
     "C2": "No landing action is ever chosen",
@@ -138,6 +101,8 @@ RULES: dict[str, Any] = {
     "reward_rel_tol": 0.25,  # C11: relative difference of mean rewards for "reproduced"
     "c4_partly_share": 0.5,  # C4: share of Pareto configurations for "partly"
     "c9_partly_share": 0.5,  # C9: share of stable Pareto configurations for "partly"
+    "c11_partly_share": 0.5,  # C11: share of means within reward_rel_tol for "partly"
+    "landing_caveat_share": 0.01,  # landing share of all actions above which a caveat is shown
 }
 
 RULE_TEXT: list[str] = [
@@ -313,9 +278,7 @@ def _c4(events: pd.DataFrame, pareto: Sequence[tuple[int, float]], edges: Sequen
     hist = an.duration_histogram(_in_pairs(events, pareto), edges=edges,
                                  by=("n_agents", "separation_m"), index=idx)
     with_events = hist[hist["total"] > 0]
-    first = with_events[labels[0]].to_numpy()
-    others = with_events[labels[1:]].to_numpy().max(axis=1) if len(with_events) else first
-    largest = first > others
+    largest = an.first_bin_largest(hist, labels)
     share = float(largest.mean()) if len(with_events) else float("nan")
     rows = hist.to_dict("records")
     ours = {"share_one_second_largest": share, "configs": len(hist),
@@ -479,7 +442,8 @@ def _c11(stab_all: pd.DataFrame, bound_per_agent_step: float, horizon: int,
         return Claim("C11", CLAIM_TEXT["C11"], paper_means, ours, ptext, otext, NOT_COMPARABLE,
                      "the paper's configurations are not in our grid")
     share = float(np.mean(ok))
-    verdict = REPRODUCED if share == 1.0 else PARTLY if share >= 0.5 else NOT_REPRODUCED
+    verdict = (REPRODUCED if share == 1.0 else PARTLY if share >= RULES["c11_partly_share"]
+               else NOT_REPRODUCED)
     return Claim("C11", CLAIM_TEXT["C11"], paper_means, ours, ptext, otext, verdict,
                  f"{sum(ok)} of {len(ok)} means within {RULES['reward_rel_tol']:.0%} of the "
                  "paper's")
@@ -534,7 +498,24 @@ def _t5(stab_all: pd.DataFrame, cv_threshold: float) -> list[dict[str, Any]]:
     return rows
 
 
-def _policy_table(runs: Sequence[Any], dt: float) -> list[dict[str, Any]]:
+#: The columns of the policy rows of the report (:func:`policy_table`'s default).
+POLICY_COLUMNS: tuple[str, ...] = (
+    *an.RUN_KEYS, "episodes", "los_events_per_episode", "los_agent_step_share", "collisions",
+    "collisions_per_episode", "collisions_per_1000_fh", "severity_mean", "zero_los_share",
+    "out_of_corridor_per_episode", "valid_exit_share", "landing_share", "reward_mean",
+    "flight_hours")
+
+
+def policy_table(runs: Sequence[Any], dt: float,
+                 columns: Sequence[str] | None = POLICY_COLUMNS) -> pd.DataFrame:
+    """One row per evaluated grid (policy, surveillance) of ``runs``, over the whole grid.
+
+    ``runs`` are evaluation results (anything with ``scenarios``, ``episodes`` and ``events``
+    tables); rows keep the order in which the runs were given. Totals of the ``type == "all"``
+    scenario rows, :func:`aamrepro.analysis.literature_metrics`, the mean episode reward and
+    rates derived from them; ``columns`` selects (and orders) the columns, ``None`` keeps all.
+    """
+    runs = list(runs)
     sc = pd.concat([r.scenarios for r in runs], ignore_index=True)
     ep = pd.concat([r.episodes for r in runs], ignore_index=True)
     ev = pd.concat([r.events for r in runs], ignore_index=True)
@@ -544,7 +525,9 @@ def _policy_table(runs: Sequence[Any], dt: float) -> list[dict[str, Any]]:
     cols = ["episodes", "los_events", "los_agent_steps", "collisions", "out_of_corridor_events",
             "valid_exits", *an.ACTION_COUNT_COLUMNS]
     tot = allr.groupby(keys)[cols].sum().reset_index()
-    agent_steps = tot[list(an.ACTION_COUNT_COLUMNS)].sum(axis=1)
+    # every agent-step that acted chose exactly one action: a column, so that it stays aligned
+    # with its keys through the merges below
+    tot["agent_steps"] = tot[list(an.ACTION_COUNT_COLUMNS)].sum(axis=1)
     n_aircraft = (allr["n_agents"] * allr["episodes"]).groupby(
         [allr[k] for k in keys]).sum().rename("aircraft").reset_index()
     tot = tot.merge(n_aircraft, on=keys)
@@ -552,23 +535,24 @@ def _policy_table(runs: Sequence[Any], dt: float) -> list[dict[str, Any]]:
     out = tot.merge(lit.drop(columns=["collisions", "los_events"]), on=keys).merge(rew, on=keys)
     out["los_events_per_episode"] = out["los_events"] / out["episodes"]
     out["collisions_per_episode"] = out["collisions"] / out["episodes"]
-    out["los_agent_step_share"] = out["los_agent_steps"] / agent_steps.to_numpy()
+    out["los_agent_step_share"] = out["los_agent_steps"] / out["agent_steps"]
     out["out_of_corridor_per_episode"] = out["out_of_corridor_events"] / out["episodes"]
     out["valid_exit_share"] = out["valid_exits"] / out["aircraft"]
     out["landing_share"] = ((out["n_emergency_landing"] + out["n_controlled_landing"])
-                            / agent_steps.to_numpy())
+                            / out["agent_steps"])
     # keep the order in which the runs were given (the main run first)
     order = {k: i for i, k in enumerate(dict.fromkeys(
         (str(p), str(v)) for r in runs for p, v in
         r.scenarios[keys].drop_duplicates().itertuples(index=False)))}
     out = out.assign(_order=[order.get((str(p), str(v)), len(order))
                              for p, v in zip(out["policy"], out["surveillance"])])
-    out = out.sort_values("_order", kind="stable").drop(columns="_order")
-    keep = keys + ["episodes", "los_events_per_episode", "los_agent_step_share",
-                   "collisions", "collisions_per_episode", "collisions_per_1000_fh",
-                   "severity_mean", "zero_los_share", "out_of_corridor_per_episode",
-                   "valid_exit_share", "landing_share", "reward_mean", "flight_hours"]
-    return out[keep].to_dict("records")
+    out = out.sort_values("_order", kind="stable").drop(columns="_order").reset_index(drop=True)
+    return out if columns is None else out[list(columns)]
+
+
+def _policy_table(runs: Sequence[Any], dt: float) -> list[dict[str, Any]]:
+    """:func:`policy_table` as records (the report's ``policies`` rows)."""
+    return policy_table(runs, dt).to_dict("records")
 
 
 def _degradation(policies: list[dict[str, Any]], policy: str) -> dict[str, Any] | None:
@@ -596,6 +580,7 @@ def _reward_bound(cfg: Config, primary: Any) -> dict[str, Any]:
     steps = primary.steps
     return {
         "per_agent_step_bound": bound,
+        "horizon": t,
         "episode_bound_4_agents": bound * 4 * t,
         "paper_mean_4_agents": PAPER_T5[(4, 175.0)][0],
         "ours_max_episode_reward_per_agent_step": float(per_agent_step.max())
@@ -651,11 +636,12 @@ def _evaluate_claims(tables: Any, cfg: Config, rewards: np.ndarray | None,
     steps = _in_pairs(tables.steps, ours_pareto)
     shares = an.action_shares(steps) if len(steps) else pd.DataFrame(
         {"state": [], "action_class": [], "count": [], "share": []})
+    reward_bound = _reward_bound(cfg, tables)
     claims = [
         _c1(sc_all), _c2(sc_all), _c3(sc), _c4(tables.events, ours_pareto, ac.duration_bins),
         _shares_claim("C5", shares, "SAFE"), _shares_claim("C6", shares, "LOS"), _c7(steps),
         _c8(ours_pareto), _c9(stab_pareto, ac.cv_threshold), _c10(rewards, cfg),
-        _c11(stab_all, _reward_bound(cfg, tables)["per_agent_step_bound"], cfg.env.horizon,
+        _c11(stab_all, reward_bound["per_agent_step_bound"], cfg.env.horizon,
              paper_means if paper_means is not None else PAPER["C11"]),
         _c12(sc),
     ]
@@ -668,10 +654,11 @@ def _evaluate_claims(tables: Any, cfg: Config, rewards: np.ndarray | None,
            "scenarios": int(len(sc_all)), "episodes": int(sc_all["episodes"].sum()),
            "episodes_per_scenario": int(sc_all["episodes"].max()) if len(sc_all) else 0,
            "horizon": cfg.env.horizon, "seed": meta.get("evaluate", {}).get("seed"),
+           "cv_threshold": ac.cv_threshold,
            "pareto_set": ours_pareto,
            "training_episodes": None if rewards is None else int(rewards.size)}
     return {"claims": claims, "counts": counts, "run": run, "steps": steps,
-            "stab_all": stab_all, "stab_pareto": stab_pareto}
+            "stab_all": stab_all, "stab_pareto": stab_pareto, "reward_bound": reward_bound}
 
 
 def _config_changes(base: Config, other: Config) -> list[dict[str, Any]]:
@@ -764,7 +751,7 @@ def build_report(primary: Any, cfg: Config | None = None, *, others: Sequence[An
                        else 0} for a in range(len(ACTION_NAMES))]
     caveats = []
     c2 = next(c for c in claims if c.id == "C2")
-    if np.isfinite(c2.ours["share"]) and c2.ours["share"] > 0.01:
+    if np.isfinite(c2.ours["share"]) and c2.ours["share"] > RULES["landing_caveat_share"]:
         caveats.append(
             f"{c2.ours['share']:.1%} of the main run's actions are landings, which end flights "
             "early: few collisions, short LOS events and low out-of-corridor counts then say "
@@ -772,7 +759,7 @@ def build_report(primary: Any, cfg: Config | None = None, *, others: Sequence[An
             + (" The ablation `no_landing` below shows the result with the landing actions "
                "not allowed." if any(a.name == "no_landing" for a in ablations) else ""))
 
-    primary_row = _policy_table([primary], cfg.env.dynamics.dt_s)[0]
+    primary_row = policies[0]  # the primary run's row (runs keep their order)
     abl_out: dict[str, Any] = {}
     for ab in ablations:
         acfg = ab.cfg if ab.cfg is not None else cfg
@@ -817,7 +804,7 @@ def build_report(primary: Any, cfg: Config | None = None, *, others: Sequence[An
         "t5_our_pareto": stab_pareto.to_dict("records"),
         "policies": policies,
         "degradation": _degradation(policies, pol_name),
-        "reward_bound": _reward_bound(cfg, primary),
+        "reward_bound": main["reward_bound"],
         "action_use": action_use,
         "ablations": abl_out,
         "rules": dict(RULES),
@@ -933,8 +920,9 @@ def render_markdown(report: dict[str, Any]) -> str:
 
     L += ["## T5: testing-reward stability", "",
           "The paper's six configurations (tab:testing_reward_stability) beside ours on the "
-          "same configurations. CV = sample std (ddof = 1) / |mean| of the 50 episode rewards; "
-          "stable if < 10 %.", ""]
+          "same configurations. CV = sample std (ddof = 1) / |mean| of the "
+          f"{run['episodes_per_scenario']} episode rewards; stable if < "
+          f"{100 * run['cv_threshold']:g} %.", ""]
     L += _t5_md(report["t5_paper_configs"], report["t5_our_pareto"], run["pareto_set"])
     L += [""]
 
@@ -970,7 +958,8 @@ def render_markdown(report: dict[str, Any]) -> str:
     L += ["## Reward bound (SPEC X3)", "",
           f"With the stated reward (eq:expanded_reward) an agent earns at most "
           f"{rb['per_agent_step_bound']:g} per step (1.5 alpha + 0.2 with alpha <= 1), so a "
-          f"4-agent, 50-step episode cannot exceed {_num(rb['episode_bound_4_agents'], 0)}; the "
+          f"4-agent, {rb['horizon']}-step episode cannot exceed "
+          f"{_num(rb['episode_bound_4_agents'], 0)}; the "
           f"paper reports a mean of {_num(rb['paper_mean_4_agents'])} for 4 agents (T5). "
           f"Ours: largest single-step reward in the step records "
           f"{_num(rb['ours_max_step_reward'])}, largest episode reward per agent-step "
@@ -1007,28 +996,14 @@ def render_markdown(report: dict[str, Any]) -> str:
     return "\n".join(L).rstrip() + "\n"
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        tmp.write_text(text)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-
-
 def write_report(report: dict[str, Any], md_path: str | Path, json_path: str | Path) -> None:
     """Write the Markdown and the JSON report, each atomically."""
-    _atomic_write_text(Path(md_path), render_markdown(report))
-    _atomic_write_text(Path(json_path), json.dumps(report, indent=2, sort_keys=False) + "\n")
+    atomic_write_text(Path(md_path), render_markdown(report))
+    atomic_write_text(Path(json_path), json.dumps(report, indent=2, sort_keys=False) + "\n")
 
 
-# --------------------------------------------------------------------------------------------
-# Loading inputs
-# --------------------------------------------------------------------------------------------
-_LOG_NAMES = ("log.parquet", "train_log.parquet", "episodes.parquet", "log.csv", "train_log.csv",
-              "episodes.csv")
+#: not "episodes.*": that name is the evaluation table (aamrepro.evaluate), not a training log
+_LOG_NAMES = ("log.parquet", "train_log.parquet", "log.csv", "train_log.csv")
 _REWARD_COLUMNS = ("reward", "total_reward", "episode_reward", "reward_total")
 
 

@@ -62,12 +62,12 @@ print("allowed actions:", list(cfg.dqn.allowed_actions), f"({ablation or 'primar
 
 # %%
 if run_training:
-    from aamrepro.train import train  # torch is imported only when training
+    from aamrepro.train import CheckpointMismatch, train  # torch is imported only when training
 
     out.parent.mkdir(parents=True, exist_ok=True)
     try:
         result = train(cfg, seed=tc.seed, out_dir=out, resume=resume, progress=progress)
-    except ValueError as err:  # a checkpoint of another config or seed: start afresh
+    except CheckpointMismatch as err:  # a checkpoint of another config or seed: start afresh
         if not resume:
             raise
         print(f"not resuming ({err}); training afresh")

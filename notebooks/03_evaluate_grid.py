@@ -102,8 +102,11 @@ metrics = {
                            + all_rows["n_controlled_landing"].sum()),
     "out_of_corridor_events": int(all_rows["out_of_corridor_events"].sum()),
     "reward_mean": float(result.episodes["reward"].mean()),
-    "spearman_los_vs_n": analysis.spearman(all_rows["n_agents"], all_rows["los_events"]),
-    "spearman_los_vs_s": analysis.spearman(all_rows["separation_m"], all_rows["los_events"]),
+    # mean within-group Spearman rho of LOS events per episode, as the report's claim C3
+    "spearman_los_vs_n": analysis.within_group_spearman(result.scenarios, "los_events",
+                                                        along="n_agents", within="separation_m"),
+    "spearman_los_vs_s": analysis.within_group_spearman(result.scenarios, "los_events",
+                                                        along="separation_m", within="n_agents"),
     "pareto_set": [[int(n), float(s)] for n, s in result.meta["pareto_set"]],
 }
 plots.write_json(metrics, metrics_file)

@@ -40,6 +40,7 @@ from IPython.display import Image, display
 
 from aamrepro import analysis, plots
 from aamrepro.evaluate import load_tables
+from aamrepro.paper import PAPER
 from aamrepro.pipeline import notebook_config
 
 cfg, pipeline = notebook_config(params_file, overrides, ablation)
@@ -58,7 +59,7 @@ paths = plots.save_figure(fig, Path(figures_dir) / "F3_pareto")
 display(Image(filename=str(paths[0]), width=650))
 
 # %%
-PAPER_PARETO = [(4, 175.0), (6, 150.0), (16, 150.0), (18, 150.0), (20, 150.0), (24, 150.0)]
+PAPER_PARETO = list(PAPER["C8"])  # the paper's table of six (SPEC X4), as claim C8
 ours = analysis.pareto_set(scores)
 metrics = {
     "pareto_set": [[n, s] for n, s in ours],

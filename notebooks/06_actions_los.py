@@ -89,14 +89,13 @@ hist
 share = {f"{st.lower()}_{c}": float(v) for st, c, v in
          zip(shares["state"], shares["action_class"], shares["share"].fillna(0.0))}
 red = dict(zip(risk["action_class"], risk["mean_reduction"]))
-first_bin_largest = [bool(r[labels[0]] >= max(r[b] for b in labels[1:]))
-                     for _, r in hist.iterrows() if r["total"] > 0]
+first_bin_largest = analysis.first_bin_largest(hist, labels)  # strict, as claim C4
 metrics = {
     "shares": share,
     "landing_actions": int((steps["action_class"] == "landing").sum()),
     "risk_reduction_turn": red.get("turn"),
     "risk_reduction_vertical": red.get("vertical"),
-    "first_bin_largest_in_every_config": bool(all(first_bin_largest)) if first_bin_largest else None,
+    "first_bin_largest_in_every_config": bool(first_bin_largest.all()) if len(first_bin_largest) else None,
     "los_events_pareto": int(hist["total"].sum()),
 }
 plots.write_json(metrics, metrics_file)

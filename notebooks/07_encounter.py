@@ -48,7 +48,7 @@ cfg, pipeline = notebook_config(params_file, overrides, ablation)
 res = load_tables(eval_dir)
 out, figures = Path(analysis_dir), Path(figures_dir)
 pset = analysis.pareto_set(pd.read_csv(out / "pareto.csv"))
-event = analysis.select_encounter(res.events, res.steps, scenarios=pset)
+event = analysis.select_encounter(res.events, res.steps, scenarios=pset, dt=cfg.env.dynamics.dt_s)
 how = "longest resolved LOS event without collision in the Pareto runs"
 if event is None:  # no resolved LOS at all: fall back to any LOS event of the recorded runs
     los = res.events[res.events["kind"] == "los"].merge(

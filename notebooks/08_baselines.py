@@ -40,7 +40,7 @@ from pathlib import Path
 import pandas as pd
 from IPython.display import Image, display
 
-from aamrepro import analysis, plots
+from aamrepro import analysis, plots, report
 from aamrepro.baselines import make_policy
 from aamrepro.evaluate import evaluate, load_tables
 from aamrepro.pipeline import notebook_config
@@ -63,17 +63,11 @@ list(runs)
 
 # %%
 scenarios = pd.concat([r.scenarios for r in runs.values()], ignore_index=True)
-episodes = pd.concat([r.episodes for r in runs.values()], ignore_index=True)
-events = pd.concat([r.events for r in runs.values()], ignore_index=True)
-lit = analysis.literature_metrics(scenarios, episodes, events, dt=cfg.env.dynamics.dt_s,
-                                  by=analysis.RUN_KEYS)
-totals = (scenarios[scenarios["type"] == "all"]
-          .groupby(list(analysis.RUN_KEYS))[["episodes", "los_events", "collisions",
-                                              "out_of_corridor_events"]].sum().reset_index())
-totals["los_events_per_episode"] = totals["los_events"] / totals["episodes"]
-reward = episodes.groupby(list(analysis.RUN_KEYS))["reward"].mean().rename("reward_mean")
-comparison = totals.merge(lit.drop(columns=["collisions", "los_events"]), on=list(analysis.RUN_KEYS)).merge(
-    reward.reset_index(), on=list(analysis.RUN_KEYS))
+comparison = report.policy_table(list(runs.values()), cfg.env.dynamics.dt_s, columns=None)
+comparison = comparison.sort_values(list(analysis.RUN_KEYS)).reset_index(drop=True)[[
+    *analysis.RUN_KEYS, "episodes", "los_events", "collisions", "out_of_corridor_events",
+    "los_events_per_episode", "flight_hours", "collisions_per_1000_fh", "los_events_per_fh",
+    "severity_mean", "severity_max", "zero_los_share", "reward_mean"]]
 plots.write_table(comparison, Path(analysis_dir) / "policy_comparison",
                   title="DQN against baselines and ideal surveillance (whole grid)")
 comparison
