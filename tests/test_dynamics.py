@@ -16,6 +16,7 @@ from aamrepro.corridor import Corridor
 from aamrepro.dynamics import (
     KinematicParams,
     apply_actions,
+    change_speed,
     clip_speed,
     heading_and_gamma,
     process_update,
@@ -174,6 +175,17 @@ def test_speed_control_by_hand(action, factor):
     np.testing.assert_allclose(act(vel, action, EVTOL), factor * vel, rtol=1e-12)
     vel = np.array([0.0, 7.0, 0.0])
     np.testing.assert_allclose(act(vel, action, UAV), [0.0, 7.0 * factor, 0.0], rtol=1e-12)
+
+
+def test_change_speed_reference_by_hand_and_equal_to_the_fast_path():
+    # eq:speed_control_velocity, V^a = V (1 + alpha) with the direction kept: the reference
+    # function on a batch of two, then the fused apply_actions path on the same aircraft
+    vel = np.array([[6.0, 24.0, -2.0], [0.0, 7.0, 0.0]])
+    out = change_speed(vel, np.array([0.85, 1.20]))
+    np.testing.assert_array_equal(out, [[5.1, 20.4, -1.7], [0.0, 8.4, 0.0]])
+    ref = clip_speed(out, np.array([13.0, 3.5]), np.array([39.0, 10.5]))
+    fast = apply_actions(vel, np.array([8, 13]), np.array([EVTOL, UAV]), KP)
+    np.testing.assert_allclose(fast, ref, rtol=1e-15, atol=0)
 
 
 def test_speed_bounds_clip_keep_direction():
