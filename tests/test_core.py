@@ -6,9 +6,17 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from aamrepro import power
-from aamrepro.config import EnvConfig, ProcessNoiseConfig, SafetyConfig
+from aamrepro.config import (
+    EnvConfig,
+    ProcessNoiseConfig,
+    SafetyConfig,
+    SensingConfig,
+    SurveillanceConfig,
+)
 from aamrepro.core import (
     ABSENT,
     ACTIVE,
@@ -379,6 +387,58 @@ def test_determinism_same_seed_identical_trajectories():
         assert r1.truncated == r2.truncated
     t3 = _rollout(8, steps=2)
     assert not np.array_equal(t3[1][1].pos, t1[1][1].pos)
+
+
+_SIGMA = st.floats(0.0, 50.0, allow_nan=False)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1),
+       n_evtol=st.lists(st.integers(0, 18), min_size=1, max_size=6),
+       n_uav_extra=st.integers(1, 18),
+       surv=st.builds(SurveillanceConfig, sigma_pos_self_m=_SIGMA,
+                      sigma_pos_neighbor_m=_SIGMA, sigma_speed_mps=st.floats(0.0, 5.0),
+                      sigma_heading_deg=st.floats(0.0, 180.0),
+                      sigma_gamma_deg=st.floats(0.0, 90.0), sigma_energy_rel=st.floats(0.0, 0.5),
+                      tau_max_s=st.floats(0.0, 5.0), p_dropout=st.floats(0.0, 1.0)),
+       noise=st.builds(ProcessNoiseConfig, sigma_wind_mps=st.floats(0.0, 5.0),
+                       sigma_actuator=st.floats(0.0, 0.5), sigma_model_mps=st.floats(0.0, 2.0)),
+       k=st.integers(1, 6), with_sep=st.booleans(),
+       separation=st.none() | st.floats(10.5, 1000.0),
+       mode=st.sampled_from(["uniform", "no_landing", "one_action"]))
+def test_observations_finite_under_any_traffic_surveillance_and_actions(
+        seed, n_evtol, n_uav_extra, surv, noise, k, with_sep, separation, mode):
+    """Property: whatever the traffic, surveillance and process-noise settings (inside their
+    allowed ranges), neighbour count and actions, a whole batch run to its end (up to 50 steps
+    of up to 6 x 36 slots: thousands of agent-steps) yields finite observations, risks, rewards,
+    powers and states, and all-zero observation rows for slots not flying."""
+    cfg = CFG.replace(surveillance=surv, process_noise=noise,
+                      sensing=SensingConfig(k_neighbors=k, include_separation=with_sep))
+    sim = Simulator(cfg, CORRIDOR)
+    rng = np.random.default_rng(seed)
+    ne = np.array(n_evtol)
+    nu = np.full(ne.size, n_uav_extra)
+    state = sim.reset(rng, ne, nu, separation_m=separation)
+    fixed = int(rng.integers(0, 14))
+    agent_steps = 0
+    while not sim.all_done(state).all():
+        o = sim.observe(state, rng)
+        assert o.obs.shape == (*state.shape, 7 + 7 * k + with_sep)
+        assert np.all(np.isfinite(o.obs)) and np.all(np.isfinite(o.risk))
+        assert np.all(o.risk >= 0) and not o.obs[~state.active].any()
+        if mode == "one_action":
+            a = np.full(state.shape, fixed)
+        else:
+            a = rng.integers(0, 14, state.shape)
+            if mode == "no_landing":
+                a = np.where((a == 4) | (a == 5), 0, a)
+        state, res = sim.step(state, a, rng)
+        agent_steps += int(res.acted.sum())
+        for f in (res.reward, res.power, res.alignment, res.distance, state.pos, state.vel,
+                  state.energy):
+            assert np.all(np.isfinite(f))
+        assert np.all(res.power[res.acted] > 0)
+    assert agent_steps >= int((ne + nu).sum())  # every aircraft flew at least one step
 
 
 @pytest.mark.parametrize("landings", [True, False])
