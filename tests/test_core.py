@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 from hypothesis import given, settings
-from hypothesis import strategies as st
+from hypothesis import strategies as hs
 
 from aamrepro import power
 from aamrepro.config import (
@@ -389,23 +389,36 @@ def test_determinism_same_seed_identical_trajectories():
     assert not np.array_equal(t3[1][1].pos, t1[1][1].pos)
 
 
-_SIGMA = st.floats(0.0, 50.0, allow_nan=False)
+def _assert_observation_finite(o, state: SimState) -> None:
+    assert np.all(np.isfinite(o.obs)) and np.all(np.isfinite(o.risk))
+    assert np.all(o.risk >= 0)
+    assert not o.obs[~state.active].any()  # slots not flying observe nothing
+
+
+def _assert_step_finite(res, state: SimState) -> None:
+    for f in (res.reward, res.power, res.alignment, res.distance, state.pos, state.vel,
+              state.energy):
+        assert np.all(np.isfinite(f))
+    assert np.all(res.power[res.acted] > 0)
+
+
+_SIGMA = hs.floats(0.0, 50.0, allow_nan=False)
 
 
 @settings(max_examples=30, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1),
-       n_evtol=st.lists(st.integers(0, 18), min_size=1, max_size=6),
-       n_uav_extra=st.integers(1, 18),
-       surv=st.builds(SurveillanceConfig, sigma_pos_self_m=_SIGMA,
-                      sigma_pos_neighbor_m=_SIGMA, sigma_speed_mps=st.floats(0.0, 5.0),
-                      sigma_heading_deg=st.floats(0.0, 180.0),
-                      sigma_gamma_deg=st.floats(0.0, 90.0), sigma_energy_rel=st.floats(0.0, 0.5),
-                      tau_max_s=st.floats(0.0, 5.0), p_dropout=st.floats(0.0, 1.0)),
-       noise=st.builds(ProcessNoiseConfig, sigma_wind_mps=st.floats(0.0, 5.0),
-                       sigma_actuator=st.floats(0.0, 0.5), sigma_model_mps=st.floats(0.0, 2.0)),
-       k=st.integers(1, 6), with_sep=st.booleans(),
-       separation=st.none() | st.floats(10.5, 1000.0),
-       mode=st.sampled_from(["uniform", "no_landing", "one_action"]))
+@given(seed=hs.integers(0, 2**32 - 1),
+       n_evtol=hs.lists(hs.integers(0, 18), min_size=1, max_size=6),
+       n_uav_extra=hs.integers(1, 18),
+       surv=hs.builds(SurveillanceConfig, sigma_pos_self_m=_SIGMA,
+                      sigma_pos_neighbor_m=_SIGMA, sigma_speed_mps=hs.floats(0.0, 5.0),
+                      sigma_heading_deg=hs.floats(0.0, 180.0),
+                      sigma_gamma_deg=hs.floats(0.0, 90.0), sigma_energy_rel=hs.floats(0.0, 0.5),
+                      tau_max_s=hs.floats(0.0, 5.0), p_dropout=hs.floats(0.0, 1.0)),
+       noise=hs.builds(ProcessNoiseConfig, sigma_wind_mps=hs.floats(0.0, 5.0),
+                       sigma_actuator=hs.floats(0.0, 0.5), sigma_model_mps=hs.floats(0.0, 2.0)),
+       k=hs.integers(1, 6), with_sep=hs.booleans(),
+       separation=hs.none() | hs.floats(10.5, 1000.0),
+       mode=hs.sampled_from(["uniform", "no_landing", "one_action"]))
 def test_observations_finite_under_any_traffic_surveillance_and_actions(
         seed, n_evtol, n_uav_extra, surv, noise, k, with_sep, separation, mode):
     """Property: whatever the traffic, surveillance and process-noise settings (inside their
@@ -424,8 +437,7 @@ def test_observations_finite_under_any_traffic_surveillance_and_actions(
     while not sim.all_done(state).all():
         o = sim.observe(state, rng)
         assert o.obs.shape == (*state.shape, 7 + 7 * k + with_sep)
-        assert np.all(np.isfinite(o.obs)) and np.all(np.isfinite(o.risk))
-        assert np.all(o.risk >= 0) and not o.obs[~state.active].any()
+        _assert_observation_finite(o, state)
         if mode == "one_action":
             a = np.full(state.shape, fixed)
         else:
@@ -434,10 +446,7 @@ def test_observations_finite_under_any_traffic_surveillance_and_actions(
                 a = np.where((a == 4) | (a == 5), 0, a)
         state, res = sim.step(state, a, rng)
         agent_steps += int(res.acted.sum())
-        for f in (res.reward, res.power, res.alignment, res.distance, state.pos, state.vel,
-                  state.energy):
-            assert np.all(np.isfinite(f))
-        assert np.all(res.power[res.acted] > 0)
+        _assert_step_finite(res, state)
     assert agent_steps >= int((ne + nu).sum())  # every aircraft flew at least one step
 
 
@@ -452,19 +461,13 @@ def test_long_random_run_stays_finite(landings):
         nu = rng.integers(4, 19, 8)
         st = sim.reset(rng, ne, nu)
         while not sim.all_done(st).all():
-            o = sim.observe(st, rng)
-            assert np.all(np.isfinite(o.obs)) and np.all(np.isfinite(o.risk))
-            assert np.all(o.risk >= 0)
-            assert not o.obs[~st.active].any()
+            _assert_observation_finite(sim.observe(st, rng), st)
             a = rng.integers(0, 14, st.shape)
             if not landings:
                 a = np.where((a == 4) | (a == 5), 0, a)
             st, res = sim.step(st, a, rng)
             steps += int(res.acted.sum())
-            for f in (res.reward, res.power, res.alignment, res.distance, st.pos, st.vel,
-                      st.energy):
-                assert np.all(np.isfinite(f))
-            assert np.all(res.power[res.acted] > 0)
+            _assert_step_finite(res, st)
             assert np.all(np.abs(res.alignment) <= 1 + 1e-12)
             assert np.all(res.reward <= 1.7 + 1e-9)
             assert np.all(st.status[~st.present] == ABSENT)
