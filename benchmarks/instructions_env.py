@@ -13,7 +13,9 @@ warm-up episode (which fills the simulator's per-shape caches) and the resets ca
 prints instructions per step and per agent-step (B N slots per step). Start-up is not exactly
 repeatable (it varied by about 1.5 million instructions between two runs, string hashing fixed),
 so R episodes (``--episodes``, default 10) spread that over 50 R steps: about 3,000
-instructions per step at R = 10, 0.2 % of a 1 x 36 step.
+instructions per step at R = 10, 0.2 % of a 1 x 36 step. Memory layout adds more: six counts of
+the 1 x 36 maintain row on one machine spread over 1.5 % (1,581,128-1,604,363), so a difference
+between two versions below about 2 % is not a finding.
 
     python benchmarks/instructions_env.py                 # all four rows (~5 min)
     python benchmarks/instructions_env.py --rows 1x36     # only the B = 1 x N = 36 rows
@@ -33,17 +35,17 @@ import subprocess
 import sys
 from pathlib import Path
 
+from ab_env import CASES as ROWS  # the bench_env.py rows
+
 ROOT = Path(__file__).resolve().parents[1]
 STEPS = 50
-ROWS: tuple[tuple[int, int, str], ...] = (
-    (50, 24, "maintain"), (50, 24, "random"), (1, 36, "maintain"), (1, 36, "random"))
 
 
 def drive(b: int, n: int, mode: str, episodes: int, steps: int) -> None:
     """The measured process: a warm-up episode, then ``episodes`` times a reset and ``steps``
     observe + step."""
-    sys.path.insert(0, str(ROOT))
     import numpy as np
+    from bench_env import _actions
 
     from aamrepro.core import Simulator
 
@@ -52,8 +54,7 @@ def drive(b: int, n: int, mode: str, episodes: int, steps: int) -> None:
     def run(seed: int, k: int) -> None:
         rng = np.random.default_rng(seed)
         st = sim.reset(rng, np.full(b, n // 2), np.full(b, n - n // 2))
-        acts = (np.zeros((STEPS, b, n), dtype=int) if mode == "maintain"
-                else rng.integers(0, 14, (STEPS, b, n)))
+        acts = _actions(rng, mode, STEPS, b, n)
         for t in range(k):
             sim.observe(st, rng)
             st, _ = sim.step(st, acts[t], rng)
@@ -99,12 +100,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--episodes", type=int, default=10,
                    help="episodes of 50 steps per count (default 10)")
     args = p.parse_args(argv)
+    if args.episodes < 1:
+        p.error(f"--episodes = {args.episodes}; allowed >= 1")
     if shutil.which("valgrind") is None:
         print("instructions_env: valgrind not found on PATH", file=sys.stderr)
         return 2
     shapes = set(args.rows) if args.rows else {(b, n) for b, n, _ in ROWS}
-    if args.episodes < 1:
-        p.error(f"--episodes = {args.episodes}; allowed >= 1")
     print(f"instructions_env: callgrind, {args.episodes} x {STEPS} steps from fresh resets, "
           "difference of two runs per row")
     print(f"{'B x N':>8} {'actions':>9} {'instr/step':>14} {'instr/agent-step':>17}")

@@ -402,7 +402,7 @@ def _assert_step_finite(res, state: SimState) -> None:
     assert np.all(res.power[res.acted] > 0)
 
 
-_SIGMA = hs.floats(0.0, 50.0, allow_nan=False)
+_SIGMA = hs.floats(0.0, 50.0)
 
 
 @settings(max_examples=30, deadline=None)
