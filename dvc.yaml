@@ -23,22 +23,24 @@ stages:
       - notebooks/01_corridor.py
       - scripts/run_notebook.sh
       - aamrepro/__init__.py
-      - aamrepro/actions.py
-      - aamrepro/analysis.py
       - aamrepro/config.py
-      - aamrepro/core.py
-      - aamrepro/corridor.py
-      - aamrepro/draws.py
-      - aamrepro/dynamics.py
       - aamrepro/files.py
-      - aamrepro/paper.py
-      - aamrepro/pipeline.py
-      - aamrepro/plots.py
-      - aamrepro/power.py
-      - aamrepro/reward.py
-      - aamrepro/safety.py
-      - aamrepro/sensing.py
-      - aamrepro/traffic.py
+      - aamrepro/sim/__init__.py
+      - aamrepro/sim/actions.py
+      - aamrepro/sim/core.py
+      - aamrepro/sim/corridor.py
+      - aamrepro/sim/draws.py
+      - aamrepro/sim/dynamics.py
+      - aamrepro/sim/power.py
+      - aamrepro/sim/reward.py
+      - aamrepro/sim/safety.py
+      - aamrepro/sim/sensing.py
+      - aamrepro/sim/traffic.py
+      - aamrepro/study/__init__.py
+      - aamrepro/study/analysis.py
+      - aamrepro/study/paper.py
+      - aamrepro/study/pipeline.py
+      - aamrepro/study/plots.py
       - aamrepro/workspace.py
     params:
       - env
@@ -61,24 +63,26 @@ stages:
       - notebooks/02_train.py
       - scripts/run_notebook.sh
       - aamrepro/__init__.py
-      - aamrepro/actions.py
-      - aamrepro/analysis.py
       - aamrepro/config.py
-      - aamrepro/core.py
-      - aamrepro/corridor.py
-      - aamrepro/dqn.py
-      - aamrepro/draws.py
-      - aamrepro/dynamics.py
       - aamrepro/files.py
-      - aamrepro/paper.py
-      - aamrepro/pipeline.py
-      - aamrepro/power.py
-      - aamrepro/qnet.py
-      - aamrepro/reward.py
-      - aamrepro/safety.py
-      - aamrepro/sensing.py
-      - aamrepro/traffic.py
-      - aamrepro/train.py
+      - aamrepro/learn/dqn.py
+      - aamrepro/learn/qnet.py
+      - aamrepro/learn/train.py
+      - aamrepro/sim/__init__.py
+      - aamrepro/sim/actions.py
+      - aamrepro/sim/core.py
+      - aamrepro/sim/corridor.py
+      - aamrepro/sim/draws.py
+      - aamrepro/sim/dynamics.py
+      - aamrepro/sim/power.py
+      - aamrepro/sim/reward.py
+      - aamrepro/sim/safety.py
+      - aamrepro/sim/sensing.py
+      - aamrepro/sim/traffic.py
+      - aamrepro/study/__init__.py
+      - aamrepro/study/analysis.py
+      - aamrepro/study/paper.py
+      - aamrepro/study/pipeline.py
       - aamrepro/workspace.py
     params:
       - env
@@ -102,25 +106,27 @@ stages:
       - notebooks/02_train.py
       - scripts/run_notebook.sh
       - aamrepro/__init__.py
-      - aamrepro/actions.py
-      - aamrepro/analysis.py
       - aamrepro/config.py
-      - aamrepro/core.py
-      - aamrepro/corridor.py
-      - aamrepro/dqn.py
-      - aamrepro/draws.py
-      - aamrepro/dynamics.py
       - aamrepro/files.py
-      - aamrepro/paper.py
-      - aamrepro/pipeline.py
-      - aamrepro/plots.py
-      - aamrepro/power.py
-      - aamrepro/qnet.py
-      - aamrepro/reward.py
-      - aamrepro/safety.py
-      - aamrepro/sensing.py
-      - aamrepro/traffic.py
-      - aamrepro/train.py
+      - aamrepro/learn/dqn.py
+      - aamrepro/learn/qnet.py
+      - aamrepro/learn/train.py
+      - aamrepro/sim/__init__.py
+      - aamrepro/sim/actions.py
+      - aamrepro/sim/core.py
+      - aamrepro/sim/corridor.py
+      - aamrepro/sim/draws.py
+      - aamrepro/sim/dynamics.py
+      - aamrepro/sim/power.py
+      - aamrepro/sim/reward.py
+      - aamrepro/sim/safety.py
+      - aamrepro/sim/sensing.py
+      - aamrepro/sim/traffic.py
+      - aamrepro/study/__init__.py
+      - aamrepro/study/analysis.py
+      - aamrepro/study/paper.py
+      - aamrepro/study/pipeline.py
+      - aamrepro/study/plots.py
       - aamrepro/workspace.py
       - data/train
     params:
@@ -150,26 +156,29 @@ stages:
       - notebooks/03_evaluate_grid.py
       - scripts/run_notebook.sh
       - aamrepro/__init__.py
-      - aamrepro/actions.py
-      - aamrepro/analysis.py
-      - aamrepro/baselines.py
       - aamrepro/config.py
-      - aamrepro/core.py
-      - aamrepro/corridor.py
-      - aamrepro/dqn.py
-      - aamrepro/draws.py
-      - aamrepro/dynamics.py
-      - aamrepro/evaluate.py
       - aamrepro/files.py
-      - aamrepro/paper.py
-      - aamrepro/pipeline.py
-      - aamrepro/plots.py
-      - aamrepro/power.py
-      - aamrepro/qnet.py
-      - aamrepro/reward.py
-      - aamrepro/safety.py
-      - aamrepro/sensing.py
-      - aamrepro/traffic.py
+      - aamrepro/learn/__init__.py
+      - aamrepro/learn/dqn.py
+      - aamrepro/learn/qnet.py
+      - aamrepro/sim/__init__.py
+      - aamrepro/sim/actions.py
+      - aamrepro/sim/core.py
+      - aamrepro/sim/corridor.py
+      - aamrepro/sim/draws.py
+      - aamrepro/sim/dynamics.py
+      - aamrepro/sim/power.py
+      - aamrepro/sim/reward.py
+      - aamrepro/sim/safety.py
+      - aamrepro/sim/sensing.py
+      - aamrepro/sim/traffic.py
+      - aamrepro/study/__init__.py
+      - aamrepro/study/analysis.py
+      - aamrepro/study/baselines.py
+      - aamrepro/study/evaluate.py
+      - aamrepro/study/paper.py
+      - aamrepro/study/pipeline.py
+      - aamrepro/study/plots.py
       - aamrepro/workspace.py
       - data/train
     params:
@@ -197,23 +206,25 @@ stages:
       - notebooks/04_pareto.py
       - scripts/run_notebook.sh
       - aamrepro/__init__.py
-      - aamrepro/actions.py
-      - aamrepro/analysis.py
       - aamrepro/config.py
-      - aamrepro/core.py
-      - aamrepro/corridor.py
-      - aamrepro/draws.py
-      - aamrepro/dynamics.py
-      - aamrepro/evaluate.py
       - aamrepro/files.py
-      - aamrepro/paper.py
-      - aamrepro/pipeline.py
-      - aamrepro/plots.py
-      - aamrepro/power.py
-      - aamrepro/reward.py
-      - aamrepro/safety.py
-      - aamrepro/sensing.py
-      - aamrepro/traffic.py
+      - aamrepro/sim/__init__.py
+      - aamrepro/sim/actions.py
+      - aamrepro/sim/core.py
+      - aamrepro/sim/corridor.py
+      - aamrepro/sim/draws.py
+      - aamrepro/sim/dynamics.py
+      - aamrepro/sim/power.py
+      - aamrepro/sim/reward.py
+      - aamrepro/sim/safety.py
+      - aamrepro/sim/sensing.py
+      - aamrepro/sim/traffic.py
+      - aamrepro/study/__init__.py
+      - aamrepro/study/analysis.py
+      - aamrepro/study/evaluate.py
+      - aamrepro/study/paper.py
+      - aamrepro/study/pipeline.py
+      - aamrepro/study/plots.py
       - aamrepro/workspace.py
       - data/eval/dqn
     params:
@@ -237,23 +248,25 @@ stages:
       - notebooks/05_stability.py
       - scripts/run_notebook.sh
       - aamrepro/__init__.py
-      - aamrepro/actions.py
-      - aamrepro/analysis.py
       - aamrepro/config.py
-      - aamrepro/core.py
-      - aamrepro/corridor.py
-      - aamrepro/draws.py
-      - aamrepro/dynamics.py
-      - aamrepro/evaluate.py
       - aamrepro/files.py
-      - aamrepro/paper.py
-      - aamrepro/pipeline.py
-      - aamrepro/plots.py
-      - aamrepro/power.py
-      - aamrepro/reward.py
-      - aamrepro/safety.py
-      - aamrepro/sensing.py
-      - aamrepro/traffic.py
+      - aamrepro/sim/__init__.py
+      - aamrepro/sim/actions.py
+      - aamrepro/sim/core.py
+      - aamrepro/sim/corridor.py
+      - aamrepro/sim/draws.py
+      - aamrepro/sim/dynamics.py
+      - aamrepro/sim/power.py
+      - aamrepro/sim/reward.py
+      - aamrepro/sim/safety.py
+      - aamrepro/sim/sensing.py
+      - aamrepro/sim/traffic.py
+      - aamrepro/study/__init__.py
+      - aamrepro/study/analysis.py
+      - aamrepro/study/evaluate.py
+      - aamrepro/study/paper.py
+      - aamrepro/study/pipeline.py
+      - aamrepro/study/plots.py
       - aamrepro/workspace.py
       - data/eval/dqn
       - data/analysis/pareto.csv
@@ -282,23 +295,25 @@ stages:
       - notebooks/06_actions_los.py
       - scripts/run_notebook.sh
       - aamrepro/__init__.py
-      - aamrepro/actions.py
-      - aamrepro/analysis.py
       - aamrepro/config.py
-      - aamrepro/core.py
-      - aamrepro/corridor.py
-      - aamrepro/draws.py
-      - aamrepro/dynamics.py
-      - aamrepro/evaluate.py
       - aamrepro/files.py
-      - aamrepro/paper.py
-      - aamrepro/pipeline.py
-      - aamrepro/plots.py
-      - aamrepro/power.py
-      - aamrepro/reward.py
-      - aamrepro/safety.py
-      - aamrepro/sensing.py
-      - aamrepro/traffic.py
+      - aamrepro/sim/__init__.py
+      - aamrepro/sim/actions.py
+      - aamrepro/sim/core.py
+      - aamrepro/sim/corridor.py
+      - aamrepro/sim/draws.py
+      - aamrepro/sim/dynamics.py
+      - aamrepro/sim/power.py
+      - aamrepro/sim/reward.py
+      - aamrepro/sim/safety.py
+      - aamrepro/sim/sensing.py
+      - aamrepro/sim/traffic.py
+      - aamrepro/study/__init__.py
+      - aamrepro/study/analysis.py
+      - aamrepro/study/evaluate.py
+      - aamrepro/study/paper.py
+      - aamrepro/study/pipeline.py
+      - aamrepro/study/plots.py
       - aamrepro/workspace.py
       - data/eval/dqn
       - data/analysis/pareto.csv
@@ -329,23 +344,25 @@ stages:
       - notebooks/07_encounter.py
       - scripts/run_notebook.sh
       - aamrepro/__init__.py
-      - aamrepro/actions.py
-      - aamrepro/analysis.py
       - aamrepro/config.py
-      - aamrepro/core.py
-      - aamrepro/corridor.py
-      - aamrepro/draws.py
-      - aamrepro/dynamics.py
-      - aamrepro/evaluate.py
       - aamrepro/files.py
-      - aamrepro/paper.py
-      - aamrepro/pipeline.py
-      - aamrepro/plots.py
-      - aamrepro/power.py
-      - aamrepro/reward.py
-      - aamrepro/safety.py
-      - aamrepro/sensing.py
-      - aamrepro/traffic.py
+      - aamrepro/sim/__init__.py
+      - aamrepro/sim/actions.py
+      - aamrepro/sim/core.py
+      - aamrepro/sim/corridor.py
+      - aamrepro/sim/draws.py
+      - aamrepro/sim/dynamics.py
+      - aamrepro/sim/power.py
+      - aamrepro/sim/reward.py
+      - aamrepro/sim/safety.py
+      - aamrepro/sim/sensing.py
+      - aamrepro/sim/traffic.py
+      - aamrepro/study/__init__.py
+      - aamrepro/study/analysis.py
+      - aamrepro/study/evaluate.py
+      - aamrepro/study/paper.py
+      - aamrepro/study/pipeline.py
+      - aamrepro/study/plots.py
       - aamrepro/workspace.py
       - data/eval/dqn
       - data/analysis/pareto.csv
@@ -377,27 +394,30 @@ stages:
       - notebooks/08_baselines.py
       - scripts/run_notebook.sh
       - aamrepro/__init__.py
-      - aamrepro/actions.py
-      - aamrepro/analysis.py
-      - aamrepro/baselines.py
       - aamrepro/config.py
-      - aamrepro/core.py
-      - aamrepro/corridor.py
-      - aamrepro/dqn.py
-      - aamrepro/draws.py
-      - aamrepro/dynamics.py
-      - aamrepro/evaluate.py
       - aamrepro/files.py
-      - aamrepro/paper.py
-      - aamrepro/pipeline.py
-      - aamrepro/plots.py
-      - aamrepro/power.py
-      - aamrepro/qnet.py
-      - aamrepro/report.py
-      - aamrepro/reward.py
-      - aamrepro/safety.py
-      - aamrepro/sensing.py
-      - aamrepro/traffic.py
+      - aamrepro/learn/__init__.py
+      - aamrepro/learn/dqn.py
+      - aamrepro/learn/qnet.py
+      - aamrepro/sim/__init__.py
+      - aamrepro/sim/actions.py
+      - aamrepro/sim/core.py
+      - aamrepro/sim/corridor.py
+      - aamrepro/sim/draws.py
+      - aamrepro/sim/dynamics.py
+      - aamrepro/sim/power.py
+      - aamrepro/sim/reward.py
+      - aamrepro/sim/safety.py
+      - aamrepro/sim/sensing.py
+      - aamrepro/sim/traffic.py
+      - aamrepro/study/__init__.py
+      - aamrepro/study/analysis.py
+      - aamrepro/study/baselines.py
+      - aamrepro/study/evaluate.py
+      - aamrepro/study/paper.py
+      - aamrepro/study/pipeline.py
+      - aamrepro/study/plots.py
+      - aamrepro/study/report.py
       - aamrepro/workspace.py
       - data/train
       - data/eval/dqn
@@ -431,24 +451,26 @@ stages:
       - notebooks/02_train.py
       - scripts/run_notebook.sh
       - aamrepro/__init__.py
-      - aamrepro/actions.py
-      - aamrepro/analysis.py
       - aamrepro/config.py
-      - aamrepro/core.py
-      - aamrepro/corridor.py
-      - aamrepro/dqn.py
-      - aamrepro/draws.py
-      - aamrepro/dynamics.py
       - aamrepro/files.py
-      - aamrepro/paper.py
-      - aamrepro/pipeline.py
-      - aamrepro/power.py
-      - aamrepro/qnet.py
-      - aamrepro/reward.py
-      - aamrepro/safety.py
-      - aamrepro/sensing.py
-      - aamrepro/traffic.py
-      - aamrepro/train.py
+      - aamrepro/learn/dqn.py
+      - aamrepro/learn/qnet.py
+      - aamrepro/learn/train.py
+      - aamrepro/sim/__init__.py
+      - aamrepro/sim/actions.py
+      - aamrepro/sim/core.py
+      - aamrepro/sim/corridor.py
+      - aamrepro/sim/draws.py
+      - aamrepro/sim/dynamics.py
+      - aamrepro/sim/power.py
+      - aamrepro/sim/reward.py
+      - aamrepro/sim/safety.py
+      - aamrepro/sim/sensing.py
+      - aamrepro/sim/traffic.py
+      - aamrepro/study/__init__.py
+      - aamrepro/study/analysis.py
+      - aamrepro/study/paper.py
+      - aamrepro/study/pipeline.py
       - aamrepro/workspace.py
     params:
       - env
@@ -471,25 +493,27 @@ stages:
       - notebooks/02_train.py
       - scripts/run_notebook.sh
       - aamrepro/__init__.py
-      - aamrepro/actions.py
-      - aamrepro/analysis.py
       - aamrepro/config.py
-      - aamrepro/core.py
-      - aamrepro/corridor.py
-      - aamrepro/dqn.py
-      - aamrepro/draws.py
-      - aamrepro/dynamics.py
       - aamrepro/files.py
-      - aamrepro/paper.py
-      - aamrepro/pipeline.py
-      - aamrepro/plots.py
-      - aamrepro/power.py
-      - aamrepro/qnet.py
-      - aamrepro/reward.py
-      - aamrepro/safety.py
-      - aamrepro/sensing.py
-      - aamrepro/traffic.py
-      - aamrepro/train.py
+      - aamrepro/learn/dqn.py
+      - aamrepro/learn/qnet.py
+      - aamrepro/learn/train.py
+      - aamrepro/sim/__init__.py
+      - aamrepro/sim/actions.py
+      - aamrepro/sim/core.py
+      - aamrepro/sim/corridor.py
+      - aamrepro/sim/draws.py
+      - aamrepro/sim/dynamics.py
+      - aamrepro/sim/power.py
+      - aamrepro/sim/reward.py
+      - aamrepro/sim/safety.py
+      - aamrepro/sim/sensing.py
+      - aamrepro/sim/traffic.py
+      - aamrepro/study/__init__.py
+      - aamrepro/study/analysis.py
+      - aamrepro/study/paper.py
+      - aamrepro/study/pipeline.py
+      - aamrepro/study/plots.py
       - aamrepro/workspace.py
       - data/train_no_landing
     params:
@@ -521,26 +545,29 @@ stages:
       - notebooks/03_evaluate_grid.py
       - scripts/run_notebook.sh
       - aamrepro/__init__.py
-      - aamrepro/actions.py
-      - aamrepro/analysis.py
-      - aamrepro/baselines.py
       - aamrepro/config.py
-      - aamrepro/core.py
-      - aamrepro/corridor.py
-      - aamrepro/dqn.py
-      - aamrepro/draws.py
-      - aamrepro/dynamics.py
-      - aamrepro/evaluate.py
       - aamrepro/files.py
-      - aamrepro/paper.py
-      - aamrepro/pipeline.py
-      - aamrepro/plots.py
-      - aamrepro/power.py
-      - aamrepro/qnet.py
-      - aamrepro/reward.py
-      - aamrepro/safety.py
-      - aamrepro/sensing.py
-      - aamrepro/traffic.py
+      - aamrepro/learn/__init__.py
+      - aamrepro/learn/dqn.py
+      - aamrepro/learn/qnet.py
+      - aamrepro/sim/__init__.py
+      - aamrepro/sim/actions.py
+      - aamrepro/sim/core.py
+      - aamrepro/sim/corridor.py
+      - aamrepro/sim/draws.py
+      - aamrepro/sim/dynamics.py
+      - aamrepro/sim/power.py
+      - aamrepro/sim/reward.py
+      - aamrepro/sim/safety.py
+      - aamrepro/sim/sensing.py
+      - aamrepro/sim/traffic.py
+      - aamrepro/study/__init__.py
+      - aamrepro/study/analysis.py
+      - aamrepro/study/baselines.py
+      - aamrepro/study/evaluate.py
+      - aamrepro/study/paper.py
+      - aamrepro/study/pipeline.py
+      - aamrepro/study/plots.py
       - aamrepro/workspace.py
       - data/train_no_landing
     params:
@@ -569,23 +596,25 @@ stages:
       - notebooks/04_pareto.py
       - scripts/run_notebook.sh
       - aamrepro/__init__.py
-      - aamrepro/actions.py
-      - aamrepro/analysis.py
       - aamrepro/config.py
-      - aamrepro/core.py
-      - aamrepro/corridor.py
-      - aamrepro/draws.py
-      - aamrepro/dynamics.py
-      - aamrepro/evaluate.py
       - aamrepro/files.py
-      - aamrepro/paper.py
-      - aamrepro/pipeline.py
-      - aamrepro/plots.py
-      - aamrepro/power.py
-      - aamrepro/reward.py
-      - aamrepro/safety.py
-      - aamrepro/sensing.py
-      - aamrepro/traffic.py
+      - aamrepro/sim/__init__.py
+      - aamrepro/sim/actions.py
+      - aamrepro/sim/core.py
+      - aamrepro/sim/corridor.py
+      - aamrepro/sim/draws.py
+      - aamrepro/sim/dynamics.py
+      - aamrepro/sim/power.py
+      - aamrepro/sim/reward.py
+      - aamrepro/sim/safety.py
+      - aamrepro/sim/sensing.py
+      - aamrepro/sim/traffic.py
+      - aamrepro/study/__init__.py
+      - aamrepro/study/analysis.py
+      - aamrepro/study/evaluate.py
+      - aamrepro/study/paper.py
+      - aamrepro/study/pipeline.py
+      - aamrepro/study/plots.py
       - aamrepro/workspace.py
       - data/eval_no_landing
     params:
@@ -611,23 +640,25 @@ stages:
       - notebooks/05_stability.py
       - scripts/run_notebook.sh
       - aamrepro/__init__.py
-      - aamrepro/actions.py
-      - aamrepro/analysis.py
       - aamrepro/config.py
-      - aamrepro/core.py
-      - aamrepro/corridor.py
-      - aamrepro/draws.py
-      - aamrepro/dynamics.py
-      - aamrepro/evaluate.py
       - aamrepro/files.py
-      - aamrepro/paper.py
-      - aamrepro/pipeline.py
-      - aamrepro/plots.py
-      - aamrepro/power.py
-      - aamrepro/reward.py
-      - aamrepro/safety.py
-      - aamrepro/sensing.py
-      - aamrepro/traffic.py
+      - aamrepro/sim/__init__.py
+      - aamrepro/sim/actions.py
+      - aamrepro/sim/core.py
+      - aamrepro/sim/corridor.py
+      - aamrepro/sim/draws.py
+      - aamrepro/sim/dynamics.py
+      - aamrepro/sim/power.py
+      - aamrepro/sim/reward.py
+      - aamrepro/sim/safety.py
+      - aamrepro/sim/sensing.py
+      - aamrepro/sim/traffic.py
+      - aamrepro/study/__init__.py
+      - aamrepro/study/analysis.py
+      - aamrepro/study/evaluate.py
+      - aamrepro/study/paper.py
+      - aamrepro/study/pipeline.py
+      - aamrepro/study/plots.py
       - aamrepro/workspace.py
       - data/eval_no_landing
       - data/analysis/no_landing/pareto.csv
@@ -657,23 +688,25 @@ stages:
       - notebooks/06_actions_los.py
       - scripts/run_notebook.sh
       - aamrepro/__init__.py
-      - aamrepro/actions.py
-      - aamrepro/analysis.py
       - aamrepro/config.py
-      - aamrepro/core.py
-      - aamrepro/corridor.py
-      - aamrepro/draws.py
-      - aamrepro/dynamics.py
-      - aamrepro/evaluate.py
       - aamrepro/files.py
-      - aamrepro/paper.py
-      - aamrepro/pipeline.py
-      - aamrepro/plots.py
-      - aamrepro/power.py
-      - aamrepro/reward.py
-      - aamrepro/safety.py
-      - aamrepro/sensing.py
-      - aamrepro/traffic.py
+      - aamrepro/sim/__init__.py
+      - aamrepro/sim/actions.py
+      - aamrepro/sim/core.py
+      - aamrepro/sim/corridor.py
+      - aamrepro/sim/draws.py
+      - aamrepro/sim/dynamics.py
+      - aamrepro/sim/power.py
+      - aamrepro/sim/reward.py
+      - aamrepro/sim/safety.py
+      - aamrepro/sim/sensing.py
+      - aamrepro/sim/traffic.py
+      - aamrepro/study/__init__.py
+      - aamrepro/study/analysis.py
+      - aamrepro/study/evaluate.py
+      - aamrepro/study/paper.py
+      - aamrepro/study/pipeline.py
+      - aamrepro/study/plots.py
       - aamrepro/workspace.py
       - data/eval_no_landing
       - data/analysis/no_landing/pareto.csv
@@ -706,23 +739,25 @@ stages:
       - notebooks/07_encounter.py
       - scripts/run_notebook.sh
       - aamrepro/__init__.py
-      - aamrepro/actions.py
-      - aamrepro/analysis.py
       - aamrepro/config.py
-      - aamrepro/core.py
-      - aamrepro/corridor.py
-      - aamrepro/draws.py
-      - aamrepro/dynamics.py
-      - aamrepro/evaluate.py
       - aamrepro/files.py
-      - aamrepro/paper.py
-      - aamrepro/pipeline.py
-      - aamrepro/plots.py
-      - aamrepro/power.py
-      - aamrepro/reward.py
-      - aamrepro/safety.py
-      - aamrepro/sensing.py
-      - aamrepro/traffic.py
+      - aamrepro/sim/__init__.py
+      - aamrepro/sim/actions.py
+      - aamrepro/sim/core.py
+      - aamrepro/sim/corridor.py
+      - aamrepro/sim/draws.py
+      - aamrepro/sim/dynamics.py
+      - aamrepro/sim/power.py
+      - aamrepro/sim/reward.py
+      - aamrepro/sim/safety.py
+      - aamrepro/sim/sensing.py
+      - aamrepro/sim/traffic.py
+      - aamrepro/study/__init__.py
+      - aamrepro/study/analysis.py
+      - aamrepro/study/evaluate.py
+      - aamrepro/study/paper.py
+      - aamrepro/study/pipeline.py
+      - aamrepro/study/plots.py
       - aamrepro/workspace.py
       - data/eval_no_landing
       - data/analysis/no_landing/pareto.csv
@@ -757,24 +792,26 @@ stages:
       - notebooks/09_report.py
       - scripts/run_notebook.sh
       - aamrepro/__init__.py
-      - aamrepro/actions.py
-      - aamrepro/analysis.py
       - aamrepro/config.py
-      - aamrepro/core.py
-      - aamrepro/corridor.py
-      - aamrepro/draws.py
-      - aamrepro/dynamics.py
-      - aamrepro/evaluate.py
       - aamrepro/files.py
-      - aamrepro/paper.py
-      - aamrepro/pipeline.py
-      - aamrepro/plots.py
-      - aamrepro/power.py
-      - aamrepro/report.py
-      - aamrepro/reward.py
-      - aamrepro/safety.py
-      - aamrepro/sensing.py
-      - aamrepro/traffic.py
+      - aamrepro/sim/__init__.py
+      - aamrepro/sim/actions.py
+      - aamrepro/sim/core.py
+      - aamrepro/sim/corridor.py
+      - aamrepro/sim/draws.py
+      - aamrepro/sim/dynamics.py
+      - aamrepro/sim/power.py
+      - aamrepro/sim/reward.py
+      - aamrepro/sim/safety.py
+      - aamrepro/sim/sensing.py
+      - aamrepro/sim/traffic.py
+      - aamrepro/study/__init__.py
+      - aamrepro/study/analysis.py
+      - aamrepro/study/evaluate.py
+      - aamrepro/study/paper.py
+      - aamrepro/study/pipeline.py
+      - aamrepro/study/plots.py
+      - aamrepro/study/report.py
       - aamrepro/workspace.py
       - docs/deviations.md
       - data/train

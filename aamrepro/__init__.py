@@ -1,11 +1,21 @@
 """aamrepro: replication of decentralised conflict resolution under degraded surveillance
 (multi-agent DQN for UAVs and eVTOLs in a structured corridor).
 
+The package has three parts, each importing only the ones below it (docs/architecture.md):
+
+- ``aamrepro.sim``: the world (corridor, traffic, dynamics, sensing, power, safety, reward,
+  the vectorised ``Simulator`` and the PettingZoo env);
+- ``aamrepro.learn``: the two-policy DQN and ``train(config, seed)``;
+- ``aamrepro.study``: evaluation grids, baselines, analysis, figures, studies and the report;
+
+and a top level that all share: ``config``, ``files``, ``workspace``.
+
 The simulator (``Simulator``, ``make_env``), the configuration (``Config``) and the action and
-status constants are importable from the top level; everything else lives in modules named for
-what they hold (see docs/architecture.md).
+status constants are importable from here. They load lazily: ``import aamrepro`` alone imports
+neither numpy's simulator modules, nor torch, nor matplotlib.
 """
 
+import importlib as _importlib
 import os as _os
 
 # The networks and arrays here are tiny: a multi-threaded BLAS spends more time spinning and
@@ -14,33 +24,37 @@ import os as _os
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     _os.environ.setdefault(_var, "1")
 
-# ruff: noqa: E402 - the imports below must follow the thread settings
-from aamrepro.actions import ACTION_CLASS, ACTION_NAMES, CLASS_NAMES, N_ACTIONS
-from aamrepro.config import Config, ConfigError, EnvConfig, load_config
-from aamrepro.core import (
-    ABSENT,
-    ACTIVE,
-    EVTOL,
-    STATUS_NAMES,
-    TYPE_NAMES,
-    UAV,
-    SimState,
-    Simulator,
-    StepResult,
-)
-from aamrepro.corridor import LANE_NAMES, Corridor
+__version__ = "0.2.0"
 
-__version__ = "0.1.0"
+#: public name -> module that defines it (resolved on first access, PEP 562)
+_LAZY: dict[str, str] = {
+    **{n: "aamrepro.sim.actions" for n in ("ACTION_CLASS", "ACTION_NAMES", "CLASS_NAMES",
+                                           "N_ACTIONS")},
+    **{n: "aamrepro.config" for n in ("Config", "ConfigError", "EnvConfig", "load_config")},
+    **{n: "aamrepro.sim.core" for n in ("ABSENT", "ACTIVE", "EVTOL", "STATUS_NAMES",
+                                        "TYPE_NAMES", "UAV", "SimState", "Simulator",
+                                        "StepResult")},
+    **{n: "aamrepro.sim.corridor" for n in ("LANE_NAMES", "Corridor")},
+    "make_env": "aamrepro.sim.env",
+    "WORLDS": "aamrepro.sim.worlds",
+    "world_config": "aamrepro.sim.worlds",
+}
 
-__all__ = [
-    "ACTION_CLASS", "ACTION_NAMES", "CLASS_NAMES", "N_ACTIONS", "Config", "ConfigError",
-    "EnvConfig", "load_config", "ABSENT", "ACTIVE", "EVTOL", "STATUS_NAMES", "TYPE_NAMES", "UAV",
-    "SimState", "Simulator", "StepResult", "LANE_NAMES", "Corridor", "make_env", "__version__",
-]
+_SUBMODULES = frozenset({"config", "files", "workspace", "sim", "learn", "study"})
+
+__all__ = [*_LAZY, "__version__"]
 
 
-def make_env(*args, **kwargs):  # noqa: ANN002, ANN003 - thin lazy re-export
-    """``aamrepro.env.make_env``: the PettingZoo ParallelEnv (imported lazily)."""
-    from aamrepro.env import make_env as _make_env
+def __getattr__(name: str):  # noqa: ANN202 - PEP 562 lazy attribute
+    if name in _SUBMODULES:
+        return _importlib.import_module(f"aamrepro.{name}")
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'aamrepro' has no attribute {name!r}")
+    value = getattr(_importlib.import_module(module), name)
+    globals()[name] = value
+    return value
 
-    return _make_env(*args, **kwargs)
+
+def __dir__() -> list[str]:
+    return sorted(__all__)

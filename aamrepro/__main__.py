@@ -1,6 +1,6 @@
-"""``python -m aamrepro COMMAND ...``: see :mod:`aamrepro.cli`."""
+"""``python -m aamrepro COMMAND ...``: see :mod:`aamrepro.study.cli`."""
 
-from aamrepro.cli import main
+from aamrepro.study.cli import main
 
 __all__ = ["main"]
 

@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
         sys.path.insert(0, tmp)
         from aamrepro_base.core import Simulator as Base  # type: ignore[import-not-found]
 
-        from aamrepro.core import Simulator as New
+        from aamrepro.sim.core import Simulator as New
 
         sims = {"base": Base(), "new": New()}
         best = {(c, k): float("inf") for c in CASES for k in sims}

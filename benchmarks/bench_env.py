@@ -38,8 +38,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from aamrepro import dynamics, power, reward
-from aamrepro.actions import (
+from aamrepro.sim import dynamics, power, reward
+from aamrepro.sim.actions import (
     CONTROLLED_LANDING,
     EMERGENCY_LANDING,
     TURN_LEFT,
@@ -47,7 +47,7 @@ from aamrepro.actions import (
     VERTICAL,
 )
 from aamrepro.config import IDEAL_SURVEILLANCE, EnvConfig, ProcessNoiseConfig
-from aamrepro.core import (
+from aamrepro.sim.core import (
     ACTIVE,
     COLLIDED,
     CONTROLLED_LANDED,

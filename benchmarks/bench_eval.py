@@ -21,9 +21,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from aamrepro.baselines import make_policy
+from aamrepro.study.baselines import make_policy
 from aamrepro.config import Config
-from aamrepro.evaluate import evaluate
+from aamrepro.study.evaluate import evaluate
 
 
 def main(argv: list[str] | None = None) -> float:

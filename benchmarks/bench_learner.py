@@ -3,7 +3,7 @@
 * ``plain``: two ``QNetwork`` + target + ``torch.optim.Adam`` (autograd, default foreach),
   the CleanRL formulation, one policy after the other;
 * ``plain-fused``: the same with ``Adam(fused=True)``;
-* ``stacked``: :class:`aamrepro.dqn.DQNLearner` (one bmm per layer for both policies and
+* ``stacked``: :class:`aamrepro.learn.dqn.DQNLearner` (one bmm per layer for both policies and
   their targets, manual backward, per-row fused Adam), sampling included.
 
 Both run on full 50,000-transition buffers with batch 64, interleaved, best of several
@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from aamrepro.config import DQNConfig
-from aamrepro.dqn import OBS_DIM, DQNLearner, QNetwork, ReplayBuffer, denormals_flushed
+from aamrepro.learn.dqn import OBS_DIM, DQNLearner, QNetwork, ReplayBuffer, denormals_flushed
 
 
 def main(n: int = 300, repeats: int = 5) -> None:

@@ -1,7 +1,7 @@
 """Training throughput at paper configuration (issue 3; not a pass/fail test).
 
 Runs a short paper-config training (default 200 episodes, the paper's protocol of one episode
-at a time) with the :class:`aamrepro.train.PhaseTimer` profiler and prints
+at a time) with the :class:`aamrepro.learn.train.PhaseTimer` profiler and prints
 
 * episodes/s and environment steps/s (wall clock; CPU time beside it, since a shared machine
   inflates wall time),
@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 from aamrepro.config import Config
-from aamrepro.train import PhaseTimer, train
+from aamrepro.learn.train import PhaseTimer, train
 
 GROUPS = {
     "gradient steps": ("learn",),

@@ -47,7 +47,7 @@ def drive(b: int, n: int, mode: str, episodes: int, steps: int) -> None:
     import numpy as np
     from bench_env import _actions
 
-    from aamrepro.core import Simulator
+    from aamrepro.sim.core import Simulator
 
     sim = Simulator()
 

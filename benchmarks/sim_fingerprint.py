@@ -23,7 +23,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from aamrepro.core import Simulator  # noqa: E402
+from aamrepro.sim.core import Simulator  # noqa: E402
 
 #: (B, N, actions, separation): the shapes and modes hashed, in order
 CASES: tuple[tuple[int, int, str, float | None], ...] = (

@@ -18,7 +18,7 @@
 # The corridor of SPEC §1–2: two layers (UAV at 150 m, eVTOL at 450 m), four lanes each
 # (cruise-A, passing-A, passing-B, cruise-B), every lane a 2,000 m × 50 m × 50 m prism,
 # projected from geodetic waypoints with pyproj. One sampled test episode's initial traffic is
-# drawn on top. Everything is computed by `aamrepro.corridor` / `aamrepro.core`; this notebook
+# drawn on top. Everything is computed by `aamrepro.sim.corridor` / `aamrepro.sim.core`; this notebook
 # only draws and writes.
 
 # %% tags=["parameters"]
@@ -34,9 +34,9 @@ from pathlib import Path
 import numpy as np
 from IPython.display import Image, display
 
-from aamrepro import plots
-from aamrepro.core import TYPE_NAMES, Simulator
-from aamrepro.pipeline import notebook_config
+from aamrepro.study import plots
+from aamrepro.sim.core import TYPE_NAMES, Simulator
+from aamrepro.study.pipeline import notebook_config
 
 cfg, pipeline = notebook_config(params_file, overrides)
 figures = Path(figures_dir)
@@ -51,7 +51,7 @@ print("lane length (m):", corridor.axis_length, " half span (m):", corridor.half
 # %%
 import pandas as pd
 
-from aamrepro.corridor import LANE_NAMES
+from aamrepro.sim.corridor import LANE_NAMES
 
 lanes = pd.DataFrame([
     {"layer": TYPE_NAMES[t], "lane": LANE_NAMES[k],

@@ -18,7 +18,7 @@
 # The UAV and eVTOL policies trained together as the paper does (SPEC §12): episodes of
 # T = 50 steps with random traffic (N_eVTOL, N_UAV ~ U_Z(4, 18)) and thresholds
 # (D_min ~ U(150, 350) m), ε-greedy actions, one gradient step per policy per environment step,
-# target networks synced every 50 episodes. `aamrepro.train.train` writes the policies, the
+# target networks synced every 50 episodes. `aamrepro.learn.train.train` writes the policies, the
 # per-episode log (`train_log.csv`), `metrics.json` (convergence check) and a checkpoint.
 #
 # The pipeline runs this notebook twice: stage `train` (`run_training=True, draw=False`) and
@@ -48,7 +48,7 @@ from pathlib import Path
 import pandas as pd
 from IPython.display import Image, display
 
-from aamrepro.pipeline import notebook_config
+from aamrepro.study.pipeline import notebook_config
 
 cfg, pipeline = notebook_config(params_file, overrides, ablation)
 out = Path(out_dir)
@@ -62,7 +62,7 @@ print("allowed actions:", list(cfg.dqn.allowed_actions), f"({ablation or 'primar
 
 # %%
 if run_training:
-    from aamrepro.train import CheckpointMismatch, train  # torch is imported only when training
+    from aamrepro.learn.train import CheckpointMismatch, train  # torch is imported only when training
 
     out.parent.mkdir(parents=True, exist_ok=True)
     try:
@@ -79,7 +79,7 @@ if run_training:
 
 # %%
 if draw:
-    from aamrepro import analysis, plots  # only the drawing stage depends on the plotting code
+    from aamrepro.study import analysis, plots  # only the drawing stage depends on the plotting code
 
     if not (out / "train_log.csv").is_file():
         raise FileNotFoundError(f"{out} holds no train_log.csv: run the train stage first")

@@ -17,7 +17,7 @@
 #
 # The frozen, greedy UAV and eVTOL policies of `02_train` on every scenario of the grid
 # N ∈ {4,…,20,24} × s ∈ {150,…,350} m (SPEC §13), 50 episodes each, with the seeds of
-# `EvalConfig.seed` (disjoint from training). `aamrepro.evaluate.evaluate` writes the tidy
+# `EvalConfig.seed` (disjoint from training). `aamrepro.study.evaluate.evaluate` writes the tidy
 # tables (`scenarios`, `episodes`, `events`, `steps` for the Pareto set) to `eval_dir`.
 # The pipeline runs it for the primary policies (stage `evaluate`) and for those of the
 # `no_landing` ablation (stage `evaluate_no_landing`: `ablation=no_landing`, policy column
@@ -41,10 +41,10 @@ from pathlib import Path
 
 from IPython.display import Image, display
 
-from aamrepro import analysis, plots
-from aamrepro.baselines import make_policy
-from aamrepro.evaluate import evaluate
-from aamrepro.pipeline import notebook_config
+from aamrepro.study import analysis, plots
+from aamrepro.study.baselines import make_policy
+from aamrepro.study.evaluate import evaluate
+from aamrepro.study.pipeline import notebook_config
 
 cfg, pipeline = notebook_config(params_file, overrides, ablation)
 train, figures = Path(train_dir), Path(figures_dir)

@@ -17,7 +17,7 @@
 #
 # Capacity score N / max N against safety score 1 − (weighted LOS events per episode) / max,
 # collisions weighted as `analysis.collision_weight` LOS events (SPEC §14 [A]); the front keeps
-# ties. Computed by `aamrepro.analysis.pareto_scores`; the paper's set (claim C8) is shown
+# ties. Computed by `aamrepro.study.analysis.pareto_scores`; the paper's set (claim C8) is shown
 # beside ours.
 #
 # Stage `pareto_no_landing` runs it on the tables of the `no_landing` ablation
@@ -38,10 +38,10 @@ from pathlib import Path
 
 from IPython.display import Image, display
 
-from aamrepro import analysis, plots
-from aamrepro.evaluate import load_tables
-from aamrepro.paper import PAPER
-from aamrepro.pipeline import notebook_config
+from aamrepro.study import analysis, plots
+from aamrepro.study.evaluate import load_tables
+from aamrepro.study.paper import PAPER
+from aamrepro.study.pipeline import notebook_config
 
 cfg, pipeline = notebook_config(params_file, overrides, ablation)
 res = load_tables(eval_dir)

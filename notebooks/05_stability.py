@@ -17,7 +17,7 @@
 #
 # For every Pareto-optimal configuration of `04_pareto`: the 50 test-episode rewards, their
 # mean, sample std (ddof = 1) and coefficient of variation; stable if CV < 10 %
-# (`aamrepro.analysis.stability_table`), beside the paper's Table tab:testing_reward_stability.
+# (`aamrepro.study.analysis.stability_table`), beside the paper's Table tab:testing_reward_stability.
 #
 # Stage `stability_no_landing` runs it on the tables of the `no_landing` ablation
 # (`data/eval_no_landing`; analysis under `data/analysis/no_landing/`, figures under
@@ -39,9 +39,9 @@ from pathlib import Path
 import pandas as pd
 from IPython.display import Image, display
 
-from aamrepro import analysis, plots
-from aamrepro.evaluate import load_tables
-from aamrepro.pipeline import notebook_config
+from aamrepro.study import analysis, plots
+from aamrepro.study.evaluate import load_tables
+from aamrepro.study.pipeline import notebook_config
 
 cfg, pipeline = notebook_config(params_file, overrides, ablation)
 res = load_tables(eval_dir)

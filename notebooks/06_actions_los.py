@@ -19,7 +19,7 @@
 # the share of each action class among agent-steps in which the agent was SAFE or in LOS
 # when it chose the action (claims C5, C6), the mean observed-risk reduction by class (C7),
 # and the LOS pair events of each Pareto configuration by duration bin (C4). All numbers come
-# from `aamrepro.analysis`.
+# from `aamrepro.study.analysis`.
 #
 # Stage `actions_los_no_landing` runs it on the tables of the `no_landing` ablation
 # (`data/eval_no_landing`; analysis under `data/analysis/no_landing/`, figures under
@@ -40,9 +40,9 @@ from pathlib import Path
 import pandas as pd
 from IPython.display import Image, display
 
-from aamrepro import analysis, plots
-from aamrepro.evaluate import load_tables
-from aamrepro.pipeline import notebook_config
+from aamrepro.study import analysis, plots
+from aamrepro.study.evaluate import load_tables
+from aamrepro.study.pipeline import notebook_config
 
 cfg, pipeline = notebook_config(params_file, overrides, ablation)
 res = load_tables(eval_dir)

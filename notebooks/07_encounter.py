@@ -15,7 +15,7 @@
 # %% [markdown]
 # # 07 — A representative two-agent LOS encounter (F5, F6, F7)
 #
-# Picked automatically (`aamrepro.analysis.select_encounter`): the longest LOS event that was
+# Picked automatically (`aamrepro.study.analysis.select_encounter`): the longest LOS event that was
 # resolved before the episode ended, with no collision of either aircraft, among the Pareto
 # runs. Its two aircraft's trajectories (circles maintain, triangles speed control, stars
 # turn), speeds and pairwise distance against D_min and D_col.
@@ -40,9 +40,9 @@ from pathlib import Path
 import pandas as pd
 from IPython.display import Image, display
 
-from aamrepro import analysis, plots
-from aamrepro.evaluate import load_tables
-from aamrepro.pipeline import notebook_config
+from aamrepro.study import analysis, plots
+from aamrepro.study.evaluate import load_tables
+from aamrepro.study.pipeline import notebook_config
 
 cfg, pipeline = notebook_config(params_file, overrides, ablation)
 res = load_tables(eval_dir)

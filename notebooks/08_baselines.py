@@ -16,10 +16,10 @@
 # # 08 — Baselines the paper never ran
 #
 # The same grid, seeds and degraded observations as `03_evaluate_grid`, with the policies of
-# `aamrepro.baselines`: maintain-only, uniform random and the geometric (MVP-style) resolver;
+# `aamrepro.study.baselines`: maintain-only, uniform random and the geometric (MVP-style) resolver;
 # and the trained DQNs under the `ideal` surveillance preset, to measure what the degradation
 # costs. Literature metrics (LOS severity, zero-LOS episode share, collisions per 1,000
-# flight hours) from `aamrepro.analysis.literature_metrics`.
+# flight hours) from `aamrepro.study.analysis.literature_metrics`.
 
 # %% tags=["parameters"]
 params_file = ""  # params.yaml of the pipeline; empty: package defaults
@@ -30,7 +30,7 @@ baselines_dir = "runs/smoke/data/baselines"  # one folder of tables per run
 analysis_dir = "runs/smoke/data/analysis"  # policy_comparison.csv / .md
 figures_dir = "runs/smoke/figures"  # comparison figure
 metrics_file = "runs/smoke/data/metrics/baselines.json"  # DVC metrics
-baselines = "maintain,random,geometric"  # comma-separated names of aamrepro.baselines.BASELINES
+baselines = "maintain,random,geometric"  # comma-separated names of aamrepro.study.baselines.BASELINES
 dqn_ideal = True  # also evaluate the DQNs under ideal surveillance
 progress = False  # tqdm progress bar
 
@@ -40,10 +40,10 @@ from pathlib import Path
 import pandas as pd
 from IPython.display import Image, display
 
-from aamrepro import analysis, plots, report
-from aamrepro.baselines import make_policy
-from aamrepro.evaluate import evaluate, load_tables
-from aamrepro.pipeline import notebook_config
+from aamrepro.study import analysis, plots, report
+from aamrepro.study.baselines import make_policy
+from aamrepro.study.evaluate import evaluate, load_tables
+from aamrepro.study.pipeline import notebook_config
 
 cfg, pipeline = notebook_config(params_file, overrides)
 root, train = Path(baselines_dir), Path(train_dir)

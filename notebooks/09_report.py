@@ -15,7 +15,7 @@
 # %% [markdown]
 # # 09 — The replication report
 #
-# `aamrepro.report.make_report` sets each claim C1–C12 of the paper (SPEC §16) beside our
+# `aamrepro.study.report.make_report` sets each claim C1–C12 of the paper (SPEC §16) beside our
 # number and computes the verdict from the result tables (reproduced, partly, not reproduced,
 # not comparable), with the stability table T5 beside the paper's, the DQN-vs-baselines
 # table and the deviations of `docs/deviations.md`. The primary run is SPEC's replication (every
@@ -42,9 +42,9 @@ from pathlib import Path
 
 from IPython.display import Markdown, display
 
-from aamrepro import plots
-from aamrepro.pipeline import notebook_config
-from aamrepro.report import make_report
+from aamrepro.study import plots
+from aamrepro.study.pipeline import notebook_config
+from aamrepro.study.report import make_report
 
 cfg, pipeline = notebook_config(params_file, overrides)
 others = sorted(p for p in Path(baselines_dir).iterdir() if (p / "scenarios.parquet").is_file()) \

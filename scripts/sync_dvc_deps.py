@@ -19,7 +19,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from aamrepro.pipeline import stage_module_deps  # noqa: E402
+from aamrepro.study.pipeline import stage_module_deps  # noqa: E402
 
 
 def sync(text: str) -> tuple[str, list[str]]:

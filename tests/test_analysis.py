@@ -1,4 +1,4 @@
-"""Tests of aamrepro.analysis on hand-made series and tables (issue 4, "must be shown")."""
+"""Tests of aamrepro.study.analysis on hand-made series and tables (issue 4, "must be shown")."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from aamrepro import analysis as an
+from aamrepro.study import analysis as an
 
 # --------------------------------------------------------------------------------------------
 # Pair events on hand-made distance series

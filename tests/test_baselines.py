@@ -1,11 +1,11 @@
-"""Tests of aamrepro.baselines: interface, vectorised candidates, the scripted head-on encounter."""
+"""Tests of aamrepro.study.baselines: interface, vectorised candidates, the scripted head-on encounter."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from aamrepro.baselines import (
+from aamrepro.study.baselines import (
     GeometricResolver,
     MaintainPolicy,
     Policy,
@@ -13,8 +13,8 @@ from aamrepro.baselines import (
     make_policy,
 )
 from aamrepro.config import EnvConfig
-from aamrepro.core import ACTIVE, EVTOL, UAV, SimState, Simulator
-from aamrepro.dynamics import KinematicParams, apply_actions
+from aamrepro.sim.core import ACTIVE, EVTOL, UAV, SimState, Simulator
+from aamrepro.sim.dynamics import KinematicParams, apply_actions
 
 
 @pytest.fixture(scope="module")
@@ -127,7 +127,7 @@ def random_networks(tmp_path, prefix: str, sim: Simulator, seed: int,  # noqa: A
     added to output biases), saved as ``{prefix}_0.pt`` / ``{prefix}_1.pt`` in tmp_path."""
     import torch
 
-    from aamrepro import dqn
+    from aamrepro.learn import dqn
 
     gen = torch.Generator().manual_seed(seed)
     nets = {}
@@ -146,7 +146,7 @@ def random_networks(tmp_path, prefix: str, sim: Simulator, seed: int,  # noqa: A
 def test_dqn_policy_matches_torch_network_and_files(tmp_path, sim: Simulator) -> None:  # noqa: ANN001
     import torch
 
-    from aamrepro.baselines import DQNPolicy
+    from aamrepro.study.baselines import DQNPolicy
 
     nets = random_networks(tmp_path, "policy", sim, seed=3)
     rng = np.random.default_rng(0)
@@ -170,8 +170,8 @@ def test_dqn_policy_matches_torch_network_and_files(tmp_path, sim: Simulator) ->
 
 def test_dqn_policy_respects_the_saved_allowed_actions(tmp_path, sim: Simulator) -> None:  # noqa: ANN001
 
-    from aamrepro import dqn
-    from aamrepro.baselines import DQNPolicy
+    from aamrepro.learn import dqn
+    from aamrepro.study.baselines import DQNPolicy
 
     no_landing = tuple(a for a in range(14) if a not in (4, 5))
     # a landing has the highest Q for every input, 11 the best allowed action

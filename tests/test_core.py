@@ -1,4 +1,4 @@
-"""Tests of aamrepro.core: the vectorised simulator (SPEC §3-11)."""
+"""Tests of aamrepro.sim.core: the vectorised simulator (SPEC §3-11)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as hs
 
-from aamrepro import power
+from aamrepro.sim import power
 from aamrepro.config import (
     EnvConfig,
     ProcessNoiseConfig,
@@ -17,7 +17,7 @@ from aamrepro.config import (
     SensingConfig,
     SurveillanceConfig,
 )
-from aamrepro.core import (
+from aamrepro.sim.core import (
     ABSENT,
     ACTIVE,
     COLLIDED,
@@ -32,7 +32,7 @@ from aamrepro.core import (
     SimState,
     Simulator,
 )
-from aamrepro.corridor import Corridor
+from aamrepro.sim.corridor import Corridor
 
 NO_NOISE = ProcessNoiseConfig(sigma_wind_mps=0.0, sigma_actuator=0.0, sigma_model_mps=0.0)
 CORRIDOR = Corridor.from_local()

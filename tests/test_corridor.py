@@ -1,4 +1,4 @@
-"""Tests of aamrepro.corridor: lane frames, lane coordinates, containment, exits (SPEC §1-2)."""
+"""Tests of aamrepro.sim.corridor: lane frames, lane coordinates, containment, exits (SPEC §1-2)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from aamrepro.config import CorridorConfig, EnvConfig
-from aamrepro.corridor import (
+from aamrepro.sim.corridor import (
     LANE_DIRECTION,
     LANE_NAMES,
     Corridor,

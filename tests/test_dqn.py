@@ -1,4 +1,4 @@
-"""aamrepro.dqn: schedule, network, buffer, learner (SPEC §12).
+"""aamrepro.learn.dqn: schedule, network, buffer, learner (SPEC §12).
 
 The learner is a stacked, hand-differentiated implementation; these tests pin it to the plain
 definition (two nn.Module DQNs with torch.optim.Adam) and to problems with known answers.
@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from aamrepro.config import DQNConfig
-from aamrepro.dqn import (
+from aamrepro.learn.dqn import (
     OBS_DIM,
     DQNLearner,
     QNetwork,

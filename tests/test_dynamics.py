@@ -1,4 +1,4 @@
-"""Tests of aamrepro.dynamics against hand-computed values (SPEC §4-5)."""
+"""Tests of aamrepro.sim.dynamics against hand-computed values (SPEC §4-5)."""
 
 from __future__ import annotations
 
@@ -11,9 +11,9 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from aamrepro.config import EnvConfig, ProcessNoiseConfig
-from aamrepro.core import Simulator
-from aamrepro.corridor import Corridor
-from aamrepro.dynamics import (
+from aamrepro.sim.core import Simulator
+from aamrepro.sim.corridor import Corridor
+from aamrepro.sim.dynamics import (
     KinematicParams,
     apply_actions,
     change_speed,

@@ -11,9 +11,9 @@ from gymnasium import spaces
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 from aamrepro import make_env
-from aamrepro.actions import CONTROLLED_LANDING, EMERGENCY_LANDING, MAINTAIN, N_ACTIONS
+from aamrepro.sim.actions import CONTROLLED_LANDING, EMERGENCY_LANDING, MAINTAIN, N_ACTIONS
 from aamrepro.config import Config, ConfigError, EnvConfig, SensingConfig
-from aamrepro.env import ENV_NAME, CorridorParallelEnv
+from aamrepro.sim.env import ENV_NAME, CorridorParallelEnv
 
 
 def _random_actions(env: CorridorParallelEnv, rng: np.random.Generator,

@@ -1,4 +1,4 @@
-"""Tests of aamrepro.evaluate: a small grid end to end, schemas, determinism, consistency."""
+"""Tests of aamrepro.study.evaluate: a small grid end to end, schemas, determinism, consistency."""
 
 from __future__ import annotations
 
@@ -9,10 +9,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from aamrepro.analysis import pareto_scores, pareto_set
-from aamrepro.baselines import GeometricResolver, MaintainPolicy, RandomPolicy
+from aamrepro.study.analysis import pareto_scores, pareto_set
+from aamrepro.study.baselines import GeometricResolver, MaintainPolicy, RandomPolicy
 from aamrepro.config import Config, EvalConfig
-from aamrepro.evaluate import (
+from aamrepro.study.evaluate import (
     SCHEMAS,
     Scenario,
     evaluate,

@@ -12,9 +12,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from aamrepro import draws, safety, sensing, workspace
+from aamrepro import workspace
+from aamrepro.sim import draws, safety, sensing
 from aamrepro.config import IDEAL_SURVEILLANCE, EnvConfig, SensingConfig, SurveillanceConfig
-from aamrepro.core import SimState, Simulator, StepResult
+from aamrepro.sim.core import SimState, Simulator, StepResult
 
 
 @pytest.mark.parametrize("b,n", [(1, 1), (1, 36), (3, 5), (8, 36), (50, 24)])

@@ -14,8 +14,8 @@ from typing import Any
 import pytest
 import yaml
 
-from aamrepro import plots
-from aamrepro.pipeline import module_closure, notebook_config, stage_module_deps
+from aamrepro.study import plots
+from aamrepro.study.pipeline import module_closure, notebook_config, stage_module_deps
 
 ROOT = Path(__file__).resolve().parents[1]
 DVC_YAML = yaml.safe_load((ROOT / "dvc.yaml").read_text())
@@ -345,6 +345,6 @@ def test_stage_deps_cover_the_modules_their_notebook_imports() -> None:
 
 def test_module_closure_follows_imports() -> None:
     mods = module_closure(["notebooks/04_pareto.py"], ROOT)
-    assert {"aamrepro/__init__.py", "aamrepro/analysis.py", "aamrepro/evaluate.py",
-            "aamrepro/pipeline.py", "aamrepro/config.py", "aamrepro/core.py"} <= mods
-    assert "aamrepro/train.py" not in mods
+    assert {"aamrepro/__init__.py", "aamrepro/study/analysis.py", "aamrepro/study/evaluate.py",
+            "aamrepro/study/pipeline.py", "aamrepro/config.py", "aamrepro/sim/core.py"} <= mods
+    assert "aamrepro/learn/train.py" not in mods

@@ -1,4 +1,4 @@
-"""Tests of aamrepro.power against hand-written scalar formulas (SPEC §6)."""
+"""Tests of aamrepro.sim.power against hand-written scalar formulas (SPEC §6)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from aamrepro import power
+from aamrepro.sim import power
 from aamrepro.config import EVTOL, UAV, AirframeConfig
 
 RTOL = 1e-12

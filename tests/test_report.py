@@ -1,4 +1,4 @@
-"""Tests of aamrepro.report on synthetic small tables: verdicts flip when the numbers change."""
+"""Tests of aamrepro.study.report on synthetic small tables: verdicts flip when the numbers change."""
 
 from __future__ import annotations
 
@@ -12,9 +12,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from aamrepro import report as rp
+from aamrepro.study import report as rp
 from aamrepro.config import Config
-from aamrepro.evaluate import SCHEMAS
+from aamrepro.study.evaluate import SCHEMAS
 
 DENSITIES = (4, 6, 16, 18, 20, 24)
 SEPARATIONS = (150.0, 175.0, 350.0)
@@ -218,7 +218,7 @@ def test_load_training_rewards(tmp_path: Path) -> None:
 
 
 def test_cli_evaluate_then_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from aamrepro.cli import main
+    from aamrepro.study.cli import main
 
     ev = tmp_path / "eval"
     rc = main(["evaluate", "--policy", "maintain", "--out", str(ev), "--scenarios",
@@ -314,7 +314,7 @@ def test_report_without_ablations() -> None:
 
 
 def test_make_report_with_an_ablation(tmp_path: Path) -> None:
-    from aamrepro.evaluate import EvalResult, write_tables
+    from aamrepro.study.evaluate import EvalResult, write_tables
 
     for name, t in (("main", synth(landing=5_000)), ("abl", synth())):
         write_tables(EvalResult(t.scenarios, t.episodes, t.events, t.steps, t.meta),

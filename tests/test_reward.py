@@ -1,4 +1,4 @@
-"""Tests of aamrepro.reward: every case of eq:expanded_reward by hand (SPEC §10)."""
+"""Tests of aamrepro.sim.reward: every case of eq:expanded_reward by hand (SPEC §10)."""
 
 from __future__ import annotations
 
@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from aamrepro.config import EnvConfig, ProcessNoiseConfig, RewardConfig
-from aamrepro.core import ACTIVE, UAV, VALID_EXIT, SimState, Simulator
-from aamrepro.corridor import Corridor
-from aamrepro.reward import alignment, max_step_reward, reward
+from aamrepro.sim.core import ACTIVE, UAV, VALID_EXIT, SimState, Simulator
+from aamrepro.sim.corridor import Corridor
+from aamrepro.sim.reward import alignment, max_step_reward, reward
 
 RC = RewardConfig()
 NO_NOISE = ProcessNoiseConfig(sigma_wind_mps=0.0, sigma_actuator=0.0, sigma_model_mps=0.0)

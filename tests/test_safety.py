@@ -1,11 +1,11 @@
-"""Tests of aamrepro.safety: distances, LOS/collision counting, pair events (SPEC §9)."""
+"""Tests of aamrepro.sim.safety: distances, LOS/collision counting, pair events (SPEC §9)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from aamrepro.safety import (
+from aamrepro.sim.safety import (
     los_matrices,
     observed_risk,
     pair_events,

@@ -1,4 +1,4 @@
-"""Tests of aamrepro.sensing: the observation model (SPEC §5, §7)."""
+"""Tests of aamrepro.sim.sensing: the observation model (SPEC §5, §7)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from aamrepro.config import IDEAL_SURVEILLANCE, SensingConfig, SurveillanceConfig
-from aamrepro.safety import observed_risk
-from aamrepro.sensing import obs_dim, observe, observed_velocity
+from aamrepro.sim.safety import observed_risk
+from aamrepro.sim.sensing import obs_dim, observe, observed_velocity
 
 SENS = SensingConfig()
 IDEAL = IDEAL_SURVEILLANCE

@@ -1,4 +1,4 @@
-"""Tests of aamrepro.traffic: spacing rule, lane assignment, initial state (SPEC §3)."""
+"""Tests of aamrepro.sim.traffic: spacing rule, lane assignment, initial state (SPEC §3)."""
 
 from __future__ import annotations
 
@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 
 from aamrepro.config import EnvConfig, TrafficConfig
-from aamrepro.corridor import Corridor
-from aamrepro.traffic import (
+from aamrepro.sim.corridor import Corridor
+from aamrepro.sim.traffic import (
     InfeasibleTrafficError,
     generate,
     group_positions,
     sample_training_counts,
 )
-from aamrepro.traffic import test_counts as split_counts  # aliased: pytest would collect test_*
+from aamrepro.sim.traffic import test_counts as split_counts  # aliased: pytest would collect test_*
 
 UAV, EVTOL = 0, 1
 CFG = EnvConfig()

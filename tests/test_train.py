@@ -1,4 +1,4 @@
-"""aamrepro.train and the ``train`` CLI: protocol, outputs, determinism, resume, bad input.
+"""aamrepro.learn.train and the ``train`` CLI: protocol, outputs, determinism, resume, bad input.
 
 Every run here is tiny (a few episodes of 2-4 aircraft per type, 8 steps, learning after 16
 transitions) so the whole file takes seconds.
@@ -17,10 +17,10 @@ import pytest
 import torch
 import yaml
 
-from aamrepro.cli import load_params, main
+from aamrepro.study.cli import load_params, main
 from aamrepro.config import Config, ConfigError
-from aamrepro.dqn import epsilon, load_policy
-from aamrepro.train import CHECKPOINT_NAME, LOG_COLUMNS, CheckpointMismatch, PhaseTimer, train
+from aamrepro.learn.dqn import epsilon, load_policy
+from aamrepro.learn.train import CHECKPOINT_NAME, LOG_COLUMNS, CheckpointMismatch, PhaseTimer, train
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -146,11 +146,11 @@ def test_train_every_thins_gradient_steps(tmp_path: Path) -> None:
 def test_surveillance_preset_meaning_is_shared(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                                preset: str, sigma: float) -> None:
     """D33: 'paper' keeps the configured env.surveillance, 'ideal' zeroes it, everywhere."""
-    import aamrepro.train as train_mod
+    import aamrepro.learn.train as train_mod
     from aamrepro.config import apply_surveillance
-    from aamrepro.core import Simulator
-    from aamrepro.env import make_env
-    from aamrepro.evaluate import simulator_for
+    from aamrepro.sim.core import Simulator
+    from aamrepro.sim.env import make_env
+    from aamrepro.study.evaluate import simulator_for
 
     cfg = tiny_config(episodes=1, surveillance=preset)
     cfg = cfg.replace(env=cfg.env.replace(

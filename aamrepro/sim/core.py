@@ -16,8 +16,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from aamrepro import dynamics, safety, sensing, traffic
-from aamrepro.actions import (
+from aamrepro.sim import dynamics, safety, sensing, traffic
+from aamrepro.sim.actions import (
     ACTION_CLASS,
     ACTION_NAMES,
     CLASS_NAMES,
@@ -28,9 +28,9 @@ from aamrepro.actions import (
     check_actions,
 )
 from aamrepro.config import EnvConfig, SurveillanceConfig
-from aamrepro.corridor import LANE_DIRECTION, LANE_NAMES, Corridor
-from aamrepro.power import CLIMB, PowerModel
-from aamrepro.reward import reward
+from aamrepro.sim.corridor import LANE_DIRECTION, LANE_NAMES, Corridor
+from aamrepro.sim.power import CLIMB, PowerModel
+from aamrepro.sim.reward import reward
 
 __all__ = [
     "UAV", "EVTOL", "TYPE_NAMES", "ACTION_NAMES", "ACTION_CLASS", "CLASS_NAMES", "LANE_NAMES",

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from aamrepro.config import EnvConfig
-from aamrepro.corridor import LANE_NAMES, Corridor
+from aamrepro.sim.corridor import LANE_NAMES, Corridor
 
 __all__ = ["Traffic", "InfeasibleTrafficError", "sample_training_counts", "test_counts",
            "group_positions", "generate"]

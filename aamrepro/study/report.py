@@ -1,7 +1,7 @@
 """The replication report: the paper's claims beside ours, with computed verdicts (issue 4).
 
 :func:`build_report` takes the result tables of the main run (the trained DQNs under the
-``paper`` surveillance preset, from :mod:`aamrepro.evaluate`), optionally the baseline runs and
+``paper`` surveillance preset, from :mod:`aamrepro.study.evaluate`), optionally the baseline runs and
 the DQNs under ``ideal`` surveillance, and the training log, and returns a JSON-able dict:
 
 - claims C1-C12 of SPEC §16: the paper's value (constants below, quoted from the paper's
@@ -11,7 +11,7 @@ the DQNs under ``ideal`` surveillance, and the training log, and returns a JSON-
 - T5, the testing-reward stability table, for the paper's six configurations beside the
   paper's values, and for our own Pareto set;
 - the DQN against the baselines (and DQN under ``ideal`` vs ``paper`` surveillance: what the
-  degradation costs), with the literature metrics of :mod:`aamrepro.analysis`;
+  degradation costs), with the literature metrics of :mod:`aamrepro.study.analysis`;
 - the reward bound of SPEC X3 and the other inconsistencies X1-X6;
 - the text of ``docs/deviations.md``;
 - ``ablations``: for each ablation run (for example ``no_landing``: the landing actions not
@@ -39,10 +39,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from aamrepro import analysis as an
+from aamrepro.study import analysis as an
 from aamrepro.config import Config
 from aamrepro.files import atomic_write_text
-from aamrepro.paper import PAPER, PAPER_T5  # re-exported: report.PAPER, report.PAPER_T5
+from aamrepro.study.paper import PAPER, PAPER_T5  # re-exported: report.PAPER, report.PAPER_T5
 
 __all__ = [
     "REPRODUCED",
@@ -70,7 +70,7 @@ NOT_REPRODUCED = "not reproduced"
 NOT_COMPARABLE = "not comparable"
 
 # --------------------------------------------------------------------------------------------
-# The claims (the paper's values are in aamrepro.paper, quoted from shared/paper: §Results,
+# The claims (the paper's values are in aamrepro.study.paper, quoted from shared/paper: §Results,
 # tab:testing_reward_stability, §Conclusion; SPEC §16)
 # --------------------------------------------------------------------------------------------
 CLAIM_TEXT: dict[str, str] = {
@@ -512,7 +512,7 @@ def policy_table(runs: Sequence[Any], dt: float,
 
     ``runs`` are evaluation results (anything with ``scenarios``, ``episodes`` and ``events``
     tables); rows keep the order in which the runs were given. Totals of the ``type == "all"``
-    scenario rows, :func:`aamrepro.analysis.literature_metrics`, the mean episode reward and
+    scenario rows, :func:`aamrepro.study.analysis.literature_metrics`, the mean episode reward and
     rates derived from them; ``columns`` selects (and orders) the columns, ``None`` keeps all.
     """
     runs = list(runs)
@@ -571,7 +571,7 @@ def _degradation(policies: list[dict[str, Any]], policy: str) -> dict[str, Any] 
 
 
 def _reward_bound(cfg: Config, primary: Any) -> dict[str, Any]:
-    from aamrepro.reward import max_step_reward
+    from aamrepro.sim.reward import max_step_reward
 
     bound = float(max_step_reward(cfg.env.reward))
     t = cfg.env.horizon
@@ -597,7 +597,7 @@ def _reward_bound(cfg: Config, primary: Any) -> dict[str, Any]:
 @dataclass
 class Ablation:
     """One ablation run for the report: its evaluation tables (an
-    :class:`aamrepro.evaluate.EvalResult`), its config, its training rewards (claim C10)."""
+    :class:`aamrepro.study.evaluate.EvalResult`), its config, its training rewards (claim C10)."""
 
     name: str
     tables: Any
@@ -720,7 +720,7 @@ def build_report(primary: Any, cfg: Config | None = None, *, others: Sequence[An
                  ablations: Sequence[Ablation] = ()) -> dict[str, Any]:
     """The report as a JSON-able dict (see the module docstring).
 
-    ``primary`` is the :class:`aamrepro.evaluate.EvalResult` of the main run (the claims are
+    ``primary`` is the :class:`aamrepro.study.evaluate.EvalResult` of the main run (the claims are
     about it: the trained DQNs under ``paper`` surveillance, SPEC's defaults); ``others`` are
     further runs (baselines, the DQNs under ``ideal``) for the comparison table;
     ``training_rewards`` the per-episode total training reward (claim C10); ``paper_means``
@@ -739,7 +739,7 @@ def build_report(primary: Any, cfg: Config | None = None, *, others: Sequence[An
     policies = _policy_table(runs, cfg.env.dynamics.dt_s)
     action_use = None
     if len(steps):
-        from aamrepro.actions import ACTION_NAMES, PAPER_NUMBER
+        from aamrepro.sim.actions import ACTION_NAMES, PAPER_NUMBER
 
         st = steps.assign(state=np.where(steps["los"].to_numpy(bool), "LOS", "SAFE"))
         cnt = st.groupby(["action", "state"]).size().unstack(fill_value=0)
@@ -899,7 +899,7 @@ def render_markdown(report: dict[str, Any]) -> str:
     run = report["run"]
     ablations = list((report.get("ablations") or {}).values())
     L: list[str] = [f"# {report['title']}", ""]
-    L += ["Generated by `aamrepro.report` from the evaluation tables; every number and verdict "
+    L += ["Generated by `aamrepro.study.report` from the evaluation tables; every number and verdict "
           "below is computed from them (the paper's values are quoted constants). Re-running "
           "the pipeline regenerates this file.", ""]
     if ablations:
@@ -1002,13 +1002,13 @@ def write_report(report: dict[str, Any], md_path: str | Path, json_path: str | P
     atomic_write_text(Path(json_path), json.dumps(report, indent=2, sort_keys=False) + "\n")
 
 
-#: not "episodes.*": that name is the evaluation table (aamrepro.evaluate), not a training log
+#: not "episodes.*": that name is the evaluation table (aamrepro.study.evaluate), not a training log
 _LOG_NAMES = ("log.parquet", "train_log.parquet", "log.csv", "train_log.csv")
 _REWARD_COLUMNS = ("reward", "total_reward", "episode_reward", "reward_total")
 
 
 def load_training_rewards(train_dir: str | Path | None) -> np.ndarray | None:
-    """The per-episode total training reward from the log that :mod:`aamrepro.train` writes.
+    """The per-episode total training reward from the log that :mod:`aamrepro.learn.train` writes.
 
     Looks for a log file (:data:`_LOG_NAMES`) with a reward column (:data:`_REWARD_COLUMNS`),
     ordered by its ``episode`` column when there is one. None if there is none.
@@ -1035,13 +1035,13 @@ def make_report(eval_dir: str | Path, cfg: Config | None = None, *,
                 md_path: str | Path = "docs/replication_report.md",
                 json_path: str | Path = "docs/replication_report.json",
                 ablations: Sequence[dict[str, Any]] = ()) -> dict[str, Any]:
-    """Load the tables written by :func:`aamrepro.evaluate.evaluate` and write the report.
+    """Load the tables written by :func:`aamrepro.study.evaluate.evaluate` and write the report.
 
     ``ablations``: one mapping per ablation with ``name``, ``eval_dir`` (its evaluation
     tables), optionally ``train_dir`` (its training log, claim C10), ``cfg`` (its
     :class:`Config`; default ``cfg``) and ``title``.
     """
-    from aamrepro.evaluate import load_tables
+    from aamrepro.study.evaluate import load_tables
 
     primary = load_tables(eval_dir)
     if len(primary.scenarios) == 0:

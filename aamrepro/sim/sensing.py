@@ -23,9 +23,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from aamrepro import draws, safety, workspace
+from aamrepro import workspace
+from aamrepro.sim import draws, safety
 from aamrepro.config import SensingConfig, SurveillanceConfig
-from aamrepro.dynamics import heading_and_gamma
+from aamrepro.sim.dynamics import heading_and_gamma
 
 __all__ = ["Observation", "SELF_DIM", "NEIGHBOR_DIM", "obs_dim", "observed_velocity", "observe"]
 
@@ -194,13 +195,13 @@ def observe(pos: np.ndarray, vel: np.ndarray, energy: np.ndarray, active: np.nda
     """Observations of all B x N slots; inactive slots get all-zero rows.
 
     ``dist`` (B, N, N) may pass the true distance matrix of ``pos`` when the caller has it
-    (symmetric; the simulator passes a view of :func:`aamrepro.safety.distance_jmajor`).
+    (symmetric; the simulator passes a view of :func:`aamrepro.sim.safety.distance_jmajor`).
 
     Random draws per step, one block in this fixed order, of a size that depends only on
     (B, N, K) and not on the values, the sigmas or which aircraft are active (so the stream
     stays aligned across surveillance presets): 7 + 3K float32 standard normals per slot
     (self position 3, speed/heading/flight-path angle 3, energy 1, then K x 3 neighbour position
-    noises), then 2K float32 uniforms per slot (K dropout, K delay). See :mod:`aamrepro.draws`.
+    noises), then 2K float32 uniforms per slot (K dropout, K delay). See :mod:`aamrepro.sim.draws`.
     Noise terms whose sigma is zero are skipped (the draws are still made).
 
     Arithmetic: the observation is float32, and so is its arithmetic (positions rounded to

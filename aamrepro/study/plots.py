@@ -29,11 +29,11 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from aamrepro import analysis
-from aamrepro.actions import ACTION_CLASS, ACTION_NAMES, CLASS_NAMES, N_ACTIONS, PAPER_NUMBER
+from aamrepro.study import analysis
+from aamrepro.sim.actions import ACTION_CLASS, ACTION_NAMES, CLASS_NAMES, N_ACTIONS, PAPER_NUMBER
 from aamrepro.files import atomic_write
-from aamrepro.paper import PAPER_T5
-from aamrepro.sensing import obs_dim
+from aamrepro.study.paper import PAPER_T5
+from aamrepro.sim.sensing import obs_dim
 
 __all__ = [
     "CLASS_NAMES",
@@ -206,7 +206,7 @@ def write_json(obj: Any, path: str | Path) -> Path:
 # --------------------------------------------------------------------------------------------
 # F1 corridor
 # --------------------------------------------------------------------------------------------
-# Corner order of :meth:`aamrepro.corridor.Corridor.corners`: for l in (0, L) for w in (-, +)
+# Corner order of :meth:`aamrepro.sim.corridor.Corridor.corners`: for l in (0, L) for w in (-, +)
 # for h in (-, +); the six faces of the prism in that order.
 _BOX_FACES = ((0, 1, 3, 2), (4, 5, 7, 6), (0, 2, 6, 4), (1, 3, 7, 5), (0, 1, 5, 4), (2, 3, 7, 6))
 
@@ -214,7 +214,7 @@ _BOX_FACES = ((0, 1, 3, 2), (4, 5, 7, 6), (0, 2, 6, 4), (1, 3, 7, 5), (0, 1, 5, 
 def _box_corners(entry: np.ndarray, exit_: np.ndarray, width: float, height: float) -> np.ndarray:
     """The 8 corners of a lane prism from its entry/exit centre points (SPEC §2 lane frame).
 
-    Same order as :meth:`aamrepro.corridor.Corridor.corners`.
+    Same order as :meth:`aamrepro.sim.corridor.Corridor.corners`.
     """
     d = (exit_ - entry) / np.linalg.norm(exit_ - entry)
     u = np.array([0.0, 0.0, 1.0])
@@ -226,9 +226,9 @@ def _box_corners(entry: np.ndarray, exit_: np.ndarray, width: float, height: flo
 
 
 def corridor_lanes(corridor: Any) -> list[dict[str, Any]]:
-    """The eight lanes of an :class:`aamrepro.corridor.Corridor` as :func:`plot_corridor` input."""
-    from aamrepro.core import TYPE_NAMES
-    from aamrepro.corridor import LANE_NAMES
+    """The eight lanes of an :class:`aamrepro.sim.corridor.Corridor` as :func:`plot_corridor` input."""
+    from aamrepro.sim.core import TYPE_NAMES
+    from aamrepro.sim.corridor import LANE_NAMES
 
     return [{"name": lane, "layer": layer, "corners": corridor.corners(t, k)}
             for t, layer in enumerate(TYPE_NAMES) for k, lane in enumerate(LANE_NAMES)]
@@ -238,9 +238,9 @@ def plot_corridor(lanes: Any, *, aircraft: pd.DataFrame | None = None,
                   title: str | None = None, vertical_exaggeration: float = 2.0) -> Figure:
     """F1: the corridor's eight lane prisms in 3-D.
 
-    ``lanes``: an :class:`aamrepro.corridor.Corridor`, or one mapping per lane with ``name``
+    ``lanes``: an :class:`aamrepro.sim.corridor.Corridor`, or one mapping per lane with ``name``
     (e.g. ``"cruise_A"``), ``layer`` (``"uav"`` / ``"evtol"``) and either ``corners``
-    (8 x 3, m, in :meth:`~aamrepro.corridor.Corridor.corners` order: the lane's own entry face
+    (8 x 3, m, in :meth:`~aamrepro.sim.corridor.Corridor.corners` order: the lane's own entry face
     first) or ``entry``/``exit`` (3-vectors, m, centreline end points) with
     ``width``/``height`` (m). An arrow at each lane's entry shows its direction of travel.
     ``aircraft`` (optional; columns ``x``, ``y``, ``z`` in m and ``type``) is drawn as points,
@@ -328,7 +328,7 @@ def plot_los_heatmap(scenarios: pd.DataFrame, *, value: str = "los_events",
     """F2: ``value`` (LOS pair events by default) over the N x s grid, one cell per scenario.
 
     ``scenarios`` is the ``scenarios.parquet`` table of one grid (filter it, or give
-    ``policy`` / ``surveillance``); the grid comes from :func:`aamrepro.analysis.scenario_grid`
+    ``policy`` / ``surveillance``); the grid comes from :func:`aamrepro.study.analysis.scenario_grid`
     on the ``type == type_`` rows. ``per_episode`` (default) shows the mean per episode,
     otherwise the total over all episodes of the scenario.
     """
@@ -368,10 +368,10 @@ def plot_pareto(pareto: pd.DataFrame, *, safety: str = "safety",
                 title: str | None = None) -> Figure:
     """F3: safety score (x) against capacity score (y) for every scenario.
 
-    ``pareto``: one grid of :func:`aamrepro.analysis.pareto_scores` (``n_agents``,
+    ``pareto``: one grid of :func:`aamrepro.study.analysis.pareto_scores` (``n_agents``,
     ``separation_m``, ``safety``, ``capacity``, boolean ``pareto`` and ``label`` in
     ``dominated`` / ``safety_dominant`` / ``capacity_dominant``; a missing ``label`` is
-    computed with :func:`aamrepro.analysis.pareto_labels`).
+    computed with :func:`aamrepro.study.analysis.pareto_labels`).
     Dominated points are grey, safety-dominant blue, capacity-dominant yellow, and the front
     (Pareto-optimal points joined in order of safety) red.
     """
@@ -538,7 +538,7 @@ def plot_encounter_distance(distance: pd.DataFrame, *, threshold_m: float,
     """F7: pairwise distance (m) over time with the LOS threshold and collision lines.
 
     ``distance``: columns ``t`` (s) and ``distance_m``, or the output of
-    :func:`aamrepro.analysis.encounter_steps` (its ``pair_distance_m``, one value per ``t``).
+    :func:`aamrepro.study.analysis.encounter_steps` (its ``pair_distance_m``, one value per ``t``).
     """
     if "distance_m" not in distance.columns:
         distance = (distance[["t", "pair_distance_m"]].dropna().drop_duplicates("t")
@@ -572,7 +572,7 @@ def plot_los_duration(hist: pd.DataFrame, *, labels: Sequence[str] | None = None
                       title: str | None = None) -> Figure:
     """F8: LOS events per configuration as stacked bars split by duration bin.
 
-    ``hist``: :func:`aamrepro.analysis.duration_histogram` output, one row per configuration
+    ``hist``: :func:`aamrepro.study.analysis.duration_histogram` output, one row per configuration
     (``n_agents``, ``separation_m``) with one count column per bin label (``1 s``, ``2-3 s``,
     ``4-5 s``, ``>5 s``; pass ``labels`` for other bins). Bar height = all LOS events of the
     configuration.
@@ -832,7 +832,7 @@ def table_scenario_grid(cfg: Any = None) -> pd.DataFrame:
 
 
 #: The paper's Table tab:testing_reward_stability: (N, s) -> (mean, std, CV %), from
-#: :data:`aamrepro.paper.PAPER_T5` (which also holds the paper's stability verdict).
+#: :data:`aamrepro.study.paper.PAPER_T5` (which also holds the paper's stability verdict).
 PAPER_STABILITY: dict[tuple[int, float], tuple[float, float, float]] = {
     k: (mean, std, cv) for k, (mean, std, cv, _stable) in PAPER_T5.items()}
 
@@ -841,7 +841,7 @@ def table_stability(stability: pd.DataFrame, *, cv_threshold: float = 0.10,
                     with_paper: bool = True) -> pd.DataFrame:
     """T5: mean, std, CV (%) and the stability verdict per configuration.
 
-    ``stability``: :func:`aamrepro.analysis.stability_table` output (``n_agents``,
+    ``stability``: :func:`aamrepro.study.analysis.stability_table` output (``n_agents``,
     ``separation_m``, ``mean``, ``std``, ``cv_abs``, ``stable``), or per-episode rows
     (``episodes.parquet`` with ``reward``), which are passed through it first.
     ``with_paper`` adds the paper's values for the configurations it reports.

@@ -30,13 +30,13 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from aamrepro import safety
-from aamrepro.actions import ACTION_NAMES, N_ACTIONS
+from aamrepro.sim import safety
+from aamrepro.sim.actions import ACTION_NAMES, N_ACTIONS
 from aamrepro.config import Config, ConfigError, EnvConfig, apply_surveillance
-from aamrepro.core import ACTIVE, EVTOL, STATUS_NAMES, TYPE_NAMES, UAV, SimState, Simulator
-from aamrepro.corridor import LANE_NAMES
-from aamrepro.reward import alignment
-from aamrepro.sensing import Observation
+from aamrepro.sim.core import ACTIVE, EVTOL, STATUS_NAMES, TYPE_NAMES, UAV, SimState, Simulator
+from aamrepro.sim.corridor import LANE_NAMES
+from aamrepro.sim.reward import alignment
+from aamrepro.sim.sensing import Observation
 
 __all__ = ["CorridorParallelEnv", "make_env", "ENV_NAME"]
 

@@ -2,7 +2,7 @@
 
 Every policy has the interface of :class:`Policy`: ``act(obs, kind, active, rng) -> actions``
 on the raw observation of SPEC §7, vectorised over B episodes x N agents, so that
-:mod:`aamrepro.evaluate` steps any of them through the same grid with the same seeds and the
+:mod:`aamrepro.study.evaluate` steps any of them through the same grid with the same seeds and the
 same degraded observations.
 
 - :class:`MaintainPolicy` - action 0 always (no conflict resolution at all).
@@ -10,7 +10,7 @@ same degraded observations.
 - :class:`GeometricResolver` - state-based conflict detection with a lookahead (closest point
   of approach on the observed relative state) and a Modified-Voltage-Potential resolution
   (Hoekstra et al., 2002; Eby, 1994) mapped to the nearest discrete action.
-- :class:`DQNPolicy` - the frozen greedy Q-networks of :mod:`aamrepro.dqn` (paper §Testing
+- :class:`DQNPolicy` - the frozen greedy Q-networks of :mod:`aamrepro.learn.dqn` (paper §Testing
   Procedure: no exploration, no learning).
 """
 
@@ -22,12 +22,12 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from aamrepro import qnet
-from aamrepro.actions import MAINTAIN, N_ACTIONS, TURN_LEFT, TURN_RIGHT, VERTICAL
+from aamrepro.learn import qnet
+from aamrepro.sim.actions import MAINTAIN, N_ACTIONS, TURN_LEFT, TURN_RIGHT, VERTICAL
 from aamrepro.config import DQNConfig, EnvConfig
-from aamrepro.core import EVTOL, UAV, Simulator
-from aamrepro.corridor import Corridor
-from aamrepro.dynamics import KinematicParams
+from aamrepro.sim.core import EVTOL, UAV, Simulator
+from aamrepro.sim.corridor import Corridor
+from aamrepro.sim.dynamics import KinematicParams
 
 __all__ = [
     "Policy",
@@ -42,7 +42,7 @@ __all__ = [
 
 @runtime_checkable
 class Policy(Protocol):
-    """What :mod:`aamrepro.evaluate` needs of a policy.
+    """What :mod:`aamrepro.study.evaluate` needs of a policy.
 
     ``act`` gets the raw observations ``obs (B, N, d_s)`` (float32, SI units, SPEC §7),
     ``kind (B, N)`` int8 type index (0 UAV, 1 eVTOL) and ``active (B, N)`` bool, plus an explicit
@@ -106,7 +106,7 @@ class GeometricResolver:
     them. The desired velocity ``v + dv`` is then mapped to the nearest of the discrete actions
     maintain, turn left/right, vertical, speed -20 % .. +20 % (landing is never chosen), with the
     post-action velocities of the simulator's action formulas (:meth:`candidate_velocities`,
-    equal to :func:`aamrepro.dynamics.apply_actions`) applied to the observed own velocity.
+    equal to :func:`aamrepro.sim.dynamics.apply_actions`) applied to the observed own velocity.
     Without conflict and with ``recover`` the target is the nominal speed along the corridor
     axis in the own direction of travel (heading recovery after a resolution, using only the
     static corridor map); without ``recover`` it is maintain.
@@ -193,8 +193,8 @@ class GeometricResolver:
     def candidate_velocities(self, v_own: np.ndarray, kind: np.ndarray) -> np.ndarray:
         """Post-action velocity (B, N, C, 3) of every candidate action, from the observed own
         velocity, with the simulator's own action formulas (SPEC §4; same result as
-        :func:`aamrepro.dynamics.apply_actions`, computed per action without masking)."""
-        from aamrepro import dynamics
+        :func:`aamrepro.sim.dynamics.apply_actions`, computed per action without masking)."""
+        from aamrepro.sim import dynamics
 
         kp = self.kp
         v = np.array(v_own, dtype=float)
@@ -230,8 +230,8 @@ class DQNPolicy:
     """The frozen, greedy UAV and eVTOL Q-networks (paper §Testing Procedure).
 
     Holds, per type index, the layer weights ``(in, out)``, biases and the fixed input scaling
-    ``obs_scale`` (SPEC §7 [A]) of a :class:`aamrepro.dqn.QNetwork`, and evaluates the network
-    with :func:`aamrepro.qnet.numpy_forward` (equal to the torch module to float tolerance, and
+    ``obs_scale`` (SPEC §7 [A]) of a :class:`aamrepro.learn.dqn.QNetwork`, and evaluates the network
+    with :func:`aamrepro.learn.qnet.numpy_forward` (equal to the torch module to float tolerance, and
     cheaper than calling the torch module for these small batches; it also keeps torch out of
     the evaluation worker processes). Greedy: ``argmax_a Q`` over ``allowed_actions`` (ties ->
     the lowest index, as torch's argmax); the paper's agents select "the action with the
@@ -268,7 +268,7 @@ class DQNPolicy:
 
     @classmethod
     def from_networks(cls, uav_net: Any, evtol_net: Any, name: str = "dqn") -> DQNPolicy:
-        """From two :class:`aamrepro.dqn.QNetwork` modules (their obs_scale and
+        """From two :class:`aamrepro.learn.dqn.QNetwork` modules (their obs_scale and
         ``allowed_actions`` included; the two must allow the same actions)."""
         full = [qnet.allowed_tuple(getattr(net, "allowed_actions", None),
                                    net.linears[-1].out_features) for net in (uav_net, evtol_net)]
@@ -282,10 +282,10 @@ class DQNPolicy:
     @classmethod
     def from_files(cls, uav_path: str | Path, evtol_path: str | Path,
                    name: str = "dqn") -> DQNPolicy:
-        """Load the ``policy_uav.pt`` / ``policy_evtol.pt`` files that :mod:`aamrepro.train`
-        writes with :func:`aamrepro.dqn.save_policy` (state_dict, obs_scale, architecture,
+        """Load the ``policy_uav.pt`` / ``policy_evtol.pt`` files that :mod:`aamrepro.learn.train`
+        writes with :func:`aamrepro.learn.dqn.save_policy` (state_dict, obs_scale, architecture,
         allowed actions; the two files must allow the same actions)."""
-        from aamrepro import dqn
+        from aamrepro.learn import dqn
 
         for p in (uav_path, evtol_path):
             if not Path(p).is_file():
@@ -315,7 +315,7 @@ class DQNPolicy:
     def q_values(self, kind_index: int, obs: np.ndarray) -> np.ndarray:
         """Q(S, .) of type ``kind_index`` for raw observations ``obs (M, d_s)``.
 
-        :func:`aamrepro.qnet.numpy_forward` (torch-free, so that an evaluation worker never
+        :func:`aamrepro.learn.qnet.numpy_forward` (torch-free, so that an evaluation worker never
         imports torch; tests compare it with the torch module).
         """
         ws, bs, scale = self.params[kind_index]

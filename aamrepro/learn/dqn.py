@@ -46,7 +46,7 @@ learner therefore
 measures both (the stacked learner is about 3-4x cheaper per update pair).
 
 Run the learner with one torch thread (``train.torch_threads``, default 1) inside
-:func:`denormals_flushed`, as :func:`aamrepro.train.train` does: with torch's default of one
+:func:`denormals_flushed`, as :func:`aamrepro.learn.train.train` does: with torch's default of one
 thread per core, OpenMP workers spin between these tiny ops and, on a busy machine, make every
 update many times slower.
 """
@@ -65,8 +65,8 @@ from torch import nn
 
 from aamrepro.config import DQNConfig
 from aamrepro.files import atomic_write_bytes
-from aamrepro.qnet import additive_mask, allowed_action_mask, greedy_actions, numpy_forward
-from aamrepro.qnet import allowed_tuple as _allowed_tuple
+from aamrepro.learn.qnet import additive_mask, allowed_action_mask, greedy_actions, numpy_forward
+from aamrepro.learn.qnet import allowed_tuple as _allowed_tuple
 
 __all__ = [
     "OBS_DIM",

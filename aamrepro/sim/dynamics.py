@@ -15,8 +15,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from aamrepro import draws
-from aamrepro.actions import TURN_LEFT, TURN_RIGHT, VERTICAL
+from aamrepro.sim import draws
+from aamrepro.sim.actions import TURN_LEFT, TURN_RIGHT, VERTICAL
 from aamrepro.config import EnvConfig, ProcessNoiseConfig
 
 __all__ = [
@@ -299,7 +299,7 @@ def process_update(vel_a: np.ndarray, rng: np.random.Generator,
     """eq:uncertain_velocity_update: v_{t+1} = (1 - c_d) [(v^a + w) (1 + eta^a) + eta^m].
 
     w ~ N(0, sigma_w^2 I), eta^a ~ N(0, sigma_a^2 I), eta^m ~ N(0, sigma_m^2 I)
-    (eq:process_noise_distributions), float32 draws (:mod:`aamrepro.draws`); one draw of
+    (eq:process_noise_distributions), float32 draws (:mod:`aamrepro.sim.draws`); one draw of
     9 x (number of aircraft) normals keeps the RNG stream independent of which terms are zero.
     """
     vel_a = np.asarray(vel_a, dtype=float)

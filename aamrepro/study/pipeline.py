@@ -76,13 +76,13 @@ def ablation_overrides(pipeline: Mapping[str, Any], name: str) -> dict[str, Any]
 
 #: Modules a notebook may import without its stage listing them as deps (see
 #: :func:`stage_module_deps`): the PettingZoo wrapper, which no notebook steps through.
-OPTIONAL_MODULES: frozenset[str] = frozenset({"aamrepro/env.py"})
+OPTIONAL_MODULES: frozenset[str] = frozenset({"aamrepro/sim/env.py"})
 #: Per-stage exceptions: stages ``train`` and ``train_no_landing`` run ``02_train`` with
-#: ``draw=False``, so the drawing cells (and with them ``aamrepro/plots.py``) never run there;
+#: ``draw=False``, so the drawing cells (and with them ``aamrepro/study/plots.py``) never run there;
 #: restyling a figure must not retrain.
 STAGE_EXCEPTIONS: dict[str, frozenset[str]] = {
-    "train": frozenset({"aamrepro/plots.py"}),
-    "train_no_landing": frozenset({"aamrepro/plots.py"}),
+    "train": frozenset({"aamrepro/study/plots.py"}),
+    "train_no_landing": frozenset({"aamrepro/study/plots.py"}),
 }
 
 

@@ -72,7 +72,7 @@ def _add_params_options(p: argparse.ArgumentParser, what: str) -> None:
 
 
 def add_train_command(sub: Any) -> None:
-    """``train``: two-policy DQN training (aamrepro.train.train)."""
+    """``train``: two-policy DQN training (aamrepro.learn.train.train)."""
     p = sub.add_parser(
         "train", help="train the UAV and eVTOL DQN policies (SPEC §12)",
         description="Train the UAV and eVTOL DQN policies together, as the paper does "
@@ -103,7 +103,7 @@ def add_train_command(sub: Any) -> None:
 
 
 def run_train(args: argparse.Namespace) -> int:
-    from aamrepro.train import train
+    from aamrepro.learn.train import train
 
     out = _out_dir(args.out)
     cfg = load_params(args.params, args.section)
@@ -123,7 +123,7 @@ def run_train(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------------------------
-# evaluate (aamrepro.evaluate, issue 4)
+# evaluate (aamrepro.study.evaluate, issue 4)
 # --------------------------------------------------------------------------------------------
 def _scenario_pairs(value: str) -> list[tuple[int, float]]:
     """``"4:175,6:150"`` -> [(4, 175.0), (6, 150.0)]."""
@@ -140,7 +140,7 @@ def _scenario_pairs(value: str) -> list[tuple[int, float]]:
 
 
 def add_evaluate_command(sub: Any) -> None:
-    """``evaluate``: the 90-scenario testing grid (aamrepro.evaluate.evaluate)."""
+    """``evaluate``: the 90-scenario testing grid (aamrepro.study.evaluate.evaluate)."""
     p = sub.add_parser(
         "evaluate", help="evaluate a policy on the testing grid (SPEC §13)",
         description="Run the testing grid of evaluate.densities x evaluate.separations_m, "
@@ -190,8 +190,8 @@ def add_evaluate_command(sub: Any) -> None:
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    from aamrepro.baselines import make_policy
-    from aamrepro.evaluate import evaluate
+    from aamrepro.study.baselines import make_policy
+    from aamrepro.study.evaluate import evaluate
 
     out = _out_dir(args.out)
     cfg = load_params(args.params, args.section)
@@ -228,10 +228,10 @@ def run_evaluate(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------------------------
-# report (aamrepro.report, issue 4)
+# report (aamrepro.study.report, issue 4)
 # --------------------------------------------------------------------------------------------
 def add_report_command(sub: Any) -> None:
-    """``report``: docs/replication_report.md + .json (aamrepro.report.make_report)."""
+    """``report``: docs/replication_report.md + .json (aamrepro.study.report.make_report)."""
     p = sub.add_parser(
         "report", help="write the replication report (claims C1-C12 with verdicts)",
         description="Set every quantitative claim of the paper (SPEC §16) beside our number "
@@ -265,8 +265,8 @@ def add_report_command(sub: Any) -> None:
 
 
 def run_report(args: argparse.Namespace) -> int:
-    from aamrepro.pipeline import notebook_config
-    from aamrepro.report import make_report
+    from aamrepro.study.pipeline import notebook_config
+    from aamrepro.study.report import make_report
 
     cfg = load_params(args.params, args.section)
     others = [Path(d) for d in args.others]  # make_report's load_tables names missing files

@@ -1,7 +1,7 @@
 """The Q-network's numpy side: forward pass, allowed-action sets and the greedy argmax.
 
-Torch-free on purpose: evaluation workers (:class:`aamrepro.baselines.DQNPolicy`) evaluate the
-trained networks with :func:`numpy_forward` and never import torch, while :mod:`aamrepro.dqn`
+Torch-free on purpose: evaluation workers (:class:`aamrepro.study.baselines.DQNPolicy`) evaluate the
+trained networks with :func:`numpy_forward` and never import torch, while :mod:`aamrepro.learn.dqn`
 (which trains them) re-exports these same functions. One forward pass, one allowed-set rule.
 """
 
@@ -68,7 +68,7 @@ def numpy_forward(weights: Sequence[np.ndarray], biases: Sequence[np.ndarray],
     """Q(S, .) of the MLP of tab:dqn_architecture: ``x = obs * obs_scale`` (SPEC §7 [A]), then
     ``x @ W + b`` per layer (``weights[l]`` is (in, out)) with ReLU between layers.
 
-    Equals :class:`aamrepro.dqn.QNetwork` to float tolerance (tests compare them). With
+    Equals :class:`aamrepro.learn.dqn.QNetwork` to float tolerance (tests compare them). With
     ``allowed_actions`` (e.g. a loaded network's ``allowed_actions``), the Q-values of the
     other actions are set to -inf, so an argmax never picks them; ``None`` (or all actions)
     returns the plain Q-values. (``import aamrepro`` sets OPENBLAS_NUM_THREADS=1 unless it is

@@ -1,7 +1,7 @@
 """The testing grid (paper §Testing Procedure, SPEC §13) and its tidy result tables.
 
 90 scenarios (``EvalConfig.densities`` x ``EvalConfig.separations_m``) x 50 episodes x T = 50
-steps with a frozen policy (the greedy DQNs or a baseline of :mod:`aamrepro.baselines`) under a
+steps with a frozen policy (the greedy DQNs or a baseline of :mod:`aamrepro.study.baselines`) under a
 surveillance preset (``paper`` degraded, or ``ideal``). All episodes of a scenario are stepped
 together as one batch (B = episodes); scenarios are spread over ``EvalConfig.workers``
 processes. The test split is N_eVTOL = N // 2, N_UAV = N - N // 2 (SPEC §3).
@@ -136,7 +136,7 @@ def simulator_for(cfg: Config | EnvConfig, surveillance: str = "paper") -> Any:
     ``paper`` keeps ``cfg``'s configured ``env.surveillance``; ``ideal`` removes every
     observation degradation (:func:`aamrepro.config.apply_surveillance`, D33).
     """
-    from aamrepro.core import Simulator
+    from aamrepro.sim.core import Simulator
 
     env = cfg.env if isinstance(cfg, Config) else cfg
     return Simulator(apply_surveillance(env, surveillance))
@@ -148,7 +148,7 @@ def _empty(table: str) -> pd.DataFrame:
 
 def _per_agent_run_counts(flags: np.ndarray) -> np.ndarray:
     """Number of maximal True runs along axis 0 of ``flags (T, B, N)``, per (B, N)."""
-    from aamrepro.safety import runs
+    from aamrepro.sim.safety import runs
 
     t, b, n = flags.shape
     (bi, ni), _, _, _ = runs(flags)
@@ -163,16 +163,16 @@ def run_scenario(sim: Any, policy: Any, sc: Scenario, episodes: int, seed: int, 
     ``record`` adds the per-step records (the ``steps`` table); it changes no random draw that
     the other tables depend on, so a re-run with ``record=True`` reproduces them exactly.
     """
-    from aamrepro import safety
-    from aamrepro.actions import ACTION_CLASS, CLASS_NAMES
-    from aamrepro.core import (
+    from aamrepro.sim import safety
+    from aamrepro.sim.actions import ACTION_CLASS, CLASS_NAMES
+    from aamrepro.sim.core import (
         ENERGY_DEPLETED,
         INVALID_EXIT,
         STATUS_NAMES,
         TYPE_NAMES,
         VALID_EXIT,
     )
-    from aamrepro.traffic import test_counts
+    from aamrepro.sim.traffic import test_counts
 
     name = policy_name if policy_name is not None else getattr(policy, "name", "policy")
     rng_sim, rng_pol = scenario_rngs(seed, sc.index)
@@ -441,7 +441,7 @@ def _worker_run(sc: Scenario, record: bool) -> tuple[int, dict[str, pd.DataFrame
 def _mp_context(start_method: str | None) -> Any:
     """``fork`` where available (workers start at once and inherit the imported modules).
 
-    The policies of :mod:`aamrepro.baselines` (the DQN adapter included) run in numpy, so a
+    The policies of :mod:`aamrepro.study.baselines` (the DQN adapter included) run in numpy, so a
     forked worker never enters torch's OpenMP pool; pass ``start_method="spawn"`` for a policy
     that runs torch in the workers.
     """
@@ -549,7 +549,7 @@ def evaluate(policy: Any, cfg: Config | None = None, *, surveillance: str = "pap
     steps = _concat([res[i]["steps"] for i in order if "steps" in res[i]], "steps")
     pareto_pairs: list[tuple[int, float]] = []
     if pareto_mode:
-        from aamrepro.analysis import pareto_scores, pareto_set
+        from aamrepro.study.analysis import pareto_scores, pareto_set
 
         scores = pareto_scores(tables["scenarios"], cfg.analysis.collision_weight)
         pareto_pairs = pareto_set(scores)

@@ -1,6 +1,6 @@
 """Analysis of the evaluation tables (SPEC §9, §14, §16; paper §Results).
 
-Pure functions on numpy arrays and the tidy tables that :mod:`aamrepro.evaluate` writes
+Pure functions on numpy arrays and the tidy tables that :mod:`aamrepro.study.evaluate` writes
 (``scenarios``, ``episodes``, ``events``, ``steps``; schemas in ``docs/architecture.md``):
 
 - pair events on distance series (:func:`events_from_distances`, SPEC §9 [A] "events"),
@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from aamrepro import safety
+from aamrepro.sim import safety
 
 __all__ = [
     "SCENARIO_KEYS",
@@ -65,7 +65,7 @@ __all__ = [
 SCENARIO_KEYS: tuple[str, ...] = ("policy", "surveillance", "n_agents", "separation_m")
 #: Keys that identify one evaluated grid (a policy pair under one surveillance preset).
 RUN_KEYS: tuple[str, ...] = ("policy", "surveillance")
-#: Action classes of SPEC §8 (same order as ``aamrepro.core.CLASS_NAMES``).
+#: Action classes of SPEC §8 (same order as ``aamrepro.sim.core.CLASS_NAMES``).
 CLASS_NAMES: tuple[str, ...] = ("maintain", "turn", "vertical", "landing", "speed")
 #: Agent-step states of the action-share analysis (SPEC §14).
 STATE_NAMES: tuple[str, ...] = ("SAFE", "LOS")

@@ -1,0 +1,8 @@
+"""The world: the corridor simulator of SPEC §1-11 and §18 (worlds).
+
+Modules: ``corridor`` (§1-2), ``traffic`` (§3), ``dynamics`` (§4-5), ``sensing`` (§5, §7),
+``power`` (§6), ``actions`` (§8), ``safety`` (§9), ``reward`` (§10), ``core`` (the vectorised
+batch step, §4 step order, §11), ``env`` (the PettingZoo ``ParallelEnv``), ``reference`` (the
+readable per-agent step that the fast one is tested against), ``draws`` (float32 normal draws),
+``worlds`` (§18 world presets). Imports only the top level (config, files, workspace).
+"""
