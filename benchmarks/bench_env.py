@@ -38,6 +38,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from aamrepro.config import IDEAL_SURVEILLANCE, EnvConfig, ProcessNoiseConfig
 from aamrepro.sim import dynamics, power, reward
 from aamrepro.sim.actions import (
     CONTROLLED_LANDING,
@@ -46,7 +47,6 @@ from aamrepro.sim.actions import (
     TURN_RIGHT,
     VERTICAL,
 )
-from aamrepro.config import IDEAL_SURVEILLANCE, EnvConfig, ProcessNoiseConfig
 from aamrepro.sim.core import (
     ACTIVE,
     COLLIDED,

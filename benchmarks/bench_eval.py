@@ -21,8 +21,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from aamrepro.study.baselines import make_policy
 from aamrepro.config import Config
+from aamrepro.study.baselines import make_policy
 from aamrepro.study.evaluate import evaluate
 
 

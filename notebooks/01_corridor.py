@@ -34,8 +34,8 @@ from pathlib import Path
 import numpy as np
 from IPython.display import Image, display
 
-from aamrepro.study import plots
 from aamrepro.sim.core import TYPE_NAMES, Simulator
+from aamrepro.study import plots
 from aamrepro.study.pipeline import notebook_config
 
 cfg, pipeline = notebook_config(params_file, overrides)

@@ -62,7 +62,10 @@ print("allowed actions:", list(cfg.dqn.allowed_actions), f"({ablation or 'primar
 
 # %%
 if run_training:
-    from aamrepro.learn.train import CheckpointMismatch, train  # torch is imported only when training
+    from aamrepro.learn.train import (  # torch is imported only when training
+        CheckpointMismatch,
+        train,
+    )
 
     out.parent.mkdir(parents=True, exist_ok=True)
     try:
@@ -79,7 +82,10 @@ if run_training:
 
 # %%
 if draw:
-    from aamrepro.study import analysis, plots  # only the drawing stage depends on the plotting code
+    from aamrepro.study import (  # only the drawing stage depends on the plotting code
+        analysis,
+        plots,
+    )
 
     if not (out / "train_log.csv").is_file():
         raise FileNotFoundError(f"{out} holds no train_log.csv: run the train stage first")

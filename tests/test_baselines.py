@@ -5,6 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from aamrepro.config import EnvConfig
+from aamrepro.sim.core import ACTIVE, EVTOL, UAV, SimState, Simulator
+from aamrepro.sim.dynamics import KinematicParams, apply_actions
 from aamrepro.study.baselines import (
     GeometricResolver,
     MaintainPolicy,
@@ -12,9 +15,6 @@ from aamrepro.study.baselines import (
     RandomPolicy,
     make_policy,
 )
-from aamrepro.config import EnvConfig
-from aamrepro.sim.core import ACTIVE, EVTOL, UAV, SimState, Simulator
-from aamrepro.sim.dynamics import KinematicParams, apply_actions
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as hs
 
-from aamrepro.sim import power
 from aamrepro.config import (
     EnvConfig,
     ProcessNoiseConfig,
@@ -17,6 +16,7 @@ from aamrepro.config import (
     SensingConfig,
     SurveillanceConfig,
 )
+from aamrepro.sim import power
 from aamrepro.sim.core import (
     ABSENT,
     ACTIVE,

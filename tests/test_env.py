@@ -11,8 +11,8 @@ from gymnasium import spaces
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 from aamrepro import make_env
-from aamrepro.sim.actions import CONTROLLED_LANDING, EMERGENCY_LANDING, MAINTAIN, N_ACTIONS
 from aamrepro.config import Config, ConfigError, EnvConfig, SensingConfig
+from aamrepro.sim.actions import CONTROLLED_LANDING, EMERGENCY_LANDING, MAINTAIN, N_ACTIONS
 from aamrepro.sim.env import ENV_NAME, CorridorParallelEnv
 
 

@@ -9,9 +9,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from aamrepro.config import Config, EvalConfig
 from aamrepro.study.analysis import pareto_scores, pareto_set
 from aamrepro.study.baselines import GeometricResolver, MaintainPolicy, RandomPolicy
-from aamrepro.config import Config, EvalConfig
 from aamrepro.study.evaluate import (
     SCHEMAS,
     Scenario,

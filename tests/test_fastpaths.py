@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from aamrepro import workspace
-from aamrepro.sim import draws, safety, sensing
 from aamrepro.config import IDEAL_SURVEILLANCE, EnvConfig, SensingConfig, SurveillanceConfig
+from aamrepro.sim import draws, safety, sensing
 from aamrepro.sim.core import SimState, Simulator, StepResult
 
 

@@ -9,9 +9,9 @@ import pandas as pd
 import pytest
 from matplotlib.figure import Figure
 
-from aamrepro.study import analysis, plots
 from aamrepro.config import Config
 from aamrepro.sim.corridor import Corridor
+from aamrepro.study import analysis, plots
 
 DENSITIES = (4, 8, 12)
 SEPS = (150.0, 250.0, 350.0)

@@ -10,8 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from aamrepro.sim import power
 from aamrepro.config import EVTOL, UAV, AirframeConfig
+from aamrepro.sim import power
 
 RTOL = 1e-12
 G = 9.80665

@@ -12,8 +12,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from aamrepro.study import report as rp
 from aamrepro.config import Config
+from aamrepro.study import report as rp
 from aamrepro.study.evaluate import SCHEMAS
 
 DENSITIES = (4, 6, 16, 18, 20, 24)

@@ -17,10 +17,10 @@ import pytest
 import torch
 import yaml
 
-from aamrepro.study.cli import load_params, main
 from aamrepro.config import Config, ConfigError
 from aamrepro.learn.dqn import epsilon, load_policy
 from aamrepro.learn.train import CHECKPOINT_NAME, LOG_COLUMNS, CheckpointMismatch, PhaseTimer, train
+from aamrepro.study.cli import load_params, main
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -45,17 +45,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from aamrepro.sim import traffic
 from aamrepro.config import Config, ConfigError, apply_surveillance
-from aamrepro.sim.core import (
-    CONTROLLED_LANDED,
-    EMERGENCY_LANDED,
-    EVTOL,
-    TYPE_NAMES,
-    UAV,
-    VALID_EXIT,
-    Simulator,
-)
 from aamrepro.learn.dqn import (
     DQNLearner,
     ReplayBuffer,
@@ -64,6 +54,16 @@ from aamrepro.learn.dqn import (
     denormals_flushed,
     epsilon,
     save_policy,
+)
+from aamrepro.sim import traffic
+from aamrepro.sim.core import (
+    CONTROLLED_LANDED,
+    EMERGENCY_LANDED,
+    EVTOL,
+    TYPE_NAMES,
+    UAV,
+    VALID_EXIT,
+    Simulator,
 )
 
 __all__ = ["train", "TrainResult", "PhaseTimer", "LOG_COLUMNS", "OUTPUT_FILES",

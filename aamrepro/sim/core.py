@@ -16,6 +16,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from aamrepro.config import EnvConfig, SurveillanceConfig
 from aamrepro.sim import dynamics, safety, sensing, traffic
 from aamrepro.sim.actions import (
     ACTION_CLASS,
@@ -27,7 +28,6 @@ from aamrepro.sim.actions import (
     VERTICAL,
     check_actions,
 )
-from aamrepro.config import EnvConfig, SurveillanceConfig
 from aamrepro.sim.corridor import LANE_DIRECTION, LANE_NAMES, Corridor
 from aamrepro.sim.power import CLIMB, PowerModel
 from aamrepro.sim.reward import reward

@@ -15,9 +15,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from aamrepro.config import EnvConfig, ProcessNoiseConfig
 from aamrepro.sim import draws
 from aamrepro.sim.actions import TURN_LEFT, TURN_RIGHT, VERTICAL
-from aamrepro.config import EnvConfig, ProcessNoiseConfig
 
 __all__ = [
     "KinematicParams",

@@ -30,9 +30,9 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from aamrepro.config import Config, ConfigError, EnvConfig, apply_surveillance
 from aamrepro.sim import safety
 from aamrepro.sim.actions import ACTION_NAMES, N_ACTIONS
-from aamrepro.config import Config, ConfigError, EnvConfig, apply_surveillance
 from aamrepro.sim.core import ACTIVE, EVTOL, STATUS_NAMES, TYPE_NAMES, UAV, SimState, Simulator
 from aamrepro.sim.corridor import LANE_NAMES
 from aamrepro.sim.reward import alignment

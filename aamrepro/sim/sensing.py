@@ -24,8 +24,8 @@ from typing import NamedTuple
 import numpy as np
 
 from aamrepro import workspace
-from aamrepro.sim import draws, safety
 from aamrepro.config import SensingConfig, SurveillanceConfig
+from aamrepro.sim import draws, safety
 from aamrepro.sim.dynamics import heading_and_gamma
 
 __all__ = ["Observation", "SELF_DIM", "NEIGHBOR_DIM", "obs_dim", "observed_velocity", "observe"]

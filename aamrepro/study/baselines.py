@@ -22,9 +22,9 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from aamrepro.config import DQNConfig, EnvConfig
 from aamrepro.learn import qnet
 from aamrepro.sim.actions import MAINTAIN, N_ACTIONS, TURN_LEFT, TURN_RIGHT, VERTICAL
-from aamrepro.config import DQNConfig, EnvConfig
 from aamrepro.sim.core import EVTOL, UAV, Simulator
 from aamrepro.sim.corridor import Corridor
 from aamrepro.sim.dynamics import KinematicParams

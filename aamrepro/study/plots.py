@@ -29,11 +29,11 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from aamrepro.study import analysis
-from aamrepro.sim.actions import ACTION_CLASS, ACTION_NAMES, CLASS_NAMES, N_ACTIONS, PAPER_NUMBER
 from aamrepro.files import atomic_write
-from aamrepro.study.paper import PAPER_T5
+from aamrepro.sim.actions import ACTION_CLASS, ACTION_NAMES, CLASS_NAMES, N_ACTIONS, PAPER_NUMBER
 from aamrepro.sim.sensing import obs_dim
+from aamrepro.study import analysis
+from aamrepro.study.paper import PAPER_T5
 
 __all__ = [
     "CLASS_NAMES",

@@ -39,9 +39,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from aamrepro.study import analysis as an
 from aamrepro.config import Config
 from aamrepro.files import atomic_write_text
+from aamrepro.study import analysis as an
 from aamrepro.study.paper import PAPER, PAPER_T5  # re-exported: report.PAPER, report.PAPER_T5
 
 __all__ = [
