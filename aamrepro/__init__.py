@@ -36,8 +36,8 @@ _LAZY: dict[str, str] = {
                                         "StepResult")},
     **{n: "aamrepro.sim.corridor" for n in ("LANE_NAMES", "Corridor")},
     "make_env": "aamrepro.sim.env",
-    "WORLDS": "aamrepro.sim.worlds",
-    "world_config": "aamrepro.sim.worlds",
+    "WORLDS": "aamrepro.config",
+    "world_config": "aamrepro.config",
 }
 
 _SUBMODULES = frozenset({"config", "files", "workspace", "sim", "learn", "study"})

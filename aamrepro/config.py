@@ -47,6 +47,9 @@ __all__ = [
     "surveillance_preset",
     "describe",
     "PRESETS",
+    "WORLDS",
+    "world_overrides",
+    "world_config",
 ]
 
 
@@ -305,8 +308,10 @@ class CorridorConfig(_Section):
                                 lo=0.0, lo_open=True)
     lane_height_m: float = param(50.0, "lane height H_c (m)", "P eq:lane_containment",
                                  lo=0.0, lo_open=True)
-    lane_gap_m: float = param(0.0, "extra lateral gap between adjacent lanes (m)",
-                              "SPEC §2 [A]", lo=0.0)
+    lane_gap_m: float = param(350.0, "extra lateral gap between adjacent lanes (m): lane "
+                              "centrelines W_c + gap apart (world v2: 350 m, centrelines 400 m "
+                              "apart at -600/-200/+200/+600 m; world literal: 0, adjacent lanes)",
+                              "SPEC §2, §18 [A]", lo=0.0)
     uav_layer_z_m: float = param(150.0, "UAV layer centre altitude (m)", "P §Airspace Corridor",
                                  lo=0.0)
     evtol_layer_z_m: float = param(450.0, "eVTOL layer centre altitude (m)",
@@ -363,6 +368,17 @@ class DynamicsConfig(_Section):
                                     "every action", "SPEC §4 [A]", lo=0.0, lo_open=True)
     speed_max_factor: float = param(1.5, "speed upper bound as a fraction of V0", "SPEC §4 [A]",
                                     lo=0.0, lo_open=True)
+    velocity_model: str = param(
+        "commanded", "what the actions act on: 'commanded' = a commanded velocity v^c held by "
+        "the flight controller (only actions change it; process noise and drag act on the "
+        "realised velocity of each step without feeding back; world v2), 'state' = the noisy "
+        "realised velocity fed back as the next step's v^a (world literal)",
+        "SPEC §4-5, §18 [A]", choices=("commanded", "state"))
+    gamma_model: str = param(
+        "pulse", "the vertical maneuver: 'pulse' = consecutive vertical actions accumulate "
+        "gamma up to gamma_max and any other action levels off (gamma of the command back to "
+        "0) at the new altitude (world v2), 'hold' = gamma persists (world literal)",
+        "SPEC §4, §18 [A]", choices=("pulse", "hold"))
 
     def _check(self) -> None:
         if len(self.speed_rates) != 8:
@@ -611,6 +627,35 @@ class Config(_Section):
             raise ConfigError(f"unknown surveillance preset {name!r}; allowed: {sorted(PRESETS)}")
         base = cls()
         return base.replace(env=base.env.replace(surveillance=PRESETS[name]))
+
+
+#: The worlds of SPEC §18: the values of the three readings the paper leaves unstated (lane
+#: spacing, what v^a is, whether gamma persists), as nested overrides of :class:`Config`.
+#: ``v2`` is the package default (the primary world); ``literal`` is the first version's world.
+WORLDS: dict[str, dict[str, Any]] = {
+    "v2": {"env": {"corridor": {"lane_gap_m": 350.0},
+                   "dynamics": {"velocity_model": "commanded", "gamma_model": "pulse"}}},
+    "literal": {"env": {"corridor": {"lane_gap_m": 0.0},
+                        "dynamics": {"velocity_model": "state", "gamma_model": "hold"}}},
+}
+
+
+def world_overrides(name: str) -> dict[str, Any]:
+    """The nested config overrides of world ``name`` (a fresh copy of :data:`WORLDS`)."""
+    import copy
+
+    if name not in WORLDS:
+        raise ConfigError(f"unknown world {name!r}; allowed: {sorted(WORLDS)}")
+    return copy.deepcopy(WORLDS[name])
+
+
+def world_config(name: str = "v2", surveillance: str = "paper", base: Config | None = None
+                 ) -> Config:
+    """``base`` (default: the package defaults) in world ``name`` under surveillance preset
+    ``surveillance``: the presets compose, world x surveillance (SPEC §18)."""
+    base = base if base is not None else Config()
+    cfg = Config.from_dict(world_overrides(name), base=base, path=f"world {name}")
+    return cfg.replace(env=apply_surveillance(cfg.env, surveillance))
 
 
 IDEAL_SURVEILLANCE = SurveillanceConfig(
