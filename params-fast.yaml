@@ -13,10 +13,6 @@ evaluate:
   densities: [4, 12, 24]
   separations_m: [150.0, 250.0, 350.0]
   episodes: 6            # paper: 50
-pipeline:
-  no_landing:            # the ablation at tiny size (laid over its block in params.yaml)
-    train:
-      episodes: 24       # 3 batches of parallel_episodes = 8
-      convergence_window: 10   # episodes >= window + lag (10)
-    evaluate:
-      episodes: 3        # on the same 3 x 3 grid
+studies:                 # two seeds of the primary study (paper scale: 3)
+  primary:
+    seeds: [42, 43]

@@ -18,7 +18,7 @@ env:
     length_m: 2000.0
     lane_width_m: 50.0
     lane_height_m: 50.0
-    lane_gap_m: 0.0
+    lane_gap_m: 350.0          # world v2 (SPEC §18): lane centrelines 400 m apart
     uav_layer_z_m: 150.0
     evtol_layer_z_m: 450.0
   traffic:
@@ -38,6 +38,8 @@ env:
     speed_rates: [-0.05, -0.1, -0.15, -0.2, 0.05, 0.1, 0.15, 0.2]
     speed_min_factor: 0.5
     speed_max_factor: 1.5
+    velocity_model: commanded  # world v2: a commanded velocity held by the flight controller
+    gamma_model: pulse         # world v2: the vertical maneuver as a pulse
   process_noise:
     drag_coef: 0.01
     sigma_wind_mps: 0.5
@@ -124,7 +126,7 @@ train:
   episodes: 20000
   seed: 42
   checkpoint_every: 1000
-  parallel_episodes: 1
+  parallel_episodes: 8         # opt-in departure for time (docs/deviations.md D13, D40)
   parallel_grad_steps: per_episode
   surveillance: paper
   torch_threads: 1
@@ -143,6 +145,23 @@ analysis:
   duration_bins: [1, 3, 5]
   test_ma_window: 5
 
+# Studies (SPEC §18): a study is a world (config.WORLDS: v2, literal) + config overrides + a
+# list of training seeds. Its config is the sections above, then the world's values, then its
+# overrides, then train.seed = each seed. Runs are keyed by their config and seed
+# (aamrepro.study.studies.run_key), so two studies that share a config and a seed share a run.
+# `dvc repro` runs every study of `studies:`; `make atlas` adds the studies of params-atlas.yaml
+# (in a scratch copy, outputs in runs/atlas/; see README "The sensitivity atlas").
+studies:
+  primary:
+    title: "World v2, all 14 actions (the primary study)"
+    world: v2
+    overrides: {}
+    seeds: [42, 43, 44]
+  literal:
+    title: "World literal (the first version's readings: adjacent lanes, velocity as state, persistent gamma)"
+    world: literal
+    overrides: {}
+    seeds: [42]
 # Notebook-only values (not aamrepro.config fields); dvc.yaml passes them to papermill.
 pipeline:
   surveillance: paper            # observation preset of the main evaluation grid (03)
@@ -151,12 +170,3 @@ pipeline:
   encounter_margin_s: 10         # steps shown before / after the representative LOS event (07)
   corridor_sample_n_agents: 12   # aircraft of the sampled traffic drawn in F1 (01)
   corridor_sample_seed: 0        # seed of that sample (01)
-  # Ablation `no_landing` (docs/deviations.md D13): the landing actions 4 (emergency) and
-  # 5 (controlled) are not allowed, neither in training nor in testing (the paper reports no
-  # landing ever chosen and tested "the action with the highest Q-value among the allowed
-  # actions"). Laid over the config sections above by the *_no_landing stages only (the
-  # notebooks' `ablation` parameter), so changing it re-runs only them. parallel_episodes is
-  # an opt-in departure for time (D13).
-  no_landing:
-    dqn: {allowed_actions: [0, 1, 2, 3, 6, 7, 8, 9, 10, 11, 12, 13]}
-    train: {parallel_episodes: 8}

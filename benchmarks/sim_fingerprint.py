@@ -5,8 +5,14 @@ after computes the same bits (observations, risks, neighbours, new state, reward
 flags, distances, power, ...) under both fixed and per-episode thresholds, maintain and random
 actions, uniform and padded batches, so the pipeline's results cannot have moved.
 
-    python benchmarks/sim_fingerprint.py            # prints the hex digest
+    python benchmarks/sim_fingerprint.py                  # world literal: prints the digest
+    python benchmarks/sim_fingerprint.py --world v2       # the primary world (SPEC §18)
     python benchmarks/sim_fingerprint.py --expect 677f6883...   # exit 1 on a mismatch
+
+Recorded on the 2026-12-15 host: world ``literal`` 677f6883...6eb6a0, the digest of the
+simulator before world v2 existed (so ``literal`` reproduces it bit for bit); the ``v2``
+digest is in benchmarks/README.md. The fingerprint also hashes the commanded velocity where
+the world has one.
 
 The digest is that of this machine's numpy build (SIMD transcendental functions may round
 differently elsewhere); compare fingerprints made on the same machine.
@@ -23,6 +29,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from aamrepro.config import WORLDS, world_config  # noqa: E402
 from aamrepro.sim.core import Simulator  # noqa: E402
 
 #: (B, N, actions, separation): the shapes and modes hashed, in order
@@ -31,10 +38,10 @@ CASES: tuple[tuple[int, int, str, float | None], ...] = (
     (7, 10, "random", None), (3, 5, "random", 300.0), (200, 12, "random", None))
 
 
-def fingerprint(steps: int = 50, seed: int = 7) -> str:
+def fingerprint(steps: int = 50, seed: int = 7, world: str = "literal") -> str:
     """SHA-256 hex digest of every output of ``steps`` observe + step calls per case."""
     h = hashlib.sha256()
-    sim = Simulator()
+    sim = Simulator(world_config(world).env)
     for b, n, mode, sep in CASES:
         rng = np.random.default_rng(seed)
         st = sim.reset(rng, np.full(b, n // 2), np.full(b, n - n // 2), separation_m=sep)
@@ -51,14 +58,18 @@ def fingerprint(steps: int = 50, seed: int = 7) -> str:
                         res.collision_pair, res.distance, res.in_lane, res.out_of_corridor,
                         res.alignment, res.acted, res.done, res.power):
                 h.update(np.ascontiguousarray(arr).tobytes())
+            if st.vel_cmd is not None:
+                h.update(np.ascontiguousarray(st.vel_cmd).tobytes())
     return h.hexdigest()
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--expect", metavar="HEX", help="exit 1 unless the digest equals HEX")
+    ap.add_argument("--world", default="literal", choices=sorted(WORLDS),
+                    help="the world whose simulator is hashed (default: literal)")
     args = ap.parse_args(argv)
-    digest = fingerprint()
+    digest = fingerprint(world=args.world)
     print(digest)
     if args.expect is not None and digest != args.expect:
         print(f"MISMATCH: expected {args.expect}", file=sys.stderr)

@@ -1,13 +1,14 @@
-"""Tests of aamrepro.study.baselines: interface, vectorised candidates, the scripted head-on encounter."""
+"""Tests of aamrepro.study.baselines: interface, vectorised candidates, the scripted head-on
+encounter."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from aamrepro.config import EnvConfig
+from aamrepro.config import EnvConfig, world_config
 from aamrepro.sim.core import ACTIVE, EVTOL, UAV, SimState, Simulator
-from aamrepro.sim.dynamics import KinematicParams, apply_actions
+from aamrepro.sim.dynamics import KinematicParams, apply_actions, level_off
 from aamrepro.study.baselines import (
     GeometricResolver,
     MaintainPolicy,
@@ -46,8 +47,9 @@ def test_protocol_and_simple_baselines() -> None:
         make_policy("dqn")
 
 
-def test_candidate_velocities_match_simulator_dynamics() -> None:
-    env = EnvConfig()
+@pytest.mark.parametrize("world", ["v2", "literal"])
+def test_candidate_velocities_match_simulator_dynamics(world: str) -> None:
+    env = world_config(world).env
     res = GeometricResolver(env, recover=False)
     rng = np.random.default_rng(2)
     b, n = 3, 4
@@ -58,7 +60,10 @@ def test_candidate_velocities_match_simulator_dynamics() -> None:
     cand = res.candidate_velocities(v, kind)
     kp = KinematicParams.from_config(env)
     for c, a in enumerate(res.candidates):
-        ref = apply_actions(v, np.full((b, n), a), kind, kp)
+        acts = np.full((b, n), a)
+        # world v2 levels the command off before any non-vertical action (SPEC §4 pulse)
+        base = level_off(v, acts) if env.dynamics.gamma_model == "pulse" else v
+        ref = apply_actions(base, acts, kind, kp)
         np.testing.assert_allclose(cand[:, :, c], ref, rtol=1e-12, atol=1e-12)
 
 

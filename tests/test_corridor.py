@@ -146,16 +146,18 @@ def test_geodetic_default_corridor(geo):
     np.testing.assert_allclose(geo.axis_d, [0.0, 1.0, 0.0], atol=1e-9)  # along +y
     np.testing.assert_allclose(geo.axis_s, [1.0, 0.0, 0.0], atol=1e-9)
     np.testing.assert_allclose(geo.exit_xy, [0.0, 2000.0], atol=1e-6)
-    np.testing.assert_allclose(geo.lane_offsets, [-75.0, -25.0, 25.0, 75.0])
+    # world v2 (SPEC §2, §18): centrelines 400 m apart
+    np.testing.assert_allclose(geo.lane_offsets, [-600.0, -200.0, 200.0, 600.0])
+    assert geo.half_span == pytest.approx(625.0)  # out-of-corridor beyond the outer lane edges
     np.testing.assert_array_equal(geo.layer_z, [150.0, 450.0])
     for t in (UAV, EVTOL):
         np.testing.assert_allclose(geo.d[t, :2], [[0.0, 1.0, 0.0]] * 2, atol=1e-9)
         np.testing.assert_allclose(geo.d[t, 2:], [[0.0, -1.0, 0.0]] * 2, atol=1e-9)
         np.testing.assert_allclose(geo.s[t, 2:], -geo.s[t, :2], atol=1e-12)
-        np.testing.assert_allclose(geo.p1[t, :, 0], [-75.0, -25.0, 25.0, 75.0], atol=1e-6)
+        np.testing.assert_allclose(geo.p1[t, :, 0], [-600.0, -200.0, 200.0, 600.0], atol=1e-6)
         np.testing.assert_allclose(geo.p1[t, :, 1], [0.0, 0.0, 2000.0, 2000.0], atol=1e-6)
     # the local-metres corridor is the same geometry
-    loc = Corridor.from_local()
+    loc = Corridor.from_local(lane_gap=350.0)
     for name in ("p1", "p2", "d", "s", "length"):
         np.testing.assert_allclose(getattr(geo, name), getattr(loc, name), atol=1e-6)
 
@@ -331,3 +333,12 @@ def test_lane_coords_round_trip(pts, kinds, lanes, diag):
     # and the other way round
     np.testing.assert_allclose(c.lane_coords(c.from_lane_coords(p, kind, lane), kind, lane), p,
                                atol=1e-8)
+
+
+def test_literal_world_lanes_are_adjacent():
+    """World literal (SPEC §18): lane centrelines W_c = 50 m apart, at +-25 / +-75 m."""
+    from aamrepro.config import world_config
+
+    lit = Corridor.from_config(world_config("literal").env)
+    np.testing.assert_allclose(lit.lane_offsets, [-75.0, -25.0, 25.0, 75.0])
+    assert lit.half_span == pytest.approx(100.0)

@@ -80,7 +80,8 @@ class SimState:
     """
 
     pos: np.ndarray  # (B, N, 3) m, local ENU
-    vel: np.ndarray  # (B, N, 3) m/s
+    vel: np.ndarray  # (B, N, 3) m/s, the realised velocity of the last step (what moved the
+    # aircraft and what sensors observe; at reset the initial velocity)
     energy: np.ndarray  # (B, N) J
     kind: np.ndarray  # (B, N) int8, 0 = UAV, 1 = eVTOL
     lane: np.ndarray  # (B, N) int8, index into LANE_NAMES
@@ -88,6 +89,15 @@ class SimState:
     dmin: np.ndarray  # (B, N) m, LOS threshold of the agent's type in its episode
     t: int = 0
     dist: np.ndarray | None = None  # (B, N, N) true distances of ``pos`` (a cache, derivable)
+    #: (B, N, 3) m/s, the commanded velocity v^c held by the flight controller (world v2,
+    #: ``velocity_model = "commanded"``, SPEC §4); None under the ``state`` reading, where the
+    #: realised velocity ``vel`` is fed back as the next step's v^a
+    vel_cmd: np.ndarray | None = None
+
+    @property
+    def command(self) -> np.ndarray:
+        """The velocity the next step's actions act on: ``vel_cmd``, or ``vel`` when None."""
+        return self.vel if self.vel_cmd is None else self.vel_cmd
 
     @property
     def active(self) -> np.ndarray:
@@ -174,6 +184,8 @@ class Simulator:
         self.kp = dynamics.KinematicParams.from_config(self.cfg)
         self.power_model = PowerModel(self.cfg.uav, self.cfg.evtol)
         self.obs_dim = sensing.obs_dim(self.cfg.sensing)
+        self._commanded = self.cfg.dynamics.velocity_model == "commanded"
+        self._pulse = self.cfg.dynamics.gamma_model == "pulse"
         self._consts: _AgentConsts | None = None
         self._sep: _SepConsts | None = None
         cor = self.corridor
@@ -295,8 +307,11 @@ class Simulator:
             pos[e, :m], vel[e, :m], energy[e, :m] = tr.pos, tr.vel, tr.energy
             kind[e, :m], lane[e, :m], status[e, :m] = tr.kind, tr.lane, ACTIVE
         dmin = np.take_along_axis(thr, kind.astype(np.intp), axis=1)
+        # the initial command is the initial velocity v(0) = V(0) d_g (eq:initial_speed); the
+        # arrays are never written in place, so both fields may share one
         return SimState(pos=pos, vel=vel, energy=energy, kind=kind, lane=lane, status=status,
-                        dmin=dmin, t=0, dist=safety.pairwise_distance(pos))
+                        dmin=dmin, t=0, dist=safety.pairwise_distance(pos),
+                        vel_cmd=vel if self._commanded else None)
 
     # ------------------------------------------------------------------ observe
     def observe(self, state: SimState, rng: np.random.Generator) -> sensing.Observation:
@@ -329,14 +344,20 @@ class Simulator:
         sep = self._sep_consts(state)
         pos_t = state.pos.reshape(m, 3).T
         vel_t = state.vel.reshape(m, 3).T
+        cmd_t = vel_t if state.vel_cmd is None else state.vel_cmd.reshape(m, 3).T
         groups = dynamics.ActionGroups.of(a)
 
-        # (3)-(5) dynamics
-        vel_a = dynamics.apply_actions_t(vel_t, a, c.kp, groups)
+        # (3)-(5) dynamics: the actions act on the command (world v2) or on the last realised
+        # velocity (state reading); process noise and drag give the realised velocity
+        if self._pulse:
+            cmd_t = dynamics.level_off_t(cmd_t, a)
+        vel_a = dynamics.apply_actions_t(cmd_t, a, c.kp, groups)
         vel_n = dynamics.process_update_t(vel_a, dynamics.process_normals(rng, m),
                                           self.cfg.process_noise)
         if idle is not None:
             np.copyto(vel_n, vel_t, where=idle)
+            if self._commanded:
+                np.copyto(vel_a, cmd_t, where=idle)
         pos_n = pos_t + (vel_n if k.dt is None else vel_n * k.dt)
         if idle is not None:
             np.copyto(pos_n, pos_t, where=idle)
@@ -439,7 +460,8 @@ class Simulator:
         done = done.reshape(bn)
         new = _build(SimState, pos=pos_n.T.reshape(b, n, 3), vel=vel_n.T.reshape(b, n, 3),
                      energy=energy_n.reshape(bn), kind=state.kind, lane=state.lane,
-                     status=status, dmin=state.dmin, t=t, dist=dist3.transpose(1, 0, 2))
+                     status=status, dmin=state.dmin, t=t, dist=dist3.transpose(1, 0, 2),
+                     vel_cmd=vel_a.T.reshape(b, n, 3) if self._commanded else None)
         res = _build(
             StepResult,
             reward=r.reshape(bn), los_count=los_count.reshape(bn),

@@ -31,6 +31,8 @@ __all__ = [
     "ActionGroups",
     "apply_actions",
     "apply_actions_t",
+    "level_off",
+    "level_off_t",
     "process_update",
     "process_update_t",
     "process_normals",
@@ -195,6 +197,40 @@ class ActionGroups(NamedTuple):
 
 _NO_MEMBERS = np.zeros(0, dtype=np.intp)
 _NO_MEMBERS.setflags(write=False)
+
+
+def level_off_t(vel_t: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    """The vertical maneuver as a pulse (SPEC §4, world v2 [A]): every aircraft whose action is
+    not the vertical maneuver has the flight-path angle of its command set back to 0, speed V and
+    heading psi kept (v rebuilt from (V, psi, 0) as in eq:vertical_maneuver_velocity), so it
+    levels off at its new altitude; consecutive vertical actions keep accumulating gamma
+    (eq:updated_gamma). Component-major (3, M) velocities, flat (M,) actions; returns
+    ``vel_t`` itself when nobody needs levelling (the common case), else a new array.
+    """
+    climbing = vel_t[2] != _ZERO
+    climbing &= actions != VERTICAL
+    if not climbing.any():
+        return vel_t
+    idx = np.flatnonzero(climbing)
+    v = vel_t[:, idx]
+    horiz = np.hypot(v[0], v[1])
+    # |v| / |v_h| = 1 / cos(gamma); gamma is bounded by gamma_max < 90 deg, so |v_h| > 0
+    f = np.divide(_norm_t(v), horiz, out=np.zeros_like(horiz), where=horiz > _ZERO)
+    out = vel_t.copy()
+    out[0, idx] = v[0] * f
+    out[1, idx] = v[1] * f
+    out[2, idx] = 0.0
+    return out
+
+
+def level_off(vel: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    """:func:`level_off_t` on (..., 3) velocities with actions of the leading shape."""
+    vel = np.asarray(vel, dtype=float)
+    shape = vel.shape
+    m = int(np.prod(shape[:-1], dtype=np.int64))
+    a = np.broadcast_to(np.asarray(actions, dtype=np.intp), shape[:-1]).reshape(m)
+    out = level_off_t(np.ascontiguousarray(vel.reshape(m, 3).T), a)
+    return np.ascontiguousarray(out.T).reshape(shape)
 
 
 def apply_actions_t(vel_t: np.ndarray, actions: np.ndarray, kp: KinematicParams,

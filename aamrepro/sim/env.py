@@ -30,7 +30,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from aamrepro.config import Config, ConfigError, EnvConfig, apply_surveillance
+from aamrepro.config import Config, ConfigError, EnvConfig, apply_surveillance, world_overrides
 from aamrepro.sim import safety
 from aamrepro.sim.actions import ACTION_NAMES, N_ACTIONS
 from aamrepro.sim.core import ACTIVE, EVTOL, STATUS_NAMES, TYPE_NAMES, UAV, SimState, Simulator
@@ -241,7 +241,8 @@ class CorridorParallelEnv(ParallelEnv):
             "slot": i,
             "t": int(s.t),
             "position": s.pos[0, i].copy(),
-            "velocity": s.vel[0, i].copy(),
+            "velocity": s.vel[0, i].copy(),  # realised (SPEC §5)
+            "commanded_velocity": s.command[0, i].copy(),  # v^c (SPEC §4; = velocity if state)
             "energy": float(s.energy[0, i]),
             "in_lane": bool(per["in_lane"][i]),
             "out_of_corridor": bool(per["out_of_corridor"][i]),
@@ -298,7 +299,7 @@ class CorridorParallelEnv(ParallelEnv):
 def make_env(n_evtol: int, n_uav: int, separation_m: float | None = None,
              surveillance: str | None = "paper", seed: int | None = None,
              config: EnvConfig | Config | None = None,
-             render_mode: str | None = None) -> CorridorParallelEnv:
+             render_mode: str | None = None, world: str | None = None) -> CorridorParallelEnv:
     """The corridor ParallelEnv with ``n_evtol`` eVTOLs and ``n_uav`` UAVs.
 
     ``separation_m``: None draws D_min,eVTOL and D_min,UAV ~ U(150, 350) m per episode as in
@@ -307,7 +308,9 @@ def make_env(n_evtol: int, n_uav: int, separation_m: float | None = None,
     defaults are the degraded settings of SPEC §5) or ``"ideal"`` (no observation noise, delay
     or dropout); None behaves as ``"paper"`` (D33, :func:`aamrepro.config.apply_surveillance`).
     ``config``: an ``EnvConfig`` or a full ``Config`` (its ``env`` section); default values
-    otherwise. ``seed`` seeds the env's generator for the first seedless ``reset``.
+    (world v2) otherwise. ``world``: a world of SPEC §18 (``"v2"`` or ``"literal"``,
+    :data:`aamrepro.config.WORLDS`) laid over ``config``; None keeps ``config`` as it is.
+    ``seed`` seeds the env's generator for the first seedless ``reset``.
 
     Raises ``ConfigError`` (a ``ValueError``) for an unknown preset, ``ValueError`` for negative
     or non-integer counts, a bad separation or traffic that cannot be placed (SPEC §3).
@@ -321,6 +324,9 @@ def make_env(n_evtol: int, n_uav: int, separation_m: float | None = None,
     else:
         raise TypeError(f"config must be an EnvConfig, a Config or None, got "
                         f"{type(config).__name__}")
+    if world is not None:
+        cfg = Config.from_dict(world_overrides(world), base=Config(env=cfg),
+                               path=f"world {world}").env
     if surveillance is not None:
         if not isinstance(surveillance, str):
             raise ConfigError(f"surveillance = {surveillance!r} must be a preset name "

@@ -201,13 +201,18 @@ class GeometricResolver:
         # Inactive slots have zero observations; a unit velocity keeps the turn-rate formula
         # finite (their action is ignored anyway).
         v[np.sqrt((v * v).sum(-1)) < 1e-9] = (0.0, 1.0, 0.0)
-        speed = np.sqrt((v * v).sum(-1))
+        # under the pulse reading (SPEC §4, world v2) every non-vertical action levels the
+        # command off first (dynamics.level_off), as the simulator does
+        lv = v
+        if self.env.dynamics.gamma_model == "pulse":
+            lv = dynamics.level_off(v, np.zeros(v.shape[:-1], dtype=np.intp))
+        speed = np.sqrt((lv * lv).sum(-1))
         theta = dynamics.turn_rate(speed, kp.tan_bank[kind], kp.g[kind]) * kp.dt
-        cands = [v, dynamics.turn(v, theta), dynamics.turn(v, -theta),
+        cands = [lv, dynamics.turn(lv, theta), dynamics.turn(lv, -theta),
                  dynamics.vertical_maneuver(v, kp.gamma_step[kind], kp.gamma_max[kind])]
         out = np.stack(cands, axis=-2)  # (B, N, 4, 3)
         factors = kp.speed_factor[self.candidates[4:]]  # (8,)
-        out = np.concatenate([out, v[..., None, :] * factors[:, None]], axis=-2)
+        out = np.concatenate([out, lv[..., None, :] * factors[:, None]], axis=-2)
         v_min = kp.v_min[kind][..., None]
         v_max = kp.v_max[kind][..., None]
         return dynamics.clip_speed(out, v_min, v_max)
@@ -231,8 +236,8 @@ class DQNPolicy:
 
     Holds, per type index, the layer weights ``(in, out)``, biases and the fixed input scaling
     ``obs_scale`` (SPEC §7 [A]) of a :class:`aamrepro.learn.dqn.QNetwork`, and evaluates the network
-    with :func:`aamrepro.learn.qnet.numpy_forward` (equal to the torch module to float tolerance, and
-    cheaper than calling the torch module for these small batches; it also keeps torch out of
+    with :func:`aamrepro.learn.qnet.numpy_forward` (equal to the torch module to float tolerance,
+    and cheaper than calling the torch module for these small batches; it also keeps torch out of
     the evaluation worker processes). Greedy: ``argmax_a Q`` over ``allowed_actions`` (ties ->
     the lowest index, as torch's argmax); the paper's agents select "the action with the
     highest Q-value among the allowed actions". ``allowed_actions`` (default all 14) is the set
