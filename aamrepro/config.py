@@ -694,7 +694,7 @@ def validate(cfg: Any) -> Any:
 
 #: Top-level keys of a params file that are not config sections (``pipeline:`` holds the
 #: notebook-only values of the DVC pipeline, see params.yaml); :func:`load_config` skips them.
-NON_CONFIG_KEYS: tuple[str, ...] = ("pipeline",)
+NON_CONFIG_KEYS: tuple[str, ...] = ("pipeline", "studies", "atlas")
 
 
 def read_params(path: str | Path, section: str | None = None) -> dict[str, Any]:

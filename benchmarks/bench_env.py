@@ -2,8 +2,9 @@
 
 Issue 2, Performance: the vectorised ``Simulator.observe`` + ``Simulator.step`` at
 B = 50 episodes x N = 24 aircraft and at B = 1 x N = 36, under maintain-only and uniform-random
-actions, beside a straightforward per-agent Python loop of the same step (kept here only, in
-:class:`LoopSim`), and the ratio. Targets on the 2-core reference machine: >= 1,000,000
+actions, beside the per-agent Python loop of the same step
+(:class:`aamrepro.sim.reference.LoopSim`, which tests/test_reference.py tests the fast step
+against), and the ratio. Targets on the 2-core reference machine: >= 1,000,000
 agent-steps/s at 50 x 24 and >= 100,000 at 1 x 36.
 
     python benchmarks/bench_env.py [--repeats 5] [--steps 50] [--loop-repeats 5] [--no-check]
@@ -31,7 +32,6 @@ import math
 import os
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -39,227 +39,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from aamrepro.config import IDEAL_SURVEILLANCE, EnvConfig, ProcessNoiseConfig
-from aamrepro.sim import dynamics, power, reward
-from aamrepro.sim.actions import (
-    CONTROLLED_LANDING,
-    EMERGENCY_LANDING,
-    TURN_LEFT,
-    TURN_RIGHT,
-    VERTICAL,
-)
-from aamrepro.sim.core import (
-    ACTIVE,
-    COLLIDED,
-    CONTROLLED_LANDED,
-    EMERGENCY_LANDED,
-    ENERGY_DEPLETED,
-    INVALID_EXIT,
-    VALID_EXIT,
-    SimState,
-    Simulator,
-)
-
-
-# ----------------------------------------------------------------------------------------------
-# The per-agent loop (one episode, plain Python floats, the library's equation functions)
-# ----------------------------------------------------------------------------------------------
-@dataclass
-class Episode:
-    """One episode as Python lists: pos[i], vel[i] are [x, y, z] lists of floats."""
-
-    pos: list[list[float]]
-    vel: list[list[float]]
-    energy: list[float]
-    kind: list[int]
-    lane: list[int]
-    status: list[int]
-    dmin: list[float]
-
-    @classmethod
-    def of(cls, state: SimState, b: int) -> Episode:
-        return cls(pos=state.pos[b].tolist(), vel=state.vel[b].tolist(),
-                   energy=state.energy[b].tolist(), kind=state.kind[b].tolist(),
-                   lane=state.lane[b].tolist(), status=state.status[b].tolist(),
-                   dmin=state.dmin[b].tolist())
-
-
-class LoopSim:
-    """SPEC §4-11 for one episode, one agent at a time (the reference for the vectorised core)."""
-
-    def __init__(self, sim: Simulator) -> None:
-        self.sim = sim
-        self.cfg = sim.cfg
-        self.cor = sim.corridor
-        self.kp = sim.kp
-        self.afs = (self.cfg.uav, self.cfg.evtol)
-
-    # -------------------------------------------------------------------------- observe
-    def observe(self, ep: Episode, rng: np.random.Generator):
-        """(obs (N, d_s) float32, risk [N], neighbours [N][K]) of every slot."""
-        sv, sens = self.cfg.surveillance, self.cfg.sensing
-        n, k = len(ep.kind), sens.k_neighbors
-        width = self.sim.obs_dim
-        obs = np.zeros((n, width), dtype=np.float32)
-        risk = [0.0] * n
-        nbrs = [[-1] * k for _ in range(n)]
-        sig_psi, sig_gam = math.radians(sv.sigma_heading_deg), math.radians(sv.sigma_gamma_deg)
-        # each aircraft's broadcast state: noisy position, velocity (V, psi, gamma) and energy
-        p_hat, v_hat = [None] * n, [None] * n
-        for i in range(n):
-            if ep.status[i] != ACTIVE:
-                continue
-            z = rng.standard_normal(7)
-            x, y, h = ep.pos[i]
-            vx, vy, vz = ep.vel[i]
-            p_hat[i] = [x + sv.sigma_pos_self_m * z[0], y + sv.sigma_pos_self_m * z[1],
-                        h + sv.sigma_pos_self_m * z[2]]
-            speed = math.sqrt(vx * vx + vy * vy + vz * vz) + sv.sigma_speed_mps * z[3]
-            psi = math.atan2(vy, vx) + sig_psi * z[4]
-            gam = math.atan2(vz, math.hypot(vx, vy)) + sig_gam * z[5]
-            v_hat[i] = [speed * math.cos(gam) * math.cos(psi),
-                        speed * math.cos(gam) * math.sin(psi), speed * math.sin(gam)]
-            e_hat = ep.energy[i] * (1.0 + sv.sigma_energy_rel * z[6])
-            obs[i, 0:3], obs[i, 3:6], obs[i, 6] = p_hat[i], v_hat[i], e_hat
-            if sens.include_separation:
-                obs[i, -1] = ep.dmin[i]
-        # K nearest active aircraft within R_local on true distance, then dropout, packed
-        for i in range(n):
-            if ep.status[i] != ACTIVE:
-                continue
-            pi = ep.pos[i]
-            cands = []
-            for j in range(n):
-                if j == i or ep.status[j] != ACTIVE:
-                    continue
-                d = math.dist(pi, ep.pos[j])
-                if d <= sens.r_local_m:
-                    cands.append((d, j))
-            cands.sort()
-            slot = 0
-            for _, j in cands[:k]:
-                if rng.random() < sv.p_dropout:
-                    continue
-                tau = sv.tau_max_s * rng.random()
-                z = rng.standard_normal(3)
-                rel = [ep.pos[j][c] - v_hat[j][c] * tau + sv.sigma_pos_neighbor_m * z[c]
-                       - p_hat[i][c] for c in range(3)]
-                col = 7 + 7 * slot
-                obs[i, col:col + 3], obs[i, col + 3:col + 6], obs[i, col + 6] = rel, v_hat[j], tau
-                risk[i] += max(0.0, 1.0 - math.sqrt(sum(r * r for r in rel)) / ep.dmin[i])
-                nbrs[i][slot] = j
-                slot += 1
-        return obs, risk, nbrs
-
-    # -------------------------------------------------------------------------- step
-    def step(self, ep: Episode, actions: list[int], rng: np.random.Generator):
-        """Steps (3)-(9); returns (new Episode, dict of per-agent results)."""
-        cfg, kp, cor = self.cfg, self.kp, self.cor
-        pn_cfg, dt = cfg.process_noise, kp.dt
-        n = len(ep.kind)
-        pos = [list(p) for p in ep.pos]
-        vel = [list(v) for v in ep.vel]
-        energy = list(ep.energy)
-        acted = [s == ACTIVE for s in ep.status]
-        pw = [0.0] * n
-        for i in range(n):
-            if not acted[i]:
-                continue
-            a, kind = actions[i], ep.kind[i]
-            af = self.afs[kind]
-            v = list(ep.vel[i])
-            # (3) the action's effect on the velocity (eq:turn_velocity ... speed bounds)
-            if a in (TURN_LEFT, TURN_RIGHT):
-                speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-                theta = dynamics.turn_rate(speed, kp.tan_bank[kind], kp.g[kind]) * dt
-                if a == TURN_RIGHT:
-                    theta = -theta
-                c, s = math.cos(theta), math.sin(theta)
-                v = [c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]]
-            elif a == VERTICAL:
-                v = dynamics.vertical_maneuver(np.array(v), kp.gamma_step[kind],
-                                               kp.gamma_max[kind]).tolist()
-            elif a >= 6:
-                v = [kp.speed_factor[a] * c for c in v]
-            speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-            target = min(max(speed, kp.v_min[kind]), kp.v_max[kind])
-            if speed > 0:
-                v = [c * (target / speed) for c in v]
-            # (6) power of the action at the post-action velocity (eq:power_action_selection)
-            v_h, v_z = math.hypot(v[0], v[1]), abs(v[2])
-            if a in (TURN_LEFT, TURN_RIGHT):
-                pw[i] = float(power.turn_power(af, v_h))
-            elif a == VERTICAL and af.gamma_step_deg >= 0:
-                pw[i] = float(power.climb_power(af, v_z))
-            elif a in (VERTICAL, EMERGENCY_LANDING, CONTROLLED_LANDING):
-                pw[i] = float(power.descent_power(af, v_z))
-            else:
-                pw[i] = float(power.forward_power(af, v_h))
-            # (4) process noise and drag, (5) position, (6) energy
-            z = rng.standard_normal(9)
-            vel[i] = [(1.0 - pn_cfg.drag_coef) * ((v[c] + pn_cfg.sigma_wind_mps * z[c])
-                                                  * (1.0 + pn_cfg.sigma_actuator * z[3 + c])
-                                                  + pn_cfg.sigma_model_mps * z[6 + c])
-                      for c in range(3)]
-            pos[i] = [pos[i][c] + vel[i][c] * dt for c in range(3)]
-            energy[i] = ep.energy[i] - pw[i] * dt
-        # (7) safety on the new positions, among the aircraft that flew
-        dist = [[0.0] * n for _ in range(n)]
-        los_n, col_n = [0] * n, [0] * n
-        los_pair = [[False] * n for _ in range(n)]
-        col_pair = [[False] * n for _ in range(n)]
-        for i in range(n):
-            for j in range(i + 1, n):
-                dx, dy, dz = (pos[j][c] - pos[i][c] for c in range(3))
-                d = math.sqrt(dx * dx + dy * dy + dz * dz)
-                dist[i][j] = dist[j][i] = d
-                if not (acted[i] and acted[j]):
-                    continue
-                li, lj = d < ep.dmin[i], d < ep.dmin[j]
-                los_n[i] += li
-                los_n[j] += lj
-                los_pair[i][j] = los_pair[j][i] = li or lj
-                if d < cfg.safety.d_col_m:
-                    col_n[i] += 1
-                    col_n[j] += 1
-                    col_pair[i][j] = col_pair[j][i] = True
-        # corridor, (8) reward, (9) terminations
-        status = list(ep.status)
-        out = {k: [0.0] * n for k in ("reward", "alignment")}
-        out.update({k: [False] * n for k in ("in_lane", "out_of_corridor", "done")})
-        for i in range(n):
-            if not acted[i]:
-                los_n[i] = col_n[i] = 0
-                continue
-            kind, lane, p = ep.kind[i], ep.lane[i], np.array(pos[i])
-            lwh = cor.lane_coords(p, kind, lane)
-            in_lane = bool(cor.in_lane(lwh))
-            valid, invalid = (bool(f) for f in cor.exit_status(lwh))
-            if cfg.reward.valid_exit_in_lane:
-                in_lane = in_lane or valid
-            alpha = float(reward.alignment(np.array(vel[i]), cor.d[kind, lane]))
-            out["reward"][i] = float(reward.reward(alpha, in_lane, los_n[i], col_n[i],
-                                                   cfg.reward))
-            out["alignment"][i], out["in_lane"][i] = alpha, in_lane
-            out["out_of_corridor"][i] = bool(cor.out_of_corridor(p, kind))
-            a = actions[i]
-            if col_n[i] > 0 and cfg.safety.collision_ends_flight:
-                status[i] = COLLIDED
-            elif a == EMERGENCY_LANDING:
-                status[i] = EMERGENCY_LANDED
-            elif a == CONTROLLED_LANDING:
-                status[i] = CONTROLLED_LANDED
-            elif energy[i] <= 0:
-                status[i] = ENERGY_DEPLETED
-            elif valid:
-                status[i] = VALID_EXIT
-            elif invalid:
-                status[i] = INVALID_EXIT
-            out["done"][i] = status[i] != ACTIVE
-        out.update(los_count=los_n, collision_count=col_n, los_pair=los_pair,
-                   collision_pair=col_pair, distance=dist, power=pw, status=status)
-        new = Episode(pos=pos, vel=vel, energy=energy, kind=ep.kind, lane=ep.lane,
-                      status=status, dmin=ep.dmin)
-        return new, out
+from aamrepro.sim.core import Simulator
+from aamrepro.sim.reference import Episode, LoopSim  # the per-agent reference step
 
 
 # ----------------------------------------------------------------------------------------------

@@ -1,7 +1,8 @@
 """Cost of one gradient step for both policies: the textbook DQN vs aamrepro's stacked learner.
 
-* ``plain``: two ``QNetwork`` + target + ``torch.optim.Adam`` (autograd, default foreach),
-  the CleanRL formulation, one policy after the other;
+* ``plain``: two :class:`aamrepro.learn.reference.PlainDQN` (``QNetwork`` + target +
+  ``torch.optim.Adam``, autograd, default foreach), the CleanRL formulation that
+  tests/test_learn_reference.py tests the stacked learner against, one policy after the other;
 * ``plain-fused``: the same with ``Adam(fused=True)``;
 * ``stacked``: :class:`aamrepro.learn.dqn.DQNLearner` (one bmm per layer for both policies and
   their targets, manual backward, per-row fused Adam), sampling included.
@@ -21,13 +22,14 @@ import numpy as np
 import torch
 
 from aamrepro.config import DQNConfig
-from aamrepro.learn.dqn import OBS_DIM, DQNLearner, QNetwork, ReplayBuffer, denormals_flushed
+from aamrepro.learn.dqn import OBS_DIM, DQNLearner, ReplayBuffer, denormals_flushed
+from aamrepro.learn.reference import PlainDQN
 
 
 def main(n: int = 300, repeats: int = 5) -> None:
     torch.set_num_threads(1)
     rng = np.random.default_rng(0)
-    cap, bsz = 50_000, 64
+    cap = 50_000  # full buffers; batch 64 (DQNConfig().batch_size)
     bufs = [ReplayBuffer(cap) for _ in range(2)]
     for b in bufs:
         b.add_batch(rng.standard_normal((cap, OBS_DIM)), rng.integers(0, 14, cap),
@@ -36,28 +38,12 @@ def main(n: int = 300, repeats: int = 5) -> None:
     scales = np.full((2, OBS_DIM), 0.5, np.float32)
     learner = DQNLearner(scales, DQNConfig(), torch.Generator().manual_seed(0))
 
-    def make_plain(fused: bool) -> list[tuple[QNetwork, QNetwork, torch.optim.Optimizer]]:
-        out = []
-        for k in range(2):
-            q, tgt = learner.policy(k), learner.policy(k)
-            opt = torch.optim.Adam(q.parameters(), lr=1e-4, fused=fused or None)
-            out.append((q, tgt, opt))
-        return out
+    def make_plain(fused: bool) -> list[PlainDQN]:
+        return [PlainDQN(learner.policy(k), learner.cfg, fused=fused or None) for k in range(2)]
 
-    def plain_update(nets: list) -> None:  # noqa: ANN001
-        for k, (q, tgt, opt) in enumerate(nets):
-            buf = bufs[k]
-            idx = buf.sample_indices(rng, bsz)
-            obs, nxt = torch.from_numpy(buf.obs[idx]), torch.from_numpy(buf.next_obs[idx])
-            act, rew = torch.from_numpy(buf.action[idx]), torch.from_numpy(buf.reward[idx])
-            done = torch.from_numpy(buf.terminal[idx].astype(np.float32))
-            with torch.no_grad():
-                y = rew + 0.99 * (1 - done) * tgt(nxt).max(1).values
-            qa = q(obs).gather(1, act[:, None]).squeeze(1)
-            loss = torch.nn.functional.mse_loss(qa, y)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
+    def plain_update(nets: list[PlainDQN]) -> None:
+        for k, net in enumerate(nets):
+            net.train_step(bufs[k], rng)
 
     plain, plain_fused = make_plain(False), make_plain(True)
     variants = {

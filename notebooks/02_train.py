@@ -21,18 +21,23 @@
 # target networks synced every 50 episodes. `aamrepro.learn.train.train` writes the policies, the
 # per-episode log (`train_log.csv`), `metrics.json` (convergence check) and a checkpoint.
 #
-# The pipeline runs this notebook twice: stage `train` (`run_training=True, draw=False`) and
-# stage `training_curve` (`run_training=False, draw=True`), so that restyling F9 never
-# retrains.
-# The `no_landing` ablation runs it the same way (stages `train_no_landing`,
-# `training_curve_no_landing`) with `ablation=no_landing`: the block `pipeline.no_landing` of
-# params.yaml (landing actions 4, 5 not allowed) laid over the config.
+# The pipeline runs this notebook in two roles: stage `train` (`sweep=True`) trains every
+# run of every study of params.yaml's `studies:` block (SPEC §18) as tasks on Ray into
+# `runs_dir/<run key>/` (a run is keyed by its config and seed, so a finished run is never
+# recomputed and a killed sweep resumes from its checkpoints); stage `training_curve@<study>`
+# (`run_training=False, draw=True, study=<name>`) draws that study's F9, T2, T3 from its runs,
+# so that restyling F9 never retrains. With `study` empty the notebook trains one run with the
+# package defaults into `out_dir` (the smoke test).
 
 # %% tags=["parameters"]
 params_file = ""  # params.yaml of the pipeline; empty: package defaults
 overrides = {"train": {"episodes": 6, "checkpoint_every": 3, "convergence_window": 3, "convergence_lag": 1}, "dqn": {"learning_starts": 64, "batch_size": 16, "buffer_capacity": 4000}}  # smoke size; the pipeline passes {}
 ablation = ""  # a block of params.yaml pipeline: laid over the config, e.g. no_landing (empty: the primary run)
-out_dir = "runs/smoke/data/train"  # policies, log, metrics, checkpoint
+out_dir = "runs/smoke/data/train"  # policies, log, metrics, checkpoint (no study)
+study = ""  # a study of params.yaml studies: (draw its runs); empty: one run into out_dir
+runs_dir = "data/runs"  # the keyed run store of the sweep
+sweep = False  # train every run of every study on Ray (stage train)
+ray_address = ""  # a running Ray cluster (empty: RAY_ADDRESS or an embedded local Ray)
 run_training = True  # train (else only read out_dir)
 resume = True  # continue from out_dir/checkpoint.pt when it matches this config
 progress = True  # tqdm progress bar
@@ -48,10 +53,12 @@ from pathlib import Path
 import pandas as pd
 from IPython.display import Image, display
 
-from aamrepro.study.pipeline import notebook_config
+from aamrepro.study.pipeline import notebook_config, study_run_dir, study_seeds
 
-cfg, pipeline = notebook_config(params_file, overrides, ablation)
-out = Path(out_dir)
+seeds = study_seeds(params_file, study) if study else ()
+cfg, pipeline = notebook_config(params_file, overrides, ablation, study=study or None,
+                                seed=seeds[0] if seeds else None)
+out = study_run_dir(runs_dir, params_file, study, seeds[0]) if study else Path(out_dir)
 tc = cfg.train
 print(f"{tc.episodes:,} episodes x {cfg.env.horizon} steps, seed {tc.seed}, "
       f"{tc.parallel_episodes} episode(s) at a time")
@@ -61,7 +68,20 @@ print("allowed actions:", list(cfg.dqn.allowed_actions), f"({ablation or 'primar
 # ## Training
 
 # %%
-if run_training:
+if sweep:
+    from aamrepro.study.runner import train_runs
+    from aamrepro.study.studies import load_studies, study_runs
+
+    studies = load_studies(params_file)
+    specs = study_runs(params_file, studies)
+    print(f"{len(studies)} studies, {len(specs)} (study, seed) runs, "
+          f"{len({s.key for s in specs})} distinct")
+    done = train_runs(specs, runs_dir, address=ray_address or None, progress=progress)
+    for sp in specs:
+        m = json.loads((done[sp.key] / "metrics.json").read_text())
+        print(f"{sp.study:>16} seed {sp.seed}: run {sp.key}, MA {m.get('final_moving_average')}"
+              f", converged {m.get('converged')}, {m.get('wall_time_s', 0):.0f} s")
+elif run_training:
     from aamrepro.learn.train import (  # torch is imported only when training
         CheckpointMismatch,
         train,
@@ -100,6 +120,14 @@ if draw:
                                                   tc.convergence_window)})
     Path(plots_file).parent.mkdir(parents=True, exist_ok=True)
     curve.to_csv(plots_file, index=False)
+    if study:  # every seed's convergence check, the first seed's in full
+        per_seed = {}
+        for sd in seeds:
+            per_seed[str(sd)] = json.loads(
+                (study_run_dir(runs_dir, params_file, study, sd) / "metrics.json").read_text())
+        keep = ("final_moving_average", "relative_change", "converged")
+        train_metrics = {**{k: train_metrics.get(k) for k in keep},
+                         "seeds": {sd: {k: m.get(k) for k in keep} for sd, m in per_seed.items()}}
     plots.write_json(train_metrics, metrics_file)
     print({k: train_metrics.get(k) for k in ("episodes", "final_moving_average", "ma_first",
                                              "relative_change", "converged", "wall_time_s")})

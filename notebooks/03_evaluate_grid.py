@@ -19,18 +19,24 @@
 # N ∈ {4,…,20,24} × s ∈ {150,…,350} m (SPEC §13), 50 episodes each, with the seeds of
 # `EvalConfig.seed` (disjoint from training). `aamrepro.study.evaluate.evaluate` writes the tidy
 # tables (`scenarios`, `episodes`, `events`, `steps` for the Pareto set) to `eval_dir`.
-# The pipeline runs it for the primary policies (stage `evaluate`) and for those of the
-# `no_landing` ablation (stage `evaluate_no_landing`: `ablation=no_landing`, policy column
-# `dqn_no_landing`, same seeds), each with the step records of its own Pareto set.
+# The pipeline runs it once per study (stage `evaluate@<study>`, SPEC §18): every seed's
+# policies under the paper's degraded surveillance (`dqn_s<seed>`) and under ideal
+# surveillance (`dqn_s<seed>_ideal`), and the baselines (maintain, random, geometric; no
+# training), each into `eval_root/<name>/`, all on the same test seeds. F2 shows the first
+# seed's grid. With `study` empty it evaluates one policy into `eval_dir` (the smoke test).
 
 # %% tags=["parameters"]
 params_file = ""  # params.yaml of the pipeline; empty: package defaults
 overrides = {"evaluate": {"densities": [4, 8], "separations_m": [150.0, 300.0], "episodes": 2, "workers": 1}}  # smoke size; the pipeline passes {}
-ablation = ""  # a block of params.yaml pipeline: laid over the config, e.g. no_landing (empty: the primary run)
+study = ""  # a study of params.yaml studies: (its config, SPEC §18); empty: package defaults
 train_dir = "runs/smoke/data/train"  # policy_uav.pt and policy_evtol.pt of 02_train
 eval_dir = "runs/smoke/data/eval/dqn"  # where the result tables are written
 figures_dir = "runs/smoke/figures"  # F2 and T4
 metrics_file = "runs/smoke/data/metrics/evaluate.json"  # DVC metrics of the grid
+eval_root = ""  # with a study: every policy's tables go to eval_root/<name>/
+baselines = "maintain,random,geometric"  # with a study: the baselines evaluated beside the DQN
+dqn_ideal = True  # with a study: also every seed's DQN under ideal surveillance
+runs_dir = "data/runs"  # with a study: the keyed run store
 policy = "dqn"  # "dqn": the trained policies in train_dir; or a baseline name (maintain, random, geometric, dqn_random)
 policy_name = ""  # the policy column of the tables, e.g. dqn_no_landing (empty: policy)
 surveillance = "paper"  # observation preset: paper (degraded) or ideal
@@ -44,16 +50,21 @@ from IPython.display import Image, display
 from aamrepro.study import analysis, plots
 from aamrepro.study.baselines import make_policy
 from aamrepro.study.evaluate import evaluate
-from aamrepro.study.pipeline import notebook_config
+from aamrepro.study.pipeline import notebook_config, study_run_dir, study_seeds
+from aamrepro.study.studies import load_studies
 
-cfg, pipeline = notebook_config(params_file, overrides, ablation)
+seeds = study_seeds(params_file, study) if study else ()
+cfg, pipeline = notebook_config(params_file, overrides, study=study or None,
+                                seed=seeds[0] if seeds else None)
+if study:
+    plots.set_study(study, load_studies(params_file)[study].title)
 train, figures = Path(train_dir), Path(figures_dir)
 ev = cfg.evaluate
 print(f"grid: {len(ev.densities)} densities x {len(ev.separations_m)} thresholds, "
       f"{ev.episodes} episodes each, {ev.workers} worker(s), seed {ev.seed}")
 
 # %%
-if policy == "dqn":
+def dqn_policy(train: Path):
     pol = make_policy("dqn", cfg.env, uav_path=train / "policy_uav.pt",
                       evtol_path=train / "policy_evtol.pt")
     # the saved policies carry the actions they may choose; they must be this run's
@@ -61,11 +72,38 @@ if policy == "dqn":
     if saved != want:
         raise ValueError(f"the policies in {train} allow actions {list(saved)}, this run's "
                          f"config {list(want)}: train them with the same config first")
-    print("allowed actions:", list(saved))
+    return pol
+
+
+if study:
+    jobs = []  # (table name, policy, surveillance)
+    for sd in seeds:
+        pol = dqn_policy(study_run_dir(runs_dir, params_file, study, sd))
+        jobs.append((f"dqn_s{sd}", pol, "paper"))
+        if dqn_ideal:
+            jobs.append((f"dqn_s{sd}_ideal", pol, "ideal"))
+    for name in [b for b in baselines.split(",") if b]:
+        jobs.append((name, make_policy(name, cfg.env), "paper"))
+    results = {}
+    for name, pol, surv in jobs:
+        results[name] = evaluate(pol, cfg, surveillance=surv, record_steps="pareto",
+                                 progress=progress, policy_name=name,
+                                 out_dir=Path(eval_root) / name)
+        rows = results[name].scenarios
+        rows = rows[rows["type"] == "all"]
+        print(f"{name:>18}: LOS events/episode {rows['los_events'].sum() / rows['episodes'].sum():.3f}, "
+              f"collisions {int(rows['collisions'].sum())}, "
+              f"landings {int(rows['n_emergency_landing'].sum() + rows['n_controlled_landing'].sum())}")
+    result = results[f"dqn_s{seeds[0]}"]
+elif policy == "dqn":
+    pol = dqn_policy(train)
+    print("allowed actions:", list(pol.allowed_actions))
+    result = evaluate(pol, cfg, surveillance=surveillance, record_steps="pareto",
+                      progress=progress, policy_name=policy_name or policy, out_dir=eval_dir)
 else:
     pol = make_policy(policy, cfg.env)
-result = evaluate(pol, cfg, surveillance=surveillance, record_steps="pareto",
-                  progress=progress, policy_name=policy_name or policy, out_dir=eval_dir)
+    result = evaluate(pol, cfg, surveillance=surveillance, record_steps="pareto",
+                      progress=progress, policy_name=policy_name or policy, out_dir=eval_dir)
 print("Pareto set (steps recorded):", result.meta["pareto_set"])
 result.scenarios[result.scenarios["type"] == "all"].head()
 

@@ -26,7 +26,7 @@
 # %% tags=["parameters"]
 params_file = ""  # params.yaml of the pipeline; empty: package defaults
 overrides = {}  # nested config values laid over params_file
-ablation = ""  # a block of params.yaml pipeline: laid over the config, e.g. no_landing (empty: the primary run)
+study = ""  # a study of params.yaml studies: (its config, SPEC §18); empty: package defaults
 eval_dir = "runs/smoke/data/eval/dqn"  # tables of 03_evaluate_grid
 analysis_dir = "runs/smoke/data/analysis"  # reads pareto.csv, writes stability.csv
 figures_dir = "runs/smoke/figures"  # F10 and T5
@@ -43,7 +43,11 @@ from aamrepro.study import analysis, plots
 from aamrepro.study.evaluate import load_tables
 from aamrepro.study.pipeline import notebook_config
 
-cfg, pipeline = notebook_config(params_file, overrides, ablation)
+cfg, pipeline = notebook_config(params_file, overrides, study=study or None)
+if study:  # every figure of a study's stage is labelled with the study (SPEC §18)
+    from aamrepro.study.studies import load_studies
+
+    plots.set_study(study, load_studies(params_file)[study].title)
 res = load_tables(eval_dir)
 pareto = pd.read_csv(Path(analysis_dir) / "pareto.csv")
 pset = analysis.pareto_set(pareto)

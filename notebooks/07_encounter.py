@@ -27,7 +27,7 @@
 # %% tags=["parameters"]
 params_file = ""  # params.yaml of the pipeline; empty: package defaults
 overrides = {}  # nested config values laid over params_file
-ablation = ""  # a block of params.yaml pipeline: laid over the config, e.g. no_landing (empty: the primary run)
+study = ""  # a study of params.yaml studies: (its config, SPEC §18); empty: package defaults
 eval_dir = "runs/smoke/data/eval/dqn"  # tables of 03_evaluate_grid
 analysis_dir = "runs/smoke/data/analysis"  # reads pareto.csv; writes encounter.csv
 figures_dir = "runs/smoke/figures"  # F5, F6, F7
@@ -44,7 +44,11 @@ from aamrepro.study import analysis, plots
 from aamrepro.study.evaluate import load_tables
 from aamrepro.study.pipeline import notebook_config
 
-cfg, pipeline = notebook_config(params_file, overrides, ablation)
+cfg, pipeline = notebook_config(params_file, overrides, study=study or None)
+if study:  # every figure of a study's stage is labelled with the study (SPEC §18)
+    from aamrepro.study.studies import load_studies
+
+    plots.set_study(study, load_studies(params_file)[study].title)
 res = load_tables(eval_dir)
 out, figures = Path(analysis_dir), Path(figures_dir)
 pset = analysis.pareto_set(pd.read_csv(out / "pareto.csv"))

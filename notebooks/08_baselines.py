@@ -33,6 +33,8 @@ metrics_file = "runs/smoke/data/metrics/baselines.json"  # DVC metrics
 baselines = "maintain,random,geometric"  # comma-separated names of aamrepro.study.baselines.BASELINES
 dqn_ideal = True  # also evaluate the DQNs under ideal surveillance
 progress = False  # tqdm progress bar
+study = ""  # a study of params.yaml studies: read every policy's tables of eval_root (03 evaluated them)
+eval_root = ""  # with a study: the folder of 03's per-policy tables
 
 # %%
 from pathlib import Path
@@ -40,14 +42,21 @@ from pathlib import Path
 import pandas as pd
 from IPython.display import Image, display
 
-from aamrepro.study import analysis, plots, report
+from aamrepro.study import analysis, plots
 from aamrepro.study.baselines import make_policy
 from aamrepro.study.evaluate import evaluate, load_tables
 from aamrepro.study.pipeline import notebook_config
 
-cfg, pipeline = notebook_config(params_file, overrides)
+cfg, pipeline = notebook_config(params_file, overrides, study=study or None)
 root, train = Path(baselines_dir), Path(train_dir)
-runs = {"dqn": load_tables(eval_dir)}
+if study:  # every seed's DQN (paper, ideal) and the baselines, as 03 evaluated them
+    from aamrepro.study.studies import load_studies
+
+    plots.set_study(study, load_studies(params_file)[study].title)
+    runs = {d.name: load_tables(d) for d in sorted(Path(eval_root).iterdir()) if d.is_dir()}
+    baselines, dqn_ideal = "", False
+else:
+    runs = {"dqn": load_tables(eval_dir)}
 for name in [b.strip() for b in baselines.split(",") if b.strip()]:
     runs[name] = evaluate(make_policy(name, cfg.env), cfg, record_steps=None, progress=progress,
                           policy_name=name, out_dir=root / name)
@@ -63,7 +72,7 @@ list(runs)
 
 # %%
 scenarios = pd.concat([r.scenarios for r in runs.values()], ignore_index=True)
-comparison = report.policy_table(list(runs.values()), cfg.env.dynamics.dt_s, columns=None)
+comparison = analysis.policy_table(list(runs.values()), cfg.env.dynamics.dt_s, columns=None)
 comparison = comparison.sort_values(list(analysis.RUN_KEYS)).reset_index(drop=True)[[
     *analysis.RUN_KEYS, "episodes", "los_events", "collisions", "out_of_corridor_events",
     "los_events_per_episode", "flight_hours", "collisions_per_1000_fh", "los_events_per_fh",

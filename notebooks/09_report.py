@@ -13,57 +13,76 @@
 # ---
 
 # %% [markdown]
-# # 09 — The replication report
+# # 09 — The replication report over studies
 #
-# `aamrepro.study.report.make_report` sets each claim C1–C12 of the paper (SPEC §16) beside our
-# number and computes the verdict from the result tables (reproduced, partly, not reproduced,
-# not comparable), with the stability table T5 beside the paper's, the DQN-vs-baselines
-# table and the deviations of `docs/deviations.md`. The primary run is SPEC's replication (every
-# action allowed); each ablation of `ablations` (the pipeline passes `no_landing`: landing
-# actions 4, 5 not allowed, its config the block `pipeline.no_landing` of params.yaml laid
-# over the primary one) gets the same claims computed from its own tables, its T5 beside the
-# paper's and a computed comparison with the primary run (report section "Ablation: ...",
-# JSON key `ablations`).
+# `aamrepro.study.report.build_study_report` sets each claim C1–C12 of the paper (SPEC §16)
+# beside ours in every study of `params.yaml`'s `studies:` block (SPEC §18: a world, policy
+# options and training seeds), with the verdicts computed by `aamrepro.study.claims`. The
+# report opens with the verdict matrix (claims × studies; "k/n" = reproduced in k of n seeds),
+# then says which claims change verdict between studies, and gives per study each claim's
+# metric per seed with its mean and 95 % interval over seeds (`aamrepro.study.stats`), the DQN
+# against the maintain / random / geometric baselines, the cost of degraded surveillance, T5
+# and the reward bound X3.
+#
+# Data layout (`aamrepro.study.report.load_study_data`): `data_dir/<study>/eval/dqn_s<seed>/`
+# (and `dqn_s<seed>_ideal/`, `maintain/`, `random/`, `geometric/`), training logs in
+# `runs_dir/<key>/` with `runs_dir/index.json` = {study: {seed: key}}. `extra_studies` names
+# further blocks of the params file (or further params files, e.g. the atlas's): their studies
+# are added where their tables are on disk.
+#
+# With an empty `params_file` (the smoke run of the notebook tests) the report is one run:
+# the DQN grid of `eval_dir`, the grids of `baselines_dir` and the training log of `train_dir`.
 
 # %% tags=["parameters"]
-params_file = ""  # params.yaml of the pipeline; empty: package defaults
-overrides = {}  # nested config values laid over params_file
-train_dir = "runs/smoke/data/train"  # train_log.csv of 02_train (claim C10)
-eval_dir = "runs/smoke/data/eval/dqn"  # the main grid of 03_evaluate_grid
-baselines_dir = "runs/smoke/data/baselines"  # runs of 08_baselines (every sub-folder)
+params_file = ""  # params.yaml with a studies: block; empty: one run from eval_dir (smoke)
+overrides = {}  # nested config values laid over every study's config (analysis thresholds)
+data_dir = "data"  # data/<study>/eval/... of the studies
+runs_dir = "data/runs"  # the keyed training runs and their index.json
+extra_studies = []  # further blocks of params_file or further params files, e.g. ["atlas"]
+train_dir = "runs/smoke/data/train"  # without params_file: train_log.csv of 02_train (C10)
+eval_dir = "runs/smoke/data/eval/dqn"  # without params_file: the DQN grid of 03_evaluate_grid
+baselines_dir = "runs/smoke/data/baselines"  # without params_file: runs of 08_baselines
 deviations_file = "docs/deviations.md"  # listed in the report
 report_md = "runs/smoke/replication_report.md"  # the report (pipeline: docs/replication_report.md)
 report_json = "runs/smoke/replication_report.json"  # its machine-readable twin
-metrics_file = "runs/smoke/data/metrics/report.json"  # DVC metrics (verdicts)
-ablations = {}  # name -> {train_dir: ..., eval_dir: ...} per ablation, e.g. no_landing (empty: none)
+metrics_file = "runs/smoke/data/metrics/report.json"  # DVC metrics (verdict matrix)
 
 # %%
 from pathlib import Path
 
 from IPython.display import Markdown, display
 
+from aamrepro.config import Config
 from aamrepro.study import plots
-from aamrepro.study.pipeline import notebook_config
-from aamrepro.study.report import make_report
+from aamrepro.study import report as rp
 
-cfg, pipeline = notebook_config(params_file, overrides)
-others = sorted(p for p in Path(baselines_dir).iterdir() if (p / "scenarios.parquet").is_file()) \
-    if Path(baselines_dir).is_dir() else []
-deviations = deviations_file if Path(deviations_file).is_file() else None
-runs = [{"name": name, "cfg": notebook_config(params_file, overrides, name)[0], **dict(dirs)}
-        for name, dirs in (ablations or {}).items()]
-report = make_report(eval_dir, cfg, other_dirs=others, train_dir=train_dir,
-                     deviations_path=deviations, md_path=report_md, json_path=report_json,
-                     ablations=runs)
-print("other runs:", [p.name for p in others], "ablations:", list(report["ablations"]))
-{"primary": report["verdict_counts"],
- **{k: a["verdict_counts"] for k, a in report["ablations"].items()}}
+deviations = Path(deviations_file).read_text() if Path(deviations_file).is_file() else None
+if params_file:
+    studies = rp.load_study_data(params_file, data_dir, runs_dir, extra=list(extra_studies))
+    if overrides:
+        for sd in studies.values():
+            sd.cfg = Config.from_dict(overrides, base=sd.cfg)
+    report = rp.build_study_report(studies, deviations_md=deviations)
+    rp.write_report(report, report_md, report_json)
+else:
+    others = sorted(p for p in Path(baselines_dir).iterdir()
+                    if (p / "scenarios.parquet").is_file()) if Path(baselines_dir).is_dir() else []
+    cfg = Config.from_dict(overrides) if overrides else Config()
+    report = rp.make_report(eval_dir, cfg, other_dirs=others, train_dir=train_dir,
+                            deviations_path=deviations_file if deviations else None,
+                            md_path=report_md, json_path=report_json)
+print("studies:", report["studies"], "reference:", report["reference"])
+{name: sec["verdict_counts"] for name, sec in report["sections"].items()}
 
 # %%
-claims = {c["id"]: c for c in report["claims"]}
-plots.write_json({"verdict_counts": report["verdict_counts"],
-                  "verdicts": {k: c.get("verdict") for k, c in claims.items()},
-                  "ablations": {name: {"verdict_counts": a["verdict_counts"],
-                                       "verdicts": {c["id"]: c["verdict"] for c in a["claims"]}}
-                                for name, a in report["ablations"].items()}}, metrics_file)
+plots.write_json({
+    "reference": report["reference"],
+    "verdict_counts": report["verdict_counts"],
+    "matrix": {r["id"]: r["cells"] for r in report["matrix"]},
+    "studies": {name: {"seeds": sec["seeds"], "verdict_counts": sec["verdict_counts"],
+                       "verdicts": {o["id"]: o["verdict"] for o in sec["claims_over_seeds"]},
+                       "reproduced_k_of_n": {o["id"]: [o["k"], o["n"]]
+                                             for o in sec["claims_over_seeds"]}}
+                for name, sec in report["sections"].items()},
+}, metrics_file)
 display(Markdown(Path(report_md).read_text()[:20000]))

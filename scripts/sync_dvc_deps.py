@@ -3,11 +3,13 @@
     python scripts/sync_dvc_deps.py          # rewrite dvc.yaml in place
     python scripts/sync_dvc_deps.py --check  # exit 1 and list the differences instead
 
-A stage's deps must include every aamrepro module its notebook loads (transitively), so that
-changing one re-runs the stage (tests/test_pipeline.py checks this). Only the
-``aamrepro/...`` entries of each ``deps:`` list are rewritten; the list is written back as
-the other entries (notebooks, scripts), then the modules, then the ``data/`` and ``docs/``
-entries.
+A stage's deps must cover every aamrepro module its notebook loads (transitively), so that
+changing one re-runs the stage (tests/test_pipeline.py checks this): the subpackages
+``aamrepro/sim`` and ``aamrepro/learn`` as directory deps when the stage loads any module of
+theirs, the study and top-level modules one by one
+(:func:`aamrepro.study.pipeline.stage_module_deps`). Only the ``aamrepro/...`` entries of each
+``deps:`` list are rewritten; the list is written back as the other entries (notebooks,
+scripts), then the modules and directories, then the ``data/`` and ``docs/`` entries.
 """
 
 from __future__ import annotations

@@ -11,8 +11,8 @@ synced every ``target_sync_episodes`` episodes and epsilon decays per episode
 Outputs in ``out_dir`` (each written atomically: temporary file in the same directory, then
 ``os.replace``; nothing half-written is ever where a later stage reads):
 
-* ``policy_uav.pt``, ``policy_evtol.pt`` -- :func:`aamrepro.learn.dqn.save_policy` files (state_dict,
-  obs_scale, architecture, the config dict they were trained under);
+* ``policy_uav.pt``, ``policy_evtol.pt`` -- :func:`aamrepro.learn.dqn.save_policy` files
+  (state_dict, obs_scale, architecture, the config dict they were trained under);
 * ``train_log.csv`` -- one row per episode (:data:`LOG_COLUMNS`);
 * ``metrics.json`` -- convergence check of SPEC §12 (relative change of the 100-episode moving
   average between episodes E - 10 and E), wall time, throughput;
@@ -46,6 +46,7 @@ import numpy as np
 import torch
 
 from aamrepro.config import Config, ConfigError, apply_surveillance
+from aamrepro.learn.convergence import convergence_check, moving_average
 from aamrepro.learn.dqn import (
     DQNLearner,
     ReplayBuffer,
@@ -471,8 +472,6 @@ def _metrics(rows: list[tuple[float, ...]], config: Config, seed: int, wall: flo
              learner: DQNLearner, start_episode: int) -> dict[str, Any]:
     """metrics.json: convergence check (SPEC §12, paper §Training Convergence Check) and
     run facts. ``wall_time_s`` sums the wall time of every session of a resumed run."""
-    from aamrepro.study.analysis import convergence_check, moving_average
-
     tc = config.train
     rewards = np.array([r[LOG_COLUMNS.index("total_reward")] for r in rows], dtype=float)
     ma = moving_average(rewards, tc.convergence_window) if rewards.size else np.zeros(0)

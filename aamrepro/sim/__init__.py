@@ -4,5 +4,6 @@ Modules: ``corridor`` (§1-2), ``traffic`` (§3), ``dynamics`` (§4-5), ``sensin
 ``power`` (§6), ``actions`` (§8), ``safety`` (§9), ``reward`` (§10), ``core`` (the vectorised
 batch step, §4 step order, §11), ``env`` (the PettingZoo ``ParallelEnv``), ``reference`` (the
 readable per-agent step that the fast one is tested against), ``draws`` (float32 normal draws).
-The worlds of §18 are config presets (``aamrepro.config.WORLDS``). Imports only the top level (config, files, workspace).
+The worlds of §18 are config presets (``aamrepro.config.WORLDS``). Imports only the top
+level (config, files, workspace).
 """

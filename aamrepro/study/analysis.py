@@ -20,12 +20,12 @@ Nothing here draws random numbers; every function is deterministic in its inputs
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from aamrepro.learn.convergence import ConvergenceResult, convergence_check, moving_average
 from aamrepro.sim import safety
 
 __all__ = [
@@ -59,6 +59,8 @@ __all__ = [
     "within_group_spearman",
     "scenario_grid",
     "ACTION_COUNT_COLUMNS",
+    "POLICY_COLUMNS",
+    "policy_table",
 ]
 
 #: Keys that identify one evaluated scenario on every result table (docs/architecture.md).
@@ -385,56 +387,6 @@ def stability_table(episodes: pd.DataFrame, by: Sequence[str] | None = SCENARIO_
     return out
 
 
-def moving_average(x: np.ndarray | Sequence[float], window: int,
-                   min_periods: int | None = 1) -> np.ndarray:
-    """Trailing moving average: value e = mean of x[e-window+1 .. e] (fewer at the start).
-
-    ``min_periods=None`` requires a full window (NaN before it), as the convergence check does.
-    """
-    s = pd.Series(np.asarray(x, dtype=float))
-    mp = window if min_periods is None else min_periods
-    return s.rolling(window, min_periods=mp).mean().to_numpy()
-
-
-@dataclass(frozen=True)
-class ConvergenceResult:
-    """The training convergence check (paper §Training Convergence Check, claim C10)."""
-
-    episode_before: int  # 1-based episode number E - lag (paper: 19,990)
-    episode_end: int  # 1-based episode number E (paper: 20,000)
-    ma_before: float
-    ma_end: float
-    rel_change: float  # |ma_end - ma_before| / |ma_before|
-    tol: float
-    converged: bool
-    ma_first: float  # first full-window moving average (paper: about -20,000)
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-
-def convergence_check(rewards: np.ndarray | Sequence[float], window: int = 100, lag: int = 10,
-                      tol: float = 0.03) -> ConvergenceResult:
-    """Relative change of the ``window``-episode moving average between episodes E-lag and E.
-
-    E is the last episode; the paper compares episodes 19,990 and 20,000 of 20,000 with a
-    100-episode window and calls training converged when the change is < 3 %. The change is
-    relative to the earlier value, in magnitude: ``|MA_E - MA_{E-lag}| / |MA_{E-lag}|``.
-    Needs at least ``window + lag`` episodes so that both averages use full windows.
-    """
-    r = np.asarray(rewards, dtype=float)
-    if r.ndim != 1 or r.size < window + lag:
-        raise ValueError(f"the convergence check needs >= window + lag = {window + lag} "
-                         f"episode rewards, got {r.size}")
-    ma = moving_average(r, window, min_periods=None)
-    end, before = ma[-1], ma[-1 - lag]
-    rel = abs(end - before) / abs(before) if before != 0 else np.inf
-    return ConvergenceResult(episode_before=r.size - lag, episode_end=r.size,
-                             ma_before=float(before), ma_end=float(end), rel_change=float(rel),
-                             tol=float(tol), converged=bool(rel < tol),
-                             ma_first=float(ma[window - 1]))
-
-
 # --------------------------------------------------------------------------------------------
 # Representative two-agent LOS encounter (paper figs. trajectory, speed, distance)
 # --------------------------------------------------------------------------------------------
@@ -655,3 +607,58 @@ def scenario_grid(scenarios: pd.DataFrame, column: str = "los_events", per_episo
     tmp = df[["n_agents", "separation_m"]].copy()
     tmp["value"] = val
     return tmp.pivot(index="n_agents", columns="separation_m", values="value").sort_index()
+
+
+# --------------------------------------------------------------------------------------------
+# One row per evaluated grid (moved here from aamrepro.study.report, issue 12)
+# --------------------------------------------------------------------------------------------
+#: The columns of the policy rows of the report (:func:`policy_table`'s default).
+POLICY_COLUMNS: tuple[str, ...] = (
+    *RUN_KEYS, "episodes", "los_events_per_episode", "los_agent_step_share", "collisions",
+    "collisions_per_episode", "collisions_per_1000_fh", "severity_mean", "zero_los_share",
+    "out_of_corridor_per_episode", "valid_exit_share", "landing_share", "reward_mean",
+    "flight_hours")
+
+
+def policy_table(runs: Sequence[Any], dt: float,
+                 columns: Sequence[str] | None = POLICY_COLUMNS) -> pd.DataFrame:
+    """One row per evaluated grid (policy, surveillance) of ``runs``, over the whole grid.
+
+    ``runs`` are evaluation results (anything with ``scenarios``, ``episodes`` and ``events``
+    tables); rows keep the order in which the runs were given. Totals of the ``type == "all"``
+    scenario rows, :func:`literature_metrics`, the mean episode reward and rates derived from
+    them (SPEC §9, §13); ``columns`` selects (and orders) the columns, ``None`` keeps all.
+    """
+    runs = list(runs)
+    sc = pd.concat([r.scenarios for r in runs], ignore_index=True)
+    ep = pd.concat([r.episodes for r in runs], ignore_index=True)
+    ev = pd.concat([r.events for r in runs], ignore_index=True)
+    keys = list(RUN_KEYS)
+    lit = literature_metrics(sc, ep, ev, dt=dt, by=RUN_KEYS)
+    allr = sc[sc["type"] == "all"] if "type" in sc.columns else sc
+    cols = ["episodes", "los_events", "los_agent_steps", "collisions", "out_of_corridor_events",
+            "valid_exits", *ACTION_COUNT_COLUMNS]
+    tot = allr.groupby(keys)[cols].sum().reset_index()
+    # every agent-step that acted chose exactly one action: a column, so that it stays aligned
+    # with its keys through the merges below
+    tot["agent_steps"] = tot[list(ACTION_COUNT_COLUMNS)].sum(axis=1)
+    n_aircraft = (allr["n_agents"] * allr["episodes"]).groupby(
+        [allr[k] for k in keys]).sum().rename("aircraft").reset_index()
+    tot = tot.merge(n_aircraft, on=keys)
+    rew = ep.groupby(keys)["reward"].mean().rename("reward_mean").reset_index()
+    out = tot.merge(lit.drop(columns=["collisions", "los_events"]), on=keys).merge(rew, on=keys)
+    out["los_events_per_episode"] = out["los_events"] / out["episodes"]
+    out["collisions_per_episode"] = out["collisions"] / out["episodes"]
+    out["los_agent_step_share"] = out["los_agent_steps"] / out["agent_steps"]
+    out["out_of_corridor_per_episode"] = out["out_of_corridor_events"] / out["episodes"]
+    out["valid_exit_share"] = out["valid_exits"] / out["aircraft"]
+    out["landing_share"] = ((out["n_emergency_landing"] + out["n_controlled_landing"])
+                            / out["agent_steps"])
+    # keep the order in which the runs were given (the main run first)
+    order = {k: i for i, k in enumerate(dict.fromkeys(
+        (str(p), str(v)) for r in runs for p, v in
+        r.scenarios[keys].drop_duplicates().itertuples(index=False)))}
+    out = out.assign(_order=[order.get((str(p), str(v)), len(order))
+                             for p, v in zip(out["policy"], out["surveillance"])])
+    out = out.sort_values("_order", kind="stable").drop(columns="_order").reset_index(drop=True)
+    return out if columns is None else out[list(columns)]

@@ -20,7 +20,7 @@ from typing import Any
 from aamrepro.config import Config, ConfigError, load_config
 
 __all__ = ["main", "build_parser", "load_params", "COMMANDS", "add_train_command",
-           "add_evaluate_command", "add_report_command", "InputError"]
+           "add_evaluate_command", "add_report_command", "add_sweep_command", "InputError"]
 
 class InputError(ValueError):
     """A bad command-line input (path, option value) that is not a config field."""
@@ -303,11 +303,78 @@ def run_report(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------------------------
+# sweep (aamrepro.study.studies + aamrepro.study.runner, SPEC §18, issue 13)
+# --------------------------------------------------------------------------------------------
+def add_sweep_command(sub: Any) -> None:
+    """``sweep``: train every run of every study of a params block on Ray (SPEC §18)."""
+    p = sub.add_parser(
+        "sweep", help="train every run of every study on Ray (SPEC §18)",
+        description="Train every (study, seed) run of a params file's studies block as Ray "
+                    "tasks: an embedded local Ray on this machine's cores by default, a running "
+                    "cluster with --address or RAY_ADDRESS. Runs are keyed by their config and "
+                    "seed: a run shared by several studies trains once, a finished run is never "
+                    "recomputed, an unfinished one resumes from its checkpoint.",
+        epilog="Outputs: RUNS_DIR/<key>/ (what 'train' writes, plus run.json) and "
+               "RUNS_DIR/index.json (study -> seed -> key). Example: python -m aamrepro sweep "
+               "--params params.yaml --runs-dir data/runs")
+    _add_params_options(p, "the studies block and the env, dqn, train sections are used; "
+                           "required")
+    p.add_argument("--runs-dir", metavar="DIR", required=True,
+                   help="folder of the keyed runs; created if missing, its parent must exist")
+    p.add_argument("--block", metavar="KEY", default="studies",
+                   help="top-level key of --params holding the studies (default: studies)")
+    p.add_argument("--study", metavar="NAME", action="append", default=None,
+                   help="train only this study's runs (repeatable; default: every study)")
+    p.add_argument("--address", metavar="ADDR", default=None,
+                   help="address of a running Ray cluster (default: $RAY_ADDRESS, else an "
+                        "embedded local Ray)")
+    p.add_argument("--num-cpus", type=int, default=None, metavar="N",
+                   help="CPUs of the embedded local Ray (default: all cores)")
+    p.add_argument("--max-parallel", type=int, default=None, metavar="N",
+                   help="at most N runs in flight (default: one per CPU Ray offers)")
+    p.add_argument("--no-progress", action="store_true", help="no tqdm progress bar")
+    p.set_defaults(func=run_sweep)
+
+
+def run_sweep(args: argparse.Namespace) -> int:
+    from aamrepro.study.runner import run_finished, train_runs
+    from aamrepro.study.studies import load_studies, study_runs, training_config, unique_runs
+
+    if args.params is None:
+        raise InputError("sweep needs --params FILE (the studies block is read from it)")
+    load_params(args.params, args.section)  # the shared checks of --params / --section
+    for name, value in (("--num-cpus", args.num_cpus), ("--max-parallel", args.max_parallel)):
+        if value is not None and value < 1:
+            raise InputError(f"{name} {value} must be >= 1")
+    runs_dir = Path(args.runs_dir)
+    if not runs_dir.parent.is_dir():
+        raise InputError(f"--runs-dir {runs_dir}: the parent directory {runs_dir.parent} does "
+                         "not exist")
+    studies = load_studies(args.params, args.block)
+    if args.study:
+        unknown = sorted(set(args.study) - set(studies))
+        if unknown:
+            raise InputError(f"--study {unknown}: not in block {args.block!r}; allowed: "
+                             f"{sorted(studies)}")
+        studies = {k: v for k, v in studies.items() if k in args.study}
+    specs = study_runs(args.params, studies, section=args.section)
+    groups = unique_runs(specs)
+    before = sum(run_finished(runs_dir / k, k, training_config(g[0].cfg).to_dict())
+                 for k, g in groups.items())
+    train_runs(specs, runs_dir, address=args.address, num_cpus=args.num_cpus,
+               max_parallel=args.max_parallel, progress=not args.no_progress)
+    print(f"swept {len(studies)} studies, {len(specs)} (study, seed) pairs -> {len(groups)} "
+          f"runs ({before} finished before, {len(groups) - before} trained or resumed); runs in "
+          f"{runs_dir}, index {runs_dir / 'index.json'}")
+    return 0
+
+
+# --------------------------------------------------------------------------------------------
 # parser and entry point
 # --------------------------------------------------------------------------------------------
 #: One registration function per sub-command (see the module docstring).
 COMMANDS: list[Callable[[Any], None]] = [add_train_command, add_evaluate_command,
-                                              add_report_command]
+                                              add_report_command, add_sweep_command]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,9 +1,9 @@
 """The testing grid (paper §Testing Procedure, SPEC §13) and its tidy result tables.
 
 90 scenarios (``EvalConfig.densities`` x ``EvalConfig.separations_m``) x 50 episodes x T = 50
-steps with a frozen policy (the greedy DQNs or a baseline of :mod:`aamrepro.study.baselines`) under a
-surveillance preset (``paper`` degraded, or ``ideal``). All episodes of a scenario are stepped
-together as one batch (B = episodes); scenarios are spread over ``EvalConfig.workers``
+steps with a frozen policy (the greedy DQNs or a baseline of :mod:`aamrepro.study.baselines`)
+under a surveillance preset (``paper`` degraded, or ``ideal``). All episodes of a scenario are
+stepped together as one batch (B = episodes); scenarios are spread over ``EvalConfig.workers``
 processes. The test split is N_eVTOL = N // 2, N_UAV = N - N // 2 (SPEC §3).
 
 Seeds: scenario k of the configured grid (row-major: densities outer, separations inner) draws
@@ -34,12 +34,11 @@ Definitions used in the tables (docs/deviations.md):
 
 from __future__ import annotations
 
-import json
 import multiprocessing as mp
 import sys
 from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -47,7 +46,14 @@ import numpy as np
 import pandas as pd
 
 from aamrepro.config import Config, EnvConfig, EvalConfig, apply_surveillance
-from aamrepro.files import atomic_write
+from aamrepro.study.tables import (  # the tables live in aamrepro.study.tables; re-exported
+    _COUNTS,
+    SCHEMAS,
+    TABLES,
+    EvalResult,
+    load_tables,
+    write_tables,
+)
 
 __all__ = [
     "SCHEMAS",
@@ -63,26 +69,6 @@ __all__ = [
     "load_tables",
     "simulator_for",
 ]
-
-_KEYS = ["policy", "surveillance", "n_agents", "separation_m"]
-_COUNTS = ["n_maintain", "n_turn", "n_vertical", "n_emergency_landing", "n_controlled_landing",
-           "n_speed", "out_of_track_steps", "out_of_track_events", "out_of_corridor_steps",
-           "out_of_corridor_events"]
-
-#: Exact column lists of the result tables (docs/architecture.md, "Result tables").
-SCHEMAS: dict[str, list[str]] = {
-    "scenarios": _KEYS + ["type", "episodes", "los_events", "los_agent_steps", "collisions",
-                          *_COUNTS, "valid_exits", "invalid_exits", "energy_depleted",
-                          "reward_mean", "reward_std"],
-    "episodes": _KEYS + ["episode", "reward", "reward_uav", "reward_evtol", "los_events",
-                         "los_agent_steps", "collisions", *_COUNTS],
-    "events": _KEYS + ["episode", "i", "j", "type_i", "type_j", "kind", "start", "duration_s",
-                       "min_distance_m", "threshold_m", "open_at_end"],
-    "steps": _KEYS + ["episode", "t", "agent", "type", "x", "y", "z", "vx", "vy", "vz", "energy",
-                      "action", "action_class", "risk", "risk_next", "alignment", "in_lane",
-                      "out_of_corridor", "status", "reward", "los", "los_count"],
-}
-TABLES: tuple[str, ...] = ("scenarios", "episodes", "events", "steps")
 
 # Action-count columns: (column, predicate on the action index).
 _ACTION_COUNTS = (("n_maintain", lambda a: a == 0), ("n_turn", lambda a: (a == 1) | (a == 2)),
@@ -193,6 +179,9 @@ def run_scenario(sim: Any, policy: Any, sc: Scenario, episodes: int, seed: int, 
     act = np.zeros(shp, dtype=np.int8)
     rew = np.zeros(shp)
     losc = np.zeros(shp, dtype=np.int16)
+    # LOS as the aircraft itself sees it (SPEC §18): an observed neighbour (noisy, delayed,
+    # after dropout, K nearest) closer than its threshold, i.e. observed risk > 0 (SPEC §9)
+    los_obs = np.zeros(shp, dtype=bool)
     inl = np.zeros(shp, dtype=bool)
     ooc = np.zeros(shp, dtype=bool)
     losp = np.zeros((horizon, b, iu.size), dtype=bool)
@@ -218,6 +207,7 @@ def run_scenario(sim: Any, policy: Any, sc: Scenario, episodes: int, seed: int, 
             break
         a = np.asarray(policy.act(obs.obs, state.kind, state.active, rng_pol))
         new, res = sim.step(state, a, rng_sim)
+        los_obs[t] = obs.risk > 0
         acted[t] = res.acted
         act[t] = np.where(res.acted, a, 0)
         rew[t] = res.reward
@@ -243,7 +233,8 @@ def run_scenario(sim: Any, policy: Any, sc: Scenario, episodes: int, seed: int, 
                 risk_next[t] = np.where(state.active, obs.risk, np.nan)
 
     sl = slice(0, t_end)
-    acted, act, rew, losc, inl, ooc = (x[sl] for x in (acted, act, rew, losc, inl, ooc))
+    acted, act, rew, losc, inl, ooc, los_obs = (
+        x[sl] for x in (acted, act, rew, losc, inl, ooc, los_obs))
     final_status = state.status
 
     # ---------------------------------------------------------------- pair events
@@ -274,6 +265,12 @@ def run_scenario(sim: Any, policy: Any, sc: Scenario, episodes: int, seed: int, 
     for col, pred in _ACTION_COUNTS:
         per_agent[col] = (acted & pred(act)).sum(0)
     per_agent["los_agent_steps"] = (acted & (losc > 0)).sum(0)
+    # per-agent LOS runs on true distances (after the step) and on the observation that chose
+    # the step's action, so the two counts compare like with like (pair events need both
+    # aircraft to see each other, which the K-nearest observation does not guarantee)
+    per_agent["los_agent_runs"] = _per_agent_run_counts(acted & (losc > 0))
+    per_agent["los_agent_steps_observed"] = (acted & los_obs).sum(0)
+    per_agent["los_agent_runs_observed"] = _per_agent_run_counts(acted & los_obs)
     oot = acted & ~inl
     per_agent["out_of_track_steps"] = oot.sum(0)
     per_agent["out_of_track_events"] = _per_agent_run_counts(oot)
@@ -312,6 +309,8 @@ def run_scenario(sim: Any, policy: Any, sc: Scenario, episodes: int, seed: int, 
         row["episodes"] = np.int64(b)
         row["los_events"] = np.int64(ev_counts[f"los:{tname}"].sum())
         row["los_agent_steps"] = np.int64(per_episode("los_agent_steps", tname).sum())
+        for col in ("los_agent_runs", "los_agent_steps_observed", "los_agent_runs_observed"):
+            row[col] = np.int64(per_episode(col, tname).sum())
         row["collisions"] = np.int64(ev_counts[f"collision:{tname}"].sum())
         for c in (*_COUNTS, "valid_exits", "invalid_exits", "energy_depleted"):
             row[c] = np.int64(per_episode(c, tname).sum())
@@ -497,20 +496,6 @@ def _concat(parts: Sequence[pd.DataFrame], table: str) -> pd.DataFrame:
     return pd.concat(parts, ignore_index=True)[SCHEMAS[table]]
 
 
-@dataclass
-class EvalResult:
-    """The four tables of one evaluated grid (one policy under one surveillance preset)."""
-
-    scenarios: pd.DataFrame
-    episodes: pd.DataFrame
-    events: pd.DataFrame
-    steps: pd.DataFrame
-    meta: dict[str, Any] = field(default_factory=dict)
-
-    def tables(self) -> dict[str, pd.DataFrame]:
-        return {t: getattr(self, t) for t in TABLES}
-
-
 def evaluate(policy: Any, cfg: Config | None = None, *, surveillance: str = "paper",
              scenarios: Iterable[tuple[int, float]] | None = None,
              record_steps: str | Iterable[tuple[int, float]] | None = "pareto",
@@ -593,38 +578,3 @@ def record_steps(policy: Any, cfg: Config | None, pairs: Iterable[tuple[int, flo
                    record_steps=list(pairs), workers=workers, progress=progress,
                    policy_name=policy_name)
     return res.steps
-
-
-# --------------------------------------------------------------------------------------------
-# Atomic parquet I/O
-# --------------------------------------------------------------------------------------------
-def write_tables(result: EvalResult, out_dir: str | Path) -> Path:
-    """Write ``<table>.parquet`` for the four tables and ``meta.json``, each atomically
-    (a temporary file in the same folder, then ``os.replace``)."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    for t, df in result.tables().items():
-        atomic_write(out / f"{t}.parquet", lambda p, df=df: df.to_parquet(p, index=False))
-    text = json.dumps(result.meta, indent=2, sort_keys=True, default=str)
-    atomic_write(out / "meta.json", lambda p: p.write_text(text))
-    return out
-
-
-def load_tables(out_dir: str | Path) -> EvalResult:
-    """Read a folder written by :func:`write_tables`.
-
-    Raises ``FileNotFoundError`` naming the folder and the missing files when any of the four
-    tables or ``meta.json`` is absent (:func:`write_tables` always writes all five, so a
-    partial folder is never read as an empty result).
-    """
-    d = Path(out_dir)
-    names = [f"{t}.parquet" for t in TABLES] + ["meta.json"]
-    missing = [f for f in names if not (d / f).is_file()]
-    if missing:
-        raise FileNotFoundError(f"{d} holds no complete evaluation tables (missing "
-                                f"{', '.join(missing)}): run the evaluation first (notebook "
-                                "03_evaluate_grid, dvc stage 'evaluate', or `python -m "
-                                "aamrepro evaluate`)")
-    tables = {t: pd.read_parquet(d / f"{t}.parquet") for t in TABLES}
-    meta = json.loads((d / "meta.json").read_text())
-    return EvalResult(**tables, meta=meta)

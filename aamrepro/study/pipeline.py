@@ -16,8 +16,10 @@ from typing import Any
 
 from aamrepro.config import Config, ConfigError, load_config, merge_params, read_params
 
-__all__ = ["notebook_config", "ablation_overrides", "CONFIG_SECTIONS", "module_imports",
-           "module_closure", "stage_module_deps", "OPTIONAL_MODULES", "STAGE_EXCEPTIONS"]
+__all__ = ["notebook_config", "study_run_dir", "study_seeds", "ablation_overrides",
+           "CONFIG_SECTIONS", "module_imports",
+           "module_closure", "stage_module_deps", "dep_covers", "DIRECTORY_DEPS",
+           "OPTIONAL_MODULES", "STAGE_EXCEPTIONS"]
 
 #: The top-level params.yaml sections that are :class:`~aamrepro.config.Config` fields.
 CONFIG_SECTIONS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(Config))
@@ -26,7 +28,8 @@ CONFIG_SECTIONS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(Conf
 def notebook_config(params_file: str | Path | None = None,
                     overrides: Mapping[str, Any] | str | None = None,
                     ablation: str | None = None,
-                    section: str | None = None) -> tuple[Config, dict[str, Any]]:
+                    section: str | None = None, *, study: str | None = None,
+                    seed: int | None = None) -> tuple[Config, dict[str, Any]]:
     """The :class:`~aamrepro.config.Config` and the ``pipeline:`` section a notebook runs with.
 
     ``params_file`` is a ``params.yaml`` (config sections ``env``, ``dqn``, ``train``,
@@ -39,12 +42,29 @@ def notebook_config(params_file: str | Path | None = None,
     ``{"train": {"episodes": 3}}``. Unknown config keys raise
     :class:`~aamrepro.config.ConfigError` naming the key and the allowed ones. ``section``
     reads everything under that top-level key of the file instead (as ``load_config``).
+    ``study`` names a study of the file's ``studies:`` block (SPEC §18): the config is then
+    :func:`aamrepro.study.studies.study_config` (params, world, the study's overrides,
+    ``train.seed = seed`` if given) with ``overrides`` laid over it.
     """
     import yaml
 
     if isinstance(overrides, str):
         overrides = yaml.safe_load(overrides) or {}
     path = params_file or None
+    if study:
+        if path is None:
+            raise ConfigError(f"study = {study!r} needs a params_file with a studies: block")
+        from aamrepro.study.studies import study_config
+
+        raw = read_params(path, section)
+        pipeline = dict(raw.get("pipeline") or {})
+        cfg = study_config(path, study, seed, section=section)
+        if overrides and isinstance(overrides, Mapping):
+            pipeline.update(overrides.get("pipeline") or {})
+            extra = {k: v for k, v in overrides.items() if k != "pipeline"}
+            if extra:
+                cfg = Config.from_dict(extra, base=cfg, path="overrides")
+        return cfg, pipeline
     raw = read_params(path, section) if path is not None else {}
     pipeline = dict(raw.get("pipeline") or {})
     if overrides and isinstance(overrides, Mapping):
@@ -74,8 +94,15 @@ def ablation_overrides(pipeline: Mapping[str, Any], name: str) -> dict[str, Any]
     return {k: dict(v) if isinstance(v, Mapping) else v for k, v in block.items()}
 
 
+#: Subpackages a stage depends on as a whole, as one DVC directory dependency, as soon as it
+#: loads any module of theirs (:func:`stage_module_deps`): the simulator and the learner are
+#: small and cohesive, and a change anywhere in the world (or the learner) should re-run what
+#: simulates (or trains). The study modules and the top-level ones stay per-module deps, so
+#: that restyling a figure re-runs only the stages that draw it, not the evaluation.
+DIRECTORY_DEPS: tuple[str, ...] = ("aamrepro/sim", "aamrepro/learn")
 #: Modules a notebook may import without its stage listing them as deps (see
-#: :func:`stage_module_deps`): the PettingZoo wrapper, which no notebook steps through.
+#: :func:`stage_module_deps`): the PettingZoo wrapper, which no notebook steps through (it is
+#: covered anyway wherever the stage lists ``aamrepro/sim``).
 OPTIONAL_MODULES: frozenset[str] = frozenset({"aamrepro/sim/env.py"})
 #: Per-stage exceptions: stages ``train`` and ``train_no_landing`` run ``02_train`` with
 #: ``draw=False``, so the drawing cells (and with them ``aamrepro/study/plots.py``) never run there;
@@ -143,8 +170,37 @@ def module_closure(paths: set[str] | list[str], root: str | Path) -> set[str]:
     return seen
 
 
+def dep_covers(dep: str, module: str) -> bool:
+    """Whether the dvc.yaml dependency ``dep`` (a file, or a directory without a trailing
+    slash) covers the module file ``module``: the same path, or a directory above it."""
+    dep = dep.rstrip("/")
+    return module == dep or module.startswith(dep + "/")
+
+
 def stage_module_deps(stage: str, notebooks: list[str], root: str | Path) -> list[str]:
-    """The aamrepro modules a dvc.yaml stage that runs ``notebooks`` must list as deps."""
+    """The aamrepro deps a dvc.yaml stage that runs ``notebooks`` must list: the
+    :data:`DIRECTORY_DEPS` it loads any module of (as the directory), then every other module
+    it loads (``aamrepro/study/*.py`` and the top level) one by one."""
     need = module_closure(notebooks, root) - OPTIONAL_MODULES - STAGE_EXCEPTIONS.get(stage,
                                                                                    frozenset())
-    return sorted(need)
+    deps = {next((d for d in DIRECTORY_DEPS if dep_covers(d, m)), m) for m in need}
+    return sorted(deps)
+
+
+def study_seeds(params_file: str | Path, study: str) -> tuple[int, ...]:
+    """The training seeds of ``study`` in the params file's ``studies:`` block."""
+    from aamrepro.study.studies import load_studies
+
+    studies = load_studies(params_file)
+    if study not in studies:
+        raise ConfigError(f"unknown study {study!r}; allowed: {sorted(studies)}")
+    return tuple(studies[study].seeds)
+
+
+def study_run_dir(runs_dir: str | Path, params_file: str | Path, study: str, seed: int) -> Path:
+    """The folder of the training run of (``study``, ``seed``): ``runs_dir/<run key>``, the key
+    computed from the study's config (:func:`aamrepro.study.studies.run_key`), so a study reads
+    exactly the run its config and seed define, never another study's."""
+    from aamrepro.study.studies import run_key, study_config
+
+    return Path(runs_dir) / run_key(study_config(params_file, study, seed))

@@ -31,7 +31,6 @@ from matplotlib.lines import Line2D
 
 from aamrepro.files import atomic_write
 from aamrepro.sim.actions import ACTION_CLASS, ACTION_NAMES, CLASS_NAMES, N_ACTIONS, PAPER_NUMBER
-from aamrepro.sim.sensing import obs_dim
 from aamrepro.study import analysis
 from aamrepro.study.paper import PAPER_T5
 
@@ -115,13 +114,31 @@ def scenario_label(n_agents: Any, separation_m: Any) -> str:
 # --------------------------------------------------------------------------------------------
 # Atomic writers
 # --------------------------------------------------------------------------------------------
+#: The study every figure saved by :func:`save_figure` is labelled with (SPEC §18); set by
+#: :func:`set_study` in the notebooks of a study's stages.
+_STUDY_LABEL: list[str] = []
+
+
+def set_study(name: str | None, title: str | None = None) -> None:
+    """Label every figure saved from now on with study ``name`` (and its ``title``); None
+    clears the label."""
+    _STUDY_LABEL.clear()
+    if name:
+        _STUDY_LABEL.append(f"study {name}" + (f": {title}" if title else ""))
+
+
 def save_figure(fig: Figure, path_stem: str | Path, formats: Sequence[str] = ("png", "pdf"),
                 dpi: int = 200) -> list[Path]:
     """Write ``fig`` as ``<path_stem>.png`` and ``.pdf`` atomically; return the paths.
 
     Metadata that changes from run to run (creation date, software version) is left out, so
-    the same figure gives the same bytes.
+    the same figure gives the same bytes. A study label (:func:`set_study`) is written in the
+    figure's top-left corner, so a figure never passes for another study's.
     """
+    if _STUDY_LABEL and not getattr(fig, "_aamrepro_labelled", False):
+        fig.text(0.005, 0.995, _STUDY_LABEL[0], ha="left", va="top", fontsize=7,
+                 color="0.35")
+        fig._aamrepro_labelled = True  # type: ignore[attr-defined]
     stem = Path(path_stem)
     if stem.suffix.lower() in {".png", ".pdf"}:
         stem = stem.with_suffix("")
@@ -226,8 +243,9 @@ def _box_corners(entry: np.ndarray, exit_: np.ndarray, width: float, height: flo
 
 
 def corridor_lanes(corridor: Any) -> list[dict[str, Any]]:
-    """The eight lanes of an :class:`aamrepro.sim.corridor.Corridor` as :func:`plot_corridor` input."""
-    from aamrepro.sim.core import TYPE_NAMES
+    """The eight lanes of an :class:`aamrepro.sim.corridor.Corridor` as :func:`plot_corridor`
+    input."""
+    from aamrepro.sim.core import TYPE_NAMES  # loaded only here: the caller has a Corridor
     from aamrepro.sim.corridor import LANE_NAMES
 
     return [{"name": lane, "layer": layer, "corners": corridor.corners(t, k)}
@@ -328,9 +346,10 @@ def plot_los_heatmap(scenarios: pd.DataFrame, *, value: str = "los_events",
     """F2: ``value`` (LOS pair events by default) over the N x s grid, one cell per scenario.
 
     ``scenarios`` is the ``scenarios.parquet`` table of one grid (filter it, or give
-    ``policy`` / ``surveillance``); the grid comes from :func:`aamrepro.study.analysis.scenario_grid`
-    on the ``type == type_`` rows. ``per_episode`` (default) shows the mean per episode,
-    otherwise the total over all episodes of the scenario.
+    ``policy`` / ``surveillance``); the grid comes from
+    :func:`aamrepro.study.analysis.scenario_grid` on the ``type == type_`` rows.
+    ``per_episode`` (default) shows the mean per episode, otherwise the total over all
+    episodes of the scenario.
     """
     df = _select(scenarios, policy=policy, surveillance=surveillance)
     if df.empty:
@@ -748,6 +767,7 @@ def table_dqn_architecture(cfg: Any = None) -> pd.DataFrame:
     """T2: the policy network layer by layer (each of the UAV and eVTOL DQNs), with the
     paper's sizes beside ours (the paper's output layer says 6: SPEC X1/X5)."""
     from aamrepro.config import Config
+    from aamrepro.sim.sensing import obs_dim  # the owner of eq:state_dimension, loaded for T2
 
     cfg = cfg if cfg is not None else Config()
     d_in = obs_dim(cfg.env.sensing)  # eq:state_dimension
@@ -867,3 +887,112 @@ def table_stability(stability: pd.DataFrame, *, cv_threshold: float = 0.10,
         out["paper std"] = [PAPER_STABILITY.get(k, nan3)[1] for k in keys]
         out["paper CV (%)"] = [PAPER_STABILITY.get(k, nan3)[2] for k in keys]
     return out.sort_values(["n_agents", "separation_m"]).reset_index(drop=True)
+
+
+# --------------------------------------------------------------------------------------------
+# X0 world audit (issue 10 item 3, SPEC §18)
+# --------------------------------------------------------------------------------------------
+#: Colours of the LOS sources of :data:`aamrepro.study.audit.SOURCES`, in that order.
+SOURCE_COLORS: tuple[str, ...] = ("#4c72b0", "#55a868", "#c44e52", "#8172b2")
+
+
+def world_audit(summary: pd.DataFrame, scenarios: pd.DataFrame | None = None, *,
+                title: str | None = None) -> Figure:
+    """X0: the world audit (SPEC §18) of :func:`aamrepro.study.audit.audit_world`.
+
+    ``summary``: :func:`aamrepro.study.audit.audit_summary` (one row per ``world`` x
+    ``policy``, pooled metrics). ``scenarios``: the audit's per-scenario table, for the panel
+    of LOS events per episode against N (pooled over s). Six panels: (a) share of aircraft
+    that start in LOS and of agent-steps in LOS; (b) LOS events per episode against N;
+    (c) duration-bin shares of the LOS events; (d) sources of the LOS pair-steps; (e) share
+    of aircraft in their own lane at the audit times; (f) per-aircraft return of flying (the
+    episode, and from step 1 on) against the reward of landing at step 0.
+    """
+    df = summary.reset_index(drop=True)
+    names = [f"{w}\n{p}" for w, p in zip(df["world"], df["policy"])]
+    x = np.arange(len(df))
+    sources = [c.removeprefix("source_share_") for c in df.columns
+               if c.startswith("source_share_")]
+    bins = [c for c in df.columns if c.startswith("event_share_")]
+    bin_names = [c.removeprefix("event_share_").replace("gt", ">").replace("_", "-")
+                 .replace("s", " s") for c in bins]
+    lanes = [c for c in df.columns if c.startswith("in_lane_share_t")]
+    with _style():
+        fig = new_figure((12.0, 7.2))
+        axes = fig.subplots(2, 3)
+        ax = axes[0, 0]
+        w = 0.38
+        ax.bar(x - w / 2, df["start_los_share"], w, color="#4c72b0", label="aircraft start in LOS")
+        ax.bar(x + w / 2, df["los_agent_step_share"], w, color="#dd8452",
+               label="agent-steps in LOS")
+        ax.set_xticks(x, names)
+        ax.set_ylim(0, 1.05)
+        ax.set_ylabel("share (-)")
+        ax.legend(loc="upper left", fontsize=8)
+        ax.set_title("(a) LOS at the start and over the episode")
+
+        ax = axes[0, 1]
+        if scenarios is not None and len(scenarios):
+            grp = scenarios.groupby(["world", "policy", "n_agents"], sort=False)[
+                ["los_events", "episodes"]].sum().reset_index()
+            for (wld, pol), g in grp.groupby(["world", "policy"], sort=False):
+                ax.plot(g["n_agents"], g["los_events"] / g["episodes"], marker="o",
+                        label=f"{wld}, {pol}")
+            ax.legend(fontsize=8)
+        ax.set_xlabel("number of aircraft N (-)")
+        ax.set_ylabel("LOS events per episode (count)")
+        ax.set_title("(b) LOS events, pooled over s")
+
+        ax = axes[0, 2]
+        bottom = np.zeros(len(df))
+        colors = list(DURATION_COLORS) if len(bins) <= len(DURATION_COLORS) else \
+            sns.color_palette("Blues", len(bins))
+        for k, (c, lab) in enumerate(zip(bins, bin_names)):
+            vals = df[c].fillna(0).to_numpy(dtype=float)
+            ax.bar(x, vals, bottom=bottom, color=colors[k], edgecolor="0.3", linewidth=0.4,
+                   label=lab)
+            bottom += vals
+        ax.set_xticks(x, names)
+        ax.set_ylim(0, 1.05)
+        ax.set_ylabel("share of LOS events (-)")
+        ax.legend(title="duration", fontsize=8)
+        ax.set_title("(c) LOS-event durations")
+
+        ax = axes[1, 0]
+        bottom = np.zeros(len(df))
+        for k, s in enumerate(sources):
+            vals = df[f"source_share_{s}"].fillna(0).to_numpy(dtype=float)
+            ax.bar(x, vals, bottom=bottom, color=SOURCE_COLORS[k % len(SOURCE_COLORS)],
+                   edgecolor="0.3", linewidth=0.4, label=s.replace("_", " "))
+            bottom += vals
+        ax.set_xticks(x, names)
+        ax.set_ylim(0, 1.05)
+        ax.set_ylabel("share of LOS pair-steps (-)")
+        ax.legend(fontsize=8, framealpha=0.9)
+        ax.set_title("(d) where LOS comes from")
+
+        ax = axes[1, 1]
+        times = [float(c.removeprefix("in_lane_share_t")) for c in lanes]
+        for i in range(len(df)):
+            ax.plot(times, df.loc[i, lanes].to_numpy(dtype=float), marker="o",
+                    label=names[i].replace("\n", ", "))
+        ax.set_ylim(-0.02, 1.05)
+        ax.set_xlabel("time t (s)")
+        ax.set_ylabel("share in own lane (-)")
+        ax.legend(fontsize=8)
+        ax.set_title("(e) aircraft in their own lane")
+
+        ax = axes[1, 2]
+        w = 0.27
+        for dx, col, color, lab in ((-w, "return_fly", "#4c72b0", "fly: whole episode"),
+                                    (0.0, "return_continuation", "#8da0cb", "fly: from step 1"),
+                                    (w, "return_land0", "#c44e52", "land at step 0")):
+            bars = ax.bar(x + dx, df[col], w, color=color, label=lab)
+            ax.bar_label(bars, fmt="%.0f", fontsize=7, padding=2)
+        ax.axhline(0.0, color="0.2", linewidth=0.8)
+        ax.set_xticks(x, names)
+        ax.set_ylabel("return per aircraft (-)")
+        ax.legend(fontsize=8)
+        ax.set_title("(f) return of flying vs landing at once")
+        fig.suptitle(title or "World audit without learning (SPEC §18)")
+    return fig

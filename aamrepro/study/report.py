@@ -1,48 +1,72 @@
-"""The replication report: the paper's claims beside ours, with computed verdicts (issue 4).
+"""The replication report over studies: Markdown and JSON (issue 13 item 4; SPEC §16-18).
 
-:func:`build_report` takes the result tables of the main run (the trained DQNs under the
-``paper`` surveillance preset, from :mod:`aamrepro.study.evaluate`), optionally the baseline runs and
-the DQNs under ``ideal`` surveillance, and the training log, and returns a JSON-able dict:
+A *study* (SPEC §18) is a world plus policy options plus a set of training seeds. For each
+study, :class:`StudyData` holds per seed the evaluation tables of the trained DQNs under the
+``paper`` surveillance preset (and, where evaluated, under ``ideal``) and the training log,
+plus the baselines' tables (maintain, random, geometric: no training, one grid each), the
+study's :class:`~aamrepro.config.Config` and its title.
 
-- claims C1-C12 of SPEC §16: the paper's value (constants below, quoted from the paper's
-  §Results and §Conclusion), ours, and a verdict - ``reproduced``, ``partly reproduced``,
-  ``not reproduced`` or ``not comparable`` - with the reason. Every "ours" and every verdict
-  is computed from the tables by the rules in :data:`RULES`; nothing is typed in;
-- T5, the testing-reward stability table, for the paper's six configurations beside the
-  paper's values, and for our own Pareto set;
-- the DQN against the baselines (and DQN under ``ideal`` vs ``paper`` surveillance: what the
-  degradation costs), with the literature metrics of :mod:`aamrepro.study.analysis`;
-- the reward bound of SPEC X3 and the other inconsistencies X1-X6;
-- the text of ``docs/deviations.md``;
-- ``ablations``: for each ablation run (for example ``no_landing``: the landing actions not
-  allowed, docs/deviations.md D13), the same claims C1-C12 computed from its own tables, its
-  T5 beside the paper's, the config fields it changes, and a computed comparison with the
-  primary run (landing share, LOS events and collisions per episode, mean reward, ...).
+:func:`build_study_report` assembles a JSON-able dict from :mod:`aamrepro.study.claims`
+(claims C1-C12 and their verdict rules, one seed's tables at a time, and their summary over
+seeds), :mod:`aamrepro.study.stats` (means with 95 % confidence intervals over seeds) and
+:func:`aamrepro.study.analysis.policy_table`; no verdict rule lives here. Its sections:
 
-The primary run is SPEC's replication; the report states its result first, then the
-ablations'.
+- the verdict matrix: claims C1-C12 as rows, studies as columns ("k/n" = reproduced in k of
+  n seeds for a multi-seed study, the verdict itself for a one-seed study);
+- "what depends on what": which claims change verdict between the reference study (the
+  primary) and each other study, which are the same everywhere, which differ between seeds;
+- per study: each claim's metric per seed and its mean [95 % CI], the claims table of every
+  seed, the DQN against the baselines (mean [CI] over seeds for the DQN), the cost of
+  degraded surveillance (DQN under ``ideal`` vs ``paper``), LOS counted on observed distances
+  beside true ones (where the tables have the column :data:`OBSERVED_LOS_COLUMNS`), action
+  shares per seed, T5 over seeds, and the config fields the study changes against the
+  reference;
+- the reward bound of SPEC X3, the other inconsistencies X1-X6, the verdict rules, the
+  interval method, and ``docs/deviations.md``.
 
-:func:`render_markdown` turns the dict into ``docs/replication_report.md``; :func:`write_report`
-writes both files atomically. The output holds no timestamp, so the same tables give the same
-report byte for byte.
+:func:`render_markdown` turns the dict into ``docs/replication_report.md``;
+:func:`write_report` writes both files atomically; :func:`load_study_data` reads the
+pipeline's data layout (``data/<study>/eval/...``, ``data/runs/index.json``). The output holds
+no timestamp and every interval uses a fixed seed, so the same tables give the same report
+byte for byte. :func:`make_report` keeps the one-run entry point of the command line.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from aamrepro.config import Config
 from aamrepro.files import atomic_write_text
 from aamrepro.study import analysis as an
+from aamrepro.study.claims import (  # re-exported: report.REPRODUCED, report.RULES, ...
+    CLAIM_IDS,
+    CLAIM_TEXT,
+    NOT_COMPARABLE,
+    NOT_REPRODUCED,
+    PARTLY,
+    REPRODUCED,
+    RULE_TEXT,
+    RULES,
+    VERDICTS,
+    Claim,
+    _jsonable,
+    _num,
+    _pairs_text,
+    _pct,
+    claims_over_seeds,
+    evaluate_claims,
+    t5_rows,
+)
 from aamrepro.study.paper import PAPER, PAPER_T5  # re-exported: report.PAPER, report.PAPER_T5
+from aamrepro.study.stats import T_BELOW, ci_summary, ci_text
+from aamrepro.study.tables import load_tables, load_training_rewards
 
 __all__ = [
     "REPRODUCED",
@@ -53,760 +77,278 @@ __all__ = [
     "PAPER_T5",
     "RULES",
     "Claim",
-    "Ablation",
-    "ABLATION_TITLES",
-    "build_report",
+    "StudyData",
+    "BASELINES",
+    "COMPARE_METRICS",
+    "OBSERVED_LOS_COLUMNS",
+    "build_study_report",
     "render_markdown",
     "write_report",
+    "load_study_data",
     "load_training_rewards",
-    "policy_table",
-    "POLICY_COLUMNS",
     "make_report",
 ]
 
-REPRODUCED = "reproduced"
-PARTLY = "partly reproduced"
-NOT_REPRODUCED = "not reproduced"
-NOT_COMPARABLE = "not comparable"
-
-# --------------------------------------------------------------------------------------------
-# The claims (the paper's values are in aamrepro.study.paper, quoted from shared/paper: §Results,
-# tab:testing_reward_stability, §Conclusion; SPEC §16)
-# --------------------------------------------------------------------------------------------
-CLAIM_TEXT: dict[str, str] = {
-    "C1": "One collision in the whole grid (14 agents, 350 m)",
-    "C2": "No landing action is ever chosen",
-    "C3": "LOS events rise with N and with s",
-    "C4": "The 1 s duration bin is the largest in every Pareto configuration",
-    "C5": "SAFE action shares: maintain 79 %, vertical 12 %, turn 7 %, speed 2 %",
-    "C6": "LOS action shares: turn 33 %, maintain 29 %, speed 25 %, vertical 13 %",
-    "C7": "Turning reduces the LOS risk slightly more than a vertical maneuver",
-    "C8": "Pareto set (4,175), (6,150), (16,150), (18,150), (20,150), (24,150)",
-    "C9": "Test-reward CVs 3.4-6.5 %, all < 10 %",
-    "C10": "Training moving average from about -20,000 to a stable positive range; final "
-           "relative change 2.76 % < 3 %",
-    "C11": "Mean test rewards 1147-2454 (see X3)",
-    "C12": "Out-of-corridor events (boundary violations) grow with N more than with s",
-}
-
-#: Verdict rules (thresholds of the computed verdicts); rendered into the report.
-RULES: dict[str, Any] = {
-    "trend_rho_min": 0.5,  # C3/C12: mean within-group Spearman rho that counts as "rises"
-    "collision_rate_partly": 0.01,  # C1: collision events per episode still "nearly zero"
-    "landing_share_partly": 0.001,  # C2: share of landing actions still "practically none"
-    "share_tol_pp": 5.0,  # C5/C6: max |difference| (percentage points) for "reproduced"
-    "share_partly_pp": 15.0,  # C5/C6: ... for "partly" (or the same most frequent class)
-    "min_samples": 10,  # C7: agent-steps per class needed to compare risk reductions
-    "jaccard_partly": 0.5,  # C8: overlap of the Pareto sets for "partly"
-    "reward_rel_tol": 0.25,  # C11: relative difference of mean rewards for "reproduced"
-    "c4_partly_share": 0.5,  # C4: share of Pareto configurations for "partly"
-    "c9_partly_share": 0.5,  # C9: share of stable Pareto configurations for "partly"
-    "c11_partly_share": 0.5,  # C11: share of means within reward_rel_tol for "partly"
-    "landing_caveat_share": 0.01,  # landing share of all actions above which a caveat is shown
-}
-
-RULE_TEXT: list[str] = [
-    "C1: reproduced if the grid has at most one collision event; partly if collision events "
-    "per episode <= {collision_rate_partly}; else not reproduced.",
-    "C2: reproduced if no landing action is chosen; partly if landing actions are <= "
-    "{landing_share_partly:.1%} of all actions; else not reproduced.",
-    "C3: a quantity 'rises with N' if the mean Spearman rho of its per-episode value against N "
-    "inside each s column is >= {trend_rho_min} (and likewise along s inside each N row); "
-    "reproduced if it rises with both, partly if with one.",
-    "C4: reproduced if the 1 s bin holds strictly more events than every other bin in all of "
-    "our Pareto configurations; partly if in >= {c4_partly_share:.0%} of them.",
-    "C5/C6: reproduced if every class share is within {share_tol_pp} percentage points of the "
-    "paper's; partly if within {share_partly_pp} pp or the most frequent class is the same.",
-    "C7: reproduced if the mean observed-risk reduction of turn agent-steps (at risk > 0) "
-    "exceeds that of vertical ones; not comparable with fewer than {min_samples} agent-steps "
-    "in either class.",
-    "C8: reproduced if our Pareto set equals the paper's six; partly if their Jaccard overlap "
-    "is >= {jaccard_partly}.",
-    "C9: reproduced if every Pareto configuration of ours has |CV| < the stability threshold; "
-    "partly if >= {c9_partly_share:.0%} do.",
-    "C10: reproduced if the training log converges by the paper's check and its final moving "
-    "average is positive and above the first; partly if one of the two holds.",
-    "C11: not comparable where the paper's mean exceeds the reward bound of X3; otherwise "
-    "reproduced if our means on the paper's configurations are within {reward_rel_tol:.0%} of "
-    "the paper's, partly if at least half are.",
-    "C12: boundary violations = out-of-corridor events + invalid exits (SPEC §11 counts them "
-    "together); reproduced if they rise with N (rho >= {trend_rho_min}) and more strongly than "
-    "with s; partly if the N trend is the stronger but below the threshold.",
-]
-
 
 @dataclass
-class Claim:
-    """One claim of SPEC §16 with the paper's value, ours and the verdict."""
+class StudyData:
+    """Everything the report needs of one study (SPEC §18).
 
-    id: str
-    claim: str
-    paper: Any
-    ours: dict[str, Any]
-    paper_text: str
-    ours_text: str
-    verdict: str
-    why: str
-    extra: dict[str, Any] = field(default_factory=dict)
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-
-# --------------------------------------------------------------------------------------------
-# Helpers
-# --------------------------------------------------------------------------------------------
-def _pct(x: float, digits: int = 1) -> str:
-    return "n/a" if x is None or not np.isfinite(x) else f"{100 * x:.{digits}f} %"
-
-
-def _num(x: Any, digits: int = 3) -> str:
-    if x is None:
-        return "n/a"
-    if isinstance(x, (bool, np.bool_)):
-        return "yes" if x else "no"
-    if isinstance(x, (int, np.integer)):
-        return f"{int(x):,}"
-    x = float(x)
-    if not np.isfinite(x):
-        return "n/a"
-    return f"{x:,.{digits}f}"
-
-
-def _pairs_text(pairs: Sequence[tuple[int, float]]) -> str:
-    return ", ".join(f"({int(n)},{float(s):g})" for n, s in pairs) if pairs else "none"
-
-
-def _all_rows(scenarios: pd.DataFrame) -> pd.DataFrame:
-    return scenarios[scenarios["type"] == "all"] if "type" in scenarios.columns else scenarios
-
-
-def _in_pairs(df: pd.DataFrame, pairs: Sequence[tuple[int, float]]) -> pd.DataFrame:
-    want = {(int(n), float(s)) for n, s in pairs}
-    mask = [(int(n), float(s)) in want for n, s in zip(df["n_agents"], df["separation_m"])]
-    return df[np.asarray(mask, dtype=bool)] if len(df) else df
-
-
-def _jsonable(obj: Any) -> Any:
-    """Plain JSON types; NaN/inf -> None; tuples -> lists; numpy scalars -> Python."""
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, (np.bool_, bool)):
-        return bool(obj)
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    return obj
-
-
-# --------------------------------------------------------------------------------------------
-# The claims
-# --------------------------------------------------------------------------------------------
-def _c1(sc_all: pd.DataFrame) -> Claim:
-    total = int(sc_all["collisions"].sum())
-    episodes = int(sc_all["episodes"].sum())
-    where = sorted((int(n), float(s)) for n, s, c in
-                   zip(sc_all["n_agents"], sc_all["separation_m"], sc_all["collisions"]) if c > 0)
-    rate = total / episodes if episodes else float("nan")
-    if total <= PAPER["C1"]["collisions"]:
-        verdict, why = REPRODUCED, f"{total} collision event(s) in {episodes:,} episodes"
-    elif rate <= RULES["collision_rate_partly"]:
-        verdict, why = PARTLY, (f"{total} collision events ({rate:.4f} per episode): rare, but "
-                                "more than the paper's one")
-    else:
-        verdict, why = NOT_REPRODUCED, f"{total} collision events ({rate:.3f} per episode)"
-    return Claim("C1", CLAIM_TEXT["C1"], PAPER["C1"],
-                 {"collisions": total, "episodes": episodes, "per_episode": rate,
-                  "scenarios_with_collisions": where},
-                 "1 collision, at (14, 350)",
-                 f"{total} collision event(s)" + (f" in {len(where)} scenario(s): "
-                                                  f"{_pairs_text(where[:8])}"
-                                                  + (" ..." if len(where) > 8 else "")
-                                                  if where else ""), verdict, why)
-
-
-def _c2(sc_all: pd.DataFrame) -> Claim:
-    landing = int(sc_all["n_emergency_landing"].sum() + sc_all["n_controlled_landing"].sum())
-    actions = int(sc_all[list(an.ACTION_COUNT_COLUMNS)].to_numpy().sum())
-    share = landing / actions if actions else float("nan")
-    if landing == 0:
-        verdict, why = REPRODUCED, f"no landing action in {actions:,} agent-steps"
-    elif share <= RULES["landing_share_partly"]:
-        verdict, why = PARTLY, f"{landing} landing actions ({share:.3%} of all actions)"
-    else:
-        verdict, why = NOT_REPRODUCED, f"{landing:,} landing actions ({share:.2%} of all actions)"
-    return Claim("C2", CLAIM_TEXT["C2"], PAPER["C2"],
-                 {"landing_actions": landing, "emergency": int(sc_all["n_emergency_landing"].sum()),
-                  "controlled": int(sc_all["n_controlled_landing"].sum()), "actions": actions,
-                  "share": share},
-                 "0 landing actions", f"{landing:,} landing actions ({_pct(share, 2)})",
-                 verdict, why)
-
-
-def _trend(sc: pd.DataFrame, column: str) -> tuple[float, float]:
-    rho_n = an.within_group_spearman(sc, column, along="n_agents", within="separation_m")
-    rho_s = an.within_group_spearman(sc, column, along="separation_m", within="n_agents")
-    return rho_n, rho_s
-
-
-def _c3(sc: pd.DataFrame) -> Claim:
-    rho_n, rho_s = _trend(sc, "los_events")
-    thr = RULES["trend_rho_min"]
-    ours = {"rho_n": rho_n, "rho_s": rho_s}
-    text = f"rho(N) = {_num(rho_n, 2)}, rho(s) = {_num(rho_s, 2)}"
-    if not (np.isfinite(rho_n) or np.isfinite(rho_s)):
-        return Claim("C3", CLAIM_TEXT["C3"], PAPER["C3"], ours, "rises with N and s", text,
-                     NOT_COMPARABLE, "LOS events do not vary over the grid")
-    up_n, up_s = bool(rho_n >= thr), bool(rho_s >= thr)
-    verdict = REPRODUCED if up_n and up_s else PARTLY if up_n or up_s else NOT_REPRODUCED
-    why = (f"rises with N: {'yes' if up_n else 'no'}, with s: {'yes' if up_s else 'no'} "
-           f"(mean within-group Spearman rho >= {thr})")
-    return Claim("C3", CLAIM_TEXT["C3"], PAPER["C3"], ours, "rises with N and s", text, verdict,
-                 why)
-
-
-def _c4(events: pd.DataFrame, pareto: Sequence[tuple[int, float]], edges: Sequence[int]
-        ) -> Claim:
-    labels = an.duration_bin_labels(edges)
-    idx = pd.DataFrame(pareto, columns=["n_agents", "separation_m"])
-    hist = an.duration_histogram(_in_pairs(events, pareto), edges=edges,
-                                 by=("n_agents", "separation_m"), index=idx)
-    with_events = hist[hist["total"] > 0]
-    largest = an.first_bin_largest(hist, labels)
-    share = float(largest.mean()) if len(with_events) else float("nan")
-    rows = hist.to_dict("records")
-    ours = {"share_one_second_largest": share, "configs": len(hist),
-            "configs_with_los": len(with_events), "histogram": rows}
-    text = (f"1 s bin largest in {int(largest.sum())} of {len(with_events)} Pareto "
-            f"configurations with LOS" if len(with_events) else "no LOS event")
-    if not len(with_events):
-        return Claim("C4", CLAIM_TEXT["C4"], PAPER["C4"], ours, "all Pareto configurations",
-                     text, NOT_COMPARABLE, "no LOS event in our Pareto configurations")
-    verdict = (REPRODUCED if share == 1.0 else PARTLY if share >= RULES["c4_partly_share"]
-               else NOT_REPRODUCED)
-    longest = {lab: int(with_events[lab].sum()) for lab in labels}
-    why = "events per bin over the Pareto runs: " + ", ".join(f"{k}: {v}"
-                                                              for k, v in longest.items())
-    return Claim("C4", CLAIM_TEXT["C4"], PAPER["C4"], ours, "all Pareto configurations", text,
-                 verdict, why)
-
-
-def _shares_claim(cid: str, shares: pd.DataFrame, state: str) -> Claim:
-    paper = PAPER[cid]
-    sub = shares[shares["state"] == state].set_index("action_class")
-    n = int(sub["count"].sum()) if len(sub) else 0
-    ours = {c: float(sub.loc[c, "share"]) if n else float("nan") for c in an.CLASS_NAMES}
-    ours_d: dict[str, Any] = dict(ours)
-    ours_d["agent_steps"] = n
-    paper_text = ", ".join(f"{c} {100 * paper[c]:.0f} %" for c in an.CLASS_NAMES if paper[c] > 0)
-    if n == 0:
-        return Claim(cid, CLAIM_TEXT[cid], paper, ours_d, paper_text, "no agent-steps",
-                     NOT_COMPARABLE, f"no {state} agent-steps in the recorded (Pareto) runs")
-    diff_pp = {c: 100 * (ours[c] - paper[c]) for c in an.CLASS_NAMES}
-    worst = max(abs(v) for v in diff_pp.values())
-    top_paper = max(paper, key=lambda c: paper[c])
-    top_ours = max(ours, key=lambda c: ours[c])
-    if worst <= RULES["share_tol_pp"]:
-        verdict = REPRODUCED
-    elif worst <= RULES["share_partly_pp"] or top_paper == top_ours:
-        verdict = PARTLY
-    else:
-        verdict = NOT_REPRODUCED
-    ours_d["max_abs_diff_pp"] = worst
-    ours_d["most_frequent"] = top_ours
-    why = (f"max |difference| {worst:.1f} pp; most frequent class: ours {top_ours}, paper "
-           f"{top_paper}; {n:,} {state} agent-steps")
-    ours_text = ", ".join(f"{c} {100 * ours[c]:.1f} %" for c in an.CLASS_NAMES)
-    return Claim(cid, CLAIM_TEXT[cid], paper, ours_d, paper_text, ours_text, verdict, why)
-
-
-def _c7(steps: pd.DataFrame) -> Claim:
-    if len(steps) == 0:
-        return Claim("C7", CLAIM_TEXT["C7"], PAPER["C7"], {}, "turn > vertical", "no step records",
-                     NOT_COMPARABLE, "no step records (steps table empty)")
-    rr = an.risk_reduction(steps).set_index("action_class")
-    turn, vert = rr.loc["turn"], rr.loc["vertical"]
-    ours = {"turn_mean": float(turn["mean_reduction"]), "turn_n": int(turn["n"]),
-            "vertical_mean": float(vert["mean_reduction"]), "vertical_n": int(vert["n"]),
-            "by_class": rr.reset_index().to_dict("records")}
-    text = (f"turn {_num(ours['turn_mean'], 4)} (n = {ours['turn_n']:,}), vertical "
-            f"{_num(ours['vertical_mean'], 4)} (n = {ours['vertical_n']:,})")
-    m = RULES["min_samples"]
-    if ours["turn_n"] < m or ours["vertical_n"] < m:
-        return Claim("C7", CLAIM_TEXT["C7"], PAPER["C7"], ours, "turn > vertical", text,
-                     NOT_COMPARABLE, f"fewer than {m} at-risk agent-steps with a turn or a "
-                     "vertical maneuver")
-    better = ours["turn_mean"] > ours["vertical_mean"]
-    return Claim("C7", CLAIM_TEXT["C7"], PAPER["C7"], ours, "turn > vertical", text,
-                 REPRODUCED if better else NOT_REPRODUCED,
-                 "mean risk - risk_next over agent-steps with observed risk > 0: turn "
-                 + ("exceeds" if better else "does not exceed") + " vertical")
-
-
-def _c8(ours_set: Sequence[tuple[int, float]]) -> Claim:
-    paper_set = {(int(n), float(s)) for n, s in PAPER["C8"]}
-    mine = {(int(n), float(s)) for n, s in ours_set}
-    inter, union = paper_set & mine, paper_set | mine
-    jac = len(inter) / len(union) if union else float("nan")
-    if mine == paper_set:
-        verdict = REPRODUCED
-    elif jac >= RULES["jaccard_partly"]:
-        verdict = PARTLY
-    else:
-        verdict = NOT_REPRODUCED
-    return Claim("C8", CLAIM_TEXT["C8"], PAPER["C8"],
-                 {"pareto_set": sorted(mine), "common": sorted(inter), "jaccard": jac},
-                 _pairs_text(sorted(paper_set)), _pairs_text(sorted(mine)), verdict,
-                 f"{len(inter)} in common, Jaccard overlap {jac:.2f}")
-
-
-def _c9(stab_pareto: pd.DataFrame, cv_threshold: float) -> Claim:
-    if len(stab_pareto) == 0:
-        return Claim("C9", CLAIM_TEXT["C9"], PAPER["C9"], {}, "3.436-6.512 %, all stable",
-                     "no Pareto configuration", NOT_COMPARABLE, "empty Pareto set")
-    cv = stab_pareto["cv_abs"].to_numpy(float)
-    stable = stab_pareto["stable"].to_numpy(bool)
-    share = float(stable.mean())
-    ours = {"cv_min": float(np.nanmin(cv)), "cv_max": float(np.nanmax(cv)),
-            "stable_share": share, "configs": len(stab_pareto)}
-    verdict = (REPRODUCED if share == 1.0 else PARTLY if share >= RULES["c9_partly_share"]
-               else NOT_REPRODUCED)
-    neg = int((stab_pareto["mean"] < 0).sum())
-    why = (f"{int(stable.sum())} of {len(stab_pareto)} Pareto configurations have |CV| < "
-           f"{cv_threshold:.0%}" + (f"; {neg} have a negative mean reward (|CV| = std/|mean|)"
-                                    if neg else ""))
-    return Claim("C9", CLAIM_TEXT["C9"], PAPER["C9"], ours, "3.436-6.512 %, all stable",
-                 f"|CV| {_pct(ours['cv_min'])} - {_pct(ours['cv_max'])}", verdict, why)
-
-
-def _c10(rewards: np.ndarray | None, cfg: Config) -> Claim:
-    tc = cfg.train
-    paper = PAPER["C10"]
-    ptext = "MA -20,000 -> positive; 2.76 % < 3 %"
-    if rewards is None:
-        return Claim("C10", CLAIM_TEXT["C10"], paper, {}, ptext, "no training log",
-                     NOT_COMPARABLE, "no training log was given to the report")
-    r = np.asarray(rewards, dtype=float)
-    if r.size < tc.convergence_window + tc.convergence_lag:
-        return Claim("C10", CLAIM_TEXT["C10"], paper, {"episodes": int(r.size)}, ptext,
-                     f"{r.size} episodes", NOT_COMPARABLE,
-                     f"the log has {r.size} episodes, fewer than window + lag = "
-                     f"{tc.convergence_window + tc.convergence_lag}")
-    res = an.convergence_check(r, tc.convergence_window, tc.convergence_lag,
-                               tc.convergence_tol)
-    ours = res.to_dict()
-    ours["episodes"] = int(r.size)
-    rises = bool(res.ma_end > 0 and res.ma_end > res.ma_first)
-    verdict = (REPRODUCED if res.converged and rises else PARTLY if res.converged or rises
-               else NOT_REPRODUCED)
-    why = (f"converged: {'yes' if res.converged else 'no'} (relative change "
-           f"{res.rel_change:.2%} between episodes {res.episode_before:,} and "
-           f"{res.episode_end:,}); final moving average positive and above the first: "
-           f"{'yes' if rises else 'no'}")
-    if r.size != paper["episodes"]:
-        why += f"; the log has {r.size:,} episodes, the paper {paper['episodes']:,}"
-    text = (f"MA {_num(res.ma_first, 1)} -> {_num(res.ma_end, 1)}; change "
-            f"{_pct(res.rel_change, 2)}")
-    return Claim("C10", CLAIM_TEXT["C10"], paper, ours, ptext, text, verdict, why)
-
-
-def _c11(stab_all: pd.DataFrame, bound_per_agent_step: float, horizon: int,
-         paper_means: dict[tuple[int, float], float]) -> Claim:
-    rows = []
-    for (n, s), pm in sorted(paper_means.items()):
-        bound = bound_per_agent_step * n * horizon
-        hit = stab_all[(stab_all["n_agents"] == n) & np.isclose(stab_all["separation_m"], s)]
-        ours_mean = float(hit["mean"].iloc[0]) if len(hit) else float("nan")
-        rows.append({"n_agents": n, "separation_m": s, "paper_mean": pm, "bound": bound,
-                     "paper_exceeds_bound": bool(pm > bound), "ours_mean": ours_mean})
-    exceed = [r for r in rows if r["paper_exceeds_bound"]]
-    ours_vals = [r["ours_mean"] for r in rows if np.isfinite(r["ours_mean"])]
-    ours = {"configs": rows, "ours_min": min(ours_vals) if ours_vals else float("nan"),
-            "ours_max": max(ours_vals) if ours_vals else float("nan")}
-    ptext = (f"{min(paper_means.values()):,.0f}-{max(paper_means.values()):,.0f}")
-    otext = f"{_num(ours['ours_min'], 0)} - {_num(ours['ours_max'], 0)} (same configurations)"
-    if exceed:
-        return Claim("C11", CLAIM_TEXT["C11"], paper_means, ours, ptext, otext, NOT_COMPARABLE,
-                     f"the paper's mean exceeds the reward bound {bound_per_agent_step:g} x N x "
-                     f"T of X3 in {len(exceed)} of {len(rows)} configurations, so its reward "
-                     "cannot be the stated one")
-    ok = [abs(r["ours_mean"] - r["paper_mean"]) <= RULES["reward_rel_tol"] * abs(r["paper_mean"])
-          for r in rows if np.isfinite(r["ours_mean"])]
-    if not ok:
-        return Claim("C11", CLAIM_TEXT["C11"], paper_means, ours, ptext, otext, NOT_COMPARABLE,
-                     "the paper's configurations are not in our grid")
-    share = float(np.mean(ok))
-    verdict = (REPRODUCED if share == 1.0 else PARTLY if share >= RULES["c11_partly_share"]
-               else NOT_REPRODUCED)
-    return Claim("C11", CLAIM_TEXT["C11"], paper_means, ours, ptext, otext, verdict,
-                 f"{sum(ok)} of {len(ok)} means within {RULES['reward_rel_tol']:.0%} of the "
-                 "paper's")
-
-
-def _c12(sc: pd.DataFrame) -> Claim:
-    # "Corridor-boundary violations": out-of-corridor events plus invalid exits, which SPEC §11
-    # counts with them (an invalid exit leaves the corridor other than through the exit face).
-    sc = sc.assign(boundary_events=sc["out_of_corridor_events"] + sc["invalid_exits"])
-    rho_n, rho_s = _trend(sc, "boundary_events")
-    allr = _all_rows(sc)
-    ours = {"rho_n": rho_n, "rho_s": rho_s,
-            "out_of_corridor_events": int(allr["out_of_corridor_events"].sum()),
-            "invalid_exits": int(allr["invalid_exits"].sum())}
-    text = f"rho(N) = {_num(rho_n, 2)}, rho(s) = {_num(rho_s, 2)}"
-    if not (np.isfinite(rho_n) or np.isfinite(rho_s)):
-        return Claim("C12", CLAIM_TEXT["C12"], PAPER["C12"], ours, "N more than s", text,
-                     NOT_COMPARABLE, "out-of-corridor events and invalid exits do not vary over "
-                     "the grid")
-    # no variation along one axis (NaN) counts as no trend along it
-    rn = rho_n if np.isfinite(rho_n) else 0.0
-    rs = rho_s if np.isfinite(rho_s) else 0.0
-    stronger = rn > rs
-    if stronger and rn >= RULES["trend_rho_min"]:
-        verdict = REPRODUCED
-    elif stronger:
-        verdict = PARTLY
-    else:
-        verdict = NOT_REPRODUCED
-    why = (f"N trend {'stronger' if stronger else 'not stronger'} than the s trend; "
-           f"rises with N: {'yes' if rn >= RULES['trend_rho_min'] else 'no'}")
-    return Claim("C12", CLAIM_TEXT["C12"], PAPER["C12"], ours, "N more than s", text, verdict,
-                 why)
-
-
-# --------------------------------------------------------------------------------------------
-# Tables
-# --------------------------------------------------------------------------------------------
-def _t5(stab_all: pd.DataFrame, cv_threshold: float) -> list[dict[str, Any]]:
-    rows = []
-    for (n, s), (pm, ps, pcv, pst) in sorted(PAPER_T5.items()):
-        hit = stab_all[(stab_all["n_agents"] == n) & np.isclose(stab_all["separation_m"], s)]
-        r = hit.iloc[0] if len(hit) else None
-        rows.append({
-            "n_agents": n, "separation_m": s, "paper_mean": pm, "paper_std": ps,
-            "paper_cv": pcv / 100.0, "paper_stable": pst,
-            "ours_mean": float(r["mean"]) if r is not None else float("nan"),
-            "ours_std": float(r["std"]) if r is not None else float("nan"),
-            "ours_cv": float(r["cv_abs"]) if r is not None else float("nan"),
-            "ours_stable": bool(r["stable"]) if r is not None else None,
-        })
-    return rows
-
-
-#: The columns of the policy rows of the report (:func:`policy_table`'s default).
-POLICY_COLUMNS: tuple[str, ...] = (
-    *an.RUN_KEYS, "episodes", "los_events_per_episode", "los_agent_step_share", "collisions",
-    "collisions_per_episode", "collisions_per_1000_fh", "severity_mean", "zero_los_share",
-    "out_of_corridor_per_episode", "valid_exit_share", "landing_share", "reward_mean",
-    "flight_hours")
-
-
-def policy_table(runs: Sequence[Any], dt: float,
-                 columns: Sequence[str] | None = POLICY_COLUMNS) -> pd.DataFrame:
-    """One row per evaluated grid (policy, surveillance) of ``runs``, over the whole grid.
-
-    ``runs`` are evaluation results (anything with ``scenarios``, ``episodes`` and ``events``
-    tables); rows keep the order in which the runs were given. Totals of the ``type == "all"``
-    scenario rows, :func:`aamrepro.study.analysis.literature_metrics`, the mean episode reward and
-    rates derived from them; ``columns`` selects (and orders) the columns, ``None`` keeps all.
+    ``dqn`` / ``dqn_ideal``: training seed -> evaluation tables (an
+    :class:`aamrepro.study.tables.EvalResult` or anything with its four tables) of the trained
+    DQNs under the ``paper`` / ``ideal`` surveillance preset; ``training``: seed -> per-episode
+    total training reward (claim C10; None or absent: not comparable); ``baselines``: name ->
+    tables (maintain, random, geometric), in report order.
     """
-    runs = list(runs)
-    sc = pd.concat([r.scenarios for r in runs], ignore_index=True)
-    ep = pd.concat([r.episodes for r in runs], ignore_index=True)
-    ev = pd.concat([r.events for r in runs], ignore_index=True)
-    keys = list(an.RUN_KEYS)
-    lit = an.literature_metrics(sc, ep, ev, dt=dt, by=an.RUN_KEYS)
-    allr = _all_rows(sc)
-    cols = ["episodes", "los_events", "los_agent_steps", "collisions", "out_of_corridor_events",
-            "valid_exits", *an.ACTION_COUNT_COLUMNS]
-    tot = allr.groupby(keys)[cols].sum().reset_index()
-    # every agent-step that acted chose exactly one action: a column, so that it stays aligned
-    # with its keys through the merges below
-    tot["agent_steps"] = tot[list(an.ACTION_COUNT_COLUMNS)].sum(axis=1)
-    n_aircraft = (allr["n_agents"] * allr["episodes"]).groupby(
-        [allr[k] for k in keys]).sum().rename("aircraft").reset_index()
-    tot = tot.merge(n_aircraft, on=keys)
-    rew = ep.groupby(keys)["reward"].mean().rename("reward_mean").reset_index()
-    out = tot.merge(lit.drop(columns=["collisions", "los_events"]), on=keys).merge(rew, on=keys)
-    out["los_events_per_episode"] = out["los_events"] / out["episodes"]
-    out["collisions_per_episode"] = out["collisions"] / out["episodes"]
-    out["los_agent_step_share"] = out["los_agent_steps"] / out["agent_steps"]
-    out["out_of_corridor_per_episode"] = out["out_of_corridor_events"] / out["episodes"]
-    out["valid_exit_share"] = out["valid_exits"] / out["aircraft"]
-    out["landing_share"] = ((out["n_emergency_landing"] + out["n_controlled_landing"])
-                            / out["agent_steps"])
-    # keep the order in which the runs were given (the main run first)
-    order = {k: i for i, k in enumerate(dict.fromkeys(
-        (str(p), str(v)) for r in runs for p, v in
-        r.scenarios[keys].drop_duplicates().itertuples(index=False)))}
-    out = out.assign(_order=[order.get((str(p), str(v)), len(order))
-                             for p, v in zip(out["policy"], out["surveillance"])])
-    out = out.sort_values("_order", kind="stable").drop(columns="_order").reset_index(drop=True)
-    return out if columns is None else out[list(columns)]
-
-
-def _policy_table(runs: Sequence[Any], dt: float) -> list[dict[str, Any]]:
-    """:func:`policy_table` as records (the report's ``policies`` rows)."""
-    return policy_table(runs, dt).to_dict("records")
-
-
-def _degradation(policies: list[dict[str, Any]], policy: str) -> dict[str, Any] | None:
-    by = {(r["policy"], r["surveillance"]): r for r in policies}
-    paper, ideal = by.get((policy, "paper")), by.get((policy, "ideal"))
-    if paper is None or ideal is None:
-        return None
-    out: dict[str, Any] = {"policy": policy}
-    for k in ("los_events_per_episode", "collisions_per_episode", "los_agent_step_share",
-              "severity_mean", "zero_los_share", "reward_mean", "out_of_corridor_per_episode"):
-        a, b = float(paper[k]), float(ideal[k])
-        out[k] = {"paper": a, "ideal": b, "cost": a - b,
-                  "relative": (a - b) / abs(b) if b not in (0.0,) and np.isfinite(b)
-                  else float("nan")}
-    return out
-
-
-def _reward_bound(cfg: Config, primary: Any) -> dict[str, Any]:
-    from aamrepro.sim.reward import max_step_reward
-
-    bound = float(max_step_reward(cfg.env.reward))
-    t = cfg.env.horizon
-    ep = primary.episodes
-    per_agent_step = ep["reward"] / (ep["n_agents"] * t)
-    steps = primary.steps
-    return {
-        "per_agent_step_bound": bound,
-        "horizon": t,
-        "episode_bound_4_agents": bound * 4 * t,
-        "paper_mean_4_agents": PAPER_T5[(4, 175.0)][0],
-        "ours_max_episode_reward_per_agent_step": float(per_agent_step.max())
-        if len(ep) else float("nan"),
-        "ours_max_step_reward": float(steps["reward"].max()) if len(steps) else float("nan"),
-        "ours_mean_episode_reward": float(ep["reward"].mean()) if len(ep) else float("nan"),
-        "ours_min_episode_reward": float(ep["reward"].min()) if len(ep) else float("nan"),
-    }
-
-
-# --------------------------------------------------------------------------------------------
-# Build, render, write
-# --------------------------------------------------------------------------------------------
-@dataclass
-class Ablation:
-    """One ablation run for the report: its evaluation tables (an
-    :class:`aamrepro.study.evaluate.EvalResult`), its config, its training rewards (claim C10)."""
 
     name: str
-    tables: Any
-    cfg: Config | None = None
-    training_rewards: np.ndarray | Sequence[float] | None = None
-    title: str | None = None
+    title: str
+    cfg: Config
+    dqn: dict[int, Any]
+    dqn_ideal: dict[int, Any] = field(default_factory=dict)
+    training: dict[int, Any] = field(default_factory=dict)
+    baselines: dict[str, Any] = field(default_factory=dict)
+    world: str | None = None
+    overrides: dict[str, Any] = field(default_factory=dict)
 
 
-#: Section titles of the known ablations ("Ablation: <title>"); others use their name.
-ABLATION_TITLES: dict[str, str] = {"no_landing": "landing actions not allowed"}
+#: The baselines of every study, in report order (folders ``data/<study>/eval/<name>/``).
+BASELINES: tuple[str, ...] = ("maintain", "random", "geometric")
+#: Columns of the ``scenarios`` table that count LOS events on the observers' noisy distance
+#: estimates (SPEC §18), looked for in this order; the section is left out without one.
+OBSERVED_LOS_COLUMNS: tuple[str, ...] = ("los_events_observed", "observed_los_events",
+                                         "los_events_obs")
+#: The metrics of the DQN-vs-baselines table (keys of policy_table rows): (key, label,
+#: digits, percent?, lower is better?).
+COMPARE_METRICS: tuple[tuple[str, str, int, bool, bool], ...] = (
+    ("los_events_per_episode", "LOS events / episode", 2, False, True),
+    ("collisions", "collision events (grid)", 1, False, True),
+    ("landing_share", "landing share", 2, True, True),
+    ("los_agent_step_share", "LOS agent-step share", 1, True, True),
+    ("collisions_per_episode", "collisions / episode", 4, False, True),
+    ("valid_exit_share", "valid exits", 1, True, False),
+    ("reward_mean", "mean episode reward", 1, False, False),
+)
+#: The metrics of the degraded-surveillance cost (paper preset minus ideal).
+DEGRADATION_METRICS: tuple[tuple[str, int, bool], ...] = (
+    ("los_events_per_episode", 3, False), ("collisions_per_episode", 4, False),
+    ("los_agent_step_share", 2, True), ("severity_mean", 3, False),
+    ("zero_los_share", 1, True), ("out_of_corridor_per_episode", 3, False),
+    ("reward_mean", 1, False))
 
-#: The metrics of the primary-vs-ablation comparison (keys of :func:`_policy_table` rows):
-#: (key, label, digits, percent?).
-COMPARE_METRICS: list[tuple[str, str, int, bool]] = [
-    ("landing_share", "landing share of all actions", 2, True),
-    ("los_events_per_episode", "LOS events per episode", 2, False),
-    ("collisions_per_episode", "collision events per episode", 4, False),
-    ("los_agent_step_share", "LOS agent-step share", 1, True),
-    ("out_of_corridor_per_episode", "out-of-corridor events per episode", 2, False),
-    ("valid_exit_share", "valid exits (share of aircraft)", 1, True),
-    ("reward_mean", "mean episode reward", 1, False),
-]
+
+# --------------------------------------------------------------------------------------------
+# Building the dict
+# --------------------------------------------------------------------------------------------
+def _policy_row(tables: Any, dt: float) -> dict[str, Any]:
+    return an.policy_table([tables], dt).to_dict("records")[0]
 
 
-def _evaluate_claims(tables: Any, cfg: Config, rewards: np.ndarray | None,
-                     paper_means: dict[tuple[int, float], float] | None) -> dict[str, Any]:
-    """Claims C1-C12 of one run and what they are computed from."""
-    ac = cfg.analysis
-    sc = tables.scenarios
-    sc_all = _all_rows(sc)
-    scores = an.pareto_scores(sc, ac.collision_weight)
-    ours_pareto = an.pareto_set(scores)
-    stab_all = an.stability_table(tables.episodes, by=("n_agents", "separation_m"),
-                                  cv_threshold=ac.cv_threshold)
-    stab_pareto = _in_pairs(stab_all, ours_pareto)
-    steps = _in_pairs(tables.steps, ours_pareto)
-    shares = an.action_shares(steps) if len(steps) else pd.DataFrame(
-        {"state": [], "action_class": [], "count": [], "share": []})
-    reward_bound = _reward_bound(cfg, tables)
-    claims = [
-        _c1(sc_all), _c2(sc_all), _c3(sc), _c4(tables.events, ours_pareto, ac.duration_bins),
-        _shares_claim("C5", shares, "SAFE"), _shares_claim("C6", shares, "LOS"), _c7(steps),
-        _c8(ours_pareto), _c9(stab_pareto, ac.cv_threshold), _c10(rewards, cfg),
-        _c11(stab_all, reward_bound["per_agent_step_bound"], cfg.env.horizon,
-             paper_means if paper_means is not None else PAPER["C11"]),
-        _c12(sc),
-    ]
-    counts: dict[str, int] = {}
-    for c in claims:
-        counts[c.verdict] = counts.get(c.verdict, 0) + 1
-    meta = tables.meta if isinstance(getattr(tables, "meta", None), dict) else {}
-    run = {"policy": str(sc["policy"].iloc[0]) if len(sc) else "?",
-           "surveillance": str(sc["surveillance"].iloc[0]) if len(sc) else "?",
-           "scenarios": int(len(sc_all)), "episodes": int(sc_all["episodes"].sum()),
-           "episodes_per_scenario": int(sc_all["episodes"].max()) if len(sc_all) else 0,
-           "horizon": cfg.env.horizon, "seed": meta.get("evaluate", {}).get("seed"),
-           "cv_threshold": ac.cv_threshold,
-           "pareto_set": ours_pareto,
-           "training_episodes": None if rewards is None else int(rewards.size)}
-    return {"claims": claims, "counts": counts, "run": run, "steps": steps,
-            "stab_all": stab_all, "stab_pareto": stab_pareto, "reward_bound": reward_bound}
+def _flat(d: Mapping[str, Any], pre: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, Mapping):
+            out.update(_flat(v, f"{pre}{k}."))
+        else:
+            out[pre + str(k)] = v
+    return out
 
 
 def _config_changes(base: Config, other: Config) -> list[dict[str, Any]]:
     """The config fields (dotted names) whose value differs between ``base`` and ``other``."""
-    def flat(d: dict[str, Any], pre: str = "") -> dict[str, Any]:
-        out: dict[str, Any] = {}
-        for k, v in d.items():
-            if isinstance(v, dict):
-                out.update(flat(v, f"{pre}{k}."))
-            else:
-                out[pre + k] = v
-        return out
-
-    a, b = flat(_jsonable(base.to_dict())), flat(_jsonable(other.to_dict()))
-    return [{"field": k, "primary": a.get(k), "ablation": b.get(k)}
+    a, b = _flat(_jsonable(base.to_dict())), _flat(_jsonable(other.to_dict()))
+    return [{"field": k, "reference": a.get(k), "study": b.get(k)}
             for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
 
 
-def _label_run(tables: Any, policy: str) -> Any:
-    """``tables`` with its ``policy`` column set to ``policy`` (for the comparison table)."""
-    from types import SimpleNamespace
-
-    def relabel(df: pd.DataFrame) -> pd.DataFrame:
-        return df.assign(policy=policy) if "policy" in df.columns else df
-
-    return SimpleNamespace(scenarios=relabel(tables.scenarios),
-                           episodes=relabel(tables.episodes), events=relabel(tables.events),
-                           steps=relabel(tables.steps), meta=getattr(tables, "meta", {}))
-
-
-def _compare_text(name: str, primary: dict[str, Any], ablation: dict[str, Any],
-                  primary_claims: Sequence[Claim], ablation_claims: Sequence[Claim]) -> str:
-    """The one-paragraph summary of the primary-vs-ablation difference (all computed)."""
-    def fmt(key: str, digits: int, pct: bool) -> tuple[str, str]:
-        a, b = primary.get(key), ablation.get(key)
-        f = (lambda x: _pct(x, digits)) if pct else (lambda x: _num(x, digits))
-        return f(a), f(b)
-
-    parts = []
-    for key, label, digits, pct in COMPARE_METRICS:
-        a, b = fmt(key, digits, pct)
-        parts.append(f"{label} from {a} to {b}")
-    changed = [(p, q) for p, q in zip(primary_claims, ablation_claims) if p.verdict != q.verdict]
-    text = (f"Against the primary run, the ablation `{name}` changes the "
-            + ", ".join(parts[:-1]) + f", and the {parts[-1]} (whole grid). ")
-    if changed:
-        text += ("Verdicts that differ: " + "; ".join(
-            f"{p.id} {p.verdict} -> {q.verdict}" for p, q in changed)
-            + f"; the other {len(primary_claims) - len(changed)} claims keep their verdict.")
-    else:
-        text += "Every claim keeps its verdict."
-    return text
+def _cell(item: Mapping[str, Any]) -> str:
+    """The verdict-matrix cell of one claim in one study."""
+    n, counts = int(item["n"]), item["counts"]
+    if n == 0:
+        return "n/a"
+    if n == 1:
+        return str(next(iter(item["verdicts"].values())))
+    if counts.get(NOT_COMPARABLE, 0) == n:
+        return NOT_COMPARABLE
+    extra = [f"{counts[v]} {short}" for v, short in ((PARTLY, "partly"),
+                                                     (NOT_COMPARABLE, "n/c")) if counts.get(v)]
+    return f"{item['k']}/{n}" + (f" ({', '.join(extra)})" if extra else "")
 
 
-def build_report(primary: Any, cfg: Config | None = None, *, others: Sequence[Any] = (),
-                 training_rewards: np.ndarray | Sequence[float] | None = None,
-                 deviations_md: str | None = None,
-                 paper_means: dict[tuple[int, float], float] | None = None,
-                 ablations: Sequence[Ablation] = ()) -> dict[str, Any]:
-    """The report as a JSON-able dict (see the module docstring).
+def _observed_column(tables: Any) -> str | None:
+    cols = set(tables.scenarios.columns)
+    return next((c for c in OBSERVED_LOS_COLUMNS if c in cols), None)
 
-    ``primary`` is the :class:`aamrepro.study.evaluate.EvalResult` of the main run (the claims are
-    about it: the trained DQNs under ``paper`` surveillance, SPEC's defaults); ``others`` are
-    further runs (baselines, the DQNs under ``ideal``) for the comparison table;
-    ``training_rewards`` the per-episode total training reward (claim C10); ``paper_means``
-    overrides the paper's T5 means for claim C11 (tests). Each of ``ablations`` gets the same
-    claims C1-C12 computed from its own tables (with its own config), its T5 beside the
-    paper's, and a computed comparison with the primary run (key ``ablations``).
-    """
-    cfg = cfg if cfg is not None else Config()
-    ac = cfg.analysis
-    rewards = None if training_rewards is None else np.asarray(training_rewards, dtype=float)
-    main = _evaluate_claims(primary, cfg, rewards, paper_means)
-    claims, counts, steps = main["claims"], main["counts"], main["steps"]
-    stab_all, stab_pareto = main["stab_all"], main["stab_pareto"]
-    pol_name = main["run"]["policy"]
-    runs = [primary, *others]
-    policies = _policy_table(runs, cfg.env.dynamics.dt_s)
-    action_use = None
-    if len(steps):
-        from aamrepro.sim.actions import ACTION_NAMES, PAPER_NUMBER
 
-        st = steps.assign(state=np.where(steps["los"].to_numpy(bool), "LOS", "SAFE"))
-        cnt = st.groupby(["action", "state"]).size().unstack(fill_value=0)
-        action_use = [{"index": a, "paper_number": int(PAPER_NUMBER[a]),
-                       "name": ACTION_NAMES[a],
-                       "SAFE": int(cnt.loc[a, "SAFE"]) if a in cnt.index and "SAFE" in cnt
-                       else 0,
-                       "LOS": int(cnt.loc[a, "LOS"]) if a in cnt.index and "LOS" in cnt
-                       else 0} for a in range(len(ACTION_NAMES))]
-    caveats = []
-    c2 = next(c for c in claims if c.id == "C2")
-    if np.isfinite(c2.ours["share"]) and c2.ours["share"] > RULES["landing_caveat_share"]:
-        caveats.append(
-            f"{c2.ours['share']:.1%} of the main run's actions are landings, which end flights "
-            "early: few collisions, short LOS events and low out-of-corridor counts then say "
-            "little about conflict resolution (C1, C4, C12 must be read with C2)."
-            + (" The ablation `no_landing` below shows the result with the landing actions "
-               "not allowed." if any(a.name == "no_landing" for a in ablations) else ""))
+def _observed_row(tables: Any, column: str) -> dict[str, Any]:
+    sc = tables.scenarios
+    allr = sc[sc["type"] == "all"] if "type" in sc.columns else sc
+    episodes = float(allr["episodes"].sum())
+    true, obs = float(allr["los_events"].sum()), float(allr[column].sum())
+    return {"true_per_episode": true / episodes if episodes else math.nan,
+            "observed_per_episode": obs / episodes if episodes else math.nan,
+            "observed_over_true": obs / true if true else math.nan}
 
-    primary_row = policies[0]  # the primary run's row (runs keep their order)
-    abl_out: dict[str, Any] = {}
-    for ab in ablations:
-        acfg = ab.cfg if ab.cfg is not None else cfg
-        arew = None if ab.training_rewards is None else np.asarray(ab.training_rewards, float)
-        res = _evaluate_claims(ab.tables, acfg, arew, paper_means)
-        row = _policy_table([ab.tables], acfg.env.dynamics.dt_s)[0]
-        # the ablation's row in the comparison table, under a name of its own
-        key = (res["run"]["policy"], res["run"]["surveillance"])
-        if key in {(p["policy"], p["surveillance"]) for p in policies}:
-            label = f"{res['run']['policy']}_{ab.name}"
-            policies += _policy_table([_label_run(ab.tables, label)], acfg.env.dynamics.dt_s)
-        else:
-            policies.append(row)
-        comparison = {k: {"primary": primary_row.get(k), "ablation": row.get(k),
-                          "difference": (float(row[k]) - float(primary_row[k]))
-                          if row.get(k) is not None and primary_row.get(k) is not None
-                          else None}
-                      for k, *_ in COMPARE_METRICS}
-        abl_out[ab.name] = {
-            "name": ab.name,
-            "title": ab.title or ABLATION_TITLES.get(ab.name, ab.name),
-            "config_changes": _config_changes(cfg, acfg),
-            "run": res["run"],
-            "verdict_counts": res["counts"],
-            "claims": [c.to_dict() for c in res["claims"]],
-            "t5_paper_configs": _t5(res["stab_all"], acfg.analysis.cv_threshold),
-            "t5_our_pareto": res["stab_pareto"].to_dict("records"),
-            "comparison": comparison,
-            "changed_verdicts": [{"id": p.id, "primary": p.verdict, "ablation": q.verdict}
-                                 for p, q in zip(claims, res["claims"])
-                                 if p.verdict != q.verdict],
-            "summary": _compare_text(ab.name, primary_row, row, claims, res["claims"]),
-        }
+
+def _over(per_seed: Mapping[int, float], confidence: float) -> dict[str, Any]:
+    return {"per_seed": dict(per_seed), **ci_summary(list(per_seed.values()), confidence)}
+
+
+def _study_section(sd: StudyData, ref: StudyData, paper_means: Any, confidence: float
+                   ) -> dict[str, Any]:
+    cfg = sd.cfg
+    dt = cfg.env.dynamics.dt_s
+    seeds = sorted(sd.dqn)
+    res = {s: evaluate_claims(sd.dqn[s], cfg, sd.training.get(s), paper_means) for s in seeds}
+    over = claims_over_seeds({s: res[s]["claims"] for s in seeds}, confidence)
+    counts = {v: sum(1 for o in over if o["verdict"] == v) for v in VERDICTS}
+    dqn_rows = {s: _policy_row(sd.dqn[s], dt) for s in seeds}
+    base_rows = {b: _policy_row(t, dt) for b, t in sd.baselines.items()}
+
+    comparison = []
+    for key, label, digits, pct, lower in COMPARE_METRICS:
+        dqn = _over({s: float(r[key]) for s, r in dqn_rows.items()}, confidence)
+        base = {b: float(r[key]) for b, r in base_rows.items()}
+        worse = sorted(b for b, v in base.items() if np.isfinite(v) and np.isfinite(dqn["mean"])
+                       and (dqn["mean"] > v if lower else dqn["mean"] < v))
+        comparison.append({"key": key, "label": label, "digits": digits, "percent": pct,
+                           "lower_is_better": lower, "dqn": dqn, "baselines": base,
+                           "dqn_worse_than": worse})
+
+    degradation = None
+    ideal_seeds = [s for s in seeds if s in sd.dqn_ideal]
+    if ideal_seeds:
+        ideal_rows = {s: _policy_row(sd.dqn_ideal[s], dt) for s in ideal_seeds}
+        degradation = []
+        for key, digits, pct in DEGRADATION_METRICS:
+            paper = {s: float(dqn_rows[s][key]) for s in ideal_seeds}
+            ideal = {s: float(ideal_rows[s][key]) for s in ideal_seeds}
+            degradation.append({"key": key, "digits": digits, "percent": pct,
+                                "paper": _over(paper, confidence),
+                                "ideal": _over(ideal, confidence),
+                                "cost": _over({s: paper[s] - ideal[s] for s in ideal_seeds},
+                                              confidence)})
+
+    observed = None
+    col = next((c for c in (_observed_column(sd.dqn[s]) for s in seeds) if c), None)
+    if col is not None:
+        rows = [{"policy": "dqn", "seed": s, **_observed_row(sd.dqn[s], col)} for s in seeds
+                if col in sd.dqn[s].scenarios.columns]
+        rows += [{"policy": b, "seed": None, **_observed_row(t, col)}
+                 for b, t in sd.baselines.items() if col in t.scenarios.columns]
+        observed = {"column": col, "rows": rows}
+
+    shares = []
+    for cid, state in (("C5", "SAFE"), ("C6", "LOS")):
+        for cls in an.CLASS_NAMES:
+            per = {s: next(c for c in res[s]["claims"] if c.id == cid).ours.get(cls, math.nan)
+                   for s in seeds}
+            shares.append({"state": state, "action_class": cls,
+                           "paper": PAPER[cid][cls], **_over(per, confidence)})
+
+    t5_seed = {s: t5_rows(res[s]["stab_all"], cfg.analysis.cv_threshold) for s in seeds}
+    t5 = []
+    for i, ((n, sep), (pm, ps, pcv, pst)) in enumerate(sorted(PAPER_T5.items())):
+        rows = {s: t5_seed[s][i] for s in seeds}
+        t5.append({"n_agents": n, "separation_m": sep, "paper_mean": pm, "paper_std": ps,
+                   "paper_cv": pcv / 100.0, "paper_stable": pst,
+                   "mean": _over({s: r["ours_mean"] for s, r in rows.items()}, confidence),
+                   "cv": _over({s: r["ours_cv"] for s, r in rows.items()}, confidence),
+                   "stable_seeds": sum(1 for r in rows.values() if r["ours_stable"]),
+                   "seeds": len(rows)})
+
+    first = res[seeds[0]]["run"] if seeds else {}
+    landing = ci_summary([r["landing_share"] for r in dqn_rows.values()], confidence)["mean"]
+    caveat = None
+    if np.isfinite(landing) and landing > RULES["landing_caveat_share"]:
+        caveat = (f"{landing:.1%} of the DQN's actions are landings (mean over seeds), which "
+                  "end flights early: few collisions, short LOS events and low "
+                  "out-of-corridor counts then say little about conflict resolution (C1, C4, "
+                  "C12 must be read with C2).")
+    return {
+        "name": sd.name, "title": sd.title, "world": sd.world, "overrides": sd.overrides,
+        "seeds": seeds, "config_changes": _config_changes(ref.cfg, cfg),
+        "run": {k: first.get(k) for k in ("policy", "surveillance", "scenarios", "episodes",
+                                          "episodes_per_scenario", "horizon", "seed",
+                                          "cv_threshold")},
+        "pareto_sets": {s: res[s]["run"]["pareto_set"] for s in seeds},
+        "training_episodes": {s: res[s]["run"]["training_episodes"] for s in seeds},
+        "verdict_counts": counts,
+        "claims_over_seeds": over,
+        "claims_per_seed": {s: [c.to_dict() for c in res[s]["claims"]] for s in seeds},
+        "dqn_rows": dqn_rows, "baseline_rows": base_rows, "comparison": comparison,
+        "degradation": degradation, "observed_los": observed, "action_shares": shares,
+        "t5": t5, "reward_bound": {s: res[s]["reward_bound"] for s in seeds},
+        "caveat": caveat,
+    }
+
+
+def _depends(sections: Mapping[str, dict[str, Any]], reference: str) -> dict[str, Any]:
+    """Which claims change verdict between studies (issue 13 item 4 "what depends on what")."""
+    verdict = {name: {o["id"]: o["verdict"] for o in sec["claims_over_seeds"]}
+               for name, sec in sections.items()}
+    ref = verdict[reference]
+    flips = [{"id": cid, "reference": ref[cid], "study": name, "verdict": v[cid]}
+             for cid in CLAIM_IDS for name, v in verdict.items()
+             if name != reference and v[cid] != ref[cid]]
+    robust = [cid for cid in CLAIM_IDS if len({v[cid] for v in verdict.values()}) == 1]
+    seed_dependent = [{"study": name, "id": o["id"], "counts": o["counts"], "n": o["n"]}
+                      for name, sec in sections.items() for o in sec["claims_over_seeds"]
+                      if len(o["counts"]) > 1]
+    return {"reference": reference, "verdicts": verdict, "flips": flips, "robust": robust,
+            "seed_dependent": seed_dependent}
+
+
+def build_study_report(studies: Mapping[str, StudyData], *, reference: str | None = None,
+                       deviations_md: str | None = None,
+                       paper_means: dict[tuple[int, float], float] | None = None,
+                       confidence: float = 0.95) -> dict[str, Any]:
+    """The report over ``studies`` (name -> :class:`StudyData`, in report order) as a JSON-able
+    dict (see the module docstring). ``reference`` is the study the others are compared with
+    (default ``primary`` if present, else the first); ``paper_means`` overrides the paper's T5
+    means for C11 (tests)."""
+    if not studies:
+        raise ValueError("build_study_report needs at least one study")
+    for name, sd in studies.items():
+        if not sd.dqn:
+            raise ValueError(f"study {name!r} has no DQN evaluation tables")
+    reference = reference or ("primary" if "primary" in studies else next(iter(studies)))
+    if reference not in studies:
+        raise ValueError(f"reference study {reference!r} is not among {list(studies)}")
+    ref = studies[reference]
+    sections = {name: _study_section(sd, ref, paper_means, confidence)
+                for name, sd in studies.items()}
+    matrix = [{"id": cid, "claim": CLAIM_TEXT[cid],
+               "cells": {name: _cell(next(o for o in sec["claims_over_seeds"]
+                                          if o["id"] == cid))
+                         for name, sec in sections.items()}} for cid in CLAIM_IDS]
+    rb = sections[reference]["reward_bound"]
+    first = rb[min(rb)]
+
+    def over_seeds(key: str, how: Any) -> float:
+        vals = [v[key] for v in rb.values() if v[key] is not None and np.isfinite(v[key])]
+        return float(how(vals)) if vals else math.nan
 
     report = {
         "title": "Replication report",
-        "caveats": caveats,
-        "run": main["run"],
-        "verdict_counts": counts,
-        "claims": [c.to_dict() for c in claims],
-        "t5_paper_configs": _t5(stab_all, ac.cv_threshold),
-        "t5_our_pareto": stab_pareto.to_dict("records"),
-        "policies": policies,
-        "degradation": _degradation(policies, pol_name),
-        "reward_bound": main["reward_bound"],
-        "action_use": action_use,
-        "ablations": abl_out,
+        "reference": reference,
+        "studies": list(studies),
+        "verdict_counts": sections[reference]["verdict_counts"],
+        "matrix": matrix,
+        "depends": _depends(sections, reference),
+        "sections": sections,
+        "reward_bound": {
+            "per_agent_step_bound": first["per_agent_step_bound"],
+            "horizon": first["horizon"],
+            "episode_bound_4_agents": first["episode_bound_4_agents"],
+            "paper_mean_4_agents": first["paper_mean_4_agents"],
+            "ours_max_step_reward": over_seeds("ours_max_step_reward", max),
+            "ours_max_episode_reward_per_agent_step":
+                over_seeds("ours_max_episode_reward_per_agent_step", max),
+            "ours_mean_episode_reward": over_seeds("ours_mean_episode_reward", np.mean),
+            "ours_min_episode_reward": over_seeds("ours_min_episode_reward", min),
+        },
+        "confidence": confidence,
         "rules": dict(RULES),
         "rule_text": [t.format(**RULES) for t in RULE_TEXT],
         "deviations_md": deviations_md,
@@ -814,6 +356,9 @@ def build_report(primary: Any, cfg: Config | None = None, *, others: Sequence[An
     return _jsonable(report)
 
 
+# --------------------------------------------------------------------------------------------
+# Markdown
+# --------------------------------------------------------------------------------------------
 def _md_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> list[str]:
     def cell(x: Any) -> str:
         return str(x).replace("|", "\\|").replace("\n", " ")
@@ -823,145 +368,208 @@ def _md_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> list[str]
     return out
 
 
-def _verdict_line(counts: dict[str, int]) -> str:
-    return "Verdicts: " + ", ".join(f"{v} {counts.get(v, 0)}" for v in
-                                    (REPRODUCED, PARTLY, NOT_REPRODUCED, NOT_COMPARABLE)) + "."
+def _fmt(x: Any, digits: int, pct: bool) -> str:
+    return _pct(x, digits) if pct else _num(x, digits)
 
 
-def _run_line(run: dict[str, Any]) -> str:
-    return (f"policy `{run['policy']}`, surveillance `{run['surveillance']}`, "
-            f"{run['scenarios']} scenarios x {run['episodes_per_scenario']} episodes x "
-            f"{run['horizon']} steps ({run['episodes']:,} episodes), evaluation seed "
-            f"{run['seed']}; training log: "
-            + (f"{run['training_episodes']:,} episodes." if run["training_episodes"]
-               else "not given."))
+def _ci(d: Mapping[str, Any], digits: int, pct: bool) -> str:
+    return ci_text(d.get("mean"), d.get("lo"), d.get("hi"), digits=digits, percent=pct)
 
 
-def _claims_md(claims: Sequence[dict[str, Any]]) -> list[str]:
+def _verdict_line(counts: Mapping[str, int]) -> str:
+    return "Verdicts: " + ", ".join(f"{v} {counts.get(v, 0)}" for v in VERDICTS) + "."
+
+
+def _val(v: Any) -> str:
+    if isinstance(v, list) and len(v) > 4 and v == list(range(v[0], v[0] + len(v))):
+        return f"{v[0]}..{v[-1]}"
+    return json.dumps(v) if isinstance(v, (list, dict)) else str(v)
+
+
+def _changes_text(changes: Sequence[Mapping[str, Any]], reference: str) -> str:
+    if not changes:
+        return "no config change"
+    return "; ".join(f"`{c['field']}` = {_val(c['study'])} ({reference}: {_val(c['reference'])})"
+                     for c in changes)
+
+
+def _seed_word(seeds: Sequence[Any]) -> str:
+    return f"{len(seeds)} seed" + ("s" if len(seeds) != 1 else "") + (
+        f" ({', '.join(str(s) for s in seeds)})" if seeds else "")
+
+
+def _claims_md(claims: Sequence[Mapping[str, Any]]) -> list[str]:
     return _md_table(["id", "claim", "paper", "ours", "verdict", "why"],
                      [(c["id"], c["claim"], c["paper_text"], c["ours_text"],
                        f"**{c['verdict']}**", c["why"]) for c in claims])
 
 
-def _t5_md(t5_paper: Sequence[dict[str, Any]], t5_ours: Sequence[dict[str, Any]],
-           pareto: Sequence[Sequence[Any]]) -> list[str]:
-    L = _md_table(["N", "s (m)", "paper mean", "paper std", "paper CV", "paper stable",
-                   "our mean", "our std", "our CV", "our stable"],
-                  [(r["n_agents"], _num(r["separation_m"], 0), _num(r["paper_mean"]),
-                    _num(r["paper_std"]), _pct(r["paper_cv"], 3), _num(r["paper_stable"]),
-                    _num(r["ours_mean"]), _num(r["ours_std"]), _pct(r["ours_cv"], 3),
-                    _num(r["ours_stable"])) for r in t5_paper])
-    L += ["", f"Our Pareto set ({_pairs_text([tuple(p) for p in pareto])}):", ""]
-    L += _md_table(["N", "s (m)", "mean", "std", "CV", "stable"],
-                   [(r["n_agents"], _num(r["separation_m"], 0), _num(r["mean"]), _num(r["std"]),
-                     _pct(r["cv_abs"], 3), _num(r["stable"])) for r in t5_ours])
-    return L
-
-
-def _changes_text(changes: Sequence[dict[str, Any]]) -> str:
-    def val(v: Any) -> str:
-        if isinstance(v, list) and len(v) > 4 and v == list(range(v[0], v[0] + len(v))):
-            return f"{v[0]}..{v[-1]}"
-        return json.dumps(v) if isinstance(v, (list, dict)) else str(v)
-
-    if not changes:
-        return "no config change"
-    return "; ".join(f"`{c['field']}` = {val(c['ablation'])} (primary: {val(c['primary'])})"
-                     for c in changes)
-
-
-def _ablation_md(ab: dict[str, Any]) -> list[str]:
-    L = [f"## Ablation: {ab['title']}", "",
-         f"Ablation `{ab['name']}`, the same pipeline with these departures from the primary "
-         f"run: {_changes_text(ab['config_changes'])}. Run: {_run_line(ab['run'])}", "",
-         _verdict_line(ab["verdict_counts"]), ""]
-    L += [f"### Claims C1-C12: ablation `{ab['name']}`", ""]
-    L += _claims_md(ab["claims"]) + [""]
-    L += [f"### T5: testing-reward stability, ablation `{ab['name']}`", ""]
-    L += _t5_md(ab["t5_paper_configs"], ab["t5_our_pareto"], ab["run"]["pareto_set"]) + [""]
-    L += ["### Primary run against the ablation (whole grid)", ""]
+def _metrics_md(sec: Mapping[str, Any]) -> list[str]:
+    seeds = [str(s) for s in sec["seeds"]]
     rows = []
-    for key, label, digits, pct in COMPARE_METRICS:
-        v = ab["comparison"][key]
-        f = (lambda x, d=digits: _pct(x, d)) if pct else (lambda x, d=digits: _num(x, d))
-        diff = v["difference"]
-        rows.append((label, f(v["primary"]), f(v["ablation"]),
-                     ("n/a" if diff is None else
-                      (f"{100 * diff:+.{digits}f} pp" if pct else f"{diff:+,.{digits}f}"))))
-    L += _md_table(["metric", "primary", f"ablation `{ab['name']}`", "ablation - primary"],
-                   rows)
-    L += ["", ab["summary"], ""]
+    for o in sec["claims_over_seeds"]:
+        for j, m in enumerate(o["metrics"]):
+            d, p = m["digits"], m["percent"]
+            rows.append((o["id"] if j == 0 else "", m["label"],
+                         *[_fmt(m["per_seed"].get(s), d, p) for s in seeds], _ci(m, d, p),
+                         (", ".join(o["verdicts"].get(s, "n/a") for s in seeds) + "; "
+                          + o["text"]) if j == 0 else ""))
+    return _md_table(["claim", "metric", *[f"seed {s}" for s in seeds], "mean [95 % CI]",
+                      "verdicts"], rows)
+
+
+def _comparison_md(sec: Mapping[str, Any]) -> list[str]:
+    names = list(sec["baseline_rows"])
+    n = len(sec["seeds"])
+    rows = []
+    for m in sec["comparison"]:
+        d, p = m["digits"], m["percent"]
+        rows.append((m["label"] + (" (lower is better)" if m["lower_is_better"] else ""),
+                     _ci(m["dqn"], d, p), *[_fmt(m["baselines"][b], d, p) for b in names],
+                     ", ".join(m["dqn_worse_than"]) or "none"))
+    L = _md_table(["metric", f"DQN ({_seed_word(sec['seeds'])})", *names, "DQN worse than"],
+                  rows)
+    geo = [m["label"] for m in sec["comparison"] if "geometric" in m["dqn_worse_than"]]
+    if "geometric" in names:
+        L += ["", "Where the DQN is worse than the geometric resolver: "
+              + (", ".join(geo) if geo else "nowhere on these metrics") + "."]
+    if n > 1:
+        L += ["", "DQN values: mean over the training seeds with a 95 % interval; each "
+              "baseline is one grid (no training)."]
     return L
 
 
-def render_markdown(report: dict[str, Any]) -> str:
-    """``docs/replication_report.md`` from :func:`build_report`'s dict."""
-    run = report["run"]
-    ablations = list((report.get("ablations") or {}).values())
+def _study_md(sec: Mapping[str, Any], reference: str) -> list[str]:
+    name = sec["name"]
+    L = [f"## Study `{name}`: {sec['title']}", ""]
+    L += [f"World `{sec['world'] or 'n/a'}`, {_seed_word(sec['seeds'])}; config against "
+          f"`{reference}`: "
+          + ("(the reference)" if name == reference
+             else _changes_text(sec["config_changes"], reference)) + ".", ""]
+    run = sec["run"]
+    L += [f"Each seed's DQNs on {run['scenarios']} scenarios x {run['episodes_per_scenario']} "
+          f"episodes x {run['horizon']} steps ({_num(run['episodes'])} episodes), "
+          f"evaluation seed {run['seed']}; training episodes per seed: "
+          + ", ".join(f"{s}: {_num(v) if v is not None else 'no log'}"
+                      for s, v in sec["training_episodes"].items()) + ".", "",
+          _verdict_line(sec["verdict_counts"]) + " (over seeds: the most frequent verdict, "
+          "ties to the less favourable one)", ""]
+    if sec.get("caveat"):
+        L += [f"**Caveat:** {sec['caveat']}", ""]
+    L += [f"### Claim metrics per seed, `{name}`", ""] + _metrics_md(sec) + [""]
+    L += [f"### DQN against the baselines, `{name}` (whole grid)", ""]
+    L += _comparison_md(sec) + [""]
+    deg = sec.get("degradation")
+    if deg:
+        L += [f"### What degraded surveillance costs the DQN, `{name}` (paper preset minus "
+              "ideal)", ""]
+        L += _md_table(["metric", "paper", "ideal", "cost"],
+                       [(g["key"], _ci(g["paper"], g["digits"], g["percent"]),
+                         _ci(g["ideal"], g["digits"], g["percent"]),
+                         _ci(g["cost"], g["digits"], g["percent"])) for g in deg]) + [""]
+    obs = sec.get("observed_los")
+    if obs:
+        L += [f"### LOS events on observed distances beside true ones, `{name}`", "",
+              f"Column `{obs['column']}` of the scenarios table: LOS events counted on the "
+              "observers' noisy distance estimates (SPEC §18).", ""]
+        L += _md_table(["policy", "seed", "true / episode", "observed / episode",
+                        "observed / true"],
+                       [(r["policy"], "" if r["seed"] is None else r["seed"],
+                         _num(r["true_per_episode"], 3), _num(r["observed_per_episode"], 3),
+                         _num(r["observed_over_true"], 3)) for r in obs["rows"]]) + [""]
+    seeds = [str(s) for s in sec["seeds"]]
+    L += [f"### Action shares per seed, `{name}` (Pareto runs, C5 / C6)", ""]
+    L += _md_table(["state", "class", "paper", *[f"seed {s}" for s in seeds], "mean [95 % CI]"],
+                   [(r["state"], r["action_class"], _pct(r["paper"], 0),
+                     *[_pct(r["per_seed"].get(s), 1) for s in seeds], _ci(r, 1, True))
+                    for r in sec["action_shares"]]) + [""]
+    L += [f"### T5: testing-reward stability, `{name}`", "",
+          "The paper's six configurations (tab:testing_reward_stability) beside ours: mean "
+          f"episode reward and |CV| over the {run['episodes_per_scenario']} test episodes, "
+          f"then mean [95 % CI] over seeds; stable if |CV| < {_pct(run['cv_threshold'], 0)}.",
+          ""]
+    L += _md_table(["N", "s (m)", "paper mean", "paper CV", "paper stable", "our mean",
+                    "our |CV|", "stable in seeds"],
+                   [(r["n_agents"], _num(r["separation_m"], 0), _num(r["paper_mean"]),
+                     _pct(r["paper_cv"], 3), _num(r["paper_stable"]), _ci(r["mean"], 1, False),
+                     _ci(r["cv"], 2, True), f"{r['stable_seeds']}/{r['seeds']}")
+                    for r in sec["t5"]]) + [""]
+    for s in seeds:
+        pareto = sec["pareto_sets"][s]
+        L += [f"### Claims C1-C12, `{name}`, seed {s}", "",
+              f"Our Pareto set: {_pairs_text([tuple(p) for p in pareto])}.", ""]
+        L += _claims_md(sec["claims_per_seed"][s]) + [""]
+    return L
+
+
+def render_markdown(report: Mapping[str, Any]) -> str:
+    """``docs/replication_report.md`` from :func:`build_study_report`'s dict."""
+    ref = report["reference"]
+    secs = report["sections"]
+    names = report["studies"]
     L: list[str] = [f"# {report['title']}", ""]
-    L += ["Generated by `aamrepro.study.report` from the evaluation tables; every number and verdict "
-          "below is computed from them (the paper's values are quoted constants). Re-running "
-          "the pipeline regenerates this file.", ""]
-    if ablations:
-        L += ["## Summary: the primary result (SPEC), then the ablation"
-              + ("s" if len(ablations) > 1 else ""), ""]
-    L += [("**Primary result** (SPEC's defaults). " if ablations else "")
-          + f"Main run: {_run_line(run)}", "", _verdict_line(report["verdict_counts"]), ""]
-    if report.get("caveats"):
-        L += [f"**Caveat:** {c}" for c in report["caveats"]] + [""]
-    for ab in ablations:
-        L += [f"**Ablation `{ab['name']}`: {ab['title']}** "
-              f"({_changes_text(ab['config_changes'])}). "
-              + _verdict_line(ab["verdict_counts"]), "", ab["summary"], ""]
-
-    L += ["## Claims C1-C12 (SPEC §16)" + (": primary run" if ablations else ""), ""]
-    L += _claims_md(report["claims"])
+    L += ["Generated by `aamrepro.study.report` from the evaluation tables of every study "
+          "(SPEC §18); every number and verdict below is computed from them (the paper's "
+          "values are quoted constants). Re-running the pipeline regenerates this file.", ""]
+    L += ["## Verdict matrix: claims C1-C12 (SPEC §16) x studies", "",
+          "A one-seed study shows its verdict; a multi-seed study shows k/n = reproduced in k "
+          "of n training seeds (in brackets: seeds partly reproduced, n/c = not comparable).",
+          ""]
+    L += _md_table(["id", "claim", *[f"`{n}`" for n in names]],
+                   [(r["id"], r["claim"], *[r["cells"][n] for n in names])
+                    for r in report["matrix"]])
     L += [""]
+    L += _md_table(["study", "title", "world", "seeds", "verdicts (over seeds)"],
+                   [(f"`{n}`", secs[n]["title"], secs[n]["world"] or "n/a",
+                     ", ".join(str(s) for s in secs[n]["seeds"]),
+                     ", ".join(f"{v} {secs[n]['verdict_counts'].get(v, 0)}" for v in VERDICTS))
+                    for n in names]) + [""]
+    for n in names:
+        if secs[n].get("caveat"):
+            L += [f"**Caveat (`{n}`):** {secs[n]['caveat']}", ""]
 
-    L += ["## T5: testing-reward stability", "",
-          "The paper's six configurations (tab:testing_reward_stability) beside ours on the "
-          "same configurations. CV = sample std (ddof = 1) / |mean| of the "
-          f"{run['episodes_per_scenario']} episode rewards; stable if < "
-          f"{100 * run['cv_threshold']:g} %.", ""]
-    L += _t5_md(report["t5_paper_configs"], report["t5_our_pareto"], run["pareto_set"])
-    L += [""]
-
-    L += ["## DQN against baselines (whole grid)", "",
-          "Same grid, same seeds, same degraded observations (baselines: maintain-only, uniform "
-          "random over the 14 actions, geometric CPA/MVP resolver); `dqn` under `ideal` "
-          "surveillance shows what the degradation costs. Literature metrics: LOS severity = "
-          "mean 1 - d_min/D_min per LOS event; zero-LOS share = episodes without LOS; collisions "
-          "per 1,000 flight hours (active agent-steps x dt).", ""]
-    L += _md_table(["policy", "surveillance", "LOS events / ep", "LOS agent-step share",
-                    "collisions", "collisions / 1000 FH", "LOS severity", "zero-LOS episodes",
-                    "out-of-corridor / ep", "valid exits", "landing share", "mean reward"],
-                   [(p["policy"], p["surveillance"], _num(p["los_events_per_episode"], 2),
-                     _pct(p["los_agent_step_share"]), _num(p["collisions"]),
-                     _num(p["collisions_per_1000_fh"], 1), _num(p["severity_mean"], 3),
-                     _pct(p["zero_los_share"]), _num(p["out_of_corridor_per_episode"], 2),
-                     _pct(p["valid_exit_share"]), _pct(p["landing_share"], 2),
-                     _num(p["reward_mean"], 1)) for p in report["policies"]])
-    deg = report["degradation"]
-    L += [""]
-    if deg is not None:
-        L += [f"What degraded surveillance costs `{deg['policy']}` (paper preset minus ideal):",
-              ""]
-        L += _md_table(["metric", "paper", "ideal", "cost", "relative"],
-                       [(k, _num(v["paper"], 4), _num(v["ideal"], 4), _num(v["cost"], 4),
-                         _pct(v["relative"])) for k, v in deg.items() if isinstance(v, dict)])
+    dep = report["depends"]
+    L += ["## What depends on what", "",
+          f"Verdicts over seeds of each study against the reference study `{ref}` (the atlas "
+          "varies one assumption at a time from it).", ""]
+    L += ["Same verdict in every study: "
+          + (", ".join(dep["robust"]) if dep["robust"] else "no claim") + ".", ""]
+    if dep["flips"]:
+        L += _md_table(["claim", f"`{ref}`", "study", "verdict there", "what the study changes"],
+                       [(f["id"], f["reference"], f"`{f['study']}`", f["verdict"],
+                         _changes_text(secs[f["study"]]["config_changes"], ref))
+                        for f in dep["flips"]])
     else:
-        L += ["(No run of the main policy under the `ideal` preset was given: the cost of "
-              "degradation is not reported.)"]
+        L += ["No claim changes verdict between the studies."]
     L += [""]
+    if dep["seed_dependent"]:
+        L += ["Claims whose verdict differs between the seeds of one study: "
+              + "; ".join(f"`{d['study']}` {d['id']} ("
+                          + ", ".join(f"{v} {c}" for v, c in d["counts"].items()) + ")"
+                          for d in dep["seed_dependent"]) + ".", ""]
+    if not any(secs[n].get("observed_los") for n in names):
+        L += ["(The evaluation tables hold no LOS count on observed distances (columns "
+              + ", ".join(f"`{c}`" for c in OBSERVED_LOS_COLUMNS)
+              + "): that comparison is not reported.)", ""]
+    L += ["## Confidence intervals", "",
+          f"Over the training seeds of a study: fewer than {T_BELOW} values, the Student "
+          "t-interval mean +- t(0.975, n-1) s / sqrt(n) (with 2-4 seeds a bootstrap can draw "
+          "only a handful of distinct resamples and never leaves the observed range); "
+          f"{T_BELOW} or more, a BCa bootstrap (`scipy.stats.bootstrap`, 9,999 resamples, "
+          "fixed seed). One seed: no interval. Values of seeds where a claim is not "
+          "comparable are left out.", ""]
+
+    for n in names:
+        L += _study_md(secs[n], ref)
 
     rb = report["reward_bound"]
     L += ["## Reward bound (SPEC X3)", "",
           f"With the stated reward (eq:expanded_reward) an agent earns at most "
           f"{rb['per_agent_step_bound']:g} per step (1.5 alpha + 0.2 with alpha <= 1), so a "
           f"4-agent, {rb['horizon']}-step episode cannot exceed "
-          f"{_num(rb['episode_bound_4_agents'], 0)}; the "
-          f"paper reports a mean of {_num(rb['paper_mean_4_agents'])} for 4 agents (T5). "
-          f"Ours: largest single-step reward in the step records "
+          f"{_num(rb['episode_bound_4_agents'], 0)}; the paper reports a mean of "
+          f"{_num(rb['paper_mean_4_agents'])} for 4 agents (T5). Ours (study `{ref}`, over its "
+          f"seeds): largest single-step reward in the step records "
           f"{_num(rb['ours_max_step_reward'])}, largest episode reward per agent-step "
           f"{_num(rb['ours_max_episode_reward_per_agent_step'])}, mean episode reward "
           f"{_num(rb['ours_mean_episode_reward'], 1)} (minimum "
@@ -970,21 +578,12 @@ def render_markdown(report: dict[str, Any]) -> str:
     L += ["## Other inconsistencies of the paper (SPEC §17)", "",
           "- X1/X5: 14 actions in the table, {0..13} in the equation, six outputs in the DQN "
           "section -> 14 network outputs.",
-          "- X2: the table numbers actions 1-14, the code 0-13; the action-use table below "
-          "shows both.",
+          "- X2: the table numbers actions 1-14, the code 0-13.",
           "- X4: the text names five Pareto configurations, the table six -> C8 compares with "
           "the table's six.",
           "- X6: the climb and descent powers add P_hover to a term that already equals the "
           "ideal induced power at zero vertical speed (about twice the hover power at V = 0; "
           "descent costs as much as climb); implemented as written.", ""]
-    if report.get("action_use"):
-        L += ["Action use in the Pareto runs (agent-steps):", ""]
-        L += _md_table(["code index", "paper number", "action", "SAFE", "LOS"],
-                       [(a["index"], a["paper_number"], a["name"], _num(a["SAFE"]),
-                         _num(a["LOS"])) for a in report["action_use"]])
-        L += [""]
-    for ab in ablations:
-        L += _ablation_md(ab)
     L += ["## Verdict rules", ""] + [f"- {t}" for t in report["rule_text"]] + [""]
     L += ["## Deviations (docs/deviations.md)", ""]
     dev = report.get("deviations_md")
@@ -996,37 +595,80 @@ def render_markdown(report: dict[str, Any]) -> str:
     return "\n".join(L).rstrip() + "\n"
 
 
-def write_report(report: dict[str, Any], md_path: str | Path, json_path: str | Path) -> None:
+def write_report(report: Mapping[str, Any], md_path: str | Path, json_path: str | Path) -> None:
     """Write the Markdown and the JSON report, each atomically."""
     atomic_write_text(Path(md_path), render_markdown(report))
     atomic_write_text(Path(json_path), json.dumps(report, indent=2, sort_keys=False) + "\n")
 
 
-#: not "episodes.*": that name is the evaluation table (aamrepro.study.evaluate), not a training log
-_LOG_NAMES = ("log.parquet", "train_log.parquet", "log.csv", "train_log.csv")
-_REWARD_COLUMNS = ("reward", "total_reward", "episode_reward", "reward_total")
+# --------------------------------------------------------------------------------------------
+# Loading the pipeline's data layout
+# --------------------------------------------------------------------------------------------
+def _source(params_file: str | Path, block: str) -> tuple[Path, str]:
+    """(params file, block) of ``block``: a block name of ``params_file`` or another file."""
+    path = Path(block)
+    if block != "studies" and path.suffix in (".yaml", ".yml"):
+        return path, "studies"
+    return Path(params_file), block
 
 
-def load_training_rewards(train_dir: str | Path | None) -> np.ndarray | None:
-    """The per-episode total training reward from the log that :mod:`aamrepro.learn.train` writes.
+def _studies_of(params_file: str | Path, block: str, required: bool) -> dict[str, Any]:
+    """The studies of ``block`` (see :func:`_source`); ``{}`` if it is absent and optional."""
+    from aamrepro.config import ConfigError
+    from aamrepro.study import studies as st
 
-    Looks for a log file (:data:`_LOG_NAMES`) with a reward column (:data:`_REWARD_COLUMNS`),
-    ordered by its ``episode`` column when there is one. None if there is none.
+    path, name = _source(params_file, block)
+    if not required and (not path.is_file()):
+        return {}
+    try:
+        return dict(st.load_studies(path, name))
+    except ConfigError:
+        if required:
+            raise
+        return {}
+
+
+def load_study_data(params_file: str | Path, data_dir: str | Path = "data",
+                    runs_dir: str | Path = "data/runs", *,
+                    extra: Sequence[str] = ()) -> dict[str, StudyData]:
+    """Every study of ``params_file``'s ``studies:`` block as :class:`StudyData`.
+
+    Layout (issue 13): ``<data_dir>/<study>/eval/dqn_s<seed>/`` (paper surveillance, required
+    for every seed of a study of the ``studies:`` block), ``.../dqn_s<seed>_ideal/``,
+    ``.../maintain/``, ``.../random/``, ``.../geometric/`` (each optional), and the training
+    logs ``<runs_dir>/<key>/`` with ``<runs_dir>/index.json`` = {study: {seed: key}} (a seed
+    without a log: C10 not comparable). ``extra`` names further blocks of ``params_file``
+    (e.g. ``atlas``) or further params files; their studies are added where their tables are
+    on disk, and skipped otherwise.
     """
-    if train_dir is None:
-        return None
-    d = Path(train_dir)
-    for name in _LOG_NAMES:
-        p = d / name
-        if not p.is_file():
-            continue
-        df = pd.read_parquet(p) if p.suffix == ".parquet" else pd.read_csv(p)
-        if "episode" in df.columns:
-            df = df.sort_values("episode")
-        for col in _REWARD_COLUMNS:
-            if col in df.columns:
-                return df[col].to_numpy(float)
-    return None
+    data, runs = Path(data_dir), Path(runs_dir)
+    index_path = runs / "index.json"
+    index = json.loads(index_path.read_text()) if index_path.is_file() else {}
+    out: dict[str, StudyData] = {}
+    from aamrepro.study import studies as st
+
+    for block in ("studies", *extra):
+        src, blk = _source(params_file, block)
+        for name, study in _studies_of(params_file, block, block == "studies").items():
+            if name in out:
+                continue
+            ev = data / name / "eval"
+            seeds = [int(s) for s in study.seeds]
+            if block != "studies" and not all((ev / f"dqn_s{s}").is_dir() for s in seeds):
+                continue
+            dqn = {s: load_tables(ev / f"dqn_s{s}") for s in seeds}
+            ideal = {s: load_tables(ev / f"dqn_s{s}_ideal") for s in seeds
+                     if (ev / f"dqn_s{s}_ideal").is_dir()}
+            base = {b: load_tables(ev / b) for b in BASELINES if (ev / b).is_dir()}
+            keys = {str(k): v for k, v in (index.get(name) or {}).items()}
+            training = {s: load_training_rewards(runs / keys[str(s)]) if str(s) in keys
+                        else None for s in seeds}
+            out[name] = StudyData(name=name, title=str(study.title or name),
+                                  cfg=st.study_config(src, study, block=blk), dqn=dqn,
+                                  dqn_ideal=ideal, training=training, baselines=base,
+                                  world=str(study.world),
+                                  overrides=dict(getattr(study, "overrides", {}) or {}))
+    return out
 
 
 def make_report(eval_dir: str | Path, cfg: Config | None = None, *,
@@ -1034,36 +676,45 @@ def make_report(eval_dir: str | Path, cfg: Config | None = None, *,
                 deviations_path: str | Path | None = "docs/deviations.md",
                 md_path: str | Path = "docs/replication_report.md",
                 json_path: str | Path = "docs/replication_report.json",
-                ablations: Sequence[dict[str, Any]] = ()) -> dict[str, Any]:
-    """Load the tables written by :func:`aamrepro.study.evaluate.evaluate` and write the report.
+                ablations: Sequence[Mapping[str, Any]] = (), seed: int | None = None
+                ) -> dict[str, Any]:
+    """The report of one run given by folders (the ``report`` command line, SPEC §16).
 
-    ``ablations``: one mapping per ablation with ``name``, ``eval_dir`` (its evaluation
-    tables), optionally ``train_dir`` (its training log, claim C10), ``cfg`` (its
-    :class:`Config`; default ``cfg``) and ``title``.
+    ``eval_dir``: the DQNs' tables (paper surveillance), reported as study ``primary`` with
+    training seed ``seed`` (default ``cfg.train.seed``); ``other_dirs``: further grids - a DQN
+    grid under ``ideal`` surveillance becomes that seed's ideal run, any other grid a baseline
+    named by its policy; ``ablations``: one mapping per further study with ``name``,
+    ``eval_dir``, optionally ``train_dir``, ``cfg`` and ``title``.
     """
-    from aamrepro.study.evaluate import load_tables
-
+    cfg = cfg if cfg is not None else Config()
+    seed = int(cfg.train.seed if seed is None else seed)
     primary = load_tables(eval_dir)
     if len(primary.scenarios) == 0:
         raise FileNotFoundError(f"{eval_dir} holds no evaluation tables (scenarios.parquet)")
-    others = [load_tables(d) for d in other_dirs]
-    abl = []
+    ideal: dict[int, Any] = {}
+    base: dict[str, Any] = {}
+    for d in other_dirs:
+        t = load_tables(d)
+        pol = str(t.scenarios["policy"].iloc[0]) if len(t.scenarios) else Path(d).name
+        surv = str(t.scenarios["surveillance"].iloc[0]) if len(t.scenarios) else "paper"
+        if pol == "dqn" and surv == "ideal":
+            ideal[seed] = t
+        else:
+            base.setdefault(pol, t)
+    studies = {"primary": StudyData("primary", "primary run", cfg, {seed: primary}, ideal,
+                                    {seed: load_training_rewards(train_dir)}, base)}
     for a in ablations:
+        name = str(a["name"])
         try:
             tables = load_tables(a["eval_dir"])
         except FileNotFoundError as exc:
-            raise FileNotFoundError(f"ablation {a['name']}: {exc}") from None
-        if len(tables.scenarios) == 0:
-            raise FileNotFoundError(f"ablation {a['name']}: {a['eval_dir']} holds no "
-                                    "evaluation tables (scenarios.parquet)")
-        abl.append(Ablation(name=str(a["name"]), tables=tables, cfg=a.get("cfg"),
-                            training_rewards=load_training_rewards(a.get("train_dir")),
-                            title=a.get("title")))
+            raise FileNotFoundError(f"ablation {name}: {exc}") from None
+        acfg = a.get("cfg") or cfg
+        studies[name] = StudyData(name, str(a.get("title") or name), acfg, {seed: tables},
+                                  training={seed: load_training_rewards(a.get("train_dir"))})
     dev = None
     if deviations_path is not None and Path(deviations_path).is_file():
         dev = Path(deviations_path).read_text()
-    report = build_report(primary, cfg, others=others,
-                          training_rewards=load_training_rewards(train_dir), deviations_md=dev,
-                          ablations=abl)
+    report = build_study_report(studies, deviations_md=dev)
     write_report(report, md_path, json_path)
     return report

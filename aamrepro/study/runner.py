@@ -1,0 +1,318 @@
+"""Training runs and evaluation grids as Ray tasks (SPEC §18, issue 13).
+
+:func:`ray_session` opens Ray: a running cluster when an address is given (argument or the
+``RAY_ADDRESS`` environment variable), else an embedded local Ray on this machine's cores
+(``num_cpus``), shut down at exit only if this session started it. Local workers run the
+driver's interpreter, so they import this package from the same venv; on a cluster the package
+is shipped with ``runtime_env.py_modules`` (the cluster's Python must hold the dependencies of
+``constraints.txt``) and ``runs_dir`` must be a path every node sees (shared storage). Ray's
+session files live in Ray's temporary folder (``/tmp/ray`` on Linux, or ``$RAY_TMPDIR``),
+never in the repository.
+
+:func:`train_runs` trains each distinct run key of a list of :class:`~aamrepro.study.studies.
+RunSpec` once, as one Ray task calling :func:`aamrepro.learn.train.train` with ``resume=True``
+into ``runs_dir/<key>/``:
+
+* a finished run (``run.json`` with the same key and config, and every output of ``train``) is
+  never recomputed;
+* a killed sweep resumes each run from its last checkpoint (bit-identical to an uninterrupted
+  run, see :mod:`aamrepro.learn.train`);
+* a run's numbers do not depend on the number of workers: each run is a pure function of its
+  config and seed (its own RNG streams, one torch thread, one BLAS thread, deterministic torch).
+
+Besides what ``train`` writes, ``runs_dir/<key>/run.json`` holds the key, the seed, the config
+and the studies using the run; ``runs_dir/index.json`` maps study -> seed -> key (merged with an
+existing index, so several blocks can share one ``runs_dir``). :func:`evaluate_tasks` runs any
+list of picklable calls as Ray tasks and returns their results in input order (evaluation grids:
+call :func:`aamrepro.study.evaluate.evaluate` with ``workers=1`` inside a task).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import sys
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from aamrepro.config import Config
+from aamrepro.files import atomic_write_text
+from aamrepro.study.studies import RunSpec, run_index, run_key, training_config, unique_runs
+
+__all__ = ["RaySession", "ray_session", "train_runs", "evaluate_tasks", "run_finished",
+           "RUN_FILE", "INDEX_FILE", "THREAD_ENV"]
+
+RUN_FILE = "run.json"
+INDEX_FILE = "index.json"
+#: One thread per task for every BLAS/OpenMP pool: a task is one core's worth of work, and a
+#: run's numbers must not depend on the threads (set in the workers' environment at start).
+THREAD_ENV: dict[str, str] = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+                              "OPENBLAS_NUM_THREADS": "1", "NUMEXPR_NUM_THREADS": "1",
+                              "VECLIB_MAXIMUM_THREADS": "1"}
+
+
+@dataclass(frozen=True)
+class RaySession:
+    """What :func:`ray_session` opened: the cluster address (``None``: embedded local Ray),
+    whether this session started Ray, and the CPUs Ray offers."""
+
+    address: str | None
+    started: bool
+    num_cpus: float
+
+
+def _runtime_env(remote: bool) -> dict[str, Any]:
+    env: dict[str, Any] = {"env_vars": dict(THREAD_ENV)}
+    if remote:  # ship the package; the cluster's Python holds the dependencies
+        import aamrepro
+
+        env["py_modules"] = [str(Path(aamrepro.__file__).resolve().parent)]
+    return env
+
+
+@contextmanager
+def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iterator[RaySession]:
+    """Open Ray for the ``with`` block (SPEC §18).
+
+    ``address`` (or ``$RAY_ADDRESS``): connect to that running cluster. Otherwise start an
+    embedded local Ray with ``num_cpus`` (default: ``os.cpu_count()``) CPUs, no dashboard and
+    no worker logs on the driver. An already initialised Ray is reused as it is. Ray is shut
+    down at exit only if this call started or connected it.
+    """
+    import ray
+
+    if ray.is_initialized():
+        yield RaySession(address=None, started=False,
+                         num_cpus=float(ray.cluster_resources().get("CPU", 0)))
+        return
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no usage reports from a replication
+    address = address or os.environ.get("RAY_ADDRESS") or None
+    common: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False,
+                              "configure_logging": True, "logging_level": logging.WARNING}
+    if address:
+        ray.init(address=address, runtime_env=_runtime_env(remote=True), **common)
+    else:
+        n = int(num_cpus) if num_cpus else (os.cpu_count() or 1)
+        if n < 1:
+            raise ValueError(f"num_cpus = {num_cpus} must be >= 1")
+        ray.init(num_cpus=n, runtime_env=_runtime_env(remote=False), **common)
+    try:
+        yield RaySession(address=address, started=True,
+                         num_cpus=float(ray.cluster_resources().get("CPU", 0)))
+    finally:
+        ray.shutdown()
+
+
+# --------------------------------------------------------------------------------------------
+# Generic task loop
+# --------------------------------------------------------------------------------------------
+def _one_thread() -> None:
+    """In a task: one torch thread (torch is already imported by then, or it reads
+    OMP_NUM_THREADS = 1 from :data:`THREAD_ENV` when it is)."""
+    for k, v in THREAD_ENV.items():
+        os.environ.setdefault(k, v)
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(1)
+
+
+def _call(fn: Callable[..., Any], args: Sequence[Any], kwargs: dict[str, Any]) -> Any:
+    _one_thread()
+    return fn(*args, **kwargs)
+
+
+def _run_remote(remote_fn: Any, arg_lists: list[tuple[Any, ...]], *, max_parallel: int | None,
+                progress: bool, desc: str,
+                on_done: Callable[[int, Any], None] | None = None) -> list[Any]:
+    """Submit ``remote_fn.remote(*args)`` for each entry (at most ``max_parallel`` in flight),
+    collect the results in input order; a failed task raises once the others have finished."""
+    import ray
+
+    results: list[Any] = [None] * len(arg_lists)
+    errors: list[tuple[int, BaseException]] = []
+    limit = len(arg_lists) if not max_parallel else max(1, int(max_parallel))
+    pending: dict[Any, int] = {}
+    next_i = 0
+    bar = None
+    if progress and arg_lists:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(arg_lists), desc=desc, unit="task")
+    try:
+        while next_i < len(arg_lists) or pending:
+            while next_i < len(arg_lists) and len(pending) < limit:
+                pending[remote_fn.remote(*arg_lists[next_i])] = next_i
+                next_i += 1
+            done, _ = ray.wait(list(pending), num_returns=1)
+            for ref in done:
+                i = pending.pop(ref)
+                try:
+                    results[i] = ray.get(ref)
+                    if on_done is not None:
+                        on_done(i, results[i])
+                except Exception as err:  # noqa: BLE001 - reported below, after the others
+                    errors.append((i, err))
+                if bar is not None:
+                    bar.update(1)
+    except BaseException:
+        for ref in pending:  # interrupted: stop what is still running (checkpoints remain)
+            ray.cancel(ref, force=True)
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+    if errors:
+        i, err = errors[0]
+        raise RuntimeError(f"{len(errors)} of {len(arg_lists)} {desc} task(s) failed; the first "
+                           f"(input {i}): {err}") from err
+    return results
+
+
+def evaluate_tasks(calls: Iterable[Callable[[], Any] | tuple[Any, ...]], *,
+                   address: str | None = None, num_cpus: int | None = None,
+                   max_parallel: int | None = None, progress: bool = True,
+                   desc: str = "tasks") -> list[Any]:
+    """Run each call as one Ray task (one CPU, one thread) and return the results in input
+    order (SPEC §18).
+
+    A call is a picklable zero-argument callable, ``(fn, args)`` or ``(fn, args, kwargs)``.
+    For evaluation grids, call :func:`aamrepro.study.evaluate.evaluate` with ``workers=1``
+    (the parallelism is Ray's) and ``progress=False``. Opens :func:`ray_session` unless Ray is
+    already initialised.
+    """
+    import ray
+
+    arg_lists: list[tuple[Any, ...]] = []
+    for c in calls:
+        if callable(c):
+            arg_lists.append((c, (), {}))
+        elif isinstance(c, tuple) and len(c) in (2, 3) and callable(c[0]):
+            arg_lists.append((c[0], tuple(c[1]), dict(c[2]) if len(c) == 3 else {}))
+        else:
+            raise TypeError(f"a call must be a callable, (fn, args) or (fn, args, kwargs); got "
+                            f"{c!r}")
+    if not arg_lists:
+        return []
+    with ray_session(address, num_cpus):
+        remote = ray.remote(num_cpus=1)(_call)
+        return _run_remote(remote, arg_lists, max_parallel=max_parallel, progress=progress,
+                           desc=desc)
+
+
+# --------------------------------------------------------------------------------------------
+# Training runs
+# --------------------------------------------------------------------------------------------
+def _read_json(path: Path) -> dict[str, Any] | None:
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def run_finished(run_dir: str | Path, key: str, config: dict[str, Any] | None = None) -> bool:
+    """Whether ``run_dir`` holds the finished run ``key``: its ``run.json`` names that key
+    (and ``config``, if given) and every output of :func:`aamrepro.learn.train.train` exists."""
+    from aamrepro.learn.train import OUTPUT_FILES
+
+    run_dir = Path(run_dir)
+    meta = _read_json(run_dir / RUN_FILE)
+    if meta is None or meta.get("key") != key or not meta.get("finished"):
+        return False
+    if config is not None and meta.get("config") != config:
+        return False
+    return all((run_dir / name).is_file() for name in OUTPUT_FILES.values())
+
+
+def _run_meta(key: str, seed: int, config: dict[str, Any], studies: list[str],
+              result: dict[str, Any] | None = None) -> dict[str, Any]:
+    meta: dict[str, Any] = {"key": key, "seed": seed, "studies": sorted(studies),
+                            "finished": True, "config": config}
+    if result is not None:
+        meta["training"] = result
+    return meta
+
+
+def _train_task(cfg_dict: dict[str, Any], seed: int, out_dir: str, key: str,
+                studies: list[str]) -> dict[str, Any]:
+    """One keyed run (inside a Ray task): train with resume, then write run.json."""
+    _one_thread()
+    from aamrepro.learn.train import train
+
+    cfg = Config.from_dict(cfg_dict)
+    if run_key(cfg) != key:  # the key is recomputed where the run is made
+        raise RuntimeError(f"run {key}: the config sent to the worker has key {run_key(cfg)}")
+    result = train(cfg, seed, out_dir, resume=True, progress=False)
+    m = result.metrics
+    facts = {"episodes": m["episodes"], "resumed_from_episode": m["resumed_from_episode"],
+             "wall_time_s": m["wall_time_s"]}
+    atomic_write_text(Path(out_dir) / RUN_FILE,
+                      json.dumps(_run_meta(key, seed, cfg_dict, studies, facts), indent=2) + "\n")
+    return {"key": key, **facts}
+
+
+def train_runs(specs: Sequence[RunSpec], runs_dir: str | Path, *, address: str | None = None,
+               num_cpus: int | None = None, max_parallel: int | None = None,
+               progress: bool = True) -> dict[str, Path]:
+    """Train every distinct run of ``specs`` (one Ray task per key) into ``runs_dir/<key>/``
+    and write ``runs_dir/index.json``; return key -> run folder (SPEC §18).
+
+    Finished runs are skipped; unfinished ones resume from their checkpoints. Each run trains
+    with :func:`~aamrepro.study.studies.training_config` of its first spec (one torch thread).
+    ``max_parallel`` caps the runs in flight (default: as many as Ray schedules, one CPU each).
+    """
+    import ray
+
+    runs_dir = Path(runs_dir)
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    groups = unique_runs(specs)
+    index = _merged_index(runs_dir, specs)
+    users = _users(index)
+    todo: list[tuple[Any, ...]] = []
+    out: dict[str, Path] = {}
+    for key, group in groups.items():
+        first = group[0]
+        cfg = training_config(first.cfg)
+        if run_key(cfg) != key:
+            raise RuntimeError(f"run {key} of study {first.study!r}: the spec's key does not "
+                               f"match its config (key {run_key(cfg)})")
+        cfg_dict = cfg.to_dict()
+        run_dir = runs_dir / key
+        out[key] = run_dir
+        studies = users.get(key, sorted({s.study for s in group}))
+        if run_finished(run_dir, key, cfg_dict):
+            _update_studies(run_dir, studies)
+        else:
+            todo.append((cfg_dict, first.seed, str(run_dir), key, studies))
+    if todo:
+        with ray_session(address, num_cpus):
+            remote = ray.remote(num_cpus=1, max_retries=0)(_train_task)
+            _run_remote(remote, todo, max_parallel=max_parallel, progress=progress,
+                        desc=f"runs ({len(groups) - len(todo)} of {len(groups)} done before)")
+    atomic_write_text(runs_dir / INDEX_FILE, json.dumps(index, indent=2, sort_keys=True) + "\n")
+    return out
+
+
+def _merged_index(runs_dir: Path, specs: Sequence[RunSpec]) -> dict[str, dict[str, str]]:
+    """The existing index.json with the studies of ``specs`` replaced by theirs."""
+    old = _read_json(runs_dir / INDEX_FILE) or {}
+    new = run_index(specs)
+    return {**{k: v for k, v in old.items() if isinstance(v, dict)}, **new}
+
+
+def _users(index: dict[str, dict[str, str]]) -> dict[str, list[str]]:
+    users: dict[str, set[str]] = {}
+    for study, seeds in index.items():
+        for key in seeds.values():
+            users.setdefault(key, set()).add(study)
+    return {k: sorted(v) for k, v in users.items()}
+
+
+def _update_studies(run_dir: Path, studies: list[str]) -> None:
+    meta = _read_json(run_dir / RUN_FILE)
+    if meta is not None and meta.get("studies") != sorted(studies):
+        meta["studies"] = sorted(studies)
+        atomic_write_text(run_dir / RUN_FILE, json.dumps(meta, indent=2) + "\n")

@@ -1,0 +1,148 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#   kernelspec:
+#     display_name: Python 3 (ipykernel)
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 00 — The world audit: what the world does before anything is learnt (X0)
+#
+# A trained policy is a best response to its world. Before reading any figure of the trained
+# DQNs, this notebook measures the world itself (SPEC §18, issue 10): no learning, two fixed
+# policies of `aamrepro.study.baselines` — **maintain** (action 0 for everyone: what the
+# corridor does on its own) and the **geometric** resolver (a classical conflict-resolution
+# baseline) — over a subgrid of the test grid (smallest, middle and largest N and s of
+# `evaluate`, a few episodes each, T = `env.horizon`, the test grid's seeds). It audits the
+# chosen world and, for comparison, the first version's world `literal` (adjacent lanes,
+# velocity as state, persistent γ). Everything is computed by `aamrepro.study.audit`; this
+# notebook only calls it, writes and explains.
+
+# %% tags=["parameters"]
+params_file = ""  # params.yaml of the pipeline; empty: package defaults (aamrepro.config.Config())
+overrides = {}  # nested config values laid over params_file (or over the study's config)
+study = ""  # a study of params_file's studies: block; empty: the world below over params_file
+world = "v2"  # the world audited (config.WORLDS); literal is always audited beside it
+figures_dir = "runs/smoke/figures"  # X0_world_audit.png / .pdf
+data_dir = "runs/smoke/data/audit"  # audit tables (CSV)
+metrics_file = "runs/smoke/data/metrics/world_audit.json"  # DVC metrics
+
+# %%
+import time
+from pathlib import Path
+
+import pandas as pd
+from IPython.display import Image, display
+
+from aamrepro.config import world_config
+from aamrepro.study import audit, plots
+from aamrepro.study.pipeline import notebook_config
+
+cfg, pipeline = notebook_config(params_file, overrides, study=study or None)
+if study:  # the study's own config (its world and overrides) is the audited world
+    primary_name = audit.world_name(cfg)
+    primary_name = primary_name if primary_name != "custom" else study
+    primary = cfg
+else:
+    primary_name, primary = world, world_config(world, base=cfg)
+worlds = {primary_name: primary}
+if primary_name != "literal":
+    worlds["literal"] = world_config("literal", base=cfg)
+densities, separations, episodes = audit.default_subgrid(primary)
+print("audited worlds:", list(worlds), "| N:", densities, "| s (m):", separations,
+      "| episodes per scenario:", episodes, "| T:", primary.env.horizon)
+
+start = time.perf_counter()
+result = audit.concat_results([audit.audit_world(c, world=name) for name, c in worlds.items()])
+print(f"audit time: {time.perf_counter() - start:.1f} s")
+summary = audit.audit_summary(result)
+
+# %% [markdown]
+# ## Headline numbers, pooled over the subgrid
+#
+# One row per world × policy (ratios of sums over all audited scenarios):
+#
+# - **start_los_share** — share of aircraft that are already in LOS at t = 0 (true distance
+#   below the threshold to some other aircraft). Nothing a policy does can avoid those; if it
+#   is high, every reward signal is dominated by LOS penalties the policy did not cause.
+# - **los_agent_step_share** — share of flown agent-steps with L_i ≥ 1.
+# - **los_events_per_episode** and **event_share_*** — pair events (maximal runs per pair,
+#   SPEC §9) and their duration bins 1 s / 2–3 s / 4–5 s / > 5 s (claim C4 is about these).
+# - **source_share_*** — where the LOS pair-steps come from: the same lane, the adjacent lane
+#   of the same direction, a lane of the opposite direction, or across layers (UAV–eVTOL).
+#   Structural LOS (from the traffic layout itself) shows here.
+# - **in_lane_share_t10/25/50** — share of aircraft inside their own lane at t, among those
+#   still in the airspace (an invalid exit counts as out of lane). Under maintain this is what
+#   the dynamics do to lane keeping; the lane term of the reward (+0.2 / −1.0) follows it.
+# - **speed_ratio_*_t50** — mean |v| / V0 per type at t = 50 s (realised velocity).
+# - **return_fly** — mean per-aircraft sum of rewards over the episode under the policy;
+#   **return_continuation** the same from step 1 on; **return_land0** the reward of an
+#   aircraft that takes controlled landing at step 0 (its landing step earns that step's
+#   reward, nothing after; same state and draws). Landing at once beats flying whenever
+#   return_continuation < 0: that is the incentive a DQN trained in the world faces.
+
+# %%
+headline = summary[["world", "policy", "aircraft", *[c for c in audit.HEADLINE
+                                                     if c in summary.columns]]]
+headline
+
+# %% [markdown]
+# ## Duration bins and sources of LOS
+
+# %%
+summary[["world", "policy", *[c for c in summary.columns
+                              if c.startswith(("event_share_", "source_share_"))]]]
+
+# %% [markdown]
+# ## Per scenario
+#
+# The start-in-LOS share and the LOS sources per (N, s) show which structural conflicts a
+# threshold creates: in world v2 (lanes 400 m apart), same-lane LOS can only come from the
+# 300 m minimum initial spacing when s > 300 m, and UAV–eVTOL LOS from the 300 m layer gap
+# when s > 300 m; in `literal` the adjacent lanes put nearly every aircraft in LOS at once.
+
+# %%
+per_scenario = result.scenarios[[*audit.AUDIT_KEYS, "start_los_share", "los_agent_step_share",
+                                 "los_events_per_episode", "source_share_same_lane",
+                                 "source_share_across_layers", "in_lane_share_t50",
+                                 "return_fly", "return_continuation"]]
+pd.set_option("display.max_rows", 80)
+per_scenario
+
+# %% [markdown]
+# ## X0: the audit figure
+
+# %%
+fig = plots.world_audit(summary, result.scenarios)
+paths = plots.save_figure(fig, Path(figures_dir) / "X0_world_audit")
+display(Image(filename=str(paths[0]), width=900))
+
+# %% [markdown]
+# ## What this tells a reader about the trained policies
+#
+# - If a large share of aircraft start in LOS and flying on has a negative continuation
+#   return, the reward-maximising response is to land at the first step: a trained DQN that
+#   does so has learnt the world, not conflict resolution (the first version's `literal`
+#   world; docs/deviations.md D12/D13).
+# - If maintain keeps (almost) every aircraft in its lane at about V0 and LOS comes only from
+#   the layout's known structural sources, then the LOS a trained policy meets beyond those is
+#   conflict that resolution can act on, and its action shares (F4) and LOS counts (F2, F8)
+#   measure resolution.
+# - The geometric resolver's numbers are a yardstick: a trained policy should cut LOS at least
+#   as much without leaving its lane more (the resolver's lane share shows what blind
+#   resolution costs in lane keeping).
+
+# %%
+paths_tables = audit.write_audit(result, data_dir)
+metrics = {"worlds": audit.headline_metrics(summary),
+           "subgrid": {"densities": list(densities), "separations_m": list(separations),
+                       "episodes": episodes, "horizon": primary.env.horizon}}
+plots.write_json(metrics, metrics_file)
+[str(p) for p in paths_tables]
