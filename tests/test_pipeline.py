@@ -15,7 +15,14 @@ import pytest
 import yaml
 
 from aamrepro.study import plots
-from aamrepro.study.pipeline import module_closure, notebook_config, stage_module_deps
+from aamrepro.study.pipeline import (
+    OPTIONAL_MODULES,
+    STAGE_EXCEPTIONS,
+    dep_covers,
+    module_closure,
+    notebook_config,
+    stage_module_deps,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 DVC_YAML = yaml.safe_load((ROOT / "dvc.yaml").read_text())
@@ -333,14 +340,41 @@ def test_fast_profile_runs_the_ablation(fast_run: Path) -> None:
 
 
 def test_stage_deps_cover_the_modules_their_notebook_imports() -> None:
-    """A stage re-runs when any aamrepro module its notebook loads (transitively) changes
-    (fix with ``python scripts/sync_dvc_deps.py``)."""
+    """A stage re-runs when any aamrepro module its notebook loads (transitively) changes: every
+    such module file is a dep of the stage or lies under a directory dep (``aamrepro/sim``,
+    ``aamrepro/learn``) of it (fix with ``python scripts/sync_dvc_deps.py``)."""
     for name, st in STAGES.items():
-        deps = st.get("deps", [])
+        deps = _paths(st.get("deps"))
         nbs = [d for d in deps if d.startswith("notebooks/")]
-        missing = sorted(set(stage_module_deps(name, nbs, ROOT)) - set(deps))
+        need = module_closure(nbs, ROOT) - OPTIONAL_MODULES - STAGE_EXCEPTIONS.get(
+            name, frozenset())
+        missing = sorted(m for m in need if not any(dep_covers(d, m) for d in deps))
         assert not missing, (f"stage {name}: add {missing} to its deps in dvc.yaml "
                              "(python scripts/sync_dvc_deps.py)")
+        # and what the script would write covers them too
+        wanted = stage_module_deps(name, nbs, ROOT)
+        assert all(any(dep_covers(d, m) for d in wanted) for m in need), name
+
+
+def test_stage_module_deps_lists_subpackages_as_directories(tmp_path: Path) -> None:
+    """sim and learn as directory deps, study and top-level modules one by one; a directory
+    dep covers the files under it, and only those."""
+    assert dep_covers("aamrepro/sim", "aamrepro/sim/core.py")
+    assert dep_covers("aamrepro/sim/", "aamrepro/sim/core.py")
+    assert dep_covers("aamrepro/config.py", "aamrepro/config.py")
+    assert not dep_covers("aamrepro/sim", "aamrepro/simulator.py")
+    assert not dep_covers("aamrepro/study/plots.py", "aamrepro/study/analysis.py")
+    deps = stage_module_deps("evaluate", ["notebooks/03_evaluate_grid.py"], ROOT)
+    assert {"aamrepro/sim", "aamrepro/learn", "aamrepro/config.py",
+            "aamrepro/study/evaluate.py"} <= set(deps)
+    assert not [d for d in deps if d.startswith(("aamrepro/sim/", "aamrepro/learn/"))]
+    train = stage_module_deps("train", ["notebooks/02_train.py"], ROOT)
+    assert {"aamrepro/sim", "aamrepro/learn"} <= set(train)
+    assert "aamrepro/study/plots.py" not in train  # restyling a figure does not retrain
+    # a notebook that loads only the top level gets no directory dep
+    nb = tmp_path / "nb.py"
+    nb.write_text("from aamrepro.config import Config\n")
+    assert stage_module_deps("x", [str(nb)], ROOT) == sorted(module_closure([str(nb)], ROOT))
 
 
 def test_module_closure_follows_imports() -> None:

@@ -1,0 +1,159 @@
+"""Keyed training runs as Ray tasks (SPEC §18): sharing, caching, resume, worker-independence."""
+
+from __future__ import annotations
+
+import json
+import operator
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import torch
+import yaml
+
+from aamrepro.learn.train import CHECKPOINT_NAME, train
+from aamrepro.study.cli import main
+from aamrepro.study.runner import evaluate_tasks, ray_session, run_finished, train_runs
+from aamrepro.study.studies import study_runs, training_config, unique_runs
+
+ray = pytest.importorskip("ray")
+
+TINY = {"env": {"horizon": 8, "traffic": {"train_count_min": 2, "train_count_max": 4}},
+        "dqn": {"learning_starts": 16, "buffer_capacity": 300, "batch_size": 16,
+                "target_sync_episodes": 2},
+        "train": {"episodes": 6, "checkpoint_every": 3, "convergence_window": 2,
+                  "convergence_lag": 1}}
+STUDIES = {"primary": {"title": "Primary", "world": "v2", "seeds": [1, 2]},
+           "twin": {"title": "Twin", "world": "v2", "seeds": [2],
+                    "overrides": {"train": {"checkpoint_every": 2}}},
+           "literal": {"title": "Literal", "world": "literal", "seeds": [1]}}
+OUTPUTS = ("policy_uav.pt", "policy_evtol.pt", "train_log.csv")
+
+
+@pytest.fixture(scope="module")
+def ray_2cpu() -> Iterator[None]:
+    with ray_session(num_cpus=2) as s:
+        assert s.started and s.num_cpus == 2
+        yield
+
+
+@pytest.fixture
+def params(tmp_path: Path) -> Path:
+    p = tmp_path / "params.yaml"
+    p.write_text(yaml.safe_dump({**TINY, "studies": STUDIES}, sort_keys=False))
+    return p
+
+
+def same_payload(a: object, b: object) -> bool:
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(same_payload(a[k], b[k]) for k in a)
+    if isinstance(a, torch.Tensor) and isinstance(b, torch.Tensor):
+        return torch.equal(a, b)
+    return a == b
+
+
+def files(run_dir: Path) -> dict[str, bytes]:
+    return {n: (run_dir / n).read_bytes() for n in OUTPUTS}
+
+
+def test_one_and_two_workers_give_identical_runs(ray_2cpu: None, params: Path,
+                                                 tmp_path: Path) -> None:
+    specs = study_runs(params)
+    one = train_runs(specs, tmp_path / "w1", max_parallel=1, progress=False)
+    two = train_runs(specs, tmp_path / "w2", max_parallel=2, progress=False)
+    assert list(one) == list(two) and len(one) == 3  # 4 (study, seed) pairs, 3 runs
+    for key in one:
+        assert files(one[key]) == files(two[key]), key
+        m1, m2 = (json.loads((d[key] / "metrics.json").read_text()) for d in (one, two))
+        skip = {"wall_time_s", "episodes_per_s"}
+        assert {k: v for k, v in m1.items() if k not in skip} == \
+               {k: v for k, v in m2.items() if k not in skip}
+    # ... and identical to the run trained in this process, without Ray
+    key = specs[0].key
+    local = train(training_config(specs[0].cfg), specs[0].seed, tmp_path / "local",
+                  progress=False)
+    # (the same tensors and entries; the pickled bytes may differ in memo layout, since the
+    # worker rebuilds its config from a dict)
+    assert (local.out_dir / "train_log.csv").read_bytes() == (one[key] / "train_log.csv"
+                                                              ).read_bytes()
+    for name in OUTPUTS[:2]:
+        assert same_payload(torch.load(local.out_dir / name, weights_only=True),
+                            torch.load(one[key] / name, weights_only=True))
+    index = json.loads((tmp_path / "w2" / "index.json").read_text())
+    assert index["twin"]["2"] == index["primary"]["2"]
+    meta = json.loads((two[index["twin"]["2"]] / "run.json").read_text())
+    assert meta["studies"] == ["primary", "twin"] and meta["seed"] == 2
+    assert meta["config"]["train"]["seed"] == 2 and meta["finished"] is True
+
+
+def test_finished_runs_are_not_recomputed(ray_2cpu: None, params: Path, tmp_path: Path) -> None:
+    specs = study_runs(params)
+    runs = train_runs(specs, tmp_path / "r", progress=False)
+    stamps = {k: {n: (d / n).stat().st_mtime_ns for n in (*OUTPUTS, "metrics.json")}
+              for k, d in runs.items()}
+    again = train_runs(specs, tmp_path / "r", progress=False)
+    assert again == runs
+    assert stamps == {k: {n: (d / n).stat().st_mtime_ns for n in (*OUTPUTS, "metrics.json")}
+                      for k, d in again.items()}
+    # a run whose run.json names another config is not "finished"
+    k = specs[0].key
+    assert run_finished(runs[k], k) and not run_finished(runs[k], k, {"other": 1})
+    assert not run_finished(runs[k], "0" * 12)
+
+
+def test_a_killed_run_resumes_from_its_checkpoint(ray_2cpu: None, params: Path,
+                                                  tmp_path: Path) -> None:
+    specs = study_runs(params, section=None)
+    first = unique_runs(specs)[specs[0].key][0]
+    full = train_runs([first], tmp_path / "full", progress=False)[first.key]
+
+    class Killed(RuntimeError):
+        pass
+
+    def kill(info: dict) -> None:
+        if info["episode"] == 5:  # after the checkpoint at episode 3
+            raise Killed
+
+    cut = tmp_path / "cut" / first.key
+    cut.parent.mkdir()
+    with pytest.raises(Killed):
+        train(training_config(first.cfg), first.seed, cut, progress=False, on_episode=kill)
+    assert (cut / CHECKPOINT_NAME).is_file() and not (cut / "metrics.json").exists()
+    resumed = train_runs([first], tmp_path / "cut", progress=False)[first.key]
+    metrics = json.loads((resumed / "metrics.json").read_text())
+    assert metrics["resumed_from_episode"] == 3
+    assert json.loads((resumed / "run.json").read_text())["training"][
+        "resumed_from_episode"] == 3
+    assert files(resumed) == files(full)
+
+
+def test_evaluate_tasks_keeps_input_order(ray_2cpu: None) -> None:
+    calls = [(operator.pow, (i, 2)) for i in range(6)]
+    calls.append((sorted, ([3, 1, 2],), {"reverse": True}))
+    calls.append(lambda: "zero-arg")
+    assert evaluate_tasks(calls, progress=False) == [0, 1, 4, 9, 16, 25, [3, 2, 1], "zero-arg"]
+    assert evaluate_tasks([], progress=False) == []
+    with pytest.raises(RuntimeError, match="1 of 2 .* failed"):
+        evaluate_tasks([(operator.truediv, (1, 0)), (operator.add, (1, 1))], progress=False)
+    with pytest.raises(TypeError, match="a call must be"):
+        evaluate_tasks([42], progress=False)  # type: ignore[list-item]
+
+
+def test_sweep_command(ray_2cpu: None, params: Path, tmp_path: Path,
+                       capsys: pytest.CaptureFixture[str]) -> None:
+    runs = tmp_path / "runs"
+    argv = ["sweep", "--params", str(params), "--runs-dir", str(runs), "--no-progress"]
+    assert main([*argv, "--study", "literal"]) == 0
+    assert "1 studies, 1 (study, seed) pairs -> 1 runs (0 finished before" in \
+        capsys.readouterr().out
+    assert main(argv) == 0
+    assert "3 studies, 4 (study, seed) pairs -> 3 runs (1 finished before" in \
+        capsys.readouterr().out
+    index = json.loads((runs / "index.json").read_text())
+    assert sorted(index) == ["literal", "primary", "twin"]
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump({"studies": {"x": {"world": "v9", "seeds": [1]}}}))
+    assert main(["sweep", "--params", str(bad), "--runs-dir", str(runs)]) == 2
+    assert "study 'x': world = 'v9' is not allowed" in capsys.readouterr().err
+    assert main(["sweep", "--runs-dir", str(runs)]) == 2
+    assert "sweep needs --params" in capsys.readouterr().err

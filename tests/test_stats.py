@@ -1,0 +1,58 @@
+"""Tests of aamrepro.study.stats: the interval over seeds against hand-computed cases."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from aamrepro.study import stats
+
+
+def test_t_interval_of_three_values_by_hand() -> None:
+    # [1, 2, 3]: mean 2, s = 1, t(0.975, 2) = 4.302653 -> 2 +- 4.302653 / sqrt(3)
+    mean, lo, hi = stats.mean_ci([1.0, 2.0, 3.0])
+    half = 4.302652729911275 / math.sqrt(3.0)
+    assert mean == 2.0
+    assert lo == pytest.approx(2.0 - half, abs=1e-9) and hi == pytest.approx(2.0 + half, abs=1e-9)
+    assert stats.ci_method(3) == "t"
+    # two values: t(0.975, 1) = 12.706205 -> 1.5 +- 12.706205 * 0.7071068 / sqrt(2)
+    _, lo2, hi2 = stats.mean_ci([1.0, 2.0])
+    assert hi2 - 1.5 == pytest.approx(12.706204736174707 * 0.5, rel=1e-9)
+    assert lo2 == pytest.approx(3.0 - hi2)
+
+
+def test_degenerate_cases() -> None:
+    assert stats.mean_ci([5.0])[0] == 5.0 and all(map(math.isnan, stats.mean_ci([5.0])[1:]))
+    assert all(map(math.isnan, stats.mean_ci([])))
+    assert stats.mean_ci([2.0, 2.0, 2.0]) == (2.0, 2.0, 2.0)
+    # values that are not finite (a claim not comparable in a seed) are left out
+    assert stats.mean_ci([1.0, float("nan"), None, 3.0])[0] == 2.0
+    assert stats.ci_summary([1.0, None, 3.0])["n"] == 2
+    with pytest.raises(ValueError, match="method"):
+        stats.mean_ci([1.0, 2.0], method="jackknife")
+    with pytest.raises(ValueError, match="confidence"):
+        stats.mean_ci([1.0, 2.0], confidence=1.5)
+
+
+def test_bootstrap_from_five_values_is_deterministic() -> None:
+    x = [1.0, 2.0, 4.0, 8.0, 16.0]
+    assert stats.ci_method(len(x)) == "BCa"
+    a, b = stats.mean_ci(x), stats.mean_ci(x)
+    assert a == b  # fixed Generator seed: the report is byte identical
+    mean, lo, hi = a
+    assert mean == pytest.approx(6.2) and min(x) <= lo < mean < hi <= max(x)
+    p = stats.mean_ci(x, method="percentile")
+    assert p[1] < p[0] < p[2] and p != a
+    # the t-interval on request, as by hand
+    s = float(np.std(x, ddof=1))
+    t = stats.mean_ci(x, method="t")
+    assert t[2] - t[0] == pytest.approx(2.7764451051977987 * s / math.sqrt(5))
+
+
+def test_ci_text() -> None:
+    assert stats.ci_text(2.0, 1.0, 3.0, digits=1) == "2.0 [1.0, 3.0]"
+    assert stats.ci_text(0.25, 0.2, 0.3, digits=1, percent=True) == "25.0 % [20.0, 30.0]"
+    assert stats.ci_text(2.0, float("nan"), float("nan"), digits=2) == "2.00"
+    assert stats.ci_text(None) == "n/a" and stats.ci_text(float("nan")) == "n/a"
