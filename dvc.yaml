@@ -115,7 +115,6 @@ stages:
         - figures/${key}/X0_world_audit.png
         - figures/${key}/X0_world_audit.pdf
         - notebooks/executed/${key}/00_world.ipynb
-      metrics:
         - data/${key}/metrics/world.json
   training_curve:
     foreach: ${studies}
@@ -159,7 +158,6 @@ stages:
         - figures/${key}/T3_hyperparameters.md
         - notebooks/executed/${key}/02_train_curve.ipynb
         - data/${key}/plots/training_reward.csv
-      metrics:
         - data/${key}/metrics/train.json
   evaluate:
     foreach: ${studies}
@@ -205,7 +203,6 @@ stages:
         - figures/${key}/T4_scenario_grid.csv
         - figures/${key}/T4_scenario_grid.md
         - notebooks/executed/${key}/03_evaluate_grid.ipynb
-      metrics:
         - data/${key}/metrics/evaluate.json
   pareto:
     foreach: ${studies}
@@ -244,7 +241,6 @@ stages:
         - figures/${key}/F3_pareto.png
         - figures/${key}/F3_pareto.pdf
         - notebooks/executed/${key}/04_pareto.ipynb
-      metrics:
         - data/${key}/metrics/pareto.json
   stability:
     foreach: ${studies}
@@ -288,7 +284,6 @@ stages:
         - figures/${key}/F10_test_reward.pdf
         - notebooks/executed/${key}/05_stability.ipynb
         - data/${key}/plots/test_rewards.csv
-      metrics:
         - data/${key}/metrics/stability.json
   actions_los:
     foreach: ${studies}
@@ -334,7 +329,6 @@ stages:
         - figures/${key}/F8_los_duration.png
         - figures/${key}/F8_los_duration.pdf
         - notebooks/executed/${key}/06_actions_los.ipynb
-      metrics:
         - data/${key}/metrics/actions_los.json
   encounter:
     foreach: ${studies}
@@ -380,7 +374,6 @@ stages:
         - figures/${key}/F7_encounter_distance.png
         - figures/${key}/F7_encounter_distance.pdf
         - notebooks/executed/${key}/07_encounter.ipynb
-      metrics:
         - data/${key}/metrics/encounter.json
   baselines:
     foreach: ${studies}
@@ -419,7 +412,6 @@ stages:
         - figures/${key}/X1_policy_comparison.png
         - figures/${key}/X1_policy_comparison.pdf
         - notebooks/executed/${key}/08_baselines.ipynb
-      metrics:
         - data/${key}/metrics/baselines.json
   report:
     desc: "docs/replication_report.md (+ .json): claims C1-C12 over studies and seeds"

@@ -75,14 +75,22 @@ print("studies:", report["studies"], "reference:", report["reference"])
 {name: sec["verdict_counts"] for name, sec in report["sections"].items()}
 
 # %%
+# A few headline numbers per study for `dvc metrics show` / `dvc metrics diff` (the file is
+# committed with git, so a fresh clone compares against main's values); everything else is in
+# the report's JSON and the tables.
+HEADLINE = ("landing_share", "los_agent_step_share", "los_events_per_episode", "collisions")
+
+
+def _mean(values):
+    values = [float(v) for v in values]
+    return round(sum(values) / len(values), 6) if values else None
+
+
 plots.write_json({
-    "reference": report["reference"],
-    "verdict_counts": report["verdict_counts"],
-    "matrix": {r["id"]: r["cells"] for r in report["matrix"]},
-    "studies": {name: {"seeds": sec["seeds"], "verdict_counts": sec["verdict_counts"],
-                       "verdicts": {o["id"]: o["verdict"] for o in sec["claims_over_seeds"]},
-                       "reproduced_k_of_n": {o["id"]: [o["k"], o["n"]]
-                                             for o in sec["claims_over_seeds"]}}
-                for name, sec in report["sections"].items()},
+    name: {
+        "seeds": len(sec["seeds"]),
+        **{f"dqn_{k}": _mean(r[k] for r in sec["dqn_rows"].values()) for k in HEADLINE},
+        "claims_reproduced": sec["verdict_counts"].get("reproduced", 0),
+    } for name, sec in report["sections"].items()
 }, metrics_file)
 display(Markdown(Path(report_md).read_text()[:20000]))

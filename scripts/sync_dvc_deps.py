@@ -36,11 +36,13 @@ def sync(text: str) -> tuple[str, list[str]]:
         m = re.match(r"^  ([\w-]+):\s*$", line)
         if m:
             stage = m.group(1)
-        if line == "    deps:" and stage is not None:
+        dm = re.match(r"^( {4}| {6})deps:$", line)  # a plain stage, or foreach's `do:`
+        if dm and stage is not None:
+            item = dm.group(1) + "  - "
             j = i + 1
             items: list[str] = []
-            while j < len(lines) and lines[j].startswith("      - "):
-                items.append(lines[j][8:].strip())
+            while j < len(lines) and lines[j].startswith(item):
+                items.append(lines[j][len(item):].strip())
                 j += 1
             notebooks = [d for d in items if d.startswith("notebooks/")]
             modules = stage_module_deps(stage, notebooks, ROOT)
@@ -52,7 +54,7 @@ def sync(text: str) -> tuple[str, list[str]]:
             head = [d for d in items if not d.startswith(("aamrepro/", "data/", "docs/"))]
             tail = [d for d in items if d.startswith(("data/", "docs/"))]
             out.append(line)
-            out += [f"      - {d}" for d in head + modules + tail]
+            out += [f"{item}{d}" for d in head + modules + tail]
             i = j
             continue
         out.append(line)

@@ -46,7 +46,7 @@ def synth(*, los: Callable[[int, float], float] = paper_burden, collisions: int 
           ooc: Callable[[int, float], float] = lambda n, s: 2.0 * n,
           policy: str = "dqn", surveillance: str = "paper",
           observed: float | None = None) -> Tables:
-    """Synthetic tables of one grid; ``observed`` adds a ``los_events_observed`` column of
+    """Synthetic tables of one grid; ``observed`` adds the observed-LOS columns of
     ``observed`` x the true LOS events (the count on observed distances, SPEC §18)."""
     safe = safe if safe is not None else PAPER["C5"]
     los_shares = los_shares if los_shares is not None else PAPER["C6"]
@@ -61,6 +61,8 @@ def synth(*, los: Callable[[int, float], float] = paper_burden, collisions: int 
             n_land = landing if (n, s) == (24, 350.0) else 0
             steps_total = n * 50 * EPISODES
             row = dict(k, episodes=EPISODES, los_events=n_los, los_agent_steps=n_los * 2,
+                       los_agent_runs=n_los,
+                       los_agent_steps_observed=n_los * 3, los_agent_runs_observed=n_los * 2,
                        collisions=n_col, n_maintain=steps_total - n_land, n_turn=0,
                        n_vertical=0, n_emergency_landing=n_land, n_controlled_landing=0,
                        n_speed=0, out_of_track_steps=0, out_of_track_events=0,
@@ -101,10 +103,13 @@ def synth(*, los: Callable[[int, float], float] = paper_burden, collisions: int 
                                                 out_of_corridor=False, status="active",
                                                 reward=1.7 if state == "SAFE" else -8.3,
                                                 los=state == "LOS", los_count=0))
-    sc_cols = SCHEMAS["scenarios"] + (["los_events_observed"] if observed is not None else [])
+    obs_cols = ["los_agent_steps_observed", "los_agent_runs_observed"]
+    sc_cols = [c for c in SCHEMAS["scenarios"] if observed is not None or c not in obs_cols]
     sc_df = pd.DataFrame(sc_rows)
     if observed is not None:
-        sc_df["los_events_observed"] = np.rint(observed * sc_df["los_events"]).astype(int)
+        for true_col, obs_col in (("los_agent_steps", obs_cols[0]),
+                                  ("los_agent_runs", obs_cols[1])):
+            sc_df[obs_col] = np.rint(observed * sc_df[true_col]).astype(int)
     return Tables(sc_df[sc_cols],
                   pd.DataFrame(ep_rows)[SCHEMAS["episodes"]],
                   pd.DataFrame(ev_rows)[SCHEMAS["events"]],

@@ -26,8 +26,38 @@ from aamrepro.study.pipeline import (
 
 ROOT = Path(__file__).resolve().parents[1]
 DVC_YAML = yaml.safe_load((ROOT / "dvc.yaml").read_text())
-STAGES: dict[str, Any] = DVC_YAML["stages"]
+PARAMS = yaml.safe_load((ROOT / "params.yaml").read_text())
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def _expand(node: Any, key: str, item: dict[str, Any]) -> Any:
+    """DVC's foreach interpolation of ``${key}``, ``${item.world}``, ``${item.seeds[0]}``."""
+    if isinstance(node, dict):
+        return {_expand(k, key, item): _expand(v, key, item) for k, v in node.items()}
+    if isinstance(node, list):
+        return [_expand(v, key, item) for v in node]
+    if isinstance(node, str):
+        return (node.replace("${key}", key).replace("${item.world}", str(item["world"]))
+                .replace("${item.seeds[0]}", str(item["seeds"][0])))
+    return node
+
+
+def expand_stages(studies: dict[str, Any]) -> dict[str, Any]:
+    """Every stage of dvc.yaml, the ``foreach: ${studies}`` ones as ``<stage>@<study>``."""
+    out: dict[str, Any] = {}
+    for name, st in DVC_YAML["stages"].items():
+        if "foreach" in st:
+            assert st["foreach"] == "${studies}", name
+            for key, item in studies.items():
+                out[f"{name}@{key}"] = _expand(st["do"], key, item)
+        else:
+            out[name] = st
+    return out
+
+
+STAGES: dict[str, Any] = expand_stages(PARAMS["studies"])
+#: the foreach stages: the per-study part of the pipeline
+STUDY_STAGES = tuple(n for n, st in DVC_YAML["stages"].items() if "foreach" in st)
 
 
 def _paths(entries: list[Any] | None) -> list[str]:
@@ -57,12 +87,21 @@ def png_size(path: Path) -> tuple[int, int]:
 # fast checks of the declaration
 # --------------------------------------------------------------------------------------------
 def test_params_files_are_valid_configs() -> None:
-    cfg, pipe = notebook_config(ROOT / "params.yaml")
-    from aamrepro.config import Config
+    """params.yaml holds the paper-scale package defaults (world v2) but for the one
+    documented departure D40 (train.parallel_episodes = 8); each study's config is its world's
+    on top (SPEC §18); the fast profile is small and still long enough for the convergence
+    check."""
+    from aamrepro.config import Config, world_config
+    from aamrepro.study.studies import study_config
 
-    assert cfg == Config(), "params.yaml should hold the paper-scale package defaults"
+    cfg, pipe = notebook_config(ROOT / "params.yaml")
+    d40 = Config().replace(train=Config().train.replace(parallel_episodes=8))
+    assert cfg == d40, "params.yaml should hold the package defaults (D40 aside)"
     for key in ("baselines", "dqn_ideal", "surveillance", "encounter_margin_s"):
         assert key in pipe
+    for world in ("v2", "literal"):
+        got = study_config(ROOT / "params.yaml", "primary" if world == "v2" else "literal", 42)
+        assert got == world_config(world, base=d40), world
     fast = yaml.safe_load((ROOT / "params-fast.yaml").read_text())
     cfg_fast, _ = notebook_config(ROOT / "params.yaml", fast)
     assert cfg_fast.train.episodes < cfg.train.episodes
@@ -89,93 +128,73 @@ def test_params_yaml_lists_every_config_field() -> None:
     assert not absent, f"params.yaml lacks {absent}"
 
 
-#: The ablation `no_landing`: each of its stages and the primary stage it repeats.
-ABLATION = "no_landing"
-ABLATION_STAGES: dict[str, str] = {
-    f"{primary}_{ABLATION}": primary
-    for primary in ("train", "training_curve", "evaluate", "pareto", "stability",
-                    "actions_los", "encounter")
-}
-ABLATION_DIRS = ("data/train_no_landing", "data/eval_no_landing", "data/analysis/no_landing/",
-                 "data/metrics/no_landing/", "data/plots/no_landing/", "figures/no_landing/",
-                 "notebooks/executed/no_landing/")
+def _leaves(d: dict[str, Any], pre: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_leaves(v, f"{pre}{k}."))
+        else:
+            out[pre + k] = v
+    return out
 
 
-def ablation_path(path: str) -> str:
-    """Where the ablation's stage writes what the primary stage writes at ``path``."""
-    for src, dst in (("data/train", "data/train_no_landing"),
-                     ("data/eval/dqn", "data/eval_no_landing")):
-        if path == src:
-            return dst
-    for folder in ("data/analysis/", "data/metrics/", "data/plots/", "figures/",
-                   "notebooks/executed/"):
-        if path.startswith(folder):
-            return folder + ABLATION + "/" + path[len(folder):]
-    raise AssertionError(f"no ablation folder for {path}")
-
-
-def test_ablation_params() -> None:
-    """pipeline.no_landing of params.yaml: the landing actions 4, 5 left out, parallel
-    training; nothing else differs from the primary (SPEC) run."""
-    from aamrepro.config import Config, ConfigError
-
-    cfg, _ = notebook_config(ROOT / "params.yaml")
-    abl, _ = notebook_config(ROOT / "params.yaml", None, ABLATION)
-    assert abl.dqn.allowed_actions == (0, 1, 2, 3, 6, 7, 8, 9, 10, 11, 12, 13)
-    assert cfg.dqn.allowed_actions == tuple(range(14))
-    assert abl.train.parallel_episodes == 8
-    back = abl.replace(dqn=abl.dqn.replace(allowed_actions=cfg.dqn.allowed_actions),
-                       train=abl.train.replace(parallel_episodes=cfg.train.parallel_episodes))
-    assert back == cfg == Config()
-    # the notebook's own overrides still win over the ablation's
-    abl2, _ = notebook_config(ROOT / "params.yaml", {"train": {"parallel_episodes": 2}},
-                              ABLATION)
-    assert abl2.train.parallel_episodes == 2 and abl2.dqn.allowed_actions == abl.dqn.allowed_actions
-    with pytest.raises(ConfigError, match="no ablation block pipeline.nope"):
-        notebook_config(ROOT / "params.yaml", None, "nope")
-    # the fast profile's ablation is tiny and still long enough for the convergence check
-    fast = yaml.safe_load((ROOT / "params-fast.yaml").read_text())
+def test_studies_params() -> None:
+    """The default studies (SPEC §18, issue 13): primary = world v2, all 14 actions, 3 seeds;
+    literal = the first version's world, 1 seed. Each atlas study of params-atlas.yaml varies
+    exactly one assumption from primary."""
     from aamrepro.config import merge_params
+    from aamrepro.study.studies import load_studies, study_config
 
-    merged = merge_params(yaml.safe_load((ROOT / "params.yaml").read_text()), fast)
-    blk = merged["pipeline"][ABLATION]
-    assert blk["dqn"]["allowed_actions"] == list(abl.dqn.allowed_actions)
-    fast_cfg, _ = notebook_config(ROOT / "params.yaml", fast)
-    fast_abl, _ = notebook_config(ROOT / "params.yaml", merge_params(fast, blk))
-    assert fast_abl.train.episodes <= fast_cfg.train.episodes
-    assert fast_abl.train.episodes >= fast_abl.train.convergence_window + \
-        fast_abl.train.convergence_lag
+    studies = load_studies(ROOT / "params.yaml")
+    assert list(studies) == ["primary", "literal"]
+    assert studies["primary"].world == "v2" and studies["primary"].seeds == (42, 43, 44)
+    assert studies["literal"].world == "literal" and studies["literal"].seeds == (42,)
+    primary = study_config(ROOT / "params.yaml", "primary", 42)
+    assert primary.dqn.allowed_actions == tuple(range(14))
+    atlas = yaml.safe_load((ROOT / "params-atlas.yaml").read_text())
+    merged = merge_params(PARAMS, atlas)
+    path = ROOT / "params.yaml"
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "params.yaml"
+        path.write_text(yaml.safe_dump(merged, sort_keys=False))
+        all_studies = load_studies(path)
+        assert {"primary", "literal"} < set(all_studies)
+        expect = {"spacing_50": "env.corridor.lane_gap_m", "spacing_150": "env.corridor.lane_gap_m",
+                  "spacing_250": "env.corridor.lane_gap_m",
+                  "state_velocity": "env.dynamics.velocity_model",
+                  "hold_gamma": "env.dynamics.gamma_model", "no_landing": "dqn.allowed_actions"}
+        assert set(all_studies) - {"primary", "literal"} == set(expect)
+        base = _leaves(study_config(path, "primary", 42).to_dict())
+        for name, field in expect.items():
+            got = _leaves(study_config(path, name, 42).to_dict())
+            diff = sorted(k for k in base if base[k] != got[k])
+            assert diff == [field], (name, diff)
+        gaps = {n: study_config(path, n, 42).env.corridor for n in ("spacing_50", "spacing_150",
+                                                                     "spacing_250")}
+        assert [g.lane_width_m + g.lane_gap_m for g in gaps.values()] == [50.0, 150.0, 250.0]
 
 
-def test_ablation_stages_repeat_the_primary_ones() -> None:
-    """Every *_no_landing stage runs its primary stage's notebook with `-p ablation
-    no_landing`, writes only under the ablation's folders, and is the only kind of stage
-    (with the report) that depends on pipeline.no_landing."""
-    for name, primary in ABLATION_STAGES.items():
-        st, pst = STAGES[name], STAGES[primary]
-        nb = [d for d in st["deps"] if d.startswith("notebooks/")]
-        assert nb == [d for d in pst["deps"] if d.startswith("notebooks/")], name
-        assert f"-p ablation {ABLATION}" in st["cmd"], name
-        assert f"pipeline.{ABLATION}" in st["params"], name
-        assert set(pst.get("params", [])) <= set(st["params"]), name
-        # the primary stage's outputs, in the ablation's folders
-        outs = _paths(st.get("outs")) + _paths(st.get("metrics"))
-        assert sorted(outs) == sorted(ablation_path(o) for o in
-                                      _paths(pst.get("outs")) + _paths(pst.get("metrics"))), name
-        assert all(o.startswith(ABLATION_DIRS) for o in outs), (name, outs)
-        data_deps = [d for d in st["deps"] if d.startswith("data/")]
-        assert data_deps == [ablation_path(d) for d in pst["deps"] if d.startswith("data/")]
-    for name, st in STAGES.items():
-        if name not in ABLATION_STAGES and name != "report":
-            assert not any(str(p).startswith(f"pipeline.{ABLATION}") for p in
-                           st.get("params", [])), name
-    rep = STAGES["report"]
-    assert {"data/train_no_landing", "data/eval_no_landing"} <= set(rep["deps"])
-    assert f"pipeline.{ABLATION}" in rep["params"] and "ablations:" in rep["cmd"]
-    names = {Path(p).name for p in declared_outputs() if p.startswith("figures/no_landing/")}
-    for k in range(2, 11):
-        assert any(n.startswith(f"F{k}_") and n.endswith(".png") for n in names), f"F{k}"
-    assert {"T5_stability.csv", "T5_stability.md"} <= names
+def test_study_stages_are_declared_once() -> None:
+    """Each per-study stage is declared once (foreach over studies:), writes only under its
+    study's folders, and no study name is spelt out in dvc.yaml or in library code (a new
+    study costs a params block, nothing else)."""
+    assert set(STUDY_STAGES) >= {"world", "training_curve", "evaluate", "pareto", "stability",
+                                 "actions_los", "encounter", "baselines"}
+    for name in STUDY_STAGES:
+        for key in PARAMS["studies"]:
+            st = STAGES[f"{name}@{key}"]
+            outs = _paths(st.get("outs")) + _paths(st.get("metrics"))
+            roots = (f"data/{key}/", f"figures/{key}/", f"notebooks/executed/{key}/")
+            assert outs and all(o.startswith(roots) for o in outs), (name, key, outs)
+            assert f"-p study {key}" in st["cmd"] and f"studies.{key}" in st["params"]
+    text = (ROOT / "dvc.yaml").read_text()
+    body = text[text.index("stages:"):text.index("\nplots:")]
+    for key in PARAMS["studies"]:
+        assert f"/{key}/" not in body and f"@{key}" not in body, key
+    for py in (ROOT / "aamrepro").rglob("*.py"):
+        assert '"primary"' not in py.read_text(), f"{py} names the study primary"
 
 
 def test_notebook_config(tmp_path: Path) -> None:
@@ -208,7 +227,9 @@ def test_stage_dependencies_exist_or_are_produced() -> None:
     produced = set(declared_outputs())
     for name, st in STAGES.items():
         for dep in st.get("deps", []):
-            assert (ROOT / dep).exists() or dep in produced, f"{name}: missing dependency {dep}"
+            inside = any(o.startswith(dep.rstrip("/") + "/") for o in produced)  # e.g. data
+            assert (ROOT / dep).exists() or dep in produced or inside, \
+                f"{name}: missing dependency {dep}"
 
 
 def test_every_notebook_is_a_stage() -> None:
@@ -296,47 +317,45 @@ def test_fast_profile_is_up_to_date_and_reports(fast_run: Path) -> None:
 
 
 @pytest.mark.pipeline
-def test_fast_profile_runs_the_ablation(fast_run: Path) -> None:
-    """The no_landing ablation: its policies never land, its report section has computed
-    verdicts, and changing its parameters re-runs only its stages (and the report)."""
-    ev = json.loads((fast_run / "data/metrics/no_landing/evaluate.json").read_text())
-    assert ev["landing_actions"] == 0 and ev["episodes"] > 0
-    sc = __import__("pandas").read_parquet(fast_run / "data/eval_no_landing/scenarios.parquet")
-    assert set(sc["policy"]) == {"dqn_no_landing"}
-    assert int(sc["n_emergency_landing"].sum() + sc["n_controlled_landing"].sum()) == 0
-    t3 = (fast_run / "figures/no_landing/T3_hyperparameters.md").read_text()
-    assert "0-3, 6-13 (not 4, 5)" in t3
-    for name in ("F2_los_grid", "F3_pareto", "F4_action_shares", "F8_los_duration",
-                 "F5_encounter_trajectories", "F9_training_reward", "F10_test_reward"):
-        w, h = png_size(fast_run / "figures" / ABLATION / f"{name}.png")
-        assert w >= 300 and h >= 300, name
+def test_fast_profile_runs_the_studies(fast_run: Path) -> None:
+    """Both default studies run end to end: every seed's DQN and the baselines are evaluated,
+    the literal world's policies land (the artefact it keeps), the report's verdict matrix has
+    a column per study, and changing one study's seeds re-runs only that study's stages,
+    the training sweep and the report."""
+    import pandas as pd
+
+    fast = yaml.safe_load((ROOT / "params-fast.yaml").read_text())
+    seeds = fast["studies"]["primary"]["seeds"]
+    names = {d.name for d in (fast_run / "data/primary/eval").iterdir()}
+    assert {f"dqn_s{s}" for s in seeds} | {f"dqn_s{s}_ideal" for s in seeds} | {
+        "maintain", "random", "geometric"} <= names
+    index = json.loads((fast_run / "data/runs/index.json").read_text())
+    assert set(index["primary"]) == {str(s) for s in seeds}
+    assert len({*index["primary"].values(), *index["literal"].values()}) == len(seeds) + 1
+    sc = pd.read_parquet(fast_run / "data/literal/eval/maintain/scenarios.parquet")
+    assert set(sc["policy"]) == {"maintain"}
     report = json.loads((fast_run / "docs/replication_report.json").read_text())
-    sec = report["ablations"][ABLATION]
-    assert [c["id"] for c in sec["claims"]] == [f"C{i}" for i in range(1, 13)]
-    assert sum(sec["verdict_counts"].values()) == 12
-    c2 = {c["id"]: c for c in sec["claims"]}["C2"]
-    assert c2["ours"]["landing_actions"] == 0 and c2["verdict"] == "reproduced"
-    assert sec["run"]["training_episodes"] > 0
+    assert set(report["studies"]) == {"primary", "literal"}
     md = (fast_run / "docs/replication_report.md").read_text()
-    assert "\n## Ablation: landing actions not allowed\n" in md
-    assert md.index("**Primary result**") < md.index(f"**Ablation `{ABLATION}`")
-    rep_metrics = json.loads((fast_run / "data/metrics/report.json").read_text())
-    assert rep_metrics["ablations"][ABLATION]["verdict_counts"] == sec["verdict_counts"]
+    assert "primary" in md and "literal" in md
+    for key in ("primary", "literal"):
+        w, h = png_size(fast_run / "figures" / key / "X0_world_audit.png")
+        assert w >= 300 and h >= 300, key
 
     env = dict(os.environ, PATH=f"{ROOT / '.venv' / 'bin'}{os.pathsep}{os.environ['PATH']}")
     params = fast_run / "params.yaml"
     text = params.read_text()
     try:
         data = yaml.safe_load(text)
-        data["pipeline"][ABLATION]["train"]["episodes"] += 1
+        data["studies"]["literal"]["seeds"] = [7]
         params.write_text(yaml.safe_dump(data, sort_keys=False))
         proc = subprocess.run(["dvc", "status", "--json"], cwd=fast_run, env=env,
                               capture_output=True, text=True, timeout=300)
         assert proc.returncode == 0, proc.stdout + proc.stderr
-        changed = {k.split(":")[-1] for k in json.loads(proc.stdout)}
+        changed = set(json.loads(proc.stdout))
     finally:
         params.write_text(text)
-    assert changed == set(ABLATION_STAGES) | {"report"}, changed
+    assert changed == {f"{s}@literal" for s in STUDY_STAGES} | {"train", "report"}, changed
 
 
 def test_stage_deps_cover_the_modules_their_notebook_imports() -> None:

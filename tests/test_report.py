@@ -113,14 +113,16 @@ def test_baselines_degradation_and_depends(report: dict) -> None:
 
 def test_observed_los_section_only_with_its_column(report: dict) -> None:
     md = rp.render_markdown(report)
-    assert "LOS events on observed distances" not in md
+    assert "LOS on observed distances beside" not in md
     assert "hold no LOS count on observed distances" in md
     with_obs = rp.build_study_report(studies(observed=0.5))
     obs = with_obs["sections"]["primary"]["observed_los"]
-    assert obs["column"] == "los_events_observed"
+    assert obs["column"] == "los_agent_steps_observed"
     assert [r["policy"] for r in obs["rows"]] == ["dqn", "dqn", "dqn", "maintain"]
-    assert obs["rows"][0]["observed_over_true"] == pytest.approx(0.5, abs=0.01)
-    assert "### LOS events on observed distances beside true ones, `primary`" in \
+    row = obs["rows"][0]
+    assert row["los_agent_steps"]["observed_over_true"] == pytest.approx(0.5, abs=0.01)
+    assert row["los_agent_runs"]["observed_over_true"] == pytest.approx(0.5, abs=0.01)
+    assert "### LOS on observed distances beside true ones, `primary`" in \
         rp.render_markdown(with_obs)
 
 
@@ -196,12 +198,12 @@ def test_make_report_with_an_ablation(tmp_path: Path) -> None:
                          md_path=tmp_path / "r.md", json_path=tmp_path / "r.json",
                          ablations=[{"name": "no_landing", "eval_dir": tmp_path / "abl",
                                      "train_dir": tmp_path, "cfg": _other_cfg()}])
-    assert out["studies"] == ["primary", "no_landing"]
-    prim, abl = out["sections"]["primary"], out["sections"]["no_landing"]
+    assert out["studies"] == ["run", "no_landing"]
+    prim, abl = out["sections"]["run"], out["sections"]["no_landing"]
     assert list(prim["baseline_rows"]) == ["maintain"] and prim["degradation"] is not None
     assert abl["training_episodes"] == {"42": 2_000}
     cells = {r["id"]: r["cells"] for r in out["matrix"]}
-    assert cells["C2"] == {"primary": rp.NOT_REPRODUCED, "no_landing": rp.REPRODUCED}
+    assert cells["C2"] == {"run": rp.NOT_REPRODUCED, "no_landing": rp.REPRODUCED}
     with pytest.raises(FileNotFoundError, match="ablation no_landing"):
         rp.make_report(tmp_path / "main", Config(), deviations_path=None,
                        md_path=tmp_path / "r.md", json_path=tmp_path / "r.json",
@@ -224,11 +226,11 @@ def test_cli_evaluate_then_report(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert main(["report", "--eval", str(ev), "--baselines-dir", str(tmp_path / "baselines"),
                  "--md", str(md), "--json", str(js)]) == 0
     out = json.loads(js.read_text())
-    assert list(out["sections"]["primary"]["baseline_rows"]) == ["random"]
+    assert list(out["sections"]["run"]["baseline_rows"]) == ["random"]
     assert "| C1 |" in md.read_text()
     capsys.readouterr()
     assert main(["report", "--eval", str(tmp_path / "missing")]) == 2
     assert main(["report", "--eval", str(ev), "--ablation", "no_landing", str(base),
                  "--md", str(md), "--json", str(js)]) == 0
-    assert json.loads(js.read_text())["studies"] == ["primary", "no_landing"]
+    assert json.loads(js.read_text())["studies"] == ["run", "no_landing"]
     assert "## Study `no_landing`" in md.read_text()
