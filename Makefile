@@ -9,12 +9,14 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.aamrepro-installed
 
 .DEFAULT_GOAL := help
-.PHONY: help venv reproduce reproduce-fast test lint bench clean
+.PHONY: help venv reproduce reproduce-fast atlas atlas-fast test lint bench clean
 
 help:
 	@echo "make venv            create .venv and install aamrepro[test] from constraints.txt"
 	@echo "make reproduce       full pipeline (dvc repro): train, evaluate, figures, report"
 	@echo "make reproduce-fast  the fast profile of the pipeline (scripts/fast_profile.sh)"
+	@echo "make atlas           the sensitivity atlas (params-atlas.yaml) at paper scale, in runs/atlas"
+	@echo "make atlas-fast      the atlas at the fast profile's size, in runs/atlas-fast"
 	@echo "make test            the test suite (pytest, including the notebook check)"
 	@echo "make lint            ruff check aamrepro tests benchmarks notebooks scripts"
 	@echo "make bench           run every benchmarks/bench_*.py"
@@ -36,6 +38,15 @@ reproduce: venv
 # outputs land in runs/fast/ (see scripts/fast_profile.sh).
 reproduce-fast: venv
 	bash scripts/fast_profile.sh
+
+# The sensitivity atlas (SPEC §18): params-atlas.yaml's studies beside primary and literal, in a
+# scratch copy; the finished runs of data/runs (if `make reproduce` ran) are reused by key.
+atlas: venv
+	FAST_PARAMS="params-atlas.yaml" FAST_RUNS="$(wildcard data/runs)" \
+		bash scripts/fast_profile.sh runs/atlas
+
+atlas-fast: venv
+	FAST_PARAMS="params-fast.yaml params-atlas.yaml" bash scripts/fast_profile.sh runs/atlas-fast
 
 test: venv
 	$(BIN)/python -m pytest -q

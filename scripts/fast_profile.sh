@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
 # The fast profile of the DVC pipeline: every stage of dvc.yaml, at small size, in a scratch
-# copy of this repository, so the workspace and its paper-scale outputs stay untouched.
+# copy of this repository, so the workspace and its paper-scale outputs stay untouched. The
+# same script runs the sensitivity atlas (`make atlas`: params-atlas.yaml's studies laid over
+# params.yaml at paper scale).
 #
 #   bash scripts/fast_profile.sh [DEST]        # or: make reproduce-fast
+#   FAST_PARAMS="params-atlas.yaml" FAST_RUNS=data/runs bash scripts/fast_profile.sh runs/atlas
 #
 # 1. copies the repository's files (tracked and untracked-but-not-ignored: your uncommitted
 #    edits are included; .venv, data/, figures/ and the DVC cache are not) to a scratch folder;
@@ -14,16 +17,29 @@
 # Environment:
 #   FAST_WORKDIR  run in this folder instead of a temporary one, and keep it (it must be empty
 #                 or absent). tests/test_pipeline.py uses this to inspect every declared output.
-#   FAST_PARAMS   the overrides file (default: params-fast.yaml of this repository).
+#   FAST_PARAMS   the overrides file(s), space-separated, laid over params.yaml in order
+#                 (default: params-fast.yaml of this repository).
+#   FAST_RUNS     a run store (data/runs of a finished pipeline) copied into the scratch copy
+#                 before `dvc repro`: its finished runs are keyed by config and seed, so the
+#                 train stage skips them (SPEC §18) and only new studies' runs are trained.
 #   PYTHON        the interpreter (default: .venv/bin/python of this repository, else python).
 set -euo pipefail
 
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 dest="${1:-$root/runs/fast}"
 case "$dest" in /*) ;; *) dest="$PWD/$dest" ;; esac
-overrides="${FAST_PARAMS:-$root/params-fast.yaml}"
-case "$overrides" in /*) ;; *) overrides="$PWD/$overrides" ;; esac
-[ -f "$overrides" ] || { echo "fast_profile: no overrides file $overrides" >&2; exit 2; }
+overrides=()
+for f in ${FAST_PARAMS:-$root/params-fast.yaml}; do
+    case "$f" in /*) ;; *) f="$PWD/$f" ;; esac
+    [ -f "$f" ] || { echo "fast_profile: no overrides file $f" >&2; exit 2; }
+    overrides+=("$f")
+done
+runs_src=""
+if [ -n "${FAST_RUNS:-}" ]; then
+    runs_src="$FAST_RUNS"
+    case "$runs_src" in /*) ;; *) runs_src="$PWD/$runs_src" ;; esac
+    [ -d "$runs_src" ] || { echo "fast_profile: FAST_RUNS $runs_src is not a folder" >&2; exit 2; }
+fi
 
 # The project venv comes first on PATH, so dvc, python, jupytext and papermill are its own.
 if [ -d "$root/.venv/bin" ]; then
@@ -59,7 +75,7 @@ git init -q
 [ -d .dvc ] || dvc init -q
 dvc config core.analytics false
 
-"$PYTHON" - "$overrides" <<'PY'
+"$PYTHON" - "${overrides[@]}" <<'PY'
 import sys
 from pathlib import Path
 
@@ -67,12 +83,19 @@ import yaml
 
 from aamrepro.config import merge_params as merge
 
-base = yaml.safe_load(Path("params.yaml").read_text()) or {}
-extra = yaml.safe_load(Path(sys.argv[1]).read_text()) or {}
+data = yaml.safe_load(Path("params.yaml").read_text()) or {}
+for f in sys.argv[1:]:
+    data = merge(data, yaml.safe_load(Path(f).read_text()) or {})
+names = ", ".join(Path(f).name for f in sys.argv[1:])
 Path("params.yaml").write_text(
-    "# params.yaml with the fast profile (" + Path(sys.argv[1]).name + ") laid over it\n"
-    + yaml.safe_dump(merge(base, extra), sort_keys=False, default_flow_style=None, width=100))
+    "# params.yaml with " + names + " laid over it\n"
+    + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100))
 PY
+if [ -n "$runs_src" ]; then
+    mkdir -p data
+    cp -r "$runs_src" data/runs
+    echo "fast_profile: finished runs copied from $runs_src"
+fi
 
 start=$(date +%s)
 dvc repro

@@ -401,3 +401,15 @@ def test_module_closure_follows_imports() -> None:
     assert {"aamrepro/__init__.py", "aamrepro/study/analysis.py", "aamrepro/study/evaluate.py",
             "aamrepro/study/pipeline.py", "aamrepro/config.py", "aamrepro/sim/core.py"} <= mods
     assert "aamrepro/learn/train.py" not in mods
+
+
+def test_dvcignored_modules_are_not_imported_by_any_stage() -> None:
+    """.dvcignore leaves some aamrepro/sim modules out of the directory deps; no stage's
+    notebook may load them (else a change to them would not re-run the stage)."""
+    ignored = [ln.strip() for ln in (ROOT / ".dvcignore").read_text().splitlines()
+               if ln.strip().startswith("aamrepro/")]
+    assert ignored
+    for name, st in STAGES.items():
+        nbs = [d for d in _paths(st.get("deps")) if d.startswith("notebooks/")]
+        loaded = module_closure(nbs, ROOT)
+        assert not set(ignored) & loaded, (name, sorted(set(ignored) & loaded))
