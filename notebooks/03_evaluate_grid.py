@@ -37,6 +37,7 @@ eval_root = ""  # with a study: every policy's tables go to eval_root/<name>/
 baselines = "maintain,random,geometric"  # with a study: the baselines evaluated beside the DQN
 dqn_ideal = True  # with a study: also every seed's DQN under ideal surveillance
 runs_dir = "data/runs"  # with a study: the keyed run store
+ray_address = ""  # with a study: a running Ray cluster (empty: RAY_ADDRESS or a local Ray)
 policy = "dqn"  # "dqn": the trained policies in train_dir; or a baseline name (maintain, random, geometric, dqn_random)
 policy_name = ""  # the policy column of the tables, e.g. dqn_no_landing (empty: policy)
 surveillance = "paper"  # observation preset: paper (degraded) or ideal
@@ -84,11 +85,18 @@ if study:
             jobs.append((f"dqn_s{sd}_ideal", pol, "ideal"))
     for name in [b for b in baselines.split(",") if b]:
         jobs.append((name, make_policy(name, cfg.env), "paper"))
-    results = {}
-    for name, pol, surv in jobs:
-        results[name] = evaluate(pol, cfg, surveillance=surv, record_steps="pareto",
-                                 progress=progress, policy_name=name,
-                                 out_dir=Path(eval_root) / name)
+    # every grid is one task on Ray (SPEC §18), one process each; a grid's numbers do not
+    # depend on how many run at once (each scenario has its own seeds, D25)
+    from aamrepro.study.runner import evaluate_tasks
+
+    calls = [(evaluate, (pol, cfg), dict(surveillance=surv, record_steps="pareto", workers=1,
+                                         progress=False, policy_name=name,
+                                         out_dir=str(Path(eval_root) / name)))
+             for name, pol, surv in jobs]
+    done = evaluate_tasks(calls, address=ray_address or None, max_parallel=ev.workers,
+                          progress=progress, desc="grids")
+    results = {name: r for (name, _, _), r in zip(jobs, done)}
+    for name in results:
         rows = results[name].scenarios
         rows = rows[rows["type"] == "all"]
         print(f"{name:>18}: LOS events/episode {rows['los_events'].sum() / rows['episodes'].sum():.3f}, "
@@ -108,12 +116,26 @@ print("Pareto set (steps recorded):", result.meta["pareto_set"])
 result.scenarios[result.scenarios["type"] == "all"].head()
 
 # %% [markdown]
+# **What this shows.** The first rows of the tidy scenario table and, with a study, one line
+# per evaluated policy: LOS events per episode, collisions and landings over the grid. The
+# DQN's numbers mean little alone; read them against the baselines' lines (maintain: what the
+# traffic does without resolution; geometric: a classical resolver) evaluated on the same
+# seeds.
+
+# %% [markdown]
 # ## F2: LOS events over the grid
 
 # %%
 fig = plots.plot_los_heatmap(result.scenarios)
 paths = plots.save_figure(fig, figures / "F2_los_grid")
 display(Image(filename=str(paths[0]), width=700))
+
+# %% [markdown]
+# **What this shows.** Claim C3: LOS events per episode should rise with N (up the rows) and
+# with the threshold s (to the right); the Spearman metrics below measure how consistently.
+# Cells at large s also hold structural LOS of the layout (notebook 00), so a rise with s is
+# partly expected of any policy. With a study this is the first seed's DQN under the paper's
+# degraded surveillance.
 
 # %% [markdown]
 # ## T4: the scenario grid
@@ -123,6 +145,10 @@ t4 = plots.table_scenario_grid(cfg)
 plots.write_table(t4, figures / "T4_scenario_grid",
                   title="T4 Testing scenario grid (N, s in m)")
 t4
+
+# %% [markdown]
+# **What this shows.** The grid the paper tests: every density N with every threshold s. The
+# smoke-sized defaults evaluate a corner of it; the pipeline evaluates it all.
 
 # %% [markdown]
 # ## Grid metrics
@@ -149,3 +175,10 @@ metrics = {
 }
 plots.write_json(metrics, metrics_file)
 metrics
+
+# %% [markdown]
+# **What this shows.** The grid-level evidence for several claims at once: C1 (`collisions`:
+# the paper reports one in the whole grid), C2 (`landing_actions` should be 0), C3 (both
+# Spearman coefficients positive), C12 (`out_of_corridor_events`, to compare along N and s in
+# the scenario table) and the Pareto set that notebooks 04-07 analyse. The numbers change with
+# the study and the seed; the report (09) states each claim's verdict over all seeds.

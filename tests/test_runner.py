@@ -157,3 +157,25 @@ def test_sweep_command(ray_2cpu: None, params: Path, tmp_path: Path,
     assert "study 'x': world = 'v9' is not allowed" in capsys.readouterr().err
     assert main(["sweep", "--runs-dir", str(runs)]) == 2
     assert "sweep needs --params" in capsys.readouterr().err
+
+
+def test_evaluation_grids_on_ray_equal_the_in_process_ones(ray_2cpu: None) -> None:
+    """The grids of a study as Ray tasks (notebook 03, one process each, two at once) give the
+    same tables as evaluated in this process (each scenario has its own seeds, D25)."""
+    import pandas as pd
+
+    from aamrepro.config import Config
+    from aamrepro.study.baselines import make_policy
+    from aamrepro.study.evaluate import evaluate
+
+    cfg = Config.from_dict({"evaluate": {"densities": [4, 8], "separations_m": [150.0, 350.0],
+                                         "episodes": 2}})
+    names = ("maintain", "geometric", "random")
+    calls = [(evaluate, (make_policy(n, cfg.env), cfg),
+              dict(workers=1, progress=False, policy_name=n, record_steps=None)) for n in names]
+    on_ray = evaluate_tasks(calls, max_parallel=2, progress=False)
+    for name, got in zip(names, on_ray):
+        want = evaluate(make_policy(name, cfg.env), cfg, workers=1, progress=False,
+                        policy_name=name, record_steps=None)
+        for table in ("scenarios", "episodes", "events"):
+            pd.testing.assert_frame_equal(getattr(got, table), getattr(want, table))
