@@ -18,16 +18,24 @@ help:
 	@echo "make atlas           the sensitivity atlas (params-atlas.yaml) at paper scale, in runs/atlas"
 	@echo "make atlas-fast      the atlas at the fast profile's size, in runs/atlas-fast"
 	@echo "make test            the test suite (pytest, including the notebook check)"
-	@echo "make lint            ruff check aamrepro tests benchmarks notebooks scripts"
+	@echo "make lint            ruff check aamrepro tests benchmarks notebooks scripts examples"
 	@echo "make bench           run every benchmarks/bench_*.py"
 	@echo "make clean           remove caches and build artefacts (keeps .venv and runs/)"
 
 venv: $(STAMP)
 
-# torch first, alone, so that the locked CPU build (torch==2.13.0) is what gets resolved.
+# Where torch's wheel comes from (README, "Install on your own machine"). Empty (the default):
+# wherever pip finds torch==2.13.0 (here the machine's local CPU wheel; on an ordinary Linux
+# x86_64 machine PyPI, which has the CUDA build). To take the CPU build from the PyTorch
+# project's CPU wheel index instead:  make venv TORCH_INDEX=https://download.pytorch.org/whl/cpu
+# torch alone then comes from that index (--no-deps); its dependencies come from the lock.
+TORCH_INDEX ?=
+TORCH_FROM  := $(if $(strip $(TORCH_INDEX)),--index-url $(strip $(TORCH_INDEX)) --no-deps,)
+
+# torch first, alone, so that the locked build (torch==2.13.0) is what gets resolved.
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install -c constraints.txt torch==2.13.0
+	$(BIN)/pip install -c constraints.txt $(TORCH_FROM) torch==2.13.0
 	$(BIN)/pip install -c constraints.txt -e '.[test]'
 	touch $@
 
@@ -52,7 +60,7 @@ test: venv
 	$(BIN)/python -m pytest -q
 
 lint: venv
-	$(BIN)/ruff check $(wildcard aamrepro tests benchmarks notebooks scripts)
+	$(BIN)/ruff check $(wildcard aamrepro tests benchmarks notebooks scripts examples)
 
 bench: venv
 	@set -e; found=0; \

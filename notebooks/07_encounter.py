@@ -58,59 +58,109 @@ if event is None:  # no resolved LOS at all: fall back to any LOS event of the r
     los = res.events[res.events["kind"] == "los"].merge(
         res.steps[["n_agents", "separation_m", "episode"]].drop_duplicates(),
         on=["n_agents", "separation_m", "episode"])
-    if los.empty:
-        raise RuntimeError("no LOS event in the recorded (Pareto) runs: nothing to show")
-    event = los.sort_values(["duration_s", "min_distance_m"], ascending=[False, False]).iloc[0]
-    how = "longest LOS event of the recorded runs (none was resolved without collision)"
+    if los.empty:  # an honest empty figure rather than another study's encounter
+        how = "none: the recorded runs hold no LOS event"
+    else:
+        event = los.sort_values(["duration_s", "min_distance_m"],
+                                ascending=[False, False]).iloc[0]
+        how = "longest LOS event of the recorded runs (none was resolved without collision)"
 print(how)
 event
 
 # %%
-enc = analysis.encounter_steps(res.steps, event)
-t0 = int(event["start"]) - margin_s
-t1 = int(event["start"]) + int(event["duration_s"] / cfg.env.dynamics.dt_s) + margin_s
-enc = enc[(enc["t"] >= t0) & (enc["t"] <= t1)]
-plots.write_table(enc, out / "encounter", title="Two-agent encounter: step records")
-labels = [f"Agent A (#{int(event['i'])}, {event['type_i']})",
-          f"Agent B (#{int(event['j'])}, {event['type_j']})"]
-scenario = plots.scenario_label(event["n_agents"], event["separation_m"])
-print(scenario, "episode", int(event["episode"]))
+if event is None:
+    for stem in ("F5_encounter_trajectories", "F6_encounter_speeds", "F7_encounter_distance"):
+        fig = plots.new_figure((7.0, 3.0))
+        fig.text(0.5, 0.5, "No LOS event in this study's recorded (Pareto) runs:\n"
+                 "no encounter to show", ha="center", va="center")
+        plots.save_figure(fig, figures / stem)
+    plots.write_table(pd.DataFrame(), out / "encounter", title="No LOS event recorded")
+    plots.write_json({"selection": how}, metrics_file)
+
+# %%
+if event is not None:
+    enc = analysis.encounter_steps(res.steps, event)
+    t0 = int(event["start"]) - margin_s
+    t1 = int(event["start"]) + int(event["duration_s"] / cfg.env.dynamics.dt_s) + margin_s
+    enc = enc[(enc["t"] >= t0) & (enc["t"] <= t1)]
+    plots.write_table(enc, out / "encounter", title="Two-agent encounter: step records")
+    labels = [f"Agent A (#{int(event['i'])}, {event['type_i']})",
+              f"Agent B (#{int(event['j'])}, {event['type_j']})"]
+    scenario = plots.scenario_label(event["n_agents"], event["separation_m"])
+    print(scenario, "episode", int(event["episode"]))
 
 # %% [markdown]
 # ## F5: trajectories
 
 # %%
-fig = plots.plot_encounter_trajectories(enc, labels=labels,
-                                        title=f"Two-agent LOS encounter ({scenario}): trajectories")
-paths = plots.save_figure(fig, figures / "F5_encounter_trajectories")
-display(Image(filename=str(paths[0]), width=500))
+if event is not None:
+    fig = plots.plot_encounter_trajectories(enc, labels=labels,
+                                            title=f"Two-agent LOS encounter ({scenario}): trajectories")
+    paths = plots.save_figure(fig, figures / "F5_encounter_trajectories")
+    display(Image(filename=str(paths[0]), width=500))
+
+# %% [markdown]
+# **What this shows.** How the two aircraft move around one LOS event, with the action class
+# each chose at every step. A resolution looks like turns or speed changes near the closest
+# approach followed by diverging tracks. The event is picked by a rule (the longest resolved
+# one): an illustration of what the policy does, not a statistic.
 
 # %% [markdown]
 # ## F6: speeds and actions
 
 # %%
-fig = plots.plot_encounter_speeds(enc, labels=labels,
-                                  title=f"Two-agent LOS encounter ({scenario}): speeds and actions")
-paths = plots.save_figure(fig, figures / "F6_encounter_speeds")
-display(Image(filename=str(paths[0]), width=650))
+if event is not None:
+    fig = plots.plot_encounter_speeds(enc, labels=labels,
+                                      title=f"Two-agent LOS encounter ({scenario}): speeds and actions")
+    paths = plots.save_figure(fig, figures / "F6_encounter_speeds")
+    display(Image(filename=str(paths[0]), width=650))
+
+# %% [markdown]
+# **What this shows.** Speed-control actions show as steps in |v|; under maintain the speed
+# stays near the commanded one (small wiggles are noise and drag). Read it with F5: which
+# aircraft gave way, and by which means.
 
 # %% [markdown]
 # ## F7: pairwise distance
 
 # %%
-fig = plots.plot_encounter_distance(enc, threshold_m=float(event["threshold_m"]),
-                                    collision_m=cfg.env.safety.d_col_m,
-                                    title=f"Two-agent LOS encounter ({scenario}): pairwise distance")
-paths = plots.save_figure(fig, figures / "F7_encounter_distance")
-display(Image(filename=str(paths[0]), width=650))
+if event is not None:
+    fig = plots.plot_encounter_distance(enc, threshold_m=float(event["threshold_m"]),
+                                        collision_m=cfg.env.safety.d_col_m,
+                                        title=f"Two-agent LOS encounter ({scenario}): pairwise distance")
+    paths = plots.save_figure(fig, figures / "F7_encounter_distance")
+    display(Image(filename=str(paths[0]), width=650))
+
+    # what F7 shows, computed rather than assumed: a real LOS (the distance goes below D_min in
+    # the window) and whether it was resolved (the distance ends above D_min, no collision)
+    dist = enc[["t", "pair_distance_m"]].dropna().drop_duplicates("t").sort_values("t")
+    thr = float(event["threshold_m"])
+    below = bool((dist["pair_distance_m"] < thr).any())
+    resolved = bool(below and dist["pair_distance_m"].iloc[-1] > thr
+                    and dist["pair_distance_m"].min() > cfg.env.safety.d_col_m)
+    if not below:
+        raise RuntimeError(f"the selected event never shows the pair below D_min = {thr:g} m in "
+                           "its step records: not a LOS encounter")
+    verdict = ("resolved: the distance climbs back above D_min without reaching D_col"
+               if resolved else "not resolved within the window: the distance ends below D_min "
+               "(or the pair collided, or one aircraft left)")
+    print(f"min distance {dist['pair_distance_m'].min():.1f} m < D_min {thr:g} m; {verdict}")
+
+# %% [markdown]
+# **What this shows.** The pairwise distance dips below D_min (the shaded LOS interval); the
+# line printed above says, from the numbers, whether it climbed back above D_min without
+# reaching D_col (resolved) or not. The width of the shaded interval is the event's duration;
+# F8 shows how typical such a duration is.
 
 # %%
-metrics = {
-    "selection": how,
-    "n_agents": int(event["n_agents"]), "separation_m": float(event["separation_m"]),
-    "episode": int(event["episode"]), "i": int(event["i"]), "j": int(event["j"]),
-    "start": int(event["start"]), "duration_s": float(event["duration_s"]),
-    "min_distance_m": float(event["min_distance_m"]), "threshold_m": float(event["threshold_m"]),
-}
-plots.write_json(metrics, metrics_file)
-metrics
+if event is not None:
+    metrics = {
+        "selection": how,
+        "n_agents": int(event["n_agents"]), "separation_m": float(event["separation_m"]),
+        "episode": int(event["episode"]), "i": int(event["i"]), "j": int(event["j"]),
+        "start": int(event["start"]), "duration_s": float(event["duration_s"]),
+        "min_distance_m": float(event["min_distance_m"]), "threshold_m": float(event["threshold_m"]),
+        "resolved": resolved,
+    }
+    plots.write_json(metrics, metrics_file)
+    metrics

@@ -413,3 +413,22 @@ def test_dvcignored_modules_are_not_imported_by_any_stage() -> None:
         nbs = [d for d in _paths(st.get("deps")) if d.startswith("notebooks/")]
         loaded = module_closure(nbs, ROOT)
         assert not set(ignored) & loaded, (name, sorted(set(ignored) & loaded))
+
+
+def test_notebook_opened_from_notebooks_runs_from_the_root(tmp_path: Path,
+                                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    """JupyterLab starts a kernel in notebooks/: notebook_config moves to the repository root
+    so that the default paths (runs/smoke/...) land in the ignored root runs/ folder; any
+    other folder is left alone."""
+    repo = tmp_path / "repo"
+    (repo / "notebooks").mkdir(parents=True)
+    (repo / "aamrepro").mkdir()
+    (repo / "dvc.yaml").write_text("stages: {}\n")
+    monkeypatch.chdir(repo / "notebooks")
+    notebook_config()
+    assert Path.cwd() == repo
+    other = tmp_path / "elsewhere" / "notebooks"
+    other.mkdir(parents=True)
+    monkeypatch.chdir(other)
+    notebook_config()
+    assert Path.cwd() == other

@@ -16,13 +16,29 @@ from typing import Any
 
 from aamrepro.config import Config, ConfigError, load_config, merge_params, read_params
 
-__all__ = ["notebook_config", "study_run_dir", "study_seeds", "ablation_overrides",
+__all__ = ["notebook_config", "check_params", "study_run_dir", "study_seeds",
+           "ablation_overrides",
            "CONFIG_SECTIONS", "module_imports",
            "module_closure", "stage_module_deps", "dep_covers", "DIRECTORY_DEPS",
            "OPTIONAL_MODULES", "STAGE_EXCEPTIONS"]
 
 #: The top-level params.yaml sections that are :class:`~aamrepro.config.Config` fields.
 CONFIG_SECTIONS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(Config))
+
+
+def check_params(**flags: Any) -> None:
+    """Refuse notebook parameters that must be booleans but are not (issue 11 item 7).
+
+    Papermill passes ``-p sweep False`` as a bool, but ``-r sweep False`` or an API call with
+    ``{"sweep": "False"}`` passes the string ``"False"``, which is truthy: called with each
+    bool parameter of a notebook by name, in the cell after its parameters, this raises a
+    ``TypeError`` naming the parameter instead.
+    """
+    for name, value in flags.items():
+        if not isinstance(value, bool):
+            raise TypeError(f"notebook parameter {name} = {value!r} is a "
+                            f"{type(value).__name__}; allowed: True or False (a boolean, "
+                            f"e.g. papermill -p {name} False or -y '{name}: false')")
 
 
 def notebook_config(params_file: str | Path | None = None,
@@ -48,6 +64,7 @@ def notebook_config(params_file: str | Path | None = None,
     """
     import yaml
 
+    _run_from_repository_root()
     if isinstance(overrides, str):
         overrides = yaml.safe_load(overrides) or {}
     path = params_file or None
@@ -75,6 +92,21 @@ def notebook_config(params_file: str | Path | None = None,
             extra = merge_params(extra, overrides)
         overrides = extra
     return load_config(path, section, overrides=overrides), pipeline
+
+
+def _run_from_repository_root() -> None:
+    """A notebook opened in JupyterLab from ``notebooks/`` runs in that folder; its relative
+    default paths (``runs/smoke/...``, ``params.yaml``) are the repository root's, so change
+    to the root (the folder above that holds ``dvc.yaml``) once, with a note. The pipeline
+    (papermill from the root) and tests (a scratch folder) are unaffected."""
+    import os
+
+    cwd = Path.cwd()
+    if cwd.name == "notebooks" and (cwd.parent / "dvc.yaml").is_file() \
+            and (cwd.parent / "aamrepro").is_dir():
+        os.chdir(cwd.parent)
+        print(f"aamrepro: running from the repository root {cwd.parent} (relative paths of "
+              "the notebook's parameters are the root's)")
 
 
 def ablation_overrides(pipeline: Mapping[str, Any], name: str) -> dict[str, Any]:
