@@ -24,6 +24,9 @@
 # chosen world and, for comparison, the first version's world `literal` (adjacent lanes,
 # velocity as state, persistent γ). Everything is computed by `aamrepro.study.audit`; this
 # notebook only calls it, writes and explains.
+#
+# How to open, run and read these notebooks (JupyterLab, working directory, parameters):
+# `docs/notebooks.md`.
 
 # %% tags=["parameters"]
 params_file = ""  # params.yaml of the pipeline; empty: package defaults (aamrepro.config.Config())
@@ -94,11 +97,28 @@ headline = summary[["world", "policy", "aircraft", *[c for c in audit.HEADLINE
 headline
 
 # %% [markdown]
+# **What this shows.** Each row is the world's own behaviour before anything is learnt, and
+# the yardstick every trained policy of the study is read against. In a world fit for
+# conflict resolution few aircraft start in LOS, few agent-steps are in LOS, aircraft stay in
+# their lane and `return_continuation` is above `return_land0`. Where instead many aircraft
+# start in LOS and flying on earns less than landing at once, a trained DQN's best response is
+# to land: claims C2 (no landing chosen), C5 and C6 (action shares) then fail because of the
+# world, not because of the learner. The geometric row shows how much of the LOS a classical
+# resolver can remove: that part is conflict that resolution can act on.
+
+# %% [markdown]
 # ## Duration bins and sources of LOS
 
 # %%
 summary[["world", "policy", *[c for c in summary.columns
                               if c.startswith(("event_share_", "source_share_"))]]]
+
+# %% [markdown]
+# **What this shows.** The duration bins are those of policies that do not learn: if the 1 s
+# bin already dominates here, claim C4 ("most LOS events last 1 s") describes the world and
+# the threshold rather than the DQN. The `same_lane` and `across_layers` sources are structural
+# (the minimum initial spacing and the layer gap, SPEC §18): no policy that keeps its lane can
+# remove them, so read a trained policy's LOS counts against these shares.
 
 # %% [markdown]
 # ## Per scenario
@@ -115,6 +135,12 @@ per_scenario = result.scenarios[[*audit.AUDIT_KEYS, "start_los_share", "los_agen
                                  "return_fly", "return_continuation"]]
 pd.set_option("display.max_rows", 80)
 per_scenario
+
+# %% [markdown]
+# **What this shows.** Read along N and along s. Structural LOS appears only at thresholds
+# above the layout's spacings, so part of the growth of LOS with s (claim C3) is built into the
+# world; a scenario in which nearly every aircraft starts in LOS says nothing about
+# resolution, whatever policy flies it.
 
 # %% [markdown]
 # ## X0: the audit figure

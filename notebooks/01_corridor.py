@@ -63,6 +63,13 @@ lanes = pd.DataFrame([
 lanes
 
 # %% [markdown]
+# **What this shows.** The geometry that every later result depends on: each layer's four
+# lanes are parallel prisms, two per direction of travel. The lateral distance between lane
+# centrelines (the P1 / P2 columns) and the layer gap decide which thresholds s put aircraft
+# of neighbouring lanes in LOS without any conflict between them (SPEC §18); check them
+# against the study's world before reading the LOS counts of notebooks 03 and 06.
+
+# %% [markdown]
 # ## F1: corridor architecture with a sampled initial traffic
 
 # %%
@@ -78,6 +85,12 @@ paths = plots.save_figure(fig, figures / "F1_corridor")
 display(Image(filename=str(paths[0]), width=700))
 
 # %% [markdown]
+# **What this shows.** The corridor as the aircraft see it (vertical axis exaggerated, not to
+# scale), with one sampled initial traffic of `sample_n_agents` aircraft. Aircraft closer than
+# s to one another at t = 0 are in LOS before any action is taken: the denser the start, the
+# more of a scenario's LOS no policy can avoid (measured in notebook 00).
+
+# %% [markdown]
 # ## T1: action space (code 0–13 beside the paper's numbering 1–14, SPEC X2)
 
 # %%
@@ -85,3 +98,10 @@ t1 = plots.table_action_space(cfg)
 plots.write_table(t1, figures / "T1_action_space",
                   title="T1 Discrete action space (code 0-13; paper numbering 1-14)")
 t1
+
+# %% [markdown]
+# **What this shows.** The 14 actions each policy chooses from, with the paper's numbering
+# beside the code's (SPEC X2). The two landing actions end an aircraft's flight: a policy that
+# uses them flies fewer hours, so compare policies by rates per flight hour as well as per
+# episode (notebook 08). A study that does not allow them makes claim C2 ("no landing action
+# ever chosen") true by construction, so in that study C2 is no evidence.

@@ -53,8 +53,9 @@ from pathlib import Path
 import pandas as pd
 from IPython.display import Image, display
 
-from aamrepro.study.pipeline import notebook_config, study_run_dir, study_seeds
+from aamrepro.study.pipeline import check_params, notebook_config, study_run_dir, study_seeds
 
+check_params(sweep=sweep, run_training=run_training, resume=resume, progress=progress, draw=draw)
 seeds = study_seeds(params_file, study) if study else ()
 cfg, pipeline = notebook_config(params_file, overrides, ablation, study=study or None,
                                 seed=seeds[0] if seeds else None)
@@ -133,6 +134,15 @@ if draw:
                                              "relative_change", "converged", "wall_time_s")})
 
 # %% [markdown]
+# **What this shows.** Claim C10: the moving-average training reward should climb from large
+# negative values to a stable positive range and flatten, with a final relative change below
+# 3 % (`converged` in the metrics; with a study, every seed's check). A converged curve is not
+# by itself a good policy: a policy that lands every aircraft at once also converges fast to a
+# stable reward, so read the landing counts of notebook 03 and the world audit (00) beside it.
+# With the smoke-sized defaults the curve has a handful of episodes and shows only that the
+# code runs.
+
+# %% [markdown]
 # ## T2: DQN architecture, T3: training hyper-parameters
 
 # %%
@@ -145,3 +155,9 @@ if draw:
                       title="T3 Training hyper-parameters (P: paper, A: assumed here)")
     display(t2)
     display(t3)
+
+# %% [markdown]
+# **What this shows.** The networks and the training hyper-parameters as run, beside the
+# paper's. Rows marked A are values the paper leaves open and this replication assumes; a
+# study's departures from the primary run show up here. The output layer has 14 neurons (one
+# per action) although the paper's text says 6 (SPEC X1/X5).

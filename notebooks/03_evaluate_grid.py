@@ -27,7 +27,7 @@
 
 # %% tags=["parameters"]
 params_file = ""  # params.yaml of the pipeline; empty: package defaults
-overrides = {"evaluate": {"densities": [4, 8], "separations_m": [150.0, 300.0], "episodes": 2, "workers": 1}}  # smoke size; the pipeline passes {}
+overrides = {"evaluate": {"densities": [4, 12], "separations_m": [150.0, 350.0], "episodes": 2, "workers": 1}}  # smoke size; the pipeline passes {}
 study = ""  # a study of params.yaml studies: (its config, SPEC §18); empty: package defaults
 train_dir = "runs/smoke/data/train"  # policy_uav.pt and policy_evtol.pt of 02_train
 eval_dir = "runs/smoke/data/eval/dqn"  # where the result tables are written
@@ -51,9 +51,10 @@ from IPython.display import Image, display
 from aamrepro.study import analysis, plots
 from aamrepro.study.baselines import make_policy
 from aamrepro.study.evaluate import evaluate
-from aamrepro.study.pipeline import notebook_config, study_run_dir, study_seeds
+from aamrepro.study.pipeline import check_params, notebook_config, study_run_dir, study_seeds
 from aamrepro.study.studies import load_studies
 
+check_params(dqn_ideal=dqn_ideal, progress=progress)
 seeds = study_seeds(params_file, study) if study else ()
 cfg, pipeline = notebook_config(params_file, overrides, study=study or None,
                                 seed=seeds[0] if seeds else None)

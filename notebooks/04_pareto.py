@@ -55,12 +55,25 @@ plots.write_table(scores, Path(analysis_dir) / "pareto",
 scores.sort_values(["pareto", "capacity"], ascending=False).head(12)
 
 # %% [markdown]
+# **What this shows.** Every scenario's two scores: capacity grows with N only, safety falls
+# with the scenario's weighted LOS events per episode. A scenario is Pareto-optimal when no
+# other has both more capacity and more safety; the rows on top are the front.
+
+# %% [markdown]
 # ## F3: Pareto plot
 
 # %%
 fig = plots.plot_pareto(scores)
 paths = plots.save_figure(fig, Path(figures_dir) / "F3_pareto")
 display(Image(filename=str(paths[0]), width=650))
+
+# %% [markdown]
+# **What this shows.** Claim C8, the Pareto set. Within one density only the scenario with the
+# fewest weighted LOS events can be on the front, so where LOS rises with s (C3) the front is
+# made of each N's smallest threshold, as most of the paper's six are. Compare the set with
+# the paper's in the metrics below (`shared_with_paper`): a different set follows from a
+# different shape of the LOS counts, and it moves with the collision weight (SPEC §14 [A]).
+# Notebooks 05-07 analyse this set, so it decides what they show.
 
 # %%
 PAPER_PARETO = list(PAPER["C8"])  # the paper's table of six (SPEC X4), as claim C8

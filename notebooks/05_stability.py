@@ -67,12 +67,24 @@ plots.write_table(t5, Path(figures_dir) / "T5_stability",
 t5
 
 # %% [markdown]
+# **What this shows.** Claim C9: each Pareto configuration's test-reward CV should be below
+# 10 % (the paper: 3.4-6.5 %); claim C11: the mean test rewards beside the paper's (X3
+# bounds what rewards are possible). Rewards are sums over agents, so the mean grows with N;
+# compare the CVs across configurations, not the means.
+
+# %% [markdown]
 # ## F10: testing reward per episode with a moving average
 
 # %%
 fig = plots.plot_test_rewards(eps, configs=pset, window=cfg.analysis.test_ma_window)
 paths = plots.save_figure(fig, Path(figures_dir) / "F10_test_reward")
 display(Image(filename=str(paths[0]), width=800))
+
+# %% [markdown]
+# **What this shows.** Whether the test rewards scatter around one level without drift: a
+# flat moving average inside a narrow band is what C9's stability means; a trend would say
+# that the test episodes are not alike. Every panel has its own y scale, so compare the
+# spread within a panel, not heights across panels.
 
 # %%
 curve = eps[["n_agents", "separation_m", "episode", "reward"]].copy()

@@ -69,12 +69,25 @@ display(Image(filename=str(paths[0]), width=650))
 shares.pivot(index="action_class", columns="state", values="share")
 
 # %% [markdown]
+# **What this shows.** Claims C5 and C6: the paper's policies mostly maintain when SAFE
+# (79 %) and mix turns, maintain, speed changes and vertical manoeuvres when in LOS. A policy
+# that resolves conflicts changes its action mix between the two states; equal bars mean it
+# does not react to LOS. Any landing share contradicts C2 (and in a study without landing
+# actions it cannot occur).
+
+# %% [markdown]
 # ## Observed-risk reduction by action class (claim C7)
 
 # %%
 risk = analysis.risk_reduction(steps)
 plots.write_table(risk, out / "risk_reduction", title="Mean observed-risk reduction by action class")
 risk
+
+# %% [markdown]
+# **What this shows.** Claim C7: turning should reduce the observed risk slightly more than a
+# vertical manoeuvre; compare the turn and vertical rows. These are associations: each class is
+# chosen in different situations, so a small or negative mean reduction need not mean the
+# action does harm.
 
 # %% [markdown]
 # ## F8: LOS-event frequency and duration
@@ -88,6 +101,14 @@ fig = plots.plot_los_duration(hist, labels=labels)
 paths = plots.save_figure(fig, figures / "F8_los_duration")
 display(Image(filename=str(paths[0]), width=650))
 hist
+
+# %% [markdown]
+# **What this shows.** Claim C4: the 1 s bin should be the largest in every Pareto
+# configuration (`first_bin_largest_in_every_config` below). Many 1 s events can come from
+# distance estimates flickering around the threshold rather than from brief real conflicts
+# (SPEC §18 counts LOS on the noisy estimates beside the true distances); the > 5 s bin holds
+# the conflicts that were not resolved quickly. Bar heights are counts, so they also grow with
+# the number of aircraft.
 
 # %%
 share = {f"{st.lower()}_{c}": float(v) for st, c, v in

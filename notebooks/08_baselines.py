@@ -45,8 +45,9 @@ from IPython.display import Image, display
 from aamrepro.study import analysis, plots
 from aamrepro.study.baselines import make_policy
 from aamrepro.study.evaluate import evaluate, load_tables
-from aamrepro.study.pipeline import notebook_config
+from aamrepro.study.pipeline import check_params, notebook_config
 
+check_params(dqn_ideal=dqn_ideal, progress=progress)
 cfg, pipeline = notebook_config(params_file, overrides, study=study or None)
 root, train = Path(baselines_dir), Path(train_dir)
 if study:  # every seed's DQN (paper, ideal) and the baselines, as 03 evaluated them
@@ -81,10 +82,25 @@ plots.write_table(comparison, Path(analysis_dir) / "policy_comparison",
                   title="DQN against baselines and ideal surveillance (whole grid)")
 comparison
 
+# %% [markdown]
+# **What this shows.** The DQN against policies the paper did not run. What the DQN adds is
+# its LOS reduction relative to maintain (no resolution at all) and geometric (a classical
+# resolver); the DQN under ideal surveillance against the same policies under the paper's
+# degraded surveillance is the cost of the degradation. Read `los_events_per_fh` beside
+# `los_events_per_episode`: a policy that lands aircraft early flies fewer hours, looks safe
+# per episode and can be the least safe per flight hour.
+
 # %%
 fig = plots.plot_policy_comparison(scenarios)
 paths = plots.save_figure(fig, Path(figures_dir) / "X1_policy_comparison")
 display(Image(filename=str(paths[0]), width=650))
+
+# %% [markdown]
+# **What this shows.** (a) LOS events per episode and (b) per flight hour, against N, one line
+# per policy (dashed: ideal surveillance; points offset slightly along N so that equal values
+# stay visible). Where the policies fly different amounts, trust panel (b): if the two panels
+# order the policies differently, the per-episode order is an effect of exposure, not of
+# safety.
 
 # %%
 metrics = {f"{p}_{s}": {"los_events_per_episode": float(r["los_events_per_episode"]),

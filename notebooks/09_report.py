@@ -74,6 +74,10 @@ else:
 print("studies:", report["studies"], "reference:", report["reference"])
 {name: sec["verdict_counts"] for name, sec in report["sections"].items()}
 
+# %% [markdown]
+# **What this shows.** How many of the claims C1-C12 each study reproduces. The counts are a
+# summary only; the matrix below says which claims.
+
 # %%
 # A few headline numbers per study for `dvc metrics show` / `dvc metrics diff` (the file is
 # committed with git, so a fresh clone compares against main's values); everything else is in
@@ -94,3 +98,11 @@ plots.write_json({
     } for name, sec in report["sections"].items()
 }, metrics_file)
 display(Markdown(Path(report_md).read_text()[:20000]))
+
+# %% [markdown]
+# **What this shows.** The replication's answer. A claim that holds in every study is robust
+# to the assumptions the paper did not state; one that changes verdict between studies depends
+# on them (SPEC §18). "k/n" counts seeds: a claim reproduced in only some seeds is not
+# established. Verdicts are computed by `aamrepro.study.claims` against the thresholds the
+# report states, not judged by hand; with the smoke defaults the report covers one tiny run and
+# its verdicts mean nothing.

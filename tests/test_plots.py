@@ -276,13 +276,194 @@ def test_write_table_csv_and_markdown(tmp_path: Path) -> None:
 
 
 
-def test_policy_comparison(scenarios: pd.DataFrame) -> None:
+def test_policy_comparison_without_hours(scenarios: pd.DataFrame) -> None:
     other = scenarios.assign(policy="maintain", los_events=scenarios["los_events"] * 2)
     fig = plots.plot_policy_comparison(pd.concat([scenarios, other]))
+    assert len(fig.axes) == 1  # no action-count columns: no flight hours, one panel
     ax = fig.axes[0]
     assert len(ax.lines) == 2
     assert ax.get_xlabel() == "Number of agents N"
     assert "per episode" in ax.get_ylabel()
+    with pytest.raises(ValueError, match="action-count columns"):
+        plots.plot_policy_comparison(scenarios, per_flight_hour=True)
+
+
+def _policy_scenarios() -> pd.DataFrame:
+    """Three runs: the DQN under paper and ideal surveillance with *identical* values (one
+    line would hide the other if drawn alike), and a policy that lands at once: fewest LOS
+    events per episode, most per flight hour."""
+    rows = []
+    for policy, surv, los, steps in (("dqn", "paper", 4, 2000), ("dqn", "ideal", 4, 2000),
+                                     ("landing", "paper", 1, 20)):
+        for n in DENSITIES:
+            for s in SEPS:
+                counts = dict.fromkeys(analysis.ACTION_COUNT_COLUMNS, 0)
+                counts["n_maintain"] = steps * n
+                rows.append({"policy": policy, "surveillance": surv, "n_agents": n,
+                             "separation_m": s, "type": "all", "episodes": 5,
+                             "los_events": los * n, "collisions": 0, **counts})
+    return pd.DataFrame(rows)
+
+
+def test_policy_comparison_per_episode_and_per_flight_hour() -> None:
+    sc = _policy_scenarios()
+    fig = plots.plot_policy_comparison(sc, dt=1.0)
+    ep_ax, fh_ax = fig.axes
+    assert "per episode" in ep_ax.get_ylabel() and "per flight hour" in fh_ax.get_ylabel()
+    assert fh_ax.get_yscale() == "log"  # the rates span more than a factor 20
+    runs = ["dqn (ideal)", "dqn (paper)", "landing (paper)"]
+    for ax in (ep_ax, fh_ax):
+        assert [ln.get_label() for ln in ax.lines] == runs
+        # every run is drawn distinguishably: its own colour, marker and line style ...
+        looks = {(tuple(np.round(plots.matplotlib.colors.to_rgb(ln.get_color()), 3)),
+                  ln.get_marker(), ln.get_linestyle()) for ln in ax.lines}
+        assert len(looks) == len(runs)
+        # ... and equal values are not drawn on top of one another
+        paths = {tuple(np.round(np.column_stack(ln.get_data()).ravel(), 6)) for ln in ax.lines}
+        assert len(paths) == len(runs)
+    legend = fig.legends[0]
+    assert [t.get_text() for t in legend.get_texts()] == runs
+    # the rates: per episode the landing policy looks best, per flight hour worst
+    ep = {ln.get_label(): ln.get_ydata() for ln in ep_ax.lines}
+    fh = {ln.get_label(): ln.get_ydata() for ln in fh_ax.lines}
+    np.testing.assert_allclose(ep["dqn (paper)"], [4 * n / 5 for n in DENSITIES])
+    np.testing.assert_allclose(fh["dqn (paper)"], 4 / (2000 / 3600))  # per agent-hour
+    np.testing.assert_allclose(fh["landing (paper)"], 1 / (20 / 3600))
+    assert (ep["landing (paper)"] < ep["dqn (paper)"]).all()
+    assert (fh["landing (paper)"] > fh["dqn (paper)"]).all()
+    # the x offsets stay small: every point within a quarter of the N spacing of its N
+    for ln in ep_ax.lines:
+        assert np.abs(np.asarray(ln.get_xdata()) - np.array(DENSITIES)).max() <= 1.0 + 1e-9
+    # same rates as the policy comparison table's los_events_per_fh (pooled over the grid)
+    hours = analysis.flight_hours(sc, 1.0)
+    pooled = sc.assign(h=hours).groupby(["policy", "surveillance"])[["los_events", "h"]].sum()
+    np.testing.assert_allclose(pooled.loc[("landing", "paper"), "los_events"]
+                               / pooled.loc[("landing", "paper"), "h"], 180.0)
+
+
+# --------------------------------------------------------------------------------------------
+# fit to print (issue 14 item 5)
+# --------------------------------------------------------------------------------------------
+def _inside_figure(fig: Figure) -> list[str]:
+    """What of ``fig`` lies outside it once drawn: the tight box of every axes (its drawn
+    tick labels, titles, texts and annotations), of every figure text and legend."""
+    from matplotlib.transforms import Bbox
+
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    frame = fig.bbox.padded(1.0)  # one pixel of rounding
+    bad = []
+    items = [(f"axes {ax.get_title()!r}", ax.get_tightbbox(r)) for ax in fig.axes
+             if ax.get_visible()]
+    items += [(f"text {t.get_text()!r}", t.get_window_extent(r)) for t in fig.texts
+              if t.get_visible() and t.get_text()]
+    items += [("legend", lg.get_window_extent(r)) for lg in fig.legends]
+    for ax in fig.axes:  # (3-D texts report no projected extent: the axes box covers them)
+        items += [(f"text {t.get_text()!r}", t.get_window_extent(r)) for t in ax.texts
+                  if ax.get_visible() and ax.name != "3d" and t.get_visible() and t.get_text()]
+    for name, bb in items:
+        if bb is not None and Bbox.union([bb, frame]).bounds != frame.bounds:
+            bad.append(name)
+    return bad
+
+
+def _all_figures(scenarios: pd.DataFrame, episodes: pd.DataFrame) -> dict[str, Figure]:
+    events = pd.DataFrame({"n_agents": [4, 4, 8, 8, 12, 12, 24], "kind": "los",
+                           "separation_m": [150.0, 150.0, 250.0, 250.0, 150.0, 350.0, 150.0],
+                           "duration_s": [1, 3, 1, 5, 9, 2, 1]})
+    log = pd.DataFrame({"episode": np.arange(1, 301), "reward": np.linspace(-2000, 300, 300)})
+    steps = _encounter_steps()
+    return {
+        "F1": plots.plot_corridor(Corridor.from_local()),
+        "F2": plots.plot_los_heatmap(scenarios),
+        "F3": plots.plot_pareto(analysis.pareto_scores(scenarios)),
+        "F5": plots.plot_encounter_trajectories(steps),
+        "F6": plots.plot_encounter_speeds(steps),
+        "F7": plots.plot_encounter_distance(
+            analysis.encounter_steps(steps, {"episode": 2, "i": 3, "j": 7}), threshold_m=300.0),
+        "F8": plots.plot_los_duration(analysis.duration_histogram(events)),
+        "F9": plots.plot_training_reward(log),
+        "F10": plots.plot_test_rewards(episodes, ncols=3),
+        "X1": plots.plot_policy_comparison(_policy_scenarios()),
+    }
+
+
+LONG_STUDY = ("World literal (the first version's readings: adjacent lanes, velocity as "
+              "state, persistent gamma, and a title long enough to need wrapping)")
+
+
+@pytest.fixture
+def study_label() -> object:
+    plots.set_study("literal", LONG_STUDY)
+    yield
+    plots.set_study(None)
+
+
+def test_pdf_fonts_are_truetype_not_type3(tmp_path: Path, scenarios: pd.DataFrame,
+                                          episodes: pd.DataFrame, study_label: object) -> None:
+    # matplotlib writes the font dictionaries of a PDF uncompressed: a Type 3 font shows as
+    # "/Subtype /Type3", an embedded TrueType (pdf.fonttype 42) as /Type0 + /CIDFontType2
+    for name, fig in _all_figures(scenarios, episodes).items():
+        pdf = plots.save_figure(fig, tmp_path / name, formats=("pdf",))[0].read_bytes()
+        assert b"/Type3" not in pdf, f"{name}: Type 3 font in the PDF"
+        assert b"/CIDFontType2" in pdf or b"/TrueType" in pdf, f"{name}: no TrueType font"
+    # the style applies at save time only: global rcParams are left as they were
+    assert plots.matplotlib.rcParams["pdf.fonttype"] == plots.matplotlib.rcParamsDefault[
+        "pdf.fonttype"]
+
+
+def test_every_text_inside_the_figure(tmp_path: Path, scenarios: pd.DataFrame,
+                                      episodes: pd.DataFrame, study_label: object) -> None:
+    for name, fig in _all_figures(scenarios, episodes).items():
+        plots.save_figure(fig, tmp_path / name, formats=("png",))
+        assert not _inside_figure(fig), f"{name}: outside the figure: {_inside_figure(fig)}"
+        # the study label sits in a band of its own, above every title
+        r = fig.canvas.get_renderer()
+        label = [t for t in fig.texts if t.get_text().startswith("study literal")]
+        assert len(label) == 1, name
+        lb = label[0].get_window_extent(r)
+        titles = [ax.title for ax in fig.axes] + ([fig._suptitle] if fig._suptitle else [])
+        for t in titles:
+            if t.get_text():
+                assert not lb.overlaps(t.get_window_extent(r)), f"{name}: label on {t}"
+        for ax in fig.axes:
+            if ax.get_visible() and ax.name != "3d":
+                assert not lb.overlaps(ax.bbox), f"{name}: label on an axes"
+
+
+def test_f8_totals_inside_the_axes_and_legend_outside() -> None:
+    events = pd.DataFrame({"n_agents": [4, 8, 8, 16, 16, 16, 24, 24, 24, 24],
+                           "separation_m": [150.0, 150.0, 150.0, 150.0, 150.0, 150.0, 175.0,
+                                            175.0, 175.0, 175.0],
+                           "duration_s": [1, 1, 1, 2, 3, 1, 7, 1, 1, 1], "kind": "los"})
+    fig = plots.plot_los_duration(analysis.duration_histogram(events))
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    ax = fig.axes[0]
+    for t in ax.texts:  # the bar totals: below the top of the axes, not over the title
+        assert t.get_window_extent(r).y1 <= ax.bbox.y1, t.get_text()
+    assert not ax.get_legend().get_window_extent(r).overlaps(ax.bbox)
+    assert not _inside_figure(fig)
+
+
+def test_f10_every_panel_has_tick_labels(episodes: pd.DataFrame) -> None:
+    # 4 configurations in 3 columns: panels 2 and 3 of the first row have nothing below
+    fig = plots.plot_test_rewards(episodes, ncols=3)
+    fig.canvas.draw()
+    visible = [ax for ax in fig.axes if ax.get_visible()]
+    assert len(visible) == 4
+    for ax in visible:
+        for labels in (ax.get_xticklabels(), ax.get_yticklabels()):
+            shown = [t for t in labels if t.get_visible() and t.get_text()]
+            assert shown, f"{ax.get_title()}: no tick labels"
+    # the x label under the lowest panel of every column
+    assert [bool(ax.get_xlabel()) for ax in visible] == [False, True, True, True]
+
+
+def test_labelled_figures_are_deterministic(tmp_path: Path, study_label: object) -> None:
+    a = plots.save_figure(plots.plot_policy_comparison(_policy_scenarios()), tmp_path / "a")
+    b = plots.save_figure(plots.plot_policy_comparison(_policy_scenarios()), tmp_path / "b")
+    assert [p.read_bytes() for p in a] == [p.read_bytes() for p in b]
 
 
 def test_write_json_handles_numpy_and_nan(tmp_path: Path) -> None:

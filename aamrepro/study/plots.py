@@ -17,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import textwrap
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -27,6 +28,7 @@ import pandas as pd
 import seaborn as sns
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.layout_engine import ConstrainedLayoutEngine
 from matplotlib.lines import Line2D
 
 from aamrepro.files import atomic_write
@@ -88,8 +90,13 @@ _RC: dict[str, Any] = {
     "figure.dpi": 100,
     "savefig.dpi": 200,
     "pdf.fonttype": 42,
+    "ps.fonttype": 42,
     "svg.hashsalt": "aamrepro",
 }
+#: The style entries matplotlib reads when a figure is saved rather than built: TrueType
+#: (Type 42) fonts in PDF/PS, never Type 3 bitmaps-as-procedures (fit to print, issue 14), and
+#: a fixed SVG hash salt (same bytes for the same figure).
+_SAVE_RC: dict[str, Any] = {k: _RC[k] for k in ("pdf.fonttype", "ps.fonttype", "svg.hashsalt")}
 
 
 @contextlib.contextmanager
@@ -127,6 +134,38 @@ def set_study(name: str | None, title: str | None = None) -> None:
         _STUDY_LABEL.append(f"study {name}" + (f": {title}" if title else ""))
 
 
+_LABEL_FONTSIZE = 7.0
+
+
+def _add_study_label(fig: Figure, label: str) -> None:
+    """Write ``label`` in a band along the top of ``fig`` that the layout keeps free.
+
+    The label is wrapped to the figure's width; with the constrained layout of
+    :func:`new_figure` the axes (and a suptitle) move down below the band, so the label never
+    overlaps a title and never runs off the figure.
+    """
+    width_in, height_in = fig.get_size_inches()
+    per_line = max(24, int(width_in * 72.0 / (0.62 * _LABEL_FONTSIZE)))
+    lines = textwrap.wrap(label, per_line) or [label]
+    line_h = 1.3 * _LABEL_FONTSIZE / 72.0 / height_in  # figure fraction per line
+    pad = 3.0 / 72.0 / height_in
+    band = len(lines) * line_h + pad
+    fig.text(0.005, 1.0 - pad / 2, "\n".join(lines), ha="left", va="top",
+             fontsize=_LABEL_FONTSIZE, color="0.35")
+    engine = fig.get_layout_engine()
+    if isinstance(engine, ConstrainedLayoutEngine):
+        top = 1.0 - band
+        sup = getattr(fig, "_suptitle", None)  # the constrained layout pins it to the top edge
+        if sup is not None and sup.get_text():
+            n = sup.get_text().count("\n") + 1
+            sup.set_y(top)
+            sup.set_verticalalignment("top")
+            sup._autopos = False  # type: ignore[attr-defined]  # keep it below the band
+            top -= n * 1.3 * sup.get_fontsize() / 72.0 / height_in + pad
+        engine.set(rect=(0.0, 0.0, 1.0, top))
+    fig._aamrepro_labelled = True  # type: ignore[attr-defined]
+
+
 def save_figure(fig: Figure, path_stem: str | Path, formats: Sequence[str] = ("png", "pdf"),
                 dpi: int = 200) -> list[Path]:
     """Write ``fig`` as ``<path_stem>.png`` and ``.pdf`` atomically; return the paths.
@@ -136,9 +175,7 @@ def save_figure(fig: Figure, path_stem: str | Path, formats: Sequence[str] = ("p
     figure's top-left corner, so a figure never passes for another study's.
     """
     if _STUDY_LABEL and not getattr(fig, "_aamrepro_labelled", False):
-        fig.text(0.005, 0.995, _STUDY_LABEL[0], ha="left", va="top", fontsize=7,
-                 color="0.35")
-        fig._aamrepro_labelled = True  # type: ignore[attr-defined]
+        _add_study_label(fig, _STUDY_LABEL[0])
     stem = Path(path_stem)
     if stem.suffix.lower() in {".png", ".pdf"}:
         stem = stem.with_suffix("")
@@ -150,7 +187,8 @@ def save_figure(fig: Figure, path_stem: str | Path, formats: Sequence[str] = ("p
             meta = {"CreationDate": None, "ModDate": None, "Producer": None, "Creator": None}
 
         def _write(tmp: str, fmt: str = fmt, meta: dict[str, Any] = meta) -> None:
-            fig.savefig(tmp, format=fmt, dpi=dpi, metadata=meta)
+            with matplotlib.rc_context(_SAVE_RC):  # read at save time, not when built
+                fig.savefig(tmp, format=fmt, dpi=dpi, metadata=meta)
 
         atomic_write(target, _write)
         written.append(target)
@@ -612,11 +650,17 @@ def plot_los_duration(hist: pd.DataFrame, *, labels: Sequence[str] | None = None
                    label=str(b))
             bottom += vals
         for xi, tot in zip(x, bottom):
-            ax.text(xi, tot, f"{tot:.0f}", ha="center", va="bottom", fontsize=8)
-        ax.set_xticks(x, names, rotation=30, ha="right")
+            ax.annotate(f"{tot:.0f}", (xi, tot), xytext=(0, 2), textcoords="offset points",
+                        ha="center", va="bottom", fontsize=8)
+        # head room for the totals above the tallest bar; labels rotated about their right
+        # end, and the legend outside the axes, so that nothing is clipped or hidden
+        top = float(bottom.max()) if len(bottom) else 0.0
+        ax.set_ylim(0.0, top * 1.12 if top > 0 else 1.0)
+        ax.set_xticks(x, names, rotation=30, ha="right", rotation_mode="anchor")
         ax.set_xlabel("Traffic configuration (number of agents N, threshold s)")
         ax.set_ylabel("LOS events (count)")
-        ax.legend(title="LOS duration")
+        ax.legend(title="LOS duration", loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                  borderaxespad=0.0)
         ax.set_title(title or "LOS-event frequency and duration")
     return fig
 
@@ -677,40 +721,114 @@ def plot_test_rewards(episodes: pd.DataFrame, *, configs: Sequence[tuple[int, fl
                     color="#08519c",
                     lw=1.8, label=f"{window}-episode moving average")
             ax.set_title(scenario_label(n, s), fontsize=10)
+            # every panel keeps its own tick labels (shared axes would hide those of a panel
+            # whose neighbour below is empty)
+            ax.tick_params(labelbottom=True, labelleft=True)
             if k % ncols == 0:
                 ax.set_ylabel("Episode reward")
-            if k // ncols == nrows - 1:
+            if k + ncols >= len(configs):  # the lowest panel of its column
                 ax.set_xlabel("Test episode")
         for k in range(len(configs), nrows * ncols):
             axes[k // ncols][k % ncols].set_visible(False)
-        axes[0][0].legend(loc="lower right", fontsize=7)
+        handles, labels = axes[0][0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="outside lower center", ncols=2, fontsize=8)
         fig.suptitle(title or "Testing reward over repeated episodes")
     return fig
 
 
+#: Markers and line styles of the runs of :func:`plot_policy_comparison` (with the colours of
+#: the default cycle, every run gets its own combination).
+_RUN_MARKERS: tuple[str, ...] = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "h")
+_RUN_STYLES: dict[str, str] = {"paper": "-", "ideal": "--"}
+
+
+def _run_styles(runs: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """A distinct (colour, marker, line style) per run: colour and marker by position in
+    ``runs``, dashed lines for ideal surveillance."""
+    palette = sns.color_palette("tab10", 10)
+    out: dict[str, dict[str, Any]] = {}
+    for i, run in enumerate(runs):
+        surv = run.rsplit("(", 1)[-1].rstrip(")") if "(" in run else ""
+        out[run] = {"color": palette[i % len(palette)],
+                    "marker": _RUN_MARKERS[i % len(_RUN_MARKERS)],
+                    # every other run's markers open, so a marker under another still shows
+                    "markerfacecolor": "none" if i % 2 else palette[i % len(palette)],
+                    "markeredgewidth": 1.4,
+                    "linestyle": _RUN_STYLES.get(surv, "-" if i < 10 else ":")}
+    return out
+
+
 def plot_policy_comparison(scenarios: pd.DataFrame, *, value: str = "los_events",
+                           dt: float = 1.0, per_flight_hour: bool | None = None,
                            title: str | None = None) -> Figure:
-    """Policies side by side (DQN, baselines, DQN under ideal surveillance): mean ``value`` per
-    episode against N, averaged over the thresholds s; one line per policy x surveillance.
+    """X1: policies side by side (DQN, baselines, DQN under ideal surveillance) against N,
+    one line per policy x surveillance: (a) mean ``value`` per episode (averaged over the
+    thresholds s), (b) ``value`` per flight hour (pooled over s).
+
+    Policies that land aircraft early fly fewer hours, so a rate per episode flatters them:
+    panel (b) divides by the hours flown (:func:`aamrepro.study.analysis.flight_hours`, time
+    step ``dt`` in s; log scale when the rates span more than a factor 20). It needs the
+    action-count columns of the tables; ``per_flight_hour`` (default: when they are there)
+    forces or drops it. Every run has its own colour, marker and line style (dashed: ideal
+    surveillance), and the runs are offset slightly along N so that equal values do not hide
+    one another.
 
     ``scenarios``: concatenated ``scenarios.parquet`` tables of several runs (``type ==
     "all"`` rows are used).
     """
     df = scenarios[scenarios["type"] == "all"] if "type" in scenarios.columns else scenarios
+    has_fh = set(analysis.ACTION_COUNT_COLUMNS) <= set(df.columns)
+    if per_flight_hour is None:
+        per_flight_hour = has_fh
+    if per_flight_hour and not has_fh:
+        raise ValueError("per_flight_hour needs the action-count columns "
+                         f"{list(analysis.ACTION_COUNT_COLUMNS)}")
     df = df.assign(per_ep=df[value] / df["episodes"],
                    run=df["policy"].astype(str) + " (" + df["surveillance"].astype(str) + ")")
+    if per_flight_hour:
+        df = df.assign(fh=analysis.flight_hours(df, dt))
     g = df.groupby(["run", "n_agents"], sort=True)["per_ep"].mean().reset_index()
+    runs = sorted(g["run"].unique())
+    styles = _run_styles(runs)
+    ns = np.sort(g["n_agents"].unique()).astype(float)
+    step = float(np.diff(ns).min()) if len(ns) > 1 else 1.0
+    gap = 0.25 * step / max(len(runs) - 1, 1)  # all runs within a quarter of the N spacing
+    offsets = {run: (i - (len(runs) - 1) / 2.0) * gap for i, run in enumerate(runs)}
     what = "LOS events" if value == "los_events" else value.replace("_", " ")
     with _style():
-        fig = new_figure((7.0, 4.6))
-        ax = fig.add_subplot()
-        for run, sub in g.groupby("run", sort=True):
-            ax.plot(sub["n_agents"], sub["per_ep"], marker="o", lw=1.6, label=str(run))
-        ax.set_xticks(sorted(g["n_agents"].unique()))
-        ax.set_xlabel("Number of agents N")
-        ax.set_ylabel(f"{what} per episode (mean over s)")
-        ax.legend(title="policy (surveillance)")
-        ax.set_title(title or f"{what[0].upper() + what[1:]}: DQN against baselines")
+        fig = new_figure((12.4, 4.8) if per_flight_hour else (8.4, 4.6))
+        axes = list(np.atleast_1d(fig.subplots(1, 2 if per_flight_hour else 1)))
+        for run in runs:
+            sub = g[g["run"] == run]
+            axes[0].plot(sub["n_agents"] + offsets[run], sub["per_ep"], lw=1.5, ms=6,
+                         alpha=0.9, label=run, **styles[run])
+        axes[0].set_ylabel(f"{what} per episode (mean over s)")
+        axes[0].set_title("(a) per episode")
+        if per_flight_hour:
+            h = df.groupby(["run", "n_agents"], sort=True)[[value, "fh"]].sum().reset_index()
+            h["per_fh"] = np.where(h["fh"] > 0, h[value] / h["fh"].where(h["fh"] > 0, 1.0),
+                                   np.nan)
+            for run in runs:
+                sub = h[h["run"] == run]
+                axes[1].plot(sub["n_agents"] + offsets[run], sub["per_fh"], lw=1.5, ms=6,
+                             alpha=0.9, label=run, **styles[run])
+            pos = h["per_fh"][np.isfinite(h["per_fh"]) & (h["per_fh"] > 0)]
+            log = len(pos) > 0 and float(pos.max()) > 20.0 * float(pos.min())
+            if log:
+                axes[1].set_yscale("log")
+            axes[1].set_ylabel(f"{what} per flight hour (pooled over s"
+                               f"{'; log scale' if log else ''})")
+            axes[1].set_title("(b) per flight hour (policies fly different amounts)")
+        for ax in axes:
+            ax.set_xticks(ns, [f"{n:g}" for n in ns])
+            ax.set_xlabel("Number of agents N")
+        handles, labels = axes[0].get_legend_handles_labels()
+        fig.legend(handles, labels, title="policy (surveillance)", loc="outside right upper")
+        text = title or f"{what[0].upper() + what[1:]}: DQN against baselines"
+        if per_flight_hour:
+            fig.suptitle(text)
+        else:
+            axes[0].set_title(text)
     return fig
 
 
