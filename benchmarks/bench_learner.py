@@ -5,7 +5,12 @@
   tests/test_learn_reference.py tests the stacked learner against, one policy after the other;
 * ``plain-fused``: the same with ``Adam(fused=True)``;
 * ``stacked``: :class:`aamrepro.learn.dqn.DQNLearner` (one bmm per layer for both policies and
-  their targets, manual backward, per-row fused Adam), sampling included.
+  their targets, manual backward, per-row fused Adam through the functional
+  ``torch.optim.adam.adam(fused=True)``), sampling included;
+* ``stacked-optim``: the same learner stepping a ``torch.optim.Adam(fused=True)`` object over
+  its rows, the fallback it takes (with a warning) on a torch without that functional Adam
+  (tests/test_torch_api.py). Same numbers bit for bit; the gap is the optimiser object's
+  per-step Python bookkeeping.
 
 Both run on full 50,000-transition buffers with batch 64, interleaved, best of several
 repeats, in CPU time of this thread (wall time on a shared machine is noise). Prints
@@ -37,6 +42,8 @@ def main(n: int = 300, repeats: int = 5) -> None:
                     rng.random(cap) < 0.05)
     scales = np.full((2, OBS_DIM), 0.5, np.float32)
     learner = DQNLearner(scales, DQNConfig(), torch.Generator().manual_seed(0))
+    learner_optim = DQNLearner(scales, DQNConfig(), torch.Generator().manual_seed(0))
+    learner_optim._optimizer = learner_optim._make_optimizer()  # the fallback path
 
     def make_plain(fused: bool) -> list[PlainDQN]:
         return [PlainDQN(learner.policy(k), learner.cfg, fused=fused or None) for k in range(2)]
@@ -50,6 +57,7 @@ def main(n: int = 300, repeats: int = 5) -> None:
         "plain": (lambda: plain_update(plain)),
         "plain-fused": (lambda: plain_update(plain_fused)),
         "stacked": (lambda: learner.update(bufs, rng)),
+        "stacked-optim": (lambda: learner_optim.update(bufs, rng)),
     }
     best = {k: np.inf for k in variants}
     with denormals_flushed():
@@ -63,9 +71,9 @@ def main(n: int = 300, repeats: int = 5) -> None:
                     f()
                 best[name] = min(best[name], (time.thread_time() - t) / n * 1e6)
     print("bench_learner: one gradient step for both policies (batch 64), CPU us, best of "
-          f"{repeats}x{n}")
+          f"{repeats}x{n}, torch {torch.__version__}")
     for name, us in best.items():
-        print(f"  {name:<12s} {us:7.0f} us   ({us / best['stacked']:.2f}x stacked)")
+        print(f"  {name:<13s} {us:7.0f} us   ({us / best['stacked']:.2f}x stacked)")
     print(f"  1e6 update pairs (paper scale) with 'stacked': {best['stacked']:.0f} s")
 
 
