@@ -185,6 +185,7 @@ stages:
         - aamrepro/study/paper.py
         - aamrepro/study/pipeline.py
         - aamrepro/study/plots.py
+        - aamrepro/study/runner.py
         - aamrepro/study/studies.py
         - aamrepro/study/tables.py
         - aamrepro/workspace.py

@@ -238,7 +238,8 @@ class AirframeConfig(_Section):
     gamma_step_deg: float = param(-3.0, "signed flight-path increment of the vertical maneuver "
                                   "(deg): +3 climb (eVTOL), -3 descend (UAV)",
                                   "P eq:updated_gamma, tab:action_space", lo=-30.0, hi=30.0)
-    mass_kg: float = param(4.9, "mass m (kg), DJI M210-class quadrotor", "SPEC §6 [A]",
+    mass_kg: float = param(4.9, "mass m (kg); the UAV preset is a DJI M210-class quadrotor, the "
+                           "eVTOL preset (EVTOL) an EHang 216-class multicopter", "SPEC §6 [A]",
                            lo=0.0, lo_open=True)
     n_rotors: int = param(4, "number of rotors n", "SPEC §6 [A]", lo=1)
     rotor_radius_m: float = param(0.2675, "rotor radius (m)", "SPEC §6 [A]", lo=0.0, lo_open=True)
@@ -280,7 +281,9 @@ class AirframeConfig(_Section):
         return math.sqrt(self.weight_n / (2 * self.n_rotors * self.air_density * self.disk_area_m2))
 
 
+#: The UAV airframe (SPEC §6 [A]): a representative DJI M210-class quadrotor.
 UAV = AirframeConfig()
+#: The eVTOL airframe (SPEC §6 [A]): a representative EHang 216-class multicopter.
 EVTOL = AirframeConfig(
     name="evtol", nominal_speed_mps=26.0, bank_angle_deg=15.0, gamma_max_deg=15.0,
     gamma_step_deg=3.0, mass_kg=600.0, n_rotors=16, rotor_radius_m=0.8,
@@ -349,6 +352,10 @@ class TrafficConfig(_Section):
     def _check(self) -> None:
         if self.train_count_min > self.train_count_max:
             raise ConfigError("TrafficConfig.train_count_min must be <= train_count_max")
+        if self.train_count_min < 1:  # both types share it: 0 allows an empty episode
+            raise ConfigError(f"TrafficConfig.train_count_min = {self.train_count_min} must be "
+                              ">= 1: with 0 a training episode can draw no aircraft of either "
+                              "type (an empty episode); allowed range [1, train_count_max]")
         if self.speed_factor_min > self.speed_factor_max:
             raise ConfigError("TrafficConfig.speed_factor_min must be <= speed_factor_max")
         if self.energy_ratio_min > self.energy_ratio_max:
@@ -491,6 +498,83 @@ class EnvConfig(_Section):
     def _check(self) -> None:
         if self.uav.name != "uav" or self.evtol.name != "evtol":
             raise ConfigError("EnvConfig.uav.name must be 'uav' and EnvConfig.evtol.name 'evtol'")
+        cap = self.type_capacity()
+        t = self.traffic
+        if cap is not None and t.train_count_max > cap:
+            raise ConfigError(
+                f"EnvConfig.traffic.train_count_max = {t.train_count_max} exceeds the lane "
+                f"capacity: {_capacity_text(self)}; allowed range "
+                f"[traffic.train_count_min, {cap}]")
+        for af in (self.uav, self.evtol):
+            _check_power(af, self.dynamics)
+
+    def type_capacity(self) -> int | None:
+        """The most aircraft of one type that the four lanes of its layer hold at the start
+        (SPEC §3 placement rule, :func:`lane_capacity` x 4 lanes); None: no bound."""
+        per_lane = lane_capacity(self.traffic, self.corridor.length_m)
+        return None if per_lane is None else 4 * per_lane
+
+
+def lane_capacity(traffic: TrafficConfig, length_m: float) -> int | None:
+    """The most aircraft one lane group holds under the SPEC §3 placement rule.
+
+    ``n`` fit in a lane of length ``L_c`` iff the last slot, at worst-case jitter, stays in
+    it: ``l_0 + n max((L_c - L_buf) / (n + 1), Delta_min) + j <= L_c`` (the check of
+    :func:`aamrepro.sim.traffic.group_positions`); the left side grows with ``n``. None when
+    no count up to 4096 fails (``Delta_min = 0``: no bound).
+    """
+    t = traffic
+    for n in range(1, 4097):
+        spacing = max((length_m - t.buffer_m) / (n + 1), t.min_spacing_m)
+        if t.start_offset_m + n * spacing + t.jitter_m > length_m:
+            return n - 1
+    return None
+
+
+def _capacity_text(env: EnvConfig) -> str:
+    t, per_lane = env.traffic, lane_capacity(env.traffic, env.corridor.length_m)
+    return (f"at most {4 * (per_lane or 0)} aircraft per type = 4 lanes x {per_lane} "
+            f"(env.corridor.length_m = {env.corridor.length_m:g} m, traffic.buffer_m = "
+            f"{t.buffer_m:g}, min_spacing_m = {t.min_spacing_m:g}, start_offset_m = "
+            f"{t.start_offset_m:g}, jitter_m = {t.jitter_m:g}; SPEC §3)")
+
+
+def _check_power(af: AirframeConfig, dyn: DynamicsConfig, n: int = 129) -> None:
+    """Refuse an airframe whose power is negative or not finite somewhere in the admissible
+    speed range (SPEC §6): horizontal speeds in [speed_min_factor, speed_max_factor] V0 and
+    vertical speeds in [0, speed_max_factor V0 sin(gamma_max)].
+
+    The forward, turn and climb powers are sums of non-negative terms; the descent power
+    (eq:vertical_power_down, also both landings) subtracts the vertical drag and can turn
+    negative, or NaN where its square root's argument does. It is evaluated here in plain
+    ``math`` with the coefficients of :class:`aamrepro.sim.power.PowerCoefficients` (the top
+    level imports nothing of ``aamrepro.sim``; ``tests/test_integrity_study.py`` checks that
+    the two agree).
+    """
+    w, rotors, rho, a = af.weight_n, af.n_rotors, af.air_density, af.disk_area_m2
+    p_hover = (w**1.5 / math.sqrt(rotors * rho * a) * af.profile_drag_coef / 8.0 * af.solidity
+               * af.thrust_coef**-1.5 + (1.0 + af.induced_k) * w**1.5
+               / math.sqrt(2.0 * rotors * rho * a))
+    c_perp, s_ratio, two_w = rotors / 4.0 * af.s_fp_perp_m2 * rho, af.s_fp_perp_m2 / a, \
+        2.0 * w / (rotors * rho * a)
+    v_max = dyn.speed_max_factor * af.nominal_speed_mps * math.sin(math.radians(af.gamma_max_deg))
+    fields = (f"EnvConfig.{af.name}: mass_kg, n_rotors, rotor_radius_m, air_density, "
+              "s_fp_perp_m2, nominal_speed_mps, gamma_max_deg and "
+              "dynamics.speed_max_factor")
+    if not math.isfinite(p_hover):
+        raise ConfigError(f"{fields} give a non-finite hover power {p_hover}")
+    for i in range(n):
+        v = v_max * i / (n - 1)
+        arg = (1.0 - s_ratio) * v * v + two_w
+        p = math.nan if arg < 0 else (p_hover + w / 2.0 * v - c_perp * v**3
+                                      + (w / 2.0 - c_perp * v * v) * math.sqrt(arg))
+        if not (math.isfinite(p) and p >= 0.0):
+            raise ConfigError(
+                f"{fields} give a descent power {p:.4g} W at vertical speed {v:.3g} m/s "
+                f"(eq:vertical_power_down, SPEC §6): it must be finite and >= 0 at every "
+                f"vertical speed in the admissible range [0, {v_max:.3g}] m/s "
+                f"(V0 speed_max_factor sin(gamma_max)); lower s_fp_perp_m2 "
+                f"(now {af.s_fp_perp_m2:g} m^2, disk area {a:.4g} m^2)")
 
 
 # --------------------------------------------------------------------------------------------
@@ -544,6 +628,16 @@ class DQNConfig(_Section):
                               f"(maintain); {field_range}")
         if list(acts) != sorted(acts):  # one canonical order: the same set gives the same run
             object.__setattr__(self, "allowed_actions", tuple(sorted(acts)))
+        for name in ("buffer_capacity", "learning_starts"):
+            if getattr(self, name) < self.batch_size:
+                raise ConfigError(f"DQNConfig.{name} = {getattr(self, name)} must be >= "
+                                  f"DQNConfig.batch_size = {self.batch_size} (a mini-batch is "
+                                  f"drawn from the buffer); allowed range [{self.batch_size}, "
+                                  "inf)")
+        if self.eps_min > self.eps_start:
+            raise ConfigError(f"DQNConfig.eps_min = {self.eps_min} must be <= "
+                              f"DQNConfig.eps_start = {self.eps_start}; allowed range "
+                              f"[0, {self.eps_start}]")
 
 
 @dataclass(frozen=True)
@@ -587,6 +681,18 @@ class EvalConfig(_Section):
                       "SPEC §13 [A]", lo=0)
     workers: int = param(2, "processes over which scenarios are spread", "issue 4", lo=1)
 
+    def _check(self) -> None:
+        for name in ("densities", "separations_m"):
+            grid = list(getattr(self, name))
+            if not grid:
+                raise ConfigError(f"EvalConfig.{name} = [] is empty; allowed: a non-empty list "
+                                  "of distinct values")
+            dup = sorted({v for v in grid if grid.count(v) > 1})
+            if dup:
+                raise ConfigError(f"EvalConfig.{name} = {grid} repeats {dup}; allowed: a "
+                                  "non-empty list of distinct values (a scenario's seed is its "
+                                  "grid index)")
+
 
 @dataclass(frozen=True)
 class AnalysisConfig(_Section):
@@ -614,6 +720,16 @@ class Config(_Section):
     analysis: AnalysisConfig = param(AnalysisConfig(), "analysis", "SPEC §14")
 
     def _check(self) -> None:
+        cap = self.env.type_capacity()
+        if cap is not None:
+            # the test split puts N - N // 2 UAVs (and N // 2 eVTOLs) in the corridor
+            bad = [n for n in self.evaluate.densities if n - n // 2 > cap]
+            if bad:
+                raise ConfigError(
+                    f"Config.evaluate.densities = {list(self.evaluate.densities)}: {bad} "
+                    f"exceed the lane capacity ({_capacity_text(self.env)}, so N <= "
+                    f"{2 * cap} in the test split N_UAV = N - N // 2); allowed range "
+                    f"[2, {2 * cap}]")
         d_col = self.env.safety.d_col_m
         bad = [s for s in self.evaluate.separations_m if s <= d_col]
         if bad:

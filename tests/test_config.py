@@ -131,9 +131,9 @@ def test_unknown_preset_raises():
 # from_dict / load_config
 # ------------------------------------------------------------------------------------------
 def test_from_dict_overrides_only_given_keys():
-    cfg = Config.from_dict({"env": {"corridor": {"length_m": 1500}, "horizon": 30},
+    cfg = Config.from_dict({"env": {"corridor": {"length_m": 2500}, "horizon": 30},
                             "dqn": {"lr": 1e-3}})
-    assert cfg.env.corridor.length_m == 1500.0
+    assert cfg.env.corridor.length_m == 2500.0
     assert isinstance(cfg.env.corridor.length_m, float)  # int coerced to float
     assert cfg.env.horizon == 30
     assert cfg.dqn.lr == 1e-3

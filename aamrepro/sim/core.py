@@ -172,6 +172,19 @@ class StepResult:
         return self.done
 
 
+def _count_array(name: str, value: int | np.ndarray) -> np.ndarray:
+    """``value`` (an int or a 1-D array of ints, each >= 0) as a 1-D int64 array; a float, a
+    bool or a negative count is refused with a message naming ``name`` (no silent truncation).
+    """
+    arr = np.atleast_1d(np.asarray(value))
+    if arr.dtype == bool or not np.issubdtype(arr.dtype, np.integer):
+        raise TypeError(f"{name} = {value!r} must be an int or a 1-D array of ints (aircraft "
+                        f"per episode, >= 0); got dtype {arr.dtype}")
+    if np.any(arr < 0):
+        raise ValueError(f"{name} = {value!r} must be >= 0 (aircraft per episode)")
+    return arr.astype(np.int64)
+
+
 class Simulator:
     """The corridor world of SPEC §1-11 for a batch of episodes.
 
@@ -275,8 +288,11 @@ class Simulator:
         episode (eq:training_minimum_separation); a number or a length-B array applies one
         threshold to both types (testing).
         """
-        ne = np.atleast_1d(np.asarray(n_evtol))
-        nu = np.atleast_1d(np.asarray(n_uav))
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError(f"rng = {rng!r} must be a numpy.random.Generator (e.g. "
+                            "np.random.default_rng(seed)); every draw takes an explicit one")
+        ne = _count_array("n_evtol", n_evtol)
+        nu = _count_array("n_uav", n_uav)
         if ne.ndim != 1 or nu.shape != ne.shape:
             raise ValueError(f"n_evtol {ne.shape} and n_uav {nu.shape} must be ints or equal-length"
                              " 1-D arrays")
@@ -289,7 +305,15 @@ class Simulator:
             thr = rng.uniform(sc.train_dmin_min_m, sc.train_dmin_max_m, size=(b, 2))
             thr = thr[:, [1, 0]]  # draw order (eVTOL, UAV) -> columns (UAV, eVTOL)
         else:
-            s = np.broadcast_to(np.asarray(separation_m, dtype=float), (b,))
+            s = np.asarray(separation_m)
+            if s.dtype == bool or not (np.issubdtype(s.dtype, np.integer)
+                                       or np.issubdtype(s.dtype, np.floating)):
+                raise TypeError(f"separation_m = {separation_m!r} must be None, a number or a "
+                                f"length-{b} array of numbers (m)")
+            if s.ndim > 1 or (s.ndim == 1 and s.size != b):
+                raise ValueError(f"separation_m has shape {s.shape}; allowed: None, a number or "
+                                 f"a 1-D array of length B = {b} (one threshold per episode)")
+            s = np.broadcast_to(s.astype(float), (b,))
             if np.any(~np.isfinite(s)) or np.any(s <= sc.d_col_m):
                 raise ValueError(f"separation_m = {s.tolist()} must be finite and > D_col = "
                                  f"{sc.d_col_m} m")

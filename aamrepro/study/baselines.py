@@ -246,6 +246,8 @@ class DQNPolicy:
     """
 
     name = "dqn"
+    #: what the policy files say of themselves (set by ``make_policy("dqn", ...)``; issue 11)
+    provenance: dict[str, Any] | None = None
 
     def __init__(self, params: dict[int, tuple[list[np.ndarray], list[np.ndarray], np.ndarray]],
                  name: str = "dqn", allowed_actions: Sequence[int] | None = None) -> None:
@@ -348,7 +350,12 @@ BASELINES: tuple[str, ...] = ("maintain", "random", "geometric")
 def make_policy(name: str, env: EnvConfig | None = None, *, uav_path: str | Path | None = None,
                 evtol_path: str | Path | None = None, **kwargs: Any) -> Policy:
     """A policy by name: ``maintain``, ``random``, ``geometric`` (kwargs go to the resolver),
-    ``dqn`` (needs ``uav_path`` and ``evtol_path``) or ``dqn_random`` (untrained networks)."""
+    ``dqn`` (needs ``uav_path`` and ``evtol_path``) or ``dqn_random`` (untrained networks).
+
+    ``dqn`` also reads the files' provenance (:func:`aamrepro.study.evaluate.policy_provenance`,
+    kept as the policy's ``provenance`` for ``evaluate`` and ``meta.json``) and refuses swapped
+    UAV/eVTOL files and policies trained under another observation or world config than
+    ``env`` (:class:`~aamrepro.study.tables.ProvenanceError`) unless ``allow_mismatch=True``."""
     if name == "maintain":
         return MaintainPolicy()
     if name == "random":
@@ -359,7 +366,14 @@ def make_policy(name: str, env: EnvConfig | None = None, *, uav_path: str | Path
         if uav_path is None or evtol_path is None:
             raise ValueError("policy 'dqn' needs uav_path and evtol_path (policy_uav.pt, "
                              "policy_evtol.pt)")
-        return DQNPolicy.from_files(uav_path, evtol_path)
+        from aamrepro.study.evaluate import check_provenance, policy_provenance
+
+        allow = kwargs.pop("allow_mismatch", False)
+        pol = DQNPolicy.from_files(uav_path, evtol_path, **kwargs)
+        pol.provenance = policy_provenance(uav_path, evtol_path)
+        check_provenance(pol.provenance, env if env is not None else EnvConfig(),
+                         allow_mismatch=allow)
+        return pol
     if name == "dqn_random":
         return DQNPolicy.random_init(env, **kwargs)
     raise ValueError(f"unknown policy {name!r}; allowed: maintain, random, geometric, dqn, "

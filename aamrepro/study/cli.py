@@ -5,14 +5,20 @@ adds its sub-parser and sets ``func`` (the handler, ``args -> exit code``); :dat
 lists them. To add a command (``evaluate``, ``report``, ...), write such a function and append
 it to :data:`COMMANDS`. :func:`load_params` is the shared way to read a ``params.yaml``.
 
-Errors in the input (unknown config keys, values out of range, missing files or directories)
-are printed as one ``error: ...`` line naming the field or path, with exit code 2.
+Errors in the input (unknown config keys, values out of range, missing files or directories),
+OS errors (a full disk, permissions), damaged files (corrupt parquet, pickle, zip, JSON;
+:class:`~aamrepro.files.CorruptFileError`) and files that do not belong together
+(:class:`~aamrepro.study.tables.ProvenanceError`) are printed as one ``aamrepro: error: ...``
+line naming the field or path, with exit code 2; ``--debug`` (before the command) shows the
+traceback instead.
 """
 
 from __future__ import annotations
 
 import argparse
+import pickle
 import sys
+import zipfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -185,6 +191,10 @@ def add_evaluate_command(sub: Any) -> None:
                    help="override evaluate.workers (processes)")
     p.add_argument("--policy-name", default=None, metavar="NAME",
                    help="label of the 'policy' column (default: the --policy value)")
+    p.add_argument("--allow-mismatch", action="store_true",
+                   help="evaluate DQN policy files even if they were trained as the other type "
+                        "or under another observation, action or world config (recorded in "
+                        "meta.json); without it such files are refused")
     p.add_argument("--no-progress", action="store_true", help="no tqdm progress bar")
     p.set_defaults(func=run_evaluate)
 
@@ -204,7 +214,8 @@ def run_evaluate(args: argparse.Namespace) -> int:
             evtol = evtol or str(Path(args.train_dir) / "policy_evtol.pt")
         if uav is None or evtol is None:
             raise InputError("--policy dqn needs --train-dir DIR or both --uav and --evtol")
-    policy = make_policy(args.policy, cfg.env, uav_path=uav, evtol_path=evtol)
+    extra = {"allow_mismatch": True} if args.allow_mismatch and args.policy == "dqn" else {}
+    policy = make_policy(args.policy, cfg.env, uav_path=uav, evtol_path=evtol, **extra)
     rec: Any = args.record_steps.strip().lower()
     if rec == "none":
         rec = None
@@ -214,9 +225,10 @@ def run_evaluate(args: argparse.Namespace) -> int:
     try:
         res = evaluate(policy, cfg, surveillance=args.surveillance, scenarios=scen,
                        record_steps=rec, progress=not args.no_progress,
-                       policy_name=args.policy_name or args.policy, out_dir=out)
+                       policy_name=args.policy_name or args.policy, out_dir=out,
+                       allow_mismatch=bool(args.allow_mismatch))
     except ValueError as err:
-        if isinstance(err, ConfigError):
+        if isinstance(err, (ConfigError, *_file_errors())):
             raise
         raise InputError(str(err)) from None
     allr = res.scenarios[res.scenarios["type"] == "all"]
@@ -280,6 +292,9 @@ def run_report(args: argparse.Namespace) -> int:
     for f in (args.md, args.json):
         if not Path(f).resolve().parent.is_dir():
             raise InputError(f"output {f}: the parent directory does not exist")
+    if Path(args.md).resolve() == Path(args.json).resolve():
+        raise InputError(f"--md and --json are the same file {args.md}: the JSON would "
+                         "overwrite the Markdown; give two different files")
     ablations = []
     for spec in args.ablation:
         if len(spec) not in (2, 3):
@@ -383,6 +398,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Replication of multi-agent DQN conflict resolution for UAVs and eVTOLs "
                     "in a structured air corridor. Run 'python -m aamrepro COMMAND --help' "
                     "for a command's options.")
+    parser.add_argument("--debug", action="store_true",
+                        help="show the full traceback of an error instead of one line")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for register in COMMANDS:
         register(sub)
@@ -395,6 +412,36 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (ConfigError, InputError, FileNotFoundError) as err:
-        print(f"error: {err}", file=sys.stderr)
+    except Exception as err:
+        if args.debug or not isinstance(err, (ConfigError, InputError, OSError,
+                                              *_file_errors())):
+            raise
+        print(f"aamrepro: error: {_one_line(err)}", file=sys.stderr)
         return 2
+
+
+def _one_line(err: BaseException) -> str:
+    """The error as one line (an OSError with its file name and reason)."""
+    if isinstance(err, OSError) and not isinstance(err, FileNotFoundError) and err.strerror:
+        text = f"{err.filename}: {err.strerror}" if err.filename else err.strerror
+        text = f"{text} ({type(err).__name__})"
+    else:
+        text = str(err) or type(err).__name__
+    return " ".join(text.split())
+
+
+def _file_errors() -> tuple[type[BaseException], ...]:
+    """The exceptions of a damaged or mismatched file, printed as one line (imported when
+    needed, so that ``--help`` loads no pandas)."""
+    from aamrepro.study.tables import CorruptFileError, ProvenanceError
+
+    errors: list[type[BaseException]] = [CorruptFileError, ProvenanceError,
+                                         pickle.UnpicklingError, zipfile.BadZipFile, EOFError]
+    try:
+        import pyarrow
+
+        errors.append(pyarrow.ArrowInvalid)
+    except ImportError:  # pragma: no cover - pyarrow is a dependency of the tables
+        pass
+    return tuple(errors)
+

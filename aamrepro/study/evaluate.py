@@ -35,7 +35,11 @@ Definitions used in the tables (docs/deviations.md):
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
+import signal
 import sys
+import threading
+import time
 from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -51,6 +55,9 @@ from aamrepro.study.tables import (  # the tables live in aamrepro.study.tables;
     SCHEMAS,
     TABLES,
     EvalResult,
+    ProvenanceError,
+    config_diff,
+    file_sha256,
     load_tables,
     write_tables,
 )
@@ -68,6 +75,11 @@ __all__ = [
     "write_tables",
     "load_tables",
     "simulator_for",
+    "ProvenanceError",
+    "PROVENANCE_FIELDS",
+    "policy_provenance",
+    "provenance_mismatches",
+    "check_provenance",
 ]
 
 # Action-count columns: (column, predicate on the action index).
@@ -352,6 +364,103 @@ def run_scenario(sim: Any, policy: Any, sc: Scenario, episodes: int, seed: int, 
 
 
 # --------------------------------------------------------------------------------------------
+# Provenance of the policies (issue 11 item 3)
+# --------------------------------------------------------------------------------------------
+#: The config fields a DQN policy must have been trained under to be evaluated under a config:
+#: what it observes (``env.sensing``), what it may choose (``dqn.allowed_actions``) and the
+#: world (SPEC §18: the three readings of :data:`aamrepro.config.WORLDS`).
+PROVENANCE_FIELDS: tuple[str, ...] = ("env.sensing", "env.corridor.lane_gap_m",
+                                      "env.dynamics.velocity_model", "env.dynamics.gamma_model",
+                                      "dqn.allowed_actions")
+_TYPES = ("uav", "evtol")
+
+
+def _read_policy_payload(path: Path) -> Any:
+    from aamrepro.learn import dqn
+
+    loader = getattr(dqn, "load_checked", None)  # the verified reader, where there is one
+    if loader is not None:
+        return loader(path, "policy file", allow_unsealed=True)
+    import torch
+
+    return torch.load(path, map_location="cpu", weights_only=True)
+
+
+def policy_provenance(uav_path: str | Path, evtol_path: str | Path) -> dict[str, dict[str, Any]]:
+    """What the two policy files say of themselves, per type slot ``uav`` / ``evtol``: ``path``,
+    ``sha256`` of the file, the ``kind`` it was trained as, its ``allowed_actions``, and the
+    ``config`` (dict), ``seed`` and ``episodes`` it was trained under (None where the file
+    records none; :func:`aamrepro.learn.dqn.save_policy` as :mod:`aamrepro.learn.train` calls
+    it records them all)."""
+    out = {}
+    for slot, path in zip(_TYPES, (uav_path, evtol_path)):
+        p = Path(path)
+        payload = _read_policy_payload(p)
+        rec = payload if isinstance(payload, dict) else {}
+        allowed = rec.get("allowed_actions")
+        out[slot] = {"path": str(p), "sha256": file_sha256(p), "kind": rec.get("kind"),
+                     "allowed_actions": None if allowed is None else [int(a) for a in allowed],
+                     "config": rec.get("config"), "seed": rec.get("seed"),
+                     "episodes": rec.get("episodes")}
+    return out
+
+
+def _leaf(d: Any, dotted: str) -> tuple[bool, Any]:
+    for part in dotted.split("."):
+        if not isinstance(d, dict) or part not in d:
+            return False, None
+        d = d[part]
+    return True, d
+
+
+def provenance_mismatches(provenance: dict[str, dict[str, Any]], cfg: Config | EnvConfig
+                          ) -> list[str]:
+    """Why the policies of ``provenance`` (:func:`policy_provenance`) do not belong to ``cfg``:
+    a file in the other type's slot (swapped UAV/eVTOL files), a file without its training
+    config, and every field of :data:`PROVENANCE_FIELDS` whose trained value differs from the
+    evaluated one (only the ``env.*`` fields when ``cfg`` is an :class:`EnvConfig`). Empty:
+    they belong together."""
+    now = cfg.to_dict() if isinstance(cfg, Config) else {"env": cfg.to_dict()}
+    out: list[str] = []
+    for slot in _TYPES:
+        rec = provenance[slot]
+        name = Path(rec["path"]).name
+        if rec.get("kind") != slot:
+            out.append(f"{slot} policy {rec['path']}: trained as kind {rec.get('kind')!r}, "
+                       f"not {slot!r} (swapped UAV/eVTOL files?)")
+        trained = rec.get("config")
+        if not isinstance(trained, dict):
+            out.append(f"{slot} policy {rec['path']}: records no training config, so its "
+                       "observation, action and world config cannot be checked")
+            continue
+        for fld in PROVENANCE_FIELDS:
+            has_now, v_now = _leaf(now, fld)
+            if not has_now:
+                continue
+            _, v_trained = _leaf(trained, fld)
+            out += [f"{slot} policy {name}: {m} (trained vs evaluated)"
+                    for m in config_diff(fld, v_trained, v_now)]
+        if isinstance(cfg, Config) and rec.get("allowed_actions") is not None and \
+                list(rec["allowed_actions"]) != list(cfg.dqn.allowed_actions):
+            out.append(f"{slot} policy {name}: dqn.allowed_actions: the network allows "
+                       f"{rec['allowed_actions']}, evaluated {list(cfg.dqn.allowed_actions)}")
+    return list(dict.fromkeys(out))
+
+
+def check_provenance(provenance: dict[str, dict[str, Any]], cfg: Config | EnvConfig, *,
+                     allow_mismatch: bool = False) -> list[str]:
+    """:func:`provenance_mismatches`; raises :class:`ProvenanceError` naming them unless
+    ``allow_mismatch`` (then they are returned, to be recorded in ``meta.json``)."""
+    bad = provenance_mismatches(provenance, cfg)
+    if bad and not allow_mismatch:
+        shown = "; ".join(bad[:4]) + (f"; and {len(bad) - 4} more" if len(bad) > 4 else "")
+        raise ProvenanceError(f"the policies do not belong to the evaluated config: {shown}. "
+                              "Evaluate them under the config they were trained with, or pass "
+                              "allow_mismatch=True (--allow-mismatch) to evaluate them anyway")
+    return bad
+
+
+# --------------------------------------------------------------------------------------------
 # Grid driver
 # --------------------------------------------------------------------------------------------
 _WORKER: dict[str, Any] = {}
@@ -414,13 +523,43 @@ def set_blas_threads(n: int | None) -> int | None:
     return previous
 
 
+def _die_with_parent(parent_pid: int) -> None:
+    """End this worker when the process that started it dies (issue 11 item 8).
+
+    On Linux the kernel sends SIGKILL on the parent's death (``prctl(PR_SET_PDEATHSIG)``
+    through ctypes); everywhere a daemon thread also polls ``os.getppid()`` (a portable
+    fallback: an orphan is re-parented, so its parent pid changes) and exits the process.
+    """
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent_pid:  # the parent died before this worker got here
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(0.25)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="aamrepro-parent-watch", daemon=True).start()
+
+
 def _init_worker(policy: Any, env: EnvConfig, surveillance: str, episodes: int, seed: int,
-                 name: str, torch_threads: bool = True) -> None:
+                 name: str, torch_threads: bool = True, parent_pid: int | None = None) -> None:
     """Per-process state: one simulator and one policy, built once (not per scenario).
 
     ``torch_threads``: also limit torch to one thread; not in a forked child, which must not
-    call into a torch runtime inherited from its parent.
+    call into a torch runtime inherited from its parent. ``parent_pid``: the evaluating
+    process; a worker process ends when it dies (:func:`_die_with_parent`).
     """
+    if parent_pid is not None:
+        _die_with_parent(parent_pid)
     set_blas_threads(1)
     if torch_threads and "torch" in sys.modules:  # a torch-based policy: one thread each
         import torch
@@ -476,15 +615,25 @@ def _run_many(policy: Any, cfg: Config, scenarios: Sequence[Scenario], record: s
                 sys.modules["torch"].set_num_threads(torch_before)
     else:
         ctx = _mp_context(start_method)
-        with ProcessPoolExecutor(max_workers=min(workers, len(scenarios)), mp_context=ctx,
-                                 initializer=_init_worker,
-                                 initargs=(policy, cfg.env, surveillance, ev.episodes, ev.seed,
-                                           name, ctx.get_start_method() != "fork")) as pool:
+        pool = ProcessPoolExecutor(max_workers=min(workers, len(scenarios)), mp_context=ctx,
+                                   initializer=_init_worker,
+                                   initargs=(policy, cfg.env, surveillance, ev.episodes,
+                                             ev.seed, name, ctx.get_start_method() != "fork",
+                                             os.getpid()))
+        try:
             futures = [pool.submit(_worker_run, sc, sc.index in record) for sc in order]
             for fut in as_completed(futures):
                 idx, res = fut.result()
                 results[idx] = res
                 bar.update()
+        except BaseException:
+            # an error or an interrupt: stop the workers now instead of letting them finish
+            # the queued scenarios (ProcessPoolExecutor has no public terminate in 3.11)
+            for proc in list(getattr(pool, "_processes", {}).values()):
+                proc.terminate()
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown(wait=True)
     bar.close()
     return results
 
@@ -500,7 +649,8 @@ def evaluate(policy: Any, cfg: Config | None = None, *, surveillance: str = "pap
              scenarios: Iterable[tuple[int, float]] | None = None,
              record_steps: str | Iterable[tuple[int, float]] | None = "pareto",
              workers: int | None = None, progress: bool = True, policy_name: str | None = None,
-             out_dir: str | Path | None = None, start_method: str | None = None) -> EvalResult:
+             out_dir: str | Path | None = None, start_method: str | None = None,
+             allow_mismatch: bool = False) -> EvalResult:
     """Evaluate ``policy`` on the testing grid of ``cfg.evaluate`` (SPEC §13).
 
     ``scenarios`` restricts to ``(n_agents, separation_m)`` pairs of the configured grid (each
@@ -510,9 +660,21 @@ def evaluate(policy: Any, cfg: Config | None = None, *, surveillance: str = "pap
     scenarios with identical seeds; the re-run must reproduce the first pass exactly, or a
     ``RuntimeError`` is raised); an explicit list of pairs records those in the single pass;
     ``None`` records none. ``workers`` defaults to ``cfg.evaluate.workers``. With ``out_dir``
-    the tables are written there (atomically).
+    the tables are written there (one folder as one unit, :func:`write_tables`).
+
+    Provenance (issue 11): a policy with a ``provenance`` attribute (a DQN policy of
+    :func:`aamrepro.study.baselines.make_policy`, see :func:`policy_provenance`) is checked
+    against ``cfg`` first (:func:`check_provenance`: swapped UAV/eVTOL files, another
+    observation, action or world config raise :class:`ProvenanceError` unless
+    ``allow_mismatch``); ``meta`` records the provenance (hashes, kinds, allowed actions,
+    training configs) and any mismatch that was allowed.
     """
     cfg = cfg if cfg is not None else Config()
+    if not isinstance(allow_mismatch, bool):
+        raise TypeError(f"allow_mismatch = {allow_mismatch!r} must be True or False")
+    provenance = getattr(policy, "provenance", None)
+    mismatches = (check_provenance(provenance, cfg, allow_mismatch=allow_mismatch)
+                  if provenance is not None else [])
     name = policy_name if policy_name is not None else getattr(policy, "name", "policy")
     workers = cfg.evaluate.workers if workers is None else int(workers)
     selected = _select(cfg.evaluate, scenarios)
@@ -559,6 +721,9 @@ def evaluate(policy: Any, cfg: Config | None = None, *, surveillance: str = "pap
             (int(n), float(s)) for n, s in
             steps[["n_agents", "separation_m"]].drop_duplicates().itertuples(index=False)),
         "pareto_set": pareto_pairs,
+        "dqn": cfg.dqn.to_dict(),
+        "policies": provenance,
+        "provenance_mismatches": mismatches,
     }
     result = EvalResult(tables["scenarios"], tables["episodes"], tables["events"], steps, meta)
     if out_dir is not None:

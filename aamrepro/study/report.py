@@ -66,7 +66,13 @@ from aamrepro.study.claims import (  # re-exported: report.REPRODUCED, report.RU
 )
 from aamrepro.study.paper import PAPER, PAPER_T5  # re-exported: report.PAPER, report.PAPER_T5
 from aamrepro.study.stats import T_BELOW, ci_summary, ci_text
-from aamrepro.study.tables import load_tables, load_training_rewards
+from aamrepro.study.tables import (
+    ProvenanceError,
+    config_diff,
+    file_sha256,
+    load_tables,
+    load_training_rewards,
+)
 
 __all__ = [
     "REPRODUCED",
@@ -85,6 +91,7 @@ __all__ = [
     "render_markdown",
     "write_report",
     "load_study_data",
+    "check_belongs",
     "load_training_rewards",
     "make_report",
 ]
@@ -115,9 +122,12 @@ class StudyData:
 #: The baselines of every study, in report order (folders ``data/<study>/eval/<name>/``).
 BASELINES: tuple[str, ...] = ("maintain", "random", "geometric")
 #: Columns of the ``scenarios`` table that count LOS events on the observers' noisy distance
-#: estimates (SPEC §18), looked for in this order; the section is left out without one.
-OBSERVED_LOS_COLUMNS: tuple[str, ...] = ("los_events_observed", "observed_los_events",
-                                         "los_events_obs")
+#: estimates (SPEC §18): (true column, observed column, label) of the scenarios table
+#: (aamrepro.study.evaluate); the section is left out of tables without them.
+OBSERVED_LOS_COLUMNS: tuple[tuple[str, str, str], ...] = (
+    ("los_agent_steps", "los_agent_steps_observed", "LOS agent-steps"),
+    ("los_agent_runs", "los_agent_runs_observed", "per-aircraft LOS runs"),
+)
 #: The metrics of the DQN-vs-baselines table (keys of policy_table rows): (key, label,
 #: digits, percent?, lower is better?).
 COMPARE_METRICS: tuple[tuple[str, str, int, bool, bool], ...] = (
@@ -177,17 +187,26 @@ def _cell(item: Mapping[str, Any]) -> str:
 
 def _observed_column(tables: Any) -> str | None:
     cols = set(tables.scenarios.columns)
-    return next((c for c in OBSERVED_LOS_COLUMNS if c in cols), None)
+    return next((o for t, o, _ in OBSERVED_LOS_COLUMNS if t in cols and o in cols), None)
 
 
 def _observed_row(tables: Any, column: str) -> dict[str, Any]:
+    """Per episode, a true count and its count on the observers' estimates (SPEC §18): LOS
+    agent-steps and per-aircraft LOS runs (an observed LOS = an observed neighbour closer
+    than the threshold, i.e. observed risk > 0, on the observation that chose the step's
+    action; the true LOS is on the positions after the step)."""
     sc = tables.scenarios
     allr = sc[sc["type"] == "all"] if "type" in sc.columns else sc
     episodes = float(allr["episodes"].sum())
-    true, obs = float(allr["los_events"].sum()), float(allr[column].sum())
-    return {"true_per_episode": true / episodes if episodes else math.nan,
-            "observed_per_episode": obs / episodes if episodes else math.nan,
-            "observed_over_true": obs / true if true else math.nan}
+    out: dict[str, Any] = {}
+    for true_col, obs_col, _ in OBSERVED_LOS_COLUMNS:
+        if true_col not in allr.columns or obs_col not in allr.columns:
+            continue
+        true, obs = float(allr[true_col].sum()), float(allr[obs_col].sum())
+        out[true_col] = {"true_per_episode": true / episodes if episodes else math.nan,
+                         "observed_per_episode": obs / episodes if episodes else math.nan,
+                         "observed_over_true": obs / true if true else math.nan}
+    return out
 
 
 def _over(per_seed: Mapping[int, float], confidence: float) -> dict[str, Any]:
@@ -312,7 +331,7 @@ def build_study_report(studies: Mapping[str, StudyData], *, reference: str | Non
     for name, sd in studies.items():
         if not sd.dqn:
             raise ValueError(f"study {name!r} has no DQN evaluation tables")
-    reference = reference or ("primary" if "primary" in studies else next(iter(studies)))
+    reference = reference or next(iter(studies))  # the first study of the block
     if reference not in studies:
         raise ValueError(f"reference study {reference!r} is not among {list(studies)}")
     ref = studies[reference]
@@ -469,14 +488,23 @@ def _study_md(sec: Mapping[str, Any], reference: str) -> list[str]:
                          _ci(g["cost"], g["digits"], g["percent"])) for g in deg]) + [""]
     obs = sec.get("observed_los")
     if obs:
-        L += [f"### LOS events on observed distances beside true ones, `{name}`", "",
-              f"Column `{obs['column']}` of the scenarios table: LOS events counted on the "
-              "observers' noisy distance estimates (SPEC §18).", ""]
-        L += _md_table(["policy", "seed", "true / episode", "observed / episode",
-                        "observed / true"],
-                       [(r["policy"], "" if r["seed"] is None else r["seed"],
-                         _num(r["true_per_episode"], 3), _num(r["observed_per_episode"], 3),
-                         _num(r["observed_over_true"], 3)) for r in obs["rows"]]) + [""]
+        L += [f"### LOS on observed distances beside true ones, `{name}`", "",
+              "LOS as each aircraft itself sees it (SPEC §18): an observed neighbour (noisy, "
+              "delayed, after dropout, the K nearest) closer than its threshold, on the "
+              "observation that chose the step's action, beside the true LOS on the "
+              "positions after the step. Per-aircraft runs are maximal runs of an aircraft's "
+              "LOS steps (not pair events, which need both aircraft to see each other).", ""]
+        rows = []
+        for r in obs["rows"]:
+            for true_col, _, label in OBSERVED_LOS_COLUMNS:
+                v = r.get(true_col)
+                if v:
+                    rows.append((r["policy"], "" if r["seed"] is None else r["seed"], label,
+                                 _num(v["true_per_episode"], 3),
+                                 _num(v["observed_per_episode"], 3),
+                                 _num(v["observed_over_true"], 3)))
+        L += _md_table(["policy", "seed", "count", "true / episode", "observed / episode",
+                        "observed / true"], rows) + [""]
     seeds = [str(s) for s in sec["seeds"]]
     L += [f"### Action shares per seed, `{name}` (Pareto runs, C5 / C6)", ""]
     L += _md_table(["state", "class", "paper", *[f"seed {s}" for s in seeds], "mean [95 % CI]"],
@@ -549,7 +577,7 @@ def render_markdown(report: Mapping[str, Any]) -> str:
                           for d in dep["seed_dependent"]) + ".", ""]
     if not any(secs[n].get("observed_los") for n in names):
         L += ["(The evaluation tables hold no LOS count on observed distances (columns "
-              + ", ".join(f"`{c}`" for c in OBSERVED_LOS_COLUMNS)
+              + ", ".join(f"`{o}`" for _, o, _ in OBSERVED_LOS_COLUMNS)
               + "): that comparison is not reported.)", ""]
     L += ["## Confidence intervals", "",
           f"Over the training seeds of a study: fewer than {T_BELOW} values, the Student "
@@ -628,6 +656,52 @@ def _studies_of(params_file: str | Path, block: str, required: bool) -> dict[str
         return {}
 
 
+#: The fields of an evaluation's ``evaluate`` section that fix its tables (not ``workers``).
+_GRID_FIELDS: tuple[str, ...] = ("densities", "separations_m", "episodes", "seed")
+
+
+def check_belongs(tables: Any, cfg: Config, where: str | Path,
+                  run_dir: str | Path | None = None, *, grid: bool = True) -> None:
+    """Refuse evaluation tables that do not belong to ``cfg`` and the training run ``run_dir``
+    (issue 11 item 3): the config recorded in their ``meta.json`` (``env`` under its
+    surveillance preset, the ``evaluate`` grid) must be ``cfg``'s, and the policy files whose
+    SHA-256 it records must be ``run_dir``'s ``policy_uav.pt`` / ``policy_evtol.pt`` (the run
+    whose training log is reported beside them). Tables without a recorded ``env`` (synthetic
+    ones) are not checked; ``grid=False`` leaves the grid out (the one-run ``report`` command,
+    whose grid may be a subset). Raises :class:`~aamrepro.study.tables.ProvenanceError`.
+    """
+    from aamrepro.config import apply_surveillance
+
+    meta = getattr(tables, "meta", None) or {}
+    bad: list[str] = []
+    if isinstance(meta.get("env"), dict):
+        surv = str(meta.get("surveillance", "paper"))
+        bad += config_diff("env", meta["env"], apply_surveillance(cfg.env, surv).to_dict())
+    if grid and isinstance(meta.get("env"), dict) and isinstance(meta.get("evaluate"), dict):
+        want, got = cfg.evaluate.to_dict(), meta["evaluate"]
+        fields = [k for k in _GRID_FIELDS if k in got]
+        bad += config_diff("evaluate", {k: got[k] for k in fields}, {k: want[k] for k in fields})
+    if bad:
+        shown = "; ".join(bad[:4]) + (f"; and {len(bad) - 4} more" if len(bad) > 4 else "")
+        raise ProvenanceError(f"{where}: the evaluation was run under another config than the "
+                              f"study's (evaluated vs study: {shown}); evaluate it again under "
+                              "this params file (dvc repro), or report it with its own params")
+    pols = meta.get("policies")
+    if run_dir is not None and isinstance(pols, dict):
+        for slot, rec in sorted(pols.items()):
+            f = Path(run_dir) / f"policy_{slot}.pt"
+            if not f.is_file():
+                raise ProvenanceError(f"{where}: its {slot} policy (SHA-256 "
+                                      f"{str(rec.get('sha256'))[:12]}...) cannot be checked: "
+                                      f"{f} does not exist")
+            if file_sha256(f) != rec.get("sha256"):
+                raise ProvenanceError(f"{where}: evaluated with another {slot} policy than "
+                                      f"{f} (SHA-256 {str(rec.get('sha256'))[:12]}... in "
+                                      f"meta.json, {file_sha256(f)[:12]}... on disk): the "
+                                      "training run and its log are not the evaluated ones; "
+                                      "evaluate the run's policies again")
+
+
 def load_study_data(params_file: str | Path, data_dir: str | Path = "data",
                     runs_dir: str | Path = "data/runs", *,
                     extra: Sequence[str] = ()) -> dict[str, StudyData]:
@@ -663,8 +737,16 @@ def load_study_data(params_file: str | Path, data_dir: str | Path = "data",
             keys = {str(k): v for k, v in (index.get(name) or {}).items()}
             training = {s: load_training_rewards(runs / keys[str(s)]) if str(s) in keys
                         else None for s in seeds}
+            cfg = st.study_config(src, study, block=blk)
+            for s in seeds:  # issue 11: the tables, the params and the run belong together
+                run = runs / keys[str(s)] if str(s) in keys else None
+                check_belongs(dqn[s], cfg, ev / f"dqn_s{s}", run)
+                if s in ideal:
+                    check_belongs(ideal[s], cfg, ev / f"dqn_s{s}_ideal", run)
+            for b, t in base.items():
+                check_belongs(t, cfg, ev / b)
             out[name] = StudyData(name=name, title=str(study.title or name),
-                                  cfg=st.study_config(src, study, block=blk), dqn=dqn,
+                                  cfg=cfg, dqn=dqn,
                                   dqn_ideal=ideal, training=training, baselines=base,
                                   world=str(study.world),
                                   overrides=dict(getattr(study, "overrides", {}) or {}))
@@ -691,6 +773,7 @@ def make_report(eval_dir: str | Path, cfg: Config | None = None, *,
     primary = load_tables(eval_dir)
     if len(primary.scenarios) == 0:
         raise FileNotFoundError(f"{eval_dir} holds no evaluation tables (scenarios.parquet)")
+    check_belongs(primary, cfg, eval_dir, train_dir, grid=False)
     ideal: dict[int, Any] = {}
     base: dict[str, Any] = {}
     for d in other_dirs:
@@ -701,8 +784,9 @@ def make_report(eval_dir: str | Path, cfg: Config | None = None, *,
             ideal[seed] = t
         else:
             base.setdefault(pol, t)
-    studies = {"primary": StudyData("primary", "primary run", cfg, {seed: primary}, ideal,
-                                    {seed: load_training_rewards(train_dir)}, base)}
+    run = "run"  # one evaluation folder outside any study of params.yaml
+    studies = {run: StudyData(run, "one evaluation run", cfg, {seed: primary}, ideal,
+                              {seed: load_training_rewards(train_dir)}, base)}
     for a in ablations:
         name = str(a["name"])
         try:

@@ -7,14 +7,28 @@ the report and the notebooks read the tables without importing the evaluation ma
 - :data:`SCHEMAS`, the exact column lists of the four tables ``scenarios``, ``episodes``,
   ``events``, ``steps`` (docs/architecture.md, "Result tables");
 - :class:`EvalResult`, the four tables of one grid plus ``meta``;
-- :func:`write_tables` / :func:`load_tables`, atomic parquet I/O of one folder;
+- :func:`write_tables` / :func:`load_tables`, parquet I/O of one folder as one unit (issue
+  11): the five files are written into a sibling temporary folder, flushed to disk and swapped
+  in with renames; ``meta.json`` records the SHA-256 of every table (``table_sha256``) and of
+  itself (``meta_sha256``), and :func:`load_tables` refuses a folder whose files do not match
+  (a table of another run, flipped bytes, a truncated file) with a one-line
+  :class:`~aamrepro.files.CorruptFileError` naming the file;
+- :class:`ProvenanceError`, raised where an evaluation, its policies, a params file and a
+  training log do not belong together (:mod:`aamrepro.study.evaluate`,
+  :func:`aamrepro.study.report.load_study_data`);
 - :func:`load_training_rewards`, the per-episode training reward of a run folder written by
   :mod:`aamrepro.learn.train` (claim C10, SPEC §12 / §16).
 """
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import io
 import json
+import os
+import shutil
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -22,16 +36,35 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from aamrepro.files import atomic_write
+try:  # the shared one-line error of a damaged file (aamrepro.files, issue 11)
+    from aamrepro.files import CorruptFileError
+except ImportError:  # pragma: no cover - an aamrepro.files without it
+    class CorruptFileError(ValueError):  # type: ignore[no-redef]
+        """A damaged file: ``path``, ``problem``; the message is one line."""
+
+        def __init__(self, path: str | Path, problem: str, hint: str = "") -> None:
+            self.path, self.problem = Path(path), problem
+            hint = hint or "it was not used; delete it or move it away and write it again"
+            super().__init__(f"{self.path} is corrupt: {problem}; {hint}")
 
 __all__ = [
     "SCHEMAS",
     "TABLES",
+    "EVAL_FILES",
     "EvalResult",
+    "CorruptFileError",
+    "ProvenanceError",
     "write_tables",
     "load_tables",
+    "file_sha256",
+    "config_diff",
     "load_training_rewards",
 ]
+
+
+class ProvenanceError(ValueError):
+    """Files that do not belong together: an evaluation and the policies, params file or
+    training log it is read with (issue 11 item 3); the message names the files and fields."""
 
 _KEYS = ["policy", "surveillance", "n_agents", "separation_m"]
 _COUNTS = ["n_maintain", "n_turn", "n_vertical", "n_emergency_landing", "n_controlled_landing",
@@ -54,6 +87,10 @@ SCHEMAS: dict[str, list[str]] = {
                       "out_of_corridor", "status", "reward", "los", "los_count"],
 }
 TABLES: tuple[str, ...] = ("scenarios", "episodes", "events", "steps")
+#: The files of an evaluation folder: the four tables and ``meta.json``.
+EVAL_FILES: tuple[str, ...] = (*(f"{t}.parquet" for t in TABLES), "meta.json")
+_RERUN = ("re-run the evaluation into this folder (notebook 03_evaluate_grid, dvc stage "
+          "'evaluate', or `python -m aamrepro evaluate`)")
 
 
 @dataclass
@@ -70,36 +107,184 @@ class EvalResult:
         return {t: getattr(self, t) for t in TABLES}
 
 
+def config_diff(prefix: str, a: Any, b: Any) -> list[str]:
+    """The leaves where two config dicts (or values) differ, as ``"<path>: <a> vs <b>"``
+    (tuples and lists compare alike)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for k in sorted(set(a) | set(b)):
+            out += config_diff(f"{prefix}.{k}", a.get(k), b.get(k))
+        return out
+    a, b = (list(v) if isinstance(v, (list, tuple)) else v for v in (a, b))
+    return [] if a == b else [f"{prefix}: {a!r} vs {b!r}"]
+
+
+def file_sha256(path: str | Path) -> str:
+    """The SHA-256 (hex) of the bytes of ``path``."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _canonical(meta: dict[str, Any]) -> str:
+    """The one text of ``meta`` that ``meta.json`` holds (sorted keys, 2-space indent)."""
+    return json.dumps(meta, indent=2, sort_keys=True, default=str) + "\n"
+
+
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _pid_of(name: str) -> int | None:
+    try:
+        return int(name.split("-")[1])
+    except (IndexError, ValueError):
+        return None
+
+
+def _clean_stale(parent: Path, name: str) -> None:
+    """Remove temporary / set-aside siblings of ``parent/name`` left by a killed writer (their
+    process is gone; a live writer's folders are left alone)."""
+    for p in parent.glob(f".{name}.*-*"):
+        if not p.is_dir() or p.name.split(".")[-1].split("-")[0] not in ("tmp", "old"):
+            continue
+        pid = _pid_of(p.name.split(".")[-1])
+        if pid is not None and pid != os.getpid():
+            try:
+                os.kill(pid, 0)
+                continue  # still running
+            except ProcessLookupError:
+                pass
+            except PermissionError:
+                continue
+        elif pid == os.getpid():
+            continue
+        shutil.rmtree(p, ignore_errors=True)
+
+
 def write_tables(result: EvalResult, out_dir: str | Path) -> Path:
-    """Write ``<table>.parquet`` for the four tables and ``meta.json``, each atomically
-    (a temporary file in the same folder, then ``os.replace``)."""
+    """Write the four ``<table>.parquet`` files and ``meta.json`` as one unit.
+
+    The files go into a sibling temporary folder ``.<name>.tmp-<pid>-...``, each flushed to
+    disk; ``meta.json`` records the SHA-256 of every table (``table_sha256``) and of its own
+    content (``meta_sha256``). The folder then replaces ``out_dir`` by renames (the previous
+    folder is set aside, the new one renamed in, the old one removed), so a kill or a full
+    disk leaves either the previous folder or the new one, never a mix, and a half-written
+    temporary folder is removed by the next write. An existing ``out_dir`` holding anything
+    other than an evaluation's files is refused (``FileExistsError``), never deleted.
+    ``result.meta`` becomes the meta as written (JSON types, with ``table_sha256``).
+    """
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    for t, df in result.tables().items():
-        atomic_write(out / f"{t}.parquet", lambda p, df=df: df.to_parquet(p, index=False))
-    text = json.dumps(result.meta, indent=2, sort_keys=True, default=str)
-    atomic_write(out / "meta.json", lambda p: p.write_text(text))
+    if out.exists() and not out.is_dir():
+        raise FileExistsError(f"{out} exists and is not a folder: it cannot hold evaluation "
+                              "tables")
+    if out.is_dir():
+        foreign = sorted(p.name for p in out.iterdir() if p.name not in EVAL_FILES
+                         and not (p.name.startswith(".") and p.name.endswith(".tmp")))
+        if foreign:
+            raise FileExistsError(f"{out} holds files that are not an evaluation's "
+                                  f"({', '.join(foreign[:5])}); the tables replace the whole "
+                                  "folder: choose another --out / out_dir or move them away")
+    parent = out.parent
+    parent.mkdir(parents=True, exist_ok=True)
+    _clean_stale(parent, out.name)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-{os.getpid()}-", dir=parent))
+    old: Path | None = None
+    try:
+        hashes = {}
+        for t, df in result.tables().items():
+            p = tmp / f"{t}.parquet"
+            df.to_parquet(p, index=False)
+            _fsync(p)
+            hashes[p.name] = file_sha256(p)
+        body = {k: v for k, v in result.meta.items() if k != "meta_sha256"}
+        body["table_sha256"] = hashes
+        body = json.loads(_canonical(body))  # the JSON types, as load_tables gives them
+        text = _canonical({**body, "meta_sha256": hashlib.sha256(
+            _canonical(body).encode()).hexdigest()})
+        (tmp / "meta.json").write_text(text, encoding="utf-8")
+        _fsync(tmp / "meta.json")
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o777 & ~mask)  # mkdtemp creates 0700
+        _fsync(tmp)
+        if out.exists():
+            old = parent / f".{out.name}.old-{os.getpid()}-{tmp.name.rsplit('-', 1)[-1]}"
+            os.rename(out, old)
+        os.rename(tmp, out)
+        with contextlib.suppress(OSError):
+            _fsync(parent)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if old is not None and old.exists() and not out.exists():
+            os.rename(old, out)  # put the previous folder back
+        raise
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+    result.meta = body
     return out
 
 
+def _one_line(err: BaseException) -> str:
+    return " ".join(str(err).split())[:200] or type(err).__name__
+
+
 def load_tables(out_dir: str | Path) -> EvalResult:
-    """Read a folder written by :func:`write_tables`.
+    """Read a folder written by :func:`write_tables`, verifying it is one unit.
 
     Raises ``FileNotFoundError`` naming the folder and the missing files when any of the four
-    tables or ``meta.json`` is absent (:func:`write_tables` always writes all five, so a
-    partial folder is never read as an empty result).
+    tables or ``meta.json`` is absent (a partial folder is never read as an empty result), and
+    :class:`~aamrepro.files.CorruptFileError` (a ``ValueError``; one line naming the file) when
+    ``meta.json`` is not valid JSON, records no hashes, or does not match its own hash, or when
+    a table's SHA-256 differs from the one ``meta.json`` records (a table of another run,
+    damaged bytes) or the table cannot be read as parquet.
     """
     d = Path(out_dir)
-    names = [f"{t}.parquet" for t in TABLES] + ["meta.json"]
-    missing = [f for f in names if not (d / f).is_file()]
+    missing = [f for f in EVAL_FILES if not (d / f).is_file()]
     if missing:
         raise FileNotFoundError(f"{d} holds no complete evaluation tables (missing "
                                 f"{', '.join(missing)}): run the evaluation first (notebook "
                                 "03_evaluate_grid, dvc stage 'evaluate', or `python -m "
                                 "aamrepro evaluate`)")
-    tables = {t: pd.read_parquet(d / f"{t}.parquet") for t in TABLES}
-    meta = json.loads((d / "meta.json").read_text())
-    return EvalResult(**tables, meta=meta)
+    meta_path = d / "meta.json"
+    try:
+        text = meta_path.read_bytes().decode("utf-8")
+        meta = json.loads(text)
+    except (UnicodeDecodeError, ValueError) as err:
+        raise CorruptFileError(meta_path, f"not valid JSON ({_one_line(err)})", _RERUN) from None
+    if not isinstance(meta, dict) or not isinstance(meta.get("table_sha256"), dict) \
+            or not isinstance(meta.get("meta_sha256"), str):
+        raise CorruptFileError(meta_path, "it records no table hashes (table_sha256, "
+                               "meta_sha256): not written by this version of write_tables, "
+                               "so the folder cannot be checked", _RERUN)
+    body = {k: v for k, v in meta.items() if k != "meta_sha256"}
+    if _canonical(meta) != text or \
+            hashlib.sha256(_canonical(body).encode()).hexdigest() != meta["meta_sha256"]:
+        raise CorruptFileError(meta_path, "its content does not match its own SHA-256 "
+                               "(meta_sha256): edited or damaged", _RERUN)
+    hashes = body["table_sha256"]
+    tables = {}
+    for t in TABLES:
+        p = d / f"{t}.parquet"
+        data = p.read_bytes()
+        got, want = hashlib.sha256(data).hexdigest(), hashes.get(p.name)
+        if got != want:
+            raise CorruptFileError(p, f"its SHA-256 {got[:12]}... differs from the "
+                                   f"{str(want)[:12]}... that {meta_path.name} records: the "
+                                   "folder mixes files of different runs, or the file is "
+                                   "damaged", _RERUN)
+        try:
+            tables[t] = pd.read_parquet(io.BytesIO(data))
+        except Exception as err:  # noqa: BLE001 - any failure to decode is a damaged file
+            raise CorruptFileError(p, f"not a readable parquet table ({type(err).__name__})",
+                                   _RERUN) from None
+    return EvalResult(**tables, meta=body)
 
 
 #: Training-log names, in the order they are looked for (``train_log.csv`` is what
