@@ -334,7 +334,7 @@ def chain_mdp_buffer(n_copies: int) -> ReplayBuffer:
 
 def test_learner_solves_chain_mdp() -> None:
     gamma = 0.9
-    lrn = make_learner(k=1, lr=1e-3, gamma=gamma, learning_starts=1)
+    lrn = make_learner(k=1, lr=1e-3, gamma=gamma, learning_starts=64)
     lrn.obs_scales[:] = 1.0
     lrn._scale2[:] = 1.0
     buf = chain_mdp_buffer(4)
@@ -353,7 +353,7 @@ def test_learner_solves_chain_mdp() -> None:
 
 def test_learner_solves_contextual_bandit() -> None:
     """Terminal-only task: context c in {0, 1}; r = 1 if a == c else 0. Q*(c, a) = [a == c]."""
-    lrn = make_learner(k=2, lr=1e-3, learning_starts=1)
+    lrn = make_learner(k=2, lr=1e-3, learning_starts=64)
     rng = np.random.default_rng(1)
     bufs = [ReplayBuffer(2000), ReplayBuffer(2000)]
     for k, buf in enumerate(bufs):
@@ -374,7 +374,7 @@ def test_learner_solves_contextual_bandit() -> None:
 
 
 def test_policies_below_learning_starts_are_not_updated() -> None:
-    lrn = make_learner(learning_starts=50)
+    lrn = make_learner(learning_starts=50, batch_size=32)
     rng = np.random.default_rng(0)
     bufs = [ReplayBuffer(100), ReplayBuffer(100)]
     bufs[0].add_batch(*random_batch(rng, 60))
@@ -396,10 +396,10 @@ def test_learner_state_dict_roundtrip_continues_identically() -> None:
     bufs = [ReplayBuffer(200), ReplayBuffer(200)]
     for b in bufs:
         b.add_batch(*random_batch(rng, 200))
-    a.cfg = DQNConfig(learning_starts=10)
+    a.cfg = DQNConfig(learning_starts=64)
     for _ in range(5):
         a.update(bufs, rng)
-    b = make_learner(seed=99, learning_starts=10)
+    b = make_learner(seed=99, learning_starts=64)
     b.load_state_dict(a.state_dict())
     ra, rb = np.random.default_rng(3), np.random.default_rng(3)
     for _ in range(5):

@@ -20,7 +20,7 @@ from aamrepro.study.studies import (
 )
 
 BASE = {"env": {"horizon": 8, "corridor": {"lane_gap_m": 10.0}},
-        "dqn": {"lr": 5e-4, "learning_starts": 16},
+        "dqn": {"lr": 5e-4, "learning_starts": 16, "batch_size": 16},
         "train": {"episodes": 6, "checkpoint_every": 3},
         "pipeline": {"surveillance": "paper"}, "atlas": {"whatever": 1}}
 

@@ -350,7 +350,7 @@ def test_cli_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture, data: dict
     rc = main(["train", "--params", str(params), "--out", str(tmp_path / "o"), *args])
     assert rc == 2
     err = capsys.readouterr().err
-    assert err.startswith("error: ")
+    assert err.startswith("aamrepro: error: ")
     import re
     assert re.search(message, err), err
     assert not (tmp_path / "o").exists()  # nothing was started
