@@ -12,7 +12,7 @@ STAMP  := $(VENV)/.aamrepro-installed
 .PHONY: help venv reproduce reproduce-fast atlas atlas-fast test lint bench clean
 
 help:
-	@echo "make venv            create .venv and install aamrepro[test] from constraints.txt"
+	@echo "make venv            create .venv and install aamrepro[test,marl] from constraints.txt"
 	@echo "make reproduce       full pipeline (dvc repro): train, evaluate, figures, report"
 	@echo "make reproduce-fast  the fast profile of the pipeline (scripts/fast_profile.sh)"
 	@echo "make atlas           the sensitivity atlas (params-atlas.yaml) at paper scale, in runs/atlas"
@@ -36,7 +36,7 @@ TORCH_FROM  := $(if $(strip $(TORCH_INDEX)),--index-url $(strip $(TORCH_INDEX)) 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -c constraints.txt $(TORCH_FROM) torch==2.13.0
-	$(BIN)/pip install -c constraints.txt -e '.[test]'
+	$(BIN)/pip install -c constraints.txt -e '.[test,marl]'
 	touch $@
 
 reproduce: venv
