@@ -35,11 +35,16 @@ learner therefore
   (each row's loss depends only on its own parameters, and the total loss is the sum of the
   per-policy mean losses), so this is *exactly* K independent DQNs;
 * writes the backward pass of the 3-layer MLP by hand (four matmuls and two ReLU masks per
-  policy) into a preallocated gradient tensor, instead of building an autograd graph per step;
-* runs Adam through the kernel behind ``torch.optim.Adam(fused=True)`` with one state (moments
-  and step count) per policy row; a policy that is not learning yet (its buffer holds fewer
-  than ``learning_starts`` transitions) is left out of the Adam call, so neither its weights nor
-  its Adam state move -- precisely what an independent optimiser that is not stepped does.
+  policy, public tensor ops only) into a preallocated gradient tensor, instead of building an
+  autograd graph per step;
+* runs Adam through ``torch.optim.adam.adam(fused=True)``, the public functional form of
+  ``torch.optim.Adam(fused=True)`` (same kernel, same arithmetic, without the optimiser
+  object's per-step bookkeeping), with one state (moments and step count) per policy row; a
+  policy that is not learning yet (its buffer holds fewer than ``learning_starts``
+  transitions) is left out of the Adam call, so neither its weights nor its Adam state move --
+  precisely what an independent optimiser that is not stepped does. Where this torch lacks
+  that function or its arguments, the learner warns and steps a ``torch.optim.Adam(fused=True)``
+  over the same rows and state instead (:func:`functional_adam`, tests/test_torch_api.py).
 
 ``tests/test_dqn.py`` checks the equivalence against two plain ``nn.Module`` DQNs with
 ``torch.optim.Adam`` on the same batches, to float tolerance; ``benchmarks/bench_learner.py``
@@ -54,8 +59,11 @@ update many times slower.
 from __future__ import annotations
 
 import contextlib
+import functools
+import inspect
 import io
-from collections.abc import Iterator, Sequence
+import warnings
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -64,7 +72,7 @@ import torch
 from torch import nn
 
 from aamrepro.config import DQNConfig
-from aamrepro.files import atomic_write_bytes
+from aamrepro.files import CorruptFileError, atomic_write_bytes, read_sealed, seal_zip
 from aamrepro.learn.qnet import additive_mask, allowed_action_mask, greedy_actions, numpy_forward
 from aamrepro.learn.qnet import allowed_tuple as _allowed_tuple
 
@@ -82,6 +90,7 @@ __all__ = [
     "denormals_flushed",
     "atomic_write_bytes",
     "atomic_torch_save",
+    "load_checked",
 ]
 
 #: d_s of SPEC §7 (7 self features + K = 3 neighbours x 7).
@@ -216,6 +225,9 @@ def save_policy(path: str | Path, net: QNetwork, **extra: Any) -> None:
     if from_cfg is not None and sorted(from_cfg) != allowed:
         raise ValueError(f"the network allows actions {allowed} but its config says "
                          f"dqn.allowed_actions = {from_cfg}")
+    bad = _non_finite(payload)
+    if bad:
+        raise ValueError(f"refusing to save policy {path}: non-finite values in {bad}")
     atomic_torch_save(payload, path)
 
 
@@ -226,26 +238,77 @@ def load_policy(path: str | Path) -> QNetwork:
     saved config's ``dqn.allowed_actions`` (all actions if neither is there: files written
     before the field existed); a file where the two disagree is refused.
     """
-    payload = torch.load(Path(path), map_location="cpu", weights_only=True)
-    n_actions = int(payload["n_actions"])
+    payload = load_checked(path, "policy file", allow_unsealed=True)
+    try:
+        n_actions = int(payload["n_actions"])
+        obs_scale, obs_dim = payload["obs_scale"], int(payload["obs_dim"])
+        hidden = tuple(int(h) for h in payload["hidden"])
+        state_dict = payload["state_dict"]
+    except (KeyError, TypeError, ValueError) as err:
+        raise CorruptFileError(path, f"it is not a policy file ({type(err).__name__}: {err})",
+                               "train the policy again") from None
     stored, from_cfg = payload.get("allowed_actions"), _config_allowed(payload)
     if stored is not None and from_cfg is not None and \
             _allowed_tuple(stored, n_actions) != _allowed_tuple(from_cfg, n_actions):
         raise ValueError(f"policy file {path}: allowed_actions {list(stored)} disagrees with "
                          f"its config's dqn.allowed_actions {from_cfg}")
     allowed = stored if stored is not None else from_cfg
-    net = QNetwork(payload["obs_scale"], obs_dim=int(payload["obs_dim"]),
-                   hidden=tuple(int(h) for h in payload["hidden"]),
-                   n_actions=n_actions, allowed_actions=allowed)
-    net.load_state_dict(payload["state_dict"])
+    net = QNetwork(obs_scale, obs_dim=obs_dim, hidden=hidden, n_actions=n_actions,
+                   allowed_actions=allowed)
+    net.load_state_dict(state_dict)
     return net.eval()
 
 
 def atomic_torch_save(obj: Any, path: str | Path) -> None:
-    """``torch.save`` with :func:`atomic_write_bytes`."""
+    """``torch.save`` with :func:`atomic_write_bytes`, sealed with the SHA-256 of its bytes
+    (:func:`aamrepro.files.seal_zip`; still an ordinary file for ``torch.load``)."""
     buf = io.BytesIO()
     torch.save(obj, buf)
-    atomic_write_bytes(path, buf.getvalue())
+    atomic_write_bytes(path, seal_zip(buf.getvalue()))
+
+
+def _non_finite(obj: Any, where: str = "", skip: frozenset[str] = frozenset()) -> list[str]:
+    """Names of the floating tensors in ``obj`` (nested dicts, lists, tuples) holding NaN or
+    +-inf; top-level keys in ``skip`` are not looked at."""
+    if isinstance(obj, torch.Tensor):
+        if obj.is_floating_point() and not bool(torch.isfinite(obj).all()):
+            return [where or "the tensor"]
+        return []
+    out: list[str] = []
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            if not where and k in skip:
+                continue
+            out += _non_finite(v, f"{where}.{k}" if where else str(k))
+    elif isinstance(obj, list | tuple):
+        for i, v in enumerate(obj):
+            out += _non_finite(v, f"{where}[{i}]")
+    return out
+
+
+def load_checked(path: str | Path, what: str = "checkpoint", *, allow_unsealed: bool = False,
+                 finite_skip: Sequence[str] = ()) -> Any:
+    """Read a file written by :func:`atomic_torch_save`, refusing anything damaged.
+
+    The SHA-256 seal is verified (flipped bytes, truncation; files without a seal are accepted
+    only with ``allow_unsealed``), the content must unpickle with ``weights_only=True`` and
+    every floating tensor must be finite (except under the top-level keys ``finite_skip``).
+    Every refusal is a :class:`~aamrepro.files.CorruptFileError` naming the file; ``what``
+    names its role in the message.
+    """
+    data, _sealed = read_sealed(path, allow_unsealed=allow_unsealed)
+    hint = (f"the {what} was not used; delete it or move it away and write it again "
+            f"(train again)")
+    try:
+        obj = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
+    except Exception as err:  # noqa: BLE001 - any failure to decode is a damaged file
+        raise CorruptFileError(path, f"it cannot be read as a {what} ({type(err).__name__})",
+                               hint) from None
+    bad = _non_finite(obj, skip=frozenset(finite_skip))
+    if bad:
+        shown = ", ".join(bad[:3]) + (f" and {len(bad) - 3} more" if len(bad) > 3 else "")
+        raise CorruptFileError(path, f"non-finite values (NaN or inf) in {shown}", hint)
+    return obj
 
 
 # --------------------------------------------------------------------------------------------
@@ -337,6 +400,43 @@ class ReplayBuffer:
 # --------------------------------------------------------------------------------------------
 # 4. Learner: K independent DQNs, stacked
 # --------------------------------------------------------------------------------------------
+#: Arguments :meth:`DQNLearner._adam` passes to ``torch.optim.adam.adam`` (all by keyword).
+_ADAM_ARGS = frozenset({"params", "grads", "exp_avgs", "exp_avg_sqs", "max_exp_avg_sqs",
+                        "state_steps", "fused", "amsgrad", "beta1", "beta2", "lr",
+                        "weight_decay", "eps", "maximize"})
+#: Adam's hyperparameters besides lr (torch.optim.Adam's defaults, as the paper's Adam).
+_ADAM_HYPER = {"amsgrad": False, "beta1": 0.9, "beta2": 0.999, "weight_decay": 0.0,
+               "eps": 1e-8, "maximize": False}
+
+
+@functools.cache
+def functional_adam() -> Callable[..., None] | None:
+    """``torch.optim.adam.adam`` -- the functional Adam that ``torch.optim.Adam.step`` calls,
+    in that module's ``__all__`` -- if this torch has it with the arguments used here and it
+    runs ``fused=True`` on the CPU; ``None`` otherwise.
+
+    Checked once per process: by signature, then by one fused step on a 1-element tensor
+    compared with Adam's closed form for step 1 (p - lr * sign(g), to float precision).
+    With ``None``, :class:`DQNLearner` warns and uses ``torch.optim.Adam(fused=True)``.
+    """
+    try:
+        from torch.optim.adam import adam
+        names = inspect.signature(adam).parameters.keys()
+    except (ImportError, TypeError, ValueError):
+        return None
+    if not _ADAM_ARGS <= names:
+        return None
+    p, g = torch.ones(1), torch.full((1,), 0.5)
+    m, v, step = torch.zeros(1), torch.zeros(1), torch.zeros(())
+    try:
+        adam(params=[p], grads=[g], exp_avgs=[m], exp_avg_sqs=[v], max_exp_avg_sqs=[],
+             state_steps=[step], fused=True, lr=0.1, **_ADAM_HYPER)
+    except (TypeError, RuntimeError, NotImplementedError):
+        return None
+    ok = float(step) == 1.0 and abs(float(p) - 0.9) < 1e-6 and float(m) > 0 and float(v) > 0
+    return adam if ok else None
+
+
 class DQNLearner:
     """K independent DQN policies (k = 0: UAV, k = 1: eVTOL) updated together.
 
@@ -396,6 +496,14 @@ class DQNLearner:
         self.adam_steps = [torch.zeros((), dtype=torch.float32) for _ in range(k)]
         self.n_updates = np.zeros(k, dtype=np.int64)
         self._adam_lists: dict[tuple[int, ...], tuple[list[torch.Tensor], ...]] = {}
+        self._adam_fn = functional_adam()
+        self._optimizer: torch.optim.Adam | None = None
+        if self._adam_fn is None:
+            warnings.warn(f"torch {torch.__version__}: torch.optim.adam.adam(fused=True) is "
+                          "missing or takes other arguments than aamrepro's learner passes; "
+                          "stepping torch.optim.Adam(fused=True) instead (same arithmetic, "
+                          "slower; see tests/test_torch_api.py)", RuntimeWarning)
+            self._optimizer = self._make_optimizer()
 
         # ---- preallocated batch and work tensors: nothing is allocated per update.
         # Rows [0, K) of the input are S of each policy's batch, rows [K, 2K) its S'.
@@ -410,6 +518,7 @@ class DQNLearner:
         self._disc = torch.from_numpy(self._disc_np)
         self._h = [torch.zeros(2 * k, bsz, s) for s in self.sizes[1:-1]]  # post-ReLU
         self._dh = [torch.zeros(k, bsz, s) for s in self.sizes[1:-1]]
+        self._relu_d = [torch.zeros(k, bsz, s) for s in self.sizes[1:-1]]  # ReLU' (0 or 1)
         self._q = torch.zeros(2 * k, bsz, self.cfg.n_actions)
         self._dq = torch.zeros(k, bsz, self.cfg.n_actions)
         self._tmax = torch.zeros(k, bsz, 1)
@@ -571,9 +680,10 @@ class DQNLearner:
             if i > 0:
                 dh = self._dh[i - 1]
                 torch.bmm(g, self._w_t[i], out=dh)
-                # ReLU backward as autograd does it: keep the gradient where the output > 0
-                torch.ops.aten.threshold_backward.grad_input(dh, self._h[i - 1][:k], 0.0,
-                                                             grad_input=dh)
+                # ReLU backward: keep the gradient where the output h > 0. h >= 0, so sign(h)
+                # is ReLU' (1 or 0); autograd's threshold_backward gives the same values (a
+                # masked entry may be -0.0 here, +0.0 there; sums and Adam are unchanged)
+                dh.mul_(torch.sign(self._h[i - 1][:k], out=self._relu_d[i - 1]))
                 g = dh
 
         if self.cfg.grad_clip > 0:  # per policy, as torch.nn.utils.clip_grad_norm_
@@ -589,13 +699,21 @@ class DQNLearner:
         return loss
 
     def _adam(self, policies: tuple[int, ...]) -> None:
-        """Adam on the rows in ``policies`` with the kernel of ``torch.optim.Adam(fused=True)``.
+        """Adam on the rows in ``policies``: ``torch.optim.adam.adam(fused=True)``.
 
-        Called directly (rather than through ``torch.optim.Adam.step``) because the optimiser's
-        Python bookkeeping costs more than the kernel on these 22k-parameter rows; the
-        arithmetic is the same (tests compare with ``torch.optim.Adam``). Each row has its own
-        step count, so the bias corrections are those of an independent optimiser.
+        That is the function ``torch.optim.Adam(fused=True).step()`` runs, called directly
+        because the optimiser object's per-step Python bookkeeping costs about a fifth of an
+        update on these 22k-parameter rows (benchmarks/bench_learner.py); the arithmetic is the
+        same (tests compare with ``torch.optim.Adam``). Each row has its own step count, so the
+        bias corrections are those of an independent optimiser. Without that function (see
+        :func:`functional_adam`) a ``torch.optim.Adam(fused=True)`` steps the same rows.
         """
+        if self._optimizer is not None:
+            for k, row in enumerate(self._optimizer.param_groups[0]["params"]):
+                row.grad = self.grads[k] if k in policies else None  # None: not stepped
+            self._optimizer.param_groups[0]["lr"] = self.cfg.lr
+            self._optimizer.step()
+            return
         lists = self._adam_lists.get(policies)
         if lists is None:
             lists = ([self.params[k] for k in policies], [self.grads[k] for k in policies],
@@ -604,10 +722,22 @@ class DQNLearner:
                      [self.adam_steps[k] for k in policies])
             self._adam_lists[policies] = lists
         params, grads, m, v, steps = lists
-        torch._foreach_add_(steps, 1)
-        torch._fused_adam_(params, grads, m, v, [], steps, lr=self.cfg.lr, beta1=0.9,
-                           beta2=0.999, weight_decay=0.0, eps=1e-8, amsgrad=False,
-                           maximize=False)
+        self._adam_fn(params=params, grads=grads, exp_avgs=m, exp_avg_sqs=v, max_exp_avg_sqs=[],
+                      state_steps=steps, fused=True, lr=self.cfg.lr, **_ADAM_HYPER)
+
+    def _make_optimizer(self) -> torch.optim.Adam:
+        """The fallback: ``torch.optim.Adam(fused=True)`` over the K online rows, its state
+        being views of ``exp_avg``, ``exp_avg_sq`` and ``adam_steps`` (so checkpoints and
+        :meth:`load_state_dict`, which copy into those, work unchanged)."""
+        rows = [self.params[k] for k in range(self.k)]  # views; leaves (no requires_grad)
+        opt = torch.optim.Adam(rows, lr=self.cfg.lr,
+                               betas=(_ADAM_HYPER["beta1"], _ADAM_HYPER["beta2"]),
+                               eps=_ADAM_HYPER["eps"], weight_decay=_ADAM_HYPER["weight_decay"],
+                               amsgrad=_ADAM_HYPER["amsgrad"], fused=True)
+        for k, row in enumerate(rows):
+            opt.state[row] = {"step": self.adam_steps[k], "exp_avg": self.exp_avg[k],
+                              "exp_avg_sq": self.exp_avg_sq[k]}
+        return opt
 
     def sync_target(self) -> None:
         """theta^- <- theta for every policy (every ``target_sync_episodes`` episodes)."""

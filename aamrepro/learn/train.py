@@ -22,6 +22,16 @@ Outputs in ``out_dir`` (each written atomically: temporary file in the same dire
 While training runs, the log grows in ``train_log.partial.csv`` (appended and flushed every
 episode, for watching progress); ``train_log.csv`` appears only when training has finished.
 
+Integrity and safe starts (issue 11): checkpoint and policy files carry a SHA-256 seal
+(:func:`aamrepro.files.seal_zip`); a checkpoint with flipped bytes, truncated or holding a
+non-finite tensor is refused (:class:`CorruptCheckpoint`). A loss that is not finite or exceeds
+:data:`DIVERGENCE_LOSS` stops the run (:class:`TrainingDiverged`) with ``metrics.json`` marking
+it ``"status": "diverged"``, ``"converged": false`` and no policy files. ``train`` holds the
+folder's lock (:func:`aamrepro.files.folder_lock`, which also checks that it is writable),
+removes stale temporary files of killed runs, builds the simulator and takes one probe step
+before it touches any previous output, and never deletes a checkpoint unless ``overwrite=True``
+(``resume=False`` sets it aside as ``checkpoint.prev-<n>.pt``).
+
 Randomness: one ``numpy.random.SeedSequence(seed)`` spawns independent Generators for the
 scenario draws (counts, thresholds, traffic), the flight (observation and process noise),
 exploration and replay sampling, plus the seed of the torch Generator that initialises the
@@ -46,6 +56,13 @@ import numpy as np
 import torch
 
 from aamrepro.config import Config, ConfigError, apply_surveillance
+from aamrepro.files import (
+    CorruptFileError,
+    FolderNotWritable,
+    clean_stale_temps,
+    folder_lock,
+    set_aside,
+)
 from aamrepro.learn.convergence import convergence_check, moving_average
 from aamrepro.learn.dqn import (
     DQNLearner,
@@ -54,6 +71,7 @@ from aamrepro.learn.dqn import (
     atomic_write_bytes,
     denormals_flushed,
     epsilon,
+    load_checked,
     save_policy,
 )
 from aamrepro.sim import traffic
@@ -68,7 +86,8 @@ from aamrepro.sim.core import (
 )
 
 __all__ = ["train", "TrainResult", "PhaseTimer", "LOG_COLUMNS", "OUTPUT_FILES",
-           "CHECKPOINT_NAME", "rng_streams", "CheckpointMismatch"]
+           "CHECKPOINT_NAME", "rng_streams", "CheckpointMismatch", "CorruptCheckpoint",
+           "TrainingDiverged", "DIVERGENCE_LOSS", "load_checkpoint"]
 
 #: Per-episode log columns. Rewards are summed over the episode's agents and steps; LOS events
 #: and collisions are pair events (maximal runs of consecutive steps, SPEC §9 [A]); losses are
@@ -90,11 +109,32 @@ _CHECKPOINT_FORMAT = 1
 #: Config fields that may differ between a checkpoint and the run that resumes it: they do not
 #: change the trajectory of the episodes already run (``episodes`` may be raised to extend).
 _RESUMABLE_CHANGES = {"episodes", "checkpoint_every"}
+#: Divergence bound on the loss of one gradient step (the mean squared TD error of a
+#: mini-batch). With |r| of at most ~1e3 per step and gamma = 0.99, |Q| stays below ~1e5, so a
+#: squared TD error above 1e12 (a TD error of 1e6) means the learner has diverged; a NaN or
+#: inf loss always does (docs/deviations.md D43).
+DIVERGENCE_LOSS = 1e12
+_LOSS_COLUMNS = ("loss_uav", "loss_evtol")
 
 
 class CheckpointMismatch(ConfigError):
     """``resume=True`` found a checkpoint that this run cannot continue: another checkpoint
     format, seed or config, or more episodes already run than ``train.episodes``."""
+
+
+class CorruptCheckpoint(CorruptFileError, CheckpointMismatch):
+    """The checkpoint is damaged (flipped bytes, truncated, a non-finite tensor). A
+    :class:`CheckpointMismatch` too, so callers that train afresh on a mismatch do so here; the
+    pipeline's runner sets the file aside as ``checkpoint.corrupt-<n>.pt`` first."""
+
+
+class TrainingDiverged(RuntimeError):
+    """A loss was not finite or exceeded :data:`DIVERGENCE_LOSS`: training stopped, and
+    ``metrics.json`` in the output folder says ``"status": "diverged"``."""
+
+    def __init__(self, message: str, metrics: dict[str, Any]) -> None:
+        super().__init__(message)
+        self.metrics = metrics
 
 
 # --------------------------------------------------------------------------------------------
@@ -220,8 +260,30 @@ class TrainResult:
 # --------------------------------------------------------------------------------------------
 # Training
 # --------------------------------------------------------------------------------------------
+def load_checkpoint(path: str | Path) -> dict[str, Any]:
+    """Read and check a checkpoint written by :func:`train`: its seal, that it unpickles, that
+    every tensor is finite (the log's loss columns may be NaN: no update yet), and its shape.
+    Raises :class:`CorruptCheckpoint` naming the file, else returns the checkpoint dict.
+    Checkpoints written before the seals existed are accepted (D44)."""
+    hint = (f"it was not used; train with resume=False (which sets it aside as "
+            f"{Path(path).stem}.prev-<n>.pt) or move it away to train afresh")
+    try:
+        ck = load_checked(path, "checkpoint", allow_unsealed=True, finite_skip=("log",))
+    except CorruptFileError as err:
+        raise CorruptCheckpoint(err.path, err.problem, hint) from None
+    log = ck.get("log") if isinstance(ck, dict) else None
+    if not isinstance(log, torch.Tensor) or log.ndim != 2 or log.shape[1] != len(LOG_COLUMNS):
+        raise CorruptCheckpoint(path, "it holds no training log of this package", hint)
+    loss_cols = [LOG_COLUMNS.index(c) for c in _LOSS_COLUMNS]
+    other = [i for i in range(len(LOG_COLUMNS)) if i not in loss_cols]
+    if not bool(torch.isfinite(log[:, other]).all()) or bool(log[:, loss_cols].isinf().any()):
+        raise CorruptCheckpoint(path, "non-finite values (NaN or inf) in log", hint)
+    return ck
+
+
 def train(config: Config, seed: int | None = None, out_dir: str | Path = "runs/train",
-          resume: bool = False, *, progress: bool = True, profiler: PhaseTimer | None = None,
+          resume: bool = False, *, overwrite: bool = False, progress: bool = True,
+          profiler: PhaseTimer | None = None,
           on_episode: Callable[[dict[str, Any]], None] | None = None) -> TrainResult:
     """Train the UAV and eVTOL DQN policies together (SPEC §12) and write the outputs.
 
@@ -232,27 +294,63 @@ def train(config: Config, seed: int | None = None, out_dir: str | Path = "runs/t
     out_dir : output directory; created if missing (its parent must exist).
     resume : continue from ``out_dir/checkpoint.pt`` if there is one; the result is then
         bit-identical to an uninterrupted run. Without a checkpoint, training starts afresh.
-        ``resume=False`` starts afresh and removes previous outputs of ``out_dir``.
+        A damaged checkpoint raises :class:`CorruptCheckpoint` (nothing is touched).
+        ``resume=False`` starts afresh: an existing checkpoint is set aside as
+        ``checkpoint.prev-<n>.pt`` (kept) and the other previous outputs are removed.
+    overwrite : with a fresh start, delete an existing checkpoint instead of setting it aside.
     progress : show a tqdm bar with the 100-episode moving-average reward.
     profiler : a :class:`PhaseTimer` that accumulates wall time per phase (benchmarks).
     on_episode : called after each episode with ``{"episode", "row", "learner"}`` (tests,
         notebooks); an exception raised there stops training like a kill would.
+
+    Before anything of a previous run is touched: the seed is checked, the folder's lock is
+    taken (:class:`~aamrepro.files.FolderLocked` if a live process holds it,
+    :class:`~aamrepro.files.FolderNotWritable` if the folder cannot be written), stale
+    temporary files are removed, and the simulator, learner and buffers are built and one
+    probe step is taken at the largest training traffic. A loss that is not finite or above
+    :data:`DIVERGENCE_LOSS` raises :class:`TrainingDiverged` after writing ``metrics.json``.
     """
     seed = config.train.seed if seed is None else int(seed)
     if seed < 0:
         raise ConfigError(f"seed = {seed} is out of range; allowed range [0, inf)")
     if seed != config.train.seed:  # the saved config then records the seed actually used
         config = config.replace(train=config.train.replace(seed=seed))
-    tc, dc = config.train, config.dqn
     out = Path(out_dir)
     if not out.parent.exists():
         raise FileNotFoundError(f"the parent directory of out_dir {out} does not exist: "
                                 f"{out.parent}")
-    out.mkdir(exist_ok=True)
+    try:
+        out.mkdir(exist_ok=True)
+    except PermissionError as err:
+        raise FolderNotWritable(f"output folder {out} cannot be created ({err.strerror}); fix "
+                                f"the permissions of {out.parent} or choose another folder"
+                                ) from None
     paths = {k: out / v for k, v in OUTPUT_FILES.items()}
     paths["checkpoint"] = out / CHECKPOINT_NAME
     paths["partial_log"] = out / PARTIAL_LOG_NAME
+    with folder_lock(out):
+        clean_stale_temps(out, [p.name for p in paths.values()])
+        return _train_locked(config, seed, out, paths, resume, overwrite, progress, profiler,
+                             on_episode)
 
+
+def _first_step(sim: Simulator, config: Config) -> None:
+    """One reset, observation and step at the largest training traffic and batch, on a
+    throwaway Generator (the training streams are not touched): a config that cannot fly
+    fails here, before any previous output is touched."""
+    rng = np.random.default_rng(0)
+    b, n = config.train.parallel_episodes, sim.cfg.traffic.train_count_max
+    state = sim.reset(rng, np.full(b, n), np.full(b, n), separation_m=None)
+    sim.observe(state, rng)
+    action = int(config.dqn.allowed_actions[0])
+    sim.step(state, np.full(state.shape, action, dtype=np.int64), rng)
+
+
+def _train_locked(config: Config, seed: int, out: Path, paths: dict[str, Path], resume: bool,
+                  overwrite: bool, progress: bool, profiler: PhaseTimer | None,
+                  on_episode: Callable[[dict[str, Any]], None] | None) -> TrainResult:
+    """:func:`train` once the folder is locked."""
+    tc, dc = config.train, config.dqn
     sim = Simulator(apply_surveillance(config.env, tc.surveillance))
     kinds = (UAV, EVTOL)  # learner row k serves aircraft type k (0 = UAV, 1 = eVTOL)
     scales = np.stack([sim.obs_scale(k) for k in kinds])
@@ -261,12 +359,14 @@ def train(config: Config, seed: int | None = None, out_dir: str | Path = "runs/t
         rngs = rng_streams(seed)
         learner = DQNLearner(scales, dc, generator=rngs["torch"])
         buffers = [ReplayBuffer(dc.buffer_capacity, sim.obs_dim) for _ in kinds]
+        _first_step(sim, config)
         rows: list[tuple[float, ...]] = []
         start_episode, wall_before = 0, 0.0
+        peak = np.zeros(len(kinds))  # the largest loss of one gradient step, per policy
         cfg_dict = config.to_dict()
 
         if resume and paths["checkpoint"].exists():
-            ck = torch.load(paths["checkpoint"], map_location="cpu", weights_only=True)
+            ck = load_checkpoint(paths["checkpoint"])
             if ck.get("format") != _CHECKPOINT_FORMAT or ck["seed"] != seed:
                 raise CheckpointMismatch(f"checkpoint {paths['checkpoint']} is for seed "
                                          f"{ck.get('seed')} (format {ck.get('format')}); this "
@@ -288,11 +388,22 @@ def train(config: Config, seed: int | None = None, out_dir: str | Path = "runs/t
             start_episode = int(ck["episode"])
             rows = [tuple(r) for r in ck["log"].tolist()]
             wall_before = float(ck["wall_time_s"])
+            if "max_loss" in ck:
+                peak[:] = ck["max_loss"].numpy()
+            elif rows:  # a checkpoint from before D43: the episodes' mean losses
+                losses = np.array([[r[LOG_COLUMNS.index(c)] for c in _LOSS_COLUMNS]
+                                   for r in rows])
+                peak[:] = np.nan_to_num(np.nanmax(losses, axis=0, initial=0.0))
             if start_episode > tc.episodes:
                 raise CheckpointMismatch(f"train.episodes = {tc.episodes} is below the "
                                          f"{start_episode} episodes already in the checkpoint")
         else:
-            for key in ("checkpoint", "partial_log", *OUTPUT_FILES):
+            if paths["checkpoint"].exists():  # never deleted without overwrite=True
+                if overwrite:
+                    paths["checkpoint"].unlink()
+                else:
+                    set_aside(paths["checkpoint"], "prev")
+            for key in ("partial_log", *OUTPUT_FILES):
                 paths[key].unlink(missing_ok=True)  # never mix files of two runs
 
         # the partial log always restarts from what the checkpoint knows
@@ -312,6 +423,7 @@ def train(config: Config, seed: int | None = None, out_dir: str | Path = "runs/t
                            for n in ("scenario", "flight", "explore", "replay")},
                         "torch": rngs["torch"].get_state()},
                 "wall_time_s": elapsed(),
+                "max_loss": torch.from_numpy(peak.copy()),
             }
             atomic_torch_save(state, paths["checkpoint"])
             last_checkpoint[0] = episode
@@ -327,7 +439,13 @@ def train(config: Config, seed: int | None = None, out_dir: str | Path = "runs/t
             while episode < tc.episodes:
                 b = min(tc.parallel_episodes, tc.episodes - episode)
                 ep_idx = np.arange(episode + 1, episode + b + 1)  # 1-based (eq:training_ep...)
-                batch_rows = _run_batch(sim, learner, buffers, rngs, ep_idx, config, timer)
+                batch_rows = _run_batch(sim, learner, buffers, rngs, ep_idx, config, timer,
+                                        peak)
+                if not (np.isfinite(peak).all() and peak.max() <= DIVERGENCE_LOSS):
+                    log_fh.write(_csv_text(batch_rows, header=False))
+                    log_fh.flush()
+                    _diverged(rows + batch_rows, config, seed, elapsed(), learner,
+                              start_episode, peak, paths)
                 for e, row in zip(ep_idx.tolist(), batch_rows):
                     rows.append(row)
                     recent.append(row[LOG_COLUMNS.index("total_reward")])
@@ -356,6 +474,7 @@ def train(config: Config, seed: int | None = None, out_dir: str | Path = "runs/t
             checkpoint(tc.episodes)  # the final state, so a longer run can resume from it
         wall = elapsed()
         metrics = _metrics(rows, config, seed, wall, learner, start_episode)
+        metrics.update({"status": "completed", **_loss_facts(peak)})
         extra = {"config": cfg_dict, "seed": seed, "episodes": tc.episodes}
         for k in kinds:
             save_policy(paths[f"policy_{TYPE_NAMES[k]}"], learner.policy(k),
@@ -365,6 +484,32 @@ def train(config: Config, seed: int | None = None, out_dir: str | Path = "runs/t
         paths["partial_log"].unlink(missing_ok=True)
         return TrainResult(out_dir=out, episodes=tc.episodes, metrics=metrics, paths=paths,
                            learner=learner, timer=profiler)
+
+
+def _loss_facts(peak: np.ndarray) -> dict[str, Any]:
+    return {"max_loss": {TYPE_NAMES[k]: float(peak[i]) if np.isfinite(peak[i]) else None
+                         for i, k in enumerate((UAV, EVTOL))},
+            "divergence_loss": DIVERGENCE_LOSS}
+
+
+def _diverged(rows: list[tuple[float, ...]], config: Config, seed: int, wall: float,
+              learner: DQNLearner, start_episode: int, peak: np.ndarray,
+              paths: dict[str, Path]) -> None:
+    """Write the failed ``metrics.json`` (no policy files: a diverged policy is never used)
+    and raise :class:`TrainingDiverged`."""
+    metrics = _metrics(rows, config, seed, wall, learner, start_episode)
+    bad = [TYPE_NAMES[k] for i, k in enumerate((UAV, EVTOL))
+           if not (np.isfinite(peak[i]) and peak[i] <= DIVERGENCE_LOSS)]
+    metrics.update({"status": "diverged", "converged": False, "diverged_at_episode": len(rows),
+                    "diverged_policies": bad, **_loss_facts(peak)})
+    for key in ("log", "policy_uav", "policy_evtol"):  # a previous session's, now stale
+        paths[key].unlink(missing_ok=True)
+    atomic_write_bytes(paths["metrics"], (json.dumps(metrics, indent=2) + "\n").encode())
+    worst = ", ".join(f"{TYPE_NAMES[k]} {peak[i]:.3g}" for i, k in enumerate((UAV, EVTOL)))
+    raise TrainingDiverged(f"training diverged by episode {len(rows)}: largest loss {worst} "
+                           f"(bound {DIVERGENCE_LOSS:.0e}, NaN/inf never allowed); lower dqn.lr "
+                           f"or check the reward scale; {paths['metrics']} marks the run "
+                           f"failed", metrics)
 
 
 def _progress_bar(total: int, initial: int, enabled: bool) -> Any:
@@ -377,7 +522,8 @@ def _progress_bar(total: int, initial: int, enabled: bool) -> Any:
 
 def _run_batch(sim: Simulator, learner: DQNLearner, buffers: list[ReplayBuffer],
                rngs: dict[str, Any], ep_idx: np.ndarray, config: Config,
-               timer: PhaseTimer | _NoTimer) -> list[tuple[float, ...]]:
+               timer: PhaseTimer | _NoTimer, peak: np.ndarray | None = None
+               ) -> list[tuple[float, ...]]:
     """Run ``len(ep_idx)`` episodes side by side (1 = the paper's protocol); one log row each.
 
     Per step (SPEC §4): every active agent observes; each type's agents act with that type's
@@ -385,6 +531,8 @@ def _run_batch(sim: Simulator, learner: DQNLearner, buffers: list[ReplayBuffer],
     that flew writes (S, a, r, S', d) to its type's buffer, with S' the observation of the new
     state (zeros for an agent that left, which is then terminal, eq:terminal_target) and d False
     at the horizon (truncation bootstraps, SPEC §11 [A]); then the gradient steps.
+    ``peak`` (per policy) is raised in place to the largest loss of one gradient step; a NaN
+    loss of a policy that learned sets it to inf.
     """
     tc, dc = config.train, config.dqn
     b = len(ep_idx)
@@ -444,11 +592,16 @@ def _run_batch(sim: Simulator, learner: DQNLearner, buffers: list[ReplayBuffer],
             grad_steps = int(active.any(axis=1).sum()) if per_episode else 1
         else:
             grad_steps = 0
+        if grad_steps and peak is not None:
+            learning = np.zeros(len(buffers), dtype=bool)
+            learning[learner.ready(buffers)] = True
         for _ in range(grad_steps):
             loss = learner.update(buffers, rngs["replay"])
             ok = ~np.isnan(loss)
             loss_sum[ok] += loss[ok]
             loss_n[ok] += 1
+            if peak is not None:
+                np.fmax(peak, np.where(learning & ~ok, np.inf, loss), out=peak)
         timer.lap("learn")
         obs = next_obs
 

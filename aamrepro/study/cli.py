@@ -413,11 +413,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except Exception as err:
+        diverged = _training_diverged()
+        if diverged is not None and isinstance(err, diverged) and not args.debug:
+            # a run that diverged is a result, not a usage error: its own exit code
+            print(f"aamrepro: training diverged: {_one_line(err)}", file=sys.stderr)
+            return 3
         if args.debug or not isinstance(err, (ConfigError, InputError, OSError,
                                               *_file_errors())):
             raise
         print(f"aamrepro: error: {_one_line(err)}", file=sys.stderr)
         return 2
+
+
+def _training_diverged() -> type[BaseException] | None:
+    """``aamrepro.learn.train.TrainingDiverged`` if the learner was loaded (a divergence can
+    only come from it; not importing it otherwise keeps torch out of other commands)."""
+    mod = sys.modules.get("aamrepro.learn.train")
+    return getattr(mod, "TrainingDiverged", None) if mod is not None else None
 
 
 def _one_line(err: BaseException) -> str:

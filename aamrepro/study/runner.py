@@ -215,7 +215,10 @@ def _read_json(path: Path) -> dict[str, Any] | None:
 
 def run_finished(run_dir: str | Path, key: str, config: dict[str, Any] | None = None) -> bool:
     """Whether ``run_dir`` holds the finished run ``key``: its ``run.json`` names that key
-    (and ``config``, if given) and every output of :func:`aamrepro.learn.train.train` exists."""
+    (and ``config``, if given), every output of :func:`aamrepro.learn.train.train` exists, its
+    ``metrics.json`` does not mark it diverged and its policy files pass their integrity seal
+    (a damaged one makes the run unfinished: the train task rewrites it from the checkpoint)."""
+    from aamrepro.files import CorruptFileError, read_sealed
     from aamrepro.learn.train import OUTPUT_FILES
 
     run_dir = Path(run_dir)
@@ -224,7 +227,17 @@ def run_finished(run_dir: str | Path, key: str, config: dict[str, Any] | None = 
         return False
     if config is not None and meta.get("config") != config:
         return False
-    return all((run_dir / name).is_file() for name in OUTPUT_FILES.values())
+    if not all((run_dir / name).is_file() for name in OUTPUT_FILES.values()):
+        return False
+    metrics = _read_json(run_dir / OUTPUT_FILES["metrics"])
+    if metrics is None or metrics.get("status", "completed") != "completed":
+        return False
+    try:
+        for name in ("policy_uav", "policy_evtol"):
+            read_sealed(run_dir / OUTPUT_FILES[name], allow_unsealed=True)
+    except (CorruptFileError, OSError):
+        return False
+    return True
 
 
 def _run_meta(key: str, seed: int, config: dict[str, Any], studies: list[str],
@@ -238,17 +251,32 @@ def _run_meta(key: str, seed: int, config: dict[str, Any], studies: list[str],
 
 def _train_task(cfg_dict: dict[str, Any], seed: int, out_dir: str, key: str,
                 studies: list[str]) -> dict[str, Any]:
-    """One keyed run (inside a Ray task): train with resume, then write run.json."""
+    """One keyed run (inside a Ray task): train with resume, then write run.json.
+
+    A damaged checkpoint (:class:`~aamrepro.learn.train.CorruptCheckpoint`) is set aside as
+    ``checkpoint.corrupt-<n>.pt`` (kept, for inspection) and the run trains afresh; run.json
+    records the file set aside. A diverged run raises
+    :class:`~aamrepro.learn.train.TrainingDiverged` (its metrics.json says so)."""
     _one_thread()
-    from aamrepro.learn.train import train
+    from aamrepro.files import set_aside
+    from aamrepro.learn.train import CorruptCheckpoint, train
 
     cfg = Config.from_dict(cfg_dict)
     if run_key(cfg) != key:  # the key is recomputed where the run is made
         raise RuntimeError(f"run {key}: the config sent to the worker has key {run_key(cfg)}")
-    result = train(cfg, seed, out_dir, resume=True, progress=False)
+    aside = None
+    try:
+        result = train(cfg, seed, out_dir, resume=True, progress=False)
+    except CorruptCheckpoint as err:
+        aside = set_aside(err.path, "corrupt")
+        print(f"run {key}: {err}; set aside as {aside.name}, training afresh", file=sys.stderr)
+        result = train(cfg, seed, out_dir, resume=True, progress=False)
     m = result.metrics
-    facts = {"episodes": m["episodes"], "resumed_from_episode": m["resumed_from_episode"],
-             "wall_time_s": m["wall_time_s"]}
+    facts: dict[str, Any] = {"episodes": m["episodes"],
+                             "resumed_from_episode": m["resumed_from_episode"],
+                             "wall_time_s": m["wall_time_s"]}
+    if aside is not None:
+        facts["corrupt_checkpoint_set_aside"] = aside.name
     atomic_write_text(Path(out_dir) / RUN_FILE,
                       json.dumps(_run_meta(key, seed, cfg_dict, studies, facts), indent=2) + "\n")
     return {"key": key, **facts}
