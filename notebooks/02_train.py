@@ -32,7 +32,6 @@
 # %% tags=["parameters"]
 params_file = ""  # params.yaml of the pipeline; empty: package defaults
 overrides = {"train": {"episodes": 6, "checkpoint_every": 3, "convergence_window": 3, "convergence_lag": 1}, "dqn": {"learning_starts": 64, "batch_size": 16, "buffer_capacity": 4000}}  # smoke size; the pipeline passes {}
-ablation = ""  # a block of params.yaml pipeline: laid over the config, e.g. no_landing (empty: the primary run)
 out_dir = "runs/smoke/data/train"  # policies, log, metrics, checkpoint (no study)
 study = ""  # a study of params.yaml studies: (draw its runs); empty: one run into out_dir
 runs_dir = "data/runs"  # the keyed run store of the sweep
@@ -57,13 +56,13 @@ from aamrepro.study.pipeline import check_params, notebook_config, study_run_dir
 
 check_params(sweep=sweep, run_training=run_training, resume=resume, progress=progress, draw=draw)
 seeds = study_seeds(params_file, study) if study else ()
-cfg, pipeline = notebook_config(params_file, overrides, ablation, study=study or None,
+cfg, pipeline = notebook_config(params_file, overrides, study=study or None,
                                 seed=seeds[0] if seeds else None)
 out = study_run_dir(runs_dir, params_file, study, seeds[0]) if study else Path(out_dir)
 tc = cfg.train
 print(f"{tc.episodes:,} episodes x {cfg.env.horizon} steps, seed {tc.seed}, "
       f"{tc.parallel_episodes} episode(s) at a time")
-print("allowed actions:", list(cfg.dqn.allowed_actions), f"({ablation or 'primary run'})")
+print("allowed actions:", list(cfg.dqn.allowed_actions), f"(study {study or '-'})")
 
 # %% [markdown]
 # ## Training

@@ -58,12 +58,17 @@ if event is None:  # no resolved LOS at all: fall back to any LOS event of the r
     los = res.events[res.events["kind"] == "los"].merge(
         res.steps[["n_agents", "separation_m", "episode"]].drop_duplicates(),
         on=["n_agents", "separation_m", "episode"])
-    if los.empty:  # an honest empty figure rather than another study's encounter
-        how = "none: the recorded runs hold no LOS event"
-    else:
-        event = los.sort_values(["duration_s", "min_distance_m"],
-                                ascending=[False, False]).iloc[0]
-        how = "longest LOS event of the recorded runs (none was resolved without collision)"
+    los = los.sort_values(["duration_s", "min_distance_m"], ascending=[False, False])
+    # only an event whose step records show the pair inside D_min can be drawn as an LOS
+    # encounter (an aircraft that left in the event's step has no record of the LOS position)
+    for _, cand in los.head(200).iterrows():
+        d = analysis.encounter_steps(res.steps, cand)["pair_distance_m"]
+        if bool((d < float(cand["threshold_m"])).any()):
+            event = cand
+            how = "longest LOS event of the recorded runs (none was resolved without collision)"
+            break
+    else:  # an honest empty figure rather than a non-event
+        how = "none: the recorded runs hold no LOS event whose step records show the LOS"
 print(how)
 event
 

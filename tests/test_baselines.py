@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from aamrepro.config import EnvConfig, world_config
+from aamrepro.config import world_config
 from aamrepro.sim.core import ACTIVE, EVTOL, UAV, SimState, Simulator
 from aamrepro.sim.dynamics import KinematicParams, apply_actions, level_off
 from aamrepro.study.baselines import (

@@ -445,3 +445,14 @@ def test_pettingzoo_render_test() -> None:
 
     assert make_env(1, 1).metadata["render_modes"] == ["ansi", "rgb_array"]
     render_test(env_fn)
+
+
+@pytest.mark.parametrize("seed, exc", [(-1, ValueError), (2.5, TypeError), ("3", TypeError),
+                                       (True, TypeError)])
+def test_bad_seed_is_refused_naming_it(seed: object, exc: type) -> None:
+    """Issue 11 item 7: a bad seed names the argument and the allowed values."""
+    with pytest.raises(exc, match="seed = "):
+        make_env(2, 2, seed=seed)
+    env = make_env(2, 2, seed=0)
+    with pytest.raises(exc, match="seed = "):
+        env.reset(seed=seed)

@@ -229,8 +229,29 @@ def test_cli_evaluate_then_report(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert list(out["sections"]["run"]["baseline_rows"]) == ["random"]
     assert "| C1 |" in md.read_text()
     capsys.readouterr()
-    assert main(["report", "--eval", str(tmp_path / "missing")]) == 2
-    assert main(["report", "--eval", str(ev), "--ablation", "no_landing", str(base),
+    assert main(["report", "--eval", str(tmp_path / "missing"), "--md", str(md),
+                 "--json", str(js)]) == 2
+    assert main(["report", "--eval", str(ev), "--study", "no_landing", str(base),
                  "--md", str(md), "--json", str(js)]) == 0
     assert json.loads(js.read_text())["studies"] == ["run", "no_landing"]
     assert "## Study `no_landing`" in md.read_text()
+
+
+def test_report_links_the_world_audit() -> None:
+    """Issue 10 item 3: a study's section shows its world audit (no learning) and links it."""
+    import pandas as pd
+
+    st = studies()
+    st["primary"].audit = pd.DataFrame([
+        {"world": "v2", "policy": "maintain", "start_los_share": 0.28,
+         "los_agent_step_share": 0.16, "los_events_per_episode": 3.7, "in_lane_share_t50": 1.0,
+         "return_continuation": 4.8},
+        {"world": "literal", "policy": "maintain", "start_los_share": 0.97,
+         "los_agent_step_share": 0.84, "los_events_per_episode": 38.4,
+         "in_lane_share_t50": 0.03, "return_continuation": -977.0}])
+    md = rp.render_markdown(rp.build_study_report(st))
+    sec = md[md.index("## Study `primary`"):md.index("## Study `literal`")]
+    assert "### The world without learning, `primary`" in sec
+    assert "figures/primary/X0_world_audit.png" in sec
+    assert "| literal | maintain | 97.0 % |" in sec
+    assert "The world without learning, `literal`" not in md  # literal has no audit here

@@ -379,3 +379,28 @@ def test_cli_help_explains_every_option() -> None:
     top = subprocess.run([sys.executable, "-m", "aamrepro", "--help"], cwd=ROOT,
                          capture_output=True, text=True, check=True).stdout
     assert "train" in top
+
+
+def test_logs_a_person_can_read(tmp_path: Path, capsys: pytest.CaptureFixture,
+                                monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 14 item 7: the progress bar honours TQDM_MININTERVAL (the pipeline sets 10 s), a
+    resumed run says so, and the moving average is not shown before its window is full."""
+    import aamrepro.learn.train as train_mod
+
+    monkeypatch.setenv("TQDM_MININTERVAL", "7.5")
+    bar = train_mod._progress_bar(10, 0, True)
+    try:
+        assert bar.mininterval == 7.5
+    finally:
+        bar.close()
+    out = tmp_path / "run"
+    train(tiny_config(episodes=4, checkpoint_every=2, convergence_window=3), 0, out,
+          progress=True)
+    first = capsys.readouterr()
+    text = first.out + first.err
+    assert "resuming" not in text
+    assert "MA(1 of 3 episodes)" in text or "MA(2 of 3 episodes)" in text or "MA3=" in text
+    train(tiny_config(episodes=6, checkpoint_every=2, convergence_window=3), 0, out,
+          resume=True, progress=True)
+    again = capsys.readouterr()
+    assert "resuming" in again.out and "at episode 4 of 6" in again.out

@@ -397,6 +397,9 @@ def _train_locked(config: Config, seed: int, out: Path, paths: dict[str, Path], 
             if start_episode > tc.episodes:
                 raise CheckpointMismatch(f"train.episodes = {tc.episodes} is below the "
                                          f"{start_episode} episodes already in the checkpoint")
+            if progress:  # a resumed run says so (its bar starts at start_episode)
+                print(f"train: resuming {out} from its checkpoint at episode "
+                      f"{start_episode:,} of {tc.episodes:,}", flush=True)
         else:
             if paths["checkpoint"].exists():  # never deleted without overwrite=True
                 if overwrite:
@@ -459,7 +462,11 @@ def _train_locked(config: Config, seed: int, out: Path, paths: dict[str, Path], 
                 episode += b
                 if bar is not None:
                     bar.update(b)
-                    bar.set_postfix_str(f"MA{tc.convergence_window}={np.mean(recent):.1f} "
+                    # the moving average of the convergence check only once its window is full
+                    ma = (f"MA{tc.convergence_window}={np.mean(recent):.1f}"
+                          if len(recent) == tc.convergence_window else
+                          f"MA({len(recent)} of {tc.convergence_window} episodes)")
+                    bar.set_postfix_str(f"{ma} "
                                         f"eps={batch_rows[-1][LOG_COLUMNS.index('epsilon')]:.3f}",
                                         refresh=False)
                 if (episode // tc.checkpoint_every) > ((episode - b) // tc.checkpoint_every):
@@ -515,9 +522,14 @@ def _diverged(rows: list[tuple[float, ...]], config: Config, seed: int, wall: fl
 def _progress_bar(total: int, initial: int, enabled: bool) -> Any:
     if not enabled:
         return None
+    import os
+
     from tqdm.auto import tqdm
 
-    return tqdm(total=total, initial=initial, desc="train", unit="ep", mininterval=1.0)
+    # TQDM_MININTERVAL (scripts/run_notebook.sh sets 10 s for logs) is honoured: an explicit
+    # mininterval argument would override tqdm's environment defaults
+    interval = float(os.environ.get("TQDM_MININTERVAL", "1.0"))
+    return tqdm(total=total, initial=initial, desc="train", unit="ep", mininterval=interval)
 
 
 def _run_batch(sim: Simulator, learner: DQNLearner, buffers: list[ReplayBuffer],

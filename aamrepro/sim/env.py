@@ -183,7 +183,7 @@ class CorridorParallelEnv(ParallelEnv):
         n = len(self.possible_agents)
         self.state_space = spaces.Box(-np.inf, np.inf, (6 * n,), np.float32)
 
-        self._rng = np.random.default_rng(seed)
+        self._rng = np.random.default_rng(_check_seed(seed))
         self._state: SimState | None = None
         self._obs: Observation | None = None
 
@@ -207,7 +207,7 @@ class CorridorParallelEnv(ParallelEnv):
         ``seed`` re-seeds the env's generator; ``options`` is accepted and ignored.
         """
         if seed is not None:
-            self._rng = np.random.default_rng(seed)
+            self._rng = np.random.default_rng(_check_seed(seed))
         state = self.sim.reset(self._rng, self.n_evtol, self.n_uav, self.separation_m)
         expect = np.array([EVTOL] * self.n_evtol + [UAV] * self.n_uav)
         if not np.array_equal(state.kind[0], expect):  # the naming relies on the slot order
@@ -391,6 +391,17 @@ class CorridorParallelEnv(ParallelEnv):
     def action_names(self) -> tuple[str, ...]:
         """Names of the 14 actions (SPEC §8)."""
         return ACTION_NAMES
+
+
+def _check_seed(seed: object) -> int | None:
+    """``seed`` as given if None or a non-negative int; else a ValueError/TypeError naming it."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
+        raise TypeError(f"seed = {seed!r} must be None or a non-negative integer")
+    if seed < 0:
+        raise ValueError(f"seed = {seed!r} is out of range; allowed: None or an integer >= 0")
+    return int(seed)
 
 
 def make_env(n_evtol: int, n_uav: int, separation_m: float | None = None,

@@ -615,9 +615,9 @@ def scenario_grid(scenarios: pd.DataFrame, column: str = "los_events", per_episo
 #: The columns of the policy rows of the report (:func:`policy_table`'s default).
 POLICY_COLUMNS: tuple[str, ...] = (
     *RUN_KEYS, "episodes", "los_events_per_episode", "los_agent_step_share", "collisions",
-    "collisions_per_episode", "collisions_per_1000_fh", "severity_mean", "zero_los_share",
-    "out_of_corridor_per_episode", "valid_exit_share", "landing_share", "reward_mean",
-    "flight_hours")
+    "collisions_per_episode", "collisions_per_1000_fh", "los_events_per_fh", "severity_mean",
+    "zero_los_share", "out_of_corridor_per_episode", "valid_exit_share", "landing_share",
+    "reward_mean", "flight_hours")
 
 
 def policy_table(runs: Sequence[Any], dt: float,

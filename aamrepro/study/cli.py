@@ -243,41 +243,80 @@ def run_evaluate(args: argparse.Namespace) -> int:
 # report (aamrepro.study.report, issue 4)
 # --------------------------------------------------------------------------------------------
 def add_report_command(sub: Any) -> None:
-    """``report``: docs/replication_report.md + .json (aamrepro.study.report.make_report)."""
+    """``report``: docs/replication_report.md + .json over the studies of a params file
+    (aamrepro.study.report.build_study_report), or of one evaluation folder (make_report)."""
     p = sub.add_parser(
         "report", help="write the replication report (claims C1-C12 with verdicts)",
         description="Set every quantitative claim of the paper (SPEC §16) beside our number "
-                    "and compute the verdict from the evaluation tables; add T5 beside the "
-                    "paper's, the DQN-vs-baselines table (and ideal vs degraded "
-                    "surveillance), the reward bound X3 and docs/deviations.md.",
-        epilog="Example: python -m aamrepro report --eval data/eval/dqn --baselines-dir "
-               "data/baselines --train-dir data/train")
-    _add_params_options(p, "analysis thresholds and the horizon are used")
-    p.add_argument("--eval", metavar="DIR", required=True, dest="eval_dir",
-                   help="tables of the main run (the trained DQNs, paper surveillance)")
+                    "and compute the verdict from the evaluation tables, for every study of "
+                    "the params file (SPEC §18: a verdict matrix, per-seed values with 95 %% "
+                    "intervals, the baselines, ideal vs degraded surveillance), as the "
+                    "pipeline's report stage does. With --eval, one evaluation folder instead "
+                    "(and --study for further ones).",
+        epilog="Examples: python -m aamrepro report --params params.yaml --md /tmp/r.md "
+               "--json /tmp/r.json   |   python -m aamrepro report --eval runs/eval "
+               "--md /tmp/r.md --json /tmp/r.json")
+    _add_params_options(p, "its studies (without --eval), or the analysis thresholds and the "
+                           "horizon (with --eval)")
+    p.add_argument("--data-dir", metavar="DIR", default="data",
+                   help="without --eval: the pipeline's data folder, DIR/<study>/eval/... "
+                        "(default data)")
+    p.add_argument("--runs-dir", metavar="DIR", default="data/runs",
+                   help="without --eval: the keyed run store (default data/runs)")
+    p.add_argument("--eval", metavar="DIR", default=None, dest="eval_dir",
+                   help="one evaluation folder (the trained DQNs, paper surveillance) instead "
+                        "of the params file's studies")
     p.add_argument("--others", metavar="DIR", nargs="*", default=[],
-                   help="further runs for the comparison table (baselines, dqn under ideal)")
+                   help="with --eval: further runs for the comparison table (baselines, dqn "
+                        "under ideal)")
     p.add_argument("--baselines-dir", metavar="DIR", default=None,
-                   help="add every sub-folder of DIR that holds a scenarios.parquet")
+                   help="with --eval: add every sub-folder of DIR that holds a "
+                        "scenarios.parquet")
     p.add_argument("--train-dir", metavar="DIR", default=None,
-                   help="training output with train_log.csv (claim C10); omitted: C10 is "
-                        "'not comparable'")
-    p.add_argument("--ablation", metavar=("NAME", "EVAL_DIR"), nargs="+", action="append",
-                   default=[],
-                   help="an ablation section: NAME EVAL_DIR [TRAIN_DIR]; NAME's overrides are "
-                        "read from the params file's pipeline.NAME block (e.g. no_landing); "
-                        "repeatable")
+                   help="with --eval: training output with train_log.csv (claim C10); "
+                        "omitted: C10 is 'not comparable'")
+    p.add_argument("--study", metavar=("NAME", "EVAL_DIR"), nargs="+", action="append",
+                   default=[], dest="extra",
+                   help="with --eval: a further section NAME EVAL_DIR [TRAIN_DIR], under the "
+                        "config of study NAME of the params file if it has one; repeatable")
     p.add_argument("--deviations", metavar="FILE", default="docs/deviations.md",
                    help="deviations file included in the report (default docs/deviations.md)")
-    p.add_argument("--md", metavar="FILE", default="docs/replication_report.md",
-                   help="Markdown output (default docs/replication_report.md)")
-    p.add_argument("--json", metavar="FILE", default="docs/replication_report.json",
-                   help="JSON output (default docs/replication_report.json)")
+    p.add_argument("--md", metavar="FILE", required=True,
+                   help="Markdown output (e.g. docs/replication_report.md; required, so that "
+                        "no example overwrites the committed report)")
+    p.add_argument("--json", metavar="FILE", required=True,
+                   help="JSON output (required, e.g. docs/replication_report.json)")
     p.set_defaults(func=run_report)
 
 
 def run_report(args: argparse.Namespace) -> int:
-    from aamrepro.study.pipeline import notebook_config
+    from aamrepro.study import report as rp
+
+    for f in (args.md, args.json):
+        if not Path(f).resolve().parent.is_dir():
+            raise InputError(f"output {f}: the parent directory does not exist")
+    if Path(args.md).resolve() == Path(args.json).resolve():
+        raise InputError(f"--md and --json are the same file {args.md}: the JSON would "
+                         "overwrite the Markdown; give two different files")
+    dev = args.deviations if Path(args.deviations).is_file() else None
+    if args.eval_dir is None:  # the studies of the params file, as the pipeline's report
+        if args.params is None:
+            raise InputError("give --params (a params.yaml with a studies: block) or --eval")
+        for flag in ("others", "extra"):
+            if getattr(args, flag):
+                raise InputError(f"--{'study' if flag == 'extra' else flag} needs --eval")
+        studies = rp.load_study_data(args.params, args.data_dir, args.runs_dir)
+        report = rp.build_study_report(
+            studies, deviations_md=Path(dev).read_text() if dev else None)
+        rp.write_report(report, args.md, args.json)
+    else:
+        report = _report_one_run(args, dev)
+    counts = ", ".join(f"{k}: {v}" for k, v in report["verdict_counts"].items())
+    print(f"report written to {args.md} and {args.json} ({counts})")
+    return 0
+
+
+def _report_one_run(args: argparse.Namespace, dev: str | None) -> dict[str, Any]:
     from aamrepro.study.report import make_report
 
     cfg = load_params(args.params, args.section)
@@ -289,32 +328,31 @@ def run_report(args: argparse.Namespace) -> int:
         others += sorted(d for d in root.iterdir() if (d / "scenarios.parquet").is_file())
     if args.train_dir is not None and not Path(args.train_dir).is_dir():
         raise InputError(f"--train-dir {args.train_dir} is not a directory")
-    for f in (args.md, args.json):
-        if not Path(f).resolve().parent.is_dir():
-            raise InputError(f"output {f}: the parent directory does not exist")
-    if Path(args.md).resolve() == Path(args.json).resolve():
-        raise InputError(f"--md and --json are the same file {args.md}: the JSON would "
-                         "overwrite the Markdown; give two different files")
-    ablations = []
-    for spec in args.ablation:
+    extra = []
+    for spec in args.extra:
         if len(spec) not in (2, 3):
-            raise InputError(f"--ablation {' '.join(spec)}: give NAME EVAL_DIR [TRAIN_DIR]")
+            raise InputError(f"--study {' '.join(spec)}: give NAME EVAL_DIR [TRAIN_DIR]")
         name, eval_dir, *train = spec
         if train and not Path(train[0]).is_dir():
-            raise InputError(f"--ablation {name}: {train[0]} is not a directory")
-        # the ablation's block of the same params file (and section); without a file there is
-        # no block, and the ablation's tables are reported under the primary config
-        ab_cfg = (notebook_config(args.params, None, name, section=args.section)[0]
-                  if args.params else cfg)
-        ablations.append({"name": name, "eval_dir": eval_dir, "cfg": ab_cfg,
-                          **({"train_dir": train[0]} if train else {})})
-    dev = args.deviations if Path(args.deviations).is_file() else None
-    report = make_report(args.eval_dir, cfg, other_dirs=others, train_dir=args.train_dir,
-                         deviations_path=dev, md_path=args.md, json_path=args.json,
-                         ablations=ablations)
-    counts = ", ".join(f"{k}: {v}" for k, v in report["verdict_counts"].items())
-    print(f"report written to {args.md} and {args.json} ({counts})")
-    return 0
+            raise InputError(f"--study {name}: {train[0]} is not a directory")
+        extra.append({"name": name, "eval_dir": eval_dir, "cfg": _study_cfg(args, name, cfg),
+                      **({"train_dir": train[0]} if train else {})})
+    return make_report(args.eval_dir, cfg, other_dirs=others, train_dir=args.train_dir,
+                       deviations_path=dev, md_path=args.md, json_path=args.json,
+                       ablations=extra)
+
+
+def _study_cfg(args: argparse.Namespace, name: str, default: Config) -> Config:
+    """The config of study ``name`` of the params file, or ``default`` if it has none."""
+    if not args.params:
+        return default
+    from aamrepro.config import read_params
+    from aamrepro.study.studies import study_config
+
+    raw = read_params(args.params, args.section)
+    if name in (raw.get("studies") or {}):
+        return study_config(args.params, name, section=args.section)
+    return default
 
 
 # --------------------------------------------------------------------------------------------

@@ -14,10 +14,9 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from aamrepro.config import Config, ConfigError, load_config, merge_params, read_params
+from aamrepro.config import Config, ConfigError, load_config, read_params
 
 __all__ = ["notebook_config", "check_params", "study_run_dir", "study_seeds",
-           "ablation_overrides",
            "CONFIG_SECTIONS", "module_imports",
            "module_closure", "stage_module_deps", "dep_covers", "DIRECTORY_DEPS",
            "OPTIONAL_MODULES", "STAGE_EXCEPTIONS"]
@@ -43,18 +42,14 @@ def check_params(**flags: Any) -> None:
 
 def notebook_config(params_file: str | Path | None = None,
                     overrides: Mapping[str, Any] | str | None = None,
-                    ablation: str | None = None,
                     section: str | None = None, *, study: str | None = None,
                     seed: int | None = None) -> tuple[Config, dict[str, Any]]:
     """The :class:`~aamrepro.config.Config` and the ``pipeline:`` section a notebook runs with.
 
     ``params_file`` is a ``params.yaml`` (config sections ``env``, ``dqn``, ``train``,
     ``evaluate``, ``analysis`` plus an optional top-level ``pipeline:`` section of
-    notebook-only values); empty or ``None`` means the package defaults. ``ablation`` names a
-    block of ``pipeline:`` (for example ``no_landing``) whose config sections are laid over the
-    file first: the ablation's departures from the primary run, kept in one place so that
-    only the ablation's stages depend on them (:func:`ablation_overrides`). ``overrides`` is
-    a nested mapping (or its YAML text) laid over both, for example
+    notebook-only values); empty or ``None`` means the package defaults. ``overrides`` is
+    a nested mapping (or its YAML text) laid over it, for example
     ``{"train": {"episodes": 3}}``. Unknown config keys raise
     :class:`~aamrepro.config.ConfigError` naming the key and the allowed ones. ``section``
     reads everything under that top-level key of the file instead (as ``load_config``).
@@ -86,11 +81,6 @@ def notebook_config(params_file: str | Path | None = None,
     pipeline = dict(raw.get("pipeline") or {})
     if overrides and isinstance(overrides, Mapping):
         pipeline.update(overrides.get("pipeline") or {})
-    if ablation:
-        extra = ablation_overrides(pipeline, ablation)
-        if overrides and isinstance(overrides, Mapping):
-            extra = merge_params(extra, overrides)
-        overrides = extra
     return load_config(path, section, overrides=overrides), pipeline
 
 
@@ -107,23 +97,6 @@ def _run_from_repository_root() -> None:
         os.chdir(cwd.parent)
         print(f"aamrepro: running from the repository root {cwd.parent} (relative paths of "
               "the notebook's parameters are the root's)")
-
-
-def ablation_overrides(pipeline: Mapping[str, Any], name: str) -> dict[str, Any]:
-    """The config overrides of the ablation ``name``: the block ``pipeline.<name>`` of
-    ``params.yaml``, a mapping of config sections (``dqn``, ``train``, ...) laid over the
-    primary run's values. Raises :class:`~aamrepro.config.ConfigError` if there is no such
-    block or it holds something other than config sections."""
-    block = pipeline.get(name)
-    if not isinstance(block, Mapping):
-        have = sorted(k for k, v in pipeline.items() if isinstance(v, Mapping))
-        raise ConfigError(f"params.yaml has no ablation block pipeline.{name}; "
-                          f"it has {have or 'none'}")
-    bad = sorted(set(block) - set(CONFIG_SECTIONS))
-    if bad:
-        raise ConfigError(f"ablation block pipeline.{name} holds {bad}; allowed: config "
-                          f"sections {list(CONFIG_SECTIONS)}")
-    return {k: dict(v) if isinstance(v, Mapping) else v for k, v in block.items()}
 
 
 #: Subpackages a stage depends on as a whole, as one DVC directory dependency, as soon as it

@@ -41,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from aamrepro.config import Config
 from aamrepro.files import atomic_write_text
@@ -117,6 +118,9 @@ class StudyData:
     baselines: dict[str, Any] = field(default_factory=dict)
     world: str | None = None
     overrides: dict[str, Any] = field(default_factory=dict)
+    #: the world audit's summary (``data/<study>/world/audit_summary.csv``, notebook 00), one
+    #: row per (world, policy) without learning; None if the study has none
+    audit: Any = None
 
 
 #: The baselines of every study, in report order (folders ``data/<study>/eval/<name>/``).
@@ -132,6 +136,10 @@ OBSERVED_LOS_COLUMNS: tuple[tuple[str, str, str], ...] = (
 #: digits, percent?, lower is better?).
 COMPARE_METRICS: tuple[tuple[str, str, int, bool, bool], ...] = (
     ("los_events_per_episode", "LOS events / episode", 2, False, True),
+    # per flight hour beside per episode: a policy that lands at once looks safest per
+    # episode and is the worst per hour flown (issue 14)
+    ("los_events_per_fh", "LOS events / flight hour", 1, False, True),
+    ("collisions_per_1000_fh", "collisions / 1,000 flight hours", 1, False, True),
     ("collisions", "collision events (grid)", 1, False, True),
     ("landing_share", "landing share", 2, True, True),
     ("los_agent_step_share", "LOS agent-step share", 1, True, True),
@@ -299,7 +307,24 @@ def _study_section(sd: StudyData, ref: StudyData, paper_means: Any, confidence: 
         "degradation": degradation, "observed_los": observed, "action_shares": shares,
         "t5": t5, "reward_bound": {s: res[s]["reward_bound"] for s in seeds},
         "caveat": caveat,
+        "audit": _audit_rows(sd.audit),
     }
+
+
+#: Columns of the world audit shown in the report (aamrepro.study.audit, SPEC §18).
+AUDIT_COLUMNS: tuple[tuple[str, str, bool], ...] = (
+    ("start_los_share", "start in LOS", True), ("los_agent_step_share", "LOS agent-steps", True),
+    ("los_events_per_episode", "LOS events / episode", False),
+    ("in_lane_share_t50", "in lane at 50 s", True),
+    ("return_continuation", "return of flying from step 1 (landing: 0)", False))
+
+
+def _audit_rows(audit: Any) -> list[dict[str, Any]] | None:
+    if audit is None or len(audit) == 0:
+        return None
+    keep = ["world", "policy", *[c for c, _, _ in AUDIT_COLUMNS if c in audit.columns]]
+    return [{k: (v.item() if hasattr(v, "item") else v) for k, v in row.items()}
+            for row in audit[keep].to_dict("records")]
 
 
 def _depends(sections: Mapping[str, dict[str, Any]], reference: str) -> dict[str, Any]:
@@ -475,6 +500,18 @@ def _study_md(sec: Mapping[str, Any], reference: str) -> list[str]:
           "ties to the less favourable one)", ""]
     if sec.get("caveat"):
         L += [f"**Caveat:** {sec['caveat']}", ""]
+    if sec.get("audit"):
+        L += [f"### The world without learning, `{name}`", "",
+              f"The world audit (notebook `00_world`, figure `figures/{name}/X0_world_audit.png`,"
+              f" tables `data/{name}/world/`): maintain and the geometric resolver on a subgrid "
+              "of the test grid, no learning. It says what the trained policies face: how many "
+              "aircraft start in LOS, whether they stay in their lanes, and whether flying is "
+              "worth more than landing at once (return 0).", ""]
+        cols = [(c, label, pct) for c, label, pct in AUDIT_COLUMNS if c in sec["audit"][0]]
+        L += _md_table(["world", "policy", *[label for _, label, _ in cols]],
+                       [(r["world"], r["policy"],
+                         *[_pct(r[c], 1) if pct else _num(r[c], 3) for c, _, pct in cols])
+                        for r in sec["audit"]]) + [""]
     L += [f"### Claim metrics per seed, `{name}`", ""] + _metrics_md(sec) + [""]
     L += [f"### DQN against the baselines, `{name}` (whole grid)", ""]
     L += _comparison_md(sec) + [""]
@@ -745,11 +782,13 @@ def load_study_data(params_file: str | Path, data_dir: str | Path = "data",
                     check_belongs(ideal[s], cfg, ev / f"dqn_s{s}_ideal", run)
             for b, t in base.items():
                 check_belongs(t, cfg, ev / b)
+            audit_csv = data / name / "world" / "audit_summary.csv"
             out[name] = StudyData(name=name, title=str(study.title or name),
                                   cfg=cfg, dqn=dqn,
                                   dqn_ideal=ideal, training=training, baselines=base,
                                   world=str(study.world),
-                                  overrides=dict(getattr(study, "overrides", {}) or {}))
+                                  overrides=dict(getattr(study, "overrides", {}) or {}),
+                                  audit=pd.read_csv(audit_csv) if audit_csv.is_file() else None)
     return out
 
 
