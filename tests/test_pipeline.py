@@ -432,3 +432,20 @@ def test_notebook_opened_from_notebooks_runs_from_the_root(tmp_path: Path,
     monkeypatch.chdir(other)
     notebook_config()
     assert Path.cwd() == other
+
+
+def test_dvc_plots_page_declares_its_character_set() -> None:
+    """Issue 14 item 2: `dvc plots show` uses a template with a UTF-8 charset and a note that
+    the interactive plots need the Vega scripts (the static figures always show)."""
+    import configparser
+
+    cfg = configparser.ConfigParser()
+    cfg.read(ROOT / ".dvc" / "config")
+    template = (ROOT / ".dvc" / cfg["plots"]["html_template"]).resolve()
+    text = template.read_text()
+    assert '<meta charset="utf-8">' in text
+    assert "{plot_divs}" in text and "{scripts}" in text and "{refresh_tag}" in text
+    static = [p for p in DVC_YAML["plots"] if isinstance(p, str) and p.endswith(".png")]
+    assert len(static) >= 10  # every primary figure as an image
+    assert not any(isinstance(p, dict) and "test_rewards" in next(iter(p))
+                   for p in DVC_YAML["plots"])  # no zig-zag F10 line across configurations
