@@ -38,7 +38,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from aamrepro.config import IDEAL_SURVEILLANCE, EnvConfig, ProcessNoiseConfig
+from aamrepro.config import IDEAL_SURVEILLANCE, WORLDS, ProcessNoiseConfig, world_config
 from aamrepro.sim.core import Simulator
 from aamrepro.sim.reference import Episode, LoopSim  # the per-agent reference step
 
@@ -92,11 +92,12 @@ def time_loop(sim: Simulator, n: int, mode: str, steps: int, repeats: int) -> fl
 # ----------------------------------------------------------------------------------------------
 # Agreement, noise off
 # ----------------------------------------------------------------------------------------------
-def check_agreement(b: int = 3, n: int = 24, steps: int = 50, seed: int = 7) -> dict:
+def check_agreement(b: int = 3, n: int = 24, steps: int = 50, seed: int = 7,
+                    world: str = "v2") -> dict:
     """Loop and vectorised observe + step from the same states, noise off; the largest
     differences over ``steps`` steps of random actions (landings mostly replaced by maintain so
     that most aircraft fly the whole episode), per episode of ``b`` with training thresholds."""
-    cfg = EnvConfig().replace(
+    cfg = world_config(world).env.replace(
         surveillance=IDEAL_SURVEILLANCE,
         process_noise=ProcessNoiseConfig(sigma_wind_mps=0.0, sigma_actuator=0.0,
                                          sigma_model_mps=0.0))
@@ -155,10 +156,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=50)
     ap.add_argument("--loop-repeats", type=int, default=5)
     ap.add_argument("--no-check", action="store_true", help="skip the agreement check")
+    ap.add_argument("--world", default="v2", choices=sorted(WORLDS),
+                    help="the world simulated (SPEC §18; default v2)")
     args = ap.parse_args(argv)
 
-    sim = Simulator(EnvConfig())
-    print(f"bench_env: cores={os.cpu_count()} numpy={np.__version__} "
+    sim = Simulator(world_config(args.world).env)
+    print(f"bench_env: world={args.world} cores={os.cpu_count()} numpy={np.__version__} "
           f"load={os.getloadavg()[0]:.2f} repeats={args.repeats} steps={args.steps} "
           "(wall clock, best of repeats; paper surveillance and process noise)")
     header = (f"{'B x N':>8} {'actions':>9} {'active':>6} {'vectorised/s':>13} {'ms/step':>8} "
@@ -176,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"{f'({b * n / cpu:,.0f})':>11} {rate_l:>9,.0f} {sec_l * 1e3:>8.2f} "
                   f"{rate / rate_l:>6.0f}x {target:>9,} {ok}")
     if not args.no_check:
-        chk = check_agreement()
+        chk = check_agreement(world=args.world)
         print("\nagreement, loop vs vectorised, noise off (3 x 24, 50 steps from the same states):")
         for name, v in chk["max_abs_diff"].items():
             print(f"  max |diff| {name:<22} {v:.3e}")
