@@ -160,7 +160,9 @@ studies:
   literal:
     title: "World literal (the first version's readings: adjacent lanes, velocity as state, persistent gamma)"
     world: literal
-    overrides: {}
+    # the first version's protocol too (one episode at a time), so that this study reproduces
+    # the first version's primary run bit for bit (its policies land at once: 56-80 s)
+    overrides: {train: {parallel_episodes: 1}}
     seeds: [42]
 # Notebook-only values (not aamrepro.config fields); dvc.yaml passes them to papermill.
 pipeline:

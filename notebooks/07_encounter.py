@@ -54,6 +54,13 @@ out, figures = Path(analysis_dir), Path(figures_dir)
 pset = analysis.pareto_set(pd.read_csv(out / "pareto.csv"))
 event = analysis.select_encounter(res.events, res.steps, scenarios=pset, dt=cfg.env.dynamics.dt_s)
 how = "longest resolved LOS event without collision in the Pareto runs"
+extra = res.meta.get("encounter_scenario")
+if event is None and extra:  # the Pareto runs hold no LOS: the scenario recorded for it (D30)
+    event = analysis.select_encounter(res.events, res.steps, scenarios=[tuple(extra)],
+                                      dt=cfg.env.dynamics.dt_s)
+    how = (f"longest resolved LOS event without collision in scenario (N={extra[0]}, "
+           f"s={extra[1]:g} m), the grid's most LOS-laden, recorded because the Pareto runs "
+           "hold no LOS event")
 if event is None:  # no resolved LOS at all: fall back to any LOS event of the recorded runs
     los = res.events[res.events["kind"] == "los"].merge(
         res.steps[["n_agents", "separation_m", "episode"]].drop_duplicates(),

@@ -179,3 +179,18 @@ def test_seeds_and_grid() -> None:
     a2, p2 = scenario_rngs(1, 3)
     assert a1.random() == a2.random() and p1.random() == p2.random()
     assert scenario_rngs(1, 4)[0].random() != scenario_rngs(1, 3)[0].random()
+
+
+def test_encounter_scenario_is_recorded_only_when_the_pareto_runs_hold_no_los() -> None:
+    """D30: beside the Pareto set, the steps of the grid's most LOS-laden scenario are recorded
+    only when no Pareto scenario holds an LOS event (so F5-F7 can show a real encounter)."""
+    import pandas as pd
+
+    from aamrepro.study.evaluate import _encounter_scenario
+
+    rows = [{"type": "all", "n_agents": n, "separation_m": s, "los_events": e}
+            for n, s, e in [(4, 150.0, 0), (24, 150.0, 0), (24, 350.0, 9), (12, 350.0, 9)]]
+    sc = pd.DataFrame(rows + [{**r, "type": "uav"} for r in rows])
+    assert _encounter_scenario(sc, [(4, 150.0), (24, 150.0)]) == (24, 350.0)  # tie -> larger N
+    assert _encounter_scenario(sc, [(12, 350.0)]) is None  # a Pareto scenario has LOS
+    assert _encounter_scenario(sc.assign(los_events=0), [(4, 150.0)]) is None  # no LOS at all

@@ -26,6 +26,7 @@ import pytest
 import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from test_train import tiny_config as _tiny_config
 
 from aamrepro import files
 from aamrepro.config import Config
@@ -37,14 +38,8 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")  # tests/conftest.py
 
 
 def tiny_config(**train_changes: object) -> Config:
-    cfg = Config()
-    env = cfg.env.replace(horizon=8, traffic=cfg.env.traffic.replace(train_count_min=2,
-                                                                     train_count_max=4))
-    dc = cfg.dqn.replace(learning_starts=16, buffer_capacity=300, batch_size=16,
-                         target_sync_episodes=2)
-    tr = cfg.train.replace(**{"episodes": 3, "checkpoint_every": 3, "convergence_window": 2,
-                              "convergence_lag": 1, **train_changes})
-    return cfg.replace(env=env, dqn=dc, train=tr)
+    """test_train's tiny config, 3 episodes unless told otherwise."""
+    return _tiny_config(**{"episodes": 3, **train_changes})
 
 
 @pytest.fixture(scope="module")

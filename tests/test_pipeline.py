@@ -99,9 +99,10 @@ def test_params_files_are_valid_configs() -> None:
     assert cfg == d40, "params.yaml should hold the package defaults (D40 aside)"
     for key in ("baselines", "dqn_ideal", "surveillance", "encounter_margin_s"):
         assert key in pipe
-    for world in ("v2", "literal"):
-        got = study_config(ROOT / "params.yaml", "primary" if world == "v2" else "literal", 42)
-        assert got == world_config(world, base=d40), world
+    assert study_config(ROOT / "params.yaml", "primary", 42) == world_config("v2", base=d40)
+    # literal: the first version's world and protocol (one episode at a time), i.e. the first
+    # version's primary configuration exactly
+    assert study_config(ROOT / "params.yaml", "literal", 42) == world_config("literal")
     fast = yaml.safe_load((ROOT / "params-fast.yaml").read_text())
     cfg_fast, _ = notebook_config(ROOT / "params.yaml", fast)
     assert cfg_fast.train.episodes < cfg.train.episodes

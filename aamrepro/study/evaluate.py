@@ -645,6 +645,25 @@ def _concat(parts: Sequence[pd.DataFrame], table: str) -> pd.DataFrame:
     return pd.concat(parts, ignore_index=True)[SCHEMAS[table]]
 
 
+def _encounter_scenario(scenarios: pd.DataFrame, pareto: Sequence[tuple[int, float]]
+                        ) -> tuple[int, float] | None:
+    """The scenario whose steps are recorded beside the Pareto set's (D30): None when a Pareto
+    scenario holds an LOS event (the encounter is picked among those, as the paper does), else
+    the scenario with the most LOS events (ties: the larger N, then the larger s); None if the
+    grid holds no LOS event at all."""
+    allr = scenarios[scenarios["type"] == "all"]
+    keys = {(int(n), float(sv)) for n, sv in pareto}
+    in_pareto = [(int(r.n_agents), float(r.separation_m)) in keys
+                 for r in allr.itertuples(index=False)]
+    if int(allr[np.asarray(in_pareto, dtype=bool)]["los_events"].sum()) > 0:
+        return None
+    if int(allr["los_events"].sum()) == 0:
+        return None
+    best = allr.sort_values(["los_events", "n_agents", "separation_m"],
+                            ascending=False, kind="stable").iloc[0]
+    return int(best["n_agents"]), float(best["separation_m"])
+
+
 def evaluate(policy: Any, cfg: Config | None = None, *, surveillance: str = "paper",
              scenarios: Iterable[tuple[int, float]] | None = None,
              record_steps: str | Iterable[tuple[int, float]] | None = "pareto",
@@ -700,7 +719,9 @@ def evaluate(policy: Any, cfg: Config | None = None, *, surveillance: str = "pap
 
         scores = pareto_scores(tables["scenarios"], cfg.analysis.collision_weight)
         pareto_pairs = pareto_set(scores)
-        rerun = _select(cfg.evaluate, pareto_pairs)
+        encounter_pair = _encounter_scenario(tables["scenarios"], pareto_pairs)
+        rerun = _select(cfg.evaluate, pareto_pairs + ([encounter_pair] if encounter_pair
+                                                      else []))
         res2 = _run_many(policy, cfg, rerun, {sc.index for sc in rerun}, surveillance, name,
                          workers, progress, start_method)
         for sc in rerun:
@@ -721,6 +742,9 @@ def evaluate(policy: Any, cfg: Config | None = None, *, surveillance: str = "pap
             (int(n), float(s)) for n, s in
             steps[["n_agents", "separation_m"]].drop_duplicates().itertuples(index=False)),
         "pareto_set": pareto_pairs,
+        # the scenario recorded beside the Pareto set when none of it holds an LOS event,
+        # so that the encounter figures (F5-F7) can show a real one (D30)
+        "encounter_scenario": list(encounter_pair) if pareto_mode and encounter_pair else None,
         "dqn": cfg.dqn.to_dict(),
         "policies": provenance,
         "provenance_mismatches": mismatches,
