@@ -49,6 +49,10 @@ from aamrepro.study import audit, plots
 from aamrepro.study.pipeline import notebook_config
 
 cfg, pipeline = notebook_config(params_file, overrides, study=study or None)
+if study:  # every figure of a study's stage is labelled with the study (SPEC §18)
+    from aamrepro.study.studies import load_studies
+
+    plots.set_study(study, load_studies(params_file)[study].title)
 if study:  # the study's own config (its world and overrides) is the audited world
     primary_name = audit.world_name(cfg)
     primary_name = primary_name if primary_name != "custom" else study

@@ -111,6 +111,10 @@ if draw:
         raise FileNotFoundError(f"{out} holds no train_log.csv: run the train stage first")
     log = pd.read_csv(out / "train_log.csv")
     train_metrics = json.loads((out / "metrics.json").read_text())
+    if study:  # every figure of a study's stage is labelled with the study (SPEC §18)
+        from aamrepro.study.studies import load_studies
+
+        plots.set_study(study, load_studies(params_file)[study].title)
     fig = plots.plot_training_reward(log, reward="total_reward", window=tc.convergence_window)
     paths = plots.save_figure(fig, Path(figures_dir) / "F9_training_reward")
     display(Image(filename=str(paths[0]), width=700))

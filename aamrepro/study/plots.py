@@ -1071,9 +1071,10 @@ def world_audit(summary: pd.DataFrame, scenarios: pd.DataFrame | None = None, *,
                    label=lab)
             bottom += vals
         ax.set_xticks(x, names)
-        ax.set_ylim(0, 1.05)
+        ax.set_ylim(0, 1.25)  # head room: the legend sits above the stacked bars
+        ax.set_yticks(np.linspace(0, 1, 6))
         ax.set_ylabel("share of LOS events (-)")
-        ax.legend(title="duration", fontsize=8)
+        ax.legend(title="duration", fontsize=7, loc="upper center", ncol=4)
         ax.set_title("(c) LOS-event durations")
 
         ax = axes[1, 0]
@@ -1084,9 +1085,10 @@ def world_audit(summary: pd.DataFrame, scenarios: pd.DataFrame | None = None, *,
                    edgecolor="0.3", linewidth=0.4, label=s.replace("_", " "))
             bottom += vals
         ax.set_xticks(x, names)
-        ax.set_ylim(0, 1.05)
+        ax.set_ylim(0, 1.32)  # head room: the legend sits above the stacked bars
+        ax.set_yticks(np.linspace(0, 1, 6))
         ax.set_ylabel("share of LOS pair-steps (-)")
-        ax.legend(fontsize=8, framealpha=0.9)
+        ax.legend(fontsize=7, framealpha=0.9, loc="upper center", ncol=2)
         ax.set_title("(d) where LOS comes from")
 
         ax = axes[1, 1]
