@@ -472,3 +472,20 @@ def test_write_json_handles_numpy_and_nan(tmp_path: Path) -> None:
     p = plots.write_json({"a": np.int64(3), "b": np.float32(0.5), "c": float("nan"),
                           "d": np.array([1, 2]), "e": (np.bool_(True),)}, tmp_path / "m.json")
     assert json.loads(p.read_text()) == {"a": 3, "b": 0.5, "c": None, "d": [1, 2], "e": [True]}
+
+
+def test_action_shares_says_when_a_state_has_no_agent_steps() -> None:
+    """F4 without LOS agent-steps (world v2's Pareto runs): a note instead of an empty bar."""
+    import pandas as pd
+
+    from aamrepro.study import plots
+
+    rows = [{"state": "SAFE", "action_class": c, "share": v}
+            for c, v in (("maintain", 0.2), ("speed", 0.8))]
+    rows += [{"state": "LOS", "action_class": c, "share": float("nan")}
+             for c in ("maintain", "speed")]
+    fig = plots.plot_action_shares(pd.DataFrame(rows))
+    texts = [t.get_text() for t in fig.axes[0].texts]
+    assert "no LOS agent-steps in these runs" in texts
+    full = plots.plot_action_shares(pd.DataFrame(rows).fillna(0.5))
+    assert not any(t.get_text().startswith("no ") for t in full.axes[0].texts)

@@ -491,6 +491,12 @@ def plot_action_shares(shares: pd.DataFrame, *, state: str = "state",
         ax.set_ylabel("Share of agent-steps (%)")
         ax.set_ylim(0, max(100.0, float(df[share].max()) * 1.1))
         ax.legend(title="State")
+        empty = [s for s in ("SAFE", "LOS") if not (df[state] == s).any()
+                 or not np.nansum(df.loc[df[state] == s, share].to_numpy(dtype=float))]
+        if empty:  # say so rather than draw a legend entry without bars
+            ax.text(0.5, 0.6, f"no {' or '.join(empty)} agent-steps in these runs",
+                    transform=ax.transAxes, ha="center", va="center", fontsize=10,
+                    color="0.3")
         ax.set_title(title or "Action shares in SAFE and LOS states")
     return fig
 
