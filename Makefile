@@ -9,10 +9,12 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.aamrepro-installed
 
 .DEFAULT_GOAL := help
-.PHONY: help venv reproduce reproduce-fast atlas atlas-fast test lint bench clean
+.PHONY: help venv lab demo reproduce reproduce-fast atlas atlas-fast test lint bench clean
 
 help:
-	@echo "make venv            create .venv and install aamrepro[test,marl] from constraints.txt"
+	@echo "make venv            create .venv and install aamrepro[pipeline,test,marl] from constraints.txt"
+	@echo "make demo            fly one grid scenario with the committed policies, write runs/demo/demo.gif"
+	@echo "make lab             add the pinned JupyterLab (the lab extra) to .venv"
 	@echo "make reproduce       full pipeline (dvc repro): train, evaluate, figures, report"
 	@echo "make reproduce-fast  the fast profile of the pipeline (scripts/fast_profile.sh)"
 	@echo "make atlas           the sensitivity atlas (params-atlas.yaml) at paper scale, in runs/atlas"
@@ -36,8 +38,18 @@ TORCH_FROM  := $(if $(strip $(TORCH_INDEX)),--index-url $(strip $(TORCH_INDEX)) 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -c constraints.txt $(TORCH_FROM) torch==2.13.0
-	$(BIN)/pip install -c constraints.txt -e '.[test,marl]'
+	$(BIN)/pip install -c constraints.txt -e '.[pipeline,test,marl]'
 	touch $@
+
+# JupyterLab, pinned (pyproject.toml's `lab` extra; its dependencies locked in constraints.txt).
+lab: venv
+	$(BIN)/pip install -c constraints.txt -e '.[lab]'
+
+# The committed policies of `primary` (docs/demo.md) flying one scenario of the test grid:
+# prints its LOS and collision counts and writes an animated GIF. No training, under 2 minutes.
+DEMO_ARGS ?=
+demo: venv
+	$(BIN)/python examples/demo.py --out runs/demo/demo.gif $(DEMO_ARGS)
 
 reproduce: venv
 	$(BIN)/dvc repro

@@ -24,6 +24,8 @@ import os as _os
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     _os.environ.setdefault(_var, "1")
 
+#: The package version: its one home. ``pyproject.toml`` reads it (``[tool.setuptools.dynamic]``),
+#: ``python -m aamrepro --version`` prints it, CHANGELOG.md describes each release.
 __version__ = "0.2.0"
 
 #: public name -> module that defines it (resolved on first access, PEP 562)

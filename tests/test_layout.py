@@ -94,3 +94,35 @@ def test_the_import_parser_sees_function_level_and_relative_imports(tmp_path: Pa
     probe.write_text("def f():\n    from aamrepro.study import plots\n\nfrom . import core\n")
     assert module_imports(probe, tmp_path) >= {"aamrepro/study/plots.py",
                                                "aamrepro/sim/core.py"}
+
+
+def test_simulator_and_learner_need_no_pipeline_tools() -> None:
+    """The core installs without the `pipeline` extra (pyproject.toml): importing every module
+    of the simulator and the learner loads none of Ray, DVC, papermill, jupytext or IPython."""
+    mods = [f"aamrepro.{p.parent.name}.{p.stem}" for sub in ("sim", "learn")
+            for p in sorted((PKG / sub).glob("*.py")) if p.stem != "__init__"]
+    code = ("import importlib, sys; mods = " + repr(mods) + "; "
+            "[importlib.import_module(m) for m in mods]; "
+            "print(sorted(m for m in ('ray', 'dvc', 'papermill', 'jupytext', 'IPython', "
+            "'ipykernel') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=ROOT)
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr
+
+
+def test_pipeline_tools_are_an_extra() -> None:
+    """DVC, Ray, papermill and jupytext are declared only in the `pipeline` extra, which
+    `make venv` installs; JupyterLab is a pinned extra whose pin is in the lock."""
+    import tomllib
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    names = {r.split(">")[0].split("=")[0].split("<")[0].strip().lower()
+             for r in project["dependencies"]}
+    pipeline = {"dvc", "ray", "papermill", "jupytext"}
+    assert not names & pipeline, sorted(names & pipeline)
+    extra = " ".join(project["optional-dependencies"]["pipeline"])
+    assert all(n in extra for n in pipeline), extra
+    assert "pipeline" in (ROOT / "Makefile").read_text().split("-e '.[", 1)[1].split("]")[0]
+    lab = [r for r in project["optional-dependencies"]["lab"] if r.startswith("jupyterlab")]
+    assert len(lab) == 1 and "==" in lab[0], lab
+    assert lab[0] in (ROOT / "constraints.txt").read_text().splitlines()

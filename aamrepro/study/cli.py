@@ -23,6 +23,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from aamrepro import __version__
 from aamrepro.config import Config, ConfigError, load_config
 
 __all__ = ["main", "build_parser", "load_params", "COMMANDS", "add_train_command",
@@ -438,6 +439,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "for a command's options.")
     parser.add_argument("--debug", action="store_true",
                         help="show the full traceback of an error instead of one line")
+    parser.add_argument("--version", action="version", version=f"aamrepro {__version__}",
+                        help="print the package version (aamrepro.__version__) and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for register in COMMANDS:
         register(sub)
