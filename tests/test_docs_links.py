@@ -1,0 +1,136 @@
+"""Nothing stale in the documents a reader opens: every relative link and every repository path
+named in README.md, CHANGELOG.md and docs/*.md exists in git or is a declared output of the
+DVC pipeline (dvc.yaml's ``outs``, ``foreach`` expanded over params.yaml's studies), so it
+holds in a fresh clone and after ``dvc repro``; every ``#anchor`` into a Markdown file exists.
+The README's five lines of Python run."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+from functools import cache
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = sorted(["README.md", "CHANGELOG.md",
+               *(p.relative_to(ROOT).as_posix() for p in (ROOT / "docs").glob("*.md"))])
+#: top-level folders whose paths, named in backticks, must exist
+TRACKED_ROOTS = ("aamrepro/", "docs/", "tests/", "notebooks/", "scripts/", "examples/",
+                 "benchmarks/", "figures/", "data/", "policies/")
+LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)\)")
+CODE = re.compile(r"`([^`\s]+)`")
+PLACEHOLDER = re.compile(r"[<>*{}$?\[\]]|\.\.\.|…")
+
+
+@cache
+def _git_files() -> frozenset[str]:
+    out = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True,
+                         check=True).stdout.split()
+    return frozenset(out)
+
+
+@cache
+def _dvc_outs() -> frozenset[str]:
+    """Every declared output path of dvc.yaml (foreach stages expanded over the studies of
+    params.yaml and of params-atlas.yaml)."""
+    stages = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]
+    studies: set[str] = set()
+    for params in ("params.yaml", "params-atlas.yaml"):
+        data = yaml.safe_load((ROOT / params).read_text()) or {}
+        studies |= set((data.get("studies") or {}).keys())
+    outs: set[str] = set()
+    for stage in stages.values():
+        body = stage.get("do", stage)
+        keys = sorted(studies) if "foreach" in stage else [None]
+        for entry in [*body.get("outs", []), *body.get("metrics", []), *body.get("plots", [])]:
+            path = next(iter(entry)) if isinstance(entry, dict) else entry
+            for key in keys:
+                outs.add(path.replace("${key}", key) if key else path)
+    return frozenset(outs)
+
+
+def _exists(rel: str) -> bool:
+    """In git (a file, or a folder holding tracked files), or a declared DVC output, inside a
+    declared output folder, or a folder that holds one."""
+    rel = rel.rstrip("/")
+    if rel in _git_files() or any(f.startswith(rel + "/") for f in _git_files()):
+        return True
+    return any(rel == out or rel.startswith(out.rstrip("/") + "/") or out.startswith(rel + "/")
+               for out in _dvc_outs())
+
+
+def _anchors(md: Path) -> set[str]:
+    text = md.read_text()
+    ids = set(re.findall(r'<a id="([^"]+)"', text))
+    for heading in re.findall(r"(?m)^#+ (.+)$", text):
+        slug = re.sub(r"[^\w\- ]", "", heading.strip().lower()).replace(" ", "-")
+        ids.add(slug)
+    return ids
+
+
+def _references(doc: str) -> list[tuple[str, str]]:
+    """(kind, reference) pairs: Markdown link targets, and repository paths in backticks."""
+    text = (ROOT / doc).read_text()
+    fenced = re.sub(r"(?ms)^```.*?^```", "", text)  # commands in code blocks are not paths
+    refs = [("link", m) for m in LINK.findall(text)]
+    refs += [("path", m) for m in CODE.findall(fenced) if m.startswith(TRACKED_ROOTS)]
+    return refs
+
+
+@pytest.mark.parametrize("doc", DOCS)
+def test_every_relative_link_and_path_exists(doc: str) -> None:
+    base = (ROOT / doc).parent
+    bad = []
+    for kind, ref in _references(doc):
+        if re.match(r"^[a-z]+:", ref) or PLACEHOLDER.search(ref):
+            continue  # URLs, and patterns such as data/runs/<key>/
+        target, _, anchor = ref.partition("#")
+        if kind == "link":
+            if not target:  # an anchor in the same file
+                if anchor and anchor not in _anchors(ROOT / doc):
+                    bad.append(ref)
+                continue
+            rel = (base / target).resolve().relative_to(ROOT.resolve()).as_posix()
+        else:
+            rel = target.rstrip(",.;:")
+        if not _exists(rel):
+            bad.append(ref)
+        elif anchor and rel.endswith(".md") and anchor not in _anchors(ROOT / rel):
+            bad.append(ref)
+    assert not bad, f"{doc} names paths that neither git nor dvc.yaml provides: {bad}"
+
+
+def test_readme_is_short_and_cites_the_paper() -> None:
+    text = (ROOT / "README.md").read_text()
+    assert len(text) < 16_000, len(text)
+    assert "Conflict Resolution under Degraded Surveillance in Air Corridors" in text
+    assert "Kent State University" in text
+    assert "SPEC" not in text
+
+
+def test_readme_five_lines_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The README's policy snippet, with untrained policy files at the documented path."""
+    import torch
+
+    from aamrepro.config import Config
+    from aamrepro.learn.dqn import QNetwork, save_policy
+    from aamrepro.sim.core import EVTOL, UAV, Simulator
+
+    text = (ROOT / "README.md").read_text()
+    block = next(b for b in re.findall(r"(?ms)^```python\n(.*?)^```", text) if "load_policy" in b)
+    assert len(block.strip().splitlines()) == 5, block
+    cfg = Config()
+    sim = Simulator(cfg.env)
+    folder = tmp_path / "policies" / "primary" / "seed42"
+    folder.mkdir(parents=True)
+    for k, name in ((UAV, "uav"), (EVTOL, "evtol")):
+        save_policy(folder / f"policy_{name}.pt",
+                    QNetwork(sim.obs_scale(k), generator=torch.Generator().manual_seed(k)),
+                    kind=name, config=cfg.to_dict(), seed=0, episodes=0)
+    monkeypatch.chdir(tmp_path)
+    scope: dict = {}
+    exec(compile(block, "README.md", "exec"), scope)  # noqa: S102 - the documented snippet
+    assert scope["env"].agents == []  # flew to the end of the episode
