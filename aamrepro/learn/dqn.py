@@ -231,14 +231,17 @@ def save_policy(path: str | Path, net: QNetwork, **extra: Any) -> None:
     atomic_torch_save(payload, path)
 
 
-def load_policy(path: str | Path) -> QNetwork:
+def load_policy(path: str | Path, *, allow_unsealed: bool | None = None) -> QNetwork:
     """Read a file written by :func:`save_policy` into a :class:`QNetwork` in eval mode.
+
+    A file without an integrity seal is refused unless ``allow_unsealed`` (default: the
+    environment's opt-in, :func:`aamrepro.files.unsealed_allowed`; D63).
 
     Its ``allowed_actions`` come from the file's ``allowed_actions`` entry or, failing that, the
     saved config's ``dqn.allowed_actions`` (all actions if neither is there: files written
     before the field existed); a file where the two disagree is refused.
     """
-    payload = load_checked(path, "policy file", allow_unsealed=True)
+    payload = load_checked(path, "policy file", allow_unsealed=allow_unsealed)
     try:
         n_actions = int(payload["n_actions"])
         obs_scale, obs_dim = payload["obs_scale"], int(payload["obs_dim"])
@@ -286,15 +289,16 @@ def _non_finite(obj: Any, where: str = "", skip: frozenset[str] = frozenset()) -
     return out
 
 
-def load_checked(path: str | Path, what: str = "checkpoint", *, allow_unsealed: bool = False,
+def load_checked(path: str | Path, what: str = "checkpoint", *,
+                 allow_unsealed: bool | None = None,
                  finite_skip: Sequence[str] = ()) -> Any:
     """Read a file written by :func:`atomic_torch_save`, refusing anything damaged.
 
-    The SHA-256 seal is verified (flipped bytes, truncation; files without a seal are accepted
-    only with ``allow_unsealed``), the content must unpickle with ``weights_only=True`` and
-    every floating tensor must be finite (except under the top-level keys ``finite_skip``).
-    Every refusal is a :class:`~aamrepro.files.CorruptFileError` naming the file; ``what``
-    names its role in the message.
+    The SHA-256 seal is verified and the zip CRC-32 checked (flipped bytes, truncation; files
+    without a seal are accepted only with ``allow_unsealed`` or the environment's opt-in,
+    D63), the content must unpickle with ``weights_only=True`` and every floating tensor
+    must be finite (except under the top-level keys ``finite_skip``). Every refusal is a
+    :class:`~aamrepro.files.CorruptFileError` naming the file; ``what`` names its role.
     """
     data, _sealed = read_sealed(path, allow_unsealed=allow_unsealed)
     hint = (f"the {what} was not used; delete it or move it away and write it again "

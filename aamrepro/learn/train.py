@@ -264,11 +264,12 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     """Read and check a checkpoint written by :func:`train`: its seal, that it unpickles, that
     every tensor is finite (the log's loss columns may be NaN: no update yet), and its shape.
     Raises :class:`CorruptCheckpoint` naming the file, else returns the checkpoint dict.
-    Checkpoints written before the seals existed are accepted (D44)."""
+    Checkpoints written before the seals existed are refused unless the user opts in
+    (``--allow-unsealed`` / ``AAMREPRO_ALLOW_UNSEALED=1``; D63)."""
     hint = (f"it was not used; train with resume=False (which sets it aside as "
             f"{Path(path).stem}.prev-<n>.pt) or move it away to train afresh")
     try:
-        ck = load_checked(path, "checkpoint", allow_unsealed=True, finite_skip=("log",))
+        ck = load_checked(path, "checkpoint", finite_skip=("log",))
     except CorruptFileError as err:
         raise CorruptCheckpoint(err.path, err.problem, hint) from None
     log = ck.get("log") if isinstance(ck, dict) else None

@@ -380,7 +380,7 @@ def _read_policy_payload(path: Path) -> Any:
 
     loader = getattr(dqn, "load_checked", None)  # the verified reader, where there is one
     if loader is not None:
-        return loader(path, "policy file", allow_unsealed=True)
+        return loader(path, "policy file")  # unsealed only with the opt-in (D63)
     import torch
 
     return torch.load(path, map_location="cpu", weights_only=True)
@@ -669,7 +669,7 @@ def evaluate(policy: Any, cfg: Config | None = None, *, surveillance: str = "pap
              record_steps: str | Iterable[tuple[int, float]] | None = "pareto",
              workers: int | None = None, progress: bool = True, policy_name: str | None = None,
              out_dir: str | Path | None = None, start_method: str | None = None,
-             allow_mismatch: bool = False) -> EvalResult:
+             allow_mismatch: bool = False, _write_to: str | Path | None = None) -> EvalResult:
     """Evaluate ``policy`` on the testing grid of ``cfg.evaluate`` (SPEC §13).
 
     ``scenarios`` restricts to ``(n_agents, separation_m)`` pairs of the configured grid (each
@@ -688,6 +688,14 @@ def evaluate(policy: Any, cfg: Config | None = None, *, surveillance: str = "pap
     ``allow_mismatch``); ``meta`` records the provenance (hashes, kinds, allowed actions,
     training configs) and any mismatch that was allowed.
     """
+    if out_dir is not None:  # lock, writability and repair before any work (D64)
+        from aamrepro.files import publish_lock
+
+        with publish_lock(out_dir):
+            return evaluate(policy, cfg, surveillance=surveillance, scenarios=scenarios,
+                            record_steps=record_steps, workers=workers, progress=progress,
+                            policy_name=policy_name, out_dir=None, start_method=start_method,
+                            allow_mismatch=allow_mismatch, _write_to=out_dir)
     cfg = cfg if cfg is not None else Config()
     if not isinstance(allow_mismatch, bool):
         raise TypeError(f"allow_mismatch = {allow_mismatch!r} must be True or False")
@@ -750,8 +758,8 @@ def evaluate(policy: Any, cfg: Config | None = None, *, surveillance: str = "pap
         "provenance_mismatches": mismatches,
     }
     result = EvalResult(tables["scenarios"], tables["episodes"], tables["events"], steps, meta)
-    if out_dir is not None:
-        write_tables(result, out_dir)
+    if _write_to is not None:
+        write_tables(result, _write_to)
     return result
 
 

@@ -34,13 +34,14 @@ import logging
 import os
 import sys
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from aamrepro.config import Config
 from aamrepro.files import atomic_write_text
+from aamrepro.reaper import reap_on_exit
 from aamrepro.study.studies import RunSpec, run_index, run_key, training_config, unique_runs
 
 __all__ = ["RaySession", "ray_session", "train_runs", "evaluate_tasks", "run_finished",
@@ -80,8 +81,10 @@ def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iter
 
     ``address`` (or ``$RAY_ADDRESS``): connect to that running cluster. Otherwise start an
     embedded local Ray with ``num_cpus`` (default: ``os.cpu_count()``) CPUs, no dashboard and
-    no worker logs on the driver. An already initialised Ray is reused as it is. Ray is shut
-    down at exit only if this call started or connected it.
+    no worker logs on the driver; a watchdog (:func:`aamrepro.reaper.reap_on_exit`) stops
+    its processes, agents included, if the driver is killed (D65). An already initialised
+    Ray is reused as it is. Ray is shut down at exit only if this call started or connected
+    it.
     """
     import ray
 
@@ -93,18 +96,20 @@ def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iter
     address = address or os.environ.get("RAY_ADDRESS") or None
     common: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False,
                               "configure_logging": True, "logging_level": logging.WARNING}
-    if address:
-        ray.init(address=address, runtime_env=_runtime_env(remote=True), **common)
-    else:
-        n = int(num_cpus) if num_cpus else (os.cpu_count() or 1)
-        if n < 1:
-            raise ValueError(f"num_cpus = {num_cpus} must be >= 1")
-        ray.init(num_cpus=n, runtime_env=_runtime_env(remote=False), **common)
-    try:
-        yield RaySession(address=address, started=True,
-                         num_cpus=float(ray.cluster_resources().get("CPU", 0)))
-    finally:
-        ray.shutdown()
+    with ExitStack() as stack:
+        if address:
+            ray.init(address=address, runtime_env=_runtime_env(remote=True), **common)
+        else:
+            n = int(num_cpus) if num_cpus else (os.cpu_count() or 1)
+            if n < 1:
+                raise ValueError(f"num_cpus = {num_cpus} must be >= 1")
+            stack.enter_context(reap_on_exit())  # a local Ray dies with its driver (D65)
+            ray.init(num_cpus=n, runtime_env=_runtime_env(remote=False), **common)
+        try:
+            yield RaySession(address=address, started=True,
+                             num_cpus=float(ray.cluster_resources().get("CPU", 0)))
+        finally:
+            ray.shutdown()
 
 
 # --------------------------------------------------------------------------------------------
@@ -234,7 +239,7 @@ def run_finished(run_dir: str | Path, key: str, config: dict[str, Any] | None = 
         return False
     try:
         for name in ("policy_uav", "policy_evtol"):
-            read_sealed(run_dir / OUTPUT_FILES[name], allow_unsealed=True)
+            read_sealed(run_dir / OUTPUT_FILES[name])  # opt-in: D63
     except (CorruptFileError, OSError):
         return False
     return True

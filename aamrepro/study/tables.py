@@ -22,7 +22,6 @@ the report and the notebooks read the tables without importing the evaluation ma
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import io
 import json
@@ -35,6 +34,8 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+
+from aamrepro.files import publish_folder, publish_lock
 
 try:  # the shared one-line error of a damaged file (aamrepro.files, issue 11)
     from aamrepro.files import CorruptFileError
@@ -141,92 +142,55 @@ def _fsync(path: Path) -> None:
         os.close(fd)
 
 
-def _pid_of(name: str) -> int | None:
-    try:
-        return int(name.split("-")[1])
-    except (IndexError, ValueError):
-        return None
-
-
-def _clean_stale(parent: Path, name: str) -> None:
-    """Remove temporary / set-aside siblings of ``parent/name`` left by a killed writer (their
-    process is gone; a live writer's folders are left alone)."""
-    for p in parent.glob(f".{name}.*-*"):
-        if not p.is_dir() or p.name.split(".")[-1].split("-")[0] not in ("tmp", "old"):
-            continue
-        pid = _pid_of(p.name.split(".")[-1])
-        if pid is not None and pid != os.getpid():
-            try:
-                os.kill(pid, 0)
-                continue  # still running
-            except ProcessLookupError:
-                pass
-            except PermissionError:
-                continue
-        elif pid == os.getpid():
-            continue
-        shutil.rmtree(p, ignore_errors=True)
-
-
 def write_tables(result: EvalResult, out_dir: str | Path) -> Path:
     """Write the four ``<table>.parquet`` files and ``meta.json`` as one unit.
 
     The files go into a sibling temporary folder ``.<name>.tmp-<pid>-...``, each flushed to
     disk; ``meta.json`` records the SHA-256 of every table (``table_sha256``) and of its own
-    content (``meta_sha256``). The folder then replaces ``out_dir`` by renames (the previous
-    folder is set aside, the new one renamed in, the old one removed), so a kill or a full
-    disk leaves either the previous folder or the new one, never a mix, and a half-written
-    temporary folder is removed by the next write. An existing ``out_dir`` holding anything
-    other than an evaluation's files is refused (``FileExistsError``), never deleted.
-    ``result.meta`` becomes the meta as written (JSON types, with ``table_sha256``).
+    content (``meta_sha256``). The folder is then published with
+    :func:`aamrepro.files.publish_folder` (one atomic swap: ``out_dir`` is never absent, D64)
+    under :func:`aamrepro.files.publish_lock` (the OS lock of training folders; a busy or
+    read-only target fails first, and a half-swapped state left by a kill is repaired). An
+    existing ``out_dir`` holding anything other than an evaluation's files is refused
+    (``FileExistsError``), never deleted. ``result.meta`` becomes the meta as written (JSON
+    types, with ``table_sha256``).
     """
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise FileExistsError(f"{out} exists and is not a folder: it cannot hold evaluation "
                               "tables")
-    if out.is_dir():
-        foreign = sorted(p.name for p in out.iterdir() if p.name not in EVAL_FILES
-                         and not (p.name.startswith(".") and p.name.endswith(".tmp")))
-        if foreign:
-            raise FileExistsError(f"{out} holds files that are not an evaluation's "
-                                  f"({', '.join(foreign[:5])}); the tables replace the whole "
-                                  "folder: choose another --out / out_dir or move them away")
-    parent = out.parent
-    parent.mkdir(parents=True, exist_ok=True)
-    _clean_stale(parent, out.name)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-{os.getpid()}-", dir=parent))
-    old: Path | None = None
-    try:
-        hashes = {}
-        for t, df in result.tables().items():
-            p = tmp / f"{t}.parquet"
-            df.to_parquet(p, index=False)
-            _fsync(p)
-            hashes[p.name] = file_sha256(p)
-        body = {k: v for k, v in result.meta.items() if k != "meta_sha256"}
-        body["table_sha256"] = hashes
-        body = json.loads(_canonical(body))  # the JSON types, as load_tables gives them
-        text = _canonical({**body, "meta_sha256": hashlib.sha256(
-            _canonical(body).encode()).hexdigest()})
-        (tmp / "meta.json").write_text(text, encoding="utf-8")
-        _fsync(tmp / "meta.json")
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o777 & ~mask)  # mkdtemp creates 0700
-        _fsync(tmp)
-        if out.exists():
-            old = parent / f".{out.name}.old-{os.getpid()}-{tmp.name.rsplit('-', 1)[-1]}"
-            os.rename(out, old)
-        os.rename(tmp, out)
-        with contextlib.suppress(OSError):
-            _fsync(parent)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        if old is not None and old.exists() and not out.exists():
-            os.rename(old, out)  # put the previous folder back
-        raise
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
+    with publish_lock(out):
+        if out.is_dir():
+            foreign = sorted(p.name for p in out.iterdir() if p.name not in EVAL_FILES
+                             and not (p.name.startswith(".") and p.name.endswith(".tmp")))
+            if foreign:
+                raise FileExistsError(f"{out} holds files that are not an evaluation's "
+                                      f"({', '.join(foreign[:5])}); the tables replace the "
+                                      "whole folder: choose another --out / out_dir or move "
+                                      "them away")
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-{os.getpid()}-", dir=out.parent))
+        try:
+            hashes = {}
+            for t, df in result.tables().items():
+                p = tmp / f"{t}.parquet"
+                df.to_parquet(p, index=False)
+                _fsync(p)
+                hashes[p.name] = file_sha256(p)
+            body = {k: v for k, v in result.meta.items() if k != "meta_sha256"}
+            body["table_sha256"] = hashes
+            body = json.loads(_canonical(body))  # the JSON types, as load_tables gives them
+            text = _canonical({**body, "meta_sha256": hashlib.sha256(
+                _canonical(body).encode()).hexdigest()})
+            (tmp / "meta.json").write_text(text, encoding="utf-8")
+            _fsync(tmp / "meta.json")
+            mask = os.umask(0)
+            os.umask(mask)
+            os.chmod(tmp, 0o777 & ~mask)  # mkdtemp creates 0700
+            _fsync(tmp)
+            publish_folder(tmp, out)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
     result.meta = body
     return out
 
