@@ -16,6 +16,7 @@ import dataclasses
 import math
 import types
 import typing
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,6 +41,8 @@ __all__ = [
     "Config",
     "load_config",
     "read_params",
+    "load_yaml",
+    "ParamsNotice",
     "merge_params",
     "NON_CONFIG_KEYS",
     "validate",
@@ -243,8 +246,9 @@ class AirframeConfig(_Section):
                            lo=0.0, lo_open=True)
     n_rotors: int = param(4, "number of rotors n", "SPEC §6 [A]", lo=1)
     rotor_radius_m: float = param(0.2675, "rotor radius (m)", "SPEC §6 [A]", lo=0.0, lo_open=True)
-    energy_max_j: float = param(1.26e6, "usable battery energy E_max (J)", "SPEC §6 [A]",
-                                lo=0.0, lo_open=True)
+    energy_max_j: float = param(1.26e6, "usable battery energy E_max (J); bounds D67: 10 kJ "
+                                "(about 20 s of hover of the UAV preset) to 10 GJ (ten times "
+                                "the largest eVTOL battery)", "SPEC §6 [A]", lo=1e4, hi=1e10)
     air_density: float = param(1.225, "air density rho (kg/m^3)", "SPEC §6 [A]",
                                lo=0.0, lo_open=True)
     profile_drag_coef: float = param(0.012, "blade profile drag coefficient delta",
@@ -366,7 +370,10 @@ class TrafficConfig(_Section):
 class DynamicsConfig(_Section):
     """Action effects (SPEC §4, §8)."""
 
-    dt_s: float = param(1.0, "time step Delta t (s)", "P eq:position_update", lo=0.0, lo_open=True)
+    dt_s: float = param(1.0, "time step Delta t (s); at most 3 s (D67: the fastest aircraft, "
+                        "1.5 x 26 m/s, then moves 117 m per step, less than the smallest "
+                        "separation tested, 150 m)", "P eq:position_update", lo=0.0,
+                        lo_open=True, hi=3.0)
     speed_rates: tuple[float, ...] = param(
         (-0.05, -0.10, -0.15, -0.20, 0.05, 0.10, 0.15, 0.20),
         "speed-control fractions alpha of actions 6..13", "P eq:speed_control_rates",
@@ -411,10 +418,11 @@ class ProcessNoiseConfig(_Section):
 class SurveillanceConfig(_Section):
     """Observation degradation (SPEC §5, P eq:self_observations ... eq:dropout_probability)."""
 
-    sigma_pos_self_m: float = param(5.0, "own position noise sigma_p,self (m)", "SPEC §5 [A]",
-                                    lo=0.0)
-    sigma_pos_neighbor_m: float = param(10.0, "neighbour position noise (m)", "SPEC §5 [A]",
-                                        lo=0.0)
+    sigma_pos_self_m: float = param(5.0, "own position noise sigma_p,self (m); at most "
+                                    "1000 m (D67: beyond any surveillance system)",
+                                    "SPEC §5 [A]", lo=0.0, hi=1000.0)
+    sigma_pos_neighbor_m: float = param(10.0, "neighbour position noise (m); at most 1000 m "
+                                        "(D67)", "SPEC §5 [A]", lo=0.0, hi=1000.0)
     sigma_speed_mps: float = param(0.2, "speed measurement noise sigma_V (m/s)", "SPEC §5 [A]",
                                    lo=0.0)
     sigma_heading_deg: float = param(1.0, "heading noise sigma_psi (deg)", "SPEC §5 [A]", lo=0.0)
@@ -584,8 +592,8 @@ def _check_power(af: AirframeConfig, dyn: DynamicsConfig, n: int = 129) -> None:
 class DQNConfig(_Section):
     """DQN learner (SPEC §12, P §DQN Architecture, §Training Procedure)."""
 
-    hidden: tuple[int, ...] = param((128, 128), "hidden layer widths", "P tab:dqn_architecture",
-                                    lo=1)
+    hidden: tuple[int, ...] = param((128, 128), "hidden layer widths (1 to 4 layers of 1 to "
+                                    "4096 units, D67)", "P tab:dqn_architecture", lo=1, hi=4096)
     n_actions: int = param(14, "number of discrete actions", "SPEC §8 [X1]", choices=(14,))
     lr: float = param(1e-4, "Adam learning rate", "P eq:learning_rate", lo=0.0, lo_open=True)
     gamma: float = param(0.99, "discount factor", "P eq:discount_factor", lo=0.0, hi=1.0)
@@ -610,6 +618,9 @@ class DQNConfig(_Section):
         "ablation leaves out 4 and 5", "docs/deviations.md D13 [A]", lo=0, hi=13)
 
     def _check(self) -> None:
+        if not 1 <= len(self.hidden) <= 4:
+            raise ConfigError(f"DQNConfig.hidden = {list(self.hidden)} must list 1 to 4 hidden "
+                              "layer widths; allowed: widths in [1, 4096] (D67)")
         acts = self.allowed_actions
         field_range = f"allowed: a non-empty set of distinct actions in [0, {self.n_actions - 1}]"
         if not acts:
@@ -667,6 +678,10 @@ class TrainConfig(_Section):
                                    "P §Training Convergence Check", lo=0.0)
 
 
+#: The largest minimum-separation threshold accepted anywhere (m; D67): the corridor's scale.
+SEPARATION_MAX_M = 10_000.0
+
+
 @dataclass(frozen=True)
 class EvalConfig(_Section):
     """Testing protocol (SPEC §13)."""
@@ -675,7 +690,8 @@ class EvalConfig(_Section):
                                        "P eq:test_density_levels", lo=2)
     separations_m: tuple[float, ...] = param(
         (150.0, 175.0, 200.0, 225.0, 250.0, 275.0, 300.0, 325.0, 350.0),
-        "minimum-separation thresholds s (m)", "P eq:test_separation_levels", lo=0.0, lo_open=True)
+        "minimum-separation thresholds s (m); at most 10 km (D67: the corridor's scale)",
+        "P eq:test_separation_levels", lo=0.0, lo_open=True, hi=SEPARATION_MAX_M)
     episodes: int = param(50, "test episodes per scenario", "P §Testing Procedure", lo=1)
     seed: int = param(20_260_000, "master seed for testing (disjoint from training seeds)",
                       "SPEC §13 [A]", lo=0)
@@ -813,6 +829,38 @@ def validate(cfg: Any) -> Any:
 NON_CONFIG_KEYS: tuple[str, ...] = ("pipeline", "studies", "atlas")
 
 
+class ParamsNotice(UserWarning):
+    """A params input that is accepted but probably not what was meant (one line, D68)."""
+
+
+def _yaml_line(err: Exception) -> str:
+    return " ".join(str(err).split())
+
+
+def load_yaml(text: str, name: str = "<yaml>") -> Any:
+    """``yaml.safe_load`` that refuses a mapping with a duplicate key (PyYAML keeps the last
+    silently; D68): ``yaml.YAMLError`` naming the key and its line."""
+    import yaml
+
+    class _Strict(yaml.SafeLoader):
+        pass
+
+    def mapping(loader: yaml.SafeLoader, node: yaml.MappingNode) -> dict[Any, Any]:
+        seen: dict[Any, int] = {}
+        for key_node, _ in node.value:
+            key = loader.construct_object(key_node)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {key!r} in {name} (lines {seen[key] + 1} and "
+                    f"{key_node.start_mark.line + 1}); allowed: each key once",
+                    key_node.start_mark)
+            seen[key] = key_node.start_mark.line
+        return loader.construct_mapping(node)
+
+    _Strict.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, mapping)
+    return yaml.load(text, Loader=_Strict)  # noqa: S506 - a SafeLoader subclass
+
+
 def read_params(path: str | Path, section: str | None = None) -> dict[str, Any]:
     """The raw mapping of a params YAML file (or of its top-level key ``section``)."""
     import yaml
@@ -821,9 +869,13 @@ def read_params(path: str | Path, section: str | None = None) -> dict[str, Any]:
     if not p.is_file():
         raise ConfigError(f"params file {p} does not exist")
     try:
-        data = yaml.safe_load(p.read_text()) or {}
+        data = load_yaml(p.read_text(), str(p))
     except yaml.YAMLError as err:
-        raise ConfigError(f"params file {p} is not valid YAML: {err}") from None
+        raise ConfigError(f"params file {p} is not valid YAML: {_yaml_line(err)}") from None
+    if data is None or data == {}:
+        warnings.warn(f"params file {p} is empty: the package defaults are used", ParamsNotice,
+                      stacklevel=2)
+        data = {}
     if not isinstance(data, dict):
         raise ConfigError(f"params file {p} must hold a mapping of config sections")
     if section is not None:

@@ -27,9 +27,33 @@ fi
 [ -f "$nb" ] || { echo "run_notebook: no notebook $nb" >&2; exit 2; }
 
 mkdir -p "$(dirname "$out")"
-tmp="$(dirname "$out")/.$(basename "$out" .ipynb).$$.tmp.ipynb"
+base="$(dirname "$out")/.$(basename "$out" .ipynb)"
+tmp="$base.$$.tmp.ipynb"
+src="$base.$$.src.ipynb"
 failed="${out%.ipynb}.failed.ipynb"
-trap 'rm -f "$tmp"' EXIT
+# A run killed by SIGKILL cannot clean up: remove the temporary notebooks of dead runs (D66).
+for old in "$base".*.tmp.ipynb "$base".*.src.ipynb; do
+    [ -e "$old" ] || continue
+    pid="${old#"$base".}"; pid="${pid%%.*}"
+    if [[ "$pid" =~ ^[0-9]+$ ]] && ! kill -0 "$pid" 2>/dev/null; then rm -f "$old"; fi
+done
+job=""
+watch=""
+cleanup() { rm -f "$tmp" "$src"; [ -z "$watch" ] || kill "$watch" 2>/dev/null || true; }
+# Killed (or our parent, e.g. dvc, killed): stop papermill, whose kernel then exits with it
+# (ipykernel watches its parent), remove the temporary notebooks, exit 128+signal.
+on_signal() {
+    trap - TERM INT HUP
+    [ -z "$job" ] || kill -TERM "$job" 2>/dev/null || true
+    [ -z "$job" ] || wait "$job" 2>/dev/null || true
+    cleanup
+    echo "run_notebook: $nb stopped by a signal; no output written" >&2
+    exit "$1"
+}
+trap cleanup EXIT
+trap 'on_signal 143' TERM
+trap 'on_signal 130' INT
+trap 'on_signal 129' HUP
 rm -f "$failed"
 
 export PYTHONPATH="$root${PYTHONPATH:+:$PYTHONPATH}"
@@ -37,14 +61,29 @@ export MPLBACKEND="${MPLBACKEND:-Agg}"
 # Notebooks run headless; keep tqdm bars from flooding the executed notebooks.
 export TQDM_MININTERVAL="${TQDM_MININTERVAL:-10}"
 
+# If the process that started us dies (a SIGKILLed `dvc repro`), we are re-parented: stop
+# then, rather than run on as an orphan (D66).
+parent=$PPID
+self=$$
+( while kill -0 "$self" 2>/dev/null; do
+      now="$(ps -o ppid= -p "$self" 2>/dev/null | tr -d ' ')"
+      if [ -n "$now" ] && [ "$now" != "$parent" ]; then kill -TERM "$self" 2>/dev/null; exit 0; fi
+      sleep 1
+  done ) &
+watch=$!
+
 start=$(date +%s)
-if "$py" -m jupytext --quiet --set-kernel python3 --to ipynb --output - "$nb" \
-    | "$py" -m papermill - "$tmp" -k python3 --cwd "$root" --no-progress-bar "$@" \
-        2> >(grep -v -E "the file is not specified with any extension|warnings.warn\(f\"the file|Kernel is running over TCP|^Input Notebook|^Output Notebook|^Working directory|^Executing notebook with kernel" >&2); then
+"$py" -m jupytext --quiet --set-kernel python3 --to ipynb --output "$src" "$nb"
+"$py" -m papermill "$src" "$tmp" -k python3 --cwd "$root" --no-progress-bar "$@" \
+    2> >(grep -v -E "the file is not specified with any extension|warnings.warn\(f\"the file|Kernel is running over TCP|^Input Notebook|^Output Notebook|^Working directory|^Executing notebook with kernel" >&2) &
+job=$!
+rc=0
+wait "$job" || rc=$?
+job=""
+if [ "$rc" -eq 0 ]; then
     mv -f "$tmp" "$out"
     echo "run_notebook: $nb -> $out ($(( $(date +%s) - start )) s)"
 else
-    rc=$?
     [ -f "$tmp" ] && mv -f "$tmp" "$failed"
     echo "run_notebook: $nb FAILED (exit $rc); partial notebook in $failed" >&2
     exit "$rc"

@@ -44,12 +44,10 @@ def check_actions(actions: object, shape: tuple[int, ...]) -> np.ndarray:
     if a.shape != tuple(shape):
         raise ValueError(f"actions has shape {a.shape}; expected {tuple(shape)} (batch, agents)")
     if a.dtype.kind not in "iu":
-        if a.dtype.kind == "f" and a.size and np.all(np.isfinite(a)) and np.all(a == np.round(a)):
-            a = a.astype(np.int64)
-        elif a.size:
-            raise ValueError(f"actions must be integers in 0..{N_ACTIONS - 1}; got dtype {a.dtype}")
-        else:
-            a = a.astype(np.int64)
+        if a.size:  # a float 2.0 is refused too: an integer array is what a policy gives (D68)
+            raise ValueError(f"actions must be integers in 0..{N_ACTIONS - 1}; got dtype "
+                             f"{a.dtype} (cast with .astype(int) if that is meant)")
+        a = a.astype(np.int64)
     a = a.astype(np.intp, copy=False)
     # one pass: a negative action wraps around to a huge unsigned value
     if a.size and np.count_nonzero(a.view(np.uintp) >= _N_ACTIONS_U):

@@ -11,12 +11,13 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from dataclasses import dataclass
 from types import SimpleNamespace
 
 import numpy as np
 
-from aamrepro.config import EnvConfig, SurveillanceConfig
+from aamrepro.config import SEPARATION_MAX_M, EnvConfig, SurveillanceConfig
 from aamrepro.sim import dynamics, safety, sensing, traffic
 from aamrepro.sim.actions import (
     ACTION_CLASS,
@@ -192,6 +193,10 @@ class Simulator:
     """
 
     def __init__(self, cfg: EnvConfig | None = None, corridor: Corridor | None = None) -> None:
+        if cfg is not None and not isinstance(cfg, EnvConfig):
+            hint = " (pass config.env)" if hasattr(cfg, "env") else ""
+            raise TypeError(f"Simulator(cfg): cfg is a {type(cfg).__name__}; allowed: an "
+                            f"EnvConfig or None{hint}")
         self.cfg = cfg if cfg is not None else EnvConfig()
         self.corridor = corridor if corridor is not None else Corridor.from_config(self.cfg)
         self.kp = dynamics.KinematicParams.from_config(self.cfg)
@@ -314,9 +319,9 @@ class Simulator:
                 raise ValueError(f"separation_m has shape {s.shape}; allowed: None, a number or "
                                  f"a 1-D array of length B = {b} (one threshold per episode)")
             s = np.broadcast_to(s.astype(float), (b,))
-            if np.any(~np.isfinite(s)) or np.any(s <= sc.d_col_m):
-                raise ValueError(f"separation_m = {s.tolist()} must be finite and > D_col = "
-                                 f"{sc.d_col_m} m")
+            if not np.all((s > sc.d_col_m) & (s <= SEPARATION_MAX_M)):  # NaN fails too
+                raise ValueError(f"separation_m = {s.tolist()} is out of range; allowed "
+                                 f"(D_col = {sc.d_col_m} m, {SEPARATION_MAX_M:g} m] (D67)")
             thr = np.stack([s, s], axis=1)
         pos = np.zeros((b, n, 3))
         vel = np.zeros((b, n, 3))
@@ -355,6 +360,10 @@ class Simulator:
         :func:`safety.distance_jmajor` (the values are those of the documented layout).
         """
         a = check_actions(actions, state.shape)
+        # one reduction, not an isfinite pass: a NaN or inf anywhere makes the sum non-finite
+        if not math.isfinite(state.pos.sum()):
+            raise ValueError("state.pos holds NaN or inf; allowed: finite positions (m), as "
+                             "reset and step produce them")
         b, n = state.shape
         m = b * n
         k = self._k
@@ -397,6 +406,8 @@ class Simulator:
         if idle is not None:
             power[idle] = 0.0
         energy_n = state.energy.reshape(m) - (power if k.dt is None else power * k.dt)
+        # the battery floors at zero: the last step's overdraft is not stored energy (D69)
+        np.maximum(energy_n, k.zero, out=energy_n)
 
         # (7) safety on the new true positions, among the aircraft that flew this step
         dist3 = safety.distance_jmajor(pos_n, b, n)  # [j, b, i] = d_ij

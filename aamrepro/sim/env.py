@@ -257,7 +257,15 @@ class CorridorParallelEnv(ParallelEnv):
             raise ValueError(f"no action for live agent(s) {missing}; every live agent needs an "
                              f"action in 0..{N_ACTIONS - 1}")
         out = np.zeros((1, len(self.possible_agents)), dtype=np.intp)
-        for agent in self.agents:  # actions of agents that already finished are ignored
+        for agent in actions.keys() - set(self.agents):  # finished: ignored, if valid (D68)
+            value = actions[agent]
+            if isinstance(value, np.ndarray) and value.shape in ((), (1,)):
+                value = value.reshape(()).item()
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral) \
+                    or not 0 <= int(value) < N_ACTIONS:
+                raise ValueError(f"action of finished agent {agent} = {value!r} is not an "
+                                 f"action; allowed an integer in 0..{N_ACTIONS - 1} (ignored)")
+        for agent in self.agents:
             value = actions[agent]
             if isinstance(value, np.ndarray) and value.shape in ((), (1,)):
                 value = value.reshape(()).item() if value.dtype.kind in "iu" else value

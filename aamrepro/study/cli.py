@@ -16,6 +16,7 @@ traceback instead.
 from __future__ import annotations
 
 import argparse
+import os
 import pickle
 import sys
 import zipfile
@@ -207,6 +208,9 @@ def run_evaluate(args: argparse.Namespace) -> int:
     cfg = load_params(args.params, args.section)
     cfg = _replace_section(cfg, "evaluate", episodes=args.episodes, seed=args.seed,
                            workers=args.workers)
+    if cfg.evaluate.seed == cfg.train.seed:
+        raise InputError(f"--seed / evaluate.seed = {cfg.evaluate.seed} equals train.seed; "
+                         "allowed: any seed >= 0 other than the training seed")
     uav, evtol = args.uav, args.evtol
     if args.policy == "dqn":
         if args.train_dir is not None:
@@ -438,6 +442,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "for a command's options.")
     parser.add_argument("--debug", action="store_true",
                         help="show the full traceback of an error instead of one line")
+    parser.add_argument("--allow-unsealed", action="store_true",
+                        help="read policy files and checkpoints written before integrity seals "
+                        "existed (sets AAMREPRO_ALLOW_UNSEALED=1; D63)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for register in COMMANDS:
         register(sub)
@@ -448,6 +455,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Parse ``argv`` (default: ``sys.argv[1:]``), run the command, return its exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.allow_unsealed:  # through the environment, so that Ray workers inherit it
+        from aamrepro.files import ALLOW_UNSEALED_ENV
+
+        os.environ[ALLOW_UNSEALED_ENV] = "1"
     try:
         return int(args.func(args) or 0)
     except Exception as err:
