@@ -245,15 +245,17 @@ def _not_writable(folder: Path, err: OSError) -> FolderNotWritable:
                              f"fix its permissions or choose another folder")
 
 
+def _mark_owner(fd: int) -> None:
+    """Write who holds a just-taken lock into it, for the message of a refused taker."""
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"{os.getpid()} {socket.gethostname()}\n".encode(), 0)
+
+
 def _os_lock(lock: Path) -> filelock.BaseFileLock:
     """The one OS lock object of this process for ``lock`` (a singleton: taking it again in
     the same process, e.g. ``evaluate`` then ``write_tables``, nests instead of blocking)."""
-    def mark(fd: int) -> None:  # who holds it, for the message of a refused taker
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{os.getpid()} {socket.gethostname()}\n".encode(), 0)
-
     return filelock.FileLock(lock, timeout=0, thread_local=False, is_singleton=True,
-                             on_acquired=mark)
+                             on_acquired=_mark_owner)
 
 
 @contextlib.contextmanager

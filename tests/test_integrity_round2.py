@@ -1,0 +1,431 @@
+"""Issue 20 (integrity, second round): the cases of the issue as tables a later round extends.
+
+* :data:`BAD_INPUTS`: (case id, a callable that must raise, the exception type, a fragment the
+  one-line message must hold). Add a row per new silent input.
+* :data:`NOTICES`: inputs that are accepted with a one-line notice (a warning).
+* seals (unsealed files refused by default, an opt-in, the zip CRC), the folder publish
+  (never absent, a half-swapped state repaired, one OS lock, a read-only target refused
+  before any work), the energy floor, and two real kills (a driver with a local Ray; a
+  notebook whose parent dies), each well under 60 s.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import io
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from aamrepro import files
+from aamrepro.config import (
+    Config,
+    ConfigError,
+    DQNConfig,
+    EnvConfig,
+    ParamsNotice,
+    load_config,
+    load_yaml,
+)
+from aamrepro.sim.core import Simulator
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _params(tmp: Path, text: str) -> Path:
+    p = tmp / "params.yaml"
+    p.write_text(textwrap.dedent(text))
+    return p
+
+
+def _sim_state() -> tuple[Simulator, object]:
+    sim = Simulator(EnvConfig())
+    return sim, sim.reset(np.random.default_rng(0), 2, 2, separation_m=200.0)
+
+
+def _step_float_actions() -> None:
+    sim, st = _sim_state()
+    sim.step(st, np.zeros(st.shape, dtype=float), np.random.default_rng(1))
+
+
+def _step_nan_positions() -> None:
+    sim, st = _sim_state()
+    pos = st.pos.copy()
+    pos[0, 1, 2] = np.nan
+    sim.step(st.__class__(**{**{f: getattr(st, f) for f in st.__dataclass_fields__},
+                             "pos": pos}), np.zeros(st.shape, dtype=int),
+             np.random.default_rng(1))
+
+
+def _reset_huge_separation() -> None:
+    sim = Simulator(EnvConfig())
+    sim.reset(np.random.default_rng(0), 2, 2, separation_m=1e9)
+
+
+def _env_action_for_finished_agent() -> None:
+    from aamrepro.sim.env import CorridorParallelEnv
+
+    env = CorridorParallelEnv(n_uav=1, n_evtol=1)
+    env.reset(seed=0)
+    first = env.agents[0]
+    env.step({a: (4 if a == first else 0) for a in env.agents})  # first one lands
+    assert first not in env.agents
+    env.step({**{a: 0 for a in env.agents}, first: 999})
+
+
+def _policy_folder(tmp: Path) -> None:
+    from aamrepro.learn.dqn import load_policy
+
+    (tmp / "pol").mkdir()
+    load_policy(tmp / "pol")
+
+
+def _dup_key(tmp: Path) -> None:
+    load_config(_params(tmp, """\
+        env:
+          horizon: 40
+          horizon: 60
+        """))
+
+
+#: (id, f(tmp_path) that must raise, exception type, fragment of the one-line message)
+BAD_INPUTS: list[tuple[str, Callable[[Path], object], type[BaseException], str]] = [
+    ("dt_s_1000", lambda t: Config.from_dict({"env": {"dynamics": {"dt_s": 1000}}}),
+     ConfigError, "dt_s"),
+    ("energy_max_j_1", lambda t: Config.from_dict({"env": {"uav": {"energy_max_j": 1}}}),
+     ConfigError, "energy_max_j"),
+    ("sigma_pos_self_1e9",
+     lambda t: Config.from_dict({"env": {"surveillance": {"sigma_pos_self_m": 1e9}}}),
+     ConfigError, "sigma_pos_self_m"),
+    ("hidden_empty", lambda t: DQNConfig(hidden=()), ConfigError, "hidden"),
+    ("separations_1e9", lambda t: Config.from_dict({"evaluate": {"separations_m": [1e9]}}),
+     ConfigError, "separations_m"),
+    ("duplicate_yaml_key", _dup_key, ConfigError, "duplicate key 'horizon'"),
+    ("simulator_given_config", lambda t: Simulator(Config()), TypeError, "config.env"),
+    ("float_actions", lambda t: _step_float_actions(), ValueError, "integers"),
+    ("nan_positions", lambda t: _step_nan_positions(), ValueError, "state.pos"),
+    ("separation_1e9", lambda t: _reset_huge_separation(), ValueError, "separation_m"),
+    ("action_999_finished_agent", lambda t: _env_action_for_finished_agent(), ValueError,
+     "999"),
+    ("policy_is_a_folder", _policy_folder, IsADirectoryError, "folder"),
+]
+
+
+@pytest.mark.parametrize(("case", "call", "exc", "fragment"), BAD_INPUTS,
+                         ids=[c[0] for c in BAD_INPUTS])
+def test_bad_input_is_one_line_error(tmp_path: Path, case: str,
+                                     call: Callable[[Path], object], exc: type[BaseException],
+                                     fragment: str) -> None:
+    with pytest.raises(exc) as info:
+        call(tmp_path)
+    msg = str(info.value)
+    assert fragment in msg and "\n" not in msg, msg
+
+
+def test_duplicate_key_loader_keeps_ordinary_yaml() -> None:
+    assert load_yaml("a: 1\nb: {c: 2}\n") == {"a": 1, "b": {"c": 2}}
+
+
+NOTICES: list[tuple[str, str, str]] = [
+    ("empty_params_file", "", "empty"),
+]
+
+
+@pytest.mark.parametrize(("case", "text", "fragment"), NOTICES, ids=[c[0] for c in NOTICES])
+def test_accepted_input_gives_one_line_notice(tmp_path: Path, case: str, text: str,
+                                              fragment: str) -> None:
+    with pytest.warns(ParamsNotice, match=fragment) as rec:
+        cfg = load_config(_params(tmp_path, text))
+    assert cfg == Config() and all("\n" not in str(w.message) for w in rec)
+
+
+def test_evaluate_seed_equal_to_training_seed_is_refused(tmp_path: Path,
+                                                         capsys: pytest.CaptureFixture) -> None:
+    from aamrepro.study.cli import main
+
+    rc = main(["evaluate", "--out", str(tmp_path / "e"), "--policy", "maintain",
+               "--seed", str(Config().train.seed), "--no-progress"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "evaluate.seed" in err and "train.seed" in err
+    assert not (tmp_path / "e").exists()
+
+
+# --------------------------------------------------------------------------------------------
+# Seals
+# --------------------------------------------------------------------------------------------
+def _unsealed_policy(tmp: Path) -> Path:
+    from aamrepro.learn.dqn import QNetwork, save_policy
+
+    save_policy(tmp / "sealed.pt", QNetwork())
+    buf = io.BytesIO()
+    torch.save(torch.load(tmp / "sealed.pt", weights_only=True), buf)  # no seal
+    (tmp / "old.pt").write_bytes(buf.getvalue())
+    return tmp / "old.pt"
+
+
+def test_unsealed_policy_refused_by_default_and_read_with_the_opt_in(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from aamrepro.learn.dqn import load_policy
+
+    monkeypatch.delenv(files.ALLOW_UNSEALED_ENV, raising=False)
+    path = _unsealed_policy(tmp_path)
+    with pytest.raises(files.CorruptFileError, match="no integrity seal.*--allow-unsealed"):
+        load_policy(path)
+    with pytest.warns(files.UnsealedFileWarning):
+        load_policy(path, allow_unsealed=True)
+    monkeypatch.setenv(files.ALLOW_UNSEALED_ENV, "1")
+    with pytest.warns(files.UnsealedFileWarning):
+        load_policy(path)
+
+
+def test_unsealed_file_with_flipped_bytes_fails_its_crc_even_with_the_opt_in(
+        tmp_path: Path) -> None:
+    path = _unsealed_policy(tmp_path)
+    data = bytearray(path.read_bytes())
+    info = max(zipfile.ZipFile(io.BytesIO(bytes(data))).infolist(), key=lambda i: i.file_size)
+    start = info.header_offset + 30 + len(info.filename) + len(info.extra) + 8
+    for i in range(start, start + 64):
+        data[i] ^= 0xFF
+    path.write_bytes(bytes(data))
+    with pytest.raises(files.CorruptFileError, match="CRC"):
+        files.read_sealed(path, allow_unsealed=True)
+
+
+def test_checkpoint_without_seal_is_refused_by_default(tmp_path: Path,
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    from aamrepro.learn.train import CorruptCheckpoint, load_checkpoint
+
+    monkeypatch.delenv(files.ALLOW_UNSEALED_ENV, raising=False)
+    buf = io.BytesIO()
+    torch.save({"log": torch.zeros(1, 3)}, buf)
+    (tmp_path / "checkpoint.pt").write_bytes(buf.getvalue())
+    with pytest.raises(CorruptCheckpoint, match="no integrity seal"):
+        load_checkpoint(tmp_path / "checkpoint.pt")
+
+
+# --------------------------------------------------------------------------------------------
+# Folders published as one unit; the OS lock; writes that name their file
+# --------------------------------------------------------------------------------------------
+def _set(folder: Path, tag: str) -> Path:
+    folder.mkdir(parents=True)
+    (folder / "meta.json").write_text(tag)
+    return folder
+
+
+@pytest.mark.parametrize("exchange", [True, False], ids=["renameat2", "two_renames"])
+def test_publish_replaces_the_folder_and_leaves_no_sibling(tmp_path: Path, exchange: bool,
+                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    if not exchange:
+        monkeypatch.setattr(files, "_exchange", lambda a, b: False)
+    out = _set(tmp_path / "eval", "old")
+    with files.publish_lock(out):  # (the lock's repair removes unpublished sets made before)
+        new = _set(tmp_path / ".eval.tmp-1-x", "new")
+        files.publish_folder(new, out)
+    assert (out / "meta.json").read_text() == "new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".eval.lock", "eval"]
+
+
+#: kill points of the fallback swap: (id, what the folder holds after the kill)
+KILL_POINTS = [("between_renames", False), ("after_both_renames", True)]
+
+
+@pytest.mark.parametrize(("point", "new_visible"), KILL_POINTS, ids=[k[0] for k in KILL_POINTS])
+def test_a_killed_swap_is_repaired_not_deleted(tmp_path: Path, point: str,
+                                               new_visible: bool) -> None:
+    out = tmp_path / "eval"
+    _set(tmp_path / ".eval.old-999999-x", "old")  # the previous set, hidden by the kill
+    if new_visible:
+        _set(out, "new")
+    else:
+        _set(tmp_path / ".eval.tmp-999999-x", "new")  # the new set, never published
+    with files.publish_lock(out):
+        pass
+    assert (out / "meta.json").read_text() == ("new" if new_visible else "old")
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".eval.") and p.is_dir()]
+
+
+def test_eval_folder_never_absent_during_an_exchange(tmp_path: Path) -> None:
+    out = _set(tmp_path / "eval", "0")
+    stop = time.monotonic() + 1.0
+    seen_absent = 0
+    pid = os.fork()
+    if pid == 0:  # a child publishes again and again
+        try:
+            i = 0
+            while time.monotonic() < stop:
+                i += 1
+                new = _set(tmp_path / f".eval.tmp-{os.getpid()}-{i}", str(i))
+                files.publish_folder(new, out)
+        finally:
+            os._exit(0)
+    while time.monotonic() < stop:
+        seen_absent += not out.is_dir()
+    os.waitpid(pid, 0)
+    if not files._exchange(_set(tmp_path / "a", "a"), _set(tmp_path / "b", "b")):
+        pytest.skip("no renameat2(RENAME_EXCHANGE) here: the fallback relies on repair")
+    assert seen_absent == 0
+
+
+_HOLD = """
+import sys, time
+from aamrepro import files
+with files.publish_lock(sys.argv[1]):
+    print("held", flush=True)
+    time.sleep(30)
+"""
+
+
+def test_eval_folder_lock_is_an_os_lock_held_by_another_process(tmp_path: Path) -> None:
+    out = tmp_path / "eval"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([sys.executable, "-c", _HOLD, str(out)], stdout=subprocess.PIPE,
+                            text=True, env=env)
+    try:
+        assert proc.stdout is not None and proc.stdout.readline().strip() == "held"
+        with pytest.raises(files.FolderLocked, match=f"process {proc.pid}") as info:
+            with files.publish_lock(out):
+                pass
+        assert "\n" not in str(info.value)
+        proc.kill()  # a killed holder: the OS releases its lock at once
+        proc.wait()
+        with files.publish_lock(out):
+            pass
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+def test_evaluate_into_a_busy_or_read_only_folder_fails_before_computing(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from aamrepro.study import evaluate as ev
+
+    calls: list[object] = []
+    monkeypatch.setattr(ev, "_run_many", lambda *a, **k: calls.append(a) or {})
+    out = tmp_path / "eval"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([sys.executable, "-c", _HOLD, str(out)], stdout=subprocess.PIPE,
+                            text=True, env=env)
+    try:
+        assert proc.stdout is not None and proc.stdout.readline().strip() == "held"
+        with pytest.raises(files.FolderLocked):
+            ev.evaluate(object(), Config(), out_dir=out, progress=False)
+    finally:
+        proc.kill()
+        proc.wait()
+    assert calls == []
+    parent = tmp_path / "ro"
+    parent.mkdir()
+    from test_integrity_train import read_only
+
+    with read_only(parent), pytest.raises(files.FolderNotWritable):
+        ev.evaluate(object(), Config(), out_dir=parent / "eval", progress=False)
+    assert calls == []
+
+
+def test_a_full_disk_names_the_file(tmp_path: Path) -> None:
+    def full(tmp: Path) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    with pytest.raises(OSError, match="No space left") as info:
+        files.atomic_write(tmp_path / "meta.json", full)
+    assert info.value.filename == str(tmp_path / "meta.json")
+    assert list(tmp_path.iterdir()) == []
+
+
+# --------------------------------------------------------------------------------------------
+# Energy floors at zero
+# --------------------------------------------------------------------------------------------
+def test_energy_never_negative_after_depletion() -> None:
+    sim = Simulator(EnvConfig())
+    rng = np.random.default_rng(3)
+    st = sim.reset(rng, 3, 3, separation_m=200.0)
+    st = st.__class__(**{**{f: getattr(st, f) for f in st.__dataclass_fields__},
+                         "energy": np.full(st.shape, 1.0)})  # 1 J left: depleted this step
+    st2, res = sim.step(st, np.full(st.shape, 3, dtype=int), rng)
+    assert (st2.energy >= 0).all() and (st2.energy == 0).all()
+    assert res.done.all()
+
+
+# --------------------------------------------------------------------------------------------
+# Real kills (each < 60 s)
+# --------------------------------------------------------------------------------------------
+_DRIVER = """
+import time
+import ray
+from aamrepro.study.runner import ray_session
+with ray_session(num_cpus=1):
+    @ray.remote
+    def f():
+        time.sleep(120)
+    ref = f.remote()
+    time.sleep(3)
+    print("ready", flush=True)
+    ray.get(ref)
+"""
+
+
+def test_killing_the_driver_kills_its_local_ray() -> None:
+    psutil = pytest.importorskip("psutil")
+    pytest.importorskip("ray")
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "RAY_USAGE_STATS_ENABLED": "0"}
+    proc = subprocess.Popen([sys.executable, "-c", _DRIVER], stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True, env=env)
+    try:
+        assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
+        children = psutil.Process(proc.pid).children(recursive=True)
+        names = " ".join(" ".join(c.cmdline()) for c in children)
+        assert "ray::" in names or "raylet" in names
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        _gone, alive = psutil.wait_procs(children, timeout=20)
+        assert not alive, [" ".join(p.cmdline())[:80] for p in alive]
+    finally:
+        proc.kill()
+
+
+_NOTEBOOK = """\
+# %% tags=["parameters"]
+secs = 60
+# %%
+import time
+time.sleep(secs)
+"""
+
+
+def test_a_notebook_whose_parent_is_killed_stops_and_leaves_no_temporary(
+        tmp_path: Path) -> None:
+    psutil = pytest.importorskip("psutil")
+    nb = tmp_path / "sleep.py"
+    nb.write_text(_NOTEBOOK)
+    out = tmp_path / "executed" / "sleep.ipynb"
+    parent = subprocess.Popen(
+        [sys.executable, "-c", "import subprocess, sys; subprocess.run(sys.argv[1:])",
+         "bash", str(ROOT / "scripts" / "run_notebook.sh"), str(nb), str(out)],
+        env={**os.environ, "PYTHON": sys.executable}, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 40
+    kernel = None
+    while time.monotonic() < deadline and kernel is None:
+        for c in psutil.Process(parent.pid).children(recursive=True):
+            with contextlib.suppress(psutil.Error):
+                if "ipykernel" in " ".join(c.cmdline()):
+                    kernel = c
+        time.sleep(0.5)
+    assert kernel is not None, "the kernel did not start"
+    tree = psutil.Process(parent.pid).children(recursive=True)
+    assert list(out.parent.glob(".*.tmp.ipynb"))  # the run is under way
+    parent.kill()
+    parent.wait()
+    _gone, alive = psutil.wait_procs(tree, timeout=20)
+    assert not alive, [" ".join(p.cmdline())[:80] for p in alive]
+    assert not list(out.parent.glob(".*.ipynb")) and not out.exists()
