@@ -210,7 +210,7 @@ INVALID = [
      ["nominal_speed_mps", "(0, inf)"]),
     ("evtol_speed_zero", {"env": {"evtol": {"nominal_speed_mps": 0}}},
      ["nominal_speed_mps", "(0, inf)"]),
-    ("dt_zero", {"env": {"dynamics": {"dt_s": 0}}}, ["dt_s", "(0, inf)"]),
+    ("dt_zero", {"env": {"dynamics": {"dt_s": 0}}}, ["dt_s", "(0, 3]"]),
     ("r_local_zero", {"env": {"sensing": {"r_local_m": 0}}}, ["r_local_m", "(0, inf)"]),
     ("k_zero", {"env": {"sensing": {"k_neighbors": 0}}}, ["k_neighbors", "[1, inf)"]),
     ("horizon_zero", {"env": {"horizon": 0}}, ["horizon", "[1, inf)"]),

@@ -292,7 +292,7 @@ def test_energy_depletion():
                   energy=[0.5 * p, 2.0 * p])
     new, res = sim.step(st, zeros(st), np.random.default_rng(0))
     np.testing.assert_array_equal(new.status[0], [ENERGY_DEPLETED, ACTIVE])
-    assert new.energy[0, 0] == pytest.approx(-0.5 * p)
+    assert new.energy[0, 0] == 0.0  # the battery floors at zero (issue 20, D69)
     assert res.done[0, 0]
 
 
@@ -345,12 +345,14 @@ def test_bad_actions_raise_value_error_naming_the_problem(actions, needle):
         sim.step(st, actions, np.random.default_rng(0))
 
 
-def test_integral_float_and_list_actions_are_accepted():
+def test_list_actions_are_accepted_and_float_actions_refused():
     sim = sim0()
     st = state_of([UAV, UAV], [0, 1], [[100.0, 0, 0], [900.0, 0, 0]], [[0, 7.0, 0]] * 2)
-    a, _ = sim.step(st, np.array([[0.0, 11.0]]), np.random.default_rng(0))
+    a, _ = sim.step(st, np.array([[0, 11]]), np.random.default_rng(0))
     b, _ = sim.step(st, [[0, 11]], np.random.default_rng(0))
     np.testing.assert_array_equal(a.vel, b.vel)
+    with pytest.raises(ValueError, match="integers"):  # issue 20: no silent cast (D68)
+        sim.step(st, np.array([[0.0, 11.0]]), np.random.default_rng(0))
 
 
 # ------------------------------------------------------------------------------------------

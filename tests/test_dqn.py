@@ -18,6 +18,7 @@ from aamrepro.learn.dqn import (
     DQNLearner,
     QNetwork,
     ReplayBuffer,
+    atomic_torch_save,
     denormals_flushed,
     epsilon,
     greedy_actions,
@@ -616,16 +617,16 @@ def test_allowed_actions_saved_and_loaded_with_the_policy(tmp_path) -> None:  # 
     with pytest.raises(ValueError, match="allowed_actions"):
         save_policy(tmp_path / "bad.pt", lrn.policy(0), config={"dqn": DQNConfig().to_dict()})
     payload["config"] = {"dqn": DQNConfig().to_dict()}
-    torch.save(payload, tmp_path / "bad.pt")
+    atomic_torch_save(payload, tmp_path / "bad.pt")  # sealed (D63)
     with pytest.raises(ValueError, match="disagrees"):
         load_policy(tmp_path / "bad.pt")
     # only the config carries it: taken from there; neither: all actions (older files)
     del payload["allowed_actions"]
     payload["config"] = cfg
-    torch.save(payload, tmp_path / "cfg_only.pt")
+    atomic_torch_save(payload, tmp_path / "cfg_only.pt")  # sealed (D63)
     assert load_policy(tmp_path / "cfg_only.pt").allowed_actions == NO_LANDING
     del payload["config"]
-    torch.save(payload, tmp_path / "old.pt")
+    atomic_torch_save(payload, tmp_path / "old.pt")  # sealed (D63)
     assert load_policy(tmp_path / "old.pt").allowed_actions == tuple(range(14))
     with pytest.raises(ValueError, match="distinct"):
         QNetwork(allowed_actions=(0, 14))

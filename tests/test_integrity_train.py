@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import socket
 import subprocess
 import sys
@@ -207,29 +208,29 @@ def test_a_start_failing_at_its_first_step_deletes_nothing(finished: Path, tmp_p
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
 
-@pytest.fixture
-def live_pid() -> Iterator[int]:
-    proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+_HOLD_LOCK = ("import sys, time\nfrom aamrepro import files\nwith files.folder_lock(sys.argv[1]):"
+              "\n    print('held', flush=True)\n    time.sleep(60)\n")
+
+
+def test_a_locked_folder_is_refused_and_a_stale_lock_taken_over(tmp_path: Path) -> None:
+    """The lock is an OS lock (issue 20, D64): a live holder refuses, a killed one does not."""
+    out = tmp_path / "r"
+    out.mkdir()
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    proc = subprocess.Popen([sys.executable, "-c", _HOLD_LOCK, str(out)],
+                            stdout=subprocess.PIPE, text=True, env=env)
     try:
-        yield proc.pid
+        assert proc.stdout is not None and proc.stdout.readline().strip() == "held"
+        with pytest.raises(files.FolderLocked, match=str(proc.pid)) as info:
+            train(tiny_config(), 0, out, progress=False)
+        assert "\n" not in str(info.value) and not (out / CHECKPOINT_NAME).exists()
     finally:
         proc.kill()
         proc.wait()
-
-
-def test_a_locked_folder_is_refused_and_a_stale_lock_taken_over(tmp_path: Path,
-                                                                 live_pid: int) -> None:
-    out = tmp_path / "r"
-    out.mkdir()
-    (out / files.LOCK_NAME).write_text(f"{live_pid} {socket.gethostname()}\n")
-    with pytest.raises(files.FolderLocked, match=str(live_pid)) as info:
-        train(tiny_config(), 0, out, progress=False)
-    assert "\n" not in str(info.value) and not (out / CHECKPOINT_NAME).exists()
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
     (out / files.LOCK_NAME).write_text(f"{dead.pid} {socket.gethostname()}\n")
-    train(tiny_config(), 0, out, progress=False)  # the dead run's lock is taken over
-    assert not (out / files.LOCK_NAME).exists()  # and released at the end
+    train(tiny_config(), 0, out, progress=False)  # a dead run's lock file does not block
 
 
 def test_stale_temporary_files_are_cleaned(tmp_path: Path) -> None:
