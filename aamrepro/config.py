@@ -915,6 +915,12 @@ def load_config(path: str | Path | None, section: str | None = None, base: Confi
         data = merge_params(data, overrides)
     data = {k: v for k, v in data.items() if k not in NON_CONFIG_KEYS}
     name = "Config" if path is None else Path(path).name + (f":{section}" if section else "")
+    sections = [f.name for f in dataclasses.fields(Config)]
+    if path is not None and data and base is None and not overrides \
+            and set(data) < set(sections):  # e.g. only `train:`: say what stays default (D68)
+        rest = [s for s in sections if s not in data]
+        warnings.warn(f"params file {name} sets only {sorted(data)}; {', '.join(rest)} keep "
+                      f"the package defaults", ParamsNotice, stacklevel=2)
     return Config.from_dict(data, base=base, path=name)
 
 

@@ -39,7 +39,7 @@ __all__ = ["atomic_write", "atomic_write_bytes", "atomic_write_text", "CorruptFi
            "seal_zip", "read_sealed", "set_aside", "clean_stale_temps", "folder_lock",
            "FolderLocked", "FolderNotWritable", "LOCK_NAME", "ALLOW_UNSEALED_ENV",
            "UnsealedFileWarning", "unsealed_allowed", "publish_lock", "publish_folder",
-           "repair_folder"]
+           "repair_folder", "naming_errors"]
 
 #: The comment that :func:`seal_zip` gives a zip archive: this prefix, then 64 hex digits.
 SEAL_PREFIX = b"aamrepro-sha256="
@@ -110,6 +110,18 @@ def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
             tmp.unlink()
         raise
     return path
+
+
+@contextlib.contextmanager
+def naming_errors(path: str | Path) -> Iterator[None]:
+    """Re-raise an ``OSError`` that names no file (a writer's "No space left on device") as
+    one naming ``path``, so that the one-line error says which write failed."""
+    try:
+        yield
+    except OSError as err:
+        if err.filename is None:
+            raise OSError(err.errno, err.strerror or str(err), str(path)) from err
+        raise
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:

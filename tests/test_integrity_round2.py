@@ -139,6 +139,7 @@ def test_duplicate_key_loader_keeps_ordinary_yaml() -> None:
 
 NOTICES: list[tuple[str, str, str]] = [
     ("empty_params_file", "", "empty"),
+    ("only_train_section", "train:\n  episodes: 20000\n", "sets only \\['train'\\]"),
 ]
 
 
@@ -341,6 +342,9 @@ def test_a_full_disk_names_the_file(tmp_path: Path) -> None:
         files.atomic_write(tmp_path / "meta.json", full)
     assert info.value.filename == str(tmp_path / "meta.json")
     assert list(tmp_path.iterdir()) == []
+    with pytest.raises(OSError) as info, files.naming_errors(tmp_path / "scenarios.parquet"):
+        raise OSError(errno.ENOSPC, "No space left on device")  # as pyarrow raises it
+    assert info.value.filename == str(tmp_path / "scenarios.parquet")
 
 
 # --------------------------------------------------------------------------------------------

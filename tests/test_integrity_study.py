@@ -115,7 +115,8 @@ def test_kill_between_files_leaves_the_previous_folder(tmp_path: Path,
     back = load_tables(out)  # the previous run, whole
     pd.testing.assert_frame_equal(back.scenarios, first.scenarios)
     pd.testing.assert_frame_equal(back.episodes, first.episodes)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # no temporary folder left
+    # no temporary folder left; the OS lock's file stays (issue 20, D64)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".run.lock", "run"]
 
 
 def test_folder_with_foreign_files_is_not_replaced(tmp_path: Path) -> None:

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from aamrepro.files import publish_folder, publish_lock
+from aamrepro.files import naming_errors, publish_folder, publish_lock
 
 try:  # the shared one-line error of a damaged file (aamrepro.files, issue 11)
     from aamrepro.files import CorruptFileError
@@ -173,7 +173,8 @@ def write_tables(result: EvalResult, out_dir: str | Path) -> Path:
             hashes = {}
             for t, df in result.tables().items():
                 p = tmp / f"{t}.parquet"
-                df.to_parquet(p, index=False)
+                with naming_errors(out / p.name):
+                    df.to_parquet(p, index=False)
                 _fsync(p)
                 hashes[p.name] = file_sha256(p)
             body = {k: v for k, v in result.meta.items() if k != "meta_sha256"}
