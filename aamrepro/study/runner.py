@@ -41,7 +41,7 @@ from typing import Any
 
 from aamrepro.config import Config
 from aamrepro.files import atomic_write_text
-from aamrepro.reaper import reap_on_exit
+from aamrepro.study.reaper import reap_on_exit
 from aamrepro.study.studies import RunSpec, run_index, run_key, training_config, unique_runs
 
 __all__ = ["RaySession", "ray_session", "train_runs", "evaluate_tasks", "run_finished",
@@ -81,7 +81,7 @@ def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iter
 
     ``address`` (or ``$RAY_ADDRESS``): connect to that running cluster. Otherwise start an
     embedded local Ray with ``num_cpus`` (default: ``os.cpu_count()``) CPUs, no dashboard and
-    no worker logs on the driver; a watchdog (:func:`aamrepro.reaper.reap_on_exit`) stops
+    no worker logs on the driver; a watchdog (:func:`aamrepro.study.reaper.reap_on_exit`) stops
     its processes, agents included, if the driver is killed (D65). An already initialised
     Ray is reused as it is. Ray is shut down at exit only if this call started or connected
     it.

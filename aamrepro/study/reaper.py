@@ -4,7 +4,7 @@ An embedded local Ray (:func:`aamrepro.study.runner.ray_session`) starts a GCS s
 workers and agents as descendants of the driver. Ray ties the GCS server, raylet and workers
 to the driver, but not its dashboard and runtime-env agents, and nothing ties them when the
 driver is killed by SIGKILL (a killed ``dvc repro`` or notebook). :func:`reap_on_exit` starts
-a small watchdog process (``python -I aamrepro/reaper.py <pid>``, in its own session so that a
+a small watchdog process (``python -I aamrepro/study/reaper.py <pid>``, in its own session so that a
 kill of the driver's process group spares it) that keeps a list of the driver's descendants
 and, once the driver is gone without having said it finished, terminates them (SIGTERM, then
 SIGKILL after :data:`GRACE_S`). The driver holds the watchdog's stdin: a normal exit writes
@@ -68,7 +68,7 @@ def watch(driver_pid: int, poll_s: float = POLL_S, grace_s: float = GRACE_S) -> 
         with contextlib.suppress(psutil.Error):
             proc.kill()
     if victims:
-        print(f"aamrepro.reaper: driver {driver_pid} died; stopped {len(victims)} of its "
+        print(f"aamrepro.study.reaper: driver {driver_pid} died; stopped {len(victims)} of its "
               f"processes", file=sys.stderr)
     return len(victims)
 
