@@ -84,6 +84,7 @@ from aamrepro.sim.core import (
     VALID_EXIT,
     Simulator,
 )
+from aamrepro.sim.rollout import pair_event_counts, rollout, stepwise_sum
 
 __all__ = ["train", "TrainResult", "PhaseTimer", "LOG_COLUMNS", "OUTPUT_FILES",
            "CHECKPOINT_NAME", "rng_streams", "CheckpointMismatch", "CorruptCheckpoint",
@@ -559,48 +560,31 @@ def _run_batch(sim: Simulator, learner: DQNLearner, buffers: list[ReplayBuffer],
     eps_slot = np.broadcast_to(eps_ep[:, None], kind.shape)
     per_episode = tc.parallel_grad_steps == "per_episode"
 
-    reward_k = np.zeros((2, b))
-    los_events = np.zeros(b, dtype=np.int64)
-    col_events = np.zeros(b, dtype=np.int64)
-    los_agent_steps = np.zeros(b, dtype=np.int64)
-    steps = np.zeros(b, dtype=np.int64)
     loss_sum = np.zeros(2)
     loss_n = np.zeros(2, dtype=np.int64)
-    prev_los = np.zeros(state.shape + (state.shape[1],), dtype=bool)
-    prev_col = np.zeros_like(prev_los)
 
-    obs = sim.observe(state, rngs["flight"]).obs
-    timer.lap("observe")
-    for _t in range(sim.cfg.horizon):
-        active = state.active
-        if not active.any():
-            break
-        actions = np.zeros(state.shape, dtype=np.int64)
-        masks = [active & m for m in of_kind]
-        for k, m in enumerate(masks):
+    def act(obs: Any, st: Any) -> np.ndarray:
+        actions = np.zeros(st.shape, dtype=np.int64)
+        for k, m in enumerate(of_kind):
+            m = st.active & m
             if m.any():
-                actions[m] = learner.epsilon_greedy(k, obs[m], eps_slot[m], rngs["explore"])
-        timer.lap("act")
-        state, res = sim.step(state, actions, rngs["flight"])
-        timer.lap("env_step")
-        next_obs = sim.observe(state, rngs["flight"]).obs
-        timer.lap("observe")
-        for k, m in enumerate(masks):  # m == acted & type k
+                actions[m] = learner.epsilon_greedy(k, obs.obs[m], eps_slot[m], rngs["explore"])
+        return actions
+
+    def learn(t: int, st: Any, obs: Any, actions: np.ndarray, _new: Any, res: Any,
+              next_obs: Any) -> None:
+        active = st.active
+        for k, m in enumerate(of_kind):  # active & type k == acted & type k
+            m = active & m
             if m.any():
-                buffers[k].add_batch(obs[m], actions[m], res.reward[m], next_obs[m],
+                buffers[k].add_batch(obs.obs[m], actions[m], res.reward[m], next_obs.obs[m],
                                      res.terminal[m])
-                reward_k[k] += np.where(m, res.reward, 0.0).sum(axis=1)
-        steps += active.any(axis=1)
-        los_events += (res.los_pair & ~prev_los).sum(axis=(1, 2)) // 2
-        col_events += (res.collision_pair & ~prev_col).sum(axis=(1, 2)) // 2
-        los_agent_steps += ((res.los_count > 0) & res.acted).sum(axis=1)
-        prev_los, prev_col = res.los_pair, res.collision_pair
         timer.lap("buffer")
         # one gradient step per policy per environment step (SPEC §12), or per
-        # dqn.train_every-th step of the episode (0-based _t); with B episodes at once,
+        # dqn.train_every-th step of the episode (0-based t); with B episodes at once,
         # 'per_episode' takes one per episode still flying, keeping the paper's ratio of
         # gradient steps to environment steps
-        if _t % dc.train_every == 0:
+        if t % dc.train_every == 0:
             grad_steps = int(active.any(axis=1).sum()) if per_episode else 1
         else:
             grad_steps = 0
@@ -615,7 +599,17 @@ def _run_batch(sim: Simulator, learner: DQNLearner, buffers: list[ReplayBuffer],
             if peak is not None:
                 np.fmax(peak, np.where(learning & ~ok, np.inf, loss), out=peak)
         timer.lap("learn")
-        obs = next_obs
+
+    # the episode loop and its counters: the one rollout of aamrepro.sim.rollout
+    roll = rollout(sim, state, act, rngs["flight"], pair_distance=False, observe_last=True,
+                   on_step=learn, lap=timer.lap)
+    state = roll.final
+    reward_k = np.stack([stepwise_sum(roll.reward, roll.acted & (kind == k))
+                         for k in (UAV, EVTOL)])
+    steps = roll.acted.any(axis=2).sum(axis=0)
+    los_events = pair_event_counts(roll.los_pair, b)
+    col_events = pair_event_counts(roll.collision_pair, b)
+    los_agent_steps = ((roll.los_count > 0) & roll.acted).sum(axis=(0, 2))
 
     status = state.status
     landings = ((status == EMERGENCY_LANDED) | (status == CONTROLLED_LANDED)).sum(axis=1)

@@ -12,7 +12,7 @@ import numpy as np
 __all__ = [
     "N_ACTIONS", "ACTION_NAMES", "PAPER_NUMBER", "CLASS_NAMES", "ACTION_CLASS",
     "MAINTAIN", "TURN_LEFT", "TURN_RIGHT", "VERTICAL", "EMERGENCY_LANDING",
-    "CONTROLLED_LANDING", "SPEED_ACTIONS", "check_actions",
+    "CONTROLLED_LANDING", "SPEED_ACTIONS", "COUNT_GROUPS", "check_actions",
 ]
 
 MAINTAIN, TURN_LEFT, TURN_RIGHT, VERTICAL, EMERGENCY_LANDING, CONTROLLED_LANDING = range(6)
@@ -31,6 +31,23 @@ CLASS_NAMES: tuple[str, ...] = ("maintain", "turn", "vertical", "landing", "spee
 #: Analysis class of each action (SPEC §8): maintain {0}, turn {1,2}, vertical {3},
 #: landing {4,5}, speed {6..13}.
 ACTION_CLASS = np.array([0, 1, 1, 2, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4], dtype=np.int8)
+
+
+
+def _count_groups() -> tuple[tuple[str, tuple[int, ...]], ...]:
+    groups: list[tuple[str, tuple[int, ...]]] = []
+    for k, name in enumerate(CLASS_NAMES):
+        members = tuple(int(a) for a in np.flatnonzero(ACTION_CLASS == k))
+        if name == "landing":  # the two landings end a flight differently (SPEC §11)
+            groups += [(ACTION_NAMES[a], (a,)) for a in members]
+        else:
+            groups.append((name, members))
+    return tuple(groups)
+
+
+#: Action-count groups of the evaluation tables (columns ``n_<name>``): the classes of
+#: :data:`ACTION_CLASS` in class order, with the landing class split into its two actions.
+COUNT_GROUPS: tuple[tuple[str, tuple[int, ...]], ...] = _count_groups()
 
 _N_ACTIONS_U = np.array(N_ACTIONS, dtype=np.uintp)
 

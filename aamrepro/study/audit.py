@@ -244,6 +244,7 @@ def audit_scenario(sim: Any, policy: Any, n_agents: int, separation_m: float, ep
     from aamrepro.sim import safety
     from aamrepro.sim.actions import CONTROLLED_LANDING
     from aamrepro.sim.core import STATUS_NAMES, TYPE_NAMES
+    from aamrepro.sim.rollout import rollout, sequential_sum
     from aamrepro.sim.traffic import test_counts
 
     rng_sim, rng_pol = rngs
@@ -268,35 +269,26 @@ def audit_scenario(sim: Any, policy: Any, n_agents: int, separation_m: float, ep
     steps = {round(t / dt): t for t in times_s if 0 < round(t / dt) <= horizon}
     speed_step = min(max(round(speed_time_s / dt), 1), horizon)
     snaps: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-    losp = np.zeros((horizon, b, iu.size), dtype=bool)
-    acted_n = np.zeros((b, n), dtype=np.int64)
-    los_n = np.zeros((b, n), dtype=np.int64)
-    ret = np.zeros((b, n))
-    ret0 = np.zeros((b, n))
-    t_end = horizon
-    for t in range(horizon):
-        if not state.active.any():
-            t_end = t
-            break
-        a = np.asarray(policy.act(obs.obs, state.kind, state.active, rng_pol))
-        state, res = sim.step(state, a, rng_sim)
-        acted_n += res.acted
-        los_n += res.acted & (res.los_count > 0)
-        ret += res.reward
-        if t == 0:
-            ret0 = res.reward.copy()
-        losp[t] = res.los_pair[:, iu, ju]
-        k = t + 1
-        if k in steps or k == speed_step:
-            snaps[k] = _lane_snapshot(sim, state)
-        if t < horizon - 1:
-            obs = sim.observe(state, rng_sim)
+
+    def act(o: Any, st: Any) -> np.ndarray:
+        return policy.act(o.obs, st.kind, st.active, rng_pol)
+
+    def snapshot(t: int, _s: Any, _o: Any, _a: Any, new: Any, _r: Any, _n: Any) -> None:
+        if t + 1 in steps or t + 1 == speed_step:
+            snaps[t + 1] = _lane_snapshot(sim, new)
+
+    roll = rollout(sim, state, act, rng_sim, obs=obs, pair_distance=False, on_step=snapshot)
+    state = roll.final
+    acted_n = roll.acted.sum(0).astype(np.int64)
+    los_n = (roll.acted & (roll.los_count > 0)).sum(0).astype(np.int64)
+    ret = sequential_sum(roll.reward)
+    ret0 = roll.reward[0].copy() if roll.t_end else np.zeros((b, n))
     final = _lane_snapshot(sim, state)
     for k in set(steps) | {speed_step}:
         snaps.setdefault(k, final)  # every aircraft had left before k: the final state holds
 
     # ---------------------------------------------------------------- events and sources
-    flags = losp[:t_end]
+    flags = roll.los_pair
     ev = safety.pair_events(flags, dt=dt)
     eb, ep = ev["b"], ev["p"]
     labels = analysis.duration_bin_labels(duration_edges)

@@ -82,12 +82,6 @@ __all__ = [
     "check_provenance",
 ]
 
-# Action-count columns: (column, predicate on the action index).
-_ACTION_COUNTS = (("n_maintain", lambda a: a == 0), ("n_turn", lambda a: (a == 1) | (a == 2)),
-                  ("n_vertical", lambda a: a == 3), ("n_emergency_landing", lambda a: a == 4),
-                  ("n_controlled_landing", lambda a: a == 5), ("n_speed", lambda a: a >= 6))
-
-
 @dataclass(frozen=True)
 class Scenario:
     """One test scenario: its index in the configured grid (which fixes its seed), N and s."""
@@ -144,19 +138,11 @@ def _empty(table: str) -> pd.DataFrame:
     return pd.DataFrame({c: [] for c in SCHEMAS[table]})
 
 
-def _per_agent_run_counts(flags: np.ndarray) -> np.ndarray:
-    """Number of maximal True runs along axis 0 of ``flags (T, B, N)``, per (B, N)."""
-    from aamrepro.sim.safety import runs
-
-    t, b, n = flags.shape
-    (bi, ni), _, _, _ = runs(flags)
-    return np.bincount(bi * n + ni, minlength=b * n).reshape(b, n)
-
-
 def run_scenario(sim: Any, policy: Any, sc: Scenario, episodes: int, seed: int, *,
                  record: bool = False, policy_name: str | None = None,
                  surveillance: str = "paper") -> dict[str, pd.DataFrame]:
-    """All ``episodes`` of one scenario as one batch; returns the four tables' rows.
+    """All ``episodes`` of one scenario as one batch (:func:`aamrepro.sim.rollout.rollout`);
+    returns the four tables' rows.
 
     ``record`` adds the per-step records (the ``steps`` table); it changes no random draw that
     the other tables depend on, so a re-run with ``record=True`` reproduces them exactly.
@@ -170,6 +156,7 @@ def run_scenario(sim: Any, policy: Any, sc: Scenario, episodes: int, seed: int, 
         TYPE_NAMES,
         VALID_EXIT,
     )
+    from aamrepro.sim.rollout import action_counts, agent_run_counts, rollout
     from aamrepro.sim.traffic import test_counts
 
     name = policy_name if policy_name is not None else getattr(policy, "name", "policy")
@@ -178,82 +165,26 @@ def run_scenario(sim: Any, policy: Any, sc: Scenario, episodes: int, seed: int, 
     state = sim.reset(rng_sim, np.full(episodes, n_evtol), np.full(episodes, n_uav),
                       sc.separation_m)
     b, n = state.shape
-    horizon = sim.cfg.horizon
     dt = sim.cfg.dynamics.dt_s
     d_col = sim.cfg.safety.d_col_m
-    iu, ju = np.triu_indices(n, k=1)
     kind = state.kind.astype(np.intp)
     present = state.present.copy()
     dmin = state.dmin
 
-    shp = (horizon, b, n)
-    acted = np.zeros(shp, dtype=bool)
-    act = np.zeros(shp, dtype=np.int8)
-    rew = np.zeros(shp)
-    losc = np.zeros(shp, dtype=np.int16)
-    # LOS as the aircraft itself sees it (SPEC §18): an observed neighbour (noisy, delayed,
-    # after dropout, K nearest) closer than its threshold, i.e. observed risk > 0 (SPEC §9)
-    los_obs = np.zeros(shp, dtype=bool)
-    inl = np.zeros(shp, dtype=bool)
-    ooc = np.zeros(shp, dtype=bool)
-    losp = np.zeros((horizon, b, iu.size), dtype=bool)
-    colp = np.zeros((horizon, b, iu.size), dtype=bool)
-    dist = np.zeros((horizon, b, iu.size))
-    if record:
-        pos_r = np.zeros((horizon, b, n, 3))
-        vel_r = np.zeros((horizon, b, n, 3))
-        energy_r = np.zeros(shp)
-        risk_r = np.zeros(shp)
-        risk_next = np.full(shp, np.nan)
-        align_r = np.zeros(shp)
-        status_r = np.zeros(shp, dtype=np.int8)
-        los_before = np.zeros(shp, dtype=bool)
-        los_dir0, _, _ = safety.los_matrices(state.dist, dmin, state.active, d_col)
-        los_prev = los_dir0.any(-1)
+    def act(obs: Any, st: Any) -> np.ndarray:
+        return policy.act(obs.obs, st.kind, st.active, rng_pol)
 
-    obs = sim.observe(state, rng_sim)
-    t_end = horizon
-    for t in range(horizon):
-        if not state.active.any():  # every aircraft has left: the episode batch is over
-            t_end = t
-            break
-        a = np.asarray(policy.act(obs.obs, state.kind, state.active, rng_pol))
-        new, res = sim.step(state, a, rng_sim)
-        los_obs[t] = obs.risk > 0
-        acted[t] = res.acted
-        act[t] = np.where(res.acted, a, 0)
-        rew[t] = res.reward
-        losc[t] = res.los_count
-        inl[t] = res.in_lane
-        ooc[t] = res.out_of_corridor
-        losp[t] = res.los_pair[:, iu, ju]
-        colp[t] = res.collision_pair[:, iu, ju]
-        dist[t] = res.distance[:, iu, ju]
-        if record:
-            pos_r[t], vel_r[t], energy_r[t] = state.pos, state.vel, state.energy
-            risk_r[t] = obs.risk
-            align_r[t] = res.alignment
-            status_r[t] = res.status
-            los_before[t] = los_prev
-            los_prev = res.los_count > 0
-        state = new
-        # The observation after the last step is needed only for risk_next; it is the last
-        # draw of the stream, so skipping it does not change anything else.
-        if t < horizon - 1 or record:
-            obs = sim.observe(state, rng_sim)
-            if record:
-                risk_next[t] = np.where(state.active, obs.risk, np.nan)
-
-    sl = slice(0, t_end)
-    acted, act, rew, losc, inl, ooc, los_obs = (
-        x[sl] for x in (acted, act, rew, losc, inl, ooc, los_obs))
-    final_status = state.status
+    roll = rollout(sim, state, act, rng_sim, record=record)
+    iu, ju = roll.iu, roll.ju
+    acted, act_a, rew, losc = roll.acted, roll.action, roll.reward, roll.los_count
+    los_obs, inl, ooc = roll.los_observed, roll.in_lane, roll.out_of_corridor
+    final_status = roll.final.status
 
     # ---------------------------------------------------------------- pair events
     ev_parts = []
     ev_counts: dict[str, np.ndarray] = {}
-    for kind_name, flags in (("los", losp[sl]), ("collision", colp[sl])):
-        e = safety.pair_events(flags, dist[sl], dt=dt)
+    for kind_name, flags in (("los", roll.los_pair), ("collision", roll.collision_pair)):
+        e = safety.pair_events(flags, roll.distance, dt=dt)
         eb, ep = e["b"], e["p"]
         ei, ej = iu[ep], ju[ep]
         ti, tj = kind[eb, ei], kind[eb, ej]
@@ -273,21 +204,19 @@ def run_scenario(sim: Any, policy: Any, sc: Scenario, episodes: int, seed: int, 
             ev_counts[f"{kind_name}:{tname}"] = np.bincount(eb[m], minlength=b)
 
     # ---------------------------------------------------------------- per agent, per episode
-    per_agent: dict[str, np.ndarray] = {}
-    for col, pred in _ACTION_COUNTS:
-        per_agent[col] = (acted & pred(act)).sum(0)
+    per_agent: dict[str, np.ndarray] = action_counts(roll)
     per_agent["los_agent_steps"] = (acted & (losc > 0)).sum(0)
     # per-agent LOS runs on true distances (after the step) and on the observation that chose
     # the step's action, so the two counts compare like with like (pair events need both
     # aircraft to see each other, which the K-nearest observation does not guarantee)
-    per_agent["los_agent_runs"] = _per_agent_run_counts(acted & (losc > 0))
+    per_agent["los_agent_runs"] = agent_run_counts(acted & (losc > 0))
     per_agent["los_agent_steps_observed"] = (acted & los_obs).sum(0)
-    per_agent["los_agent_runs_observed"] = _per_agent_run_counts(acted & los_obs)
+    per_agent["los_agent_runs_observed"] = agent_run_counts(acted & los_obs)
     oot = acted & ~inl
     per_agent["out_of_track_steps"] = oot.sum(0)
-    per_agent["out_of_track_events"] = _per_agent_run_counts(oot)
+    per_agent["out_of_track_events"] = agent_run_counts(oot)
     per_agent["out_of_corridor_steps"] = ooc.sum(0)
-    per_agent["out_of_corridor_events"] = _per_agent_run_counts(ooc)
+    per_agent["out_of_corridor_events"] = agent_run_counts(ooc)
     per_agent["reward"] = rew.sum(0)
     per_agent["valid_exits"] = (final_status == VALID_EXIT) & present
     per_agent["invalid_exits"] = (final_status == INVALID_EXIT) & present
@@ -340,22 +269,23 @@ def run_scenario(sim: Any, policy: Any, sc: Scenario, episodes: int, seed: int, 
            "episodes": ep_df[SCHEMAS["episodes"]],
            "events": ev_df[SCHEMAS["events"]].reset_index(drop=True)}
 
-    if record:
+    if roll.record is not None:
+        r = roll.record
         tt, bb, nn = np.nonzero(acted)
-        a_r = act[tt, bb, nn].astype(np.int64)
+        a_r = act_a[tt, bb, nn].astype(np.int64)
         st = pd.DataFrame({
             **{k: [v] * tt.size for k, v in keys.items()},
             "episode": bb.astype(np.int64), "t": tt.astype(np.int64), "agent": nn.astype(np.int64),
             "type": np.asarray(TYPE_NAMES)[kind[bb, nn]],
-            "x": pos_r[tt, bb, nn, 0], "y": pos_r[tt, bb, nn, 1], "z": pos_r[tt, bb, nn, 2],
-            "vx": vel_r[tt, bb, nn, 0], "vy": vel_r[tt, bb, nn, 1], "vz": vel_r[tt, bb, nn, 2],
-            "energy": energy_r[tt, bb, nn], "action": a_r,
+            **{c: r["pos"][tt, bb, nn, k] for k, c in enumerate("xyz")},
+            **{c: r["vel"][tt, bb, nn, k] for k, c in enumerate(("vx", "vy", "vz"))},
+            "energy": r["energy"][tt, bb, nn], "action": a_r,
             "action_class": np.asarray(CLASS_NAMES)[ACTION_CLASS[a_r]],
-            "risk": risk_r[tt, bb, nn], "risk_next": risk_next[tt, bb, nn],
-            "alignment": align_r[tt, bb, nn], "in_lane": inl[tt, bb, nn],
+            "risk": r["risk"][tt, bb, nn], "risk_next": r["risk_next"][tt, bb, nn],
+            "alignment": r["alignment"][tt, bb, nn], "in_lane": inl[tt, bb, nn],
             "out_of_corridor": ooc[tt, bb, nn],
-            "status": np.asarray(STATUS_NAMES)[status_r[tt, bb, nn]],
-            "reward": rew[tt, bb, nn], "los": los_before[tt, bb, nn],
+            "status": np.asarray(STATUS_NAMES)[r["status"][tt, bb, nn]],
+            "reward": rew[tt, bb, nn], "los": r["los_before"][tt, bb, nn],
             "los_count": losc[tt, bb, nn].astype(np.int64),
         })
         out["steps"] = st.sort_values(["episode", "t", "agent"], kind="stable")[

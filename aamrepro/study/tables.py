@@ -36,6 +36,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from aamrepro.sim.rollout import ACTION_COUNT_COLUMNS
+
 try:  # the shared one-line error of a damaged file (aamrepro.files, issue 11)
     from aamrepro.files import CorruptFileError
 except ImportError:  # pragma: no cover - an aamrepro.files without it
@@ -67,9 +69,8 @@ class ProvenanceError(ValueError):
     training log it is read with (issue 11 item 3); the message names the files and fields."""
 
 _KEYS = ["policy", "surveillance", "n_agents", "separation_m"]
-_COUNTS = ["n_maintain", "n_turn", "n_vertical", "n_emergency_landing", "n_controlled_landing",
-           "n_speed", "out_of_track_steps", "out_of_track_events", "out_of_corridor_steps",
-           "out_of_corridor_events"]
+_COUNTS = [*ACTION_COUNT_COLUMNS, "out_of_track_steps", "out_of_track_events",
+           "out_of_corridor_steps", "out_of_corridor_events"]
 
 #: Exact column lists of the result tables (docs/architecture.md, "Result tables").
 SCHEMAS: dict[str, list[str]] = {

@@ -1,0 +1,214 @@
+"""The one episode loop: a simulator stepped under a policy, and the metric families over it.
+
+Evaluation (:func:`aamrepro.study.evaluate.run_scenario`), the world audit
+(:func:`aamrepro.study.audit.audit_scenario`) and training's per-episode log
+(:mod:`aamrepro.learn.train`) all fly their episodes through :func:`rollout`, which returns the
+per-step arrays of a :class:`Rollout`; each metric family is one small function over those
+arrays (the functions below). An LOS / collision *event* has one definition everywhere: a
+maximal run of consecutive steps in which an unordered pair is flagged
+(:func:`aamrepro.sim.safety.pair_events`, SPEC §9 [A]); :func:`pair_event_counts` counts them.
+
+Random draws, in the order every caller had before this module existed (so every output is
+unchanged): per step ``act`` (the policy's own stream), ``sim.step`` then ``sim.observe`` (the
+simulator stream); the observation after the last step of the horizon is drawn only with
+``observe_last`` (it is the last draw of the stream, so skipping it changes nothing else).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from aamrepro.sim import safety
+from aamrepro.sim.actions import COUNT_GROUPS
+
+__all__ = [
+    "Rollout",
+    "rollout",
+    "pair_event_counts",
+    "agent_run_counts",
+    "action_counts",
+    "sequential_sum",
+    "stepwise_sum",
+    "ACTION_COUNT_COLUMNS",
+]
+
+#: The per-agent action-count columns of the evaluation tables, one per group of
+#: :data:`aamrepro.sim.actions.COUNT_GROUPS` (``n_<group>``), in group order.
+ACTION_COUNT_COLUMNS: tuple[str, ...] = tuple(f"n_{g}" for g, _ in COUNT_GROUPS)
+
+#: ``act(obs, state) -> actions (B, N)``: the policy of a rollout (``obs`` a
+#: :class:`~aamrepro.sim.sensing.Observation`, ``state`` the :class:`~aamrepro.sim.core.SimState`
+#: the actions are chosen in).
+ActFn = Callable[[Any, Any], np.ndarray]
+#: ``on_step(t, state, obs, actions, new_state, result, next_obs)``: called after each step (and
+#: after the next observation, ``None`` when it is not drawn); training writes its replay
+#: buffers and takes its gradient steps here, the audit takes its lane snapshots.
+OnStep = Callable[[int, Any, Any, np.ndarray, Any, Any, Any], None]
+
+
+@dataclass
+class Rollout:
+    """Per-step arrays of one batch of B episodes of N slots, cut at ``t_end`` steps.
+
+    Axis 0 is the step t (0 .. t_end - 1). Agent arrays are ``(t_end, B, N)``; pair arrays
+    ``(t_end, B, P)`` over the unordered pairs ``(iu[p], ju[p])``, i < j. A step's outcome
+    (``reward``, ``los_count``, pair flags, ``in_lane``, ...) is that of the true positions
+    after the step (SPEC §4 (7)); ``los_observed`` is the observation the step's action was
+    chosen on showing a neighbour closer than its threshold (observed risk > 0, SPEC §9, §18).
+    With ``record``: the true state at the start of each step (``pos``, ``vel``, ``energy``),
+    the observed ``risk`` then and one step later (``risk_next``, NaN once the agent has
+    left), the ``alignment`` and ``status`` after the step, and ``los_before`` (the agent was
+    in LOS when it chose its action: the previous step's L_i > 0, at t = 0 on the reset
+    positions).
+    """
+
+    initial: Any
+    final: Any
+    t_end: int
+    iu: np.ndarray
+    ju: np.ndarray
+    acted: np.ndarray
+    action: np.ndarray
+    reward: np.ndarray
+    los_count: np.ndarray
+    los_observed: np.ndarray
+    in_lane: np.ndarray
+    out_of_corridor: np.ndarray
+    los_pair: np.ndarray
+    collision_pair: np.ndarray
+    distance: np.ndarray | None
+    record: dict[str, np.ndarray] | None = None
+
+
+def rollout(sim: Any, state: Any, act: ActFn, rng: np.random.Generator, *,
+            obs: Any = None, record: bool = False, pair_distance: bool = True,
+            observe_last: bool = False, on_step: OnStep | None = None,
+            lap: Callable[[str], None] | None = None) -> Rollout:
+    """Fly the batch ``state`` (a fresh :meth:`Simulator.reset`) for up to T = horizon steps.
+
+    ``act`` chooses the actions; ``rng`` is the simulator stream (observe, step). ``obs``: the
+    observation of ``state`` when the caller has drawn it already (the audit draws a
+    counterfactual step from a copy of the stream first), else it is drawn here. The loop
+    stops early once no aircraft is active. ``pair_distance`` keeps the pair distances (for
+    each event's minimum distance); ``observe_last`` draws the observation after the last step
+    (training needs it as S', ``record`` as ``risk_next``). ``lap(name)`` is called after the
+    ``act``, ``env_step`` and ``observe`` phases (training's phase timer).
+    """
+    b, n = state.shape
+    horizon = int(sim.cfg.horizon)
+    iu, ju = np.triu_indices(n, k=1)
+    shp = (horizon, b, n)
+    acted = np.zeros(shp, dtype=bool)
+    action = np.zeros(shp, dtype=np.int8)
+    reward = np.zeros(shp)
+    los_count = np.zeros(shp, dtype=np.int16)
+    los_obs = np.zeros(shp, dtype=bool)
+    in_lane = np.zeros(shp, dtype=bool)
+    ooc = np.zeros(shp, dtype=bool)
+    los_pair = np.zeros((horizon, b, iu.size), dtype=bool)
+    col_pair = np.zeros((horizon, b, iu.size), dtype=bool)
+    dist = np.zeros((horizon, b, iu.size)) if pair_distance else None
+    rec: dict[str, np.ndarray] | None = None
+    if record:
+        rec = {"pos": np.zeros((horizon, b, n, 3)), "vel": np.zeros((horizon, b, n, 3)),
+               "energy": np.zeros(shp), "risk": np.zeros(shp),
+               "risk_next": np.full(shp, np.nan), "alignment": np.zeros(shp),
+               "status": np.zeros(shp, dtype=np.int8), "los_before": np.zeros(shp, dtype=bool)}
+        los_dir0, _, _ = safety.los_matrices(state.dist, state.dmin, state.active,
+                                             sim.cfg.safety.d_col_m)
+        los_prev = los_dir0.any(-1)
+    initial = state
+    if obs is None:
+        obs = sim.observe(state, rng)
+        if lap is not None:
+            lap("observe")
+    t_end = horizon
+    for t in range(horizon):
+        if not state.active.any():  # every aircraft has left: the episode batch is over
+            t_end = t
+            break
+        a = np.asarray(act(obs, state))
+        if lap is not None:
+            lap("act")
+        new, res = sim.step(state, a, rng)
+        if lap is not None:
+            lap("env_step")
+        los_obs[t] = obs.risk > 0
+        acted[t] = res.acted
+        action[t] = np.where(res.acted, a, 0)
+        reward[t] = res.reward
+        los_count[t] = res.los_count
+        in_lane[t] = res.in_lane
+        ooc[t] = res.out_of_corridor
+        los_pair[t] = res.los_pair[:, iu, ju]
+        col_pair[t] = res.collision_pair[:, iu, ju]
+        if dist is not None:
+            dist[t] = res.distance[:, iu, ju]
+        if rec is not None:
+            rec["pos"][t], rec["vel"][t], rec["energy"][t] = state.pos, state.vel, state.energy
+            rec["risk"][t] = obs.risk
+            rec["alignment"][t] = res.alignment
+            rec["status"][t] = res.status
+            rec["los_before"][t] = los_prev
+            los_prev = res.los_count > 0
+        next_obs = None
+        if t < horizon - 1 or observe_last or record:
+            next_obs = sim.observe(new, rng)
+            if lap is not None:
+                lap("observe")
+            if rec is not None:
+                rec["risk_next"][t] = np.where(new.active, next_obs.risk, np.nan)
+        if on_step is not None:
+            on_step(t, state, obs, a, new, res, next_obs)
+        state, obs = new, next_obs
+    sl = slice(0, t_end)
+    return Rollout(
+        initial=initial, final=state, t_end=t_end, iu=iu, ju=ju, acted=acted[sl],
+        action=action[sl], reward=reward[sl], los_count=los_count[sl], los_observed=los_obs[sl],
+        in_lane=in_lane[sl], out_of_corridor=ooc[sl], los_pair=los_pair[sl],
+        collision_pair=col_pair[sl], distance=None if dist is None else dist[sl],
+        record=None if rec is None else {k: v[sl] for k, v in rec.items()})
+
+
+# --------------------------------------------------------------------------------------------
+# Metric families: each a small function over the arrays of a Rollout
+# --------------------------------------------------------------------------------------------
+def pair_event_counts(flags: np.ndarray, episodes: int) -> np.ndarray:
+    """Pair events (:func:`aamrepro.sim.safety.pair_events`) per episode of pair flags
+    ``(T, B, P)`` (``Rollout.los_pair`` or ``collision_pair``): the one LOS-event definition."""
+    return np.bincount(safety.pair_events(flags)["b"], minlength=episodes).astype(np.int64)
+
+
+def agent_run_counts(flags: np.ndarray) -> np.ndarray:
+    """Number of maximal True runs along axis 0 of per-agent flags ``(T, B, N)``, per (B, N)
+    (out-of-track / out-of-corridor / per-agent LOS events)."""
+    t, b, n = flags.shape
+    (bi, ni), _, _, _ = safety.runs(flags)
+    return np.bincount(bi * n + ni, minlength=b * n).reshape(b, n)
+
+
+def action_counts(roll: Rollout) -> dict[str, np.ndarray]:
+    """Agent-steps per action-count group (:data:`ACTION_COUNT_COLUMNS`), per (B, N): the groups
+    of :data:`aamrepro.sim.actions.COUNT_GROUPS` (SPEC §8)."""
+    return {col: (roll.acted & np.isin(roll.action, members)).sum(0)
+            for col, (_, members) in zip(ACTION_COUNT_COLUMNS, COUNT_GROUPS)}
+
+
+def sequential_sum(values: np.ndarray) -> np.ndarray:
+    """Sum over the steps (axis 0) in step order, starting from 0.0: the order a loop that
+    accumulates each step's value has, so sums written before this module existed (the audit's
+    returns, training's log) are reproduced bit for bit."""
+    acc = np.zeros(values.shape[1:])
+    for row in values:
+        acc += row
+    return acc
+
+
+def stepwise_sum(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Sum per episode of ``values`` ``(T, B, N)`` where ``mask``: over the agents of each step,
+    then over the steps in order (training's per-type episode reward)."""
+    return sequential_sum(np.where(mask, values, 0.0).sum(axis=2))

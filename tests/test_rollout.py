@@ -1,0 +1,108 @@
+"""The one episode loop (aamrepro.sim.rollout) and its metric families."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from aamrepro.config import EnvConfig
+from aamrepro.sim.actions import ACTION_CLASS, CLASS_NAMES, COUNT_GROUPS, N_ACTIONS
+from aamrepro.sim.core import Simulator
+from aamrepro.sim.rollout import (
+    ACTION_COUNT_COLUMNS,
+    action_counts,
+    agent_run_counts,
+    pair_event_counts,
+    rollout,
+    sequential_sum,
+    stepwise_sum,
+)
+
+
+def _random_act(rng: np.random.Generator):
+    def act(obs, state):
+        return rng.integers(0, N_ACTIONS, size=state.shape)
+    return act
+
+
+def _fly(seed: int = 3, b: int = 3, n_evtol: int = 3, n_uav: int = 4, **kw):
+    sim = Simulator(EnvConfig())
+    rng = np.random.default_rng(seed)
+    state = sim.reset(rng, np.full(b, n_evtol), np.full(b, n_uav), 150.0)
+    return sim, rollout(sim, state, _random_act(np.random.default_rng(seed + 1)), rng, **kw)
+
+
+def test_count_groups_partition_the_actions_by_class():
+    members = [a for _, m in COUNT_GROUPS for a in m]
+    assert sorted(members) == list(range(N_ACTIONS))
+    for name, m in COUNT_GROUPS:  # each group lies inside one class
+        classes = {CLASS_NAMES[ACTION_CLASS[a]] for a in m}
+        assert len(classes) == 1
+        assert name in classes or classes == {"landing"}
+    assert ACTION_COUNT_COLUMNS[0] == "n_maintain"
+    assert "n_controlled_landing" in ACTION_COUNT_COLUMNS
+
+
+def test_rollout_shapes_and_counts():
+    sim, roll = _fly()
+    b, n = roll.initial.shape
+    p = n * (n - 1) // 2
+    assert roll.acted.shape == (roll.t_end, b, n) and roll.los_pair.shape == (roll.t_end, b, p)
+    assert roll.distance is not None and roll.distance.shape == roll.los_pair.shape
+    counts = action_counts(roll)
+    assert set(counts) == set(ACTION_COUNT_COLUMNS)
+    assert np.array_equal(sum(counts.values()), roll.acted.sum(0))  # every acted step once
+    assert not roll.reward[~roll.acted].any()  # a slot that did not fly earns nothing
+
+
+def test_observe_last_and_record_change_no_other_array():
+    _, plain = _fly()
+    _, full = _fly(observe_last=True, record=True)
+    for name in ("acted", "action", "reward", "los_count", "los_pair", "collision_pair",
+                 "distance", "in_lane", "out_of_corridor", "los_observed"):
+        assert np.array_equal(getattr(plain, name), getattr(full, name)), name
+    assert plain.record is None and full.record is not None
+    assert full.record["pos"].shape == full.acted.shape + (3,)
+
+
+def test_on_step_sees_every_step_in_order():
+    seen: list[int] = []
+    _, roll = _fly(on_step=lambda t, *rest: seen.append(t))
+    assert seen == list(range(roll.t_end))
+
+
+@settings(max_examples=60, deadline=None)
+@given(arrays(bool, st.tuples(st.integers(1, 12), st.integers(1, 3), st.integers(1, 5))))
+def test_pair_events_equal_rising_edges(flags):
+    """One LOS-event definition: maximal runs == steps that start a run (rising edges)."""
+    prev = np.concatenate([np.zeros_like(flags[:1]), flags[:-1]])
+    edges = (flags & ~prev).sum(axis=(0, 2))
+    assert np.array_equal(pair_event_counts(flags, flags.shape[1]), edges)
+    assert np.array_equal(agent_run_counts(flags), (flags & ~prev).sum(0))
+
+
+@settings(max_examples=40, deadline=None)
+@given(arrays(np.float64, st.tuples(st.integers(1, 9), st.integers(1, 3), st.integers(1, 4)),
+              elements=st.floats(-1e3, 1e3)))
+def test_sums_accumulate_in_step_order(values):
+    mask = values > 0
+    acc = np.zeros(values.shape[1])
+    acc_agent = np.zeros(values.shape[1:])
+    for t in range(values.shape[0]):
+        acc += np.where(mask[t], values[t], 0.0).sum(axis=1)
+        acc_agent += values[t]
+    assert np.array_equal(stepwise_sum(values, mask), acc)
+    assert np.array_equal(sequential_sum(values), acc_agent)
+
+
+def test_rollout_stops_when_everyone_has_left():
+    sim = Simulator(EnvConfig())
+    rng = np.random.default_rng(0)
+    state = sim.reset(rng, np.full(2, 1), np.full(2, 1), 150.0)
+    roll = rollout(sim, state, lambda obs, s: np.full(s.shape, 5), rng)  # controlled landing
+    assert roll.t_end == 1 and not roll.final.active.any()
+    with pytest.raises(ValueError):
+        pair_event_counts(np.zeros((3, 2)), 2)
