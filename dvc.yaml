@@ -25,8 +25,8 @@ stages:
       - scripts/run_notebook.sh
       - aamrepro/__init__.py
       - aamrepro/config.py
+      - aamrepro/convergence.py
       - aamrepro/files.py
-      - aamrepro/learn
       - aamrepro/sim
       - aamrepro/study/__init__.py
       - aamrepro/study/analysis.py
@@ -57,6 +57,7 @@ stages:
       - scripts/run_notebook.sh
       - aamrepro/__init__.py
       - aamrepro/config.py
+      - aamrepro/convergence.py
       - aamrepro/files.py
       - aamrepro/learn
       - aamrepro/sim
@@ -66,6 +67,7 @@ stages:
       - aamrepro/study/pipeline.py
       - aamrepro/study/runner.py
       - aamrepro/study/studies.py
+      - aamrepro/study/tables.py
       - aamrepro/workspace.py
     params:
       - env
@@ -92,6 +94,7 @@ stages:
         - scripts/run_notebook.sh
         - aamrepro/__init__.py
         - aamrepro/config.py
+        - aamrepro/convergence.py
         - aamrepro/files.py
         - aamrepro/learn
         - aamrepro/sim
@@ -132,6 +135,7 @@ stages:
         - scripts/run_notebook.sh
         - aamrepro/__init__.py
         - aamrepro/config.py
+        - aamrepro/convergence.py
         - aamrepro/files.py
         - aamrepro/learn
         - aamrepro/sim
@@ -142,6 +146,7 @@ stages:
         - aamrepro/study/plots.py
         - aamrepro/study/runner.py
         - aamrepro/study/studies.py
+        - aamrepro/study/tables.py
         - aamrepro/workspace.py
         - data/runs
       params:
@@ -175,6 +180,7 @@ stages:
         - scripts/run_notebook.sh
         - aamrepro/__init__.py
         - aamrepro/config.py
+        - aamrepro/convergence.py
         - aamrepro/files.py
         - aamrepro/learn
         - aamrepro/sim
@@ -220,12 +226,11 @@ stages:
         - scripts/run_notebook.sh
         - aamrepro/__init__.py
         - aamrepro/config.py
+        - aamrepro/convergence.py
         - aamrepro/files.py
-        - aamrepro/learn
         - aamrepro/sim
         - aamrepro/study/__init__.py
         - aamrepro/study/analysis.py
-        - aamrepro/study/evaluate.py
         - aamrepro/study/paper.py
         - aamrepro/study/pipeline.py
         - aamrepro/study/plots.py
@@ -258,12 +263,11 @@ stages:
         - scripts/run_notebook.sh
         - aamrepro/__init__.py
         - aamrepro/config.py
+        - aamrepro/convergence.py
         - aamrepro/files.py
-        - aamrepro/learn
         - aamrepro/sim
         - aamrepro/study/__init__.py
         - aamrepro/study/analysis.py
-        - aamrepro/study/evaluate.py
         - aamrepro/study/paper.py
         - aamrepro/study/pipeline.py
         - aamrepro/study/plots.py
@@ -301,12 +305,11 @@ stages:
         - scripts/run_notebook.sh
         - aamrepro/__init__.py
         - aamrepro/config.py
+        - aamrepro/convergence.py
         - aamrepro/files.py
-        - aamrepro/learn
         - aamrepro/sim
         - aamrepro/study/__init__.py
         - aamrepro/study/analysis.py
-        - aamrepro/study/evaluate.py
         - aamrepro/study/paper.py
         - aamrepro/study/pipeline.py
         - aamrepro/study/plots.py
@@ -346,12 +349,11 @@ stages:
         - scripts/run_notebook.sh
         - aamrepro/__init__.py
         - aamrepro/config.py
+        - aamrepro/convergence.py
         - aamrepro/files.py
-        - aamrepro/learn
         - aamrepro/sim
         - aamrepro/study/__init__.py
         - aamrepro/study/analysis.py
-        - aamrepro/study/evaluate.py
         - aamrepro/study/paper.py
         - aamrepro/study/pipeline.py
         - aamrepro/study/plots.py
@@ -391,6 +393,7 @@ stages:
         - scripts/run_notebook.sh
         - aamrepro/__init__.py
         - aamrepro/config.py
+        - aamrepro/convergence.py
         - aamrepro/files.py
         - aamrepro/learn
         - aamrepro/sim
@@ -425,23 +428,22 @@ stages:
     deps:
       - notebooks/09_report.py
       - scripts/run_notebook.sh
+      - data
       - aamrepro/__init__.py
       - aamrepro/config.py
+      - aamrepro/convergence.py
       - aamrepro/files.py
-      - aamrepro/learn
       - aamrepro/sim
       - aamrepro/study/__init__.py
       - aamrepro/study/analysis.py
       - aamrepro/study/claims.py
       - aamrepro/study/paper.py
-      - aamrepro/study/plots.py
       - aamrepro/study/report.py
       - aamrepro/study/stats.py
       - aamrepro/study/studies.py
       - aamrepro/study/tables.py
       - aamrepro/workspace.py
       - docs/deviations.md
-      - data
     params:
       - analysis
       - env

@@ -47,6 +47,7 @@ from IPython.display import Image, display
 from aamrepro.config import world_config
 from aamrepro.study import audit, plots
 from aamrepro.study.pipeline import notebook_config
+from aamrepro.study.tables import write_json
 
 cfg, pipeline = notebook_config(params_file, overrides, study=study or None)
 if study:  # every figure of a study's stage is labelled with the study (SPEC §18)
@@ -174,5 +175,5 @@ paths_tables = audit.write_audit(result, data_dir)
 metrics = {"worlds": audit.headline_metrics(summary),
            "subgrid": {"densities": list(densities), "separations_m": list(separations),
                        "episodes": episodes, "horizon": primary.env.horizon}}
-plots.write_json(metrics, metrics_file)
+write_json(metrics, metrics_file)
 [str(p) for p in paths_tables]

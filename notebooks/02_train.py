@@ -53,6 +53,7 @@ import pandas as pd
 from IPython.display import Image, display
 
 from aamrepro.study.pipeline import check_params, notebook_config, study_run_dir, study_seeds
+from aamrepro.study.tables import write_json
 
 check_params(sweep=sweep, run_training=run_training, resume=resume, progress=progress, draw=draw)
 seeds = study_seeds(params_file, study) if study else ()
@@ -102,10 +103,8 @@ elif run_training:
 
 # %%
 if draw:
-    from aamrepro.study import (  # only the drawing stage depends on the plotting code
-        analysis,
-        plots,
-    )
+    from aamrepro.convergence import moving_average
+    from aamrepro.study import plots  # only the drawing stage depends on the plotting code
 
     if not (out / "train_log.csv").is_file():
         raise FileNotFoundError(f"{out} holds no train_log.csv: run the train stage first")
@@ -120,8 +119,8 @@ if draw:
     display(Image(filename=str(paths[0]), width=700))
     curve = pd.DataFrame({
         "episode": log["episode"], "reward": log["total_reward"],
-        "moving_average": analysis.moving_average(log["total_reward"].to_numpy(float),
-                                                  tc.convergence_window)})
+        "moving_average": moving_average(log["total_reward"].to_numpy(float),
+                                         tc.convergence_window)})
     Path(plots_file).parent.mkdir(parents=True, exist_ok=True)
     curve.to_csv(plots_file, index=False)
     if study:  # every seed's convergence check, the first seed's in full
@@ -132,7 +131,7 @@ if draw:
         keep = ("final_moving_average", "relative_change", "converged")
         train_metrics = {**{k: train_metrics.get(k) for k in keep},
                          "seeds": {sd: {k: m.get(k) for k in keep} for sd, m in per_seed.items()}}
-    plots.write_json(train_metrics, metrics_file)
+    write_json(train_metrics, metrics_file)
     print({k: train_metrics.get(k) for k in ("episodes", "final_moving_average", "ma_first",
                                              "relative_change", "converged", "wall_time_s")})
 

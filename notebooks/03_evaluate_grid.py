@@ -53,6 +53,7 @@ from aamrepro.study.baselines import make_policy
 from aamrepro.study.evaluate import evaluate
 from aamrepro.study.pipeline import check_params, notebook_config, study_run_dir, study_seeds
 from aamrepro.study.studies import load_studies
+from aamrepro.study.tables import write_json
 
 check_params(dqn_ideal=dqn_ideal, progress=progress)
 seeds = study_seeds(params_file, study) if study else ()
@@ -174,7 +175,7 @@ metrics = {
                                                         along="separation_m", within="n_agents"),
     "pareto_set": [[int(n), float(s)] for n, s in result.meta["pareto_set"]],
 }
-plots.write_json(metrics, metrics_file)
+write_json(metrics, metrics_file)
 metrics
 
 # %% [markdown]

@@ -39,9 +39,9 @@ from pathlib import Path
 from IPython.display import Image, display
 
 from aamrepro.study import analysis, plots
-from aamrepro.study.evaluate import load_tables
 from aamrepro.study.paper import PAPER
 from aamrepro.study.pipeline import notebook_config
+from aamrepro.study.tables import load_tables, write_json
 
 cfg, pipeline = notebook_config(params_file, overrides, study=study or None)
 if study:  # every figure of a study's stage is labelled with the study (SPEC §18)
@@ -85,5 +85,5 @@ metrics = {
     "shared_with_paper": len(set(ours) & set(PAPER_PARETO)),
     "collision_weight": cfg.analysis.collision_weight,
 }
-plots.write_json(metrics, metrics_file)
+write_json(metrics, metrics_file)
 metrics

@@ -39,9 +39,10 @@ from pathlib import Path
 import pandas as pd
 from IPython.display import Image, display
 
+from aamrepro.convergence import moving_average
 from aamrepro.study import analysis, plots
-from aamrepro.study.evaluate import load_tables
 from aamrepro.study.pipeline import notebook_config
+from aamrepro.study.tables import load_tables, write_json
 
 cfg, pipeline = notebook_config(params_file, overrides, study=study or None)
 if study:  # every figure of a study's stage is labelled with the study (SPEC §18)
@@ -91,7 +92,7 @@ curve = eps[["n_agents", "separation_m", "episode", "reward"]].copy()
 curve["config"] = [plots.scenario_label(n, s) for n, s in zip(curve["n_agents"],
                                                             curve["separation_m"])]
 curve["moving_average"] = curve.groupby("config")["reward"].transform(
-    lambda r: pd.Series(analysis.moving_average(r.to_numpy(float), cfg.analysis.test_ma_window),
+    lambda r: pd.Series(moving_average(r.to_numpy(float), cfg.analysis.test_ma_window),
                         index=r.index))
 Path(plots_file).parent.mkdir(parents=True, exist_ok=True)
 curve.to_csv(plots_file, index=False)
@@ -103,5 +104,5 @@ metrics = {
     "reward_mean_min": float(st["mean"].min()),
     "reward_mean_max": float(st["mean"].max()),
 }
-plots.write_json(metrics, metrics_file)
+write_json(metrics, metrics_file)
 metrics

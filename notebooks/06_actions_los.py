@@ -41,8 +41,8 @@ import pandas as pd
 from IPython.display import Image, display
 
 from aamrepro.study import analysis, plots
-from aamrepro.study.evaluate import load_tables
 from aamrepro.study.pipeline import notebook_config
+from aamrepro.study.tables import load_tables, write_json
 
 cfg, pipeline = notebook_config(params_file, overrides, study=study or None)
 if study:  # every figure of a study's stage is labelled with the study (SPEC §18)
@@ -123,5 +123,5 @@ metrics = {
     "first_bin_largest_in_every_config": bool(first_bin_largest.all()) if len(first_bin_largest) else None,
     "los_events_pareto": int(hist["total"].sum()),
 }
-plots.write_json(metrics, metrics_file)
+write_json(metrics, metrics_file)
 metrics

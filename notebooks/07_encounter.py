@@ -41,8 +41,8 @@ import pandas as pd
 from IPython.display import Image, display
 
 from aamrepro.study import analysis, plots
-from aamrepro.study.evaluate import load_tables
 from aamrepro.study.pipeline import notebook_config
+from aamrepro.study.tables import load_tables, write_json
 
 cfg, pipeline = notebook_config(params_file, overrides, study=study or None)
 if study:  # every figure of a study's stage is labelled with the study (SPEC §18)
@@ -87,7 +87,7 @@ if event is None:
                  "no encounter to show", ha="center", va="center")
         plots.save_figure(fig, figures / stem)
     plots.write_table(pd.DataFrame(), out / "encounter", title="No LOS event recorded")
-    plots.write_json({"selection": how}, metrics_file)
+    write_json({"selection": how}, metrics_file)
 
 # %%
 if event is not None:
@@ -174,5 +174,5 @@ if event is not None:
         "min_distance_m": float(event["min_distance_m"]), "threshold_m": float(event["threshold_m"]),
         "resolved": resolved,
     }
-    plots.write_json(metrics, metrics_file)
+    write_json(metrics, metrics_file)
     metrics

@@ -44,8 +44,9 @@ from IPython.display import Image, display
 
 from aamrepro.study import analysis, plots
 from aamrepro.study.baselines import make_policy
-from aamrepro.study.evaluate import evaluate, load_tables
+from aamrepro.study.evaluate import evaluate
 from aamrepro.study.pipeline import check_params, notebook_config
+from aamrepro.study.tables import load_tables, write_json
 
 check_params(dqn_ideal=dqn_ideal, progress=progress)
 cfg, pipeline = notebook_config(params_file, overrides, study=study or None)
@@ -107,5 +108,5 @@ metrics = {f"{p}_{s}": {"los_events_per_episode": float(r["los_events_per_episod
                          "collisions": int(r["collisions"]), "reward_mean": float(r["reward_mean"])}
            for p, s, r in zip(comparison["policy"], comparison["surveillance"],
                               comparison.to_dict("records"))}
-plots.write_json(metrics, metrics_file)
+write_json(metrics, metrics_file)
 metrics

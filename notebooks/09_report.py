@@ -53,8 +53,8 @@ from pathlib import Path
 from IPython.display import Markdown, display
 
 from aamrepro.config import Config
-from aamrepro.study import plots
 from aamrepro.study import report as rp
+from aamrepro.study.tables import write_json
 
 deviations = Path(deviations_file).read_text() if Path(deviations_file).is_file() else None
 if params_file:
@@ -90,7 +90,7 @@ def _mean(values):
     return round(sum(values) / len(values), 6) if values else None
 
 
-plots.write_json({
+write_json({
     name: {
         "seeds": len(sec["seeds"]),
         **{f"dqn_{k}": _mean(r[k] for r in sec["dqn_rows"].values()) for k in HEADLINE},

@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from aamrepro.convergence import convergence_check, moving_average
 from aamrepro.study import analysis as an
 
 # --------------------------------------------------------------------------------------------
@@ -230,22 +231,22 @@ def test_convergence_check() -> None:
     r = np.concatenate([np.full(100, -20_000.0), np.full(200, 100.0)])
     # the last 10 episodes rise from 100 to 130: MA_E - MA_{E-10} = 10 * 30 / 100 = 3
     r[-10:] = 130.0
-    res = an.convergence_check(r, window=100, lag=10, tol=0.03)
+    res = convergence_check(r, window=100, lag=10, tol=0.03)
     assert res.episode_end == 300 and res.episode_before == 290
     assert res.ma_before == pytest.approx(100.0)
     assert res.ma_end == pytest.approx(103.0)
     assert res.rel_change == pytest.approx(0.03)
     assert not res.converged  # 3 % is not < 3 %
-    assert an.convergence_check(r, tol=0.031).converged
+    assert convergence_check(r, tol=0.031).converged
     assert res.ma_first == pytest.approx(-20_000.0)
     with pytest.raises(ValueError):
-        an.convergence_check(np.zeros(50), window=100, lag=10)
+        convergence_check(np.zeros(50), window=100, lag=10)
 
 
 def test_moving_average() -> None:
     x = np.arange(1, 6, dtype=float)
-    assert an.moving_average(x, 2).tolist() == [1.0, 1.5, 2.5, 3.5, 4.5]
-    full = an.moving_average(x, 3, min_periods=None)
+    assert moving_average(x, 2).tolist() == [1.0, 1.5, 2.5, 3.5, 4.5]
+    full = moving_average(x, 3, min_periods=None)
     assert np.isnan(full[:2]).all() and full[2:].tolist() == [2.0, 3.0, 4.0]
 
 

@@ -13,16 +13,15 @@ from aamrepro.config import Config, EvalConfig
 from aamrepro.study.analysis import pareto_scores, pareto_set
 from aamrepro.study.baselines import GeometricResolver, MaintainPolicy, RandomPolicy
 from aamrepro.study.evaluate import (
-    SCHEMAS,
     Scenario,
     evaluate,
     grid_scenarios,
-    load_tables,
     record_steps,
     run_scenario,
     scenario_rngs,
     simulator_for,
 )
+from aamrepro.study.tables import SCHEMAS, load_tables
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -12,6 +12,7 @@ from matplotlib.figure import Figure
 from aamrepro.config import Config
 from aamrepro.sim.corridor import Corridor
 from aamrepro.study import analysis, plots
+from aamrepro.study.tables import write_json
 
 DENSITIES = (4, 8, 12)
 SEPS = (150.0, 250.0, 350.0)
@@ -469,7 +470,7 @@ def test_labelled_figures_are_deterministic(tmp_path: Path, study_label: object)
 def test_write_json_handles_numpy_and_nan(tmp_path: Path) -> None:
     import json
 
-    p = plots.write_json({"a": np.int64(3), "b": np.float32(0.5), "c": float("nan"),
+    p = write_json({"a": np.int64(3), "b": np.float32(0.5), "c": float("nan"),
                           "d": np.array([1, 2]), "e": (np.bool_(True),)}, tmp_path / "m.json")
     assert json.loads(p.read_text()) == {"a": 3, "b": 0.5, "c": None, "d": [1, 2], "e": [True]}
 

@@ -56,6 +56,7 @@ import numpy as np
 import torch
 
 from aamrepro.config import Config, ConfigError, apply_surveillance
+from aamrepro.convergence import convergence_check, moving_average
 from aamrepro.files import (
     CorruptFileError,
     FolderNotWritable,
@@ -63,7 +64,6 @@ from aamrepro.files import (
     folder_lock,
     set_aside,
 )
-from aamrepro.learn.convergence import convergence_check, moving_average
 from aamrepro.learn.dqn import (
     DQNLearner,
     ReplayBuffer,

@@ -9,7 +9,6 @@ Pure functions on numpy arrays and the tidy tables that :mod:`aamrepro.study.eva
 - mean observed-risk reduction by action class (paper §Conclusion, claim C7),
 - Pareto scores, front and labels (paper fig_pareto_optimal, SPEC §14 [A], claim C8),
 - testing-reward stability CVs (paper tab:testing_reward_stability, claim C9),
-- the training convergence check (paper §Training Convergence Check, claim C10),
 - the representative two-agent LOS encounter (paper figs. trajectory / speed / distance),
 - metrics from the air-traffic literature that the paper does not report: LOS severity,
   share of episodes with zero LOS, collisions per 1,000 flight hours.
@@ -25,13 +24,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from aamrepro.learn.convergence import ConvergenceResult, convergence_check, moving_average
 from aamrepro.sim import safety
+from aamrepro.sim.actions import CLASS_NAMES
+from aamrepro.sim.rollout import ACTION_COUNT_COLUMNS
 
 __all__ = [
     "SCENARIO_KEYS",
     "RUN_KEYS",
-    "CLASS_NAMES",
     "STATE_NAMES",
     "events_from_distances",
     "duration_bin_labels",
@@ -45,9 +44,6 @@ __all__ = [
     "pareto_scores",
     "pareto_set",
     "stability_table",
-    "moving_average",
-    "ConvergenceResult",
-    "convergence_check",
     "select_encounter",
     "encounter_steps",
     "los_severity",
@@ -58,7 +54,6 @@ __all__ = [
     "spearman",
     "within_group_spearman",
     "scenario_grid",
-    "ACTION_COUNT_COLUMNS",
     "POLICY_COLUMNS",
     "policy_table",
 ]
@@ -67,14 +62,8 @@ __all__ = [
 SCENARIO_KEYS: tuple[str, ...] = ("policy", "surveillance", "n_agents", "separation_m")
 #: Keys that identify one evaluated grid (a policy pair under one surveillance preset).
 RUN_KEYS: tuple[str, ...] = ("policy", "surveillance")
-#: Action classes of SPEC §8 (same order as ``aamrepro.sim.core.CLASS_NAMES``).
-CLASS_NAMES: tuple[str, ...] = ("maintain", "turn", "vertical", "landing", "speed")
 #: Agent-step states of the action-share analysis (SPEC §14).
 STATE_NAMES: tuple[str, ...] = ("SAFE", "LOS")
-#: Per-class action-count columns of the scenarios / episodes tables; every agent-step that
-#: acted chooses exactly one action, so their sum is the number of active agent-steps.
-ACTION_COUNT_COLUMNS: tuple[str, ...] = ("n_maintain", "n_turn", "n_vertical",
-                                         "n_emergency_landing", "n_controlled_landing", "n_speed")
 
 
 def _keys_present(df: pd.DataFrame, keys: Sequence[str] | None) -> list[str]:

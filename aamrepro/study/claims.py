@@ -27,6 +27,9 @@ import numpy as np
 import pandas as pd
 
 from aamrepro.config import Config
+from aamrepro.convergence import convergence_check
+from aamrepro.sim.actions import CLASS_NAMES
+from aamrepro.sim.rollout import ACTION_COUNT_COLUMNS
 from aamrepro.study import analysis as an
 from aamrepro.study.paper import PAPER, PAPER_T5
 from aamrepro.study.stats import ci_summary
@@ -174,24 +177,6 @@ def _in_pairs(df: pd.DataFrame, pairs: Sequence[tuple[int, float]]) -> pd.DataFr
     return df[np.asarray(mask, dtype=bool)] if len(df) else df
 
 
-def _jsonable(obj: Any) -> Any:
-    """Plain JSON types; NaN/inf -> None; tuples -> lists; numpy scalars -> Python."""
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, (np.bool_, bool)):
-        return bool(obj)
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    return obj
-
-
 # --------------------------------------------------------------------------------------------
 # The claims
 # --------------------------------------------------------------------------------------------
@@ -220,7 +205,7 @@ def _c1(sc_all: pd.DataFrame) -> Claim:
 
 def _c2(sc_all: pd.DataFrame) -> Claim:
     landing = int(sc_all["n_emergency_landing"].sum() + sc_all["n_controlled_landing"].sum())
-    actions = int(sc_all[list(an.ACTION_COUNT_COLUMNS)].to_numpy().sum())
+    actions = int(sc_all[list(ACTION_COUNT_COLUMNS)].to_numpy().sum())
     share = landing / actions if actions else float("nan")
     if landing == 0:
         verdict, why = REPRODUCED, f"no landing action in {actions:,} agent-steps"
@@ -288,14 +273,14 @@ def _shares_claim(cid: str, shares: pd.DataFrame, state: str) -> Claim:
     paper = PAPER[cid]
     sub = shares[shares["state"] == state].set_index("action_class")
     n = int(sub["count"].sum()) if len(sub) else 0
-    ours = {c: float(sub.loc[c, "share"]) if n else float("nan") for c in an.CLASS_NAMES}
+    ours = {c: float(sub.loc[c, "share"]) if n else float("nan") for c in CLASS_NAMES}
     ours_d: dict[str, Any] = dict(ours)
     ours_d["agent_steps"] = n
-    paper_text = ", ".join(f"{c} {100 * paper[c]:.0f} %" for c in an.CLASS_NAMES if paper[c] > 0)
+    paper_text = ", ".join(f"{c} {100 * paper[c]:.0f} %" for c in CLASS_NAMES if paper[c] > 0)
     if n == 0:
         return Claim(cid, CLAIM_TEXT[cid], paper, ours_d, paper_text, "no agent-steps",
                      NOT_COMPARABLE, f"no {state} agent-steps in the recorded (Pareto) runs")
-    diff_pp = {c: 100 * (ours[c] - paper[c]) for c in an.CLASS_NAMES}
+    diff_pp = {c: 100 * (ours[c] - paper[c]) for c in CLASS_NAMES}
     worst = max(abs(v) for v in diff_pp.values())
     top_paper = max(paper, key=lambda c: paper[c])
     top_ours = max(ours, key=lambda c: ours[c])
@@ -309,7 +294,7 @@ def _shares_claim(cid: str, shares: pd.DataFrame, state: str) -> Claim:
     ours_d["most_frequent"] = top_ours
     why = (f"max |difference| {worst:.1f} pp; most frequent class: ours {top_ours}, paper "
            f"{top_paper}; {n:,} {state} agent-steps")
-    ours_text = ", ".join(f"{c} {100 * ours[c]:.1f} %" for c in an.CLASS_NAMES)
+    ours_text = ", ".join(f"{c} {100 * ours[c]:.1f} %" for c in CLASS_NAMES)
     return Claim(cid, CLAIM_TEXT[cid], paper, ours_d, paper_text, ours_text, verdict, why)
 
 
@@ -386,7 +371,7 @@ def _c10(rewards: np.ndarray | None, cfg: Config) -> Claim:
                      f"{r.size} episodes", NOT_COMPARABLE,
                      f"the log has {r.size} episodes, fewer than window + lag = "
                      f"{tc.convergence_window + tc.convergence_lag}")
-    res = an.convergence_check(r, tc.convergence_window, tc.convergence_lag,
+    res = convergence_check(r, tc.convergence_window, tc.convergence_lag,
                                tc.convergence_tol)
     ours = res.to_dict()
     ours["episodes"] = int(r.size)

@@ -50,32 +50,24 @@ import numpy as np
 import pandas as pd
 
 from aamrepro.config import Config, EnvConfig, EvalConfig, apply_surveillance
-from aamrepro.study.tables import (  # the tables live in aamrepro.study.tables; re-exported
+from aamrepro.study.tables import (
     _COUNTS,
     SCHEMAS,
-    TABLES,
     EvalResult,
     ProvenanceError,
     config_diff,
     file_sha256,
-    load_tables,
     write_tables,
 )
 
 __all__ = [
-    "SCHEMAS",
-    "TABLES",
     "Scenario",
     "grid_scenarios",
     "scenario_rngs",
     "run_scenario",
-    "EvalResult",
     "evaluate",
     "record_steps",
-    "write_tables",
-    "load_tables",
     "simulator_for",
-    "ProvenanceError",
     "PROVENANCE_FIELDS",
     "policy_provenance",
     "provenance_mismatches",

@@ -15,10 +15,9 @@ carries its unit.
 from __future__ import annotations
 
 import contextlib
-import json
 import math
 import textwrap
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +30,7 @@ from matplotlib.figure import Figure
 from matplotlib.layout_engine import ConstrainedLayoutEngine
 from matplotlib.lines import Line2D
 
+from aamrepro.convergence import moving_average
 from aamrepro.files import atomic_write
 from aamrepro.sim.actions import ACTION_CLASS, ACTION_NAMES, CLASS_NAMES, N_ACTIONS, PAPER_NUMBER
 from aamrepro.study import analysis
@@ -44,7 +44,6 @@ __all__ = [
     "new_figure",
     "save_figure",
     "write_table",
-    "write_json",
     "to_markdown",
     "plot_corridor",
     "corridor_lanes",
@@ -230,32 +229,6 @@ def write_table(df: pd.DataFrame, path_stem: str | Path, *, title: str | None = 
     text = to_markdown(df, float_format=float_format, title=title)
     atomic_write(md_path, lambda tmp: Path(tmp).write_text(text))
     return [csv_path, md_path]
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, Mapping):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, (np.bool_, bool)):
-        return bool(obj)
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        f = float(obj)
-        return f if math.isfinite(f) else None
-    return obj
-
-
-def write_json(obj: Any, path: str | Path) -> Path:
-    """Write ``obj`` as indented JSON atomically (numpy values converted, NaN/inf -> null),
-    for example a DVC metrics file."""
-    target = Path(path)
-    text = json.dumps(_jsonable(obj), indent=2, sort_keys=True) + "\n"
-    atomic_write(target, lambda tmp: Path(tmp).write_text(text))
-    return target
 
 
 # --------------------------------------------------------------------------------------------
@@ -679,7 +652,7 @@ def plot_training_reward(log: pd.DataFrame, *, episode: str = "episode", reward:
     """F9: the per-episode training reward (summed over agents and steps) and its
     ``window``-episode moving average."""
     df = log.sort_values(episode)
-    ma = analysis.moving_average(df[reward].to_numpy(float), window)
+    ma = moving_average(df[reward].to_numpy(float), window)
     with _style():
         fig = new_figure((7.6, 4.4))
         ax = fig.add_subplot()
@@ -723,7 +696,7 @@ def plot_test_rewards(episodes: pd.DataFrame, *, configs: Sequence[tuple[int, fl
             ep = sub["episode"].to_numpy() + (1 if sub["episode"].min() == 0 else 0)
             ax.plot(ep, sub[reward], color="#9ecae1", marker="o", markersize=2.5, lw=0.8,
                     label="episode reward")
-            ax.plot(ep, analysis.moving_average(sub[reward].to_numpy(float), window),
+            ax.plot(ep, moving_average(sub[reward].to_numpy(float), window),
                     color="#08519c",
                     lw=1.8, label=f"{window}-episode moving average")
             ax.set_title(scenario_label(n, s), fontsize=10)

@@ -45,6 +45,7 @@ import pandas as pd
 
 from aamrepro.config import Config
 from aamrepro.files import atomic_write_text
+from aamrepro.sim.actions import CLASS_NAMES
 from aamrepro.study import analysis as an
 from aamrepro.study.claims import (  # re-exported: report.REPRODUCED, report.RULES, ...
     CLAIM_IDS,
@@ -57,7 +58,6 @@ from aamrepro.study.claims import (  # re-exported: report.REPRODUCED, report.RU
     RULES,
     VERDICTS,
     Claim,
-    _jsonable,
     _num,
     _pairs_text,
     _pct,
@@ -71,6 +71,7 @@ from aamrepro.study.tables import (
     ProvenanceError,
     config_diff,
     file_sha256,
+    jsonable,
     load_tables,
     load_training_rewards,
 )
@@ -174,7 +175,7 @@ def _flat(d: Mapping[str, Any], pre: str = "") -> dict[str, Any]:
 
 def _config_changes(base: Config, other: Config) -> list[dict[str, Any]]:
     """The config fields (dotted names) whose value differs between ``base`` and ``other``."""
-    a, b = _flat(_jsonable(base.to_dict())), _flat(_jsonable(other.to_dict()))
+    a, b = _flat(jsonable(base.to_dict())), _flat(jsonable(other.to_dict()))
     return [{"field": k, "reference": a.get(k), "study": b.get(k)}
             for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
 
@@ -267,7 +268,7 @@ def _study_section(sd: StudyData, ref: StudyData, paper_means: Any, confidence: 
 
     shares = []
     for cid, state in (("C5", "SAFE"), ("C6", "LOS")):
-        for cls in an.CLASS_NAMES:
+        for cls in CLASS_NAMES:
             per = {s: next(c for c in res[s]["claims"] if c.id == cid).ours.get(cls, math.nan)
                    for s in seeds}
             shares.append({"state": state, "action_class": cls,
@@ -397,7 +398,7 @@ def build_study_report(studies: Mapping[str, StudyData], *, reference: str | Non
         "rule_text": [t.format(**RULES) for t in RULE_TEXT],
         "deviations_md": deviations_md,
     }
-    return _jsonable(report)
+    return jsonable(report)
 
 
 # --------------------------------------------------------------------------------------------

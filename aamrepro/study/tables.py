@@ -26,9 +26,11 @@ import contextlib
 import hashlib
 import io
 import json
+import math
 import os
 import shutil
 import tempfile
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -61,7 +63,38 @@ __all__ = [
     "file_sha256",
     "config_diff",
     "load_training_rewards",
+    "jsonable",
+    "write_json",
 ]
+
+
+def jsonable(obj: Any) -> Any:
+    """Plain JSON types: numpy scalars and arrays -> Python, tuples -> lists, NaN/inf -> None."""
+    if isinstance(obj, Mapping):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return jsonable(obj.tolist())
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    return obj
+
+
+def write_json(obj: Any, path: str | Path) -> Path:
+    """Write ``obj`` as indented JSON atomically (:func:`jsonable`, sorted keys), for example a
+    DVC metrics file."""
+    from aamrepro.files import atomic_write
+
+    target = Path(path)
+    text = json.dumps(jsonable(obj), indent=2, sort_keys=True) + "\n"
+    atomic_write(target, lambda tmp: Path(tmp).write_text(text))
+    return target
 
 
 class ProvenanceError(ValueError):

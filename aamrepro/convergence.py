@@ -1,10 +1,10 @@
 """The training convergence check (SPEC §12; paper §Training Convergence Check, claim C10).
 
 The relative change of the 100-episode moving average of the episode reward between episodes
-19,990 and 20,000; training is called converged when it is below 3 %. It lives with the
-learner because :mod:`aamrepro.learn.train` writes it into ``metrics.json``; the study layer
-(:mod:`aamrepro.study.analysis`, the report) re-exports and reads it from here, so that no
-arrow runs from the learner up into the study.
+19,990 and 20,000; training is called converged when it is below 3 %. A top-level module
+(beside :mod:`aamrepro.config`): :mod:`aamrepro.learn.train` writes it into ``metrics.json``
+and the figures and claims (:mod:`aamrepro.study.plots`, :mod:`aamrepro.study.claims`) read it,
+so neither layer depends on the other for it (a figure stage does not depend on the learner).
 """
 
 from __future__ import annotations
