@@ -39,7 +39,7 @@ dqn_ideal = True  # with a study: also every seed's DQN under ideal surveillance
 runs_dir = "data/runs"  # with a study: the keyed run store
 ray_address = ""  # with a study: a running Ray cluster (empty: RAY_ADDRESS or a local Ray)
 policy = "dqn"  # "dqn": the trained policies in train_dir; or a baseline name (maintain, random, geometric, dqn_random)
-policy_name = ""  # the policy column of the tables, e.g. dqn_no_landing (empty: policy)
+policy_name = ""  # the policy column of the tables, e.g. dqn (empty: the policy's name)
 surveillance = "paper"  # observation preset: paper (degraded) or ideal
 progress = False  # tqdm progress bar
 

@@ -19,9 +19,9 @@
 # mean, sample std (ddof = 1) and coefficient of variation; stable if CV < 10 %
 # (`aamrepro.study.analysis.stability_table`), beside the paper's Table tab:testing_reward_stability.
 #
-# Stage `stability_no_landing` runs it on the tables of the `no_landing` ablation
-# (`data/eval_no_landing`; analysis under `data/analysis/no_landing/`, figures under
-# `figures/no_landing/`).
+# dvc.yaml runs it once per study (stage `stability@<study>`) on the tables of that study's
+# first seed (`data/<study>/eval/dqn_s<seed>`; analysis under `data/<study>/analysis/`,
+# figures under `figures/<study>/`).
 
 # %% tags=["parameters"]
 params_file = ""  # params.yaml of the pipeline; empty: package defaults

@@ -21,9 +21,9 @@
 # and the LOS pair events of each Pareto configuration by duration bin (C4). All numbers come
 # from `aamrepro.study.analysis`.
 #
-# Stage `actions_los_no_landing` runs it on the tables of the `no_landing` ablation
-# (`data/eval_no_landing`; analysis under `data/analysis/no_landing/`, figures under
-# `figures/no_landing/`).
+# dvc.yaml runs it once per study (stage `actions_los@<study>`) on the tables of that study's
+# first seed (`data/<study>/eval/dqn_s<seed>`; analysis under `data/<study>/analysis/`,
+# figures under `figures/<study>/`).
 
 # %% tags=["parameters"]
 params_file = ""  # params.yaml of the pipeline; empty: package defaults

@@ -20,9 +20,9 @@
 # runs. Its two aircraft's trajectories (circles maintain, triangles speed control, stars
 # turn), speeds and pairwise distance against D_min and D_col.
 #
-# Stage `encounter_no_landing` runs it on the tables of the `no_landing` ablation
-# (`data/eval_no_landing`; analysis under `data/analysis/no_landing/`, figures under
-# `figures/no_landing/`).
+# dvc.yaml runs it once per study (stage `encounter@<study>`) on the tables of that study's
+# first seed (`data/<study>/eval/dqn_s<seed>`; analysis under `data/<study>/analysis/`,
+# figures under `figures/<study>/`).
 
 # %% tags=["parameters"]
 params_file = ""  # params.yaml of the pipeline; empty: package defaults

@@ -1,7 +1,7 @@
 """The package layout (docs/architecture.md): three parts, arrows only pointing down.
 
-study -> learn -> sim -> top level (config, files, workspace); ``import aamrepro`` alone is
-light (lazy, PEP 562) and the public names resolve through it.
+study -> learn -> sim -> top level (config, convergence, files, workspace); ``import aamrepro``
+alone is light (lazy, PEP 562) and the public names resolve through it.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from aamrepro.study.pipeline import module_imports
 
 ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / "aamrepro"
-TOP_LEVEL = ("config.py", "files.py", "workspace.py")
+TOP_LEVEL = ("config.py", "convergence.py", "files.py", "workspace.py")
 
 
 def test_import_aamrepro_alone_is_light() -> None:

@@ -109,12 +109,11 @@ DIRECTORY_DEPS: tuple[str, ...] = ("aamrepro/sim", "aamrepro/learn")
 #: :func:`stage_module_deps`): the PettingZoo wrapper, which no notebook steps through (it is
 #: covered anyway wherever the stage lists ``aamrepro/sim``).
 OPTIONAL_MODULES: frozenset[str] = frozenset({"aamrepro/sim/env.py"})
-#: Per-stage exceptions: stages ``train`` and ``train_no_landing`` run ``02_train`` with
+#: Per-stage exceptions: stage ``train`` runs ``02_train`` with
 #: ``draw=False``, so the drawing cells (and with them ``aamrepro/study/plots.py``) never run there;
 #: restyling a figure must not retrain.
 STAGE_EXCEPTIONS: dict[str, frozenset[str]] = {
     "train": frozenset({"aamrepro/study/plots.py"}),
-    "train_no_landing": frozenset({"aamrepro/study/plots.py"}),
 }
 
 
