@@ -399,9 +399,10 @@ def test_stage_module_deps_lists_subpackages_as_directories(tmp_path: Path) -> N
 
 def test_module_closure_follows_imports() -> None:
     mods = module_closure(["notebooks/04_pareto.py"], ROOT)
-    assert {"aamrepro/__init__.py", "aamrepro/study/analysis.py", "aamrepro/study/evaluate.py",
+    assert {"aamrepro/__init__.py", "aamrepro/study/analysis.py", "aamrepro/study/tables.py",
             "aamrepro/study/pipeline.py", "aamrepro/config.py", "aamrepro/sim/core.py"} <= mods
-    assert "aamrepro/learn/train.py" not in mods
+    # a figure stage does not depend on the learner (issue 17)
+    assert not any(m.startswith("aamrepro/learn/") for m in mods)
 
 
 def test_dvcignored_modules_are_not_imported_by_any_stage() -> None:
