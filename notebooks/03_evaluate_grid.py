@@ -39,7 +39,7 @@ dqn_ideal = True  # with a study: also every seed's DQN under ideal surveillance
 runs_dir = "data/runs"  # with a study: the keyed run store
 ray_address = ""  # with a study: a running Ray cluster (empty: RAY_ADDRESS or a local Ray)
 policy = "dqn"  # "dqn": the trained policies in train_dir; or a baseline name (maintain, random, geometric, dqn_random)
-policy_name = ""  # the policy column of the tables, e.g. dqn_no_landing (empty: policy)
+policy_name = ""  # the policy column of the tables, e.g. dqn (empty: the policy's name)
 surveillance = "paper"  # observation preset: paper (degraded) or ideal
 progress = False  # tqdm progress bar
 
@@ -53,6 +53,7 @@ from aamrepro.study.baselines import make_policy
 from aamrepro.study.evaluate import evaluate
 from aamrepro.study.pipeline import check_params, notebook_config, study_run_dir, study_seeds
 from aamrepro.study.studies import load_studies
+from aamrepro.study.tables import write_json
 
 check_params(dqn_ideal=dqn_ideal, progress=progress)
 seeds = study_seeds(params_file, study) if study else ()
@@ -174,7 +175,7 @@ metrics = {
                                                         along="separation_m", within="n_agents"),
     "pareto_set": [[int(n), float(s)] for n, s in result.meta["pareto_set"]],
 }
-plots.write_json(metrics, metrics_file)
+write_json(metrics, metrics_file)
 metrics
 
 # %% [markdown]

@@ -20,9 +20,9 @@
 # ties. Computed by `aamrepro.study.analysis.pareto_scores`; the paper's set (claim C8) is shown
 # beside ours.
 #
-# Stage `pareto_no_landing` runs it on the tables of the `no_landing` ablation
-# (`data/eval_no_landing`; analysis under `data/analysis/no_landing/`, figures under
-# `figures/no_landing/`).
+# dvc.yaml runs it once per study (stage `pareto@<study>`) on the tables of that study's
+# first seed (`data/<study>/eval/dqn_s<seed>`; analysis under `data/<study>/analysis/`,
+# figures under `figures/<study>/`).
 
 # %% tags=["parameters"]
 params_file = ""  # params.yaml of the pipeline; empty: package defaults
@@ -39,9 +39,9 @@ from pathlib import Path
 from IPython.display import Image, display
 
 from aamrepro.study import analysis, plots
-from aamrepro.study.evaluate import load_tables
 from aamrepro.study.paper import PAPER
 from aamrepro.study.pipeline import notebook_config
+from aamrepro.study.tables import load_tables, write_json
 
 cfg, pipeline = notebook_config(params_file, overrides, study=study or None)
 if study:  # every figure of a study's stage is labelled with the study (SPEC §18)
@@ -85,5 +85,5 @@ metrics = {
     "shared_with_paper": len(set(ours) & set(PAPER_PARETO)),
     "collision_weight": cfg.analysis.collision_weight,
 }
-plots.write_json(metrics, metrics_file)
+write_json(metrics, metrics_file)
 metrics

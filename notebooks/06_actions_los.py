@@ -21,9 +21,9 @@
 # and the LOS pair events of each Pareto configuration by duration bin (C4). All numbers come
 # from `aamrepro.study.analysis`.
 #
-# Stage `actions_los_no_landing` runs it on the tables of the `no_landing` ablation
-# (`data/eval_no_landing`; analysis under `data/analysis/no_landing/`, figures under
-# `figures/no_landing/`).
+# dvc.yaml runs it once per study (stage `actions_los@<study>`) on the tables of that study's
+# first seed (`data/<study>/eval/dqn_s<seed>`; analysis under `data/<study>/analysis/`,
+# figures under `figures/<study>/`).
 
 # %% tags=["parameters"]
 params_file = ""  # params.yaml of the pipeline; empty: package defaults
@@ -41,8 +41,8 @@ import pandas as pd
 from IPython.display import Image, display
 
 from aamrepro.study import analysis, plots
-from aamrepro.study.evaluate import load_tables
 from aamrepro.study.pipeline import notebook_config
+from aamrepro.study.tables import load_tables, write_json
 
 cfg, pipeline = notebook_config(params_file, overrides, study=study or None)
 if study:  # every figure of a study's stage is labelled with the study (SPEC §18)
@@ -123,5 +123,5 @@ metrics = {
     "first_bin_largest_in_every_config": bool(first_bin_largest.all()) if len(first_bin_largest) else None,
     "los_events_pareto": int(hist["total"].sum()),
 }
-plots.write_json(metrics, metrics_file)
+write_json(metrics, metrics_file)
 metrics

@@ -20,9 +20,9 @@
 # runs. Its two aircraft's trajectories (circles maintain, triangles speed control, stars
 # turn), speeds and pairwise distance against D_min and D_col.
 #
-# Stage `encounter_no_landing` runs it on the tables of the `no_landing` ablation
-# (`data/eval_no_landing`; analysis under `data/analysis/no_landing/`, figures under
-# `figures/no_landing/`).
+# dvc.yaml runs it once per study (stage `encounter@<study>`) on the tables of that study's
+# first seed (`data/<study>/eval/dqn_s<seed>`; analysis under `data/<study>/analysis/`,
+# figures under `figures/<study>/`).
 
 # %% tags=["parameters"]
 params_file = ""  # params.yaml of the pipeline; empty: package defaults
@@ -41,8 +41,8 @@ import pandas as pd
 from IPython.display import Image, display
 
 from aamrepro.study import analysis, plots
-from aamrepro.study.evaluate import load_tables
 from aamrepro.study.pipeline import notebook_config
+from aamrepro.study.tables import load_tables, write_json
 
 cfg, pipeline = notebook_config(params_file, overrides, study=study or None)
 if study:  # every figure of a study's stage is labelled with the study (SPEC §18)
@@ -87,7 +87,7 @@ if event is None:
                  "no encounter to show", ha="center", va="center")
         plots.save_figure(fig, figures / stem)
     plots.write_table(pd.DataFrame(), out / "encounter", title="No LOS event recorded")
-    plots.write_json({"selection": how}, metrics_file)
+    write_json({"selection": how}, metrics_file)
 
 # %%
 if event is not None:
@@ -174,5 +174,5 @@ if event is not None:
         "min_distance_m": float(event["min_distance_m"]), "threshold_m": float(event["threshold_m"]),
         "resolved": resolved,
     }
-    plots.write_json(metrics, metrics_file)
+    write_json(metrics, metrics_file)
     metrics

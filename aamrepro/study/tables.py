@@ -25,9 +25,11 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import math
 import os
 import shutil
 import tempfile
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -36,6 +38,7 @@ import numpy as np
 import pandas as pd
 
 from aamrepro.files import naming_errors, publish_folder, publish_lock
+from aamrepro.sim.rollout import ACTION_COUNT_COLUMNS
 
 try:  # the shared one-line error of a damaged file (aamrepro.files, issue 11)
     from aamrepro.files import CorruptFileError
@@ -60,7 +63,38 @@ __all__ = [
     "file_sha256",
     "config_diff",
     "load_training_rewards",
+    "jsonable",
+    "write_json",
 ]
+
+
+def jsonable(obj: Any) -> Any:
+    """Plain JSON types: numpy scalars and arrays -> Python, tuples -> lists, NaN/inf -> None."""
+    if isinstance(obj, Mapping):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return jsonable(obj.tolist())
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    return obj
+
+
+def write_json(obj: Any, path: str | Path) -> Path:
+    """Write ``obj`` as indented JSON atomically (:func:`jsonable`, sorted keys), for example a
+    DVC metrics file."""
+    from aamrepro.files import atomic_write
+
+    target = Path(path)
+    text = json.dumps(jsonable(obj), indent=2, sort_keys=True) + "\n"
+    atomic_write(target, lambda tmp: Path(tmp).write_text(text))
+    return target
 
 
 class ProvenanceError(ValueError):
@@ -68,9 +102,8 @@ class ProvenanceError(ValueError):
     training log it is read with (issue 11 item 3); the message names the files and fields."""
 
 _KEYS = ["policy", "surveillance", "n_agents", "separation_m"]
-_COUNTS = ["n_maintain", "n_turn", "n_vertical", "n_emergency_landing", "n_controlled_landing",
-           "n_speed", "out_of_track_steps", "out_of_track_events", "out_of_corridor_steps",
-           "out_of_corridor_events"]
+_COUNTS = [*ACTION_COUNT_COLUMNS, "out_of_track_steps", "out_of_track_events",
+           "out_of_corridor_steps", "out_of_corridor_events"]
 
 #: Exact column lists of the result tables (docs/architecture.md, "Result tables").
 SCHEMAS: dict[str, list[str]] = {
