@@ -16,13 +16,9 @@ neither numpy's simulator modules, nor torch, nor matplotlib.
 """
 
 import importlib as _importlib
-import os as _os
 
-# The networks and arrays here are tiny: a multi-threaded BLAS spends more time spinning and
-# synchronising than computing (measured 5-50x slower under load). Set before numpy loads its
-# BLAS; a user who imported numpy first keeps their setting.
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    _os.environ.setdefault(_var, "1")
+# ``import aamrepro`` changes no environment variable (issue 21): the thread counts and the
+# portable numerics of aamrepro.numerics are set by the entry points (issue 18).
 
 __version__ = "0.2.0"
 

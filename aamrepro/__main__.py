@@ -1,8 +1,21 @@
-"""``python -m aamrepro COMMAND ...``: see :mod:`aamrepro.study.cli`."""
+"""``python -m aamrepro COMMAND ...`` (and the ``aamrepro`` script): see
+:mod:`aamrepro.study.cli`. Portable numerics (:func:`aamrepro.numerics.apply`) are set first,
+before any command loads numpy or torch."""
 
-from aamrepro.study.cli import main
+from collections.abc import Sequence
+
+from aamrepro import numerics
 
 __all__ = ["main"]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Apply portable numerics, then run the command line."""
+    numerics.apply()
+    from aamrepro.study.cli import main as cli_main
+
+    return cli_main(argv)
+
 
 if __name__ == "__main__":
     raise SystemExit(main())

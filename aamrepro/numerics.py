@@ -35,7 +35,9 @@ from typing import Any
 
 __all__ = ["MODE_VAR", "PORTABLE_ENV", "THREAD_ENV", "LEVEL", "PortableNumericsWarning",
            "portable_requested", "host_has_level", "settings", "apply", "simd_in_use",
-           "provenance", "check_same", "main"]
+           "signature", "provenance", "describe", "check_same", "evaluation_record",
+           "report_summary",
+           "report_markdown", "cpu_model", "main"]
 
 #: The switch: ``1`` (default) portable mode on, ``0`` off (the fastest kernels of the host).
 MODE_VAR = "AAMREPRO_PORTABLE"
@@ -56,8 +58,12 @@ PORTABLE_ENV: dict[str, str] = {
     "OPENBLAS_CORETYPE": "Haswell",
     # ATen's vectorised CPU kernels (reductions, Adam's element-wise updates, activations)
     "ATEN_CPU_CAPABILITY": "avx2",
-    # MKL's conditional numerical reproducibility (torch's matrix products): the AVX2 code path
-    "MKL_CBWR": "AVX2",
+    # MKL's conditional numerical reproducibility (torch's matrix products). Not "AVX2": MKL
+    # applies a named branch on Intel CPUs only and runs its AUTO branch elsewhere (Intel's
+    # CNR guide; measured here on an AMD EPYC: MKL_VERBOSE prints "CNR:AUTO" and the digests
+    # equal those without the variable), so only COMPATIBLE (SSE2 without rcpps/rsqrtps) is
+    # the same code on Intel and AMD CPUs (D54)
+    "MKL_CBWR": "COMPATIBLE",
 }
 
 #: One thread for every BLAS / OpenMP pool: the networks and arrays here are tiny, so a
@@ -227,58 +233,146 @@ def simd_in_use(load: bool = True) -> dict[str, Any]:
     return out
 
 
-def provenance() -> dict[str, Any]:
-    """What a run's results depend on besides its config and seed (recorded in a training
-    run's ``metrics.json`` and an evaluation's ``meta.json``, printed by the report): the CPU,
-    :func:`simd_in_use`, whether portable mode is on and the switches' values in effect."""
-    import numpy as np
-
-    keys = (MODE_VAR, *PORTABLE_ENV, "ONEDNN_MAX_CPU_ISA", *THREAD_ENV)
-    rec: dict[str, Any] = {
-        "portable": portable_requested() and all(os.environ.get(k) == v
-                                                 for k, v in PORTABLE_ENV.items()),
-        "level": LEVEL,
-        "cpu": cpu_model(), "machine": platform.machine(),
-        "host_has_level": host_has_level(),
-        **simd_in_use(),
-        "numpy": np.__version__,
-        "torch": getattr(sys.modules.get("torch"), "__version__", None),
-        "env": {k: os.environ[k] for k in keys if k in os.environ},
-    }
+def signature() -> dict[str, Any]:
+    """What fixes the bits of a run besides its config and seed, and nothing else: portable
+    mode and its switches (then the same on every host that has the level, so a policy file
+    that records it stays byte-identical across such hosts), else the CPU and the levels its
+    libraries picked. Recorded in policy files and checkpoints."""
+    use = simd_in_use(load=False)
+    portable = (portable_requested() and not _late_libraries()
+                and all(os.environ.get(k) == v for k, v in PORTABLE_ENV.items()))
+    rec: dict[str, Any] = {"portable": portable, "level": LEVEL if portable else None,
+                           "numpy_dispatch": use["numpy_dispatch"],
+                           "openblas_core": use["openblas_core"],
+                           "torch_capability": use["torch_capability"],
+                           "settings": {k: os.environ[k] for k in PORTABLE_ENV
+                                        if k in os.environ}}
+    if not portable:
+        rec["cpu"] = cpu_model()
     return rec
 
 
+def provenance() -> dict[str, Any]:
+    """:func:`signature` and the host: CPU model, machine, whether it has the level, numpy's
+    baseline, the library versions and the thread settings (recorded in a training run's
+    ``metrics.json`` and an evaluation's ``meta.json``)."""
+    import numpy as np
+
+    use = simd_in_use()
+    return {**signature(), "cpu": cpu_model(), "machine": platform.machine(),
+            "host_has_level": host_has_level(), "numpy_baseline": use["numpy_baseline"],
+            "numpy": np.__version__,
+            "torch": getattr(sys.modules.get("torch"), "__version__", None),
+            "threads": {k: os.environ[k] for k in THREAD_ENV if k in os.environ}}
+
+
 def _mode_of(rec: Any) -> tuple[Any, ...] | None:
-    """What must agree for two runs to share their numerics (None: nothing recorded)."""
+    """What must agree for two runs to share their numerics."""
     if not isinstance(rec, Mapping):
         return None
-    if rec.get("portable"):
-        return (True,)  # the same pinned level on any host that has it
+    if rec.get("portable"):  # the same pinned level and switches on any host that has it
+        return (True, tuple(sorted((rec.get("settings") or {}).items())))
     return (False, rec.get("cpu"), tuple(rec.get("numpy_dispatch") or ()),
-            rec.get("openblas_core"), rec.get("torch_capability"))
+            rec.get("openblas_core"))
+
+
+def describe(rec: Any) -> str:
+    """One line naming the numerics of a :func:`signature` record."""
+    if not isinstance(rec, Mapping):
+        return "not recorded (made before issue 18)"
+    if rec.get("portable"):  # the switches say it all, whichever libraries were loaded
+        return f"portable, {LEVEL}: " + ", ".join(
+            f"{k}={v}" for k, v in sorted((rec.get("settings") or {}).items()))
+    parts = [f"numpy {'+'.join(rec.get('numpy_dispatch') or []) or 'baseline'}",
+             f"OpenBLAS {rec.get('openblas_core')}"]
+    if rec.get("torch_capability"):
+        parts.append(f"torch {rec['torch_capability']}")
+    return f"native on {rec.get('cpu')} ({', '.join(parts)})"
 
 
 def check_same(recorded: Any, what: str, now: Mapping[str, Any] | None = None) -> str | None:
     """Warn (:class:`PortableNumericsWarning`, never refuse) when ``recorded`` (a
-    :func:`provenance` record loaded from a run or evaluation, or None for one made before
-    the record existed) was made under other numerics than ``now`` (default: this process);
+    :func:`signature` record loaded from a run; None, for one made before the record existed,
+    is not compared) was made under other numerics than ``now`` (default: this process);
     returns the message, or None when they agree."""
-    now = provenance() if now is None else now
-    if recorded is None:
-        msg = (f"{what} records no numerics provenance (made before issue 18): its bits may "
-               "differ from this process's")
-    elif _mode_of(recorded) == _mode_of(now):
-        return None
-    else:
-        def desc(r: Mapping[str, Any]) -> str:
-            mode = "portable" if r.get("portable") else "native"
-            return (f"{mode} numerics on {r.get('cpu')} (numpy {r.get('numpy_dispatch')}, "
-                    f"OpenBLAS {r.get('openblas_core')}, torch {r.get('torch_capability')})")
-
-        msg = (f"{what} was made with {desc(recorded)}, this process runs {desc(now)}: the "
-               "same seed may give other bits")
+    now = signature() if now is None else now
+    if recorded is None or _mode_of(recorded) == _mode_of(now):
+        return None  # nothing recorded (made before issue 18): nothing to compare
+    msg = (f"{what} was made with numerics {describe(recorded)}; this process runs "
+           f"{describe(now)}: the same seed may give other bits")
     warnings.warn(msg, PortableNumericsWarning, stacklevel=2)
     return msg
+
+
+def evaluation_record(policies: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """An evaluation's ``meta.json`` record: :func:`provenance`, after warning
+    (:func:`check_same`) for each policy of ``policies`` (``evaluate.policy_provenance``:
+    slot -> record with ``path`` and the ``numerics`` its file holds) trained under other
+    numerics."""
+    now = signature()
+    for slot, rec in sorted((policies or {}).items()):
+        if isinstance(rec, Mapping):
+            check_same(rec.get("numerics"), f"the {slot} policy {rec.get('path')}", now)
+    return provenance()
+
+
+def _records(studies: Mapping[str, Any]) -> tuple[list[Any], list[Any]]:
+    """The evaluations' and their trained policies' records of report studies (duck-typed
+    ``StudyData``: ``dqn``, ``dqn_ideal``, ``baselines`` map to tables with a ``meta``)."""
+    evals: list[Any] = []
+    trained: list[Any] = []
+    for sd in studies.values():
+        for group in ("dqn", "dqn_ideal", "baselines"):
+            for tables in (getattr(sd, group, None) or {}).values():
+                meta = getattr(tables, "meta", None) or {}
+                evals.append(meta.get("numerics"))
+                for pol in (meta.get("policies") or {}).values():
+                    if isinstance(pol, Mapping):
+                        trained.append(pol.get("numerics"))
+    return evals, trained
+
+
+def report_summary(studies: Mapping[str, Any]) -> dict[str, Any]:
+    """The report's numerics section: each distinct numerics (:func:`describe`) of the
+    evaluations and of the training runs of their policies, with counts. Host-independent in
+    portable mode (the CPU models stay in ``meta.json`` / ``metrics.json``). Warns when the
+    studies mix numerics."""
+    evals, trained = _records(studies)
+    seen: dict[str, dict[str, Any]] = {}
+    for kind, recs in (("evaluations", evals), ("training_runs", trained)):
+        for rec in recs:
+            sig = {k: v for k, v in rec.items() if k in _SIGNATURE_KEYS} \
+                if isinstance(rec, Mapping) else None
+            row = seen.setdefault(describe(sig), {"numerics": describe(sig),
+                                                  "evaluations": 0, "training_runs": 0})
+            row[kind] += 1
+    rows = list(seen.values())
+    if len(rows) > 1:
+        warnings.warn("the report's tables were made under different numerics: "
+                      + "; ".join(r["numerics"] for r in rows), PortableNumericsWarning,
+                      stacklevel=2)
+    return {"portable": bool(rows) and all(r["numerics"].startswith("portable")
+                                           for r in rows),
+            "mixed": len(rows) > 1, "by_numerics": rows}
+
+
+_SIGNATURE_KEYS = ("portable", "level", "numpy_dispatch", "openblas_core", "torch_capability",
+                   "settings", "cpu")
+
+
+def report_markdown(summary: Mapping[str, Any] | None) -> list[str]:
+    """The report's Markdown lines for :func:`report_summary`'s dict (none without one)."""
+    if not summary or not summary.get("by_numerics"):
+        return []
+    lines = ["## Numerics (issue 18)", "",
+             "The SIMD kernels the numbers were computed with (docs/reproducibility.md, "
+             "\"Portable numerics\"): " + ("one setting for everything below." if not
+                                             summary["mixed"] else
+                                             "**the tables mix numerics**; the same seed may "
+                                             "give other bits in each."), ""]
+    lines += [f"- {r['numerics']}: {r['evaluations']} evaluations, {r['training_runs']} "
+              "policy files of training runs" for r in summary["by_numerics"]]
+    return lines + [""]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -11,11 +11,14 @@ tests/data/digests.json.
 * ``eval_dqn``: the evaluation tables (``scenarios``, ``episodes``, ``events``) of the fixed
   untrained DQN policy ``DQNPolicy.random_init(seed=0)`` (numpy forward pass: OpenBLAS's
   sgemm) on the scenarios :data:`EVAL_SCENARIOS` of the same config;
-* ``eval_geometric``: the same for the geometric baseline (numpy only).
+* ``eval_geometric``: the same for the geometric baseline (numpy only);
+* ``policy_q``: the raw Q-values of that fixed DQN policy, both types, on the observations of
+  one reset of 50 x 24 aircraft (the forward pass's bits, which the tables above see only
+  where a rounding difference flips an argmax).
 
-    python benchmarks/portable_digests.py            # print the digests, compare, exit 1 on a mismatch
-    python benchmarks/portable_digests.py --write    # record this host's digests (after a simulator change)
-    AAMREPRO_PORTABLE=0 python benchmarks/portable_digests.py --no-check   # native numerics
+    python benchmarks/portable_digests.py          # print, compare; exit 1 on a mismatch
+    python benchmarks/portable_digests.py --write  # record them (after a simulator change)
+    AAMREPRO_PORTABLE=0 python benchmarks/portable_digests.py --no-check  # native numerics
 
 Portable mode is applied before numpy loads (:func:`aamrepro.numerics.apply`); the digests are
 recorded for portable mode only (``--write`` refuses otherwise), since native digests depend
@@ -49,7 +52,8 @@ TRAIN_EPISODES = 200
 TRAIN_SEED = 42
 #: (n_agents, separation_m) pairs of the fast profile's grid
 EVAL_SCENARIOS: tuple[tuple[int, float], ...] = ((4, 150.0), (12, 250.0), (24, 350.0))
-NAMES = ("sim_literal", "sim_v2", "train_uav", "train_evtol", "eval_dqn", "eval_geometric")
+NAMES = ("sim_literal", "sim_v2", "train_uav", "train_evtol", "eval_dqn", "eval_geometric",
+         "policy_q")
 
 
 def fast_config() -> Any:
@@ -102,16 +106,26 @@ def train_digests(cfg: Any, episodes: int = TRAIN_EPISODES) -> dict[str, str]:
 
 
 def eval_digests(cfg: Any) -> dict[str, str]:
+    from aamrepro.sim.core import Simulator
     from aamrepro.study.baselines import make_policy
     from aamrepro.study.evaluate import evaluate
 
     out = {}
+    policy = make_policy("dqn_random", cfg.env, seed=0)
+    sim = Simulator(cfg.env)
+    rng = np.random.default_rng(0)
+    obs = sim.observe(sim.reset(rng, np.full(50, 12), np.full(50, 12)), rng).obs
+    h = hashlib.sha256()
+    for k in (0, 1):
+        h.update(np.ascontiguousarray(policy.q_values(k, obs.reshape(-1, obs.shape[-1])))
+                 .tobytes())
     for key, name, kw in (("eval_dqn", "dqn_random", {"seed": 0}), ("eval_geometric",
                                                                     "geometric", {})):
         res = evaluate(make_policy(name, cfg.env, **kw), cfg, scenarios=EVAL_SCENARIOS,
                        record_steps=None, workers=1, progress=False)
         out[key] = frames_digest({t: getattr(res, t) for t in ("scenarios", "episodes",
                                                                 "events")})
+    out["policy_q"] = h.hexdigest()
     return out
 
 
@@ -177,7 +191,7 @@ def main(argv: list[str] | None = None) -> int:
             "eval_scenarios": [list(p) for p in EVAL_SCENARIOS],
             "recorded_on": {k: prov[k] for k in ("cpu", "machine", "numpy_dispatch",
                                                  "openblas_core", "torch_capability",
-                                                 "numpy", "torch", "env")},
+                                                 "numpy", "torch", "settings")},
             "digests": now}, indent=1) + "\n")
         print(f"wrote {DIGESTS_FILE.relative_to(ROOT)}")
         return 0

@@ -33,6 +33,10 @@ trap 'rm -f "$tmp"' EXIT
 rm -f "$failed"
 
 export PYTHONPATH="$root${PYTHONPATH:+:$PYTHONPATH}"
+# Portable numerics and one BLAS/OpenMP thread (aamrepro.numerics, issue 18), exported before
+# the kernel starts and loads numpy and torch; AAMREPRO_PORTABLE=0 opts out.
+numerics_env="$("$py" -m aamrepro.numerics)"
+eval "$numerics_env"
 export MPLBACKEND="${MPLBACKEND:-Agg}"
 # Notebooks run headless; keep tqdm bars from flooding the executed notebooks.
 export TQDM_MININTERVAL="${TQDM_MININTERVAL:-10}"

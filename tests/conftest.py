@@ -1,10 +1,16 @@
-"""Shared test fixtures."""
+"""Shared test fixtures. Portable numerics (aamrepro.numerics, issue 18) are applied first,
+before any test module loads numpy or torch, so that the suite computes the same bits on every
+x86-64 CI machine with AVX2 (AAMREPRO_PORTABLE=0 runs it with the host's fastest kernels)."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from aamrepro import numerics
 
-import pytest
+numerics.apply()
+
+from collections.abc import Iterator  # noqa: E402
+
+import pytest  # noqa: E402
 
 
 @pytest.fixture

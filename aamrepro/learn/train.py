@@ -55,6 +55,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from aamrepro import numerics
 from aamrepro.config import Config, ConfigError, apply_surveillance
 from aamrepro.files import (
     CorruptFileError,
@@ -379,6 +380,7 @@ def _train_locked(config: Config, seed: int, out: Path, paths: dict[str, Path], 
             if diff:
                 raise CheckpointMismatch("cannot resume: the config differs from the "
                                          "checkpoint's in " + "; ".join(diff))
+            numerics.check_same(ck.get("numerics"), f"checkpoint {paths['checkpoint']}")
             learner.load_state_dict(ck["learner"])
             for buf, state in zip(buffers, ck["buffers"]):
                 buf.load_state_dict(state)
@@ -427,6 +429,7 @@ def _train_locked(config: Config, seed: int, out: Path, paths: dict[str, Path], 
                         "torch": rngs["torch"].get_state()},
                 "wall_time_s": elapsed(),
                 "max_loss": torch.from_numpy(peak.copy()),
+                "numerics": numerics.signature(),
             }
             atomic_torch_save(state, paths["checkpoint"])
             last_checkpoint[0] = episode
@@ -482,7 +485,8 @@ def _train_locked(config: Config, seed: int, out: Path, paths: dict[str, Path], 
         wall = elapsed()
         metrics = _metrics(rows, config, seed, wall, learner, start_episode)
         metrics.update({"status": "completed", **_loss_facts(peak)})
-        extra = {"config": cfg_dict, "seed": seed, "episodes": tc.episodes}
+        extra = {"config": cfg_dict, "seed": seed, "episodes": tc.episodes,
+                 "numerics": numerics.signature()}
         for k in kinds:
             save_policy(paths[f"policy_{TYPE_NAMES[k]}"], learner.policy(k),
                         kind=TYPE_NAMES[k], **extra)
@@ -663,5 +667,6 @@ def _metrics(rows: list[tuple[float, ...]], config: Config, seed: int, wall: flo
         "parallel_episodes": tc.parallel_episodes,
         "parallel_grad_steps": tc.parallel_grad_steps,
         "torch_threads": tc.torch_threads,
+        "numerics": numerics.provenance(),  # CPU, SIMD levels, portable mode (issue 18)
     })
     return m

@@ -49,6 +49,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from aamrepro import numerics
 from aamrepro.config import Config, EnvConfig, EvalConfig, apply_surveillance
 from aamrepro.study.tables import (  # the tables live in aamrepro.study.tables; re-exported
     _COUNTS,
@@ -401,7 +402,7 @@ def policy_provenance(uav_path: str | Path, evtol_path: str | Path) -> dict[str,
         out[slot] = {"path": str(p), "sha256": file_sha256(p), "kind": rec.get("kind"),
                      "allowed_actions": None if allowed is None else [int(a) for a in allowed],
                      "config": rec.get("config"), "seed": rec.get("seed"),
-                     "episodes": rec.get("episodes")}
+                     "episodes": rec.get("episodes"), "numerics": rec.get("numerics")}
     return out
 
 
@@ -748,6 +749,9 @@ def evaluate(policy: Any, cfg: Config | None = None, *, surveillance: str = "pap
         "dqn": cfg.dqn.to_dict(),
         "policies": provenance,
         "provenance_mismatches": mismatches,
+        # this process's CPU, SIMD levels and portable mode; warns if the policies were
+        # trained under other numerics (issue 18)
+        "numerics": numerics.evaluation_record(provenance),
     }
     result = EvalResult(tables["scenarios"], tables["episodes"], tables["events"], steps, meta)
     if out_dir is not None:

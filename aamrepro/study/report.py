@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from aamrepro import numerics
 from aamrepro.config import Config
 from aamrepro.files import atomic_write_text
 from aamrepro.study import analysis as an
@@ -396,6 +397,7 @@ def build_study_report(studies: Mapping[str, StudyData], *, reference: str | Non
         "rules": dict(RULES),
         "rule_text": [t.format(**RULES) for t in RULE_TEXT],
         "deviations_md": deviations_md,
+        "numerics": numerics.report_summary(studies),  # issue 18
     }
     return _jsonable(report)
 
@@ -649,6 +651,7 @@ def render_markdown(report: Mapping[str, Any]) -> str:
           "- X6: the climb and descent powers add P_hover to a term that already equals the "
           "ideal induced power at zero vertical speed (about twice the hover power at V = 0; "
           "descent costs as much as climb); implemented as written.", ""]
+    L += numerics.report_markdown(report.get("numerics"))
     L += ["## Verdict rules", ""] + [f"- {t}" for t in report["rule_text"]] + [""]
     L += ["## Deviations (docs/deviations.md)", ""]
     dev = report.get("deviations_md")

@@ -39,6 +39,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from aamrepro import numerics
 from aamrepro.config import Config
 from aamrepro.files import atomic_write_text
 from aamrepro.study.studies import RunSpec, run_index, run_key, training_config, unique_runs
@@ -50,9 +51,7 @@ RUN_FILE = "run.json"
 INDEX_FILE = "index.json"
 #: One thread per task for every BLAS/OpenMP pool: a task is one core's worth of work, and a
 #: run's numbers must not depend on the threads (set in the workers' environment at start).
-THREAD_ENV: dict[str, str] = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-                              "OPENBLAS_NUM_THREADS": "1", "NUMEXPR_NUM_THREADS": "1",
-                              "VECLIB_MAXIMUM_THREADS": "1"}
+THREAD_ENV: dict[str, str] = numerics.THREAD_ENV
 
 
 @dataclass(frozen=True)
@@ -66,7 +65,10 @@ class RaySession:
 
 
 def _runtime_env(remote: bool) -> dict[str, Any]:
-    env: dict[str, Any] = {"env_vars": dict(THREAD_ENV)}
+    # the threads and the driver's numerics mode (portable unless AAMREPRO_PORTABLE=0), set
+    # before a worker's Python starts, so before it loads numpy or torch (issue 18)
+    env: dict[str, Any] = {"env_vars": {**numerics.settings(), numerics.MODE_VAR:
+                                        "1" if numerics.portable_requested() else "0"}}
     if remote:  # ship the package; the cluster's Python holds the dependencies
         import aamrepro
 
