@@ -25,10 +25,14 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from aamrepro import numerics  # noqa: E402
+
+numerics.apply()  # portable numerics, before numpy and torch load (issue 18)
+
+import numpy as np  # noqa: E402
 
 CASES: tuple[tuple[int, int, str], ...] = (
     (50, 24, "maintain"), (50, 24, "random"), (1, 36, "maintain"), (1, 36, "random"))

@@ -34,13 +34,17 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from aamrepro.config import IDEAL_SURVEILLANCE, WORLDS, ProcessNoiseConfig, world_config
-from aamrepro.sim.core import Simulator
-from aamrepro.sim.reference import Episode, LoopSim  # the per-agent reference step
+from aamrepro import numerics  # noqa: E402
+
+numerics.apply()  # portable numerics, before numpy and torch load (issue 18)
+
+import numpy as np  # noqa: E402
+
+from aamrepro.config import IDEAL_SURVEILLANCE, WORLDS, ProcessNoiseConfig, world_config  # noqa: E402
+from aamrepro.sim.core import Simulator  # noqa: E402
+from aamrepro.sim.reference import Episode, LoopSim  # the per-agent reference step  # noqa: E402
 
 
 # ----------------------------------------------------------------------------------------------

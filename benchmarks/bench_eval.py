@@ -21,9 +21,14 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from aamrepro.config import Config
-from aamrepro.study.baselines import make_policy
-from aamrepro.study.evaluate import evaluate
+from aamrepro import numerics  # noqa: E402
+
+numerics.apply()  # portable numerics, before numpy and torch load (issue 18)
+
+
+from aamrepro.config import Config  # noqa: E402
+from aamrepro.study.baselines import make_policy  # noqa: E402
+from aamrepro.study.evaluate import evaluate  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> float:

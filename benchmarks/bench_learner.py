@@ -21,17 +21,28 @@ microseconds per update pair (the paper's training does about 1 million of them)
 
 from __future__ import annotations
 
+import sys
 import time
+from pathlib import Path
 
-import numpy as np
-import torch
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from aamrepro.config import DQNConfig
-from aamrepro.learn.dqn import OBS_DIM, DQNLearner, ReplayBuffer, denormals_flushed
-from aamrepro.learn.reference import PlainDQN
+from aamrepro import numerics  # noqa: E402
+
+numerics.apply()  # portable numerics, before numpy and torch load (issue 18)
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from aamrepro.config import DQNConfig  # noqa: E402
+from aamrepro.learn.dqn import OBS_DIM, DQNLearner, ReplayBuffer, denormals_flushed  # noqa: E402
+from aamrepro.learn.reference import PlainDQN  # noqa: E402
 
 
-def main(n: int = 300, repeats: int = 5) -> None:
+def time_variants(n: int = 300, repeats: int = 5,
+                  names: tuple[str, ...] | None = None) -> dict[str, float]:
+    """CPU microseconds per update pair of each variant (``names``: a subset), best of
+    ``repeats`` x ``n``."""
     torch.set_num_threads(1)
     rng = np.random.default_rng(0)
     cap = 50_000  # full buffers; batch 64 (DQNConfig().batch_size)
@@ -59,6 +70,7 @@ def main(n: int = 300, repeats: int = 5) -> None:
         "stacked": (lambda: learner.update(bufs, rng)),
         "stacked-optim": (lambda: learner_optim.update(bufs, rng)),
     }
+    variants = {k: f for k, f in variants.items() if names is None or k in names}
     best = {k: np.inf for k in variants}
     with denormals_flushed():
         for f in variants.values():  # warm up
@@ -70,6 +82,11 @@ def main(n: int = 300, repeats: int = 5) -> None:
                 for _ in range(n):
                     f()
                 best[name] = min(best[name], (time.thread_time() - t) / n * 1e6)
+    return best
+
+
+def main(n: int = 300, repeats: int = 5) -> None:
+    best = time_variants(n, repeats)
     print("bench_learner: one gradient step for both policies (batch 64), CPU us, best of "
           f"{repeats}x{n}, torch {torch.__version__}")
     for name, us in best.items():

@@ -17,14 +17,21 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-import yaml
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from aamrepro.study.runner import ray_session, train_runs
-from aamrepro.study.studies import study_runs
+from aamrepro import numerics  # noqa: E402
+
+numerics.apply()  # portable numerics, before numpy and torch load (issue 18)
+
+import yaml  # noqa: E402
+
+from aamrepro.study.runner import ray_session, train_runs  # noqa: E402
+from aamrepro.study.studies import study_runs  # noqa: E402
 
 
 def digest(run_dir: Path) -> str:

@@ -17,12 +17,19 @@ at a time) with the :class:`aamrepro.learn.train.PhaseTimer` profiler and prints
 from __future__ import annotations
 
 import argparse
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-from aamrepro.config import Config
-from aamrepro.learn.train import PhaseTimer, train
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from aamrepro import numerics  # noqa: E402
+
+numerics.apply()  # portable numerics, before numpy and torch load (issue 18)
+
+from aamrepro.config import Config  # noqa: E402
+from aamrepro.learn.train import PhaseTimer, train  # noqa: E402
 
 GROUPS = {
     "gradient steps": ("learn",),

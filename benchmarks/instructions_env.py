@@ -35,7 +35,13 @@ import subprocess
 import sys
 from pathlib import Path
 
-from ab_env import CASES as ROWS  # the bench_env.py rows
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from aamrepro import numerics  # noqa: E402
+
+numerics.apply()  # portable numerics, before numpy and torch load (issue 18)
+
+from ab_env import CASES as ROWS  # the bench_env.py rows  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 STEPS = 50

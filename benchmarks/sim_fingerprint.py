@@ -25,9 +25,13 @@ import hashlib
 import sys
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from aamrepro import numerics  # noqa: E402
+
+numerics.apply()  # portable numerics, before numpy and torch load (issue 18)
+
+import numpy as np  # noqa: E402
 
 from aamrepro.config import WORLDS, world_config  # noqa: E402
 from aamrepro.sim.core import Simulator  # noqa: E402

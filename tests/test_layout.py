@@ -16,7 +16,7 @@ from aamrepro.study.pipeline import module_imports
 
 ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / "aamrepro"
-TOP_LEVEL = ("config.py", "files.py", "workspace.py")
+TOP_LEVEL = ("config.py", "files.py", "numerics.py", "workspace.py")
 
 
 def test_import_aamrepro_alone_is_light() -> None:
