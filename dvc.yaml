@@ -27,6 +27,7 @@ stages:
       - aamrepro/config.py
       - aamrepro/files.py
       - aamrepro/learn
+      - aamrepro/numerics.py
       - aamrepro/sim
       - aamrepro/study/__init__.py
       - aamrepro/study/analysis.py
@@ -59,6 +60,7 @@ stages:
       - aamrepro/config.py
       - aamrepro/files.py
       - aamrepro/learn
+      - aamrepro/numerics.py
       - aamrepro/sim
       - aamrepro/study/__init__.py
       - aamrepro/study/analysis.py
@@ -94,6 +96,7 @@ stages:
         - aamrepro/config.py
         - aamrepro/files.py
         - aamrepro/learn
+        - aamrepro/numerics.py
         - aamrepro/sim
         - aamrepro/study/__init__.py
         - aamrepro/study/analysis.py
@@ -134,6 +137,7 @@ stages:
         - aamrepro/config.py
         - aamrepro/files.py
         - aamrepro/learn
+        - aamrepro/numerics.py
         - aamrepro/sim
         - aamrepro/study/__init__.py
         - aamrepro/study/analysis.py
@@ -177,6 +181,7 @@ stages:
         - aamrepro/config.py
         - aamrepro/files.py
         - aamrepro/learn
+        - aamrepro/numerics.py
         - aamrepro/sim
         - aamrepro/study/__init__.py
         - aamrepro/study/analysis.py
@@ -222,6 +227,7 @@ stages:
         - aamrepro/config.py
         - aamrepro/files.py
         - aamrepro/learn
+        - aamrepro/numerics.py
         - aamrepro/sim
         - aamrepro/study/__init__.py
         - aamrepro/study/analysis.py
@@ -260,6 +266,7 @@ stages:
         - aamrepro/config.py
         - aamrepro/files.py
         - aamrepro/learn
+        - aamrepro/numerics.py
         - aamrepro/sim
         - aamrepro/study/__init__.py
         - aamrepro/study/analysis.py
@@ -303,6 +310,7 @@ stages:
         - aamrepro/config.py
         - aamrepro/files.py
         - aamrepro/learn
+        - aamrepro/numerics.py
         - aamrepro/sim
         - aamrepro/study/__init__.py
         - aamrepro/study/analysis.py
@@ -348,6 +356,7 @@ stages:
         - aamrepro/config.py
         - aamrepro/files.py
         - aamrepro/learn
+        - aamrepro/numerics.py
         - aamrepro/sim
         - aamrepro/study/__init__.py
         - aamrepro/study/analysis.py
@@ -393,6 +402,7 @@ stages:
         - aamrepro/config.py
         - aamrepro/files.py
         - aamrepro/learn
+        - aamrepro/numerics.py
         - aamrepro/sim
         - aamrepro/study/__init__.py
         - aamrepro/study/analysis.py
@@ -425,10 +435,12 @@ stages:
     deps:
       - notebooks/09_report.py
       - scripts/run_notebook.sh
+      - data
       - aamrepro/__init__.py
       - aamrepro/config.py
       - aamrepro/files.py
       - aamrepro/learn
+      - aamrepro/numerics.py
       - aamrepro/sim
       - aamrepro/study/__init__.py
       - aamrepro/study/analysis.py
@@ -441,7 +453,6 @@ stages:
       - aamrepro/study/tables.py
       - aamrepro/workspace.py
       - docs/deviations.md
-      - data
     params:
       - analysis
       - env

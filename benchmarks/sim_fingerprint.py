@@ -14,8 +14,11 @@ simulator before world v2 existed (so ``literal`` reproduces it bit for bit); th
 digest is in benchmarks/README.md. The fingerprint also hashes the commanded velocity where
 the world has one.
 
-The digest is that of this machine's numpy build (SIMD transcendental functions may round
-differently elsewhere); compare fingerprints made on the same machine.
+The script runs in portable numerics (issue 18): numpy pinned to its x86-64-v3 kernels, so the
+digest is the same on every x86-64 machine with AVX2 + FMA (the 2026-12-15 digests above came
+from an AVX-512 host before that mode existed; in portable mode ``literal`` gives 07ce91ee...
+and ``v2`` 2b4b46bf..., recorded in full in tests/data/digests.json and
+docs/reproducibility.md).
 """
 
 from __future__ import annotations

@@ -71,8 +71,9 @@ def numpy_forward(weights: Sequence[np.ndarray], biases: Sequence[np.ndarray],
     Equals :class:`aamrepro.learn.dqn.QNetwork` to float tolerance (tests compare them). With
     ``allowed_actions`` (e.g. a loaded network's ``allowed_actions``), the Q-values of the
     other actions are set to -inf, so an argmax never picks them; ``None`` (or all actions)
-    returns the plain Q-values. (``import aamrepro`` sets OPENBLAS_NUM_THREADS=1 unless it is
-    set: OpenBLAS would otherwise thread even ~100 x 128 matmuls, much slower on a busy CPU.)
+    returns the plain Q-values. (The entry points set OPENBLAS_NUM_THREADS=1 unless it is set,
+    :mod:`aamrepro.numerics`: OpenBLAS would otherwise thread even ~100 x 128 matmuls, much
+    slower on a busy CPU.)
     """
     h = np.asarray(obs, dtype=np.float32) * obs_scale
     last = len(weights) - 1

@@ -186,8 +186,9 @@ def stage_module_deps(stage: str, notebooks: list[str], root: str | Path) -> lis
     """The aamrepro deps a dvc.yaml stage that runs ``notebooks`` must list: the
     :data:`DIRECTORY_DEPS` it loads any module of (as the directory), then every other module
     it loads (``aamrepro/study/*.py`` and the top level) one by one."""
-    need = module_closure(notebooks, root) - OPTIONAL_MODULES - STAGE_EXCEPTIONS.get(stage,
-                                                                                   frozenset())
+    # every stage runs through scripts/run_notebook.sh, which applies aamrepro.numerics
+    need = ((module_closure(notebooks, root) | {"aamrepro/numerics.py"}) - OPTIONAL_MODULES
+            - STAGE_EXCEPTIONS.get(stage, frozenset()))
     deps = {next((d for d in DIRECTORY_DEPS if dep_covers(d, m)), m) for m in need}
     return sorted(deps)
 
