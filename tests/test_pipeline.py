@@ -394,7 +394,9 @@ def test_stage_module_deps_lists_subpackages_as_directories(tmp_path: Path) -> N
     # a notebook that loads only the top level gets no directory dep
     nb = tmp_path / "nb.py"
     nb.write_text("from aamrepro.config import Config\n")
-    assert stage_module_deps("x", [str(nb)], ROOT) == sorted(module_closure([str(nb)], ROOT))
+    # (and every stage depends on aamrepro.numerics, which scripts/run_notebook.sh applies)
+    assert stage_module_deps("x", [str(nb)], ROOT) == sorted(
+        set(module_closure([str(nb)], ROOT)) | {"aamrepro/numerics.py"})
 
 
 def test_module_closure_follows_imports() -> None:
