@@ -189,3 +189,30 @@ def test_report_summary_is_host_independent_and_flags_a_mix() -> None:
         mixed = numerics.report_summary({"a": study(meta), "b": study(native)})
     assert mixed["mixed"] and not mixed["portable"]
     assert "mix numerics" in "\n".join(numerics.report_markdown(mixed))
+
+
+def test_evaluation_records_numerics_and_warns_on_foreign_policies(tmp_path: Path) -> None:
+    """meta.json holds this process's provenance; DQN policy files trained under other
+    numerics are evaluated with a warning, not refused (issue 18)."""
+    from aamrepro.config import Config
+    from aamrepro.learn import dqn
+    from aamrepro.sim.core import Simulator
+    from aamrepro.study.baselines import make_policy
+    from aamrepro.study.evaluate import evaluate
+
+    cfg = Config()
+    sim = Simulator(cfg.env)
+    foreign = _sig(False, "Some Other CPU", ("X86_V3", "X86_V4"))
+    paths = {}
+    for k, kind in ((0, "uav"), (1, "evtol")):
+        paths[kind] = tmp_path / f"policy_{kind}.pt"
+        dqn.save_policy(paths[kind], dqn.QNetwork(sim.obs_scale(k)), kind=kind,
+                        config=cfg.to_dict(), numerics=foreign)
+    pol = make_policy("dqn", cfg.env, uav_path=paths["uav"], evtol_path=paths["evtol"])
+    with pytest.warns(numerics.PortableNumericsWarning, match="Some Other CPU"):
+        res = evaluate(pol, cfg, scenarios=[(4, 150.0)], record_steps=None, workers=1,
+                       progress=False)
+    rec = res.meta["numerics"]
+    assert rec["cpu"] == numerics.cpu_model()
+    assert rec["portable"] == numerics.signature()["portable"]
+    assert res.meta["policies"]["uav"]["numerics"] == foreign
