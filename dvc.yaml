@@ -27,6 +27,7 @@ stages:
       - aamrepro/config.py
       - aamrepro/convergence.py
       - aamrepro/files.py
+      - aamrepro/numerics.py
       - aamrepro/sim
       - aamrepro/study/__init__.py
       - aamrepro/study/analysis.py
@@ -60,11 +61,13 @@ stages:
       - aamrepro/convergence.py
       - aamrepro/files.py
       - aamrepro/learn
+      - aamrepro/numerics.py
       - aamrepro/sim
       - aamrepro/study/__init__.py
       - aamrepro/study/analysis.py
       - aamrepro/study/paper.py
       - aamrepro/study/pipeline.py
+      - aamrepro/study/reaper.py
       - aamrepro/study/runner.py
       - aamrepro/study/studies.py
       - aamrepro/study/tables.py
@@ -97,6 +100,7 @@ stages:
         - aamrepro/convergence.py
         - aamrepro/files.py
         - aamrepro/learn
+        - aamrepro/numerics.py
         - aamrepro/sim
         - aamrepro/study/__init__.py
         - aamrepro/study/analysis.py
@@ -138,12 +142,14 @@ stages:
         - aamrepro/convergence.py
         - aamrepro/files.py
         - aamrepro/learn
+        - aamrepro/numerics.py
         - aamrepro/sim
         - aamrepro/study/__init__.py
         - aamrepro/study/analysis.py
         - aamrepro/study/paper.py
         - aamrepro/study/pipeline.py
         - aamrepro/study/plots.py
+        - aamrepro/study/reaper.py
         - aamrepro/study/runner.py
         - aamrepro/study/studies.py
         - aamrepro/study/tables.py
@@ -183,6 +189,7 @@ stages:
         - aamrepro/convergence.py
         - aamrepro/files.py
         - aamrepro/learn
+        - aamrepro/numerics.py
         - aamrepro/sim
         - aamrepro/study/__init__.py
         - aamrepro/study/analysis.py
@@ -191,6 +198,7 @@ stages:
         - aamrepro/study/paper.py
         - aamrepro/study/pipeline.py
         - aamrepro/study/plots.py
+        - aamrepro/study/reaper.py
         - aamrepro/study/runner.py
         - aamrepro/study/studies.py
         - aamrepro/study/tables.py
@@ -228,6 +236,7 @@ stages:
         - aamrepro/config.py
         - aamrepro/convergence.py
         - aamrepro/files.py
+        - aamrepro/numerics.py
         - aamrepro/sim
         - aamrepro/study/__init__.py
         - aamrepro/study/analysis.py
@@ -265,6 +274,7 @@ stages:
         - aamrepro/config.py
         - aamrepro/convergence.py
         - aamrepro/files.py
+        - aamrepro/numerics.py
         - aamrepro/sim
         - aamrepro/study/__init__.py
         - aamrepro/study/analysis.py
@@ -307,6 +317,7 @@ stages:
         - aamrepro/config.py
         - aamrepro/convergence.py
         - aamrepro/files.py
+        - aamrepro/numerics.py
         - aamrepro/sim
         - aamrepro/study/__init__.py
         - aamrepro/study/analysis.py
@@ -351,6 +362,7 @@ stages:
         - aamrepro/config.py
         - aamrepro/convergence.py
         - aamrepro/files.py
+        - aamrepro/numerics.py
         - aamrepro/sim
         - aamrepro/study/__init__.py
         - aamrepro/study/analysis.py
@@ -396,6 +408,7 @@ stages:
         - aamrepro/convergence.py
         - aamrepro/files.py
         - aamrepro/learn
+        - aamrepro/numerics.py
         - aamrepro/sim
         - aamrepro/study/__init__.py
         - aamrepro/study/analysis.py
@@ -433,6 +446,7 @@ stages:
       - aamrepro/config.py
       - aamrepro/convergence.py
       - aamrepro/files.py
+      - aamrepro/numerics.py
       - aamrepro/sim
       - aamrepro/study/__init__.py
       - aamrepro/study/analysis.py
