@@ -65,6 +65,7 @@ stages:
       - aamrepro/study/analysis.py
       - aamrepro/study/paper.py
       - aamrepro/study/pipeline.py
+      - aamrepro/study/reaper.py
       - aamrepro/study/runner.py
       - aamrepro/study/studies.py
       - aamrepro/study/tables.py
@@ -106,6 +107,7 @@ stages:
         - aamrepro/study/paper.py
         - aamrepro/study/pipeline.py
         - aamrepro/study/plots.py
+        - aamrepro/study/policies.py
         - aamrepro/study/studies.py
         - aamrepro/study/tables.py
         - aamrepro/workspace.py
@@ -144,6 +146,7 @@ stages:
         - aamrepro/study/paper.py
         - aamrepro/study/pipeline.py
         - aamrepro/study/plots.py
+        - aamrepro/study/reaper.py
         - aamrepro/study/runner.py
         - aamrepro/study/studies.py
         - aamrepro/study/tables.py
@@ -191,6 +194,8 @@ stages:
         - aamrepro/study/paper.py
         - aamrepro/study/pipeline.py
         - aamrepro/study/plots.py
+        - aamrepro/study/policies.py
+        - aamrepro/study/reaper.py
         - aamrepro/study/runner.py
         - aamrepro/study/studies.py
         - aamrepro/study/tables.py
@@ -404,6 +409,7 @@ stages:
         - aamrepro/study/paper.py
         - aamrepro/study/pipeline.py
         - aamrepro/study/plots.py
+        - aamrepro/study/policies.py
         - aamrepro/study/studies.py
         - aamrepro/study/tables.py
         - aamrepro/workspace.py
@@ -438,6 +444,7 @@ stages:
       - aamrepro/study/analysis.py
       - aamrepro/study/claims.py
       - aamrepro/study/paper.py
+      - aamrepro/study/policies.py
       - aamrepro/study/report.py
       - aamrepro/study/stats.py
       - aamrepro/study/studies.py

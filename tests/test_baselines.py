@@ -208,3 +208,38 @@ def test_dqn_policy_respects_the_saved_allowed_actions(tmp_path, sim: Simulator)
         DQNPolicy(full.params, allowed_actions=(0, 0, 3))
     with pytest.raises(ValueError, match="distinct"):
         DQNPolicy(full.params, allowed_actions=(0, 14))
+
+
+def test_policy_registry_feeds_make_policy_cli_and_report() -> None:
+    """One registry (aamrepro.study.policies): every name builds through make_policy, the CLI
+    offers exactly its names, the report's baselines are its ``baseline`` kind (issue 17)."""
+    from aamrepro.study import policies, report
+    from aamrepro.study.cli import build_parser
+
+    assert policies.BASELINES == ("maintain", "random", "geometric")
+    assert report.BASELINES is policies.BASELINES
+    for name, spec in policies.POLICIES.items():
+        assert spec.name == name and callable(spec.load())
+        if spec.kind == "trained":
+            with pytest.raises(ValueError, match="needs uav_path and evtol_path"):
+                make_policy(name)
+        else:
+            assert isinstance(make_policy(name), Policy)
+    ev = build_parser()._subparsers._group_actions[0].choices["evaluate"]  # type: ignore[union-attr]
+    opt = next(a for a in ev._actions if a.dest == "policy")
+    assert tuple(opt.choices) == policies.NAMES
+    with pytest.raises(ValueError, match="allowed: maintain, random, geometric, dqn"):
+        policies.policy_spec("nope")
+
+
+def test_policy_registry_is_torch_free() -> None:
+    """The report and the CLI read the registry without importing torch or the simulator."""
+    import subprocess
+    import sys
+
+    code = ("import sys, aamrepro.study.policies as p; p.BASELINES; "
+            "print([m for m in ('torch', 'aamrepro.learn', 'aamrepro.sim.core', "
+            "'aamrepro.study.baselines') if m in sys.modules])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "[]"

@@ -28,6 +28,7 @@ from aamrepro.sim.actions import MAINTAIN, N_ACTIONS, TURN_LEFT, TURN_RIGHT, VER
 from aamrepro.sim.core import EVTOL, UAV, Simulator
 from aamrepro.sim.corridor import Corridor
 from aamrepro.sim.dynamics import KinematicParams
+from aamrepro.study.policies import policy_spec
 
 __all__ = [
     "Policy",
@@ -36,7 +37,6 @@ __all__ = [
     "GeometricResolver",
     "DQNPolicy",
     "make_policy",
-    "BASELINES",
 ]
 
 
@@ -344,37 +344,29 @@ class DQNPolicy:
         return out
 
 
-BASELINES: tuple[str, ...] = ("maintain", "random", "geometric")
-
-
 def make_policy(name: str, env: EnvConfig | None = None, *, uav_path: str | Path | None = None,
                 evtol_path: str | Path | None = None, **kwargs: Any) -> Policy:
-    """A policy by name: ``maintain``, ``random``, ``geometric`` (kwargs go to the resolver),
-    ``dqn`` (needs ``uav_path`` and ``evtol_path``) or ``dqn_random`` (untrained networks).
+    """A policy of the registry (:data:`aamrepro.study.policies.POLICIES`) by name:
+    ``maintain``, ``random``, ``geometric`` (kwargs go to the resolver), ``dqn`` (needs
+    ``uav_path`` and ``evtol_path``) or ``dqn_random`` (untrained networks).
 
-    ``dqn`` also reads the files' provenance (:func:`aamrepro.study.evaluate.policy_provenance`,
-    kept as the policy's ``provenance`` for ``evaluate`` and ``meta.json``) and refuses swapped
-    UAV/eVTOL files and policies trained under another observation or world config than
-    ``env`` (:class:`~aamrepro.study.tables.ProvenanceError`) unless ``allow_mismatch=True``."""
-    if name == "maintain":
-        return MaintainPolicy()
-    if name == "random":
-        return RandomPolicy(**kwargs)
-    if name == "geometric":
-        return GeometricResolver(env, **kwargs)
-    if name == "dqn":
-        if uav_path is None or evtol_path is None:
-            raise ValueError("policy 'dqn' needs uav_path and evtol_path (policy_uav.pt, "
-                             "policy_evtol.pt)")
-        from aamrepro.study.evaluate import check_provenance, policy_provenance
+    A ``trained`` policy also reads the files' provenance
+    (:func:`aamrepro.study.evaluate.policy_provenance`, kept as the policy's ``provenance`` for
+    ``evaluate`` and ``meta.json``) and refuses swapped UAV/eVTOL files and policies trained
+    under another observation or world config than ``env``
+    (:class:`~aamrepro.study.tables.ProvenanceError`) unless ``allow_mismatch=True``."""
+    spec = policy_spec(name)
+    factory = spec.load()
+    if spec.kind != "trained":
+        return factory(env, **kwargs) if spec.takes_env else factory(**kwargs)
+    if uav_path is None or evtol_path is None:
+        raise ValueError(f"policy {name!r} needs uav_path and evtol_path (policy_uav.pt, "
+                         "policy_evtol.pt)")
+    from aamrepro.study.evaluate import check_provenance, policy_provenance
 
-        allow = kwargs.pop("allow_mismatch", False)
-        pol = DQNPolicy.from_files(uav_path, evtol_path, **kwargs)
-        pol.provenance = policy_provenance(uav_path, evtol_path)
-        check_provenance(pol.provenance, env if env is not None else EnvConfig(),
-                         allow_mismatch=allow)
-        return pol
-    if name == "dqn_random":
-        return DQNPolicy.random_init(env, **kwargs)
-    raise ValueError(f"unknown policy {name!r}; allowed: maintain, random, geometric, dqn, "
-                     "dqn_random")
+    allow = kwargs.pop("allow_mismatch", False)
+    pol = factory(uav_path, evtol_path, **kwargs)
+    pol.provenance = policy_provenance(uav_path, evtol_path)
+    check_provenance(pol.provenance, env if env is not None else EnvConfig(),
+                     allow_mismatch=allow)
+    return pol

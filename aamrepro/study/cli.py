@@ -26,6 +26,7 @@ from typing import Any
 
 from aamrepro import __version__
 from aamrepro.config import Config, ConfigError, load_config
+from aamrepro.study.policies import POLICIES
 
 __all__ = ["main", "build_parser", "load_params", "COMMANDS", "add_train_command",
            "add_evaluate_command", "add_report_command", "add_sweep_command", "InputError"]
@@ -164,12 +165,9 @@ def add_evaluate_command(sub: Any) -> None:
     p.add_argument("--out", metavar="DIR", required=True,
                    help="output directory for the tables; created if missing, its parent must "
                         "exist")
-    p.add_argument("--policy", default="dqn",
-                   choices=["dqn", "maintain", "random", "geometric", "dqn_random"],
-                   help="dqn: the trained policies (--train-dir or --uav/--evtol); maintain: "
-                        "action 0 always; random: uniform over the 14 actions; geometric: CPA "
-                        "detection + MVP resolution on the degraded observation; dqn_random: "
-                        "untrained networks (default: dqn)")
+    p.add_argument("--policy", default="dqn", choices=list(POLICIES),
+                   help="; ".join(f"{s.name}: {s.help}" for s in POLICIES.values())
+                        + " (default: dqn)")
     p.add_argument("--train-dir", metavar="DIR", default=None,
                    help="folder with policy_uav.pt and policy_evtol.pt (output of 'train')")
     p.add_argument("--uav", metavar="FILE", default=None, help="UAV policy file (instead of "
@@ -213,13 +211,15 @@ def run_evaluate(args: argparse.Namespace) -> int:
         raise InputError(f"--seed / evaluate.seed = {cfg.evaluate.seed} equals train.seed; "
                          "allowed: any seed >= 0 other than the training seed")
     uav, evtol = args.uav, args.evtol
-    if args.policy == "dqn":
+    trained = POLICIES[args.policy].kind == "trained"
+    if trained:
         if args.train_dir is not None:
             uav = uav or str(Path(args.train_dir) / "policy_uav.pt")
             evtol = evtol or str(Path(args.train_dir) / "policy_evtol.pt")
         if uav is None or evtol is None:
-            raise InputError("--policy dqn needs --train-dir DIR or both --uav and --evtol")
-    extra = {"allow_mismatch": True} if args.allow_mismatch and args.policy == "dqn" else {}
+            raise InputError(f"--policy {args.policy} needs --train-dir DIR or both --uav and "
+                             "--evtol")
+    extra = {"allow_mismatch": True} if args.allow_mismatch and trained else {}
     policy = make_policy(args.policy, cfg.env, uav_path=uav, evtol_path=evtol, **extra)
     rec: Any = args.record_steps.strip().lower()
     if rec == "none":

@@ -66,6 +66,7 @@ from aamrepro.study.claims import (  # re-exported: report.REPRODUCED, report.RU
     t5_rows,
 )
 from aamrepro.study.paper import PAPER, PAPER_T5  # re-exported: report.PAPER, report.PAPER_T5
+from aamrepro.study.policies import BASELINES
 from aamrepro.study.stats import T_BELOW, ci_summary, ci_text
 from aamrepro.study.tables import (
     ProvenanceError,
@@ -86,7 +87,6 @@ __all__ = [
     "RULES",
     "Claim",
     "StudyData",
-    "BASELINES",
     "COMPARE_METRICS",
     "OBSERVED_LOS_COLUMNS",
     "build_study_report",
@@ -124,8 +124,6 @@ class StudyData:
     audit: Any = None
 
 
-#: The baselines of every study, in report order (folders ``data/<study>/eval/<name>/``).
-BASELINES: tuple[str, ...] = ("maintain", "random", "geometric")
 #: Columns of the ``scenarios`` table that count LOS events on the observers' noisy distance
 #: estimates (SPEC §18): (true column, observed column, label) of the scenarios table
 #: (aamrepro.study.evaluate); the section is left out of tables without them.
