@@ -221,3 +221,24 @@ def test_aggregate_verdict() -> None:
     assert cl.aggregate_verdict([R, P]) == P
     assert cl.aggregate_verdict([X, X, R]) == R  # not comparable counts only if all are
     assert cl.aggregate_verdict([X]) == X and cl.aggregate_verdict([]) == X
+
+
+def test_claim_texts_are_generated_from_the_papers_numbers() -> None:
+    """The paper's numbers live only in aamrepro.study.paper: the claim texts follow them."""
+    import copy
+
+    from aamrepro.study.claims import CLAIM_TEXT, _claim_text
+    from aamrepro.study.paper import PAPER
+
+    assert CLAIM_TEXT["C5"] == ("SAFE action shares: maintain 79 %, vertical 12 %, turn 7 %, "
+                                "speed 2 %")
+    assert CLAIM_TEXT["C9"] == "Test-reward CVs 3.4-6.5 %, all < 10 %"
+    assert CLAIM_TEXT["C11"] == "Mean test rewards 1147-2454 (see X3)"
+    other = copy.deepcopy(PAPER)
+    other["C1"] = {"collisions": 3, "where": [(8, 200.0)]}
+    other["C6"] = {"maintain": 0.5, "turn": 0.5, "vertical": 0.0, "landing": 0.0, "speed": 0.0}
+    other["C10"]["rel_change"] = 0.0123
+    text = _claim_text(other)
+    assert text["C1"] == "3 collisions in the whole grid (8 agents, 200 m)"
+    assert text["C6"] == "LOS action shares: maintain 50 %, turn 50 %"
+    assert "1.23 % < 3 %" in text["C10"]

@@ -490,3 +490,17 @@ def test_action_shares_says_when_a_state_has_no_agent_steps() -> None:
     assert "no LOS agent-steps in these runs" in texts
     full = plots.plot_action_shares(pd.DataFrame(rows).fillna(0.5))
     assert not any(t.get_text().startswith("no ") for t in full.axes[0].texts)
+
+
+def test_t2_t3_paper_columns_come_from_paper_py(monkeypatch: pytest.MonkeyPatch) -> None:
+    """T2/T3's "paper" columns are generated from aamrepro.study.paper, not written twice."""
+    from aamrepro.study import plots
+
+    t3 = plots.table_hyperparameters().set_index("parameter")["paper"]
+    assert t3["Learning rate"] == "1e-4" and t3["Training episodes"] == "20,000"
+    assert t3["Convergence check"] == "100-ep MA, 19,990 vs 20,000, 3%"
+    monkeypatch.setitem(plots.PAPER_TRAINING, "batch_size", 32)
+    monkeypatch.setitem(plots.PAPER_NETWORK, "output", 14)
+    assert plots.table_hyperparameters().set_index("parameter")["paper"]["Batch size"] == "32"
+    t2 = plots.table_dqn_architecture().set_index("layer")["neurons (paper)"]
+    assert t2["Output layer"] == 14

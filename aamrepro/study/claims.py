@@ -31,7 +31,7 @@ from aamrepro.convergence import convergence_check
 from aamrepro.sim.actions import CLASS_NAMES
 from aamrepro.sim.rollout import ACTION_COUNT_COLUMNS
 from aamrepro.study import analysis as an
-from aamrepro.study.paper import PAPER, PAPER_T5
+from aamrepro.study.paper import PAPER, PAPER_STABLE_CV, PAPER_T5
 from aamrepro.study.stats import ci_summary
 
 __all__ = [
@@ -63,21 +63,40 @@ NOT_COMPARABLE = "not comparable"
 # The claims (the paper's values are in aamrepro.study.paper, quoted from shared/paper: §Results,
 # tab:testing_reward_stability, §Conclusion; SPEC §16)
 # --------------------------------------------------------------------------------------------
-CLAIM_TEXT: dict[str, str] = {
-    "C1": "One collision in the whole grid (14 agents, 350 m)",
-    "C2": "No landing action is ever chosen",
-    "C3": "LOS events rise with N and with s",
-    "C4": "The 1 s duration bin is the largest in every Pareto configuration",
-    "C5": "SAFE action shares: maintain 79 %, vertical 12 %, turn 7 %, speed 2 %",
-    "C6": "LOS action shares: turn 33 %, maintain 29 %, speed 25 %, vertical 13 %",
-    "C7": "Turning reduces the LOS risk slightly more than a vertical maneuver",
-    "C8": "Pareto set (4,175), (6,150), (16,150), (18,150), (20,150), (24,150)",
-    "C9": "Test-reward CVs 3.4-6.5 %, all < 10 %",
-    "C10": "Training moving average from about -20,000 to a stable positive range; final "
-           "relative change 2.76 % < 3 %",
-    "C11": "Mean test rewards 1147-2454 (see X3)",
-    "C12": "Out-of-corridor events (boundary violations) grow with N more than with s",
-}
+def _shares_text(shares: Mapping[str, float]) -> str:
+    """"maintain 79 %, vertical 12 %, ..." of a class -> share dict, largest first, no zeros."""
+    return ", ".join(f"{c} {100 * v:.0f} %"
+                     for c, v in sorted(shares.items(), key=lambda kv: -kv[1]) if v > 0)
+
+
+def _claim_text(p: Mapping[str, Any]) -> dict[str, str]:
+    """The claims C1-C12 as one line each, with the paper's numbers of ``p`` (PAPER)."""
+    (n1, s1), = p["C1"]["where"]
+    ones = "One collision" if p["C1"]["collisions"] == 1 else f"{p['C1']['collisions']} collisions"
+    c9, c10, c11 = p["C9"], p["C10"], p["C11"].values()
+    return {
+        "C1": f"{ones} in the whole grid ({n1} agents, {s1:g} m)",
+        "C2": "No landing action is ever chosen",
+        "C3": "LOS events rise with N and with s",
+        "C4": "The 1 s duration bin is the largest in every Pareto configuration",
+        "C5": f"SAFE action shares: {_shares_text(p['C5'])}",
+        "C6": f"LOS action shares: {_shares_text(p['C6'])}",
+        "C7": "Turning reduces the LOS risk slightly more than a vertical maneuver",
+        "C8": "Pareto set " + ", ".join(f"({n},{s:g})" for n, s in p["C8"]),
+        "C9": f"Test-reward CVs {100 * c9['cv_min']:.1f}-{100 * c9['cv_max']:.1f} %, all < "
+              f"{100 * PAPER_STABLE_CV:.0f} %",
+        "C10": f"Training moving average from about {c10['ma_start']:,.0f} to a stable positive "
+               f"range; final relative change {100 * c10['rel_change']:.2f} % < "
+               f"{100 * c10['tol']:.0f} %",
+        "C11": f"Mean test rewards {min(c11):.0f}-{max(c11):.0f} (see X3)",
+        "C12": "Out-of-corridor events (boundary violations) grow with N more than with s",
+    }
+
+
+CLAIM_TEXT: dict[str, str] = _claim_text(PAPER)
+#: C9's paper value as the claims table shows it
+_C9_PAPER = (f"{100 * PAPER['C9']['cv_min']:.3f}-{100 * PAPER['C9']['cv_max']:.3f} %, "
+             "all stable")
 
 #: Verdict rules (thresholds of the computed verdicts); rendered into the report.
 RULES: dict[str, Any] = {
@@ -196,7 +215,8 @@ def _c1(sc_all: pd.DataFrame) -> Claim:
     return Claim("C1", CLAIM_TEXT["C1"], PAPER["C1"],
                  {"collisions": total, "episodes": episodes, "per_episode": rate,
                   "scenarios_with_collisions": where},
-                 "1 collision, at (14, 350)",
+                 f"{PAPER['C1']['collisions']} collision, at "
+                 + ", ".join(f"({n}, {s:g})" for n, s in PAPER["C1"]["where"]),
                  f"{total} collision event(s)" + (f" in {len(where)} scenario(s): "
                                                   f"{_pairs_text(where[:8])}"
                                                   + (" ..." if len(where) > 8 else "")
@@ -341,7 +361,7 @@ def _c8(ours_set: Sequence[tuple[int, float]]) -> Claim:
 
 def _c9(stab_pareto: pd.DataFrame, cv_threshold: float) -> Claim:
     if len(stab_pareto) == 0:
-        return Claim("C9", CLAIM_TEXT["C9"], PAPER["C9"], {}, "3.436-6.512 %, all stable",
+        return Claim("C9", CLAIM_TEXT["C9"], PAPER["C9"], {}, _C9_PAPER,
                      "no Pareto configuration", NOT_COMPARABLE, "empty Pareto set")
     cv = stab_pareto["cv_abs"].to_numpy(float)
     stable = stab_pareto["stable"].to_numpy(bool)
@@ -354,14 +374,15 @@ def _c9(stab_pareto: pd.DataFrame, cv_threshold: float) -> Claim:
     why = (f"{int(stable.sum())} of {len(stab_pareto)} Pareto configurations have |CV| < "
            f"{cv_threshold:.0%}" + (f"; {neg} have a negative mean reward (|CV| = std/|mean|)"
                                     if neg else ""))
-    return Claim("C9", CLAIM_TEXT["C9"], PAPER["C9"], ours, "3.436-6.512 %, all stable",
+    return Claim("C9", CLAIM_TEXT["C9"], PAPER["C9"], ours, _C9_PAPER,
                  f"|CV| {_pct(ours['cv_min'])} - {_pct(ours['cv_max'])}", verdict, why)
 
 
 def _c10(rewards: np.ndarray | None, cfg: Config) -> Claim:
     tc = cfg.train
     paper = PAPER["C10"]
-    ptext = "MA -20,000 -> positive; 2.76 % < 3 %"
+    ptext = (f"MA {paper['ma_start']:,.0f} -> positive; {100 * paper['rel_change']:.2f} % < "
+             f"{100 * paper['tol']:.0f} %")
     if rewards is None:
         return Claim("C10", CLAIM_TEXT["C10"], paper, {}, ptext, "no training log",
                      NOT_COMPARABLE, "no training log was given to the report")

@@ -1,15 +1,19 @@
 """The paper's reported numbers that the package compares against (SPEC §16), in one place.
 
-Quoted from the paper's §Results and §Conclusion (tab:testing_reward_stability for T5). No
-dependency beyond the standard library, so the report, the plots and the notebooks can all
-import it without depending on one another.
+Quoted from the paper's §Results and §Conclusion (tab:testing_reward_stability for T5), its
+action table (tab:action_space, T1), its network (T2) and its training hyper-parameters
+(tab:training_hyperparameters, T3). The claim texts (:mod:`aamrepro.study.claims`) and the
+tables' "paper" columns (:mod:`aamrepro.study.plots`) are generated from these values, so a
+number of the paper is written here only. No dependency beyond the standard library, so the
+report, the plots and the notebooks can all import it without depending on one another.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["PAPER_T5", "PAPER"]
+__all__ = ["PAPER_T5", "PAPER", "PAPER_STABLE_CV", "PAPER_ACTIONS", "PAPER_NETWORK",
+           "PAPER_TRAINING"]
 
 #: T5 = tab:testing_reward_stability: (N, s) -> (mean reward, std, CV %, stable).
 PAPER_T5: dict[tuple[int, float], tuple[float, float, float, bool]] = {
@@ -49,4 +53,38 @@ PAPER: dict[str, Any] = {
     # C12: "Corridor-boundary violations were more closely related to aircraft density than to
     # the minimum-separation threshold."
     "C12": {"n_more_than_s": True},
+}
+
+#: The paper's stability threshold on the test-reward CV (§Results: "all < 10 %"; SPEC §14).
+PAPER_STABLE_CV: float = 0.10
+
+#: The paper's Table (tab:action_space) descriptions, in code order 0-13 (SPEC §8, X2).
+PAPER_ACTIONS: tuple[str, ...] = (
+    "Maintain current heading and speed",
+    "Turn left",
+    "Turn right",
+    "Vertical maneuver",
+    "Emergency landing",
+    "Controlled landing",
+    "Decrease current speed by 5%",
+    "Decrease current speed by 10%",
+    "Decrease current speed by 15%",
+    "Decrease current speed by 20%",
+    "Increase current speed by 5%",
+    "Increase current speed by 10%",
+    "Increase current speed by 15%",
+    "Increase current speed by 20%",
+)
+
+#: T2: the paper's network, layer sizes (eq:state_dimension gives 28 inputs; the DQN section's
+#: output layer says 6, SPEC X1/X5).
+PAPER_NETWORK: dict[str, Any] = {"input": 28, "hidden": (128, 128), "output": 6}
+
+#: T3 = tab:training_hyperparameters (and §Training for the convergence check: a 100-episode
+#: moving average at episode 19,990 against 20,000, relative change below 3 %).
+PAPER_TRAINING: dict[str, Any] = {
+    "episodes": 20_000, "horizon": 50, "batch_size": 64, "lr": 1e-4, "gamma": 0.99,
+    "buffer_capacity": 50_000, "target_sync_episodes": 50, "hidden": (128, 128),
+    "optimiser": "Adam", "seed": 42, "parallel_episodes": 1,
+    "convergence_window": 100, "convergence_lag": 10, "convergence_tol": 0.03,
 }

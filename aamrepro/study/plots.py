@@ -34,13 +34,12 @@ from aamrepro.convergence import moving_average
 from aamrepro.files import atomic_write
 from aamrepro.sim.actions import ACTION_CLASS, ACTION_NAMES, CLASS_NAMES, N_ACTIONS, PAPER_NUMBER
 from aamrepro.study import analysis
-from aamrepro.study.paper import PAPER_T5
+from aamrepro.study.paper import PAPER_ACTIONS, PAPER_NETWORK, PAPER_T5, PAPER_TRAINING
 
 __all__ = [
     "CLASS_NAMES",
     "CLASS_MARKERS",
     "PARETO_COLORS",
-    "PAPER_ACTIONS",
     "new_figure",
     "save_figure",
     "write_table",
@@ -814,23 +813,6 @@ def plot_policy_comparison(scenarios: pd.DataFrame, *, value: str = "los_events"
 # --------------------------------------------------------------------------------------------
 # Tables T1-T5
 # --------------------------------------------------------------------------------------------
-#: The paper's Table (tab:action_space) descriptions, in code order 0-13 (SPEC §8, X2).
-PAPER_ACTIONS: tuple[str, ...] = (
-    "Maintain current heading and speed",
-    "Turn left",
-    "Turn right",
-    "Vertical maneuver",
-    "Emergency landing",
-    "Controlled landing",
-    "Decrease current speed by 5%",
-    "Decrease current speed by 10%",
-    "Decrease current speed by 15%",
-    "Decrease current speed by 20%",
-    "Increase current speed by 5%",
-    "Increase current speed by 10%",
-    "Increase current speed by 15%",
-    "Increase current speed by 20%",
-)
 def table_action_space(cfg: Any = None) -> pd.DataFrame:
     """T1: the 14 actions with the code index (0-13), the paper's number (1-14, SPEC X2),
     the paper's description, the action class and its effect under ``cfg`` (a Config)."""
@@ -869,12 +851,13 @@ def table_dqn_architecture(cfg: Any = None) -> pd.DataFrame:
     cfg = cfg if cfg is not None else Config()
     d_in = obs_dim(cfg.env.sensing)  # eq:state_dimension
     hidden = list(cfg.dqn.hidden)
-    paper_hidden = [128, 128]
-    rows = [("Input layer", d_in, 28, "state vector (SPEC §7), fixed input scaling")]
+    paper_hidden = list(PAPER_NETWORK["hidden"])
+    rows = [("Input layer", d_in, PAPER_NETWORK["input"],
+             "state vector (SPEC §7), fixed input scaling")]
     for i, h in enumerate(hidden):
         rows.append((f"Hidden layer {i + 1}", h, paper_hidden[i] if i < 2 else None,
                      "fully connected, ReLU"))
-    rows.append(("Output layer", cfg.dqn.n_actions, 6,
+    rows.append(("Output layer", cfg.dqn.n_actions, PAPER_NETWORK["output"],
                  "linear, one Q-value per action (paper text says 6: SPEC X1/X5)"))
     df = pd.DataFrame(rows, columns=["layer", "neurons", "neurons (paper)", "notes"])
     df["neurons (paper)"] = df["neurons (paper)"].astype("Int64")
@@ -905,31 +888,35 @@ def table_hyperparameters(cfg: Any = None) -> pd.DataFrame:
     from aamrepro.config import Config
 
     cfg = cfg if cfg is not None else Config()
-    d, t = cfg.dqn, cfg.train
+    d, t, p = cfg.dqn, cfg.train, PAPER_TRAINING
+    mant, exp = f"{p['lr']:.0e}".split("e")
     rows: list[tuple[str, Any, str, str]] = [
-        ("Training episodes", f"{t.episodes:,}", "20,000", "P"),
-        ("Time steps per episode", str(cfg.env.horizon), "50", "P"),
-        ("Batch size", str(d.batch_size), "64", "P"),
-        ("Learning rate", f"{d.lr:g}", "1e-4", "P"),
-        ("Discount factor", f"{d.gamma:g}", "0.99", "P"),
-        ("Replay buffer capacity", f"{d.buffer_capacity:,}", "50,000", "P"),
+        ("Training episodes", f"{t.episodes:,}", f"{p['episodes']:,}", "P"),
+        ("Time steps per episode", str(cfg.env.horizon), str(p["horizon"]), "P"),
+        ("Batch size", str(d.batch_size), str(p["batch_size"]), "P"),
+        ("Learning rate", f"{d.lr:g}", f"{mant}e{int(exp)}", "P"),
+        ("Discount factor", f"{d.gamma:g}", f"{p['gamma']:g}", "P"),
+        ("Replay buffer capacity", f"{d.buffer_capacity:,}", f"{p['buffer_capacity']:,}", "P"),
         ("Target-network update interval", f"every {d.target_sync_episodes} episodes",
-         "every 50 episodes", "P"),
-        ("Hidden layers", " x ".join(str(h) for h in d.hidden), "128 x 128", "P"),
-        ("Optimiser", "Adam", "Adam", "P"),
+         f"every {p['target_sync_episodes']} episodes", "P"),
+        ("Hidden layers", " x ".join(str(h) for h in d.hidden),
+         " x ".join(str(h) for h in p["hidden"]), "P"),
+        ("Optimiser", "Adam", p["optimiser"], "P"),
         ("epsilon_0 / epsilon_min / beta", f"{d.eps_start:g} / {d.eps_min:g} / {d.eps_decay:g}",
          "not given", "A"),
         ("Learning starts (transitions)", f"{d.learning_starts:,}", "not given", "A"),
         ("Gradient steps per env step", f"1 per {d.train_every}", "not given", "A"),
         ("Gradient clipping", "none" if d.grad_clip == 0 else f"{d.grad_clip:g}", "not given",
          "A"),
-        ("Seed", str(t.seed), "42", "P"),
-        ("Parallel episodes", str(t.parallel_episodes), "1", "A" if t.parallel_episodes > 1
-         else "P"),
+        ("Seed", str(t.seed), str(p["seed"]), "P"),
+        ("Parallel episodes", str(t.parallel_episodes), str(p["parallel_episodes"]),
+         "A" if t.parallel_episodes > p["parallel_episodes"] else "P"),
         ("Allowed actions", _allowed_text(d), "all 14 (test: \"among the allowed actions\")",
          "P" if tuple(d.allowed_actions) == tuple(range(d.n_actions)) else "A"),
         ("Convergence check", f"{t.convergence_window}-ep MA, lag {t.convergence_lag}, "
-         f"tol {t.convergence_tol:.0%}", "100-ep MA, 19,990 vs 20,000, 3%", "P"),
+         f"tol {t.convergence_tol:.0%}",
+         f"{p['convergence_window']}-ep MA, {p['episodes'] - p['convergence_lag']:,} vs "
+         f"{p['episodes']:,}, {p['convergence_tol']:.0%}", "P"),
     ]
     return pd.DataFrame(rows, columns=["parameter", "value", "paper", "source"])
 
