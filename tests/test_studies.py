@@ -103,6 +103,29 @@ def test_study_config_layers_base_world_study_seed(tmp_path: Path) -> None:
         study_config(p, "nope")
 
 
+def test_study_config_is_the_one_builder(tmp_path: Path) -> None:
+    """study_config builds every run's config: no study (the params file, or the defaults),
+    and ``overrides`` laid over a study's config after the seed (what notebooks pass)."""
+    from aamrepro.config import Config
+    from aamrepro.study.pipeline import notebook_config
+
+    p = write(tmp_path, good())
+    assert study_config(None) == Config()
+    assert study_config(p) == load_config(p)
+    assert study_config(p, overrides={"dqn": {"lr": 1e-3}}).dqn.lr == 1e-3
+    cfg = study_config(p, "literal", seed=1, overrides={"train": {"seed": 9, "episodes": 4}})
+    assert cfg.train.seed == 9 and cfg.train.episodes == 4  # overrides come last
+    assert cfg.env.dynamics.gamma_model == "hold"
+    with pytest.raises(ConfigError, match="needs a params_file"):
+        study_config(None, "primary")
+    with pytest.raises(ConfigError, match="lr"):
+        study_config(p, "primary", overrides={"dqn": {"lr": -1.0}})
+    nb, pipe = notebook_config(p, {"pipeline": {"x": 1}, "train": {"episodes": 4}},
+                               study="primary", seed=2)
+    assert nb == study_config(p, "primary", 2, overrides={"train": {"episodes": 4}})
+    assert pipe == {"surveillance": "paper", "x": 1}
+
+
 def test_same_config_and_seed_share_one_run(tmp_path: Path) -> None:
     studies = good()
     # same world and seed; overrides that do not change the numbers, or restate the world

@@ -349,13 +349,10 @@ def _report_one_run(args: argparse.Namespace, dev: str | None) -> dict[str, Any]
 
 def _study_cfg(args: argparse.Namespace, name: str, default: Config) -> Config:
     """The config of study ``name`` of the params file, or ``default`` if it has none."""
-    if not args.params:
-        return default
     from aamrepro.config import read_params
     from aamrepro.study.studies import study_config
 
-    raw = read_params(args.params, args.section)
-    if name in (raw.get("studies") or {}):
+    if args.params and name in (read_params(args.params, args.section).get("studies") or {}):
         return study_config(args.params, name, section=args.section)
     return default
 

@@ -14,7 +14,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from aamrepro.config import Config, ConfigError, load_config, read_params
+from aamrepro.config import Config, ConfigError, read_params
 
 __all__ = ["notebook_config", "check_params", "study_run_dir", "study_seeds",
            "CONFIG_SECTIONS", "module_imports",
@@ -59,29 +59,24 @@ def notebook_config(params_file: str | Path | None = None,
     """
     import yaml
 
+    from aamrepro.study.studies import study_config
+
     _run_from_repository_root()
     if isinstance(overrides, str):
         overrides = yaml.safe_load(overrides) or {}
     path = params_file or None
-    if study:
-        if path is None:
-            raise ConfigError(f"study = {study!r} needs a params_file with a studies: block")
-        from aamrepro.study.studies import study_config
-
-        raw = read_params(path, section)
-        pipeline = dict(raw.get("pipeline") or {})
-        cfg = study_config(path, study, seed, section=section)
-        if overrides and isinstance(overrides, Mapping):
-            pipeline.update(overrides.get("pipeline") or {})
-            extra = {k: v for k, v in overrides.items() if k != "pipeline"}
-            if extra:
-                cfg = Config.from_dict(extra, base=cfg, path="overrides")
-        return cfg, pipeline
+    if study and path is None:
+        raise ConfigError(f"study = {study!r} needs a params_file with a studies: block")
     raw = read_params(path, section) if path is not None else {}
     pipeline = dict(raw.get("pipeline") or {})
+    extra: Mapping[str, Any] | None = overrides
     if overrides and isinstance(overrides, Mapping):
         pipeline.update(overrides.get("pipeline") or {})
-    return load_config(path, section, overrides=overrides), pipeline
+        if study:  # the pipeline values are not config sections
+            extra = {k: v for k, v in overrides.items() if k != "pipeline"}
+    cfg = study_config(path, study or None, seed if study else None, section=section,
+                       overrides=extra)
+    return cfg, pipeline
 
 
 def _run_from_repository_root() -> None:

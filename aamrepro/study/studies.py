@@ -174,25 +174,37 @@ def _layer(base: Config, study: Study) -> Config:
     return Config.from_dict(overrides, base=base, path=f"study {study.name!r}")
 
 
-def study_config(params_file: str | Path, study: Study | str, seed: int | None = None, *,
-                 section: str | None = None, block: str = "studies") -> Config:
-    """The config of ``study`` (SPEC §18): the params file's config sections (as
-    :func:`aamrepro.config.load_config` reads them, top-level ``pipeline``/``studies``/``atlas``
-    skipped; from the top-level key ``section`` if given), then the world's overrides, then the
-    study's overrides, then ``train.seed = seed`` if ``seed`` is given.
+def study_config(params_file: str | Path | None, study: Study | str | None = None,
+                 seed: int | None = None, *, section: str | None = None,
+                 block: str = "studies", overrides: Mapping[str, Any] | None = None) -> Config:
+    """The one builder of a run's config (SPEC §18), used by the notebooks
+    (:func:`aamrepro.study.pipeline.notebook_config`), the command line, the runner and the
+    report: the params file's config sections (as :func:`aamrepro.config.load_config` reads
+    them, top-level ``pipeline``/``studies``/``atlas`` skipped; from the top-level key
+    ``section`` if given; ``None``: the package defaults), then the world's overrides and the
+    study's overrides (if ``study`` is given), then ``train.seed = seed`` if ``seed`` is given,
+    then ``overrides`` (a nested mapping of config sections, e.g. a notebook's parameters).
 
     ``study`` is a :class:`Study` or the name of one in ``block`` of ``params_file``.
     """
-    if isinstance(study, str):
-        studies = load_studies(params_file, block)
-        if study not in studies:
-            raise ConfigError(f"unknown study {study!r}; allowed: {sorted(studies)}")
-        study = studies[study]
-    cfg = _layer(load_config(params_file, section), study)
+    if study is None:
+        cfg = load_config(params_file, section, overrides=overrides)
+        overrides = None
+    else:
+        if params_file is None:
+            raise ConfigError(f"study = {study!r} needs a params_file with a {block}: block")
+        if isinstance(study, str):
+            studies = load_studies(params_file, block)
+            if study not in studies:
+                raise ConfigError(f"unknown study {study!r}; allowed: {sorted(studies)}")
+            study = studies[study]
+        cfg = _layer(load_config(params_file, section), study)
     if seed is not None:
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise ConfigError(f"seed = {seed!r} must be a non-negative integer")
         cfg = cfg.replace(train=cfg.train.replace(seed=int(seed)))
+    if overrides:
+        cfg = Config.from_dict(dict(overrides), base=cfg, path="overrides")
     return cfg
 
 
