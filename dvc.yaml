@@ -191,6 +191,7 @@ stages:
         - aamrepro/study/analysis.py
         - aamrepro/study/baselines.py
         - aamrepro/study/evaluate.py
+        - aamrepro/study/layout.py
         - aamrepro/study/paper.py
         - aamrepro/study/pipeline.py
         - aamrepro/study/plots.py
@@ -406,6 +407,7 @@ stages:
         - aamrepro/study/analysis.py
         - aamrepro/study/baselines.py
         - aamrepro/study/evaluate.py
+        - aamrepro/study/layout.py
         - aamrepro/study/paper.py
         - aamrepro/study/pipeline.py
         - aamrepro/study/plots.py
@@ -443,6 +445,7 @@ stages:
       - aamrepro/study/__init__.py
       - aamrepro/study/analysis.py
       - aamrepro/study/claims.py
+      - aamrepro/study/layout.py
       - aamrepro/study/paper.py
       - aamrepro/study/policies.py
       - aamrepro/study/report.py

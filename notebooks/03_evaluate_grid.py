@@ -48,7 +48,7 @@ from pathlib import Path
 
 from IPython.display import Image, display
 
-from aamrepro.study import analysis, plots
+from aamrepro.study import analysis, layout, plots
 from aamrepro.study.baselines import make_policy
 from aamrepro.study.evaluate import evaluate
 from aamrepro.study.pipeline import check_params, notebook_config, study_run_dir, study_seeds
@@ -68,8 +68,8 @@ print(f"grid: {len(ev.densities)} densities x {len(ev.separations_m)} thresholds
 
 # %%
 def dqn_policy(train: Path):
-    pol = make_policy("dqn", cfg.env, uav_path=train / "policy_uav.pt",
-                      evtol_path=train / "policy_evtol.pt")
+    uav_path, evtol_path = layout.policy_files(train)
+    pol = make_policy("dqn", cfg.env, uav_path=uav_path, evtol_path=evtol_path)
     # the saved policies carry the actions they may choose; they must be this run's
     saved, want = tuple(pol.allowed_actions), tuple(cfg.dqn.allowed_actions)
     if saved != want:
@@ -82,9 +82,8 @@ if study:
     jobs = []  # (table name, policy, surveillance)
     for sd in seeds:
         pol = dqn_policy(study_run_dir(runs_dir, params_file, study, sd))
-        jobs.append((f"dqn_s{sd}", pol, "paper"))
-        if dqn_ideal:
-            jobs.append((f"dqn_s{sd}_ideal", pol, "ideal"))
+        for surv in ("paper", "ideal") if dqn_ideal else ("paper",):
+            jobs.append((layout.dqn_eval_name(sd, surv), pol, surv))
     for name in [b for b in baselines.split(",") if b]:
         jobs.append((name, make_policy(name, cfg.env), "paper"))
     # every grid is one task on Ray (SPEC §18), one process each; a grid's numbers do not
@@ -104,7 +103,7 @@ if study:
         print(f"{name:>18}: LOS events/episode {rows['los_events'].sum() / rows['episodes'].sum():.3f}, "
               f"collisions {int(rows['collisions'].sum())}, "
               f"landings {int(rows['n_emergency_landing'].sum() + rows['n_controlled_landing'].sum())}")
-    result = results[f"dqn_s{seeds[0]}"]
+    result = results[layout.dqn_eval_name(seeds[0])]
 elif policy == "dqn":
     pol = dqn_policy(train)
     print("allowed actions:", list(pol.allowed_actions))

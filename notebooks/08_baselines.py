@@ -42,7 +42,7 @@ from pathlib import Path
 import pandas as pd
 from IPython.display import Image, display
 
-from aamrepro.study import analysis, plots
+from aamrepro.study import analysis, layout, plots
 from aamrepro.study.baselines import make_policy
 from aamrepro.study.evaluate import evaluate
 from aamrepro.study.pipeline import check_params, notebook_config
@@ -63,8 +63,8 @@ for name in [b.strip() for b in baselines.split(",") if b.strip()]:
     runs[name] = evaluate(make_policy(name, cfg.env), cfg, record_steps=None, progress=progress,
                           policy_name=name, out_dir=root / name)
 if dqn_ideal:
-    dqn = make_policy("dqn", cfg.env, uav_path=train / "policy_uav.pt",
-                      evtol_path=train / "policy_evtol.pt")
+    uav_path, evtol_path = layout.policy_files(train)
+    dqn = make_policy("dqn", cfg.env, uav_path=uav_path, evtol_path=evtol_path)
     runs["dqn_ideal"] = evaluate(dqn, cfg, surveillance="ideal", record_steps=None,
                                  progress=progress, policy_name="dqn", out_dir=root / "dqn_ideal")
 list(runs)

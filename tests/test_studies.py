@@ -163,3 +163,25 @@ def test_run_key_covers_what_changes_the_numbers(tmp_path: Path) -> None:
               cfg.replace(dqn=cfg.dqn.replace(lr=1e-3)),
               cfg.replace(env=cfg.env.replace(horizon=9))]
     assert len({run_key(c) for c in differ} | {key}) == len(differ) + 1
+
+
+def test_data_layout_names_the_folders_and_files(tmp_path: Path) -> None:
+    """aamrepro.study.layout is the one home of the folder names (issue 17)."""
+    import ast
+
+    from aamrepro.study import layout
+
+    assert layout.dqn_eval_name(42) == "dqn_s42"
+    assert layout.dqn_eval_name(7, "ideal") == "dqn_s7_ideal"
+    with pytest.raises(ValueError, match="allowed: paper, ideal"):
+        layout.dqn_eval_name(1, "noisy")
+    assert layout.eval_dir(tmp_path, "primary", "maintain") == tmp_path / "primary/eval/maintain"
+    assert layout.world_dir("data", "literal") == Path("data/literal/world")
+    uav, evtol = layout.policy_files(tmp_path)
+    assert (uav.parent, uav.name, evtol.name) == (tmp_path, "policy_uav.pt", "policy_evtol.pt")
+    # the files training writes (read from the source: aamrepro.learn.train imports torch)
+    src = (Path(__file__).parents[1] / "aamrepro/learn/train.py").read_text()
+    node = next(n for n in ast.walk(ast.parse(src)) if isinstance(n, ast.AnnAssign)
+                and getattr(n.target, "id", "") == "OUTPUT_FILES")
+    written = ast.literal_eval(node.value)
+    assert layout.POLICY_FILES == (written["policy_uav"], written["policy_evtol"])

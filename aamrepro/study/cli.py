@@ -214,8 +214,10 @@ def run_evaluate(args: argparse.Namespace) -> int:
     trained = POLICIES[args.policy].kind == "trained"
     if trained:
         if args.train_dir is not None:
-            uav = uav or str(Path(args.train_dir) / "policy_uav.pt")
-            evtol = evtol or str(Path(args.train_dir) / "policy_evtol.pt")
+            from aamrepro.study.layout import policy_files
+
+            files = policy_files(args.train_dir)
+            uav, evtol = uav or str(files[0]), evtol or str(files[1])
         if uav is None or evtol is None:
             raise InputError(f"--policy {args.policy} needs --train-dir DIR or both --uav and "
                              "--evtol")

@@ -47,6 +47,7 @@ from aamrepro.config import Config
 from aamrepro.files import atomic_write_text
 from aamrepro.sim.actions import CLASS_NAMES
 from aamrepro.study import analysis as an
+from aamrepro.study import layout
 from aamrepro.study.claims import (  # re-exported: report.REPRODUCED, report.RULES, ...
     CLAIM_IDS,
     CLAIM_TEXT,
@@ -762,13 +763,14 @@ def load_study_data(params_file: str | Path, data_dir: str | Path = "data",
         for name, study in _studies_of(params_file, block, block == "studies").items():
             if name in out:
                 continue
-            ev = data / name / "eval"
+            ev = layout.eval_dir(data, name)
             seeds = [int(s) for s in study.seeds]
-            if block != "studies" and not all((ev / f"dqn_s{s}").is_dir() for s in seeds):
+            paper = {s: ev / layout.dqn_eval_name(s) for s in seeds}
+            ideal_dirs = {s: ev / layout.dqn_eval_name(s, "ideal") for s in seeds}
+            if block != "studies" and not all(d.is_dir() for d in paper.values()):
                 continue
-            dqn = {s: load_tables(ev / f"dqn_s{s}") for s in seeds}
-            ideal = {s: load_tables(ev / f"dqn_s{s}_ideal") for s in seeds
-                     if (ev / f"dqn_s{s}_ideal").is_dir()}
+            dqn = {s: load_tables(paper[s]) for s in seeds}
+            ideal = {s: load_tables(d) for s, d in ideal_dirs.items() if d.is_dir()}
             base = {b: load_tables(ev / b) for b in BASELINES if (ev / b).is_dir()}
             keys = {str(k): v for k, v in (index.get(name) or {}).items()}
             training = {s: load_training_rewards(runs / keys[str(s)]) if str(s) in keys
@@ -776,12 +778,12 @@ def load_study_data(params_file: str | Path, data_dir: str | Path = "data",
             cfg = st.study_config(src, study, block=blk)
             for s in seeds:  # issue 11: the tables, the params and the run belong together
                 run = runs / keys[str(s)] if str(s) in keys else None
-                check_belongs(dqn[s], cfg, ev / f"dqn_s{s}", run)
+                check_belongs(dqn[s], cfg, paper[s], run)
                 if s in ideal:
-                    check_belongs(ideal[s], cfg, ev / f"dqn_s{s}_ideal", run)
+                    check_belongs(ideal[s], cfg, ideal_dirs[s], run)
             for b, t in base.items():
                 check_belongs(t, cfg, ev / b)
-            audit_csv = data / name / "world" / "audit_summary.csv"
+            audit_csv = layout.world_dir(data, name) / "audit_summary.csv"
             out[name] = StudyData(name=name, title=str(study.title or name),
                                   cfg=cfg, dqn=dqn,
                                   dqn_ideal=ideal, training=training, baselines=base,

@@ -1,0 +1,54 @@
+"""The pipeline's data layout, named in one place (SPEC §18, issue 17).
+
+Every study writes under ``data/<study>/`` (:func:`study_dir`): its evaluation grids in
+``eval/<name>/`` (:func:`eval_dir`), one per policy and surveillance preset, named by
+:func:`dqn_eval_name` for a seed's trained DQNs (``dqn_s<seed>`` under the paper's degraded
+surveillance, ``dqn_s<seed>_ideal`` under ideal surveillance) and by the registry name
+(:data:`aamrepro.study.policies.BASELINES`) for a baseline; the world audit in ``world/``;
+the DVC metrics in ``metrics/``. A training run's folder holds the two policy files
+:data:`POLICY_FILES` (written by :mod:`aamrepro.learn.train`, whose ``OUTPUT_FILES`` a test
+keeps in step). Standard library only: notebook 03 (which writes the folders), the report
+(which reads them) and the command line use it without importing torch or the simulator.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = ["POLICY_FILES", "SURVEILLANCE_SUFFIX", "dqn_eval_name", "policy_files",
+           "study_dir", "eval_dir", "world_dir"]
+
+#: The policy files of one training run, UAV then eVTOL (aamrepro.learn.train.OUTPUT_FILES).
+POLICY_FILES: tuple[str, str] = ("policy_uav.pt", "policy_evtol.pt")
+#: Suffix of a DQN evaluation folder per surveillance preset (SPEC §5: paper, ideal).
+SURVEILLANCE_SUFFIX: dict[str, str] = {"paper": "", "ideal": "_ideal"}
+
+
+def dqn_eval_name(seed: int, surveillance: str = "paper") -> str:
+    """``dqn_s<seed>`` (paper surveillance) or ``dqn_s<seed>_ideal``: the evaluation folder
+    and ``policy`` column of a seed's trained DQNs."""
+    if surveillance not in SURVEILLANCE_SUFFIX:
+        raise ValueError(f"surveillance = {surveillance!r}; allowed: "
+                         f"{', '.join(SURVEILLANCE_SUFFIX)}")
+    return f"dqn_s{int(seed)}{SURVEILLANCE_SUFFIX[surveillance]}"
+
+
+def policy_files(run_dir: str | Path) -> tuple[Path, Path]:
+    """The (UAV, eVTOL) policy files of the training run in ``run_dir``."""
+    return Path(run_dir) / POLICY_FILES[0], Path(run_dir) / POLICY_FILES[1]
+
+
+def study_dir(data_dir: str | Path, study: str) -> Path:
+    """``<data_dir>/<study>/``: everything the per-study stages write."""
+    return Path(data_dir) / study
+
+
+def eval_dir(data_dir: str | Path, study: str, name: str = "") -> Path:
+    """``<data_dir>/<study>/eval/<name>/`` (``name`` empty: the folder of all grids)."""
+    root = study_dir(data_dir, study) / "eval"
+    return root / name if name else root
+
+
+def world_dir(data_dir: str | Path, study: str) -> Path:
+    """``<data_dir>/<study>/world/``: the world audit's tables (notebook 00)."""
+    return study_dir(data_dir, study) / "world"
