@@ -217,7 +217,7 @@ def test_policy_registry_feeds_make_policy_cli_and_report() -> None:
     from aamrepro.study.cli import build_parser
 
     assert policies.BASELINES == ("maintain", "random", "geometric")
-    assert report.BASELINES is policies.BASELINES
+    assert report.BASELINES is policies.BASELINES  # read, not redefined
     for name, spec in policies.POLICIES.items():
         assert spec.name == name and callable(spec.load())
         if spec.kind == "trained":

@@ -13,8 +13,9 @@ import pytest
 from test_claims import Tables, paper_burden, synth, training_log
 
 from aamrepro.config import Config
+from aamrepro.study import claims as cl
 from aamrepro.study import report as rp
-from aamrepro.study.tables import EvalResult, write_tables
+from aamrepro.study.tables import EvalResult, load_training_rewards, write_tables
 
 SEEDS = (42, 43, 44)
 
@@ -56,9 +57,9 @@ def test_matrix_rows_and_columns(report: dict) -> None:
     assert all(list(r["cells"]) == ["primary", "literal"] for r in report["matrix"])
     cells = {r["id"]: r["cells"] for r in report["matrix"]}
     assert cells["C1"]["primary"] == "1/3 (1 partly)"  # reproduced / partly / not reproduced
-    assert cells["C2"]["primary"] == "3/3" and cells["C2"]["literal"] == rp.NOT_REPRODUCED
-    assert cells["C11"]["primary"] == rp.NOT_COMPARABLE  # the paper's means exceed X3's bound
-    assert cells["C1"]["literal"] == rp.REPRODUCED  # one seed: the verdict itself
+    assert cells["C2"]["primary"] == "3/3" and cells["C2"]["literal"] == cl.NOT_REPRODUCED
+    assert cells["C11"]["primary"] == cl.NOT_COMPARABLE  # the paper's means exceed X3's bound
+    assert cells["C1"]["literal"] == cl.REPRODUCED  # one seed: the verdict itself
     md = rp.render_markdown(report)
     assert "| id | claim | `primary` | `literal` |" in md
     assert "| C1 | One collision in the whole grid (14 agents, 350 m) | 1/3 (1 partly) | " \
@@ -100,7 +101,7 @@ def test_baselines_degradation_and_depends(report: dict) -> None:
     assert report["sections"]["literal"]["degradation"] is None
     dep = report["depends"]
     flips = {(f["id"], f["study"]): (f["reference"], f["verdict"]) for f in dep["flips"]}
-    assert flips[("C2", "literal")] == (rp.REPRODUCED, rp.NOT_REPRODUCED)
+    assert flips[("C2", "literal")] == (cl.REPRODUCED, cl.NOT_REPRODUCED)
     assert ("C10", "literal") in flips and "C3" in dep["robust"]
     assert {(d["study"], d["id"]) for d in dep["seed_dependent"]} == {("primary", "C1")}
     changes = report["sections"]["literal"]["config_changes"]
@@ -138,13 +139,13 @@ def test_report_is_byte_identical(tmp_path: Path, report: dict) -> None:
 
 
 def test_load_training_rewards(tmp_path: Path) -> None:
-    assert rp.load_training_rewards(tmp_path) is None
+    assert load_training_rewards(tmp_path) is None
     pd.DataFrame({"episode": [2, 1], "reward": [5.0, 3.0]}).to_csv(tmp_path / "log.csv",
                                                                    index=False)
-    assert rp.load_training_rewards(tmp_path).tolist() == [3.0, 5.0]
+    assert load_training_rewards(tmp_path).tolist() == [3.0, 5.0]
     pd.DataFrame({"episode": [1, 2], "total_reward": [7.0, 8.0]}).to_csv(
         tmp_path / "train_log.csv", index=False)  # what aamrepro.learn.train writes
-    assert rp.load_training_rewards(tmp_path).tolist() == [7.0, 8.0]
+    assert load_training_rewards(tmp_path).tolist() == [7.0, 8.0]
 
 
 def _write(t: Tables, d: Path) -> None:
@@ -180,7 +181,7 @@ def test_load_study_data(tmp_path: Path) -> None:
     cells = {r["id"]: r["cells"] for r in out["matrix"]}
     assert list(cells["C1"]) == ["primary", "literal", "wide"]
     c10 = next(o for o in out["sections"]["primary"]["claims_over_seeds"] if o["id"] == "C10")
-    assert c10["verdicts"] == {"42": rp.REPRODUCED, "43": rp.NOT_COMPARABLE}
+    assert c10["verdicts"] == {"42": cl.REPRODUCED, "43": cl.NOT_COMPARABLE}
     # a study of the studies: block must have its tables
     (data / "literal" / "eval" / "dqn_s42" / "scenarios.parquet").unlink()
     with pytest.raises(FileNotFoundError, match="dqn_s42"):
@@ -203,7 +204,7 @@ def test_make_report_with_an_ablation(tmp_path: Path) -> None:
     assert list(prim["baseline_rows"]) == ["maintain"] and prim["degradation"] is not None
     assert abl["training_episodes"] == {"42": 2_000}
     cells = {r["id"]: r["cells"] for r in out["matrix"]}
-    assert cells["C2"] == {"run": rp.NOT_REPRODUCED, "no_landing": rp.REPRODUCED}
+    assert cells["C2"] == {"run": cl.NOT_REPRODUCED, "no_landing": cl.REPRODUCED}
     with pytest.raises(FileNotFoundError, match="ablation no_landing"):
         rp.make_report(tmp_path / "main", Config(), deviations_path=None,
                        md_path=tmp_path / "r.md", json_path=tmp_path / "r.json",

@@ -48,17 +48,14 @@ from aamrepro.files import atomic_write_text
 from aamrepro.sim.actions import CLASS_NAMES
 from aamrepro.study import analysis as an
 from aamrepro.study import layout
-from aamrepro.study.claims import (  # re-exported: report.REPRODUCED, report.RULES, ...
+from aamrepro.study.claims import (
     CLAIM_IDS,
     CLAIM_TEXT,
     NOT_COMPARABLE,
-    NOT_REPRODUCED,
     PARTLY,
-    REPRODUCED,
     RULE_TEXT,
     RULES,
     VERDICTS,
-    Claim,
     _num,
     _pairs_text,
     _pct,
@@ -66,7 +63,7 @@ from aamrepro.study.claims import (  # re-exported: report.REPRODUCED, report.RU
     evaluate_claims,
     t5_rows,
 )
-from aamrepro.study.paper import PAPER, PAPER_T5  # re-exported: report.PAPER, report.PAPER_T5
+from aamrepro.study.paper import PAPER, PAPER_T5
 from aamrepro.study.policies import BASELINES
 from aamrepro.study.stats import T_BELOW, ci_summary, ci_text
 from aamrepro.study.tables import (
@@ -79,14 +76,6 @@ from aamrepro.study.tables import (
 )
 
 __all__ = [
-    "REPRODUCED",
-    "PARTLY",
-    "NOT_REPRODUCED",
-    "NOT_COMPARABLE",
-    "PAPER",
-    "PAPER_T5",
-    "RULES",
-    "Claim",
     "StudyData",
     "COMPARE_METRICS",
     "OBSERVED_LOS_COLUMNS",
@@ -95,7 +84,6 @@ __all__ = [
     "write_report",
     "load_study_data",
     "check_belongs",
-    "load_training_rewards",
     "make_report",
 ]
 
