@@ -110,6 +110,7 @@ stages:
         - aamrepro/study/paper.py
         - aamrepro/study/pipeline.py
         - aamrepro/study/plots.py
+        - aamrepro/study/policies.py
         - aamrepro/study/studies.py
         - aamrepro/study/tables.py
         - aamrepro/workspace.py
@@ -195,9 +196,11 @@ stages:
         - aamrepro/study/analysis.py
         - aamrepro/study/baselines.py
         - aamrepro/study/evaluate.py
+        - aamrepro/study/layout.py
         - aamrepro/study/paper.py
         - aamrepro/study/pipeline.py
         - aamrepro/study/plots.py
+        - aamrepro/study/policies.py
         - aamrepro/study/reaper.py
         - aamrepro/study/runner.py
         - aamrepro/study/studies.py
@@ -414,9 +417,11 @@ stages:
         - aamrepro/study/analysis.py
         - aamrepro/study/baselines.py
         - aamrepro/study/evaluate.py
+        - aamrepro/study/layout.py
         - aamrepro/study/paper.py
         - aamrepro/study/pipeline.py
         - aamrepro/study/plots.py
+        - aamrepro/study/policies.py
         - aamrepro/study/studies.py
         - aamrepro/study/tables.py
         - aamrepro/workspace.py
@@ -451,7 +456,9 @@ stages:
       - aamrepro/study/__init__.py
       - aamrepro/study/analysis.py
       - aamrepro/study/claims.py
+      - aamrepro/study/layout.py
       - aamrepro/study/paper.py
+      - aamrepro/study/policies.py
       - aamrepro/study/report.py
       - aamrepro/study/stats.py
       - aamrepro/study/studies.py

@@ -30,7 +30,7 @@ baselines_dir = "runs/smoke/data/baselines"  # one folder of tables per run
 analysis_dir = "runs/smoke/data/analysis"  # policy_comparison.csv / .md
 figures_dir = "runs/smoke/figures"  # comparison figure
 metrics_file = "runs/smoke/data/metrics/baselines.json"  # DVC metrics
-baselines = "maintain,random,geometric"  # comma-separated names of aamrepro.study.baselines.BASELINES
+baselines = "maintain,random,geometric"  # comma-separated names of aamrepro.study.policies.BASELINES
 dqn_ideal = True  # also evaluate the DQNs under ideal surveillance
 progress = False  # tqdm progress bar
 study = ""  # a study of params.yaml studies: read every policy's tables of eval_root (03 evaluated them)
@@ -42,7 +42,7 @@ from pathlib import Path
 import pandas as pd
 from IPython.display import Image, display
 
-from aamrepro.study import analysis, plots
+from aamrepro.study import analysis, layout, plots
 from aamrepro.study.baselines import make_policy
 from aamrepro.study.evaluate import evaluate
 from aamrepro.study.pipeline import check_params, notebook_config
@@ -63,8 +63,8 @@ for name in [b.strip() for b in baselines.split(",") if b.strip()]:
     runs[name] = evaluate(make_policy(name, cfg.env), cfg, record_steps=None, progress=progress,
                           policy_name=name, out_dir=root / name)
 if dqn_ideal:
-    dqn = make_policy("dqn", cfg.env, uav_path=train / "policy_uav.pt",
-                      evtol_path=train / "policy_evtol.pt")
+    uav_path, evtol_path = layout.policy_files(train)
+    dqn = make_policy("dqn", cfg.env, uav_path=uav_path, evtol_path=evtol_path)
     runs["dqn_ideal"] = evaluate(dqn, cfg, surveillance="ideal", record_steps=None,
                                  progress=progress, policy_name="dqn", out_dir=root / "dqn_ideal")
 list(runs)

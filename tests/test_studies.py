@@ -103,6 +103,29 @@ def test_study_config_layers_base_world_study_seed(tmp_path: Path) -> None:
         study_config(p, "nope")
 
 
+def test_study_config_is_the_one_builder(tmp_path: Path) -> None:
+    """study_config builds every run's config: no study (the params file, or the defaults),
+    and ``overrides`` laid over a study's config after the seed (what notebooks pass)."""
+    from aamrepro.config import Config
+    from aamrepro.study.pipeline import notebook_config
+
+    p = write(tmp_path, good())
+    assert study_config(None) == Config()
+    assert study_config(p) == load_config(p)
+    assert study_config(p, overrides={"dqn": {"lr": 1e-3}}).dqn.lr == 1e-3
+    cfg = study_config(p, "literal", seed=1, overrides={"train": {"seed": 9, "episodes": 4}})
+    assert cfg.train.seed == 9 and cfg.train.episodes == 4  # overrides come last
+    assert cfg.env.dynamics.gamma_model == "hold"
+    with pytest.raises(ConfigError, match="needs a params_file"):
+        study_config(None, "primary")
+    with pytest.raises(ConfigError, match="lr"):
+        study_config(p, "primary", overrides={"dqn": {"lr": -1.0}})
+    nb, pipe = notebook_config(p, {"pipeline": {"x": 1}, "train": {"episodes": 4}},
+                               study="primary", seed=2)
+    assert nb == study_config(p, "primary", 2, overrides={"train": {"episodes": 4}})
+    assert pipe == {"surveillance": "paper", "x": 1}
+
+
 def test_same_config_and_seed_share_one_run(tmp_path: Path) -> None:
     studies = good()
     # same world and seed; overrides that do not change the numbers, or restate the world
@@ -140,3 +163,25 @@ def test_run_key_covers_what_changes_the_numbers(tmp_path: Path) -> None:
               cfg.replace(dqn=cfg.dqn.replace(lr=1e-3)),
               cfg.replace(env=cfg.env.replace(horizon=9))]
     assert len({run_key(c) for c in differ} | {key}) == len(differ) + 1
+
+
+def test_data_layout_names_the_folders_and_files(tmp_path: Path) -> None:
+    """aamrepro.study.layout is the one home of the folder names (issue 17)."""
+    import ast
+
+    from aamrepro.study import layout
+
+    assert layout.dqn_eval_name(42) == "dqn_s42"
+    assert layout.dqn_eval_name(7, "ideal") == "dqn_s7_ideal"
+    with pytest.raises(ValueError, match="allowed: paper, ideal"):
+        layout.dqn_eval_name(1, "noisy")
+    assert layout.eval_dir(tmp_path, "primary", "maintain") == tmp_path / "primary/eval/maintain"
+    assert layout.world_dir("data", "literal") == Path("data/literal/world")
+    uav, evtol = layout.policy_files(tmp_path)
+    assert (uav.parent, uav.name, evtol.name) == (tmp_path, "policy_uav.pt", "policy_evtol.pt")
+    # the files training writes (read from the source: aamrepro.learn.train imports torch)
+    src = (Path(__file__).parents[1] / "aamrepro/learn/train.py").read_text()
+    node = next(n for n in ast.walk(ast.parse(src)) if isinstance(n, ast.AnnAssign)
+                and getattr(n.target, "id", "") == "OUTPUT_FILES")
+    written = ast.literal_eval(node.value)
+    assert layout.POLICY_FILES == (written["policy_uav"], written["policy_evtol"])

@@ -48,17 +48,15 @@ from aamrepro.config import Config
 from aamrepro.files import atomic_write_text
 from aamrepro.sim.actions import CLASS_NAMES
 from aamrepro.study import analysis as an
-from aamrepro.study.claims import (  # re-exported: report.REPRODUCED, report.RULES, ...
+from aamrepro.study import layout
+from aamrepro.study.claims import (
     CLAIM_IDS,
     CLAIM_TEXT,
     NOT_COMPARABLE,
-    NOT_REPRODUCED,
     PARTLY,
-    REPRODUCED,
     RULE_TEXT,
     RULES,
     VERDICTS,
-    Claim,
     _num,
     _pairs_text,
     _pct,
@@ -66,7 +64,8 @@ from aamrepro.study.claims import (  # re-exported: report.REPRODUCED, report.RU
     evaluate_claims,
     t5_rows,
 )
-from aamrepro.study.paper import PAPER, PAPER_T5  # re-exported: report.PAPER, report.PAPER_T5
+from aamrepro.study.paper import PAPER, PAPER_T5
+from aamrepro.study.policies import BASELINES
 from aamrepro.study.stats import T_BELOW, ci_summary, ci_text
 from aamrepro.study.tables import (
     ProvenanceError,
@@ -78,16 +77,7 @@ from aamrepro.study.tables import (
 )
 
 __all__ = [
-    "REPRODUCED",
-    "PARTLY",
-    "NOT_REPRODUCED",
-    "NOT_COMPARABLE",
-    "PAPER",
-    "PAPER_T5",
-    "RULES",
-    "Claim",
     "StudyData",
-    "BASELINES",
     "COMPARE_METRICS",
     "OBSERVED_LOS_COLUMNS",
     "build_study_report",
@@ -95,7 +85,6 @@ __all__ = [
     "write_report",
     "load_study_data",
     "check_belongs",
-    "load_training_rewards",
     "make_report",
 ]
 
@@ -125,8 +114,6 @@ class StudyData:
     audit: Any = None
 
 
-#: The baselines of every study, in report order (folders ``data/<study>/eval/<name>/``).
-BASELINES: tuple[str, ...] = ("maintain", "random", "geometric")
 #: Columns of the ``scenarios`` table that count LOS events on the observers' noisy distance
 #: estimates (SPEC §18): (true column, observed column, label) of the scenarios table
 #: (aamrepro.study.evaluate); the section is left out of tables without them.
@@ -767,13 +754,14 @@ def load_study_data(params_file: str | Path, data_dir: str | Path = "data",
         for name, study in _studies_of(params_file, block, block == "studies").items():
             if name in out:
                 continue
-            ev = data / name / "eval"
+            ev = layout.eval_dir(data, name)
             seeds = [int(s) for s in study.seeds]
-            if block != "studies" and not all((ev / f"dqn_s{s}").is_dir() for s in seeds):
+            paper = {s: ev / layout.dqn_eval_name(s) for s in seeds}
+            ideal_dirs = {s: ev / layout.dqn_eval_name(s, "ideal") for s in seeds}
+            if block != "studies" and not all(d.is_dir() for d in paper.values()):
                 continue
-            dqn = {s: load_tables(ev / f"dqn_s{s}") for s in seeds}
-            ideal = {s: load_tables(ev / f"dqn_s{s}_ideal") for s in seeds
-                     if (ev / f"dqn_s{s}_ideal").is_dir()}
+            dqn = {s: load_tables(paper[s]) for s in seeds}
+            ideal = {s: load_tables(d) for s, d in ideal_dirs.items() if d.is_dir()}
             base = {b: load_tables(ev / b) for b in BASELINES if (ev / b).is_dir()}
             keys = {str(k): v for k, v in (index.get(name) or {}).items()}
             training = {s: load_training_rewards(runs / keys[str(s)]) if str(s) in keys
@@ -781,12 +769,12 @@ def load_study_data(params_file: str | Path, data_dir: str | Path = "data",
             cfg = st.study_config(src, study, block=blk)
             for s in seeds:  # issue 11: the tables, the params and the run belong together
                 run = runs / keys[str(s)] if str(s) in keys else None
-                check_belongs(dqn[s], cfg, ev / f"dqn_s{s}", run)
+                check_belongs(dqn[s], cfg, paper[s], run)
                 if s in ideal:
-                    check_belongs(ideal[s], cfg, ev / f"dqn_s{s}_ideal", run)
+                    check_belongs(ideal[s], cfg, ideal_dirs[s], run)
             for b, t in base.items():
                 check_belongs(t, cfg, ev / b)
-            audit_csv = data / name / "world" / "audit_summary.csv"
+            audit_csv = layout.world_dir(data, name) / "audit_summary.csv"
             out[name] = StudyData(name=name, title=str(study.title or name),
                                   cfg=cfg, dqn=dqn,
                                   dqn_ideal=ideal, training=training, baselines=base,
