@@ -99,6 +99,118 @@ def _dup_key(tmp: Path) -> None:
         """))
 
 
+# --- study side (issue 20, part 2): the report, the notebooks' library calls, provenance ---
+def _tiny(**changes: object) -> Config:
+    """The package defaults on a one-scenario grid of two episodes, one worker."""
+    cfg = Config(**changes)  # type: ignore[arg-type]
+    return cfg.replace(evaluate=cfg.evaluate.replace(densities=(4,), separations_m=(150.0,),
+                                                     episodes=2, workers=1))
+
+
+def _eval(tmp: Path, name: str, label: str = "maintain", cfg: Config | None = None,
+          surveillance: str = "paper") -> Path:
+    """An evaluation folder of the maintain policy, labelled ``label`` (``dqn``: a stand-in for
+    the trained DQNs, as in test_integrity_study)."""
+    from aamrepro.study.baselines import MaintainPolicy
+    from aamrepro.study.evaluate import evaluate
+
+    out = tmp / name
+    evaluate(MaintainPolicy(), cfg or _tiny(), surveillance=surveillance, record_steps=None,
+             progress=False, policy_name=label, out_dir=out)
+    return out
+
+
+def _report(tmp: Path, main: Path, others: list[Path] = (), cfg: Config | None = None,
+            **kw: object) -> object:
+    from aamrepro.study.report import make_report
+
+    return make_report(main, cfg or _tiny(), other_dirs=others, deviations_path=None,
+                       md_path=tmp / "r.md", json_path=tmp / "r.json", **kw)
+
+
+def _report_main_is_a_baseline(tmp: Path) -> None:
+    _report(tmp, _eval(tmp, "maintain"))
+
+
+def _report_main_under_ideal(tmp: Path) -> None:
+    _report(tmp, _eval(tmp, "dqn_ideal", "dqn", surveillance="ideal"))
+
+
+def _report_same_folder_twice(tmp: Path) -> None:
+    m = _eval(tmp, "maintain")
+    _report(tmp, _eval(tmp, "dqn", "dqn"), [m, tmp / "." / "maintain"])
+
+
+def _report_main_again_in_others(tmp: Path) -> None:
+    d = _eval(tmp, "dqn", "dqn")
+    _report(tmp, d, [d])
+
+
+def _report_two_runs_of_one_policy(tmp: Path) -> None:
+    import shutil
+
+    m = _eval(tmp, "maintain")
+    shutil.copytree(m, tmp / "maintain_copy")
+    _report(tmp, _eval(tmp, "dqn", "dqn"), [m, tmp / "maintain_copy"])
+
+
+def _report_other_collision_weight(tmp: Path) -> None:
+    d = _eval(tmp, "dqn", "dqn")
+    cfg = _tiny()
+    _report(tmp, d, cfg=cfg.replace(analysis=cfg.analysis.replace(collision_weight=3.0)))
+
+
+def _report_ablation_of_another_world(tmp: Path) -> None:
+    from aamrepro.config import world_config
+
+    d = _eval(tmp, "dqn", "dqn")  # world v2
+    _report(tmp, d, ablations=[{"name": "literal", "eval_dir": d,
+                                "cfg": world_config("literal", base=_tiny())}])
+
+
+def _pareto_csv_missing(tmp: Path) -> None:
+    from aamrepro.study.analysis import read_pareto
+
+    read_pareto(tmp / "analysis")
+
+
+def _notebook04_other_world(tmp: Path) -> None:
+    from aamrepro.config import world_config
+    from aamrepro.study.tables import load_tables
+
+    load_tables(_eval(tmp, "dqn", "dqn"), cfg=world_config("literal", base=_tiny()))
+
+
+def _override(text: str) -> Callable[[Path], object]:
+    def call(tmp: Path) -> object:
+        from aamrepro.study.pipeline import notebook_config
+
+        return notebook_config("", text)
+    return call
+
+
+def _policies_trained_under(tmp: Path, **env_changes: object) -> tuple[Path, Path]:
+    from aamrepro.learn.dqn import QNetwork, save_policy
+
+    trained = Config().replace(env=Config().env.replace(**env_changes))
+    sim = Simulator(trained.env)
+    paths = []
+    for idx, kind in enumerate(("uav", "evtol")):
+        net = QNetwork(sim.obs_scale(idx), obs_dim=sim.obs_dim, hidden=(8,))
+        paths.append(tmp / f"policy_{kind}.pt")
+        save_policy(paths[-1], net, kind=kind, config=trained.to_dict(), seed=0, episodes=1)
+    return paths[0], paths[1]
+
+
+def _evaluate_policies_trained_under(**env_changes: object) -> Callable[[Path], object]:
+    def call(tmp: Path) -> object:
+        from aamrepro.study.baselines import make_policy
+
+        uav, evtol = _policies_trained_under(tmp, **env_changes)
+        return make_policy("dqn", Config().env, uav_path=uav, evtol_path=evtol)
+    return call
+
+
 #: (id, f(tmp_path) that must raise, exception type, fragment of the one-line message)
 BAD_INPUTS: list[tuple[str, Callable[[Path], object], type[BaseException], str]] = [
     ("dt_s_1000", lambda t: Config.from_dict({"env": {"dynamics": {"dt_s": 1000}}}),
@@ -119,6 +231,32 @@ BAD_INPUTS: list[tuple[str, Callable[[Path], object], type[BaseException], str]]
     ("action_999_finished_agent", lambda t: _env_action_for_finished_agent(), ValueError,
      "999"),
     ("policy_is_a_folder", _policy_folder, IsADirectoryError, "folder"),
+    # study side (issue 20, part 2)
+    ("report_main_is_a_baseline", _report_main_is_a_baseline, ValueError, "policy 'maintain'"),
+    ("report_main_under_ideal", _report_main_under_ideal, ValueError, "surveillance 'ideal'"),
+    ("report_same_folder_twice", _report_same_folder_twice, ValueError, "twice"),
+    ("report_main_again_in_others", _report_main_again_in_others, ValueError, "twice"),
+    ("report_two_runs_of_one_policy", _report_two_runs_of_one_policy, ValueError,
+     "two evaluations of policy 'maintain'"),
+    ("report_other_collision_weight", _report_other_collision_weight, ValueError,
+     "analysis.collision_weight"),
+    ("report_ablation_of_another_world", _report_ablation_of_another_world, ValueError,
+     "env.corridor.lane_gap_m"),
+    ("pareto_csv_missing", _pareto_csv_missing, FileNotFoundError, "04_pareto"),
+    ("notebook04_other_world", _notebook04_other_world, ValueError, "env.corridor.lane_gap_m"),
+    ("notebook_override_bad_yaml", _override("train: {episodes: 3"), ConfigError,
+     "notebook parameter overrides"),
+    ("notebook_override_not_a_mapping", _override("train.episodes=3"), ConfigError,
+     "notebook parameter overrides"),
+    ("trained_under_another_horizon", _evaluate_policies_trained_under(horizon=20), ValueError,
+     "env.horizon"),
+    ("trained_under_another_reward",
+     _evaluate_policies_trained_under(reward=Config().env.reward.replace(los_penalty=1.0)),
+     ValueError, "env.reward.los_penalty"),
+    ("trained_with_another_exit_rule",
+     _evaluate_policies_trained_under(
+         reward=Config().env.reward.replace(valid_exit_in_lane=False)),
+     ValueError, "env.reward.valid_exit_in_lane"),
 ]
 
 
@@ -149,6 +287,66 @@ def test_accepted_input_gives_one_line_notice(tmp_path: Path, case: str, text: s
     with pytest.warns(ParamsNotice, match=fragment) as rec:
         cfg = load_config(_params(tmp_path, text))
     assert cfg == Config() and all("\n" not in str(w.message) for w in rec)
+
+
+def _report_cli_unknown_study(tmp: Path) -> int:
+    from aamrepro.study.cli import main
+
+    d = _eval(tmp, "dqn", "dqn")
+    params = _params(tmp, """\
+        studies:
+          primary: {title: P, world: v2, overrides: {}, seeds: [42]}
+          literal: {title: L, world: literal, overrides: {}, seeds: [42]}
+        """)
+    return main(["report", "--params", str(params), "--eval", str(d), "--study", "litreal",
+                 str(d), "--md", str(tmp / "r.md"), "--json", str(tmp / "r.json")])
+
+
+def _report_other_cv_threshold(tmp: Path) -> object:
+    cfg = _tiny()
+    return _report(tmp, _eval(tmp, "dqn", "dqn"),
+                   cfg=cfg.replace(analysis=cfg.analysis.replace(cv_threshold=0.2)))
+
+
+#: inputs of the study side that are accepted with a one-line notice: (id, f(tmp_path),
+#: fragment of the notice)
+STUDY_NOTICES: list[tuple[str, Callable[[Path], object], str]] = [
+    ("report_unknown_study_name", _report_cli_unknown_study,
+     "--study litreal is not a study of"),
+    ("report_other_analysis_threshold", _report_other_cv_threshold, "analysis.cv_threshold"),
+]
+
+
+@pytest.mark.parametrize(("case", "call", "fragment"), STUDY_NOTICES,
+                         ids=[c[0] for c in STUDY_NOTICES])
+def test_accepted_study_input_gives_one_line_notice(tmp_path: Path, case: str,
+                                                    call: Callable[[Path], object],
+                                                    fragment: str) -> None:
+    with pytest.warns(ParamsNotice, match=fragment) as rec:
+        out = call(tmp_path)
+    assert out != 2 and (tmp_path / "r.json").is_file()
+    assert all("\n" not in str(w.message) for w in rec if issubclass(w.category, ParamsNotice))
+
+
+def test_a_mismatched_horizon_is_evaluated_with_allow_mismatch(tmp_path: Path) -> None:
+    from aamrepro.study.baselines import make_policy
+    from aamrepro.study.evaluate import evaluate
+
+    uav, evtol = _policies_trained_under(tmp_path, horizon=20)
+    pol = make_policy("dqn", Config().env, uav_path=uav, evtol_path=evtol, allow_mismatch=True)
+    res = evaluate(pol, _tiny(), record_steps=None, progress=False, allow_mismatch=True)
+    assert any("env.horizon" in m for m in res.meta["provenance_mismatches"])
+
+
+def test_read_pareto_reads_what_notebook_04_writes(tmp_path: Path) -> None:
+    from aamrepro.study import analysis, plots
+    from aamrepro.study.tables import load_tables
+
+    res = load_tables(_eval(tmp_path, "dqn", "dqn"), cfg=_tiny())
+    scores = analysis.pareto_scores(res.scenarios, _tiny().analysis.collision_weight)
+    plots.write_table(scores, tmp_path / "analysis" / "pareto", title="t")
+    assert analysis.pareto_set(analysis.read_pareto(tmp_path / "analysis")) == \
+        analysis.pareto_set(scores)
 
 
 def test_evaluate_seed_equal_to_training_seed_is_refused(tmp_path: Path,
