@@ -48,7 +48,7 @@ if study:  # every figure of a study's stage is labelled with the study (SPEC §
     from aamrepro.study.studies import load_studies
 
     plots.set_study(study, load_studies(params_file)[study].title)
-res = load_tables(eval_dir)
+res = load_tables(eval_dir, cfg=cfg)  # refuses another world's tables (issue 20)
 scores = analysis.pareto_scores(res.scenarios, cfg.analysis.collision_weight)
 plots.write_table(scores, Path(analysis_dir) / "pareto",
                   title="Pareto scores of every scenario (SPEC §14)")

@@ -49,8 +49,8 @@ if study:  # every figure of a study's stage is labelled with the study (SPEC §
     from aamrepro.study.studies import load_studies
 
     plots.set_study(study, load_studies(params_file)[study].title)
-res = load_tables(eval_dir)
-pareto = pd.read_csv(Path(analysis_dir) / "pareto.csv")
+res = load_tables(eval_dir, cfg=cfg)  # refuses another world's tables (issue 20)
+pareto = analysis.read_pareto(analysis_dir)
 pset = analysis.pareto_set(pareto)
 keys = pd.DataFrame(pset, columns=["n_agents", "separation_m"])
 eps = res.episodes.merge(keys, on=["n_agents", "separation_m"], how="inner")

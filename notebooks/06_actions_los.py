@@ -49,9 +49,9 @@ if study:  # every figure of a study's stage is labelled with the study (SPEC §
     from aamrepro.study.studies import load_studies
 
     plots.set_study(study, load_studies(params_file)[study].title)
-res = load_tables(eval_dir)
+res = load_tables(eval_dir, cfg=cfg)  # refuses another world's tables (issue 20)
 out, figures = Path(analysis_dir), Path(figures_dir)
-pset = analysis.pareto_set(pd.read_csv(out / "pareto.csv"))
+pset = analysis.pareto_set(analysis.read_pareto(out))
 keys = pd.DataFrame(pset, columns=["n_agents", "separation_m"])
 steps = res.steps.merge(keys, on=["n_agents", "separation_m"], how="inner")
 events = res.events.merge(keys, on=["n_agents", "separation_m"], how="inner")

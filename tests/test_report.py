@@ -214,8 +214,10 @@ def test_cli_evaluate_then_report(tmp_path: Path, capsys: pytest.CaptureFixture[
     from aamrepro.study.cli import main
 
     ev = tmp_path / "eval"
-    rc = main(["evaluate", "--policy", "maintain", "--out", str(ev), "--scenarios",
-               "4:150,6:150", "--episodes", "2", "--workers", "1", "--no-progress"])
+    # the main run must be a DQN grid under paper surveillance (issue 20): maintain stands in
+    rc = main(["evaluate", "--policy", "maintain", "--policy-name", "dqn", "--out", str(ev),
+               "--scenarios", "4:150,6:150", "--episodes", "2", "--workers", "1",
+               "--no-progress"])
     assert rc == 0 and (ev / "scenarios.parquet").is_file()
     base = tmp_path / "baselines" / "random"
     base.parent.mkdir()

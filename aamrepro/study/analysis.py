@@ -19,6 +19,7 @@ Nothing here draws random numbers; every function is deterministic in its inputs
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -43,6 +44,8 @@ __all__ = [
     "pareto_labels",
     "pareto_scores",
     "pareto_set",
+    "read_pareto",
+    "PARETO_COLUMNS",
     "stability_table",
     "select_encounter",
     "encounter_steps",
@@ -341,6 +344,32 @@ def pareto_set(scores: pd.DataFrame) -> list[tuple[int, float]]:
     """The Pareto-optimal ``(n_agents, separation_m)`` pairs of one grid, sorted."""
     front = scores[scores["pareto"]]
     return sorted({(int(n), float(s)) for n, s in zip(front["n_agents"], front["separation_m"])})
+
+
+#: The columns of ``pareto.csv`` that :func:`pareto_set` reads.
+PARETO_COLUMNS: tuple[str, ...] = ("n_agents", "separation_m", "pareto")
+
+
+def read_pareto(analysis_dir: str | Path) -> pd.DataFrame:
+    """The Pareto scores that notebook ``04_pareto`` writes as ``<analysis_dir>/pareto.csv``
+    (:func:`pareto_scores`), for the notebooks that analyse the Pareto set (05-07). A missing
+    file or column is a one-line error naming the file and the stage that makes it."""
+    path = Path(analysis_dir) / "pareto.csv"
+    make = ("run notebook 04_pareto first (dvc stage pareto@<study>; `dvc repro` runs it "
+            "before this stage)")
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} does not exist: it is written by notebook 04_pareto; "
+                                f"{make}")
+    try:
+        scores = pd.read_csv(path)
+    except ValueError as err:  # pandas parser errors (EmptyDataError too) are ValueErrors
+        raise ValueError(f"{path}: not a readable CSV ({' '.join(str(err).split())}); "
+                         f"{make}") from None
+    missing = [c for c in PARETO_COLUMNS if c not in scores.columns]
+    if missing:
+        raise ValueError(f"{path} has no column {', '.join(missing)}: not a pareto.csv of "
+                         f"notebook 04_pareto; {make}")
+    return scores
 
 
 # --------------------------------------------------------------------------------------------

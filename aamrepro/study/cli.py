@@ -355,8 +355,17 @@ def _study_cfg(args: argparse.Namespace, name: str, default: Config) -> Config:
     from aamrepro.study.studies import study_config
 
     raw = read_params(args.params, args.section)
-    if name in (raw.get("studies") or {}):
+    known = raw.get("studies") or {}
+    if name in known:
         return study_config(args.params, name, section=args.section)
+    if known:  # a free section name is allowed, but say so: it may be a misspelt study
+        import warnings
+
+        from aamrepro.config import ParamsNotice
+
+        warnings.warn(f"--study {name} is not a study of {args.params} (its studies: "
+                      f"{', '.join(sorted(known))}): reported under the --params config",
+                      ParamsNotice, stacklevel=2)
     return default
 
 

@@ -290,11 +290,14 @@ def run_scenario(sim: Any, policy: Any, sc: Scenario, episodes: int, seed: int, 
 # Provenance of the policies (issue 11 item 3)
 # --------------------------------------------------------------------------------------------
 #: The config fields a DQN policy must have been trained under to be evaluated under a config:
-#: what it observes (``env.sensing``), what it may choose (``dqn.allowed_actions``) and the
-#: world (SPEC §18: the three readings of :data:`aamrepro.config.WORLDS`).
+#: what it observes (``env.sensing``), what it may choose (``dqn.allowed_actions``), the
+#: world (SPEC §18: the three readings of :data:`aamrepro.config.WORLDS`), and what it was
+#: trained to maximise (issue 20): the horizon T (P eq:num_timesteps; the Q-values of a policy
+#: trained for another episode length bootstrap over other remaining steps) and every reward
+#: weight (P eq:expanded_reward, ``valid_exit_in_lane`` included; D77).
 PROVENANCE_FIELDS: tuple[str, ...] = ("env.sensing", "env.corridor.lane_gap_m",
                                       "env.dynamics.velocity_model", "env.dynamics.gamma_model",
-                                      "dqn.allowed_actions")
+                                      "env.horizon", "env.reward", "dqn.allowed_actions")
 _TYPES = ("uav", "evtol")
 
 

@@ -60,8 +60,18 @@ def notebook_config(params_file: str | Path | None = None,
     import yaml
 
     _run_from_repository_root()
-    if isinstance(overrides, str):
-        overrides = yaml.safe_load(overrides) or {}
+    if isinstance(overrides, str):  # -p overrides TEXT, or a YAML string inside -y (issue 20)
+        try:
+            overrides = yaml.safe_load(overrides) or {}
+        except yaml.YAMLError as err:
+            raise ConfigError(f"notebook parameter overrides = {overrides!r} is not valid YAML "
+                              f"({' '.join(str(err).split())}); allowed: a nested mapping of "
+                              "config sections, e.g. -y 'overrides: {train: {episodes: 3}}'"
+                              ) from None
+    if overrides is not None and not isinstance(overrides, Mapping):
+        raise ConfigError(f"notebook parameter overrides = {overrides!r} is a "
+                          f"{type(overrides).__name__}; allowed: a nested mapping of config "
+                          "sections, e.g. -y 'overrides: {train: {episodes: 3}}'")
     path = params_file or None
     if study:
         if path is None:

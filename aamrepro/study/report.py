@@ -68,10 +68,9 @@ from aamrepro.study.claims import (  # re-exported: report.REPRODUCED, report.RU
 )
 from aamrepro.study.paper import PAPER, PAPER_T5  # re-exported: report.PAPER, report.PAPER_T5
 from aamrepro.study.stats import T_BELOW, ci_summary, ci_text
-from aamrepro.study.tables import (
+from aamrepro.study.tables import (  # check_belongs re-exported: report.check_belongs
     ProvenanceError,
-    config_diff,
-    file_sha256,
+    check_belongs,
     jsonable,
     load_tables,
     load_training_rewards,
@@ -697,52 +696,6 @@ def _studies_of(params_file: str | Path, block: str, required: bool) -> dict[str
         return {}
 
 
-#: The fields of an evaluation's ``evaluate`` section that fix its tables (not ``workers``).
-_GRID_FIELDS: tuple[str, ...] = ("densities", "separations_m", "episodes", "seed")
-
-
-def check_belongs(tables: Any, cfg: Config, where: str | Path,
-                  run_dir: str | Path | None = None, *, grid: bool = True) -> None:
-    """Refuse evaluation tables that do not belong to ``cfg`` and the training run ``run_dir``
-    (issue 11 item 3): the config recorded in their ``meta.json`` (``env`` under its
-    surveillance preset, the ``evaluate`` grid) must be ``cfg``'s, and the policy files whose
-    SHA-256 it records must be ``run_dir``'s ``policy_uav.pt`` / ``policy_evtol.pt`` (the run
-    whose training log is reported beside them). Tables without a recorded ``env`` (synthetic
-    ones) are not checked; ``grid=False`` leaves the grid out (the one-run ``report`` command,
-    whose grid may be a subset). Raises :class:`~aamrepro.study.tables.ProvenanceError`.
-    """
-    from aamrepro.config import apply_surveillance
-
-    meta = getattr(tables, "meta", None) or {}
-    bad: list[str] = []
-    if isinstance(meta.get("env"), dict):
-        surv = str(meta.get("surveillance", "paper"))
-        bad += config_diff("env", meta["env"], apply_surveillance(cfg.env, surv).to_dict())
-    if grid and isinstance(meta.get("env"), dict) and isinstance(meta.get("evaluate"), dict):
-        want, got = cfg.evaluate.to_dict(), meta["evaluate"]
-        fields = [k for k in _GRID_FIELDS if k in got]
-        bad += config_diff("evaluate", {k: got[k] for k in fields}, {k: want[k] for k in fields})
-    if bad:
-        shown = "; ".join(bad[:4]) + (f"; and {len(bad) - 4} more" if len(bad) > 4 else "")
-        raise ProvenanceError(f"{where}: the evaluation was run under another config than the "
-                              f"study's (evaluated vs study: {shown}); evaluate it again under "
-                              "this params file (dvc repro), or report it with its own params")
-    pols = meta.get("policies")
-    if run_dir is not None and isinstance(pols, dict):
-        for slot, rec in sorted(pols.items()):
-            f = Path(run_dir) / f"policy_{slot}.pt"
-            if not f.is_file():
-                raise ProvenanceError(f"{where}: its {slot} policy (SHA-256 "
-                                      f"{str(rec.get('sha256'))[:12]}...) cannot be checked: "
-                                      f"{f} does not exist")
-            if file_sha256(f) != rec.get("sha256"):
-                raise ProvenanceError(f"{where}: evaluated with another {slot} policy than "
-                                      f"{f} (SHA-256 {str(rec.get('sha256'))[:12]}... in "
-                                      f"meta.json, {file_sha256(f)[:12]}... on disk): the "
-                                      "training run and its log are not the evaluated ones; "
-                                      "evaluate the run's policies again")
-
-
 def load_study_data(params_file: str | Path, data_dir: str | Path = "data",
                     runs_dir: str | Path = "data/runs", *,
                     extra: Sequence[str] = ()) -> dict[str, StudyData]:
@@ -796,6 +749,16 @@ def load_study_data(params_file: str | Path, data_dir: str | Path = "data",
     return out
 
 
+def _role(tables: Any, where: str | Path) -> tuple[str, str]:
+    """(policy, surveillance) of an evaluation: what its ``meta.json`` records (its scenarios
+    table for tables without one)."""
+    meta = getattr(tables, "meta", None) or {}
+    sc = tables.scenarios
+    pol = meta.get("policy") or (str(sc["policy"].iloc[0]) if len(sc) else Path(where).name)
+    surv = meta.get("surveillance") or (str(sc["surveillance"].iloc[0]) if len(sc) else "paper")
+    return str(pol), str(surv)
+
+
 def make_report(eval_dir: str | Path, cfg: Config | None = None, *,
                 other_dirs: Sequence[str | Path] = (), train_dir: str | Path | None = None,
                 deviations_path: str | Path | None = "docs/deviations.md",
@@ -816,17 +779,38 @@ def make_report(eval_dir: str | Path, cfg: Config | None = None, *,
     primary = load_tables(eval_dir)
     if len(primary.scenarios) == 0:
         raise FileNotFoundError(f"{eval_dir} holds no evaluation tables (scenarios.parquet)")
+    if _role(primary, eval_dir) != ("dqn", "paper"):
+        pol, surv = _role(primary, eval_dir)
+        raise ProvenanceError(f"--eval {eval_dir}: holds the evaluation of policy {pol!r} under "
+                              f"surveillance {surv!r}; the main run must be policy 'dqn' under "
+                              "'paper' (give baselines and the DQN under ideal with --others)")
     check_belongs(primary, cfg, eval_dir, train_dir, grid=False)
     ideal: dict[int, Any] = {}
     base: dict[str, Any] = {}
+    seen: dict[Path, str] = {Path(eval_dir).resolve(): "--eval"}
+    given: dict[str, Path] = {}  # role -> folder (one per role, issue 20)
     for d in other_dirs:
+        where = Path(d).resolve()
+        if where in seen:
+            raise ProvenanceError(f"--others {d}: the same folder is given twice (also as "
+                                  f"{seen[where]}); give each run once")
+        seen[where] = "--others"
         t = load_tables(d)
-        pol = str(t.scenarios["policy"].iloc[0]) if len(t.scenarios) else Path(d).name
-        surv = str(t.scenarios["surveillance"].iloc[0]) if len(t.scenarios) else "paper"
-        if pol == "dqn" and surv == "ideal":
+        check_belongs(t, cfg, d, grid=False)
+        pol, surv = _role(t, d)
+        if (pol, surv) == ("dqn", "paper"):
+            raise ProvenanceError(f"--others {d}: another evaluation of policy 'dqn' under "
+                                  "'paper' (the main run's role); allowed in --others: the "
+                                  "baselines and the DQN under 'ideal'")
+        role = "dqn under 'ideal'" if pol == "dqn" else f"{pol!r}"
+        if role in given:
+            raise ProvenanceError(f"--others: two evaluations of policy {role} ({given[role]} "
+                                  f"and {d}); give one per policy")
+        given[role] = Path(d)
+        if pol == "dqn":
             ideal[seed] = t
         else:
-            base.setdefault(pol, t)
+            base[pol] = t
     run = "run"  # one evaluation folder outside any study of params.yaml
     studies = {run: StudyData(run, "one evaluation run", cfg, {seed: primary}, ideal,
                               {seed: load_training_rewards(train_dir)}, base)}
@@ -837,6 +821,7 @@ def make_report(eval_dir: str | Path, cfg: Config | None = None, *,
         except FileNotFoundError as exc:
             raise FileNotFoundError(f"ablation {name}: {exc}") from None
         acfg = a.get("cfg") or cfg
+        check_belongs(tables, acfg, a["eval_dir"], a.get("train_dir"), grid=False)
         studies[name] = StudyData(name, str(a.get("title") or name), acfg, {seed: tables},
                                   training={seed: load_training_rewards(a.get("train_dir"))})
     dev = None

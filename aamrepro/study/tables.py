@@ -62,6 +62,7 @@ __all__ = [
     "load_tables",
     "file_sha256",
     "config_diff",
+    "check_belongs",
     "load_training_rewards",
     "jsonable",
     "write_json",
@@ -233,8 +234,13 @@ def _one_line(err: BaseException) -> str:
     return " ".join(str(err).split())[:200] or type(err).__name__
 
 
-def load_tables(out_dir: str | Path) -> EvalResult:
+def load_tables(out_dir: str | Path, *, cfg: Any = None) -> EvalResult:
     """Read a folder written by :func:`write_tables`, verifying it is one unit.
+
+    With ``cfg`` (a :class:`~aamrepro.config.Config`), also that the tables belong to it
+    (:func:`check_belongs` without the grid: the world, the surveillance preset, the collision
+    weight); the analysis notebooks pass their study's config, so that another world's
+    evaluation is refused where it is read (issue 20).
 
     Raises ``FileNotFoundError`` naming the folder and the missing files when any of the four
     tables or ``meta.json`` is absent (a partial folder is never read as an empty result), and
@@ -282,7 +288,75 @@ def load_tables(out_dir: str | Path) -> EvalResult:
         except Exception as err:  # noqa: BLE001 - any failure to decode is a damaged file
             raise CorruptFileError(p, f"not a readable parquet table ({type(err).__name__})",
                                    _RERUN) from None
-    return EvalResult(**tables, meta=body)
+    result = EvalResult(**tables, meta=body)
+    if cfg is not None:
+        check_belongs(result, cfg, d, grid=False)
+    return result
+
+
+#: The fields of an evaluation's ``evaluate`` section that fix its tables (not ``workers``).
+_GRID_FIELDS: tuple[str, ...] = ("densities", "separations_m", "episodes", "seed")
+#: The fields of an evaluation's ``analysis`` section that fix its tables: the collision
+#: weight chose the Pareto scenarios whose steps it recorded (SPEC §14, ``record_steps=
+#: "pareto"``). The other analysis fields are read only by the analysis and the report.
+_ANALYSIS_FIELDS: tuple[str, ...] = ("collision_weight",)
+
+
+def check_belongs(tables: Any, cfg: Any, where: str | Path,
+                  run_dir: str | Path | None = None, *, grid: bool = True) -> None:
+    """Refuse evaluation tables that do not belong to ``cfg`` and the training run ``run_dir``
+    (issue 11 item 3, issue 20): the config recorded in their ``meta.json`` (``env`` under its
+    surveillance preset, the ``evaluate`` grid, ``analysis.collision_weight``) must be
+    ``cfg``'s, and the policy files whose SHA-256 it records must be ``run_dir``'s
+    ``policy_uav.pt`` / ``policy_evtol.pt`` (the run whose training log is reported beside
+    them). Another value of an analysis field that does not change the tables (thresholds,
+    bins, windows) is accepted with a one-line :class:`~aamrepro.config.ParamsNotice`: ``cfg``'s
+    is used. Tables without a recorded ``env`` (synthetic ones) are not checked;
+    ``grid=False`` leaves the grid out (the one-run ``report`` command and the analysis
+    notebooks, whose grid may be a subset). Raises :class:`ProvenanceError`.
+    """
+    import warnings
+
+    from aamrepro.config import ParamsNotice, apply_surveillance
+
+    meta = getattr(tables, "meta", None) or {}
+    bad: list[str] = []
+    if isinstance(meta.get("env"), dict):
+        surv = str(meta.get("surveillance", "paper"))
+        bad += config_diff("env", meta["env"], apply_surveillance(cfg.env, surv).to_dict())
+    if grid and isinstance(meta.get("env"), dict) and isinstance(meta.get("evaluate"), dict):
+        want, got = cfg.evaluate.to_dict(), meta["evaluate"]
+        fields = [k for k in _GRID_FIELDS if k in got]
+        bad += config_diff("evaluate", {k: got[k] for k in fields}, {k: want[k] for k in fields})
+    notes: list[str] = []
+    if isinstance(meta.get("env"), dict) and isinstance(meta.get("analysis"), dict):
+        want, got = cfg.analysis.to_dict(), meta["analysis"]
+        for k in sorted(set(got) & set(want)):
+            (bad if k in _ANALYSIS_FIELDS else notes).extend(
+                config_diff(f"analysis.{k}", got[k], want[k]))
+    if bad:
+        shown = "; ".join(bad[:4]) + (f"; and {len(bad) - 4} more" if len(bad) > 4 else "")
+        raise ProvenanceError(f"{where}: the evaluation was run under another config than the "
+                              f"study's (evaluated vs study: {shown}); evaluate it again under "
+                              "this params file (dvc repro), or report it with its own params")
+    if notes:
+        warnings.warn(f"{where}: evaluated under {'; '.join(notes)} (evaluated vs now); these "
+                      "do not change the tables, the current values are used", ParamsNotice,
+                      stacklevel=2)
+    pols = meta.get("policies")
+    if run_dir is not None and isinstance(pols, dict):
+        for slot, rec in sorted(pols.items()):
+            f = Path(run_dir) / f"policy_{slot}.pt"
+            if not f.is_file():
+                raise ProvenanceError(f"{where}: its {slot} policy (SHA-256 "
+                                      f"{str(rec.get('sha256'))[:12]}...) cannot be checked: "
+                                      f"{f} does not exist")
+            if file_sha256(f) != rec.get("sha256"):
+                raise ProvenanceError(f"{where}: evaluated with another {slot} policy than "
+                                      f"{f} (SHA-256 {str(rec.get('sha256'))[:12]}... in "
+                                      f"meta.json, {file_sha256(f)[:12]}... on disk): the "
+                                      "training run and its log are not the evaluated ones; "
+                                      "evaluate the run's policies again")
 
 
 #: Training-log names, in the order they are looked for (``train_log.csv`` is what
