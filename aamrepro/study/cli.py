@@ -273,7 +273,7 @@ def add_report_command(sub: Any) -> None:
                         "of the params file's studies")
     p.add_argument("--others", metavar="DIR", nargs="*", default=[],
                    help="with --eval: further runs for the comparison table (baselines, dqn "
-                        "under ideal)")
+                        "under ideal), one per policy, none given twice")
     p.add_argument("--baselines-dir", metavar="DIR", default=None,
                    help="with --eval: add every sub-folder of DIR that holds a "
                         "scenarios.parquet")
@@ -283,7 +283,9 @@ def add_report_command(sub: Any) -> None:
     p.add_argument("--study", metavar=("NAME", "EVAL_DIR"), nargs="+", action="append",
                    default=[], dest="extra",
                    help="with --eval: a further section NAME EVAL_DIR [TRAIN_DIR], under the "
-                        "config of study NAME of the params file if it has one; repeatable")
+                        "config of study NAME of the params file if it has one (another name: "
+                        "the --params config, with a notice); its tables must belong to that "
+                        "config; repeatable")
     p.add_argument("--deviations", metavar="FILE", default="docs/deviations.md",
                    help="deviations file included in the report (default docs/deviations.md)")
     p.add_argument("--md", metavar="FILE", required=True,

@@ -773,6 +773,12 @@ def make_report(eval_dir: str | Path, cfg: Config | None = None, *,
     grid under ``ideal`` surveillance becomes that seed's ideal run, any other grid a baseline
     named by its policy; ``ablations``: one mapping per further study with ``name``,
     ``eval_dir``, optionally ``train_dir``, ``cfg`` and ``title``.
+
+    Refused (:class:`~aamrepro.study.tables.ProvenanceError`, issue 20, D78): a main run that is
+    not policy ``dqn`` under ``paper`` surveillance, a folder given twice, two grids of one
+    policy (or two DQN grids under ideal) among ``other_dirs``, a DQN grid under ``paper``
+    there, and any grid (ablations included) that does not belong to its config
+    (:func:`~aamrepro.study.tables.check_belongs` without the grid).
     """
     cfg = cfg if cfg is not None else Config()
     seed = int(cfg.train.seed if seed is None else seed)
