@@ -275,7 +275,7 @@ def add_report_command(sub: Any) -> None:
                         "of the params file's studies")
     p.add_argument("--others", metavar="DIR", nargs="*", default=[],
                    help="with --eval: further runs for the comparison table (baselines, dqn "
-                        "under ideal)")
+                        "under ideal), one per policy, none given twice")
     p.add_argument("--baselines-dir", metavar="DIR", default=None,
                    help="with --eval: add every sub-folder of DIR that holds a "
                         "scenarios.parquet")
@@ -285,7 +285,9 @@ def add_report_command(sub: Any) -> None:
     p.add_argument("--study", metavar=("NAME", "EVAL_DIR"), nargs="+", action="append",
                    default=[], dest="extra",
                    help="with --eval: a further section NAME EVAL_DIR [TRAIN_DIR], under the "
-                        "config of study NAME of the params file if it has one; repeatable")
+                        "config of study NAME of the params file if it has one (another name: "
+                        "the --params config, with a notice); its tables must belong to that "
+                        "config; repeatable")
     p.add_argument("--deviations", metavar="FILE", default="docs/deviations.md",
                    help="deviations file included in the report (default docs/deviations.md)")
     p.add_argument("--md", metavar="FILE", required=True,
@@ -354,8 +356,17 @@ def _study_cfg(args: argparse.Namespace, name: str, default: Config) -> Config:
     from aamrepro.config import read_params
     from aamrepro.study.studies import study_config
 
-    if args.params and name in (read_params(args.params, args.section).get("studies") or {}):
+    known = (read_params(args.params, args.section).get("studies") or {}) if args.params else {}
+    if name in known:
         return study_config(args.params, name, section=args.section)
+    if known:  # a free section name is allowed, but say so: it may be a misspelt study
+        import warnings
+
+        from aamrepro.config import ParamsNotice
+
+        warnings.warn(f"--study {name} is not a study of {args.params} (its studies: "
+                      f"{', '.join(sorted(known))}): reported under the --params config",
+                      ParamsNotice, stacklevel=2)
     return default
 
 
