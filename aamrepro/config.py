@@ -50,6 +50,8 @@ __all__ = [
     "WORLDS",
     "world_overrides",
     "world_config",
+    "LATER_FIELDS",
+    "without_later_defaults",
 ]
 
 
@@ -475,6 +477,19 @@ class RewardConfig(_Section):
     valid_exit_in_lane: bool = param(True, "the step on which an aircraft leaves through its "
                                      "lane's exit face counts as inside the lane",
                                      "docs/deviations.md D3 [A]")
+    maneuver_cost: float = param(0.0, "cost subtracted from the reward on every step on which "
+                                 "the agent takes a non-maintain action (actions 1..13): the "
+                                 "paper's 'reduce unnecessary maneuvers', absent from "
+                                 "eq:expanded_reward (0 = the paper's reward; the maneuver_cost "
+                                 "study uses 0.2, D57)", "SPEC §19 X7, docs/deviations.md D57 [A]",
+                                 lo=0.0, hi=10.0)
+
+    def _check(self) -> None:
+        if self.maneuver_cost > 0 and self.maneuver_cost >= self.los_penalty:
+            raise ConfigError(f"RewardConfig.maneuver_cost = {self.maneuver_cost} must be below "
+                              f"RewardConfig.los_penalty = {self.los_penalty} (a maneuver may "
+                              "never cost more than one LOS step, SPEC §19 X7); allowed range "
+                              f"[0, {self.los_penalty})")
 
 
 @dataclass(frozen=True)
@@ -494,6 +509,12 @@ class EnvConfig(_Section):
     uav: AirframeConfig = param(UAV, "UAV airframe", "SPEC §6")
     evtol: AirframeConfig = param(EVTOL, "eVTOL airframe", "SPEC §6")
     horizon: int = param(50, "steps per episode T", "P eq:num_timesteps", lo=1)
+    exit_continues: bool = param(False, "a valid exit is a truncation, not a terminal state: "
+                                 "its DQN target bootstraps from the state at the exit (the "
+                                 "corridor is a segment of a longer flight); invalid exits, "
+                                 "landings, collisions and depleted energy stay terminal. False "
+                                 "= the paper's y = r at every exit (eq:terminal_target)",
+                                 "SPEC §19 A8, docs/deviations.md D56 [A]")
 
     def _check(self) -> None:
         if self.uav.name != "uav" or self.evtol.name != "evtol":
@@ -603,6 +624,21 @@ class DQNConfig(_Section):
                              lo=0.0, hi=1.0, lo_open=True)
     grad_clip: float = param(0.0, "max gradient norm (0 = none; the paper uses none)",
                              "SPEC §12 [A]", lo=0.0)
+    double_q: bool = param(False, "double-Q target: the online network picks a' = argmax Q(S', "
+                           "a'; theta), the target network values it (van Hasselt et al. 2016); "
+                           "False = the paper's max_a' Q(S', a'; theta^-)",
+                           "SPEC §19 A9, docs/deviations.md D58 [A]")
+    loss: str = param("mse", "TD loss: 'mse' = the paper's squared TD error "
+                      "(eq:dqn_training_loss), 'huber' = the Huber loss of width huber_delta (the "
+                      "error clipping of Mnih et al. 2015)", "SPEC §19 A9, docs/deviations.md D58 "
+                      "[A]", choices=("mse", "huber"))
+    huber_delta: float = param(1.0, "width of the Huber loss (|TD error| beyond it is penalised "
+                               "linearly); used only with loss: huber",
+                               "SPEC §19 A9, docs/deviations.md D58 [A]", lo=0.0, lo_open=True)
+    n_step: int = param(1, "n of the n-step return y = sum_{i<n} gamma^i r_{t+i} + gamma^n "
+                        "max_a' Q(S_{t+n}, a'), cut short where the agent's flight ends or the "
+                        "horizon is reached (1 = the paper's one-step target)",
+                        "SPEC §19 A9, docs/deviations.md D58 [A]", lo=1, hi=50)
     allowed_actions: tuple[int, ...] = param(
         tuple(range(14)), "actions the policies may choose (SPEC §8 indices 0..13; must include "
         "0 = maintain): epsilon-greedy draws uniformly among them, the greedy action and the TD "
@@ -806,6 +842,34 @@ def apply_surveillance(env: EnvConfig, name: str) -> EnvConfig:
 def validate(cfg: Any) -> Any:
     """Re-run every check of ``cfg`` (construction already validates; this is for clarity)."""
     return dataclasses.replace(cfg)
+
+
+#: Fields added after the first keyed runs existed (SPEC §19), with their defaults, which are
+#: the paper's readings. :func:`without_later_defaults` leaves them out of a config dict while
+#: they hold these values, so that the run key (aamrepro.study.studies.run_key) and the config
+#: recorded in policy files and checkpoints of a run that does not use them are those of the
+#: code before they existed: its finished runs are found and its files stay bit-identical.
+LATER_FIELDS: dict[str, Any] = {
+    "env.exit_continues": False, "env.reward.maneuver_cost": 0.0, "dqn.double_q": False,
+    "dqn.loss": "mse", "dqn.huber_delta": 1.0, "dqn.n_step": 1,
+}
+
+
+def without_later_defaults(data: Mapping[str, Any]) -> dict[str, Any]:
+    """A copy of the nested config dict ``data`` (``Config.to_dict()``) without the
+    :data:`LATER_FIELDS` that hold their default."""
+    import copy
+
+    out = copy.deepcopy(dict(data))
+    for dotted, default in LATER_FIELDS.items():
+        *parents, leaf = dotted.split(".")
+        node: Any = out
+        for key in parents:
+            node = node.get(key) if isinstance(node, dict) else None
+        if isinstance(node, dict) and leaf in node and node[leaf] == default and \
+                type(node[leaf]) is type(default):
+            del node[leaf]
+    return out
 
 
 #: Top-level keys of a params file that are not config sections (``pipeline:`` holds the

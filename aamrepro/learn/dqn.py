@@ -73,6 +73,7 @@ from torch import nn
 
 from aamrepro.config import DQNConfig
 from aamrepro.files import CorruptFileError, atomic_write_bytes, read_sealed, seal_zip
+from aamrepro.learn import td
 from aamrepro.learn.qnet import additive_mask, allowed_action_mask, greedy_actions, numpy_forward
 from aamrepro.learn.qnet import allowed_tuple as _allowed_tuple
 
@@ -320,18 +321,28 @@ class ReplayBuffer:
     ``terminal`` is d: True only when the agent's flight ended in that step (landing, exit,
     collision, energy); a transition cut by the horizon T is stored with terminal False so that
     it bootstraps (SPEC §11 [A]). When full, the oldest transitions are overwritten.
+
+    With ``n_step > 1`` (``dqn.n_step``, SPEC §19 A9) a transition is (S_t, a_t, R, S_{t+k}, d)
+    with R the k-step discounted return (:func:`aamrepro.learn.td.n_step_returns`) and the
+    buffer also stores k in ``steps`` (k < n where the flight or the horizon cut it short);
+    with ``n_step = 1`` there is no ``steps`` array (k = 1), as before it existed.
     """
 
-    def __init__(self, capacity: int, obs_dim: int = OBS_DIM) -> None:
+    def __init__(self, capacity: int, obs_dim: int = OBS_DIM, n_step: int = 1) -> None:
         if capacity < 1:
             raise ValueError(f"capacity = {capacity}; must be >= 1")
+        if n_step < 1:
+            raise ValueError(f"n_step = {n_step}; must be >= 1")
         self.capacity = int(capacity)
         self.obs_dim = int(obs_dim)
+        self.n_step = int(n_step)
         self.obs = np.zeros((capacity, obs_dim), dtype=np.float32)
         self.next_obs = np.zeros((capacity, obs_dim), dtype=np.float32)
         self.action = np.zeros(capacity, dtype=np.int64)
         self.reward = np.zeros(capacity, dtype=np.float32)
         self.terminal = np.zeros(capacity, dtype=bool)
+        self.steps: np.ndarray | None = (np.ones(capacity, dtype=np.int16) if n_step > 1
+                                         else None)
         self.pos = 0  # next slot to write
         self.size = 0  # filled slots
 
@@ -339,8 +350,10 @@ class ReplayBuffer:
         return self.size
 
     def add_batch(self, obs: np.ndarray, action: np.ndarray, reward: np.ndarray,
-                  next_obs: np.ndarray, terminal: np.ndarray) -> None:
-        """Append n transitions at once (all agents of one type in one step), oldest first."""
+                  next_obs: np.ndarray, terminal: np.ndarray,
+                  steps: np.ndarray | None = None) -> None:
+        """Append n transitions at once (all agents of one type in one step), oldest first.
+        ``steps`` (k of each, default 1) only for a buffer with ``n_step > 1``."""
         action = np.asarray(action).reshape(-1)
         n = action.shape[0]
         if n == 0:
@@ -349,12 +362,17 @@ class ReplayBuffer:
         next_obs = np.asarray(next_obs, dtype=np.float32).reshape(n, self.obs_dim)
         reward = np.asarray(reward, dtype=np.float32).reshape(n)
         terminal = np.asarray(terminal, dtype=bool).reshape(n)
+        if steps is not None:
+            steps = np.asarray(steps, dtype=np.int64).reshape(n)
+            if self.steps is None or steps.min() < 1 or steps.max() > self.n_step:
+                raise ValueError(f"steps must lie in [1, {self.n_step}] (this buffer's n_step)")
         if n > self.capacity:  # only the newest `capacity` survive; write just those
             skip = n - self.capacity
             self.pos = (self.pos + skip) % self.capacity
             self.size = self.capacity
             obs, action, reward = obs[skip:], action[skip:], reward[skip:]
             next_obs, terminal = next_obs[skip:], terminal[skip:]
+            steps = None if steps is None else steps[skip:]
             n = self.capacity
         # at most two contiguous slices (before and after the wrap): cheaper than fancy indexing
         first = min(n, self.capacity - self.pos)
@@ -366,6 +384,8 @@ class ReplayBuffer:
                 self.reward[dst] = reward[src]
                 self.next_obs[dst] = next_obs[src]
                 self.terminal[dst] = terminal[src]
+                if self.steps is not None:
+                    self.steps[dst] = 1 if steps is None else steps[src]
         self.pos = int((self.pos + n) % self.capacity)
         self.size = int(min(self.size + n, self.capacity))
 
@@ -383,14 +403,25 @@ class ReplayBuffer:
                 "next_obs": torch.from_numpy(self.next_obs[:n].copy()),
                 "action": torch.from_numpy(self.action[:n].copy()),
                 "reward": torch.from_numpy(self.reward[:n].copy()),
-                "terminal": torch.from_numpy(self.terminal[:n].copy())}
+                "terminal": torch.from_numpy(self.terminal[:n].copy()),
+                **({} if self.steps is None else
+                   {"steps": torch.from_numpy(self.steps[:n].copy())})}
+
+    def discounts(self, idx: np.ndarray, gamma: float) -> np.ndarray:
+        """gamma^k (1 - d) of the transitions ``idx`` (:func:`aamrepro.learn.td.discounts`)."""
+        return td.discounts(self.terminal[idx], gamma,
+                            None if self.steps is None else self.steps[idx])
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         if int(state["capacity"]) != self.capacity or int(state["obs_dim"]) != self.obs_dim:
             raise ValueError(f"buffer state is for capacity {state['capacity']} / obs_dim "
                              f"{state['obs_dim']}, not {self.capacity} / {self.obs_dim}")
         n = int(state["size"])
-        for name in ("obs", "next_obs", "action", "reward", "terminal"):
+        if ("steps" in state) != (self.steps is not None):
+            raise ValueError(f"buffer state is {'n-step' if 'steps' in state else 'one-step'}; "
+                             f"this buffer has n_step = {self.n_step}")
+        names = ("obs", "next_obs", "action", "reward", "terminal")
+        for name in names + (("steps",) if self.steps is not None else ()):
             arr = getattr(self, name)
             arr[:] = 0
             arr[:n] = state[name].numpy()
@@ -521,13 +552,9 @@ class DQNLearner:
         self._relu_d = [torch.zeros(k, bsz, s) for s in self.sizes[1:-1]]  # ReLU' (0 or 1)
         self._q = torch.zeros(2 * k, bsz, self.cfg.n_actions)
         self._dq = torch.zeros(k, bsz, self.cfg.n_actions)
-        self._tmax = torch.zeros(k, bsz, 1)
         self._y = torch.zeros(k, bsz, 1)
         self._qa = torch.zeros(k, bsz, 1)
         self._td = torch.zeros(k, bsz, 1)
-        self._sq = torch.zeros(k, 1, 1)
-        self._sq_np = self._sq.numpy()
-        self._qn_masked = torch.zeros(k, bsz, self.cfg.n_actions)  # target Q with -inf masks
         self._mask_key: tuple[int, ...] | None = None
         # transposed views used by the backward pass, made once
         self._in_t = self._in[:k].transpose(1, 2)
@@ -606,7 +633,6 @@ class DQNLearner:
     def sample(self, buffers: Sequence[ReplayBuffer], rng: np.random.Generator,
                policies: Sequence[int]) -> None:
         """Draw one uniform mini-batch per policy in ``policies`` into the batch tensors."""
-        gamma = np.float32(self.cfg.gamma)
         for k in policies:
             buf = buffers[k]
             idx = buf.sample_indices(rng, self.cfg.batch_size)
@@ -615,17 +641,18 @@ class DQNLearner:
             np.take(buf.next_obs, idx, axis=0, out=self._in_np[self.k + k])
             np.take(buf.action, idx, out=self._act_np[k, :, 0])
             np.take(buf.reward, idx, out=self._rew_np[k, :, 0])
-            self._disc_np[k, :, 0] = np.where(buf.terminal[idx], np.float32(0.0), gamma)
+            self._disc_np[k, :, 0] = buf.discounts(idx, self.cfg.gamma)
 
     def set_batch(self, k: int, obs: np.ndarray, action: np.ndarray, reward: np.ndarray,
-                  next_obs: np.ndarray, terminal: np.ndarray) -> None:
-        """Load an explicit mini-batch for policy k (tests; same layout as :meth:`sample`)."""
+                  next_obs: np.ndarray, terminal: np.ndarray,
+                  steps: np.ndarray | None = None) -> None:
+        """Load an explicit mini-batch for policy k (tests; same layout as :meth:`sample`);
+        ``steps`` = k of n-step transitions (None: one-step)."""
         self._in_np[k] = obs
         self._in_np[self.k + k] = next_obs
         self._act_np[k, :, 0] = action
         self._rew_np[k, :, 0] = reward
-        self._disc_np[k, :, 0] = np.where(np.asarray(terminal, dtype=bool), 0.0,
-                                          self.cfg.gamma)
+        self._disc_np[k, :, 0] = td.discounts(terminal, self.cfg.gamma, steps)
 
     def update(self, buffers: Sequence[ReplayBuffer], rng: np.random.Generator
                ) -> np.ndarray:
@@ -638,11 +665,15 @@ class DQNLearner:
 
     @torch.no_grad()
     def step(self, policies: Sequence[int]) -> np.ndarray:
-        """Squared TD loss, manual backward and Adam on the loaded batch, for ``policies``.
+        """TD loss, manual backward and Adam on the loaded batch, for ``policies``.
 
-        y = r + gamma * max_a' Q(S', a'; theta^-)       (eq:dqn_training_target; a' allowed)
-        y = r                      if S' is terminal     (eq:terminal_target: gamma (1-d) = 0)
+        y = R + gamma^k * max_a' Q(S', a'; theta^-)     (eq:dqn_training_target; a' allowed)
+        y = R                      if S' is terminal     (eq:terminal_target: gamma^k (1-d) = 0)
         L = mean_batch [y - Q(S, a; theta)]^2             (eq:dqn_training_loss)
+
+        with the paper's k = 1 and R = r; ``dqn.n_step``, ``dqn.double_q`` and ``dqn.loss``
+        select the variants of SPEC §19 A9, all computed by :mod:`aamrepro.learn.td` (the
+        functions the textbook reference uses too).
 
         All K rows are computed (one bmm per layer serves every policy); only the rows in
         ``policies`` are stepped by Adam, the others are left exactly as they were. The batch
@@ -659,19 +690,23 @@ class DQNLearner:
             h = self._h[i].relu_()
         torch.baddbmm(self.b[last], h, self.w[last], out=self._q)
         q, q_next = self._q[:k], self._q[k:]
+        q_next_online = None
+        if self.cfg.double_q:  # the online rows on S' as well (they choose a*)
+            h = self._in[k:]
+            for i in range(last):
+                h = torch.baddbmm(self.b[i][:k], h, self.w[i][:k]).relu_()
+            q_next_online = torch.baddbmm(self.b[last][:k], h, self.w[last][:k])
 
-        # -- y = r + gamma (1 - d) max_a' Q(S', a'; theta^-) over the allowed a'; TD error
-        t_mask = self._masks()[2]
-        if t_mask is not None:
-            q_next = torch.add(q_next, t_mask, out=self._qn_masked)  # disallowed -> -inf
-        torch.amax(q_next, dim=2, keepdim=True, out=self._tmax)
-        torch.addcmul(self._rew, self._disc, self._tmax, out=self._y)
+        # -- y = R + gamma^k (1 - d) Q^-(S', a*) over the allowed a' (td.py); TD error
+        value = td.bootstrap(q_next, q_next_online, self._masks()[2])
+        td.td_target(self._rew, self._disc, value, out=self._y)
         torch.gather(q, 2, self._act, out=self._qa)
         torch.sub(self._qa, self._y, out=self._td)
-        torch.bmm(self._td.transpose(1, 2), self._td, out=self._sq)  # sum of squared TD
+        sq = td.loss_sum(self._td, self.cfg.loss, self.cfg.huber_delta)  # sum over the batch
 
-        # -- backward of sum_k mean_b (Q_k - y_k)^2: dL/dQ(S,a) = 2 (Q - y) / B, 0 elsewhere
-        self._dq.zero_().scatter_(2, self._act, self._td).mul_(2.0 / self.cfg.batch_size)
+        # -- backward of sum_k mean_b loss(Q_k - y_k): dL/dQ(S,a) from td.loss_grad, 0 elsewhere
+        self._dq.zero_().scatter_(2, self._act, td.loss_grad(
+            self._td, self.cfg.batch_size, self.cfg.loss, self.cfg.huber_delta))
         g = self._dq
         for i in range(last, -1, -1):
             inp_t = self._in_t if i == 0 else self._h_t[i - 1]
@@ -691,7 +726,7 @@ class DQNLearner:
             self.grads.mul_(torch.clamp(self.cfg.grad_clip / (norm + 1e-6), max=1.0))
 
         self._adam(tuple(policies))
-        sq = self._sq_np.reshape(-1)
+        sq = sq.numpy().reshape(-1)
         loss = np.full(self.k, np.nan)
         for k in policies:
             self.n_updates[k] += 1

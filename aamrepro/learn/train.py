@@ -41,6 +41,7 @@ networks. No global RNG is used; torch runs with deterministic algorithms.
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import json
 import math
@@ -55,7 +56,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from aamrepro.config import Config, ConfigError, apply_surveillance
+from aamrepro.config import Config, ConfigError, apply_surveillance, without_later_defaults
 from aamrepro.files import (
     CorruptFileError,
     FolderNotWritable,
@@ -63,6 +64,7 @@ from aamrepro.files import (
     folder_lock,
     set_aside,
 )
+from aamrepro.learn.collect import TransitionWriter
 from aamrepro.learn.convergence import convergence_check, moving_average
 from aamrepro.learn.dqn import (
     DQNLearner,
@@ -358,12 +360,14 @@ def _train_locked(config: Config, seed: int, out: Path, paths: dict[str, Path], 
     with _torch_settings(tc.torch_threads):
         rngs = rng_streams(seed)
         learner = DQNLearner(scales, dc, generator=rngs["torch"])
-        buffers = [ReplayBuffer(dc.buffer_capacity, sim.obs_dim) for _ in kinds]
+        buffers = [ReplayBuffer(dc.buffer_capacity, sim.obs_dim, dc.n_step) for _ in kinds]
         _first_step(sim, config)
         rows: list[tuple[float, ...]] = []
         start_episode, wall_before = 0, 0.0
         peak = np.zeros(len(kinds))  # the largest loss of one gradient step, per policy
-        cfg_dict = config.to_dict()
+        # recorded in checkpoints and policy files; the later fields only where they are used
+        # (config.LATER_FIELDS), so a run without them writes the files of the code before them
+        cfg_dict = without_later_defaults(config.to_dict())
 
         if resume and paths["checkpoint"].exists():
             ck = load_checkpoint(paths["checkpoint"])
@@ -542,7 +546,9 @@ def _run_batch(sim: Simulator, learner: DQNLearner, buffers: list[ReplayBuffer],
     policy, epsilon-greedily with their episode's epsilon; the step is applied; every agent
     that flew writes (S, a, r, S', d) to its type's buffer, with S' the observation of the new
     state (zeros for an agent that left, which is then terminal, eq:terminal_target) and d False
-    at the horizon (truncation bootstraps, SPEC §11 [A]); then the gradient steps.
+    at the horizon (truncation bootstraps, SPEC §11 [A]); then the gradient steps. With
+    ``dqn.n_step > 1`` or ``env.exit_continues`` (SPEC §19) the transitions are n-step ones or
+    bootstrap from the exit (:class:`aamrepro.learn.collect.TransitionWriter`).
     ``peak`` (per policy) is raised in place to the largest loss of one gradient step; a NaN
     loss of a policy that learned sets it to inf.
     """
@@ -551,6 +557,7 @@ def _run_batch(sim: Simulator, learner: DQNLearner, buffers: list[ReplayBuffer],
     timer.start()
     n_evtol, n_uav = traffic.sample_training_counts(rngs["scenario"], sim.cfg, size=b)
     state = sim.reset(rngs["scenario"], n_evtol, n_uav, separation_m=None)
+    writer = TransitionWriter(buffers, state.shape, sim.obs_dim, dc.n_step, dc.gamma)
     timer.lap("reset")
     eps_ep = np.asarray(epsilon(ep_idx, dc), dtype=np.float64)
     kind = state.kind
@@ -585,10 +592,12 @@ def _run_batch(sim: Simulator, learner: DQNLearner, buffers: list[ReplayBuffer],
         timer.lap("env_step")
         next_obs = sim.observe(state, rngs["flight"]).obs
         timer.lap("observe")
-        for k, m in enumerate(masks):  # m == acted & type k
+        # (S, a, r, S', d) of every agent that flew (m == acted & type k) to its type's
+        # buffer; n-step returns and exits that continue are the writer's (learn/collect.py)
+        writer.add(masks, obs, actions, res, next_obs,
+                   functools.partial(sim.observe_at_exit, state, rng=rngs["flight"]))
+        for k, m in enumerate(masks):
             if m.any():
-                buffers[k].add_batch(obs[m], actions[m], res.reward[m], next_obs[m],
-                                     res.terminal[m])
                 reward_k[k] += np.where(m, res.reward, 0.0).sum(axis=1)
         steps += active.any(axis=1)
         los_events += (res.los_pair & ~prev_los).sum(axis=(1, 2)) // 2

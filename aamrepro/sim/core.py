@@ -164,12 +164,24 @@ class StepResult:
     power: np.ndarray  # (B, N) W
     status: np.ndarray  # (B, N) new status
     truncated: bool  # the horizon T was reached
+    exit_continues: bool  # env.exit_continues: a valid exit is a truncation (D56)
 
     @property
     def terminal(self) -> np.ndarray:
         """(B, N) bool, the slots whose DQN target is y = r: the same array as ``done``, since
-        every way of leaving the flight is terminal (D20); reaching the horizon is not."""
-        return self.done
+        every way of leaving the flight is terminal (D20); reaching the horizon is not. With
+        ``env.exit_continues`` (SPEC §19 A8, D56) a valid exit is not terminal either: the
+        corridor is a segment of a longer flight, and its target bootstraps from the state at
+        the exit (:meth:`Simulator.observe_at_exit`)."""
+        if not self.exit_continues:
+            return self.done
+        return self.done & (self.status != VALID_EXIT)
+
+    @property
+    def exit_truncated(self) -> np.ndarray:
+        """(B, N) bool, the slots that left the flight in this step without a terminal target
+        (valid exits under ``env.exit_continues``; all False otherwise)."""
+        return self.done & ~self.terminal
 
 
 def _count_array(name: str, value: int | np.ndarray) -> np.ndarray:
@@ -343,6 +355,24 @@ class Simulator:
         return sensing.observe(state.pos, state.vel, state.energy, state.active, state.dmin,
                                rng, self.cfg.surveillance, self.cfg.sensing, dist=state.dist)
 
+    def observe_at_exit(self, state: SimState, exited: np.ndarray, rng: np.random.Generator
+                        ) -> np.ndarray:
+        """(B, N, d_s) observations of the slots ``exited`` as if they were still flying, at
+        ``state`` (the state after the step in which they left): what a DQN target bootstraps
+        from when a valid exit is a truncation (``env.exit_continues``, SPEC §19 A8, D56).
+
+        Their neighbours are the aircraft still flying and the others that left in the same
+        step; the rows of the other slots are zero. Draws one observation block of
+        :meth:`observe` from ``rng`` (callers draw it only on steps with such exits, so a run
+        without ``exit_continues`` never does).
+        """
+        exited = np.asarray(exited, dtype=bool)
+        obs = sensing.observe(state.pos, state.vel, state.energy, state.active | exited,
+                              state.dmin, rng, self.cfg.surveillance, self.cfg.sensing,
+                              dist=state.dist).obs
+        obs[~exited] = 0.0
+        return obs
+
     # ------------------------------------------------------------------ step
     def step(self, state: SimState, actions: np.ndarray,
              rng: np.random.Generator) -> tuple[SimState, StepResult]:
@@ -457,7 +487,8 @@ class Simulator:
         alpha = np.divide(dot, speed, out=dot, where=speed > k.zero)  # v = 0: dot = 0
         if idle is not None:
             alpha[idle] = 0.0
-        r = reward(alpha, in_lane, los_count, col_count, self.cfg.reward)
+        r = reward(alpha, in_lane, los_count, col_count, self.cfg.reward,
+                   a != 0 if self.cfg.reward.maneuver_cost else None)  # D57; a = 0 if idle
         if idle is not None:
             r[idle] = 0.0
 
@@ -495,6 +526,7 @@ class Simulator:
             in_lane=in_lane.reshape(bn), out_of_corridor=ooc.reshape(bn),
             alignment=alpha.reshape(bn), acted=acted.reshape(bn), done=done,
             power=power.reshape(bn), status=status, truncated=t >= self.cfg.horizon,
+            exit_continues=self.cfg.exit_continues,
         )
         return new, res
 

@@ -311,7 +311,7 @@ class LoopSim:
                 in_lane = in_lane or valid
             alpha = float(reward.alignment(np.array(vel[i]), cor.d[kind, lane]))
             out["reward"][i] = float(reward.reward(alpha, in_lane, los_n[i], col_n[i],
-                                                   cfg.reward))
+                                                   cfg.reward, actions[i] != 0))
             out["alignment"][i], out["in_lane"][i] = alpha, in_lane
             out["out_of_corridor"][i] = bool(cor.out_of_corridor(p, kind))
             a = actions[i]

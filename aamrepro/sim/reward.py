@@ -3,6 +3,11 @@
 R = w_a alpha + r_in I_lane + r_out (1 - I_lane) - c_L L_i - c_C C_i with alpha = v_hat . d_i
 (eq:destination_alignment), v_hat the true unit velocity (eq:unit_velocity) and d_i the direction
 of the assigned lane. Defaults: 1.5, 0.2, -1.0, 10, 30.
+
+``maneuver_cost`` (SPEC §19 X7, docs/deviations.md D57; 0 in the paper) subtracts a fixed cost on
+every step on which the agent chose a non-maintain action: the paper's agents are trained to
+"reduce unnecessary maneuvers", but eq:expanded_reward holds no such term, so without it a speed
+change is worth exactly what maintain is worth.
 """
 
 from __future__ import annotations
@@ -32,11 +37,17 @@ def _weights(rc: RewardConfig) -> tuple[np.ndarray, ...]:
 
 
 def reward(alpha: np.ndarray, in_lane: np.ndarray, los_count: np.ndarray,
-           collision_count: np.ndarray, rc: RewardConfig) -> np.ndarray:
-    """eq:expanded_reward, term by term (eq:lateral_reward, eq:lane_reward, eq:safety_penalties)."""
+           collision_count: np.ndarray, rc: RewardConfig,
+           maneuvered: np.ndarray | bool | None = None) -> np.ndarray:
+    """eq:expanded_reward, term by term (eq:lateral_reward, eq:lane_reward, eq:safety_penalties),
+    less ``rc.maneuver_cost`` where ``maneuvered`` (the action was not maintain; D57). With
+    ``maneuver_cost = 0`` (the paper) ``maneuvered`` is ignored and nothing is subtracted."""
     w_a, r_in, r_out, c_los, c_col = _weights(rc)
     lane = np.where(in_lane, r_in, r_out)
-    return w_a * alpha + lane - c_los * los_count - c_col * collision_count
+    r = w_a * alpha + lane - c_los * los_count - c_col * collision_count
+    if rc.maneuver_cost and maneuvered is not None:
+        r = r - rc.maneuver_cost * np.asarray(maneuvered, dtype=bool)
+    return r
 
 
 def max_step_reward(rc: RewardConfig) -> float:

@@ -43,6 +43,7 @@ from aamrepro.config import (
     load_config,
     merge_params,
     read_params,
+    without_later_defaults,
     world_overrides,
 )
 
@@ -198,8 +199,10 @@ def study_config(params_file: str | Path, study: Study | str, seed: int | None =
 
 def _key_fields(cfg: Config) -> dict[str, Any]:
     train = {k: v for k, v in cfg.train.to_dict().items() if k not in KEY_EXCLUDED_TRAIN_FIELDS}
-    return {"format": _KEY_FORMAT, "env": cfg.env.to_dict(), "dqn": cfg.dqn.to_dict(),
-            "train": train}
+    # fields added later are keyed only when they leave their default (config.LATER_FIELDS):
+    # the runs trained before they existed keep their keys
+    return without_later_defaults({"format": _KEY_FORMAT, "env": cfg.env.to_dict(),
+                                   "dqn": cfg.dqn.to_dict(), "train": train})
 
 
 def run_key(cfg: Config) -> str:
