@@ -9,7 +9,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.aamrepro-installed
 
 .DEFAULT_GOAL := help
-.PHONY: help venv reproduce reproduce-fast atlas atlas-fast test lint bench clean
+.PHONY: help venv reproduce reproduce-fast atlas atlas-fast learner learner-fast test lint bench clean
 
 help:
 	@echo "make venv            create .venv and install aamrepro[test,marl] from constraints.txt"
@@ -17,6 +17,8 @@ help:
 	@echo "make reproduce-fast  the fast profile of the pipeline (scripts/fast_profile.sh)"
 	@echo "make atlas           the sensitivity atlas (params-atlas.yaml) at paper scale, in runs/atlas"
 	@echo "make atlas-fast      the atlas at the fast profile's size, in runs/atlas-fast"
+	@echo "make learner         the learner studies (params-learner.yaml, SPEC §19) at paper scale, in runs/learner"
+	@echo "make learner-fast    the learner studies at the fast profile's size, in runs/learner-fast"
 	@echo "make test            the test suite (pytest, including the notebook check)"
 	@echo "make lint            ruff check aamrepro tests benchmarks notebooks scripts examples"
 	@echo "make bench           run every benchmarks/bench_*.py"
@@ -55,6 +57,15 @@ atlas: venv
 
 atlas-fast: venv
 	FAST_PARAMS="params-fast.yaml params-atlas.yaml" bash scripts/fast_profile.sh runs/atlas-fast
+
+# The learner block (SPEC §19): params-learner.yaml's studies beside primary and literal, in a
+# scratch copy, reusing the finished runs of data/runs by key (as `atlas`).
+learner: venv
+	FAST_PARAMS="params-learner.yaml" FAST_RUNS="$(wildcard data/runs)" \
+		bash scripts/fast_profile.sh runs/learner
+
+learner-fast: venv
+	FAST_PARAMS="params-fast.yaml params-learner.yaml" bash scripts/fast_profile.sh runs/learner-fast
 
 test: venv
 	$(BIN)/python -m pytest -q
