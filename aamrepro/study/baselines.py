@@ -12,6 +12,8 @@ same degraded observations.
   (Hoekstra et al., 2002; Eby, 1994) mapped to the nearest discrete action.
 - :class:`DQNPolicy` - the frozen greedy Q-networks of :mod:`aamrepro.learn.dqn` (paper §Testing
   Procedure: no exploration, no learning).
+- :class:`ShieldedDQNPolicy` - the DQN's greedy action unless the geometric detector predicts a
+  conflict under it, then the resolver's action (SPEC §19; a hybrid that needs no training).
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ __all__ = [
     "RandomPolicy",
     "GeometricResolver",
     "DQNPolicy",
+    "ShieldedDQNPolicy",
     "make_policy",
     "BASELINES",
 ]
@@ -94,9 +97,13 @@ class GeometricResolver:
     extrapolated by its reported delay (``p_j + v_j tau``, the observation carries tau), then
     the closest point of approach of the straight-line relative motion within the lookahead:
     ``t* = clip(-r.v / |v|^2, 0, lookahead)``, miss vector ``m = r + v t*``. A conflict is
-    ``|m| < threshold_m``. The observation does not contain the separation threshold (SPEC §7),
-    so the resolver assumes one: by default the upper training value, D_min = 350 m (SPEC §9),
-    which covers every test threshold.
+    ``|m| < threshold_m``. The paper's observation does not contain the separation threshold
+    (SPEC §7), so the resolver assumes one: by default the upper training value, D_min = 350 m
+    (SPEC §9), which covers every test threshold. Where the observation carries it
+    (``env.sensing.include_separation``, the ``threshold_observed`` reading of SPEC §19) and no
+    ``threshold_m`` is given, the resolver uses each agent's observed D_min instead (the last
+    entry of its observation), so that it knows what the DQN knows, no more (a fair resolver,
+    D59).
 
     Resolution (Modified Voltage Potential): for every conflict, displace the own aircraft
     against the miss vector by the intrusion ``threshold - |m|`` at the CPA, i.e. a velocity
@@ -123,6 +130,8 @@ class GeometricResolver:
         if lookahead_s <= 0:
             raise ValueError(f"lookahead_s = {lookahead_s} must be > 0")
         self.lookahead_s = float(lookahead_s)
+        #: the threshold read from the observation (D59) rather than assumed
+        self.threshold_observed = threshold_m is None and self.env.sensing.include_separation
         self.threshold_m = float(threshold_m if threshold_m is not None
                                  else self.env.safety.train_dmin_max_m)
         if self.threshold_m <= 0:
@@ -141,6 +150,14 @@ class GeometricResolver:
     @staticmethod
     def _corridor_axis(env: EnvConfig) -> np.ndarray:
         return Corridor.from_config(env).axis_d
+
+    def thresholds(self, obs: np.ndarray) -> np.ndarray | float:
+        """The separation threshold each agent resolves for: ``(B, N, 1)`` observed D_min
+        where :attr:`threshold_observed` (inactive slots: 0, they have no conflicts), else the
+        assumed ``threshold_m``."""
+        if not self.threshold_observed:
+            return self.threshold_m
+        return np.asarray(obs, dtype=float)[..., -1:]
 
     def resolution(self, obs: np.ndarray, active: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray]:
@@ -161,7 +178,8 @@ class GeometricResolver:
         t_cpa = np.clip(t_cpa, 0.0, self.lookahead_s)
         miss = rel + rv * t_cpa[..., None]
         dm = np.sqrt((miss * miss).sum(-1))
-        conflict = valid & (dm < self.threshold_m)
+        threshold = self.thresholds(o)
+        conflict = valid & (dm < threshold)
         # Direction of the miss vector; head-on fallback: the intruder counts as on the own
         # left, so the own aircraft displaces to its right (both do: they separate).
         vh = v_own.copy()
@@ -173,7 +191,7 @@ class GeometricResolver:
         with np.errstate(divide="ignore", invalid="ignore"):
             m_hat = np.where(small[..., None], left[..., None, :],
                              miss / np.where(small, 1.0, dm)[..., None])
-        intrusion = np.where(conflict, self.threshold_m - dm, 0.0)
+        intrusion = np.where(conflict, threshold - dm, 0.0)
         dv = -(intrusion / np.maximum(t_cpa, self.t_min_s))[..., None] * m_hat
         return dv.sum(axis=2), conflict.any(axis=-1)
 
@@ -344,13 +362,67 @@ class DQNPolicy:
         return out
 
 
+class ShieldedDQNPolicy:
+    """The DQN behind a geometric shield (SPEC §19; issue 19 item 4): for every agent, the DQN's
+    greedy action, unless the resolver's detector predicts a conflict under it -- then the
+    resolver's action.
+
+    "Under it": the detector (:meth:`GeometricResolver.resolution`, closest point of approach
+    within the lookahead on the observed relative state) is run with the agent's own observed
+    velocity replaced by the velocity the DQN's action would command
+    (:meth:`GeometricResolver.candidate_velocities`, the simulator's action formulas). A landing
+    action (4, 5) ends the flight, so it is never overridden. The shield sees the same degraded
+    observation as both policies and uses the same threshold as the resolver (the assumed
+    350 m, or the observed D_min where the observation carries it, D59). Needs no training: it
+    wraps any trained :class:`DQNPolicy`. ``last_overrides`` counts the agents overridden in
+    the last :meth:`act` (for diagnostics).
+    """
+
+    name = "dqn_shielded"
+
+    def __init__(self, dqn: Policy, resolver: GeometricResolver | None = None,
+                 env: EnvConfig | None = None, name: str = "dqn_shielded") -> None:
+        self.dqn = dqn
+        self.resolver = resolver if resolver is not None else GeometricResolver(env)
+        self.name = name
+        self.provenance = getattr(dqn, "provenance", None)
+        self.last_overrides = 0
+        # candidate index of every action (landings: -1, never overridden)
+        self._cand_index = np.full(N_ACTIONS, -1, dtype=np.intp)
+        self._cand_index[self.resolver.candidates] = np.arange(self.resolver.candidates.size)
+
+    def conflict_under(self, obs: np.ndarray, kind: np.ndarray, active: np.ndarray,
+                       actions: np.ndarray) -> np.ndarray:
+        """(B, N) bool: the detector predicts a conflict if each agent takes ``actions``."""
+        o = np.array(obs, dtype=float)
+        kind = np.asarray(kind, dtype=np.intp)
+        idx = self._cand_index[np.asarray(actions, dtype=np.intp)]
+        v_after = self.resolver.candidate_velocities(o[..., 3:6], kind)  # (B, N, C, 3)
+        picked = np.take_along_axis(v_after, np.maximum(idx, 0)[..., None, None], axis=-2)
+        o[..., 3:6] = picked[..., 0, :]
+        _, conflict = self.resolver.resolution(o, np.asarray(active, dtype=bool))
+        return conflict & (idx >= 0)
+
+    def act(self, obs: np.ndarray, kind: np.ndarray, active: np.ndarray,
+            rng: np.random.Generator) -> np.ndarray:
+        active = np.asarray(active, dtype=bool)
+        learned = self.dqn.act(obs, kind, active, rng)
+        shield = self.conflict_under(obs, kind, active, learned) & active
+        self.last_overrides = int(shield.sum())
+        if not shield.any():
+            return learned
+        resolved = self.resolver.act(obs, kind, active, rng)
+        return np.where(shield, resolved, learned).astype(np.intp)
+
+
 BASELINES: tuple[str, ...] = ("maintain", "random", "geometric")
 
 
 def make_policy(name: str, env: EnvConfig | None = None, *, uav_path: str | Path | None = None,
                 evtol_path: str | Path | None = None, **kwargs: Any) -> Policy:
     """A policy by name: ``maintain``, ``random``, ``geometric`` (kwargs go to the resolver),
-    ``dqn`` (needs ``uav_path`` and ``evtol_path``) or ``dqn_random`` (untrained networks).
+    ``dqn`` (needs ``uav_path`` and ``evtol_path``), ``dqn_random`` (untrained networks) or
+    ``dqn_shielded`` (``dqn`` behind the geometric shield; ``resolver=`` kwargs for it).
 
     ``dqn`` also reads the files' provenance (:func:`aamrepro.study.evaluate.policy_provenance`,
     kept as the policy's ``provenance`` for ``evaluate`` and ``meta.json``) and refuses swapped
@@ -376,5 +448,9 @@ def make_policy(name: str, env: EnvConfig | None = None, *, uav_path: str | Path
         return pol
     if name == "dqn_random":
         return DQNPolicy.random_init(env, **kwargs)
+    if name == "dqn_shielded":  # the trained DQN behind the geometric shield (SPEC §19)
+        resolver_kw = kwargs.pop("resolver", {})
+        dqn = make_policy("dqn", env, uav_path=uav_path, evtol_path=evtol_path, **kwargs)
+        return ShieldedDQNPolicy(dqn, GeometricResolver(env, **resolver_kw))  # type: ignore[arg-type]
     raise ValueError(f"unknown policy {name!r}; allowed: maintain, random, geometric, dqn, "
-                     "dqn_random")
+                     "dqn_random, dqn_shielded")
