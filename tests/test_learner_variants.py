@@ -267,3 +267,30 @@ def test_defaults_keep_the_run_keys_and_saved_configs_of_before() -> None:
     assert without_later_defaults(used.to_dict())["dqn"]["n_step"] == 3
     assert run_key(used) != run_key(Config())
     assert Config.from_dict(d) == Config()  # a saved config reads back with the defaults
+
+
+@pytest.mark.parametrize("exit_continues", [False, True])
+def test_training_stores_valid_exits_as_truncations_only_when_asked(
+        tmp_path, exit_continues: bool) -> None:  # noqa: ANN001
+    """Maintain-only training (allowed_actions = (0,)): the front aircraft exit validly. The
+    checkpoint's buffers hold one terminal transition per valid exit under the paper's
+    reading, none with exit_continues (their S' is the exit observation, not a zero row)."""
+    from aamrepro.learn.train import load_checkpoint, train
+
+    cfg = world_config("v2")
+    cfg = cfg.replace(env=cfg.env.replace(exit_continues=exit_continues),
+                      dqn=cfg.dqn.replace(allowed_actions=(0,), learning_starts=64,
+                                          n_step=2),
+                      train=cfg.train.replace(episodes=2, checkpoint_every=2))
+    res = train(cfg, seed=3, out_dir=tmp_path / "run", progress=False)
+    log = res.read_log()
+    exits = int(log["valid_exits"].sum())
+    assert exits > 0 and int(log["collisions"].sum()) == 0
+    ck = load_checkpoint(res.paths["checkpoint"])
+    n_terminal = sum(int(b["terminal"].sum()) for b in ck["buffers"])
+    zero_next = sum(int((~b["next_obs"].any(dim=1)).sum()) for b in ck["buffers"])
+    assert zero_next == n_terminal  # only a terminal transition has no state to bootstrap from
+    # n = 2: an exit writes its last two steps, both ending in the exit (terminal or not);
+    # maintaining in lane, nothing else ends a flight
+    assert n_terminal == (0 if exit_continues else 2 * exits)
+    assert all(b["steps"].max() == 2 for b in ck["buffers"])
