@@ -1,8 +1,10 @@
 """The learner: the DQN of SPEC §12 built on the world (``aamrepro.sim``).
 
-Modules: ``qnet`` (the network and the allowed-action rule), ``dqn`` (replay buffers and the
-fused two-policy learner), ``reference`` (the plain textbook DQN update the fast learner is
-tested against), ``convergence`` (the paper's convergence check), ``train``
+Modules: ``qnet`` (the network and the allowed-action rule), ``td`` (the TD target and loss,
+written once for both learners: double-Q, n-step, Huber; SPEC §19), ``dqn`` (replay buffers and
+the fused two-policy learner), ``reference`` (the plain textbook DQN update the fast learner is
+tested against), ``collect`` (step results to replay transitions: n-step returns, exits that
+continue), ``convergence`` (the paper's convergence check), ``train``
 (``train(config, seed)``: data collection, checkpoints, the per-episode log). Imports only
 ``aamrepro.sim`` and the top level.
 """

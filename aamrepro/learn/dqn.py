@@ -14,7 +14,9 @@ Read top to bottom, as in CleanRL:
 4. :class:`DQNLearner` -- K independent DQNs (here K = 2: UAV and eVTOL) whose parameters are
    stacked so that one batched matmul serves both; the update minimises the squared TD error
    (eq:dqn_training_loss) against the target network (eq:dqn_training_target), with y = r for
-   terminal transitions (eq:terminal_target); Adam, lr 1e-4, gamma 0.99, batch 64.
+   terminal transitions (eq:terminal_target); Adam, lr 1e-4, gamma 0.99, batch 64. The target
+   and the loss (and the SPEC §19 variants: double-Q, Huber, n-step) are the functions of
+   :mod:`aamrepro.learn.td`, which the textbook reference calls too.
 5. Batched greedy / epsilon-greedy action selection (eq:greedy_action, eq:epsilon_greedy): one
    call per policy per step for all of its agents, on live views of the weights (no copy,
    never stale).
