@@ -294,3 +294,34 @@ def test_training_stores_valid_exits_as_truncations_only_when_asked(
     # maintaining in lane, nothing else ends a flight
     assert n_terminal == (0 if exit_continues else 2 * exits)
     assert all(b["steps"].max() == 2 for b in ck["buffers"])
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(1, 5), st.lists(st.integers(1, 8), min_size=1, max_size=4),
+       st.integers(0, 2**32 - 1))
+def test_n_step_writer_invariants(n_step: int, lengths: list[int], seed: int) -> None:
+    """Agents whose flights end (terminal) after ``lengths`` steps, horizon 8: one transition per
+    agent-step; each is the discounted return of its next k <= n rewards (k = n unless the
+    flight's end is nearer) and bootstraps from the state k steps later; the windows end empty."""
+    rng = np.random.default_rng(seed)
+    horizon, gamma, n = 8, 0.9, len(lengths)
+    rewards = rng.standard_normal((horizon, n))
+    buf = ReplayBuffer(500, obs_dim=2, n_step=n_step)
+    w = TransitionWriter([buf, ReplayBuffer(10, obs_dim=2, n_step=n_step)], (1, n), 2, n_step,
+                         gamma)
+    for t in range(horizon):
+        flying = np.array([[t < length for length in lengths]])
+        done = np.array([[t == length - 1 for length in lengths]])
+        obs = np.stack([np.full(n, t), np.arange(n)], -1)[None].astype(np.float32)
+        res = SimpleNamespace(reward=rewards[t][None], done=done, truncated=t == horizon - 1,
+                              exit_continues=False, terminal=done)
+        w.add([flying, np.zeros_like(flying)], obs, np.zeros((1, n), int), res, obs + [1, 0])
+    assert w.pending() == 0 and len(buf) == sum(lengths)
+    for i in range(len(buf)):
+        t, agent = int(buf.obs[i, 0]), int(buf.obs[i, 1])
+        k = 1 if buf.steps is None else int(buf.steps[i])
+        assert k == min(n_step, lengths[agent] - t)
+        want = sum(gamma**j * rewards[t + j, agent] for j in range(k))
+        assert buf.reward[i] == pytest.approx(want, rel=1e-5, abs=1e-5)
+        assert buf.next_obs[i, 0] == t + k
+        assert buf.terminal[i] == (t + k == lengths[agent])
