@@ -41,6 +41,7 @@ networks. No global RNG is used; torch runs with deterministic algorithms.
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import json
 import math
@@ -56,7 +57,7 @@ import numpy as np
 import torch
 
 from aamrepro import numerics
-from aamrepro.config import Config, ConfigError, apply_surveillance
+from aamrepro.config import Config, ConfigError, apply_surveillance, without_later_defaults
 from aamrepro.convergence import convergence_check, moving_average
 from aamrepro.files import (
     CorruptFileError,
@@ -65,6 +66,7 @@ from aamrepro.files import (
     folder_lock,
     set_aside,
 )
+from aamrepro.learn.collect import TransitionWriter
 from aamrepro.learn.dqn import (
     DQNLearner,
     ReplayBuffer,
@@ -361,12 +363,14 @@ def _train_locked(config: Config, seed: int, out: Path, paths: dict[str, Path], 
     with _torch_settings(tc.torch_threads):
         rngs = rng_streams(seed)
         learner = DQNLearner(scales, dc, generator=rngs["torch"])
-        buffers = [ReplayBuffer(dc.buffer_capacity, sim.obs_dim) for _ in kinds]
+        buffers = [ReplayBuffer(dc.buffer_capacity, sim.obs_dim, dc.n_step) for _ in kinds]
         _first_step(sim, config)
         rows: list[tuple[float, ...]] = []
         start_episode, wall_before = 0, 0.0
         peak = np.zeros(len(kinds))  # the largest loss of one gradient step, per policy
-        cfg_dict = config.to_dict()
+        # recorded in checkpoints and policy files; the later fields only where they are used
+        # (config.LATER_FIELDS), so a run without them writes the files of the code before them
+        cfg_dict = without_later_defaults(config.to_dict())
 
         if resume and paths["checkpoint"].exists():
             ck = load_checkpoint(paths["checkpoint"])
@@ -548,7 +552,9 @@ def _run_batch(sim: Simulator, learner: DQNLearner, buffers: list[ReplayBuffer],
     policy, epsilon-greedily with their episode's epsilon; the step is applied; every agent
     that flew writes (S, a, r, S', d) to its type's buffer, with S' the observation of the new
     state (zeros for an agent that left, which is then terminal, eq:terminal_target) and d False
-    at the horizon (truncation bootstraps, SPEC §11 [A]); then the gradient steps.
+    at the horizon (truncation bootstraps, SPEC §11 [A]); then the gradient steps. With
+    ``dqn.n_step > 1`` or ``env.exit_continues`` (SPEC §19) the transitions are n-step ones or
+    bootstrap from the exit (:class:`aamrepro.learn.collect.TransitionWriter`).
     ``peak`` (per policy) is raised in place to the largest loss of one gradient step; a NaN
     loss of a policy that learned sets it to inf.
     """
@@ -557,6 +563,7 @@ def _run_batch(sim: Simulator, learner: DQNLearner, buffers: list[ReplayBuffer],
     timer.start()
     n_evtol, n_uav = traffic.sample_training_counts(rngs["scenario"], sim.cfg, size=b)
     state = sim.reset(rngs["scenario"], n_evtol, n_uav, separation_m=None)
+    writer = TransitionWriter(buffers, state.shape, sim.obs_dim, dc.n_step, dc.gamma)
     timer.lap("reset")
     eps_ep = np.asarray(epsilon(ep_idx, dc), dtype=np.float64)
     kind = state.kind
@@ -576,14 +583,15 @@ def _run_batch(sim: Simulator, learner: DQNLearner, buffers: list[ReplayBuffer],
                 actions[m] = learner.epsilon_greedy(k, obs.obs[m], eps_slot[m], rngs["explore"])
         return actions
 
-    def learn(t: int, st: Any, obs: Any, actions: np.ndarray, _new: Any, res: Any,
+    def learn(t: int, st: Any, obs: Any, actions: np.ndarray, new: Any, res: Any,
               next_obs: Any) -> None:
         active = st.active
-        for k, m in enumerate(of_kind):  # active & type k == acted & type k
-            m = active & m
-            if m.any():
-                buffers[k].add_batch(obs.obs[m], actions[m], res.reward[m], next_obs.obs[m],
-                                     res.terminal[m])
+        # (S, a, r, S', d) of every agent that flew (active & type k == acted & type k) to its
+        # type's buffer; n-step returns and exits that continue are the writer's
+        # (learn/collect.py), which draws an exit observation only under env.exit_continues
+        masks = [active & m for m in of_kind]
+        writer.add(masks, obs.obs, actions, res, next_obs.obs,
+                   functools.partial(sim.observe_at_exit, new, rng=rngs["flight"]))
         timer.lap("buffer")
         # one gradient step per policy per environment step (SPEC §12), or per
         # dqn.train_every-th step of the episode (0-based t); with B episodes at once,

@@ -59,8 +59,9 @@ POLICIES: dict[str, PolicySpec] = {s.name: s for s in (
                "CPA detection + MVP resolution on the degraded observation"),
     PolicySpec("dqn", "trained", f"{_B}:DQNPolicy.from_files", False,
                "the trained policies (--train-dir or --uav/--evtol)"),
-    # a trained variant is one line here, e.g. the shielded DQN:
-    # PolicySpec("dqn_shielded", "trained", f"{_B}:ShieldedDQNPolicy.from_files", False, "..."),
+    PolicySpec("dqn_shielded", "trained", f"{_B}:ShieldedDQNPolicy.from_files", True,
+               "the trained DQN behind the geometric shield (resolver's action on a "
+               "predicted conflict)"),
     PolicySpec("dqn_random", "untrained", f"{_B}:DQNPolicy.random_init", True,
                "untrained networks"),
 )}
