@@ -55,6 +55,7 @@ __all__ = [
     "world_config",
     "LATER_FIELDS",
     "without_later_defaults",
+    "with_later_defaults",
 ]
 
 
@@ -885,6 +886,23 @@ def without_later_defaults(data: Mapping[str, Any]) -> dict[str, Any]:
         if isinstance(node, dict) and leaf in node and node[leaf] == default and \
                 type(node[leaf]) is type(default):
             del node[leaf]
+    return out
+
+
+def with_later_defaults(data: Mapping[str, Any]) -> dict[str, Any]:
+    """The inverse of :func:`without_later_defaults`: a copy of ``data`` in which every
+    :data:`LATER_FIELDS` entry that a recorded config lacks holds its default (a run recorded
+    before the field existed, or at its default, was made under that default)."""
+    import copy
+
+    out = copy.deepcopy(dict(data))
+    for dotted, default in LATER_FIELDS.items():
+        *parents, leaf = dotted.split(".")
+        node: Any = out
+        for key in parents:
+            node = node.get(key) if isinstance(node, dict) else None
+        if isinstance(node, dict) and leaf not in node:
+            node[leaf] = default
     return out
 
 

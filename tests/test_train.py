@@ -58,7 +58,8 @@ def test_train_writes_every_output(tmp_path: Path) -> None:
     out = tmp_path / "a"
     names = sorted(p.name for p in out.iterdir())
     assert names == sorted(["policy_uav.pt", "policy_evtol.pt", "train_log.csv",
-                            "metrics.json", CHECKPOINT_NAME])  # no temp or partial file left
+                            "metrics.json", CHECKPOINT_NAME,
+                            ".lock"])  # no temp or partial file left; the OS lock's file stays (D64)
     log = pd.read_csv(out / "train_log.csv")
     assert tuple(log.columns) == LOG_COLUMNS
     assert log["episode"].tolist() == [1, 2, 3, 4, 5, 6]

@@ -50,7 +50,13 @@ import numpy as np
 import pandas as pd
 
 from aamrepro import numerics
-from aamrepro.config import Config, EnvConfig, EvalConfig, apply_surveillance
+from aamrepro.config import (
+    Config,
+    EnvConfig,
+    EvalConfig,
+    apply_surveillance,
+    with_later_defaults,
+)
 from aamrepro.study.tables import (
     _COUNTS,
     SCHEMAS,
@@ -297,7 +303,8 @@ def run_scenario(sim: Any, policy: Any, sc: Scenario, episodes: int, seed: int, 
 #: weight (P eq:expanded_reward, ``valid_exit_in_lane`` included; D77).
 PROVENANCE_FIELDS: tuple[str, ...] = ("env.sensing", "env.corridor.lane_gap_m",
                                       "env.dynamics.velocity_model", "env.dynamics.gamma_model",
-                                      "env.horizon", "env.reward", "dqn.allowed_actions")
+                                      "env.horizon", "env.reward", "env.exit_continues",
+                                      "dqn.allowed_actions")
 _TYPES = ("uav", "evtol")
 
 
@@ -355,6 +362,8 @@ def provenance_mismatches(provenance: dict[str, dict[str, Any]], cfg: Config | E
             out.append(f"{slot} policy {rec['path']}: trained as kind {rec.get('kind')!r}, "
                        f"not {slot!r} (swapped UAV/eVTOL files?)")
         trained = rec.get("config")
+        if isinstance(trained, dict):  # fields recorded only off their defaults (LATER_FIELDS)
+            trained = with_later_defaults(trained)
         if not isinstance(trained, dict):
             out.append(f"{slot} policy {rec['path']}: records no training config, so its "
                        "observation, action and world config cannot be checked")
