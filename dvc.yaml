@@ -41,10 +41,14 @@ stages:
       - pipeline.corridor_sample_n_agents
       - pipeline.corridor_sample_seed
     outs:
-      - figures/F1_corridor.png
-      - figures/F1_corridor.pdf
-      - figures/T1_action_space.csv
-      - figures/T1_action_space.md
+      - figures/F1_corridor.png:
+          cache: false
+      - figures/F1_corridor.pdf:
+          cache: false
+      - figures/T1_action_space.csv:
+          cache: false
+      - figures/T1_action_space.md:
+          cache: false
       - notebooks/executed/01_corridor.ipynb
   train:
     desc: "every training run of every study (SPEC §12, §18) as tasks on Ray, keyed by config and seed"
@@ -81,6 +85,19 @@ stages:
       - data/runs:
           persist: true
       - notebooks/executed/02_train.ipynb
+  policies:
+    # the primary study's trained policies out of the run store, committed with git so that a
+    # clone can load them without training (make demo; docs/demo.md)
+    cmd: bash scripts/run_python.sh scripts/publish_policies.py --params params.yaml --study primary --dest policies/primary
+    deps:
+      - data/runs
+      - scripts/publish_policies.py
+      - scripts/run_python.sh
+    params:
+      - studies.primary
+    outs:
+      - policies/primary:
+          cache: false
   world:
     foreach: ${studies}
     do:
@@ -120,8 +137,10 @@ stages:
         - studies.${key}
       outs:
         - data/${key}/world
-        - figures/${key}/X0_world_audit.png
-        - figures/${key}/X0_world_audit.pdf
+        - figures/${key}/X0_world_audit.png:
+            cache: false
+        - figures/${key}/X0_world_audit.pdf:
+            cache: false
         - notebooks/executed/${key}/00_world.ipynb
         - data/${key}/metrics/world.json
   training_curve:
@@ -162,12 +181,18 @@ stages:
         - train
         - studies.${key}
       outs:
-        - figures/${key}/F9_training_reward.png
-        - figures/${key}/F9_training_reward.pdf
-        - figures/${key}/T2_dqn_architecture.csv
-        - figures/${key}/T2_dqn_architecture.md
-        - figures/${key}/T3_hyperparameters.csv
-        - figures/${key}/T3_hyperparameters.md
+        - figures/${key}/F9_training_reward.png:
+            cache: false
+        - figures/${key}/F9_training_reward.pdf:
+            cache: false
+        - figures/${key}/T2_dqn_architecture.csv:
+            cache: false
+        - figures/${key}/T2_dqn_architecture.md:
+            cache: false
+        - figures/${key}/T3_hyperparameters.csv:
+            cache: false
+        - figures/${key}/T3_hyperparameters.md:
+            cache: false
         - notebooks/executed/${key}/02_train_curve.ipynb
         - data/${key}/plots/training_reward.csv
         - data/${key}/metrics/train.json
@@ -216,10 +241,14 @@ stages:
         - studies.${key}
       outs:
         - data/${key}/eval
-        - figures/${key}/F2_los_grid.png
-        - figures/${key}/F2_los_grid.pdf
-        - figures/${key}/T4_scenario_grid.csv
-        - figures/${key}/T4_scenario_grid.md
+        - figures/${key}/F2_los_grid.png:
+            cache: false
+        - figures/${key}/F2_los_grid.pdf:
+            cache: false
+        - figures/${key}/T4_scenario_grid.csv:
+            cache: false
+        - figures/${key}/T4_scenario_grid.md:
+            cache: false
         - notebooks/executed/${key}/03_evaluate_grid.ipynb
         - data/${key}/metrics/evaluate.json
   pareto:
@@ -256,8 +285,10 @@ stages:
       outs:
         - data/${key}/analysis/pareto.csv
         - data/${key}/analysis/pareto.md
-        - figures/${key}/F3_pareto.png
-        - figures/${key}/F3_pareto.pdf
+        - figures/${key}/F3_pareto.png:
+            cache: false
+        - figures/${key}/F3_pareto.pdf:
+            cache: false
         - notebooks/executed/${key}/04_pareto.ipynb
         - data/${key}/metrics/pareto.json
   stability:
@@ -296,10 +327,14 @@ stages:
       outs:
         - data/${key}/analysis/stability.csv
         - data/${key}/analysis/stability.md
-        - figures/${key}/T5_stability.csv
-        - figures/${key}/T5_stability.md
-        - figures/${key}/F10_test_reward.png
-        - figures/${key}/F10_test_reward.pdf
+        - figures/${key}/T5_stability.csv:
+            cache: false
+        - figures/${key}/T5_stability.md:
+            cache: false
+        - figures/${key}/F10_test_reward.png:
+            cache: false
+        - figures/${key}/F10_test_reward.pdf:
+            cache: false
         - notebooks/executed/${key}/05_stability.ipynb
         - data/${key}/plots/test_rewards.csv
         - data/${key}/metrics/stability.json
@@ -342,10 +377,14 @@ stages:
         - data/${key}/analysis/risk_reduction.md
         - data/${key}/analysis/duration_bins.csv
         - data/${key}/analysis/duration_bins.md
-        - figures/${key}/F4_action_shares.png
-        - figures/${key}/F4_action_shares.pdf
-        - figures/${key}/F8_los_duration.png
-        - figures/${key}/F8_los_duration.pdf
+        - figures/${key}/F4_action_shares.png:
+            cache: false
+        - figures/${key}/F4_action_shares.pdf:
+            cache: false
+        - figures/${key}/F8_los_duration.png:
+            cache: false
+        - figures/${key}/F8_los_duration.pdf:
+            cache: false
         - notebooks/executed/${key}/06_actions_los.ipynb
         - data/${key}/metrics/actions_los.json
   encounter:
@@ -385,12 +424,18 @@ stages:
       outs:
         - data/${key}/analysis/encounter.csv
         - data/${key}/analysis/encounter.md
-        - figures/${key}/F5_encounter_trajectories.png
-        - figures/${key}/F5_encounter_trajectories.pdf
-        - figures/${key}/F6_encounter_speeds.png
-        - figures/${key}/F6_encounter_speeds.pdf
-        - figures/${key}/F7_encounter_distance.png
-        - figures/${key}/F7_encounter_distance.pdf
+        - figures/${key}/F5_encounter_trajectories.png:
+            cache: false
+        - figures/${key}/F5_encounter_trajectories.pdf:
+            cache: false
+        - figures/${key}/F6_encounter_speeds.png:
+            cache: false
+        - figures/${key}/F6_encounter_speeds.pdf:
+            cache: false
+        - figures/${key}/F7_encounter_distance.png:
+            cache: false
+        - figures/${key}/F7_encounter_distance.pdf:
+            cache: false
         - notebooks/executed/${key}/07_encounter.ipynb
         - data/${key}/metrics/encounter.json
   baselines:
@@ -431,8 +476,10 @@ stages:
       outs:
         - data/${key}/analysis/policy_comparison.csv
         - data/${key}/analysis/policy_comparison.md
-        - figures/${key}/X1_policy_comparison.png
-        - figures/${key}/X1_policy_comparison.pdf
+        - figures/${key}/X1_policy_comparison.png:
+            cache: false
+        - figures/${key}/X1_policy_comparison.pdf:
+            cache: false
         - notebooks/executed/${key}/08_baselines.ipynb
         - data/${key}/metrics/baselines.json
   report:

@@ -70,6 +70,7 @@ env:
     los_penalty: 10.0
     collision_penalty: 30.0
     valid_exit_in_lane: true
+    maneuver_cost: 0.0       # SPEC §19 X7: no cost per non-maintain action (paper) (D57)
   uav:
     name: uav
     nominal_speed_mps: 7.0
@@ -107,6 +108,7 @@ env:
     s_fp_perp_m2: 0.125
     gravity: 9.80665
   horizon: 50
+  exit_continues: false      # SPEC §19 A8: a valid exit is terminal (paper); true = truncation (D56)
 dqn:
   hidden: [128, 128]
   n_actions: 14
@@ -121,6 +123,10 @@ dqn:
   eps_min: 0.05
   eps_decay: 0.9995
   grad_clip: 0.0
+  double_q: false            # SPEC §19 A9: the paper's single-Q target (D58)
+  loss: mse                  # mse (paper) or huber (D58)
+  huber_delta: 1.0
+  n_step: 1                  # one-step targets (paper); n > 1: n-step returns (D58)
   allowed_actions: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13]  # no_landing ablation: drop 4, 5 (D13)
 train:
   episodes: 20000
