@@ -2,6 +2,9 @@
 # (SPEC §18). Each stage converts its notebook (jupytext percent .py) to .ipynb and executes it
 # with papermill through scripts/run_notebook.sh; parameters come from params.yaml (config
 # sections, `studies:`, `pipeline:`); executed notebooks are stage outputs in notebooks/executed/.
+# A stage passes a notebook only params_file, overrides and (per study) `-p study <name>`: the
+# notebook derives every folder from the study (aamrepro.study.pipeline.open_notebook, names by
+# aamrepro.study.layout), and tests/test_pipeline.py checks that they are the outs below.
 #   dvc repro                  # everything that is out of date
 #   dvc repro -s pareto@primary   # one stage of one study
 #   dvc metrics show / dvc plots show
@@ -18,8 +21,6 @@ stages:
     cmd: >-
       bash scripts/run_notebook.sh notebooks/01_corridor.py notebooks/executed/01_corridor.ipynb
       -p params_file params.yaml -y "overrides: {}"
-      -p figures_dir figures
-      -p sample_n_agents ${pipeline.corridor_sample_n_agents} -p sample_seed ${pipeline.corridor_sample_seed}
     deps:
       - notebooks/01_corridor.py
       - scripts/run_notebook.sh
@@ -31,6 +32,7 @@ stages:
       - aamrepro/sim
       - aamrepro/study/__init__.py
       - aamrepro/study/analysis.py
+      - aamrepro/study/layout.py
       - aamrepro/study/paper.py
       - aamrepro/study/pipeline.py
       - aamrepro/study/plots.py
@@ -51,7 +53,7 @@ stages:
     cmd: >-
       bash scripts/run_notebook.sh notebooks/02_train.py notebooks/executed/02_train.ipynb
       -p params_file params.yaml -y "overrides: {}"
-      -p sweep True -p run_training False -p draw False -p runs_dir data/runs -p progress True
+      -p sweep True -p progress True
       --log-output
     deps:
       - notebooks/02_train.py
@@ -65,6 +67,7 @@ stages:
       - aamrepro/sim
       - aamrepro/study/__init__.py
       - aamrepro/study/analysis.py
+      - aamrepro/study/layout.py
       - aamrepro/study/paper.py
       - aamrepro/study/pipeline.py
       - aamrepro/study/reaper.py
@@ -89,9 +92,6 @@ stages:
         bash scripts/run_notebook.sh notebooks/00_world.py notebooks/executed/${key}/00_world.ipynb
         -p params_file params.yaml -y "overrides: {}"
         -p study ${key}
-        -p world ${item.world}
-        -p figures_dir figures/${key} -p data_dir data/${key}/world
-        -p metrics_file data/${key}/metrics/world.json
       deps:
         - notebooks/00_world.py
         - scripts/run_notebook.sh
@@ -107,10 +107,13 @@ stages:
         - aamrepro/study/audit.py
         - aamrepro/study/baselines.py
         - aamrepro/study/evaluate.py
+        - aamrepro/study/layout.py
         - aamrepro/study/paper.py
         - aamrepro/study/pipeline.py
         - aamrepro/study/plots.py
         - aamrepro/study/policies.py
+        - aamrepro/study/reaper.py
+        - aamrepro/study/runner.py
         - aamrepro/study/studies.py
         - aamrepro/study/tables.py
         - aamrepro/workspace.py
@@ -132,9 +135,6 @@ stages:
         bash scripts/run_notebook.sh notebooks/02_train.py notebooks/executed/${key}/02_train_curve.ipynb
         -p params_file params.yaml -y "overrides: {}"
         -p study ${key}
-        -p runs_dir data/runs -p run_training False -p draw True
-        -p figures_dir figures/${key} -p metrics_file data/${key}/metrics/train.json
-        -p plots_file data/${key}/plots/training_reward.csv
       deps:
         - notebooks/02_train.py
         - scripts/run_notebook.sh
@@ -147,6 +147,7 @@ stages:
         - aamrepro/sim
         - aamrepro/study/__init__.py
         - aamrepro/study/analysis.py
+        - aamrepro/study/layout.py
         - aamrepro/study/paper.py
         - aamrepro/study/pipeline.py
         - aamrepro/study/plots.py
@@ -179,9 +180,6 @@ stages:
         bash scripts/run_notebook.sh notebooks/03_evaluate_grid.py notebooks/executed/${key}/03_evaluate_grid.ipynb
         -p params_file params.yaml -y "overrides: {}"
         -p study ${key}
-        -p runs_dir data/runs -p eval_root data/${key}/eval -p figures_dir figures/${key}
-        -p metrics_file data/${key}/metrics/evaluate.json
-        -p baselines ${pipeline.baselines} -y "dqn_ideal: ${pipeline.dqn_ideal}"
       deps:
         - notebooks/03_evaluate_grid.py
         - scripts/run_notebook.sh
@@ -230,8 +228,6 @@ stages:
         bash scripts/run_notebook.sh notebooks/04_pareto.py notebooks/executed/${key}/04_pareto.ipynb
         -p params_file params.yaml -y "overrides: {}"
         -p study ${key}
-        -p eval_dir data/${key}/eval/dqn_s${item.seeds[0]} -p analysis_dir data/${key}/analysis -p figures_dir figures/${key}
-        -p metrics_file data/${key}/metrics/pareto.json
       deps:
         - notebooks/04_pareto.py
         - scripts/run_notebook.sh
@@ -243,6 +239,7 @@ stages:
         - aamrepro/sim
         - aamrepro/study/__init__.py
         - aamrepro/study/analysis.py
+        - aamrepro/study/layout.py
         - aamrepro/study/paper.py
         - aamrepro/study/pipeline.py
         - aamrepro/study/plots.py
@@ -268,8 +265,6 @@ stages:
         bash scripts/run_notebook.sh notebooks/05_stability.py notebooks/executed/${key}/05_stability.ipynb
         -p params_file params.yaml -y "overrides: {}"
         -p study ${key}
-        -p eval_dir data/${key}/eval/dqn_s${item.seeds[0]} -p analysis_dir data/${key}/analysis -p figures_dir figures/${key}
-        -p metrics_file data/${key}/metrics/stability.json -p plots_file data/${key}/plots/test_rewards.csv
       deps:
         - notebooks/05_stability.py
         - scripts/run_notebook.sh
@@ -281,6 +276,7 @@ stages:
         - aamrepro/sim
         - aamrepro/study/__init__.py
         - aamrepro/study/analysis.py
+        - aamrepro/study/layout.py
         - aamrepro/study/paper.py
         - aamrepro/study/pipeline.py
         - aamrepro/study/plots.py
@@ -311,8 +307,6 @@ stages:
         bash scripts/run_notebook.sh notebooks/06_actions_los.py notebooks/executed/${key}/06_actions_los.ipynb
         -p params_file params.yaml -y "overrides: {}"
         -p study ${key}
-        -p eval_dir data/${key}/eval/dqn_s${item.seeds[0]} -p analysis_dir data/${key}/analysis -p figures_dir figures/${key}
-        -p metrics_file data/${key}/metrics/actions_los.json
       deps:
         - notebooks/06_actions_los.py
         - scripts/run_notebook.sh
@@ -324,6 +318,7 @@ stages:
         - aamrepro/sim
         - aamrepro/study/__init__.py
         - aamrepro/study/analysis.py
+        - aamrepro/study/layout.py
         - aamrepro/study/paper.py
         - aamrepro/study/pipeline.py
         - aamrepro/study/plots.py
@@ -356,8 +351,6 @@ stages:
         bash scripts/run_notebook.sh notebooks/07_encounter.py notebooks/executed/${key}/07_encounter.ipynb
         -p params_file params.yaml -y "overrides: {}"
         -p study ${key}
-        -p eval_dir data/${key}/eval/dqn_s${item.seeds[0]} -p analysis_dir data/${key}/analysis -p figures_dir figures/${key}
-        -p metrics_file data/${key}/metrics/encounter.json -p margin_s ${pipeline.encounter_margin_s}
       deps:
         - notebooks/07_encounter.py
         - scripts/run_notebook.sh
@@ -369,6 +362,7 @@ stages:
         - aamrepro/sim
         - aamrepro/study/__init__.py
         - aamrepro/study/analysis.py
+        - aamrepro/study/layout.py
         - aamrepro/study/paper.py
         - aamrepro/study/pipeline.py
         - aamrepro/study/plots.py
@@ -401,8 +395,6 @@ stages:
         bash scripts/run_notebook.sh notebooks/08_baselines.py notebooks/executed/${key}/08_baselines.ipynb
         -p params_file params.yaml -y "overrides: {}"
         -p study ${key}
-        -p eval_root data/${key}/eval -p analysis_dir data/${key}/analysis -p figures_dir figures/${key}
-        -p metrics_file data/${key}/metrics/baselines.json
       deps:
         - notebooks/08_baselines.py
         - scripts/run_notebook.sh
@@ -410,18 +402,14 @@ stages:
         - aamrepro/config.py
         - aamrepro/convergence.py
         - aamrepro/files.py
-        - aamrepro/learn
         - aamrepro/numerics.py
         - aamrepro/sim
         - aamrepro/study/__init__.py
         - aamrepro/study/analysis.py
-        - aamrepro/study/baselines.py
-        - aamrepro/study/evaluate.py
         - aamrepro/study/layout.py
         - aamrepro/study/paper.py
         - aamrepro/study/pipeline.py
         - aamrepro/study/plots.py
-        - aamrepro/study/policies.py
         - aamrepro/study/studies.py
         - aamrepro/study/tables.py
         - aamrepro/workspace.py
@@ -440,7 +428,6 @@ stages:
     cmd: >-
       bash scripts/run_notebook.sh notebooks/09_report.py notebooks/executed/09_report.ipynb
       -p params_file params.yaml -y "overrides: {}"
-      -p data_dir data -p runs_dir data/runs
       -p report_md docs/replication_report.md -p report_json docs/replication_report.json
       -p metrics_file docs/replication_metrics.json -p deviations_file docs/deviations.md
     deps:
@@ -458,6 +445,7 @@ stages:
       - aamrepro/study/claims.py
       - aamrepro/study/layout.py
       - aamrepro/study/paper.py
+      - aamrepro/study/pipeline.py
       - aamrepro/study/policies.py
       - aamrepro/study/report.py
       - aamrepro/study/stats.py

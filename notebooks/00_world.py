@@ -29,43 +29,25 @@
 # `docs/notebooks.md`.
 
 # %% tags=["parameters"]
-params_file = ""  # params.yaml of the pipeline; empty: package defaults (aamrepro.config.Config())
-overrides = {}  # nested config values laid over params_file (or over the study's config)
-study = ""  # a study of params_file's studies: block; empty: the world below over params_file
-world = "v2"  # the world audited (config.WORLDS); literal is always audited beside it
-figures_dir = "runs/smoke/figures"  # X0_world_audit.png / .pdf
-data_dir = "runs/smoke/data/audit"  # audit tables (CSV)
-metrics_file = "runs/smoke/data/metrics/world_audit.json"  # DVC metrics
+params_file = "params.yaml"  # the pipeline's params file (smoke test: params-smoke.yaml)
+study = ""  # a study of params_file's studies: block; empty: the first (the primary study)
+overrides = {}  # nested config values laid over the study's config
 
 # %%
 import time
-from pathlib import Path
 
 import pandas as pd
 from IPython.display import Image, display
 
-from aamrepro.config import world_config
 from aamrepro.study import audit, plots
-from aamrepro.study.pipeline import notebook_config
+from aamrepro.study.pipeline import open_notebook
 from aamrepro.study.tables import write_json
 
-cfg, pipeline = notebook_config(params_file, overrides, study=study or None)
-if study:  # every figure of a study's stage is labelled with the study (SPEC §18)
-    from aamrepro.study.studies import load_studies
-
-    plots.set_study(study, load_studies(params_file)[study].title)
-if study:  # the study's own config (its world and overrides) is the audited world
-    primary_name = audit.world_name(cfg)
-    primary_name = primary_name if primary_name != "custom" else study
-    primary = cfg
-else:
-    primary_name, primary = world, world_config(world, base=cfg)
-worlds = {primary_name: primary}
-if primary_name != "literal":
-    worlds["literal"] = world_config("literal", base=cfg)
-densities, separations, episodes = audit.default_subgrid(primary)
+cfg, p, label = open_notebook(study, params_file=params_file, overrides=overrides)
+worlds = audit.audited_worlds(cfg, p.study)  # the study's world, and literal beside it
+densities, separations, episodes = audit.default_subgrid(cfg)
 print("audited worlds:", list(worlds), "| N:", densities, "| s (m):", separations,
-      "| episodes per scenario:", episodes, "| T:", primary.env.horizon)
+      "| episodes per scenario:", episodes, "| T:", cfg.env.horizon)
 
 start = time.perf_counter()
 result = audit.concat_results([audit.audit_world(c, world=name) for name, c in worlds.items()])
@@ -152,7 +134,7 @@ per_scenario
 
 # %%
 fig = plots.world_audit(summary, result.scenarios)
-paths = plots.save_figure(fig, Path(figures_dir) / "X0_world_audit")
+paths = plots.save_figure(fig, p.figures_dir / "X0_world_audit", label=label)
 display(Image(filename=str(paths[0]), width=900))
 
 # %% [markdown]
@@ -171,9 +153,9 @@ display(Image(filename=str(paths[0]), width=900))
 #   resolution costs in lane keeping).
 
 # %%
-paths_tables = audit.write_audit(result, data_dir)
+paths_tables = audit.write_audit(result, p.world_dir)
 metrics = {"worlds": audit.headline_metrics(summary),
            "subgrid": {"densities": list(densities), "separations_m": list(separations),
-                       "episodes": episodes, "horizon": primary.env.horizon}}
-write_json(metrics, metrics_file)
+                       "episodes": episodes, "horizon": cfg.env.horizon}}
+write_json(metrics, p.metrics_file("world"))
 [str(p) for p in paths_tables]

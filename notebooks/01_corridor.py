@@ -22,24 +22,19 @@
 # only draws and writes.
 
 # %% tags=["parameters"]
-params_file = ""  # params.yaml of the pipeline; empty: package defaults (aamrepro.config.Config())
+params_file = "params.yaml"  # the pipeline's params file (smoke test: params-smoke.yaml)
 overrides = {}  # nested config values laid over params_file, e.g. {"env": {"corridor": {"lane_gap_m": 10}}}
-figures_dir = "runs/smoke/figures"  # where F1 and T1 are written
-sample_n_agents = 12  # aircraft of the sampled initial traffic (N // 2 eVTOL, the rest UAV)
-sample_seed = 0  # seed of the sampled traffic
 
 # %%
-from pathlib import Path
-
 import numpy as np
 from IPython.display import Image, display
 
 from aamrepro.sim.core import TYPE_NAMES, Simulator
 from aamrepro.study import plots
-from aamrepro.study.pipeline import notebook_config
+from aamrepro.study.pipeline import open_notebook
 
-cfg, pipeline = notebook_config(params_file, overrides)
-figures = Path(figures_dir)
+cfg, p, label = open_notebook(None, params_file=params_file, overrides=overrides)  # no study
+figures = p.figures_dir
 sim = Simulator(cfg.env)
 corridor = sim.corridor
 print("corridor entry (lat, lon):", corridor.geodetic)
@@ -73,7 +68,10 @@ lanes
 # ## F1: corridor architecture with a sampled initial traffic
 
 # %%
-rng = np.random.default_rng(sample_seed)
+# the sampled traffic: pipeline.corridor_sample_n_agents aircraft (N // 2 eVTOL, the rest
+# UAV), drawn with the seed pipeline.corridor_sample_seed
+sample_n_agents = int(p["corridor_sample_n_agents"])
+rng = np.random.default_rng(int(p["corridor_sample_seed"]))
 n_evtol = sample_n_agents // 2
 state = sim.reset(rng, n_evtol=n_evtol, n_uav=sample_n_agents - n_evtol, separation_m=250.0)
 present = state.present[0]
@@ -81,7 +79,7 @@ aircraft = pd.DataFrame({"x": state.pos[0, present, 0], "y": state.pos[0, presen
                          "z": state.pos[0, present, 2],
                          "type": [TYPE_NAMES[k] for k in state.kind[0, present]]})
 fig = plots.plot_corridor(corridor, aircraft=aircraft)
-paths = plots.save_figure(fig, figures / "F1_corridor")
+paths = plots.save_figure(fig, figures / "F1_corridor", label=label)
 display(Image(filename=str(paths[0]), width=700))
 
 # %% [markdown]

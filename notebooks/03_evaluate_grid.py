@@ -18,107 +18,58 @@
 # The frozen, greedy UAV and eVTOL policies of `02_train` on every scenario of the grid
 # N ∈ {4,…,20,24} × s ∈ {150,…,350} m (SPEC §13), 50 episodes each, with the seeds of
 # `EvalConfig.seed` (disjoint from training). `aamrepro.study.evaluate.evaluate` writes the tidy
-# tables (`scenarios`, `episodes`, `events`, `steps` for the Pareto set) to `eval_dir`.
+# tables (`scenarios`, `episodes`, `events`, `steps` for the Pareto set) to the study's folder.
 # The pipeline runs it once per study (stage `evaluate@<study>`, SPEC §18): every seed's
 # policies under the paper's degraded surveillance (`dqn_s<seed>`) and under ideal
 # surveillance (`dqn_s<seed>_ideal`), and the baselines (maintain, random, geometric; no
-# training), each into `eval_root/<name>/`, all on the same test seeds. F2 shows the first
-# seed's grid. With `study` empty it evaluates one policy into `eval_dir` (the smoke test).
+# training), each into `data/<study>/eval/<name>/`, all on the same test seeds
+# (`aamrepro.study.runner.evaluate_study`). F2 shows the first seed's grid. Opened by hand it
+# reads the grids already in `data/<study>/eval/` that belong to the study's config and
+# policies (`recompute=False`) and evaluates only the others.
 
 # %% tags=["parameters"]
-params_file = ""  # params.yaml of the pipeline; empty: package defaults
-overrides = {"evaluate": {"densities": [4, 12], "separations_m": [150.0, 350.0], "episodes": 2, "workers": 1}}  # smoke size; the pipeline passes {}
-study = ""  # a study of params.yaml studies: (its config, SPEC §18); empty: package defaults
-train_dir = "runs/smoke/data/train"  # policy_uav.pt and policy_evtol.pt of 02_train
-eval_dir = "runs/smoke/data/eval/dqn"  # where the result tables are written
-figures_dir = "runs/smoke/figures"  # F2 and T4
-metrics_file = "runs/smoke/data/metrics/evaluate.json"  # DVC metrics of the grid
-eval_root = ""  # with a study: every policy's tables go to eval_root/<name>/
-baselines = "maintain,random,geometric"  # with a study: the baselines evaluated beside the DQN
-dqn_ideal = True  # with a study: also every seed's DQN under ideal surveillance
-runs_dir = "data/runs"  # with a study: the keyed run store
-ray_address = ""  # with a study: a running Ray cluster (empty: RAY_ADDRESS or a local Ray)
-policy = "dqn"  # "dqn": the trained policies in train_dir; or a baseline name (maintain, random, geometric, dqn_random)
-policy_name = ""  # the policy column of the tables, e.g. dqn (empty: the policy's name)
-surveillance = "paper"  # observation preset: paper (degraded) or ideal
+params_file = "params.yaml"  # the pipeline's params file (smoke test: params-smoke.yaml)
+study = ""  # a study of params_file's studies: block; empty: the first (the primary study)
+overrides = {}  # nested config values laid over the study's config
+recompute = False  # evaluate every grid again, even one already on disk for this config
+ray_address = ""  # a running Ray cluster (empty: RAY_ADDRESS or a local Ray)
 progress = False  # tqdm progress bar
 
 # %%
-from pathlib import Path
-
 from IPython.display import Image, display
 
 from aamrepro.study import analysis, layout, plots
-from aamrepro.study.baselines import make_policy
-from aamrepro.study.evaluate import evaluate
-from aamrepro.study.pipeline import check_params, notebook_config, study_run_dir, study_seeds
-from aamrepro.study.studies import load_studies
+from aamrepro.study.evaluate import evaluate_study
+from aamrepro.study.pipeline import check_params, open_notebook
 from aamrepro.study.tables import write_json
 
-check_params(dqn_ideal=dqn_ideal, progress=progress)
-seeds = study_seeds(params_file, study) if study else ()
-cfg, pipeline = notebook_config(params_file, overrides, study=study or None,
-                                seed=seeds[0] if seeds else None)
-if study:
-    plots.set_study(study, load_studies(params_file)[study].title)
-train, figures = Path(train_dir), Path(figures_dir)
+check_params(recompute=recompute, progress=progress)
+cfg, p, label = open_notebook(study, params_file=params_file, overrides=overrides)
+figures = p.figures_dir
 ev = cfg.evaluate
 print(f"grid: {len(ev.densities)} densities x {len(ev.separations_m)} thresholds, "
       f"{ev.episodes} episodes each, {ev.workers} worker(s), seed {ev.seed}")
 
 # %%
-def dqn_policy(train: Path):
-    uav_path, evtol_path = layout.policy_files(train)
-    pol = make_policy("dqn", cfg.env, uav_path=uav_path, evtol_path=evtol_path)
-    # the saved policies carry the actions they may choose; they must be this run's
-    saved, want = tuple(pol.allowed_actions), tuple(cfg.dqn.allowed_actions)
-    if saved != want:
-        raise ValueError(f"the policies in {train} allow actions {list(saved)}, this run's "
-                         f"config {list(want)}: train them with the same config first")
-    return pol
-
-
-if study:
-    jobs = []  # (table name, policy, surveillance)
-    for sd in seeds:
-        pol = dqn_policy(study_run_dir(runs_dir, params_file, study, sd))
-        for surv in ("paper", "ideal") if dqn_ideal else ("paper",):
-            jobs.append((layout.dqn_eval_name(sd, surv), pol, surv))
-    for name in [b for b in baselines.split(",") if b]:
-        jobs.append((name, make_policy(name, cfg.env), "paper"))
-    # every grid is one task on Ray (SPEC §18), one process each; a grid's numbers do not
-    # depend on how many run at once (each scenario has its own seeds, D25)
-    from aamrepro.study.runner import evaluate_tasks
-
-    calls = [(evaluate, (pol, cfg), dict(surveillance=surv, record_steps="pareto", workers=1,
-                                         progress=False, policy_name=name,
-                                         out_dir=str(Path(eval_root) / name)))
-             for name, pol, surv in jobs]
-    done = evaluate_tasks(calls, address=ray_address or None, max_parallel=ev.workers,
-                          progress=progress, desc="grids")
-    results = {name: r for (name, _, _), r in zip(jobs, done)}
-    for name in results:
-        rows = results[name].scenarios
-        rows = rows[rows["type"] == "all"]
-        print(f"{name:>18}: LOS events/episode {rows['los_events'].sum() / rows['episodes'].sum():.3f}, "
-              f"collisions {int(rows['collisions'].sum())}, "
-              f"landings {int(rows['n_emergency_landing'].sum() + rows['n_controlled_landing'].sum())}")
-    result = results[layout.dqn_eval_name(seeds[0])]
-elif policy == "dqn":
-    pol = dqn_policy(train)
-    print("allowed actions:", list(pol.allowed_actions))
-    result = evaluate(pol, cfg, surveillance=surveillance, record_steps="pareto",
-                      progress=progress, policy_name=policy_name or policy, out_dir=eval_dir)
-else:
-    pol = make_policy(policy, cfg.env)
-    result = evaluate(pol, cfg, surveillance=surveillance, record_steps="pareto",
-                      progress=progress, policy_name=policy_name or policy, out_dir=eval_dir)
+# every seed's DQN (pipeline.dqn_ideal: also under ideal surveillance) and the baselines of
+# pipeline.baselines, one grid each
+results = evaluate_study(cfg, {sd: p.run_dir(sd) for sd in p.seeds}, p.eval_root,
+                         baselines=[b.strip() for b in str(p["baselines"]).split(",") if b.strip()],
+                         dqn_ideal=bool(p["dqn_ideal"]), recompute=recompute,
+                         address=ray_address or None, local=not p.ray, progress=progress)
+for name in results:
+    rows = results[name].scenarios
+    rows = rows[rows["type"] == "all"]
+    print(f"{name:>18}: LOS events/episode {rows['los_events'].sum() / rows['episodes'].sum():.3f}, "
+          f"collisions {int(rows['collisions'].sum())}, "
+          f"landings {int(rows['n_emergency_landing'].sum() + rows['n_controlled_landing'].sum())}")
+result = results[layout.dqn_eval_name(p.seeds[0])]
 print("Pareto set (steps recorded):", result.meta["pareto_set"])
 result.scenarios[result.scenarios["type"] == "all"].head()
 
 # %% [markdown]
-# **What this shows.** The first rows of the tidy scenario table and, with a study, one line
-# per evaluated policy: LOS events per episode, collisions and landings over the grid. The
+# **What this shows.** The first rows of the tidy scenario table and one line per evaluated
+# policy: LOS events per episode, collisions and landings over the grid. The
 # DQN's numbers mean little alone; read them against the baselines' lines (maintain: what the
 # traffic does without resolution; geometric: a classical resolver) evaluated on the same
 # seeds.
@@ -128,15 +79,15 @@ result.scenarios[result.scenarios["type"] == "all"].head()
 
 # %%
 fig = plots.plot_los_heatmap(result.scenarios)
-paths = plots.save_figure(fig, figures / "F2_los_grid")
+paths = plots.save_figure(fig, figures / "F2_los_grid", label=label)
 display(Image(filename=str(paths[0]), width=700))
 
 # %% [markdown]
 # **What this shows.** Claim C3: LOS events per episode should rise with N (up the rows) and
 # with the threshold s (to the right); the Spearman metrics below measure how consistently.
 # Cells at large s also hold structural LOS of the layout (notebook 00), so a rise with s is
-# partly expected of any policy. With a study this is the first seed's DQN under the paper's
-# degraded surveillance.
+# partly expected of any policy. This is the first seed's DQN under the paper's degraded
+# surveillance.
 
 # %% [markdown]
 # ## T4: the scenario grid
@@ -149,7 +100,7 @@ t4
 
 # %% [markdown]
 # **What this shows.** The grid the paper tests: every density N with every threshold s. The
-# smoke-sized defaults evaluate a corner of it; the pipeline evaluates it all.
+# fast profile and the smoke study evaluate a corner of it; the paper-scale pipeline all of it.
 
 # %% [markdown]
 # ## Grid metrics
@@ -174,7 +125,7 @@ metrics = {
                                                         along="separation_m", within="n_agents"),
     "pareto_set": [[int(n), float(s)] for n, s in result.meta["pareto_set"]],
 }
-write_json(metrics, metrics_file)
+write_json(metrics, p.metrics_file("evaluate"))
 metrics
 
 # %% [markdown]

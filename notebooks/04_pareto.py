@@ -25,32 +25,22 @@
 # figures under `figures/<study>/`).
 
 # %% tags=["parameters"]
-params_file = ""  # params.yaml of the pipeline; empty: package defaults
-overrides = {}  # nested config values laid over params_file
-study = ""  # a study of params.yaml studies: (its config, SPEC §18); empty: package defaults
-eval_dir = "runs/smoke/data/eval/dqn"  # tables of 03_evaluate_grid
-analysis_dir = "runs/smoke/data/analysis"  # pareto.csv / .md
-figures_dir = "runs/smoke/figures"  # F3
-metrics_file = "runs/smoke/data/metrics/pareto.json"  # DVC metrics
+params_file = "params.yaml"  # the pipeline's params file (smoke test: params-smoke.yaml)
+study = ""  # a study of params_file's studies: block; empty: the first (the primary study)
+overrides = {}  # nested config values laid over the study's config
 
 # %%
-from pathlib import Path
-
 from IPython.display import Image, display
 
 from aamrepro.study import analysis, plots
 from aamrepro.study.paper import PAPER
-from aamrepro.study.pipeline import notebook_config
+from aamrepro.study.pipeline import open_notebook
 from aamrepro.study.tables import load_tables, write_json
 
-cfg, pipeline = notebook_config(params_file, overrides, study=study or None)
-if study:  # every figure of a study's stage is labelled with the study (SPEC §18)
-    from aamrepro.study.studies import load_studies
-
-    plots.set_study(study, load_studies(params_file)[study].title)
-res = load_tables(eval_dir)
+cfg, p, label = open_notebook(study, params_file=params_file, overrides=overrides)
+res = load_tables(p.eval_dir)  # the first seed's DQN grid
 scores = analysis.pareto_scores(res.scenarios, cfg.analysis.collision_weight)
-plots.write_table(scores, Path(analysis_dir) / "pareto",
+plots.write_table(scores, p.analysis_dir / "pareto",
                   title="Pareto scores of every scenario (SPEC §14)")
 scores.sort_values(["pareto", "capacity"], ascending=False).head(12)
 
@@ -64,7 +54,7 @@ scores.sort_values(["pareto", "capacity"], ascending=False).head(12)
 
 # %%
 fig = plots.plot_pareto(scores)
-paths = plots.save_figure(fig, Path(figures_dir) / "F3_pareto")
+paths = plots.save_figure(fig, p.figures_dir / "F3_pareto", label=label)
 display(Image(filename=str(paths[0]), width=650))
 
 # %% [markdown]
@@ -85,5 +75,5 @@ metrics = {
     "shared_with_paper": len(set(ours) & set(PAPER_PARETO)),
     "collision_weight": cfg.analysis.collision_weight,
 }
-write_json(metrics, metrics_file)
+write_json(metrics, p.metrics_file("pareto"))
 metrics

@@ -24,33 +24,22 @@
 # figures under `figures/<study>/`).
 
 # %% tags=["parameters"]
-params_file = ""  # params.yaml of the pipeline; empty: package defaults
-overrides = {}  # nested config values laid over params_file
-study = ""  # a study of params.yaml studies: (its config, SPEC §18); empty: package defaults
-eval_dir = "runs/smoke/data/eval/dqn"  # tables of 03_evaluate_grid
-analysis_dir = "runs/smoke/data/analysis"  # reads pareto.csv, writes stability.csv
-figures_dir = "runs/smoke/figures"  # F10 and T5
-metrics_file = "runs/smoke/data/metrics/stability.json"  # DVC metrics
-plots_file = "runs/smoke/data/plots/test_rewards.csv"  # DVC plots data (episode rewards)
+params_file = "params.yaml"  # the pipeline's params file (smoke test: params-smoke.yaml)
+study = ""  # a study of params_file's studies: block; empty: the first (the primary study)
+overrides = {}  # nested config values laid over the study's config
 
 # %%
-from pathlib import Path
-
 import pandas as pd
 from IPython.display import Image, display
 
 from aamrepro.convergence import moving_average
 from aamrepro.study import analysis, plots
-from aamrepro.study.pipeline import notebook_config
+from aamrepro.study.pipeline import open_notebook
 from aamrepro.study.tables import load_tables, write_json
 
-cfg, pipeline = notebook_config(params_file, overrides, study=study or None)
-if study:  # every figure of a study's stage is labelled with the study (SPEC §18)
-    from aamrepro.study.studies import load_studies
-
-    plots.set_study(study, load_studies(params_file)[study].title)
-res = load_tables(eval_dir)
-pareto = pd.read_csv(Path(analysis_dir) / "pareto.csv")
+cfg, p, label = open_notebook(study, params_file=params_file, overrides=overrides)
+res = load_tables(p.eval_dir)  # the first seed's DQN grid
+pareto = pd.read_csv(p.analysis_dir / "pareto.csv")
 pset = analysis.pareto_set(pareto)
 keys = pd.DataFrame(pset, columns=["n_agents", "separation_m"])
 eps = res.episodes.merge(keys, on=["n_agents", "separation_m"], how="inner")
@@ -61,9 +50,9 @@ print("Pareto configurations:", pset)
 
 # %%
 st = analysis.stability_table(eps, cv_threshold=cfg.analysis.cv_threshold)
-plots.write_table(st, Path(analysis_dir) / "stability", title="Testing-reward stability")
+plots.write_table(st, p.analysis_dir / "stability", title="Testing-reward stability")
 t5 = plots.table_stability(st, cv_threshold=cfg.analysis.cv_threshold)
-plots.write_table(t5, Path(figures_dir) / "T5_stability",
+plots.write_table(t5, p.figures_dir / "T5_stability",
                   title="T5 Testing reward stability (CV = std / |mean|, ddof = 1)")
 t5
 
@@ -78,7 +67,7 @@ t5
 
 # %%
 fig = plots.plot_test_rewards(eps, configs=pset, window=cfg.analysis.test_ma_window)
-paths = plots.save_figure(fig, Path(figures_dir) / "F10_test_reward")
+paths = plots.save_figure(fig, p.figures_dir / "F10_test_reward", label=label)
 display(Image(filename=str(paths[0]), width=800))
 
 # %% [markdown]
@@ -94,7 +83,8 @@ curve["config"] = [plots.scenario_label(n, s) for n, s in zip(curve["n_agents"],
 curve["moving_average"] = curve.groupby("config")["reward"].transform(
     lambda r: pd.Series(moving_average(r.to_numpy(float), cfg.analysis.test_ma_window),
                         index=r.index))
-Path(plots_file).parent.mkdir(parents=True, exist_ok=True)
+plots_file = p.plots_file("test_rewards")
+plots_file.parent.mkdir(parents=True, exist_ok=True)
 curve.to_csv(plots_file, index=False)
 metrics = {
     "configs": len(st),
@@ -104,5 +94,5 @@ metrics = {
     "reward_mean_min": float(st["mean"].min()),
     "reward_mean_max": float(st["mean"].max()),
 }
-write_json(metrics, metrics_file)
+write_json(metrics, p.metrics_file("stability"))
 metrics

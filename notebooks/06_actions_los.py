@@ -26,31 +26,21 @@
 # figures under `figures/<study>/`).
 
 # %% tags=["parameters"]
-params_file = ""  # params.yaml of the pipeline; empty: package defaults
-overrides = {}  # nested config values laid over params_file
-study = ""  # a study of params.yaml studies: (its config, SPEC §18); empty: package defaults
-eval_dir = "runs/smoke/data/eval/dqn"  # tables of 03_evaluate_grid
-analysis_dir = "runs/smoke/data/analysis"  # reads pareto.csv; writes shares, risk, bins
-figures_dir = "runs/smoke/figures"  # F4 and F8
-metrics_file = "runs/smoke/data/metrics/actions_los.json"  # DVC metrics
+params_file = "params.yaml"  # the pipeline's params file (smoke test: params-smoke.yaml)
+study = ""  # a study of params_file's studies: block; empty: the first (the primary study)
+overrides = {}  # nested config values laid over the study's config
 
 # %%
-from pathlib import Path
-
 import pandas as pd
 from IPython.display import Image, display
 
 from aamrepro.study import analysis, plots
-from aamrepro.study.pipeline import notebook_config
+from aamrepro.study.pipeline import open_notebook
 from aamrepro.study.tables import load_tables, write_json
 
-cfg, pipeline = notebook_config(params_file, overrides, study=study or None)
-if study:  # every figure of a study's stage is labelled with the study (SPEC §18)
-    from aamrepro.study.studies import load_studies
-
-    plots.set_study(study, load_studies(params_file)[study].title)
-res = load_tables(eval_dir)
-out, figures = Path(analysis_dir), Path(figures_dir)
+cfg, p, label = open_notebook(study, params_file=params_file, overrides=overrides)
+res = load_tables(p.eval_dir)  # the first seed's DQN grid
+out, figures = p.analysis_dir, p.figures_dir
 pset = analysis.pareto_set(pd.read_csv(out / "pareto.csv"))
 keys = pd.DataFrame(pset, columns=["n_agents", "separation_m"])
 steps = res.steps.merge(keys, on=["n_agents", "separation_m"], how="inner")
@@ -64,7 +54,7 @@ print(f"{len(steps):,} agent-steps and {len(events):,} pair events in {len(pset)
 shares = analysis.action_shares(steps)
 plots.write_table(shares, out / "action_shares", title="Action-class shares in SAFE and LOS agent-steps")
 fig = plots.plot_action_shares(shares)
-paths = plots.save_figure(fig, figures / "F4_action_shares")
+paths = plots.save_figure(fig, figures / "F4_action_shares", label=label)
 display(Image(filename=str(paths[0]), width=650))
 shares.pivot(index="action_class", columns="state", values="share")
 
@@ -98,7 +88,7 @@ hist = analysis.duration_histogram(events, edges=cfg.analysis.duration_bins,
 labels = analysis.duration_bin_labels(cfg.analysis.duration_bins)
 plots.write_table(hist, out / "duration_bins", title="LOS events by duration bin")
 fig = plots.plot_los_duration(hist, labels=labels)
-paths = plots.save_figure(fig, figures / "F8_los_duration")
+paths = plots.save_figure(fig, figures / "F8_los_duration", label=label)
 display(Image(filename=str(paths[0]), width=650))
 hist
 
@@ -123,5 +113,5 @@ metrics = {
     "first_bin_largest_in_every_config": bool(first_bin_largest.all()) if len(first_bin_largest) else None,
     "los_events_pareto": int(hist["total"].sum()),
 }
-write_json(metrics, metrics_file)
+write_json(metrics, p.metrics_file("actions_los"))
 metrics

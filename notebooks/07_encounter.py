@@ -25,57 +25,25 @@
 # figures under `figures/<study>/`).
 
 # %% tags=["parameters"]
-params_file = ""  # params.yaml of the pipeline; empty: package defaults
-overrides = {}  # nested config values laid over params_file
-study = ""  # a study of params.yaml studies: (its config, SPEC §18); empty: package defaults
-eval_dir = "runs/smoke/data/eval/dqn"  # tables of 03_evaluate_grid
-analysis_dir = "runs/smoke/data/analysis"  # reads pareto.csv; writes encounter.csv
-figures_dir = "runs/smoke/figures"  # F5, F6, F7
-metrics_file = "runs/smoke/data/metrics/encounter.json"  # DVC metrics
-margin_s = 10  # steps shown before the LOS starts and after it ends
+params_file = "params.yaml"  # the pipeline's params file (smoke test: params-smoke.yaml)
+study = ""  # a study of params_file's studies: block; empty: the first (the primary study)
+overrides = {}  # nested config values laid over the study's config
 
 # %%
-from pathlib import Path
-
 import pandas as pd
 from IPython.display import Image, display
 
 from aamrepro.study import analysis, plots
-from aamrepro.study.pipeline import notebook_config
+from aamrepro.study.pipeline import open_notebook
 from aamrepro.study.tables import load_tables, write_json
 
-cfg, pipeline = notebook_config(params_file, overrides, study=study or None)
-if study:  # every figure of a study's stage is labelled with the study (SPEC §18)
-    from aamrepro.study.studies import load_studies
-
-    plots.set_study(study, load_studies(params_file)[study].title)
-res = load_tables(eval_dir)
-out, figures = Path(analysis_dir), Path(figures_dir)
+cfg, p, label = open_notebook(study, params_file=params_file, overrides=overrides)
+res = load_tables(p.eval_dir)  # the first seed's DQN grid
+out, figures = p.analysis_dir, p.figures_dir
 pset = analysis.pareto_set(pd.read_csv(out / "pareto.csv"))
-event = analysis.select_encounter(res.events, res.steps, scenarios=pset, dt=cfg.env.dynamics.dt_s)
-how = "longest resolved LOS event without collision in the Pareto runs"
-extra = res.meta.get("encounter_scenario")
-if event is None and extra:  # the Pareto runs hold no LOS: the scenario recorded for it (D30)
-    event = analysis.select_encounter(res.events, res.steps, scenarios=[tuple(extra)],
-                                      dt=cfg.env.dynamics.dt_s)
-    how = (f"longest resolved LOS event without collision in scenario (N={extra[0]}, "
-           f"s={extra[1]:g} m), the grid's most LOS-laden, recorded because the Pareto runs "
-           "hold no LOS event")
-if event is None:  # no resolved LOS at all: fall back to any LOS event of the recorded runs
-    los = res.events[res.events["kind"] == "los"].merge(
-        res.steps[["n_agents", "separation_m", "episode"]].drop_duplicates(),
-        on=["n_agents", "separation_m", "episode"])
-    los = los.sort_values(["duration_s", "min_distance_m"], ascending=[False, False])
-    # only an event whose step records show the pair inside D_min can be drawn as an LOS
-    # encounter (an aircraft that left in the event's step has no record of the LOS position)
-    for _, cand in los.head(200).iterrows():
-        d = analysis.encounter_steps(res.steps, cand)["pair_distance_m"]
-        if bool((d < float(cand["threshold_m"])).any()):
-            event = cand
-            how = "longest LOS event of the recorded runs (none was resolved without collision)"
-            break
-    else:  # an honest empty figure rather than a non-event
-        how = "none: the recorded runs hold no LOS event whose step records show the LOS"
+# three tiers (the Pareto runs, the scenario recorded for the encounter, any drawable LOS
+# event of the recorded runs; D30), computed by the library
+event, how = analysis.representative_encounter(res, pset, dt=cfg.env.dynamics.dt_s)
 print(how)
 event
 
@@ -85,16 +53,15 @@ if event is None:
         fig = plots.new_figure((7.0, 3.0))
         fig.text(0.5, 0.5, "No LOS event in this study's recorded (Pareto) runs:\n"
                  "no encounter to show", ha="center", va="center")
-        plots.save_figure(fig, figures / stem)
+        plots.save_figure(fig, figures / stem, label=label)
     plots.write_table(pd.DataFrame(), out / "encounter", title="No LOS event recorded")
-    write_json({"selection": how}, metrics_file)
+    write_json({"selection": how}, p.metrics_file("encounter"))
 
 # %%
 if event is not None:
-    enc = analysis.encounter_steps(res.steps, event)
-    t0 = int(event["start"]) - margin_s
-    t1 = int(event["start"]) + int(event["duration_s"] / cfg.env.dynamics.dt_s) + margin_s
-    enc = enc[(enc["t"] >= t0) & (enc["t"] <= t1)]
+    # pipeline.encounter_margin_s steps before the LOS starts and after it ends
+    enc = analysis.encounter_window(res.steps, event, cfg.env.dynamics.dt_s,
+                                    margin=int(p["encounter_margin_s"]))
     plots.write_table(enc, out / "encounter", title="Two-agent encounter: step records")
     labels = [f"Agent A (#{int(event['i'])}, {event['type_i']})",
               f"Agent B (#{int(event['j'])}, {event['type_j']})"]
@@ -108,7 +75,7 @@ if event is not None:
 if event is not None:
     fig = plots.plot_encounter_trajectories(enc, labels=labels,
                                             title=f"Two-agent LOS encounter ({scenario}): trajectories")
-    paths = plots.save_figure(fig, figures / "F5_encounter_trajectories")
+    paths = plots.save_figure(fig, figures / "F5_encounter_trajectories", label=label)
     display(Image(filename=str(paths[0]), width=500))
 
 # %% [markdown]
@@ -124,7 +91,7 @@ if event is not None:
 if event is not None:
     fig = plots.plot_encounter_speeds(enc, labels=labels,
                                       title=f"Two-agent LOS encounter ({scenario}): speeds and actions")
-    paths = plots.save_figure(fig, figures / "F6_encounter_speeds")
+    paths = plots.save_figure(fig, figures / "F6_encounter_speeds", label=label)
     display(Image(filename=str(paths[0]), width=650))
 
 # %% [markdown]
@@ -140,23 +107,14 @@ if event is not None:
     fig = plots.plot_encounter_distance(enc, threshold_m=float(event["threshold_m"]),
                                         collision_m=cfg.env.safety.d_col_m,
                                         title=f"Two-agent LOS encounter ({scenario}): pairwise distance")
-    paths = plots.save_figure(fig, figures / "F7_encounter_distance")
+    paths = plots.save_figure(fig, figures / "F7_encounter_distance", label=label)
     display(Image(filename=str(paths[0]), width=650))
 
     # what F7 shows, computed rather than assumed: a real LOS (the distance goes below D_min in
     # the window) and whether it was resolved (the distance ends above D_min, no collision)
-    dist = enc[["t", "pair_distance_m"]].dropna().drop_duplicates("t").sort_values("t")
-    thr = float(event["threshold_m"])
-    below = bool((dist["pair_distance_m"] < thr).any())
-    resolved = bool(below and dist["pair_distance_m"].iloc[-1] > thr
-                    and dist["pair_distance_m"].min() > cfg.env.safety.d_col_m)
-    if not below:
-        raise RuntimeError(f"the selected event never shows the pair below D_min = {thr:g} m in "
-                           "its step records: not a LOS encounter")
-    verdict = ("resolved: the distance climbs back above D_min without reaching D_col"
-               if resolved else "not resolved within the window: the distance ends below D_min "
-               "(or the pair collided, or one aircraft left)")
-    print(f"min distance {dist['pair_distance_m'].min():.1f} m < D_min {thr:g} m; {verdict}")
+    resolved, verdict = analysis.encounter_verdict(enc, float(event["threshold_m"]),
+                                                   cfg.env.safety.d_col_m)
+    print(verdict)
 
 # %% [markdown]
 # **What this shows.** The pairwise distance dips below D_min (the shaded LOS interval); the
@@ -174,5 +132,5 @@ if event is not None:
         "min_distance_m": float(event["min_distance_m"]), "threshold_m": float(event["threshold_m"]),
         "resolved": resolved,
     }
-    write_json(metrics, metrics_file)
+    write_json(metrics, p.metrics_file("encounter"))
     metrics

@@ -22,51 +22,21 @@
 # flight hours) from `aamrepro.study.analysis.literature_metrics`.
 
 # %% tags=["parameters"]
-params_file = ""  # params.yaml of the pipeline; empty: package defaults
-overrides = {"evaluate": {"densities": [6], "separations_m": [150.0, 300.0], "episodes": 2, "workers": 1}}  # smoke size; the pipeline passes {}
-train_dir = "runs/smoke/data/train"  # policies of 02_train
-eval_dir = "runs/smoke/data/eval/dqn"  # the DQN grid of 03_evaluate_grid
-baselines_dir = "runs/smoke/data/baselines"  # one folder of tables per run
-analysis_dir = "runs/smoke/data/analysis"  # policy_comparison.csv / .md
-figures_dir = "runs/smoke/figures"  # comparison figure
-metrics_file = "runs/smoke/data/metrics/baselines.json"  # DVC metrics
-baselines = "maintain,random,geometric"  # comma-separated names of aamrepro.study.policies.BASELINES
-dqn_ideal = True  # also evaluate the DQNs under ideal surveillance
-progress = False  # tqdm progress bar
-study = ""  # a study of params.yaml studies: read every policy's tables of eval_root (03 evaluated them)
-eval_root = ""  # with a study: the folder of 03's per-policy tables
+params_file = "params.yaml"  # the pipeline's params file (smoke test: params-smoke.yaml)
+study = ""  # a study of params_file's studies: block; empty: the first (the primary study)
+overrides = {}  # nested config values laid over the study's config
 
 # %%
-from pathlib import Path
-
 import pandas as pd
 from IPython.display import Image, display
 
-from aamrepro.study import analysis, layout, plots
-from aamrepro.study.baselines import make_policy
-from aamrepro.study.evaluate import evaluate
-from aamrepro.study.pipeline import check_params, notebook_config
+from aamrepro.study import analysis, plots
+from aamrepro.study.pipeline import open_notebook
 from aamrepro.study.tables import load_tables, write_json
 
-check_params(dqn_ideal=dqn_ideal, progress=progress)
-cfg, pipeline = notebook_config(params_file, overrides, study=study or None)
-root, train = Path(baselines_dir), Path(train_dir)
-if study:  # every seed's DQN (paper, ideal) and the baselines, as 03 evaluated them
-    from aamrepro.study.studies import load_studies
-
-    plots.set_study(study, load_studies(params_file)[study].title)
-    runs = {d.name: load_tables(d) for d in sorted(Path(eval_root).iterdir()) if d.is_dir()}
-    baselines, dqn_ideal = "", False
-else:
-    runs = {"dqn": load_tables(eval_dir)}
-for name in [b.strip() for b in baselines.split(",") if b.strip()]:
-    runs[name] = evaluate(make_policy(name, cfg.env), cfg, record_steps=None, progress=progress,
-                          policy_name=name, out_dir=root / name)
-if dqn_ideal:
-    uav_path, evtol_path = layout.policy_files(train)
-    dqn = make_policy("dqn", cfg.env, uav_path=uav_path, evtol_path=evtol_path)
-    runs["dqn_ideal"] = evaluate(dqn, cfg, surveillance="ideal", record_steps=None,
-                                 progress=progress, policy_name="dqn", out_dir=root / "dqn_ideal")
+cfg, p, label = open_notebook(study, params_file=params_file, overrides=overrides)
+# every seed's DQN (paper, ideal) and the baselines, as 03 evaluated them
+runs = {d.name: load_tables(d) for d in sorted(p.eval_root.iterdir()) if d.is_dir()}
 list(runs)
 
 # %% [markdown]
@@ -79,7 +49,7 @@ comparison = comparison.sort_values(list(analysis.RUN_KEYS)).reset_index(drop=Tr
     *analysis.RUN_KEYS, "episodes", "los_events", "collisions", "out_of_corridor_events",
     "los_events_per_episode", "flight_hours", "collisions_per_1000_fh", "los_events_per_fh",
     "severity_mean", "severity_max", "zero_los_share", "reward_mean"]]
-plots.write_table(comparison, Path(analysis_dir) / "policy_comparison",
+plots.write_table(comparison, p.analysis_dir / "policy_comparison",
                   title="DQN against baselines and ideal surveillance (whole grid)")
 comparison
 
@@ -93,7 +63,7 @@ comparison
 
 # %%
 fig = plots.plot_policy_comparison(scenarios)
-paths = plots.save_figure(fig, Path(figures_dir) / "X1_policy_comparison")
+paths = plots.save_figure(fig, p.figures_dir / "X1_policy_comparison", label=label)
 display(Image(filename=str(paths[0]), width=650))
 
 # %% [markdown]
@@ -108,5 +78,5 @@ metrics = {f"{p}_{s}": {"los_events_per_episode": float(r["los_events_per_episod
                          "collisions": int(r["collisions"]), "reward_mean": float(r["reward_mean"])}
            for p, s, r in zip(comparison["policy"], comparison["surveillance"],
                               comparison.to_dict("records"))}
-write_json(metrics, metrics_file)
+write_json(metrics, p.metrics_file("baselines"))
 metrics

@@ -26,26 +26,17 @@
 #
 # Data layout (`aamrepro.study.report.load_study_data`): `data_dir/<study>/eval/dqn_s<seed>/`
 # (and `dqn_s<seed>_ideal/`, `maintain/`, `random/`, `geometric/`), training logs in
-# `runs_dir/<key>/` with `runs_dir/index.json` = {study: {seed: key}}. `extra_studies` names
-# further blocks of the params file (or further params files, e.g. the atlas's): their studies
-# are added where their tables are on disk.
-#
-# With an empty `params_file` (the smoke run of the notebook tests) the report is one run:
-# the DQN grid of `eval_dir`, the grids of `baselines_dir` and the training log of `train_dir`.
+# `runs_dir/<key>/` with `runs_dir/index.json` = {study: {seed: key}} (`aamrepro.study.layout`).
+# The atlas's studies are a params block laid over params.yaml (`make atlas`), so they are
+# studies of the params file like any other.
 
 # %% tags=["parameters"]
-params_file = ""  # params.yaml with a studies: block; empty: one run from eval_dir (smoke)
+params_file = "params.yaml"  # the pipeline's params file (smoke test: params-smoke.yaml)
 overrides = {}  # nested config values laid over every study's config (analysis thresholds)
-data_dir = "data"  # data/<study>/eval/... of the studies
-runs_dir = "data/runs"  # the keyed training runs and their index.json
-extra_studies = []  # further blocks of params_file or further params files, e.g. ["atlas"]
-train_dir = "runs/smoke/data/train"  # without params_file: train_log.csv of 02_train (C10)
-eval_dir = "runs/smoke/data/eval/dqn"  # without params_file: the DQN grid of 03_evaluate_grid
-baselines_dir = "runs/smoke/data/baselines"  # without params_file: runs of 08_baselines
 deviations_file = "docs/deviations.md"  # listed in the report
-report_md = "runs/smoke/replication_report.md"  # the report (pipeline: docs/replication_report.md)
-report_json = "runs/smoke/replication_report.json"  # its machine-readable twin
-metrics_file = "runs/smoke/data/metrics/report.json"  # DVC metrics (verdict matrix)
+report_md = "docs/replication_report.md"  # the report
+report_json = "docs/replication_report.json"  # its machine-readable twin
+metrics_file = "docs/replication_metrics.json"  # DVC metrics (verdict matrix)
 
 # %%
 from pathlib import Path
@@ -54,23 +45,17 @@ from IPython.display import Markdown, display
 
 from aamrepro.config import Config
 from aamrepro.study import report as rp
+from aamrepro.study.pipeline import open_notebook
 from aamrepro.study.tables import write_json
 
+_, p, _ = open_notebook(None, params_file=params_file)  # the report covers every study
 deviations = Path(deviations_file).read_text() if Path(deviations_file).is_file() else None
-if params_file:
-    studies = rp.load_study_data(params_file, data_dir, runs_dir, extra=list(extra_studies))
-    if overrides:
-        for sd in studies.values():
-            sd.cfg = Config.from_dict(overrides, base=sd.cfg)
-    report = rp.build_study_report(studies, deviations_md=deviations)
-    rp.write_report(report, report_md, report_json)
-else:
-    others = sorted(p for p in Path(baselines_dir).iterdir()
-                    if (p / "scenarios.parquet").is_file()) if Path(baselines_dir).is_dir() else []
-    cfg = Config.from_dict(overrides) if overrides else Config()
-    report = rp.make_report(eval_dir, cfg, other_dirs=others, train_dir=train_dir,
-                            deviations_path=deviations_file if deviations else None,
-                            md_path=report_md, json_path=report_json)
+studies = rp.load_study_data(params_file, p.data_dir, p.runs_dir)
+if overrides:
+    for sd in studies.values():
+        sd.cfg = Config.from_dict(overrides, base=sd.cfg)
+report = rp.build_study_report(studies, deviations_md=deviations)
+rp.write_report(report, report_md, report_json)
 print("studies:", report["studies"], "reference:", report["reference"])
 {name: sec["verdict_counts"] for name, sec in report["sections"].items()}
 
@@ -104,5 +89,5 @@ display(Markdown(Path(report_md).read_text()[:20000]))
 # to the assumptions the paper did not state; one that changes verdict between studies depends
 # on them (SPEC §18). "k/n" counts seeds: a claim reproduced in only some seeds is not
 # established. Verdicts are computed by `aamrepro.study.claims` against the thresholds the
-# report states, not judged by hand; with the smoke defaults the report covers one tiny run and
-# its verdicts mean nothing.
+# report states, not judged by hand; in the smoke study the report covers one tiny run and its
+# verdicts mean nothing.

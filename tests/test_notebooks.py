@@ -1,9 +1,11 @@
-"""Every notebook runs with its default (smoke-sized) parameters: ``pytest --nbval-lax``.
+"""Every notebook runs on the smoke study (``params-smoke.yaml``, issue 17), as the pipeline runs
+them: papermill with ``-p params_file params-smoke.yaml`` only (the study is the file's one),
+in pipeline order (00, 01, 02 as the sweep then drawing, 03 ... 09).
 
 The jupytext ``.py`` sources are converted to ``.ipynb`` in a temporary folder and executed
-there by nbval in file order (01 ... 09), in a separate pytest process; the kernel's working
-directory is that folder, so the notebooks' default paths (``runs/smoke/...``) chain one
-notebook's outputs into the next without touching the repository.
+there, each in a fresh kernel whose working directory is that folder, so the layout's paths
+(``data/smoke/...``, ``figures/smoke/...``) chain one notebook's outputs into the next without
+touching the repository. A notebook has no smoke branch: the smoke study is a params file.
 """
 
 from __future__ import annotations
@@ -45,21 +47,41 @@ def test_notebook_sources_have_a_parameters_cell() -> None:
                 assert line.count("=") == 1, f"{src.name}: papermill cannot parse {line!r}"
 
 
+#: The pipeline's order; 02 runs twice, as stages train (the sweep) and training_curve.
+ORDER: tuple[tuple[str, dict[str, object]], ...] = (
+    ("00_world", {}), ("01_corridor", {}), ("02_train", {"sweep": True, "progress": False}),
+    ("02_train", {}), ("03_evaluate_grid", {}), ("04_pareto", {}), ("05_stability", {}),
+    ("06_actions_los", {}), ("07_encounter", {}), ("08_baselines", {}), ("09_report", {}))
+
+
+def test_every_notebook_runs_in_the_pipeline_order() -> None:
+    assert sorted({name for name, _ in ORDER}) == [src.stem for src in NOTEBOOKS]
+
+
 @pytest.mark.pipeline
-def test_notebooks_run_with_default_parameters(tmp_path: Path) -> None:
-    converted = [_convert(src, tmp_path) for src in NOTEBOOKS]
+def test_notebooks_run_on_the_smoke_study(tmp_path: Path) -> None:
+    import yaml
+
+    converted = {src.stem: _convert(src, tmp_path) for src in NOTEBOOKS}
+    params = tmp_path / "params-smoke.yaml"
+    params.write_text((ROOT / "params-smoke.yaml").read_text())
     env = dict(os.environ)
     env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"]
                                      if env.get("PYTHONPATH") else "")
     env["MPLBACKEND"] = "Agg"
-    cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--nbval-lax",
-           "--nbval-current-env", "--nbval-cell-timeout=600",
-           *[p.name for p in converted]]
-    proc = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True,
-                          timeout=900)
-    tail = (proc.stdout + proc.stderr)[-6000:]
-    assert proc.returncode == 0, f"nbval failed:\n{tail}"
-    print(proc.stdout.strip().splitlines()[-1])
-    # the smoke chain wrote its figures
-    figures = tmp_path / "runs" / "smoke" / "figures"
-    assert figures.is_dir() and any(figures.glob("F*.png")), tail
+    for k, (name, extra) in enumerate(ORDER):
+        out = tmp_path / "executed" / f"{k:02d}_{name}.ipynb"
+        out.parent.mkdir(exist_ok=True)
+        args = ["-y", yaml.safe_dump({"params_file": params.name, **extra})]
+        cmd = [sys.executable, "-m", "papermill", str(converted[name]), str(out), "-k",
+               "python3", "--cwd", str(tmp_path), "--no-progress-bar", *args]
+        proc = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True,
+                              timeout=900)
+        tail = (proc.stdout + proc.stderr)[-6000:]
+        assert proc.returncode == 0, f"{name} {extra} failed:\n{tail}"
+    # the smoke chain wrote its figures and its report, where the layout puts them
+    figures = tmp_path / "figures" / "smoke"
+    assert figures.is_dir() and any(figures.glob("F*.png"))
+    assert (tmp_path / "figures" / "F1_corridor.png").is_file()
+    assert (tmp_path / "data" / "smoke" / "eval" / "dqn_s42_ideal" / "meta.json").is_file()
+    assert "smoke" in (tmp_path / "docs" / "replication_report.md").read_text()

@@ -394,18 +394,18 @@ LONG_STUDY = ("World literal (the first version's readings: adjacent lanes, velo
 
 
 @pytest.fixture
-def study_label() -> object:
-    plots.set_study("literal", LONG_STUDY)
-    yield
-    plots.set_study(None)
+def study_label() -> str:
+    """The label open_notebook gives a study's figures (passed to save_figure, no global)."""
+    return f"study literal: {LONG_STUDY}"
 
 
 def test_pdf_fonts_are_truetype_not_type3(tmp_path: Path, scenarios: pd.DataFrame,
-                                          episodes: pd.DataFrame, study_label: object) -> None:
+                                          episodes: pd.DataFrame, study_label: str) -> None:
     # matplotlib writes the font dictionaries of a PDF uncompressed: a Type 3 font shows as
     # "/Subtype /Type3", an embedded TrueType (pdf.fonttype 42) as /Type0 + /CIDFontType2
     for name, fig in _all_figures(scenarios, episodes).items():
-        pdf = plots.save_figure(fig, tmp_path / name, formats=("pdf",))[0].read_bytes()
+        pdf = plots.save_figure(fig, tmp_path / name, formats=("pdf",),
+                                label=study_label)[0].read_bytes()
         assert b"/Type3" not in pdf, f"{name}: Type 3 font in the PDF"
         assert b"/CIDFontType2" in pdf or b"/TrueType" in pdf, f"{name}: no TrueType font"
     # the style applies at save time only: global rcParams are left as they were
@@ -414,9 +414,9 @@ def test_pdf_fonts_are_truetype_not_type3(tmp_path: Path, scenarios: pd.DataFram
 
 
 def test_every_text_inside_the_figure(tmp_path: Path, scenarios: pd.DataFrame,
-                                      episodes: pd.DataFrame, study_label: object) -> None:
+                                      episodes: pd.DataFrame, study_label: str) -> None:
     for name, fig in _all_figures(scenarios, episodes).items():
-        plots.save_figure(fig, tmp_path / name, formats=("png",))
+        plots.save_figure(fig, tmp_path / name, formats=("png",), label=study_label)
         assert not _inside_figure(fig), f"{name}: outside the figure: {_inside_figure(fig)}"
         # the study label sits in a band of its own, above every title
         r = fig.canvas.get_renderer()
@@ -461,9 +461,11 @@ def test_f10_every_panel_has_tick_labels(episodes: pd.DataFrame) -> None:
     assert [bool(ax.get_xlabel()) for ax in visible] == [False, True, True, True]
 
 
-def test_labelled_figures_are_deterministic(tmp_path: Path, study_label: object) -> None:
-    a = plots.save_figure(plots.plot_policy_comparison(_policy_scenarios()), tmp_path / "a")
-    b = plots.save_figure(plots.plot_policy_comparison(_policy_scenarios()), tmp_path / "b")
+def test_labelled_figures_are_deterministic(tmp_path: Path, study_label: str) -> None:
+    a = plots.save_figure(plots.plot_policy_comparison(_policy_scenarios()), tmp_path / "a",
+                          label=study_label)
+    b = plots.save_figure(plots.plot_policy_comparison(_policy_scenarios()), tmp_path / "b",
+                          label=study_label)
     assert [p.read_bytes() for p in a] == [p.read_bytes() for p in b]
 
 

@@ -43,6 +43,9 @@ __all__ = [
     "pareto_labels",
     "pareto_scores",
     "pareto_set",
+    "representative_encounter",
+    "encounter_window",
+    "encounter_verdict",
     "stability_table",
     "select_encounter",
     "encounter_steps",
@@ -454,6 +457,69 @@ def encounter_steps(steps: pd.DataFrame, event: pd.Series | dict[str, Any]) -> p
     else:
         sub["pair_distance_m"] = np.nan
     return sub
+
+
+def representative_encounter(tables: Any, scenarios: Sequence[tuple[int, float]],
+                             dt: float) -> tuple[pd.Series | None, str]:
+    """The encounter F5-F7 show and how it was chosen (SPEC §14, D30): ``(event, how)``.
+
+    Three tiers over an evaluation's tables (``events``, ``steps``, ``meta``): the longest
+    resolved LOS event without collision (:func:`select_encounter`) in the Pareto runs
+    ``scenarios``; else in the scenario the evaluation recorded for it
+    (``meta["encounter_scenario"]``, the grid's most LOS-laden) when the Pareto runs hold no
+    LOS; else the longest LOS event of the recorded runs whose step records show the pair
+    inside D_min (only such an event can be drawn as an LOS encounter: an aircraft that left in
+    the event's step has no record of the LOS position). ``event`` is ``None`` when there is
+    none (an honest empty figure rather than a non-event).
+    """
+    events, steps = tables.events, tables.steps
+    event = select_encounter(events, steps, scenarios=scenarios, dt=dt)
+    if event is not None:
+        return event, "longest resolved LOS event without collision in the Pareto runs"
+    extra = tables.meta.get("encounter_scenario")
+    if extra:
+        event = select_encounter(events, steps, scenarios=[tuple(extra)], dt=dt)
+        if event is not None:
+            return event, (f"longest resolved LOS event without collision in scenario "
+                           f"(N={extra[0]}, s={extra[1]:g} m), the grid's most LOS-laden, "
+                           "recorded because the Pareto runs hold no LOS event")
+    ep = ["n_agents", "separation_m", "episode"]
+    los = events[events["kind"] == "los"].merge(steps[ep].drop_duplicates(), on=ep)
+    los = los.sort_values(["duration_s", "min_distance_m"], ascending=[False, False])
+    for _, cand in los.head(200).iterrows():
+        d = encounter_steps(steps, cand)["pair_distance_m"]
+        if bool((d < float(cand["threshold_m"])).any()):
+            return cand, ("longest LOS event of the recorded runs (none was resolved without "
+                          "collision)")
+    return None, "none: the recorded runs hold no LOS event whose step records show the LOS"
+
+
+def encounter_window(steps: pd.DataFrame, event: pd.Series, dt: float,
+                     margin: int) -> pd.DataFrame:
+    """:func:`encounter_steps` of ``event`` from ``margin`` steps before its LOS starts to
+    ``margin`` steps after it ends (the records F5-F7 draw)."""
+    enc = encounter_steps(steps, event)
+    t0 = int(event["start"]) - margin
+    t1 = int(event["start"]) + int(event["duration_s"] / dt) + margin
+    return enc[(enc["t"] >= t0) & (enc["t"] <= t1)]
+
+
+def encounter_verdict(enc: pd.DataFrame, threshold_m: float,
+                      d_col_m: float) -> tuple[bool, str]:
+    """Whether the encounter in ``enc`` (:func:`encounter_window`) was resolved, computed from
+    its distances rather than assumed: ``(resolved, a sentence saying so)``. Resolved: the pair
+    goes below D_min = ``threshold_m`` and ends above it, never reaching D_col. Raises
+    ``RuntimeError`` if the records never show the pair below D_min (not an LOS encounter)."""
+    dist = enc[["t", "pair_distance_m"]].dropna().drop_duplicates("t").sort_values("t")
+    d = dist["pair_distance_m"]
+    if not bool((d < threshold_m).any()):
+        raise RuntimeError(f"the selected event never shows the pair below D_min = "
+                           f"{threshold_m:g} m in its step records: not a LOS encounter")
+    resolved = bool(d.iloc[-1] > threshold_m and d.min() > d_col_m)
+    verdict = ("resolved: the distance climbs back above D_min without reaching D_col"
+               if resolved else "not resolved within the window: the distance ends below D_min "
+               "(or the pair collided, or one aircraft left)")
+    return resolved, f"min distance {d.min():.1f} m < D_min {threshold_m:g} m; {verdict}"
 
 
 # --------------------------------------------------------------------------------------------

@@ -62,6 +62,7 @@ __all__ = [
     "AuditResult",
     "default_subgrid",
     "world_name",
+    "audited_worlds",
     "pair_sources",
     "los_source_counts",
     "start_los",
@@ -156,6 +157,18 @@ def world_name(cfg: Config) -> str:
         if leaves(over, cfg):
             return name
     return "custom"
+
+
+def audited_worlds(cfg: Config, study: str) -> dict[str, Config]:
+    """The worlds notebook 00 audits: the study's own config (named by :func:`world_name`, or
+    by ``study`` where it is no named world) and, for comparison, the first version's world
+    ``literal`` on the same base (SPEC §18, issue 10)."""
+    name = world_name(cfg)
+    name = study if name == "custom" else name
+    worlds = {name: cfg}
+    if name != "literal":
+        worlds["literal"] = world_config("literal", base=cfg)
+    return worlds
 
 
 # --------------------------------------------------------------------------------------------

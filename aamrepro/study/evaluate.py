@@ -40,7 +40,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
@@ -51,13 +51,17 @@ import pandas as pd
 
 from aamrepro import numerics
 from aamrepro.config import Config, EnvConfig, EvalConfig, apply_surveillance
+from aamrepro.study import layout
 from aamrepro.study.tables import (
     _COUNTS,
     SCHEMAS,
+    CorruptFileError,
     EvalResult,
     ProvenanceError,
+    check_belongs,
     config_diff,
     file_sha256,
+    load_tables,
     write_tables,
 )
 
@@ -68,6 +72,7 @@ __all__ = [
     "run_scenario",
     "evaluate",
     "record_steps",
+    "evaluate_study",
     "simulator_for",
     "PROVENANCE_FIELDS",
     "policy_provenance",
@@ -701,3 +706,63 @@ def record_steps(policy: Any, cfg: Config | None, pairs: Iterable[tuple[int, flo
                    record_steps=list(pairs), workers=workers, progress=progress,
                    policy_name=policy_name)
     return res.steps
+
+
+# --------------------------------------------------------------------------------------------
+# Every grid of one study (notebook 03)
+# --------------------------------------------------------------------------------------------
+def _dqn_policy(cfg: Config, run_dir: Path) -> Any:
+    """The trained DQNs of ``run_dir``; their saved actions must be ``cfg``'s."""
+    from aamrepro.study.baselines import make_policy
+
+    uav_path, evtol_path = layout.policy_files(run_dir)
+    pol = make_policy("dqn", cfg.env, uav_path=uav_path, evtol_path=evtol_path)
+    saved, want = tuple(pol.allowed_actions), tuple(cfg.dqn.allowed_actions)
+    if saved != want:
+        raise ValueError(f"the policies in {run_dir} allow actions {list(saved)}, this run's "
+                         f"config {list(want)}: train them with the same config first")
+    return pol
+
+
+def evaluate_study(cfg: Config, run_dirs: Mapping[int, Path], eval_root: str | Path, *,
+                   baselines: Sequence[str] = (), dqn_ideal: bool = True,
+                   recompute: bool = True, address: str | None = None, local: bool = False,
+                   progress: bool = False) -> dict[str, Any]:
+    """Every grid of one study (SPEC §13, §18): each seed's DQNs of ``run_dirs`` (seed ->
+    run folder) under the paper's degraded surveillance and, with ``dqn_ideal``, under ideal
+    surveillance, then the ``baselines``; each into ``eval_root/<name>/`` (names by
+    :func:`aamrepro.study.layout.dqn_eval_name`, a baseline by its registry name), all on
+    the same test seeds. Returns name -> :class:`~aamrepro.study.tables.EvalResult`.
+
+    Every grid is one task (:func:`aamrepro.study.runner.evaluate_tasks`, one process each);
+    a grid's numbers do not depend on how many run at once (each scenario has its own seeds,
+    D25). With
+    ``recompute=False`` a folder that already holds the grid of this config and these
+    policies (:func:`aamrepro.study.tables.check_belongs`) is read instead of evaluated again.
+    """
+    from aamrepro.study.baselines import make_policy
+    from aamrepro.study.runner import evaluate_tasks  # Ray only where grids run as tasks
+
+    jobs: list[tuple[str, Any, str, Path | None]] = []  # (name, policy, surveillance, run)
+    for seed, run in run_dirs.items():
+        pol = _dqn_policy(cfg, Path(run))
+        for surv in ("paper", "ideal") if dqn_ideal else ("paper",):
+            jobs.append((layout.dqn_eval_name(seed, surv), pol, surv, Path(run)))
+    jobs += [(name, make_policy(name, cfg.env), "paper", None) for name in baselines]
+    done: dict[str, Any] = {}
+    for name, _, _, run in jobs if not recompute else ():
+        out = Path(eval_root) / name
+        try:
+            done[name] = load_tables(out)
+            check_belongs(done[name], cfg, out, run)
+        except (FileNotFoundError, CorruptFileError, ProvenanceError):
+            done.pop(name, None)
+    todo = [j for j in jobs if j[0] not in done]
+    calls = [(evaluate, (pol, cfg), dict(surveillance=surv, record_steps="pareto", workers=1,
+                                         progress=False, policy_name=name,
+                                         out_dir=str(Path(eval_root) / name)))
+             for name, pol, surv, _ in todo]
+    results = evaluate_tasks(calls, address=address, max_parallel=cfg.evaluate.workers,
+                             progress=progress, desc="grids", local=local)
+    done.update({job[0]: r for job, r in zip(todo, results)})
+    return {name: done[name] for name, *_ in jobs}

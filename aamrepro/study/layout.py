@@ -5,7 +5,9 @@ Every study writes under ``data/<study>/`` (:func:`study_dir`): its evaluation g
 :func:`dqn_eval_name` for a seed's trained DQNs (``dqn_s<seed>`` under the paper's degraded
 surveillance, ``dqn_s<seed>_ideal`` under ideal surveillance) and by the registry name
 (:data:`aamrepro.study.policies.BASELINES`) for a baseline; the world audit in ``world/``;
-the DVC metrics in ``metrics/``. A training run's folder holds the two policy files
+the analysis tables in ``analysis/``, the DVC metrics in ``metrics/<stage>.json`` and the
+DVC plot series in ``plots/``; its figures under ``figures/<study>/``. The keyed training runs
+live in ``data/runs/`` (:data:`RUNS_DIR`). A training run's folder holds the two policy files
 :data:`POLICY_FILES` (written by :mod:`aamrepro.learn.train`, whose ``OUTPUT_FILES`` a test
 keeps in step). Standard library only: notebook 03 (which writes the folders), the report
 (which reads them) and the command line use it without importing torch or the simulator.
@@ -15,8 +17,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["POLICY_FILES", "SURVEILLANCE_SUFFIX", "dqn_eval_name", "policy_files",
-           "study_dir", "eval_dir", "world_dir"]
+__all__ = ["DATA_DIR", "FIGURES_DIR", "RUNS_DIR", "POLICY_FILES", "SURVEILLANCE_SUFFIX",
+           "dqn_eval_name", "policy_files", "study_dir", "eval_dir", "world_dir"]
+
+#: The roots of the pipeline's outputs (dvc.yaml's outs), relative to the repository root.
+DATA_DIR, FIGURES_DIR, RUNS_DIR = Path("data"), Path("figures"), Path("data/runs")
 
 #: The policy files of one training run, UAV then eVTOL (aamrepro.learn.train.OUTPUT_FILES).
 POLICY_FILES: tuple[str, str] = ("policy_uav.pt", "policy_evtol.pt")

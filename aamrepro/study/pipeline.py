@@ -1,8 +1,12 @@
-"""Helpers for the notebooks of the DVC pipeline (``notebooks/``, ``dvc.yaml``).
+"""What the notebooks of the DVC pipeline share (``notebooks/``, ``dvc.yaml``).
 
-The notebooks stay thin: they call the library and use :func:`notebook_config` to read the
-pipeline's ``params.yaml`` (the :class:`~aamrepro.config.Config` sections plus the
-notebook-only ``pipeline:`` section) with optional overrides, as papermill passes them.
+Each notebook is a driver: it opens with :func:`open_notebook`, which returns the run's
+:class:`~aamrepro.config.Config`, its :class:`StudyValues` (the ``pipeline:`` values of the
+params file and the study's folders, named by :mod:`aamrepro.study.layout`) and the label
+its figures carry; everything else it calls is library code. One ``study`` parameter replaces
+the paths a notebook once took: a study of the params file's ``studies:`` block (empty: the
+first, the primary study, so that a notebook opened by hand shows its results), the pipeline
+passing ``-p study <name>``. The smoke test is a tiny study of its own (``params-smoke.yaml``).
 This module imports nothing heavy, so a stage that only trains does not depend on the
 plotting code.
 """
@@ -15,14 +19,113 @@ from pathlib import Path
 from typing import Any
 
 from aamrepro.config import Config, ConfigError, read_params
+from aamrepro.study import layout
 
-__all__ = ["notebook_config", "check_params", "study_run_dir", "study_seeds",
-           "CONFIG_SECTIONS", "module_imports",
-           "module_closure", "stage_module_deps", "dep_covers", "DIRECTORY_DEPS",
-           "OPTIONAL_MODULES", "STAGE_EXCEPTIONS"]
+__all__ = ["open_notebook", "StudyValues", "training_metrics", "notebook_config", "check_params",
+           "module_imports", "module_closure", "stage_module_deps", "dep_covers",
+           "DIRECTORY_DEPS", "OPTIONAL_MODULES", "STAGE_EXCEPTIONS"]
 
-#: The top-level params.yaml sections that are :class:`~aamrepro.config.Config` fields.
-CONFIG_SECTIONS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(Config))
+
+@dataclasses.dataclass(frozen=True)
+class StudyValues:
+    """The pipeline values and the folders of one study's notebooks (SPEC §18).
+
+    ``values`` is the params file's ``pipeline:`` section (with the overrides' ``pipeline``
+    laid over it); the folders follow :mod:`aamrepro.study.layout` under ``data_dir`` and
+    ``figures_dir``. ``study`` is empty for a notebook outside any study (01, 09).
+    """
+
+    params_file: Path
+    study: str = ""
+    title: str = ""
+    seeds: tuple[int, ...] = ()
+    values: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    data_dir: Path = layout.DATA_DIR
+    figures_root: Path = layout.FIGURES_DIR
+    runs_dir: Path = layout.RUNS_DIR
+
+    def __getitem__(self, name: str) -> Any:
+        """A value of the ``pipeline:`` section, e.g. ``p["encounter_margin_s"]``."""
+        if name not in self.values:
+            raise KeyError(f"{self.params_file}: pipeline.{name} is not set; it has "
+                           f"{sorted(self.values)}")
+        return self.values[name]
+
+    @property
+    def ray(self) -> bool:
+        """``pipeline.ray`` (default true): the sweep and the grids run as Ray tasks; false
+        runs them in the notebook's process, one after the other (the smoke study)."""
+        return bool(self.values.get("ray", True))
+
+    @property
+    def eval_root(self) -> Path:
+        """``data/<study>/eval/``: every policy's grid of the study (notebook 03 writes)."""
+        return layout.eval_dir(self.data_dir, self.study)
+
+    @property
+    def eval_dir(self) -> Path:
+        """The first seed's DQN grid (paper surveillance), read by notebooks 04-07."""
+        return layout.eval_dir(self.data_dir, self.study, layout.dqn_eval_name(self.seeds[0]))
+
+    @property
+    def analysis_dir(self) -> Path:
+        return layout.study_dir(self.data_dir, self.study) / "analysis"
+
+    @property
+    def world_dir(self) -> Path:
+        return layout.world_dir(self.data_dir, self.study)
+
+    @property
+    def figures_dir(self) -> Path:
+        """``figures/<study>/`` (``figures/`` outside a study)."""
+        return self.figures_root / self.study if self.study else self.figures_root
+
+    def metrics_file(self, stage: str) -> Path:
+        """``data/<study>/metrics/<stage>.json``: a stage's DVC metrics."""
+        return layout.study_dir(self.data_dir, self.study) / "metrics" / f"{stage}.json"
+
+    def plots_file(self, name: str) -> Path:
+        """``data/<study>/plots/<name>.csv``: a DVC plot series."""
+        return layout.study_dir(self.data_dir, self.study) / "plots" / f"{name}.csv"
+
+    def run_dir(self, seed: int) -> Path:
+        """The training run of (study, ``seed``): ``runs_dir/<run key>``, the key computed from
+        the study's config (:func:`aamrepro.study.studies.run_key`), so a study reads exactly
+        the run its config and seed define, never another study's."""
+        from aamrepro.study.studies import run_key, study_config
+
+        return self.runs_dir / run_key(study_config(self.params_file, self.study, seed))
+
+
+def open_notebook(study: str | None = "", *, params_file: str | Path = "params.yaml",
+                  overrides: Mapping[str, Any] | str | None = None
+                  ) -> tuple[Config, StudyValues, str]:
+    """A notebook's first call: ``(config, pipeline values and folders, figure label)``.
+
+    ``study`` names a study of ``params_file``'s ``studies:`` block; ``""`` is its first
+    study (the primary one); ``None`` is no study (notebooks 01 and 09: the params file's
+    config sections, figures in ``figures/``, an empty label). The config is
+    :func:`aamrepro.study.studies.study_config` (the study's first seed) with ``overrides``
+    laid over it (:func:`notebook_config`); the label, ``"study <name>: <title>"``, goes to
+    :func:`aamrepro.study.plots.save_figure` so that a figure never passes for another
+    study's.
+    """
+    from aamrepro.study.studies import load_studies
+
+    params_file = Path(params_file)
+    if study is None:
+        cfg, values = notebook_config(params_file, overrides)
+        return cfg, StudyValues(params_file, values=values), ""
+    _run_from_repository_root()
+    studies = load_studies(params_file)
+    name = study or next(iter(studies))
+    if name not in studies:
+        raise ConfigError(f"study = {name!r} is not in {params_file}; allowed: "
+                          f"{', '.join(studies)}")
+    st = studies[name]
+    cfg, values = notebook_config(params_file, overrides, study=name, seed=st.seeds[0])
+    label = f"study {name}" + (f": {st.title}" if st.title else "")
+    return cfg, StudyValues(params_file, name, st.title, st.seeds, values), label
 
 
 def check_params(**flags: Any) -> None:
@@ -187,20 +290,14 @@ def stage_module_deps(stage: str, notebooks: list[str], root: str | Path) -> lis
     return sorted(deps)
 
 
-def study_seeds(params_file: str | Path, study: str) -> tuple[int, ...]:
-    """The training seeds of ``study`` in the params file's ``studies:`` block."""
-    from aamrepro.study.studies import load_studies
+def training_metrics(values: StudyValues) -> dict[str, Any]:
+    """The DVC metrics of a study's training (claim C10): the first seed's convergence check
+    and, under ``seeds``, every seed's, read from each run's ``metrics.json``."""
+    import json
 
-    studies = load_studies(params_file)
-    if study not in studies:
-        raise ConfigError(f"unknown study {study!r}; allowed: {sorted(studies)}")
-    return tuple(studies[study].seeds)
-
-
-def study_run_dir(runs_dir: str | Path, params_file: str | Path, study: str, seed: int) -> Path:
-    """The folder of the training run of (``study``, ``seed``): ``runs_dir/<run key>``, the key
-    computed from the study's config (:func:`aamrepro.study.studies.run_key`), so a study reads
-    exactly the run its config and seed define, never another study's."""
-    from aamrepro.study.studies import run_key, study_config
-
-    return Path(runs_dir) / run_key(study_config(params_file, study, seed))
+    keep = ("final_moving_average", "relative_change", "converged")
+    per_seed = {str(sd): json.loads((values.run_dir(sd) / "metrics.json").read_text())
+                for sd in values.seeds}
+    first = per_seed[str(values.seeds[0])]
+    return {**{k: first.get(k) for k in keep},
+            "seeds": {sd: {k: m.get(k) for k in keep} for sd, m in per_seed.items()}}

@@ -119,19 +119,6 @@ def scenario_label(n_agents: Any, separation_m: Any) -> str:
 # --------------------------------------------------------------------------------------------
 # Atomic writers
 # --------------------------------------------------------------------------------------------
-#: The study every figure saved by :func:`save_figure` is labelled with (SPEC §18); set by
-#: :func:`set_study` in the notebooks of a study's stages.
-_STUDY_LABEL: list[str] = []
-
-
-def set_study(name: str | None, title: str | None = None) -> None:
-    """Label every figure saved from now on with study ``name`` (and its ``title``); None
-    clears the label."""
-    _STUDY_LABEL.clear()
-    if name:
-        _STUDY_LABEL.append(f"study {name}" + (f": {title}" if title else ""))
-
-
 _LABEL_FONTSIZE = 7.0
 
 
@@ -165,15 +152,16 @@ def _add_study_label(fig: Figure, label: str) -> None:
 
 
 def save_figure(fig: Figure, path_stem: str | Path, formats: Sequence[str] = ("png", "pdf"),
-                dpi: int = 200) -> list[Path]:
+                dpi: int = 200, *, label: str = "") -> list[Path]:
     """Write ``fig`` as ``<path_stem>.png`` and ``.pdf`` atomically; return the paths.
 
     Metadata that changes from run to run (creation date, software version) is left out, so
-    the same figure gives the same bytes. A study label (:func:`set_study`) is written in the
-    figure's top-left corner, so a figure never passes for another study's.
+    the same figure gives the same bytes. ``label`` (a study's, from
+    :func:`aamrepro.study.pipeline.open_notebook`) is written in the figure's top-left corner,
+    so a figure never passes for another study's.
     """
-    if _STUDY_LABEL and not getattr(fig, "_aamrepro_labelled", False):
-        _add_study_label(fig, _STUDY_LABEL[0])
+    if label and not getattr(fig, "_aamrepro_labelled", False):
+        _add_study_label(fig, label)
     stem = Path(path_stem)
     if stem.suffix.lower() in {".png", ".pdf"}:
         stem = stem.with_suffix("")

@@ -67,14 +67,7 @@ from aamrepro.study.claims import (
 from aamrepro.study.paper import PAPER, PAPER_T5
 from aamrepro.study.policies import BASELINES
 from aamrepro.study.stats import T_BELOW, ci_summary, ci_text
-from aamrepro.study.tables import (
-    ProvenanceError,
-    config_diff,
-    file_sha256,
-    jsonable,
-    load_tables,
-    load_training_rewards,
-)
+from aamrepro.study.tables import check_belongs, jsonable, load_tables, load_training_rewards
 
 __all__ = [
     "StudyData",
@@ -84,7 +77,6 @@ __all__ = [
     "render_markdown",
     "write_report",
     "load_study_data",
-    "check_belongs",
     "make_report",
 ]
 
@@ -682,52 +674,6 @@ def _studies_of(params_file: str | Path, block: str, required: bool) -> dict[str
         if required:
             raise
         return {}
-
-
-#: The fields of an evaluation's ``evaluate`` section that fix its tables (not ``workers``).
-_GRID_FIELDS: tuple[str, ...] = ("densities", "separations_m", "episodes", "seed")
-
-
-def check_belongs(tables: Any, cfg: Config, where: str | Path,
-                  run_dir: str | Path | None = None, *, grid: bool = True) -> None:
-    """Refuse evaluation tables that do not belong to ``cfg`` and the training run ``run_dir``
-    (issue 11 item 3): the config recorded in their ``meta.json`` (``env`` under its
-    surveillance preset, the ``evaluate`` grid) must be ``cfg``'s, and the policy files whose
-    SHA-256 it records must be ``run_dir``'s ``policy_uav.pt`` / ``policy_evtol.pt`` (the run
-    whose training log is reported beside them). Tables without a recorded ``env`` (synthetic
-    ones) are not checked; ``grid=False`` leaves the grid out (the one-run ``report`` command,
-    whose grid may be a subset). Raises :class:`~aamrepro.study.tables.ProvenanceError`.
-    """
-    from aamrepro.config import apply_surveillance
-
-    meta = getattr(tables, "meta", None) or {}
-    bad: list[str] = []
-    if isinstance(meta.get("env"), dict):
-        surv = str(meta.get("surveillance", "paper"))
-        bad += config_diff("env", meta["env"], apply_surveillance(cfg.env, surv).to_dict())
-    if grid and isinstance(meta.get("env"), dict) and isinstance(meta.get("evaluate"), dict):
-        want, got = cfg.evaluate.to_dict(), meta["evaluate"]
-        fields = [k for k in _GRID_FIELDS if k in got]
-        bad += config_diff("evaluate", {k: got[k] for k in fields}, {k: want[k] for k in fields})
-    if bad:
-        shown = "; ".join(bad[:4]) + (f"; and {len(bad) - 4} more" if len(bad) > 4 else "")
-        raise ProvenanceError(f"{where}: the evaluation was run under another config than the "
-                              f"study's (evaluated vs study: {shown}); evaluate it again under "
-                              "this params file (dvc repro), or report it with its own params")
-    pols = meta.get("policies")
-    if run_dir is not None and isinstance(pols, dict):
-        for slot, rec in sorted(pols.items()):
-            f = Path(run_dir) / f"policy_{slot}.pt"
-            if not f.is_file():
-                raise ProvenanceError(f"{where}: its {slot} policy (SHA-256 "
-                                      f"{str(rec.get('sha256'))[:12]}...) cannot be checked: "
-                                      f"{f} does not exist")
-            if file_sha256(f) != rec.get("sha256"):
-                raise ProvenanceError(f"{where}: evaluated with another {slot} policy than "
-                                      f"{f} (SHA-256 {str(rec.get('sha256'))[:12]}... in "
-                                      f"meta.json, {file_sha256(f)[:12]}... on disk): the "
-                                      "training run and its log are not the evaluated ones; "
-                                      "evaluate the run's policies again")
 
 
 def load_study_data(params_file: str | Path, data_dir: str | Path = "data",

@@ -181,17 +181,16 @@ def _run_remote(remote_fn: Any, arg_lists: list[tuple[Any, ...]], *, max_paralle
 def evaluate_tasks(calls: Iterable[Callable[[], Any] | tuple[Any, ...]], *,
                    address: str | None = None, num_cpus: int | None = None,
                    max_parallel: int | None = None, progress: bool = True,
-                   desc: str = "tasks") -> list[Any]:
+                   desc: str = "tasks", local: bool = False) -> list[Any]:
     """Run each call as one Ray task (one CPU, one thread) and return the results in input
     order (SPEC §18).
 
     A call is a picklable zero-argument callable, ``(fn, args)`` or ``(fn, args, kwargs)``.
     For evaluation grids, call :func:`aamrepro.study.evaluate.evaluate` with ``workers=1``
     (the parallelism is Ray's) and ``progress=False``. Opens :func:`ray_session` unless Ray is
-    already initialised.
+    already initialised; ``local=True`` calls them here one after the other instead (the same
+    results: a call's numbers do not depend on where it runs).
     """
-    import ray
-
     arg_lists: list[tuple[Any, ...]] = []
     for c in calls:
         if callable(c):
@@ -201,8 +200,10 @@ def evaluate_tasks(calls: Iterable[Callable[[], Any] | tuple[Any, ...]], *,
         else:
             raise TypeError(f"a call must be a callable, (fn, args) or (fn, args, kwargs); got "
                             f"{c!r}")
-    if not arg_lists:
-        return []
+    if local or not arg_lists:
+        return [fn(*args, **kwargs) for fn, args, kwargs in arg_lists]
+    import ray
+
     with ray_session(address, num_cpus):
         remote = ray.remote(num_cpus=1)(_call)
         return _run_remote(remote, arg_lists, max_parallel=max_parallel, progress=progress,
@@ -291,16 +292,15 @@ def _train_task(cfg_dict: dict[str, Any], seed: int, out_dir: str, key: str,
 
 def train_runs(specs: Sequence[RunSpec], runs_dir: str | Path, *, address: str | None = None,
                num_cpus: int | None = None, max_parallel: int | None = None,
-               progress: bool = True) -> dict[str, Path]:
+               progress: bool = True, local: bool = False) -> dict[str, Path]:
     """Train every distinct run of ``specs`` (one Ray task per key) into ``runs_dir/<key>/``
     and write ``runs_dir/index.json``; return key -> run folder (SPEC §18).
 
     Finished runs are skipped; unfinished ones resume from their checkpoints. Each run trains
     with :func:`~aamrepro.study.studies.training_config` of its first spec (one torch thread).
-    ``max_parallel`` caps the runs in flight (default: as many as Ray schedules, one CPU each).
+    ``max_parallel`` caps the runs in flight (default: as many as Ray schedules, one CPU each);
+    ``local=True`` trains them here one after the other, without Ray (the smoke study).
     """
-    import ray
-
     runs_dir = Path(runs_dir)
     runs_dir.mkdir(parents=True, exist_ok=True)
     groups = unique_runs(specs)
@@ -322,7 +322,12 @@ def train_runs(specs: Sequence[RunSpec], runs_dir: str | Path, *, address: str |
             _update_studies(run_dir, studies)
         else:
             todo.append((cfg_dict, first.seed, str(run_dir), key, studies))
-    if todo:
+    if todo and local:
+        for args in todo:
+            _train_task(*args)
+    elif todo:
+        import ray
+
         with ray_session(address, num_cpus):
             remote = ray.remote(num_cpus=1, max_retries=0)(_train_task)
             _run_remote(remote, todo, max_parallel=max_parallel, progress=progress,

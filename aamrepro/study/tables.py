@@ -14,8 +14,7 @@ the report and the notebooks read the tables without importing the evaluation ma
   (a table of another run, flipped bytes, a truncated file) with a one-line
   :class:`~aamrepro.files.CorruptFileError` naming the file;
 - :class:`ProvenanceError`, raised where an evaluation, its policies, a params file and a
-  training log do not belong together (:mod:`aamrepro.study.evaluate`,
-  :func:`aamrepro.study.report.load_study_data`);
+  training log do not belong together (:func:`check_belongs`, :mod:`aamrepro.study.evaluate`);
 - :func:`load_training_rewards`, the per-episode training reward of a run folder written by
   :mod:`aamrepro.learn.train` (claim C10, SPEC §12 / §16).
 """
@@ -37,19 +36,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from aamrepro.files import naming_errors, publish_folder, publish_lock
+from aamrepro.config import Config, apply_surveillance
+from aamrepro.files import CorruptFileError, naming_errors, publish_folder, publish_lock
 from aamrepro.sim.rollout import ACTION_COUNT_COLUMNS
-
-try:  # the shared one-line error of a damaged file (aamrepro.files, issue 11)
-    from aamrepro.files import CorruptFileError
-except ImportError:  # pragma: no cover - an aamrepro.files without it
-    class CorruptFileError(ValueError):  # type: ignore[no-redef]
-        """A damaged file: ``path``, ``problem``; the message is one line."""
-
-        def __init__(self, path: str | Path, problem: str, hint: str = "") -> None:
-            self.path, self.problem = Path(path), problem
-            hint = hint or "it was not used; delete it or move it away and write it again"
-            super().__init__(f"{self.path} is corrupt: {problem}; {hint}")
 
 __all__ = [
     "SCHEMAS",
@@ -62,6 +51,7 @@ __all__ = [
     "load_tables",
     "file_sha256",
     "config_diff",
+    "check_belongs",
     "load_training_rewards",
     "jsonable",
     "write_json",
@@ -312,3 +302,47 @@ def load_training_rewards(train_dir: str | Path | None) -> np.ndarray | None:
             if col in df.columns:
                 return df[col].to_numpy(float)
     return None
+
+
+#: The fields of an evaluation's ``evaluate`` section that fix its tables (not ``workers``).
+_GRID_FIELDS: tuple[str, ...] = ("densities", "separations_m", "episodes", "seed")
+
+
+def check_belongs(tables: Any, cfg: Config, where: str | Path,
+                  run_dir: str | Path | None = None, *, grid: bool = True) -> None:
+    """Refuse evaluation tables that do not belong to ``cfg`` and the training run ``run_dir``
+    (issue 11 item 3): the config recorded in their ``meta.json`` (``env`` under its
+    surveillance preset, the ``evaluate`` grid) must be ``cfg``'s, and the policy files whose
+    SHA-256 it records must be ``run_dir``'s ``policy_uav.pt`` / ``policy_evtol.pt`` (the run
+    whose training log is reported beside them). Tables without a recorded ``env`` (synthetic
+    ones) are not checked; ``grid=False`` leaves the grid out (the one-run ``report`` command,
+    whose grid may be a subset). Raises :class:`~aamrepro.study.tables.ProvenanceError`.
+    """
+    meta = getattr(tables, "meta", None) or {}
+    bad: list[str] = []
+    if isinstance(meta.get("env"), dict):
+        surv = str(meta.get("surveillance", "paper"))
+        bad += config_diff("env", meta["env"], apply_surveillance(cfg.env, surv).to_dict())
+    if grid and isinstance(meta.get("env"), dict) and isinstance(meta.get("evaluate"), dict):
+        want, got = cfg.evaluate.to_dict(), meta["evaluate"]
+        fields = [k for k in _GRID_FIELDS if k in got]
+        bad += config_diff("evaluate", {k: got[k] for k in fields}, {k: want[k] for k in fields})
+    if bad:
+        shown = "; ".join(bad[:4]) + (f"; and {len(bad) - 4} more" if len(bad) > 4 else "")
+        raise ProvenanceError(f"{where}: the evaluation was run under another config than the "
+                              f"study's (evaluated vs study: {shown}); evaluate it again under "
+                              "this params file (dvc repro), or report it with its own params")
+    pols = meta.get("policies")
+    if run_dir is not None and isinstance(pols, dict):
+        for slot, rec in sorted(pols.items()):
+            f = Path(run_dir) / f"policy_{slot}.pt"
+            if not f.is_file():
+                raise ProvenanceError(f"{where}: its {slot} policy (SHA-256 "
+                                      f"{str(rec.get('sha256'))[:12]}...) cannot be checked: "
+                                      f"{f} does not exist")
+            if file_sha256(f) != rec.get("sha256"):
+                raise ProvenanceError(f"{where}: evaluated with another {slot} policy than "
+                                      f"{f} (SHA-256 {str(rec.get('sha256'))[:12]}... in "
+                                      f"meta.json, {file_sha256(f)[:12]}... on disk): the "
+                                      "training run and its log are not the evaluated ones; "
+                                      "evaluate the run's policies again")

@@ -1,0 +1,32 @@
+# The smoke study (issue 17): a tiny study in its own params file, on which
+# tests/test_notebooks.py runs every notebook, in pipeline order, in a scratch folder
+# (`-p params_file params-smoke.yaml`; study empty = its one study). Config sections not named
+# here keep the package defaults (aamrepro.config.Config()). The numbers it produces check
+# that the notebooks run; they mean nothing about the paper.
+train:
+  episodes: 6
+  checkpoint_every: 3
+  convergence_window: 3
+  convergence_lag: 1
+dqn:
+  learning_starts: 64
+  batch_size: 16
+  buffer_capacity: 4000
+evaluate:
+  densities: [4, 12]
+  separations_m: [150.0, 350.0]
+  episodes: 2
+  workers: 1
+studies:
+  smoke:
+    title: "Smoke test (world v2, a few episodes; checks that the notebooks run)"
+    world: v2
+    overrides: {}
+    seeds: [42]
+pipeline:
+  ray: false                     # train and evaluate in the notebook's process, without Ray
+  baselines: maintain,random,geometric
+  dqn_ideal: true
+  encounter_margin_s: 10
+  corridor_sample_n_agents: 12
+  corridor_sample_seed: 0
