@@ -3,6 +3,8 @@
 # (`-p params_file params-smoke.yaml`; study empty = its one study). Config sections not named
 # here keep the package defaults (aamrepro.config.Config()). The numbers it produces check
 # that the notebooks run; they mean nothing about the paper.
+env: {}                          # the package defaults (world v2 comes from the study)
+analysis: {}
 train:
   episodes: 6
   checkpoint_every: 3
@@ -25,6 +27,7 @@ studies:
     seeds: [42]
 pipeline:
   ray: false                     # train and evaluate in the notebook's process, without Ray
+  surveillance: paper
   baselines: maintain,random,geometric
   dqn_ideal: true
   encounter_margin_s: 10

@@ -302,6 +302,58 @@ def test_encounter_steps_distance() -> None:
     assert sub.groupby("t")["pair_distance_m"].first().tolist() == [50.0, 100.0]
 
 
+def _pair_steps(episode: int, dist: list[float]) -> pd.DataFrame:
+    """Step records of agents 0 and 1 of episode ``episode`` at distances ``dist`` (x axis)."""
+    rows = []
+    for t, d in enumerate(dist):
+        rows += [(4, 150.0, episode, 0, t, 0.0, "active"), (4, 150.0, episode, 1, t, d, "active")]
+    return pd.DataFrame(rows, columns=["n_agents", "separation_m", "episode", "agent", "t", "x",
+                                       "status"]).assign(y=0.0, z=0.0)
+
+
+def test_representative_encounter_falls_back_in_three_tiers() -> None:
+    """Notebook 07's choice (issue 17: library, not notebook): a resolved event of the Pareto
+    runs, else of the recorded encounter scenario, else any drawable LOS event, else none."""
+    from types import SimpleNamespace
+
+    ev = _events_table()
+    steps = pd.concat([_flying(0, [0, 1, 2, 3], list(range(20))),
+                       _flying(1, [0, 1, 2, 3], list(range(20)))])
+    tables = SimpleNamespace(events=ev, steps=steps, meta={})
+    event, how = an.representative_encounter(tables, [(4, 150.0)], dt=1.0)
+    assert (event["episode"], event["i"], event["j"]) == (1, 0, 1)
+    assert how == "longest resolved LOS event without collision in the Pareto runs"
+    # the Pareto runs are elsewhere: the recorded encounter scenario's event
+    tables.meta = {"encounter_scenario": [4, 150.0]}
+    event, how = an.representative_encounter(tables, [(24, 350.0)], dt=1.0)
+    assert event["episode"] == 1 and "(N=4, s=150 m), the grid's most LOS-laden" in how
+    # nothing resolved: the longest LOS event whose records show the pair inside D_min
+    open_only = ev[ev["open_at_end"] | (ev["kind"] != "los")].assign(threshold_m=150.0)
+    tables = SimpleNamespace(events=open_only, steps=_pair_steps(0, [200.0, 100.0, 120.0]),
+                             meta={})
+    event, how = an.representative_encounter(tables, [(4, 150.0)], dt=1.0)
+    assert (event["i"], event["j"]) == (0, 1) and how.startswith("longest LOS event of")
+    # the records never show the pair inside D_min: no encounter, said so
+    tables.steps = _pair_steps(0, [200.0, 180.0, 190.0])
+    assert an.representative_encounter(tables, [(4, 150.0)], dt=1.0) == (
+        None, "none: the recorded runs hold no LOS event whose step records show the LOS")
+
+
+def test_encounter_window_and_verdict() -> None:
+    steps = _pair_steps(0, [400.0, 350.0, 250.0, 200.0, 320.0, 400.0, 420.0])
+    event = pd.Series({"n_agents": 4, "separation_m": 150.0, "episode": 0, "i": 0, "j": 1,
+                       "start": 2, "duration_s": 2.0})
+    enc = an.encounter_window(steps, event, dt=1.0, margin=1)
+    assert sorted(enc["t"].unique()) == [1, 2, 3, 4, 5]
+    resolved, text = an.encounter_verdict(enc, 300.0, 10.0)
+    assert resolved and text.startswith("min distance 200.0 m < D_min 300 m; resolved")
+    resolved, text = an.encounter_verdict(enc[enc["t"] <= 3], 300.0, 10.0)
+    assert not resolved and "not resolved within the window" in text
+    assert not an.encounter_verdict(enc, 300.0, 250.0)[0]  # reached D_col: not resolved
+    with pytest.raises(RuntimeError, match="never shows the pair below D_min = 150 m"):
+        an.encounter_verdict(enc, 150.0, 10.0)
+
+
 def test_literature_metrics() -> None:
     ev = _events_table()
     sev = an.los_severity(ev)

@@ -160,3 +160,17 @@ def test_v2_maintain_keeps_lanes_and_has_no_cross_lane_los() -> None:
     assert row["source_share_adjacent_same_direction"] == 0.0
     assert row["source_share_opposite_direction"] == 0.0
     assert row["speed_ratio_evtol_t50"] > 0.95 and row["speed_ratio_uav_t50"] > 0.95
+
+
+def test_audited_worlds_are_the_studys_and_literal() -> None:
+    """Notebook 00 audits the study's own world (named, or by the study where it is no named
+    world) and literal beside it; a literal study is audited once."""
+    from aamrepro.config import Config, world_config
+
+    v2 = world_config("v2")
+    assert list(audit.audited_worlds(v2, "primary")) == ["v2", "literal"]
+    assert audit.audited_worlds(v2, "primary")["literal"] == world_config("literal", base=v2)
+    assert list(audit.audited_worlds(world_config("literal"), "x")) == ["literal"]
+    custom = Config.from_dict({"env": {"corridor": {"lane_gap_m": 123.0}}}, base=v2)
+    worlds = audit.audited_worlds(custom, "spacing_123")
+    assert list(worlds) == ["spacing_123", "literal"] and worlds["spacing_123"] == custom

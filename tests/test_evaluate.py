@@ -193,3 +193,40 @@ def test_encounter_scenario_is_recorded_only_when_the_pareto_runs_hold_no_los() 
     assert _encounter_scenario(sc, [(4, 150.0), (24, 150.0)]) == (24, 350.0)  # tie -> larger N
     assert _encounter_scenario(sc, [(12, 350.0)]) is None  # a Pareto scenario has LOS
     assert _encounter_scenario(sc.assign(los_events=0), [(4, 150.0)]) is None  # no LOS at all
+
+
+def test_evaluate_study_fans_out_every_grid_and_reuses_those_on_disk(tmp_path: Path,
+                                                                     cfg: Config) -> None:
+    """Notebook 03's fan-out (issue 17: library, not notebook): every seed's DQNs under paper
+    and ideal surveillance and the baselines, each into eval_root/<name>/, in that order; with
+    recompute=False a grid already on disk for this config and these policies is read back,
+    and one of another config is evaluated again."""
+    import torch
+
+    from aamrepro.learn.dqn import QNetwork, save_policy
+    from aamrepro.sim.core import EVTOL, UAV, Simulator
+    from aamrepro.study.evaluate import evaluate_study
+
+    small = cfg.replace(evaluate=cfg.evaluate.replace(densities=(4,), episodes=1))
+    sim = Simulator(small.env)
+    run = tmp_path / "run"
+    for k, name in ((UAV, "uav"), (EVTOL, "evtol")):
+        net = QNetwork(sim.obs_scale(k), generator=torch.Generator().manual_seed(k))
+        save_policy(run / f"policy_{name}.pt", net, kind=name, config=small.to_dict(), seed=0,
+                    episodes=0)
+    root = tmp_path / "eval"
+    got = evaluate_study(small, {7: run}, root, baselines=["maintain"], local=True)
+    assert list(got) == ["dqn_s7", "dqn_s7_ideal", "maintain"]
+    assert sorted(d.name for d in root.iterdir() if d.is_dir()) == sorted(got)
+    assert set(got["dqn_s7_ideal"].scenarios["surveillance"]) == {"ideal"}
+    assert set(got["maintain"].scenarios["policy"]) == {"maintain"}
+    stamp = (root / "maintain" / "meta.json").stat().st_mtime_ns
+    again = evaluate_study(small, {7: run}, root, baselines=["maintain"], dqn_ideal=False,
+                           recompute=False, local=True)
+    assert list(again) == ["dqn_s7", "maintain"]
+    assert (root / "maintain" / "meta.json").stat().st_mtime_ns == stamp  # read, not rewritten
+    pd.testing.assert_frame_equal(again["maintain"].scenarios, got["maintain"].scenarios)
+    other = small.replace(evaluate=small.evaluate.replace(episodes=2))
+    third = evaluate_study(other, {7: run}, root, baselines=["maintain"], dqn_ideal=False,
+                           recompute=False, local=True)
+    assert int(third["maintain"].scenarios["episodes"].max()) == 2  # evaluated again

@@ -198,6 +198,59 @@ def test_study_stages_are_declared_once() -> None:
         assert '"primary"' not in py.read_text(), f"{py} names the study primary"
 
 
+#: The DVC metrics file each per-study stage's notebook writes (StudyValues.metrics_file).
+STAGE_METRICS = {"world": "world", "training_curve": "train", "evaluate": "evaluate",
+                 "pareto": "pareto", "stability": "stability", "actions_los": "actions_los",
+                 "encounter": "encounter", "baselines": "baselines"}
+
+
+def test_stage_outputs_are_the_folders_open_notebook_derives() -> None:
+    """dvc.yaml passes a study's notebooks only params_file, overrides and study (issue 17):
+    the folders open_notebook derives through aamrepro.study.layout are the stage's outs."""
+    from aamrepro.study.pipeline import open_notebook
+
+    assert set(STAGE_METRICS) == set(STUDY_STAGES)
+    for key in PARAMS["studies"]:
+        _, p, label = open_notebook(key, params_file=ROOT / "params.yaml")
+        assert label.startswith(f"study {key}: ")
+        outs = {name: set(_paths(STAGES[f"{name}@{key}"].get("outs"))) for name in STUDY_STAGES}
+        for name, metrics in STAGE_METRICS.items():
+            assert p.metrics_file(metrics).as_posix() in outs[name], name
+            cmd = STAGES[f"{name}@{key}"]["cmd"]
+            assert "_dir " not in cmd and "_file " not in cmd.replace("params_file ", ""), cmd
+        assert p.eval_root.as_posix() in outs["evaluate"]
+        assert p.world_dir.as_posix() in outs["world"]
+        assert f"{p.figures_dir.as_posix()}/F3_pareto.png" in outs["pareto"]
+        assert f"{p.analysis_dir.as_posix()}/encounter.csv" in outs["encounter"]
+        assert p.plots_file("training_reward").as_posix() in outs["training_curve"]
+        assert p.plots_file("test_rewards").as_posix() in outs["stability"]
+        assert p.eval_dir.parent == p.eval_root and p.eval_dir.name == f"dqn_s{p.seeds[0]}"
+    # no study: the first study of the file, the primary one, for a notebook opened by hand
+    _, first, _ = open_notebook("", params_file=ROOT / "params.yaml")
+    assert first.study == next(iter(PARAMS["studies"]))
+    cfg, none, label = open_notebook(None, params_file=ROOT / "params.yaml")
+    assert (none.study, label, none.figures_dir.as_posix()) == ("", "", "figures")
+    assert none["corridor_sample_seed"] == PARAMS["pipeline"]["corridor_sample_seed"]
+    from aamrepro.config import ConfigError
+
+    with pytest.raises(ConfigError, match="allowed: primary, literal"):
+        open_notebook("nope", params_file=ROOT / "params.yaml")
+    with pytest.raises(KeyError, match="pipeline.nope"):
+        none["nope"]
+
+
+def test_smoke_study_is_a_tiny_study_of_its_own() -> None:
+    """tests/test_notebooks.py runs the notebooks on params-smoke.yaml: one study, one seed, a
+    corner of the grid, a few episodes, no Ray."""
+    from aamrepro.study.pipeline import open_notebook
+
+    cfg, p, _ = open_notebook("", params_file=ROOT / "params-smoke.yaml")
+    assert p.study == "smoke" and len(p.seeds) == 1 and not p.ray
+    assert cfg.train.episodes <= 10 and cfg.evaluate.episodes <= 2
+    assert len(cfg.evaluate.densities) * len(cfg.evaluate.separations_m) <= 4
+    assert set(PARAMS["pipeline"]) <= set(p.values)
+
+
 def test_notebook_config(tmp_path: Path) -> None:
     from aamrepro.config import ConfigError
 
@@ -422,7 +475,7 @@ def test_dvcignored_modules_are_not_imported_by_any_stage() -> None:
 def test_notebook_opened_from_notebooks_runs_from_the_root(tmp_path: Path,
                                                            monkeypatch: pytest.MonkeyPatch) -> None:
     """JupyterLab starts a kernel in notebooks/: notebook_config moves to the repository root
-    so that the default paths (runs/smoke/...) land in the ignored root runs/ folder; any
+    so that the layout's relative paths (data/<study>/..., params.yaml) are the root's; any
     other folder is left alone."""
     repo = tmp_path / "repo"
     (repo / "notebooks").mkdir(parents=True)

@@ -156,12 +156,9 @@ def test_load_study_data(tmp_path: Path) -> None:
     params = tmp_path / "params.yaml"
     params.write_text("studies:\n"
                       "  primary: {title: Primary, world: v2, overrides: {}, seeds: [42, 43]}\n"
-                      "  literal: {title: Literal, world: literal, overrides: {}, seeds: [42]}\n"
-                      "atlas:\n"
-                      "  wide: {title: Wide, world: v2, overrides: {}, seeds: [42]}\n"
-                      "  absent: {title: Absent, world: v2, overrides: {}, seeds: [42]}\n")
+                      "  literal: {title: Literal, world: literal, overrides: {}, seeds: [42]}\n")
     data, runs = tmp_path / "data", tmp_path / "data" / "runs"
-    for study, seeds in (("primary", (42, 43)), ("literal", (42,)), ("wide", (42,))):
+    for study, seeds in (("primary", (42, 43)), ("literal", (42,))):
         for s in seeds:
             _write(synth(), data / study / "eval" / f"dqn_s{s}")
     _write(synth(surveillance="ideal"), data / "primary" / "eval" / "dqn_s42_ideal")
@@ -170,8 +167,8 @@ def test_load_study_data(tmp_path: Path) -> None:
     pd.DataFrame({"episode": np.arange(2_000), "total_reward": training_log()}).to_csv(
         runs / "k1" / "train_log.csv", index=False)
     (runs / "index.json").write_text(json.dumps({"primary": {"42": "k1"}}))
-    got = rp.load_study_data(params, data, runs, extra=("atlas",))
-    assert list(got) == ["primary", "literal", "wide"]  # `absent` has no tables on disk
+    got = rp.load_study_data(params, data, runs)
+    assert list(got) == ["primary", "literal"]
     p = got["primary"]
     assert sorted(p.dqn) == [42, 43] and list(p.dqn_ideal) == [42]
     assert list(p.baselines) == ["maintain"] and p.title == "Primary" and p.world == "v2"
@@ -179,7 +176,7 @@ def test_load_study_data(tmp_path: Path) -> None:
     assert got["literal"].cfg.env.corridor.lane_gap_m == 0.0  # the literal world's config
     out = rp.build_study_report(got)
     cells = {r["id"]: r["cells"] for r in out["matrix"]}
-    assert list(cells["C1"]) == ["primary", "literal", "wide"]
+    assert list(cells["C1"]) == ["primary", "literal"]
     c10 = next(o for o in out["sections"]["primary"]["claims_over_seeds"] if o["id"] == "C10")
     assert c10["verdicts"] == {"42": cl.REPRODUCED, "43": cl.NOT_COMPARABLE}
     # a study of the studies: block must have its tables
@@ -188,27 +185,29 @@ def test_load_study_data(tmp_path: Path) -> None:
         rp.load_study_data(params, data, runs)
 
 
-def test_make_report_with_an_ablation(tmp_path: Path) -> None:
-    for name, t in (("main", synth(landing=5_000)), ("abl", synth()),
-                    ("ideal", synth(surveillance="ideal")), ("maintain", synth(policy="maintain"))):
+def test_make_report_of_one_run(tmp_path: Path) -> None:
+    """The one-run report (the command line's --eval): an ideal DQN grid is that seed's ideal
+    run, any other grid a baseline; several studies are a params file's block instead."""
+    for name, t in (("main", synth(landing=5_000)), ("ideal", synth(surveillance="ideal")),
+                    ("maintain", synth(policy="maintain"))):
         _write(t, tmp_path / name)
     pd.DataFrame({"episode": np.arange(2_000), "total_reward": training_log()}).to_csv(
         tmp_path / "train_log.csv", index=False)
     out = rp.make_report(tmp_path / "main", Config(), deviations_path=None,
                          other_dirs=[tmp_path / "ideal", tmp_path / "maintain"],
-                         md_path=tmp_path / "r.md", json_path=tmp_path / "r.json",
-                         ablations=[{"name": "no_landing", "eval_dir": tmp_path / "abl",
-                                     "train_dir": tmp_path, "cfg": _other_cfg()}])
-    assert out["studies"] == ["run", "no_landing"]
-    prim, abl = out["sections"]["run"], out["sections"]["no_landing"]
+                         train_dir=tmp_path, md_path=tmp_path / "r.md",
+                         json_path=tmp_path / "r.json")
+    assert out["studies"] == ["run"]
+    prim = out["sections"]["run"]
     assert list(prim["baseline_rows"]) == ["maintain"] and prim["degradation"] is not None
-    assert abl["training_episodes"] == {"42": 2_000}
+    assert prim["training_episodes"] == {"42": 2_000}
     cells = {r["id"]: r["cells"] for r in out["matrix"]}
-    assert cells["C2"] == {"run": cl.NOT_REPRODUCED, "no_landing": cl.REPRODUCED}
-    with pytest.raises(FileNotFoundError, match="ablation no_landing"):
-        rp.make_report(tmp_path / "main", Config(), deviations_path=None,
-                       md_path=tmp_path / "r.md", json_path=tmp_path / "r.json",
-                       ablations=[{"name": "no_landing", "eval_dir": tmp_path / "none"}])
+    assert cells["C2"] == {"run": cl.NOT_REPRODUCED}
+    with pytest.raises(TypeError, match="ablations"):
+        rp.make_report(tmp_path / "main", Config(), ablations=[])  # type: ignore[call-arg]
+    with pytest.raises(FileNotFoundError):
+        rp.make_report(tmp_path / "none", Config(), deviations_path=None,
+                       md_path=tmp_path / "r.md", json_path=tmp_path / "r.json")
 
 
 def test_cli_evaluate_then_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -232,10 +231,9 @@ def test_cli_evaluate_then_report(tmp_path: Path, capsys: pytest.CaptureFixture[
     capsys.readouterr()
     assert main(["report", "--eval", str(tmp_path / "missing"), "--md", str(md),
                  "--json", str(js)]) == 2
-    assert main(["report", "--eval", str(ev), "--study", "no_landing", str(base),
-                 "--md", str(md), "--json", str(js)]) == 0
-    assert json.loads(js.read_text())["studies"] == ["run", "no_landing"]
-    assert "## Study `no_landing`" in md.read_text()
+    with pytest.raises(SystemExit):  # --study (further one-run sections) is gone: issue 17
+        main(["report", "--eval", str(ev), "--study", "no_landing", str(base),
+              "--md", str(md), "--json", str(js)])
 
 
 def test_report_links_the_world_audit() -> None:

@@ -258,8 +258,7 @@ def add_report_command(sub: Any) -> None:
                     "and compute the verdict from the evaluation tables, for every study of "
                     "the params file (SPEC §18: a verdict matrix, per-seed values with 95 %% "
                     "intervals, the baselines, ideal vs degraded surveillance), as the "
-                    "pipeline's report stage does. With --eval, one evaluation folder instead "
-                    "(and --study for further ones).",
+                    "pipeline's report stage does. With --eval, one evaluation folder instead.",
         epilog="Examples: python -m aamrepro report --params params.yaml --md /tmp/r.md "
                "--json /tmp/r.json   |   python -m aamrepro report --eval runs/eval "
                "--md /tmp/r.md --json /tmp/r.json")
@@ -282,10 +281,6 @@ def add_report_command(sub: Any) -> None:
     p.add_argument("--train-dir", metavar="DIR", default=None,
                    help="with --eval: training output with train_log.csv (claim C10); "
                         "omitted: C10 is 'not comparable'")
-    p.add_argument("--study", metavar=("NAME", "EVAL_DIR"), nargs="+", action="append",
-                   default=[], dest="extra",
-                   help="with --eval: a further section NAME EVAL_DIR [TRAIN_DIR], under the "
-                        "config of study NAME of the params file if it has one; repeatable")
     p.add_argument("--deviations", metavar="FILE", default="docs/deviations.md",
                    help="deviations file included in the report (default docs/deviations.md)")
     p.add_argument("--md", metavar="FILE", required=True,
@@ -309,9 +304,8 @@ def run_report(args: argparse.Namespace) -> int:
     if args.eval_dir is None:  # the studies of the params file, as the pipeline's report
         if args.params is None:
             raise InputError("give --params (a params.yaml with a studies: block) or --eval")
-        for flag in ("others", "extra"):
-            if getattr(args, flag):
-                raise InputError(f"--{'study' if flag == 'extra' else flag} needs --eval")
+        if args.others:
+            raise InputError("--others needs --eval")
         studies = rp.load_study_data(args.params, args.data_dir, args.runs_dir)
         report = rp.build_study_report(
             studies, deviations_md=Path(dev).read_text() if dev else None)
@@ -335,28 +329,8 @@ def _report_one_run(args: argparse.Namespace, dev: str | None) -> dict[str, Any]
         others += sorted(d for d in root.iterdir() if (d / "scenarios.parquet").is_file())
     if args.train_dir is not None and not Path(args.train_dir).is_dir():
         raise InputError(f"--train-dir {args.train_dir} is not a directory")
-    extra = []
-    for spec in args.extra:
-        if len(spec) not in (2, 3):
-            raise InputError(f"--study {' '.join(spec)}: give NAME EVAL_DIR [TRAIN_DIR]")
-        name, eval_dir, *train = spec
-        if train and not Path(train[0]).is_dir():
-            raise InputError(f"--study {name}: {train[0]} is not a directory")
-        extra.append({"name": name, "eval_dir": eval_dir, "cfg": _study_cfg(args, name, cfg),
-                      **({"train_dir": train[0]} if train else {})})
     return make_report(args.eval_dir, cfg, other_dirs=others, train_dir=args.train_dir,
-                       deviations_path=dev, md_path=args.md, json_path=args.json,
-                       ablations=extra)
-
-
-def _study_cfg(args: argparse.Namespace, name: str, default: Config) -> Config:
-    """The config of study ``name`` of the params file, or ``default`` if it has none."""
-    from aamrepro.config import read_params
-    from aamrepro.study.studies import study_config
-
-    if args.params and name in (read_params(args.params, args.section).get("studies") or {}):
-        return study_config(args.params, name, section=args.section)
-    return default
+                       deviations_path=dev, md_path=args.md, json_path=args.json)
 
 
 # --------------------------------------------------------------------------------------------

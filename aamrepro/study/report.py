@@ -652,81 +652,49 @@ def write_report(report: Mapping[str, Any], md_path: str | Path, json_path: str 
 # --------------------------------------------------------------------------------------------
 # Loading the pipeline's data layout
 # --------------------------------------------------------------------------------------------
-def _source(params_file: str | Path, block: str) -> tuple[Path, str]:
-    """(params file, block) of ``block``: a block name of ``params_file`` or another file."""
-    path = Path(block)
-    if block != "studies" and path.suffix in (".yaml", ".yml"):
-        return path, "studies"
-    return Path(params_file), block
-
-
-def _studies_of(params_file: str | Path, block: str, required: bool) -> dict[str, Any]:
-    """The studies of ``block`` (see :func:`_source`); ``{}`` if it is absent and optional."""
-    from aamrepro.config import ConfigError
-    from aamrepro.study import studies as st
-
-    path, name = _source(params_file, block)
-    if not required and (not path.is_file()):
-        return {}
-    try:
-        return dict(st.load_studies(path, name))
-    except ConfigError:
-        if required:
-            raise
-        return {}
-
-
-def load_study_data(params_file: str | Path, data_dir: str | Path = "data",
-                    runs_dir: str | Path = "data/runs", *,
-                    extra: Sequence[str] = ()) -> dict[str, StudyData]:
+def load_study_data(params_file: str | Path, data_dir: str | Path = layout.DATA_DIR,
+                    runs_dir: str | Path = layout.RUNS_DIR) -> dict[str, StudyData]:
     """Every study of ``params_file``'s ``studies:`` block as :class:`StudyData`.
 
-    Layout (issue 13): ``<data_dir>/<study>/eval/dqn_s<seed>/`` (paper surveillance, required
-    for every seed of a study of the ``studies:`` block), ``.../dqn_s<seed>_ideal/``,
-    ``.../maintain/``, ``.../random/``, ``.../geometric/`` (each optional), and the training
-    logs ``<runs_dir>/<key>/`` with ``<runs_dir>/index.json`` = {study: {seed: key}} (a seed
-    without a log: C10 not comparable). ``extra`` names further blocks of ``params_file``
-    (e.g. ``atlas``) or further params files; their studies are added where their tables are
-    on disk, and skipped otherwise.
+    Layout (:mod:`aamrepro.study.layout`, issue 13): ``<data_dir>/<study>/eval/dqn_s<seed>/``
+    (paper surveillance, required for every seed), ``.../dqn_s<seed>_ideal/`` and one folder
+    per baseline (each optional), and the training logs ``<runs_dir>/<key>/`` with
+    ``<runs_dir>/index.json`` = {study: {seed: key}} (a seed without a log: C10 not
+    comparable). The atlas's studies are a block laid over params.yaml (``make atlas``), so
+    they are studies of the params file like any other.
     """
+    from aamrepro.study import studies as st
+
     data, runs = Path(data_dir), Path(runs_dir)
     index_path = runs / "index.json"
     index = json.loads(index_path.read_text()) if index_path.is_file() else {}
     out: dict[str, StudyData] = {}
-    from aamrepro.study import studies as st
-
-    for block in ("studies", *extra):
-        src, blk = _source(params_file, block)
-        for name, study in _studies_of(params_file, block, block == "studies").items():
-            if name in out:
-                continue
-            ev = layout.eval_dir(data, name)
-            seeds = [int(s) for s in study.seeds]
-            paper = {s: ev / layout.dqn_eval_name(s) for s in seeds}
-            ideal_dirs = {s: ev / layout.dqn_eval_name(s, "ideal") for s in seeds}
-            if block != "studies" and not all(d.is_dir() for d in paper.values()):
-                continue
-            dqn = {s: load_tables(paper[s]) for s in seeds}
-            ideal = {s: load_tables(d) for s, d in ideal_dirs.items() if d.is_dir()}
-            base = {b: load_tables(ev / b) for b in BASELINES if (ev / b).is_dir()}
-            keys = {str(k): v for k, v in (index.get(name) or {}).items()}
-            training = {s: load_training_rewards(runs / keys[str(s)]) if str(s) in keys
-                        else None for s in seeds}
-            cfg = st.study_config(src, study, block=blk)
-            for s in seeds:  # issue 11: the tables, the params and the run belong together
-                run = runs / keys[str(s)] if str(s) in keys else None
-                check_belongs(dqn[s], cfg, paper[s], run)
-                if s in ideal:
-                    check_belongs(ideal[s], cfg, ideal_dirs[s], run)
-            for b, t in base.items():
-                check_belongs(t, cfg, ev / b)
-            audit_csv = layout.world_dir(data, name) / "audit_summary.csv"
-            out[name] = StudyData(name=name, title=str(study.title or name),
-                                  cfg=cfg, dqn=dqn,
-                                  dqn_ideal=ideal, training=training, baselines=base,
-                                  world=str(study.world),
-                                  overrides=dict(getattr(study, "overrides", {}) or {}),
-                                  audit=pd.read_csv(audit_csv) if audit_csv.is_file() else None)
+    for name, study in st.load_studies(params_file).items():
+        ev = layout.eval_dir(data, name)
+        seeds = [int(s) for s in study.seeds]
+        paper = {s: ev / layout.dqn_eval_name(s) for s in seeds}
+        ideal_dirs = {s: ev / layout.dqn_eval_name(s, "ideal") for s in seeds}
+        dqn = {s: load_tables(paper[s]) for s in seeds}
+        ideal = {s: load_tables(d) for s, d in ideal_dirs.items() if d.is_dir()}
+        base = {b: load_tables(ev / b) for b in BASELINES if (ev / b).is_dir()}
+        keys = {str(k): v for k, v in (index.get(name) or {}).items()}
+        training = {s: load_training_rewards(runs / keys[str(s)]) if str(s) in keys
+                    else None for s in seeds}
+        cfg = st.study_config(params_file, study)
+        for s in seeds:  # issue 11: the tables, the params and the run belong together
+            run = runs / keys[str(s)] if str(s) in keys else None
+            check_belongs(dqn[s], cfg, paper[s], run)
+            if s in ideal:
+                check_belongs(ideal[s], cfg, ideal_dirs[s], run)
+        for b, t in base.items():
+            check_belongs(t, cfg, ev / b)
+        audit_csv = layout.world_dir(data, name) / "audit_summary.csv"
+        out[name] = StudyData(name=name, title=str(study.title or name),
+                              cfg=cfg, dqn=dqn,
+                              dqn_ideal=ideal, training=training, baselines=base,
+                              world=str(study.world),
+                              overrides=dict(getattr(study, "overrides", {}) or {}),
+                              audit=pd.read_csv(audit_csv) if audit_csv.is_file() else None)
     return out
 
 
@@ -734,16 +702,15 @@ def make_report(eval_dir: str | Path, cfg: Config | None = None, *,
                 other_dirs: Sequence[str | Path] = (), train_dir: str | Path | None = None,
                 deviations_path: str | Path | None = "docs/deviations.md",
                 md_path: str | Path = "docs/replication_report.md",
-                json_path: str | Path = "docs/replication_report.json",
-                ablations: Sequence[Mapping[str, Any]] = (), seed: int | None = None
+                json_path: str | Path = "docs/replication_report.json", seed: int | None = None
                 ) -> dict[str, Any]:
     """The report of one run given by folders (the ``report`` command line, SPEC §16).
 
     ``eval_dir``: the DQNs' tables (paper surveillance), reported as study ``primary`` with
     training seed ``seed`` (default ``cfg.train.seed``); ``other_dirs``: further grids - a DQN
     grid under ``ideal`` surveillance becomes that seed's ideal run, any other grid a baseline
-    named by its policy; ``ablations``: one mapping per further study with ``name``,
-    ``eval_dir``, optionally ``train_dir``, ``cfg`` and ``title``.
+    named by its policy. Several studies are a params file's ``studies:`` block
+    (:func:`load_study_data`).
     """
     cfg = cfg if cfg is not None else Config()
     seed = int(cfg.train.seed if seed is None else seed)
@@ -764,15 +731,6 @@ def make_report(eval_dir: str | Path, cfg: Config | None = None, *,
     run = "run"  # one evaluation folder outside any study of params.yaml
     studies = {run: StudyData(run, "one evaluation run", cfg, {seed: primary}, ideal,
                               {seed: load_training_rewards(train_dir)}, base)}
-    for a in ablations:
-        name = str(a["name"])
-        try:
-            tables = load_tables(a["eval_dir"])
-        except FileNotFoundError as exc:
-            raise FileNotFoundError(f"ablation {name}: {exc}") from None
-        acfg = a.get("cfg") or cfg
-        studies[name] = StudyData(name, str(a.get("title") or name), acfg, {seed: tables},
-                                  training={seed: load_training_rewards(a.get("train_dir"))})
     dev = None
     if deviations_path is not None and Path(deviations_path).is_file():
         dev = Path(deviations_path).read_text()
