@@ -184,7 +184,7 @@ def notebook_config(params_file: str | Path | None = None,
 
 def _run_from_repository_root() -> None:
     """A notebook opened in JupyterLab from ``notebooks/`` runs in that folder; its relative
-    default paths (``runs/smoke/...``, ``params.yaml``) are the repository root's, so change
+    paths (``data/<study>/...``, ``params.yaml``) are the repository root's, so change
     to the root (the folder above that holds ``dvc.yaml``) once, with a note. The pipeline
     (papermill from the root) and tests (a scratch folder) are unaffected."""
     import os
