@@ -160,14 +160,6 @@ def _report_other_collision_weight(tmp: Path) -> None:
     _report(tmp, d, cfg=cfg.replace(analysis=cfg.analysis.replace(collision_weight=3.0)))
 
 
-def _report_ablation_of_another_world(tmp: Path) -> None:
-    from aamrepro.config import world_config
-
-    d = _eval(tmp, "dqn", "dqn")  # world v2
-    _report(tmp, d, ablations=[{"name": "literal", "eval_dir": d,
-                                "cfg": world_config("literal", base=_tiny())}])
-
-
 def _pareto_csv_missing(tmp: Path) -> None:
     from aamrepro.study.analysis import read_pareto
 
@@ -240,8 +232,6 @@ BAD_INPUTS: list[tuple[str, Callable[[Path], object], type[BaseException], str]]
      "two evaluations of policy 'maintain'"),
     ("report_other_collision_weight", _report_other_collision_weight, ValueError,
      "analysis.collision_weight"),
-    ("report_ablation_of_another_world", _report_ablation_of_another_world, ValueError,
-     "env.corridor.lane_gap_m"),
     ("pareto_csv_missing", _pareto_csv_missing, FileNotFoundError, "04_pareto"),
     ("notebook04_other_world", _notebook04_other_world, ValueError, "env.corridor.lane_gap_m"),
     ("notebook_override_bad_yaml", _override("train: {episodes: 3"), ConfigError,
@@ -289,19 +279,6 @@ def test_accepted_input_gives_one_line_notice(tmp_path: Path, case: str, text: s
     assert cfg == Config() and all("\n" not in str(w.message) for w in rec)
 
 
-def _report_cli_unknown_study(tmp: Path) -> int:
-    from aamrepro.study.cli import main
-
-    d = _eval(tmp, "dqn", "dqn")
-    params = _params(tmp, """\
-        studies:
-          primary: {title: P, world: v2, overrides: {}, seeds: [42]}
-          literal: {title: L, world: literal, overrides: {}, seeds: [42]}
-        """)
-    return main(["report", "--params", str(params), "--eval", str(d), "--study", "litreal",
-                 str(d), "--md", str(tmp / "r.md"), "--json", str(tmp / "r.json")])
-
-
 def _report_other_cv_threshold(tmp: Path) -> object:
     cfg = _tiny()
     return _report(tmp, _eval(tmp, "dqn", "dqn"),
@@ -311,8 +288,8 @@ def _report_other_cv_threshold(tmp: Path) -> object:
 #: inputs of the study side that are accepted with a one-line notice: (id, f(tmp_path),
 #: fragment of the notice)
 STUDY_NOTICES: list[tuple[str, Callable[[Path], object], str]] = [
-    ("report_unknown_study_name", _report_cli_unknown_study,
-     "--study litreal is not a study of"),
+    # (report --study NAME EVAL_DIR, and with it the unknown-name notice, was removed with the
+    # one-folder ablation route in issue 17; test_report checks that the option is refused)
     ("report_other_analysis_threshold", _report_other_cv_threshold, "analysis.cv_threshold"),
 ]
 

@@ -14,8 +14,7 @@ the report and the notebooks read the tables without importing the evaluation ma
   (a table of another run, flipped bytes, a truncated file) with a one-line
   :class:`~aamrepro.files.CorruptFileError` naming the file;
 - :class:`ProvenanceError`, raised where an evaluation, its policies, a params file and a
-  training log do not belong together (:mod:`aamrepro.study.evaluate`,
-  :func:`aamrepro.study.report.load_study_data`);
+  training log do not belong together (:func:`check_belongs`, :mod:`aamrepro.study.evaluate`);
 - :func:`load_training_rewards`, the per-episode training reward of a run folder written by
   :mod:`aamrepro.learn.train` (claim C10, SPEC §12 / §16).
 """
@@ -37,19 +36,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from aamrepro.files import naming_errors, publish_folder, publish_lock
+from aamrepro.files import CorruptFileError, naming_errors, publish_folder, publish_lock
 from aamrepro.sim.rollout import ACTION_COUNT_COLUMNS
-
-try:  # the shared one-line error of a damaged file (aamrepro.files, issue 11)
-    from aamrepro.files import CorruptFileError
-except ImportError:  # pragma: no cover - an aamrepro.files without it
-    class CorruptFileError(ValueError):  # type: ignore[no-redef]
-        """A damaged file: ``path``, ``problem``; the message is one line."""
-
-        def __init__(self, path: str | Path, problem: str, hint: str = "") -> None:
-            self.path, self.problem = Path(path), problem
-            hint = hint or "it was not used; delete it or move it away and write it again"
-            super().__init__(f"{self.path} is corrupt: {problem}; {hint}")
 
 __all__ = [
     "SCHEMAS",
@@ -386,3 +374,4 @@ def load_training_rewards(train_dir: str | Path | None) -> np.ndarray | None:
             if col in df.columns:
                 return df[col].to_numpy(float)
     return None
+
