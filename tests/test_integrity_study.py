@@ -405,7 +405,7 @@ def test_notebook_bool_parameters_given_as_strings_are_refused() -> None:
         check_params(sweep="False", progress=True)
 
 
-@pytest.mark.parametrize("nb", ["02_train.py", "03_evaluate_grid.py"])  # the notebooks with bool parameters
+@pytest.mark.parametrize("nb", ["02_train.py", "03_evaluate_grid.py"])  # bool parameters
 def test_notebooks_check_their_bool_parameters(nb: str) -> None:
     text = (ROOT / "notebooks" / nb).read_text()
     assert "check_params(" in text
