@@ -60,7 +60,11 @@ def synth(*, los: Callable[[int, float], float] = paper_burden, collisions: int 
             n_col = collisions if (n, s) == (24, 350.0) else 0
             n_land = landing if (n, s) == (24, 350.0) else 0
             steps_total = n * 50 * EPISODES
-            row = dict(k, episodes=EPISODES, los_events=n_los, los_agent_steps=n_los * 2,
+            row = dict(k, episodes=EPISODES, los_events=n_los,
+                       los_events_at_start=n_los // 2, los_events_in_flight=n_los - n_los // 2,
+                       los_events_same_type=n_los, los_events_mixed=0,
+                       n_speed_decrease=0, n_speed_increase=0,
+                       speed_ratio_sum=float(steps_total), los_agent_steps=n_los * 2,
                        los_agent_runs=n_los,
                        los_agent_steps_observed=n_los * 3, los_agent_runs_observed=n_los * 2,
                        collisions=n_col, n_maintain=steps_total - n_land, n_turn=0,
@@ -84,11 +88,13 @@ def synth(*, los: Callable[[int, float], float] = paper_burden, collisions: int 
                 ev_rows.append(dict(k, episode=q % EPISODES, i=0, j=1, type_i="uav",
                                     type_j="uav", kind="los", start=q % 40,
                                     duration_s=float(durations[q % len(durations)]),
-                                    min_distance_m=0.5 * s, threshold_m=s, open_at_end=False))
+                                    min_distance_m=0.5 * s, threshold_m=s, open_at_end=False,
+                                    at_start=q < n_los // 2))
             for q in range(n_col):
                 ev_rows.append(dict(k, episode=q, i=0, j=1, type_i="uav", type_j="uav",
                                     kind="collision", start=5, duration_s=1.0,
-                                    min_distance_m=5.0, threshold_m=10.0, open_at_end=False))
+                                    min_distance_m=5.0, threshold_m=10.0, open_at_end=False,
+                                    at_start=False))
             # steps only for the paper's Pareto set (what the evaluation would record)
             if (n, s) in PAPER_T5:
                 for state, shares in (("SAFE", safe), ("LOS", los_shares)):

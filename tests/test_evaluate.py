@@ -193,3 +193,32 @@ def test_encounter_scenario_is_recorded_only_when_the_pareto_runs_hold_no_los() 
     assert _encounter_scenario(sc, [(4, 150.0), (24, 150.0)]) == (24, 350.0)  # tie -> larger N
     assert _encounter_scenario(sc, [(12, 350.0)]) is None  # a Pareto scenario has LOS
     assert _encounter_scenario(sc.assign(los_events=0), [(4, 150.0)]) is None  # no LOS at all
+
+
+def test_los_origin_and_pair_type_columns(cfg: Config) -> None:
+    """Issue 19 item 6: LOS events present at t = 0 apart from those that arise in flight, and
+    same-type apart from mixed pairs; the scenario counts agree with the events table."""
+    res = evaluate(MaintainPolicy(), cfg.replace(evaluate=cfg.evaluate.replace(
+        densities=(8,), separations_m=(350.0,))), progress=False, record_steps=None)
+    sc = res.scenarios.set_index("type")
+    los = res.events[res.events["kind"] == "los"]
+    assert int(sc.loc["all", "los_events"]) == len(los) > 0
+    assert int(sc.loc["all", "los_events_at_start"]) == int(los["at_start"].sum())
+    assert sc.loc["all", "los_events_at_start"] + sc.loc["all", "los_events_in_flight"] \
+        == sc.loc["all", "los_events"]
+    same = los["type_i"] == los["type_j"]
+    assert int(sc.loc["all", "los_events_same_type"]) == int(same.sum())
+    assert sc.loc["all", "los_events_same_type"] + sc.loc["all", "los_events_mixed"] \
+        == sc.loc["all", "los_events"]
+    uav_same = int(((los["type_i"] == "uav") & (los["type_j"] == "uav")).sum())
+    assert int(sc.loc["uav", "los_events_same_type"]) == uav_same
+    assert los.loc[los["at_start"], "start"].eq(0).all()  # present at start opens at t = 0
+    # under maintain at 350 m most LOS are placed by the traffic model (issue 19 item 6)
+    assert sc.loc["all", "los_events_at_start"] > 0
+    assert not res.events.loc[res.events["kind"] == "collision", "at_start"].any()
+    # maintain never changes speed; its realised speed stays near V0
+    assert int(sc.loc["all", "n_speed_decrease"]) == int(sc.loc["all", "n_speed_increase"]) == 0
+    steps = sc.loc["all", [c for c in SCHEMAS["scenarios"] if c.startswith("n_")
+                           and c not in ("n_agents", "n_speed_decrease", "n_speed_increase")]]
+    ratio = sc.loc["all", "speed_ratio_sum"] / steps.sum()
+    assert 0.5 <= ratio <= 1.5

@@ -106,3 +106,59 @@ def test_rollout_stops_when_everyone_has_left():
     assert roll.t_end == 1 and not roll.final.active.any()
     with pytest.raises(ValueError):
         pair_event_counts(np.zeros((3, 2)), 2)
+
+
+# ------------------------------------------------------------------ issue 19 items 3 and 6
+def test_events_at_start_need_initial_los_and_the_first_step():
+    from aamrepro.sim.rollout import events_at_start
+
+    initial = np.array([[True, False], [False, True]])  # (B=2, P=2)
+    ev = {"b": np.array([0, 0, 0, 1, 1]), "p": np.array([0, 0, 1, 1, 0]),
+          "start": np.array([0, 7, 0, 0, 0])}
+    # pair (0, 0) in LOS at reset and open at t=0: at start; its re-opening at t=7 arose in
+    # flight; pair (0, 1) opens at t=0 without initial LOS: arose in the first step
+    assert events_at_start(ev, initial).tolist() == [True, False, False, True, False]
+
+
+def test_initial_los_pairs_match_the_reset_distances():
+    from aamrepro.sim.rollout import initial_los_pairs
+
+    sim = Simulator(EnvConfig())
+    rng = np.random.default_rng(5)
+    state = sim.reset(rng, np.full(4, 4), np.full(4, 4), 350.0)
+    roll = rollout(sim, state, _random_act(np.random.default_rng(6)), rng)
+    init = initial_los_pairs(roll, sim.cfg.safety.d_col_m)
+    st = roll.initial
+    d = st.dist[:, roll.iu, roll.ju]
+    thr = np.maximum(st.dmin[:, roll.iu], st.dmin[:, roll.ju])
+    both = st.active[:, roll.iu] & st.active[:, roll.ju]
+    assert np.array_equal(init, (d < thr) & both)
+    assert init.any()  # 350 m across the 300 m layer gap: some pairs start in LOS
+
+
+def test_same_type_pairs():
+    from aamrepro.sim.rollout import same_type_pairs
+
+    kind = np.array([[1, 1, 0], [0, 1, 0]])
+    iu, ju = np.triu_indices(3, k=1)  # (0,1) (0,2) (1,2)
+    assert same_type_pairs(kind, iu, ju).tolist() == [[True, False, False],
+                                                      [False, True, False]]
+
+
+def test_speed_directions_split_the_speed_group_and_speed_ratio():
+    from aamrepro.sim.actions import SPEED_ACTIONS, SPEED_DECREASE_ACTIONS, SPEED_INCREASE_ACTIONS
+    from aamrepro.sim.rollout import speed_direction_counts, speed_over_v0_sum
+
+    assert sorted(SPEED_DECREASE_ACTIONS + SPEED_INCREASE_ACTIONS) == list(SPEED_ACTIONS)
+    assert SPEED_DECREASE_ACTIONS == (6, 7, 8, 9)
+    sim, roll = _fly()
+    split = speed_direction_counts(roll)
+    assert np.array_equal(split["n_speed_decrease"] + split["n_speed_increase"],
+                          action_counts(roll)["n_speed"])
+    assert split["n_speed_decrease"].sum() > 0 and split["n_speed_increase"].sum() > 0
+    v0 = np.full(roll.initial.shape, 2.0)
+    total = speed_over_v0_sum(roll, v0)
+    assert np.allclose(total, np.where(roll.acted, roll.speed / 2.0, 0).sum(0))
+    assert roll.speed is not None and not roll.speed[~roll.acted].any()
+    mean = total.sum() / roll.acted.sum()
+    assert 0 < mean < np.inf

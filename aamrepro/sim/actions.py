@@ -12,7 +12,8 @@ import numpy as np
 __all__ = [
     "N_ACTIONS", "ACTION_NAMES", "PAPER_NUMBER", "CLASS_NAMES", "ACTION_CLASS",
     "MAINTAIN", "TURN_LEFT", "TURN_RIGHT", "VERTICAL", "EMERGENCY_LANDING",
-    "CONTROLLED_LANDING", "SPEED_ACTIONS", "COUNT_GROUPS", "check_actions",
+    "CONTROLLED_LANDING", "SPEED_ACTIONS", "SPEED_DECREASE_ACTIONS", "SPEED_INCREASE_ACTIONS",
+    "COUNT_GROUPS", "check_actions",
 ]
 
 MAINTAIN, TURN_LEFT, TURN_RIGHT, VERTICAL, EMERGENCY_LANDING, CONTROLLED_LANDING = range(6)
@@ -24,6 +25,12 @@ ACTION_NAMES: tuple[str, ...] = (
     "controlled_landing", "speed_-5%", "speed_-10%", "speed_-15%", "speed_-20%",
     "speed_+5%", "speed_+10%", "speed_+15%", "speed_+20%",
 )
+#: The speed actions that slow down (-5 .. -20 %) and those that speed up (+5 .. +20 %),
+#: read off the names so that they cannot drift from the table (issue 19 item 3).
+SPEED_DECREASE_ACTIONS: tuple[int, ...] = tuple(
+    a for a in SPEED_ACTIONS if ACTION_NAMES[a].startswith("speed_-"))
+SPEED_INCREASE_ACTIONS: tuple[int, ...] = tuple(
+    a for a in SPEED_ACTIONS if ACTION_NAMES[a].startswith("speed_+"))
 #: The paper's Table tab:action_space numbers each action one higher (SPEC X2).
 PAPER_NUMBER = np.arange(1, N_ACTIONS + 1)
 

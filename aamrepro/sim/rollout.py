@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from aamrepro.sim import safety
-from aamrepro.sim.actions import COUNT_GROUPS
+from aamrepro.sim.actions import COUNT_GROUPS, SPEED_DECREASE_ACTIONS, SPEED_INCREASE_ACTIONS
 
 __all__ = [
     "Rollout",
@@ -33,12 +33,21 @@ __all__ = [
     "action_counts",
     "sequential_sum",
     "stepwise_sum",
+    "initial_los_pairs",
+    "events_at_start",
+    "same_type_pairs",
+    "speed_direction_counts",
+    "speed_over_v0_sum",
     "ACTION_COUNT_COLUMNS",
+    "SPEED_DIRECTION_COLUMNS",
 ]
 
 #: The per-agent action-count columns of the evaluation tables, one per group of
 #: :data:`aamrepro.sim.actions.COUNT_GROUPS` (``n_<group>``), in group order.
 ACTION_COUNT_COLUMNS: tuple[str, ...] = tuple(f"n_{g}" for g, _ in COUNT_GROUPS)
+#: The speed actions split by direction (issue 19 item 3): columns of
+#: :func:`speed_direction_counts`, decreases then increases.
+SPEED_DIRECTION_COLUMNS: tuple[str, str] = ("n_speed_decrease", "n_speed_increase")
 
 #: ``act(obs, state) -> actions (B, N)``: the policy of a rollout (``obs`` a
 #: :class:`~aamrepro.sim.sensing.Observation`, ``state`` the :class:`~aamrepro.sim.core.SimState`
@@ -82,6 +91,7 @@ class Rollout:
     collision_pair: np.ndarray
     distance: np.ndarray | None
     record: dict[str, np.ndarray] | None = None
+    speed: np.ndarray | None = None
 
 
 def rollout(sim: Any, state: Any, act: ActFn, rng: np.random.Generator, *,
@@ -109,6 +119,7 @@ def rollout(sim: Any, state: Any, act: ActFn, rng: np.random.Generator, *,
     los_obs = np.zeros(shp, dtype=bool)
     in_lane = np.zeros(shp, dtype=bool)
     ooc = np.zeros(shp, dtype=bool)
+    speed = np.zeros(shp)
     los_pair = np.zeros((horizon, b, iu.size), dtype=bool)
     col_pair = np.zeros((horizon, b, iu.size), dtype=bool)
     dist = np.zeros((horizon, b, iu.size)) if pair_distance else None
@@ -144,6 +155,7 @@ def rollout(sim: Any, state: Any, act: ActFn, rng: np.random.Generator, *,
         los_count[t] = res.los_count
         in_lane[t] = res.in_lane
         ooc[t] = res.out_of_corridor
+        speed[t] = np.where(res.acted, np.linalg.norm(new.vel, axis=-1), 0.0)
         los_pair[t] = res.los_pair[:, iu, ju]
         col_pair[t] = res.collision_pair[:, iu, ju]
         if dist is not None:
@@ -171,7 +183,8 @@ def rollout(sim: Any, state: Any, act: ActFn, rng: np.random.Generator, *,
         action=action[sl], reward=reward[sl], los_count=los_count[sl], los_observed=los_obs[sl],
         in_lane=in_lane[sl], out_of_corridor=ooc[sl], los_pair=los_pair[sl],
         collision_pair=col_pair[sl], distance=None if dist is None else dist[sl],
-        record=None if rec is None else {k: v[sl] for k, v in rec.items()})
+        record=None if rec is None else {k: v[sl] for k, v in rec.items()},
+        speed=speed[sl])
 
 
 # --------------------------------------------------------------------------------------------
@@ -212,3 +225,49 @@ def stepwise_sum(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """Sum per episode of ``values`` ``(T, B, N)`` where ``mask``: over the agents of each step,
     then over the steps in order (training's per-type episode reward)."""
     return sequential_sum(np.where(mask, values, 0.0).sum(axis=2))
+
+
+def initial_los_pairs(roll: Rollout, d_col_m: float) -> np.ndarray:
+    """``(B, P)`` bool: pair ``(iu[p], ju[p])`` was in LOS on the reset positions, before any
+    action (the symmetric "either side's threshold" flag of the events, SPEC §9 [A]).
+
+    Such an LOS is present at t = 0 whatever the policy does (issue 19 item 6): the traffic
+    model placed the pair inside the threshold."""
+    st = roll.initial
+    _, pair, _ = safety.los_matrices(st.dist, st.dmin, st.active, d_col_m)
+    return pair[:, roll.iu, roll.ju]
+
+
+def events_at_start(events: dict[str, np.ndarray], initial_pairs: np.ndarray) -> np.ndarray:
+    """Per pair event of :func:`aamrepro.sim.safety.pair_events` (its ``b``, ``p``, ``start``),
+    True if it was present at the start: it opens at the first step (``start == 0``) and its
+    pair was in LOS on the reset positions (:func:`initial_los_pairs`). Every other event arose
+    in flight (a pair that leaves LOS and re-enters opens a second event, which arose in
+    flight)."""
+    return (events["start"] == 0) & initial_pairs[events["b"], events["p"]]
+
+
+def same_type_pairs(kind: np.ndarray, iu: np.ndarray, ju: np.ndarray) -> np.ndarray:
+    """``(B, P)`` bool: the pair is of one type (UAV-UAV or eVTOL-eVTOL); False: a mixed
+    UAV-eVTOL pair (issue 19 item 6: in world v2 nearly every LOS is a mixed pair across the
+    layer gap)."""
+    return kind[:, iu] == kind[:, ju]
+
+
+def speed_direction_counts(roll: Rollout) -> dict[str, np.ndarray]:
+    """Agent-steps per (B, N) that chose a speed decrease / a speed increase
+    (:data:`SPEED_DIRECTION_COLUMNS`; the ``n_speed`` group split by sign, issue 19 item 3)."""
+    return {col: (roll.acted & np.isin(roll.action, members)).sum(0)
+            for col, members in zip(SPEED_DIRECTION_COLUMNS,
+                                    (SPEED_DECREASE_ACTIONS, SPEED_INCREASE_ACTIONS))}
+
+
+def speed_over_v0_sum(roll: Rollout, v0: np.ndarray) -> np.ndarray:
+    """Sum over the acted steps of the realised speed after the step over the slot's nominal
+    speed V0 (P eq:nominal_speed), per (B, N); ``v0`` ``(B, N)`` m/s. Divided by the acted
+    agent-steps it is the mean speed / V0 (1 = the nominal speed; the speed floor is
+    ``speed_min_factor``)."""
+    if roll.speed is None:
+        raise ValueError("the rollout holds no speeds (Rollout.speed is None)")
+    ratio = roll.speed / np.where(v0 > 0, v0, np.nan)[None]
+    return np.where(roll.acted, ratio, 0.0).sum(0)

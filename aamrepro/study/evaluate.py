@@ -57,6 +57,7 @@ from aamrepro.config import (
     apply_surveillance,
     with_later_defaults,
 )
+from aamrepro.sim.rollout import SPEED_DIRECTION_COLUMNS
 from aamrepro.study.tables import (
     _COUNTS,
     SCHEMAS,
@@ -155,7 +156,16 @@ def run_scenario(sim: Any, policy: Any, sc: Scenario, episodes: int, seed: int, 
         TYPE_NAMES,
         VALID_EXIT,
     )
-    from aamrepro.sim.rollout import action_counts, agent_run_counts, rollout
+    from aamrepro.sim.rollout import (
+        action_counts,
+        agent_run_counts,
+        events_at_start,
+        initial_los_pairs,
+        rollout,
+        same_type_pairs,
+        speed_direction_counts,
+        speed_over_v0_sum,
+    )
     from aamrepro.sim.traffic import test_counts
 
     name = policy_name if policy_name is not None else getattr(policy, "name", "policy")
@@ -182,11 +192,17 @@ def run_scenario(sim: Any, policy: Any, sc: Scenario, episodes: int, seed: int, 
     # ---------------------------------------------------------------- pair events
     ev_parts = []
     ev_counts: dict[str, np.ndarray] = {}
+    initial_pairs = initial_los_pairs(roll, d_col)
     for kind_name, flags in (("los", roll.los_pair), ("collision", roll.collision_pair)):
         e = safety.pair_events(flags, roll.distance, dt=dt)
         eb, ep = e["b"], e["p"]
         ei, ej = iu[ep], ju[ep]
         ti, tj = kind[eb, ei], kind[eb, ej]
+        # present at t = 0 (placed in LOS by the traffic model) or arisen in flight, and
+        # same-type or mixed pairs (issue 19 item 6); a collision is never "at start" here
+        at_start = (events_at_start(e, initial_pairs) if kind_name == "los"
+                    else np.zeros(eb.size, dtype=bool))
+        same = same_type_pairs(kind, iu, ju)[eb, ep]
         thr = (np.maximum(dmin[eb, ei], dmin[eb, ej]) if kind_name == "los"
                else np.full(eb.size, d_col))
         ev_parts.append(pd.DataFrame({
@@ -195,15 +211,21 @@ def run_scenario(sim: Any, policy: Any, sc: Scenario, episodes: int, seed: int, 
             "kind": kind_name, "start": e["start"].astype(np.int64),
             "duration_s": e["duration"].astype(float),
             "min_distance_m": e["min_distance"].astype(float), "threshold_m": thr.astype(float),
-            "open_at_end": e["open_at_end"].astype(bool),
+            "open_at_end": e["open_at_end"].astype(bool), "at_start": at_start,
         }))
         # Per type: a pair event counts if at least one aircraft of the pair is of that type.
         for tname, tk in (("uav", 0), ("evtol", 1), ("all", None)):
             m = np.ones(eb.size, dtype=bool) if tk is None else (ti == tk) | (tj == tk)
             ev_counts[f"{kind_name}:{tname}"] = np.bincount(eb[m], minlength=b)
+            if kind_name == "los":
+                for split, flag in (("at_start", at_start), ("same_type", same)):
+                    ev_counts[f"los_{split}:{tname}"] = np.bincount(eb[m & flag], minlength=b)
 
     # ---------------------------------------------------------------- per agent, per episode
     per_agent: dict[str, np.ndarray] = action_counts(roll)
+    per_agent.update(speed_direction_counts(roll))
+    v0 = np.where(kind == 1, sim.cfg.evtol.nominal_speed_mps, sim.cfg.uav.nominal_speed_mps)
+    per_agent["speed_ratio_sum"] = speed_over_v0_sum(roll, v0)
     per_agent["los_agent_steps"] = (acted & (losc > 0)).sum(0)
     # per-agent LOS runs on true distances (after the step) and on the observation that chose
     # the step's action, so the two counts compare like with like (pair events need both
@@ -248,12 +270,18 @@ def run_scenario(sim: Any, policy: Any, sc: Scenario, episodes: int, seed: int, 
         row["type"] = tname
         row["episodes"] = np.int64(b)
         row["los_events"] = np.int64(ev_counts[f"los:{tname}"].sum())
+        at0 = np.int64(ev_counts[f"los_at_start:{tname}"].sum())
+        same = np.int64(ev_counts[f"los_same_type:{tname}"].sum())
+        row["los_events_at_start"], row["los_events_in_flight"] = at0, row["los_events"] - at0
+        row["los_events_same_type"], row["los_events_mixed"] = same, row["los_events"] - same
         row["los_agent_steps"] = np.int64(per_episode("los_agent_steps", tname).sum())
         for col in ("los_agent_runs", "los_agent_steps_observed", "los_agent_runs_observed"):
             row[col] = np.int64(per_episode(col, tname).sum())
         row["collisions"] = np.int64(ev_counts[f"collision:{tname}"].sum())
-        for c in (*_COUNTS, "valid_exits", "invalid_exits", "energy_depleted"):
+        for c in (*_COUNTS, *SPEED_DIRECTION_COLUMNS, "valid_exits", "invalid_exits",
+                  "energy_depleted"):
             row[c] = np.int64(per_episode(c, tname).sum())
+        row["speed_ratio_sum"] = float(per_episode("speed_ratio_sum", tname).sum())
         row["reward_mean"] = float(r_ep.mean())
         row["reward_std"] = float(r_ep.std(ddof=1)) if b > 1 else float("nan")
         sc_rows.append(row)

@@ -38,7 +38,7 @@ import numpy as np
 import pandas as pd
 
 from aamrepro.files import naming_errors, publish_folder, publish_lock
-from aamrepro.sim.rollout import ACTION_COUNT_COLUMNS
+from aamrepro.sim.rollout import ACTION_COUNT_COLUMNS, SPEED_DIRECTION_COLUMNS
 
 try:  # the shared one-line error of a damaged file (aamrepro.files, issue 11)
     from aamrepro.files import CorruptFileError
@@ -108,15 +108,18 @@ _COUNTS = [*ACTION_COUNT_COLUMNS, "out_of_track_steps", "out_of_track_events",
 
 #: Exact column lists of the result tables (docs/architecture.md, "Result tables").
 SCHEMAS: dict[str, list[str]] = {
-    "scenarios": _KEYS + ["type", "episodes", "los_events", "los_agent_steps",
+    "scenarios": _KEYS + ["type", "episodes", "los_events", "los_events_at_start",
+                          "los_events_in_flight", "los_events_same_type", "los_events_mixed",
+                          "los_agent_steps",
                           "los_agent_runs", "los_agent_steps_observed", "los_agent_runs_observed",
                           "collisions",
-                          *_COUNTS, "valid_exits", "invalid_exits", "energy_depleted",
+                          *_COUNTS, *SPEED_DIRECTION_COLUMNS, "speed_ratio_sum",
+                          "valid_exits", "invalid_exits", "energy_depleted",
                           "reward_mean", "reward_std"],
     "episodes": _KEYS + ["episode", "reward", "reward_uav", "reward_evtol", "los_events",
                          "los_agent_steps", "collisions", *_COUNTS],
     "events": _KEYS + ["episode", "i", "j", "type_i", "type_j", "kind", "start", "duration_s",
-                       "min_distance_m", "threshold_m", "open_at_end"],
+                       "min_distance_m", "threshold_m", "open_at_end", "at_start"],
     "steps": _KEYS + ["episode", "t", "agent", "type", "x", "y", "z", "vx", "vy", "vz", "energy",
                       "action", "action_class", "risk", "risk_next", "alignment", "in_lane",
                       "out_of_corridor", "status", "reward", "los", "los_count"],
