@@ -174,7 +174,7 @@ stages:
   evaluate:
     foreach: ${studies}
     do:
-      desc: "the 90-scenario grid (SPEC §13): every seed's DQN (paper, ideal surveillance) and the baselines; F2, T4"
+      desc: "the 90-scenario grid (SPEC §13): every seed's DQN (paper, ideal surveillance), shielded DQN and the baselines; F2, T4"
       cmd: >-
         bash scripts/run_notebook.sh notebooks/03_evaluate_grid.py notebooks/executed/${key}/03_evaluate_grid.ipynb
         -p params_file params.yaml -y "overrides: {}"
@@ -182,6 +182,7 @@ stages:
         -p runs_dir data/runs -p eval_root data/${key}/eval -p figures_dir figures/${key}
         -p metrics_file data/${key}/metrics/evaluate.json
         -p baselines ${pipeline.baselines} -y "dqn_ideal: ${pipeline.dqn_ideal}"
+        -y "shielded: ${pipeline.shielded}"
       deps:
         - notebooks/03_evaluate_grid.py
         - scripts/run_notebook.sh
@@ -213,6 +214,7 @@ stages:
         - analysis.collision_weight
         - pipeline.baselines
         - pipeline.dqn_ideal
+        - pipeline.shielded
         - studies.${key}
       outs:
         - data/${key}/eval

@@ -21,8 +21,12 @@
 # tables (`scenarios`, `episodes`, `events`, `steps` for the Pareto set) to `eval_dir`.
 # The pipeline runs it once per study (stage `evaluate@<study>`, SPEC §18): every seed's
 # policies under the paper's degraded surveillance (`dqn_s<seed>`) and under ideal
-# surveillance (`dqn_s<seed>_ideal`), and the baselines (maintain, random, geometric; no
-# training), each into `eval_root/<name>/`, all on the same test seeds. F2 shows the first
+# surveillance (`dqn_s<seed>_ideal`), the same DQNs behind the geometric shield
+# (`dqn_shielded_s<seed>`, SPEC §19: no training) and the baselines (maintain, random,
+# geometric; no training), each into `eval_root/<name>/`, all on the same test seeds. Where the
+# study lets the DQN observe the separation threshold (`env.sensing.include_separation`), the
+# geometric resolver and the shield's detector read the same observed threshold (the fair
+# resolver, D59): every policy is built from this study's `cfg.env`. F2 shows the first
 # seed's grid. With `study` empty it evaluates one policy into `eval_dir` (the smoke test).
 
 # %% tags=["parameters"]
@@ -36,6 +40,7 @@ metrics_file = "runs/smoke/data/metrics/evaluate.json"  # DVC metrics of the gri
 eval_root = ""  # with a study: every policy's tables go to eval_root/<name>/
 baselines = "maintain,random,geometric"  # with a study: the baselines evaluated beside the DQN
 dqn_ideal = True  # with a study: also every seed's DQN under ideal surveillance
+shielded = True  # with a study: also every seed's DQN behind the geometric shield (SPEC §19)
 runs_dir = "data/runs"  # with a study: the keyed run store
 ray_address = ""  # with a study: a running Ray cluster (empty: RAY_ADDRESS or a local Ray)
 policy = "dqn"  # "dqn": the trained policies in train_dir; or a baseline name (maintain, random, geometric, dqn_random)
@@ -55,7 +60,7 @@ from aamrepro.study.pipeline import check_params, notebook_config, study_run_dir
 from aamrepro.study.studies import load_studies
 from aamrepro.study.tables import write_json
 
-check_params(dqn_ideal=dqn_ideal, progress=progress)
+check_params(dqn_ideal=dqn_ideal, shielded=shielded, progress=progress)
 seeds = study_seeds(params_file, study) if study else ()
 cfg, pipeline = notebook_config(params_file, overrides, study=study or None,
                                 seed=seeds[0] if seeds else None)
@@ -84,6 +89,12 @@ if study:
         pol = dqn_policy(study_run_dir(runs_dir, params_file, study, sd))
         for surv in ("paper", "ideal") if dqn_ideal else ("paper",):
             jobs.append((layout.dqn_eval_name(sd, surv), pol, surv))
+        if shielded:  # the same files behind the shield; its resolver sees this study's env
+            uav_path, evtol_path = layout.policy_files(study_run_dir(runs_dir, params_file,
+                                                                     study, sd))
+            jobs.append((layout.dqn_eval_name(sd, policy="dqn_shielded"),
+                         make_policy("dqn_shielded", cfg.env, uav_path=uav_path,
+                                     evtol_path=evtol_path), "paper"))
     for name in [b for b in baselines.split(",") if b]:
         jobs.append((name, make_policy(name, cfg.env), "paper"))
     # every grid is one task on Ray (SPEC §18), one process each; a grid's numbers do not

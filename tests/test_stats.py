@@ -56,3 +56,47 @@ def test_ci_text() -> None:
     assert stats.ci_text(0.25, 0.2, 0.3, digits=1, percent=True) == "25.0 % [20.0, 30.0]"
     assert stats.ci_text(2.0, float("nan"), float("nan"), digits=2) == "2.00"
     assert stats.ci_text(None) == "n/a" and stats.ci_text(float("nan")) == "n/a"
+
+
+# ------------------------------------------------------------------ shares: logit scale (21.6)
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+def test_share_interval_near_zero_stays_in_the_unit_interval() -> None:
+    shares = [0.001, 0.002, 0.03]
+    _, lo_lin, _ = stats.mean_ci(shares)
+    assert lo_lin < 0  # the linear t-interval of three small shares reaches below 0
+    mean, lo, hi = stats.mean_ci(shares, scale="logit")
+    assert mean == pytest.approx(np.mean(shares))  # the centre is the arithmetic mean
+    assert 0.0 <= lo < min(shares) and max(shares) < hi <= 1.0
+    # by hand: the t-interval of the logits, transformed back
+    z = np.log(np.array(shares) / (1 - np.array(shares)))
+    _, zlo, zhi = stats.mean_ci(z)
+    assert (lo, hi) == pytest.approx((1 / (1 + np.exp(-zlo)), 1 / (1 + np.exp(-zhi))))
+    assert stats.ci_summary(shares, scale="logit")["scale"] == "logit"
+
+
+def test_share_interval_refuses_values_outside_zero_one() -> None:
+    with pytest.raises(ValueError, match="shares in \\[0, 1\\]"):
+        stats.mean_ci([0.2, 1.3], scale="logit")
+    with pytest.raises(ValueError, match="scale = 'log'"):
+        stats.mean_ci([0.2, 0.3], scale="log")
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(0.0, 1.0), min_size=2, max_size=7))
+def test_share_intervals_never_leave_zero_one(shares: list[float]) -> None:
+    mean, lo, hi = stats.mean_ci(shares, scale="logit")
+    assert 0.0 <= lo <= hi <= 1.0
+    assert 0.0 <= mean <= 1.0
+
+
+def test_interval_verdict() -> None:
+    ci = {"mean": 0.02, "lo": 0.01, "hi": 0.03}
+    assert stats.interval_verdict(ci, 0.05, lower_is_better=True) == stats.BETTER
+    assert stats.interval_verdict(ci, 0.005, lower_is_better=True) == stats.WORSE
+    assert stats.interval_verdict(ci, 0.02, lower_is_better=True) == stats.UNDECIDED
+    assert stats.interval_verdict(ci, 0.05, lower_is_better=False) == stats.WORSE
+    assert stats.interval_verdict({"mean": 0.02, "lo": math.nan, "hi": math.nan}, 0.05,
+                                  True) == stats.NO_INTERVAL

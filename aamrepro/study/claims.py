@@ -591,6 +591,8 @@ class Metric:
     label: str
     percent: bool = False
     digits: int = 3
+    #: a share in [0, 1]: its interval over seeds is taken on the logit scale (stats.py)
+    share: bool = False
 
 
 #: Per claim, the numbers of its ``ours`` that the report gives per seed and as a mean with a
@@ -598,18 +600,18 @@ class Metric:
 CLAIM_METRICS: dict[str, tuple[Metric, ...]] = {
     "C1": (Metric("collisions", "collision events in the grid", digits=1),
            Metric("per_episode", "collision events per episode", digits=4)),
-    "C2": (Metric("share", "landing share of all actions", True, 2),),
+    "C2": (Metric("share", "landing share of all actions", True, 2, share=True),),
     "C3": (Metric("rho_n", "rho(N) of LOS events", digits=2),
            Metric("rho_s", "rho(s) of LOS events", digits=2)),
     "C4": (Metric("share_one_second_largest", "Pareto configs with the 1 s bin largest",
-                  True, 0),),
+                  True, 0, share=True),),
     "C5": (Metric("max_abs_diff_pp", "max |ours - paper| SAFE share (pp)", digits=1),
-           Metric("maintain", "SAFE maintain share", True, 1)),
+           Metric("maintain", "SAFE maintain share", True, 1, share=True)),
     "C6": (Metric("max_abs_diff_pp", "max |ours - paper| LOS share (pp)", digits=1),
-           Metric("turn", "LOS turn share", True, 1)),
+           Metric("turn", "LOS turn share", True, 1, share=True)),
     "C7": (Metric("turn_minus_vertical", "risk reduction turn - vertical", digits=4),),
     "C8": (Metric("jaccard", "Jaccard overlap with the paper's Pareto set", digits=2),),
-    "C9": (Metric("stable_share", "stable Pareto configs", True, 0),
+    "C9": (Metric("stable_share", "stable Pareto configs", True, 0, share=True),
            Metric("cv_max", "largest |CV|", True, 2)),
     "C10": (Metric("rel_change", "final relative change of the moving average", True, 2),
             Metric("ma_end", "final moving average", digits=1)),
@@ -672,7 +674,8 @@ def claims_over_seeds(per_seed: Mapping[int, Sequence[Any]], confidence: float =
             per = {s: _value((_get(c, "ours") or {}).get(m.key)) for s, c in got.items()}
             metrics.append({"key": m.key, "label": m.label, "percent": m.percent,
                             "digits": m.digits, "per_seed": per,
-                            **ci_summary(list(per.values()), confidence)})
+                            **ci_summary(list(per.values()), confidence,
+                                         scale="logit" if m.share else "linear")})
         out.append({"id": cid, "claim": CLAIM_TEXT[cid], "verdicts": verdicts,
                     "counts": counts, "k": k, "n": n,
                     "text": f"reproduced in {k} of {n} seed" + ("s" if n != 1 else ""),

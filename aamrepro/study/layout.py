@@ -3,7 +3,8 @@
 Every study writes under ``data/<study>/`` (:func:`study_dir`): its evaluation grids in
 ``eval/<name>/`` (:func:`eval_dir`), one per policy and surveillance preset, named by
 :func:`dqn_eval_name` for a seed's trained DQNs (``dqn_s<seed>`` under the paper's degraded
-surveillance, ``dqn_s<seed>_ideal`` under ideal surveillance) and by the registry name
+surveillance, ``dqn_s<seed>_ideal`` under ideal surveillance, ``dqn_shielded_s<seed>`` for
+the same DQNs behind the geometric shield) and by the registry name
 (:data:`aamrepro.study.policies.BASELINES`) for a baseline; the world audit in ``world/``;
 the DVC metrics in ``metrics/``. A training run's folder holds the two policy files
 :data:`POLICY_FILES` (written by :mod:`aamrepro.learn.train`, whose ``OUTPUT_FILES`` a test
@@ -15,7 +16,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["POLICY_FILES", "SURVEILLANCE_SUFFIX", "dqn_eval_name", "policy_files",
+__all__ = ["POLICY_FILES", "SURVEILLANCE_SUFFIX", "SEED_POLICIES", "dqn_eval_name", "policy_files",
            "study_dir", "eval_dir", "world_dir"]
 
 #: The policy files of one training run, UAV then eVTOL (aamrepro.learn.train.OUTPUT_FILES).
@@ -24,13 +25,21 @@ POLICY_FILES: tuple[str, str] = ("policy_uav.pt", "policy_evtol.pt")
 SURVEILLANCE_SUFFIX: dict[str, str] = {"paper": "", "ideal": "_ideal"}
 
 
-def dqn_eval_name(seed: int, surveillance: str = "paper") -> str:
+#: The trained policies evaluated per seed (aamrepro.study.policies, kind ``trained``): the
+#: DQNs themselves and the DQNs behind the geometric shield (SPEC §19, issue 19 item 4).
+SEED_POLICIES: tuple[str, ...] = ("dqn", "dqn_shielded")
+
+
+def dqn_eval_name(seed: int, surveillance: str = "paper", policy: str = "dqn") -> str:
     """``dqn_s<seed>`` (paper surveillance) or ``dqn_s<seed>_ideal``: the evaluation folder
-    and ``policy`` column of a seed's trained DQNs."""
+    and ``policy`` column of a seed's trained DQNs; ``policy="dqn_shielded"``:
+    ``dqn_shielded_s<seed>``, the same DQNs behind the shield."""
     if surveillance not in SURVEILLANCE_SUFFIX:
         raise ValueError(f"surveillance = {surveillance!r}; allowed: "
                          f"{', '.join(SURVEILLANCE_SUFFIX)}")
-    return f"dqn_s{int(seed)}{SURVEILLANCE_SUFFIX[surveillance]}"
+    if policy not in SEED_POLICIES:
+        raise ValueError(f"policy = {policy!r}; allowed: {', '.join(SEED_POLICIES)}")
+    return f"{policy}_s{int(seed)}{SURVEILLANCE_SUFFIX[surveillance]}"
 
 
 def policy_files(run_dir: str | Path) -> tuple[Path, Path]:
