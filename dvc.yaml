@@ -477,6 +477,8 @@ stages:
           cache: false
       - docs/replication_report.json:
           cache: false
+      - docs/replication_report:
+          cache: false
       - notebooks/executed/09_report.ipynb
     metrics:
       - docs/replication_metrics.json:

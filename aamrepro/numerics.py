@@ -322,7 +322,7 @@ def _records(studies: Mapping[str, Any]) -> tuple[list[Any], list[Any]]:
     evals: list[Any] = []
     trained: list[Any] = []
     for sd in studies.values():
-        for group in ("dqn", "dqn_ideal", "baselines"):
+        for group in ("dqn", "dqn_ideal", "shielded", "baselines"):
             for tables in (getattr(sd, group, None) or {}).values():
                 meta = getattr(tables, "meta", None) or {}
                 evals.append(meta.get("numerics"))

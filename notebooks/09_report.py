@@ -21,8 +21,10 @@
 # report opens with the verdict matrix (claims × studies; "k/n" = reproduced in k of n seeds),
 # then says which claims change verdict between studies, and gives per study each claim's
 # metric per seed with its mean and 95 % interval over seeds (`aamrepro.study.stats`), the DQN
-# against the maintain / random / geometric baselines, the cost of degraded surveillance, T5
-# and the reward bound X3.
+# and the shielded DQN against the maintain / random / geometric baselines (verdicts computed
+# from the intervals), where the LOS events come from, the cost of degraded surveillance, T5
+# and the reward bound X3. The main file fits on one screen; the detail is in the folder
+# beside it (`docs/replication_report/<study>.md`, `learned.md`, `methods.md`).
 #
 # Data layout (`aamrepro.study.report.load_study_data`): `data_dir/<study>/eval/dqn_s<seed>/`
 # (and `dqn_s<seed>_ideal/`, `maintain/`, `random/`, `geometric/`), training logs in
@@ -42,7 +44,7 @@ extra_studies = []  # further blocks of params_file or further params files, e.g
 train_dir = "runs/smoke/data/train"  # without params_file: train_log.csv of 02_train (C10)
 eval_dir = "runs/smoke/data/eval/dqn"  # without params_file: the DQN grid of 03_evaluate_grid
 baselines_dir = "runs/smoke/data/baselines"  # without params_file: runs of 08_baselines
-deviations_file = "docs/deviations.md"  # listed in the report
+deviations_file = "docs/deviations.md"  # linked from the report
 report_md = "runs/smoke/replication_report.md"  # the report (pipeline: docs/replication_report.md)
 report_json = "runs/smoke/replication_report.json"  # its machine-readable twin
 metrics_file = "runs/smoke/data/metrics/report.json"  # DVC metrics (verdict matrix)
@@ -56,14 +58,14 @@ from aamrepro.config import Config
 from aamrepro.study import report as rp
 from aamrepro.study.tables import write_json
 
-deviations = Path(deviations_file).read_text() if Path(deviations_file).is_file() else None
+deviations = deviations_file if Path(deviations_file).is_file() else None  # linked, not copied
 if params_file:
     studies = rp.load_study_data(params_file, data_dir, runs_dir, extra=list(extra_studies))
     if overrides:
         for sd in studies.values():
             sd.cfg = Config.from_dict(overrides, base=sd.cfg)
-    report = rp.build_study_report(studies, deviations_md=deviations)
-    rp.write_report(report, report_md, report_json)
+    report = rp.build_study_report(studies)
+    rp.write_report(report, report_md, report_json, deviations=deviations)
 else:
     others = sorted(p for p in Path(baselines_dir).iterdir()
                     if (p / "scenarios.parquet").is_file()) if Path(baselines_dir).is_dir() else []

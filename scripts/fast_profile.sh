@@ -104,7 +104,8 @@ echo "fast_profile: dvc repro took ${elapsed} s"
 dvc metrics show || true
 
 mkdir -p "$dest"
-for p in data figures notebooks/executed docs/replication_report.md docs/replication_report.json \
+for p in data figures notebooks/executed docs/replication_report.md docs/replication_report \
+         docs/replication_report.json \
          dvc.lock params.yaml; do
     if [ -e "$p" ]; then
         mkdir -p "$dest/$(dirname "$p")"

@@ -48,7 +48,12 @@ def studies(observed: float | None = None) -> dict[str, rp.StudyData]:
 
 @pytest.fixture(scope="module")
 def report() -> dict:
-    return rp.build_study_report(studies(), deviations_md="# Deviations\n\nX1")
+    return rp.build_study_report(studies())
+
+
+def _detail(report: dict, name: str) -> str:
+    """One detail file of the report (``<study>``, ``learned`` or ``methods``)."""
+    return rp.render_details(report)[f"{name}.md"]
 
 
 def test_matrix_rows_and_columns(report: dict) -> None:
@@ -62,12 +67,28 @@ def test_matrix_rows_and_columns(report: dict) -> None:
     assert cells["C1"]["literal"] == cl.REPRODUCED  # one seed: the verdict itself
     md = rp.render_markdown(report)
     assert "| id | claim | `primary` | `literal` |" in md
-    assert "| C1 | One collision in the whole grid (14 agents, 350 m) | 1/3 (1 partly) | " \
-           "reproduced |" in md
-    assert md.index("## Verdict matrix") < md.index("## What depends on what") \
-        < md.index("## Study `primary`") < md.index("## Study `literal`") \
-        < md.index("## Reward bound (SPEC X3)") < md.index("## Deviations (docs/deviations.md)")
-    assert "\n## Deviations (docs/deviations.md)\n\n## Deviations\n" in md  # heading nested
+    # short claim names on the main file, the full text in methods.md
+    assert "| C1 | ~1 collision in the grid | 1/3 (1 partly) | reproduced |" in md
+    assert "| C1 | One collision in the whole grid (14 agents, 350 m) |" in _detail(
+        report, "methods")
+    assert md.index("## Claims x studies") < md.index("## Headline metrics") \
+        < md.index("## What depends on what")
+    assert "## Study" not in md and "## Reward bound" not in md  # details live beside it
+    assert "[deviations](deviations.md)" in md  # linked, not embedded (issue 21 item 6)
+    assert "[`primary`](replication_report/primary.md)" in md
+    assert "## Reward bound (SPEC X3)" in _detail(report, "methods")
+
+
+def test_main_file_fits_on_one_screen(report: dict) -> None:
+    """Issue 21 item 6: the main file is short - matrix, headline table, one row per study of
+    "what depends on what", the goal line; no per-seed or per-study tables."""
+    md = rp.render_markdown(report)
+    assert len(md.splitlines()) <= 12 + 2 * 15 + 12  # 12 claims + a few tables' rows
+    assert max(len(line) for line in md.splitlines()) < 1000
+    rows = [line for line in md.splitlines() if line.startswith("| `literal` |")]
+    assert len(rows) == 2  # its headline row and its depends row
+    assert rows[1].startswith("| `literal` | `train.parallel_episodes` = 8 (primary: 1) | ")
+    assert "C2 reproduced -> not reproduced" in rows[1]
 
 
 def test_per_seed_metrics_and_intervals(report: dict) -> None:
@@ -79,11 +100,11 @@ def test_per_seed_metrics_and_intervals(report: dict) -> None:
     half = 4.302652729911275 * np.std([1.0, 2.0, 40.0], ddof=1) / np.sqrt(3)
     assert (m["lo"], m["hi"]) == pytest.approx((43 / 3 - half, 43 / 3 + half))
     assert c1["text"] == "reproduced in 1 of 3 seeds"
-    md = rp.render_markdown(report)
+    md = _detail(report, "primary")
     assert "| C1 | collision events in the grid | 1.0 | 2.0 | 40.0 | 14.3 [-40.9, 69.6] | " \
            "reproduced, partly reproduced, not reproduced; reproduced in 1 of 3 seeds |" in md
-    assert md.count("### Claims C1-C12, `primary`, seed ") == 3
-    assert "### Claims C1-C12, `literal`, seed 42" in md
+    assert md.count("## Claims C1-C12, `primary`, seed ") == 3
+    assert "## Claims C1-C12, `literal`, seed 42" in _detail(report, "literal")
 
 
 def test_baselines_degradation_and_depends(report: dict) -> None:
@@ -106,14 +127,12 @@ def test_baselines_degradation_and_depends(report: dict) -> None:
     assert {(d["study"], d["id"]) for d in dep["seed_dependent"]} == {("primary", "C1")}
     changes = report["sections"]["literal"]["config_changes"]
     assert [c["field"] for c in changes] == ["train.parallel_episodes"]
-    md = rp.render_markdown(report)
-    assert "`train.parallel_episodes` = 8 (primary: 1)" in md
-    assert "Where the DQN is worse than the geometric resolver: LOS events / episode" in md
-    assert "**Caveat (`literal`):**" in md
+    assert "`train.parallel_episodes` = 8 (primary: 1)" in rp.render_markdown(report)
+    assert "**Caveat:**" in _detail(report, "literal")
 
 
 def test_observed_los_section_only_with_its_column(report: dict) -> None:
-    md = rp.render_markdown(report)
+    md = _detail(report, "primary")
     assert "LOS on observed distances beside" not in md
     assert "hold no LOS count on observed distances" in md
     with_obs = rp.build_study_report(studies(observed=0.5))
@@ -123,17 +142,24 @@ def test_observed_los_section_only_with_its_column(report: dict) -> None:
     row = obs["rows"][0]
     assert row["los_agent_steps"]["observed_over_true"] == pytest.approx(0.5, abs=0.01)
     assert row["los_agent_runs"]["observed_over_true"] == pytest.approx(0.5, abs=0.01)
-    assert "### LOS on observed distances beside true ones, `primary`" in \
-        rp.render_markdown(with_obs)
+    assert "## LOS on observed distances beside true ones, `primary`" in \
+        _detail(with_obs, "primary")
 
 
 def test_report_is_byte_identical(tmp_path: Path, report: dict) -> None:
-    rp.write_report(report, tmp_path / "a.md", tmp_path / "a.json")
-    again = rp.build_study_report(studies(), deviations_md="# Deviations\n\nX1")
-    rp.write_report(again, tmp_path / "b.md", tmp_path / "b.json")
-    assert (tmp_path / "a.md").read_bytes() == (tmp_path / "b.md").read_bytes()
-    assert (tmp_path / "a.json").read_bytes() == (tmp_path / "b.json").read_bytes()
-    back = json.loads((tmp_path / "a.json").read_text())
+    (tmp_path / "one").mkdir()
+    (tmp_path / "two").mkdir()
+    rp.write_report(report, tmp_path / "one" / "r.md", tmp_path / "one" / "r.json")
+    again = rp.build_study_report(studies())
+    rp.write_report(again, tmp_path / "two" / "r.md", tmp_path / "two" / "r.json")
+    one, two = tmp_path / "one", tmp_path / "two"
+    assert (one / "r.md").read_bytes() == (two / "r.md").read_bytes()
+    details = sorted(p.name for p in (one / "r").iterdir())
+    assert details == ["learned.md", "literal.md", "methods.md", "primary.md"]
+    for name in details:
+        assert (one / "r" / name).read_bytes() == (two / "r" / name).read_bytes()
+    assert (one / "r.json").read_bytes() == (two / "r.json").read_bytes()
+    back = json.loads((one / "r.json").read_text())
     assert back["verdict_counts"] == report["sections"]["primary"]["verdict_counts"]
     assert not list(tmp_path.glob(".*tmp*"))
 
@@ -237,7 +263,8 @@ def test_cli_evaluate_then_report(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert main(["report", "--eval", str(ev), "--study", "no_landing", str(base),
                  "--md", str(md), "--json", str(js)]) == 0
     assert json.loads(js.read_text())["studies"] == ["run", "no_landing"]
-    assert "## Study `no_landing`" in md.read_text()
+    assert "# Study `no_landing`" in (tmp_path / "r" / "no_landing.md").read_text()
+    assert "[`no_landing`](r/no_landing.md)" in md.read_text()
 
 
 def test_report_links_the_world_audit() -> None:
@@ -252,9 +279,94 @@ def test_report_links_the_world_audit() -> None:
         {"world": "literal", "policy": "maintain", "start_los_share": 0.97,
          "los_agent_step_share": 0.84, "los_events_per_episode": 38.4,
          "in_lane_share_t50": 0.03, "return_continuation": -977.0}])
-    md = rp.render_markdown(rp.build_study_report(st))
-    sec = md[md.index("## Study `primary`"):md.index("## Study `literal`")]
-    assert "### The world without learning, `primary`" in sec
+    rep = rp.build_study_report(st)
+    sec = _detail(rep, "primary")
+    assert "## The world without learning, `primary`" in sec
     assert "figures/primary/X0_world_audit.png" in sec
     assert "| literal | maintain | 97.0 % |" in sec
-    assert "The world without learning, `literal`" not in md  # literal has no audit here
+    assert "The world without learning" not in _detail(rep, "literal")  # it has no audit
+
+
+# ------------------------------------------------------------------ issue 19 items 3, 4 and 6
+def _with_shield(goal: bool) -> dict[str, rp.StudyData]:
+    """``primary`` with a shielded DQN per seed (a quarter of the traffic's LOS burden, no
+    collision) and a geometric resolver that leaves the corridor (3 invalid exits a cell)."""
+    st = studies()
+    geo = st["primary"].baselines["geometric"]
+    geo.scenarios["invalid_exits"] = 3
+    factor = 0.25 if goal else 0.75  # geometric's burden is 0.5 x
+    st["primary"].shielded = {
+        s: synth(los=lambda n, s_: factor * paper_burden(n, s_), policy="dqn_shielded_s42",
+                 collisions=0) for s in SEEDS}
+    return st
+
+
+def test_learned_vs_baselines_table_with_computed_verdicts() -> None:
+    rep = rp.build_study_report(_with_shield(goal=True))
+    sec = rep["sections"]["primary"]
+    cmp_ = {m["key"]: m for m in sec["comparison"]}
+    los = cmp_["los_agent_step_share"]
+    # DQN seeds carry twice geometric's burden and half maintain's: computed, not asserted
+    assert los["verdicts"]["geometric"] == "worse" and los["verdicts"]["maintain"] == "better"
+    # the synthetic seeds are identical (a zero-width interval) at half geometric's burden
+    assert los["shielded_verdicts"]["geometric"] == "better"
+    assert cmp_["speed_over_v0"]["verdicts"] == {}  # no direction: no verdict
+    assert 0.0 <= los["dqn"]["lo"] <= los["dqn"]["hi"] <= 1.0 and los["dqn"]["scale"] == "logit"
+    md = _detail(rep, "primary")
+    assert "## Does the learned policy resolve conflicts? `primary` (whole grid)" in md
+    assert "| metric | DQN (3 seeds (42, 43, 44)) | shielded DQN | maintain | random | " \
+           "geometric | DQN vs geometric | DQN vs maintain | shielded vs geometric | " \
+           "shielded vs maintain |" in md
+    assert "| invalid exits (lower is better) |" in md and "| mean speed / V0 |" in md
+
+
+def test_summary_across_studies_and_goal() -> None:
+    rep = rp.build_study_report(_with_shield(goal=True))
+    learned = rep["learned"]
+    assert [r["study"] for r in learned["rows"]] == ["primary", "literal"]
+    row = learned["rows"][0]
+    assert set(row["metrics"]) == set(rp.SUMMARY_METRICS)
+    assert row["metrics"]["los_agent_step_share"]["baselines"]["geometric"] == pytest.approx(
+        rep["sections"]["primary"]["baseline_rows"]["geometric"]["los_agent_step_share"])
+    assert row["resolves"]["dqn"]["geometric"] == "worse"
+    assert learned["rows"][1]["resolves"]["shielded"] is None  # literal has no shielded grid
+    met = learned["goal"]["met"]
+    assert [(g["study"], g["policy"]) for g in met] == [("primary", "dqn_shielded")]
+    main = rp.render_markdown(rep)
+    assert "**met** by `primary` `dqn_shielded`" in main
+    table = _detail(rep, "learned")
+    assert table.count("\n| `") == 2  # one row per study
+    assert "DQN worse; S " in table
+    # the shielded DQN above geometric's LOS share: the goal is not met, and says why
+    rep2 = rp.build_study_report(_with_shield(goal=False))
+    assert not rep2["learned"]["goal"]["met"]
+    shield = next(g for g in rep2["learned"]["goal"]["candidates"]
+                  if g["policy"] == "dqn_shielded")
+    assert shield["checks"] == {"los": False, "valid_exits": True, "invalid_exits": True,
+                                "collisions": True}
+    assert "`primary` `dqn_shielded` 3/4 (fails LOS share)" in rp.render_markdown(rep2)
+
+
+def test_los_origin_table() -> None:
+    rep = rp.build_study_report(studies())
+    rows = {r["policy"]: r for r in rep["sections"]["primary"]["los_origin"]}
+    assert list(rows) == ["dqn", "maintain", "random", "geometric"]
+    # synth: half of every scenario's LOS events present at t = 0, all same-type
+    assert rows["dqn"]["los_at_start_share"]["mean"] == pytest.approx(0.5, abs=0.01)
+    assert rows["maintain"]["los_mixed_per_episode"]["mean"] == 0.0
+    md = _detail(rep, "primary")
+    assert "## Where the LOS events come from, `primary`" in md
+    assert "| policy | LOS events / episode | present at t = 0 | arisen in flight / episode |" \
+        in md
+
+
+def test_load_study_data_reads_the_shielded_grids(tmp_path: Path) -> None:
+    params = tmp_path / "params.yaml"
+    params.write_text("studies:\n"
+                      "  primary: {title: Primary, world: v2, overrides: {}, seeds: [42]}\n")
+    data = tmp_path / "data"
+    _write(synth(policy="dqn_s42"), data / "primary" / "eval" / "dqn_s42")
+    _write(synth(policy="dqn_shielded_s42"), data / "primary" / "eval" / "dqn_shielded_s42")
+    got = rp.load_study_data(params, data, tmp_path / "runs")
+    assert list(got["primary"].shielded) == [42]
+    assert rp.build_study_report(got)["sections"]["primary"]["shielded_rows"]

@@ -27,7 +27,7 @@ import pandas as pd
 
 from aamrepro.sim import safety
 from aamrepro.sim.actions import CLASS_NAMES
-from aamrepro.sim.rollout import ACTION_COUNT_COLUMNS
+from aamrepro.sim.rollout import ACTION_COUNT_COLUMNS, SPEED_DIRECTION_COLUMNS
 
 __all__ = [
     "SCENARIO_KEYS",
@@ -58,6 +58,7 @@ __all__ = [
     "within_group_spearman",
     "scenario_grid",
     "POLICY_COLUMNS",
+    "LOS_SPLIT_COLUMNS",
     "policy_table",
 ]
 
@@ -635,7 +636,12 @@ POLICY_COLUMNS: tuple[str, ...] = (
     *RUN_KEYS, "episodes", "los_events_per_episode", "los_agent_step_share", "collisions",
     "collisions_per_episode", "collisions_per_1000_fh", "los_events_per_fh", "severity_mean",
     "zero_los_share", "out_of_corridor_per_episode", "valid_exit_share", "landing_share",
-    "reward_mean", "flight_hours")
+    "reward_mean", "flight_hours", "invalid_exit_share", "speed_over_v0",
+    "speed_decrease_share", "speed_increase_share", "los_at_start_share",
+    "los_in_flight_per_episode", "los_same_type_per_episode", "los_mixed_per_episode")
+#: The four LOS-event splits of the scenarios table (issue 19 item 6).
+LOS_SPLIT_COLUMNS: tuple[str, ...] = ("los_events_at_start", "los_events_in_flight",
+                                      "los_events_same_type", "los_events_mixed")
 
 
 def policy_table(runs: Sequence[Any], dt: float,
@@ -656,7 +662,13 @@ def policy_table(runs: Sequence[Any], dt: float,
     allr = sc[sc["type"] == "all"] if "type" in sc.columns else sc
     cols = ["episodes", "los_events", "los_agent_steps", "collisions", "out_of_corridor_events",
             "valid_exits", *ACTION_COUNT_COLUMNS]
-    tot = allr.groupby(keys)[cols].sum().reset_index()
+    # columns that older tables (and synthetic ones) may lack: their rates are NaN there
+    optional = [c for c in ("invalid_exits", *LOS_SPLIT_COLUMNS, *SPEED_DIRECTION_COLUMNS,
+                            "speed_ratio_sum") if c in allr.columns]
+    tot = allr.groupby(keys)[cols + optional].sum().reset_index()
+    for c in ("invalid_exits", *LOS_SPLIT_COLUMNS, *SPEED_DIRECTION_COLUMNS, "speed_ratio_sum"):
+        if c not in tot.columns:
+            tot[c] = np.nan
     # every agent-step that acted chose exactly one action: a column, so that it stays aligned
     # with its keys through the merges below
     tot["agent_steps"] = tot[list(ACTION_COUNT_COLUMNS)].sum(axis=1)
@@ -670,6 +682,17 @@ def policy_table(runs: Sequence[Any], dt: float,
     out["los_agent_step_share"] = out["los_agent_steps"] / out["agent_steps"]
     out["out_of_corridor_per_episode"] = out["out_of_corridor_events"] / out["episodes"]
     out["valid_exit_share"] = out["valid_exits"] / out["aircraft"]
+    out["invalid_exit_share"] = out["invalid_exits"] / out["aircraft"]
+    # issue 19 item 3: how fast the policy flies, and which way it changes speed
+    out["speed_over_v0"] = out["speed_ratio_sum"] / out["agent_steps"]
+    out["speed_decrease_share"] = out["n_speed_decrease"] / out["agent_steps"]
+    out["speed_increase_share"] = out["n_speed_increase"] / out["agent_steps"]
+    # issue 19 item 6: LOS events present at t = 0 / arisen in flight, same-type / mixed
+    out["los_at_start_share"] = out["los_events_at_start"] / out["los_events"].where(
+        out["los_events"] > 0)
+    out["los_in_flight_per_episode"] = out["los_events_in_flight"] / out["episodes"]
+    out["los_same_type_per_episode"] = out["los_events_same_type"] / out["episodes"]
+    out["los_mixed_per_episode"] = out["los_events_mixed"] / out["episodes"]
     out["landing_share"] = ((out["n_emergency_landing"] + out["n_controlled_landing"])
                             / out["agent_steps"])
     # keep the order in which the runs were given (the main run first)

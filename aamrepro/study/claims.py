@@ -43,6 +43,7 @@ __all__ = [
     "VERDICTS",
     "CLAIM_IDS",
     "CLAIM_TEXT",
+    "CLAIM_SHORT",
     "CLAIM_METRICS",
     "RULES",
     "RULE_TEXT",
@@ -94,6 +95,14 @@ def _claim_text(p: Mapping[str, Any]) -> dict[str, str]:
 
 
 CLAIM_TEXT: dict[str, str] = _claim_text(PAPER)
+#: A few words per claim, for the claims x studies matrix that must fit on one screen
+#: (issue 21 item 6); the full text is :data:`CLAIM_TEXT`.
+CLAIM_SHORT: dict[str, str] = {
+    "C1": "~1 collision in the grid", "C2": "no landings", "C3": "LOS rises with N and s",
+    "C4": "1 s LOS bin largest", "C5": "SAFE action shares", "C6": "LOS action shares",
+    "C7": "turn beats vertical", "C8": "Pareto set", "C9": "test reward stable",
+    "C10": "training converges", "C11": "mean test rewards", "C12": "out-of-corridor grows with N",
+}
 #: C9's paper value as the claims table shows it
 _C9_PAPER = (f"{100 * PAPER['C9']['cv_min']:.3f}-{100 * PAPER['C9']['cv_max']:.3f} %, "
              "all stable")

@@ -289,7 +289,7 @@ def add_report_command(sub: Any) -> None:
                         "the --params config, with a notice); its tables must belong to that "
                         "config; repeatable")
     p.add_argument("--deviations", metavar="FILE", default="docs/deviations.md",
-                   help="deviations file included in the report (default docs/deviations.md)")
+                   help="deviations file linked from the report (default docs/deviations.md)")
     p.add_argument("--md", metavar="FILE", required=True,
                    help="Markdown output (e.g. docs/replication_report.md; required, so that "
                         "no example overwrites the committed report)")
@@ -315,9 +315,8 @@ def run_report(args: argparse.Namespace) -> int:
             if getattr(args, flag):
                 raise InputError(f"--{'study' if flag == 'extra' else flag} needs --eval")
         studies = rp.load_study_data(args.params, args.data_dir, args.runs_dir)
-        report = rp.build_study_report(
-            studies, deviations_md=Path(dev).read_text() if dev else None)
-        rp.write_report(report, args.md, args.json)
+        report = rp.build_study_report(studies)
+        rp.write_report(report, args.md, args.json, deviations=dev)
     else:
         report = _report_one_run(args, dev)
     counts = ", ".join(f"{k}: {v}" for k, v in report["verdict_counts"].items())

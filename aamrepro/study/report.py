@@ -21,11 +21,21 @@ seeds), :mod:`aamrepro.study.stats` (means with 95 % confidence intervals over s
   beside true ones (where the tables have the column :data:`OBSERVED_LOS_COLUMNS`), action
   shares per seed, T5 over seeds, and the config fields the study changes against the
   reference;
+- per study also the learned policies (the DQN, the shielded DQN) against the baselines with
+  verdicts computed from the intervals (issue 19 item 3), the goal check of issue 19, and
+  where the LOS events come from (present at t = 0 / arisen in flight, same-type / mixed
+  pairs, issue 19 item 6);
+- one summary across studies (rows = studies, issue 19 item 3);
 - the reward bound of SPEC X3, the other inconsistencies X1-X6, the verdict rules, the
-  interval method, and ``docs/deviations.md``.
+  interval method (logit scale for shares), and a link to ``docs/deviations.md``.
 
-:func:`render_markdown` turns the dict into ``docs/replication_report.md``;
-:func:`write_report` writes both files atomically; :func:`load_study_data` reads the
+:func:`render_markdown` turns the dict into the main file ``docs/replication_report.md``
+(one screen, issue 21 item 6: the claims x studies matrix with short names, a study x
+headline-metric table, "what depends on what" as one row per study, the issue-19 goal line,
+links to ``docs/deviations.md`` and to the details); :func:`render_details` writes the
+details beside it (``docs/replication_report/<study>.md``, ``learned.md``: the learned
+policies against the baselines across studies, ``methods.md``); :func:`write_report` writes
+them all and the JSON atomically; :func:`load_study_data` reads the
 pipeline's data layout (``data/<study>/eval/...``, ``data/runs/index.json``). The output holds
 no timestamp and every interval uses a fixed seed, so the same tables give the same report
 byte for byte. :func:`make_report` keeps the one-run entry point of the command line.
@@ -51,6 +61,7 @@ from aamrepro.study import analysis as an
 from aamrepro.study import layout
 from aamrepro.study.claims import (
     CLAIM_IDS,
+    CLAIM_SHORT,
     CLAIM_TEXT,
     NOT_COMPARABLE,
     PARTLY,
@@ -66,7 +77,15 @@ from aamrepro.study.claims import (
 )
 from aamrepro.study.paper import PAPER, PAPER_T5
 from aamrepro.study.policies import BASELINES
-from aamrepro.study.stats import T_BELOW, ci_summary, ci_text
+from aamrepro.study.stats import (
+    BETTER,
+    LOGIT_EPS,
+    NO_INTERVAL,
+    T_BELOW,
+    ci_summary,
+    ci_text,
+    interval_verdict,
+)
 from aamrepro.study.tables import (  # check_belongs re-exported: report.check_belongs
     ProvenanceError,
     check_belongs,
@@ -81,6 +100,7 @@ __all__ = [
     "OBSERVED_LOS_COLUMNS",
     "build_study_report",
     "render_markdown",
+    "render_details",
     "write_report",
     "load_study_data",
     "check_belongs",
@@ -96,7 +116,8 @@ class StudyData:
     :class:`aamrepro.study.tables.EvalResult` or anything with its four tables) of the trained
     DQNs under the ``paper`` / ``ideal`` surveillance preset; ``training``: seed -> per-episode
     total training reward (claim C10; None or absent: not comparable); ``baselines``: name ->
-    tables (maintain, random, geometric), in report order.
+    tables (maintain, random, geometric), in report order; ``shielded``: seed -> tables of
+    the shielded DQN.
     """
 
     name: str
@@ -107,6 +128,9 @@ class StudyData:
     training: dict[int, Any] = field(default_factory=dict)
     baselines: dict[str, Any] = field(default_factory=dict)
     world: str | None = None
+    #: training seed -> tables of the same DQNs behind the geometric shield (``dqn_shielded``,
+    #: SPEC §19, issue 19 item 4); empty where the study has none
+    shielded: dict[int, Any] = field(default_factory=dict)
     overrides: dict[str, Any] = field(default_factory=dict)
     #: the world audit's summary (``data/<study>/world/audit_summary.csv``, notebook 00), one
     #: row per (world, policy) without learning; None if the study has none
@@ -120,9 +144,10 @@ OBSERVED_LOS_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("los_agent_steps", "los_agent_steps_observed", "LOS agent-steps"),
     ("los_agent_runs", "los_agent_runs_observed", "per-aircraft LOS runs"),
 )
-#: The metrics of the DQN-vs-baselines table (keys of policy_table rows): (key, label,
-#: digits, percent?, lower is better?).
-COMPARE_METRICS: tuple[tuple[str, str, int, bool, bool], ...] = (
+#: The metrics of the learned-vs-baselines table (keys of policy_table rows): (key, label,
+#: digits, percent? (a share: logit-scale interval), lower is better? (None: no direction,
+#: no verdict)).
+COMPARE_METRICS: tuple[tuple[str, str, int, bool, bool | None], ...] = (
     ("los_events_per_episode", "LOS events / episode", 2, False, True),
     # per flight hour beside per episode: a policy that lands at once looks safest per
     # episode and is the worst per hour flown (issue 14)
@@ -133,8 +158,34 @@ COMPARE_METRICS: tuple[tuple[str, str, int, bool, bool], ...] = (
     ("los_agent_step_share", "LOS agent-step share", 1, True, True),
     ("collisions_per_episode", "collisions / episode", 4, False, True),
     ("valid_exit_share", "valid exits", 1, True, False),
+    ("invalid_exit_share", "invalid exits", 1, True, True),
+    # issue 19 item 3: the DQN's eVTOLs fly near the 0.5 V0 floor; no direction (slower is
+    # neither safer nor worse by itself)
+    ("speed_over_v0", "mean speed / V0", 2, False, None),
+    ("speed_decrease_share", "speed decreases (of all actions)", 1, True, None),
+    ("speed_increase_share", "speed increases (of all actions)", 1, True, None),
     ("reward_mean", "mean episode reward", 1, False, False),
 )
+#: The columns of the summary across studies (issue 19 item 3): keys of COMPARE_METRICS.
+SUMMARY_METRICS: tuple[str, ...] = ("los_agent_step_share", "los_events_per_fh",
+                                    "valid_exit_share", "invalid_exit_share", "speed_over_v0",
+                                    "reward_mean")
+#: The baselines the summary and the goal compare with (issue 19 item 3).
+SUMMARY_BASELINES: tuple[str, ...] = ("geometric", "maintain")
+#: The metric on which "the learned policy resolves conflicts better than X" is decided.
+RESOLVES_METRIC: str = "los_agent_step_share"
+#: The atlas headline metrics (issue 21 item 6): (key, label, digits, percent?).
+HEADLINE_METRICS: tuple[tuple[str, str, int, bool], ...] = (
+    ("landing_share", "landing share", 2, True),
+    ("los_events_per_fh", "LOS / flight hour", 1, False),
+    ("valid_exit_share", "valid exits", 1, True))
+#: The LOS-origin table of every study (issue 19 item 6): (key, label, digits, percent?).
+LOS_ORIGIN_METRICS: tuple[tuple[str, str, int, bool], ...] = (
+    ("los_events_per_episode", "LOS events / episode", 2, False),
+    ("los_at_start_share", "present at t = 0", 1, True),
+    ("los_in_flight_per_episode", "arisen in flight / episode", 2, False),
+    ("los_same_type_per_episode", "same-type pairs / episode", 2, False),
+    ("los_mixed_per_episode", "UAV-eVTOL pairs / episode", 2, False))
 #: The metrics of the degraded-surveillance cost (paper preset minus ideal).
 DEGRADATION_METRICS: tuple[tuple[str, int, bool], ...] = (
     ("los_events_per_episode", 3, False), ("collisions_per_episode", 4, False),
@@ -205,8 +256,52 @@ def _observed_row(tables: Any, column: str) -> dict[str, Any]:
     return out
 
 
-def _over(per_seed: Mapping[int, float], confidence: float) -> dict[str, Any]:
-    return {"per_seed": dict(per_seed), **ci_summary(list(per_seed.values()), confidence)}
+def _over(per_seed: Mapping[int, float], confidence: float, share: bool = False
+          ) -> dict[str, Any]:
+    """Per-seed values and their mean [CI]; ``share``: on the logit scale (stats.py)."""
+    return {"per_seed": dict(per_seed),
+            **ci_summary(list(per_seed.values()), confidence,
+                         scale="logit" if share else "linear")}
+
+
+def _goal(sec: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """The goal of issue 19 for each learned policy of a study (the DQN, the shielded DQN):
+    its LOS agent-step share at or below geometric's with its whole 95 % interval (one seed:
+    its value), valid exits at least maintain's, invalid exits fewer than geometric's, and no
+    collision event in any seed. A condition whose baseline is missing is None (unchecked)."""
+    cmp_ = {m["key"]: m for m in sec["comparison"]}
+    out = []
+    for who in ("dqn", "shielded"):
+        los, valid, invalid = (cmp_[k].get(who) for k in
+                               ("los_agent_step_share", "valid_exit_share",
+                                "invalid_exit_share"))
+        coll = cmp_["collisions"].get(who)
+        if not los:
+            continue
+        base = {k: cmp_[k]["baselines"] for k in ("los_agent_step_share", "valid_exit_share",
+                                                  "invalid_exit_share")}
+
+        def ok(v: Any) -> bool:
+            return v is not None and np.isfinite(float(v))
+
+        geo_los = base["los_agent_step_share"].get("geometric")
+        top = los["hi"] if ok(los.get("hi")) else los["mean"]
+        checks = {
+            "los": bool(top <= geo_los) if ok(geo_los) and ok(top) else None,
+            "valid_exits": (bool(valid["mean"] >= base["valid_exit_share"]["maintain"])
+                            if ok(base["valid_exit_share"].get("maintain"))
+                            and ok(valid["mean"]) else None),
+            "invalid_exits": (bool(invalid["mean"] < base["invalid_exit_share"]["geometric"])
+                              if ok(base["invalid_exit_share"].get("geometric"))
+                              and ok(invalid["mean"]) else None),
+            "collisions": bool(all(float(v) == 0 for v in coll["per_seed"].values())),
+        }
+        out.append({"study": sec["name"], "policy": "dqn_shielded" if who == "shielded"
+                    else "dqn", "checks": checks,
+                    "met": all(v is True for v in checks.values()),
+                    "passed": sum(1 for v in checks.values() if v is True),
+                    "interval": ok(los.get("hi"))})
+    return out
 
 
 def _study_section(sd: StudyData, ref: StudyData, paper_means: Any, confidence: float
@@ -219,16 +314,37 @@ def _study_section(sd: StudyData, ref: StudyData, paper_means: Any, confidence: 
     counts = {v: sum(1 for o in over if o["verdict"] == v) for v in VERDICTS}
     dqn_rows = {s: _policy_row(sd.dqn[s], dt) for s in seeds}
     base_rows = {b: _policy_row(t, dt) for b, t in sd.baselines.items()}
+    shield_rows = {s: _policy_row(sd.shielded[s], dt) for s in seeds if s in sd.shielded}
 
     comparison = []
     for key, label, digits, pct, lower in COMPARE_METRICS:
-        dqn = _over({s: float(r[key]) for s, r in dqn_rows.items()}, confidence)
+        dqn = _over({s: float(r[key]) for s, r in dqn_rows.items()}, confidence, share=pct)
+        shield = (_over({s: float(r[key]) for s, r in shield_rows.items()}, confidence,
+                        share=pct) if shield_rows else None)
         base = {b: float(r[key]) for b, r in base_rows.items()}
-        worse = sorted(b for b, v in base.items() if np.isfinite(v) and np.isfinite(dqn["mean"])
+        worse = sorted(b for b, v in base.items() if lower is not None and np.isfinite(v)
+                       and np.isfinite(dqn["mean"])
                        and (dqn["mean"] > v if lower else dqn["mean"] < v))
+        # computed from the interval, never asserted (issue 19 item 3; stats.interval_verdict)
+        verdicts = ({b: interval_verdict(dqn, v, lower) for b, v in base.items()}
+                    if lower is not None else {})
+        shield_verdicts = ({b: interval_verdict(shield, v, lower) for b, v in base.items()}
+                           if lower is not None and shield is not None else {})
         comparison.append({"key": key, "label": label, "digits": digits, "percent": pct,
-                           "lower_is_better": lower, "dqn": dqn, "baselines": base,
-                           "dqn_worse_than": worse})
+                           "lower_is_better": lower, "dqn": dqn, "shielded": shield,
+                           "baselines": base, "dqn_worse_than": worse, "verdicts": verdicts,
+                           "shielded_verdicts": shield_verdicts})
+
+    los_origin = []
+    for who, rows in (("dqn", dqn_rows), ("dqn_shielded", shield_rows)):
+        if rows:
+            los_origin.append({"policy": who, "seeds": len(rows), **{
+                key: _over({s: float(r[key]) for s, r in rows.items()}, confidence, share=pct)
+                for key, _, _, pct in LOS_ORIGIN_METRICS}})
+    for b, r in base_rows.items():
+        los_origin.append({"policy": b, "seeds": None, **{
+            key: {"mean": float(r[key]), "lo": None, "hi": None}
+            for key, _, _, _ in LOS_ORIGIN_METRICS}})
 
     degradation = None
     ideal_seeds = [s for s in seeds if s in sd.dqn_ideal]
@@ -239,8 +355,8 @@ def _study_section(sd: StudyData, ref: StudyData, paper_means: Any, confidence: 
             paper = {s: float(dqn_rows[s][key]) for s in ideal_seeds}
             ideal = {s: float(ideal_rows[s][key]) for s in ideal_seeds}
             degradation.append({"key": key, "digits": digits, "percent": pct,
-                                "paper": _over(paper, confidence),
-                                "ideal": _over(ideal, confidence),
+                                "paper": _over(paper, confidence, share=pct),
+                                "ideal": _over(ideal, confidence, share=pct),
                                 "cost": _over({s: paper[s] - ideal[s] for s in ideal_seeds},
                                               confidence)})
 
@@ -259,7 +375,7 @@ def _study_section(sd: StudyData, ref: StudyData, paper_means: Any, confidence: 
             per = {s: next(c for c in res[s]["claims"] if c.id == cid).ours.get(cls, math.nan)
                    for s in seeds}
             shares.append({"state": state, "action_class": cls,
-                           "paper": PAPER[cid][cls], **_over(per, confidence)})
+                           "paper": PAPER[cid][cls], **_over(per, confidence, share=True)})
 
     t5_seed = {s: t5_rows(res[s]["stab_all"], cfg.analysis.cv_threshold) for s in seeds}
     t5 = []
@@ -291,7 +407,8 @@ def _study_section(sd: StudyData, ref: StudyData, paper_means: Any, confidence: 
         "verdict_counts": counts,
         "claims_over_seeds": over,
         "claims_per_seed": {s: [c.to_dict() for c in res[s]["claims"]] for s in seeds},
-        "dqn_rows": dqn_rows, "baseline_rows": base_rows, "comparison": comparison,
+        "dqn_rows": dqn_rows, "baseline_rows": base_rows, "shielded_rows": shield_rows,
+        "comparison": comparison, "los_origin": los_origin,
         "degradation": degradation, "observed_los": observed, "action_shares": shares,
         "t5": t5, "reward_bound": {s: res[s]["reward_bound"] for s in seeds},
         "caveat": caveat,
@@ -331,8 +448,39 @@ def _depends(sections: Mapping[str, dict[str, Any]], reference: str) -> dict[str
             "seed_dependent": seed_dependent}
 
 
+def _learned_summary(sections: Mapping[str, dict[str, Any]]) -> dict[str, Any]:
+    """One row per study (issue 19 item 3): the DQN (mean [CI] over seeds), the shielded DQN
+    and the baselines of :data:`SUMMARY_BASELINES` on :data:`SUMMARY_METRICS`, the speed
+    actions split into decreases and increases, the computed verdicts "better than
+    geometric / maintain" on :data:`RESOLVES_METRIC`, and the goal of issue 19."""
+    rows = []
+    for name, sec in sections.items():
+        cmp_ = {m["key"]: m for m in sec["comparison"]}
+        res = cmp_[RESOLVES_METRIC]
+        rows.append({
+            "study": name,
+            "metrics": {k: {"dqn": cmp_[k]["dqn"], "shielded": cmp_[k]["shielded"],
+                            "baselines": {b: cmp_[k]["baselines"].get(b)
+                                          for b in SUMMARY_BASELINES}}
+                        for k in SUMMARY_METRICS},
+            "speed_actions": {who: {d: cmp_[f"speed_{d}_share"][who]
+                                    for d in ("decrease", "increase")}
+                              for who in ("dqn", "shielded")},
+            "resolves": {who: ({b: verdicts.get(b, NO_INTERVAL) for b in SUMMARY_BASELINES}
+                               if present else None)
+                         for who, verdicts, present in (
+                             ("dqn", res["verdicts"], True),
+                             ("shielded", res["shielded_verdicts"], res["shielded"] is not None))},
+        })
+    goal = [g for sec in sections.values() for g in sec["goal"]]
+    met = [g for g in goal if g["met"]]
+    best = max(goal, key=lambda g: g["passed"]) if goal else None
+    return {"metrics": list(SUMMARY_METRICS), "baselines": list(SUMMARY_BASELINES),
+            "resolves_metric": RESOLVES_METRIC, "rows": rows,
+            "goal": {"candidates": goal, "met": met, "closest": None if met else best}}
+
+
 def build_study_report(studies: Mapping[str, StudyData], *, reference: str | None = None,
-                       deviations_md: str | None = None,
                        paper_means: dict[tuple[int, float], float] | None = None,
                        confidence: float = 0.95) -> dict[str, Any]:
     """The report over ``studies`` (name -> :class:`StudyData`, in report order) as a JSON-able
@@ -350,7 +498,9 @@ def build_study_report(studies: Mapping[str, StudyData], *, reference: str | Non
     ref = studies[reference]
     sections = {name: _study_section(sd, ref, paper_means, confidence)
                 for name, sd in studies.items()}
-    matrix = [{"id": cid, "claim": CLAIM_TEXT[cid],
+    for sec in sections.values():
+        sec["goal"] = _goal(sec)
+    matrix = [{"id": cid, "claim": CLAIM_TEXT[cid], "short": CLAIM_SHORT[cid],
                "cells": {name: _cell(next(o for o in sec["claims_over_seeds"]
                                           if o["id"] == cid))
                          for name, sec in sections.items()}} for cid in CLAIM_IDS]
@@ -369,6 +519,7 @@ def build_study_report(studies: Mapping[str, StudyData], *, reference: str | Non
         "matrix": matrix,
         "depends": _depends(sections, reference),
         "sections": sections,
+        "learned": _learned_summary(sections),
         "reward_bound": {
             "per_agent_step_bound": first["per_agent_step_bound"],
             "horizon": first["horizon"],
@@ -383,7 +534,6 @@ def build_study_report(studies: Mapping[str, StudyData], *, reference: str | Non
         "confidence": confidence,
         "rules": dict(RULES),
         "rule_text": [t.format(**RULES) for t in RULE_TEXT],
-        "deviations_md": deviations_md,
         "numerics": numerics.report_summary(studies),  # issue 18
     }
     return jsonable(report)
@@ -451,30 +601,62 @@ def _metrics_md(sec: Mapping[str, Any]) -> list[str]:
                       "verdicts"], rows)
 
 
+_VERDICT_SHORT = {BETTER: "better", "worse": "worse", "not distinguishable": "tie",
+                  NO_INTERVAL: "n/i"}
+
+
+def _verdict_text(v: str | None) -> str:
+    return _VERDICT_SHORT.get(v or NO_INTERVAL, str(v))
+
+
 def _comparison_md(sec: Mapping[str, Any]) -> list[str]:
+    """The learned-vs-baselines table of a study (issue 19 item 3): the DQN and the shielded
+    DQN with their intervals over seeds, every baseline, and the verdicts computed from the
+    intervals (stats.interval_verdict)."""
     names = list(sec["baseline_rows"])
-    n = len(sec["seeds"])
+    shielded = any(m.get("shielded") for m in sec["comparison"])
+    vs = [b for b in SUMMARY_BASELINES if b in names]
     rows = []
     for m in sec["comparison"]:
         d, p = m["digits"], m["percent"]
-        rows.append((m["label"] + (" (lower is better)" if m["lower_is_better"] else ""),
-                     _ci(m["dqn"], d, p), *[_fmt(m["baselines"][b], d, p) for b in names],
-                     ", ".join(m["dqn_worse_than"]) or "none"))
-    L = _md_table(["metric", f"DQN ({_seed_word(sec['seeds'])})", *names, "DQN worse than"],
-                  rows)
-    geo = [m["label"] for m in sec["comparison"] if "geometric" in m["dqn_worse_than"]]
-    if "geometric" in names:
-        L += ["", "Where the DQN is worse than the geometric resolver: "
-              + (", ".join(geo) if geo else "nowhere on these metrics") + "."]
-    if n > 1:
-        L += ["", "DQN values: mean over the training seeds with a 95 % interval; each "
-              "baseline is one grid (no training)."]
+        lower = m["lower_is_better"]
+        arrow = {True: " (lower is better)", False: " (higher is better)", None: ""}[lower]
+        row = [m["label"] + arrow, _ci(m["dqn"], d, p)]
+        if shielded:
+            row.append(_ci(m["shielded"], d, p) if m.get("shielded") else "n/a")
+        row += [_fmt(m["baselines"][b], d, p) for b in names]
+        row += [_verdict_text(m["verdicts"].get(b)) if lower is not None else "" for b in vs]
+        if shielded:
+            row += [_verdict_text(m["shielded_verdicts"].get(b)) if lower is not None else ""
+                    for b in vs]
+        rows.append(row)
+    header = ["metric", f"DQN ({_seed_word(sec['seeds'])})"]
+    header += ["shielded DQN"] if shielded else []
+    header += names + [f"DQN vs {b}" for b in vs]
+    header += [f"shielded vs {b}" for b in vs] if shielded else []
+    L = _md_table(header, rows)
+    L += ["", "Verdicts are computed from the 95 % interval over seeds against the baseline's "
+          "value (one grid, no training): better / worse = the whole interval lies on that "
+          "side, tie = it contains the value, n/i = no interval (one seed). Shares have "
+          "logit-scale intervals."]
     return L
 
 
-def _study_md(sec: Mapping[str, Any], reference: str) -> list[str]:
+def _los_origin_md(sec: Mapping[str, Any]) -> list[str]:
+    """Where the LOS events come from (issue 19 item 6): present at t = 0 (the traffic model
+    placed the pair in LOS; the same under every policy) or arisen in flight; same-type or
+    mixed pairs."""
+    rows = [(r["policy"] + (f" ({r['seeds']} seeds)" if r["seeds"] else ""),
+             *[_ci(r[k], d, p) for k, _, d, p in LOS_ORIGIN_METRICS])
+            for r in sec.get("los_origin") or []]
+    return _md_table(["policy", *[label for _, label, _, _ in LOS_ORIGIN_METRICS]], rows)
+
+
+def _study_md(sec: Mapping[str, Any], reference: str, top: str = "") -> list[str]:
     name = sec["name"]
-    L = [f"## Study `{name}`: {sec['title']}", ""]
+    L = [f"# Study `{name}`: {sec['title']}", ""]
+    if top:
+        L += [f"Part of the [replication report]({top}).", ""]
     L += [f"World `{sec['world'] or 'n/a'}`, {_seed_word(sec['seeds'])}; config against "
           f"`{reference}`: "
           + ("(the reference)" if name == reference
@@ -489,8 +671,18 @@ def _study_md(sec: Mapping[str, Any], reference: str) -> list[str]:
           "ties to the less favourable one)", ""]
     if sec.get("caveat"):
         L += [f"**Caveat:** {sec['caveat']}", ""]
+    L += [f"## Does the learned policy resolve conflicts? `{name}` (whole grid)", ""]
+    L += _comparison_md(sec) + [""]
+    L += [_goal_line(sec.get("goal") or [], per_study=True), ""]
+    if sec.get("los_origin"):
+        L += [f"## Where the LOS events come from, `{name}`", "",
+              "Present at t = 0: the pair was in LOS on the reset positions (placed there by "
+              "the traffic model, the same under every policy); arisen in flight: every other "
+              "LOS event. Same-type: UAV-UAV or eVTOL-eVTOL; mixed: UAV-eVTOL (across the "
+              "layer gap in world v2).", ""]
+        L += _los_origin_md(sec) + [""]
     if sec.get("audit"):
-        L += [f"### The world without learning, `{name}`", "",
+        L += [f"## The world without learning, `{name}`", "",
               f"The world audit (notebook `00_world`, figure `figures/{name}/X0_world_audit.png`,"
               f" tables `data/{name}/world/`): maintain and the geometric resolver on a subgrid "
               "of the test grid, no learning. It says what the trained policies face: how many "
@@ -501,12 +693,10 @@ def _study_md(sec: Mapping[str, Any], reference: str) -> list[str]:
                        [(r["world"], r["policy"],
                          *[_pct(r[c], 1) if pct else _num(r[c], 3) for c, _, pct in cols])
                         for r in sec["audit"]]) + [""]
-    L += [f"### Claim metrics per seed, `{name}`", ""] + _metrics_md(sec) + [""]
-    L += [f"### DQN against the baselines, `{name}` (whole grid)", ""]
-    L += _comparison_md(sec) + [""]
+    L += [f"## Claim metrics per seed, `{name}`", ""] + _metrics_md(sec) + [""]
     deg = sec.get("degradation")
     if deg:
-        L += [f"### What degraded surveillance costs the DQN, `{name}` (paper preset minus "
+        L += [f"## What degraded surveillance costs the DQN, `{name}` (paper preset minus "
               "ideal)", ""]
         L += _md_table(["metric", "paper", "ideal", "cost"],
                        [(g["key"], _ci(g["paper"], g["digits"], g["percent"]),
@@ -514,7 +704,7 @@ def _study_md(sec: Mapping[str, Any], reference: str) -> list[str]:
                          _ci(g["cost"], g["digits"], g["percent"])) for g in deg]) + [""]
     obs = sec.get("observed_los")
     if obs:
-        L += [f"### LOS on observed distances beside true ones, `{name}`", "",
+        L += [f"## LOS on observed distances beside true ones, `{name}`", "",
               "LOS as each aircraft itself sees it (SPEC §18): an observed neighbour (noisy, "
               "delayed, after dropout, the K nearest) closer than its threshold, on the "
               "observation that chose the step's action, beside the true LOS on the "
@@ -531,13 +721,17 @@ def _study_md(sec: Mapping[str, Any], reference: str) -> list[str]:
                                  _num(v["observed_over_true"], 3)))
         L += _md_table(["policy", "seed", "count", "true / episode", "observed / episode",
                         "observed / true"], rows) + [""]
+    else:
+        L += ["(These evaluation tables hold no LOS count on observed distances (columns "
+              + ", ".join(f"`{o}`" for _, o, _ in OBSERVED_LOS_COLUMNS)
+              + "): that comparison is not reported.)", ""]
     seeds = [str(s) for s in sec["seeds"]]
-    L += [f"### Action shares per seed, `{name}` (Pareto runs, C5 / C6)", ""]
+    L += [f"## Action shares per seed, `{name}` (Pareto runs, C5 / C6)", ""]
     L += _md_table(["state", "class", "paper", *[f"seed {s}" for s in seeds], "mean [95 % CI]"],
                    [(r["state"], r["action_class"], _pct(r["paper"], 0),
                      *[_pct(r["per_seed"].get(s), 1) for s in seeds], _ci(r, 1, True))
                     for r in sec["action_shares"]]) + [""]
-    L += [f"### T5: testing-reward stability, `{name}`", "",
+    L += [f"## T5: testing-reward stability, `{name}`", "",
           "The paper's six configurations (tab:testing_reward_stability) beside ours: mean "
           f"episode reward and |CV| over the {run['episodes_per_scenario']} test episodes, "
           f"then mean [95 % CI] over seeds; stable if |CV| < {_pct(run['cv_threshold'], 0)}.",
@@ -550,73 +744,99 @@ def _study_md(sec: Mapping[str, Any], reference: str) -> list[str]:
                     for r in sec["t5"]]) + [""]
     for s in seeds:
         pareto = sec["pareto_sets"][s]
-        L += [f"### Claims C1-C12, `{name}`, seed {s}", "",
+        L += [f"## Claims C1-C12, `{name}`, seed {s}", "",
               f"Our Pareto set: {_pairs_text([tuple(p) for p in pareto])}.", ""]
         L += _claims_md(sec["claims_per_seed"][s]) + [""]
     return L
 
 
-def render_markdown(report: Mapping[str, Any]) -> str:
-    """``docs/replication_report.md`` from :func:`build_study_report`'s dict."""
-    ref = report["reference"]
-    secs = report["sections"]
-    names = report["studies"]
-    L: list[str] = [f"# {report['title']}", ""]
-    L += ["Generated by `aamrepro.study.report` from the evaluation tables of every study "
-          "(SPEC §18); every number and verdict below is computed from them (the paper's "
-          "values are quoted constants). Re-running the pipeline regenerates this file.", ""]
-    L += ["## Verdict matrix: claims C1-C12 (SPEC §16) x studies", "",
-          "A one-seed study shows its verdict; a multi-seed study shows k/n = reproduced in k "
-          "of n training seeds (in brackets: seeds partly reproduced, n/c = not comparable).",
-          ""]
-    L += _md_table(["id", "claim", *[f"`{n}`" for n in names]],
-                   [(r["id"], r["claim"], *[r["cells"][n] for n in names])
-                    for r in report["matrix"]])
-    L += [""]
-    L += _md_table(["study", "title", "world", "seeds", "verdicts (over seeds)"],
-                   [(f"`{n}`", secs[n]["title"], secs[n]["world"] or "n/a",
-                     ", ".join(str(s) for s in secs[n]["seeds"]),
-                     ", ".join(f"{v} {secs[n]['verdict_counts'].get(v, 0)}" for v in VERDICTS))
-                    for n in names]) + [""]
-    for n in names:
-        if secs[n].get("caveat"):
-            L += [f"**Caveat (`{n}`):** {secs[n]['caveat']}", ""]
+_GOAL_TEXT = ("a learned policy (the DQN or the shielded DQN) whose LOS agent-step share lies "
+              "at or below the geometric resolver's with its whole 95 % interval (one seed: its "
+              "value), with valid exits at least maintain's, invalid exits fewer than "
+              "geometric's and no collision event in any seed")
+_GOAL_CHECKS = {"los": "LOS share", "valid_exits": "valid exits",
+                "invalid_exits": "invalid exits", "collisions": "collisions"}
 
-    dep = report["depends"]
-    L += ["## What depends on what", "",
-          f"Verdicts over seeds of each study against the reference study `{ref}` (the atlas "
-          "varies one assumption at a time from it).", ""]
-    L += ["Same verdict in every study: "
-          + (", ".join(dep["robust"]) if dep["robust"] else "no claim") + ".", ""]
-    if dep["flips"]:
-        L += _md_table(["claim", f"`{ref}`", "study", "verdict there", "what the study changes"],
-                       [(f["id"], f["reference"], f"`{f['study']}`", f["verdict"],
-                         _changes_text(secs[f["study"]]["config_changes"], ref))
-                        for f in dep["flips"]])
-    else:
-        L += ["No claim changes verdict between the studies."]
-    L += [""]
-    if dep["seed_dependent"]:
-        L += ["Claims whose verdict differs between the seeds of one study: "
-              + "; ".join(f"`{d['study']}` {d['id']} ("
-                          + ", ".join(f"{v} {c}" for v, c in d["counts"].items()) + ")"
-                          for d in dep["seed_dependent"]) + ".", ""]
-    if not any(secs[n].get("observed_los") for n in names):
-        L += ["(The evaluation tables hold no LOS count on observed distances (columns "
-              + ", ".join(f"`{o}`" for _, o, _ in OBSERVED_LOS_COLUMNS)
-              + "): that comparison is not reported.)", ""]
+
+def _goal_fails(g: Mapping[str, Any]) -> str:
+    bad = [_GOAL_CHECKS[k] for k, v in g["checks"].items() if v is False]
+    unchecked = [_GOAL_CHECKS[k] for k, v in g["checks"].items() if v is None]
+    out = "fails " + ", ".join(bad) if bad else "passes every check"
+    if unchecked:
+        out += "; unchecked (baseline missing): " + ", ".join(unchecked)
+    return out
+
+
+def _goal_line(goal: Sequence[Mapping[str, Any]], per_study: bool = False) -> str:
+    """The issue-19 goal as one computed sentence (over one study or all of them)."""
+    head = "**Goal (issue 19)**: " + _GOAL_TEXT + " - "
+    if not goal:
+        return head + "not checkable (no learned policy evaluated)."
+    met = [g for g in goal if g["met"]]
+    where = (lambda g: f"`{g['policy']}`") if per_study else (
+        lambda g: f"`{g['study']}` `{g['policy']}`")
+    if met:
+        return head + "**met** by " + ", ".join(where(g) for g in met) + "."
+    parts = [f"{where(g)} {g['passed']}/4 ({_goal_fails(g)})" for g in goal]
+    return head + "**not met**: " + "; ".join(parts) + "."
+
+
+def _short_ci(d: Mapping[str, Any] | None, digits: int, pct: bool) -> str:
+    return _ci(d, digits, pct) if d else "n/a"
+
+
+def _learned_md(report: Mapping[str, Any], top: str) -> list[str]:
+    """docs/<report>/learned.md: one row per study (issue 19 item 3)."""
+    learned = report["learned"]
+    meta = {k: (label, d, p) for k, label, d, p, _ in COMPARE_METRICS}
+    L = ["# Learned policies against the baselines, across studies", "",
+         f"Part of the [replication report]({top}). Rows: studies; per metric the DQN's mean "
+         "[95 % interval] over its seeds, then the shielded DQN (S, same seeds), the geometric "
+         "resolver (G) and maintain (M), each one grid. Shares have logit-scale intervals.", ""]
+    rows = []
+    for r in learned["rows"]:
+        cells = []
+        for k in learned["metrics"]:
+            label, d, p = meta[k]
+            m = r["metrics"][k]
+            b = m["baselines"]
+            cells.append(f"{_short_ci(m['dqn'], d, p)}; S {_short_ci(m['shielded'], d, p)}; "
+                         f"G {_fmt(b.get('geometric'), d, p)}; M {_fmt(b.get('maintain'), d, p)}")
+        sp = r["speed_actions"]["dqn"]
+        cells.append(f"{_short_ci(sp['decrease'], 1, True)} / "
+                     f"{_short_ci(sp['increase'], 1, True)}")
+        res = r["resolves"]
+        cells += [f"DQN {_verdict_text(res['dqn'].get(b))}; S "
+                  + (_verdict_text(res["shielded"].get(b)) if res["shielded"] else "n/a")
+                  for b in learned["baselines"]]
+        rows.append((f"`{r['study']}`", *cells))
+    L += _md_table(["study", *[meta[k][0] for k in learned["metrics"]],
+                    "DQN speed actions: decreases / increases",
+                    *[f"better than {b}? ({meta[learned['resolves_metric']][0]})"
+                      for b in learned["baselines"]]], rows)
+    L += ["", "\"better than X?\": computed from the interval of the LOS agent-step share "
+          "against X's value (better = the whole interval below it, worse = wholly above, "
+          "tie = it contains the value, n/i = no interval: one seed).", "",
+          _goal_line(learned["goal"]["candidates"]), ""]
+    return L
+
+
+def _methods_md(report: Mapping[str, Any], top: str) -> list[str]:
+    ref = report["reference"]
+    rb = report["reward_bound"]
+    L = ["# Methods and notes of the replication report", "",
+         f"Part of the [replication report]({top}).", ""]
     L += ["## Confidence intervals", "",
           f"Over the training seeds of a study: fewer than {T_BELOW} values, the Student "
           "t-interval mean +- t(0.975, n-1) s / sqrt(n) (with 2-4 seeds a bootstrap can draw "
           "only a handful of distinct resamples and never leaves the observed range); "
           f"{T_BELOW} or more, a BCa bootstrap (`scipy.stats.bootstrap`, 9,999 resamples, "
           "fixed seed). One seed: no interval. Values of seeds where a claim is not "
-          "comparable are left out.", ""]
-
-    for n in names:
-        L += _study_md(secs[n], ref)
-
-    rb = report["reward_bound"]
+          "comparable are left out. Shares (LOS agent-step share, valid / invalid exits, "
+          "landing and action shares) get the same interval on the logit scale, transformed "
+          f"back (values clipped to [{LOGIT_EPS:g}, 1 - {LOGIT_EPS:g}] first), so it stays "
+          "inside [0, 100 %]; the centre shown is the arithmetic mean "
+          "(`aamrepro.study.stats`).", ""]
     L += ["## Reward bound (SPEC X3)", "",
           f"With the stated reward (eq:expanded_reward) an agent earns at most "
           f"{rb['per_agent_step_bound']:g} per step (1.5 alpha + 0.2 with alpha <= 1), so a "
@@ -640,19 +860,97 @@ def render_markdown(report: Mapping[str, Any]) -> str:
           "descent costs as much as climb); implemented as written.", ""]
     L += numerics.report_markdown(report.get("numerics"))
     L += ["## Verdict rules", ""] + [f"- {t}" for t in report["rule_text"]] + [""]
-    L += ["## Deviations (docs/deviations.md)", ""]
-    dev = report.get("deviations_md")
-    if dev:
-        for line in dev.splitlines():
-            L.append("#" + line if line.startswith("#") else line)  # nest its headings
-    else:
-        L.append("(docs/deviations.md was not found.)")
+    L += ["## The claims in full", ""]
+    L += _md_table(["id", "claim"], [(r["id"], r["claim"]) for r in report["matrix"]]) + [""]
+    return L
+
+
+def _flip_text(flips: Sequence[Mapping[str, Any]]) -> str:
+    return ", ".join(f"{f['id']} {f['reference']} -> {f['verdict']}" for f in flips) or "none"
+
+
+def render_markdown(report: Mapping[str, Any], detail: str = "replication_report",
+                    deviations: str | None = "deviations.md") -> str:
+    """The main file of the report (``docs/replication_report.md``) from
+    :func:`build_study_report`'s dict: one screen (issue 21 item 6) - the claims x studies
+    matrix with short names, a study x headline-metric table, "what depends on what" as one
+    row per study, the issue-19 goal line and links to the details (:func:`render_details`,
+    in the folder ``detail`` beside it) and to ``deviations`` (a relative link; None: none)."""
+    ref = report["reference"]
+    secs = report["sections"]
+    names = report["studies"]
+    L: list[str] = [f"# {report['title']}", ""]
+    links = ", ".join(f"[`{n}`]({detail}/{n}.md)" for n in names)
+    L += ["Computed by `aamrepro.study.report` from every study's evaluation tables (SPEC "
+          "§18); the paper's values are quoted constants. Per study: " + links
+          + f"; learned policies across studies: [learned]({detail}/learned.md); intervals, "
+          f"reward bound, verdict rules: [methods]({detail}/methods.md)"
+          + (f"; deviations from the paper: [deviations]({deviations})" if deviations else "")
+          + ".", ""]
+    L += ["## Claims x studies", "",
+          "k/n = reproduced in k of n training seeds (brackets: partly, n/c = not "
+          "comparable); a one-seed study shows its verdict.", ""]
+    L += _md_table(["id", "claim", *[f"`{n}`" for n in names]],
+                   [(r["id"], r.get("short") or r["claim"], *[r["cells"][n] for n in names])
+                    for r in report["matrix"]]) + [""]
+    L += ["## Headline metrics (DQN: mean [95 % CI] over seeds)", ""]
+    rows = []
+    for n in names:
+        cmp_ = {m["key"]: m for m in secs[n]["comparison"]}
+        geo = cmp_[RESOLVES_METRIC]["verdicts"].get("geometric")
+        rows.append((f"`{n}`", *[_ci(cmp_[k]["dqn"], d, p) for k, _, d, p in HEADLINE_METRICS],
+                     _verdict_text(geo) if geo else "no geometric grid"))
+    L += _md_table(["study", *[label for _, label, _, _ in HEADLINE_METRICS],
+                    "DQN vs geometric (LOS share)"], rows) + [""]
+    dep = report["depends"]
+    by_study: dict[str, list[Mapping[str, Any]]] = {}
+    for f in dep["flips"]:
+        by_study.setdefault(f["study"], []).append(f)
+    L += [f"## What depends on what (against `{ref}`)", ""]
+    L += _md_table(["study", "what it changes", "claims that change verdict"],
+                   [(f"`{n}`", _changes_text(secs[n]["config_changes"], ref),
+                     _flip_text(by_study.get(n, []))) for n in names if n != ref]
+                   or [("-", "only the reference study", "-")])
+    L += ["", "Same verdict in every study: "
+          + (", ".join(dep["robust"]) if dep["robust"] else "no claim") + ".", ""]
+    L += [_goal_line(report["learned"]["goal"]["candidates"]), ""]
     return "\n".join(L).rstrip() + "\n"
 
 
-def write_report(report: Mapping[str, Any], md_path: str | Path, json_path: str | Path) -> None:
-    """Write the Markdown and the JSON report, each atomically."""
-    atomic_write_text(Path(md_path), render_markdown(report))
+def render_details(report: Mapping[str, Any], top: str = "../replication_report.md"
+                   ) -> dict[str, str]:
+    """The detail files of the report, by file name: ``<study>.md`` per study (every table of
+    the study), ``learned.md`` (the summary across studies, issue 19 item 3) and
+    ``methods.md`` (intervals, reward bound, inconsistencies, numerics, verdict rules);
+    ``top`` is the relative link back to the main file."""
+    ref = report["reference"]
+    out = {f"{n}.md": "\n".join(_study_md(report["sections"][n], ref, top)).rstrip() + "\n"
+           for n in report["studies"]}
+    out["learned.md"] = "\n".join(_learned_md(report, top)).rstrip() + "\n"
+    out["methods.md"] = "\n".join(_methods_md(report, top)).rstrip() + "\n"
+    return out
+
+
+def write_report(report: Mapping[str, Any], md_path: str | Path, json_path: str | Path, *,
+                 deviations: str | Path | None = None) -> None:
+    """Write the main Markdown file, its detail files in the folder beside it (``md_path``
+    without its suffix: ``docs/replication_report/``; detail files of studies no longer in
+    the report are removed) and the JSON report, each file atomically. ``deviations``: the
+    deviations file to link (relative to ``md_path``), if any."""
+    import os
+
+    md = Path(md_path)
+    folder = md.with_suffix("")
+    folder.mkdir(parents=True, exist_ok=True)
+    details = render_details(report, f"../{md.name}")
+    for old in folder.glob("*.md"):
+        if old.name not in details:
+            old.unlink()
+    for fname, text in details.items():
+        atomic_write_text(folder / fname, text)
+    link = (Path(os.path.relpath(Path(deviations).resolve(), md.resolve().parent)).as_posix()
+            if deviations is not None else None)
+    atomic_write_text(md, render_markdown(report, folder.name, link))
     atomic_write_text(Path(json_path), json.dumps(report, indent=2, sort_keys=False) + "\n")
 
 
@@ -690,6 +988,7 @@ def load_study_data(params_file: str | Path, data_dir: str | Path = "data",
 
     Layout (issue 13): ``<data_dir>/<study>/eval/dqn_s<seed>/`` (paper surveillance, required
     for every seed of a study of the ``studies:`` block), ``.../dqn_s<seed>_ideal/``,
+    ``.../dqn_shielded_s<seed>/``,
     ``.../maintain/``, ``.../random/``, ``.../geometric/`` (each optional), and the training
     logs ``<runs_dir>/<key>/`` with ``<runs_dir>/index.json`` = {study: {seed: key}} (a seed
     without a log: C10 not comparable). ``extra`` names further blocks of ``params_file``
@@ -715,6 +1014,9 @@ def load_study_data(params_file: str | Path, data_dir: str | Path = "data",
                 continue
             dqn = {s: load_tables(paper[s]) for s in seeds}
             ideal = {s: load_tables(d) for s, d in ideal_dirs.items() if d.is_dir()}
+            shield_dirs = {s: ev / layout.dqn_eval_name(s, policy="dqn_shielded")
+                           for s in seeds}
+            shielded = {s: load_tables(d) for s, d in shield_dirs.items() if d.is_dir()}
             base = {b: load_tables(ev / b) for b in BASELINES if (ev / b).is_dir()}
             keys = {str(k): v for k, v in (index.get(name) or {}).items()}
             training = {s: load_training_rewards(runs / keys[str(s)]) if str(s) in keys
@@ -725,12 +1027,15 @@ def load_study_data(params_file: str | Path, data_dir: str | Path = "data",
                 check_belongs(dqn[s], cfg, paper[s], run)
                 if s in ideal:
                     check_belongs(ideal[s], cfg, ideal_dirs[s], run)
+                if s in shielded:
+                    check_belongs(shielded[s], cfg, shield_dirs[s], run)
             for b, t in base.items():
                 check_belongs(t, cfg, ev / b)
             audit_csv = layout.world_dir(data, name) / "audit_summary.csv"
             out[name] = StudyData(name=name, title=str(study.title or name),
                                   cfg=cfg, dqn=dqn,
                                   dqn_ideal=ideal, training=training, baselines=base,
+                                  shielded=shielded,
                                   world=str(study.world),
                                   overrides=dict(getattr(study, "overrides", {}) or {}),
                                   audit=pd.read_csv(audit_csv) if audit_csv.is_file() else None)
@@ -818,9 +1123,8 @@ def make_report(eval_dir: str | Path, cfg: Config | None = None, *,
         check_belongs(tables, acfg, a["eval_dir"], a.get("train_dir"), grid=False)
         studies[name] = StudyData(name, str(a.get("title") or name), acfg, {seed: tables},
                                   training={seed: load_training_rewards(a.get("train_dir"))})
-    dev = None
-    if deviations_path is not None and Path(deviations_path).is_file():
-        dev = Path(deviations_path).read_text()
-    report = build_study_report(studies, deviations_md=dev)
-    write_report(report, md_path, json_path)
+    dev = (deviations_path if deviations_path is not None and Path(deviations_path).is_file()
+           else None)
+    report = build_study_report(studies)
+    write_report(report, md_path, json_path, deviations=dev)
     return report
