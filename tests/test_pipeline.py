@@ -97,7 +97,7 @@ def test_params_files_are_valid_configs() -> None:
     cfg, pipe = notebook_config(ROOT / "params.yaml")
     d40 = Config().replace(train=Config().train.replace(parallel_episodes=8))
     assert cfg == d40, "params.yaml should hold the package defaults (D40 aside)"
-    for key in ("baselines", "dqn_ideal", "surveillance", "encounter_margin_s"):
+    for key in ("baselines", "dqn_ideal", "shielded", "surveillance", "encounter_margin_s"):
         assert key in pipe
     assert study_config(ROOT / "params.yaml", "primary", 42) == world_config("v2", base=d40)
     # literal: the first version's world and protocol (one episode at a time), i.e. the first

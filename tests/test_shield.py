@@ -116,3 +116,25 @@ def test_make_policy_builds_the_shield(tmp_path) -> None:  # noqa: ANN001
     np.testing.assert_array_equal(a[~shield], learned[~shield])
     resolved = pol.resolver.act(obs, state.kind, state.active, rng)
     np.testing.assert_array_equal(a[shield], resolved[shield])
+
+
+def test_every_observed_threshold_study_gets_the_fair_resolver() -> None:
+    """Issue 19 item 4: where a study lets the DQN observe the threshold, the geometric baseline
+    and the shield's detector, built as notebook 03 builds them (``make_policy(name, cfg.env)``
+    with the study's config), read the same observed threshold; elsewhere they assume 350 m."""
+    from pathlib import Path
+
+    from aamrepro.study.baselines import make_policy
+    from aamrepro.study.studies import load_studies, study_config
+
+    params = Path(__file__).resolve().parents[1] / "params-learner.yaml"
+    seen = 0
+    for name in load_studies(params):
+        env = study_config(params, name, 42).env
+        geo = make_policy("geometric", env)
+        shield = ShieldedDQNPolicy(MaintainPolicy(), env=env)
+        observed = env.sensing.include_separation
+        assert geo.threshold_observed is observed, name
+        assert shield.resolver.threshold_observed is observed, name
+        seen += observed
+    assert seen >= 2  # threshold_observed and resolvable (at least)

@@ -173,6 +173,9 @@ def test_data_layout_names_the_folders_and_files(tmp_path: Path) -> None:
 
     assert layout.dqn_eval_name(42) == "dqn_s42"
     assert layout.dqn_eval_name(7, "ideal") == "dqn_s7_ideal"
+    assert layout.dqn_eval_name(42, policy="dqn_shielded") == "dqn_shielded_s42"
+    with pytest.raises(ValueError, match="allowed: dqn, dqn_shielded"):
+        layout.dqn_eval_name(42, policy="geometric")
     with pytest.raises(ValueError, match="allowed: paper, ideal"):
         layout.dqn_eval_name(1, "noisy")
     assert layout.eval_dir(tmp_path, "primary", "maintain") == tmp_path / "primary/eval/maintain"
