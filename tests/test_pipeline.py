@@ -329,7 +329,7 @@ def test_fast_profile_runs_the_studies(fast_run: Path) -> None:
     seeds = fast["studies"]["primary"]["seeds"]
     names = {d.name for d in (fast_run / "data/primary/eval").iterdir()}
     assert {f"dqn_s{s}" for s in seeds} | {f"dqn_s{s}_ideal" for s in seeds} | {
-        "maintain", "random", "geometric"} <= names
+        f"dqn_shielded_s{s}" for s in seeds} | {"maintain", "random", "geometric"} <= names
     index = json.loads((fast_run / "data/runs/index.json").read_text())
     assert set(index["primary"]) == {str(s) for s in seeds}
     assert len({*index["primary"].values(), *index["literal"].values()}) == len(seeds) + 1
@@ -339,6 +339,10 @@ def test_fast_profile_runs_the_studies(fast_run: Path) -> None:
     assert set(report["studies"]) == {"primary", "literal"}
     md = (fast_run / "docs/replication_report.md").read_text()
     assert "primary" in md and "literal" in md
+    assert "[deviations](deviations.md)" in md and "## Deviations" not in md
+    details = {p.name for p in (fast_run / "docs/replication_report").iterdir()}
+    assert details == {"primary.md", "literal.md", "learned.md", "methods.md"}
+    assert report["sections"]["primary"]["shielded_rows"]  # every seed's shielded DQN
     for key in ("primary", "literal"):
         w, h = png_size(fast_run / "figures" / key / "X0_world_audit.png")
         assert w >= 300 and h >= 300, key
