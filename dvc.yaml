@@ -201,7 +201,7 @@ stages:
   evaluate:
     foreach: ${studies}
     do:
-      desc: "the 90-scenario grid (SPEC §13): every seed's DQN (paper, ideal surveillance) and the baselines; F2, T4"
+      desc: "the 90-scenario grid (SPEC §13): every seed's DQN (paper, ideal surveillance), shielded DQN and the baselines; F2, T4"
       cmd: >-
         bash scripts/run_notebook.sh notebooks/03_evaluate_grid.py notebooks/executed/${key}/03_evaluate_grid.ipynb
         -p params_file params.yaml -y "overrides: {}"
@@ -237,6 +237,7 @@ stages:
         - analysis.collision_weight
         - pipeline.baselines
         - pipeline.dqn_ideal
+        - pipeline.shielded
         - studies.${key}
       outs:
         - data/${key}/eval
@@ -510,6 +511,8 @@ stages:
       - docs/replication_report.md:
           cache: false
       - docs/replication_report.json:
+          cache: false
+      - docs/replication_report:
           cache: false
       - notebooks/executed/09_report.ipynb
     metrics:

@@ -21,8 +21,10 @@
 # tables (`scenarios`, `episodes`, `events`, `steps` for the Pareto set) to the study's folder.
 # The pipeline runs it once per study (stage `evaluate@<study>`, SPEC §18): every seed's
 # policies under the paper's degraded surveillance (`dqn_s<seed>`) and under ideal
-# surveillance (`dqn_s<seed>_ideal`), and the baselines (maintain, random, geometric; no
-# training), each into `data/<study>/eval/<name>/`, all on the same test seeds
+# surveillance (`dqn_s<seed>_ideal`), the same DQNs behind the geometric shield
+# (`dqn_shielded_s<seed>`, model §19: no training; where the study lets the DQN observe the
+# separation threshold, the resolver and the shield's detector read the same one, D59) and
+# the baselines (maintain, random, geometric; no training), each into `data/<study>/eval/<name>/`, all on the same test seeds
 # (`aamrepro.study.runner.evaluate_study`). F2 shows the first seed's grid. Opened by hand it
 # reads the grids already in `data/<study>/eval/` that belong to the study's config and
 # policies (`recompute=False`) and evaluates only the others.
@@ -51,11 +53,13 @@ print(f"grid: {len(ev.densities)} densities x {len(ev.separations_m)} thresholds
       f"{ev.episodes} episodes each, {ev.workers} worker(s), seed {ev.seed}")
 
 # %%
-# every seed's DQN (pipeline.dqn_ideal: also under ideal surveillance) and the baselines of
+# every seed's DQN (pipeline.dqn_ideal: also under ideal surveillance; pipeline.shielded: also
+# behind the shield) and the baselines of
 # pipeline.baselines, one grid each
 results = evaluate_study(cfg, {sd: p.run_dir(sd) for sd in p.seeds}, p.eval_root,
                          baselines=[b.strip() for b in str(p["baselines"]).split(",") if b.strip()],
-                         dqn_ideal=bool(p["dqn_ideal"]), recompute=recompute,
+                         dqn_ideal=bool(p["dqn_ideal"]), shielded=bool(p["shielded"]),
+                         recompute=recompute,
                          address=ray_address or None, local=not p.ray, progress=progress)
 for name in results:
     rows = results[name].scenarios

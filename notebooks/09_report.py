@@ -21,8 +21,10 @@
 # report opens with the verdict matrix (claims × studies; "k/n" = reproduced in k of n seeds),
 # then says which claims change verdict between studies, and gives per study each claim's
 # metric per seed with its mean and 95 % interval over seeds (`aamrepro.study.stats`), the DQN
-# against the maintain / random / geometric baselines, the cost of degraded surveillance, T5
-# and the reward bound X3.
+# and the shielded DQN against the maintain / random / geometric baselines (verdicts computed
+# from the intervals), where the LOS events come from, the cost of degraded surveillance, T5
+# and the reward bound X3. The main file fits on one screen; the detail is in the folder
+# beside it (`docs/replication_report/<study>.md`, `learned.md`, `methods.md`).
 #
 # Data layout (`aamrepro.study.report.load_study_data`): `data_dir/<study>/eval/dqn_s<seed>/`
 # (and `dqn_s<seed>_ideal/`, `maintain/`, `random/`, `geometric/`), training logs in
@@ -33,7 +35,7 @@
 # %% tags=["parameters"]
 params_file = "params.yaml"  # the pipeline's params file (smoke test: params-smoke.yaml)
 overrides = {}  # nested config values laid over every study's config (analysis thresholds)
-deviations_file = "docs/deviations.md"  # listed in the report
+deviations_file = "docs/deviations.md"  # linked from the report
 report_md = "docs/replication_report.md"  # the report
 report_json = "docs/replication_report.json"  # its machine-readable twin
 metrics_file = "docs/replication_metrics.json"  # DVC metrics (verdict matrix)
@@ -49,13 +51,13 @@ from aamrepro.study.pipeline import open_notebook
 from aamrepro.study.tables import write_json
 
 _, p, _ = open_notebook(None, params_file=params_file)  # the report covers every study
-deviations = Path(deviations_file).read_text() if Path(deviations_file).is_file() else None
+deviations = deviations_file if Path(deviations_file).is_file() else None  # linked, not copied
 studies = rp.load_study_data(params_file, p.data_dir, p.runs_dir)
 if overrides:
     for sd in studies.values():
         sd.cfg = Config.from_dict(overrides, base=sd.cfg)
-report = rp.build_study_report(studies, deviations_md=deviations)
-rp.write_report(report, report_md, report_json)
+report = rp.build_study_report(studies)
+rp.write_report(report, report_md, report_json, deviations=deviations)
 print("studies:", report["studies"], "reference:", report["reference"])
 {name: sec["verdict_counts"] for name, sec in report["sections"].items()}
 

@@ -3,7 +3,8 @@
 Every study writes under ``data/<study>/`` (:func:`study_dir`): its evaluation grids in
 ``eval/<name>/`` (:func:`eval_dir`), one per policy and surveillance preset, named by
 :func:`dqn_eval_name` for a seed's trained DQNs (``dqn_s<seed>`` under the paper's degraded
-surveillance, ``dqn_s<seed>_ideal`` under ideal surveillance) and by the registry name
+surveillance, ``dqn_s<seed>_ideal`` under ideal surveillance, ``dqn_shielded_s<seed>`` for
+the same DQNs behind the geometric shield) and by the registry name
 (:data:`aamrepro.study.policies.BASELINES`) for a baseline; the world audit in ``world/``;
 the analysis tables in ``analysis/``, the DVC metrics in ``metrics/<stage>.json`` and the
 DVC plot series in ``plots/``; its figures under ``figures/<study>/``. The keyed training runs
@@ -18,7 +19,7 @@ from __future__ import annotations
 from pathlib import Path
 
 __all__ = ["DATA_DIR", "FIGURES_DIR", "RUNS_DIR", "POLICY_FILES", "SURVEILLANCE_SUFFIX",
-           "dqn_eval_name", "policy_files", "study_dir", "eval_dir", "world_dir"]
+           "SEED_POLICIES", "dqn_eval_name", "policy_files", "study_dir", "eval_dir", "world_dir"]
 
 #: The roots of the pipeline's outputs (dvc.yaml's outs), relative to the repository root.
 DATA_DIR, FIGURES_DIR, RUNS_DIR = Path("data"), Path("figures"), Path("data/runs")
@@ -29,13 +30,21 @@ POLICY_FILES: tuple[str, str] = ("policy_uav.pt", "policy_evtol.pt")
 SURVEILLANCE_SUFFIX: dict[str, str] = {"paper": "", "ideal": "_ideal"}
 
 
-def dqn_eval_name(seed: int, surveillance: str = "paper") -> str:
+#: The trained policies evaluated per seed (aamrepro.study.policies, kind ``trained``): the
+#: DQNs themselves and the DQNs behind the geometric shield (SPEC §19, issue 19 item 4).
+SEED_POLICIES: tuple[str, ...] = ("dqn", "dqn_shielded")
+
+
+def dqn_eval_name(seed: int, surveillance: str = "paper", policy: str = "dqn") -> str:
     """``dqn_s<seed>`` (paper surveillance) or ``dqn_s<seed>_ideal``: the evaluation folder
-    and ``policy`` column of a seed's trained DQNs."""
+    and ``policy`` column of a seed's trained DQNs; ``policy="dqn_shielded"``:
+    ``dqn_shielded_s<seed>``, the same DQNs behind the shield."""
     if surveillance not in SURVEILLANCE_SUFFIX:
         raise ValueError(f"surveillance = {surveillance!r}; allowed: "
                          f"{', '.join(SURVEILLANCE_SUFFIX)}")
-    return f"dqn_s{int(seed)}{SURVEILLANCE_SUFFIX[surveillance]}"
+    if policy not in SEED_POLICIES:
+        raise ValueError(f"policy = {policy!r}; allowed: {', '.join(SEED_POLICIES)}")
+    return f"{policy}_s{int(seed)}{SURVEILLANCE_SUFFIX[surveillance]}"
 
 
 def policy_files(run_dir: str | Path) -> tuple[Path, Path]:
