@@ -964,8 +964,8 @@ def load_study_data(params_file: str | Path, data_dir: str | Path = layout.DATA_
     (paper surveillance, required for every seed), ``.../dqn_s<seed>_ideal/``,
     ``.../dqn_shielded_s<seed>/`` and one folder per baseline (each optional), and the
     training logs ``<runs_dir>/<key>/`` with ``<runs_dir>/index.json`` = {study: {seed: key}}
-    (a seed without a log: C10 not comparable). The atlas's studies are a block laid over params.yaml (``make atlas``), so
-    they are studies of the params file like any other.
+    (a seed without a log: C10 not comparable). The atlas's studies are a block laid over
+    params.yaml (``make atlas``), so they are studies of the params file like any other.
     """
     from aamrepro.study import studies as st
 
