@@ -19,7 +19,7 @@ help:
 	@echo "make reproduce-fast  the fast profile of the pipeline (scripts/fast_profile.sh)"
 	@echo "make atlas           the sensitivity atlas (params-atlas.yaml) at paper scale, in runs/atlas"
 	@echo "make atlas-fast      the atlas at the fast profile's size, in runs/atlas-fast"
-	@echo "make learner         the learner studies (params-learner.yaml, SPEC §19) at paper scale, in runs/learner"
+	@echo "make learner         the learner studies (params-learner.yaml, model §19) at paper scale, in runs/learner"
 	@echo "make learner-fast    the learner studies at the fast profile's size, in runs/learner-fast"
 	@echo "make test            the test suite (pytest, including the notebook check)"
 	@echo "make lint            ruff check aamrepro tests benchmarks notebooks scripts examples"
@@ -61,7 +61,7 @@ reproduce: venv
 reproduce-fast: venv
 	bash scripts/fast_profile.sh
 
-# The sensitivity atlas (SPEC §18): params-atlas.yaml's studies beside primary and literal, in a
+# The sensitivity atlas (model §18): params-atlas.yaml's studies beside primary and literal, in a
 # scratch copy; the finished runs of data/runs (if `make reproduce` ran) are reused by key.
 atlas: venv
 	FAST_PARAMS="params-atlas.yaml" FAST_RUNS="$(wildcard data/runs)" \
@@ -70,7 +70,7 @@ atlas: venv
 atlas-fast: venv
 	FAST_PARAMS="params-fast.yaml params-atlas.yaml" bash scripts/fast_profile.sh runs/atlas-fast
 
-# The learner block (SPEC §19): params-learner.yaml's studies beside primary and literal, in a
+# The learner block (model §19): params-learner.yaml's studies beside primary and literal, in a
 # scratch copy, reusing the finished runs of data/runs by key (as `atlas`).
 learner: venv
 	FAST_PARAMS="params-learner.yaml" FAST_RUNS="$(wildcard data/runs)" \

@@ -1,5 +1,5 @@
-# The pipeline that regenerates every figure and table of the paper (SPEC §15), per study
-# (SPEC §18). Each stage converts its notebook (jupytext percent .py) to .ipynb and executes it
+# The pipeline that regenerates every figure and table of the paper (model §15), per study
+# (model §18). Each stage converts its notebook (jupytext percent .py) to .ipynb and executes it
 # with papermill through scripts/run_notebook.sh; parameters come from params.yaml (config
 # sections, `studies:`, `pipeline:`); executed notebooks are stage outputs in notebooks/executed/.
 # A stage passes a notebook only params_file, overrides and (per study) `-p study <name>`: the
@@ -53,7 +53,7 @@ stages:
           cache: false
       - notebooks/executed/01_corridor.ipynb
   train:
-    desc: "every training run of every study (SPEC §12, §18) as tasks on Ray, keyed by config and seed"
+    desc: "every training run of every study (model §12, §18) as tasks on Ray, keyed by config and seed"
     cmd: >-
       bash scripts/run_notebook.sh notebooks/02_train.py notebooks/executed/02_train.ipynb
       -p params_file params.yaml -y "overrides: {}"
@@ -201,7 +201,7 @@ stages:
   evaluate:
     foreach: ${studies}
     do:
-      desc: "the 90-scenario grid (SPEC §13): every seed's DQN (paper, ideal surveillance), shielded DQN and the baselines; F2, T4"
+      desc: "the 90-scenario grid (model §13): every seed's DQN (paper, ideal surveillance), shielded DQN and the baselines; F2, T4"
       cmd: >-
         bash scripts/run_notebook.sh notebooks/03_evaluate_grid.py notebooks/executed/${key}/03_evaluate_grid.ipynb
         -p params_file params.yaml -y "overrides: {}"

@@ -1,9 +1,9 @@
-# The sensitivity atlas (SPEC §18): studies laid over params.yaml's `studies:` block (a deep
+# The sensitivity atlas (model §18): studies laid over params.yaml's `studies:` block (a deep
 # merge: `primary` and `literal` stay) by `make atlas`, which runs the whole pipeline in a
 # scratch copy (scripts/fast_profile.sh with FAST_PARAMS=params-atlas.yaml) and copies the
 # outputs to runs/atlas/. The finished runs of data/runs are copied in first: a run is keyed by
 # its config and seed, so `primary` and `literal` are not retrained.
-# The sensitivity atlas: one assumption varied at a time from `primary` (SPEC §18), 1 seed each.
+# The sensitivity atlas: one assumption varied at a time from `primary` (model §18), 1 seed each.
 studies:
   spacing_50:
     title: "World v2 with lane centrelines 50 m apart (adjacent lanes)"

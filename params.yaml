@@ -3,7 +3,7 @@
 # The sections env / dqn / train / evaluate / analysis are aamrepro.config.Config, field by
 # field (unknown keys are errors; `python -c "import aamrepro.config as c; [print(r) for r in
 # c.describe()]"` documents every field with its unit, source and allowed range). The values
-# below are the package defaults, i.e. the paper's values and the SPEC's documented
+# below are the package defaults, i.e. the paper's values and the model's documented
 # assumptions [A] (docs/deviations.md). `pipeline:` holds notebook-only values that are not
 # part of Config.
 #
@@ -18,7 +18,7 @@ env:
     length_m: 2000.0
     lane_width_m: 50.0
     lane_height_m: 50.0
-    lane_gap_m: 350.0          # world v2 (SPEC §18): lane centrelines 400 m apart
+    lane_gap_m: 350.0          # world v2 (model §18): lane centrelines 400 m apart
     uav_layer_z_m: 150.0
     evtol_layer_z_m: 450.0
   traffic:
@@ -70,7 +70,7 @@ env:
     los_penalty: 10.0
     collision_penalty: 30.0
     valid_exit_in_lane: true
-    maneuver_cost: 0.0       # SPEC §19 X7: no cost per non-maintain action (paper) (D57)
+    maneuver_cost: 0.0       # model §19 X7: no cost per non-maintain action (paper) (D57)
   uav:
     name: uav
     nominal_speed_mps: 7.0
@@ -108,7 +108,7 @@ env:
     s_fp_perp_m2: 0.125
     gravity: 9.80665
   horizon: 50
-  exit_continues: false      # SPEC §19 A8: a valid exit is terminal (paper); true = truncation (D56)
+  exit_continues: false      # model §19 A8: a valid exit is terminal (paper); true = truncation (D56)
 dqn:
   hidden: [128, 128]
   n_actions: 14
@@ -123,7 +123,7 @@ dqn:
   eps_min: 0.05
   eps_decay: 0.9995
   grad_clip: 0.0
-  double_q: false            # SPEC §19 A9: the paper's single-Q target (D58)
+  double_q: false            # model §19 A9: the paper's single-Q target (D58)
   loss: mse                  # mse (paper) or huber (D58)
   huber_delta: 1.0
   n_step: 1                  # one-step targets (paper); n > 1: n-step returns (D58)
@@ -151,7 +151,7 @@ analysis:
   duration_bins: [1, 3, 5]
   test_ma_window: 5
 
-# Studies (SPEC §18): a study is a world (config.WORLDS: v2, literal) + config overrides + a
+# Studies (model §18): a study is a world (config.WORLDS: v2, literal) + config overrides + a
 # list of training seeds. Its config is the sections above, then the world's values, then its
 # overrides, then train.seed = each seed. Runs are keyed by their config and seed
 # (aamrepro.study.studies.run_key), so two studies that share a config and a seed share a run.

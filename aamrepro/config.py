@@ -1,7 +1,7 @@
-"""Typed, frozen configuration of every paper and SPEC value.
+"""Typed, frozen configuration of every paper and model value.
 
 Each field carries its own documentation in ``field(metadata=...)``: ``doc`` (what it is, with
-unit), ``src`` (the paper equation label, ``[P ...]``, or the SPEC section and tag, ``[A]``
+unit), ``src`` (the paper equation label, ``[P ...]``, or the model section and tag, ``[A]``
 assumed / ``[X]`` inconsistency resolved) and the admissible range that :func:`validate`
 enforces. :func:`describe` prints them all; ``docs/deviations.md`` lists every ``[A]``/``[X]``.
 
@@ -232,9 +232,9 @@ class _Section:
 # --------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class AirframeConfig(_Section):
-    """One aircraft type: kinematic limits (SPEC §3-4) and rotor/energy model (SPEC §6)."""
+    """One aircraft type: kinematic limits (model §3-4) and rotor/energy model (model §6)."""
 
-    name: str = param("uav", "type name", "SPEC §3", choices=("uav", "evtol"))
+    name: str = param("uav", "type name", "model §3", choices=("uav", "evtol"))
     nominal_speed_mps: float = param(7.0, "nominal speed V0 (m/s)", "P eq:nominal_speed",
                                      lo=0.0, lo_open=True)
     bank_angle_deg: float = param(20.0, "maximum bank angle phi (deg)", "P eq:bank_angle_type",
@@ -245,25 +245,25 @@ class AirframeConfig(_Section):
                                   "(deg): +3 climb (eVTOL), -3 descend (UAV)",
                                   "P eq:updated_gamma, tab:action_space", lo=-30.0, hi=30.0)
     mass_kg: float = param(4.9, "mass m (kg); the UAV preset is a DJI M210-class quadrotor, the "
-                           "eVTOL preset (EVTOL) an EHang 216-class multicopter", "SPEC §6 [A]",
+                           "eVTOL preset (EVTOL) an EHang 216-class multicopter", "model §6 [A]",
                            lo=0.0, lo_open=True)
-    n_rotors: int = param(4, "number of rotors n", "SPEC §6 [A]", lo=1)
-    rotor_radius_m: float = param(0.2675, "rotor radius (m)", "SPEC §6 [A]", lo=0.0, lo_open=True)
+    n_rotors: int = param(4, "number of rotors n", "model §6 [A]", lo=1)
+    rotor_radius_m: float = param(0.2675, "rotor radius (m)", "model §6 [A]", lo=0.0, lo_open=True)
     energy_max_j: float = param(1.26e6, "usable battery energy E_max (J); bounds D67: 10 kJ "
                                 "(about 20 s of hover of the UAV preset) to 10 GJ (ten times "
-                                "the largest eVTOL battery)", "SPEC §6 [A]", lo=1e4, hi=1e10)
-    air_density: float = param(1.225, "air density rho (kg/m^3)", "SPEC §6 [A]",
+                                "the largest eVTOL battery)", "model §6 [A]", lo=1e4, hi=1e10)
+    air_density: float = param(1.225, "air density rho (kg/m^3)", "model §6 [A]",
                                lo=0.0, lo_open=True)
     profile_drag_coef: float = param(0.012, "blade profile drag coefficient delta",
-                                     "SPEC §6 [A]", lo=0.0)
-    solidity: float = param(0.05, "rotor solidity s", "SPEC §6 [A]", lo=0.0, hi=1.0)
-    thrust_coef: float = param(0.005, "thrust coefficient C_T", "SPEC §6 [A]",
+                                     "model §6 [A]", lo=0.0)
+    solidity: float = param(0.05, "rotor solidity s", "model §6 [A]", lo=0.0, hi=1.0)
+    thrust_coef: float = param(0.005, "thrust coefficient C_T", "model §6 [A]",
                                lo=0.0, lo_open=True)
-    induced_k: float = param(0.1, "induced power correction k", "SPEC §6 [A]", lo=0.0)
+    induced_k: float = param(0.1, "induced power correction k", "model §6 [A]", lo=0.0)
     s_fp_par_m2: float = param(0.0038, "per-rotor flat-plate area, forward flight (m^2)",
-                               "SPEC §6 [A]", lo=0.0)
+                               "model §6 [A]", lo=0.0)
     s_fp_perp_m2: float = param(0.0056, "per-rotor flat-plate area, vertical flight (m^2)",
-                                "SPEC §6 [A]", lo=0.0)
+                                "model §6 [A]", lo=0.0)
     gravity: float = param(9.80665, "gravitational acceleration g (m/s^2)",
                            "P eq:speed_turn_rate", lo=0.0, lo_open=True)
 
@@ -284,13 +284,13 @@ class AirframeConfig(_Section):
 
     @property
     def hover_induced_velocity(self) -> float:
-        """v0 = sqrt(W / (2 n rho A)) (m/s), momentum theory [SPEC §6 A]."""
+        """v0 = sqrt(W / (2 n rho A)) (m/s), momentum theory [model §6 A]."""
         return math.sqrt(self.weight_n / (2 * self.n_rotors * self.air_density * self.disk_area_m2))
 
 
-#: The UAV airframe (SPEC §6 [A]): a representative DJI M210-class quadrotor.
+#: The UAV airframe (model §6 [A]): a representative DJI M210-class quadrotor.
 UAV = AirframeConfig()
-#: The eVTOL airframe (SPEC §6 [A]): a representative EHang 216-class multicopter.
+#: The eVTOL airframe (model §6 [A]): a representative EHang 216-class multicopter.
 EVTOL = AirframeConfig(
     name="evtol", nominal_speed_mps=26.0, bank_angle_deg=15.0, gamma_max_deg=15.0,
     gamma_step_deg=3.0, mass_kg=600.0, n_rotors=16, rotor_radius_m=0.8,
@@ -303,14 +303,14 @@ EVTOL = AirframeConfig(
 # --------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class CorridorConfig(_Section):
-    """Corridor geometry (SPEC §1-2)."""
+    """Corridor geometry (model §1-2)."""
 
-    entry_lat_deg: float = param(41.15, "latitude of the corridor entry (deg)", "SPEC §1 [A]",
+    entry_lat_deg: float = param(41.15, "latitude of the corridor entry (deg)", "model §1 [A]",
                                  lo=-90.0, hi=90.0)
-    entry_lon_deg: float = param(-81.36, "longitude of the corridor entry (deg)", "SPEC §1 [A]",
+    entry_lon_deg: float = param(-81.36, "longitude of the corridor entry (deg)", "model §1 [A]",
                                  lo=-180.0, hi=180.0)
     bearing_deg: float = param(0.0, "bearing of lane A (entry to exit), clockwise from north "
-                               "(deg); 0 = north-bound, so lane A runs along +y", "SPEC §1 [A]",
+                               "(deg); 0 = north-bound, so lane A runs along +y", "model §1 [A]",
                                lo=-360.0, hi=360.0)
     length_m: float = param(2000.0, "lane length L_c (m)", "P eq:lane_containment",
                             lo=0.0, lo_open=True)
@@ -321,7 +321,7 @@ class CorridorConfig(_Section):
     lane_gap_m: float = param(350.0, "extra lateral gap between adjacent lanes (m): lane "
                               "centrelines W_c + gap apart (world v2: 350 m, centrelines 400 m "
                               "apart at -600/-200/+200/+600 m; world literal: 0, adjacent lanes)",
-                              "SPEC §2, §18 [A]", lo=0.0)
+                              "model §2, §18 [A]", lo=0.0)
     uav_layer_z_m: float = param(150.0, "UAV layer centre altitude (m)", "P §Airspace Corridor",
                                  lo=0.0)
     evtol_layer_z_m: float = param(450.0, "eVTOL layer centre altitude (m)",
@@ -330,7 +330,7 @@ class CorridorConfig(_Section):
 
 @dataclass(frozen=True)
 class TrafficConfig(_Section):
-    """Traffic generation (SPEC §3, P eq:aircraft_counts ... eq:initial_energy)."""
+    """Traffic generation (model §3, P eq:aircraft_counts ... eq:initial_energy)."""
 
     train_count_min: int = param(4, "minimum aircraft per type in training", "P eq:aircraft_counts",
                                  lo=0)
@@ -354,7 +354,7 @@ class TrafficConfig(_Section):
                                     lo=0.0, hi=1.0, lo_open=True)
     lane_assignment: str = param("round_robin", "how aircraft of a type are dealt to the four "
                                  "lanes of their layer: round-robin in a random lane order",
-                                 "SPEC §3 [A]", choices=("round_robin",))
+                                 "model §3 [A]", choices=("round_robin",))
 
     def _check(self) -> None:
         if self.train_count_min > self.train_count_max:
@@ -371,7 +371,7 @@ class TrafficConfig(_Section):
 
 @dataclass(frozen=True)
 class DynamicsConfig(_Section):
-    """Action effects (SPEC §4, §8)."""
+    """Action effects (model §4, §8)."""
 
     dt_s: float = param(1.0, "time step Delta t (s); at most 3 s (D67: the fastest aircraft, "
                         "1.5 x 26 m/s, then moves 117 m per step, less than the smallest "
@@ -382,20 +382,20 @@ class DynamicsConfig(_Section):
         "speed-control fractions alpha of actions 6..13", "P eq:speed_control_rates",
         lo=-0.99, hi=10.0)
     speed_min_factor: float = param(0.5, "speed lower bound as a fraction of V0, applied after "
-                                    "every action", "SPEC §4 [A]", lo=0.0, lo_open=True)
-    speed_max_factor: float = param(1.5, "speed upper bound as a fraction of V0", "SPEC §4 [A]",
+                                    "every action", "model §4 [A]", lo=0.0, lo_open=True)
+    speed_max_factor: float = param(1.5, "speed upper bound as a fraction of V0", "model §4 [A]",
                                     lo=0.0, lo_open=True)
     velocity_model: str = param(
         "commanded", "what the actions act on: 'commanded' = a commanded velocity v^c held by "
         "the flight controller (only actions change it; process noise and drag act on the "
         "realised velocity of each step without feeding back; world v2), 'state' = the noisy "
         "realised velocity fed back as the next step's v^a (world literal)",
-        "SPEC §4-5, §18 [A]", choices=("commanded", "state"))
+        "model §4-5, §18 [A]", choices=("commanded", "state"))
     gamma_model: str = param(
         "pulse", "the vertical maneuver: 'pulse' = consecutive vertical actions accumulate "
         "gamma up to gamma_max and any other action levels off (gamma of the command back to "
         "0) at the new altitude (world v2), 'hold' = gamma persists (world literal)",
-        "SPEC §4, §18 [A]", choices=("pulse", "hold"))
+        "model §4, §18 [A]", choices=("pulse", "hold"))
 
     def _check(self) -> None:
         if len(self.speed_rates) != 8:
@@ -407,31 +407,31 @@ class DynamicsConfig(_Section):
 
 @dataclass(frozen=True)
 class ProcessNoiseConfig(_Section):
-    """Process uncertainty (P eq:uncertain_velocity_update); magnitudes are SPEC §5 [A]."""
+    """Process uncertainty (P eq:uncertain_velocity_update); magnitudes are model §5 [A]."""
 
     drag_coef: float = param(0.01, "velocity drag factor c_d", "P eq:uncertain_velocity_update",
                              lo=0.0, hi=1.0, hi_open=True)
-    sigma_wind_mps: float = param(0.5, "wind std sigma_w (m/s)", "SPEC §5 [A]", lo=0.0)
-    sigma_actuator: float = param(0.02, "multiplicative actuator std sigma_a", "SPEC §5 [A]",
+    sigma_wind_mps: float = param(0.5, "wind std sigma_w (m/s)", "model §5 [A]", lo=0.0)
+    sigma_actuator: float = param(0.02, "multiplicative actuator std sigma_a", "model §5 [A]",
                                   lo=0.0)
-    sigma_model_mps: float = param(0.1, "additive model std sigma_m (m/s)", "SPEC §5 [A]", lo=0.0)
+    sigma_model_mps: float = param(0.1, "additive model std sigma_m (m/s)", "model §5 [A]", lo=0.0)
 
 
 @dataclass(frozen=True)
 class SurveillanceConfig(_Section):
-    """Observation degradation (SPEC §5, P eq:self_observations ... eq:dropout_probability)."""
+    """Observation degradation (model §5, P eq:self_observations ... eq:dropout_probability)."""
 
     sigma_pos_self_m: float = param(5.0, "own position noise sigma_p,self (m); at most "
                                     "1000 m (D67: beyond any surveillance system)",
-                                    "SPEC §5 [A]", lo=0.0, hi=1000.0)
+                                    "model §5 [A]", lo=0.0, hi=1000.0)
     sigma_pos_neighbor_m: float = param(10.0, "neighbour position noise (m); at most 1000 m "
-                                        "(D67)", "SPEC §5 [A]", lo=0.0, hi=1000.0)
-    sigma_speed_mps: float = param(0.2, "speed measurement noise sigma_V (m/s)", "SPEC §5 [A]",
+                                        "(D67)", "model §5 [A]", lo=0.0, hi=1000.0)
+    sigma_speed_mps: float = param(0.2, "speed measurement noise sigma_V (m/s)", "model §5 [A]",
                                    lo=0.0)
-    sigma_heading_deg: float = param(1.0, "heading noise sigma_psi (deg)", "SPEC §5 [A]", lo=0.0)
+    sigma_heading_deg: float = param(1.0, "heading noise sigma_psi (deg)", "model §5 [A]", lo=0.0)
     sigma_gamma_deg: float = param(0.5, "flight-path-angle noise sigma_gamma (deg)",
-                                   "SPEC §5 [A]", lo=0.0)
-    sigma_energy_rel: float = param(0.01, "relative energy noise", "SPEC §5 [A]", lo=0.0)
+                                   "model §5 [A]", lo=0.0)
+    sigma_energy_rel: float = param(0.01, "relative energy noise", "model §5 [A]", lo=0.0)
     tau_max_s: float = param(0.5, "maximum communication delay tau_max (s); tau ~ U(0, tau_max)",
                              "P eq:delayed_neighbor_position", lo=0.0)
     p_dropout: float = param(0.05, "probability that a neighbour entry is dropped",
@@ -440,18 +440,18 @@ class SurveillanceConfig(_Section):
 
 @dataclass(frozen=True)
 class SensingConfig(_Section):
-    """Observation layout (SPEC §7)."""
+    """Observation layout (model §7)."""
 
     k_neighbors: int = param(3, "number of neighbour slots K", "P eq:complete_state", lo=1)
     r_local_m: float = param(1500.0, "local observation radius (m), on true distance",
                              "P eq:neighbor_set", lo=0.0, lo_open=True)
     include_separation: bool = param(False, "append the separation threshold to the observation "
-                                     "(ablation; off in the paper)", "SPEC §7 [A]")
+                                     "(ablation; off in the paper)", "model §7 [A]")
 
 
 @dataclass(frozen=True)
 class SafetyConfig(_Section):
-    """LOS and collision (SPEC §9)."""
+    """LOS and collision (model §9)."""
 
     d_col_m: float = param(10.0, "collision distance D_col (m)", "P §Results, "
                            "eq:pairwise_collision_indicator", lo=0.0, lo_open=True)
@@ -460,7 +460,7 @@ class SafetyConfig(_Section):
     train_dmin_max_m: float = param(350.0, "upper bound of the training D_min draw (m)",
                                     "P eq:training_minimum_separation", lo=0.0, lo_open=True)
     collision_ends_flight: bool = param(True, "a collided aircraft ends its flight",
-                                        "SPEC §9 [A]")
+                                        "model §9 [A]")
 
     def _check(self) -> None:
         if self.train_dmin_min_m > self.train_dmin_max_m:
@@ -475,7 +475,7 @@ class SafetyConfig(_Section):
 
 @dataclass(frozen=True)
 class RewardConfig(_Section):
-    """Reward weights (P eq:expanded_reward, SPEC §10)."""
+    """Reward weights (P eq:expanded_reward, model §10)."""
 
     w_alignment: float = param(1.5, "weight of alpha = v_hat . d", "P eq:lateral_reward")
     in_lane: float = param(0.2, "reward while inside the assigned lane", "P eq:lane_reward")
@@ -490,40 +490,40 @@ class RewardConfig(_Section):
                                  "the agent takes a non-maintain action (actions 1..13): the "
                                  "paper's 'reduce unnecessary maneuvers', absent from "
                                  "eq:expanded_reward (0 = the paper's reward; the maneuver_cost "
-                                 "study uses 0.2, D57)", "SPEC §19 X7, docs/deviations.md D57 [A]",
+                                 "study uses 0.2, D57)", "model §19 X7, docs/deviations.md D57 [A]",
                                  lo=0.0, hi=10.0)
 
     def _check(self) -> None:
         if self.maneuver_cost > 0 and self.maneuver_cost >= self.los_penalty:
             raise ConfigError(f"RewardConfig.maneuver_cost = {self.maneuver_cost} must be below "
                               f"RewardConfig.los_penalty = {self.los_penalty} (a maneuver may "
-                              "never cost more than one LOS step, SPEC §19 X7); allowed range "
+                              "never cost more than one LOS step, model §19 X7); allowed range "
                               f"[0, {self.los_penalty})")
 
 
 @dataclass(frozen=True)
 class EnvConfig(_Section):
-    """Everything the simulator needs (SPEC §1-11)."""
+    """Everything the simulator needs (model §1-11)."""
 
-    corridor: CorridorConfig = param(CorridorConfig(), "corridor geometry", "SPEC §2")
-    traffic: TrafficConfig = param(TrafficConfig(), "traffic generation", "SPEC §3")
-    dynamics: DynamicsConfig = param(DynamicsConfig(), "action effects", "SPEC §4")
+    corridor: CorridorConfig = param(CorridorConfig(), "corridor geometry", "model §2")
+    traffic: TrafficConfig = param(TrafficConfig(), "traffic generation", "model §3")
+    dynamics: DynamicsConfig = param(DynamicsConfig(), "action effects", "model §4")
     process_noise: ProcessNoiseConfig = param(ProcessNoiseConfig(), "process uncertainty",
-                                              "SPEC §5")
+                                              "model §5")
     surveillance: SurveillanceConfig = param(SurveillanceConfig(), "observation degradation",
-                                             "SPEC §5")
-    sensing: SensingConfig = param(SensingConfig(), "observation layout", "SPEC §7")
-    safety: SafetyConfig = param(SafetyConfig(), "LOS and collision", "SPEC §9")
-    reward: RewardConfig = param(RewardConfig(), "reward weights", "SPEC §10")
-    uav: AirframeConfig = param(UAV, "UAV airframe", "SPEC §6")
-    evtol: AirframeConfig = param(EVTOL, "eVTOL airframe", "SPEC §6")
+                                             "model §5")
+    sensing: SensingConfig = param(SensingConfig(), "observation layout", "model §7")
+    safety: SafetyConfig = param(SafetyConfig(), "LOS and collision", "model §9")
+    reward: RewardConfig = param(RewardConfig(), "reward weights", "model §10")
+    uav: AirframeConfig = param(UAV, "UAV airframe", "model §6")
+    evtol: AirframeConfig = param(EVTOL, "eVTOL airframe", "model §6")
     horizon: int = param(50, "steps per episode T", "P eq:num_timesteps", lo=1)
     exit_continues: bool = param(False, "a valid exit is a truncation, not a terminal state: "
                                  "its DQN target bootstraps from the state at the exit (the "
                                  "corridor is a segment of a longer flight); invalid exits, "
                                  "landings, collisions and depleted energy stay terminal. False "
                                  "= the paper's y = r at every exit (eq:terminal_target)",
-                                 "SPEC §19 A8, docs/deviations.md D56 [A]")
+                                 "model §19 A8, docs/deviations.md D56 [A]")
 
     def _check(self) -> None:
         if self.uav.name != "uav" or self.evtol.name != "evtol":
@@ -540,13 +540,13 @@ class EnvConfig(_Section):
 
     def type_capacity(self) -> int | None:
         """The most aircraft of one type that the four lanes of its layer hold at the start
-        (SPEC §3 placement rule, :func:`lane_capacity` x 4 lanes); None: no bound."""
+        (model §3 placement rule, :func:`lane_capacity` x 4 lanes); None: no bound."""
         per_lane = lane_capacity(self.traffic, self.corridor.length_m)
         return None if per_lane is None else 4 * per_lane
 
 
 def lane_capacity(traffic: TrafficConfig, length_m: float) -> int | None:
-    """The most aircraft one lane group holds under the SPEC §3 placement rule.
+    """The most aircraft one lane group holds under the model §3 placement rule.
 
     ``n`` fit in a lane of length ``L_c`` iff the last slot, at worst-case jitter, stays in
     it: ``l_0 + n max((L_c - L_buf) / (n + 1), Delta_min) + j <= L_c`` (the check of
@@ -566,12 +566,12 @@ def _capacity_text(env: EnvConfig) -> str:
     return (f"at most {4 * (per_lane or 0)} aircraft per type = 4 lanes x {per_lane} "
             f"(env.corridor.length_m = {env.corridor.length_m:g} m, traffic.buffer_m = "
             f"{t.buffer_m:g}, min_spacing_m = {t.min_spacing_m:g}, start_offset_m = "
-            f"{t.start_offset_m:g}, jitter_m = {t.jitter_m:g}; SPEC §3)")
+            f"{t.start_offset_m:g}, jitter_m = {t.jitter_m:g}; model §3)")
 
 
 def _check_power(af: AirframeConfig, dyn: DynamicsConfig, n: int = 129) -> None:
     """Refuse an airframe whose power is negative or not finite somewhere in the admissible
-    speed range (SPEC §6): horizontal speeds in [speed_min_factor, speed_max_factor] V0 and
+    speed range (model §6): horizontal speeds in [speed_min_factor, speed_max_factor] V0 and
     vertical speeds in [0, speed_max_factor V0 sin(gamma_max)].
 
     The forward, turn and climb powers are sums of non-negative terms; the descent power
@@ -601,7 +601,7 @@ def _check_power(af: AirframeConfig, dyn: DynamicsConfig, n: int = 129) -> None:
         if not (math.isfinite(p) and p >= 0.0):
             raise ConfigError(
                 f"{fields} give a descent power {p:.4g} W at vertical speed {v:.3g} m/s "
-                f"(eq:vertical_power_down, SPEC §6): it must be finite and >= 0 at every "
+                f"(eq:vertical_power_down, model §6): it must be finite and >= 0 at every "
                 f"vertical speed in the admissible range [0, {v_max:.3g}] m/s "
                 f"(V0 speed_max_factor sin(gamma_max)); lower s_fp_perp_m2 "
                 f"(now {af.s_fp_perp_m2:g} m^2, disk area {a:.4g} m^2)")
@@ -612,19 +612,19 @@ def _check_power(af: AirframeConfig, dyn: DynamicsConfig, n: int = 129) -> None:
 # --------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class DQNConfig(_Section):
-    """DQN learner (SPEC §12, P §DQN Architecture, §Training Procedure)."""
+    """DQN learner (model §12, P §DQN Architecture, §Training Procedure)."""
 
     hidden: tuple[int, ...] = param((128, 128), "hidden layer widths (1 to 4 layers of 1 to "
                                     "4096 units, D67)", "P tab:dqn_architecture", lo=1, hi=4096)
-    n_actions: int = param(14, "number of discrete actions", "SPEC §8 [X1]", choices=(14,))
+    n_actions: int = param(14, "number of discrete actions", "model §8 [X1]", choices=(14,))
     lr: float = param(1e-4, "Adam learning rate", "P eq:learning_rate", lo=0.0, lo_open=True)
     gamma: float = param(0.99, "discount factor", "P eq:discount_factor", lo=0.0, hi=1.0)
     batch_size: int = param(64, "mini-batch size", "P eq:batch_size", lo=1)
     buffer_capacity: int = param(50_000, "replay capacity per policy",
                                  "P eq:replay_buffer_capacity", lo=1)
     learning_starts: int = param(1_000, "transitions in a buffer before its policy learns",
-                                 "SPEC §12 [A]", lo=1)
-    train_every: int = param(1, "environment steps between gradient steps", "SPEC §12 [A]", lo=1)
+                                 "model §12 [A]", lo=1)
+    train_every: int = param(1, "environment steps between gradient steps", "model §12 [A]", lo=1)
     target_sync_episodes: int = param(50, "episodes between target-network syncs",
                                       "P eq:target_update_interval", lo=1)
     eps_start: float = param(1.0, "epsilon_0", "P eq:epsilon_decay [A value]", lo=0.0, hi=1.0)
@@ -632,26 +632,26 @@ class DQNConfig(_Section):
     eps_decay: float = param(0.9995, "beta, per-episode decay", "P eq:epsilon_decay [A value]",
                              lo=0.0, hi=1.0, lo_open=True)
     grad_clip: float = param(0.0, "max gradient norm (0 = none; the paper uses none)",
-                             "SPEC §12 [A]", lo=0.0)
+                             "model §12 [A]", lo=0.0)
     double_q: bool = param(False, "double-Q target: the online network picks a' = argmax Q(S', "
                            "a'; theta), the target network values it (van Hasselt et al. 2016); "
                            "False = the paper's max_a' Q(S', a'; theta^-)",
-                           "SPEC §19 A9, docs/deviations.md D58 [A]")
+                           "model §19 A9, docs/deviations.md D58 [A]")
     loss: str = param("mse", "TD loss: 'mse' = the paper's squared TD error "
                       "(eq:dqn_training_loss), 'huber' = the Huber loss of width huber_delta (the "
-                      "error clipping of Mnih et al. 2015)", "SPEC §19 A9, docs/deviations.md D58 "
+                      "error clipping of Mnih et al. 2015)", "model §19 A9, docs/deviations.md D58 "
                       "[A]", choices=("mse", "huber"))
     huber_delta: float = param(1.0, "width of the Huber loss (|TD error| beyond it is penalised "
                                "linearly); used only with loss: huber",
-                               "SPEC §19 A9, docs/deviations.md D58 [A]", lo=0.0, lo_open=True)
+                               "model §19 A9, docs/deviations.md D58 [A]", lo=0.0, lo_open=True)
     n_step: int = param(1, "n of the n-step return y = sum_{i<n} gamma^i r_{t+i} + gamma^n "
                         "max_a' Q(S_{t+n}, a'), cut short where the agent's flight ends or the "
                         "horizon is reached (1 = the paper's one-step target)",
-                        "SPEC §19 A9, docs/deviations.md D58 [A]", lo=1, hi=50)
+                        "model §19 A9, docs/deviations.md D58 [A]", lo=1, hi=50)
     allowed_actions: tuple[int, ...] = param(
-        tuple(range(14)), "actions the policies may choose (SPEC §8 indices 0..13; must include "
+        tuple(range(14)), "actions the policies may choose (model §8 indices 0..13; must include "
         "0 = maintain): epsilon-greedy draws uniformly among them, the greedy action and the TD "
-        "target's max are taken over them only. Default: all 14 (SPEC); the no_landing "
+        "target's max are taken over them only. Default: all 14 (model); the no_landing "
         "ablation leaves out 4 and 5", "docs/deviations.md D13 [A]", lo=0, hi=13)
 
     def _check(self) -> None:
@@ -690,7 +690,7 @@ class DQNConfig(_Section):
 
 @dataclass(frozen=True)
 class TrainConfig(_Section):
-    """Training run (SPEC §12)."""
+    """Training run (model §12)."""
 
     episodes: int = param(20_000, "training episodes N_ep", "P eq:num_training_episodes", lo=1)
     seed: int = param(42, "master seed", "P §Solution Algorithm", lo=0)
@@ -703,7 +703,7 @@ class TrainConfig(_Section):
         "parallel_episodes > 1: 'per_episode' = one per episode of the batch (the paper's "
         "ratio of updates to transitions), 'per_batch' = one", "docs/deviations.md [A]",
         choices=("per_episode", "per_batch"))
-    surveillance: str = param("paper", "surveillance preset during training", "SPEC §5",
+    surveillance: str = param("paper", "surveillance preset during training", "model §5",
                               choices=("paper", "ideal"))
     torch_threads: int = param(1, "torch intra-op threads (1 is fastest for these tiny nets)",
                                "issue 3", lo=1)
@@ -721,7 +721,7 @@ SEPARATION_MAX_M = 10_000.0
 
 @dataclass(frozen=True)
 class EvalConfig(_Section):
-    """Testing protocol (SPEC §13)."""
+    """Testing protocol (model §13)."""
 
     densities: tuple[int, ...] = param((4, 6, 8, 10, 12, 14, 16, 18, 20, 24), "total aircraft N",
                                        "P eq:test_density_levels", lo=2)
@@ -731,7 +731,7 @@ class EvalConfig(_Section):
         "P eq:test_separation_levels", lo=0.0, lo_open=True, hi=SEPARATION_MAX_M)
     episodes: int = param(50, "test episodes per scenario", "P §Testing Procedure", lo=1)
     seed: int = param(20_260_000, "master seed for testing (disjoint from training seeds)",
-                      "SPEC §13 [A]", lo=0)
+                      "model §13 [A]", lo=0)
     workers: int = param(2, "processes over which scenarios are spread", "issue 4", lo=1)
 
     def _check(self) -> None:
@@ -749,10 +749,10 @@ class EvalConfig(_Section):
 
 @dataclass(frozen=True)
 class AnalysisConfig(_Section):
-    """Analysis choices (SPEC §14)."""
+    """Analysis choices (model §14)."""
 
     collision_weight: float = param(10.0, "a collision counts as this many LOS events in the "
-                                    "safety score", "SPEC §14 [A]", lo=0.0)
+                                    "safety score", "model §14 [A]", lo=0.0)
     cv_threshold: float = param(0.10, "stability threshold on the CV", "P §Testing Stability",
                                 lo=0.0)
     duration_bins: tuple[int, ...] = param((1, 3, 5), "upper edges (s) of the LOS duration bins "
@@ -766,11 +766,11 @@ class AnalysisConfig(_Section):
 class Config(_Section):
     """The whole package configuration; sections mirror ``params.yaml``."""
 
-    env: EnvConfig = param(EnvConfig(), "simulator", "SPEC §1-11")
-    dqn: DQNConfig = param(DQNConfig(), "learner", "SPEC §12")
-    train: TrainConfig = param(TrainConfig(), "training run", "SPEC §12")
-    evaluate: EvalConfig = param(EvalConfig(), "testing protocol", "SPEC §13")
-    analysis: AnalysisConfig = param(AnalysisConfig(), "analysis", "SPEC §14")
+    env: EnvConfig = param(EnvConfig(), "simulator", "model §1-11")
+    dqn: DQNConfig = param(DQNConfig(), "learner", "model §12")
+    train: TrainConfig = param(TrainConfig(), "training run", "model §12")
+    evaluate: EvalConfig = param(EvalConfig(), "testing protocol", "model §13")
+    analysis: AnalysisConfig = param(AnalysisConfig(), "analysis", "model §14")
 
     def _check(self) -> None:
         cap = self.env.type_capacity()
@@ -791,14 +791,14 @@ class Config(_Section):
 
     @classmethod
     def preset(cls, name: str) -> Config:
-        """``paper`` (degraded surveillance, SPEC §5) or ``ideal`` (no observation degradation)."""
+        """``paper`` (degraded surveillance, model §5) or ``ideal`` (no observation degradation)."""
         if name not in PRESETS:
             raise ConfigError(f"unknown surveillance preset {name!r}; allowed: {sorted(PRESETS)}")
         base = cls()
         return base.replace(env=base.env.replace(surveillance=PRESETS[name]))
 
 
-#: The worlds of SPEC §18: the values of the three readings the paper leaves unstated (lane
+#: The worlds of model §18: the values of the three readings the paper leaves unstated (lane
 #: spacing, what v^a is, whether gamma persists), as nested overrides of :class:`Config`.
 #: ``v2`` is the package default (the primary world); ``literal`` is the first version's world.
 WORLDS: dict[str, dict[str, Any]] = {
@@ -821,7 +821,7 @@ def world_overrides(name: str) -> dict[str, Any]:
 def world_config(name: str = "v2", surveillance: str = "paper", base: Config | None = None
                  ) -> Config:
     """``base`` (default: the package defaults) in world ``name`` under surveillance preset
-    ``surveillance``: the presets compose, world x surveillance (SPEC §18)."""
+    ``surveillance``: the presets compose, world x surveillance (model §18)."""
     base = base if base is not None else Config()
     cfg = Config.from_dict(world_overrides(name), base=base, path=f"world {name}")
     return cfg.replace(env=apply_surveillance(cfg.env, surveillance))
@@ -846,7 +846,7 @@ def apply_surveillance(env: EnvConfig, name: str) -> EnvConfig:
     """``env`` under surveillance preset ``name`` (decision D33).
 
     ``paper`` returns ``env`` unchanged: its configured ``env.surveillance`` (whose defaults
-    are the degraded settings of SPEC §5) is kept. ``ideal`` returns ``env`` with
+    are the degraded settings of model §5) is kept. ``ideal`` returns ``env`` with
     :data:`IDEAL_SURVEILLANCE` (no observation degradation).
     """
     if name not in PRESETS:
@@ -861,7 +861,7 @@ def validate(cfg: Any) -> Any:
     return dataclasses.replace(cfg)
 
 
-#: Fields added after the first keyed runs existed (SPEC §19), with their defaults, which are
+#: Fields added after the first keyed runs existed (model §19), with their defaults, which are
 #: the paper's readings. :func:`without_later_defaults` leaves them out of a config dict while
 #: they hold these values, so that the run key (aamrepro.study.studies.run_key) and the config
 #: recorded in policy files and checkpoints of a run that does not use them are those of the

@@ -1,4 +1,4 @@
-"""The training convergence check (SPEC §12; paper §Training Convergence Check, claim C10).
+"""The training convergence check (model §12; paper §Training Convergence Check, claim C10).
 
 The relative change of the 100-episode moving average of the episode reward between episodes
 19,990 and 20,000; training is called converged when it is below 3 %. A top-level module

@@ -161,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--loop-repeats", type=int, default=5)
     ap.add_argument("--no-check", action="store_true", help="skip the agreement check")
     ap.add_argument("--world", default="v2", choices=sorted(WORLDS),
-                    help="the world simulated (SPEC §18; default v2)")
+                    help="the world simulated (model §18; default v2)")
     args = ap.parse_args(argv)
 
     sim = Simulator(world_config(args.world).env)

@@ -1,4 +1,4 @@
-"""Sweep throughput on Ray with 1 and 2 workers (SPEC §18, issue 13; a benchmark, not a test).
+"""Sweep throughput on Ray with 1 and 2 workers (model §18, issue 13; a benchmark, not a test).
 
 The same small runs (default: 4 seeds of world v2, 200 episodes each, learning after 500
 transitions, paper-sized episodes otherwise) are trained twice by

@@ -6,7 +6,7 @@ flags, distances, power, ...) under both fixed and per-episode thresholds, maint
 actions, uniform and padded batches, so the pipeline's results cannot have moved.
 
     python benchmarks/sim_fingerprint.py                  # world literal: prints the digest
-    python benchmarks/sim_fingerprint.py --world v2       # the primary world (SPEC §18)
+    python benchmarks/sim_fingerprint.py --world v2       # the primary world (model §18)
     python benchmarks/sim_fingerprint.py --expect 677f6883...   # exit 1 on a mismatch
 
 Recorded on the 2026-12-15 host: world ``literal`` 677f6883...6eb6a0, the digest of the

@@ -44,7 +44,7 @@ def make_torchrl_env(n_evtol: int, n_uav: int, seed: int,
                      horizon: int | None = None) -> PettingZooWrapper:
     """The corridor env (normalised observations, action masks) as a TorchRL env.
 
-    ``horizon`` shortens the episode (SPEC §11 default: 50 steps) for quick runs.
+    ``horizon`` shortens the episode (model §11 default: 50 steps) for quick runs.
     """
     from aamrepro.config import EnvConfig
 

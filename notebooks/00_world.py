@@ -16,7 +16,7 @@
 # # 00 — The world audit: what the world does before anything is learnt (X0)
 #
 # A trained policy is a best response to its world. Before reading any figure of the trained
-# DQNs, this notebook measures the world itself (SPEC §18, issue 10): no learning, two fixed
+# DQNs, this notebook measures the world itself (model §18, issue 10): no learning, two fixed
 # policies of `aamrepro.study.baselines` — **maintain** (action 0 for everyone: what the
 # corridor does on its own) and the **geometric** resolver (a classical conflict-resolution
 # baseline) — over a subgrid of the test grid (smallest, middle and largest N and s of
@@ -64,7 +64,7 @@ summary = audit.audit_summary(result)
 #   is high, every reward signal is dominated by LOS penalties the policy did not cause.
 # - **los_agent_step_share** — share of flown agent-steps with L_i ≥ 1.
 # - **los_events_per_episode** and **event_share_*** — pair events (maximal runs per pair,
-#   SPEC §9) and their duration bins 1 s / 2–3 s / 4–5 s / > 5 s (claim C4 is about these).
+#   model §9) and their duration bins 1 s / 2–3 s / 4–5 s / > 5 s (claim C4 is about these).
 # - **source_share_*** — where the LOS pair-steps come from: the same lane, the adjacent lane
 #   of the same direction, a lane of the opposite direction, or across layers (UAV–eVTOL).
 #   Structural LOS (from the traffic layout itself) shows here.
@@ -104,7 +104,7 @@ summary[["world", "policy", *[c for c in summary.columns
 # **What this shows.** The duration bins are those of policies that do not learn: if the 1 s
 # bin already dominates here, claim C4 ("most LOS events last 1 s") describes the world and
 # the threshold rather than the DQN. The `same_lane` and `across_layers` sources are structural
-# (the minimum initial spacing and the layer gap, SPEC §18): no policy that keeps its lane can
+# (the minimum initial spacing and the layer gap, model §18): no policy that keeps its lane can
 # remove them, so read a trained policy's LOS counts against these shares.
 
 # %% [markdown]

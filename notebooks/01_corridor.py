@@ -15,7 +15,7 @@
 # %% [markdown]
 # # 01 — The structured air corridor (F1) and the action space (T1)
 #
-# The corridor of SPEC §1–2: two layers (UAV at 150 m, eVTOL at 450 m), four lanes each
+# The corridor of model §1–2: two layers (UAV at 150 m, eVTOL at 450 m), four lanes each
 # (cruise-A, passing-A, passing-B, cruise-B), every lane a 2,000 m × 50 m × 50 m prism,
 # projected from geodetic waypoints with pyproj. One sampled test episode's initial traffic is
 # drawn on top. Everything is computed by `aamrepro.sim.corridor` / `aamrepro.sim.core`; this notebook
@@ -61,7 +61,7 @@ lanes
 # **What this shows.** The geometry that every later result depends on: each layer's four
 # lanes are parallel prisms, two per direction of travel. The lateral distance between lane
 # centrelines (the P1 / P2 columns) and the layer gap decide which thresholds s put aircraft
-# of neighbouring lanes in LOS without any conflict between them (SPEC §18); check them
+# of neighbouring lanes in LOS without any conflict between them (model §18); check them
 # against the study's world before reading the LOS counts of notebooks 03 and 06.
 
 # %% [markdown]
@@ -89,7 +89,7 @@ display(Image(filename=str(paths[0]), width=700))
 # more of a scenario's LOS no policy can avoid (measured in notebook 00).
 
 # %% [markdown]
-# ## T1: action space (code 0–13 beside the paper's numbering 1–14, SPEC X2)
+# ## T1: action space (code 0–13 beside the paper's numbering 1–14, model X2)
 
 # %%
 t1 = plots.table_action_space(cfg)
@@ -99,7 +99,7 @@ t1
 
 # %% [markdown]
 # **What this shows.** The 14 actions each policy chooses from, with the paper's numbering
-# beside the code's (SPEC X2). The two landing actions end an aircraft's flight: a policy that
+# beside the code's (model X2). The two landing actions end an aircraft's flight: a policy that
 # uses them flies fewer hours, so compare policies by rates per flight hour as well as per
 # episode (notebook 08). A study that does not allow them makes claim C2 ("no landing action
 # ever chosen") true by construction, so in that study C2 is no evidence.

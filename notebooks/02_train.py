@@ -15,14 +15,14 @@
 # %% [markdown]
 # # 02 — Two-policy DQN training (F9, T2, T3)
 #
-# The UAV and eVTOL policies trained together as the paper does (SPEC §12): episodes of
+# The UAV and eVTOL policies trained together as the paper does (model §12): episodes of
 # T = 50 steps with random traffic (N_eVTOL, N_UAV ~ U_Z(4, 18)) and thresholds
 # (D_min ~ U(150, 350) m), ε-greedy actions, one gradient step per policy per environment step,
 # target networks synced every 50 episodes. `aamrepro.learn.train.train` writes the policies, the
 # per-episode log (`train_log.csv`), `metrics.json` (convergence check) and a checkpoint.
 #
 # The pipeline runs this notebook in two roles: stage `train` (`sweep=True`) trains every
-# run of every study of params.yaml's `studies:` block (SPEC §18) as tasks on Ray into
+# run of every study of params.yaml's `studies:` block (model §18) as tasks on Ray into
 # `runs_dir/<run key>/` (a run is keyed by its config and seed, so a finished run is never
 # recomputed and a killed sweep resumes from its checkpoints); stage `training_curve@<study>`
 # (`study=<name>`) draws that study's F9, T2, T3 from its runs,
@@ -126,4 +126,4 @@ if not sweep:
 # **What this shows.** The networks and the training hyper-parameters as run, beside the
 # paper's. Rows marked A are values the paper leaves open and this replication assumes; a
 # study's departures from the primary run show up here. The output layer has 14 neurons (one
-# per action) although the paper's text says 6 (SPEC X1/X5).
+# per action) although the paper's text says 6 (model X1/X5).

@@ -16,10 +16,10 @@
 # # 03 — The 90-scenario testing grid (F2, T4)
 #
 # The frozen, greedy UAV and eVTOL policies of `02_train` on every scenario of the grid
-# N ∈ {4,…,20,24} × s ∈ {150,…,350} m (SPEC §13), 50 episodes each, with the seeds of
+# N ∈ {4,…,20,24} × s ∈ {150,…,350} m (model §13), 50 episodes each, with the seeds of
 # `EvalConfig.seed` (disjoint from training). `aamrepro.study.evaluate.evaluate` writes the tidy
 # tables (`scenarios`, `episodes`, `events`, `steps` for the Pareto set) to the study's folder.
-# The pipeline runs it once per study (stage `evaluate@<study>`, SPEC §18): every seed's
+# The pipeline runs it once per study (stage `evaluate@<study>`, model §18): every seed's
 # policies under the paper's degraded surveillance (`dqn_s<seed>`) and under ideal
 # surveillance (`dqn_s<seed>_ideal`), the same DQNs behind the geometric shield
 # (`dqn_shielded_s<seed>`, model §19: no training; where the study lets the DQN observe the

@@ -16,7 +16,7 @@
 # # 04 — Pareto analysis of the grid (F3)
 #
 # Capacity score N / max N against safety score 1 − (weighted LOS events per episode) / max,
-# collisions weighted as `analysis.collision_weight` LOS events (SPEC §14 [A]); the front keeps
+# collisions weighted as `analysis.collision_weight` LOS events (model §14 [A]); the front keeps
 # ties. Computed by `aamrepro.study.analysis.pareto_scores`; the paper's set (claim C8) is shown
 # beside ours.
 #
@@ -41,7 +41,7 @@ cfg, p, label = open_notebook(study, params_file=params_file, overrides=override
 res = load_tables(p.eval_dir, cfg=cfg)  # the first seed's DQN grid; refuses another world's (issue 20)
 scores = analysis.pareto_scores(res.scenarios, cfg.analysis.collision_weight)
 plots.write_table(scores, p.analysis_dir / "pareto",
-                  title="Pareto scores of every scenario (SPEC §14)")
+                  title="Pareto scores of every scenario (model §14)")
 scores.sort_values(["pareto", "capacity"], ascending=False).head(12)
 
 # %% [markdown]
@@ -62,11 +62,11 @@ display(Image(filename=str(paths[0]), width=650))
 # fewest weighted LOS events can be on the front, so where LOS rises with s (C3) the front is
 # made of each N's smallest threshold, as most of the paper's six are. Compare the set with
 # the paper's in the metrics below (`shared_with_paper`): a different set follows from a
-# different shape of the LOS counts, and it moves with the collision weight (SPEC §14 [A]).
+# different shape of the LOS counts, and it moves with the collision weight (model §14 [A]).
 # Notebooks 05-07 analyse this set, so it decides what they show.
 
 # %%
-PAPER_PARETO = list(PAPER["C8"])  # the paper's table of six (SPEC X4), as claim C8
+PAPER_PARETO = list(PAPER["C8"])  # the paper's table of six (model X4), as claim C8
 ours = analysis.pareto_set(scores)
 metrics = {
     "pareto_set": [[n, s] for n, s in ours],

@@ -96,7 +96,7 @@ hist
 # **What this shows.** Claim C4: the 1 s bin should be the largest in every Pareto
 # configuration (`first_bin_largest_in_every_config` below). Many 1 s events can come from
 # distance estimates flickering around the threshold rather than from brief real conflicts
-# (SPEC §18 counts LOS on the noisy estimates beside the true distances); the > 5 s bin holds
+# (model §18 counts LOS on the noisy estimates beside the true distances); the > 5 s bin holds
 # the conflicts that were not resolved quickly. Bar heights are counts, so they also grow with
 # the number of aircraft.
 

@@ -15,8 +15,8 @@
 # %% [markdown]
 # # 09 — The replication report over studies
 #
-# `aamrepro.study.report.build_study_report` sets each claim C1–C12 of the paper (SPEC §16)
-# beside ours in every study of `params.yaml`'s `studies:` block (SPEC §18: a world, policy
+# `aamrepro.study.report.build_study_report` sets each claim C1–C12 of the paper (model §16)
+# beside ours in every study of `params.yaml`'s `studies:` block (model §18: a world, policy
 # options and training seeds), with the verdicts computed by `aamrepro.study.claims`. The
 # report opens with the verdict matrix (claims × studies; "k/n" = reproduced in k of n seeds),
 # then says which claims change verdict between studies, and gives per study each claim's
@@ -89,7 +89,7 @@ display(Markdown(Path(report_md).read_text()[:20000]))
 # %% [markdown]
 # **What this shows.** The replication's answer. A claim that holds in every study is robust
 # to the assumptions the paper did not state; one that changes verdict between studies depends
-# on them (SPEC §18). "k/n" counts seeds: a claim reproduced in only some seeds is not
+# on them (model §18). "k/n" counts seeds: a claim reproduced in only some seeds is not
 # established. Verdicts are computed by `aamrepro.study.claims` against the thresholds the
 # report states, not judged by hand; in the smoke study the report covers one tiny run and its
 # verdicts mean nothing.

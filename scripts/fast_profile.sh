@@ -21,7 +21,7 @@
 #                 (default: params-fast.yaml of this repository).
 #   FAST_RUNS     a run store (data/runs of a finished pipeline) copied into the scratch copy
 #                 before `dvc repro`: its finished runs are keyed by config and seed, so the
-#                 train stage skips them (SPEC §18) and only new studies' runs are trained.
+#                 train stage skips them (model §18) and only new studies' runs are trained.
 #   PYTHON        the interpreter (default: .venv/bin/python of this repository, else python).
 set -euo pipefail
 

@@ -1,4 +1,4 @@
-"""The world audit (issue 10 item 3; SPEC §2, §4-5, §9, §18): behaviour on hand-made states and
+"""The world audit (issue 10 item 3; model §2, §4-5, §9, §18): behaviour on hand-made states and
 on the two worlds."""
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ def hand_state(corridor: Corridor, kind: list[int], lane: list[int], lwh: list[l
 
 
 # ------------------------------------------------------------------------------------------
-# start in LOS, on hand-made states (SPEC §9)
+# start in LOS, on hand-made states (model §9)
 # ------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("gap_m, expected", [(100.0, True), (400.0, False)])
 def test_start_los_is_the_pair_threshold_on_true_distances(gap_m: float, expected: bool) -> None:
@@ -131,7 +131,7 @@ def test_world_audit_figure() -> None:
 
 
 # ------------------------------------------------------------------------------------------
-# The two worlds (SPEC §18, issue 10 "Must be shown")
+# The two worlds (model §18, issue 10 "Must be shown")
 # ------------------------------------------------------------------------------------------
 def test_literal_world_most_aircraft_start_in_los() -> None:
     res = audit.audit_world(world_config("literal"), policies=("maintain",))
@@ -152,7 +152,7 @@ def test_v2_no_aircraft_starts_within_350m_of_another_lane_of_its_layer() -> Non
 
 
 def test_v2_maintain_keeps_lanes_and_has_no_cross_lane_los() -> None:
-    # needs the commanded-velocity reading (SPEC §4-5): with the state reading the wind
+    # needs the commanded-velocity reading (model §4-5): with the state reading the wind
     # integrates into a random walk out of the lanes
     res = audit.audit_world(world_config("v2"), policies=("maintain",))
     row = audit.audit_summary(res).iloc[0]

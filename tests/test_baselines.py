@@ -61,7 +61,7 @@ def test_candidate_velocities_match_simulator_dynamics(world: str) -> None:
     kp = KinematicParams.from_config(env)
     for c, a in enumerate(res.candidates):
         acts = np.full((b, n), a)
-        # world v2 levels the command off before any non-vertical action (SPEC §4 pulse)
+        # world v2 levels the command off before any non-vertical action (model §4 pulse)
         base = level_off(v, acts) if env.dynamics.gamma_model == "pulse" else v
         ref = apply_actions(base, acts, kind, kp)
         np.testing.assert_allclose(cand[:, :, c], ref, rtol=1e-12, atol=1e-12)

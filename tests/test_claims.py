@@ -1,4 +1,4 @@
-"""Tests of aamrepro.study.claims on synthetic small tables (SPEC §16): verdicts flip when the
+"""Tests of aamrepro.study.claims on synthetic small tables (model §16): verdicts flip when the
 numbers change; claims over seeds count "reproduced in k of n" and average each metric."""
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ def synth(*, los: Callable[[int, float], float] = paper_burden, collisions: int 
           policy: str = "dqn", surveillance: str = "paper",
           observed: float | None = None) -> Tables:
     """Synthetic tables of one grid; ``observed`` adds the observed-LOS columns of
-    ``observed`` x the true LOS events (the count on observed distances, SPEC §18)."""
+    ``observed`` x the true LOS events (the count on observed distances, model §18)."""
     safe = safe if safe is not None else PAPER["C5"]
     los_shares = los_shares if los_shares is not None else PAPER["C6"]
     rng = np.random.default_rng(0)

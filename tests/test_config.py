@@ -62,7 +62,7 @@ def test_defaults_build_with_paper_and_spec_values():
     r = env.reward
     assert (r.w_alignment, r.in_lane, r.out_of_lane, r.los_penalty, r.collision_penalty) == (
         1.5, 0.2, -1.0, 10.0, 30.0)
-    # SPEC §5/§6 assumptions
+    # model §5/§6 assumptions
     assert env.process_noise.sigma_wind_mps == 0.5
     assert env.process_noise.sigma_actuator == 0.02
     assert env.process_noise.sigma_model_mps == 0.1

@@ -1,4 +1,4 @@
-"""Tests of aamrepro.sim.core: the vectorised simulator (SPEC §3-11)."""
+"""Tests of aamrepro.sim.core: the vectorised simulator (model §3-11)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""Tests of aamrepro.sim.corridor: lane frames, lane coordinates, containment, exits (SPEC §1-2)."""
+"""Tests of aamrepro.sim.corridor: lane frames, lane coordinates, containment, exits
+(model §1-2)."""
 
 from __future__ import annotations
 
@@ -146,7 +147,7 @@ def test_geodetic_default_corridor(geo):
     np.testing.assert_allclose(geo.axis_d, [0.0, 1.0, 0.0], atol=1e-9)  # along +y
     np.testing.assert_allclose(geo.axis_s, [1.0, 0.0, 0.0], atol=1e-9)
     np.testing.assert_allclose(geo.exit_xy, [0.0, 2000.0], atol=1e-6)
-    # world v2 (SPEC §2, §18): centrelines 400 m apart
+    # world v2 (model §2, §18): centrelines 400 m apart
     np.testing.assert_allclose(geo.lane_offsets, [-600.0, -200.0, 200.0, 600.0])
     assert geo.half_span == pytest.approx(625.0)  # out-of-corridor beyond the outer lane edges
     np.testing.assert_array_equal(geo.layer_z, [150.0, 450.0])
@@ -336,7 +337,7 @@ def test_lane_coords_round_trip(pts, kinds, lanes, diag):
 
 
 def test_literal_world_lanes_are_adjacent():
-    """World literal (SPEC §18): lane centrelines W_c = 50 m apart, at +-25 / +-75 m."""
+    """World literal (model §18): lane centrelines W_c = 50 m apart, at +-25 / +-75 m."""
     from aamrepro.config import world_config
 
     lit = Corridor.from_config(world_config("literal").env)

@@ -108,7 +108,7 @@ def test_readme_is_short_and_cites_the_paper() -> None:
     assert len(text) < 16_000, len(text)
     assert "Conflict Resolution under Degraded Surveillance in Air Corridors" in text
     assert "Kent State University" in text
-    assert "SPEC" not in text
+    assert "model" not in text
 
 
 def test_readme_five_lines_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -134,3 +134,35 @@ def test_readme_five_lines_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) 
     scope: dict = {}
     exec(compile(block, "README.md", "exec"), scope)  # noqa: S102 - the documented snippet
     assert scope["env"].agents == []  # flew to the end of the episode
+
+
+#: "model §N" (also "§N-M", "§N, M") and "issue N" as the code, tests and docs cite them
+_MODEL_REF = re.compile(r"\bmodel §(\d+)(?:\s*[-–]\s*(\d+))?")
+_ISSUE_REF = re.compile(r"\bissues? (\d+)\b")
+
+
+def test_model_and_issue_references_resolve() -> None:
+    """Every "model §N" in the repository names a section of docs/model.md (anchor #N), and
+    every "issue N" an entry of docs/history.md (anchor #issue-N): the references the code
+    cites lead to the repository's own documents (issue 21 item 3; docs/architecture.md
+    "References")."""
+    sections = _anchors(ROOT / "docs" / "model.md")
+    issues = _anchors(ROOT / "docs" / "history.md")
+    bad: list[str] = []
+    n_model = n_issue = 0
+    for rel in sorted(_git_files()):
+        if not rel.endswith((".py", ".md", ".yaml", ".sh", ".toml", ".cff")) or \
+                rel.startswith("docs/history.md"):
+            continue
+        text = (ROOT / rel).read_text(errors="replace")
+        for m in _MODEL_REF.finditer(text):
+            for n in filter(None, m.groups()):
+                n_model += 1
+                if n not in sections:
+                    bad.append(f"{rel}: model §{n}")
+        for m in _ISSUE_REF.finditer(text):
+            n_issue += 1
+            if f"issue-{m.group(1)}" not in issues:
+                bad.append(f"{rel}: issue {m.group(1)}")
+    assert n_model > 100 and n_issue > 20  # the rewrite happened and the patterns still match
+    assert not bad, bad[:20]

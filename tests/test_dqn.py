@@ -1,4 +1,4 @@
-"""aamrepro.learn.dqn: schedule, network, buffer, learner (SPEC §12).
+"""aamrepro.learn.dqn: schedule, network, buffer, learner (model §12).
 
 The learner is a stacked, hand-differentiated implementation; these tests pin it to the plain
 definition (two nn.Module DQNs with torch.optim.Adam) and to problems with known answers.
@@ -49,7 +49,7 @@ def random_batch(rng: np.random.Generator, n: int = 64, p_term: float = 0.2
 
 # ------------------------------------------------------------------------ epsilon schedule
 def test_epsilon_schedule_values() -> None:
-    cfg = DQNConfig()  # eps0 = 1, eps_min = 0.05, beta = 0.9995 (SPEC §12)
+    cfg = DQNConfig()  # eps0 = 1, eps_min = 0.05, beta = 0.9995 (model §12)
     assert epsilon(1, cfg) == pytest.approx(0.9995)
     assert epsilon(2, cfg) == pytest.approx(0.9995**2)
     assert epsilon(1000, cfg) == pytest.approx(0.9995**1000)  # ~0.6064

@@ -1,4 +1,4 @@
-"""Tests of aamrepro.sim.dynamics against hand-computed values (SPEC §4-5)."""
+"""Tests of aamrepro.sim.dynamics against hand-computed values (model §4-5)."""
 
 from __future__ import annotations
 
@@ -166,7 +166,7 @@ def test_vertical_clips_an_out_of_range_gamma():
 
 
 # ------------------------------------------------------------------------------------------
-# speed control: eq:speed_control_rates, bounds [0.5, 1.5] V0 (SPEC §4 [A])
+# speed control: eq:speed_control_rates, bounds [0.5, 1.5] V0 (model §4 [A])
 # ------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("action,factor", [(6, 0.95), (7, 0.90), (8, 0.85), (9, 0.80),
                                            (10, 1.05), (11, 1.10), (12, 1.15), (13, 1.20)])
@@ -268,7 +268,7 @@ def test_process_update_reproducible_and_stream_independent_of_sigmas():
     a = process_update(vel_a, np.random.default_rng(1), ProcessNoiseConfig())
     b = process_update(vel_a, np.random.default_rng(1), ProcessNoiseConfig())
     np.testing.assert_array_equal(a, b)
-    # the same number of draws whatever the sigmas (SPEC D10)
+    # the same number of draws whatever the sigmas (model D10)
     r1, r2 = np.random.default_rng(1), np.random.default_rng(1)
     process_update(vel_a, r1, ProcessNoiseConfig())
     process_update(vel_a, r2, NO_NOISE)

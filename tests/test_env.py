@@ -1,4 +1,4 @@
-"""The PettingZoo wrapper (issue 2 item 7; SPEC §7-11): API conformance, seeding, determinism,
+"""The PettingZoo wrapper (issue 2 item 7; model §7-11): API conformance, seeding, determinism,
 spaces, names, errors, ideal-surveillance observations, landing terminations, horizon; and what
 MARL libraries need (issue 14 item 4): numeric infos, action masks, SuperSuit's black_death,
 normalised observations, rgb_array rendering (TorchRL itself: tests/test_torchrl.py)."""
@@ -386,7 +386,7 @@ def test_normalized_observations() -> None:
                 for i, a in enumerate(raw_env.agents)}
         raw = raw_env.step(acts)[0]
         norm = norm_env.step(acts)[0]
-    # the scaling of SPEC §7: own position / L_c, velocity / V0, energy / E_max in [0, 1]
+    # the scaling of model §7: own position / L_c, velocity / V0, energy / E_max in [0, 1]
     o = norm_env.reset(seed=0)[0]["evtol_0"]
     assert 0.0 < o[6] <= 1.0 and 0.0 <= o[1] <= 1.0
     assert 0.8 < np.linalg.norm(o[3:6]) < 1.2  # V(0) = V0 U(0.9, 1.1)

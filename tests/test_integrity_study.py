@@ -299,7 +299,7 @@ def test_cross_field_rules(tmp_path: Path, data: dict, needles: list[str]) -> No
 
 
 def test_capacity_bound_is_the_placement_rule() -> None:
-    """The largest admissible count places; one more does not (SPEC §3)."""
+    """The largest admissible count places; one more does not (model §3)."""
     from aamrepro.sim.core import Simulator
 
     cfg = Config()

@@ -1,4 +1,4 @@
-"""The fast learner against the plain textbook DQN update (aamrepro.learn.reference, SPEC §12).
+"""The fast learner against the plain textbook DQN update (aamrepro.learn.reference, model §12).
 
 From the same initial weights and the same mini-batches, a few gradient steps of the stacked,
 hand-differentiated :class:`aamrepro.learn.dqn.DQNLearner` (one bmm per layer for both

@@ -1,4 +1,4 @@
-"""The learner variants of SPEC §19 (issue 19): exit_continues, maneuver_cost, double-Q, Huber,
+"""The learner variants of model §19 (issue 19): exit_continues, maneuver_cost, double-Q, Huber,
 n-step returns.
 
 - The fast learner equals the textbook reference for every variant (same td.py functions,
@@ -267,7 +267,7 @@ def test_new_fields_validate_with_one_line_errors() -> None:
 
 
 def test_defaults_keep_the_run_keys_and_saved_configs_of_before() -> None:
-    """The keys printed by the code before the SPEC §19 fields existed (commit 4abcc04)."""
+    """The keys printed by the code before the model §19 fields existed (commit 4abcc04)."""
     assert run_key(world_config("v2")) == "a8c18891e1ea"
     assert run_key(world_config("literal")) == "8770211468ab"
     d = without_later_defaults(Config().to_dict())

@@ -89,7 +89,7 @@ def png_size(path: Path) -> tuple[int, int]:
 def test_params_files_are_valid_configs() -> None:
     """params.yaml holds the paper-scale package defaults (world v2) but for the one
     documented departure D40 (train.parallel_episodes = 8); each study's config is its world's
-    on top (SPEC §18); the fast profile is small and still long enough for the convergence
+    on top (model §18); the fast profile is small and still long enough for the convergence
     check."""
     from aamrepro.config import Config, world_config
     from aamrepro.study.studies import study_config
@@ -140,7 +140,7 @@ def _leaves(d: dict[str, Any], pre: str = "") -> dict[str, Any]:
 
 
 def test_studies_params() -> None:
-    """The default studies (SPEC §18, issue 13): primary = world v2, all 14 actions, 3 seeds;
+    """The default studies (model §18, issue 13): primary = world v2, all 14 actions, 3 seeds;
     literal = the first version's world, 1 seed. Each atlas study of params-atlas.yaml varies
     exactly one assumption from primary."""
     from aamrepro.config import merge_params

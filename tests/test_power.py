@@ -1,4 +1,4 @@
-"""Tests of aamrepro.sim.power against hand-written scalar formulas (SPEC §6)."""
+"""Tests of aamrepro.sim.power against hand-written scalar formulas (model §6)."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ RTOL = 1e-12
 G = 9.80665
 RHO, DELTA, S, CT, K = 1.225, 0.012, 0.05, 0.005, 0.1
 
-# The default airframes written out by hand (SPEC §6): m (kg), n, rotor radius (m), S_par, S_perp.
+# The default airframes written out by hand (model §6): m (kg), n, rotor radius (m), S_par, S_perp.
 HAND = {
     "uav": dict(m=4.9, n=4, r=0.2675, s_par=0.0038, s_perp=0.0056),
     "evtol": dict(m=600.0, n=16, r=0.8, s_par=0.0625, s_perp=0.125),
@@ -175,7 +175,7 @@ def test_turn_is_forward_plus_extra_p2(af: AirframeConfig) -> None:
 
 @pytest.mark.parametrize("af", [UAV, EVTOL], ids=NAMES)
 def test_climb_at_zero_is_hover_plus_w_v0(af: AirframeConfig) -> None:
-    """SPEC X6: as written, the vertical powers at V = 0 are P_hover + W v0."""
+    """model X6: as written, the vertical powers at V = 0 are P_hover + W v0."""
     want = power.hover_power(af) + af.weight_n * af.hover_induced_velocity
     assert power.climb_power(af, 0.0) == pytest.approx(want, rel=RTOL)
     assert power.descent_power(af, 0.0) == pytest.approx(want, rel=RTOL)

@@ -1,10 +1,10 @@
-"""The fast step against its readable per-agent reference (aamrepro.sim.reference, SPEC §4-11).
+"""The fast step against its readable per-agent reference (aamrepro.sim.reference, model §4-11).
 
 :class:`aamrepro.sim.core.Simulator` steps B episodes x N aircraft at once on flat arrays;
 :class:`aamrepro.sim.reference.LoopSim` steps one aircraft after the other in plain floats,
 equation by equation. From the same states, with the noise off (``ideal`` surveillance, zero
 process-noise sigmas; drag stays), both must give the same observation, the same dynamics and
-the same safety, reward and termination, step after step, in both worlds of SPEC §18:
+the same safety, reward and termination, step after step, in both worlds of model §18:
 ``literal`` (velocity as a state, gamma held) and ``v2`` (commanded velocity, vertical pulse).
 """
 

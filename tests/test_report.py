@@ -76,7 +76,7 @@ def test_matrix_rows_and_columns(report: dict) -> None:
     assert "## Study" not in md and "## Reward bound" not in md  # details live beside it
     assert "[deviations](deviations.md)" in md  # linked, not embedded (issue 21 item 6)
     assert "[`primary`](replication_report/primary.md)" in md
-    assert "## Reward bound (SPEC X3)" in _detail(report, "methods")
+    assert "## Reward bound (model X3)" in _detail(report, "methods")
 
 
 def test_main_file_fits_on_one_screen(report: dict) -> None:

@@ -1,4 +1,4 @@
-"""Tests of aamrepro.sim.reward: every case of eq:expanded_reward by hand (SPEC §10)."""
+"""Tests of aamrepro.sim.reward: every case of eq:expanded_reward by hand (model §10)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Keyed training runs as Ray tasks (SPEC §18): sharing, caching, resume, worker-independence."""
+"""Keyed training runs as Ray tasks (model §18): sharing, caching, resume, worker-independence."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Tests of aamrepro.sim.safety: distances, LOS/collision counting, pair events (SPEC §9)."""
+"""Tests of aamrepro.sim.safety: distances, LOS/collision counting, pair events (model §9)."""
 
 from __future__ import annotations
 

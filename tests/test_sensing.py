@@ -1,4 +1,4 @@
-"""Tests of aamrepro.sim.sensing: the observation model (SPEC §5, §7)."""
+"""Tests of aamrepro.sim.sensing: the observation model (model §5, §7)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The shielded DQN and the fair resolver (SPEC §19, issue 19 item 4; docs/deviations.md D59).
+"""The shielded DQN and the fair resolver (model §19, issue 19 item 4; docs/deviations.md D59).
 
 - The shield passes the DQN's action through where the detector sees no conflict under it, and
   takes the resolver's action where it does: on the scripted head-on encounter of

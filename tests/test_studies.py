@@ -1,4 +1,4 @@
-"""Studies declared once (SPEC §18): validation, layering of configs, run keys."""
+"""Studies declared once (model §18): validation, layering of configs, run keys."""
 
 from __future__ import annotations
 

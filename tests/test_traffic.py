@@ -1,4 +1,4 @@
-"""Tests of aamrepro.sim.traffic: spacing rule, lane assignment, initial state (SPEC §3)."""
+"""Tests of aamrepro.sim.traffic: spacing rule, lane assignment, initial state (model §3)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""World v2 and world ``literal`` (SPEC §2, §4, §5, §18): the commanded velocity, the vertical
+"""World v2 and world ``literal`` (model §2, §4, §5, §18): the commanded velocity, the vertical
 pulse, the 400 m lane spacing, and the behaviour each world produces under "maintain"."""
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ def one_aircraft(sim: Simulator, kind: int, speed: float, lwh=(500.0, 0.0, 0.0))
 
 
 def expected_command(action: int, kind: int, v: np.ndarray) -> np.ndarray:
-    """The command after ``action`` from the level command ``v`` (SPEC §4), by hand."""
+    """The command after ``action`` from the level command ``v`` (model §4), by hand."""
     speed = float(np.linalg.norm(v))
     if action in (1, 2):  # eq:speed_turn_rate, eq:turn_velocity (left +, right -)
         phi = 15 * DEG if kind == EVTOL else 20 * DEG
@@ -53,7 +53,7 @@ def expected_command(action: int, kind: int, v: np.ndarray) -> np.ndarray:
 @pytest.mark.parametrize("kind", [UAV, EVTOL])
 @pytest.mark.parametrize("action", list(range(14)))
 def test_commanded_step_of_each_action(kind: int, action: int) -> None:
-    """One step under the commanded reading: the action changes the command as SPEC §4 says;
+    """One step under the commanded reading: the action changes the command as model §4 says;
     the realised velocity is (1 - c_d)[(v^c + w)(1 + eta^a) + eta^m] with the step's own draws
     (eq:uncertain_velocity_update), moves the aircraft, and is not fed back."""
     sim = Simulator(V2)
@@ -138,7 +138,7 @@ def test_level_off_keeps_speed_and_heading() -> None:
 
 
 def test_lane_offsets_of_the_two_worlds() -> None:
-    """SPEC §2: world v2 centrelines at -600/-200/+200/+600 m, literal at -75/-25/+25/+75 m."""
+    """model §2: world v2 centrelines at -600/-200/+200/+600 m, literal at -75/-25/+25/+75 m."""
     np.testing.assert_allclose(Corridor.from_config(V2).lane_offsets, [-600, -200, 200, 600])
     np.testing.assert_allclose(Corridor.from_config(LITERAL).lane_offsets, [-75, -25, 25, 75])
 
@@ -163,7 +163,7 @@ def _maintain_in_lane(cfg, seed: int, n_evtol: int, n_uav: int, b: int = 8) -> f
 def test_v2_keeps_aircraft_in_lane_and_literal_does_not(seed: int, n_evtol: int,
                                                          n_uav: int) -> None:
     """Property (issue 10): under "maintain" with the process noise on, >= 95 % of aircraft
-    stay in their lane for 50 s in world v2; in world literal most leave (SPEC §18)."""
+    stay in their lane for 50 s in world v2; in world literal most leave (model §18)."""
     assert _maintain_in_lane(V2, seed, n_evtol, n_uav) >= 0.95
     assert _maintain_in_lane(LITERAL, seed, n_evtol, n_uav) < 0.5
 

@@ -6,14 +6,14 @@ step each agent that flew has a one-step transition (S_t, a_t, r_t, S_{t+1}, d_t
 
 * ``dqn.n_step = 1`` (the paper): each one-step transition as it comes, in the order the
   training loop has always written them (agents of a type in slot order, step after step).
-* ``dqn.n_step = n > 1`` (SPEC §19 A9): per agent, a window of its last n steps; once full, the
+* ``dqn.n_step = n > 1`` (model §19 A9): per agent, a window of its last n steps; once full, the
   oldest becomes (S_t, a_t, R, S_{t+n}, d, n) with R = sum_{i<n} gamma^i r_{t+i}
   (:func:`aamrepro.learn.td.n_step_returns`). When the agent's trajectory is cut -- its flight
   ends (terminal or not) or the horizon T is reached -- every step still in its window is
   written with the return up to the cut and k = the steps to it (d as at the cut; no transition
   reaches past the end of an agent's flight or of the episode). Windows never outlive an
   episode, so checkpoints (taken between episodes) need not store them.
-* ``env.exit_continues`` (SPEC §19 A8): an agent that exits validly has a non-terminal
+* ``env.exit_continues`` (model §19 A8): an agent that exits validly has a non-terminal
   transition (``StepResult.terminal``); its S' is the observation of the state at the exit
   (:meth:`aamrepro.sim.core.Simulator.observe_at_exit`), not the zero row of a departed
   agent, so that its target bootstraps from where it left.

@@ -1,11 +1,11 @@
-"""Deep Q-learning for the two aircraft types (SPEC §12, paper §DQN Architecture, §Training).
+"""Deep Q-learning for the two aircraft types (model §12, paper §DQN Architecture, §Training).
 
 Read top to bottom, as in CleanRL:
 
 1. :func:`epsilon` -- the exploration schedule eps_e = max(eps_min, eps0 * beta^e)
    (eq:epsilon_decay).
 2. :class:`QNetwork` -- the reference policy module, MLP 28 -> 128 -> 128 -> 14 with ReLU
-   (tab:dqn_architecture, SPEC §8 [X1]) and the fixed per-type input scaling of SPEC §7 as a
+   (tab:dqn_architecture, model §8 [X1]) and the fixed per-type input scaling of model §7 as a
    non-trainable buffer ``obs_scale`` multiplied on the input. This is what is saved, loaded and
    evaluated.
 3. :class:`ReplayBuffer` -- a preallocated ring buffer of (S, a, r, S', d) transitions
@@ -15,7 +15,7 @@ Read top to bottom, as in CleanRL:
    stacked so that one batched matmul serves both; the update minimises the squared TD error
    (eq:dqn_training_loss) against the target network (eq:dqn_training_target), with y = r for
    terminal transitions (eq:terminal_target); Adam, lr 1e-4, gamma 0.99, batch 64. The target
-   and the loss (and the SPEC §19 variants: double-Q, Huber, n-step) are the functions of
+   and the loss (and the model §19 variants: double-Q, Huber, n-step) are the functions of
    :mod:`aamrepro.learn.td`, which the textbook reference calls too.
 5. Batched greedy / epsilon-greedy action selection (eq:greedy_action, eq:epsilon_greedy): one
    call per policy per step for all of its agents, on live views of the weights (no copy,
@@ -96,7 +96,7 @@ __all__ = [
     "load_checked",
 ]
 
-#: d_s of SPEC §7 (7 self features + K = 3 neighbours x 7).
+#: d_s of model §7 (7 self features + K = 3 neighbours x 7).
 OBS_DIM = 28
 
 
@@ -152,7 +152,7 @@ def _linear_init(fan_in: int, fan_out: int, generator: torch.Generator
 class QNetwork(nn.Module):
     """Q(S, .; theta): obs -> 14 Q-values (eq:q_function, eq:dqn_mapping, tab:dqn_architecture).
 
-    ``obs_scale`` is the fixed per-type input scaling of SPEC §7 [A] (positions / L_c,
+    ``obs_scale`` is the fixed per-type input scaling of model §7 [A] (positions / L_c,
     velocities / V0, energy / E_max, tau / tau_max), a registered *buffer*: it travels with the
     state_dict but is never trained. The network sees ``obs * obs_scale``; callers pass raw
     SI observations.
@@ -326,9 +326,9 @@ class ReplayBuffer:
 
     ``terminal`` is d: True only when the agent's flight ended in that step (landing, exit,
     collision, energy); a transition cut by the horizon T is stored with terminal False so that
-    it bootstraps (SPEC §11 [A]). When full, the oldest transitions are overwritten.
+    it bootstraps (model §11 [A]). When full, the oldest transitions are overwritten.
 
-    With ``n_step > 1`` (``dqn.n_step``, SPEC §19 A9) a transition is (S_t, a_t, R, S_{t+k}, d)
+    With ``n_step > 1`` (``dqn.n_step``, model §19 A9) a transition is (S_t, a_t, R, S_{t+k}, d)
     with R the k-step discounted return (:func:`aamrepro.learn.td.n_step_returns`) and the
     buffer also stores k in ``steps`` (k < n where the flight or the horizon cut it short);
     with ``n_step = 1`` there is no ``steps`` array (k = 1), as before it existed.
@@ -633,7 +633,7 @@ class DQNLearner:
 
     # ---------------------------------------------------------------- learning
     def ready(self, buffers: Sequence[ReplayBuffer]) -> list[int]:
-        """Policies whose buffer holds >= learning_starts transitions (SPEC §12 [A])."""
+        """Policies whose buffer holds >= learning_starts transitions (model §12 [A])."""
         return [k for k, b in enumerate(buffers) if len(b) >= self.cfg.learning_starts]
 
     def sample(self, buffers: Sequence[ReplayBuffer], rng: np.random.Generator,
@@ -678,7 +678,7 @@ class DQNLearner:
         L = mean_batch [y - Q(S, a; theta)]^2             (eq:dqn_training_loss)
 
         with the paper's k = 1 and R = r; ``dqn.n_step``, ``dqn.double_q`` and ``dqn.loss``
-        select the variants of SPEC §19 A9, all computed by :mod:`aamrepro.learn.td` (the
+        select the variants of model §19 A9, all computed by :mod:`aamrepro.learn.td` (the
         functions the textbook reference uses too).
 
         All K rows are computed (one bmm per layer serves every policy); only the rows in

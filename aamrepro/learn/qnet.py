@@ -65,7 +65,7 @@ def greedy_actions(q: np.ndarray, allowed: Sequence[int] | None = None) -> np.nd
 def numpy_forward(weights: Sequence[np.ndarray], biases: Sequence[np.ndarray],
                   obs_scale: np.ndarray, obs: np.ndarray,
                   allowed_actions: Sequence[int] | None = None) -> np.ndarray:
-    """Q(S, .) of the MLP of tab:dqn_architecture: ``x = obs * obs_scale`` (SPEC §7 [A]), then
+    """Q(S, .) of the MLP of tab:dqn_architecture: ``x = obs * obs_scale`` (model §7 [A]), then
     ``x @ W + b`` per layer (``weights[l]`` is (in, out)) with ReLU between layers.
 
     Equals :class:`aamrepro.learn.dqn.QNetwork` to float tolerance (tests compare them). With

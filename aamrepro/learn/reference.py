@@ -9,7 +9,7 @@ against (``tests/test_learn_reference.py``; ``benchmarks/bench_learner.py`` also
 training never runs it.
 
 One update of :meth:`PlainDQN.update` on a mini-batch (S, a, R, S', d, k) (paper §DQN
-Architecture, §Training Procedure; SPEC §12, §19 A9):
+Architecture, §Training Procedure; model §12, §19 A9):
 
     y = R + gamma^k * max_{a' allowed} Q(S', a'; theta^-)   (eq:dqn_training_target)
     y = R                                 if S' is terminal   (eq:terminal_target)

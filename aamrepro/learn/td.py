@@ -1,4 +1,4 @@
-"""The TD target and loss of one DQN update, written once (SPEC §12, §19 A9).
+"""The TD target and loss of one DQN update, written once (model §12, §19 A9).
 
 Both learners call these functions: the fused, hand-differentiated
 :class:`aamrepro.learn.dqn.DQNLearner` (which trains) and the textbook

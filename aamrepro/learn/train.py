@@ -1,4 +1,4 @@
-"""Two-policy DQN training at paper scale (SPEC §12, paper §Training Procedure).
+"""Two-policy DQN training at paper scale (model §12, paper §Training Procedure).
 
 ``train(config, seed, out_dir)`` runs the paper's protocol: episode after episode, draw the
 traffic (N_eVTOL, N_UAV ~ U_Z(4, 18), per-type D_min ~ U(150, 350) m), fly T = 50 steps in which
@@ -14,7 +14,7 @@ Outputs in ``out_dir`` (each written atomically: temporary file in the same dire
 * ``policy_uav.pt``, ``policy_evtol.pt`` -- :func:`aamrepro.learn.dqn.save_policy` files
   (state_dict, obs_scale, architecture, the config dict they were trained under);
 * ``train_log.csv`` -- one row per episode (:data:`LOG_COLUMNS`);
-* ``metrics.json`` -- convergence check of SPEC §12 (relative change of the 100-episode moving
+* ``metrics.json`` -- convergence check of model §12 (relative change of the 100-episode moving
   average between episodes E - 10 and E), wall time, throughput;
 * ``checkpoint.pt`` -- everything needed to continue bit-identically: networks, targets, Adam
   states, replay buffers, every RNG state, the episode index and the log so far.
@@ -94,7 +94,7 @@ __all__ = ["train", "TrainResult", "PhaseTimer", "LOG_COLUMNS", "OUTPUT_FILES",
            "TrainingDiverged", "DIVERGENCE_LOSS", "load_checkpoint"]
 
 #: Per-episode log columns. Rewards are summed over the episode's agents and steps; LOS events
-#: and collisions are pair events (maximal runs of consecutive steps, SPEC §9 [A]); losses are
+#: and collisions are pair events (maximal runs of consecutive steps, model §9 [A]); losses are
 #: the mean squared TD error over the episode's gradient steps (NaN before learning starts).
 LOG_COLUMNS: tuple[str, ...] = (
     "episode", "n_agents", "n_uav", "n_evtol", "steps", "total_reward", "reward_uav",
@@ -290,7 +290,7 @@ def train(config: Config, seed: int | None = None, out_dir: str | Path = "runs/t
           resume: bool = False, *, overwrite: bool = False, progress: bool = True,
           profiler: PhaseTimer | None = None,
           on_episode: Callable[[dict[str, Any]], None] | None = None) -> TrainResult:
-    """Train the UAV and eVTOL DQN policies together (SPEC §12) and write the outputs.
+    """Train the UAV and eVTOL DQN policies together (model §12) and write the outputs.
 
     Parameters
     ----------
@@ -548,12 +548,12 @@ def _run_batch(sim: Simulator, learner: DQNLearner, buffers: list[ReplayBuffer],
                ) -> list[tuple[float, ...]]:
     """Run ``len(ep_idx)`` episodes side by side (1 = the paper's protocol); one log row each.
 
-    Per step (SPEC §4): every active agent observes; each type's agents act with that type's
+    Per step (model §4): every active agent observes; each type's agents act with that type's
     policy, epsilon-greedily with their episode's epsilon; the step is applied; every agent
     that flew writes (S, a, r, S', d) to its type's buffer, with S' the observation of the new
     state (zeros for an agent that left, which is then terminal, eq:terminal_target) and d False
-    at the horizon (truncation bootstraps, SPEC §11 [A]); then the gradient steps. With
-    ``dqn.n_step > 1`` or ``env.exit_continues`` (SPEC §19) the transitions are n-step ones or
+    at the horizon (truncation bootstraps, model §11 [A]); then the gradient steps. With
+    ``dqn.n_step > 1`` or ``env.exit_continues`` (model §19) the transitions are n-step ones or
     bootstrap from the exit (:class:`aamrepro.learn.collect.TransitionWriter`).
     ``peak`` (per policy) is raised in place to the largest loss of one gradient step; a NaN
     loss of a policy that learned sets it to inf.
@@ -593,7 +593,7 @@ def _run_batch(sim: Simulator, learner: DQNLearner, buffers: list[ReplayBuffer],
         writer.add(masks, obs.obs, actions, res, next_obs.obs,
                    functools.partial(sim.observe_at_exit, new, rng=rngs["flight"]))
         timer.lap("buffer")
-        # one gradient step per policy per environment step (SPEC §12), or per
+        # one gradient step per policy per environment step (model §12), or per
         # dqn.train_every-th step of the episode (0-based t); with B episodes at once,
         # 'per_episode' takes one per episode still flying, keeping the paper's ratio of
         # gradient steps to environment steps
@@ -642,7 +642,7 @@ def _run_batch(sim: Simulator, learner: DQNLearner, buffers: list[ReplayBuffer],
 
 def _metrics(rows: list[tuple[float, ...]], config: Config, seed: int, wall: float,
              learner: DQNLearner, start_episode: int) -> dict[str, Any]:
-    """metrics.json: convergence check (SPEC §12, paper §Training Convergence Check) and
+    """metrics.json: convergence check (model §12, paper §Training Convergence Check) and
     run facts. ``wall_time_s`` sums the wall time of every session of a resumed run."""
     tc = config.train
     rewards = np.array([r[LOG_COLUMNS.index("total_reward")] for r in rows], dtype=float)

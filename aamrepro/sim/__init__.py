@@ -1,4 +1,4 @@
-"""The world: the corridor simulator of SPEC §1-11 and §18 (worlds).
+"""The world: the corridor simulator of model §1-11 and §18 (worlds).
 
 Modules: ``corridor`` (§1-2), ``traffic`` (§3), ``dynamics`` (§4-5), ``sensing`` (§5, §7),
 ``power`` (§6), ``actions`` (§8), ``safety`` (§9), ``reward`` (§10), ``core`` (the vectorised

@@ -1,4 +1,4 @@
-"""The discrete action space (paper Table tab:action_space, eq:action_space; SPEC §8 [X1, X2]).
+"""The discrete action space (paper Table tab:action_space, eq:action_space; model §8 [X1, X2]).
 
 The paper's table numbers the actions 1-14, eq:action_space says {0..13} and the DQN section
 says six outputs. Here: 14 actions, indices 0-13 in the table's order; ``PAPER_NUMBER`` keeps
@@ -31,11 +31,11 @@ SPEED_DECREASE_ACTIONS: tuple[int, ...] = tuple(
     a for a in SPEED_ACTIONS if ACTION_NAMES[a].startswith("speed_-"))
 SPEED_INCREASE_ACTIONS: tuple[int, ...] = tuple(
     a for a in SPEED_ACTIONS if ACTION_NAMES[a].startswith("speed_+"))
-#: The paper's Table tab:action_space numbers each action one higher (SPEC X2).
+#: The paper's Table tab:action_space numbers each action one higher (model X2).
 PAPER_NUMBER = np.arange(1, N_ACTIONS + 1)
 
 CLASS_NAMES: tuple[str, ...] = ("maintain", "turn", "vertical", "landing", "speed")
-#: Analysis class of each action (SPEC §8): maintain {0}, turn {1,2}, vertical {3},
+#: Analysis class of each action (model §8): maintain {0}, turn {1,2}, vertical {3},
 #: landing {4,5}, speed {6..13}.
 ACTION_CLASS = np.array([0, 1, 1, 2, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4], dtype=np.int8)
 
@@ -45,7 +45,7 @@ def _count_groups() -> tuple[tuple[str, tuple[int, ...]], ...]:
     groups: list[tuple[str, tuple[int, ...]]] = []
     for k, name in enumerate(CLASS_NAMES):
         members = tuple(int(a) for a in np.flatnonzero(ACTION_CLASS == k))
-        if name == "landing":  # the two landings end a flight differently (SPEC §11)
+        if name == "landing":  # the two landings end a flight differently (model §11)
             groups += [(ACTION_NAMES[a], (a,)) for a in members]
         else:
             groups.append((name, members))

@@ -1,6 +1,6 @@
 """The vectorised simulator: B independent episodes x N aircraft as arrays, pure reset/step.
 
-One step (SPEC §4): (1) every active agent observes (:meth:`Simulator.observe`), (2) all choose
+One step (model §4): (1) every active agent observes (:meth:`Simulator.observe`), (2) all choose
 actions simultaneously (the caller), (3) actions are applied to velocity, (4) process noise and
 drag, (5) p <- p + v dt (eq:position_update), (6) energy E <- E - P dt (eq:energy_update),
 (7) safety metrics on the new true positions, (8) rewards, (9) terminations. No Python loop over
@@ -91,7 +91,7 @@ class SimState:
     t: int = 0
     dist: np.ndarray | None = None  # (B, N, N) true distances of ``pos`` (a cache, derivable)
     #: (B, N, 3) m/s, the commanded velocity v^c held by the flight controller (world v2,
-    #: ``velocity_model = "commanded"``, SPEC §4); None under the ``state`` reading, where the
+    #: ``velocity_model = "commanded"``, model §4); None under the ``state`` reading, where the
     #: realised velocity ``vel`` is fed back as the next step's v^a
     vel_cmd: np.ndarray | None = None
 
@@ -171,7 +171,7 @@ class StepResult:
     def terminal(self) -> np.ndarray:
         """(B, N) bool, the slots whose DQN target is y = r: the same array as ``done``, since
         every way of leaving the flight is terminal (D20); reaching the horizon is not. With
-        ``env.exit_continues`` (SPEC §19 A8, D56) a valid exit is not terminal either: the
+        ``env.exit_continues`` (model §19 A8, D56) a valid exit is not terminal either: the
         corridor is a segment of a longer flight, and its target bootstraps from the state at
         the exit (:meth:`Simulator.observe_at_exit`)."""
         if not self.exit_continues:
@@ -199,7 +199,7 @@ def _count_array(name: str, value: int | np.ndarray) -> np.ndarray:
 
 
 class Simulator:
-    """The corridor world of SPEC §1-11 for a batch of episodes.
+    """The corridor world of model §1-11 for a batch of episodes.
 
     ``reset`` / ``observe`` / ``step`` are pure functions of (state, explicit Generator).
     """
@@ -279,7 +279,7 @@ class Simulator:
         return Simulator(self.cfg.replace(surveillance=surv), self.corridor)
 
     def obs_scale(self, kind: int) -> np.ndarray:
-        """Fixed multiplicative input scaling of a type's policy (SPEC §7 [A]).
+        """Fixed multiplicative input scaling of a type's policy (model §7 [A]).
 
         Positions / L_c, velocities / V0 of the observer's type, energy / E_max, tau / tau_max
         (paper value), separation / L_c for the optional ablation column.
@@ -356,7 +356,7 @@ class Simulator:
 
     # ------------------------------------------------------------------ observe
     def observe(self, state: SimState, rng: np.random.Generator) -> sensing.Observation:
-        """Step (1): the raw d_s-vector of every slot (SPEC §7), with noise, delay and dropout."""
+        """Step (1): the raw d_s-vector of every slot (model §7), with noise, delay and dropout."""
         return sensing.observe(state.pos, state.vel, state.energy, state.active, state.dmin,
                                rng, self.cfg.surveillance, self.cfg.sensing, dist=state.dist)
 
@@ -364,7 +364,7 @@ class Simulator:
                         ) -> np.ndarray:
         """(B, N, d_s) observations of the slots ``exited`` as if they were still flying, at
         ``state`` (the state after the step in which they left): what a DQN target bootstraps
-        from when a valid exit is a truncation (``env.exit_continues``, SPEC §19 A8, D56).
+        from when a valid exit is a truncation (``env.exit_continues``, model §19 A8, D56).
 
         Their neighbours are the aircraft still flying and the others that left in the same
         step; the rows of the other slots are zero. Draws one observation block of

@@ -1,7 +1,7 @@
 """The structured corridor: geodetic waypoints, the local ENU frame, and the eight lanes.
 
 Paper: §Airspace Corridor Design, eq:lane_length_direction, eq:lane_unit_vectors,
-eq:local_lane_coordinates, eq:lane_containment. SPEC §1-2.
+eq:local_lane_coordinates, eq:lane_containment. model §1-2.
 
 The corridor axis runs from an entry waypoint to an exit waypoint. Each of the two layers (UAV
 at 150 m, eVTOL at 450 m) holds four adjacent lanes, in lateral order cruise-A, passing-A,
@@ -38,7 +38,7 @@ _UP = np.array([0.0, 0.0, 1.0])
 
 def local_projection(lat0_deg: float, lon0_deg: float):
     """A pyproj transformer from WGS84 (lon, lat) to an azimuthal-equidistant frame in metres
-    centred on (lat0, lon0): x east, y north (SPEC §1; the paper used PyProj)."""
+    centred on (lat0, lon0): x east, y north (model §1; the paper used PyProj)."""
     from pyproj import CRS, Transformer
 
     aeqd = CRS.from_proj4(
@@ -161,7 +161,7 @@ class Corridor:
 
     @classmethod
     def from_config(cls, cfg: CorridorConfig | EnvConfig) -> Corridor:
-        """The SPEC §1 default: a corridor of ``length_m`` on ``bearing_deg`` from the entry,
+        """The model §1 default: a corridor of ``length_m`` on ``bearing_deg`` from the entry,
         its exit found on the WGS84 ellipsoid (pyproj.Geod), then projected."""
         from pyproj import Geod
 
@@ -244,7 +244,7 @@ class Corridor:
 
     def out_of_corridor(self, pos: np.ndarray, kind: np.ndarray) -> np.ndarray:
         """Outside the bounding box of the four lanes of the aircraft's own layer, while still
-        longitudinally inside the corridor (SPEC §2 [A])."""
+        longitudinally inside the corridor (model §2 [A])."""
         return self.out_of_corridor_axis(self.corridor_coords(pos, kind))
 
     def out_of_corridor_axis(self, c: np.ndarray) -> np.ndarray:
@@ -254,7 +254,7 @@ class Corridor:
         return inside_l & outside
 
     def exit_status(self, lwh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(valid_exit, invalid_exit) from lane coordinates (SPEC §11 [A]).
+        """(valid_exit, invalid_exit) from lane coordinates (model §11 [A]).
 
         Valid: l > L_c within the lane's lateral and vertical bounds (through the exit face).
         Invalid: any other departure from 0 <= l <= L_c.

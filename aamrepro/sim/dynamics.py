@@ -1,6 +1,6 @@
 """Aircraft dynamics: action effects on velocity, process noise and drag.
 
-Paper §Aircraft Dynamic Model and §Uncertainty Modeling; SPEC §4-5. Everything is vectorised
+Paper §Aircraft Dynamic Model and §Uncertainty Modeling; model §4-5. Everything is vectorised
 over arbitrary leading axes (B episodes x N aircraft); per-type constants are gathered from
 small arrays indexed by the type index (0 = UAV, 1 = eVTOL).
 """
@@ -47,7 +47,7 @@ class KinematicParams:
     tan_bank: np.ndarray  # tan(phi), eq:bank_angle_type
     gamma_max: np.ndarray  # rad, eq:gamma_type
     gamma_step: np.ndarray  # signed rad, eq:updated_gamma
-    v_min: np.ndarray  # speed bounds (m/s), SPEC §4 [A]
+    v_min: np.ndarray  # speed bounds (m/s), model §4 [A]
     v_max: np.ndarray
     speed_factor: np.ndarray  # (14,) 1 + alpha_a, 1 for non-speed actions, eq:speed_control_rates
     g: np.ndarray  # gravitational acceleration (m/s^2) of each type's airframe, eq:speed_turn_rate
@@ -101,7 +101,7 @@ def turn(vel: np.ndarray, theta: np.ndarray) -> np.ndarray:
 
 
 def heading_and_gamma(vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """eq:heading_flight_path_angles with atan2 for the heading (SPEC §4)."""
+    """eq:heading_flight_path_angles with atan2 for the heading (model §4)."""
     psi = np.arctan2(vel[..., 1], vel[..., 0])
     gamma = np.arctan2(vel[..., 2], np.hypot(vel[..., 0], vel[..., 1]))
     return psi, gamma
@@ -144,7 +144,7 @@ def change_speed(vel: np.ndarray, factor: np.ndarray) -> np.ndarray:
 
 
 def clip_speed(vel: np.ndarray, v_min: np.ndarray, v_max: np.ndarray) -> np.ndarray:
-    """Keep the speed within [v_min, v_max] of the type, direction kept (SPEC §4 [A])."""
+    """Keep the speed within [v_min, v_max] of the type, direction kept (model §4 [A])."""
     speed = _norm(vel)
     target = np.clip(speed, v_min, v_max)
     scale = np.divide(target, speed, out=np.ones_like(speed), where=speed > 0)
@@ -200,7 +200,7 @@ _NO_MEMBERS.setflags(write=False)
 
 
 def level_off_t(vel_t: np.ndarray, actions: np.ndarray) -> np.ndarray:
-    """The vertical maneuver as a pulse (SPEC §4, world v2 [A]): every aircraft whose action is
+    """The vertical maneuver as a pulse (model §4, world v2 [A]): every aircraft whose action is
     not the vertical maneuver has the flight-path angle of its command set back to 0, speed V and
     heading psi kept (v rebuilt from (V, psi, 0) as in eq:vertical_maneuver_velocity), so it
     levels off at its new altitude; consecutive vertical actions keep accumulating gamma
@@ -269,7 +269,7 @@ def apply_actions_t(vel_t: np.ndarray, actions: np.ndarray, kp: KinematicParams,
 
 def apply_actions(vel: np.ndarray, actions: np.ndarray, kind: np.ndarray | None,
                   kp: KinematicParams) -> np.ndarray:
-    """Post-action velocity v^a for every aircraft (step (3) of SPEC §4).
+    """Post-action velocity v^a for every aircraft (step (3) of model §4).
 
     ``kp`` is either the per-type table (then ``kind`` gives each aircraft's type) or its
     per-aircraft :meth:`KinematicParams.gather` (then ``kind`` is None). Maintain and both

@@ -1,9 +1,9 @@
 """The PettingZoo ``ParallelEnv`` over one episode of the vectorised :class:`Simulator`.
 
-One ``step`` is one simulator step of SPEC §4: the live agents' actions (SPEC §8, indices 0-13)
-are applied simultaneously, the world advances by dt, every agent's reward (SPEC §10), safety
-counts (SPEC §9) and termination (SPEC §11) are returned, and the survivors observe the new state
-(SPEC §5, §7). Observations are the raw d_s = 28 vector of SPEC §7 (float32, SI units; 29 with
+One ``step`` is one simulator step of model §4: the live agents' actions (model §8, indices 0-13)
+are applied simultaneously, the world advances by dt, every agent's reward (model §10), safety
+counts (model §9) and termination (model §11) are returned, and the survivors observe the new state
+(model §5, §7). Observations are the raw d_s = 28 vector of model §7 (float32, SI units; 29 with
 the separation ablation); the policy's fixed input scaling lives in the policy, not here, unless
 ``normalize_obs=True`` asks the env for it (below).
 
@@ -14,8 +14,8 @@ Conventions (the simulator's, documented here for users of the wrapper):
   ``agents`` shrinks as aircraft finish (land, exit, collide, run out of energy).
 - ``step`` returns entries for exactly the agents alive at the start of the step. An agent that
   finished during the step has ``terminations[agent] = True`` and an all-zero observation
-  (SPEC §11: terminal transitions use y = r, so it is never bootstrapped). At the horizon T
-  (SPEC §11, 50 steps) every agent still flying gets ``truncations[agent] = True`` with its
+  (model §11: terminal transitions use y = r, so it is never bootstrapped). At the horizon T
+  (model §11, 50 steps) every agent still flying gets ``truncations[agent] = True`` with its
   real observation (truncation bootstraps).
 - Randomness: the env owns one ``numpy.random.Generator``; ``reset(seed=s)`` replaces it by
   ``np.random.default_rng(s)``, ``reset()`` keeps drawing from it (the first seedless reset
@@ -38,7 +38,7 @@ For MARL libraries (issue 14 item 4):
   has finished is a no-op that returns five empty dicts (``black_death`` steps once more before
   it notices the end); only ``step`` before the first ``reset`` raises.
 - ``normalize_obs=True``: observations are the raw vector times ``Simulator.obs_scale(kind)``
-  (the fixed scaling of SPEC §7 [A] that the policies apply: positions / L_c, velocities / V0
+  (the fixed scaling of model §7 [A] that the policies apply: positions / L_c, velocities / V0
   of the observer's type, energy / E_max, tau / tau_max), clipped to
   ``[-OBS_BOUND, OBS_BOUND]`` (10; in the default world the scaled values stay within about
   6), in a ``Box(-OBS_BOUND, OBS_BOUND)``. Off by default (raw 28-vector, unbounded ``Box``).
@@ -92,7 +92,7 @@ def _check_count(name: str, value: object) -> int:
 
 
 class CorridorParallelEnv(ParallelEnv):
-    """Multi-agent corridor conflict resolution (SPEC §1-11) as a PettingZoo ParallelEnv.
+    """Multi-agent corridor conflict resolution (model §1-11) as a PettingZoo ParallelEnv.
 
     Built by :func:`make_env`; see the module docstring for the step, termination and seeding
     conventions. Per-agent infos (after ``reset`` and every ``step``) hold:
@@ -100,13 +100,13 @@ class CorridorParallelEnv(ParallelEnv):
     ``type`` (code of ``TYPE_NAMES``: 0 uav, 1 evtol), ``lane`` (code of ``LANE_NAMES``),
     ``slot`` (simulator index),
     ``t`` (steps taken), ``position`` and ``velocity`` (true, (3,) float64, m and m/s, local ENU),
-    ``energy`` (true, J), ``in_lane`` (I_lane as rewarded, SPEC §10), ``out_of_corridor``
-    (SPEC §2), ``los_count`` (L_i) and ``collision_count`` (C_i) (SPEC §9), ``status`` (code of
+    ``energy`` (true, J), ``in_lane`` (I_lane as rewarded, model §10), ``out_of_corridor``
+    (model §2), ``los_count`` (L_i) and ``collision_count`` (C_i) (model §9), ``status`` (code of
     ``STATUS_NAMES``: 0 active, 1 valid_exit, 2 invalid_exit, 3 emergency_landing,
     4 controlled_landing, 5 collided, 6 energy_depleted), ``dmin_m`` (the agent's own LOS
     threshold), ``alignment``
-    (alpha = v_hat . d, SPEC §10), ``risk`` (observed LOS risk of the observation just returned,
-    SPEC §9 [A]; 0 once finished), ``power_w`` (power drawn in the step, SPEC §6), ``action``
+    (alpha = v_hat . d, model §10), ``risk`` (observed LOS risk of the observation just returned,
+    model §9 [A]; 0 once finished), ``power_w`` (power drawn in the step, model §6), ``action``
     (the action index applied in the step; -1 after ``reset``) and ``action_mask`` (int8 (14,),
     1 = allowed, see the module docstring). Every value is a number or a numeric array;
     ``info_strings=True`` gives ``type``, ``lane`` and ``status`` as their names instead.
@@ -171,7 +171,7 @@ class CorridorParallelEnv(ParallelEnv):
         self._slot: dict[str, int] = {a: i for i, a in enumerate(self.possible_agents)}
         self.obs_dim = int(self.sim.obs_dim)
         kinds = [EVTOL] * self.n_evtol + [UAV] * self.n_uav
-        #: (N, d_s) float32 per-slot input scaling (``normalize_obs``; SPEC §7 [A]).
+        #: (N, d_s) float32 per-slot input scaling (``normalize_obs``; model §7 [A]).
         self._obs_scale = np.stack([self.sim.obs_scale(k) for k in kinds]).astype(np.float32)
         bound = OBS_BOUND if self.normalize_obs else np.inf
         # Built once: observation_space(agent) / action_space(agent) return these objects.
@@ -189,20 +189,20 @@ class CorridorParallelEnv(ParallelEnv):
 
     # ------------------------------------------------------------------ spaces
     def observation_space(self, agent: str) -> spaces.Box:
-        """``Box(-inf, inf, (d_s,), float32)``, d_s = 28 (SPEC §7), or
+        """``Box(-inf, inf, (d_s,), float32)``, d_s = 28 (model §7), or
         ``Box(-OBS_BOUND, OBS_BOUND, ...)`` with ``normalize_obs``; the same object every call."""
         return self.observation_spaces[agent]
 
     def action_space(self, agent: str) -> spaces.Discrete:
-        """``Discrete(14)`` in the order of SPEC §8; the same object every call."""
+        """``Discrete(14)`` in the order of model §8; the same object every call."""
         return self.action_spaces[agent]
 
     # ------------------------------------------------------------------ reset
     def reset(self, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[dict[str, np.ndarray],
                                                                dict[str, dict[str, Any]]]:
-        """Draw a new episode (SPEC §3 traffic, thresholds as in training when ``separation_m``
-        is None, SPEC §9) and return ``(observations, infos)`` for every agent.
+        """Draw a new episode (model §3 traffic, thresholds as in training when ``separation_m``
+        is None, model §9) and return ``(observations, infos)`` for every agent.
 
         ``seed`` re-seeds the env's generator; ``options`` is accepted and ignored.
         """
@@ -286,7 +286,7 @@ class CorridorParallelEnv(ParallelEnv):
     def step(self, actions: dict[str, Any]) -> tuple[
             dict[str, np.ndarray], dict[str, float], dict[str, bool], dict[str, bool],
             dict[str, dict[str, Any]]]:
-        """One simulator step (SPEC §4) for the live agents; returns
+        """One simulator step (model §4) for the live agents; returns
         ``(observations, rewards, terminations, truncations, infos)`` for the agents alive at
         the start of the step, then removes the ones that terminated or were truncated.
 
@@ -337,8 +337,8 @@ class CorridorParallelEnv(ParallelEnv):
             "slot": i,
             "t": int(s.t),
             "position": s.pos[0, i].copy(),
-            "velocity": s.vel[0, i].copy(),  # realised (SPEC §5)
-            "commanded_velocity": s.command[0, i].copy(),  # v^c (SPEC §4; = velocity if state)
+            "velocity": s.vel[0, i].copy(),  # realised (model §5)
+            "commanded_velocity": s.command[0, i].copy(),  # v^c (model §4; = velocity if state)
             "energy": float(s.energy[0, i]),
             "in_lane": bool(per["in_lane"][i]),
             "out_of_corridor": bool(per["out_of_corridor"][i]),
@@ -397,7 +397,7 @@ class CorridorParallelEnv(ParallelEnv):
 
     @property
     def action_names(self) -> tuple[str, ...]:
-        """Names of the 14 actions (SPEC §8)."""
+        """Names of the 14 actions (model §8)."""
         return ACTION_NAMES
 
 
@@ -421,12 +421,12 @@ def make_env(n_evtol: int, n_uav: int, separation_m: float | None = None,
     """The corridor ParallelEnv with ``n_evtol`` eVTOLs and ``n_uav`` UAVs.
 
     ``separation_m``: None draws D_min,eVTOL and D_min,UAV ~ U(150, 350) m per episode as in
-    training (SPEC §9); a number applies one threshold to both types (testing, SPEC §13).
+    training (model §9); a number applies one threshold to both types (testing, model §13).
     ``surveillance``: preset ``"paper"`` (keeps ``config``'s configured surveillance, whose
-    defaults are the degraded settings of SPEC §5) or ``"ideal"`` (no observation noise, delay
+    defaults are the degraded settings of model §5) or ``"ideal"`` (no observation noise, delay
     or dropout); None behaves as ``"paper"`` (D33, :func:`aamrepro.config.apply_surveillance`).
     ``config``: an ``EnvConfig`` or a full ``Config`` (its ``env`` section); default values
-    (world v2) otherwise. ``world``: a world of SPEC §18 (``"v2"`` or ``"literal"``,
+    (world v2) otherwise. ``world``: a world of model §18 (``"v2"`` or ``"literal"``,
     :data:`aamrepro.config.WORLDS`) laid over ``config``; None keeps ``config`` as it is.
     ``seed`` seeds the env's generator for the first seedless ``reset``.
     ``render_mode``: None, ``"ansi"`` or ``"rgb_array"`` (``"human"`` raises: no window).
@@ -434,10 +434,10 @@ def make_env(n_evtol: int, n_uav: int, separation_m: float | None = None,
     infos (off by default: TorchRL needs numeric infos). ``allowed_actions``: the actions the
     agents may take (must include 0), reported as ``infos[agent]["action_mask"]``; None takes
     ``config.dqn.allowed_actions`` when ``config`` is a ``Config``, else all 14.
-    ``normalize_obs``: scaled and bounded observations (SPEC §7 [A]; see the module docstring).
+    ``normalize_obs``: scaled and bounded observations (model §7 [A]; see the module docstring).
 
     Raises ``ConfigError`` (a ``ValueError``) for an unknown preset, ``ValueError`` for negative
-    or non-integer counts, a bad separation or traffic that cannot be placed (SPEC §3).
+    or non-integer counts, a bad separation or traffic that cannot be placed (model §3).
     """
     if config is None:
         cfg = EnvConfig()

@@ -1,18 +1,18 @@
-"""Rotorcraft power model: one function per power equation of the paper (SPEC §6).
+"""Rotorcraft power model: one function per power equation of the paper (model §6).
 
 Every function takes an airframe (:class:`aamrepro.config.AirframeConfig`) and a speed ``v``
 in m/s, given as a float or an ndarray of any shape, and returns the power in W with the same
 shape (a numpy float for a float input). The equations are implemented exactly as the paper
 writes them [P eq:forward_power_total ... eq:power_action_selection], including the points the
-SPEC keeps on purpose:
+model keeps on purpose:
 
 - ``P2`` uses the rotor load ``W_r = W / n`` in forward flight too (eq:forward_power_terms12);
 - ``P_turn`` sums per-rotor terms over the ``n`` rotors (eq:turn_power_total), which makes it
   ``P_forward + (n - 1) P2``;
 - climb and descent add ``P_hover`` to a term that is already about ``W v0`` at ``V = 0``, so
-  they are about twice the hover power there (SPEC §17 X6).
+  they are about twice the hover power there (model §17 X6).
 
-Which speed ``V`` is (SPEC §6 [A]): in the forward and turn formulas the horizontal speed
+Which speed ``V`` is (model §6 [A]): in the forward and turn formulas the horizontal speed
 ``|v_xy|``; in the vertical formulas (climb, descent, landing) the vertical speed ``|v_z|``.
 The caller chooses the instant; the simulator uses the post-action velocity ``v^a`` (after the
 action is applied, before process noise; decision D4). ``v0`` is the hover induced
@@ -59,7 +59,7 @@ FloatOrArray = float | npt.NDArray[np.float64]
 # Power kinds of eq:power_action_selection.
 FORWARD, TURN, CLIMB, DESCENT = 0, 1, 2, 3
 POWER_KIND_NAMES: tuple[str, ...] = ("forward", "turn", "climb", "descent")
-N_ACTIONS = 14  # SPEC §8 [X1]
+N_ACTIONS = 14  # model §8 [X1]
 
 
 @dataclass(frozen=True)
@@ -221,7 +221,7 @@ def climb_power(af: AirframeConfig, v: FloatOrArray) -> FloatOrArray:
 
     P_hover + W V/2 + n/4 S_perp rho V^3
     + (W/2 + n/4 S_perp rho V^2) sqrt((1 + S_perp/A) V^2 + 2W/(n rho A)).
-    As written: at V = 0 this is P_hover + W v0, about twice P_hover (SPEC §17 X6).
+    As written: at V = 0 this is P_hover + W v0, about twice P_hover (model §17 X6).
     """
     va = np.asarray(v, dtype=np.float64)
     return _ret(v, _vertical(PowerCoefficients.of(af), va, 1.0))
@@ -232,7 +232,7 @@ def descent_power(af: AirframeConfig, v: FloatOrArray) -> FloatOrArray:
 
     P_hover + W V/2 - n/4 S_perp rho V^3
     + (W/2 - n/4 S_perp rho V^2) sqrt((1 - S_perp/A) V^2 + 2W/(n rho A)).
-    Used for descent and both landings (eq:power_action_selection). As written (SPEC §17 X6).
+    Used for descent and both landings (eq:power_action_selection). As written (model §17 X6).
     """
     va = np.asarray(v, dtype=np.float64)
     return _ret(v, _vertical(PowerCoefficients.of(af), va, -1.0))
@@ -381,7 +381,7 @@ class PowerModel:
                      ) -> npt.NDArray[np.float64]:
         """Power (W) of each agent for its action, eq:power_action_selection.
 
-        ``kind`` type index (0 UAV, 1 eVTOL), ``action`` the 0-13 action index of SPEC §8,
+        ``kind`` type index (0 UAV, 1 eVTOL), ``action`` the 0-13 action index of model §8,
         ``v_h`` the horizontal speed |v_xy| and ``v_z`` the vertical velocity (m/s; |v_z| is
         used), all broadcast to one shape, which the result has. The speeds are whatever the
         caller passes. ``gathered`` may pass :meth:`gather` of ``kind`` to skip the per-call

@@ -1,4 +1,4 @@
-"""The readable per-agent reference of one simulator step (SPEC §4-11), for one episode.
+"""The readable per-agent reference of one simulator step (model §4-11), for one episode.
 
 :class:`aamrepro.sim.core.Simulator` computes the step for B episodes x N aircraft at once, on
 flat component-major arrays, with each action's formula run on its own group of aircraft. This
@@ -7,17 +7,17 @@ plain Python floats, one equation at a time. It exists to be read and to test th
 against (``tests/test_reference.py``, and ``benchmarks/bench_env.py``, which also times it);
 nothing in the package runs it.
 
-One step of :meth:`LoopSim.step` (SPEC §4; paper §Aircraft Dynamic Model):
+One step of :meth:`LoopSim.step` (model §4; paper §Aircraft Dynamic Model):
 
 1. the velocity an action acts on (:meth:`LoopSim.command`): the last realised velocity
    (``velocity_model = "state"``, world ``literal``) or the commanded velocity v^c held by the
-   flight controller (``"commanded"``, world v2, SPEC §4 and §18 [A]); under
+   flight controller (``"commanded"``, world v2, model §4 and §18 [A]); under
    ``gamma_model = "pulse"`` (world v2) any action other than the vertical maneuver first levels
    the command off, gamma back to 0 with speed and heading kept (:meth:`LoopSim.level_off`);
 2. the action's effect (:meth:`LoopSim.apply_action`): eq:speed_turn_rate and eq:turn_velocity
    (turn), eq:updated_gamma and eq:vertical_maneuver_velocity (vertical maneuver),
    eq:speed_control_action and eq:speed_control_velocity (speed control), then the speed bound
-   [0.5, 1.5] V0 of SPEC §4 [A]; maintain and the landings leave the velocity as it is;
+   [0.5, 1.5] V0 of model §4 [A]; maintain and the landings leave the velocity as it is;
 3. the power of the action at the post-action velocity (eq:power_action_selection; forward,
    turn, climb, descent; :meth:`LoopSim.action_power`);
 4. process noise and drag (eq:uncertain_velocity_update, :meth:`LoopSim.realise`): the realised
@@ -25,15 +25,15 @@ One step of :meth:`LoopSim.step` (SPEC §4; paper §Aircraft Dynamic Model):
    but the command is not replaced by it; under ``"state"`` it is the next step's velocity;
 5. position p <- p + v dt (eq:position_update) and energy E <- E - P dt (eq:energy_update);
 6. safety on the new true positions among the aircraft that flew (eq:pairwise_los_indicator,
-   eq:agent_los_count, eq:pairwise_collision_indicator, eq:agent_collision_count; SPEC §9);
-7. lane containment (eq:lane_containment), alignment and reward (eq:expanded_reward, SPEC §10);
-8. terminations in priority order (SPEC §11): collision, emergency landing, controlled
+   eq:agent_los_count, eq:pairwise_collision_indicator, eq:agent_collision_count; model §9);
+7. lane containment (eq:lane_containment), alignment and reward (eq:expanded_reward, model §10);
+8. terminations in priority order (model §11): collision, emergency landing, controlled
    landing, energy depletion, valid exit, invalid exit.
 
-:meth:`LoopSim.observe` is step (1) of SPEC §4 in the same style: noisy self state, the K
+:meth:`LoopSim.observe` is step (1) of model §4 in the same style: noisy self state, the K
 nearest active aircraft within R_local on true distance, dropout, delay and position noise
-(SPEC §5, §7; eq:delayed_neighbor_position, eq:dropout_probability), and the observed LOS
-risk of SPEC §9 [A].
+(model §5, §7; eq:delayed_neighbor_position, eq:dropout_probability), and the observed LOS
+risk of model §9 [A].
 
 The random draws are not those of the vectorised simulator (it draws float32 normals for all
 aircraft at once), so the two agree only where the noise is off: ``ideal`` surveillance and
@@ -106,7 +106,7 @@ def _norm(v: Vec) -> float:
 
 
 class LoopSim:
-    """SPEC §4-11 for one episode, one agent at a time: the reference for
+    """model §4-11 for one episode, one agent at a time: the reference for
     :meth:`aamrepro.sim.core.Simulator.observe` and :meth:`~aamrepro.sim.core.Simulator.step`.
 
     Takes its world (config, corridor, per-type kinematic constants) from ``sim``, so that
@@ -125,7 +125,7 @@ class LoopSim:
     # ------------------------------------------------------------------------------ observe
     def observe(self, ep: Episode, rng: np.random.Generator
                 ) -> tuple[np.ndarray, list[float], list[list[int]]]:
-        """(obs (N, d_s) float32, risk [N], neighbours [N][K]) of every slot (SPEC §7)."""
+        """(obs (N, d_s) float32, risk [N], neighbours [N][K]) of every slot (model §7)."""
         sv, sens = self.cfg.surveillance, self.cfg.sensing
         n, k = len(ep.kind), sens.k_neighbors
         obs = np.zeros((n, self.sim.obs_dim), dtype=np.float32)
@@ -190,7 +190,7 @@ class LoopSim:
         return list(ep.vel[i])
 
     def level_off(self, v: Vec, a: int) -> Vec:
-        """The vertical maneuver as a pulse (SPEC §4, world v2 [A]): an action other than the
+        """The vertical maneuver as a pulse (model §4, world v2 [A]): an action other than the
         vertical maneuver sets gamma back to 0, speed V and heading psi kept, i.e. v rebuilt
         from (V, psi, 0) by eq:vertical_maneuver_velocity. Identity under ``gamma_model =
         "hold"`` (world ``literal``), for the vertical maneuver itself, or when already level.
@@ -201,7 +201,7 @@ class LoopSim:
         return [speed * math.cos(psi), speed * math.sin(psi), 0.0]
 
     def apply_action(self, v: Vec, a: int, kind: int) -> Vec:
-        """The post-action velocity v^a (step (3) of SPEC §4), then the speed bound."""
+        """The post-action velocity v^a (step (3) of model §4), then the speed bound."""
         kp, dt = self.kp, self.kp.dt
         if a in (TURN_LEFT, TURN_RIGHT):
             # eq:speed_turn_rate omega = g tan(phi) / V, theta = omega dt; eq:turn_velocity
@@ -223,7 +223,7 @@ class LoopSim:
         elif a >= 6:
             # eq:speed_control_action, eq:speed_control_velocity: V (1 + alpha), direction kept
             v = [kp.speed_factor[a] * c for c in v]
-        # speed bound [v_min, v_max] of the type after every action (SPEC §4 [A])
+        # speed bound [v_min, v_max] of the type after every action (model §4 [A])
         speed = _norm(v)
         target = min(max(speed, kp.v_min[kind]), kp.v_max[kind])
         if speed > 0:
@@ -256,7 +256,7 @@ class LoopSim:
     # ------------------------------------------------------------------------------ step
     def step(self, ep: Episode, actions: list[int], rng: np.random.Generator
              ) -> tuple[Episode, dict[str, list]]:
-        """Steps (3)-(9) of SPEC §4; returns (new Episode, dict of per-agent results named as
+        """Steps (3)-(9) of model §4; returns (new Episode, dict of per-agent results named as
         the fields of :class:`aamrepro.sim.core.StepResult`)."""
         cfg, cor, dt = self.cfg, self.cor, self.kp.dt
         n = len(ep.kind)
@@ -291,7 +291,7 @@ class LoopSim:
                 li, lj = d < ep.dmin[i], d < ep.dmin[j]  # each side's own threshold
                 los_n[i] += li
                 los_n[j] += lj
-                los_pair[i][j] = los_pair[j][i] = li or lj  # either side (SPEC §9 events)
+                los_pair[i][j] = los_pair[j][i] = li or lj  # either side (model §9 events)
                 if d < cfg.safety.d_col_m:
                     col_n[i] += 1
                     col_n[j] += 1

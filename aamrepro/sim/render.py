@@ -15,7 +15,7 @@ A's travel), altitude ``z`` above ground.
 - Side view (right): ``l`` across, ``z`` up; the two layers as bands (H_c high).
 - Aircraft: eVTOLs as triangles, UAVs as circles, coloured by layer; finished aircraft hollow and
   grey at their last position; an arrow of 10 s of their velocity on the live ones.
-- LOS pairs (SPEC §9): a red line between two live aircraft closer than either one's D_min; a
+- LOS pairs (model §9): a red line between two live aircraft closer than either one's D_min; a
   collision pair (closer than D_col) in a thicker dark red.
 """
 
@@ -48,7 +48,7 @@ def draw_frame(corridor: Corridor, state: SimState, d_col_m: float, title: str =
                size_in: tuple[float, float] = FRAME_SIZE_IN, dpi: int = FRAME_DPI) -> np.ndarray:
     """One frame, (H, W, 3) uint8, of episode 0 of ``state`` (see the module docstring).
 
-    ``d_col_m`` is the collision distance D_col (SPEC §9) used to mark collision pairs;
+    ``d_col_m`` is the collision distance D_col (model §9) used to mark collision pairs;
     ``title`` is printed above the two views.
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg

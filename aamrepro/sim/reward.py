@@ -1,10 +1,10 @@
-"""The reward (paper eq:expanded_reward; SPEC §10).
+"""The reward (paper eq:expanded_reward; model §10).
 
 R = w_a alpha + r_in I_lane + r_out (1 - I_lane) - c_L L_i - c_C C_i with alpha = v_hat . d_i
 (eq:destination_alignment), v_hat the true unit velocity (eq:unit_velocity) and d_i the direction
 of the assigned lane. Defaults: 1.5, 0.2, -1.0, 10, 30.
 
-``maneuver_cost`` (SPEC §19 X7, docs/deviations.md D57; 0 in the paper) subtracts a fixed cost on
+``maneuver_cost`` (model §19 X7, docs/deviations.md D57; 0 in the paper) subtracts a fixed cost on
 every step on which the agent chose a non-maintain action: the paper's agents are trained to
 "reduce unnecessary maneuvers", but eq:expanded_reward holds no such term, so without it a speed
 change is worth exactly what maintain is worth.
@@ -51,5 +51,5 @@ def reward(alpha: np.ndarray, in_lane: np.ndarray, los_count: np.ndarray,
 
 
 def max_step_reward(rc: RewardConfig) -> float:
-    """The per-agent, per-step upper bound: perfectly aligned, in lane, no LOS (SPEC X3: 1.7)."""
+    """The per-agent, per-step upper bound: perfectly aligned, in lane, no LOS (model X3: 1.7)."""
     return rc.w_alignment + max(rc.in_lane, rc.out_of_lane)

@@ -6,7 +6,7 @@ Evaluation (:func:`aamrepro.study.evaluate.run_scenario`), the world audit
 per-step arrays of a :class:`Rollout`; each metric family is one small function over those
 arrays (the functions below). An LOS / collision *event* has one definition everywhere: a
 maximal run of consecutive steps in which an unordered pair is flagged
-(:func:`aamrepro.sim.safety.pair_events`, SPEC §9 [A]); :func:`pair_event_counts` counts them.
+(:func:`aamrepro.sim.safety.pair_events`, model §9 [A]); :func:`pair_event_counts` counts them.
 
 Random draws, in the order every caller had before this module existed (so every output is
 unchanged): per step ``act`` (the policy's own stream), ``sim.step`` then ``sim.observe`` (the
@@ -66,8 +66,8 @@ class Rollout:
     Axis 0 is the step t (0 .. t_end - 1). Agent arrays are ``(t_end, B, N)``; pair arrays
     ``(t_end, B, P)`` over the unordered pairs ``(iu[p], ju[p])``, i < j. A step's outcome
     (``reward``, ``los_count``, pair flags, ``in_lane``, ...) is that of the true positions
-    after the step (SPEC §4 (7)); ``los_observed`` is the observation the step's action was
-    chosen on showing a neighbour closer than its threshold (observed risk > 0, SPEC §9, §18).
+    after the step (model §4 (7)); ``los_observed`` is the observation the step's action was
+    chosen on showing a neighbour closer than its threshold (observed risk > 0, model §9, §18).
     With ``record``: the true state at the start of each step (``pos``, ``vel``, ``energy``),
     the observed ``risk`` then and one step later (``risk_next``, NaN once the agent has
     left), the ``alignment`` and ``status`` after the step, and ``los_before`` (the agent was
@@ -206,7 +206,7 @@ def agent_run_counts(flags: np.ndarray) -> np.ndarray:
 
 def action_counts(roll: Rollout) -> dict[str, np.ndarray]:
     """Agent-steps per action-count group (:data:`ACTION_COUNT_COLUMNS`), per (B, N): the groups
-    of :data:`aamrepro.sim.actions.COUNT_GROUPS` (SPEC §8)."""
+    of :data:`aamrepro.sim.actions.COUNT_GROUPS` (model §8)."""
     return {col: (roll.acted & np.isin(roll.action, members)).sum(0)
             for col, (_, members) in zip(ACTION_COUNT_COLUMNS, COUNT_GROUPS)}
 
@@ -229,7 +229,7 @@ def stepwise_sum(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
 
 def initial_los_pairs(roll: Rollout, d_col_m: float) -> np.ndarray:
     """``(B, P)`` bool: pair ``(iu[p], ju[p])`` was in LOS on the reset positions, before any
-    action (the symmetric "either side's threshold" flag of the events, SPEC §9 [A]).
+    action (the symmetric "either side's threshold" flag of the events, model §9 [A]).
 
     Such an LOS is present at t = 0 whatever the policy does (issue 19 item 6): the traffic
     model placed the pair inside the threshold."""

@@ -1,6 +1,6 @@
 """Safety metrics: distances, LOS and collision matrices, run/event extraction, observed risk.
 
-Paper §Safety Metrics (eq:aircraft_pair_distance ... eq:agent_collision_count); SPEC §9.
+Paper §Safety Metrics (eq:aircraft_pair_distance ... eq:agent_collision_count); model §9.
 """
 
 from __future__ import annotations
@@ -81,7 +81,7 @@ def los_matrices(dist: np.ndarray, dmin: np.ndarray, present: np.ndarray,
 
     Returns ``(los_dir, los_pair, col_pair)``: ``los_dir[i, j]`` is eq:pairwise_los_indicator,
     d_ij < D_min of i's type (so L_i = los_dir.sum(-1), eq:agent_los_count); ``los_pair`` is the
-    symmetric "either side's threshold" pair flag used for events (SPEC §9 [A]); ``col_pair`` is
+    symmetric "either side's threshold" pair flag used for events (model §9 [A]); ``col_pair`` is
     eq:pairwise_collision_indicator, d_ij < D_col.
     """
     n = dist.shape[-1]
@@ -121,7 +121,7 @@ def runs(flags: np.ndarray) -> tuple[tuple[np.ndarray, ...], np.ndarray, np.ndar
 
 def pair_events(flags: np.ndarray, distance: np.ndarray | None = None,
                 dt: float = 1.0) -> dict[str, np.ndarray]:
-    """Pair events (SPEC §9 [A]): maximal runs of consecutive steps in which a pair is flagged.
+    """Pair events (model §9 [A]): maximal runs of consecutive steps in which a pair is flagged.
 
     ``flags`` (T, B, P) for P pairs of B episodes; ``distance`` (T, B, P) optional, for each
     event's minimum distance. Returns 1-D arrays ``b, p, start, duration`` (s),
@@ -149,7 +149,7 @@ def pair_events(flags: np.ndarray, distance: np.ndarray | None = None,
 
 
 def observed_risk(rel_dist: np.ndarray, valid: np.ndarray, dmin: np.ndarray) -> np.ndarray:
-    """Observed LOS risk (SPEC §9 [A]): sum over observed neighbours of max(0, 1 - d_hat / D_min).
+    """Observed LOS risk (model §9 [A]): sum over observed neighbours of max(0, 1 - d_hat / D_min).
 
     ``rel_dist`` (..., K) observed distances, ``valid`` (..., K) slot filled, ``dmin`` (...).
     """

@@ -1,7 +1,7 @@
 """The observation model: noisy self-state, delayed/noisy/dropped neighbours, K-nearest.
 
 Paper §Uncertainty Modeling (eq:self_observations ... eq:dropout_probability) and §State Space
-(eq:self_state ... eq:state_dimension); SPEC §5, §7.
+(eq:self_state ... eq:state_dimension); model §5, §7.
 
 Decisions recorded in docs/deviations.md:
 

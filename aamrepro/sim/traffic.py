@@ -1,4 +1,4 @@
-"""Heterogeneous traffic generation (paper §Heterogeneous Traffic Generation, SPEC §3).
+"""Heterogeneous traffic generation (paper §Heterogeneous Traffic Generation, model §3).
 
 eq:aircraft_counts, eq:aircraft_type_assignment, eq:usable_length_spacing,
 eq:minimum_spacing_rule, eq:longitudinal_initial_distance, eq:initial_position,
@@ -80,7 +80,7 @@ def group_positions(rng: np.random.Generator, n_group: int, length: float, cfg: 
 def generate(rng: np.random.Generator, cfg: EnvConfig, corridor: Corridor, n_evtol: int,
              n_uav: int) -> Traffic:
     """Draw one episode's traffic. Lanes: each type is dealt round-robin to the four lanes of its
-    layer in a random lane order (SPEC §3 [A]), so group sizes differ by at most one."""
+    layer in a random lane order (model §3 [A]), so group sizes differ by at most one."""
     for name, n in (("n_evtol", n_evtol), ("n_uav", n_uav)):
         if int(n) != n or n < 0:
             raise ValueError(f"{name} = {n!r} must be a non-negative integer")

@@ -1,13 +1,13 @@
-"""Analysis of the evaluation tables (SPEC §9, §14, §16; paper §Results).
+"""Analysis of the evaluation tables (model §9, §14, §16; paper §Results).
 
 Pure functions on numpy arrays and the tidy tables that :mod:`aamrepro.study.evaluate` writes
 (``scenarios``, ``episodes``, ``events``, ``steps``; schemas in ``docs/architecture.md``):
 
-- pair events on distance series (:func:`events_from_distances`, SPEC §9 [A] "events"),
-- LOS duration bins 1 s, 2-3 s, 4-5 s, > 5 s (paper fig_los_duration_frequency, SPEC §14),
+- pair events on distance series (:func:`events_from_distances`, model §9 [A] "events"),
+- LOS duration bins 1 s, 2-3 s, 4-5 s, > 5 s (paper fig_los_duration_frequency, model §14),
 - action-class shares in SAFE vs LOS agent-steps (paper fig_action_selection, claims C5/C6),
 - mean observed-risk reduction by action class (paper §Conclusion, claim C7),
-- Pareto scores, front and labels (paper fig_pareto_optimal, SPEC §14 [A], claim C8),
+- Pareto scores, front and labels (paper fig_pareto_optimal, model §14 [A], claim C8),
 - testing-reward stability CVs (paper tab:testing_reward_stability, claim C9),
 - the representative two-agent LOS encounter (paper figs. trajectory / speed / distance),
 - metrics from the air-traffic literature that the paper does not report: LOS severity,
@@ -69,7 +69,7 @@ __all__ = [
 SCENARIO_KEYS: tuple[str, ...] = ("policy", "surveillance", "n_agents", "separation_m")
 #: Keys that identify one evaluated grid (a policy pair under one surveillance preset).
 RUN_KEYS: tuple[str, ...] = ("policy", "surveillance")
-#: Agent-step states of the action-share analysis (SPEC §14).
+#: Agent-step states of the action-share analysis (model §14).
 STATE_NAMES: tuple[str, ...] = ("SAFE", "LOS")
 
 
@@ -81,7 +81,7 @@ def _keys_present(df: pd.DataFrame, keys: Sequence[str] | None) -> list[str]:
 
 
 # --------------------------------------------------------------------------------------------
-# Pair events on distance series (SPEC §9 [A])
+# Pair events on distance series (model §9 [A])
 # --------------------------------------------------------------------------------------------
 def events_from_distances(dist: np.ndarray, threshold: float | np.ndarray,
                           dt: float = 1.0) -> pd.DataFrame:
@@ -89,7 +89,7 @@ def events_from_distances(dist: np.ndarray, threshold: float | np.ndarray,
 
     ``dist`` is ``(T,)`` (one pair) or ``(T, P)`` (P pairs), the true distance at each step.
     ``threshold`` is a scalar, ``(P,)`` (one threshold per pair) or ``(P, 2)`` (the two
-    aircraft's own D_min): for a mixed pair either side's LOS counts (SPEC §9), i.e. the pair
+    aircraft's own D_min): for a mixed pair either side's LOS counts (model §9), i.e. the pair
     is in LOS while ``d < max(D_min,i, D_min,j)``, so the pair threshold is the larger one.
 
     Returns one row per event: ``pair``, ``start`` (first step index), ``duration_s``
@@ -209,7 +209,7 @@ def first_bin_largest(hist: pd.DataFrame, labels: Sequence[str]) -> np.ndarray:
 # Action shares and risk reduction (paper fig_action_selection, claims C5-C7)
 # --------------------------------------------------------------------------------------------
 def action_shares(steps: pd.DataFrame, by: Sequence[str] | None = None) -> pd.DataFrame:
-    """Share of each action class in SAFE vs LOS agent-steps (SPEC §14, claims C5/C6).
+    """Share of each action class in SAFE vs LOS agent-steps (model §14, claims C5/C6).
 
     ``steps`` has one row per agent-step in which the agent chose an action, with
     ``action_class`` (a name of :data:`CLASS_NAMES`) and ``los`` (the agent was in LOS with at
@@ -238,7 +238,7 @@ def action_shares(steps: pd.DataFrame, by: Sequence[str] | None = None) -> pd.Da
 
 def risk_reduction(steps: pd.DataFrame, by: Sequence[str] | None = None,
                    at_risk_only: bool = True, split_state: bool = False) -> pd.DataFrame:
-    """Mean observed-risk reduction ``risk - risk_next`` per action class (SPEC §9, claim C7).
+    """Mean observed-risk reduction ``risk - risk_next`` per action class (model §9, claim C7).
 
     ``risk`` is the observed LOS risk of the agent when it chose the action and ``risk_next``
     the same agent's observed risk one step later (NaN where the agent had left; such rows are
@@ -269,14 +269,14 @@ def risk_reduction(steps: pd.DataFrame, by: Sequence[str] | None = None,
 
 
 # --------------------------------------------------------------------------------------------
-# Pareto analysis (paper fig_pareto_optimal, SPEC §14 [A], claim C8)
+# Pareto analysis (paper fig_pareto_optimal, model §14 [A], claim C8)
 # --------------------------------------------------------------------------------------------
 def pareto_front(capacity: np.ndarray | Sequence[float],
                  safety: np.ndarray | Sequence[float]) -> np.ndarray:
     """Boolean mask of the Pareto-optimal points when both objectives are maximised.
 
     A point is dominated when another point is >= in both objectives and > in at least one
-    (SPEC §14). Ties are kept: identical points (duplicates) do not dominate each other, so all
+    (model §14). Ties are kept: identical points (duplicates) do not dominate each other, so all
     copies of a non-dominated point are on the front.
     """
     a = np.asarray(capacity, dtype=float)
@@ -306,7 +306,7 @@ def pareto_labels(capacity: np.ndarray | Sequence[float], safety: np.ndarray | S
 
 def pareto_scores(scenarios: pd.DataFrame, collision_weight: float = 10.0,
                   by: Sequence[str] | None = RUN_KEYS) -> pd.DataFrame:
-    """Capacity and safety scores, front and labels of every scenario (SPEC §14 [A]).
+    """Capacity and safety scores, front and labels of every scenario (model §14 [A]).
 
     From the ``type == "all"`` rows of a scenarios table, per grid (``by``, default policy x
     surveillance): capacity = N / max N; burden = mean LOS events per episode +
@@ -415,7 +415,7 @@ def stability_table(episodes: pd.DataFrame, by: Sequence[str] | None = SCENARIO_
 def select_encounter(events: pd.DataFrame, steps: pd.DataFrame | None = None,
                      scenarios: Sequence[tuple[int, float]] | None = None,
                      dt: float = 1.0) -> pd.Series | None:
-    """The longest resolved LOS event without collision (SPEC §14), or ``None``.
+    """The longest resolved LOS event without collision (model §14), or ``None``.
 
     Candidates are LOS events that are not open at the episode end in episodes where neither
     aircraft of the pair took part in a collision event. With ``steps`` the candidates are
@@ -491,7 +491,7 @@ def encounter_steps(steps: pd.DataFrame, event: pd.Series | dict[str, Any]) -> p
 
 def representative_encounter(tables: Any, scenarios: Sequence[tuple[int, float]],
                              dt: float) -> tuple[pd.Series | None, str]:
-    """The encounter F5-F7 show and how it was chosen (SPEC §14, D30): ``(event, how)``.
+    """The encounter F5-F7 show and how it was chosen (model §14, D30): ``(event, how)``.
 
     Three tiers over an evaluation's tables (``events``, ``steps``, ``meta``): the longest
     resolved LOS event without collision (:func:`select_encounter`) in the Pareto runs
@@ -717,7 +717,7 @@ def policy_table(runs: Sequence[Any], dt: float,
     ``runs`` are evaluation results (anything with ``scenarios``, ``episodes`` and ``events``
     tables); rows keep the order in which the runs were given. Totals of the ``type == "all"``
     scenario rows, :func:`literature_metrics`, the mean episode reward and rates derived from
-    them (SPEC §9, §13); ``columns`` selects (and orders) the columns, ``None`` keeps all.
+    them (model §9, §13); ``columns`` selects (and orders) the columns, ``None`` keeps all.
     """
     runs = list(runs)
     sc = pd.concat([r.scenarios for r in runs], ignore_index=True)

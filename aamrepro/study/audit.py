@@ -1,18 +1,18 @@
-"""The world audit (issue 10 item 3, SPEC §18): what a world does without any learning.
+"""The world audit (issue 10 item 3, model §18): what a world does without any learning.
 
 For one world (a :class:`~aamrepro.config.Config`, e.g. ``world_config("v2")``) and fixed
 policies of :mod:`aamrepro.study.baselines` ("maintain", the geometric resolver), over a subgrid
-of the test grid (SPEC §13), :func:`audit_world` measures what tells a reader why trained
+of the test grid (model §13), :func:`audit_world` measures what tells a reader why trained
 policies behave as they do:
 
 - ``start_los_share``: share of aircraft that start in LOS: at t = 0 (the reset positions,
   before any step) the true distance to at least one other aircraft of the episode is below
-  the pair threshold (either side's D_min, SPEC §9; in a test scenario both types use s).
+  the pair threshold (either side's D_min, model §9; in a test scenario both types use s).
 - ``los_agent_step_share``: LOS agent-steps / agent-steps flown (an agent-step is in LOS when
-  the aircraft has L_i >= 1 on the true positions after the step, SPEC §9; the ``scenarios``
+  the aircraft has L_i >= 1 on the true positions after the step, model §9; the ``scenarios``
   table's ``los_agent_steps`` of :mod:`aamrepro.study.evaluate` counts the same).
 - ``los_events_per_episode`` and the share of LOS events per duration bin (1 s, 2-3 s, 4-5 s,
-  > 5 s, ``analysis.duration_bin``): pair events = maximal runs per unordered pair (SPEC §9 [A],
+  > 5 s, ``analysis.duration_bin``): pair events = maximal runs per unordered pair (model §9 [A],
   :func:`aamrepro.sim.safety.pair_events`); an event still open at T counts with its censored
   length.
 - ``source_share_<source>``: where LOS comes from, over LOS pair-steps (one unordered pair in
@@ -21,12 +21,12 @@ policies behave as they do:
   a lane of the opposite direction, or across layers (a UAV with an eVTOL).
 - ``in_lane_share_t<t>``: share of aircraft inside their own lane (eq:lane_containment on the
   true position) at time t, among the aircraft still in the simulated airspace at t; an
-  aircraft that has left through an invalid exit (outside its lane, SPEC §11) counts as *out*
+  aircraft that has left through an invalid exit (outside its lane, model §11) counts as *out*
   of its lane; aircraft that exited validly, landed, collided or ran out of energy before t are
   left out of the share.
 - ``speed_ratio_<type>_t<t>``: mean |v| / V0 of the aircraft of that type still flying at t
-  (``v`` the realised velocity of the last step, SPEC §4-5).
-- per-aircraft return (SPEC §10-11): ``return_fly`` = mean over aircraft of the sum of an
+  (``v`` the realised velocity of the last step, model §4-5).
+- per-aircraft return (model §10-11): ``return_fly`` = mean over aircraft of the sum of an
   aircraft's rewards over the episode under the policy; ``return_continuation`` = the same sum
   from step 1 on (what flying earns after the first step); ``return_land0`` = the reward an
   aircraft gets when every aircraft takes controlled landing at step 0 from the same state with
@@ -128,7 +128,7 @@ def _tcol(t: float) -> str:
 def default_subgrid(cfg: Config) -> tuple[tuple[int, ...], tuple[float, ...], int]:
     """The audit's default subgrid of ``cfg.evaluate``: the smallest, middle and largest density
     and threshold (the paper grid gives N in {4, 12, 24} x s in {150, 250, 350} m), and
-    ``min(8, cfg.evaluate.episodes)`` episodes per scenario (SPEC §13, issue 10)."""
+    ``min(8, cfg.evaluate.episodes)`` episodes per scenario (model §13, issue 10)."""
     ev = cfg.evaluate
 
     def pick(values: Sequence[Any]) -> list[Any]:
@@ -142,7 +142,7 @@ def default_subgrid(cfg: Config) -> tuple[tuple[int, ...], tuple[float, ...], in
 
 def world_name(cfg: Config) -> str:
     """The name of the :data:`~aamrepro.config.WORLDS` entry whose values ``cfg`` has, else
-    ``"custom"`` (SPEC §18)."""
+    ``"custom"`` (model §18)."""
     def leaves(d: Mapping[str, Any], obj: Any) -> bool:
         for k, v in d.items():
             cur = getattr(obj, k)
@@ -162,7 +162,7 @@ def world_name(cfg: Config) -> str:
 def audited_worlds(cfg: Config, study: str) -> dict[str, Config]:
     """The worlds notebook 00 audits: the study's own config (named by :func:`world_name`, or
     by ``study`` where it is no named world) and, for comparison, the first version's world
-    ``literal`` on the same base (SPEC §18, issue 10)."""
+    ``literal`` on the same base (model §18, issue 10)."""
     name = world_name(cfg)
     name = study if name == "custom" else name
     worlds = {name: cfg}
@@ -178,7 +178,7 @@ def pair_sources(kind: np.ndarray, lane: np.ndarray) -> np.ndarray:
     """Lane relation code (index into :data:`SOURCES`) of every ordered pair, ``(..., N, N)``.
 
     ``kind`` and ``lane`` are ``(..., N)`` (SimState fields). Across layers: different types
-    (a UAV and an eVTOL, SPEC §2 layers); otherwise same lane; otherwise the other lane of the
+    (a UAV and an eVTOL, model §2 layers); otherwise same lane; otherwise the other lane of the
     same direction (which is always the adjacent one: cruise-A/passing-A, passing-B/cruise-B);
     otherwise opposite direction. The diagonal is "same lane" and is never in LOS.
     """
@@ -213,7 +213,7 @@ def los_source_counts(los_pair: np.ndarray, kind: np.ndarray, lane: np.ndarray) 
 
 def start_los(state: Any, d_col: float = 10.0) -> np.ndarray:
     """``(B, N)`` bool: the aircraft is in LOS with at least one other present aircraft on the
-    true positions of ``state`` (SPEC §9 pair rule: either side's D_min). Padding is False."""
+    true positions of ``state`` (model §9 pair rule: either side's D_min). Padding is False."""
     from aamrepro.sim import safety
 
     dist = state.dist if state.dist is not None else safety.pairwise_distance(state.pos)
@@ -248,7 +248,7 @@ def audit_scenario(sim: Any, policy: Any, n_agents: int, separation_m: float, ep
                    times_s: Sequence[float] = _DEFAULT_TIMES, speed_time_s: float = 50.0,
                    duration_edges: Sequence[int] = (1, 3, 5)
                    ) -> tuple[dict[str, Any], pd.DataFrame, pd.DataFrame]:
-    """Audit one scenario: ``episodes`` episodes of N aircraft (N // 2 eVTOLs, SPEC §3) and
+    """Audit one scenario: ``episodes`` episodes of N aircraft (N // 2 eVTOLs, model §3) and
     threshold s, stepped as one batch under ``policy`` for T = ``sim.cfg.horizon`` steps.
 
     ``rngs`` = (simulator, policy) Generators. Returns (the counts of the ``scenarios`` row,
@@ -437,7 +437,7 @@ def audit_world(cfg: Config, policies: Sequence[str] = ("maintain", "geometric")
     """Audit the world of ``cfg`` under fixed ``policies`` (names for
     :func:`aamrepro.study.baselines.make_policy`) over densities x separations (default
     :func:`default_subgrid`), ``episodes`` per scenario, T = ``cfg.env.horizon``, seeds from
-    ``seed`` (default ``cfg.evaluate.seed``) as the test grid's (SPEC §13, §18; issue 10).
+    ``seed`` (default ``cfg.evaluate.seed``) as the test grid's (model §13, §18; issue 10).
 
     ``world`` labels the tables (default :func:`world_name`). Every policy meets the same
     initial traffic in a scenario (common random numbers for the reset).
@@ -496,14 +496,14 @@ def concat_results(results: Sequence[AuditResult]) -> AuditResult:
 
 def audit_summary(result: AuditResult) -> pd.DataFrame:
     """One row per (world, policy): the pooled metrics of :func:`audit_metrics` (the headline
-    numbers of SPEC §18 / issue 10: start-in-LOS share, LOS agent-step share, LOS events per
+    numbers of model §18 / issue 10: start-in-LOS share, LOS agent-step share, LOS events per
     episode and their duration shares, LOS sources, in-lane shares, speed / V0, returns)."""
     return result.pooled
 
 
 def compare_worlds(worlds: Sequence[str] = ("v2", "literal"), base: Config | None = None,
                    surveillance: str = "paper", **kwargs: Any) -> AuditResult:
-    """:func:`audit_world` of each world ``world_config(name, surveillance, base)`` (SPEC §18:
+    """:func:`audit_world` of each world ``world_config(name, surveillance, base)`` (model §18:
     the world's three readings laid over ``base``), concatenated; ``kwargs`` go to
     :func:`audit_world`."""
     results = [audit_world(world_config(name, surveillance, base), world=name, **kwargs)

@@ -1,7 +1,7 @@
 """Evaluation policies: the trained DQNs and three baselines the paper never ran (issue 4).
 
 Every policy has the interface of :class:`Policy`: ``act(obs, kind, active, rng) -> actions``
-on the raw observation of SPEC §7, vectorised over B episodes x N agents, so that
+on the raw observation of model §7, vectorised over B episodes x N agents, so that
 :mod:`aamrepro.study.evaluate` steps any of them through the same grid with the same seeds and the
 same degraded observations.
 
@@ -13,7 +13,7 @@ same degraded observations.
 - :class:`DQNPolicy` - the frozen greedy Q-networks of :mod:`aamrepro.learn.dqn` (paper §Testing
   Procedure: no exploration, no learning).
 - :class:`ShieldedDQNPolicy` - the DQN's greedy action unless the geometric detector predicts a
-  conflict under it, then the resolver's action (SPEC §19; a hybrid that needs no training).
+  conflict under it, then the resolver's action (model §19; a hybrid that needs no training).
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ __all__ = [
 class Policy(Protocol):
     """What :mod:`aamrepro.study.evaluate` needs of a policy.
 
-    ``act`` gets the raw observations ``obs (B, N, d_s)`` (float32, SI units, SPEC §7),
+    ``act`` gets the raw observations ``obs (B, N, d_s)`` (float32, SI units, model §7),
     ``kind (B, N)`` int8 type index (0 UAV, 1 eVTOL) and ``active (B, N)`` bool, plus an explicit
     Generator (only stochastic policies draw from it), and returns ``(B, N)`` integer actions in
     0..13 (entries of inactive slots are ignored by the simulator). ``name`` labels the result
@@ -98,9 +98,9 @@ class GeometricResolver:
     the closest point of approach of the straight-line relative motion within the lookahead:
     ``t* = clip(-r.v / |v|^2, 0, lookahead)``, miss vector ``m = r + v t*``. A conflict is
     ``|m| < threshold_m``. The paper's observation does not contain the separation threshold
-    (SPEC §7), so the resolver assumes one: by default the upper training value, D_min = 350 m
-    (SPEC §9), which covers every test threshold. Where the observation carries it
-    (``env.sensing.include_separation``, the ``threshold_observed`` reading of SPEC §19) and no
+    (model §7), so the resolver assumes one: by default the upper training value, D_min = 350 m
+    (model §9), which covers every test threshold. Where the observation carries it
+    (``env.sensing.include_separation``, the ``threshold_observed`` reading of model §19) and no
     ``threshold_m`` is given, the resolver uses each agent's observed D_min instead (the last
     entry of its observation), so that it knows what the DQN knows, no more (a fair resolver,
     D59).
@@ -166,7 +166,7 @@ class GeometricResolver:
         b, n = o.shape[:2]
         v_own = o[..., 3:6]
         nb = o[..., 7:7 + 7 * self.k].reshape(b, n, self.k, 7)
-        # An empty slot is zero-padded (SPEC §7); a real neighbour never has an all-zero state.
+        # An empty slot is zero-padded (model §7); a real neighbour never has an all-zero state.
         valid = np.any(nb[..., :6] != 0.0, axis=-1) & active[..., None]
         v_j = nb[..., 3:6]
         rel = nb[..., 0:3] + v_j * nb[..., 6:7]  # undo the reported delay (eq:delayed_...)
@@ -210,7 +210,7 @@ class GeometricResolver:
 
     def candidate_velocities(self, v_own: np.ndarray, kind: np.ndarray) -> np.ndarray:
         """Post-action velocity (B, N, C, 3) of every candidate action, from the observed own
-        velocity, with the simulator's own action formulas (SPEC §4; same result as
+        velocity, with the simulator's own action formulas (model §4; same result as
         :func:`aamrepro.sim.dynamics.apply_actions`, computed per action without masking)."""
         from aamrepro.sim import dynamics
 
@@ -219,7 +219,7 @@ class GeometricResolver:
         # Inactive slots have zero observations; a unit velocity keeps the turn-rate formula
         # finite (their action is ignored anyway).
         v[np.sqrt((v * v).sum(-1)) < 1e-9] = (0.0, 1.0, 0.0)
-        # under the pulse reading (SPEC §4, world v2) every non-vertical action levels the
+        # under the pulse reading (model §4, world v2) every non-vertical action levels the
         # command off first (dynamics.level_off), as the simulator does
         lv = v
         if self.env.dynamics.gamma_model == "pulse":
@@ -253,7 +253,8 @@ class DQNPolicy:
     """The frozen, greedy UAV and eVTOL Q-networks (paper §Testing Procedure).
 
     Holds, per type index, the layer weights ``(in, out)``, biases and the fixed input scaling
-    ``obs_scale`` (SPEC §7 [A]) of a :class:`aamrepro.learn.dqn.QNetwork`, and evaluates the network
+    ``obs_scale`` (model §7 [A]) of a :class:`aamrepro.learn.dqn.QNetwork`, and evaluates the
+    network
     with :func:`aamrepro.learn.qnet.numpy_forward` (equal to the torch module to float tolerance,
     and cheaper than calling the torch module for these small batches; it also keeps torch out of
     the evaluation worker processes). Greedy: ``argmax_a Q`` over ``allowed_actions`` (ties ->
@@ -363,7 +364,7 @@ class DQNPolicy:
 
 
 class ShieldedDQNPolicy:
-    """The DQN behind a geometric shield (SPEC §19; issue 19 item 4): for every agent, the DQN's
+    """The DQN behind a geometric shield (model §19; issue 19 item 4): for every agent, the DQN's
     greedy action, unless the resolver's detector predicts a conflict under it -- then the
     resolver's action.
 

@@ -1,4 +1,4 @@
-"""The paper's claims C1-C12 and their verdict rules (SPEC §16), apart from any rendering.
+"""The paper's claims C1-C12 and their verdict rules (model §16), apart from any rendering.
 
 Each claim is a function of one seed's tables (an :class:`aamrepro.study.tables.EvalResult`
 of the trained DQNs under ``paper`` surveillance, the training log of that seed and the
@@ -8,7 +8,7 @@ study's :class:`~aamrepro.config.Config`) that returns a :class:`Claim`: the pap
 "ours" and every verdict is computed by the rules in :data:`RULES` / :data:`RULE_TEXT`;
 nothing is typed in. :func:`evaluate_claims` computes all twelve for one seed.
 
-Over the training seeds of a study (SPEC §18), :func:`claims_over_seeds` gives, per claim,
+Over the training seeds of a study (model §18), :func:`claims_over_seeds` gives, per claim,
 the verdict of every seed, "reproduced in k of n seeds", and each claim metric
 (:data:`CLAIM_METRICS`) per seed with its mean and 95 % confidence interval
 (:func:`aamrepro.study.stats.mean_ci`).
@@ -62,7 +62,7 @@ NOT_COMPARABLE = "not comparable"
 
 # --------------------------------------------------------------------------------------------
 # The claims (the paper's values are in aamrepro.study.paper, quoted from shared/paper: §Results,
-# tab:testing_reward_stability, §Conclusion; SPEC §16)
+# tab:testing_reward_stability, §Conclusion; model §16)
 # --------------------------------------------------------------------------------------------
 def _shares_text(shares: Mapping[str, float]) -> str:
     """"maintain 79 %, vertical 12 %, ..." of a class -> share dict, largest first, no zeros."""
@@ -147,7 +147,7 @@ RULE_TEXT: list[str] = [
     "C11: not comparable where the paper's mean exceeds the reward bound of X3; otherwise "
     "reproduced if our means on the paper's configurations are within {reward_rel_tol:.0%} of "
     "the paper's, partly if at least half are.",
-    "C12: boundary violations = out-of-corridor events + invalid exits (SPEC §11 counts them "
+    "C12: boundary violations = out-of-corridor events + invalid exits (model §11 counts them "
     "together); reproduced if they rise with N (rho >= {trend_rho_min}) and more strongly than "
     "with s; partly if the N trend is the stronger but below the threshold.",
 ]
@@ -155,7 +155,7 @@ RULE_TEXT: list[str] = [
 
 @dataclass
 class Claim:
-    """One claim of SPEC §16 with the paper's value, ours and the verdict."""
+    """One claim of model §16 with the paper's value, ours and the verdict."""
 
     id: str
     claim: str
@@ -454,7 +454,7 @@ def _c11(stab_all: pd.DataFrame, bound_per_agent_step: float, horizon: int,
 
 
 def _c12(sc: pd.DataFrame) -> Claim:
-    # "Corridor-boundary violations": out-of-corridor events plus invalid exits, which SPEC §11
+    # "Corridor-boundary violations": out-of-corridor events plus invalid exits, which model §11
     # counts with them (an invalid exit leaves the corridor other than through the exit face).
     sc = sc.assign(boundary_events=sc["out_of_corridor_events"] + sc["invalid_exits"])
     rho_n, rho_s = _trend(sc, "boundary_events")
@@ -489,7 +489,7 @@ def _c12(sc: pd.DataFrame) -> Claim:
 # Tables the claims are computed from
 # --------------------------------------------------------------------------------------------
 def t5_rows(stab_all: pd.DataFrame, cv_threshold: float) -> list[dict[str, Any]]:
-    """T5 (SPEC §15): the paper's six configurations beside ours (``stab_all``: the
+    """T5 (model §15): the paper's six configurations beside ours (``stab_all``: the
     :func:`aamrepro.study.analysis.stability_table` of the whole grid)."""
     rows = []
     for (n, s), (pm, ps, pcv, pst) in sorted(PAPER_T5.items()):
@@ -508,7 +508,7 @@ def t5_rows(stab_all: pd.DataFrame, cv_threshold: float) -> list[dict[str, Any]]
 
 
 def reward_bound(cfg: Config, primary: Any) -> dict[str, Any]:
-    """The reward bound of SPEC X3 beside our largest rewards in ``primary``'s tables."""
+    """The reward bound of model X3 beside our largest rewards in ``primary``'s tables."""
     from aamrepro.sim.reward import max_step_reward
 
     bound = float(max_step_reward(cfg.env.reward))
@@ -532,13 +532,13 @@ def reward_bound(cfg: Config, primary: Any) -> dict[str, Any]:
 def evaluate_claims(tables: Any, cfg: Config, rewards: np.ndarray | Sequence[float] | None,
                     paper_means: dict[tuple[int, float], float] | None = None
                     ) -> dict[str, Any]:
-    """Claims C1-C12 (SPEC §16) of one seed and what they are computed from.
+    """Claims C1-C12 (model §16) of one seed and what they are computed from.
 
     ``tables``: the seed's evaluation tables (DQNs, ``paper`` surveillance); ``rewards``: its
     per-episode training reward (C10; None: not comparable); ``paper_means`` overrides the
     paper's T5 means for C11 (tests). Returns ``claims`` (twelve :class:`Claim`), ``counts``
     (verdict -> number), ``run`` (facts of the grid), ``steps`` (the Pareto runs' step
-    records), ``stab_all`` / ``stab_pareto`` (SPEC §14 stability), ``reward_bound`` (X3) and
+    records), ``stab_all`` / ``stab_pareto`` (model §14 stability), ``reward_bound`` (X3) and
     ``shares`` (SAFE / LOS action shares).
     """
     rewards = None if rewards is None else np.asarray(rewards, dtype=float)
@@ -584,7 +584,7 @@ _evaluate_claims = evaluate_claims  # the name report.py used before the split
 
 
 # --------------------------------------------------------------------------------------------
-# Over the seeds of a study (SPEC §18)
+# Over the seeds of a study (model §18)
 # --------------------------------------------------------------------------------------------
 #: The verdicts, best first.
 VERDICTS: tuple[str, ...] = (REPRODUCED, PARTLY, NOT_REPRODUCED, NOT_COMPARABLE)

@@ -83,9 +83,9 @@ def _add_params_options(p: argparse.ArgumentParser, what: str) -> None:
 def add_train_command(sub: Any) -> None:
     """``train``: two-policy DQN training (aamrepro.learn.train.train)."""
     p = sub.add_parser(
-        "train", help="train the UAV and eVTOL DQN policies (SPEC §12)",
+        "train", help="train the UAV and eVTOL DQN policies (model §12)",
         description="Train the UAV and eVTOL DQN policies together, as the paper does "
-                    "(SPEC §12): per-episode log, both policies, metrics with the convergence "
+                    "(model §12): per-episode log, both policies, metrics with the convergence "
                     "check, and a checkpoint every train.checkpoint_every episodes.",
         epilog="Outputs in OUT: policy_uav.pt, policy_evtol.pt, train_log.csv, metrics.json, "
                "checkpoint.pt (and train_log.partial.csv while running). Example: "
@@ -151,7 +151,7 @@ def _scenario_pairs(value: str) -> list[tuple[int, float]]:
 def add_evaluate_command(sub: Any) -> None:
     """``evaluate``: the 90-scenario testing grid (aamrepro.study.evaluate.evaluate)."""
     p = sub.add_parser(
-        "evaluate", help="evaluate a policy on the testing grid (SPEC §13)",
+        "evaluate", help="evaluate a policy on the testing grid (model §13)",
         description="Run the testing grid of evaluate.densities x evaluate.separations_m, "
                     "evaluate.episodes episodes each (all stepped as one batch), with frozen "
                     "greedy DQNs or a baseline, under a surveillance preset; scenarios are "
@@ -174,7 +174,7 @@ def add_evaluate_command(sub: Any) -> None:
                                                                "--train-dir)")
     p.add_argument("--evtol", metavar="FILE", default=None, help="eVTOL policy file")
     p.add_argument("--surveillance", default="paper", choices=["paper", "ideal"],
-                   help="observation preset: paper (degraded, SPEC §5) or ideal (no "
+                   help="observation preset: paper (degraded, model §5) or ideal (no "
                         "observation noise, delay or dropout); default paper")
     p.add_argument("--record-steps", default="pareto", metavar="WHICH",
                    help="per-step records: 'pareto' (the Pareto set of this run, found by a "
@@ -254,9 +254,9 @@ def add_report_command(sub: Any) -> None:
     (aamrepro.study.report.build_study_report), or of one evaluation folder (make_report)."""
     p = sub.add_parser(
         "report", help="write the replication report (claims C1-C12 with verdicts)",
-        description="Set every quantitative claim of the paper (SPEC §16) beside our number "
+        description="Set every quantitative claim of the paper (model §16) beside our number "
                     "and compute the verdict from the evaluation tables, for every study of "
-                    "the params file (SPEC §18: a verdict matrix, per-seed values with 95 %% "
+                    "the params file (model §18: a verdict matrix, per-seed values with 95 %% "
                     "intervals, the baselines, ideal vs degraded surveillance), as the "
                     "pipeline's report stage does. With --eval, one evaluation folder instead.",
         epilog="Examples: python -m aamrepro report --params params.yaml --md /tmp/r.md "
@@ -333,12 +333,12 @@ def _report_one_run(args: argparse.Namespace, dev: str | None) -> dict[str, Any]
 
 
 # --------------------------------------------------------------------------------------------
-# sweep (aamrepro.study.studies + aamrepro.study.runner, SPEC §18, issue 13)
+# sweep (aamrepro.study.studies + aamrepro.study.runner, model §18, issue 13)
 # --------------------------------------------------------------------------------------------
 def add_sweep_command(sub: Any) -> None:
-    """``sweep``: train every run of every study of a params block on Ray (SPEC §18)."""
+    """``sweep``: train every run of every study of a params block on Ray (model §18)."""
     p = sub.add_parser(
-        "sweep", help="train every run of every study on Ray (SPEC §18)",
+        "sweep", help="train every run of every study on Ray (model §18)",
         description="Train every (study, seed) run of a params file's studies block as Ray "
                     "tasks: an embedded local Ray on this machine's cores by default, a running "
                     "cluster with --address or RAY_ADDRESS. Runs are keyed by their config and "

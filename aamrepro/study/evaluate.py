@@ -1,15 +1,15 @@
-"""The testing grid (paper §Testing Procedure, SPEC §13) and its tidy result tables.
+"""The testing grid (paper §Testing Procedure, model §13) and its tidy result tables.
 
 90 scenarios (``EvalConfig.densities`` x ``EvalConfig.separations_m``) x 50 episodes x T = 50
 steps with a frozen policy (the greedy DQNs or a baseline of :mod:`aamrepro.study.baselines`)
 under a surveillance preset (``paper`` degraded, or ``ideal``). All episodes of a scenario are
 stepped together as one batch (B = episodes); scenarios are spread over ``EvalConfig.workers``
-processes. The test split is N_eVTOL = N // 2, N_UAV = N - N // 2 (SPEC §3).
+processes. The test split is N_eVTOL = N // 2, N_UAV = N - N // 2 (model §3).
 
 Seeds: scenario k of the configured grid (row-major: densities outer, separations inner) draws
 from ``np.random.SeedSequence([EvalConfig.seed, k])``, spawned into a simulator stream (reset,
 observe, step) and a policy stream. The evaluation seed is disjoint from the training seed
-(SPEC §13), and every policy meets the same initial traffic and noise draws as long as it takes
+(model §13), and every policy meets the same initial traffic and noise draws as long as it takes
 the same actions (common random numbers across policies for the reset). Same seed, same
 config -> identical tables.
 
@@ -21,7 +21,7 @@ first pass over the grid, then a re-run of those scenarios with identical seeds)
 Definitions used in the tables (docs/deviations.md):
 
 - ``start`` of an event is the index t of the first step whose outcome (true positions after
-  the step, SPEC §4 (7)) shows the pair in LOS / collision; ``duration_s`` = run length x dt.
+  the step, model §4 (7)) shows the pair in LOS / collision; ``duration_s`` = run length x dt.
 - a step record at t holds the true state at the START of step t (when the action was chosen:
   position, velocity, energy, observed ``risk``), the action, and the outcome of the step
   (``alignment``, ``in_lane``, ``out_of_corridor``, ``reward``, ``los_count``, ``status``
@@ -97,7 +97,7 @@ class Scenario:
 
 
 def grid_scenarios(cfg: EvalConfig) -> list[Scenario]:
-    """The grid of SPEC §13, row-major (densities outer, separations inner)."""
+    """The grid of model §13, row-major (densities outer, separations inner)."""
     out = []
     for n in cfg.densities:
         for s in cfg.separations_m:
@@ -330,7 +330,7 @@ def run_scenario(sim: Any, policy: Any, sc: Scenario, episodes: int, seed: int, 
 # --------------------------------------------------------------------------------------------
 #: The config fields a DQN policy must have been trained under to be evaluated under a config:
 #: what it observes (``env.sensing``), what it may choose (``dqn.allowed_actions``), the
-#: world (SPEC §18: the three readings of :data:`aamrepro.config.WORLDS`), and what it was
+#: world (model §18: the three readings of :data:`aamrepro.config.WORLDS`), and what it was
 #: trained to maximise (issue 20): the horizon T (P eq:num_timesteps; the Q-values of a policy
 #: trained for another episode length bootstrap over other remaining steps) and every reward
 #: weight (P eq:expanded_reward, ``valid_exit_in_lane`` included; D77).
@@ -638,7 +638,7 @@ def evaluate(policy: Any, cfg: Config | None = None, *, surveillance: str = "pap
              workers: int | None = None, progress: bool = True, policy_name: str | None = None,
              out_dir: str | Path | None = None, start_method: str | None = None,
              allow_mismatch: bool = False, _write_to: str | Path | None = None) -> EvalResult:
-    """Evaluate ``policy`` on the testing grid of ``cfg.evaluate`` (SPEC §13).
+    """Evaluate ``policy`` on the testing grid of ``cfg.evaluate`` (model §13).
 
     ``scenarios`` restricts to ``(n_agents, separation_m)`` pairs of the configured grid (each
     keeps the seed of its grid index). ``record_steps``: ``"pareto"`` (default) records the
@@ -769,7 +769,7 @@ def evaluate_study(cfg: Config, run_dirs: Mapping[int, Path], eval_root: str | P
                    shielded: bool = False, recompute: bool = True,
                    address: str | None = None, local: bool = False,
                    progress: bool = False) -> dict[str, Any]:
-    """Every grid of one study (SPEC §13, §18): each seed's DQNs of ``run_dirs`` (seed ->
+    """Every grid of one study (model §13, §18): each seed's DQNs of ``run_dirs`` (seed ->
     run folder) under the paper's degraded surveillance and, with ``dqn_ideal``, under ideal
     surveillance, with ``shielded`` the same DQNs behind the geometric shield
     (``dqn_shielded_s<seed>``, under paper surveillance; its resolver is built from

@@ -1,4 +1,4 @@
-"""The pipeline's data layout, named in one place (SPEC §18, issue 17).
+"""The pipeline's data layout, named in one place (model §18, issue 17).
 
 Every study writes under ``data/<study>/`` (:func:`study_dir`): its evaluation grids in
 ``eval/<name>/`` (:func:`eval_dir`), one per policy and surveillance preset, named by
@@ -26,12 +26,12 @@ DATA_DIR, FIGURES_DIR, RUNS_DIR = Path("data"), Path("figures"), Path("data/runs
 
 #: The policy files of one training run, UAV then eVTOL (aamrepro.learn.train.OUTPUT_FILES).
 POLICY_FILES: tuple[str, str] = ("policy_uav.pt", "policy_evtol.pt")
-#: Suffix of a DQN evaluation folder per surveillance preset (SPEC §5: paper, ideal).
+#: Suffix of a DQN evaluation folder per surveillance preset (model §5: paper, ideal).
 SURVEILLANCE_SUFFIX: dict[str, str] = {"paper": "", "ideal": "_ideal"}
 
 
 #: The trained policies evaluated per seed (aamrepro.study.policies, kind ``trained``): the
-#: DQNs themselves and the DQNs behind the geometric shield (SPEC §19, issue 19 item 4).
+#: DQNs themselves and the DQNs behind the geometric shield (model §19, issue 19 item 4).
 SEED_POLICIES: tuple[str, ...] = ("dqn", "dqn_shielded")
 
 

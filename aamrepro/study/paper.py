@@ -1,4 +1,4 @@
-"""The paper's reported numbers that the package compares against (SPEC §16), in one place.
+"""The paper's reported numbers that the package compares against (model §16), in one place.
 
 Quoted from the paper's §Results and §Conclusion (tab:testing_reward_stability for T5), its
 action table (tab:action_space, T1), its network (T2) and its training hyper-parameters
@@ -42,7 +42,7 @@ PAPER: dict[str, Any] = {
     # C7: "Turning produced a slightly greater average LOS-risk reduction than vertical
     # maneuvering" (§Conclusion).
     "C7": {"turn_beats_vertical": True},
-    # C8: the table's six (SPEC X4).
+    # C8: the table's six (model X4).
     "C8": sorted(PAPER_T5),
     # C9: "The CV values ranged from 3.436% to 6.512%" (all < 10 %).
     "C9": {"cv_min": 0.03436, "cv_max": 0.06512, "all_stable": True},
@@ -55,10 +55,10 @@ PAPER: dict[str, Any] = {
     "C12": {"n_more_than_s": True},
 }
 
-#: The paper's stability threshold on the test-reward CV (§Results: "all < 10 %"; SPEC §14).
+#: The paper's stability threshold on the test-reward CV (§Results: "all < 10 %"; model §14).
 PAPER_STABLE_CV: float = 0.10
 
-#: The paper's Table (tab:action_space) descriptions, in code order 0-13 (SPEC §8, X2).
+#: The paper's Table (tab:action_space) descriptions, in code order 0-13 (model §8, X2).
 PAPER_ACTIONS: tuple[str, ...] = (
     "Maintain current heading and speed",
     "Turn left",
@@ -77,7 +77,7 @@ PAPER_ACTIONS: tuple[str, ...] = (
 )
 
 #: T2: the paper's network, layer sizes (eq:state_dimension gives 28 inputs; the DQN section's
-#: output layer says 6, SPEC X1/X5).
+#: output layer says 6, model X1/X5).
 PAPER_NETWORK: dict[str, Any] = {"input": 28, "hidden": (128, 128), "output": 6}
 
 #: T3 = tab:training_hyperparameters (and §Training for the convergence check: a 100-episode

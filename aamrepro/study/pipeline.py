@@ -28,7 +28,7 @@ __all__ = ["open_notebook", "StudyValues", "training_metrics", "notebook_config"
 
 @dataclasses.dataclass(frozen=True)
 class StudyValues:
-    """The pipeline values and the folders of one study's notebooks (SPEC §18).
+    """The pipeline values and the folders of one study's notebooks (model §18).
 
     ``values`` is the params file's ``pipeline:`` section (with the overrides' ``pipeline``
     laid over it); the folders follow :mod:`aamrepro.study.layout` under ``data_dir`` and
@@ -156,7 +156,7 @@ def notebook_config(params_file: str | Path | None = None,
     ``{"train": {"episodes": 3}}``. Unknown config keys raise
     :class:`~aamrepro.config.ConfigError` naming the key and the allowed ones. ``section``
     reads everything under that top-level key of the file instead (as ``load_config``).
-    ``study`` names a study of the file's ``studies:`` block (SPEC §18): the config is then
+    ``study`` names a study of the file's ``studies:`` block (model §18): the config is then
     :func:`aamrepro.study.studies.study_config` (params, world, the study's overrides,
     ``train.seed = seed`` if given) with ``overrides`` laid over it.
     """

@@ -1,4 +1,4 @@
-"""Figures F1-F10 and tables T1-T5 of the paper (SPEC §15), drawn from tidy result tables.
+"""Figures F1-F10 and tables T1-T5 of the paper (model §15), drawn from tidy result tables.
 
 Every figure function takes tidy tables (the parquet schemas of ``docs/architecture.md``) or
 plain arrays and returns a :class:`matplotlib.figure.Figure`. Figures are built without
@@ -6,7 +6,7 @@ plain arrays and returns a :class:`matplotlib.figure.Figure`. Figures are built 
 display; :func:`save_figure` writes PNG and PDF atomically. Table writers return a
 :class:`pandas.DataFrame` and :func:`write_table` writes it as CSV and Markdown atomically.
 
-Styling (SPEC §15): Pareto plot with dominated points grey, safety-dominant blue,
+Styling (model §15): Pareto plot with dominated points grey, safety-dominant blue,
 capacity-dominant yellow and the front in red; trajectory markers circle = maintain,
 triangle = speed control, star = turn (square = vertical, cross = landing); every axis label
 carries its unit.
@@ -67,10 +67,10 @@ __all__ = [
 # --------------------------------------------------------------------------------------------
 # Style
 # --------------------------------------------------------------------------------------------
-#: Trajectory markers (SPEC §15: circle maintain, triangle speed, star turn).
+#: Trajectory markers (model §15: circle maintain, triangle speed, star turn).
 CLASS_MARKERS: dict[str, str] = {"maintain": "o", "speed": "^", "turn": "*", "vertical": "s",
                                  "landing": "X"}
-#: Pareto categories (SPEC §15).
+#: Pareto categories (model §15).
 PARETO_COLORS: dict[str, str] = {"dominated": "#9e9e9e", "safety_dominant": "#1f77b4",
                                  "capacity_dominant": "#f2c200", "front": "#d62728"}
 PARETO_LABELS: dict[str, str] = {"dominated": "dominated", "safety_dominant": "safety-dominant",
@@ -227,7 +227,7 @@ _BOX_FACES = ((0, 1, 3, 2), (4, 5, 7, 6), (0, 2, 6, 4), (1, 3, 7, 5), (0, 1, 5, 
 
 
 def _box_corners(entry: np.ndarray, exit_: np.ndarray, width: float, height: float) -> np.ndarray:
-    """The 8 corners of a lane prism from its entry/exit centre points (SPEC §2 lane frame).
+    """The 8 corners of a lane prism from its entry/exit centre points (model §2 lane frame).
 
     Same order as :meth:`aamrepro.sim.corridor.Corridor.corners`.
     """
@@ -494,7 +494,7 @@ def _agent_labels(agents: Sequence[Any], labels: Sequence[str] | None) -> list[s
 
 def _class_scatter(ax: Any, x: pd.Series, y: pd.Series, cls: pd.Series, color: Any,
                    seen: list[str]) -> None:
-    """One marker per step by action class (SPEC §15: circle maintain, triangle speed, star
+    """One marker per step by action class (model §15: circle maintain, triangle speed, star
     turn), classes in CLASS_NAMES order; appends newly drawn classes to ``seen`` (legend)."""
     present = set(cls)
     for k in [c for c in CLASS_NAMES if c in present] + sorted(present - set(CLASS_NAMES)):
@@ -802,7 +802,7 @@ def plot_policy_comparison(scenarios: pd.DataFrame, *, value: str = "los_events"
 # Tables T1-T5
 # --------------------------------------------------------------------------------------------
 def table_action_space(cfg: Any = None) -> pd.DataFrame:
-    """T1: the 14 actions with the code index (0-13), the paper's number (1-14, SPEC X2),
+    """T1: the 14 actions with the code index (0-13), the paper's number (1-14, model X2),
     the paper's description, the action class and its effect under ``cfg`` (a Config)."""
     from aamrepro.config import Config
 
@@ -832,7 +832,7 @@ def table_action_space(cfg: Any = None) -> pd.DataFrame:
 
 def table_dqn_architecture(cfg: Any = None) -> pd.DataFrame:
     """T2: the policy network layer by layer (each of the UAV and eVTOL DQNs), with the
-    paper's sizes beside ours (the paper's output layer says 6: SPEC X1/X5)."""
+    paper's sizes beside ours (the paper's output layer says 6: model X1/X5)."""
     from aamrepro.config import Config
     from aamrepro.sim.sensing import obs_dim  # the owner of eq:state_dimension, loaded for T2
 
@@ -841,12 +841,12 @@ def table_dqn_architecture(cfg: Any = None) -> pd.DataFrame:
     hidden = list(cfg.dqn.hidden)
     paper_hidden = list(PAPER_NETWORK["hidden"])
     rows = [("Input layer", d_in, PAPER_NETWORK["input"],
-             "state vector (SPEC §7), fixed input scaling")]
+             "state vector (model §7), fixed input scaling")]
     for i, h in enumerate(hidden):
         rows.append((f"Hidden layer {i + 1}", h, paper_hidden[i] if i < 2 else None,
                      "fully connected, ReLU"))
     rows.append(("Output layer", cfg.dqn.n_actions, PAPER_NETWORK["output"],
-                 "linear, one Q-value per action (paper text says 6: SPEC X1/X5)"))
+                 "linear, one Q-value per action (paper text says 6: model X1/X5)"))
     df = pd.DataFrame(rows, columns=["layer", "neurons", "neurons (paper)", "notes"])
     df["neurons (paper)"] = df["neurons (paper)"].astype("Int64")
     return df
@@ -962,7 +962,7 @@ def table_stability(stability: pd.DataFrame, *, cv_threshold: float = 0.10,
 
 
 # --------------------------------------------------------------------------------------------
-# X0 world audit (issue 10 item 3, SPEC §18)
+# X0 world audit (issue 10 item 3, model §18)
 # --------------------------------------------------------------------------------------------
 #: Colours of the LOS sources of :data:`aamrepro.study.audit.SOURCES`, in that order.
 SOURCE_COLORS: tuple[str, ...] = ("#4c72b0", "#55a868", "#c44e52", "#8172b2")
@@ -970,7 +970,7 @@ SOURCE_COLORS: tuple[str, ...] = ("#4c72b0", "#55a868", "#c44e52", "#8172b2")
 
 def world_audit(summary: pd.DataFrame, scenarios: pd.DataFrame | None = None, *,
                 title: str | None = None) -> Figure:
-    """X0: the world audit (SPEC §18) of :func:`aamrepro.study.audit.audit_world`.
+    """X0: the world audit (model §18) of :func:`aamrepro.study.audit.audit_world`.
 
     ``summary``: :func:`aamrepro.study.audit.audit_summary` (one row per ``world`` x
     ``policy``, pooled metrics). ``scenarios``: the audit's per-scenario table, for the panel
@@ -1068,5 +1068,5 @@ def world_audit(summary: pd.DataFrame, scenarios: pd.DataFrame | None = None, *,
         ax.set_ylabel("return per aircraft (-)")
         ax.legend(fontsize=8)
         ax.set_title("(f) return of flying vs landing at once")
-        fig.suptitle(title or "World audit without learning (SPEC §18)")
+        fig.suptitle(title or "World audit without learning (model §18)")
     return fig

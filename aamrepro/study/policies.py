@@ -8,7 +8,7 @@ factories as import strings (``"module:attribute"``, resolved on first use by
 :mod:`aamrepro.learn` or the simulator.
 
 Kinds: ``baseline`` (no training; evaluated beside the DQN in every study and reported as a
-baseline, SPEC §18), ``trained`` (reads a run's policy files ``policy_uav.pt`` /
+baseline, model §18), ``trained`` (reads a run's policy files ``policy_uav.pt`` /
 ``policy_evtol.pt``), ``untrained`` (networks without training, a sanity floor).
 """
 

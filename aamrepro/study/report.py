@@ -1,6 +1,6 @@
-"""The replication report over studies: Markdown and JSON (issue 13 item 4; SPEC §16-18).
+"""The replication report over studies: Markdown and JSON (issue 13 item 4; model §16-18).
 
-A *study* (SPEC §18) is a world plus policy options plus a set of training seeds. For each
+A *study* (model §18) is a world plus policy options plus a set of training seeds. For each
 study, :class:`StudyData` holds per seed the evaluation tables of the trained DQNs under the
 ``paper`` surveillance preset (and, where evaluated, under ``ideal``) and the training log,
 plus the baselines' tables (maintain, random, geometric: no training, one grid each), the
@@ -26,7 +26,7 @@ seeds), :mod:`aamrepro.study.stats` (means with 95 % confidence intervals over s
   where the LOS events come from (present at t = 0 / arisen in flight, same-type / mixed
   pairs, issue 19 item 6);
 - one summary across studies (rows = studies, issue 19 item 3);
-- the reward bound of SPEC X3, the other inconsistencies X1-X6, the verdict rules, the
+- the reward bound of model X3, the other inconsistencies X1-X6, the verdict rules, the
   interval method (logit scale for shares), and a link to ``docs/deviations.md``.
 
 :func:`render_markdown` turns the dict into the main file ``docs/replication_report.md``
@@ -109,7 +109,7 @@ __all__ = [
 
 @dataclass
 class StudyData:
-    """Everything the report needs of one study (SPEC §18).
+    """Everything the report needs of one study (model §18).
 
     ``dqn`` / ``dqn_ideal``: training seed -> evaluation tables (an
     :class:`aamrepro.study.tables.EvalResult` or anything with its four tables) of the trained
@@ -128,7 +128,7 @@ class StudyData:
     baselines: dict[str, Any] = field(default_factory=dict)
     world: str | None = None
     #: training seed -> tables of the same DQNs behind the geometric shield (``dqn_shielded``,
-    #: SPEC §19, issue 19 item 4); empty where the study has none
+    #: model §19, issue 19 item 4); empty where the study has none
     shielded: dict[int, Any] = field(default_factory=dict)
     overrides: dict[str, Any] = field(default_factory=dict)
     #: the world audit's summary (``data/<study>/world/audit_summary.csv``, notebook 00), one
@@ -137,7 +137,7 @@ class StudyData:
 
 
 #: Columns of the ``scenarios`` table that count LOS events on the observers' noisy distance
-#: estimates (SPEC §18): (true column, observed column, label) of the scenarios table
+#: estimates (model §18): (true column, observed column, label) of the scenarios table
 #: (aamrepro.study.evaluate); the section is left out of tables without them.
 OBSERVED_LOS_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("los_agent_steps", "los_agent_steps_observed", "LOS agent-steps"),
@@ -237,7 +237,7 @@ def _observed_column(tables: Any) -> str | None:
 
 
 def _observed_row(tables: Any, column: str) -> dict[str, Any]:
-    """Per episode, a true count and its count on the observers' estimates (SPEC §18): LOS
+    """Per episode, a true count and its count on the observers' estimates (model §18): LOS
     agent-steps and per-aircraft LOS runs (an observed LOS = an observed neighbour closer
     than the threshold, i.e. observed risk > 0, on the observation that chose the step's
     action; the true LOS is on the positions after the step)."""
@@ -415,7 +415,7 @@ def _study_section(sd: StudyData, ref: StudyData, paper_means: Any, confidence: 
     }
 
 
-#: Columns of the world audit shown in the report (aamrepro.study.audit, SPEC §18).
+#: Columns of the world audit shown in the report (aamrepro.study.audit, model §18).
 AUDIT_COLUMNS: tuple[tuple[str, str, bool], ...] = (
     ("start_los_share", "start in LOS", True), ("los_agent_step_share", "LOS agent-steps", True),
     ("los_events_per_episode", "LOS events / episode", False),
@@ -704,7 +704,7 @@ def _study_md(sec: Mapping[str, Any], reference: str, top: str = "") -> list[str
     obs = sec.get("observed_los")
     if obs:
         L += [f"## LOS on observed distances beside true ones, `{name}`", "",
-              "LOS as each aircraft itself sees it (SPEC §18): an observed neighbour (noisy, "
+              "LOS as each aircraft itself sees it (model §18): an observed neighbour (noisy, "
               "delayed, after dropout, the K nearest) closer than its threshold, on the "
               "observation that chose the step's action, beside the true LOS on the "
               "positions after the step. Per-aircraft runs are maximal runs of an aircraft's "
@@ -836,7 +836,7 @@ def _methods_md(report: Mapping[str, Any], top: str) -> list[str]:
           f"back (values clipped to [{LOGIT_EPS:g}, 1 - {LOGIT_EPS:g}] first), so it stays "
           "inside [0, 100 %]; the centre shown is the arithmetic mean "
           "(`aamrepro.study.stats`).", ""]
-    L += ["## Reward bound (SPEC X3)", "",
+    L += ["## Reward bound (model X3)", "",
           f"With the stated reward (eq:expanded_reward) an agent earns at most "
           f"{rb['per_agent_step_bound']:g} per step (1.5 alpha + 0.2 with alpha <= 1), so a "
           f"4-agent, {rb['horizon']}-step episode cannot exceed "
@@ -848,7 +848,7 @@ def _methods_md(report: Mapping[str, Any], top: str) -> list[str]:
           f"{_num(rb['ours_mean_episode_reward'], 1)} (minimum "
           f"{_num(rb['ours_min_episode_reward'], 1)}). Nothing is rescaled to match the "
           "paper.", ""]
-    L += ["## Other inconsistencies of the paper (SPEC §17)", "",
+    L += ["## Other inconsistencies of the paper (model §17)", "",
           "- X1/X5: 14 actions in the table, {0..13} in the equation, six outputs in the DQN "
           "section -> 14 network outputs.",
           "- X2: the table numbers actions 1-14, the code 0-13.",
@@ -880,7 +880,7 @@ def render_markdown(report: Mapping[str, Any], detail: str = "replication_report
     names = report["studies"]
     L: list[str] = [f"# {report['title']}", ""]
     links = ", ".join(f"[`{n}`]({detail}/{n}.md)" for n in names)
-    L += ["Computed by `aamrepro.study.report` from every study's evaluation tables (SPEC "
+    L += ["Computed by `aamrepro.study.report` from every study's evaluation tables (model "
           "§18); the paper's values are quoted constants. Per study: " + links
           + f"; learned policies across studies: [learned]({detail}/learned.md); intervals, "
           f"reward bound, verdict rules: [methods]({detail}/methods.md)"
@@ -1023,7 +1023,7 @@ def make_report(eval_dir: str | Path, cfg: Config | None = None, *,
                 md_path: str | Path = "docs/replication_report.md",
                 json_path: str | Path = "docs/replication_report.json", seed: int | None = None
                 ) -> dict[str, Any]:
-    """The report of one run given by folders (the ``report`` command line, SPEC §16).
+    """The report of one run given by folders (the ``report`` command line, model §16).
 
     ``eval_dir``: the DQNs' tables (paper surveillance), reported as study ``primary`` with
     training seed ``seed`` (default ``cfg.train.seed``); ``other_dirs``: further grids - a DQN

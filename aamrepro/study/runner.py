@@ -1,4 +1,4 @@
-"""Training runs and evaluation grids as Ray tasks (SPEC §18, issue 13).
+"""Training runs and evaluation grids as Ray tasks (model §18, issue 13).
 
 :func:`ray_session` opens Ray: a running cluster when an address is given (argument or the
 ``RAY_ADDRESS`` environment variable), else an embedded local Ray on this machine's cores
@@ -79,7 +79,7 @@ def _runtime_env(remote: bool) -> dict[str, Any]:
 
 @contextmanager
 def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iterator[RaySession]:
-    """Open Ray for the ``with`` block (SPEC §18).
+    """Open Ray for the ``with`` block (model §18).
 
     ``address`` (or ``$RAY_ADDRESS``): connect to that running cluster. Otherwise start an
     embedded local Ray with ``num_cpus`` (default: ``os.cpu_count()``) CPUs, no dashboard and
@@ -183,7 +183,7 @@ def evaluate_tasks(calls: Iterable[Callable[[], Any] | tuple[Any, ...]], *,
                    max_parallel: int | None = None, progress: bool = True,
                    desc: str = "tasks", local: bool = False) -> list[Any]:
     """Run each call as one Ray task (one CPU, one thread) and return the results in input
-    order (SPEC §18).
+    order (model §18).
 
     A call is a picklable zero-argument callable, ``(fn, args)`` or ``(fn, args, kwargs)``.
     For evaluation grids, call :func:`aamrepro.study.evaluate.evaluate` with ``workers=1``
@@ -294,7 +294,7 @@ def train_runs(specs: Sequence[RunSpec], runs_dir: str | Path, *, address: str |
                num_cpus: int | None = None, max_parallel: int | None = None,
                progress: bool = True, local: bool = False) -> dict[str, Path]:
     """Train every distinct run of ``specs`` (one Ray task per key) into ``runs_dir/<key>/``
-    and write ``runs_dir/index.json``; return key -> run folder (SPEC §18).
+    and write ``runs_dir/index.json``; return key -> run folder (model §18).
 
     Finished runs are skipped; unfinished ones resume from their checkpoints. Each run trains
     with :func:`~aamrepro.study.studies.training_config` of its first spec (one torch thread).

@@ -1,7 +1,7 @@
-"""Confidence intervals over training seeds (issue 13 item 4; SPEC §18 "studies").
+"""Confidence intervals over training seeds (issue 13 item 4; model §18 "studies").
 
-A study trains its DQNs with a few seeds (the primary study: 3). Each claim's metric of SPEC
-§16 is computed per seed and summarised as a mean with a 95 % confidence interval over the
+A study trains its DQNs with a few seeds (the primary study: 3). Each claim's metric of
+model §16 is computed per seed and summarised as a mean with a 95 % confidence interval over the
 seeds by :func:`mean_ci`.
 
 Method (``method="auto"``, the default):

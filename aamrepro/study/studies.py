@@ -1,6 +1,6 @@
-"""Studies declared once in a params file (SPEC §18): a world, policy options, training seeds.
+"""Studies declared once in a params file (model §18): a world, policy options, training seeds.
 
-A *study* (SPEC §18) is a world (``v2``, ``literal``: :data:`aamrepro.config.WORLDS`) plus
+A *study* (model §18) is a world (``v2``, ``literal``: :data:`aamrepro.config.WORLDS`) plus
 config overrides (e.g. ``dqn.allowed_actions``, ``env.corridor.lane_gap_m``) plus a set of
 training seeds. A params YAML declares them in a top-level block (default ``studies:``)::
 
@@ -66,7 +66,7 @@ _KEY_FORMAT = 1  # bump when the meaning of a key changes
 
 @dataclass(frozen=True)
 class Study:
-    """One study of SPEC §18: a world, nested config overrides and training seeds."""
+    """One study of model §18: a world, nested config overrides and training seeds."""
 
     name: str
     title: str
@@ -143,7 +143,7 @@ def _study(name: Any, block: Any, where: str) -> Study:
 
 
 def load_studies(params_file: str | Path, block: str = "studies") -> dict[str, Study]:
-    """The studies of the top-level ``block`` of ``params_file``, in file order (SPEC §18).
+    """The studies of the top-level ``block`` of ``params_file``, in file order (model §18).
 
     Every study is validated, its config included (it is built, so an unknown or out-of-range
     override raises); errors are :class:`~aamrepro.config.ConfigError` naming the study, the
@@ -178,7 +178,7 @@ def _layer(base: Config, study: Study) -> Config:
 def study_config(params_file: str | Path | None, study: Study | str | None = None,
                  seed: int | None = None, *, section: str | None = None,
                  block: str = "studies", overrides: Mapping[str, Any] | None = None) -> Config:
-    """The one builder of a run's config (SPEC §18), used by the notebooks
+    """The one builder of a run's config (model §18), used by the notebooks
     (:func:`aamrepro.study.pipeline.notebook_config`), the command line, the runner and the
     report: the params file's config sections (as :func:`aamrepro.config.load_config` reads
     them, top-level ``pipeline``/``studies``/``atlas`` skipped; from the top-level key
@@ -219,7 +219,7 @@ def _key_fields(cfg: Config) -> dict[str, Any]:
 
 def run_key(cfg: Config) -> str:
     """12 hex digits of the SHA-256 of the canonical JSON of what determines a training run
-    (SPEC §18): ``cfg.env``, ``cfg.dqn`` and ``cfg.train`` (seed and episodes included) minus
+    (model §18): ``cfg.env``, ``cfg.dqn`` and ``cfg.train`` (seed and episodes included) minus
     :data:`KEY_EXCLUDED_TRAIN_FIELDS`. ``evaluate`` and ``analysis`` do not enter training.
 
     The key covers the config, not the code: a simulator change that keeps every config field
@@ -244,7 +244,7 @@ def training_config(cfg: Config) -> Config:
 def study_runs(params_file: str | Path,
                studies: Mapping[str, Study] | Iterable[Study] | None = None, *,
                section: str | None = None, block: str = "studies") -> list[RunSpec]:
-    """One :class:`RunSpec` per (study, seed), in study then seed order (SPEC §18).
+    """One :class:`RunSpec` per (study, seed), in study then seed order (model §18).
 
     ``studies`` defaults to :func:`load_studies` of ``block``. Specs of different studies may
     share a key; :func:`unique_runs` (and the runner) train each key once.

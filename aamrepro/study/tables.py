@@ -1,6 +1,6 @@
 """The result tables of an evaluated grid and the training log: schemas, reading and writing.
 
-SPEC §13 lists what the testing grid records; :mod:`aamrepro.study.evaluate` computes it and
+model §13 lists what the testing grid records; :mod:`aamrepro.study.evaluate` computes it and
 this module holds the table side (issue 12: "table reading lives with the tables"), so that
 the report and the notebooks read the tables without importing the evaluation machinery:
 
@@ -16,7 +16,7 @@ the report and the notebooks read the tables without importing the evaluation ma
 - :class:`ProvenanceError`, raised where an evaluation, its policies, a params file and a
   training log do not belong together (:func:`check_belongs`, :mod:`aamrepro.study.evaluate`);
 - :func:`load_training_rewards`, the per-episode training reward of a run folder written by
-  :mod:`aamrepro.learn.train` (claim C10, SPEC §12 / §16).
+  :mod:`aamrepro.learn.train` (claim C10, model §12 / §16).
 """
 
 from __future__ import annotations
@@ -288,7 +288,7 @@ def load_tables(out_dir: str | Path, *, cfg: Any = None) -> EvalResult:
 #: The fields of an evaluation's ``evaluate`` section that fix its tables (not ``workers``).
 _GRID_FIELDS: tuple[str, ...] = ("densities", "separations_m", "episodes", "seed")
 #: The fields of an evaluation's ``analysis`` section that fix its tables: the collision
-#: weight chose the Pareto scenarios whose steps it recorded (SPEC §14, ``record_steps=
+#: weight chose the Pareto scenarios whose steps it recorded (model §14, ``record_steps=
 #: "pareto"``). The other analysis fields are read only by the analysis and the report.
 _ANALYSIS_FIELDS: tuple[str, ...] = ("collision_weight",)
 
@@ -358,7 +358,7 @@ REWARD_COLUMNS: tuple[str, ...] = ("total_reward", "reward", "episode_reward", "
 
 
 def load_training_rewards(train_dir: str | Path | None) -> np.ndarray | None:
-    """The per-episode total training reward of a run folder (SPEC §12; claim C10).
+    """The per-episode total training reward of a run folder (model §12; claim C10).
 
     Looks for a log file (:data:`LOG_NAMES`) with a reward column (:data:`REWARD_COLUMNS`),
     ordered by its ``episode`` column when there is one. None if there is none.
