@@ -495,6 +495,7 @@ stages:
       - aamrepro/study/layout.py
       - aamrepro/study/paper.py
       - aamrepro/study/pipeline.py
+      - aamrepro/study/plots.py
       - aamrepro/study/policies.py
       - aamrepro/study/report.py
       - aamrepro/study/stats.py
@@ -513,6 +514,10 @@ stages:
       - docs/replication_report.json:
           cache: false
       - docs/replication_report:
+          cache: false
+      - figures/verdict_matrix.png:
+          cache: false
+      - figures/verdict_matrix.pdf:
           cache: false
       - notebooks/executed/09_report.ipynb
     metrics:

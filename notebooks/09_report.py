@@ -61,6 +61,13 @@ rp.write_report(report, report_md, report_json, deviations=deviations)
 print("studies:", report["studies"], "reference:", report["reference"])
 {name: sec["verdict_counts"] for name, sec in report["sections"].items()}
 
+# %%
+# The claims x studies matrix as a picture (the README shows it): figures/verdict_matrix.png
+from aamrepro.study import layout, plots
+
+plots.save_figure(plots.plot_verdict_matrix(report["matrix"], report["studies"]),
+                  layout.FIGURES_DIR / "verdict_matrix", label="studies: " + ", ".join(report["studies"]))
+
 # %% [markdown]
 # **What this shows.** How many of the claims C1-C12 each study reproduces. The counts are a
 # summary only; the matrix below says which claims.

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -506,3 +507,33 @@ def test_t2_t3_paper_columns_come_from_paper_py(monkeypatch: pytest.MonkeyPatch)
     assert plots.table_hyperparameters().set_index("parameter")["paper"]["Batch size"] == "32"
     t2 = plots.table_dqn_architecture().set_index("layer")["neurons (paper)"]
     assert t2["Output layer"] == 14
+
+
+def test_verdict_fraction_by_hand() -> None:
+    """The verdict matrix's colours (issue 21): partly reproduced seeds count half."""
+    from aamrepro.study.plots import verdict_fraction
+
+    assert verdict_fraction("3/3") == 1.0
+    assert verdict_fraction("1/3 (2 partly)") == pytest.approx((1 + 1.0) / 3)
+    assert verdict_fraction("0/3 (1 partly, 2 n/c)") == pytest.approx(0.5 / 3)
+    assert verdict_fraction("reproduced") == 1.0
+    assert verdict_fraction("partly reproduced") == 0.5
+    assert verdict_fraction("not reproduced") == 0.0
+    assert math.isnan(verdict_fraction("not comparable"))
+    assert math.isnan(verdict_fraction("n/a"))
+
+
+def test_verdict_matrix_picture(tmp_path: Path) -> None:
+    from aamrepro.study.plots import plot_verdict_matrix, save_figure
+
+    matrix = [{"id": "C1", "claim": "one collision", "short": "one collision",
+               "cells": {"primary": "3/3", "literal": "reproduced"}},
+              {"id": "C4", "claim": "1 s bin", "short": "1 s bin largest",
+               "cells": {"primary": "not comparable", "literal": "not reproduced"}}]
+    fig = plot_verdict_matrix(matrix, ["primary", "literal"])
+    texts = {t.get_text() for t in fig.axes[0].texts}
+    assert {"3/3", "reproduced", "n/c", "not reproduced"} <= texts
+    paths = save_figure(fig, tmp_path / "verdict_matrix", label="primary")
+    assert [p.suffix for p in paths] == [".png", ".pdf"] and all(p.stat().st_size for p in paths)
+    with pytest.raises(ValueError, match="at least one claim"):
+        plot_verdict_matrix([], ["primary"])

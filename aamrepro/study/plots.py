@@ -56,6 +56,8 @@ __all__ = [
     "plot_training_reward",
     "plot_test_rewards",
     "plot_policy_comparison",
+    "plot_verdict_matrix",
+    "verdict_fraction",
     "table_action_space",
     "table_dqn_architecture",
     "table_hyperparameters",
@@ -373,6 +375,57 @@ def plot_los_heatmap(scenarios: pd.DataFrame, *, value: str = "los_events",
         ax.set_xlabel("Minimum-separation threshold s (m)")
         ax.set_ylabel("Number of agents N")
         ax.set_title(title or f"{what[0].upper() + what[1:]} over the testing grid")
+    return fig
+
+
+def verdict_fraction(cell: str) -> float:
+    """How much of a verdict-matrix cell (the report's ``matrix[i]["cells"][study]``) is
+    reproduced, for its colour: ``k/n (p partly, ...)`` counts a partly reproduced seed as a
+    half, ``reproduced`` 1, ``partly reproduced`` 0.5, ``not reproduced`` 0; NaN for ``not
+    comparable`` and ``n/a`` (drawn grey)."""
+    text = str(cell).strip()
+    words = {"reproduced": 1.0, "partly reproduced": 0.5, "not reproduced": 0.0}
+    if text in words:
+        return words[text]
+    head, _, rest = text.partition(" ")
+    k, slash, n = head.partition("/")
+    if not slash or not k.isdigit() or not n.isdigit() or int(n) == 0:
+        return math.nan
+    partly = 0
+    for part in rest.strip("()").split(","):
+        bits = part.split()
+        if len(bits) == 2 and bits[1] == "partly" and bits[0].isdigit():
+            partly = int(bits[0])
+    return (int(k) + 0.5 * partly) / int(n)
+
+
+def plot_verdict_matrix(matrix: Sequence[dict[str, Any]], studies: Sequence[str], *,
+                        title: str | None = None) -> Figure:
+    """The claims x studies verdict matrix of the report as a picture (README; issue 21):
+    one row per claim (its short name), one column per study, the report's cell text written
+    in each cell and coloured by :func:`verdict_fraction` (grey: not comparable)."""
+    if not matrix or not studies:
+        raise ValueError("the verdict matrix needs at least one claim and one study")
+    rows = [textwrap.shorten(f"{r['id']} {r.get('short') or r['claim']}", 34, placeholder="...")
+            for r in matrix]
+    text = np.array([[str(r["cells"][s]) for s in studies] for r in matrix], dtype=object)
+    frac = np.vectorize(verdict_fraction, otypes=[float])(text)
+    with _style():
+        fig = new_figure((3.4 + 1.5 * len(studies), 1.2 + 0.32 * len(rows)))
+        ax = fig.add_subplot()
+        cmap = matplotlib.colormaps["RdYlGn"].with_extremes(bad="#d9d9d9")
+        ax.imshow(np.ma.masked_invalid(frac), cmap=cmap, vmin=0.0, vmax=1.0, aspect="auto")
+        for (i, j), cell in np.ndenumerate(text):
+            dark = np.isfinite(frac[i, j]) and not 0.2 < frac[i, j] < 0.8
+            ax.text(j, i, cell if cell != "not comparable" else "n/c", ha="center",
+                    va="center", fontsize=7, color="white" if dark else "black")
+        ax.grid(False)
+        ax.set_xticks(range(len(studies)), [f"{s}" for s in studies])
+        ax.set_yticks(range(len(rows)), rows)
+        ax.tick_params(length=0)
+        ax.xaxis.tick_top()
+        ax.set_title(title or "Claims C1-C12: reproduced in k of n seeds\n(green), not (red), "
+                     "not comparable (grey)", fontsize=8)
     return fig
 
 
