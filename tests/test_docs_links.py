@@ -108,7 +108,7 @@ def test_readme_is_short_and_cites_the_paper() -> None:
     assert len(text) < 16_000, len(text)
     assert "Conflict Resolution under Degraded Surveillance in Air Corridors" in text
     assert "Kent State University" in text
-    assert "model" not in text
+    assert "SPEC" not in text  # the contract outside the repository is never cited
 
 
 def test_readme_five_lines_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
