@@ -80,18 +80,14 @@ def main(argv: list[str] | None = None) -> int:
     extra = sorted(str(p.relative_to(args.after)) for p in args.after.rglob("*")
                    if p.is_file() and not (args.before / p.relative_to(args.after)).exists())
     print(f"identical files: {same}")
-    print(f"JSON equal once {sorted(ignore)} are ignored: {len(ignored_only)}")
-    for r in ignored_only:
-        print(f"  {r}")
-    print(f"notebooks/figures that differ (run times, renderer metadata): {len(loose_bad)}")
-    for r in loose_bad:
-        print(f"  {r}")
-    print(f"only in after: {len(extra)}")
-    for r in extra:
-        print(f"  {r}")
-    print(f"DIFFERENT tables/policies/report/metrics: {len(strict_bad)}")
-    for r in strict_bad:
-        print(f"  {r}")
+    for title, rows in ((f"JSON equal once {sorted(ignore)} are ignored", ignored_only),
+                        ("notebooks/figures that differ (run times, renderer metadata)",
+                         loose_bad),
+                        ("only in after", extra),
+                        ("DIFFERENT tables/policies/report/metrics", strict_bad)):
+        print(f"{title}: {len(rows)}")
+        for r in rows:
+            print(f"  {r}")
     return 1 if strict_bad else 0
 
 

@@ -24,6 +24,11 @@ def test_import_aamrepro_alone_is_light() -> None:
     code = ("import aamrepro, sys; heavy = [m for m in ('torch', 'matplotlib', 'pandas', "
             "'aamrepro.sim.core', 'aamrepro.learn', 'aamrepro.study') if m in sys.modules]; "
             "print(heavy)")
+    _prints_empty_list(code)
+
+
+def _prints_empty_list(code: str) -> None:
+    """Run ``code`` in a fresh interpreter at the repository root; it must print ``[]``."""
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, cwd=ROOT)
     assert out.stdout.strip() == "[]", out.stdout + out.stderr
@@ -105,9 +110,7 @@ def test_simulator_and_learner_need_no_pipeline_tools() -> None:
             "[importlib.import_module(m) for m in mods]; "
             "print(sorted(m for m in ('ray', 'dvc', 'papermill', 'jupytext', 'IPython', "
             "'ipykernel') if m in sys.modules))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True, cwd=ROOT)
-    assert out.stdout.strip() == "[]", out.stdout + out.stderr
+    _prints_empty_list(code)
 
 
 def test_pipeline_tools_are_an_extra() -> None:
