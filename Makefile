@@ -21,6 +21,7 @@ help:
 	@echo "make atlas-fast      the atlas at the fast profile's size, in runs/atlas-fast"
 	@echo "make learner         the learner studies (params-learner.yaml, model §19) at paper scale, in runs/learner"
 	@echo "make learner-fast    the learner studies at the fast profile's size, in runs/learner-fast"
+	@echo "                     (atlas, learner: STUDIES=\"primary resolvable\" runs only those studies)"
 	@echo "make test            the test suite (pytest, including the notebook check)"
 	@echo "make lint            ruff check aamrepro tests benchmarks notebooks scripts examples"
 	@echo "make bench           run every benchmarks/bench_*.py"
@@ -63,21 +64,24 @@ reproduce-fast: venv
 
 # The sensitivity atlas (model §18): params-atlas.yaml's studies beside primary and literal, in a
 # scratch copy; the finished runs of data/runs (if `make reproduce` ran) are reused by key.
+# STUDIES="primary resolvable" (atlas, learner and their -fast forms) keeps only the named
+# studies of the block (scripts/layer_params.py): one study at paper scale at a time.
+STUDIES ?=
 atlas: venv
-	FAST_PARAMS="params-atlas.yaml" FAST_RUNS="$(wildcard data/runs)" \
+	FAST_PARAMS="params-atlas.yaml" FAST_RUNS="$(wildcard data/runs)" FAST_STUDIES="$(STUDIES)" \
 		bash scripts/fast_profile.sh runs/atlas
 
 atlas-fast: venv
-	FAST_PARAMS="params-fast.yaml params-atlas.yaml" bash scripts/fast_profile.sh runs/atlas-fast
+	FAST_PARAMS="params-fast.yaml params-atlas.yaml" FAST_STUDIES="$(STUDIES)" bash scripts/fast_profile.sh runs/atlas-fast
 
 # The learner block (model §19): params-learner.yaml's studies beside primary and literal, in a
 # scratch copy, reusing the finished runs of data/runs by key (as `atlas`).
 learner: venv
-	FAST_PARAMS="params-learner.yaml" FAST_RUNS="$(wildcard data/runs)" \
+	FAST_PARAMS="params-learner.yaml" FAST_RUNS="$(wildcard data/runs)" FAST_STUDIES="$(STUDIES)" \
 		bash scripts/fast_profile.sh runs/learner
 
 learner-fast: venv
-	FAST_PARAMS="params-fast.yaml params-learner.yaml" bash scripts/fast_profile.sh runs/learner-fast
+	FAST_PARAMS="params-fast.yaml params-learner.yaml" FAST_STUDIES="$(STUDIES)" bash scripts/fast_profile.sh runs/learner-fast
 
 test: venv
 	$(BIN)/python -m pytest -q

@@ -19,6 +19,9 @@
 #                 or absent). tests/test_pipeline.py uses this to inspect every declared output.
 #   FAST_PARAMS   the overrides file(s), space-separated, laid over params.yaml in order
 #                 (default: params-fast.yaml of this repository).
+#   FAST_STUDIES  space-separated study names: keep only these of the merged `studies:` block
+#                 (scripts/layer_params.py; e.g. "primary resolvable" runs one learner study
+#                 at paper scale beside the reference; `make learner STUDIES="..."`).
 #   FAST_RUNS     a run store (data/runs of a finished pipeline) copied into the scratch copy
 #                 before `dvc repro`: its finished runs are keyed by config and seed, so the
 #                 train stage skips them (model §18) and only new studies' runs are trained.
@@ -75,22 +78,10 @@ git init -q
 [ -d .dvc ] || dvc init -q
 dvc config core.analytics false
 
-"$PYTHON" - "${overrides[@]}" <<'PY'
-import sys
-from pathlib import Path
-
-import yaml
-
-from aamrepro.config import merge_params as merge
-
-data = yaml.safe_load(Path("params.yaml").read_text()) or {}
-for f in sys.argv[1:]:
-    data = merge(data, yaml.safe_load(Path(f).read_text()) or {})
-names = ", ".join(Path(f).name for f in sys.argv[1:])
-Path("params.yaml").write_text(
-    "# params.yaml with " + names + " laid over it\n"
-    + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100))
-PY
+studies=()
+for s in ${FAST_STUDIES:-}; do studies+=("$s"); done
+"$PYTHON" "$root/scripts/layer_params.py" params.yaml "${overrides[@]}" \
+    ${studies[@]+--studies "${studies[@]}"}
 if [ -n "$runs_src" ]; then
     mkdir -p data
     cp -r "$runs_src" data/runs
