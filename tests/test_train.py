@@ -382,6 +382,19 @@ def test_cli_help_explains_every_option() -> None:
     assert "train" in top
 
 
+def test_sweep_help_calls_params_required_and_names_no_default() -> None:
+    """Issue 21 item 8: `sweep --help` called --params both required and defaulted."""
+    out = subprocess.run([sys.executable, "-m", "aamrepro", "sweep", "--help"], cwd=ROOT,
+                         capture_output=True, text=True, check=True).stdout
+    opts = out.split("options:", 1)[1]  # the usage line names --params too
+    params = " ".join(opts.split("--params FILE", 1)[1].split("--section", 1)[0].split())
+    assert "required" in params and "default" not in params
+    train_out = subprocess.run([sys.executable, "-m", "aamrepro", "train", "--help"], cwd=ROOT,
+                               capture_output=True, text=True, check=True).stdout
+    train_opts = train_out.split("options:", 1)[1]
+    assert "required" not in train_opts.split("--params FILE", 1)[1].split("--section", 1)[0]
+
+
 def test_logs_a_person_can_read(tmp_path: Path, capsys: pytest.CaptureFixture,
                                 monkeypatch: pytest.MonkeyPatch) -> None:
     """Issue 14 item 7: the progress bar honours TQDM_MININTERVAL (the pipeline sets 10 s), a

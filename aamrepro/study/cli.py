@@ -69,12 +69,13 @@ def _replace_section(cfg: Config, section: str, **changes: Any) -> Config:
 # --------------------------------------------------------------------------------------------
 # train
 # --------------------------------------------------------------------------------------------
-def _add_params_options(p: argparse.ArgumentParser, what: str) -> None:
-    """``--params`` and ``--section``, shared by every sub-command that reads a config."""
+def _add_params_options(p: argparse.ArgumentParser, what: str, required: bool = False) -> None:
+    """``--params`` and ``--section``, shared by every sub-command that reads a config; a
+    command that cannot run without a params file (``sweep``) says so and names no default."""
+    tail = "required" if required else "default: the package defaults (the paper's values)"
     p.add_argument("--params", metavar="FILE", default=None,
                    help=f"params YAML ({what}); config sections at top level, unknown keys are "
-                        "errors, a top-level 'pipeline:' key is ignored; default: the package "
-                        "defaults (the paper's values)")
+                        f"errors, a top-level 'pipeline:' key is ignored; {tail}")
     p.add_argument("--section", metavar="KEY", default=None,
                    help="read the config sections from this top-level key of --params "
                         "instead of from the top level")
@@ -347,8 +348,8 @@ def add_sweep_command(sub: Any) -> None:
         epilog="Outputs: RUNS_DIR/<key>/ (what 'train' writes, plus run.json) and "
                "RUNS_DIR/index.json (study -> seed -> key). Example: python -m aamrepro sweep "
                "--params params.yaml --runs-dir data/runs")
-    _add_params_options(p, "the studies block and the env, dqn, train sections are used; "
-                           "required")
+    _add_params_options(p, "the studies block and the env, dqn, train sections are used",
+                        required=True)
     p.add_argument("--runs-dir", metavar="DIR", required=True,
                    help="folder of the keyed runs; created if missing, its parent must exist")
     p.add_argument("--block", metavar="KEY", default="studies",
