@@ -395,6 +395,20 @@ def test_sweep_help_calls_params_required_and_names_no_default() -> None:
     assert "required" not in train_opts.split("--params FILE", 1)[1].split("--section", 1)[0]
 
 
+def test_no_sub_command_help_prints_an_escaped_percent() -> None:
+    """Issue 21 item 8: `report --help` printed "95 %%" (a description is not %-formatted)."""
+    import argparse
+
+    from aamrepro.study.cli import build_parser
+
+    parser = build_parser()
+    subs = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    assert {"train", "evaluate", "report", "sweep"} <= set(subs.choices)
+    for name, sub in subs.choices.items():
+        text = sub.format_help()
+        assert "%%" not in text, f"{name} --help prints '%%'"
+
+
 def test_logs_a_person_can_read(tmp_path: Path, capsys: pytest.CaptureFixture,
                                 monkeypatch: pytest.MonkeyPatch) -> None:
     """Issue 14 item 7: the progress bar honours TQDM_MININTERVAL (the pipeline sets 10 s), a

@@ -257,7 +257,7 @@ def add_report_command(sub: Any) -> None:
         "report", help="write the replication report (claims C1-C12 with verdicts)",
         description="Set every quantitative claim of the paper (model §16) beside our number "
                     "and compute the verdict from the evaluation tables, for every study of "
-                    "the params file (model §18: a verdict matrix, per-seed values with 95 %% "
+                    "the params file (model §18: a verdict matrix, per-seed values with 95 % "
                     "intervals, the baselines, ideal vs degraded surveillance), as the "
                     "pipeline's report stage does. With --eval, one evaluation folder instead.",
         epilog="Examples: python -m aamrepro report --params params.yaml --md /tmp/r.md "
