@@ -307,6 +307,24 @@ def _policy_scenarios() -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def test_policy_comparison_gives_twelve_runs_twelve_colours() -> None:
+    """The primary study's X1 has 12 runs (3 seeds x paper / ideal / shielded + 3 baselines):
+    tab10 gave dqn_s42 and maintain the same colour and marker."""
+    base = _policy_scenarios()
+    one = base[(base["policy"] == "dqn") & (base["surveillance"] == "paper")]
+    names = [f"dqn_s{s}" for s in (42, 43, 44)] + [f"dqn_shielded_s{s}" for s in (42, 43, 44)]
+    parts = [one.assign(policy=n, los_events=one["los_events"] + i)
+             for i, n in enumerate(names + ["geometric", "maintain", "random"])]
+    parts += [one.assign(policy=n, surveillance="ideal") for n in names[:3]]
+    fig = plots.plot_policy_comparison(pd.concat(parts), dt=1.0)
+    lines = fig.axes[0].lines
+    assert len(lines) == 12
+    colours = {tuple(np.round(plots.matplotlib.colors.to_rgb(ln.get_color()), 3))
+               for ln in lines}
+    assert len(colours) == 12
+    assert len({ln.get_marker() for ln in lines}) == 12
+
+
 def test_policy_comparison_per_episode_and_per_flight_hour() -> None:
     sc = _policy_scenarios()
     fig = plots.plot_policy_comparison(sc, dt=1.0)

@@ -757,14 +757,23 @@ def plot_test_rewards(episodes: pd.DataFrame, *, configs: Sequence[tuple[int, fl
 
 #: Markers and line styles of the runs of :func:`plot_policy_comparison` (with the colours of
 #: the default cycle, every run gets its own combination).
-_RUN_MARKERS: tuple[str, ...] = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "h")
+_RUN_MARKERS: tuple[str, ...] = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "h", "*", "p", "d")
 _RUN_STYLES: dict[str, str] = {"paper": "-", "ideal": "--"}
 
 
 def _run_styles(runs: Sequence[str]) -> dict[str, dict[str, Any]]:
     """A distinct (colour, marker, line style) per run: colour and marker by position in
-    ``runs``, dashed lines for ideal surveillance."""
-    palette = sns.color_palette("tab10", 10)
+    ``runs``, dashed lines for ideal surveillance. Up to 10 runs take tab10; more (3 seeds x
+    paper / ideal / shielded + 3 baselines = 12) take tab20's dark tones, then its light ones,
+    so that no two runs share a colour (tab10 alone repeated the first runs' colours)."""
+    n = len(runs)
+    if n <= 10:
+        palette = sns.color_palette("tab10", 10)
+    elif n <= 20:
+        tab20 = sns.color_palette("tab20", 20)
+        palette = tab20[0::2] + tab20[1::2]
+    else:
+        palette = sns.color_palette("husl", n)
     out: dict[str, dict[str, Any]] = {}
     for i, run in enumerate(runs):
         surv = run.rsplit("(", 1)[-1].rstrip(")") if "(" in run else ""
@@ -773,7 +782,7 @@ def _run_styles(runs: Sequence[str]) -> dict[str, dict[str, Any]]:
                     # every other run's markers open, so a marker under another still shows
                     "markerfacecolor": "none" if i % 2 else palette[i % len(palette)],
                     "markeredgewidth": 1.4,
-                    "linestyle": _RUN_STYLES.get(surv, "-" if i < 10 else ":")}
+                    "linestyle": _RUN_STYLES.get(surv, "-")}
     return out
 
 
