@@ -510,3 +510,17 @@ def test_dvc_plots_page_declares_its_character_set() -> None:
     assert len(static) >= 10  # every primary figure as an image
     assert not any(isinstance(p, dict) and "test_rewards" in next(iter(p))
                    for p in DVC_YAML["plots"])  # no zig-zag F10 line across configurations
+
+
+def test_dvc_lock_holds_only_stages_of_dvc_yaml() -> None:
+    """Issue 21 item 8: dvc.lock kept the entries of removed stages (`*_no_landing`, the
+    pre-study names); `python scripts/prune_dvc_lock.py` removes them."""
+    import runpy
+
+    mod = runpy.run_path(str(ROOT / "scripts" / "prune_dvc_lock.py"))
+    names = mod["stage_names"](ROOT / "dvc.yaml", ROOT / "params.yaml")
+    assert {"train", "report", "evaluate@primary"} <= names
+    assert mod["stale_entries"]((ROOT / "dvc.lock").read_text(), names) == []
+    # the check can fail: an entry of a stage dvc.yaml does not define is found
+    lock = "schema: '2.0'\nstages:\n  train: {cmd: x}\n  train_no_landing: {cmd: y}\n"
+    assert mod["stale_entries"](lock, names) == ["train_no_landing"]
