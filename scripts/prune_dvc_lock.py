@@ -52,7 +52,8 @@ def main(argv: list[str] | None = None) -> int:
     buf = io.StringIO()
     y.dump(lock, buf)
     lock_path.write_text(buf.getvalue())
-    print(f"dvc.lock: removed {len(stale)} stale entries" + (f": {', '.join(stale)}" if stale else ""))
+    names = f": {', '.join(stale)}" if stale else ""
+    print(f"dvc.lock: removed {len(stale)} stale entries{names}")
     return 0
 
 
