@@ -19,7 +19,8 @@
 #                 or absent). tests/test_pipeline.py uses this to inspect every declared output.
 #   FAST_PARAMS   the overrides file(s), space-separated, laid over params.yaml in order
 #                 (default: params-fast.yaml of this repository).
-#   FAST_STUDIES  space-separated study names: keep only these of the merged `studies:` block
+#   FAST_STUDIES  space-separated study names: keep only these (and `primary`, always) of the
+#                 merged `studies:` block
 #                 (scripts/layer_params.py; e.g. "primary resolvable" runs one learner study
 #                 at paper scale beside the reference; `make learner STUDIES="..."`).
 #   FAST_RUNS     a run store (data/runs of a finished pipeline) copied into the scratch copy

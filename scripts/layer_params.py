@@ -8,8 +8,10 @@ scripts/fast_profile.sh calls this in its scratch copy (``make reproduce-fast``,
 Each override file is deep-merged over the params in order (``aamrepro.config.merge_params``).
 ``--studies`` keeps only the named studies of the merged ``studies:`` block, so that one study
 of a block can run at paper scale beside the reference (a paper-scale learner study is three
-training runs of about 25 minutes on 2 cores; the whole block is 18). A name the merged params
-do not define is an error that lists the names they do.
+training runs of about 15 minutes each on 2 cores; the whole block is 18). ``primary`` is
+always kept: the ``policies`` stage publishes its policies and the report compares every
+study with it. A name the merged params do not define is an error that lists the names they
+do.
 """
 
 from __future__ import annotations
@@ -23,10 +25,14 @@ import yaml
 
 from aamrepro.config import merge_params
 
+#: The study every run keeps (dvc.yaml's `policies` stage and the report's reference).
+REFERENCE = "primary"
+
 
 def layer(base: dict[str, Any], overrides: list[dict[str, Any]],
           studies: list[str] | None = None) -> dict[str, Any]:
-    """Return ``base`` with every override merged over it, studies filtered to ``studies``."""
+    """Return ``base`` with every override merged over it, studies filtered to ``studies``
+    (and :data:`REFERENCE`)."""
     data = dict(base)
     for over in overrides:
         data = merge_params(data, over or {})
@@ -35,7 +41,8 @@ def layer(base: dict[str, Any], overrides: list[dict[str, Any]],
         unknown = [s for s in studies if s not in known]
         if unknown:
             raise ValueError(f"studies: {unknown} not defined; the merged params define {known}")
-        data["studies"] = {k: v for k, v in data["studies"].items() if k in studies}
+        keep = {*studies, REFERENCE}
+        data["studies"] = {k: v for k, v in data["studies"].items() if k in keep}
     return data
 
 

@@ -33,6 +33,14 @@ def test_studies_filter_keeps_only_the_named_studies_in_order() -> None:
     assert data["studies"]["resolvable"] == learner["studies"]["resolvable"]
 
 
+def test_primary_is_always_kept() -> None:
+    """dvc.yaml's `policies` stage reads studies.primary: a run without it failed at that
+    stage ("Parameters 'studies.primary' are missing")."""
+    learner = yaml.safe_load((ROOT / "params-learner.yaml").read_text())
+    data = layer(_base(), [learner], ["resolvable"])
+    assert list(data["studies"]) == ["primary", "resolvable"]
+
+
 def test_unknown_study_is_an_error_naming_the_known_ones(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match=r"\['nosuch'\].*primary"):
         layer(_base(), [], ["primary", "nosuch"])
