@@ -23,7 +23,11 @@ from typing import Any
 
 import yaml
 
-from aamrepro.config import merge_params
+# The checkout's own package, also where the interpreter has none installed (as
+# scripts/sync_dvc_deps.py does); the fast profile runs this from its scratch copy.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from aamrepro.config import merge_params  # noqa: E402
 
 #: The study every run keeps (dvc.yaml's `policies` stage and the report's reference).
 REFERENCE = "primary"
