@@ -21,7 +21,7 @@ help:
 	@echo "make atlas-fast      the atlas at the fast profile's size, in runs/atlas-fast"
 	@echo "make learner         the learner studies (params-learner.yaml, model §19) at paper scale, in runs/learner"
 	@echo "make learner-fast    the learner studies at the fast profile's size, in runs/learner-fast"
-	@echo "                     (atlas, learner: STUDIES=\"primary resolvable\" runs only those studies)"
+	@echo "                     (atlas, learner: STUDIES=\"resolvable\" runs only that study beside primary)"
 	@echo "make test            the test suite (pytest, including the notebook check)"
 	@echo "make lint            ruff check aamrepro tests benchmarks notebooks scripts examples"
 	@echo "make bench           run every benchmarks/bench_*.py"
@@ -64,8 +64,8 @@ reproduce-fast: venv
 
 # The sensitivity atlas (model §18): params-atlas.yaml's studies beside primary and literal, in a
 # scratch copy; the finished runs of data/runs (if `make reproduce` ran) are reused by key.
-# STUDIES="primary resolvable" (atlas, learner and their -fast forms) keeps only the named
-# studies of the block (scripts/layer_params.py): one study at paper scale at a time.
+# STUDIES="resolvable" (atlas, learner and their -fast forms) keeps only the named studies of
+# the block, and primary (scripts/layer_params.py): one study at paper scale at a time.
 STUDIES ?=
 atlas: venv
 	FAST_PARAMS="params-atlas.yaml" FAST_RUNS="$(wildcard data/runs)" FAST_STUDIES="$(STUDIES)" \

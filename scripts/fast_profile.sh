@@ -20,9 +20,8 @@
 #   FAST_PARAMS   the overrides file(s), space-separated, laid over params.yaml in order
 #                 (default: params-fast.yaml of this repository).
 #   FAST_STUDIES  space-separated study names: keep only these (and `primary`, always) of the
-#                 merged `studies:` block
-#                 (scripts/layer_params.py; e.g. "primary resolvable" runs one learner study
-#                 at paper scale beside the reference; `make learner STUDIES="..."`).
+#                 merged `studies:` block (scripts/layer_params.py; e.g. "resolvable" runs one
+#                 learner study at paper scale beside the reference; `make learner STUDIES=...`).
 #   FAST_RUNS     a run store (data/runs of a finished pipeline) copied into the scratch copy
 #                 before `dvc repro`: its finished runs are keyed by config and seed, so the
 #                 train stage skips them (model §18) and only new studies' runs are trained.

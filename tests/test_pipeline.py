@@ -520,6 +520,7 @@ def test_dvc_lock_holds_only_stages_of_dvc_yaml() -> None:
     mod = runpy.run_path(str(ROOT / "scripts" / "prune_dvc_lock.py"))
     names = mod["stage_names"](ROOT / "dvc.yaml", ROOT / "params.yaml")
     assert {"train", "report", "evaluate@primary"} <= names
+    assert names == set(STAGES)  # the script expands foreach as this module does
     assert mod["stale_entries"]((ROOT / "dvc.lock").read_text(), names) == []
     # the check can fail: an entry of a stage dvc.yaml does not define is found
     lock = "schema: '2.0'\nstages:\n  train: {cmd: x}\n  train_no_landing: {cmd: y}\n"
