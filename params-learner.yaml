@@ -6,7 +6,10 @@
 # `primary` and `literal` are not retrained. Each study varies one thing from `primary`:
 # one reading of model §19 (A8, X7, the §7 opt-in, A9), all four together (`resolvable`), or
 # the initial speed spread that makes conflicts arise in flight (`overtaking*`, an [A] beyond
-# the paper's U(0.9, 1.1)). 3 seeds each, as `primary`, so every study's DQN has an interval.
+# the paper's U(0.9, 1.1)); `resolvable_progress` adds to `resolvable` an alignment term that
+# pays progress rather than direction (D80, an [A] beyond the paper, chosen after the
+# paper-scale runs showed every learned variant flying its eVTOLs at 0.52-0.75 V0). 3 seeds
+# each, as `primary`, so every study's DQN has an interval.
 studies:
   exit_continues:
     title: "World v2, a valid exit bootstraps like a truncation (model §19 A8, D56)"
@@ -46,5 +49,13 @@ studies:
     overrides:
       env: {exit_continues: true, reward: {maneuver_cost: 0.2}, sensing: {include_separation: true},
             traffic: {speed_factor_min: 0.7, speed_factor_max: 1.3}}
+      dqn: {double_q: true, loss: huber, n_step: 3}
+    seeds: [42, 43, 44]
+  resolvable_progress:
+    title: "World v2, resolvable with an alignment term that pays progress: v.d / max(|v|, V0) (D80)"
+    world: v2
+    overrides:
+      env: {exit_continues: true, reward: {maneuver_cost: 0.2, progress: true},
+            sensing: {include_separation: true}}
       dqn: {double_q: true, loss: huber, n_step: 3}
     seeds: [42, 43, 44]

@@ -493,6 +493,13 @@ class RewardConfig(_Section):
                                  "study uses 0.2, D57)", "model §19 X7, docs/deviations.md D57 [A]",
                                  lo=0.0, hi=10.0)
 
+    progress: bool = param(False, "the alignment term pays progress along the lane: alpha = "
+                           "(v . d) / max(|v|, V0) with V0 the type's nominal speed, i.e. the "
+                           "paper's v_hat . d at or above V0 and proportionally less below it, "
+                           "so slowing down costs reward (False = the paper's direction-only "
+                           "alpha; the resolvable_progress study uses True, D80)",
+                           "model §19 X7, docs/deviations.md D80 [A]")
+
     def _check(self) -> None:
         if self.maneuver_cost > 0 and self.maneuver_cost >= self.los_penalty:
             raise ConfigError(f"RewardConfig.maneuver_cost = {self.maneuver_cost} must be below "
@@ -868,7 +875,7 @@ def validate(cfg: Any) -> Any:
 #: code before they existed: its finished runs are found and its files stay bit-identical.
 LATER_FIELDS: dict[str, Any] = {
     "env.exit_continues": False, "env.reward.maneuver_cost": 0.0, "dqn.double_q": False,
-    "dqn.loss": "mse", "dqn.huber_delta": 1.0, "dqn.n_step": 1,
+    "dqn.loss": "mse", "dqn.huber_delta": 1.0, "dqn.n_step": 1, "env.reward.progress": False,
 }
 
 

@@ -388,3 +388,21 @@ def test_spearman_and_grid() -> None:
                        "episodes": 2, "los_events": [2, 4, 6, 8]})
     g = an.scenario_grid(sc)
     assert g.loc[6, 175.0] == 4.0 and g.shape == (2, 2)
+
+
+def test_policy_table_splits_out_the_evtols_speed() -> None:
+    """evtol_speed_over_v0 reads the eVTOL scenario rows alone (D80): eVTOLs at half their V0
+    beside UAVs at V0 give 0.5 there, while speed_over_v0 stays the mean over all aircraft."""
+    from tests.test_claims import synth
+
+    t = synth()
+    sc = t.scenarios.copy()
+    ev = sc["type"] == "evtol"
+    sc.loc[ev, "speed_ratio_sum"] = 0.5 * sc.loc[ev, "speed_ratio_sum"]
+    t.scenarios = sc
+    row = an.policy_table([t], 1.0).iloc[0]
+    assert row["evtol_speed_over_v0"] == pytest.approx(0.5)
+    assert row["speed_over_v0"] == pytest.approx(1.0)  # the "all" rows are untouched
+    no_types = synth()
+    no_types.scenarios = no_types.scenarios[no_types.scenarios["type"] == "all"]
+    assert np.isnan(an.policy_table([no_types], 1.0).iloc[0]["evtol_speed_over_v0"])

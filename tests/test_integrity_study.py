@@ -242,6 +242,28 @@ def test_report_refuses_an_evaluation_of_another_config(tmp_path: Path) -> None:
         rp.load_study_data(params, data, runs)
 
 
+def test_report_reads_an_evaluation_recorded_before_a_later_field(tmp_path: Path) -> None:
+    """An evaluation whose meta.json predates a config.LATER_FIELDS field (here
+    env.reward.progress, D80) ran at its default: it belongs to a study at that default and not
+    to one that turns the field on."""
+    import json
+
+    from aamrepro.study.tables import ProvenanceError, check_belongs, load_tables
+
+    cfg = tiny(seed=5)
+    out = tmp_path / "primary" / "eval" / "dqn_s42"
+    evaluate(MaintainPolicy(), cfg, record_steps=None, progress=False, policy_name="dqn",
+             out_dir=out)
+    meta = json.loads((out / "meta.json").read_text())
+    del meta["env"]["reward"]["progress"]  # as written by the code before D80
+    tables = load_tables(out)
+    tables.meta = meta
+    check_belongs(tables, cfg, out)  # no error: recorded without it = at its default
+    on = cfg.replace(env=cfg.env.replace(reward=cfg.env.reward.replace(progress=True)))
+    with pytest.raises(ProvenanceError, match=r"env\.reward\.progress: False vs True"):
+        check_belongs(tables, on, out)
+
+
 def test_report_refuses_an_evaluation_of_other_policy_files(tmp_path: Path) -> None:
     from aamrepro.study import report as rp
     from aamrepro.study.baselines import make_policy

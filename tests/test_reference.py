@@ -102,6 +102,16 @@ def test_fast_step_equals_the_reference(world: str, mode: str, b: int, n_evtol: 
         assert not end.active.all()  # some aircraft finished: inactive slots were exercised
 
 
+@pytest.mark.parametrize("mode", ["maintain", "random"])
+def test_fast_step_equals_the_reference_with_progress_reward(mode: str) -> None:
+    """reward.progress (D80) in both implementations: alpha = v.d / max(|v|, V0)."""
+    base = noiseless("v2")
+    sim = Simulator(base.cfg.replace(reward=base.cfg.reward.replace(progress=True)))
+    rng = np.random.default_rng(13)
+    state = sim.reset(rng, np.array([4, 3]), np.array([4, 4]))
+    compare(sim, state, mode, 25, 13)
+
+
 def test_the_two_worlds_differ_where_the_reference_says() -> None:
     """The comparison is sensitive to the world: after some vertical maneuvers, the v2
     command (levelled off, drag-free) differs from the realised velocity, and the literal

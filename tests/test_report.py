@@ -315,6 +315,7 @@ def test_learned_vs_baselines_table_with_computed_verdicts() -> None:
            "geometric | DQN vs geometric | DQN vs maintain | shielded vs geometric | " \
            "shielded vs maintain |" in md
     assert "| invalid exits (lower is better) |" in md and "| mean speed / V0 |" in md
+    assert "| eVTOL mean speed / V0 |" in md
 
 
 def test_summary_across_studies_and_goal() -> None:

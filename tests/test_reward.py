@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from aamrepro.config import EnvConfig, ProcessNoiseConfig, RewardConfig
 from aamrepro.sim.core import ACTIVE, UAV, VALID_EXIT, SimState, Simulator
@@ -139,3 +141,59 @@ def test_b_lane_alignment_uses_the_lane_direction():
     assert res.alignment[0, 0] == pytest.approx(1.0, abs=1e-12)
     assert res.reward[0, 0] == pytest.approx(1.7, abs=1e-12)
     assert new.status[0, 0] == ACTIVE
+
+
+def test_progress_alignment_by_hand() -> None:
+    """D80: alpha = (v . d) / max(|v|, V0). A UAV (V0 = 7 m/s) on the lane axis at 3.5 m/s
+    earns 0.5 instead of the paper's 1; at 14 m/s, or turned 60 degrees at 7 m/s, the paper's
+    value (1 and 0.5)."""
+    d = np.array([0.0, 1.0, 0.0])
+    slow, fast = np.array([0.0, 3.5, 0.0]), np.array([0.0, 14.0, 0.0])
+    turned = 7.0 * np.array([np.sin(np.pi / 3), np.cos(np.pi / 3), 0.0])
+    assert alignment(slow, d) == pytest.approx(1.0)
+    assert alignment(slow, d, 7.0) == pytest.approx(0.5)
+    assert alignment(fast, d, 7.0) == pytest.approx(1.0)
+    assert alignment(turned, d, 7.0) == pytest.approx(0.5)
+    assert alignment(np.zeros(3), d, 7.0) == 0.0
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-60, 60), min_size=3, max_size=3),
+       st.floats(0.5, 40.0), st.floats(0.0, 2 * np.pi))
+def test_progress_alignment_is_bounded_by_the_papers(v: list[float], v0: float, psi: float
+                                                    ) -> None:
+    """|alpha_progress| <= |alpha_paper| <= 1, equal at or above V0, and it scales with the speed
+    below V0: slowing down never pays more progress."""
+    vel, d = np.array(v), np.array([np.cos(psi), np.sin(psi), 0.0])
+    paper, prog = float(alignment(vel, d)), float(alignment(vel, d, v0))
+    assert np.isfinite(prog) and abs(prog) <= abs(paper) + 1e-12 <= 1 + 1e-12
+    speed = float(np.linalg.norm(vel))
+    if speed >= v0:
+        assert prog == pytest.approx(paper, abs=1e-12)
+    else:
+        assert prog == pytest.approx(paper * speed / v0, abs=1e-12)
+
+
+def test_simulator_progress_reward_pays_in_proportion_to_speed() -> None:
+    """Two worlds that differ in reward.progress only: the same states and actions give the same
+    dynamics, and per aircraft alpha_progress = alpha_paper * min(1, |v| / V0)."""
+    from aamrepro.config import world_config
+
+    env = world_config("v2").env
+    prog = env.replace(reward=env.reward.replace(progress=True))
+    out = []
+    for e in (env, prog):
+        sim = Simulator(e)
+        rng = np.random.default_rng(3)
+        state = sim.reset(rng, np.full(2, 5), np.full(2, 5))
+        for _ in range(4):
+            state, res = sim.step(state, np.full(state.shape, 7), rng)  # speed decreases
+        out.append((state, res, sim))
+    (s0, r0, sim), (s1, r1, _) = out
+    np.testing.assert_array_equal(s0.vel, s1.vel)
+    v0 = sim.kp.v0[s0.kind.astype(int)]
+    ratio = np.minimum(1.0, np.linalg.norm(s0.vel, axis=-1) / v0)
+    assert (ratio < 1).any()  # the decreases took some aircraft below V0
+    np.testing.assert_allclose(r1.alignment, r0.alignment * ratio, atol=1e-12)
+    np.testing.assert_allclose(r0.reward - r1.reward, 1.5 * (r0.alignment - r1.alignment),
+                               atol=1e-12)

@@ -223,7 +223,8 @@ class CorridorParallelEnv(ParallelEnv):
         active = state.active[0]
         in_lane = corr.in_lane(corr.lane_coords(state.pos[0], kind, lane)) & active
         ooc = corr.out_of_corridor(state.pos[0], kind) & active
-        alpha = alignment(state.vel[0], corr.d[kind, lane])
+        alpha = alignment(state.vel[0], corr.d[kind, lane],
+                          self.sim.kp.v0[kind] if self.cfg.reward.progress else None)  # D80
         los_dir, _, col = safety.los_matrices(state.dist[0], state.dmin[0], active,
                                               self.cfg.safety.d_col_m)
         per = {

@@ -309,7 +309,8 @@ class LoopSim:
             valid, invalid = (bool(f) for f in cor.exit_status(lwh))
             if cfg.reward.valid_exit_in_lane:
                 in_lane = in_lane or valid
-            alpha = float(reward.alignment(np.array(vel[i]), cor.d[kind, lane]))
+            v0 = self.kp.v0[kind] if cfg.reward.progress else None  # D80
+            alpha = float(reward.alignment(np.array(vel[i]), cor.d[kind, lane], v0))
             out["reward"][i] = float(reward.reward(alpha, in_lane, los_n[i], col_n[i],
                                                    cfg.reward, actions[i] != 0))
             out["alignment"][i], out["in_lane"][i] = alpha, in_lane

@@ -8,6 +8,12 @@ of the assigned lane. Defaults: 1.5, 0.2, -1.0, 10, 30.
 every step on which the agent chose a non-maintain action: the paper's agents are trained to
 "reduce unnecessary maneuvers", but eq:expanded_reward holds no such term, so without it a speed
 change is worth exactly what maintain is worth.
+
+``progress`` (model §19 X7, docs/deviations.md D80; off in the paper) makes the alignment term pay
+progress instead of direction: alpha = (v . d) / max(|v|, V0), V0 the aircraft type's nominal
+speed. At or above V0 it is the paper's v_hat . d (so the 1.7 step bound holds); below V0 it
+falls in proportion to the speed, so an aircraft that slows down to stay in the corridor pays
+for it.
 """
 
 from __future__ import annotations
@@ -21,10 +27,14 @@ from aamrepro.config import RewardConfig
 __all__ = ["alignment", "reward", "max_step_reward"]
 
 
-def alignment(vel: np.ndarray, lane_dir: np.ndarray) -> np.ndarray:
-    """eq:destination_alignment: alpha = (v / |v|) . d (0 for a zero velocity)."""
+def alignment(vel: np.ndarray, lane_dir: np.ndarray, v0: np.ndarray | float | None = None
+              ) -> np.ndarray:
+    """eq:destination_alignment: alpha = (v / |v|) . d (0 for a zero velocity); with the nominal
+    speed ``v0`` (``reward.progress``, D80) alpha = (v . d) / max(|v|, v0)."""
     x, y, z = vel[..., 0], vel[..., 1], vel[..., 2]
     speed = np.sqrt(x * x + y * y + z * z)
+    if v0 is not None:
+        speed = np.maximum(speed, v0)
     dot = x * lane_dir[..., 0] + y * lane_dir[..., 1] + z * lane_dir[..., 2]
     return np.divide(dot, speed, out=np.zeros_like(dot), where=speed > 0)
 

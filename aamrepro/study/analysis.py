@@ -702,7 +702,7 @@ POLICY_COLUMNS: tuple[str, ...] = (
     *RUN_KEYS, "episodes", "los_events_per_episode", "los_agent_step_share", "collisions",
     "collisions_per_episode", "collisions_per_1000_fh", "los_events_per_fh", "severity_mean",
     "zero_los_share", "out_of_corridor_per_episode", "valid_exit_share", "landing_share",
-    "reward_mean", "flight_hours", "invalid_exit_share", "speed_over_v0",
+    "reward_mean", "flight_hours", "invalid_exit_share", "speed_over_v0", "evtol_speed_over_v0",
     "speed_decrease_share", "speed_increase_share", "los_at_start_share",
     "los_in_flight_per_episode", "los_same_type_per_episode", "los_mixed_per_episode")
 #: The four LOS-event splits of the scenarios table (issue 19 item 6).
@@ -751,6 +751,16 @@ def policy_table(runs: Sequence[Any], dt: float,
     out["invalid_exit_share"] = out["invalid_exits"] / out["aircraft"]
     # issue 19 item 3: how fast the policy flies, and which way it changes speed
     out["speed_over_v0"] = out["speed_ratio_sum"] / out["agent_steps"]
+    # ... and the eVTOLs' alone: only they can reach the exit within 50 s, and the UAVs' speed
+    # changes can hide their slow-down in the mean over both types (D80)
+    ev_rows = sc[sc["type"] == "evtol"] if "type" in sc.columns else sc.iloc[:0]
+    if len(ev_rows) and "speed_ratio_sum" in ev_rows.columns:
+        ev = ev_rows.groupby(keys)[["speed_ratio_sum", *ACTION_COUNT_COLUMNS]].sum()
+        ev_speed = (ev["speed_ratio_sum"] / ev[list(ACTION_COUNT_COLUMNS)].sum(axis=1)).rename(
+            "evtol_speed_over_v0").reset_index()
+        out = out.merge(ev_speed, on=keys, how="left")
+    else:
+        out["evtol_speed_over_v0"] = np.nan
     out["speed_decrease_share"] = out["n_speed_decrease"] / out["agent_steps"]
     out["speed_increase_share"] = out["n_speed_increase"] / out["agent_steps"]
     # issue 19 item 6: LOS events present at t = 0 / arisen in flight, same-type / mixed

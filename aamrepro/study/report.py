@@ -161,6 +161,7 @@ COMPARE_METRICS: tuple[tuple[str, str, int, bool, bool | None], ...] = (
     # issue 19 item 3: the DQN's eVTOLs fly near the 0.5 V0 floor; no direction (slower is
     # neither safer nor worse by itself)
     ("speed_over_v0", "mean speed / V0", 2, False, None),
+    ("evtol_speed_over_v0", "eVTOL mean speed / V0", 2, False, None),
     ("speed_decrease_share", "speed decreases (of all actions)", 1, True, None),
     ("speed_increase_share", "speed increases (of all actions)", 1, True, None),
     ("reward_mean", "mean episode reward", 1, False, False),
@@ -168,7 +169,7 @@ COMPARE_METRICS: tuple[tuple[str, str, int, bool, bool | None], ...] = (
 #: The columns of the summary across studies (issue 19 item 3): keys of COMPARE_METRICS.
 SUMMARY_METRICS: tuple[str, ...] = ("los_agent_step_share", "los_events_per_fh",
                                     "valid_exit_share", "invalid_exit_share", "speed_over_v0",
-                                    "reward_mean")
+                                    "evtol_speed_over_v0", "reward_mean")
 #: The baselines the summary and the goal compare with (issue 19 item 3).
 SUMMARY_BASELINES: tuple[str, ...] = ("geometric", "maintain")
 #: The metric on which "the learned policy resolves conflicts better than X" is decided.

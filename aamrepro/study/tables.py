@@ -308,13 +308,15 @@ def check_belongs(tables: Any, cfg: Any, where: str | Path,
     """
     import warnings
 
-    from aamrepro.config import ParamsNotice, apply_surveillance
+    from aamrepro.config import ParamsNotice, apply_surveillance, with_later_defaults
 
     meta = getattr(tables, "meta", None) or {}
     bad: list[str] = []
     if isinstance(meta.get("env"), dict):
         surv = str(meta.get("surveillance", "paper"))
-        bad += config_diff("env", meta["env"], apply_surveillance(cfg.env, surv).to_dict())
+        # an evaluation made before a field of config.LATER_FIELDS existed ran at its default
+        recorded = with_later_defaults({"env": meta["env"]})["env"]
+        bad += config_diff("env", recorded, apply_surveillance(cfg.env, surv).to_dict())
     if grid and isinstance(meta.get("env"), dict) and isinstance(meta.get("evaluate"), dict):
         want, got = cfg.evaluate.to_dict(), meta["evaluate"]
         fields = [k for k in _GRID_FIELDS if k in got]
