@@ -99,6 +99,17 @@ def test_finished_runs_are_not_recomputed(ray_2cpu: None, params: Path, tmp_path
     k = specs[0].key
     assert run_finished(runs[k], k) and not run_finished(runs[k], k, {"other": 1})
     assert not run_finished(runs[k], "0" * 12)
+    # a run.json written before a later config field existed (D61, here D80's
+    # env.reward.progress) is finished for that field's default, not for another value
+    meta = json.loads((runs[k] / "run.json").read_text())
+    cfg = json.loads(json.dumps(meta["config"]))  # the config as the code writes it now
+    assert cfg["env"]["reward"]["progress"] is False
+    del meta["config"]["env"]["reward"]["progress"]
+    (runs[k] / "run.json").write_text(json.dumps(meta))
+    assert run_finished(runs[k], k, cfg)
+    on = json.loads(json.dumps(cfg))
+    on["env"]["reward"]["progress"] = True
+    assert not run_finished(runs[k], k, on)
 
 
 def test_a_killed_run_resumes_from_its_checkpoint(ray_2cpu: None, params: Path,

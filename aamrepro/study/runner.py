@@ -226,6 +226,7 @@ def run_finished(run_dir: str | Path, key: str, config: dict[str, Any] | None = 
     (and ``config``, if given), every output of :func:`aamrepro.learn.train.train` exists, its
     ``metrics.json`` does not mark it diverged and its policy files pass their integrity seal
     (a damaged one makes the run unfinished: the train task rewrites it from the checkpoint)."""
+    from aamrepro.config import with_later_defaults
     from aamrepro.files import CorruptFileError, read_sealed
     from aamrepro.learn.train import OUTPUT_FILES
 
@@ -233,7 +234,10 @@ def run_finished(run_dir: str | Path, key: str, config: dict[str, Any] | None = 
     meta = _read_json(run_dir / RUN_FILE)
     if meta is None or meta.get("key") != key or not meta.get("finished"):
         return False
-    if config is not None and meta.get("config") != config:
+    # a run recorded before a field of config.LATER_FIELDS existed was made at its default
+    if config is not None and (not isinstance(meta.get("config"), dict)
+                               or with_later_defaults(meta["config"])
+                               != with_later_defaults(config)):
         return False
     if not all((run_dir / name).is_file() for name in OUTPUT_FILES.values()):
         return False
