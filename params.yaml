@@ -71,6 +71,7 @@ env:
     collision_penalty: 30.0
     valid_exit_in_lane: true
     maneuver_cost: 0.0       # model §19 X7: no cost per non-maintain action (paper) (D57)
+    progress: false          # model §19 X7: alpha counts direction only (paper); true pays progress (D80)
   uav:
     name: uav
     nominal_speed_mps: 7.0
