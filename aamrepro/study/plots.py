@@ -755,8 +755,9 @@ def plot_test_rewards(episodes: pd.DataFrame, *, configs: Sequence[tuple[int, fl
     return fig
 
 
-#: Markers and line styles of the runs of :func:`plot_policy_comparison` (with the colours of
-#: the default cycle, every run gets its own combination).
+#: Markers of the runs of :func:`plot_policy_comparison`: with the colours of
+#: :func:`_run_styles` (tab10, or tab20 dark then light tones beyond 10 runs), every run of up to
+#: 13 gets its own colour and marker.
 _RUN_MARKERS: tuple[str, ...] = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "h", "*", "p", "d")
 _RUN_STYLES: dict[str, str] = {"paper": "-", "ideal": "--"}
 
