@@ -477,7 +477,8 @@ class SafetyConfig(_Section):
 class RewardConfig(_Section):
     """Reward weights (P eq:expanded_reward, model §10)."""
 
-    w_alignment: float = param(1.5, "weight of alpha = v_hat . d", "P eq:lateral_reward")
+    w_alignment: float = param(1.5, "weight of alpha = v_hat . d (v . d / max(|v|, V0) under "
+                               "progress, D80)", "P eq:lateral_reward")
     in_lane: float = param(0.2, "reward while inside the assigned lane", "P eq:lane_reward")
     out_of_lane: float = param(-1.0, "reward while outside the assigned lane", "P eq:lane_reward")
     los_penalty: float = param(10.0, "penalty per LOS partner", "P eq:safety_penalties")

@@ -147,6 +147,26 @@ def test_infos_content() -> None:
         assert np.isfinite(rewards[agent]) and isinstance(rewards[agent], float)
 
 
+def test_reset_info_alignment_follows_reward_progress() -> None:
+    """At reset the info's alignment is the reward's alpha: the paper's v_hat . d, or under
+    reward.progress (D80) v . d / max(|v|, V0); the reset speeds V0 U(0.9, 1.1) put some
+    aircraft below V0, where the two differ by |v| / V0."""
+    from aamrepro.config import world_config
+
+    cfg = world_config("v2").env
+    prog = cfg.replace(reward=cfg.reward.replace(progress=True))
+    infos = [make_env(5, 5, seed=4, config=c, info_strings=True).reset(seed=4)[1]
+             for c in (cfg, prog)]
+    v0 = {"uav": cfg.uav.nominal_speed_mps, "evtol": cfg.evtol.nominal_speed_mps}
+    slow = 0
+    for agent, paper in infos[0].items():
+        got = infos[1][agent]["alignment"]
+        ratio = min(1.0, float(np.linalg.norm(paper["velocity"])) / v0[paper["type"]])
+        slow += ratio < 1
+        assert got == pytest.approx(paper["alignment"] * ratio, abs=1e-12)
+    assert slow > 0
+
+
 def test_bad_actions() -> None:
     env = make_env(2, 2, seed=0)
     env.reset()

@@ -110,6 +110,10 @@ def test_fast_step_equals_the_reference_with_progress_reward(mode: str) -> None:
     rng = np.random.default_rng(13)
     state = sim.reset(rng, np.array([4, 3]), np.array([4, 4]))
     compare(sim, state, mode, 25, 13)
+    # the flag is live in both: aircraft below V0 earn less alignment than the paper's alpha
+    _, res = sim.step(state, np.full(state.shape, 9), np.random.default_rng(1))  # -20 %
+    _, paper = base.step(state, np.full(state.shape, 9), np.random.default_rng(1))
+    assert (res.alignment < paper.alignment - 1e-6).any()
 
 
 def test_the_two_worlds_differ_where_the_reference_says() -> None:

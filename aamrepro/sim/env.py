@@ -105,7 +105,8 @@ class CorridorParallelEnv(ParallelEnv):
     ``STATUS_NAMES``: 0 active, 1 valid_exit, 2 invalid_exit, 3 emergency_landing,
     4 controlled_landing, 5 collided, 6 energy_depleted), ``dmin_m`` (the agent's own LOS
     threshold), ``alignment``
-    (alpha = v_hat . d, model §10), ``risk`` (observed LOS risk of the observation just returned,
+    (alpha = v_hat . d, model §10; (v . d) / max(|v|, V0) under ``reward.progress``, D80),
+    ``risk`` (observed LOS risk of the observation just returned,
     model §9 [A]; 0 once finished), ``power_w`` (power drawn in the step, model §6), ``action``
     (the action index applied in the step; -1 after ``reset``) and ``action_mask`` (int8 (14,),
     1 = allowed, see the module docstring). Every value is a number or a numeric array;

@@ -11,9 +11,9 @@ change is worth exactly what maintain is worth.
 
 ``progress`` (model §19 X7, docs/deviations.md D80; off in the paper) makes the alignment term pay
 progress instead of direction: alpha = (v . d) / max(|v|, V0), V0 the aircraft type's nominal
-speed. At or above V0 it is the paper's v_hat . d (so the 1.7 step bound holds); below V0 it
-falls in proportion to the speed, so an aircraft that slows down to stay in the corridor pays
-for it.
+speed. At or above V0 it is the paper's v_hat . d; below V0 it falls in proportion to the
+speed, so an aircraft that slows down to stay in the corridor pays for it. |alpha| <= 1 at any
+speed, so the 1.7 step bound holds.
 """
 
 from __future__ import annotations

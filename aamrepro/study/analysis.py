@@ -755,8 +755,10 @@ def policy_table(runs: Sequence[Any], dt: float,
     # changes can hide their slow-down in the mean over both types (D80)
     ev_rows = sc[sc["type"] == "evtol"] if "type" in sc.columns else sc.iloc[:0]
     if len(ev_rows) and "speed_ratio_sum" in ev_rows.columns:
-        ev = ev_rows.groupby(keys)[["speed_ratio_sum", *ACTION_COUNT_COLUMNS]].sum()
-        ev_speed = (ev["speed_ratio_sum"] / ev[list(ACTION_COUNT_COLUMNS)].sum(axis=1)).rename(
+        ev_tot = ev_rows.groupby(keys)[["speed_ratio_sum", *ACTION_COUNT_COLUMNS]].sum(
+            min_count=1)  # a grid whose tables lack the column stays NaN, not 0
+        ev_speed = (ev_tot["speed_ratio_sum"]
+                    / ev_tot[list(ACTION_COUNT_COLUMNS)].sum(axis=1)).rename(
             "evtol_speed_over_v0").reset_index()
         out = out.merge(ev_speed, on=keys, how="left")
     else:
