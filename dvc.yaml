@@ -3,8 +3,8 @@
 # with papermill through scripts/run_notebook.sh; parameters come from params.yaml (config
 # sections, `studies:`, `pipeline:`); executed notebooks are stage outputs in notebooks/executed/.
 # A stage passes a notebook only params_file, overrides and (per study) `-p study <name>`: the
-# notebook derives every folder from the study (aamrepro.study.pipeline.open_notebook, names by
-# aamrepro.study.layout), and tests/test_pipeline.py checks that they are the outs below.
+# notebook derives every folder from the study (aamrepro.orchestration.prologue.open_notebook, names by
+# aamrepro.orchestration.layout), and tests/test_pipeline.py checks that they are the outs below.
 #   dvc repro                  # everything that is out of date
 #   dvc repro -s pareto@primary   # one stage of one study
 #   dvc metrics show / dvc plots show
@@ -25,18 +25,21 @@ stages:
       - notebooks/01_corridor.py
       - scripts/run_notebook.sh
       - aamrepro/__init__.py
+      - aamrepro/analysis/__init__.py
+      - aamrepro/analysis/metrics.py
+      - aamrepro/analysis/paper.py
       - aamrepro/config.py
       - aamrepro/convergence.py
       - aamrepro/files.py
       - aamrepro/numerics.py
+      - aamrepro/orchestration/__init__.py
+      - aamrepro/orchestration/layout.py
+      - aamrepro/orchestration/prologue.py
+      - aamrepro/orchestration/studies.py
+      - aamrepro/params.py
+      - aamrepro/presentation/__init__.py
+      - aamrepro/presentation/plots.py
       - aamrepro/sim
-      - aamrepro/study/__init__.py
-      - aamrepro/study/analysis.py
-      - aamrepro/study/layout.py
-      - aamrepro/study/paper.py
-      - aamrepro/study/pipeline.py
-      - aamrepro/study/plots.py
-      - aamrepro/study/studies.py
       - aamrepro/workspace.py
     params:
       - env
@@ -63,21 +66,24 @@ stages:
       - notebooks/02_train.py
       - scripts/run_notebook.sh
       - aamrepro/__init__.py
+      - aamrepro/analysis/__init__.py
+      - aamrepro/analysis/metrics.py
+      - aamrepro/analysis/paper.py
       - aamrepro/config.py
       - aamrepro/convergence.py
+      - aamrepro/evaluation/tables.py
       - aamrepro/files.py
       - aamrepro/learn
       - aamrepro/numerics.py
+      - aamrepro/orchestration/__init__.py
+      - aamrepro/orchestration/layout.py
+      - aamrepro/orchestration/prologue.py
+      - aamrepro/orchestration/reaper.py
+      - aamrepro/orchestration/runner.py
+      - aamrepro/orchestration/studies.py
+      - aamrepro/params.py
+      - aamrepro/presentation/__init__.py
       - aamrepro/sim
-      - aamrepro/study/__init__.py
-      - aamrepro/study/analysis.py
-      - aamrepro/study/layout.py
-      - aamrepro/study/paper.py
-      - aamrepro/study/pipeline.py
-      - aamrepro/study/reaper.py
-      - aamrepro/study/runner.py
-      - aamrepro/study/studies.py
-      - aamrepro/study/tables.py
       - aamrepro/workspace.py
     params:
       - env
@@ -114,26 +120,30 @@ stages:
         - notebooks/00_world.py
         - scripts/run_notebook.sh
         - aamrepro/__init__.py
+        - aamrepro/analysis/__init__.py
+        - aamrepro/analysis/metrics.py
+        - aamrepro/analysis/paper.py
         - aamrepro/config.py
         - aamrepro/convergence.py
+        - aamrepro/evaluation/__init__.py
+        - aamrepro/evaluation/audit.py
+        - aamrepro/evaluation/baselines.py
+        - aamrepro/evaluation/factory.py
+        - aamrepro/evaluation/grid.py
+        - aamrepro/evaluation/provenance.py
+        - aamrepro/evaluation/registry.py
+        - aamrepro/evaluation/tables.py
         - aamrepro/files.py
         - aamrepro/learn
         - aamrepro/numerics.py
+        - aamrepro/orchestration/__init__.py
+        - aamrepro/orchestration/layout.py
+        - aamrepro/orchestration/prologue.py
+        - aamrepro/orchestration/studies.py
+        - aamrepro/params.py
+        - aamrepro/presentation/__init__.py
+        - aamrepro/presentation/plots.py
         - aamrepro/sim
-        - aamrepro/study/__init__.py
-        - aamrepro/study/analysis.py
-        - aamrepro/study/audit.py
-        - aamrepro/study/baselines.py
-        - aamrepro/study/evaluate.py
-        - aamrepro/study/layout.py
-        - aamrepro/study/paper.py
-        - aamrepro/study/pipeline.py
-        - aamrepro/study/plots.py
-        - aamrepro/study/policies.py
-        - aamrepro/study/reaper.py
-        - aamrepro/study/runner.py
-        - aamrepro/study/studies.py
-        - aamrepro/study/tables.py
         - aamrepro/workspace.py
       params:
         - env
@@ -159,22 +169,25 @@ stages:
         - notebooks/02_train.py
         - scripts/run_notebook.sh
         - aamrepro/__init__.py
+        - aamrepro/analysis/__init__.py
+        - aamrepro/analysis/metrics.py
+        - aamrepro/analysis/paper.py
         - aamrepro/config.py
         - aamrepro/convergence.py
+        - aamrepro/evaluation/tables.py
         - aamrepro/files.py
         - aamrepro/learn
         - aamrepro/numerics.py
+        - aamrepro/orchestration/__init__.py
+        - aamrepro/orchestration/layout.py
+        - aamrepro/orchestration/prologue.py
+        - aamrepro/orchestration/reaper.py
+        - aamrepro/orchestration/runner.py
+        - aamrepro/orchestration/studies.py
+        - aamrepro/params.py
+        - aamrepro/presentation/__init__.py
+        - aamrepro/presentation/plots.py
         - aamrepro/sim
-        - aamrepro/study/__init__.py
-        - aamrepro/study/analysis.py
-        - aamrepro/study/layout.py
-        - aamrepro/study/paper.py
-        - aamrepro/study/pipeline.py
-        - aamrepro/study/plots.py
-        - aamrepro/study/reaper.py
-        - aamrepro/study/runner.py
-        - aamrepro/study/studies.py
-        - aamrepro/study/tables.py
         - aamrepro/workspace.py
         - data/runs
       params:
@@ -210,25 +223,34 @@ stages:
         - notebooks/03_evaluate_grid.py
         - scripts/run_notebook.sh
         - aamrepro/__init__.py
+        - aamrepro/analysis/__init__.py
+        - aamrepro/analysis/metrics.py
+        - aamrepro/analysis/paper.py
         - aamrepro/config.py
         - aamrepro/convergence.py
+        - aamrepro/evaluation/baselines.py
+        - aamrepro/evaluation/evaluate.py
+        - aamrepro/evaluation/factory.py
+        - aamrepro/evaluation/grid.py
+        - aamrepro/evaluation/pool.py
+        - aamrepro/evaluation/provenance.py
+        - aamrepro/evaluation/registry.py
+        - aamrepro/evaluation/scenario.py
+        - aamrepro/evaluation/tables.py
         - aamrepro/files.py
         - aamrepro/learn
         - aamrepro/numerics.py
+        - aamrepro/orchestration/__init__.py
+        - aamrepro/orchestration/layout.py
+        - aamrepro/orchestration/prologue.py
+        - aamrepro/orchestration/reaper.py
+        - aamrepro/orchestration/runner.py
+        - aamrepro/orchestration/studies.py
+        - aamrepro/orchestration/study_eval.py
+        - aamrepro/params.py
+        - aamrepro/presentation/__init__.py
+        - aamrepro/presentation/plots.py
         - aamrepro/sim
-        - aamrepro/study/__init__.py
-        - aamrepro/study/analysis.py
-        - aamrepro/study/baselines.py
-        - aamrepro/study/evaluate.py
-        - aamrepro/study/layout.py
-        - aamrepro/study/paper.py
-        - aamrepro/study/pipeline.py
-        - aamrepro/study/plots.py
-        - aamrepro/study/policies.py
-        - aamrepro/study/reaper.py
-        - aamrepro/study/runner.py
-        - aamrepro/study/studies.py
-        - aamrepro/study/tables.py
         - aamrepro/workspace.py
         - data/runs
       params:
@@ -263,19 +285,22 @@ stages:
         - notebooks/04_pareto.py
         - scripts/run_notebook.sh
         - aamrepro/__init__.py
+        - aamrepro/analysis/__init__.py
+        - aamrepro/analysis/metrics.py
+        - aamrepro/analysis/paper.py
         - aamrepro/config.py
         - aamrepro/convergence.py
+        - aamrepro/evaluation/tables.py
         - aamrepro/files.py
         - aamrepro/numerics.py
+        - aamrepro/orchestration/__init__.py
+        - aamrepro/orchestration/layout.py
+        - aamrepro/orchestration/prologue.py
+        - aamrepro/orchestration/studies.py
+        - aamrepro/params.py
+        - aamrepro/presentation/__init__.py
+        - aamrepro/presentation/plots.py
         - aamrepro/sim
-        - aamrepro/study/__init__.py
-        - aamrepro/study/analysis.py
-        - aamrepro/study/layout.py
-        - aamrepro/study/paper.py
-        - aamrepro/study/pipeline.py
-        - aamrepro/study/plots.py
-        - aamrepro/study/studies.py
-        - aamrepro/study/tables.py
         - aamrepro/workspace.py
         - data/${key}/eval
       params:
@@ -302,19 +327,22 @@ stages:
         - notebooks/05_stability.py
         - scripts/run_notebook.sh
         - aamrepro/__init__.py
+        - aamrepro/analysis/__init__.py
+        - aamrepro/analysis/metrics.py
+        - aamrepro/analysis/paper.py
         - aamrepro/config.py
         - aamrepro/convergence.py
+        - aamrepro/evaluation/tables.py
         - aamrepro/files.py
         - aamrepro/numerics.py
+        - aamrepro/orchestration/__init__.py
+        - aamrepro/orchestration/layout.py
+        - aamrepro/orchestration/prologue.py
+        - aamrepro/orchestration/studies.py
+        - aamrepro/params.py
+        - aamrepro/presentation/__init__.py
+        - aamrepro/presentation/plots.py
         - aamrepro/sim
-        - aamrepro/study/__init__.py
-        - aamrepro/study/analysis.py
-        - aamrepro/study/layout.py
-        - aamrepro/study/paper.py
-        - aamrepro/study/pipeline.py
-        - aamrepro/study/plots.py
-        - aamrepro/study/studies.py
-        - aamrepro/study/tables.py
         - aamrepro/workspace.py
         - data/${key}/eval
         - data/${key}/analysis/pareto.csv
@@ -348,19 +376,22 @@ stages:
         - notebooks/06_actions_los.py
         - scripts/run_notebook.sh
         - aamrepro/__init__.py
+        - aamrepro/analysis/__init__.py
+        - aamrepro/analysis/metrics.py
+        - aamrepro/analysis/paper.py
         - aamrepro/config.py
         - aamrepro/convergence.py
+        - aamrepro/evaluation/tables.py
         - aamrepro/files.py
         - aamrepro/numerics.py
+        - aamrepro/orchestration/__init__.py
+        - aamrepro/orchestration/layout.py
+        - aamrepro/orchestration/prologue.py
+        - aamrepro/orchestration/studies.py
+        - aamrepro/params.py
+        - aamrepro/presentation/__init__.py
+        - aamrepro/presentation/plots.py
         - aamrepro/sim
-        - aamrepro/study/__init__.py
-        - aamrepro/study/analysis.py
-        - aamrepro/study/layout.py
-        - aamrepro/study/paper.py
-        - aamrepro/study/pipeline.py
-        - aamrepro/study/plots.py
-        - aamrepro/study/studies.py
-        - aamrepro/study/tables.py
         - aamrepro/workspace.py
         - data/${key}/eval
         - data/${key}/analysis/pareto.csv
@@ -396,19 +427,22 @@ stages:
         - notebooks/07_encounter.py
         - scripts/run_notebook.sh
         - aamrepro/__init__.py
+        - aamrepro/analysis/__init__.py
+        - aamrepro/analysis/metrics.py
+        - aamrepro/analysis/paper.py
         - aamrepro/config.py
         - aamrepro/convergence.py
+        - aamrepro/evaluation/tables.py
         - aamrepro/files.py
         - aamrepro/numerics.py
+        - aamrepro/orchestration/__init__.py
+        - aamrepro/orchestration/layout.py
+        - aamrepro/orchestration/prologue.py
+        - aamrepro/orchestration/studies.py
+        - aamrepro/params.py
+        - aamrepro/presentation/__init__.py
+        - aamrepro/presentation/plots.py
         - aamrepro/sim
-        - aamrepro/study/__init__.py
-        - aamrepro/study/analysis.py
-        - aamrepro/study/layout.py
-        - aamrepro/study/paper.py
-        - aamrepro/study/pipeline.py
-        - aamrepro/study/plots.py
-        - aamrepro/study/studies.py
-        - aamrepro/study/tables.py
         - aamrepro/workspace.py
         - data/${key}/eval
         - data/${key}/analysis/pareto.csv
@@ -446,19 +480,22 @@ stages:
         - notebooks/08_baselines.py
         - scripts/run_notebook.sh
         - aamrepro/__init__.py
+        - aamrepro/analysis/__init__.py
+        - aamrepro/analysis/metrics.py
+        - aamrepro/analysis/paper.py
         - aamrepro/config.py
         - aamrepro/convergence.py
+        - aamrepro/evaluation/tables.py
         - aamrepro/files.py
         - aamrepro/numerics.py
+        - aamrepro/orchestration/__init__.py
+        - aamrepro/orchestration/layout.py
+        - aamrepro/orchestration/prologue.py
+        - aamrepro/orchestration/studies.py
+        - aamrepro/params.py
+        - aamrepro/presentation/__init__.py
+        - aamrepro/presentation/plots.py
         - aamrepro/sim
-        - aamrepro/study/__init__.py
-        - aamrepro/study/analysis.py
-        - aamrepro/study/layout.py
-        - aamrepro/study/paper.py
-        - aamrepro/study/pipeline.py
-        - aamrepro/study/plots.py
-        - aamrepro/study/studies.py
-        - aamrepro/study/tables.py
         - aamrepro/workspace.py
         - data/${key}/eval
       params:
@@ -484,23 +521,27 @@ stages:
       - scripts/run_notebook.sh
       - data
       - aamrepro/__init__.py
+      - aamrepro/analysis/__init__.py
+      - aamrepro/analysis/claims.py
+      - aamrepro/analysis/metrics.py
+      - aamrepro/analysis/paper.py
+      - aamrepro/analysis/stats.py
       - aamrepro/config.py
       - aamrepro/convergence.py
+      - aamrepro/evaluation/registry.py
+      - aamrepro/evaluation/tables.py
       - aamrepro/files.py
       - aamrepro/numerics.py
+      - aamrepro/orchestration/__init__.py
+      - aamrepro/orchestration/layout.py
+      - aamrepro/orchestration/prologue.py
+      - aamrepro/orchestration/studies.py
+      - aamrepro/orchestration/study_data.py
+      - aamrepro/params.py
+      - aamrepro/presentation/__init__.py
+      - aamrepro/presentation/plots.py
+      - aamrepro/presentation/report.py
       - aamrepro/sim
-      - aamrepro/study/__init__.py
-      - aamrepro/study/analysis.py
-      - aamrepro/study/claims.py
-      - aamrepro/study/layout.py
-      - aamrepro/study/paper.py
-      - aamrepro/study/pipeline.py
-      - aamrepro/study/plots.py
-      - aamrepro/study/policies.py
-      - aamrepro/study/report.py
-      - aamrepro/study/stats.py
-      - aamrepro/study/studies.py
-      - aamrepro/study/tables.py
       - aamrepro/workspace.py
       - docs/deviations.md
     params:

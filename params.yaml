@@ -155,7 +155,7 @@ analysis:
 # Studies (model §18): a study is a world (config.WORLDS: v2, literal) + config overrides + a
 # list of training seeds. Its config is the sections above, then the world's values, then its
 # overrides, then train.seed = each seed. Runs are keyed by their config and seed
-# (aamrepro.study.studies.run_key), so two studies that share a config and a seed share a run.
+# (aamrepro.orchestration.studies.run_key), so two studies that share a config and a seed share a run.
 # `dvc repro` runs every study of `studies:`; `make atlas` adds the studies of params-atlas.yaml
 # (in a scratch copy, outputs in runs/atlas/; see README "The sensitivity atlas").
 studies:

@@ -1,14 +1,22 @@
 """aamrepro: replication of decentralised conflict resolution under degraded surveillance
 (multi-agent DQN for UAVs and eVTOLs in a structured corridor).
 
-The package has three parts, each importing only the ones below it (docs/architecture.md):
+The package has six parts by role, each importing only the ones below it
+(docs/architecture.md):
 
 - ``aamrepro.sim``: the world (corridor, traffic, dynamics, sensing, power, safety, reward,
   the vectorised ``Simulator`` and the PettingZoo env);
 - ``aamrepro.learn``: the two-policy DQN and ``train(config, seed)``;
-- ``aamrepro.study``: evaluation grids, baselines, analysis, figures, studies and the report;
+- ``aamrepro.analysis``: pure functions over result tables (metrics, statistics, the paper's
+  claims and numbers);
+- ``aamrepro.evaluation``: policies and their registry, the testing grid, its tables, the
+  world audit;
+- ``aamrepro.presentation``: the figures and the reports;
+- ``aamrepro.orchestration``: studies, the data layout, the Ray runner, the notebooks'
+  prologue, dvc.yaml's dependencies and the command line;
 
-and a top level that all share: ``config``, ``files``, ``workspace``.
+and a top level that all share: ``config``, ``params``, ``files``, ``numerics``,
+``convergence``, ``workspace``.
 
 The simulator (``Simulator``, ``make_env``), the configuration (``Config``) and the action and
 status constants are importable from here. They load lazily: ``import aamrepro`` alone imports
@@ -28,7 +36,8 @@ __version__ = "0.2.0"
 _LAZY: dict[str, str] = {
     **{n: "aamrepro.sim.actions" for n in ("ACTION_CLASS", "ACTION_NAMES", "CLASS_NAMES",
                                            "N_ACTIONS")},
-    **{n: "aamrepro.config" for n in ("Config", "ConfigError", "EnvConfig", "load_config")},
+    **{n: "aamrepro.config" for n in ("Config", "ConfigError", "EnvConfig")},
+    "load_config": "aamrepro.params",
     **{n: "aamrepro.sim.core" for n in ("ABSENT", "ACTIVE", "EVTOL", "STATUS_NAMES",
                                         "TYPE_NAMES", "UAV", "SimState", "Simulator",
                                         "StepResult")},
@@ -38,7 +47,8 @@ _LAZY: dict[str, str] = {
     "world_config": "aamrepro.config",
 }
 
-_SUBMODULES = frozenset({"config", "files", "workspace", "sim", "learn", "study"})
+_SUBMODULES = frozenset({"config", "params", "files", "workspace", "sim", "learn", "analysis",
+                         "evaluation", "presentation", "orchestration"})
 
 __all__ = [*_LAZY, "__version__"]
 

@@ -1,6 +1,6 @@
 """``python -m aamrepro COMMAND ...`` (and the ``aamrepro`` script): see
-:mod:`aamrepro.study.cli`. Portable numerics (:func:`aamrepro.numerics.apply`) are set first,
-before any command loads numpy or torch."""
+:mod:`aamrepro.orchestration.cli`. Portable numerics (:func:`aamrepro.numerics.apply`) are set
+first, before any command loads numpy or torch."""
 
 from collections.abc import Sequence
 
@@ -12,7 +12,7 @@ __all__ = ["main"]
 def main(argv: Sequence[str] | None = None) -> int:
     """Apply portable numerics, then run the command line."""
     numerics.apply()
-    from aamrepro.study.cli import main as cli_main
+    from aamrepro.orchestration.cli import main as cli_main
 
     return cli_main(argv)
 

@@ -3,8 +3,9 @@
 The relative change of the 100-episode moving average of the episode reward between episodes
 19,990 and 20,000; training is called converged when it is below 3 %. A top-level module
 (beside :mod:`aamrepro.config`): :mod:`aamrepro.learn.train` writes it into ``metrics.json``
-and the figures and claims (:mod:`aamrepro.study.plots`, :mod:`aamrepro.study.claims`) read it,
-so neither layer depends on the other for it (a figure stage does not depend on the learner).
+and the figures and claims (:mod:`aamrepro.presentation.plots`, :mod:`aamrepro.analysis.claims`)
+read it, so neither layer depends on the other for it (a figure stage does not depend on the
+learner).
 """
 
 from __future__ import annotations

@@ -27,8 +27,8 @@ numerics.apply()  # portable numerics, before numpy and torch load (issue 18)
 
 
 from aamrepro.config import Config  # noqa: E402
-from aamrepro.study.baselines import make_policy  # noqa: E402
-from aamrepro.study.evaluate import evaluate  # noqa: E402
+from aamrepro.evaluation.evaluate import evaluate  # noqa: E402
+from aamrepro.evaluation.factory import make_policy  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> float:

@@ -51,8 +51,8 @@ def worker(episodes: int) -> dict[str, object]:
     import portable_digests
 
     from aamrepro.learn.train import train
+    from aamrepro.orchestration.studies import training_config
     from aamrepro.sim.core import Simulator
-    from aamrepro.study.studies import training_config
 
     cfg = portable_digests.fast_config()
     out: dict[str, object] = {"numerics": numerics.describe(numerics.signature())}

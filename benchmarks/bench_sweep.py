@@ -2,8 +2,8 @@
 
 The same small runs (default: 4 seeds of world v2, 200 episodes each, learning after 500
 transitions, paper-sized episodes otherwise) are trained twice by
-:func:`aamrepro.study.runner.train_runs`, each time into a fresh folder, in an embedded local
-Ray with ``num_cpus`` = 1 and then 2 (one run per worker at a time). Printed: runs per minute
+:func:`aamrepro.orchestration.runner.train_runs`, each time into a fresh folder, in an embedded
+local Ray with ``num_cpus`` = 1 and then 2 (one run per worker at a time). Printed: runs per minute
 of each (Ray start-up excluded; it is printed apart), the mean number of runs in flight and
 the mean wall time of one run (a run slower with 2 workers than with 1 means the cores are
 shared with other work), the ratio (target >= 1.8 with 2 workers), and whether the two sweeps
@@ -30,8 +30,8 @@ numerics.apply()  # portable numerics, before numpy and torch load (issue 18)
 
 import yaml  # noqa: E402
 
-from aamrepro.study.runner import ray_session, train_runs  # noqa: E402
-from aamrepro.study.studies import study_runs  # noqa: E402
+from aamrepro.orchestration.runner import ray_session, train_runs  # noqa: E402
+from aamrepro.orchestration.studies import study_runs  # noqa: E402
 
 
 def digest(run_dir: Path) -> str:

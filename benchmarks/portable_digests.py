@@ -6,7 +6,7 @@ tests/data/digests.json.
   (every simulator output over 50 steps at six batch shapes);
 * ``train_uav``, ``train_evtol``: the two policies after :data:`TRAIN_EPISODES` episodes of the
   fast profile (params.yaml with params-fast.yaml laid over it, world v2 as the ``primary``
-  study, seed 42; :func:`aamrepro.study.studies.training_config`): SHA-256 of each network's
+  study, seed 42; :func:`aamrepro.orchestration.studies.training_config`): SHA-256 of each network's
   parameters (name, dtype, shape and bytes of every tensor of its state_dict, in order);
 * ``eval_dqn``: the evaluation tables (``scenarios``, ``episodes``, ``events``) of the fixed
   untrained DQN policy ``DQNPolicy.random_init(seed=0)`` (numpy forward pass: OpenBLAS's
@@ -58,7 +58,8 @@ NAMES = ("sim_literal", "sim_v2", "train_uav", "train_evtol", "eval_dqn", "eval_
 
 def fast_config() -> Any:
     """The fast profile's config of the ``primary`` study (world v2) as a keyed run trains it."""
-    from aamrepro.config import load_config, read_params, world_config
+    from aamrepro.config import world_config
+    from aamrepro.params import load_config, read_params
 
     fast = read_params(ROOT / "params-fast.yaml")
     return world_config("v2", base=load_config(ROOT / "params.yaml", overrides=fast))
@@ -94,7 +95,7 @@ def train_digests(cfg: Any, episodes: int = TRAIN_EPISODES) -> dict[str, str]:
     import torch
 
     from aamrepro.learn.train import train
-    from aamrepro.study.studies import training_config
+    from aamrepro.orchestration.studies import training_config
 
     cfg = training_config(cfg)
     cfg = cfg.replace(train=cfg.train.replace(episodes=episodes, checkpoint_every=10**6))
@@ -106,9 +107,9 @@ def train_digests(cfg: Any, episodes: int = TRAIN_EPISODES) -> dict[str, str]:
 
 
 def eval_digests(cfg: Any) -> dict[str, str]:
+    from aamrepro.evaluation.evaluate import evaluate
+    from aamrepro.evaluation.factory import make_policy
     from aamrepro.sim.core import Simulator
-    from aamrepro.study.baselines import make_policy
-    from aamrepro.study.evaluate import evaluate
 
     out = {}
     policy = make_policy("dqn_random", cfg.env, seed=0)

@@ -17,12 +17,12 @@
 #
 # A trained policy is a best response to its world. Before reading any figure of the trained
 # DQNs, this notebook measures the world itself (model §18, issue 10): no learning, two fixed
-# policies of `aamrepro.study.baselines` — **maintain** (action 0 for everyone: what the
+# policies of `aamrepro.evaluation.baselines` — **maintain** (action 0 for everyone: what the
 # corridor does on its own) and the **geometric** resolver (a classical conflict-resolution
 # baseline) — over a subgrid of the test grid (smallest, middle and largest N and s of
 # `evaluate`, a few episodes each, T = `env.horizon`, the test grid's seeds). It audits the
 # chosen world and, for comparison, the first version's world `literal` (adjacent lanes,
-# velocity as state, persistent γ). Everything is computed by `aamrepro.study.audit`; this
+# velocity as state, persistent γ). Everything is computed by `aamrepro.evaluation.audit`; this
 # notebook only calls it, writes and explains.
 #
 # How to open, run and read these notebooks (JupyterLab, working directory, parameters):
@@ -39,9 +39,10 @@ import time
 import pandas as pd
 from IPython.display import Image, display
 
-from aamrepro.study import audit, plots
-from aamrepro.study.pipeline import open_notebook
-from aamrepro.study.tables import write_json
+from aamrepro.evaluation import audit
+from aamrepro.evaluation.tables import write_json
+from aamrepro.orchestration.prologue import open_notebook
+from aamrepro.presentation import plots
 
 cfg, p, label = open_notebook(study, params_file=params_file, overrides=overrides)
 worlds = audit.audited_worlds(cfg, p.study)  # the study's world, and literal beside it

@@ -29,9 +29,9 @@ overrides = {}  # nested config values laid over params_file, e.g. {"env": {"cor
 import numpy as np
 from IPython.display import Image, display
 
+from aamrepro.orchestration.prologue import open_notebook
+from aamrepro.presentation import plots
 from aamrepro.sim.core import TYPE_NAMES, Simulator
-from aamrepro.study import plots
-from aamrepro.study.pipeline import open_notebook
 
 cfg, p, label = open_notebook(None, params_file=params_file, overrides=overrides)  # no study
 figures = p.figures_dir

@@ -44,8 +44,8 @@ import json
 import pandas as pd
 from IPython.display import Image, display
 
-from aamrepro.study.pipeline import check_params, open_notebook, training_metrics
-from aamrepro.study.tables import write_json
+from aamrepro.evaluation.tables import write_json
+from aamrepro.orchestration.prologue import check_params, open_notebook, training_metrics
 
 check_params(sweep=sweep, progress=progress)
 cfg, p, label = open_notebook(study, params_file=params_file, overrides=overrides)
@@ -60,8 +60,8 @@ print("allowed actions:", list(cfg.dqn.allowed_actions), f"(study {p.study})")
 
 # %%
 if sweep:
-    from aamrepro.study.runner import train_runs
-    from aamrepro.study.studies import load_studies, study_runs
+    from aamrepro.orchestration.runner import train_runs
+    from aamrepro.orchestration.studies import load_studies, study_runs
 
     studies = load_studies(params_file)
     specs = study_runs(params_file, studies)
@@ -80,7 +80,7 @@ if sweep:
 # %%
 if not sweep:
     from aamrepro.convergence import moving_average
-    from aamrepro.study import plots  # only the drawing stage depends on the plotting code
+    from aamrepro.presentation import plots  # only the drawing stage depends on the plotting code
 
     if not (out / "train_log.csv").is_file():
         raise FileNotFoundError(f"{out} holds no train_log.csv: run the train stage first")

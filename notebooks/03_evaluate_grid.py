@@ -17,7 +17,7 @@
 #
 # The frozen, greedy UAV and eVTOL policies of `02_train` on every scenario of the grid
 # N ∈ {4,…,20,24} × s ∈ {150,…,350} m (model §13), 50 episodes each, with the seeds of
-# `EvalConfig.seed` (disjoint from training). `aamrepro.study.evaluate.evaluate` writes the tidy
+# `EvalConfig.seed` (disjoint from training). `aamrepro.evaluation.evaluate.evaluate` writes the tidy
 # tables (`scenarios`, `episodes`, `events`, `steps` for the Pareto set) to the study's folder.
 # The pipeline runs it once per study (stage `evaluate@<study>`, model §18): every seed's
 # policies under the paper's degraded surveillance (`dqn_s<seed>`) and under ideal
@@ -25,7 +25,7 @@
 # (`dqn_shielded_s<seed>`, model §19: no training; where the study lets the DQN observe the
 # separation threshold, the resolver and the shield's detector read the same one, D59) and
 # the baselines (maintain, random, geometric; no training), each into `data/<study>/eval/<name>/`, all on the same test seeds
-# (`aamrepro.study.runner.evaluate_study`). F2 shows the first seed's grid. Opened by hand it
+# (`aamrepro.orchestration.runner.evaluate_study`). F2 shows the first seed's grid. Opened by hand it
 # reads the grids already in `data/<study>/eval/` that belong to the study's config and
 # policies (`recompute=False`) and evaluates only the others.
 
@@ -40,10 +40,12 @@ progress = False  # tqdm progress bar
 # %%
 from IPython.display import Image, display
 
-from aamrepro.study import analysis, layout, plots
-from aamrepro.study.evaluate import evaluate_study
-from aamrepro.study.pipeline import check_params, open_notebook
-from aamrepro.study.tables import write_json
+from aamrepro.analysis import metrics as analysis
+from aamrepro.evaluation.tables import write_json
+from aamrepro.orchestration import layout
+from aamrepro.orchestration.prologue import check_params, open_notebook
+from aamrepro.orchestration.study_eval import evaluate_study
+from aamrepro.presentation import plots
 
 check_params(recompute=recompute, progress=progress)
 cfg, p, label = open_notebook(study, params_file=params_file, overrides=overrides)

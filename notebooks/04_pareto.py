@@ -17,7 +17,7 @@
 #
 # Capacity score N / max N against safety score 1 − (weighted LOS events per episode) / max,
 # collisions weighted as `analysis.collision_weight` LOS events (model §14 [A]); the front keeps
-# ties. Computed by `aamrepro.study.analysis.pareto_scores`; the paper's set (claim C8) is shown
+# ties. Computed by `aamrepro.analysis.metrics.pareto_scores`; the paper's set (claim C8) is shown
 # beside ours.
 #
 # dvc.yaml runs it once per study (stage `pareto@<study>`) on the tables of that study's
@@ -32,10 +32,11 @@ overrides = {}  # nested config values laid over the study's config
 # %%
 from IPython.display import Image, display
 
-from aamrepro.study import analysis, plots
-from aamrepro.study.paper import PAPER
-from aamrepro.study.pipeline import open_notebook
-from aamrepro.study.tables import load_tables, write_json
+from aamrepro.analysis import metrics as analysis
+from aamrepro.analysis.paper import PAPER
+from aamrepro.evaluation.tables import load_tables, write_json
+from aamrepro.orchestration.prologue import open_notebook
+from aamrepro.presentation import plots
 
 cfg, p, label = open_notebook(study, params_file=params_file, overrides=overrides)
 res = load_tables(p.eval_dir, cfg=cfg)  # the first seed's DQN grid; refuses another world's (issue 20)

@@ -17,7 +17,7 @@
 #
 # For every Pareto-optimal configuration of `04_pareto`: the 50 test-episode rewards, their
 # mean, sample std (ddof = 1) and coefficient of variation; stable if CV < 10 %
-# (`aamrepro.study.analysis.stability_table`), beside the paper's Table tab:testing_reward_stability.
+# (`aamrepro.analysis.metrics.stability_table`), beside the paper's Table tab:testing_reward_stability.
 #
 # dvc.yaml runs it once per study (stage `stability@<study>`) on the tables of that study's
 # first seed (`data/<study>/eval/dqn_s<seed>`; analysis under `data/<study>/analysis/`,
@@ -32,10 +32,11 @@ overrides = {}  # nested config values laid over the study's config
 import pandas as pd
 from IPython.display import Image, display
 
+from aamrepro.analysis import metrics as analysis
 from aamrepro.convergence import moving_average
-from aamrepro.study import analysis, plots
-from aamrepro.study.pipeline import open_notebook
-from aamrepro.study.tables import load_tables, write_json
+from aamrepro.evaluation.tables import load_tables, write_json
+from aamrepro.orchestration.prologue import open_notebook
+from aamrepro.presentation import plots
 
 cfg, p, label = open_notebook(study, params_file=params_file, overrides=overrides)
 res = load_tables(p.eval_dir, cfg=cfg)  # the first seed's DQN grid; refuses another world's (issue 20)

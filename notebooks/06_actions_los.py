@@ -19,7 +19,7 @@
 # the share of each action class among agent-steps in which the agent was SAFE or in LOS
 # when it chose the action (claims C5, C6), the mean observed-risk reduction by class (C7),
 # and the LOS pair events of each Pareto configuration by duration bin (C4). All numbers come
-# from `aamrepro.study.analysis`.
+# from `aamrepro.analysis.metrics`.
 #
 # dvc.yaml runs it once per study (stage `actions_los@<study>`) on the tables of that study's
 # first seed (`data/<study>/eval/dqn_s<seed>`; analysis under `data/<study>/analysis/`,
@@ -34,9 +34,10 @@ overrides = {}  # nested config values laid over the study's config
 import pandas as pd
 from IPython.display import Image, display
 
-from aamrepro.study import analysis, plots
-from aamrepro.study.pipeline import open_notebook
-from aamrepro.study.tables import load_tables, write_json
+from aamrepro.analysis import metrics as analysis
+from aamrepro.evaluation.tables import load_tables, write_json
+from aamrepro.orchestration.prologue import open_notebook
+from aamrepro.presentation import plots
 
 cfg, p, label = open_notebook(study, params_file=params_file, overrides=overrides)
 res = load_tables(p.eval_dir, cfg=cfg)  # the first seed's DQN grid; refuses another world's (issue 20)

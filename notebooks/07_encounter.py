@@ -15,7 +15,7 @@
 # %% [markdown]
 # # 07 — A representative two-agent LOS encounter (F5, F6, F7)
 #
-# Picked automatically (`aamrepro.study.analysis.select_encounter`): the longest LOS event that was
+# Picked automatically (`aamrepro.analysis.metrics.select_encounter`): the longest LOS event that was
 # resolved before the episode ended, with no collision of either aircraft, among the Pareto
 # runs. Its two aircraft's trajectories (circles maintain, triangles speed control, stars
 # turn), speeds and pairwise distance against D_min and D_col.
@@ -33,9 +33,10 @@ overrides = {}  # nested config values laid over the study's config
 import pandas as pd
 from IPython.display import Image, display
 
-from aamrepro.study import analysis, plots
-from aamrepro.study.pipeline import open_notebook
-from aamrepro.study.tables import load_tables, write_json
+from aamrepro.analysis import metrics as analysis
+from aamrepro.evaluation.tables import load_tables, write_json
+from aamrepro.orchestration.prologue import open_notebook
+from aamrepro.presentation import plots
 
 cfg, p, label = open_notebook(study, params_file=params_file, overrides=overrides)
 res = load_tables(p.eval_dir, cfg=cfg)  # the first seed's DQN grid; refuses another world's (issue 20)

@@ -16,10 +16,10 @@
 # # 08 — Baselines the paper never ran
 #
 # The same grid, seeds and degraded observations as `03_evaluate_grid`, with the policies of
-# `aamrepro.study.baselines`: maintain-only, uniform random and the geometric (MVP-style) resolver;
+# `aamrepro.evaluation.baselines`: maintain-only, uniform random and the geometric (MVP-style) resolver;
 # and the trained DQNs under the `ideal` surveillance preset, to measure what the degradation
 # costs. Literature metrics (LOS severity, zero-LOS episode share, collisions per 1,000
-# flight hours) from `aamrepro.study.analysis.literature_metrics`.
+# flight hours) from `aamrepro.analysis.metrics.literature_metrics`.
 
 # %% tags=["parameters"]
 params_file = "params.yaml"  # the pipeline's params file (smoke test: params-smoke.yaml)
@@ -30,9 +30,10 @@ overrides = {}  # nested config values laid over the study's config
 import pandas as pd
 from IPython.display import Image, display
 
-from aamrepro.study import analysis, plots
-from aamrepro.study.pipeline import open_notebook
-from aamrepro.study.tables import load_tables, write_json
+from aamrepro.analysis import metrics as analysis
+from aamrepro.evaluation.tables import load_tables, write_json
+from aamrepro.orchestration.prologue import open_notebook
+from aamrepro.presentation import plots
 
 cfg, p, label = open_notebook(study, params_file=params_file, overrides=overrides)
 # every seed's DQN (paper, ideal) and the baselines, as 03 evaluated them

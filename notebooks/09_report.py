@@ -15,20 +15,20 @@
 # %% [markdown]
 # # 09 — The replication report over studies
 #
-# `aamrepro.study.report.build_study_report` sets each claim C1–C12 of the paper (model §16)
+# `aamrepro.presentation.report.build_study_report` sets each claim C1–C12 of the paper (model §16)
 # beside ours in every study of `params.yaml`'s `studies:` block (model §18: a world, policy
-# options and training seeds), with the verdicts computed by `aamrepro.study.claims`. The
+# options and training seeds), with the verdicts computed by `aamrepro.analysis.claims`. The
 # report opens with the verdict matrix (claims × studies; "k/n" = reproduced in k of n seeds),
 # then says which claims change verdict between studies, and gives per study each claim's
-# metric per seed with its mean and 95 % interval over seeds (`aamrepro.study.stats`), the DQN
+# metric per seed with its mean and 95 % interval over seeds (`aamrepro.analysis.stats`), the DQN
 # and the shielded DQN against the maintain / random / geometric baselines (verdicts computed
 # from the intervals), where the LOS events come from, the cost of degraded surveillance, T5
 # and the reward bound X3. The main file fits on one screen; the detail is in the folder
 # beside it (`docs/replication_report/<study>.md`, `learned.md`, `methods.md`).
 #
-# Data layout (`aamrepro.study.report.load_study_data`): `data_dir/<study>/eval/dqn_s<seed>/`
+# Data layout (`aamrepro.orchestration.study_data.load_study_data`): `data_dir/<study>/eval/dqn_s<seed>/`
 # (and `dqn_s<seed>_ideal/`, `maintain/`, `random/`, `geometric/`), training logs in
-# `runs_dir/<key>/` with `runs_dir/index.json` = {study: {seed: key}} (`aamrepro.study.layout`).
+# `runs_dir/<key>/` with `runs_dir/index.json` = {study: {seed: key}} (`aamrepro.orchestration.layout`).
 # The atlas's studies are a params block laid over params.yaml (`make atlas`), so they are
 # studies of the params file like any other.
 
@@ -46,13 +46,14 @@ from pathlib import Path
 from IPython.display import Markdown, display
 
 from aamrepro.config import Config
-from aamrepro.study import report as rp
-from aamrepro.study.pipeline import open_notebook
-from aamrepro.study.tables import write_json
+from aamrepro.evaluation.tables import write_json
+from aamrepro.orchestration.prologue import open_notebook
+from aamrepro.orchestration.study_data import load_study_data
+from aamrepro.presentation import report as rp
 
 _, p, _ = open_notebook(None, params_file=params_file)  # the report covers every study
 deviations = deviations_file if Path(deviations_file).is_file() else None  # linked, not copied
-studies = rp.load_study_data(params_file, p.data_dir, p.runs_dir)
+studies = load_study_data(params_file, p.data_dir, p.runs_dir)
 if overrides:
     for sd in studies.values():
         sd.cfg = Config.from_dict(overrides, base=sd.cfg)
@@ -63,7 +64,8 @@ print("studies:", report["studies"], "reference:", report["reference"])
 
 # %%
 # The claims x studies matrix as a picture (the README shows it): figures/verdict_matrix.png
-from aamrepro.study import layout, plots
+from aamrepro.orchestration import layout
+from aamrepro.presentation import plots
 
 plots.save_figure(plots.plot_verdict_matrix(report["matrix"], report["studies"]),
                   layout.FIGURES_DIR / "verdict_matrix", label="studies: " + ", ".join(report["studies"]))
@@ -97,6 +99,6 @@ display(Markdown(Path(report_md).read_text()[:20000]))
 # **What this shows.** The replication's answer. A claim that holds in every study is robust
 # to the assumptions the paper did not state; one that changes verdict between studies depends
 # on them (model §18). "k/n" counts seeds: a claim reproduced in only some seeds is not
-# established. Verdicts are computed by `aamrepro.study.claims` against the thresholds the
+# established. Verdicts are computed by `aamrepro.analysis.claims` against the thresholds the
 # report states, not judged by hand; in the smoke study the report covers one tiny run and its
 # verdicts mean nothing.

@@ -5,7 +5,7 @@ scripts/fast_profile.sh calls this in its scratch copy (``make reproduce-fast``,
 
     python scripts/layer_params.py params.yaml params-learner.yaml --studies primary resolvable
 
-Each override file is deep-merged over the params in order (``aamrepro.config.merge_params``).
+Each override file is deep-merged over the params in order (``aamrepro.params.merge_params``).
 ``--studies`` keeps only the named studies of the merged ``studies:`` block, so that one study
 of a block can run at paper scale beside the reference (a paper-scale learner study is three
 training runs of about 15 minutes each on 2 cores; the whole block is 18). ``primary`` is
@@ -27,7 +27,7 @@ import yaml
 # scripts/sync_dvc_deps.py does); the fast profile runs this from its scratch copy.
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from aamrepro.config import merge_params  # noqa: E402
+from aamrepro.params import merge_params  # noqa: E402
 
 #: The study every run keeps (dvc.yaml's `policies` stage and the report's reference).
 REFERENCE = "primary"

@@ -18,8 +18,8 @@ import sys
 from pathlib import Path
 
 from aamrepro.files import atomic_write_bytes, atomic_write_text, read_sealed
-from aamrepro.study.layout import POLICY_FILES, policy_files
-from aamrepro.study.studies import load_studies, study_runs
+from aamrepro.orchestration.layout import POLICY_FILES, policy_files
+from aamrepro.orchestration.studies import load_studies, study_runs
 
 
 def publish(params: Path, study: str, dest: Path, runs: Path) -> list[Path]:

@@ -7,8 +7,8 @@ A stage's deps must cover every aamrepro module its notebook loads (transitively
 changing one re-runs the stage (tests/test_pipeline.py checks this): the subpackages
 ``aamrepro/sim`` and ``aamrepro/learn`` as directory deps when the stage loads any module of
 theirs, the study and top-level modules one by one
-(:func:`aamrepro.study.pipeline.stage_module_deps`). Only the ``aamrepro/...`` entries of each
-``deps:`` list are rewritten; the list is written back as the other entries (notebooks,
+(:func:`aamrepro.orchestration.dvcdeps.stage_module_deps`). Only the ``aamrepro/...`` entries of
+each ``deps:`` list are rewritten; the list is written back as the other entries (notebooks,
 scripts), then the modules and directories, then the ``data/`` and ``docs/`` entries.
 """
 
@@ -21,7 +21,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from aamrepro.study.pipeline import stage_module_deps  # noqa: E402
+from aamrepro.orchestration.dvcdeps import stage_module_deps  # noqa: E402
 
 
 def sync(text: str) -> tuple[str, list[str]]:

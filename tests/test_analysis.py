@@ -1,4 +1,4 @@
-"""Tests of aamrepro.study.analysis on hand-made series and tables (issue 4, "must be shown")."""
+"""Tests of aamrepro.analysis.metrics on hand-made series and tables (issue 4, "must be shown")."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from aamrepro.analysis import metrics as an
 from aamrepro.convergence import convergence_check, moving_average
-from aamrepro.study import analysis as an
 
 # --------------------------------------------------------------------------------------------
 # Pair events on hand-made distance series

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from aamrepro.config import Config, world_config
+from aamrepro.evaluation import audit
 from aamrepro.sim import safety
 from aamrepro.sim.core import EVTOL, UAV, SimState, Simulator
 from aamrepro.sim.corridor import Corridor
-from aamrepro.study import audit
 
 LITERAL_CORRIDOR = Corridor.from_local(lane_gap=0.0)  # adjacent lanes, centrelines 50 m apart
 
@@ -122,7 +122,7 @@ def test_summary_has_one_row_per_world_and_policy() -> None:
 
 
 def test_world_audit_figure() -> None:
-    from aamrepro.study import plots
+    from aamrepro.presentation import plots
 
     res = audit.compare_worlds(("v2", "literal"), policies=("maintain",), densities=(4,),
                                separations_m=(350.0,), episodes=1)

@@ -1,4 +1,4 @@
-"""Tests of aamrepro.study.baselines: interface, vectorised candidates, the scripted head-on
+"""Tests of aamrepro.evaluation.baselines: interface, vectorised candidates, the scripted head-on
 encounter."""
 
 from __future__ import annotations
@@ -7,15 +7,11 @@ import numpy as np
 import pytest
 
 from aamrepro.config import world_config
+from aamrepro.evaluation.baselines import MaintainPolicy, Policy, RandomPolicy
+from aamrepro.evaluation.factory import make_policy
+from aamrepro.evaluation.resolvers import GeometricResolver
 from aamrepro.sim.core import ACTIVE, EVTOL, UAV, SimState, Simulator
 from aamrepro.sim.dynamics import KinematicParams, apply_actions, level_off
-from aamrepro.study.baselines import (
-    GeometricResolver,
-    MaintainPolicy,
-    Policy,
-    RandomPolicy,
-    make_policy,
-)
 
 
 @pytest.fixture(scope="module")
@@ -151,7 +147,7 @@ def random_networks(tmp_path, prefix: str, sim: Simulator, seed: int,  # noqa: A
 def test_dqn_policy_matches_torch_network_and_files(tmp_path, sim: Simulator) -> None:  # noqa: ANN001
     import torch
 
-    from aamrepro.study.baselines import DQNPolicy
+    from aamrepro.evaluation.trained import DQNPolicy
 
     nets = random_networks(tmp_path, "policy", sim, seed=3)
     rng = np.random.default_rng(0)
@@ -175,8 +171,8 @@ def test_dqn_policy_matches_torch_network_and_files(tmp_path, sim: Simulator) ->
 
 def test_dqn_policy_respects_the_saved_allowed_actions(tmp_path, sim: Simulator) -> None:  # noqa: ANN001
 
+    from aamrepro.evaluation.trained import DQNPolicy
     from aamrepro.learn import dqn
-    from aamrepro.study.baselines import DQNPolicy
 
     no_landing = tuple(a for a in range(14) if a not in (4, 5))
     # a landing has the highest Q for every input, 11 the best allowed action
@@ -211,13 +207,14 @@ def test_dqn_policy_respects_the_saved_allowed_actions(tmp_path, sim: Simulator)
 
 
 def test_policy_registry_feeds_make_policy_cli_and_report() -> None:
-    """One registry (aamrepro.study.policies): every name builds through make_policy, the CLI
+    """One registry (aamrepro.evaluation.registry): every name builds through make_policy, the CLI
     offers exactly its names, the report's baselines are its ``baseline`` kind (issue 17)."""
-    from aamrepro.study import policies, report
-    from aamrepro.study.cli import build_parser
+    from aamrepro.evaluation import registry as policies
+    from aamrepro.orchestration import study_data
+    from aamrepro.orchestration.cli import build_parser
 
     assert policies.BASELINES == ("maintain", "random", "geometric")
-    assert report.BASELINES is policies.BASELINES  # read, not redefined
+    assert study_data.BASELINES is policies.BASELINES  # read, not redefined
     for name, spec in policies.POLICIES.items():
         assert spec.name == name and callable(spec.load())
         if spec.kind == "trained":
@@ -237,9 +234,9 @@ def test_policy_registry_is_torch_free() -> None:
     import subprocess
     import sys
 
-    code = ("import sys, aamrepro.study.policies as p; p.BASELINES; "
+    code = ("import sys, aamrepro.evaluation.registry as p; p.BASELINES; "
             "print([m for m in ('torch', 'aamrepro.learn', 'aamrepro.sim.core', "
-            "'aamrepro.study.baselines') if m in sys.modules])")
+            "'aamrepro.evaluation.baselines') if m in sys.modules])")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == "[]"

@@ -1,4 +1,4 @@
-"""Tests of aamrepro.study.claims on synthetic small tables (model §16): verdicts flip when the
+"""Tests of aamrepro.analysis.claims on synthetic small tables (model §16): verdicts flip when the
 numbers change; claims over seeds count "reproduced in k of n" and average each metric."""
 
 from __future__ import annotations
@@ -11,10 +11,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from aamrepro.analysis import claims as cl
+from aamrepro.analysis.paper import PAPER, PAPER_T5
 from aamrepro.config import Config
-from aamrepro.study import claims as cl
-from aamrepro.study.paper import PAPER, PAPER_T5
-from aamrepro.study.tables import SCHEMAS
+from aamrepro.evaluation.tables import SCHEMAS
 
 DENSITIES = (4, 6, 16, 18, 20, 24)
 SEPARATIONS = (150.0, 175.0, 350.0)
@@ -230,11 +230,11 @@ def test_aggregate_verdict() -> None:
 
 
 def test_claim_texts_are_generated_from_the_papers_numbers() -> None:
-    """The paper's numbers live only in aamrepro.study.paper: the claim texts follow them."""
+    """The paper's numbers live only in aamrepro.analysis.paper: the claim texts follow them."""
     import copy
 
-    from aamrepro.study.claims import CLAIM_TEXT, _claim_text
-    from aamrepro.study.paper import PAPER
+    from aamrepro.analysis.claims import CLAIM_TEXT, _claim_text
+    from aamrepro.analysis.paper import PAPER
 
     assert CLAIM_TEXT["C5"] == ("SAFE action shares: maintain 79 %, vertical 12 %, turn 7 %, "
                                 "speed 2 %")

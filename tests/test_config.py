@@ -21,9 +21,9 @@ from aamrepro.config import (
     SafetyConfig,
     SurveillanceConfig,
     describe,
-    load_config,
     validate,
 )
+from aamrepro.params import load_config
 
 
 # ------------------------------------------------------------------------------------------

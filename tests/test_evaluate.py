@@ -1,4 +1,5 @@
-"""Tests of aamrepro.study.evaluate: a small grid end to end, schemas, determinism, consistency."""
+"""Tests of aamrepro.evaluation.evaluate: a small grid end to end, schemas, determinism,
+consistency."""
 
 from __future__ import annotations
 
@@ -9,19 +10,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from aamrepro.analysis.metrics import pareto_scores, pareto_set
 from aamrepro.config import Config, EvalConfig
-from aamrepro.study.analysis import pareto_scores, pareto_set
-from aamrepro.study.baselines import GeometricResolver, MaintainPolicy, RandomPolicy
-from aamrepro.study.evaluate import (
-    Scenario,
-    evaluate,
-    grid_scenarios,
-    record_steps,
-    run_scenario,
-    scenario_rngs,
-    simulator_for,
-)
-from aamrepro.study.tables import SCHEMAS, load_tables
+from aamrepro.evaluation.baselines import MaintainPolicy, RandomPolicy
+from aamrepro.evaluation.evaluate import evaluate, record_steps
+from aamrepro.evaluation.grid import Scenario, grid_scenarios, scenario_rngs, simulator_for
+from aamrepro.evaluation.resolvers import GeometricResolver
+from aamrepro.evaluation.scenario import run_scenario
+from aamrepro.evaluation.tables import SCHEMAS, load_tables
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -185,7 +181,7 @@ def test_encounter_scenario_is_recorded_only_when_the_pareto_runs_hold_no_los() 
     only when no Pareto scenario holds an LOS event (so F5-F7 can show a real encounter)."""
     import pandas as pd
 
-    from aamrepro.study.evaluate import _encounter_scenario
+    from aamrepro.evaluation.evaluate import _encounter_scenario
 
     rows = [{"type": "all", "n_agents": n, "separation_m": s, "los_events": e}
             for n, s, e in [(4, 150.0, 0), (24, 150.0, 0), (24, 350.0, 9), (12, 350.0, 9)]]
@@ -204,8 +200,8 @@ def test_evaluate_study_fans_out_every_grid_and_reuses_those_on_disk(tmp_path: P
     import torch
 
     from aamrepro.learn.dqn import QNetwork, save_policy
+    from aamrepro.orchestration.study_eval import evaluate_study
     from aamrepro.sim.core import EVTOL, UAV, Simulator
-    from aamrepro.study.evaluate import evaluate_study
 
     small = cfg.replace(evaluate=cfg.evaluate.replace(densities=(4,), episodes=1))
     sim = Simulator(small.env)

@@ -29,15 +29,8 @@ import pytest
 import torch
 
 from aamrepro import files
-from aamrepro.config import (
-    Config,
-    ConfigError,
-    DQNConfig,
-    EnvConfig,
-    ParamsNotice,
-    load_config,
-    load_yaml,
-)
+from aamrepro.config import Config, ConfigError, DQNConfig, EnvConfig
+from aamrepro.params import ParamsNotice, load_config, load_yaml
 from aamrepro.sim.core import Simulator
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -111,8 +104,8 @@ def _eval(tmp: Path, name: str, label: str = "maintain", cfg: Config | None = No
           surveillance: str = "paper") -> Path:
     """An evaluation folder of the maintain policy, labelled ``label`` (``dqn``: a stand-in for
     the trained DQNs, as in test_integrity_study)."""
-    from aamrepro.study.baselines import MaintainPolicy
-    from aamrepro.study.evaluate import evaluate
+    from aamrepro.evaluation.baselines import MaintainPolicy
+    from aamrepro.evaluation.evaluate import evaluate
 
     out = tmp / name
     evaluate(MaintainPolicy(), cfg or _tiny(), surveillance=surveillance, record_steps=None,
@@ -122,7 +115,7 @@ def _eval(tmp: Path, name: str, label: str = "maintain", cfg: Config | None = No
 
 def _report(tmp: Path, main: Path, others: list[Path] = (), cfg: Config | None = None,
             **kw: object) -> object:
-    from aamrepro.study.report import make_report
+    from aamrepro.presentation.report import make_report
 
     return make_report(main, cfg or _tiny(), other_dirs=others, deviations_path=None,
                        md_path=tmp / "r.md", json_path=tmp / "r.json", **kw)
@@ -161,21 +154,21 @@ def _report_other_collision_weight(tmp: Path) -> None:
 
 
 def _pareto_csv_missing(tmp: Path) -> None:
-    from aamrepro.study.analysis import read_pareto
+    from aamrepro.analysis.metrics import read_pareto
 
     read_pareto(tmp / "analysis")
 
 
 def _notebook04_other_world(tmp: Path) -> None:
     from aamrepro.config import world_config
-    from aamrepro.study.tables import load_tables
+    from aamrepro.evaluation.tables import load_tables
 
     load_tables(_eval(tmp, "dqn", "dqn"), cfg=world_config("literal", base=_tiny()))
 
 
 def _override(text: str) -> Callable[[Path], object]:
     def call(tmp: Path) -> object:
-        from aamrepro.study.pipeline import notebook_config
+        from aamrepro.orchestration.prologue import notebook_config
 
         return notebook_config("", text)
     return call
@@ -196,7 +189,7 @@ def _policies_trained_under(tmp: Path, **env_changes: object) -> tuple[Path, Pat
 
 def _evaluate_policies_trained_under(**env_changes: object) -> Callable[[Path], object]:
     def call(tmp: Path) -> object:
-        from aamrepro.study.baselines import make_policy
+        from aamrepro.evaluation.factory import make_policy
 
         uav, evtol = _policies_trained_under(tmp, **env_changes)
         return make_policy("dqn", Config().env, uav_path=uav, evtol_path=evtol)
@@ -306,8 +299,8 @@ def test_accepted_study_input_gives_one_line_notice(tmp_path: Path, case: str,
 
 
 def test_a_mismatched_horizon_is_evaluated_with_allow_mismatch(tmp_path: Path) -> None:
-    from aamrepro.study.baselines import make_policy
-    from aamrepro.study.evaluate import evaluate
+    from aamrepro.evaluation.evaluate import evaluate
+    from aamrepro.evaluation.factory import make_policy
 
     uav, evtol = _policies_trained_under(tmp_path, horizon=20)
     pol = make_policy("dqn", Config().env, uav_path=uav, evtol_path=evtol, allow_mismatch=True)
@@ -316,8 +309,9 @@ def test_a_mismatched_horizon_is_evaluated_with_allow_mismatch(tmp_path: Path) -
 
 
 def test_read_pareto_reads_what_notebook_04_writes(tmp_path: Path) -> None:
-    from aamrepro.study import analysis, plots
-    from aamrepro.study.tables import load_tables
+    from aamrepro.analysis import metrics as analysis
+    from aamrepro.evaluation.tables import load_tables
+    from aamrepro.presentation import plots
 
     res = load_tables(_eval(tmp_path, "dqn", "dqn"), cfg=_tiny())
     scores = analysis.pareto_scores(res.scenarios, _tiny().analysis.collision_weight)
@@ -328,7 +322,7 @@ def test_read_pareto_reads_what_notebook_04_writes(tmp_path: Path) -> None:
 
 def test_evaluate_seed_equal_to_training_seed_is_refused(tmp_path: Path,
                                                          capsys: pytest.CaptureFixture) -> None:
-    from aamrepro.study.cli import main
+    from aamrepro.orchestration.cli import main
 
     rc = main(["evaluate", "--out", str(tmp_path / "e"), "--policy", "maintain",
                "--seed", str(Config().train.seed), "--no-progress"])
@@ -484,7 +478,7 @@ def test_eval_folder_lock_is_an_os_lock_held_by_another_process(tmp_path: Path) 
 
 def test_evaluate_into_a_busy_or_read_only_folder_fails_before_computing(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from aamrepro.study import evaluate as ev
+    from aamrepro.evaluation import evaluate as ev
 
     calls: list[object] = []
     monkeypatch.setattr(ev, "_run_many", lambda *a, **k: calls.append(a) or {})
@@ -542,7 +536,7 @@ def test_energy_never_negative_after_depletion() -> None:
 _DRIVER = """
 import time
 import ray
-from aamrepro.study.runner import ray_session
+from aamrepro.orchestration.runner import ray_session
 with ray_session(num_cpus=1):
     @ray.remote
     def f():

@@ -32,10 +32,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from aamrepro.config import Config, ConfigError, load_config
-from aamrepro.study.baselines import MaintainPolicy
-from aamrepro.study.evaluate import evaluate
-from aamrepro.study.tables import TABLES, load_tables
+from aamrepro.config import Config, ConfigError
+from aamrepro.evaluation.baselines import MaintainPolicy
+from aamrepro.evaluation.evaluate import evaluate
+from aamrepro.evaluation.tables import TABLES, load_tables
+from aamrepro.params import load_config
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -168,7 +169,7 @@ def _policies(d: Path, cfg: Config, kinds: tuple[str, str] = ("uav", "evtol")) -
 
 
 def test_swapped_policy_files_are_refused(tmp_path: Path) -> None:
-    from aamrepro.study.baselines import make_policy
+    from aamrepro.evaluation.factory import make_policy
 
     cfg = tiny()
     uav, evtol = _policies(tmp_path, cfg)
@@ -177,7 +178,7 @@ def test_swapped_policy_files_are_refused(tmp_path: Path) -> None:
 
 
 def test_policies_of_another_world_are_refused_unless_allowed(tmp_path: Path) -> None:
-    from aamrepro.study.baselines import make_policy
+    from aamrepro.evaluation.factory import make_policy
 
     cfg = tiny()
     trained = cfg.replace(env=cfg.env.replace(corridor=cfg.env.corridor.replace(lane_gap_m=0.0)))
@@ -192,7 +193,7 @@ def test_policies_of_another_world_are_refused_unless_allowed(tmp_path: Path) ->
 
 
 def test_policies_of_other_allowed_actions_or_sensing_are_refused(tmp_path: Path) -> None:
-    from aamrepro.study.baselines import make_policy
+    from aamrepro.evaluation.factory import make_policy
 
     cfg = tiny()
     no_landing = cfg.replace(dqn=cfg.dqn.replace(allowed_actions=(0, 1, 2, 3, *range(6, 14))))
@@ -208,7 +209,7 @@ def test_policies_of_other_allowed_actions_or_sensing_are_refused(tmp_path: Path
 
 
 def test_meta_records_policy_provenance(tmp_path: Path) -> None:
-    from aamrepro.study.baselines import make_policy
+    from aamrepro.evaluation.factory import make_policy
 
     cfg = tiny()
     uav, evtol = _policies(tmp_path, cfg)
@@ -231,7 +232,7 @@ def _study(tmp_path: Path) -> tuple[Path, Path, Path]:
 
 
 def test_report_refuses_an_evaluation_of_another_config(tmp_path: Path) -> None:
-    from aamrepro.study import report as rp
+    from aamrepro.orchestration.study_data import load_study_data
 
     params, data, runs = _study(tmp_path)
     cfg = tiny(seed=5)
@@ -239,7 +240,7 @@ def test_report_refuses_an_evaluation_of_another_config(tmp_path: Path) -> None:
     evaluate(MaintainPolicy(), other, record_steps=None, progress=False, policy_name="dqn",
              out_dir=data / "primary" / "eval" / "dqn_s42")
     with pytest.raises(ValueError, match=r"env\.horizon"):
-        rp.load_study_data(params, data, runs)
+        load_study_data(params, data, runs)
 
 
 def test_report_reads_an_evaluation_recorded_before_a_later_field(tmp_path: Path) -> None:
@@ -248,7 +249,7 @@ def test_report_reads_an_evaluation_recorded_before_a_later_field(tmp_path: Path
     to one that turns the field on."""
     import json
 
-    from aamrepro.study.tables import ProvenanceError, check_belongs, load_tables
+    from aamrepro.evaluation.tables import ProvenanceError, check_belongs, load_tables
 
     cfg = tiny(seed=5)
     out = tmp_path / "primary" / "eval" / "dqn_s42"
@@ -265,8 +266,8 @@ def test_report_reads_an_evaluation_recorded_before_a_later_field(tmp_path: Path
 
 
 def test_report_refuses_an_evaluation_of_other_policy_files(tmp_path: Path) -> None:
-    from aamrepro.study import report as rp
-    from aamrepro.study.baselines import make_policy
+    from aamrepro.evaluation.factory import make_policy
+    from aamrepro.orchestration.study_data import load_study_data
 
     params, data, runs = _study(tmp_path)
     cfg = Config()
@@ -283,13 +284,13 @@ def test_report_refuses_an_evaluation_of_other_policy_files(tmp_path: Path) -> N
     # the report reads the study's config from params.yaml: make its grid the evaluated one
     params.write_text(params.read_text() + "evaluate: {densities: [4], separations_m: [150.0], "
                       "episodes: 2, workers: 1}\n")
-    assert list(rp.load_study_data(params, data, runs)) == ["primary"]
+    assert list(load_study_data(params, data, runs)) == ["primary"]
     from aamrepro.learn.dqn import QNetwork, save_policy
 
     net = QNetwork(np.ones(28, dtype=np.float32), hidden=(4,))  # the run was retrained
     save_policy(run / "policy_uav.pt", net, kind="uav", config=cfg.to_dict())
     with pytest.raises(ValueError, match="policy_uav.pt"):
-        rp.load_study_data(params, data, runs)
+        load_study_data(params, data, runs)
 
 
 # --------------------------------------------------------------------------------------------
@@ -392,7 +393,7 @@ def test_cli_os_error_is_one_line(tmp_path: Path) -> None:
 
 def test_cli_md_equal_to_json_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                          folder: Path) -> None:
-    from aamrepro.study.cli import main
+    from aamrepro.orchestration.cli import main
 
     same = str(tmp_path / "r.out")
     assert main(["report", "--eval", str(folder), "--md", same, "--json", same]) == 2
@@ -420,7 +421,7 @@ def test_reset_refuses_wrong_argument_types() -> None:
 
 
 def test_notebook_bool_parameters_given_as_strings_are_refused() -> None:
-    from aamrepro.study.pipeline import check_params
+    from aamrepro.orchestration.prologue import check_params
 
     check_params(sweep=False, progress=True)
     with pytest.raises(TypeError, match="sweep"):
@@ -463,8 +464,8 @@ def test_killing_the_parent_ends_the_workers(tmp_path: Path) -> None:
     script = tmp_path / "ev.py"
     script.write_text(textwrap.dedent("""
         from aamrepro.config import Config
-        from aamrepro.study.baselines import RandomPolicy
-        from aamrepro.study.evaluate import evaluate
+        from aamrepro.evaluation.baselines import RandomPolicy
+        from aamrepro.evaluation.evaluate import evaluate
         cfg = Config()
         cfg = cfg.replace(evaluate=cfg.evaluate.replace(episodes=50, workers=2))
         evaluate(RandomPolicy(), cfg, record_steps=None, progress=False)

@@ -142,8 +142,8 @@ def test_non_finite_tensors_are_refused(finished: Path, tmp_path: Path) -> None:
 
 def test_runner_sets_a_corrupt_checkpoint_aside_and_retrains(finished: Path,
                                                              tmp_path: Path) -> None:
-    from aamrepro.study.runner import _train_task, run_finished
-    from aamrepro.study.studies import run_key
+    from aamrepro.orchestration.runner import _train_task, run_finished
+    from aamrepro.orchestration.studies import run_key
 
     cfg = tiny_config()
     key = run_key(cfg)
@@ -293,7 +293,7 @@ def test_cli_reports_a_diverged_run_in_one_line(tmp_path: Path,
     a usage error), and leaves the failed metrics.json."""
     import yaml
 
-    from aamrepro.study.cli import main
+    from aamrepro.orchestration.cli import main
 
     cfg = tiny_config(episodes=6, checkpoint_every=6)
     cfg = cfg.replace(dqn=cfg.dqn.replace(lr=1000.0))

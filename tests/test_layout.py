@@ -1,7 +1,8 @@
-"""The package layout (docs/architecture.md): three parts, arrows only pointing down.
+"""The package layout (docs/architecture.md): parts by role on floors, arrows only pointing down.
 
-study -> learn -> sim -> top level (config, convergence, files, workspace); ``import aamrepro``
-alone is light (lazy, PEP 562) and the public names resolve through it.
+orchestration -> presentation -> evaluation -> analysis / learn -> sim -> top level (config,
+params, convergence, files, numerics, workspace); no import circle between modules;
+``import aamrepro`` alone is light (lazy, PEP 562) and the public names resolve through it.
 """
 
 from __future__ import annotations
@@ -12,17 +13,29 @@ from pathlib import Path
 
 import pytest
 
-from aamrepro.study.pipeline import module_imports
+from aamrepro.orchestration.dvcdeps import module_imports
 
 ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / "aamrepro"
-TOP_LEVEL = ("config.py", "convergence.py", "files.py", "numerics.py", "workspace.py")
+TOP_LEVEL = ("config.py", "convergence.py", "files.py", "numerics.py", "params.py",
+             "workspace.py")
+#: The parts, bottom floor first; a part may import only the parts of lower floors (and itself).
+#: ``analysis`` and ``learn`` share a floor and never import each other: the analysis is pure
+#: functions over tables (no torch), the learner knows nothing of tables.
+FLOORS: tuple[tuple[str, ...], ...] = (
+    ("sim",), ("learn", "analysis"), ("evaluation",), ("presentation",), ("orchestration",))
+PARTS = tuple(p for floor in FLOORS for p in floor)
+
+
+def _floor(part: str) -> int:
+    return next(i for i, f in enumerate(FLOORS) if part in f)
 
 
 def test_import_aamrepro_alone_is_light() -> None:
     """No torch, matplotlib or simulator until a name that needs them is used."""
     code = ("import aamrepro, sys; heavy = [m for m in ('torch', 'matplotlib', 'pandas', "
-            "'aamrepro.sim.core', 'aamrepro.learn', 'aamrepro.study') if m in sys.modules]; "
+            "'aamrepro.sim.core', 'aamrepro.learn', 'aamrepro.evaluation', "
+            "'aamrepro.orchestration') if m in sys.modules]; "
             "print(heavy)")
     _prints_empty_list(code)
 
@@ -52,8 +65,9 @@ def test_unknown_attribute_and_old_flat_paths_are_gone() -> None:
 
     with pytest.raises(AttributeError, match="no attribute 'nope'"):
         aamrepro.nope  # noqa: B018
-    for old in ("core", "dynamics", "dqn", "train", "evaluate", "analysis", "plots"):
+    for old in ("core", "dynamics", "dqn", "train", "evaluate", "plots", "study"):
         assert not (PKG / f"{old}.py").exists(), f"aamrepro/{old}.py is back"
+        assert not (PKG / old).exists(), f"aamrepro/{old}/ is back"
         with pytest.raises(AttributeError):
             getattr(aamrepro, old)
 
@@ -64,40 +78,107 @@ def _modules(sub: str | None) -> list[Path]:
     return sorted((PKG / sub).glob("*.py"))
 
 
-@pytest.mark.parametrize(("sub", "forbidden"), [
-    ("sim", ("aamrepro/learn/", "aamrepro/study/")),
-    ("learn", ("aamrepro/study/",)),
-    (None, ("aamrepro/sim/", "aamrepro/learn/", "aamrepro/study/")),
-], ids=["sim", "learn", "top-level"])
-def test_arrows_only_point_down(sub: str | None, forbidden: tuple[str, ...]) -> None:
+def _part(module: str) -> str | None:
+    """``aamrepro/<part>/x.py`` -> part; a top-level module -> None."""
+    pieces = module.split("/")
+    return pieces[1] if len(pieces) > 2 else None
+
+
+@pytest.mark.parametrize("sub", [None, *PARTS], ids=["top-level", *PARTS])
+def test_arrows_only_point_down(sub: str | None) -> None:
     """Every import in the modules of a part (module level or inside a function) stays in
-    that part or goes below it."""
+    that part or goes to a part of a lower floor."""
     mods = _modules(sub)
     assert mods
-    up = {p.relative_to(ROOT).as_posix(): sorted(m for m in module_imports(p, ROOT)
-                                                 if m.startswith(forbidden))
-          for p in mods}
+    allowed = set() if sub is None else {
+        p for p in PARTS if _floor(p) < _floor(sub)} | {sub}
+    up = {p.relative_to(ROOT).as_posix(): sorted(
+        m for m in module_imports(p, ROOT)
+        if _part(m) is not None and _part(m) not in allowed)
+        for p in mods}
     up = {k: v for k, v in up.items() if v}
-    assert not up, f"imports pointing up: {up}"
+    assert not up, f"imports pointing up or sideways: {up}"
+
+
+def test_no_import_circle() -> None:
+    """No module reaches itself through its imports (module level or inside a function),
+    in any part: the graph of all package modules is acyclic."""
+    mods = sorted(p for p in PKG.rglob("*.py") if p.name != "__init__.py")
+    graph = {p.relative_to(ROOT).as_posix(): {m for m in module_imports(p, ROOT)
+                                              if not m.endswith("__init__.py")}
+             for p in mods}
+    state: dict[str, int] = {}
+    path: list[str] = []
+
+    def visit(node: str) -> None:
+        state[node] = 1
+        path.append(node)
+        for nxt in sorted(graph.get(node, ())):
+            if state.get(nxt) == 1:
+                cycle = path[path.index(nxt):] + [nxt]
+                raise AssertionError("import circle: " + " -> ".join(cycle))
+            if nxt not in state:
+                visit(nxt)
+        path.pop()
+        state[node] = 2
+
+    for node in sorted(graph):
+        if node not in state:
+            visit(node)
+
+
+def test_the_circle_check_can_fail(tmp_path: Path) -> None:
+    """module_imports sees a two-module circle, so test_no_import_circle would catch one."""
+    for name in ("__init__.py", "evaluation/__init__.py"):
+        (tmp_path / "aamrepro" / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / "aamrepro" / name).write_text("")
+    a = tmp_path / "aamrepro" / "evaluation" / "a.py"
+    b = tmp_path / "aamrepro" / "evaluation" / "b.py"
+    a.write_text("from aamrepro.evaluation import b\n")
+    b.write_text("def f():\n    from aamrepro.evaluation.a import x\n")
+    assert "aamrepro/evaluation/b.py" in module_imports(a, tmp_path)
+    assert "aamrepro/evaluation/a.py" in module_imports(b, tmp_path)
+
+
+def test_analysis_imports_no_torch_matplotlib_or_ray() -> None:
+    """The analysis is pure functions over tables: importing all of it loads none of them."""
+    mods = [f"aamrepro.analysis.{p.stem}" for p in sorted((PKG / "analysis").glob("*.py"))]
+    code = ("import importlib, sys; mods = " + repr(mods) + "; "
+            "[importlib.import_module(m) for m in mods]; "
+            "print(sorted(m for m in ('torch', 'matplotlib', 'ray') if m in sys.modules))")
+    _prints_empty_list(code)
 
 
 def test_every_module_is_in_a_part() -> None:
-    """The top level keeps only what all share; everything else sits in sim/learn/study."""
+    """The top level keeps only what all share; everything else sits in a part."""
     top = sorted(p.name for p in PKG.glob("*.py"))
     assert top == sorted({"__init__.py", "__main__.py", *TOP_LEVEL})
-    assert {p.name for p in PKG.iterdir() if p.is_dir() and (p / "__init__.py").exists()} == {
-        "sim", "learn", "study"}
+    assert {p.name for p in PKG.iterdir() if p.is_dir() and (p / "__init__.py").exists()} == \
+        set(PARTS)
+
+
+def test_every_package_docstring_lists_its_modules() -> None:
+    """Each part's ``__init__`` docstring names every module of the part (and no other)."""
+    import ast
+    import re
+
+    for part in PARTS:
+        doc = ast.get_docstring(ast.parse((PKG / part / "__init__.py").read_text())) or ""
+        named = set(re.findall(r"``(\w+)``", doc.split("Modules:", 1)[-1]))
+        files = {p.stem for p in (PKG / part).glob("*.py") if p.stem != "__init__"}
+        assert files <= named, f"aamrepro/{part}/__init__.py does not list {files - named}"
 
 
 def test_the_import_parser_sees_function_level_and_relative_imports(tmp_path: Path) -> None:
     """The graph test relies on module_imports catching imports anywhere in a module."""
-    for name in ("__init__.py", "sim/__init__.py", "sim/core.py", "study/__init__.py",
-                 "study/plots.py"):
+    for name in ("__init__.py", "sim/__init__.py", "sim/core.py", "presentation/__init__.py",
+                 "presentation/plots.py"):
         (tmp_path / "aamrepro" / name).parent.mkdir(parents=True, exist_ok=True)
         (tmp_path / "aamrepro" / name).write_text("")
     probe = tmp_path / "aamrepro" / "sim" / "probe.py"
-    probe.write_text("def f():\n    from aamrepro.study import plots\n\nfrom . import core\n")
-    assert module_imports(probe, tmp_path) >= {"aamrepro/study/plots.py",
+    probe.write_text("def f():\n    from aamrepro.presentation import plots\n\n"
+                     "from . import core\n")
+    assert module_imports(probe, tmp_path) >= {"aamrepro/presentation/plots.py",
                                                "aamrepro/sim/core.py"}
 
 

@@ -34,8 +34,8 @@ from aamrepro.learn import td
 from aamrepro.learn.collect import TransitionWriter
 from aamrepro.learn.dqn import OBS_DIM, DQNLearner, ReplayBuffer
 from aamrepro.learn.reference import PlainDQN
+from aamrepro.orchestration.studies import run_key
 from aamrepro.sim.core import VALID_EXIT, Simulator
-from aamrepro.study.studies import run_key
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")  # tests/conftest.py
 

@@ -14,15 +14,15 @@ from typing import Any
 import pytest
 import yaml
 
-from aamrepro.study import plots
-from aamrepro.study.pipeline import (
+from aamrepro.orchestration.dvcdeps import (
     OPTIONAL_MODULES,
     STAGE_EXCEPTIONS,
     dep_covers,
     module_closure,
-    notebook_config,
     stage_module_deps,
 )
+from aamrepro.orchestration.prologue import notebook_config
+from aamrepro.presentation import plots
 
 ROOT = Path(__file__).resolve().parents[1]
 DVC_YAML = yaml.safe_load((ROOT / "dvc.yaml").read_text())
@@ -92,7 +92,7 @@ def test_params_files_are_valid_configs() -> None:
     on top (model §18); the fast profile is small and still long enough for the convergence
     check."""
     from aamrepro.config import Config, world_config
-    from aamrepro.study.studies import study_config
+    from aamrepro.orchestration.studies import study_config
 
     cfg, pipe = notebook_config(ROOT / "params.yaml")
     d40 = Config().replace(train=Config().train.replace(parallel_episodes=8))
@@ -143,8 +143,8 @@ def test_studies_params() -> None:
     """The default studies (model §18, issue 13): primary = world v2, all 14 actions, 3 seeds;
     literal = the first version's world, 1 seed. Each atlas study of params-atlas.yaml varies
     exactly one assumption from primary."""
-    from aamrepro.config import merge_params
-    from aamrepro.study.studies import load_studies, study_config
+    from aamrepro.orchestration.studies import load_studies, study_config
+    from aamrepro.params import merge_params
 
     studies = load_studies(ROOT / "params.yaml")
     assert list(studies) == ["primary", "literal"]
@@ -206,8 +206,8 @@ STAGE_METRICS = {"world": "world", "training_curve": "train", "evaluate": "evalu
 
 def test_stage_outputs_are_the_folders_open_notebook_derives() -> None:
     """dvc.yaml passes a study's notebooks only params_file, overrides and study (issue 17):
-    the folders open_notebook derives through aamrepro.study.layout are the stage's outs."""
-    from aamrepro.study.pipeline import open_notebook
+    the folders open_notebook derives through aamrepro.orchestration.layout are the stage's outs."""
+    from aamrepro.orchestration.prologue import open_notebook
 
     assert set(STAGE_METRICS) == set(STUDY_STAGES)
     for key in PARAMS["studies"]:
@@ -242,7 +242,7 @@ def test_stage_outputs_are_the_folders_open_notebook_derives() -> None:
 def test_smoke_study_is_a_tiny_study_of_its_own() -> None:
     """tests/test_notebooks.py runs the notebooks on params-smoke.yaml: one study, one seed, a
     corner of the grid, a few episodes, no Ray."""
-    from aamrepro.study.pipeline import open_notebook
+    from aamrepro.orchestration.prologue import open_notebook
 
     cfg, p, _ = open_notebook("", params_file=ROOT / "params-smoke.yaml")
     assert p.study == "smoke" and len(p.seeds) == 1 and not p.ray
@@ -440,14 +440,14 @@ def test_stage_module_deps_lists_subpackages_as_directories(tmp_path: Path) -> N
     assert dep_covers("aamrepro/sim/", "aamrepro/sim/core.py")
     assert dep_covers("aamrepro/config.py", "aamrepro/config.py")
     assert not dep_covers("aamrepro/sim", "aamrepro/simulator.py")
-    assert not dep_covers("aamrepro/study/plots.py", "aamrepro/study/analysis.py")
+    assert not dep_covers("aamrepro/presentation/plots.py", "aamrepro/analysis/metrics.py")
     deps = stage_module_deps("evaluate", ["notebooks/03_evaluate_grid.py"], ROOT)
     assert {"aamrepro/sim", "aamrepro/learn", "aamrepro/config.py",
-            "aamrepro/study/evaluate.py"} <= set(deps)
+            "aamrepro/evaluation/evaluate.py"} <= set(deps)
     assert not [d for d in deps if d.startswith(("aamrepro/sim/", "aamrepro/learn/"))]
     train = stage_module_deps("train", ["notebooks/02_train.py"], ROOT)
     assert {"aamrepro/sim", "aamrepro/learn"} <= set(train)
-    assert "aamrepro/study/plots.py" not in train  # restyling a figure does not retrain
+    assert "aamrepro/presentation/plots.py" not in train  # restyling a figure does not retrain
     # a notebook that loads only the top level gets no directory dep
     nb = tmp_path / "nb.py"
     nb.write_text("from aamrepro.config import Config\n")
@@ -458,8 +458,9 @@ def test_stage_module_deps_lists_subpackages_as_directories(tmp_path: Path) -> N
 
 def test_module_closure_follows_imports() -> None:
     mods = module_closure(["notebooks/04_pareto.py"], ROOT)
-    assert {"aamrepro/__init__.py", "aamrepro/study/analysis.py", "aamrepro/study/tables.py",
-            "aamrepro/study/pipeline.py", "aamrepro/config.py", "aamrepro/sim/core.py"} <= mods
+    assert {"aamrepro/__init__.py", "aamrepro/analysis/metrics.py",
+            "aamrepro/evaluation/tables.py", "aamrepro/orchestration/prologue.py",
+            "aamrepro/config.py", "aamrepro/sim/core.py"} <= mods
     # a figure stage does not depend on the learner (issue 17)
     assert not any(m.startswith("aamrepro/learn/") for m in mods)
 

@@ -10,10 +10,11 @@ import pandas as pd
 import pytest
 from matplotlib.figure import Figure
 
+from aamrepro.analysis import metrics as analysis
 from aamrepro.config import Config
+from aamrepro.evaluation.tables import write_json
+from aamrepro.presentation import plots
 from aamrepro.sim.corridor import Corridor
-from aamrepro.study import analysis, plots
-from aamrepro.study.tables import write_json
 
 DENSITIES = (4, 8, 12)
 SEPS = (150.0, 250.0, 350.0)
@@ -500,7 +501,7 @@ def test_action_shares_says_when_a_state_has_no_agent_steps() -> None:
     """F4 without LOS agent-steps (world v2's Pareto runs): a note instead of an empty bar."""
     import pandas as pd
 
-    from aamrepro.study import plots
+    from aamrepro.presentation import plots
 
     rows = [{"state": "SAFE", "action_class": c, "share": v}
             for c, v in (("maintain", 0.2), ("speed", 0.8))]
@@ -514,8 +515,8 @@ def test_action_shares_says_when_a_state_has_no_agent_steps() -> None:
 
 
 def test_t2_t3_paper_columns_come_from_paper_py(monkeypatch: pytest.MonkeyPatch) -> None:
-    """T2/T3's "paper" columns are generated from aamrepro.study.paper, not written twice."""
-    from aamrepro.study import plots
+    """T2/T3's "paper" columns are generated from aamrepro.analysis.paper, not written twice."""
+    from aamrepro.presentation import plots
 
     t3 = plots.table_hyperparameters().set_index("parameter")["paper"]
     assert t3["Learning rate"] == "1e-4" and t3["Training episodes"] == "20,000"
@@ -529,7 +530,7 @@ def test_t2_t3_paper_columns_come_from_paper_py(monkeypatch: pytest.MonkeyPatch)
 
 def test_verdict_fraction_by_hand() -> None:
     """The verdict matrix's colours (issue 21): partly reproduced seeds count half."""
-    from aamrepro.study.plots import verdict_fraction
+    from aamrepro.presentation.plots import verdict_fraction
 
     assert verdict_fraction("3/3") == 1.0
     assert verdict_fraction("1/3 (2 partly)") == pytest.approx((1 + 1.0) / 3)
@@ -542,7 +543,7 @@ def test_verdict_fraction_by_hand() -> None:
 
 
 def test_verdict_matrix_picture(tmp_path: Path) -> None:
-    from aamrepro.study.plots import plot_verdict_matrix, save_figure
+    from aamrepro.presentation.plots import plot_verdict_matrix, save_figure
 
     matrix = [{"id": "C1", "claim": "one collision", "short": "one collision",
                "cells": {"primary": "3/3", "literal": "reproduced"}},

@@ -69,7 +69,7 @@ def test_frame_digest_sees_one_bit() -> None:
 # --------------------------------------------------------------------------------------------
 def test_import_aamrepro_sets_no_environment_variable() -> None:
     code = ("import os; before = dict(os.environ); import aamrepro, aamrepro.numerics, "
-            "aamrepro.study.runner; assert dict(os.environ) == before, "
+            "aamrepro.orchestration.runner; assert dict(os.environ) == before, "
             "set(os.environ.items()) ^ set(before.items())")
     env = {k: v for k, v in os.environ.items()
            if k not in {**numerics.PORTABLE_ENV, **numerics.THREAD_ENV}}
@@ -195,10 +195,10 @@ def test_evaluation_records_numerics_and_warns_on_foreign_policies(tmp_path: Pat
     """meta.json holds this process's provenance; DQN policy files trained under other
     numerics are evaluated with a warning, not refused (issue 18)."""
     from aamrepro.config import Config
+    from aamrepro.evaluation.evaluate import evaluate
+    from aamrepro.evaluation.factory import make_policy
     from aamrepro.learn import dqn
     from aamrepro.sim.core import Simulator
-    from aamrepro.study.baselines import make_policy
-    from aamrepro.study.evaluate import evaluate
 
     cfg = Config()
     sim = Simulator(cfg.env)

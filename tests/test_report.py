@@ -1,5 +1,5 @@
-"""Tests of aamrepro.study.report on synthetic small tables: the report over studies (issue 13
-item 4) - the verdict matrix, k-of-n cells, what flips between studies, the DQN against the
+"""Tests of aamrepro.presentation.report on synthetic small tables: the report over studies (issue
+13 item 4) - the verdict matrix, k-of-n cells, what flips between studies, the DQN against the
 baselines with intervals, determinism, and the loader of the pipeline's data layout."""
 
 from __future__ import annotations
@@ -12,10 +12,11 @@ import pandas as pd
 import pytest
 from test_claims import Tables, paper_burden, synth, training_log
 
+from aamrepro.analysis import claims as cl
 from aamrepro.config import Config
-from aamrepro.study import claims as cl
-from aamrepro.study import report as rp
-from aamrepro.study.tables import EvalResult, load_training_rewards, write_tables
+from aamrepro.evaluation.tables import EvalResult, load_training_rewards, write_tables
+from aamrepro.orchestration.study_data import load_study_data
+from aamrepro.presentation import report as rp
 
 SEEDS = (42, 43, 44)
 
@@ -193,7 +194,7 @@ def test_load_study_data(tmp_path: Path) -> None:
     pd.DataFrame({"episode": np.arange(2_000), "total_reward": training_log()}).to_csv(
         runs / "k1" / "train_log.csv", index=False)
     (runs / "index.json").write_text(json.dumps({"primary": {"42": "k1"}}))
-    got = rp.load_study_data(params, data, runs)
+    got = load_study_data(params, data, runs)
     assert list(got) == ["primary", "literal"]
     p = got["primary"]
     assert sorted(p.dqn) == [42, 43] and list(p.dqn_ideal) == [42]
@@ -208,7 +209,7 @@ def test_load_study_data(tmp_path: Path) -> None:
     # a study of the studies: block must have its tables
     (data / "literal" / "eval" / "dqn_s42" / "scenarios.parquet").unlink()
     with pytest.raises(FileNotFoundError, match="dqn_s42"):
-        rp.load_study_data(params, data, runs)
+        load_study_data(params, data, runs)
 
 
 def test_make_report_of_one_run(tmp_path: Path) -> None:
@@ -237,7 +238,7 @@ def test_make_report_of_one_run(tmp_path: Path) -> None:
 
 
 def test_cli_evaluate_then_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from aamrepro.study.cli import main
+    from aamrepro.orchestration.cli import main
 
     ev = tmp_path / "eval"
     # the main run must be a DQN grid under paper surveillance (issue 20): maintain stands in
@@ -365,6 +366,6 @@ def test_load_study_data_reads_the_shielded_grids(tmp_path: Path) -> None:
     data = tmp_path / "data"
     _write(synth(policy="dqn_s42"), data / "primary" / "eval" / "dqn_s42")
     _write(synth(policy="dqn_shielded_s42"), data / "primary" / "eval" / "dqn_shielded_s42")
-    got = rp.load_study_data(params, data, tmp_path / "runs")
+    got = load_study_data(params, data, tmp_path / "runs")
     assert list(got["primary"].shielded) == [42]
     assert rp.build_study_report(got)["sections"]["primary"]["shielded_rows"]

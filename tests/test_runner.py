@@ -12,9 +12,9 @@ import torch
 import yaml
 
 from aamrepro.learn.train import CHECKPOINT_NAME, train
-from aamrepro.study.cli import main
-from aamrepro.study.runner import evaluate_tasks, ray_session, run_finished, train_runs
-from aamrepro.study.studies import study_runs, training_config, unique_runs
+from aamrepro.orchestration.cli import main
+from aamrepro.orchestration.runner import evaluate_tasks, ray_session, run_finished, train_runs
+from aamrepro.orchestration.studies import study_runs, training_config, unique_runs
 
 ray = pytest.importorskip("ray")
 
@@ -176,8 +176,8 @@ def test_evaluation_grids_on_ray_equal_the_in_process_ones(ray_2cpu: None) -> No
     import pandas as pd
 
     from aamrepro.config import Config
-    from aamrepro.study.baselines import make_policy
-    from aamrepro.study.evaluate import evaluate
+    from aamrepro.evaluation.evaluate import evaluate
+    from aamrepro.evaluation.factory import make_policy
 
     cfg = Config.from_dict({"evaluate": {"densities": [4, 8], "separations_m": [150.0, 350.0],
                                          "episodes": 2}})

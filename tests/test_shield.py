@@ -14,15 +14,12 @@ import numpy as np
 import pytest
 
 from aamrepro.config import world_config
+from aamrepro.evaluation.baselines import MaintainPolicy, Policy
+from aamrepro.evaluation.factory import make_policy
+from aamrepro.evaluation.resolvers import GeometricResolver
+from aamrepro.evaluation.trained import ShieldedDQNPolicy
 from aamrepro.sim.actions import CONTROLLED_LANDING
 from aamrepro.sim.core import EVTOL, UAV, Simulator
-from aamrepro.study.baselines import (
-    GeometricResolver,
-    MaintainPolicy,
-    Policy,
-    ShieldedDQNPolicy,
-    make_policy,
-)
 from tests.test_baselines import _head_on_state, _min_distance
 
 
@@ -124,8 +121,8 @@ def test_every_observed_threshold_study_gets_the_fair_resolver() -> None:
     with the study's config), read the same observed threshold; elsewhere they assume 350 m."""
     from pathlib import Path
 
-    from aamrepro.study.baselines import make_policy
-    from aamrepro.study.studies import load_studies, study_config
+    from aamrepro.evaluation.factory import make_policy
+    from aamrepro.orchestration.studies import load_studies, study_config
 
     params = Path(__file__).resolve().parents[1] / "params-learner.yaml"
     seen = 0

@@ -1,4 +1,4 @@
-"""Tests of aamrepro.study.stats: the interval over seeds against hand-computed cases."""
+"""Tests of aamrepro.analysis.stats: the interval over seeds against hand-computed cases."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from aamrepro.study import stats
+from aamrepro.analysis import stats
 
 
 def test_t_interval_of_three_values_by_hand() -> None:

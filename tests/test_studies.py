@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from aamrepro.config import ConfigError, load_config
-from aamrepro.study.studies import (
+from aamrepro.config import ConfigError
+from aamrepro.orchestration.studies import (
     Study,
     load_studies,
     run_index,
@@ -18,6 +18,7 @@ from aamrepro.study.studies import (
     training_config,
     unique_runs,
 )
+from aamrepro.params import load_config
 
 BASE = {"env": {"horizon": 8, "corridor": {"lane_gap_m": 10.0}},
         "dqn": {"lr": 5e-4, "learning_starts": 16, "batch_size": 16},
@@ -107,7 +108,7 @@ def test_study_config_is_the_one_builder(tmp_path: Path) -> None:
     """study_config builds every run's config: no study (the params file, or the defaults),
     and ``overrides`` laid over a study's config after the seed (what notebooks pass)."""
     from aamrepro.config import Config
-    from aamrepro.study.pipeline import notebook_config
+    from aamrepro.orchestration.prologue import notebook_config
 
     p = write(tmp_path, good())
     assert study_config(None) == Config()
@@ -166,10 +167,10 @@ def test_run_key_covers_what_changes_the_numbers(tmp_path: Path) -> None:
 
 
 def test_data_layout_names_the_folders_and_files(tmp_path: Path) -> None:
-    """aamrepro.study.layout is the one home of the folder names (issue 17)."""
+    """aamrepro.orchestration.layout is the one home of the folder names (issue 17)."""
     import ast
 
-    from aamrepro.study import layout
+    from aamrepro.orchestration import layout
 
     assert layout.dqn_eval_name(42) == "dqn_s42"
     assert layout.dqn_eval_name(7, "ideal") == "dqn_s7_ideal"

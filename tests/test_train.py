@@ -20,7 +20,7 @@ import yaml
 from aamrepro.config import Config, ConfigError
 from aamrepro.learn.dqn import epsilon, load_policy
 from aamrepro.learn.train import CHECKPOINT_NAME, LOG_COLUMNS, CheckpointMismatch, PhaseTimer, train
-from aamrepro.study.cli import load_params, main
+from aamrepro.orchestration.cli import load_params, main
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -149,9 +149,9 @@ def test_surveillance_preset_meaning_is_shared(tmp_path: Path, monkeypatch: pyte
     """D33: 'paper' keeps the configured env.surveillance, 'ideal' zeroes it, everywhere."""
     import aamrepro.learn.train as train_mod
     from aamrepro.config import apply_surveillance
+    from aamrepro.evaluation.grid import simulator_for
     from aamrepro.sim.core import Simulator
     from aamrepro.sim.env import make_env
-    from aamrepro.study.evaluate import simulator_for
 
     cfg = tiny_config(episodes=1, surveillance=preset)
     cfg = cfg.replace(env=cfg.env.replace(
@@ -399,7 +399,7 @@ def test_no_sub_command_help_prints_an_escaped_percent() -> None:
     """Issue 21 item 8: `report --help` printed "95 %%" (a description is not %-formatted)."""
     import argparse
 
-    from aamrepro.study.cli import build_parser
+    from aamrepro.orchestration.cli import build_parser
 
     parser = build_parser()
     subs = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))

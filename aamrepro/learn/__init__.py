@@ -4,7 +4,7 @@ Modules: ``qnet`` (the network and the allowed-action rule), ``td`` (the TD targ
 written once for both learners: double-Q, n-step, Huber; model §19), ``dqn`` (replay buffers and
 the fused two-policy learner), ``reference`` (the plain textbook DQN update the fast learner is
 tested against), ``collect`` (step results to replay transitions: n-step returns, exits that
-continue), ``convergence`` (the paper's convergence check), ``train``
-(``train(config, seed)``: data collection, checkpoints, the per-episode log). Imports only
+continue), ``train`` (``train(config, seed)``: data collection, checkpoints, the per-episode
+log). The paper's convergence check is the top level's ``aamrepro.convergence``. Imports only
 ``aamrepro.sim`` and the top level.
 """

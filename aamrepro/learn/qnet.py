@@ -1,8 +1,9 @@
 """The Q-network's numpy side: forward pass, allowed-action sets and the greedy argmax.
 
-Torch-free on purpose: evaluation workers (:class:`aamrepro.study.baselines.DQNPolicy`) evaluate the
-trained networks with :func:`numpy_forward` and never import torch, while :mod:`aamrepro.learn.dqn`
-(which trains them) re-exports these same functions. One forward pass, one allowed-set rule.
+Torch-free on purpose: evaluation workers (:class:`aamrepro.evaluation.trained.DQNPolicy`) evaluate
+the trained networks with :func:`numpy_forward` and never import torch, while
+:mod:`aamrepro.learn.dqn` (which trains them) re-exports these same functions. One forward pass,
+one allowed-set rule.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """The one episode loop: a simulator stepped under a policy, and the metric families over it.
 
-Evaluation (:func:`aamrepro.study.evaluate.run_scenario`), the world audit
-(:func:`aamrepro.study.audit.audit_scenario`) and training's per-episode log
+Evaluation (:func:`aamrepro.evaluation.scenario.run_scenario`), the world audit
+(:func:`aamrepro.evaluation.audit.audit_scenario`) and training's per-episode log
 (:mod:`aamrepro.learn.train`) all fly their episodes through :func:`rollout`, which returns the
 per-step arrays of a :class:`Rollout`; each metric family is one small function over those
 arrays (the functions below). An LOS / collision *event* has one definition everywhere: a

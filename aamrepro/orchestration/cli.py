@@ -8,7 +8,7 @@ it to :data:`COMMANDS`. :func:`load_params` is the shared way to read a ``params
 Errors in the input (unknown config keys, values out of range, missing files or directories),
 OS errors (a full disk, permissions), damaged files (corrupt parquet, pickle, zip, JSON;
 :class:`~aamrepro.files.CorruptFileError`) and files that do not belong together
-(:class:`~aamrepro.study.tables.ProvenanceError`) are printed as one ``aamrepro: error: ...``
+(:class:`~aamrepro.evaluation.tables.ProvenanceError`) are printed as one ``aamrepro: error: ...``
 line naming the field or path, with exit code 2; ``--debug`` (before the command) shows the
 traceback instead.
 """
@@ -25,8 +25,9 @@ from pathlib import Path
 from typing import Any
 
 from aamrepro import __version__
-from aamrepro.config import Config, ConfigError, load_config
-from aamrepro.study.policies import POLICIES
+from aamrepro.config import Config, ConfigError
+from aamrepro.evaluation.registry import POLICIES
+from aamrepro.params import load_config
 
 __all__ = ["main", "build_parser", "load_params", "COMMANDS", "add_train_command",
            "add_evaluate_command", "add_report_command", "add_sweep_command", "InputError"]
@@ -38,7 +39,7 @@ class InputError(ValueError):
 def load_params(path: str | Path | None, section: str | None = None) -> Config:
     """The :class:`Config` of a params file (YAML); ``None`` gives the package defaults.
 
-    See :func:`aamrepro.config.load_config` (a top-level ``pipeline:`` key is ignored; unknown
+    See :func:`aamrepro.params.load_config` (a top-level ``pipeline:`` key is ignored; unknown
     keys and out-of-range values raise :class:`~aamrepro.config.ConfigError`).
     """
     if path is None and section is not None:
@@ -133,7 +134,7 @@ def run_train(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------------------------
-# evaluate (aamrepro.study.evaluate, issue 4)
+# evaluate (aamrepro.evaluation.evaluate, issue 4)
 # --------------------------------------------------------------------------------------------
 def _scenario_pairs(value: str) -> list[tuple[int, float]]:
     """``"4:175,6:150"`` -> [(4, 175.0), (6, 150.0)]."""
@@ -150,7 +151,7 @@ def _scenario_pairs(value: str) -> list[tuple[int, float]]:
 
 
 def add_evaluate_command(sub: Any) -> None:
-    """``evaluate``: the 90-scenario testing grid (aamrepro.study.evaluate.evaluate)."""
+    """``evaluate``: the 90-scenario testing grid (aamrepro.evaluation.evaluate.evaluate)."""
     p = sub.add_parser(
         "evaluate", help="evaluate a policy on the testing grid (model §13)",
         description="Run the testing grid of evaluate.densities x evaluate.separations_m, "
@@ -201,8 +202,8 @@ def add_evaluate_command(sub: Any) -> None:
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    from aamrepro.study.baselines import make_policy
-    from aamrepro.study.evaluate import evaluate
+    from aamrepro.evaluation.evaluate import evaluate
+    from aamrepro.evaluation.factory import make_policy
 
     out = _out_dir(args.out)
     cfg = load_params(args.params, args.section)
@@ -215,7 +216,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     trained = POLICIES[args.policy].kind == "trained"
     if trained:
         if args.train_dir is not None:
-            from aamrepro.study.layout import policy_files
+            from aamrepro.orchestration.layout import policy_files
 
             files = policy_files(args.train_dir)
             uav, evtol = uav or str(files[0]), evtol or str(files[1])
@@ -248,11 +249,11 @@ def run_evaluate(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------------------------
-# report (aamrepro.study.report, issue 4)
+# report (aamrepro.presentation.report, issue 4)
 # --------------------------------------------------------------------------------------------
 def add_report_command(sub: Any) -> None:
     """``report``: docs/replication_report.md + .json over the studies of a params file
-    (aamrepro.study.report.build_study_report), or of one evaluation folder (make_report)."""
+    (aamrepro.presentation.report.build_study_report), or of one evaluation folder (make_report)."""
     p = sub.add_parser(
         "report", help="write the replication report (claims C1-C12 with verdicts)",
         description="Set every quantitative claim of the paper (model §16) beside our number "
@@ -293,7 +294,8 @@ def add_report_command(sub: Any) -> None:
 
 
 def run_report(args: argparse.Namespace) -> int:
-    from aamrepro.study import report as rp
+    from aamrepro.orchestration.study_data import load_study_data
+    from aamrepro.presentation import report as rp
 
     for f in (args.md, args.json):
         if not Path(f).resolve().parent.is_dir():
@@ -307,7 +309,7 @@ def run_report(args: argparse.Namespace) -> int:
             raise InputError("give --params (a params.yaml with a studies: block) or --eval")
         if args.others:
             raise InputError("--others needs --eval")
-        studies = rp.load_study_data(args.params, args.data_dir, args.runs_dir)
+        studies = load_study_data(args.params, args.data_dir, args.runs_dir)
         report = rp.build_study_report(studies)
         rp.write_report(report, args.md, args.json, deviations=dev)
     else:
@@ -318,7 +320,7 @@ def run_report(args: argparse.Namespace) -> int:
 
 
 def _report_one_run(args: argparse.Namespace, dev: str | None) -> dict[str, Any]:
-    from aamrepro.study.report import make_report
+    from aamrepro.presentation.report import make_report
 
     cfg = load_params(args.params, args.section)
     others = [Path(d) for d in args.others]  # make_report's load_tables names missing files
@@ -334,7 +336,7 @@ def _report_one_run(args: argparse.Namespace, dev: str | None) -> dict[str, Any]
 
 
 # --------------------------------------------------------------------------------------------
-# sweep (aamrepro.study.studies + aamrepro.study.runner, model §18, issue 13)
+# sweep (aamrepro.orchestration.studies + aamrepro.orchestration.runner, model §18, issue 13)
 # --------------------------------------------------------------------------------------------
 def add_sweep_command(sub: Any) -> None:
     """``sweep``: train every run of every study of a params block on Ray (model §18)."""
@@ -368,8 +370,13 @@ def add_sweep_command(sub: Any) -> None:
 
 
 def run_sweep(args: argparse.Namespace) -> int:
-    from aamrepro.study.runner import run_finished, train_runs
-    from aamrepro.study.studies import load_studies, study_runs, training_config, unique_runs
+    from aamrepro.orchestration.runner import run_finished, train_runs
+    from aamrepro.orchestration.studies import (
+        load_studies,
+        study_runs,
+        training_config,
+        unique_runs,
+    )
 
     if args.params is None:
         raise InputError("sweep needs --params FILE (the studies block is read from it)")
@@ -470,7 +477,7 @@ def _one_line(err: BaseException) -> str:
 def _file_errors() -> tuple[type[BaseException], ...]:
     """The exceptions of a damaged or mismatched file, printed as one line (imported when
     needed, so that ``--help`` loads no pandas)."""
-    from aamrepro.study.tables import CorruptFileError, ProvenanceError
+    from aamrepro.evaluation.tables import CorruptFileError, ProvenanceError
 
     errors: list[type[BaseException]] = [CorruptFileError, ProvenanceError,
                                          pickle.UnpicklingError, zipfile.BadZipFile, EOFError]

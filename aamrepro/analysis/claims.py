@@ -1,9 +1,9 @@
 """The paper's claims C1-C12 and their verdict rules (model §16), apart from any rendering.
 
-Each claim is a function of one seed's tables (an :class:`aamrepro.study.tables.EvalResult`
+Each claim is a function of one seed's tables (an :class:`aamrepro.evaluation.tables.EvalResult`
 of the trained DQNs under ``paper`` surveillance, the training log of that seed and the
 study's :class:`~aamrepro.config.Config`) that returns a :class:`Claim`: the paper's value
-(quoted constants of :mod:`aamrepro.study.paper`), ours, and a verdict - ``reproduced``,
+(quoted constants of :mod:`aamrepro.analysis.paper`), ours, and a verdict - ``reproduced``,
 ``partly reproduced``, ``not reproduced`` or ``not comparable`` - with the reason. Every
 "ours" and every verdict is computed by the rules in :data:`RULES` / :data:`RULE_TEXT`;
 nothing is typed in. :func:`evaluate_claims` computes all twelve for one seed.
@@ -11,9 +11,9 @@ nothing is typed in. :func:`evaluate_claims` computes all twelve for one seed.
 Over the training seeds of a study (model §18), :func:`claims_over_seeds` gives, per claim,
 the verdict of every seed, "reproduced in k of n seeds", and each claim metric
 (:data:`CLAIM_METRICS`) per seed with its mean and 95 % confidence interval
-(:func:`aamrepro.study.stats.mean_ci`).
+(:func:`aamrepro.analysis.stats.mean_ci`).
 
-Markdown and JSON are :mod:`aamrepro.study.report`'s business.
+Markdown and JSON are :mod:`aamrepro.presentation.report`'s business.
 """
 
 from __future__ import annotations
@@ -26,13 +26,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from aamrepro.analysis import metrics as an
+from aamrepro.analysis.paper import PAPER, PAPER_STABLE_CV, PAPER_T5
+from aamrepro.analysis.stats import ci_summary
 from aamrepro.config import Config
 from aamrepro.convergence import convergence_check
 from aamrepro.sim.actions import CLASS_NAMES
 from aamrepro.sim.rollout import ACTION_COUNT_COLUMNS
-from aamrepro.study import analysis as an
-from aamrepro.study.paper import PAPER, PAPER_STABLE_CV, PAPER_T5
-from aamrepro.study.stats import ci_summary
 
 __all__ = [
     "Metric",
@@ -61,7 +61,7 @@ NOT_REPRODUCED = "not reproduced"
 NOT_COMPARABLE = "not comparable"
 
 # --------------------------------------------------------------------------------------------
-# The claims (the paper's values are in aamrepro.study.paper, quoted from shared/paper: §Results,
+# The claims (the paper's values are in aamrepro.analysis.paper, quoted from shared/paper: §Results,
 # tab:testing_reward_stability, §Conclusion; model §16)
 # --------------------------------------------------------------------------------------------
 def _shares_text(shares: Mapping[str, float]) -> str:
@@ -490,7 +490,7 @@ def _c12(sc: pd.DataFrame) -> Claim:
 # --------------------------------------------------------------------------------------------
 def t5_rows(stab_all: pd.DataFrame, cv_threshold: float) -> list[dict[str, Any]]:
     """T5 (model §15): the paper's six configurations beside ours (``stab_all``: the
-    :func:`aamrepro.study.analysis.stability_table` of the whole grid)."""
+    :func:`aamrepro.analysis.metrics.stability_table` of the whole grid)."""
     rows = []
     for (n, s), (pm, ps, pcv, pst) in sorted(PAPER_T5.items()):
         hit = stab_all[(stab_all["n_agents"] == n) & np.isclose(stab_all["separation_m"], s)]
@@ -666,7 +666,7 @@ def claims_over_seeds(per_seed: Mapping[int, Sequence[Any]], confidence: float =
     ``verdicts`` (seed -> verdict), ``counts`` (verdict -> seeds), ``k`` (seeds reproduced),
     ``n`` (seeds), ``text`` ("reproduced in k of n seeds"), ``verdict``
     (:func:`aggregate_verdict`) and ``metrics``: per :data:`CLAIM_METRICS` entry the value per
-    seed and :func:`aamrepro.study.stats.ci_summary` over seeds (mean, lo, hi, method).
+    seed and :func:`aamrepro.analysis.stats.ci_summary` over seeds (mean, lo, hi, method).
     Seeds are taken in increasing order.
     """
     seeds = sorted(per_seed)

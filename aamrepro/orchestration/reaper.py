@@ -1,13 +1,13 @@
 """A process's helpers die with it: a watchdog that kills its descendants when it dies (D65).
 
-An embedded local Ray (:func:`aamrepro.study.runner.ray_session`) starts a GCS server, a raylet,
-workers and agents as descendants of the driver. Ray ties the GCS server, raylet and workers
+An embedded local Ray (:func:`aamrepro.orchestration.runner.ray_session`) starts a GCS server, a
+raylet, workers and agents as descendants of the driver. Ray ties the GCS server, raylet and workers
 to the driver, but not its dashboard and runtime-env agents, and nothing ties them when the
 driver is killed by SIGKILL (a killed ``dvc repro`` or notebook). :func:`reap_on_exit` starts
-a small watchdog process (``python -I aamrepro/study/reaper.py <pid>``, in its own session so that a
-kill of the driver's process group spares it) that keeps a list of the driver's descendants
-and, once the driver is gone without having said it finished, terminates them (SIGTERM, then
-SIGKILL after :data:`GRACE_S`). The driver holds the watchdog's stdin: a normal exit writes
+a small watchdog process (``python -I aamrepro/orchestration/reaper.py <pid>``, in its own session
+so that a kill of the driver's process group spares it) that keeps a list of the driver's
+descendants and, once the driver is gone without having said it finished, terminates them (SIGTERM,
+then SIGKILL after :data:`GRACE_S`). The driver holds the watchdog's stdin: a normal exit writes
 ``done`` (nothing is killed), any death of the driver closes the pipe.
 Processes are matched by PID and start time, so a reused PID is never hit.
 """
@@ -68,8 +68,8 @@ def watch(driver_pid: int, poll_s: float = POLL_S, grace_s: float = GRACE_S) -> 
         with contextlib.suppress(psutil.Error):
             proc.kill()
     if victims:
-        print(f"aamrepro.study.reaper: driver {driver_pid} died; stopped {len(victims)} of its "
-              f"processes", file=sys.stderr)
+        print(f"aamrepro.orchestration.reaper: driver {driver_pid} died; stopped "
+              f"{len(victims)} of its processes", file=sys.stderr)
     return len(victims)
 
 

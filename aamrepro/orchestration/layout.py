@@ -5,7 +5,7 @@ Every study writes under ``data/<study>/`` (:func:`study_dir`): its evaluation g
 :func:`dqn_eval_name` for a seed's trained DQNs (``dqn_s<seed>`` under the paper's degraded
 surveillance, ``dqn_s<seed>_ideal`` under ideal surveillance, ``dqn_shielded_s<seed>`` for
 the same DQNs behind the geometric shield) and by the registry name
-(:data:`aamrepro.study.policies.BASELINES`) for a baseline; the world audit in ``world/``;
+(:data:`aamrepro.evaluation.registry.BASELINES`) for a baseline; the world audit in ``world/``;
 the analysis tables in ``analysis/``, the DVC metrics in ``metrics/<stage>.json`` and the
 DVC plot series in ``plots/``; its figures under ``figures/<study>/``. The keyed training runs
 live in ``data/runs/`` (:data:`RUNS_DIR`). A training run's folder holds the two policy files
@@ -30,7 +30,7 @@ POLICY_FILES: tuple[str, str] = ("policy_uav.pt", "policy_evtol.pt")
 SURVEILLANCE_SUFFIX: dict[str, str] = {"paper": "", "ideal": "_ideal"}
 
 
-#: The trained policies evaluated per seed (aamrepro.study.policies, kind ``trained``): the
+#: The trained policies evaluated per seed (aamrepro.evaluation.registry, kind ``trained``): the
 #: DQNs themselves and the DQNs behind the geometric shield (model §19, issue 19 item 4).
 SEED_POLICIES: tuple[str, ...] = ("dqn", "dqn_shielded")
 

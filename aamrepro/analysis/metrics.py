@@ -1,6 +1,6 @@
 """Analysis of the evaluation tables (model §9, §14, §16; paper §Results).
 
-Pure functions on numpy arrays and the tidy tables that :mod:`aamrepro.study.evaluate` writes
+Pure functions on numpy arrays and the tidy tables that :mod:`aamrepro.evaluation.evaluate` writes
 (``scenarios``, ``episodes``, ``events``, ``steps``; schemas in ``docs/architecture.md``):
 
 - pair events on distance series (:func:`events_from_distances`, model §9 [A] "events"),
@@ -695,7 +695,7 @@ def scenario_grid(scenarios: pd.DataFrame, column: str = "los_events", per_episo
 
 
 # --------------------------------------------------------------------------------------------
-# One row per evaluated grid (moved here from aamrepro.study.report, issue 12)
+# One row per evaluated grid (moved here from aamrepro.presentation.report, issue 12)
 # --------------------------------------------------------------------------------------------
 #: The columns of the policy rows of the report (:func:`policy_table`'s default).
 POLICY_COLUMNS: tuple[str, ...] = (

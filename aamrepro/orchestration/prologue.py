@@ -2,7 +2,7 @@
 
 Each notebook is a driver: it opens with :func:`open_notebook`, which returns the run's
 :class:`~aamrepro.config.Config`, its :class:`StudyValues` (the ``pipeline:`` values of the
-params file and the study's folders, named by :mod:`aamrepro.study.layout`) and the label
+params file and the study's folders, named by :mod:`aamrepro.orchestration.layout`) and the label
 its figures carry; everything else it calls is library code. One ``study`` parameter replaces
 the paths a notebook once took: a study of the params file's ``studies:`` block (empty: the
 first, the primary study, so that a notebook opened by hand shows its results), the pipeline
@@ -18,12 +18,11 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from aamrepro.config import Config, ConfigError, read_params
-from aamrepro.study import layout
+from aamrepro.config import Config, ConfigError
+from aamrepro.orchestration import layout
+from aamrepro.params import read_params
 
-__all__ = ["open_notebook", "StudyValues", "training_metrics", "notebook_config", "check_params",
-           "module_imports", "module_closure", "stage_module_deps", "dep_covers",
-           "DIRECTORY_DEPS", "OPTIONAL_MODULES", "STAGE_EXCEPTIONS"]
+__all__ = ["open_notebook", "StudyValues", "training_metrics", "notebook_config", "check_params",]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -31,7 +30,7 @@ class StudyValues:
     """The pipeline values and the folders of one study's notebooks (model §18).
 
     ``values`` is the params file's ``pipeline:`` section (with the overrides' ``pipeline``
-    laid over it); the folders follow :mod:`aamrepro.study.layout` under ``data_dir`` and
+    laid over it); the folders follow :mod:`aamrepro.orchestration.layout` under ``data_dir`` and
     ``figures_dir``. ``study`` is empty for a notebook outside any study (01, 09).
     """
 
@@ -90,9 +89,9 @@ class StudyValues:
 
     def run_dir(self, seed: int) -> Path:
         """The training run of (study, ``seed``): ``runs_dir/<run key>``, the key computed from
-        the study's config (:func:`aamrepro.study.studies.run_key`), so a study reads exactly
-        the run its config and seed define, never another study's."""
-        from aamrepro.study.studies import run_key, study_config
+        the study's config (:func:`aamrepro.orchestration.studies.run_key`), so a study reads
+        exactly the run its config and seed define, never another study's."""
+        from aamrepro.orchestration.studies import run_key, study_config
 
         return self.runs_dir / run_key(study_config(self.params_file, self.study, seed))
 
@@ -105,12 +104,12 @@ def open_notebook(study: str | None = "", *, params_file: str | Path = "params.y
     ``study`` names a study of ``params_file``'s ``studies:`` block; ``""`` is its first
     study (the primary one); ``None`` is no study (notebooks 01 and 09: the params file's
     config sections, figures in ``figures/``, an empty label). The config is
-    :func:`aamrepro.study.studies.study_config` (the study's first seed) with ``overrides``
+    :func:`aamrepro.orchestration.studies.study_config` (the study's first seed) with ``overrides``
     laid over it (:func:`notebook_config`); the label, ``"study <name>: <title>"``, goes to
-    :func:`aamrepro.study.plots.save_figure` so that a figure never passes for another
+    :func:`aamrepro.presentation.plots.save_figure` so that a figure never passes for another
     study's.
     """
-    from aamrepro.study.studies import load_studies
+    from aamrepro.orchestration.studies import load_studies
 
     params_file = Path(params_file)
     if study is None:
@@ -157,12 +156,12 @@ def notebook_config(params_file: str | Path | None = None,
     :class:`~aamrepro.config.ConfigError` naming the key and the allowed ones. ``section``
     reads everything under that top-level key of the file instead (as ``load_config``).
     ``study`` names a study of the file's ``studies:`` block (model §18): the config is then
-    :func:`aamrepro.study.studies.study_config` (params, world, the study's overrides,
+    :func:`aamrepro.orchestration.studies.study_config` (params, world, the study's overrides,
     ``train.seed = seed`` if given) with ``overrides`` laid over it.
     """
     import yaml
 
-    from aamrepro.study.studies import study_config
+    from aamrepro.orchestration.studies import study_config
 
     _run_from_repository_root()
     if isinstance(overrides, str):  # -p overrides TEXT, or a YAML string inside -y (issue 20)
@@ -205,99 +204,6 @@ def _run_from_repository_root() -> None:
         os.chdir(cwd.parent)
         print(f"aamrepro: running from the repository root {cwd.parent} (relative paths of "
               "the notebook's parameters are the root's)")
-
-
-#: Subpackages a stage depends on as a whole, as one DVC directory dependency, as soon as it
-#: loads any module of theirs (:func:`stage_module_deps`): the simulator and the learner are
-#: small and cohesive, and a change anywhere in the world (or the learner) should re-run what
-#: simulates (or trains). The study modules and the top-level ones stay per-module deps, so
-#: that restyling a figure re-runs only the stages that draw it, not the evaluation.
-DIRECTORY_DEPS: tuple[str, ...] = ("aamrepro/sim", "aamrepro/learn")
-#: Modules a notebook may import without its stage listing them as deps (see
-#: :func:`stage_module_deps`): the PettingZoo wrapper, which no notebook steps through (it is
-#: covered anyway wherever the stage lists ``aamrepro/sim``).
-OPTIONAL_MODULES: frozenset[str] = frozenset({"aamrepro/sim/env.py"})
-#: Per-stage exceptions: stage ``train`` runs ``02_train`` with
-#: ``draw=False``, so the drawing cells (and with them ``aamrepro/study/plots.py``) never run there;
-#: restyling a figure must not retrain.
-STAGE_EXCEPTIONS: dict[str, frozenset[str]] = {
-    "train": frozenset({"aamrepro/study/plots.py"}),
-}
-
-
-def module_imports(path: str | Path, root: str | Path) -> set[str]:
-    """The aamrepro module files (paths relative to ``root``) that the Python source at
-    ``path`` imports (``import aamrepro.x``, ``from aamrepro import x``,
-    ``from aamrepro.x import y``; relative imports inside the package too)."""
-    import ast
-
-    root = Path(root)
-    path = Path(path)
-    tree = ast.parse(path.read_text())
-    pkg = None
-    try:
-        rel = path.resolve().relative_to(root.resolve())
-        if rel.parts and rel.parts[0] == "aamrepro":
-            pkg = ".".join(rel.parts[:-1])
-    except ValueError:
-        pass
-    mods: set[str] = set()
-    for node in ast.walk(tree):
-        names: list[str] = []
-        if isinstance(node, ast.ImportFrom):
-            module = node.module or ""
-            if node.level and pkg:
-                base = pkg.split(".")[: len(pkg.split(".")) - node.level + 1]
-                module = ".".join(base + ([module] if module else []))
-            if module == "aamrepro":
-                names = [f"aamrepro.{a.name}" for a in node.names]
-            elif module.startswith("aamrepro."):
-                names = [module] + [f"{module}.{a.name}" for a in node.names]
-        elif isinstance(node, ast.Import):
-            names = [a.name for a in node.names if a.name.split(".")[0] == "aamrepro"]
-        for name in names:
-            parts = Path(*name.split("."))
-            for cand in (parts.with_suffix(".py"), parts / "__init__.py"):
-                if (root / cand).is_file():
-                    mods.add(cand.as_posix())
-    return mods
-
-
-def module_closure(paths: set[str] | list[str], root: str | Path) -> set[str]:
-    """Every aamrepro module file that importing the sources ``paths`` (relative to ``root``)
-    loads: their imports, transitively, plus the package ``__init__.py`` (which any import of
-    an aamrepro module runs first) and what it imports."""
-    root = Path(root)
-    direct: set[str] = set()
-    for p in paths:
-        direct |= module_imports(root / p, root)
-    seen: set[str] = set()
-    todo = sorted(direct) + (["aamrepro/__init__.py"] if direct else [])
-    while todo:
-        p = todo.pop()
-        if p in seen:
-            continue
-        seen.add(p)
-        todo += sorted(module_imports(root / p, root) - seen)
-    return seen
-
-
-def dep_covers(dep: str, module: str) -> bool:
-    """Whether the dvc.yaml dependency ``dep`` (a file, or a directory without a trailing
-    slash) covers the module file ``module``: the same path, or a directory above it."""
-    dep = dep.rstrip("/")
-    return module == dep or module.startswith(dep + "/")
-
-
-def stage_module_deps(stage: str, notebooks: list[str], root: str | Path) -> list[str]:
-    """The aamrepro deps a dvc.yaml stage that runs ``notebooks`` must list: the
-    :data:`DIRECTORY_DEPS` it loads any module of (as the directory), then every other module
-    it loads (``aamrepro/study/*.py`` and the top level) one by one."""
-    # every stage runs through scripts/run_notebook.sh, which applies aamrepro.numerics
-    need = ((module_closure(notebooks, root) | {"aamrepro/numerics.py"}) - OPTIONAL_MODULES
-            - STAGE_EXCEPTIONS.get(stage, frozenset()))
-    deps = {next((d for d in DIRECTORY_DEPS if dep_covers(d, m)), m) for m in need}
-    return sorted(deps)
 
 
 def training_metrics(values: StudyValues) -> dict[str, Any]:

@@ -2,8 +2,8 @@
 
 Quoted from the paper's §Results and §Conclusion (tab:testing_reward_stability for T5), its
 action table (tab:action_space, T1), its network (T2) and its training hyper-parameters
-(tab:training_hyperparameters, T3). The claim texts (:mod:`aamrepro.study.claims`) and the
-tables' "paper" columns (:mod:`aamrepro.study.plots`) are generated from these values, so a
+(tab:training_hyperparameters, T3). The claim texts (:mod:`aamrepro.analysis.claims`) and the
+tables' "paper" columns (:mod:`aamrepro.presentation.plots`) are generated from these values, so a
 number of the paper is written here only. No dependency beyond the standard library, so the
 report, the plots and the notebooks can all import it without depending on one another.
 """

@@ -1,6 +1,6 @@
 """The policy registry: every evaluation policy's name, kind and factory, in one place (issue 17).
 
-:func:`aamrepro.study.baselines.make_policy`, the command line's ``--policy`` choices and the
+:func:`aamrepro.evaluation.factory.make_policy`, the command line's ``--policy`` choices and the
 report's baselines (:data:`BASELINES`) all read :data:`POLICIES`, so a new policy is one class
 plus one :class:`PolicySpec` line here. The module is standard library only and names its
 factories as import strings (``"module:attribute"``, resolved on first use by
@@ -48,21 +48,23 @@ class PolicySpec:
         return obj
 
 
-_B = "aamrepro.study.baselines"
+_B = "aamrepro.evaluation.baselines"
+_R = "aamrepro.evaluation.resolvers"
+_T = "aamrepro.evaluation.trained"
 
 #: Every policy by name, in report order within each kind.
 POLICIES: dict[str, PolicySpec] = {s.name: s for s in (
     PolicySpec("maintain", "baseline", f"{_B}:MaintainPolicy", False, "action 0 always"),
     PolicySpec("random", "baseline", f"{_B}:RandomPolicy", False,
                "uniform over the 14 actions"),
-    PolicySpec("geometric", "baseline", f"{_B}:GeometricResolver", True,
+    PolicySpec("geometric", "baseline", f"{_R}:GeometricResolver", True,
                "CPA detection + MVP resolution on the degraded observation"),
-    PolicySpec("dqn", "trained", f"{_B}:DQNPolicy.from_files", False,
+    PolicySpec("dqn", "trained", f"{_T}:DQNPolicy.from_files", False,
                "the trained policies (--train-dir or --uav/--evtol)"),
-    PolicySpec("dqn_shielded", "trained", f"{_B}:ShieldedDQNPolicy.from_files", True,
+    PolicySpec("dqn_shielded", "trained", f"{_T}:ShieldedDQNPolicy.from_files", True,
                "the trained DQN behind the geometric shield (resolver's action on a "
                "predicted conflict)"),
-    PolicySpec("dqn_random", "untrained", f"{_B}:DQNPolicy.random_init", True,
+    PolicySpec("dqn_random", "untrained", f"{_T}:DQNPolicy.random_init", True,
                "untrained networks"),
 )}
 

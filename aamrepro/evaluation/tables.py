@@ -1,6 +1,6 @@
 """The result tables of an evaluated grid and the training log: schemas, reading and writing.
 
-model §13 lists what the testing grid records; :mod:`aamrepro.study.evaluate` computes it and
+model §13 lists what the testing grid records; :mod:`aamrepro.evaluation.evaluate` computes it and
 this module holds the table side (issue 12: "table reading lives with the tables"), so that
 the report and the notebooks read the tables without importing the evaluation machinery:
 
@@ -14,7 +14,7 @@ the report and the notebooks read the tables without importing the evaluation ma
   (a table of another run, flipped bytes, a truncated file) with a one-line
   :class:`~aamrepro.files.CorruptFileError` naming the file;
 - :class:`ProvenanceError`, raised where an evaluation, its policies, a params file and a
-  training log do not belong together (:func:`check_belongs`, :mod:`aamrepro.study.evaluate`);
+  training log do not belong together (:func:`check_belongs`, :mod:`aamrepro.evaluation.evaluate`);
 - :func:`load_training_rewards`, the per-episode training reward of a run folder written by
   :mod:`aamrepro.learn.train` (claim C10, model §12 / §16).
 """
@@ -301,14 +301,15 @@ def check_belongs(tables: Any, cfg: Any, where: str | Path,
     ``cfg``'s, and the policy files whose SHA-256 it records must be ``run_dir``'s
     ``policy_uav.pt`` / ``policy_evtol.pt`` (the run whose training log is reported beside
     them). Another value of an analysis field that does not change the tables (thresholds,
-    bins, windows) is accepted with a one-line :class:`~aamrepro.config.ParamsNotice`: ``cfg``'s
+    bins, windows) is accepted with a one-line :class:`~aamrepro.params.ParamsNotice`: ``cfg``'s
     is used. Tables without a recorded ``env`` (synthetic ones) are not checked;
     ``grid=False`` leaves the grid out (the one-run ``report`` command and the analysis
     notebooks, whose grid may be a subset). Raises :class:`ProvenanceError`.
     """
     import warnings
 
-    from aamrepro.config import ParamsNotice, apply_surveillance, with_later_defaults
+    from aamrepro.config import apply_surveillance, with_later_defaults
+    from aamrepro.params import ParamsNotice
 
     meta = getattr(tables, "meta", None) or {}
     bad: list[str] = []

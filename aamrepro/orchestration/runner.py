@@ -9,9 +9,9 @@ is shipped with ``runtime_env.py_modules`` (the cluster's Python must hold the d
 session files live in Ray's temporary folder (``/tmp/ray`` on Linux, or ``$RAY_TMPDIR``),
 never in the repository.
 
-:func:`train_runs` trains each distinct run key of a list of :class:`~aamrepro.study.studies.
-RunSpec` once, as one Ray task calling :func:`aamrepro.learn.train.train` with ``resume=True``
-into ``runs_dir/<key>/``:
+:func:`train_runs` trains each distinct run key of a list of
+:class:`~aamrepro.orchestration.studies. RunSpec` once, as one Ray task calling
+:func:`aamrepro.learn.train.train` with ``resume=True`` into ``runs_dir/<key>/``:
 
 * a finished run (``run.json`` with the same key and config, and every output of ``train``) is
   never recomputed;
@@ -24,7 +24,7 @@ Besides what ``train`` writes, ``runs_dir/<key>/run.json`` holds the key, the se
 and the studies using the run; ``runs_dir/index.json`` maps study -> seed -> key (merged with an
 existing index, so several blocks can share one ``runs_dir``). :func:`evaluate_tasks` runs any
 list of picklable calls as Ray tasks and returns their results in input order (evaluation grids:
-call :func:`aamrepro.study.evaluate.evaluate` with ``workers=1`` inside a task).
+call :func:`aamrepro.evaluation.evaluate.evaluate` with ``workers=1`` inside a task).
 """
 
 from __future__ import annotations
@@ -42,8 +42,8 @@ from typing import Any
 from aamrepro import numerics
 from aamrepro.config import Config
 from aamrepro.files import atomic_write_text
-from aamrepro.study.reaper import reap_on_exit
-from aamrepro.study.studies import RunSpec, run_index, run_key, training_config, unique_runs
+from aamrepro.orchestration.reaper import reap_on_exit
+from aamrepro.orchestration.studies import RunSpec, run_index, run_key, training_config, unique_runs
 
 __all__ = ["RaySession", "ray_session", "train_runs", "evaluate_tasks", "run_finished",
            "RUN_FILE", "INDEX_FILE", "THREAD_ENV"]
@@ -83,8 +83,8 @@ def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iter
 
     ``address`` (or ``$RAY_ADDRESS``): connect to that running cluster. Otherwise start an
     embedded local Ray with ``num_cpus`` (default: ``os.cpu_count()``) CPUs, no dashboard and
-    no worker logs on the driver; a watchdog (:func:`aamrepro.study.reaper.reap_on_exit`) stops
-    its processes, agents included, if the driver is killed (D65). An already initialised
+    no worker logs on the driver; a watchdog (:func:`aamrepro.orchestration.reaper.reap_on_exit`)
+    stops its processes, agents included, if the driver is killed (D65). An already initialised
     Ray is reused as it is. Ray is shut down at exit only if this call started or connected
     it.
     """
@@ -186,7 +186,7 @@ def evaluate_tasks(calls: Iterable[Callable[[], Any] | tuple[Any, ...]], *,
     order (model §18).
 
     A call is a picklable zero-argument callable, ``(fn, args)`` or ``(fn, args, kwargs)``.
-    For evaluation grids, call :func:`aamrepro.study.evaluate.evaluate` with ``workers=1``
+    For evaluation grids, call :func:`aamrepro.evaluation.evaluate.evaluate` with ``workers=1``
     (the parallelism is Ray's) and ``progress=False``. Opens :func:`ray_session` unless Ray is
     already initialised; ``local=True`` calls them here one after the other instead (the same
     results: a call's numbers do not depend on where it runs).
@@ -301,9 +301,9 @@ def train_runs(specs: Sequence[RunSpec], runs_dir: str | Path, *, address: str |
     and write ``runs_dir/index.json``; return key -> run folder (model §18).
 
     Finished runs are skipped; unfinished ones resume from their checkpoints. Each run trains
-    with :func:`~aamrepro.study.studies.training_config` of its first spec (one torch thread).
-    ``max_parallel`` caps the runs in flight (default: as many as Ray schedules, one CPU each);
-    ``local=True`` trains them here one after the other, without Ray (the smoke study).
+    with :func:`~aamrepro.orchestration.studies.training_config` of its first spec (one torch
+    thread). ``max_parallel`` caps the runs in flight (default: as many as Ray schedules, one CPU
+    each); ``local=True`` trains them here one after the other, without Ray (the smoke study).
     """
     runs_dir = Path(runs_dir)
     runs_dir.mkdir(parents=True, exist_ok=True)

@@ -30,11 +30,11 @@ from matplotlib.figure import Figure
 from matplotlib.layout_engine import ConstrainedLayoutEngine
 from matplotlib.lines import Line2D
 
+from aamrepro.analysis import metrics as analysis
+from aamrepro.analysis.paper import PAPER_ACTIONS, PAPER_NETWORK, PAPER_T5, PAPER_TRAINING
 from aamrepro.convergence import moving_average
 from aamrepro.files import atomic_write
 from aamrepro.sim.actions import ACTION_CLASS, ACTION_NAMES, CLASS_NAMES, N_ACTIONS, PAPER_NUMBER
-from aamrepro.study import analysis
-from aamrepro.study.paper import PAPER_ACTIONS, PAPER_NETWORK, PAPER_T5, PAPER_TRAINING
 
 __all__ = [
     "CLASS_NAMES",
@@ -159,8 +159,8 @@ def save_figure(fig: Figure, path_stem: str | Path, formats: Sequence[str] = ("p
 
     Metadata that changes from run to run (creation date, software version) is left out, so
     the same figure gives the same bytes. ``label`` (a study's, from
-    :func:`aamrepro.study.pipeline.open_notebook`) is written in the figure's top-left corner,
-    so a figure never passes for another study's.
+    :func:`aamrepro.orchestration.prologue.open_notebook`) is written in the figure's top-left
+    corner, so a figure never passes for another study's.
     """
     if label and not getattr(fig, "_aamrepro_labelled", False):
         _add_study_label(fig, label)
@@ -347,7 +347,7 @@ def plot_los_heatmap(scenarios: pd.DataFrame, *, value: str = "los_events",
 
     ``scenarios`` is the ``scenarios.parquet`` table of one grid (filter it, or give
     ``policy`` / ``surveillance``); the grid comes from
-    :func:`aamrepro.study.analysis.scenario_grid` on the ``type == type_`` rows.
+    :func:`aamrepro.analysis.metrics.scenario_grid` on the ``type == type_`` rows.
     ``per_episode`` (default) shows the mean per episode, otherwise the total over all
     episodes of the scenario.
     """
@@ -438,10 +438,10 @@ def plot_pareto(pareto: pd.DataFrame, *, safety: str = "safety",
                 title: str | None = None) -> Figure:
     """F3: safety score (x) against capacity score (y) for every scenario.
 
-    ``pareto``: one grid of :func:`aamrepro.study.analysis.pareto_scores` (``n_agents``,
+    ``pareto``: one grid of :func:`aamrepro.analysis.metrics.pareto_scores` (``n_agents``,
     ``separation_m``, ``safety``, ``capacity``, boolean ``pareto`` and ``label`` in
     ``dominated`` / ``safety_dominant`` / ``capacity_dominant``; a missing ``label`` is
-    computed with :func:`aamrepro.study.analysis.pareto_labels`).
+    computed with :func:`aamrepro.analysis.metrics.pareto_labels`).
     Dominated points are grey, safety-dominant blue, capacity-dominant yellow, and the front
     (Pareto-optimal points joined in order of safety) red.
     """
@@ -614,7 +614,8 @@ def plot_encounter_distance(distance: pd.DataFrame, *, threshold_m: float,
     """F7: pairwise distance (m) over time with the LOS threshold and collision lines.
 
     ``distance``: columns ``t`` (s) and ``distance_m``, or the output of
-    :func:`aamrepro.study.analysis.encounter_steps` (its ``pair_distance_m``, one value per ``t``).
+    :func:`aamrepro.analysis.metrics.encounter_steps` (its ``pair_distance_m``, one value per
+    ``t``).
     """
     if "distance_m" not in distance.columns:
         distance = (distance[["t", "pair_distance_m"]].dropna().drop_duplicates("t")
@@ -648,7 +649,7 @@ def plot_los_duration(hist: pd.DataFrame, *, labels: Sequence[str] | None = None
                       title: str | None = None) -> Figure:
     """F8: LOS events per configuration as stacked bars split by duration bin.
 
-    ``hist``: :func:`aamrepro.study.analysis.duration_histogram` output, one row per configuration
+    ``hist``: :func:`aamrepro.analysis.metrics.duration_histogram` output, one row per configuration
     (``n_agents``, ``separation_m``) with one count column per bin label (``1 s``, ``2-3 s``,
     ``4-5 s``, ``>5 s``; pass ``labels`` for other bins). Bar height = all LOS events of the
     configuration.
@@ -795,7 +796,7 @@ def plot_policy_comparison(scenarios: pd.DataFrame, *, value: str = "los_events"
     thresholds s), (b) ``value`` per flight hour (pooled over s).
 
     Policies that land aircraft early fly fewer hours, so a rate per episode flatters them:
-    panel (b) divides by the hours flown (:func:`aamrepro.study.analysis.flight_hours`, time
+    panel (b) divides by the hours flown (:func:`aamrepro.analysis.metrics.flight_hours`, time
     step ``dt`` in s; log scale when the rates span more than a factor 20). It needs the
     action-count columns of the tables; ``per_flight_hour`` (default: when they are there)
     forces or drops it. Every run has its own colour, marker and line style (dashed: ideal
@@ -987,7 +988,7 @@ def table_scenario_grid(cfg: Any = None) -> pd.DataFrame:
 
 
 #: The paper's Table tab:testing_reward_stability: (N, s) -> (mean, std, CV %), from
-#: :data:`aamrepro.study.paper.PAPER_T5` (which also holds the paper's stability verdict).
+#: :data:`aamrepro.analysis.paper.PAPER_T5` (which also holds the paper's stability verdict).
 PAPER_STABILITY: dict[tuple[int, float], tuple[float, float, float]] = {
     k: (mean, std, cv) for k, (mean, std, cv, _stable) in PAPER_T5.items()}
 
@@ -996,7 +997,7 @@ def table_stability(stability: pd.DataFrame, *, cv_threshold: float = 0.10,
                     with_paper: bool = True) -> pd.DataFrame:
     """T5: mean, std, CV (%) and the stability verdict per configuration.
 
-    ``stability``: :func:`aamrepro.study.analysis.stability_table` output (``n_agents``,
+    ``stability``: :func:`aamrepro.analysis.metrics.stability_table` output (``n_agents``,
     ``separation_m``, ``mean``, ``std``, ``cv_abs``, ``stable``), or per-episode rows
     (``episodes.parquet`` with ``reward``), which are passed through it first.
     ``with_paper`` adds the paper's values for the configurations it reports.
@@ -1027,15 +1028,15 @@ def table_stability(stability: pd.DataFrame, *, cv_threshold: float = 0.10,
 # --------------------------------------------------------------------------------------------
 # X0 world audit (issue 10 item 3, model §18)
 # --------------------------------------------------------------------------------------------
-#: Colours of the LOS sources of :data:`aamrepro.study.audit.SOURCES`, in that order.
+#: Colours of the LOS sources of :data:`aamrepro.evaluation.audit.SOURCES`, in that order.
 SOURCE_COLORS: tuple[str, ...] = ("#4c72b0", "#55a868", "#c44e52", "#8172b2")
 
 
 def world_audit(summary: pd.DataFrame, scenarios: pd.DataFrame | None = None, *,
                 title: str | None = None) -> Figure:
-    """X0: the world audit (model §18) of :func:`aamrepro.study.audit.audit_world`.
+    """X0: the world audit (model §18) of :func:`aamrepro.evaluation.audit.audit_world`.
 
-    ``summary``: :func:`aamrepro.study.audit.audit_summary` (one row per ``world`` x
+    ``summary``: :func:`aamrepro.evaluation.audit.audit_summary` (one row per ``world`` x
     ``policy``, pooled metrics). ``scenarios``: the audit's per-scenario table, for the panel
     of LOS events per episode against N (pooled over s). Six panels: (a) share of aircraft
     that start in LOS and of agent-steps in LOS; (b) LOS events per episode against N;

@@ -20,7 +20,7 @@ A study's config is layered (:func:`study_config`): the params file's config sec
 < the world's overrides < the study's overrides < ``train.seed``. Each training run is keyed by
 :func:`run_key`, a hash of exactly what determines its numbers, so two studies with the same
 config and seed share one run (:func:`study_runs`, :func:`unique_runs`); the runs themselves are
-trained by :mod:`aamrepro.study.runner`. No study name appears in library code.
+trained by :mod:`aamrepro.orchestration.runner`. No study name appears in library code.
 """
 
 from __future__ import annotations
@@ -40,12 +40,10 @@ from aamrepro.config import (
     Config,
     ConfigError,
     EvalConfig,
-    load_config,
-    merge_params,
-    read_params,
     without_later_defaults,
     world_overrides,
 )
+from aamrepro.params import load_config, merge_params, read_params
 
 __all__ = ["Study", "RunSpec", "STUDY_KEYS", "NAME_PATTERN", "KEY_EXCLUDED_TRAIN_FIELDS",
            "load_studies", "study_config", "training_config", "run_key", "study_runs",
@@ -179,8 +177,8 @@ def study_config(params_file: str | Path | None, study: Study | str | None = Non
                  seed: int | None = None, *, section: str | None = None,
                  block: str = "studies", overrides: Mapping[str, Any] | None = None) -> Config:
     """The one builder of a run's config (model §18), used by the notebooks
-    (:func:`aamrepro.study.pipeline.notebook_config`), the command line, the runner and the
-    report: the params file's config sections (as :func:`aamrepro.config.load_config` reads
+    (:func:`aamrepro.orchestration.prologue.notebook_config`), the command line, the runner and the
+    report: the params file's config sections (as :func:`aamrepro.params.load_config` reads
     them, top-level ``pipeline``/``studies``/``atlas`` skipped; from the top-level key
     ``section`` if given; ``None``: the package defaults), then the world's overrides and the
     study's overrides (if ``study`` is given), then ``train.seed = seed`` if ``seed`` is given,

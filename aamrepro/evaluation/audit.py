@@ -1,8 +1,8 @@
 """The world audit (issue 10 item 3, model §18): what a world does without any learning.
 
 For one world (a :class:`~aamrepro.config.Config`, e.g. ``world_config("v2")``) and fixed
-policies of :mod:`aamrepro.study.baselines` ("maintain", the geometric resolver), over a subgrid
-of the test grid (model §13), :func:`audit_world` measures what tells a reader why trained
+policies of :mod:`aamrepro.evaluation.baselines` ("maintain", the geometric resolver), over a
+subgrid of the test grid (model §13), :func:`audit_world` measures what tells a reader why trained
 policies behave as they do:
 
 - ``start_los_share``: share of aircraft that start in LOS: at t = 0 (the reset positions,
@@ -10,7 +10,7 @@ policies behave as they do:
   the pair threshold (either side's D_min, model §9; in a test scenario both types use s).
 - ``los_agent_step_share``: LOS agent-steps / agent-steps flown (an agent-step is in LOS when
   the aircraft has L_i >= 1 on the true positions after the step, model §9; the ``scenarios``
-  table's ``los_agent_steps`` of :mod:`aamrepro.study.evaluate` counts the same).
+  table's ``los_agent_steps`` of :mod:`aamrepro.evaluation.evaluate` counts the same).
 - ``los_events_per_episode`` and the share of LOS events per duration bin (1 s, 2-3 s, 4-5 s,
   > 5 s, ``analysis.duration_bin``): pair events = maximal runs per unordered pair (model §9 [A],
   :func:`aamrepro.sim.safety.pair_events`); an event still open at T counts with its censored
@@ -37,7 +37,7 @@ policies behave as they do:
 
 Everything is computed on the vectorised :class:`~aamrepro.sim.core.Simulator` batch (B
 episodes of one scenario at once), with the same per-scenario seeds as the test grid
-(:func:`aamrepro.study.evaluate.scenario_rngs`; a scenario outside the configured grid gets
+(:func:`aamrepro.evaluation.grid.scenario_rngs`; a scenario outside the configured grid gets
 index 10,000 + its position in the audit). Nothing is learnt; the same config and seed give the
 same tables.
 """
@@ -53,8 +53,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from aamrepro.analysis import metrics as analysis
 from aamrepro.config import WORLDS, Config, world_config
-from aamrepro.study import analysis
 
 __all__ = [
     "SOURCES",
@@ -435,16 +435,16 @@ def audit_world(cfg: Config, policies: Sequence[str] = ("maintain", "geometric")
                 times_s: Sequence[float] = _DEFAULT_TIMES, speed_time_s: float = 50.0
                 ) -> AuditResult:
     """Audit the world of ``cfg`` under fixed ``policies`` (names for
-    :func:`aamrepro.study.baselines.make_policy`) over densities x separations (default
+    :func:`aamrepro.evaluation.factory.make_policy`) over densities x separations (default
     :func:`default_subgrid`), ``episodes`` per scenario, T = ``cfg.env.horizon``, seeds from
     ``seed`` (default ``cfg.evaluate.seed``) as the test grid's (model §13, §18; issue 10).
 
     ``world`` labels the tables (default :func:`world_name`). Every policy meets the same
     initial traffic in a scenario (common random numbers for the reset).
     """
+    from aamrepro.evaluation.factory import make_policy
+    from aamrepro.evaluation.grid import scenario_rngs
     from aamrepro.sim.core import Simulator
-    from aamrepro.study.baselines import make_policy
-    from aamrepro.study.evaluate import scenario_rngs
 
     d_def, s_def, e_def = default_subgrid(cfg)
     densities = tuple(int(x) for x in (densities if densities is not None else d_def))

@@ -6,10 +6,10 @@ study, :class:`StudyData` holds per seed the evaluation tables of the trained DQ
 plus the baselines' tables (maintain, random, geometric: no training, one grid each), the
 study's :class:`~aamrepro.config.Config` and its title.
 
-:func:`build_study_report` assembles a JSON-able dict from :mod:`aamrepro.study.claims`
+:func:`build_study_report` assembles a JSON-able dict from :mod:`aamrepro.analysis.claims`
 (claims C1-C12 and their verdict rules, one seed's tables at a time, and their summary over
-seeds), :mod:`aamrepro.study.stats` (means with 95 % confidence intervals over seeds) and
-:func:`aamrepro.study.analysis.policy_table`; no verdict rule lives here. Its sections:
+seeds), :mod:`aamrepro.analysis.stats` (means with 95 % confidence intervals over seeds) and
+:func:`aamrepro.analysis.metrics.policy_table`; no verdict rule lives here. Its sections:
 
 - the verdict matrix: claims C1-C12 as rows, studies as columns ("k/n" = reproduced in k of
   n seeds for a multi-seed study, the verdict itself for a one-seed study);
@@ -51,15 +51,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from aamrepro import numerics
-from aamrepro.config import Config
-from aamrepro.files import atomic_write_text
-from aamrepro.sim.actions import CLASS_NAMES
-from aamrepro.study import analysis as an
-from aamrepro.study import layout
-from aamrepro.study.claims import (
+from aamrepro.analysis import metrics as an
+from aamrepro.analysis.claims import (
     CLAIM_IDS,
     CLAIM_SHORT,
     CLAIM_TEXT,
@@ -75,9 +70,8 @@ from aamrepro.study.claims import (
     evaluate_claims,
     t5_rows,
 )
-from aamrepro.study.paper import PAPER, PAPER_T5
-from aamrepro.study.policies import BASELINES
-from aamrepro.study.stats import (
+from aamrepro.analysis.paper import PAPER, PAPER_T5
+from aamrepro.analysis.stats import (
     BETTER,
     LOGIT_EPS,
     NO_INTERVAL,
@@ -86,13 +80,16 @@ from aamrepro.study.stats import (
     ci_text,
     interval_verdict,
 )
-from aamrepro.study.tables import (  # check_belongs re-exported: report.check_belongs
+from aamrepro.config import Config
+from aamrepro.evaluation.tables import (  # check_belongs re-exported: report.check_belongs
     ProvenanceError,
     check_belongs,
     jsonable,
     load_tables,
     load_training_rewards,
 )
+from aamrepro.files import atomic_write_text
+from aamrepro.sim.actions import CLASS_NAMES
 
 __all__ = [
     "StudyData",
@@ -102,7 +99,6 @@ __all__ = [
     "render_markdown",
     "render_details",
     "write_report",
-    "load_study_data",
     "make_report",
 ]
 
@@ -112,7 +108,7 @@ class StudyData:
     """Everything the report needs of one study (model §18).
 
     ``dqn`` / ``dqn_ideal``: training seed -> evaluation tables (an
-    :class:`aamrepro.study.tables.EvalResult` or anything with its four tables) of the trained
+    :class:`aamrepro.evaluation.tables.EvalResult` or anything with its four tables) of the trained
     DQNs under the ``paper`` / ``ideal`` surveillance preset; ``training``: seed -> per-episode
     total training reward (claim C10; None or absent: not comparable); ``baselines``: name ->
     tables (maintain, random, geometric), in report order; ``shielded``: seed -> tables of
@@ -138,7 +134,7 @@ class StudyData:
 
 #: Columns of the ``scenarios`` table that count LOS events on the observers' noisy distance
 #: estimates (model §18): (true column, observed column, label) of the scenarios table
-#: (aamrepro.study.evaluate); the section is left out of tables without them.
+#: (aamrepro.evaluation.evaluate); the section is left out of tables without them.
 OBSERVED_LOS_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("los_agent_steps", "los_agent_steps_observed", "LOS agent-steps"),
     ("los_agent_runs", "los_agent_runs_observed", "per-aircraft LOS runs"),
@@ -416,7 +412,7 @@ def _study_section(sd: StudyData, ref: StudyData, paper_means: Any, confidence: 
     }
 
 
-#: Columns of the world audit shown in the report (aamrepro.study.audit, model §18).
+#: Columns of the world audit shown in the report (aamrepro.evaluation.audit, model §18).
 AUDIT_COLUMNS: tuple[tuple[str, str, bool], ...] = (
     ("start_los_share", "start in LOS", True), ("los_agent_step_share", "LOS agent-steps", True),
     ("los_events_per_episode", "LOS events / episode", False),
@@ -836,7 +832,7 @@ def _methods_md(report: Mapping[str, Any], top: str) -> list[str]:
           "landing and action shares) get the same interval on the logit scale, transformed "
           f"back (values clipped to [{LOGIT_EPS:g}, 1 - {LOGIT_EPS:g}] first), so it stays "
           "inside [0, 100 %]; the centre shown is the arithmetic mean "
-          "(`aamrepro.study.stats`).", ""]
+          "(`aamrepro.analysis.stats`).", ""]
     L += ["## Reward bound (model X3)", "",
           f"With the stated reward (eq:expanded_reward) an agent earns at most "
           f"{rb['per_agent_step_bound']:g} per step (1.5 alpha + 0.2 with alpha <= 1), so a "
@@ -881,7 +877,7 @@ def render_markdown(report: Mapping[str, Any], detail: str = "replication_report
     names = report["studies"]
     L: list[str] = [f"# {report['title']}", ""]
     links = ", ".join(f"[`{n}`]({detail}/{n}.md)" for n in names)
-    L += ["Computed by `aamrepro.study.report` from every study's evaluation tables (model "
+    L += ["Computed by `aamrepro.presentation.report` from every study's evaluation tables (model "
           "§18); the paper's values are quoted constants. Per study: " + links
           + f"; learned policies across studies: [learned]({detail}/learned.md); intervals, "
           f"reward bound, verdict rules: [methods]({detail}/methods.md)"
@@ -954,60 +950,6 @@ def write_report(report: Mapping[str, Any], md_path: str | Path, json_path: str 
     atomic_write_text(Path(json_path), json.dumps(report, indent=2, sort_keys=False) + "\n")
 
 
-# --------------------------------------------------------------------------------------------
-# Loading the pipeline's data layout
-# --------------------------------------------------------------------------------------------
-def load_study_data(params_file: str | Path, data_dir: str | Path = layout.DATA_DIR,
-                    runs_dir: str | Path = layout.RUNS_DIR) -> dict[str, StudyData]:
-    """Every study of ``params_file``'s ``studies:`` block as :class:`StudyData`.
-
-    Layout (:mod:`aamrepro.study.layout`, issue 13): ``<data_dir>/<study>/eval/dqn_s<seed>/``
-    (paper surveillance, required for every seed), ``.../dqn_s<seed>_ideal/``,
-    ``.../dqn_shielded_s<seed>/`` and one folder per baseline (each optional), and the
-    training logs ``<runs_dir>/<key>/`` with ``<runs_dir>/index.json`` = {study: {seed: key}}
-    (a seed without a log: C10 not comparable). The atlas's studies are a block laid over
-    params.yaml (``make atlas``), so they are studies of the params file like any other.
-    """
-    from aamrepro.study import studies as st
-
-    data, runs = Path(data_dir), Path(runs_dir)
-    index_path = runs / "index.json"
-    index = json.loads(index_path.read_text()) if index_path.is_file() else {}
-    out: dict[str, StudyData] = {}
-    for name, study in st.load_studies(params_file).items():
-        ev = layout.eval_dir(data, name)
-        seeds = [int(s) for s in study.seeds]
-        paper = {s: ev / layout.dqn_eval_name(s) for s in seeds}
-        ideal_dirs = {s: ev / layout.dqn_eval_name(s, "ideal") for s in seeds}
-        dqn = {s: load_tables(paper[s]) for s in seeds}
-        ideal = {s: load_tables(d) for s, d in ideal_dirs.items() if d.is_dir()}
-        shield_dirs = {s: ev / layout.dqn_eval_name(s, policy="dqn_shielded") for s in seeds}
-        shielded = {s: load_tables(d) for s, d in shield_dirs.items() if d.is_dir()}
-        base = {b: load_tables(ev / b) for b in BASELINES if (ev / b).is_dir()}
-        keys = {str(k): v for k, v in (index.get(name) or {}).items()}
-        training = {s: load_training_rewards(runs / keys[str(s)]) if str(s) in keys
-                    else None for s in seeds}
-        cfg = st.study_config(params_file, study)
-        for s in seeds:  # issue 11: the tables, the params and the run belong together
-            run = runs / keys[str(s)] if str(s) in keys else None
-            check_belongs(dqn[s], cfg, paper[s], run)
-            if s in ideal:
-                check_belongs(ideal[s], cfg, ideal_dirs[s], run)
-            if s in shielded:
-                check_belongs(shielded[s], cfg, shield_dirs[s], run)
-        for b, t in base.items():
-            check_belongs(t, cfg, ev / b)
-        audit_csv = layout.world_dir(data, name) / "audit_summary.csv"
-        out[name] = StudyData(name=name, title=str(study.title or name),
-                              cfg=cfg, dqn=dqn,
-                              dqn_ideal=ideal, training=training, baselines=base,
-                              shielded=shielded,
-                              world=str(study.world),
-                              overrides=dict(getattr(study, "overrides", {}) or {}),
-                              audit=pd.read_csv(audit_csv) if audit_csv.is_file() else None)
-    return out
-
-
 def _role(tables: Any, where: str | Path) -> tuple[str, str]:
     """(policy, surveillance) of an evaluation: what its ``meta.json`` records (its scenarios
     table for tables without one)."""
@@ -1032,11 +974,11 @@ def make_report(eval_dir: str | Path, cfg: Config | None = None, *,
     named by its policy. Several studies are a params file's ``studies:`` block
     (:func:`load_study_data`).
 
-    Refused (:class:`~aamrepro.study.tables.ProvenanceError`, issue 20, D78): a main run that is
-    not policy ``dqn`` under ``paper`` surveillance, a folder given twice, two grids of one
+    Refused (:class:`~aamrepro.evaluation.tables.ProvenanceError`, issue 20, D78): a main run that
+    is not policy ``dqn`` under ``paper`` surveillance, a folder given twice, two grids of one
     policy (or two DQN grids under ideal) among ``other_dirs``, a DQN grid under ``paper``
     there, and any grid that does not belong to its config
-    (:func:`~aamrepro.study.tables.check_belongs` without the grid).
+    (:func:`~aamrepro.evaluation.tables.check_belongs` without the grid).
     """
     cfg = cfg if cfg is not None else Config()
     seed = int(cfg.train.seed if seed is None else seed)

@@ -1,0 +1,6 @@
+"""Presentation: the paper's figures and the reports, from tables already computed.
+
+Modules: ``plots`` (F1-F10, X1 and the audit figures), ``report`` (the replication report's
+data and its Markdown rendering). Never runs a grid; imports ``aamrepro.analysis``,
+``aamrepro.evaluation``'s table contract, ``aamrepro.sim``'s constants and the top level.
+"""
