@@ -50,10 +50,10 @@ from aamrepro.config import (
 from aamrepro.evaluation.grid import _select
 from aamrepro.evaluation.pool import _run_many
 from aamrepro.evaluation.provenance import check_provenance
-from aamrepro.evaluation.scenario import _empty
 from aamrepro.evaluation.tables import (
     SCHEMAS,
     EvalResult,
+    empty_table,
     write_tables,
 )
 
@@ -61,7 +61,7 @@ from aamrepro.evaluation.tables import (
 def _concat(parts: Sequence[pd.DataFrame], table: str) -> pd.DataFrame:
     parts = [p for p in parts if len(p)]
     if not parts:
-        return _empty(table)
+        return empty_table(table)
     return pd.concat(parts, ignore_index=True)[SCHEMAS[table]]
 
 

@@ -42,6 +42,8 @@ from aamrepro.sim.rollout import ACTION_COUNT_COLUMNS, SPEED_DIRECTION_COLUMNS
 __all__ = [
     "SCHEMAS",
     "TABLES",
+    "COUNT_COLUMNS",
+    "empty_table",
     "EVAL_FILES",
     "EvalResult",
     "CorruptFileError",
@@ -91,8 +93,9 @@ class ProvenanceError(ValueError):
     training log it is read with (issue 11 item 3); the message names the files and fields."""
 
 _KEYS = ["policy", "surveillance", "n_agents", "separation_m"]
-_COUNTS = [*ACTION_COUNT_COLUMNS, "out_of_track_steps", "out_of_track_events",
-           "out_of_corridor_steps", "out_of_corridor_events"]
+#: The per-agent count columns shared by the ``scenarios`` and ``episodes`` tables.
+COUNT_COLUMNS = [*ACTION_COUNT_COLUMNS, "out_of_track_steps", "out_of_track_events",
+                 "out_of_corridor_steps", "out_of_corridor_events"]
 
 #: Exact column lists of the result tables (docs/architecture.md, "Result tables").
 SCHEMAS: dict[str, list[str]] = {
@@ -101,11 +104,11 @@ SCHEMAS: dict[str, list[str]] = {
                           "los_agent_steps",
                           "los_agent_runs", "los_agent_steps_observed", "los_agent_runs_observed",
                           "collisions",
-                          *_COUNTS, *SPEED_DIRECTION_COLUMNS, "speed_ratio_sum",
+                          *COUNT_COLUMNS, *SPEED_DIRECTION_COLUMNS, "speed_ratio_sum",
                           "valid_exits", "invalid_exits", "energy_depleted",
                           "reward_mean", "reward_std"],
     "episodes": _KEYS + ["episode", "reward", "reward_uav", "reward_evtol", "los_events",
-                         "los_agent_steps", "collisions", *_COUNTS],
+                         "los_agent_steps", "collisions", *COUNT_COLUMNS],
     "events": _KEYS + ["episode", "i", "j", "type_i", "type_j", "kind", "start", "duration_s",
                        "min_distance_m", "threshold_m", "open_at_end", "at_start"],
     "steps": _KEYS + ["episode", "t", "agent", "type", "x", "y", "z", "vx", "vy", "vz", "energy",
@@ -113,6 +116,13 @@ SCHEMAS: dict[str, list[str]] = {
                       "out_of_corridor", "status", "reward", "los", "los_count"],
 }
 TABLES: tuple[str, ...] = ("scenarios", "episodes", "events", "steps")
+
+
+def empty_table(table: str) -> pd.DataFrame:
+    """Table ``table`` with its :data:`SCHEMAS` columns and no row."""
+    return pd.DataFrame({c: [] for c in SCHEMAS[table]})
+
+
 #: The files of an evaluation folder: the four tables and ``meta.json``.
 EVAL_FILES: tuple[str, ...] = (*(f"{t}.parquet" for t in TABLES), "meta.json")
 _RERUN = ("re-run the evaluation into this folder (notebook 03_evaluate_grid, dvc stage "

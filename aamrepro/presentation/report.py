@@ -300,71 +300,93 @@ def _goal(sec: Mapping[str, Any]) -> list[dict[str, Any]]:
     return out
 
 
-def _study_section(sd: StudyData, ref: StudyData, paper_means: Any, confidence: float
-                   ) -> dict[str, Any]:
-    cfg = sd.cfg
-    dt = cfg.env.dynamics.dt_s
-    seeds = sorted(sd.dqn)
-    res = {s: evaluate_claims(sd.dqn[s], cfg, sd.training.get(s), paper_means) for s in seeds}
-    over = claims_over_seeds({s: res[s]["claims"] for s in seeds}, confidence)
-    counts = {v: sum(1 for o in over if o["verdict"] == v) for v in VERDICTS}
+def _policy_rows(sd: StudyData, seeds: Sequence[int], dt: float
+                 ) -> tuple[dict[int, Any], dict[str, Any], dict[int, Any]]:
+    """The policy-table row (:func:`aamrepro.analysis.metrics.policy_table`) of the DQN per
+    seed, of each baseline, and of the shielded DQN per seed where evaluated."""
     dqn_rows = {s: _policy_row(sd.dqn[s], dt) for s in seeds}
     base_rows = {b: _policy_row(t, dt) for b, t in sd.baselines.items()}
     shield_rows = {s: _policy_row(sd.shielded[s], dt) for s in seeds if s in sd.shielded}
+    return dqn_rows, base_rows, shield_rows
 
-    comparison = []
-    for key, label, digits, pct, lower in COMPARE_METRICS:
-        dqn = _over({s: float(r[key]) for s, r in dqn_rows.items()}, confidence, share=pct)
-        shield = (_over({s: float(r[key]) for s, r in shield_rows.items()}, confidence,
-                        share=pct) if shield_rows else None)
-        base = {b: float(r[key]) for b, r in base_rows.items()}
-        worse = sorted(b for b, v in base.items() if lower is not None and np.isfinite(v)
-                       and np.isfinite(dqn["mean"])
-                       and (dqn["mean"] > v if lower else dqn["mean"] < v))
-        # computed from the interval, never asserted (issue 19 item 3; stats.interval_verdict)
-        verdicts = ({b: interval_verdict(dqn, v, lower) for b, v in base.items()}
-                    if lower is not None else {})
-        shield_verdicts = ({b: interval_verdict(shield, v, lower) for b, v in base.items()}
-                           if lower is not None and shield is not None else {})
-        comparison.append({"key": key, "label": label, "digits": digits, "percent": pct,
-                           "lower_is_better": lower, "dqn": dqn, "shielded": shield,
-                           "baselines": base, "dqn_worse_than": worse, "verdicts": verdicts,
-                           "shielded_verdicts": shield_verdicts})
 
-    los_origin = []
+def _compare_metric(metric: tuple[str, str, int, bool, bool | None],
+                    dqn_rows: Mapping[int, Any], shield_rows: Mapping[int, Any],
+                    base_rows: Mapping[str, Any], confidence: float) -> dict[str, Any]:
+    """One row of the comparison (:data:`COMPARE_METRICS`): the DQN and the shielded DQN
+    (mean [CI] over seeds) against each baseline, with verdicts from the intervals."""
+    key, label, digits, pct, lower = metric
+    dqn = _over({s: float(r[key]) for s, r in dqn_rows.items()}, confidence, share=pct)
+    shield = (_over({s: float(r[key]) for s, r in shield_rows.items()}, confidence,
+                    share=pct) if shield_rows else None)
+    base = {b: float(r[key]) for b, r in base_rows.items()}
+    worse = sorted(b for b, v in base.items() if lower is not None and np.isfinite(v)
+                   and np.isfinite(dqn["mean"])
+                   and (dqn["mean"] > v if lower else dqn["mean"] < v))
+    # computed from the interval, never asserted (D74; stats.interval_verdict)
+    verdicts = ({b: interval_verdict(dqn, v, lower) for b, v in base.items()}
+                if lower is not None else {})
+    shield_verdicts = ({b: interval_verdict(shield, v, lower) for b, v in base.items()}
+                       if lower is not None and shield is not None else {})
+    return {"key": key, "label": label, "digits": digits, "percent": pct,
+            "lower_is_better": lower, "dqn": dqn, "shielded": shield,
+            "baselines": base, "dqn_worse_than": worse, "verdicts": verdicts,
+            "shielded_verdicts": shield_verdicts}
+
+
+def _los_origin(dqn_rows: Mapping[int, Any], shield_rows: Mapping[int, Any],
+                base_rows: Mapping[str, Any], confidence: float) -> list[dict[str, Any]]:
+    """Where the LOS events come from (:data:`LOS_ORIGIN_METRICS`, D75) per policy: the
+    learned ones as mean [CI] over seeds, the baselines as their one value."""
+    out = []
     for who, rows in (("dqn", dqn_rows), ("dqn_shielded", shield_rows)):
         if rows:
-            los_origin.append({"policy": who, "seeds": len(rows), **{
+            out.append({"policy": who, "seeds": len(rows), **{
                 key: _over({s: float(r[key]) for s, r in rows.items()}, confidence, share=pct)
                 for key, _, _, pct in LOS_ORIGIN_METRICS}})
     for b, r in base_rows.items():
-        los_origin.append({"policy": b, "seeds": None, **{
+        out.append({"policy": b, "seeds": None, **{
             key: {"mean": float(r[key]), "lo": None, "hi": None}
             for key, _, _, _ in LOS_ORIGIN_METRICS}})
+    return out
 
-    degradation = None
+
+def _degradation(sd: StudyData, seeds: Sequence[int], dqn_rows: Mapping[int, Any],
+                 dt: float, confidence: float) -> list[dict[str, Any]] | None:
+    """The cost of degraded surveillance (:data:`DEGRADATION_METRICS`): the DQN under
+    ``paper`` against ``ideal`` over the seeds evaluated under both; None if none is."""
     ideal_seeds = [s for s in seeds if s in sd.dqn_ideal]
-    if ideal_seeds:
-        ideal_rows = {s: _policy_row(sd.dqn_ideal[s], dt) for s in ideal_seeds}
-        degradation = []
-        for key, digits, pct in DEGRADATION_METRICS:
-            paper = {s: float(dqn_rows[s][key]) for s in ideal_seeds}
-            ideal = {s: float(ideal_rows[s][key]) for s in ideal_seeds}
-            degradation.append({"key": key, "digits": digits, "percent": pct,
-                                "paper": _over(paper, confidence, share=pct),
-                                "ideal": _over(ideal, confidence, share=pct),
-                                "cost": _over({s: paper[s] - ideal[s] for s in ideal_seeds},
-                                              confidence)})
+    if not ideal_seeds:
+        return None
+    ideal_rows = {s: _policy_row(sd.dqn_ideal[s], dt) for s in ideal_seeds}
+    out = []
+    for key, digits, pct in DEGRADATION_METRICS:
+        paper = {s: float(dqn_rows[s][key]) for s in ideal_seeds}
+        ideal = {s: float(ideal_rows[s][key]) for s in ideal_seeds}
+        out.append({"key": key, "digits": digits, "percent": pct,
+                    "paper": _over(paper, confidence, share=pct),
+                    "ideal": _over(ideal, confidence, share=pct),
+                    "cost": _over({s: paper[s] - ideal[s] for s in ideal_seeds}, confidence)})
+    return out
 
-    observed = None
+
+def _observed_los(sd: StudyData, seeds: Sequence[int]) -> dict[str, Any] | None:
+    """LOS counted on observed distances beside true ones (:func:`_observed_row`) for the DQN
+    per seed and each baseline; None if no table has an observed column."""
     col = next((c for c in (_observed_column(sd.dqn[s]) for s in seeds) if c), None)
-    if col is not None:
-        rows = [{"policy": "dqn", "seed": s, **_observed_row(sd.dqn[s], col)} for s in seeds
-                if col in sd.dqn[s].scenarios.columns]
-        rows += [{"policy": b, "seed": None, **_observed_row(t, col)}
-                 for b, t in sd.baselines.items() if col in t.scenarios.columns]
-        observed = {"column": col, "rows": rows}
+    if col is None:
+        return None
+    rows = [{"policy": "dqn", "seed": s, **_observed_row(sd.dqn[s], col)} for s in seeds
+            if col in sd.dqn[s].scenarios.columns]
+    rows += [{"policy": b, "seed": None, **_observed_row(t, col)}
+             for b, t in sd.baselines.items() if col in t.scenarios.columns]
+    return {"column": col, "rows": rows}
 
+
+def _action_shares(res: Mapping[int, Any], seeds: Sequence[int], confidence: float
+                   ) -> list[dict[str, Any]]:
+    """Action-class shares in SAFE (claim C5) and LOS (C6) states: per class the paper's
+    value and the DQN's mean [CI] over seeds."""
     shares = []
     for cid, state in (("C5", "SAFE"), ("C6", "LOS")):
         for cls in CLASS_NAMES:
@@ -372,7 +394,13 @@ def _study_section(sd: StudyData, ref: StudyData, paper_means: Any, confidence: 
                    for s in seeds}
             shares.append({"state": state, "action_class": cls,
                            "paper": PAPER[cid][cls], **_over(per, confidence, share=True)})
+    return shares
 
+
+def _t5_over_seeds(res: Mapping[int, Any], seeds: Sequence[int], cfg: Config,
+                   confidence: float) -> list[dict[str, Any]]:
+    """Table T5 (stability per scenario of :data:`PAPER_T5`) over seeds: the paper's mean,
+    std, CV and stability beside our mean [CI], CV [CI] and the number of stable seeds."""
     t5_seed = {s: t5_rows(res[s]["stab_all"], cfg.analysis.cv_threshold) for s in seeds}
     t5 = []
     for i, ((n, sep), (pm, ps, pcv, pst)) in enumerate(sorted(PAPER_T5.items())):
@@ -383,15 +411,34 @@ def _study_section(sd: StudyData, ref: StudyData, paper_means: Any, confidence: 
                    "cv": _over({s: r["ours_cv"] for s, r in rows.items()}, confidence),
                    "stable_seeds": sum(1 for r in rows.values() if r["ours_stable"]),
                    "seeds": len(rows)})
+    return t5
 
-    first = res[seeds[0]]["run"] if seeds else {}
+
+def _landing_caveat(dqn_rows: Mapping[int, Any], confidence: float) -> str | None:
+    """A warning when the DQN's mean landing share exceeds ``RULES["landing_caveat_share"]``:
+    landings end flights early, so low LOS and collision counts say little then."""
     landing = ci_summary([r["landing_share"] for r in dqn_rows.values()], confidence)["mean"]
-    caveat = None
     if np.isfinite(landing) and landing > RULES["landing_caveat_share"]:
-        caveat = (f"{landing:.1%} of the DQN's actions are landings (mean over seeds), which "
-                  "end flights early: few collisions, short LOS events and low "
-                  "out-of-corridor counts then say little about conflict resolution (C1, C4, "
-                  "C12 must be read with C2).")
+        return (f"{landing:.1%} of the DQN's actions are landings (mean over seeds), which "
+                "end flights early: few collisions, short LOS events and low "
+                "out-of-corridor counts then say little about conflict resolution (C1, C4, "
+                "C12 must be read with C2).")
+    return None
+
+
+def _study_section(sd: StudyData, ref: StudyData, paper_means: Any, confidence: float
+                   ) -> dict[str, Any]:
+    """The report's section of one study (model §18): claims per seed and over seeds, the
+    learned policies against the baselines, LOS origin, the cost of degraded surveillance,
+    observed LOS, action shares, T5, the config changes against the reference study."""
+    cfg = sd.cfg
+    dt = cfg.env.dynamics.dt_s
+    seeds = sorted(sd.dqn)
+    res = {s: evaluate_claims(sd.dqn[s], cfg, sd.training.get(s), paper_means) for s in seeds}
+    over = claims_over_seeds({s: res[s]["claims"] for s in seeds}, confidence)
+    counts = {v: sum(1 for o in over if o["verdict"] == v) for v in VERDICTS}
+    dqn_rows, base_rows, shield_rows = _policy_rows(sd, seeds, dt)
+    first = res[seeds[0]]["run"] if seeds else {}
     return {
         "name": sd.name, "title": sd.title, "world": sd.world, "overrides": sd.overrides,
         "seeds": seeds, "config_changes": _config_changes(ref.cfg, cfg),
@@ -404,10 +451,15 @@ def _study_section(sd: StudyData, ref: StudyData, paper_means: Any, confidence: 
         "claims_over_seeds": over,
         "claims_per_seed": {s: [c.to_dict() for c in res[s]["claims"]] for s in seeds},
         "dqn_rows": dqn_rows, "baseline_rows": base_rows, "shielded_rows": shield_rows,
-        "comparison": comparison, "los_origin": los_origin,
-        "degradation": degradation, "observed_los": observed, "action_shares": shares,
-        "t5": t5, "reward_bound": {s: res[s]["reward_bound"] for s in seeds},
-        "caveat": caveat,
+        "comparison": [_compare_metric(m, dqn_rows, shield_rows, base_rows, confidence)
+                       for m in COMPARE_METRICS],
+        "los_origin": _los_origin(dqn_rows, shield_rows, base_rows, confidence),
+        "degradation": _degradation(sd, seeds, dqn_rows, dt, confidence),
+        "observed_los": _observed_los(sd, seeds),
+        "action_shares": _action_shares(res, seeds, confidence),
+        "t5": _t5_over_seeds(res, seeds, cfg, confidence),
+        "reward_bound": {s: res[s]["reward_bound"] for s in seeds},
+        "caveat": _landing_caveat(dqn_rows, confidence),
         "audit": _audit_rows(sd.audit),
     }
 
@@ -648,7 +700,9 @@ def _los_origin_md(sec: Mapping[str, Any]) -> list[str]:
     return _md_table(["policy", *[label for _, label, _, _ in LOS_ORIGIN_METRICS]], rows)
 
 
-def _study_md(sec: Mapping[str, Any], reference: str, top: str = "") -> list[str]:
+def _study_head_md(sec: Mapping[str, Any], reference: str, top: str) -> list[str]:
+    """Title, world, seeds, config changes against the reference study, the run's size and
+    the verdict counts of one study."""
     name = sec["name"]
     L = [f"# Study `{name}`: {sec['title']}", ""]
     if top:
@@ -667,83 +721,129 @@ def _study_md(sec: Mapping[str, Any], reference: str, top: str = "") -> list[str
           "ties to the less favourable one)", ""]
     if sec.get("caveat"):
         L += [f"**Caveat:** {sec['caveat']}", ""]
-    L += [f"## Does the learned policy resolve conflicts? `{name}` (whole grid)", ""]
-    L += _comparison_md(sec) + [""]
-    L += [_goal_line(sec.get("goal") or [], per_study=True), ""]
-    if sec.get("los_origin"):
-        L += [f"## Where the LOS events come from, `{name}`", "",
-              "Present at t = 0: the pair was in LOS on the reset positions (placed there by "
-              "the traffic model, the same under every policy); arisen in flight: every other "
-              "LOS event. Same-type: UAV-UAV or eVTOL-eVTOL; mixed: UAV-eVTOL (across the "
-              "layer gap in world v2).", ""]
-        L += _los_origin_md(sec) + [""]
-    if sec.get("audit"):
-        L += [f"## The world without learning, `{name}`", "",
-              f"The world audit (notebook `00_world`, figure `figures/{name}/X0_world_audit.png`,"
-              f" tables `data/{name}/world/`): maintain and the geometric resolver on a subgrid "
-              "of the test grid, no learning. It says what the trained policies face: how many "
-              "aircraft start in LOS, whether they stay in their lanes, and whether flying is "
-              "worth more than landing at once (return 0).", ""]
-        cols = [(c, label, pct) for c, label, pct in AUDIT_COLUMNS if c in sec["audit"][0]]
-        L += _md_table(["world", "policy", *[label for _, label, _ in cols]],
-                       [(r["world"], r["policy"],
-                         *[_pct(r[c], 1) if pct else _num(r[c], 3) for c, _, pct in cols])
-                        for r in sec["audit"]]) + [""]
-    L += [f"## Claim metrics per seed, `{name}`", ""] + _metrics_md(sec) + [""]
+    return L
+
+
+def _los_origin_section_md(sec: Mapping[str, Any]) -> list[str]:
+    """The section on where the LOS events come from (D75), empty without its rows."""
+    if not sec.get("los_origin"):
+        return []
+    L = [f"## Where the LOS events come from, `{sec['name']}`", "",
+         "Present at t = 0: the pair was in LOS on the reset positions (placed there by "
+         "the traffic model, the same under every policy); arisen in flight: every other "
+         "LOS event. Same-type: UAV-UAV or eVTOL-eVTOL; mixed: UAV-eVTOL (across the "
+         "layer gap in world v2).", ""]
+    return L + _los_origin_md(sec) + [""]
+
+
+def _audit_md(sec: Mapping[str, Any]) -> list[str]:
+    """The world audit's section (:data:`AUDIT_COLUMNS`), empty without an audit."""
+    if not sec.get("audit"):
+        return []
+    name = sec["name"]
+    L = [f"## The world without learning, `{name}`", "",
+         f"The world audit (notebook `00_world`, figure `figures/{name}/X0_world_audit.png`,"
+         f" tables `data/{name}/world/`): maintain and the geometric resolver on a subgrid "
+         "of the test grid, no learning. It says what the trained policies face: how many "
+         "aircraft start in LOS, whether they stay in their lanes, and whether flying is "
+         "worth more than landing at once (return 0).", ""]
+    cols = [(c, label, pct) for c, label, pct in AUDIT_COLUMNS if c in sec["audit"][0]]
+    return L + _md_table(["world", "policy", *[label for _, label, _ in cols]],
+                         [(r["world"], r["policy"],
+                           *[_pct(r[c], 1) if pct else _num(r[c], 3) for c, _, pct in cols])
+                          for r in sec["audit"]]) + [""]
+
+
+def _degradation_md(sec: Mapping[str, Any]) -> list[str]:
+    """What degraded surveillance costs the DQN, empty without ``ideal`` evaluations."""
     deg = sec.get("degradation")
-    if deg:
-        L += [f"## What degraded surveillance costs the DQN, `{name}` (paper preset minus "
-              "ideal)", ""]
-        L += _md_table(["metric", "paper", "ideal", "cost"],
-                       [(g["key"], _ci(g["paper"], g["digits"], g["percent"]),
-                         _ci(g["ideal"], g["digits"], g["percent"]),
-                         _ci(g["cost"], g["digits"], g["percent"])) for g in deg]) + [""]
+    if not deg:
+        return []
+    L = [f"## What degraded surveillance costs the DQN, `{sec['name']}` (paper preset minus "
+         "ideal)", ""]
+    return L + _md_table(["metric", "paper", "ideal", "cost"],
+                         [(g["key"], _ci(g["paper"], g["digits"], g["percent"]),
+                           _ci(g["ideal"], g["digits"], g["percent"]),
+                           _ci(g["cost"], g["digits"], g["percent"])) for g in deg]) + [""]
+
+
+def _observed_md(sec: Mapping[str, Any]) -> list[str]:
+    """LOS on observed distances beside true ones (model §18), or a line saying the tables
+    hold no such column."""
     obs = sec.get("observed_los")
-    if obs:
-        L += [f"## LOS on observed distances beside true ones, `{name}`", "",
-              "LOS as each aircraft itself sees it (model §18): an observed neighbour (noisy, "
-              "delayed, after dropout, the K nearest) closer than its threshold, on the "
-              "observation that chose the step's action, beside the true LOS on the "
-              "positions after the step. Per-aircraft runs are maximal runs of an aircraft's "
-              "LOS steps (not pair events, which need both aircraft to see each other).", ""]
-        rows = []
-        for r in obs["rows"]:
-            for true_col, _, label in OBSERVED_LOS_COLUMNS:
-                v = r.get(true_col)
-                if v:
-                    rows.append((r["policy"], "" if r["seed"] is None else r["seed"], label,
-                                 _num(v["true_per_episode"], 3),
-                                 _num(v["observed_per_episode"], 3),
-                                 _num(v["observed_over_true"], 3)))
-        L += _md_table(["policy", "seed", "count", "true / episode", "observed / episode",
-                        "observed / true"], rows) + [""]
-    else:
-        L += ["(These evaluation tables hold no LOS count on observed distances (columns "
-              + ", ".join(f"`{o}`" for _, o, _ in OBSERVED_LOS_COLUMNS)
-              + "): that comparison is not reported.)", ""]
+    if not obs:
+        return ["(These evaluation tables hold no LOS count on observed distances (columns "
+                + ", ".join(f"`{o}`" for _, o, _ in OBSERVED_LOS_COLUMNS)
+                + "): that comparison is not reported.)", ""]
+    L = [f"## LOS on observed distances beside true ones, `{sec['name']}`", "",
+         "LOS as each aircraft itself sees it (model §18): an observed neighbour (noisy, "
+         "delayed, after dropout, the K nearest) closer than its threshold, on the "
+         "observation that chose the step's action, beside the true LOS on the "
+         "positions after the step. Per-aircraft runs are maximal runs of an aircraft's "
+         "LOS steps (not pair events, which need both aircraft to see each other).", ""]
+    rows = []
+    for r in obs["rows"]:
+        for true_col, _, label in OBSERVED_LOS_COLUMNS:
+            v = r.get(true_col)
+            if v:
+                rows.append((r["policy"], "" if r["seed"] is None else r["seed"], label,
+                             _num(v["true_per_episode"], 3),
+                             _num(v["observed_per_episode"], 3),
+                             _num(v["observed_over_true"], 3)))
+    return L + _md_table(["policy", "seed", "count", "true / episode", "observed / episode",
+                          "observed / true"], rows) + [""]
+
+
+def _action_shares_md(sec: Mapping[str, Any]) -> list[str]:
+    """Action-class shares per seed in SAFE and LOS states (claims C5 / C6)."""
     seeds = [str(s) for s in sec["seeds"]]
-    L += [f"## Action shares per seed, `{name}` (Pareto runs, C5 / C6)", ""]
-    L += _md_table(["state", "class", "paper", *[f"seed {s}" for s in seeds], "mean [95 % CI]"],
-                   [(r["state"], r["action_class"], _pct(r["paper"], 0),
-                     *[_pct(r["per_seed"].get(s), 1) for s in seeds], _ci(r, 1, True))
-                    for r in sec["action_shares"]]) + [""]
-    L += [f"## T5: testing-reward stability, `{name}`", "",
-          "The paper's six configurations (tab:testing_reward_stability) beside ours: mean "
-          f"episode reward and |CV| over the {run['episodes_per_scenario']} test episodes, "
-          f"then mean [95 % CI] over seeds; stable if |CV| < {_pct(run['cv_threshold'], 0)}.",
-          ""]
-    L += _md_table(["N", "s (m)", "paper mean", "paper CV", "paper stable", "our mean",
-                    "our |CV|", "stable in seeds"],
-                   [(r["n_agents"], _num(r["separation_m"], 0), _num(r["paper_mean"]),
-                     _pct(r["paper_cv"], 3), _num(r["paper_stable"]), _ci(r["mean"], 1, False),
-                     _ci(r["cv"], 2, True), f"{r['stable_seeds']}/{r['seeds']}")
-                    for r in sec["t5"]]) + [""]
-    for s in seeds:
+    L = [f"## Action shares per seed, `{sec['name']}` (Pareto runs, C5 / C6)", ""]
+    return L + _md_table(
+        ["state", "class", "paper", *[f"seed {s}" for s in seeds], "mean [95 % CI]"],
+        [(r["state"], r["action_class"], _pct(r["paper"], 0),
+          *[_pct(r["per_seed"].get(s), 1) for s in seeds], _ci(r, 1, True))
+         for r in sec["action_shares"]]) + [""]
+
+
+def _t5_md(sec: Mapping[str, Any]) -> list[str]:
+    """Table T5 (testing-reward stability) of the paper beside ours over seeds."""
+    run = sec["run"]
+    L = [f"## T5: testing-reward stability, `{sec['name']}`", "",
+         "The paper's six configurations (tab:testing_reward_stability) beside ours: mean "
+         f"episode reward and |CV| over the {run['episodes_per_scenario']} test episodes, "
+         f"then mean [95 % CI] over seeds; stable if |CV| < {_pct(run['cv_threshold'], 0)}.",
+         ""]
+    return L + _md_table(
+        ["N", "s (m)", "paper mean", "paper CV", "paper stable", "our mean", "our |CV|",
+         "stable in seeds"],
+        [(r["n_agents"], _num(r["separation_m"], 0), _num(r["paper_mean"]),
+          _pct(r["paper_cv"], 3), _num(r["paper_stable"]), _ci(r["mean"], 1, False),
+          _ci(r["cv"], 2, True), f"{r['stable_seeds']}/{r['seeds']}")
+         for r in sec["t5"]]) + [""]
+
+
+def _claims_per_seed_md(sec: Mapping[str, Any]) -> list[str]:
+    """Claims C1-C12 of each seed with its Pareto set."""
+    L: list[str] = []
+    for s in (str(s) for s in sec["seeds"]):
         pareto = sec["pareto_sets"][s]
-        L += [f"## Claims C1-C12, `{name}`, seed {s}", "",
+        L += [f"## Claims C1-C12, `{sec['name']}`, seed {s}", "",
               f"Our Pareto set: {_pairs_text([tuple(p) for p in pareto])}.", ""]
         L += _claims_md(sec["claims_per_seed"][s]) + [""]
     return L
+
+
+def _study_md(sec: Mapping[str, Any], reference: str, top: str = "") -> list[str]:
+    """The details page of one study (``docs/replication_report/<study>.md``)."""
+    name = sec["name"]
+    L = _study_head_md(sec, reference, top)
+    L += [f"## Does the learned policy resolve conflicts? `{name}` (whole grid)", ""]
+    L += _comparison_md(sec) + [""]
+    L += [_goal_line(sec.get("goal") or [], per_study=True), ""]
+    L += _los_origin_section_md(sec) + _audit_md(sec)
+    L += [f"## Claim metrics per seed, `{name}`", ""] + _metrics_md(sec) + [""]
+    L += _degradation_md(sec) + _observed_md(sec) + _action_shares_md(sec) + _t5_md(sec)
+    return L + _claims_per_seed_md(sec)
 
 
 _GOAL_TEXT = ("a learned policy (the DQN or the shielded DQN) whose LOS agent-step share lies "
