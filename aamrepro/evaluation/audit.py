@@ -243,21 +243,51 @@ def _lane_snapshot(sim: Any, state: Any) -> tuple[np.ndarray, np.ndarray]:
 # --------------------------------------------------------------------------------------------
 # One scenario
 # --------------------------------------------------------------------------------------------
-def audit_scenario(sim: Any, policy: Any, n_agents: int, separation_m: float, episodes: int,
-                   rngs: tuple[np.random.Generator, np.random.Generator], *,
-                   times_s: Sequence[float] = _DEFAULT_TIMES, speed_time_s: float = 50.0,
-                   duration_edges: Sequence[int] = (1, 3, 5)
-                   ) -> tuple[dict[str, Any], pd.DataFrame, pd.DataFrame]:
-    """Audit one scenario: ``episodes`` episodes of N aircraft (N // 2 eVTOLs, model §3) and
-    threshold s, stepped as one batch under ``policy`` for T = ``sim.cfg.horizon`` steps.
+@dataclass(frozen=True)
+class _ScenarioAudit:
+    """One audited scenario's batch after the rollout: what the three builders
+    (:func:`_audit_events`, :func:`_audit_aircraft`, :func:`_audit_row`) read.
 
-    ``rngs`` = (simulator, policy) Generators. Returns (the counts of the ``scenarios`` row,
-    the ``aircraft`` rows, the ``events`` rows) without the world / policy keys.
-    """
-    from aamrepro.sim import safety
+    ``present``, ``kind`` and ``src`` (the pair sources, ``(B, P)`` over ``iu``, ``ju``) are
+    taken at the reset; ``final`` is the state after the last step. ``snaps`` maps a step
+    index to the :func:`_lane_snapshot` after it (``steps``: step -> audit time in s;
+    ``speed_step``: the step of the speed snapshot)."""
+
+    n_agents: int
+    separation_m: float
+    dt: float
+    roll: Any
+    final: Any
+    present: np.ndarray
+    kind: np.ndarray
+    iu: np.ndarray
+    ju: np.ndarray
+    src: np.ndarray
+    los0: np.ndarray
+    r_land0: np.ndarray
+    steps: dict[int, float]
+    speed_step: int
+    snaps: dict[int, tuple[np.ndarray, np.ndarray]]
+
+    @property
+    def keys(self) -> dict[str, Any]:
+        """The scenario's key columns (the world / policy keys are added by the caller)."""
+        return {"n_agents": np.int64(self.n_agents), "separation_m": float(self.separation_m)}
+
+    @property
+    def speed_col(self) -> str:
+        """Column suffix of the speed snapshot's time."""
+        return _tcol(self.speed_step * self.dt)
+
+
+def _roll_audit(sim: Any, policy: Any, n_agents: int, separation_m: float, episodes: int,
+                rngs: tuple[np.random.Generator, np.random.Generator],
+                times_s: Sequence[float], speed_time_s: float) -> _ScenarioAudit:
+    """Reset one scenario, take the t = 0 facts (start in LOS; the counterfactual "everyone
+    lands at step 0" on a copy of the simulator stream, so the rollout's draws stay the same)
+    and roll it under ``policy`` with lane / speed snapshots at the audit times."""
     from aamrepro.sim.actions import CONTROLLED_LANDING
-    from aamrepro.sim.core import STATUS_NAMES, TYPE_NAMES
-    from aamrepro.sim.rollout import rollout, sequential_sum
+    from aamrepro.sim.rollout import rollout
     from aamrepro.sim.traffic import test_counts
 
     rng_sim, rng_pol = rngs
@@ -291,78 +321,121 @@ def audit_scenario(sim: Any, policy: Any, n_agents: int, separation_m: float, ep
             snaps[t + 1] = _lane_snapshot(sim, new)
 
     roll = rollout(sim, state, act, rng_sim, obs=obs, pair_distance=False, on_step=snapshot)
-    state = roll.final
-    acted_n = roll.acted.sum(0).astype(np.int64)
-    los_n = (roll.acted & (roll.los_count > 0)).sum(0).astype(np.int64)
-    ret = sequential_sum(roll.reward)
-    ret0 = roll.reward[0].copy() if roll.t_end else np.zeros((b, n))
-    final = _lane_snapshot(sim, state)
+    final = _lane_snapshot(sim, roll.final)
     for k in set(steps) | {speed_step}:
         snaps.setdefault(k, final)  # every aircraft had left before k: the final state holds
+    return _ScenarioAudit(int(n_agents), float(separation_m), dt, roll, roll.final, present,
+                          kind, iu, ju, src, los0, r_land0, steps, speed_step, snaps)
 
-    # ---------------------------------------------------------------- events and sources
-    flags = roll.los_pair
-    ev = safety.pair_events(flags, dt=dt)
+
+def _audit_events(a: _ScenarioAudit, duration_edges: Sequence[int]
+                  ) -> tuple[pd.DataFrame, np.ndarray]:
+    """The ``events`` rows (LOS pair events, model §9 [A], with source and duration bin) and
+    each event's duration-bin index."""
+    from aamrepro.sim import safety
+
+    ev = safety.pair_events(a.roll.los_pair, dt=a.dt)
     eb, ep = ev["b"], ev["p"]
     labels = analysis.duration_bin_labels(duration_edges)
     bins = analysis.duration_bin(ev["duration"], duration_edges)
-    pair_steps = flags.sum(0)  # (B, P)
-    by_source = np.bincount(src.reshape(-1).astype(np.intp), weights=pair_steps.reshape(-1),
-                            minlength=len(SOURCES))
     events = pd.DataFrame({
-        "n_agents": np.int64(n_agents), "separation_m": float(separation_m),
-        "episode": eb.astype(np.int64), "i": iu[ep].astype(np.int64),
-        "j": ju[ep].astype(np.int64),
-        "source": np.asarray(SOURCES, dtype=object)[src[eb, ep]] if eb.size else
+        **a.keys,
+        "episode": eb.astype(np.int64), "i": a.iu[ep].astype(np.int64),
+        "j": a.ju[ep].astype(np.int64),
+        "source": np.asarray(SOURCES, dtype=object)[a.src[eb, ep]] if eb.size else
         np.array([], dtype=object),
         "start": ev["start"].astype(np.int64), "duration_s": ev["duration"].astype(float),
         "duration_bin": np.asarray(labels, dtype=object)[bins] if eb.size else
         np.array([], dtype=object),
         "open_at_end": ev["open_at_end"].astype(bool),
     })
+    return events, bins
 
-    # ---------------------------------------------------------------- per aircraft
-    pb, pn = np.nonzero(present)
+
+def _agent_totals(a: _ScenarioAudit) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(B, N)`` per aircraft: agent-steps flown, LOS agent-steps, the return over the
+    episode and the reward of step 0 (per-aircraft return, model §10-11)."""
+    from aamrepro.sim.rollout import sequential_sum
+
+    roll = a.roll
+    acted_n = roll.acted.sum(0).astype(np.int64)
+    los_n = (roll.acted & (roll.los_count > 0)).sum(0).astype(np.int64)
+    ret = sequential_sum(roll.reward)
+    ret0 = roll.reward[0].copy() if roll.t_end else np.zeros(a.present.shape)
+    return acted_n, los_n, ret, ret0
+
+
+def _audit_aircraft(a: _ScenarioAudit) -> pd.DataFrame:
+    """The ``aircraft`` rows: one per present aircraft."""
+    from aamrepro.sim.core import STATUS_NAMES, TYPE_NAMES
+
+    acted_n, los_n, ret, ret0 = _agent_totals(a)
+    pb, pn = np.nonzero(a.present)
     air: dict[str, Any] = {
-        "n_agents": np.int64(n_agents), "separation_m": float(separation_m),
+        **a.keys,
         "episode": pb.astype(np.int64), "agent": pn.astype(np.int64),
-        "type": np.asarray(TYPE_NAMES, dtype=object)[kind[pb, pn]],
-        "lane": state.lane[pb, pn].astype(np.int64),
-        "start_los": los0[pb, pn], "steps": acted_n[pb, pn], "los_steps": los_n[pb, pn],
+        "type": np.asarray(TYPE_NAMES, dtype=object)[a.kind[pb, pn]],
+        "lane": a.final.lane[pb, pn].astype(np.int64),
+        "start_los": a.los0[pb, pn], "steps": acted_n[pb, pn], "los_steps": los_n[pb, pn],
         "return_fly": ret[pb, pn], "return_step0": ret0[pb, pn],
-        "return_land0": r_land0[pb, pn],
+        "return_land0": a.r_land0[pb, pn],
     }
-    for k, t in sorted(steps.items()):
-        air[f"in_lane_{_tcol(t)}"] = snaps[k][0][pb, pn]
-    air[f"speed_ratio_{_tcol(speed_step * dt)}"] = snaps[speed_step][1][pb, pn]
-    air["final_status"] = np.asarray(STATUS_NAMES, dtype=object)[state.status[pb, pn]]
-    aircraft = pd.DataFrame(air)
+    for k, t in sorted(a.steps.items()):
+        air[f"in_lane_{_tcol(t)}"] = a.snaps[k][0][pb, pn]
+    air[f"speed_ratio_{a.speed_col}"] = a.snaps[a.speed_step][1][pb, pn]
+    air["final_status"] = np.asarray(STATUS_NAMES, dtype=object)[a.final.status[pb, pn]]
+    return pd.DataFrame(air)
 
-    # ---------------------------------------------------------------- counts of the row
+
+def _audit_row(a: _ScenarioAudit, bins: np.ndarray, duration_edges: Sequence[int]
+               ) -> dict[str, Any]:
+    """The raw counts of the scenario's ``scenarios`` row (:class:`AuditResult`)."""
+    from aamrepro.sim.core import TYPE_NAMES
+
+    acted_n, los_n, ret, ret0 = _agent_totals(a)
+    present, pb, pn = a.present, *np.nonzero(a.present)
     row: dict[str, Any] = {
-        "n_agents": np.int64(n_agents), "separation_m": float(separation_m),
-        "episodes": np.int64(b), "aircraft": np.int64(pb.size),
-        "start_los_aircraft": np.int64(los0.sum()), "agent_steps": np.int64(acted_n.sum()),
-        "los_agent_steps": np.int64(los_n.sum()), "los_events": np.int64(eb.size),
+        **a.keys, "episodes": np.int64(present.shape[0]), "aircraft": np.int64(pb.size),
+        "start_los_aircraft": np.int64(a.los0.sum()), "agent_steps": np.int64(acted_n.sum()),
+        "los_agent_steps": np.int64(los_n.sum()), "los_events": np.int64(bins.size),
     }
-    bin_counts = np.bincount(bins, minlength=len(labels))
-    for lab, c in zip(labels, bin_counts):
+    labels = analysis.duration_bin_labels(duration_edges)
+    for lab, c in zip(labels, np.bincount(bins, minlength=len(labels))):
         row[f"los_events_{_bin_col(lab)}"] = np.int64(c)
+    pair_steps = a.roll.los_pair.sum(0)  # (B, P)
+    by_source = np.bincount(a.src.reshape(-1).astype(np.intp), weights=pair_steps.reshape(-1),
+                            minlength=len(SOURCES))
     for name, c in zip(SOURCES, by_source):
         row[f"pair_steps_{name}"] = np.int64(round(c))
-    for k, t in sorted(steps.items()):
-        v = snaps[k][0][pb, pn]
+    for k, t in sorted(a.steps.items()):
+        v = a.snaps[k][0][pb, pn]
         row[f"in_lane_k_{_tcol(t)}"] = np.int64(np.nansum(v))
         row[f"in_lane_n_{_tcol(t)}"] = np.int64(np.isfinite(v).sum())
-    sp = snaps[speed_step][1]
+    sp = a.snaps[a.speed_step][1]
     for ti, tname in enumerate(TYPE_NAMES):
-        m = present & (kind == ti) & np.isfinite(sp)
-        row[f"speed_sum_{tname}_{_tcol(speed_step * dt)}"] = float(sp[m].sum())
-        row[f"speed_n_{tname}_{_tcol(speed_step * dt)}"] = np.int64(m.sum())
+        m = present & (a.kind == ti) & np.isfinite(sp)
+        row[f"speed_sum_{tname}_{a.speed_col}"] = float(sp[m].sum())
+        row[f"speed_n_{tname}_{a.speed_col}"] = np.int64(m.sum())
     row["return_fly_sum"] = float(ret[present].sum())
     row["return_step0_sum"] = float(ret0[present].sum())
-    row["return_land0_sum"] = float(r_land0[present].sum())
-    return row, aircraft, events
+    row["return_land0_sum"] = float(a.r_land0[present].sum())
+    return row
+
+
+def audit_scenario(sim: Any, policy: Any, n_agents: int, separation_m: float, episodes: int,
+                   rngs: tuple[np.random.Generator, np.random.Generator], *,
+                   times_s: Sequence[float] = _DEFAULT_TIMES, speed_time_s: float = 50.0,
+                   duration_edges: Sequence[int] = (1, 3, 5)
+                   ) -> tuple[dict[str, Any], pd.DataFrame, pd.DataFrame]:
+    """Audit one scenario: ``episodes`` episodes of N aircraft (N // 2 eVTOLs, model §3) and
+    threshold s, stepped as one batch under ``policy`` for T = ``sim.cfg.horizon`` steps.
+
+    ``rngs`` = (simulator, policy) Generators. Returns (the counts of the ``scenarios`` row,
+    the ``aircraft`` rows, the ``events`` rows) without the world / policy keys.
+    """
+    a = _roll_audit(sim, policy, n_agents, separation_m, episodes, rngs, times_s, speed_time_s)
+    events, bins = _audit_events(a, duration_edges)
+    return _audit_row(a, bins, duration_edges), _audit_aircraft(a), events
 
 
 # --------------------------------------------------------------------------------------------

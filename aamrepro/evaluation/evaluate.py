@@ -35,7 +35,7 @@ Definitions used in the tables (docs/deviations.md):
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -84,47 +84,11 @@ def _encounter_scenario(scenarios: pd.DataFrame, pareto: Sequence[tuple[int, flo
     return int(best["n_agents"]), float(best["separation_m"])
 
 
-def evaluate(policy: Any, cfg: Config | None = None, *, surveillance: str = "paper",
-             scenarios: Iterable[tuple[int, float]] | None = None,
-             record_steps: str | Iterable[tuple[int, float]] | None = "pareto",
-             workers: int | None = None, progress: bool = True, policy_name: str | None = None,
-             out_dir: str | Path | None = None, start_method: str | None = None,
-             allow_mismatch: bool = False, _write_to: str | Path | None = None) -> EvalResult:
-    """Evaluate ``policy`` on the testing grid of ``cfg.evaluate`` (model §13).
-
-    ``scenarios`` restricts to ``(n_agents, separation_m)`` pairs of the configured grid (each
-    keeps the seed of its grid index). ``record_steps``: ``"pareto"`` (default) records the
-    per-step table for the Pareto-optimal scenarios of this run (a first pass without records,
-    the Pareto analysis with ``cfg.analysis.collision_weight``, then a re-run of those
-    scenarios with identical seeds; the re-run must reproduce the first pass exactly, or a
-    ``RuntimeError`` is raised); an explicit list of pairs records those in the single pass;
-    ``None`` records none. ``workers`` defaults to ``cfg.evaluate.workers``. With ``out_dir``
-    the tables are written there (one folder as one unit, :func:`write_tables`).
-
-    Provenance (issue 11): a policy with a ``provenance`` attribute (a DQN policy of
-    :func:`aamrepro.evaluation.factory.make_policy`, see :func:`policy_provenance`) is checked
-    against ``cfg`` first (:func:`check_provenance`: swapped UAV/eVTOL files, another
-    observation, action or world config raise :class:`ProvenanceError` unless
-    ``allow_mismatch``); ``meta`` records the provenance (hashes, kinds, allowed actions,
-    training configs) and any mismatch that was allowed.
-    """
-    if out_dir is not None:  # lock, writability and repair before any work (D64)
-        from aamrepro.files import publish_lock
-
-        with publish_lock(out_dir):
-            return evaluate(policy, cfg, surveillance=surveillance, scenarios=scenarios,
-                            record_steps=record_steps, workers=workers, progress=progress,
-                            policy_name=policy_name, out_dir=None, start_method=start_method,
-                            allow_mismatch=allow_mismatch, _write_to=out_dir)
-    cfg = cfg if cfg is not None else Config()
-    if not isinstance(allow_mismatch, bool):
-        raise TypeError(f"allow_mismatch = {allow_mismatch!r} must be True or False")
-    provenance = getattr(policy, "provenance", None)
-    mismatches = (check_provenance(provenance, cfg, allow_mismatch=allow_mismatch)
-                  if provenance is not None else [])
-    name = policy_name if policy_name is not None else getattr(policy, "name", "policy")
-    workers = cfg.evaluate.workers if workers is None else int(workers)
-    selected = _select(cfg.evaluate, scenarios)
+def _recorded_indices(cfg: Config, record_steps: str | Iterable[tuple[int, float]] | None,
+                      selected: Sequence[Any]) -> tuple[bool, set[int]]:
+    """``(pareto_mode, indices)``: whether the steps of the Pareto set are recorded in a second
+    pass, else the grid indices of the scenarios recorded in the single pass (a named pair
+    must be among ``selected``)."""
     pareto_mode = isinstance(record_steps, str)
     if pareto_mode and record_steps != "pareto":
         raise ValueError(f"record_steps = {record_steps!r}; use 'pareto', None or a list of "
@@ -135,32 +99,42 @@ def evaluate(policy: Any, cfg: Config | None = None, *, surveillance: str = "pap
         missing = record - {sc.index for sc in selected}
         if missing:
             raise ValueError("record_steps names scenarios that are not being evaluated")
-    res = _run_many(policy, cfg, selected, record, surveillance, name, workers, progress,
-                    start_method)
-    order = sorted(res)
-    tables = {t: _concat([res[i][t] for i in order if t in res[i]], t)
-              for t in ("scenarios", "episodes", "events")}
-    steps = _concat([res[i]["steps"] for i in order if "steps" in res[i]], "steps")
-    pareto_pairs: list[tuple[int, float]] = []
-    if pareto_mode:
-        from aamrepro.analysis.metrics import pareto_scores, pareto_set
+    return pareto_mode, record
 
-        scores = pareto_scores(tables["scenarios"], cfg.analysis.collision_weight)
-        pareto_pairs = pareto_set(scores)
-        encounter_pair = _encounter_scenario(tables["scenarios"], pareto_pairs)
-        rerun = _select(cfg.evaluate, pareto_pairs + ([encounter_pair] if encounter_pair
-                                                      else []))
-        res2 = _run_many(policy, cfg, rerun, {sc.index for sc in rerun}, surveillance, name,
-                         workers, progress, start_method)
-        for sc in rerun:
-            for t in ("scenarios", "episodes", "events"):
-                if not res2[sc.index][t].equals(res[sc.index][t]):
-                    raise RuntimeError(f"re-running scenario (N={sc.n_agents}, "
-                                       f"s={sc.separation_m}) to record its steps did not "
-                                       f"reproduce its {t} table: the policy or simulator is "
-                                       "not deterministic in its seeds")
-        steps = _concat([res2[i]["steps"] for i in sorted(res2)], "steps")
-    meta = {
+
+def _pareto_steps(cfg: Config, scenarios: pd.DataFrame,
+                  first: Mapping[int, dict[str, pd.DataFrame]], run: Any
+                  ) -> tuple[list[tuple[int, float]], tuple[int, float] | None, pd.DataFrame]:
+    """The second pass of ``record_steps="pareto"``: the run's Pareto set (model §14, with
+    ``cfg.analysis.collision_weight``) and the encounter scenario (D30) re-run with identical
+    seeds and recorded by ``run(scenarios, recorded_indices)``. Returns ``(pareto_pairs,
+    encounter_pair, steps)``; raises ``RuntimeError`` when a re-run does not reproduce the
+    first pass's tables ``first``."""
+    from aamrepro.analysis.metrics import pareto_scores, pareto_set
+
+    pareto_pairs = pareto_set(pareto_scores(scenarios, cfg.analysis.collision_weight))
+    encounter_pair = _encounter_scenario(scenarios, pareto_pairs)
+    rerun = _select(cfg.evaluate, pareto_pairs + ([encounter_pair] if encounter_pair else []))
+    res2 = run(rerun, {sc.index for sc in rerun})
+    for sc in rerun:
+        for t in ("scenarios", "episodes", "events"):
+            if not res2[sc.index][t].equals(first[sc.index][t]):
+                raise RuntimeError(f"re-running scenario (N={sc.n_agents}, "
+                                   f"s={sc.separation_m}) to record its steps did not "
+                                   f"reproduce its {t} table: the policy or simulator is "
+                                   "not deterministic in its seeds")
+    return pareto_pairs, encounter_pair, _concat([res2[i]["steps"] for i in sorted(res2)],
+                                                 "steps")
+
+
+def _eval_meta(cfg: Config, name: str, surveillance: str,
+               record_steps: str | Iterable[tuple[int, float]] | None, steps: pd.DataFrame,
+               pareto_pairs: list[tuple[int, float]], encounter_pair: tuple[int, float] | None,
+               provenance: Any, mismatches: list[str]) -> dict[str, Any]:
+    """The evaluation's ``meta.json``: configs, what was recorded, the Pareto set, the
+    policies' provenance and the numerics of this process."""
+    pareto_mode = isinstance(record_steps, str)
+    return {
         "policy": name, "surveillance": surveillance,
         "evaluate": cfg.evaluate.to_dict(), "analysis": cfg.analysis.to_dict(),
         "env": apply_surveillance(cfg.env, surveillance).to_dict(),
@@ -180,6 +154,68 @@ def evaluate(policy: Any, cfg: Config | None = None, *, surveillance: str = "pap
         # trained under other numerics (issue 18)
         "numerics": numerics.evaluation_record(provenance),
     }
+
+
+def evaluate(policy: Any, cfg: Config | None = None, *, surveillance: str = "paper",
+             scenarios: Iterable[tuple[int, float]] | None = None,
+             record_steps: str | Iterable[tuple[int, float]] | None = "pareto",
+             workers: int | None = None, progress: bool = True, policy_name: str | None = None,
+             out_dir: str | Path | None = None, start_method: str | None = None,
+             allow_mismatch: bool = False, _write_to: str | Path | None = None) -> EvalResult:
+    """Evaluate ``policy`` on the testing grid of ``cfg.evaluate`` (model §13).
+
+    ``scenarios`` restricts to ``(n_agents, separation_m)`` pairs of the configured grid (each
+    keeps the seed of its grid index). ``record_steps``: ``"pareto"`` (default) records the
+    per-step table for the Pareto-optimal scenarios of this run (a first pass without records,
+    the Pareto analysis with ``cfg.analysis.collision_weight``, then a re-run of those
+    scenarios with identical seeds; the re-run must reproduce the first pass exactly, or a
+    ``RuntimeError`` is raised); an explicit list of pairs records those in the single pass;
+    ``None`` records none. ``workers`` defaults to ``cfg.evaluate.workers``. With ``out_dir``
+    the tables are written there (one folder as one unit, :func:`write_tables`).
+
+    Provenance (issue 11): a policy with a ``provenance`` attribute (a DQN policy of
+    :func:`aamrepro.evaluation.factory.make_policy`, see
+    :func:`aamrepro.evaluation.provenance.policy_provenance`) is checked against ``cfg`` first
+    (:func:`check_provenance`: swapped UAV/eVTOL files, another observation, action or world
+    config raise :class:`ProvenanceError` unless ``allow_mismatch``); ``meta`` records the
+    provenance (hashes, kinds, allowed actions, training configs) and any mismatch that was
+    allowed.
+    """
+    if out_dir is not None:  # lock, writability and repair before any work (D64)
+        from aamrepro.files import publish_lock
+
+        with publish_lock(out_dir):
+            return evaluate(policy, cfg, surveillance=surveillance, scenarios=scenarios,
+                            record_steps=record_steps, workers=workers, progress=progress,
+                            policy_name=policy_name, out_dir=None, start_method=start_method,
+                            allow_mismatch=allow_mismatch, _write_to=out_dir)
+    cfg = cfg if cfg is not None else Config()
+    if not isinstance(allow_mismatch, bool):
+        raise TypeError(f"allow_mismatch = {allow_mismatch!r} must be True or False")
+    provenance = getattr(policy, "provenance", None)
+    mismatches = (check_provenance(provenance, cfg, allow_mismatch=allow_mismatch)
+                  if provenance is not None else [])
+    name = policy_name if policy_name is not None else getattr(policy, "name", "policy")
+    workers = cfg.evaluate.workers if workers is None else int(workers)
+    selected = _select(cfg.evaluate, scenarios)
+    pareto_mode, record = _recorded_indices(cfg, record_steps, selected)
+
+    def run(chosen: Sequence[Any], recorded: set[int]) -> dict[int, dict[str, pd.DataFrame]]:
+        return _run_many(policy, cfg, chosen, recorded, surveillance, name, workers, progress,
+                         start_method)
+
+    res = run(selected, record)
+    order = sorted(res)
+    tables = {t: _concat([res[i][t] for i in order if t in res[i]], t)
+              for t in ("scenarios", "episodes", "events")}
+    steps = _concat([res[i]["steps"] for i in order if "steps" in res[i]], "steps")
+    pareto_pairs: list[tuple[int, float]] = []
+    encounter_pair = None
+    if pareto_mode:
+        pareto_pairs, encounter_pair, steps = _pareto_steps(cfg, tables["scenarios"], res,
+                                                            run)
+    meta = _eval_meta(cfg, name, surveillance, record_steps, steps, pareto_pairs,
+                      encounter_pair, provenance, mismatches)
     result = EvalResult(tables["scenarios"], tables["episodes"], tables["events"], steps, meta)
     if _write_to is not None:
         write_tables(result, _write_to)

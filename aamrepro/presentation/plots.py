@@ -1032,6 +1032,102 @@ def table_stability(stability: pd.DataFrame, *, cv_threshold: float = 0.10,
 SOURCE_COLORS: tuple[str, ...] = ("#4c72b0", "#55a868", "#c44e52", "#8172b2")
 
 
+def _audit_los_panel(ax: Any, df: pd.DataFrame, x: np.ndarray, names: list[str]) -> None:
+    """X0 (a): share of aircraft that start in LOS and of agent-steps in LOS."""
+    w = 0.38
+    ax.bar(x - w / 2, df["start_los_share"], w, color="#4c72b0", label="aircraft start in LOS")
+    ax.bar(x + w / 2, df["los_agent_step_share"], w, color="#dd8452",
+           label="agent-steps in LOS")
+    ax.set_xticks(x, names)
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("share (-)")
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_title("(a) LOS at the start and over the episode")
+
+
+def _audit_events_panel(ax: Any, scenarios: pd.DataFrame | None) -> None:
+    """X0 (b): LOS events per episode against N, pooled over s (empty without scenarios)."""
+    if scenarios is not None and len(scenarios):
+        grp = scenarios.groupby(["world", "policy", "n_agents"], sort=False)[
+            ["los_events", "episodes"]].sum().reset_index()
+        for (wld, pol), g in grp.groupby(["world", "policy"], sort=False):
+            ax.plot(g["n_agents"], g["los_events"] / g["episodes"], marker="o",
+                    label=f"{wld}, {pol}")
+        ax.legend(fontsize=8)
+    ax.set_xlabel("number of aircraft N (-)")
+    ax.set_ylabel("LOS events per episode (count)")
+    ax.set_title("(b) LOS events, pooled over s")
+
+
+def _audit_duration_panel(ax: Any, df: pd.DataFrame, x: np.ndarray, names: list[str]) -> None:
+    """X0 (c): duration-bin shares of the LOS events, stacked."""
+    bins = [c for c in df.columns if c.startswith("event_share_")]
+    bin_names = [c.removeprefix("event_share_").replace("gt", ">").replace("_", "-")
+                 .replace("s", " s") for c in bins]
+    bottom = np.zeros(len(df))
+    colors = list(DURATION_COLORS) if len(bins) <= len(DURATION_COLORS) else \
+        sns.color_palette("Blues", len(bins))
+    for k, (c, lab) in enumerate(zip(bins, bin_names)):
+        vals = df[c].fillna(0).to_numpy(dtype=float)
+        ax.bar(x, vals, bottom=bottom, color=colors[k], edgecolor="0.3", linewidth=0.4,
+               label=lab)
+        bottom += vals
+    ax.set_xticks(x, names)
+    ax.set_ylim(0, 1.25)  # head room: the legend sits above the stacked bars
+    ax.set_yticks(np.linspace(0, 1, 6))
+    ax.set_ylabel("share of LOS events (-)")
+    ax.legend(title="duration", fontsize=7, loc="upper center", ncol=4)
+    ax.set_title("(c) LOS-event durations")
+
+
+def _audit_source_panel(ax: Any, df: pd.DataFrame, x: np.ndarray, names: list[str]) -> None:
+    """X0 (d): sources of the LOS pair-steps (:data:`SOURCE_COLORS`), stacked."""
+    sources = [c.removeprefix("source_share_") for c in df.columns
+               if c.startswith("source_share_")]
+    bottom = np.zeros(len(df))
+    for k, s in enumerate(sources):
+        vals = df[f"source_share_{s}"].fillna(0).to_numpy(dtype=float)
+        ax.bar(x, vals, bottom=bottom, color=SOURCE_COLORS[k % len(SOURCE_COLORS)],
+               edgecolor="0.3", linewidth=0.4, label=s.replace("_", " "))
+        bottom += vals
+    ax.set_xticks(x, names)
+    ax.set_ylim(0, 1.32)  # head room: the legend sits above the stacked bars
+    ax.set_yticks(np.linspace(0, 1, 6))
+    ax.set_ylabel("share of LOS pair-steps (-)")
+    ax.legend(fontsize=7, framealpha=0.9, loc="upper center", ncol=2)
+    ax.set_title("(d) where LOS comes from")
+
+
+def _audit_lane_panel(ax: Any, df: pd.DataFrame, names: list[str]) -> None:
+    """X0 (e): share of aircraft in their own lane at the audit times."""
+    lanes = [c for c in df.columns if c.startswith("in_lane_share_t")]
+    times = [float(c.removeprefix("in_lane_share_t")) for c in lanes]
+    for i in range(len(df)):
+        ax.plot(times, df.loc[i, lanes].to_numpy(dtype=float), marker="o",
+                label=names[i].replace("\n", ", "))
+    ax.set_ylim(-0.02, 1.05)
+    ax.set_xlabel("time t (s)")
+    ax.set_ylabel("share in own lane (-)")
+    ax.legend(fontsize=8)
+    ax.set_title("(e) aircraft in their own lane")
+
+
+def _audit_return_panel(ax: Any, df: pd.DataFrame, x: np.ndarray, names: list[str]) -> None:
+    """X0 (f): per-aircraft return of flying (the episode, and from step 1 on) against the
+    reward of landing at step 0 (model §10-11)."""
+    w = 0.27
+    for dx, col, color, lab in ((-w, "return_fly", "#4c72b0", "fly: whole episode"),
+                                (0.0, "return_continuation", "#8da0cb", "fly: from step 1"),
+                                (w, "return_land0", "#c44e52", "land at step 0")):
+        bars = ax.bar(x + dx, df[col], w, color=color, label=lab)
+        ax.bar_label(bars, fmt="%.0f", fontsize=7, padding=2)
+    ax.axhline(0.0, color="0.2", linewidth=0.8)
+    ax.set_xticks(x, names)
+    ax.set_ylabel("return per aircraft (-)")
+    ax.legend(fontsize=8)
+    ax.set_title("(f) return of flying vs landing at once")
+
+
 def world_audit(summary: pd.DataFrame, scenarios: pd.DataFrame | None = None, *,
                 title: str | None = None) -> Figure:
     """X0: the world audit (model §18) of :func:`aamrepro.evaluation.audit.audit_world`.
@@ -1047,90 +1143,14 @@ def world_audit(summary: pd.DataFrame, scenarios: pd.DataFrame | None = None, *,
     df = summary.reset_index(drop=True)
     names = [f"{w}\n{p}" for w, p in zip(df["world"], df["policy"])]
     x = np.arange(len(df))
-    sources = [c.removeprefix("source_share_") for c in df.columns
-               if c.startswith("source_share_")]
-    bins = [c for c in df.columns if c.startswith("event_share_")]
-    bin_names = [c.removeprefix("event_share_").replace("gt", ">").replace("_", "-")
-                 .replace("s", " s") for c in bins]
-    lanes = [c for c in df.columns if c.startswith("in_lane_share_t")]
     with _style():
         fig = new_figure((12.0, 7.2))
         axes = fig.subplots(2, 3)
-        ax = axes[0, 0]
-        w = 0.38
-        ax.bar(x - w / 2, df["start_los_share"], w, color="#4c72b0", label="aircraft start in LOS")
-        ax.bar(x + w / 2, df["los_agent_step_share"], w, color="#dd8452",
-               label="agent-steps in LOS")
-        ax.set_xticks(x, names)
-        ax.set_ylim(0, 1.05)
-        ax.set_ylabel("share (-)")
-        ax.legend(loc="upper left", fontsize=8)
-        ax.set_title("(a) LOS at the start and over the episode")
-
-        ax = axes[0, 1]
-        if scenarios is not None and len(scenarios):
-            grp = scenarios.groupby(["world", "policy", "n_agents"], sort=False)[
-                ["los_events", "episodes"]].sum().reset_index()
-            for (wld, pol), g in grp.groupby(["world", "policy"], sort=False):
-                ax.plot(g["n_agents"], g["los_events"] / g["episodes"], marker="o",
-                        label=f"{wld}, {pol}")
-            ax.legend(fontsize=8)
-        ax.set_xlabel("number of aircraft N (-)")
-        ax.set_ylabel("LOS events per episode (count)")
-        ax.set_title("(b) LOS events, pooled over s")
-
-        ax = axes[0, 2]
-        bottom = np.zeros(len(df))
-        colors = list(DURATION_COLORS) if len(bins) <= len(DURATION_COLORS) else \
-            sns.color_palette("Blues", len(bins))
-        for k, (c, lab) in enumerate(zip(bins, bin_names)):
-            vals = df[c].fillna(0).to_numpy(dtype=float)
-            ax.bar(x, vals, bottom=bottom, color=colors[k], edgecolor="0.3", linewidth=0.4,
-                   label=lab)
-            bottom += vals
-        ax.set_xticks(x, names)
-        ax.set_ylim(0, 1.25)  # head room: the legend sits above the stacked bars
-        ax.set_yticks(np.linspace(0, 1, 6))
-        ax.set_ylabel("share of LOS events (-)")
-        ax.legend(title="duration", fontsize=7, loc="upper center", ncol=4)
-        ax.set_title("(c) LOS-event durations")
-
-        ax = axes[1, 0]
-        bottom = np.zeros(len(df))
-        for k, s in enumerate(sources):
-            vals = df[f"source_share_{s}"].fillna(0).to_numpy(dtype=float)
-            ax.bar(x, vals, bottom=bottom, color=SOURCE_COLORS[k % len(SOURCE_COLORS)],
-                   edgecolor="0.3", linewidth=0.4, label=s.replace("_", " "))
-            bottom += vals
-        ax.set_xticks(x, names)
-        ax.set_ylim(0, 1.32)  # head room: the legend sits above the stacked bars
-        ax.set_yticks(np.linspace(0, 1, 6))
-        ax.set_ylabel("share of LOS pair-steps (-)")
-        ax.legend(fontsize=7, framealpha=0.9, loc="upper center", ncol=2)
-        ax.set_title("(d) where LOS comes from")
-
-        ax = axes[1, 1]
-        times = [float(c.removeprefix("in_lane_share_t")) for c in lanes]
-        for i in range(len(df)):
-            ax.plot(times, df.loc[i, lanes].to_numpy(dtype=float), marker="o",
-                    label=names[i].replace("\n", ", "))
-        ax.set_ylim(-0.02, 1.05)
-        ax.set_xlabel("time t (s)")
-        ax.set_ylabel("share in own lane (-)")
-        ax.legend(fontsize=8)
-        ax.set_title("(e) aircraft in their own lane")
-
-        ax = axes[1, 2]
-        w = 0.27
-        for dx, col, color, lab in ((-w, "return_fly", "#4c72b0", "fly: whole episode"),
-                                    (0.0, "return_continuation", "#8da0cb", "fly: from step 1"),
-                                    (w, "return_land0", "#c44e52", "land at step 0")):
-            bars = ax.bar(x + dx, df[col], w, color=color, label=lab)
-            ax.bar_label(bars, fmt="%.0f", fontsize=7, padding=2)
-        ax.axhline(0.0, color="0.2", linewidth=0.8)
-        ax.set_xticks(x, names)
-        ax.set_ylabel("return per aircraft (-)")
-        ax.legend(fontsize=8)
-        ax.set_title("(f) return of flying vs landing at once")
+        _audit_los_panel(axes[0, 0], df, x, names)
+        _audit_events_panel(axes[0, 1], scenarios)
+        _audit_duration_panel(axes[0, 2], df, x, names)
+        _audit_source_panel(axes[1, 0], df, x, names)
+        _audit_lane_panel(axes[1, 1], df, names)
+        _audit_return_panel(axes[1, 2], df, x, names)
         fig.suptitle(title or "World audit without learning (model §18)")
     return fig
