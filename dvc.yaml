@@ -71,7 +71,6 @@ stages:
       - aamrepro/analysis/paper.py
       - aamrepro/config.py
       - aamrepro/convergence.py
-      - aamrepro/evaluation/tables.py
       - aamrepro/files.py
       - aamrepro/learn
       - aamrepro/numerics.py
@@ -174,7 +173,6 @@ stages:
         - aamrepro/analysis/paper.py
         - aamrepro/config.py
         - aamrepro/convergence.py
-        - aamrepro/evaluation/tables.py
         - aamrepro/files.py
         - aamrepro/learn
         - aamrepro/numerics.py
@@ -526,6 +524,7 @@ stages:
       - aamrepro/analysis/metrics.py
       - aamrepro/analysis/paper.py
       - aamrepro/analysis/stats.py
+      - aamrepro/analysis/text.py
       - aamrepro/config.py
       - aamrepro/convergence.py
       - aamrepro/evaluation/registry.py

@@ -13,6 +13,9 @@ reads; :func:`read_sealed` verifies it and raises :class:`CorruptFileError` (one
 the file and what to do) for flipped bytes or a truncation. :func:`folder_lock` gives one
 process at a time an output folder and checks that it is writable; :func:`set_aside` renames
 a file out of the way instead of deleting it.
+
+JSON and hashes: :func:`jsonable` (numpy and NaN to plain JSON types), :func:`write_json`
+(indented, sorted keys, atomic: the metrics files), :func:`file_sha256`, :func:`fsync_path`.
 """
 
 from __future__ import annotations
@@ -22,6 +25,8 @@ import ctypes
 import errno
 import hashlib
 import io
+import json
+import math
 import os
 import shutil
 import socket
@@ -30,16 +35,19 @@ import tempfile
 import warnings
 import zipfile
 import zlib
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
+from typing import Any
 
 import filelock
+import numpy as np
 
 __all__ = ["atomic_write", "atomic_write_bytes", "atomic_write_text", "CorruptFileError",
            "seal_zip", "read_sealed", "set_aside", "clean_stale_temps", "folder_lock",
            "FolderLocked", "FolderNotWritable", "LOCK_NAME", "ALLOW_UNSEALED_ENV",
            "UnsealedFileWarning", "unsealed_allowed", "publish_lock", "publish_folder",
-           "repair_folder", "naming_errors"]
+           "repair_folder", "naming_errors", "jsonable", "write_json", "file_sha256",
+           "fsync_path"]
 
 #: The comment that :func:`seal_zip` gives a zip archive: this prefix, then 64 hex digits.
 SEAL_PREFIX = b"aamrepro-sha256="
@@ -132,6 +140,54 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
 def atomic_write_text(path: str | Path, text: str) -> Path:
     """:func:`atomic_write` of ``text`` (UTF-8)."""
     return atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+
+
+# --------------------------------------------------------------------------------------------
+# JSON and hashes
+# --------------------------------------------------------------------------------------------
+def jsonable(obj: Any) -> Any:
+    """Plain JSON types: numpy scalars and arrays -> Python, tuples -> lists, NaN/inf -> None."""
+    if isinstance(obj, Mapping):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return jsonable(obj.tolist())
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    return obj
+
+
+def write_json(obj: Any, path: str | Path) -> Path:
+    """Write ``obj`` as indented JSON atomically (:func:`jsonable`, sorted keys), for example a
+    DVC metrics file."""
+    target = Path(path)
+    text = json.dumps(jsonable(obj), indent=2, sort_keys=True) + "\n"
+    atomic_write(target, lambda tmp: Path(tmp).write_text(text))
+    return target
+
+
+def file_sha256(path: str | Path) -> str:
+    """The SHA-256 (hex) of the bytes of ``path``."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def fsync_path(path: str | Path) -> None:
+    """Flush ``path`` (a file or a folder, whose entries then survive a crash) to disk."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 # --------------------------------------------------------------------------------------------

@@ -36,8 +36,7 @@ from typing import Any
 __all__ = ["MODE_VAR", "PORTABLE_ENV", "THREAD_ENV", "LEVEL", "PortableNumericsWarning",
            "portable_requested", "host_has_level", "settings", "apply", "simd_in_use",
            "signature", "provenance", "describe", "check_same", "evaluation_record",
-           "report_summary",
-           "report_markdown", "cpu_model", "main"]
+           "report_summary", "cpu_model", "main"]
 
 #: The switch: ``1`` (default) portable mode on, ``0`` off (the fastest kernels of the host).
 MODE_VAR = "AAMREPRO_PORTABLE"
@@ -358,21 +357,6 @@ def report_summary(studies: Mapping[str, Any]) -> dict[str, Any]:
 
 _SIGNATURE_KEYS = ("portable", "level", "numpy_dispatch", "openblas_core", "torch_capability",
                    "settings", "cpu")
-
-
-def report_markdown(summary: Mapping[str, Any] | None) -> list[str]:
-    """The report's Markdown lines for :func:`report_summary`'s dict (none without one)."""
-    if not summary or not summary.get("by_numerics"):
-        return []
-    lines = ["## Numerics (issue 18)", "",
-             "The SIMD kernels the numbers were computed with (docs/reproducibility.md, "
-             "\"Portable numerics\"): " + ("one setting for everything below." if not
-                                             summary["mixed"] else
-                                             "**the tables mix numerics**; the same seed may "
-                                             "give other bits in each."), ""]
-    lines += [f"- {r['numerics']}: {r['evaluations']} evaluations, {r['training_runs']} "
-              "policy files of training runs" for r in summary["by_numerics"]]
-    return lines + [""]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -40,7 +40,7 @@ import pandas as pd
 from IPython.display import Image, display
 
 from aamrepro.evaluation import audit
-from aamrepro.evaluation.tables import write_json
+from aamrepro.files import write_json
 from aamrepro.orchestration.prologue import open_notebook
 from aamrepro.presentation import plots
 

@@ -44,7 +44,7 @@ import json
 import pandas as pd
 from IPython.display import Image, display
 
-from aamrepro.evaluation.tables import write_json
+from aamrepro.files import write_json
 from aamrepro.orchestration.prologue import check_params, open_notebook, training_metrics
 
 check_params(sweep=sweep, progress=progress)

@@ -41,7 +41,7 @@ progress = False  # tqdm progress bar
 from IPython.display import Image, display
 
 from aamrepro.analysis import metrics as analysis
-from aamrepro.evaluation.tables import write_json
+from aamrepro.files import write_json
 from aamrepro.orchestration import layout
 from aamrepro.orchestration.prologue import check_params, open_notebook
 from aamrepro.orchestration.study_eval import evaluate_study

@@ -34,7 +34,8 @@ from IPython.display import Image, display
 
 from aamrepro.analysis import metrics as analysis
 from aamrepro.convergence import moving_average
-from aamrepro.evaluation.tables import load_tables, write_json
+from aamrepro.evaluation.tables import load_tables
+from aamrepro.files import write_json
 from aamrepro.orchestration.prologue import open_notebook
 from aamrepro.presentation import plots
 

@@ -35,7 +35,8 @@ import pandas as pd
 from IPython.display import Image, display
 
 from aamrepro.analysis import metrics as analysis
-from aamrepro.evaluation.tables import load_tables, write_json
+from aamrepro.evaluation.tables import load_tables
+from aamrepro.files import write_json
 from aamrepro.orchestration.prologue import open_notebook
 from aamrepro.presentation import plots
 

@@ -46,7 +46,7 @@ from pathlib import Path
 from IPython.display import Markdown, display
 
 from aamrepro.config import Config
-from aamrepro.evaluation.tables import write_json
+from aamrepro.files import write_json
 from aamrepro.orchestration.prologue import open_notebook
 from aamrepro.orchestration.study_data import load_study_data
 from aamrepro.presentation import report as rp

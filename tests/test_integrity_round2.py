@@ -481,7 +481,7 @@ def test_evaluate_into_a_busy_or_read_only_folder_fails_before_computing(
     from aamrepro.evaluation import evaluate as ev
 
     calls: list[object] = []
-    monkeypatch.setattr(ev, "_run_many", lambda *a, **k: calls.append(a) or {})
+    monkeypatch.setattr(ev, "run_scenarios", lambda *a, **k: calls.append(a) or {})
     out = tmp_path / "eval"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen([sys.executable, "-c", _HOLD, str(out)], stdout=subprocess.PIPE,

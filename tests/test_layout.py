@@ -210,3 +210,47 @@ def test_pipeline_tools_are_an_extra() -> None:
     lab = [r for r in project["optional-dependencies"]["lab"] if r.startswith("jupyterlab")]
     assert len(lab) == 1 and "==" in lab[0], lab
     assert lab[0] in (ROOT / "constraints.txt").read_text().splitlines()
+
+
+def _private_uses(path: Path) -> list[str]:
+    """The private names (``_x``, not dunders) that ``path`` takes from another package module:
+    ``from aamrepro.m import _x``, or ``m._x`` on a name bound by an import from the package."""
+    import ast
+
+    tree = ast.parse(path.read_text())
+    bound: set[str] = set()
+    found: list[str] = []
+
+    def private(name: str) -> bool:
+        return name.startswith("_") and not name.startswith("__")
+
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("aamrepro"):
+            for a in node.names:
+                if private(a.name):
+                    found.append(f"{node.lineno}: from {node.module} import {a.name}")
+                bound.add(a.asname or a.name)
+        elif isinstance(node, ast.Import):
+            bound |= {a.asname or a.name.split(".")[0] for a in node.names
+                      if a.name.startswith("aamrepro")}
+    found += [f"{n.lineno}: {n.value.id}.{n.attr}" for n in ast.walk(tree)
+              if isinstance(n, ast.Attribute) and private(n.attr)
+              and isinstance(n.value, ast.Name) and n.value.id in bound]
+    return found
+
+
+def test_no_module_uses_another_modules_private_names() -> None:
+    """A name one module shares with another is public (no ``_``), so that a module's private
+    names can change without reading the rest of the package (issue 26)."""
+    bad = {p.relative_to(ROOT).as_posix(): _private_uses(p) for p in sorted(PKG.rglob("*.py"))}
+    bad = {k: v for k, v in bad.items() if v}
+    assert not bad, f"private names used across modules: {bad}"
+
+
+def test_the_private_name_check_can_fail(tmp_path: Path) -> None:
+    probe = tmp_path / "probe.py"
+    probe.write_text("from aamrepro.analysis.claims import _num\n"
+                     "from aamrepro.sim import dynamics\n\n"
+                     "def f():\n    return dynamics._norm(1), dynamics.norm_t\n")
+    assert _private_uses(probe) == ["1: from aamrepro.analysis.claims import _num",
+                                    "5: dynamics._norm"]

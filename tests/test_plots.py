@@ -12,7 +12,7 @@ from matplotlib.figure import Figure
 
 from aamrepro.analysis import metrics as analysis
 from aamrepro.config import Config
-from aamrepro.evaluation.tables import write_json
+from aamrepro.files import write_json
 from aamrepro.presentation import plots
 from aamrepro.sim.corridor import Corridor
 

@@ -16,6 +16,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from aamrepro import numerics
+from aamrepro.presentation.report import numerics_markdown
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -182,13 +183,13 @@ def test_report_summary_is_host_independent_and_flags_a_mix() -> None:
     assert one["portable"] and not one["mixed"]
     assert one["by_numerics"][0]["evaluations"] == 2
     assert one["by_numerics"][0]["training_runs"] == 2
-    md = "\n".join(numerics.report_markdown(one))
+    md = "\n".join(numerics_markdown(one))
     assert "AMD" not in md and "Intel" not in md  # the same text on every AVX2 host
     native = {"numerics": _sig(False, "Intel Xeon", ("X86_V3", "X86_V4"))}
     with pytest.warns(numerics.PortableNumericsWarning, match="different numerics"):
         mixed = numerics.report_summary({"a": study(meta), "b": study(native)})
     assert mixed["mixed"] and not mixed["portable"]
-    assert "mix numerics" in "\n".join(numerics.report_markdown(mixed))
+    assert "mix numerics" in "\n".join(numerics_markdown(mixed))
 
 
 def test_evaluation_records_numerics_and_warns_on_foreign_policies(tmp_path: Path) -> None:

@@ -2,5 +2,6 @@
 
 Modules: ``metrics`` (rates, shares, Pareto selection, stability), ``stats`` (intervals over
 seeds), ``claims`` (the paper's claims C1-C12 and their verdict rules), ``paper`` (the paper's
-numbers, in one place). Imports ``aamrepro.sim``'s constants and the top level.
+numbers, in one place), ``text`` (numbers as text: the formatters claims and reports share).
+Imports ``aamrepro.sim``'s constants and the top level.
 """

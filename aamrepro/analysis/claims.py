@@ -29,6 +29,7 @@ import pandas as pd
 from aamrepro.analysis import metrics as an
 from aamrepro.analysis.paper import PAPER, PAPER_STABLE_CV, PAPER_T5
 from aamrepro.analysis.stats import ci_summary
+from aamrepro.analysis.text import num_text, pairs_text, pct_text, shares_text
 from aamrepro.config import Config
 from aamrepro.convergence import convergence_check
 from aamrepro.sim.actions import CLASS_NAMES
@@ -64,12 +65,6 @@ NOT_COMPARABLE = "not comparable"
 # The claims (the paper's values are in aamrepro.analysis.paper, quoted from shared/paper: §Results,
 # tab:testing_reward_stability, §Conclusion; model §16)
 # --------------------------------------------------------------------------------------------
-def _shares_text(shares: Mapping[str, float]) -> str:
-    """"maintain 79 %, vertical 12 %, ..." of a class -> share dict, largest first, no zeros."""
-    return ", ".join(f"{c} {100 * v:.0f} %"
-                     for c, v in sorted(shares.items(), key=lambda kv: -kv[1]) if v > 0)
-
-
 def _claim_text(p: Mapping[str, Any]) -> dict[str, str]:
     """The claims C1-C12 as one line each, with the paper's numbers of ``p`` (PAPER)."""
     (n1, s1), = p["C1"]["where"]
@@ -80,8 +75,8 @@ def _claim_text(p: Mapping[str, Any]) -> dict[str, str]:
         "C2": "No landing action is ever chosen",
         "C3": "LOS events rise with N and with s",
         "C4": "The 1 s duration bin is the largest in every Pareto configuration",
-        "C5": f"SAFE action shares: {_shares_text(p['C5'])}",
-        "C6": f"LOS action shares: {_shares_text(p['C6'])}",
+        "C5": f"SAFE action shares: {shares_text(p['C5'])}",
+        "C6": f"LOS action shares: {shares_text(p['C6'])}",
         "C7": "Turning reduces the LOS risk slightly more than a vertical maneuver",
         "C8": "Pareto set " + ", ".join(f"({n},{s:g})" for n, s in p["C8"]),
         "C9": f"Test-reward CVs {100 * c9['cv_min']:.1f}-{100 * c9['cv_max']:.1f} %, all < "
@@ -174,27 +169,6 @@ class Claim:
 # --------------------------------------------------------------------------------------------
 # Helpers
 # --------------------------------------------------------------------------------------------
-def _pct(x: float, digits: int = 1) -> str:
-    return "n/a" if x is None or not np.isfinite(x) else f"{100 * x:.{digits}f} %"
-
-
-def _num(x: Any, digits: int = 3) -> str:
-    if x is None:
-        return "n/a"
-    if isinstance(x, (bool, np.bool_)):
-        return "yes" if x else "no"
-    if isinstance(x, (int, np.integer)):
-        return f"{int(x):,}"
-    x = float(x)
-    if not np.isfinite(x):
-        return "n/a"
-    return f"{x:,.{digits}f}"
-
-
-def _pairs_text(pairs: Sequence[tuple[int, float]]) -> str:
-    return ", ".join(f"({int(n)},{float(s):g})" for n, s in pairs) if pairs else "none"
-
-
 def _all_rows(scenarios: pd.DataFrame) -> pd.DataFrame:
     return scenarios[scenarios["type"] == "all"] if "type" in scenarios.columns else scenarios
 
@@ -227,7 +201,7 @@ def _c1(sc_all: pd.DataFrame) -> Claim:
                  f"{PAPER['C1']['collisions']} collision, at "
                  + ", ".join(f"({n}, {s:g})" for n, s in PAPER["C1"]["where"]),
                  f"{total} collision event(s)" + (f" in {len(where)} scenario(s): "
-                                                  f"{_pairs_text(where[:8])}"
+                                                  f"{pairs_text(where[:8])}"
                                                   + (" ..." if len(where) > 8 else "")
                                                   if where else ""), verdict, why)
 
@@ -246,7 +220,7 @@ def _c2(sc_all: pd.DataFrame) -> Claim:
                  {"landing_actions": landing, "emergency": int(sc_all["n_emergency_landing"].sum()),
                   "controlled": int(sc_all["n_controlled_landing"].sum()), "actions": actions,
                   "share": share},
-                 "0 landing actions", f"{landing:,} landing actions ({_pct(share, 2)})",
+                 "0 landing actions", f"{landing:,} landing actions ({pct_text(share, 2)})",
                  verdict, why)
 
 
@@ -260,7 +234,7 @@ def _c3(sc: pd.DataFrame) -> Claim:
     rho_n, rho_s = _trend(sc, "los_events")
     thr = RULES["trend_rho_min"]
     ours = {"rho_n": rho_n, "rho_s": rho_s}
-    text = f"rho(N) = {_num(rho_n, 2)}, rho(s) = {_num(rho_s, 2)}"
+    text = f"rho(N) = {num_text(rho_n, 2)}, rho(s) = {num_text(rho_s, 2)}"
     if not (np.isfinite(rho_n) or np.isfinite(rho_s)):
         return Claim("C3", CLAIM_TEXT["C3"], PAPER["C3"], ours, "rises with N and s", text,
                      NOT_COMPARABLE, "LOS events do not vary over the grid")
@@ -337,8 +311,8 @@ def _c7(steps: pd.DataFrame) -> Claim:
             "vertical_mean": float(vert["mean_reduction"]), "vertical_n": int(vert["n"]),
             "by_class": rr.reset_index().to_dict("records")}
     ours["turn_minus_vertical"] = ours["turn_mean"] - ours["vertical_mean"]
-    text = (f"turn {_num(ours['turn_mean'], 4)} (n = {ours['turn_n']:,}), vertical "
-            f"{_num(ours['vertical_mean'], 4)} (n = {ours['vertical_n']:,})")
+    text = (f"turn {num_text(ours['turn_mean'], 4)} (n = {ours['turn_n']:,}), vertical "
+            f"{num_text(ours['vertical_mean'], 4)} (n = {ours['vertical_n']:,})")
     m = RULES["min_samples"]
     if ours["turn_n"] < m or ours["vertical_n"] < m:
         return Claim("C7", CLAIM_TEXT["C7"], PAPER["C7"], ours, "turn > vertical", text,
@@ -364,7 +338,7 @@ def _c8(ours_set: Sequence[tuple[int, float]]) -> Claim:
         verdict = NOT_REPRODUCED
     return Claim("C8", CLAIM_TEXT["C8"], PAPER["C8"],
                  {"pareto_set": sorted(mine), "common": sorted(inter), "jaccard": jac},
-                 _pairs_text(sorted(paper_set)), _pairs_text(sorted(mine)), verdict,
+                 pairs_text(sorted(paper_set)), pairs_text(sorted(mine)), verdict,
                  f"{len(inter)} in common, Jaccard overlap {jac:.2f}")
 
 
@@ -384,7 +358,7 @@ def _c9(stab_pareto: pd.DataFrame, cv_threshold: float) -> Claim:
            f"{cv_threshold:.0%}" + (f"; {neg} have a negative mean reward (|CV| = std/|mean|)"
                                     if neg else ""))
     return Claim("C9", CLAIM_TEXT["C9"], PAPER["C9"], ours, _C9_PAPER,
-                 f"|CV| {_pct(ours['cv_min'])} - {_pct(ours['cv_max'])}", verdict, why)
+                 f"|CV| {pct_text(ours['cv_min'])} - {pct_text(ours['cv_max'])}", verdict, why)
 
 
 def _c10(rewards: np.ndarray | None, cfg: Config) -> Claim:
@@ -414,8 +388,8 @@ def _c10(rewards: np.ndarray | None, cfg: Config) -> Claim:
            f"{'yes' if rises else 'no'}")
     if r.size != paper["episodes"]:
         why += f"; the log has {r.size:,} episodes, the paper {paper['episodes']:,}"
-    text = (f"MA {_num(res.ma_first, 1)} -> {_num(res.ma_end, 1)}; change "
-            f"{_pct(res.rel_change, 2)}")
+    text = (f"MA {num_text(res.ma_first, 1)} -> {num_text(res.ma_end, 1)}; change "
+            f"{pct_text(res.rel_change, 2)}")
     return Claim("C10", CLAIM_TEXT["C10"], paper, ours, ptext, text, verdict, why)
 
 
@@ -434,7 +408,8 @@ def _c11(stab_all: pd.DataFrame, bound_per_agent_step: float, horizon: int,
             "ours_max": max(ours_vals) if ours_vals else float("nan"),
             "ours_mean": float(np.mean(ours_vals)) if ours_vals else float("nan")}
     ptext = (f"{min(paper_means.values()):,.0f}-{max(paper_means.values()):,.0f}")
-    otext = f"{_num(ours['ours_min'], 0)} - {_num(ours['ours_max'], 0)} (same configurations)"
+    otext = (f"{num_text(ours['ours_min'], 0)} - {num_text(ours['ours_max'], 0)} "
+             "(same configurations)")
     if exceed:
         return Claim("C11", CLAIM_TEXT["C11"], paper_means, ours, ptext, otext, NOT_COMPARABLE,
                      f"the paper's mean exceeds the reward bound {bound_per_agent_step:g} x N x "
@@ -462,7 +437,7 @@ def _c12(sc: pd.DataFrame) -> Claim:
     ours = {"rho_n": rho_n, "rho_s": rho_s,
             "out_of_corridor_events": int(allr["out_of_corridor_events"].sum()),
             "invalid_exits": int(allr["invalid_exits"].sum())}
-    text = f"rho(N) = {_num(rho_n, 2)}, rho(s) = {_num(rho_s, 2)}"
+    text = f"rho(N) = {num_text(rho_n, 2)}, rho(s) = {num_text(rho_s, 2)}"
     if not (np.isfinite(rho_n) or np.isfinite(rho_s)):
         return Claim("C12", CLAIM_TEXT["C12"], PAPER["C12"], ours, "N more than s", text,
                      NOT_COMPARABLE, "out-of-corridor events and invalid exits do not vary over "

@@ -47,8 +47,8 @@ from aamrepro.config import (
     Config,
     apply_surveillance,
 )
-from aamrepro.evaluation.grid import _select
-from aamrepro.evaluation.pool import _run_many
+from aamrepro.evaluation.grid import select_scenarios
+from aamrepro.evaluation.pool import run_scenarios
 from aamrepro.evaluation.provenance import check_provenance
 from aamrepro.evaluation.tables import (
     SCHEMAS,
@@ -95,7 +95,7 @@ def _recorded_indices(cfg: Config, record_steps: str | Iterable[tuple[int, float
                          "(n_agents, separation_m) pairs")
     record: set[int] = set()
     if record_steps is not None and not pareto_mode:
-        record = {sc.index for sc in _select(cfg.evaluate, record_steps)}
+        record = {sc.index for sc in select_scenarios(cfg.evaluate, record_steps)}
         missing = record - {sc.index for sc in selected}
         if missing:
             raise ValueError("record_steps names scenarios that are not being evaluated")
@@ -114,7 +114,8 @@ def _pareto_steps(cfg: Config, scenarios: pd.DataFrame,
 
     pareto_pairs = pareto_set(pareto_scores(scenarios, cfg.analysis.collision_weight))
     encounter_pair = _encounter_scenario(scenarios, pareto_pairs)
-    rerun = _select(cfg.evaluate, pareto_pairs + ([encounter_pair] if encounter_pair else []))
+    rerun = select_scenarios(cfg.evaluate,
+                             pareto_pairs + ([encounter_pair] if encounter_pair else []))
     res2 = run(rerun, {sc.index for sc in rerun})
     for sc in rerun:
         for t in ("scenarios", "episodes", "events"):
@@ -197,11 +198,11 @@ def evaluate(policy: Any, cfg: Config | None = None, *, surveillance: str = "pap
                   if provenance is not None else [])
     name = policy_name if policy_name is not None else getattr(policy, "name", "policy")
     workers = cfg.evaluate.workers if workers is None else int(workers)
-    selected = _select(cfg.evaluate, scenarios)
+    selected = select_scenarios(cfg.evaluate, scenarios)
     pareto_mode, record = _recorded_indices(cfg, record_steps, selected)
 
     def run(chosen: Sequence[Any], recorded: set[int]) -> dict[int, dict[str, pd.DataFrame]]:
-        return _run_many(policy, cfg, chosen, recorded, surveillance, name, workers, progress,
+        return run_scenarios(policy, cfg, chosen, recorded, surveillance, name, workers, progress,
                          start_method)
 
     res = run(selected, record)

@@ -39,7 +39,11 @@ def grid_scenarios(cfg: EvalConfig) -> list[Scenario]:
     return out
 
 
-def _select(cfg: EvalConfig, pairs: Iterable[tuple[int, float]] | None) -> list[Scenario]:
+def select_scenarios(cfg: EvalConfig, pairs: Iterable[tuple[int, float]] | None
+                     ) -> list[Scenario]:
+    """The scenarios of the configured grid named by ``(n_agents, separation_m)`` ``pairs``
+    (each keeps its grid index, hence its seed), in grid order; all of them for None. A pair
+    outside the grid raises ``ValueError``."""
     grid = grid_scenarios(cfg)
     if pairs is None:
         return grid

@@ -148,9 +148,13 @@ def _mp_context(start_method: str | None) -> Any:
     return mp.get_context(start_method)
 
 
-def _run_many(policy: Any, cfg: Config, scenarios: Sequence[Scenario], record: set[int],
-              surveillance: str, name: str, workers: int, progress: bool,
-              start_method: str | None) -> dict[int, dict[str, pd.DataFrame]]:
+def run_scenarios(policy: Any, cfg: Config, scenarios: Sequence[Scenario], record: set[int],
+                  surveillance: str, name: str, workers: int, progress: bool,
+                  start_method: str | None) -> dict[int, dict[str, pd.DataFrame]]:
+    """:func:`aamrepro.evaluation.scenario.run_scenario` of each of ``scenarios`` (those whose
+    index is in ``record`` with their steps), in this process (``workers`` <= 1) or in a pool
+    of ``workers`` processes; returns the tables by scenario index. The numbers do not depend
+    on the number of workers (D25)."""
     from tqdm.auto import tqdm
 
     ev = cfg.evaluate

@@ -11,11 +11,8 @@ from aamrepro.config import (
     EnvConfig,
     with_later_defaults,
 )
-from aamrepro.evaluation.tables import (
-    ProvenanceError,
-    config_diff,
-    file_sha256,
-)
+from aamrepro.evaluation.tables import ProvenanceError, config_diff
+from aamrepro.files import file_sha256
 
 #: The config fields a DQN policy must have been trained under to be evaluated under a config:
 #: what it observes (``env.sensing``), what it may choose (``dqn.allowed_actions``), the

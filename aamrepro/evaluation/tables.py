@@ -24,11 +24,9 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-import math
 import os
 import shutil
 import tempfile
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -36,7 +34,14 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from aamrepro.files import CorruptFileError, naming_errors, publish_folder, publish_lock
+from aamrepro.files import (
+    CorruptFileError,
+    file_sha256,
+    fsync_path,
+    naming_errors,
+    publish_folder,
+    publish_lock,
+)
 from aamrepro.sim.rollout import ACTION_COUNT_COLUMNS, SPEED_DIRECTION_COLUMNS
 
 __all__ = [
@@ -50,42 +55,10 @@ __all__ = [
     "ProvenanceError",
     "write_tables",
     "load_tables",
-    "file_sha256",
     "config_diff",
     "check_belongs",
     "load_training_rewards",
-    "jsonable",
-    "write_json",
 ]
-
-
-def jsonable(obj: Any) -> Any:
-    """Plain JSON types: numpy scalars and arrays -> Python, tuples -> lists, NaN/inf -> None."""
-    if isinstance(obj, Mapping):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return jsonable(obj.tolist())
-    if isinstance(obj, (np.bool_, bool)):
-        return bool(obj)
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        f = float(obj)
-        return f if math.isfinite(f) else None
-    return obj
-
-
-def write_json(obj: Any, path: str | Path) -> Path:
-    """Write ``obj`` as indented JSON atomically (:func:`jsonable`, sorted keys), for example a
-    DVC metrics file."""
-    from aamrepro.files import atomic_write
-
-    target = Path(path)
-    text = json.dumps(jsonable(obj), indent=2, sort_keys=True) + "\n"
-    atomic_write(target, lambda tmp: Path(tmp).write_text(text))
-    return target
 
 
 class ProvenanceError(ValueError):
@@ -155,26 +128,9 @@ def config_diff(prefix: str, a: Any, b: Any) -> list[str]:
     return [] if a == b else [f"{prefix}: {a!r} vs {b!r}"]
 
 
-def file_sha256(path: str | Path) -> str:
-    """The SHA-256 (hex) of the bytes of ``path``."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def _canonical(meta: dict[str, Any]) -> str:
     """The one text of ``meta`` that ``meta.json`` holds (sorted keys, 2-space indent)."""
     return json.dumps(meta, indent=2, sort_keys=True, default=str) + "\n"
-
-
-def _fsync(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 def write_tables(result: EvalResult, out_dir: str | Path) -> Path:
@@ -210,7 +166,7 @@ def write_tables(result: EvalResult, out_dir: str | Path) -> Path:
                 p = tmp / f"{t}.parquet"
                 with naming_errors(out / p.name):
                     df.to_parquet(p, index=False)
-                _fsync(p)
+                fsync_path(p)
                 hashes[p.name] = file_sha256(p)
             body = {k: v for k, v in result.meta.items() if k != "meta_sha256"}
             body["table_sha256"] = hashes
@@ -218,11 +174,11 @@ def write_tables(result: EvalResult, out_dir: str | Path) -> Path:
             text = _canonical({**body, "meta_sha256": hashlib.sha256(
                 _canonical(body).encode()).hexdigest()})
             (tmp / "meta.json").write_text(text, encoding="utf-8")
-            _fsync(tmp / "meta.json")
+            fsync_path(tmp / "meta.json")
             mask = os.umask(0)
             os.umask(mask)
             os.chmod(tmp, 0o777 & ~mask)  # mkdtemp creates 0700
-            _fsync(tmp)
+            fsync_path(tmp)
             publish_folder(tmp, out)
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)

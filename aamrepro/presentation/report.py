@@ -63,9 +63,6 @@ from aamrepro.analysis.claims import (
     RULE_TEXT,
     RULES,
     VERDICTS,
-    _num,
-    _pairs_text,
-    _pct,
     claims_over_seeds,
     evaluate_claims,
     t5_rows,
@@ -80,15 +77,15 @@ from aamrepro.analysis.stats import (
     ci_text,
     interval_verdict,
 )
+from aamrepro.analysis.text import num_text, pairs_text, pct_text
 from aamrepro.config import Config
 from aamrepro.evaluation.tables import (  # check_belongs re-exported: report.check_belongs
     ProvenanceError,
     check_belongs,
-    jsonable,
     load_tables,
     load_training_rewards,
 )
-from aamrepro.files import atomic_write_text
+from aamrepro.files import atomic_write_text, jsonable
 from aamrepro.sim.actions import CLASS_NAMES
 
 __all__ = [
@@ -100,6 +97,7 @@ __all__ = [
     "render_details",
     "write_report",
     "make_report",
+    "numerics_markdown",
 ]
 
 
@@ -600,7 +598,7 @@ def _md_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> list[str]
 
 
 def _fmt(x: Any, digits: int, pct: bool) -> str:
-    return _pct(x, digits) if pct else _num(x, digits)
+    return pct_text(x, digits) if pct else num_text(x, digits)
 
 
 def _ci(d: Mapping[str, Any], digits: int, pct: bool) -> str:
@@ -713,9 +711,9 @@ def _study_head_md(sec: Mapping[str, Any], reference: str, top: str) -> list[str
              else _changes_text(sec["config_changes"], reference)) + ".", ""]
     run = sec["run"]
     L += [f"Each seed's DQNs on {run['scenarios']} scenarios x {run['episodes_per_scenario']} "
-          f"episodes x {run['horizon']} steps ({_num(run['episodes'])} episodes), "
+          f"episodes x {run['horizon']} steps ({num_text(run['episodes'])} episodes), "
           f"evaluation seed {run['seed']}; training episodes per seed: "
-          + ", ".join(f"{s}: {_num(v) if v is not None else 'no log'}"
+          + ", ".join(f"{s}: {num_text(v) if v is not None else 'no log'}"
                       for s, v in sec["training_episodes"].items()) + ".", "",
           _verdict_line(sec["verdict_counts"]) + " (over seeds: the most frequent verdict, "
           "ties to the less favourable one)", ""]
@@ -750,7 +748,7 @@ def _audit_md(sec: Mapping[str, Any]) -> list[str]:
     cols = [(c, label, pct) for c, label, pct in AUDIT_COLUMNS if c in sec["audit"][0]]
     return L + _md_table(["world", "policy", *[label for _, label, _ in cols]],
                          [(r["world"], r["policy"],
-                           *[_pct(r[c], 1) if pct else _num(r[c], 3) for c, _, pct in cols])
+                           *[pct_text(r[c], 1) if pct else num_text(r[c], 3) for c, _, pct in cols])
                           for r in sec["audit"]]) + [""]
 
 
@@ -787,9 +785,9 @@ def _observed_md(sec: Mapping[str, Any]) -> list[str]:
             v = r.get(true_col)
             if v:
                 rows.append((r["policy"], "" if r["seed"] is None else r["seed"], label,
-                             _num(v["true_per_episode"], 3),
-                             _num(v["observed_per_episode"], 3),
-                             _num(v["observed_over_true"], 3)))
+                             num_text(v["true_per_episode"], 3),
+                             num_text(v["observed_per_episode"], 3),
+                             num_text(v["observed_over_true"], 3)))
     return L + _md_table(["policy", "seed", "count", "true / episode", "observed / episode",
                           "observed / true"], rows) + [""]
 
@@ -800,8 +798,8 @@ def _action_shares_md(sec: Mapping[str, Any]) -> list[str]:
     L = [f"## Action shares per seed, `{sec['name']}` (Pareto runs, C5 / C6)", ""]
     return L + _md_table(
         ["state", "class", "paper", *[f"seed {s}" for s in seeds], "mean [95 % CI]"],
-        [(r["state"], r["action_class"], _pct(r["paper"], 0),
-          *[_pct(r["per_seed"].get(s), 1) for s in seeds], _ci(r, 1, True))
+        [(r["state"], r["action_class"], pct_text(r["paper"], 0),
+          *[pct_text(r["per_seed"].get(s), 1) for s in seeds], _ci(r, 1, True))
          for r in sec["action_shares"]]) + [""]
 
 
@@ -811,13 +809,13 @@ def _t5_md(sec: Mapping[str, Any]) -> list[str]:
     L = [f"## T5: testing-reward stability, `{sec['name']}`", "",
          "The paper's six configurations (tab:testing_reward_stability) beside ours: mean "
          f"episode reward and |CV| over the {run['episodes_per_scenario']} test episodes, "
-         f"then mean [95 % CI] over seeds; stable if |CV| < {_pct(run['cv_threshold'], 0)}.",
+         f"then mean [95 % CI] over seeds; stable if |CV| < {pct_text(run['cv_threshold'], 0)}.",
          ""]
     return L + _md_table(
         ["N", "s (m)", "paper mean", "paper CV", "paper stable", "our mean", "our |CV|",
          "stable in seeds"],
-        [(r["n_agents"], _num(r["separation_m"], 0), _num(r["paper_mean"]),
-          _pct(r["paper_cv"], 3), _num(r["paper_stable"]), _ci(r["mean"], 1, False),
+        [(r["n_agents"], num_text(r["separation_m"], 0), num_text(r["paper_mean"]),
+          pct_text(r["paper_cv"], 3), num_text(r["paper_stable"]), _ci(r["mean"], 1, False),
           _ci(r["cv"], 2, True), f"{r['stable_seeds']}/{r['seeds']}")
          for r in sec["t5"]]) + [""]
 
@@ -828,7 +826,7 @@ def _claims_per_seed_md(sec: Mapping[str, Any]) -> list[str]:
     for s in (str(s) for s in sec["seeds"]):
         pareto = sec["pareto_sets"][s]
         L += [f"## Claims C1-C12, `{sec['name']}`, seed {s}", "",
-              f"Our Pareto set: {_pairs_text([tuple(p) for p in pareto])}.", ""]
+              f"Our Pareto set: {pairs_text([tuple(p) for p in pareto])}.", ""]
         L += _claims_md(sec["claims_per_seed"][s]) + [""]
     return L
 
@@ -937,13 +935,13 @@ def _methods_md(report: Mapping[str, Any], top: str) -> list[str]:
           f"With the stated reward (eq:expanded_reward) an agent earns at most "
           f"{rb['per_agent_step_bound']:g} per step (1.5 alpha + 0.2 with alpha <= 1), so a "
           f"4-agent, {rb['horizon']}-step episode cannot exceed "
-          f"{_num(rb['episode_bound_4_agents'], 0)}; the paper reports a mean of "
-          f"{_num(rb['paper_mean_4_agents'])} for 4 agents (T5). Ours (study `{ref}`, over its "
+          f"{num_text(rb['episode_bound_4_agents'], 0)}; the paper reports a mean of "
+          f"{num_text(rb['paper_mean_4_agents'])} for 4 agents (T5). Ours (study `{ref}`, over its "
           f"seeds): largest single-step reward in the step records "
-          f"{_num(rb['ours_max_step_reward'])}, largest episode reward per agent-step "
-          f"{_num(rb['ours_max_episode_reward_per_agent_step'])}, mean episode reward "
-          f"{_num(rb['ours_mean_episode_reward'], 1)} (minimum "
-          f"{_num(rb['ours_min_episode_reward'], 1)}). Nothing is rescaled to match the "
+          f"{num_text(rb['ours_max_step_reward'])}, largest episode reward per agent-step "
+          f"{num_text(rb['ours_max_episode_reward_per_agent_step'])}, mean episode reward "
+          f"{num_text(rb['ours_mean_episode_reward'], 1)} (minimum "
+          f"{num_text(rb['ours_min_episode_reward'], 1)}). Nothing is rescaled to match the "
           "paper.", ""]
     L += ["## Other inconsistencies of the paper (model §17)", "",
           "- X1/X5: 14 actions in the table, {0..13} in the equation, six outputs in the DQN "
@@ -954,11 +952,27 @@ def _methods_md(report: Mapping[str, Any], top: str) -> list[str]:
           "- X6: the climb and descent powers add P_hover to a term that already equals the "
           "ideal induced power at zero vertical speed (about twice the hover power at V = 0; "
           "descent costs as much as climb); implemented as written.", ""]
-    L += numerics.report_markdown(report.get("numerics"))
+    L += numerics_markdown(report.get("numerics"))
     L += ["## Verdict rules", ""] + [f"- {t}" for t in report["rule_text"]] + [""]
     L += ["## The claims in full", ""]
     L += _md_table(["id", "claim"], [(r["id"], r["claim"]) for r in report["matrix"]]) + [""]
     return L
+
+
+def numerics_markdown(summary: Mapping[str, Any] | None) -> list[str]:
+    """The report's numerics section (D55) for :func:`aamrepro.numerics.report_summary`'s dict
+    (no line without one)."""
+    if not summary or not summary.get("by_numerics"):
+        return []
+    lines = ["## Numerics (issue 18)", "",
+             "The SIMD kernels the numbers were computed with (docs/reproducibility.md, "
+             "\"Portable numerics\"): " + ("one setting for everything below." if not
+                                             summary["mixed"] else
+                                             "**the tables mix numerics**; the same seed may "
+                                             "give other bits in each."), ""]
+    lines += [f"- {r['numerics']}: {r['evaluations']} evaluations, {r['training_runs']} "
+              "policy files of training runs" for r in summary["by_numerics"]]
+    return lines + [""]
 
 
 def _flip_text(flips: Sequence[Mapping[str, Any]]) -> str:

@@ -494,7 +494,7 @@ class Simulator:
         dot += vel_n[1] * d[1]
         if c.lane_dir_z:
             dot += vel_n[2] * d[2]
-        speed = dynamics._norm_t(vel_n)
+        speed = dynamics.norm_t(vel_n)
         if self.cfg.reward.progress:  # D80: alpha = v.d / max(|v|, V0)
             np.maximum(speed, c.kp.v0, out=speed)
         alpha = np.divide(dot, speed, out=dot, where=speed > k.zero)  # v = 0: dot = 0

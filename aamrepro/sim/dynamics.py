@@ -28,6 +28,7 @@ __all__ = [
     "vertical_maneuver_t",
     "change_speed",
     "clip_speed",
+    "norm_t",
     "ActionGroups",
     "apply_actions",
     "apply_actions_t",
@@ -111,7 +112,7 @@ def vertical_maneuver_t(vel_t: np.ndarray, gamma_step: np.ndarray,
                         gamma_max: np.ndarray) -> np.ndarray:
     """:func:`vertical_maneuver` on component-major velocities (3, ...); returns (3, ...)."""
     x, y, z = vel_t[0], vel_t[1], vel_t[2]
-    speed = _norm_t(vel_t)
+    speed = norm_t(vel_t)
     psi = np.arctan2(y, x)
     gamma = np.arctan2(z, np.hypot(x, y))
     g_new = gamma + gamma_step
@@ -151,7 +152,7 @@ def clip_speed(vel: np.ndarray, v_min: np.ndarray, v_max: np.ndarray) -> np.ndar
     return vel * scale[..., None]
 
 
-def _norm_t(v: np.ndarray) -> np.ndarray:
+def norm_t(v: np.ndarray) -> np.ndarray:
     """|v| of component-major vectors (3, ...): sqrt((x x + y y) + z z), the operation order of
     :func:`_norm` (a reduction over the leading axis adds its rows in order)."""
     s = np.add.reduce(v * v, axis=0)
@@ -215,7 +216,7 @@ def level_off_t(vel_t: np.ndarray, actions: np.ndarray) -> np.ndarray:
     v = vel_t[:, idx]
     horiz = np.hypot(v[0], v[1])
     # |v| / |v_h| = 1 / cos(gamma); gamma is bounded by gamma_max < 90 deg, so |v_h| > 0
-    f = np.divide(_norm_t(v), horiz, out=np.zeros_like(horiz), where=horiz > _ZERO)
+    f = np.divide(norm_t(v), horiz, out=np.zeros_like(horiz), where=horiz > _ZERO)
     out = vel_t.copy()
     out[0, idx] = v[0] * f
     out[1, idx] = v[1] * f
@@ -248,7 +249,7 @@ def apply_actions_t(vel_t: np.ndarray, actions: np.ndarray, kp: KinematicParams,
     if g.count(TURN_LEFT, TURN_RIGHT + 1):
         it = g.members(TURN_LEFT, TURN_RIGHT + 1)  # left turns first, then right turns
         vt = vel_t[:, it]
-        theta = turn_rate(_norm_t(vt), kp.tan_bank[it], kp.g[it]) * kp.dt
+        theta = turn_rate(norm_t(vt), kp.tan_bank[it], kp.g[it]) * kp.dt
         n_left = g.counts[TURN_LEFT]
         np.negative(theta[n_left:], out=theta[n_left:])  # eq:turn_velocity: left +, right -
         c, s = np.cos(theta), np.sin(theta)
@@ -261,7 +262,7 @@ def apply_actions_t(vel_t: np.ndarray, actions: np.ndarray, kp: KinematicParams,
         out *= kp.speed_factor[actions]
     # Maintain and the landings leave v unchanged; the bound applies to everyone (clip_speed;
     # where the speed is 0 the vector stays 0 whatever the scale).
-    speed = _norm_t(out)
+    speed = norm_t(out)
     scale = np.minimum(np.maximum(speed, kp.v_min), kp.v_max)  # np.clip
     np.divide(scale, speed, out=scale, where=speed > _ZERO)
     return out * scale
