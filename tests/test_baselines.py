@@ -209,13 +209,13 @@ def test_dqn_policy_respects_the_saved_allowed_actions(tmp_path, sim: Simulator)
 def test_policy_registry_feeds_make_policy_cli_and_report() -> None:
     """One registry (aamrepro.evaluation.registry): every name builds through make_policy, the CLI
     offers exactly its names, the report's baselines are its ``baseline`` kind (issue 17)."""
-    from aamrepro.evaluation import registry as policies
+    from aamrepro.evaluation import registry
     from aamrepro.orchestration import study_data
     from aamrepro.orchestration.cli import build_parser
 
-    assert policies.BASELINES == ("maintain", "random", "geometric")
-    assert study_data.BASELINES is policies.BASELINES  # read, not redefined
-    for name, spec in policies.POLICIES.items():
+    assert registry.BASELINES == ("maintain", "random", "geometric")
+    assert study_data.BASELINES is registry.BASELINES  # read, not redefined
+    for name, spec in registry.POLICIES.items():
         assert spec.name == name and callable(spec.load())
         if spec.kind == "trained":
             with pytest.raises(ValueError, match="needs uav_path and evtol_path"):
@@ -224,9 +224,9 @@ def test_policy_registry_feeds_make_policy_cli_and_report() -> None:
             assert isinstance(make_policy(name), Policy)
     ev = build_parser()._subparsers._group_actions[0].choices["evaluate"]  # type: ignore[union-attr]
     opt = next(a for a in ev._actions if a.dest == "policy")
-    assert tuple(opt.choices) == policies.NAMES
+    assert tuple(opt.choices) == registry.NAMES
     with pytest.raises(ValueError, match="allowed: maintain, random, geometric, dqn"):
-        policies.policy_spec("nope")
+        registry.policy_spec("nope")
 
 
 def test_policy_registry_is_torch_free() -> None:
@@ -234,7 +234,7 @@ def test_policy_registry_is_torch_free() -> None:
     import subprocess
     import sys
 
-    code = ("import sys, aamrepro.evaluation.registry as p; p.BASELINES; "
+    code = ("import sys, aamrepro.evaluation.registry as registry; registry.BASELINES; "
             "print([m for m in ('torch', 'aamrepro.learn', 'aamrepro.sim.core', "
             "'aamrepro.evaluation.baselines') if m in sys.modules])")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

@@ -139,6 +139,9 @@ def test_readme_five_lines_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) 
 #: "model §N" (also "§N-M", "§N, M") and "issue N" as the code, tests and docs cite them
 _MODEL_REF = re.compile(r"\bmodel §(\d+)(?:\s*[-–]\s*(\d+))?")
 _ISSUE_REF = re.compile(r"\bissues? (\d+)\b")
+#: "issue N item M", "issue N items M, K and L", "[issue N](history.md#issue-N) item M"
+_ITEM_REF = re.compile(r"\bissues?\s+(\d+)(?:\]\([^)]*\))?,?\s+items?\s+"
+                       r"(\d+(?:(?:,\s*|\s+and\s+)\d+)*)", re.IGNORECASE)
 
 
 def test_model_and_issue_references_resolve() -> None:
@@ -149,7 +152,7 @@ def test_model_and_issue_references_resolve() -> None:
     sections = _anchors(ROOT / "docs" / "model.md")
     issues = _anchors(ROOT / "docs" / "history.md")
     bad: list[str] = []
-    n_model = n_issue = 0
+    n_model = n_issue = n_item = 0
     for rel in sorted(_git_files()):
         if not rel.endswith((".py", ".md", ".yaml", ".sh", ".toml", ".cff")) or \
                 rel.startswith("docs/history.md"):
@@ -164,5 +167,11 @@ def test_model_and_issue_references_resolve() -> None:
             n_issue += 1
             if f"issue-{m.group(1)}" not in issues:
                 bad.append(f"{rel}: issue {m.group(1)}")
-    assert n_model > 100 and n_issue > 20  # the rewrite happened and the patterns still match
+        for m in _ITEM_REF.finditer(text):  # an item: its line in the issue's entry
+            for item in re.findall(r"\d+", m.group(2)):
+                n_item += 1
+                if f"issue-{m.group(1)}-item-{item}" not in issues:
+                    bad.append(f"{rel}: issue {m.group(1)} item {item}")
+    # the rewrite happened and the patterns still match
+    assert n_model > 100 and n_issue > 20 and n_item > 40
     assert not bad, bad[:20]

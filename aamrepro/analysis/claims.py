@@ -62,7 +62,7 @@ NOT_REPRODUCED = "not reproduced"
 NOT_COMPARABLE = "not comparable"
 
 # --------------------------------------------------------------------------------------------
-# The claims (the paper's values are in aamrepro.analysis.paper, quoted from shared/paper: §Results,
+# The claims (the paper's values are in aamrepro.analysis.paper, quoted from the paper: §Results,
 # tab:testing_reward_stability, §Conclusion; model §16)
 # --------------------------------------------------------------------------------------------
 def _claim_text(p: Mapping[str, Any]) -> dict[str, str]:
