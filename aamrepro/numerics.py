@@ -305,9 +305,9 @@ def check_same(recorded: Any, what: str, now: Mapping[str, Any] | None = None) -
 
 def evaluation_record(policies: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """An evaluation's ``meta.json`` record: :func:`provenance`, after warning
-    (:func:`check_same`) for each policy of ``policies`` (``evaluate.policy_provenance``:
-    slot -> record with ``path`` and the ``numerics`` its file holds) trained under other
-    numerics."""
+    (:func:`check_same`) for each policy of ``policies``
+    (:func:`aamrepro.evaluation.provenance.policy_provenance`: slot -> record with ``path`` and
+    the ``numerics`` its file holds) trained under other numerics."""
     now = signature()
     for slot, rec in sorted((policies or {}).items()):
         if isinstance(rec, Mapping):

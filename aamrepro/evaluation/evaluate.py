@@ -178,9 +178,9 @@ def evaluate(policy: Any, cfg: Config | None = None, *, surveillance: str = "pap
     :func:`aamrepro.evaluation.factory.make_policy`, see
     :func:`aamrepro.evaluation.provenance.policy_provenance`) is checked against ``cfg`` first
     (:func:`check_provenance`: swapped UAV/eVTOL files, another observation, action or world
-    config raise :class:`ProvenanceError` unless ``allow_mismatch``); ``meta`` records the
-    provenance (hashes, kinds, allowed actions, training configs) and any mismatch that was
-    allowed.
+    config raise :class:`~aamrepro.evaluation.tables.ProvenanceError` unless
+    ``allow_mismatch``); ``meta`` records the provenance (hashes, kinds, allowed actions,
+    training configs) and any mismatch that was allowed.
     """
     if out_dir is not None:  # lock, writability and repair before any work (D64)
         from aamrepro.files import publish_lock

@@ -10,7 +10,7 @@ session files live in Ray's temporary folder (``/tmp/ray`` on Linux, or ``$RAY_T
 never in the repository.
 
 :func:`train_runs` trains each distinct run key of a list of
-:class:`~aamrepro.orchestration.studies. RunSpec` once, as one Ray task calling
+:class:`~aamrepro.orchestration.studies.RunSpec` once, as one Ray task calling
 :func:`aamrepro.learn.train.train` with ``resume=True`` into ``runs_dir/<key>/``:
 
 * a finished run (``run.json`` with the same key and config, and every output of ``train``) is

@@ -35,8 +35,9 @@ headline-metric table, "what depends on what" as one row per study, the issue-19
 links to ``docs/deviations.md`` and to the details); :func:`render_details` writes the
 details beside it (``docs/replication_report/<study>.md``, ``learned.md``: the learned
 policies against the baselines across studies, ``methods.md``); :func:`write_report` writes
-them all and the JSON atomically; :func:`load_study_data` reads the
-pipeline's data layout (``data/<study>/eval/...``, ``data/runs/index.json``). The output holds
+them all and the JSON atomically; the pipeline's data layout (``data/<study>/eval/...``,
+``data/runs/index.json``) is read into :class:`StudyData` by
+:func:`aamrepro.orchestration.study_data.load_study_data`, a floor above. The output holds
 no timestamp and every interval uses a fixed seed, so the same tables give the same report
 byte for byte. :func:`make_report` keeps the one-run entry point of the command line.
 """
@@ -1086,7 +1087,7 @@ def make_report(eval_dir: str | Path, cfg: Config | None = None, *,
     training seed ``seed`` (default ``cfg.train.seed``); ``other_dirs``: further grids - a DQN
     grid under ``ideal`` surveillance becomes that seed's ideal run, any other grid a baseline
     named by its policy. Several studies are a params file's ``studies:`` block
-    (:func:`load_study_data`).
+    (:func:`aamrepro.orchestration.study_data.load_study_data`).
 
     Refused (:class:`~aamrepro.evaluation.tables.ProvenanceError`, issue 20, D78): a main run that
     is not policy ``dqn`` under ``paper`` surveillance, a folder given twice, two grids of one
