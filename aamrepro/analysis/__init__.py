@@ -1,6 +1,8 @@
 """Analysis: pure functions over the evaluation tables (model §14), no torch, matplotlib or Ray.
 
 Modules: ``metrics`` (rates, shares, Pareto selection, stability), ``stats`` (intervals over
-seeds), ``claims`` (the paper's claims C1-C12 and their verdict rules), ``paper`` (the paper's
-numbers, in one place). Imports ``aamrepro.sim``'s constants and the top level.
+seeds), ``reliable`` (interquartile mean, stratified bootstrap, probability of improvement,
+paired per-scenario comparisons: Agarwal et al. 2021), ``claims`` (the paper's claims C1-C12
+and their verdict rules), ``paper`` (the paper's numbers, in one place). Imports
+``aamrepro.sim``'s constants and the top level.
 """
