@@ -14,6 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from aamrepro.analysis import reliable as R
+from aamrepro.analysis.metrics import policy_table
 from aamrepro.analysis.stats import BETTER, NO_INTERVAL, UNDECIDED, WORSE
 from aamrepro.sim.rollout import ACTION_COUNT_COLUMNS
 
@@ -285,6 +286,14 @@ def test_episode_pooling_reproduces_the_scenarios_table(two_grids) -> None:  # n
         assert ci["mean"] == pytest.approx(R.iqm(R.score_matrix([g], "los_events_per_fh",
                                                                  dt)[0]))
         assert ci["lo"] <= ci["mean"] <= ci["hi"]
+        # "pooled": the report's policy row, now with an interval over episodes
+        row = policy_table([g], dt, columns=None).iloc[0]
+        for key in ("los_events_per_fh", "los_agent_step_share", "landing_share"):
+            pooled = R.episode_interval(g.episodes, key, dt, statistic="pooled", reps=REPS)
+            assert pooled["mean"] == pytest.approx(float(row[key]), rel=1e-12)
+            assert pooled["lo"] <= pooled["mean"] <= pooled["hi"]
+    with pytest.raises(ValueError, match="statistic"):
+        R.episode_interval(two_grids[0].episodes, "los_events_per_fh", statistic="median")
 
 
 def test_paired_on_real_grids(two_grids) -> None:  # noqa: ANN001

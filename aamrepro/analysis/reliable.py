@@ -29,7 +29,8 @@ episode e of scenario k starts from the same traffic under every policy evaluate
 per-scenario (or per-(scenario, episode)) differences: the mean difference with a bootstrap (or
 t) interval, the Wilcoxon signed-rank and the sign-test p-values (scipy). Intervals for a
 baseline come from its episodes (:func:`episode_interval`: episodes resampled within each
-scenario), not a point value. :func:`comparison_row` puts it together for one metric and one
+scenario, for the IQM or for the grid's pooled value of the report's policy rows), not a
+point value. :func:`comparison_row` puts it together for one metric and one
 pair of policies, with the verdict rule of :func:`comparison_verdict`; :func:`methods_text` is
 the method as report text, generated from the constants below.
 """
@@ -50,8 +51,9 @@ from aamrepro.sim.rollout import ACTION_COUNT_COLUMNS
 __all__ = ["IQM_TRIM", "BOOT_REPS", "PROFILE_REPS", "CONFIDENCE", "SEED", "POI_MARGIN",
            "LEVELS", "ScoreMetric", "SCORE_METRICS", "iqm", "stratified_bootstrap", "iqm_ci",
            "probability_of_improvement", "poi_ci", "performance_profile", "scenario_scores",
-           "score_matrix", "episode_matrix", "episode_interval", "check_common_grid",
-           "paired_difference", "comparison_verdict", "comparison_row", "methods_text"]
+           "score_matrix", "episode_matrix", "EPISODE_STATISTICS", "episode_interval",
+           "check_common_grid", "paired_difference", "comparison_verdict", "comparison_row",
+           "methods_text"]
 
 #: Share of cells cut from each end by the interquartile mean (rliable's ``aggregate_iqm``).
 IQM_TRIM: float = 0.25
@@ -354,18 +356,35 @@ def _pooled_iqm(cube: np.ndarray) -> np.ndarray:
     return trim_mean(_ratio(tot[..., 0], tot[..., 1]), IQM_TRIM, axis=1)
 
 
+def _pooled_grid(cube: np.ndarray) -> np.ndarray:
+    """The whole grid's ratio of totals (as ``policy_table``): (B, episodes, scenarios, 2) ->
+    (B,)."""
+    tot = cube.sum(axis=(1, 2))
+    return _ratio(tot[..., 0], tot[..., 1])
+
+
+#: What :func:`episode_interval` summarises: the IQM over scenarios of the per-scenario ratios,
+#: or the grid's pooled ratio (the value of ``analysis.metrics.policy_table``).
+EPISODE_STATISTICS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
+    "iqm": _pooled_iqm, "pooled": _pooled_grid}
+
+
 def episode_interval(episodes: pd.DataFrame, metric: str | ScoreMetric, dt: float = 1.0, *,
-                     reps: int = BOOT_REPS, confidence: float = CONFIDENCE, seed: int = SEED
-                     ) -> dict[str, Any]:
-    """The IQM over scenarios of one grid's per-scenario metric with an interval over its
-    episodes: episodes resampled within each scenario (stratified), the per-scenario ratio
-    pooled over the resampled episodes. For a baseline, whose one evaluation has no seeds."""
+                     statistic: str = "iqm", reps: int = BOOT_REPS,
+                     confidence: float = CONFIDENCE, seed: int = SEED) -> dict[str, Any]:
+    """One grid's metric with an interval over its episodes, for a baseline (one evaluation,
+    no seeds): episodes resampled within each scenario (stratified), the ratios pooled over the
+    resampled episodes. ``statistic``: ``"iqm"`` (the IQM over scenarios of the per-scenario
+    ratios) or ``"pooled"`` (the whole grid's ratio of totals, the report's policy row)."""
+    if statistic not in EPISODE_STATISTICS:
+        raise ValueError(f"statistic = {statistic!r}; allowed: {', '.join(EPISODE_STATISTICS)}")
     cube, _ = episode_matrix(episodes, metric, dt)
     if np.any(cube[..., 1].sum(axis=0) <= 0):
         raise ValueError("a scenario of the episodes table has a zero denominator")
-    point, lo, hi = stratified_bootstrap(cube, _pooled_iqm, reps=reps, confidence=confidence,
-                                         seed=seed)
-    return {"mean": point, "lo": lo, "hi": hi, "over": "episodes", "n": int(cube.shape[0])}
+    point, lo, hi = stratified_bootstrap(cube, EPISODE_STATISTICS[statistic], reps=reps,
+                                         confidence=confidence, seed=seed)
+    return {"mean": point, "lo": lo, "hi": hi, "over": "episodes", "statistic": statistic,
+            "n": int(cube.shape[0])}
 
 
 # --------------------------------------------------------------------------------------------
@@ -556,8 +575,8 @@ def methods_text() -> list[str]:
         f"- Intervals: {c} percentile intervals of a stratified bootstrap, "
         f"{BOOT_REPS:,} resamples (rliable's default) with a fixed Generator (seed {SEED}): "
         "each resample redraws the runs within each scenario. A baseline (one evaluation) "
-        "gets its interval from its episodes, redrawn within each scenario, its per-scenario "
-        "ratio pooled over the redrawn episodes.",
+        "gets its interval from its episodes, redrawn within each scenario, its ratios "
+        "pooled over the redrawn episodes (for the IQM and for the whole grid's value).",
         f"- P(A better than B): per scenario the Mann-Whitney U of A's runs against B's over "
         f"(n_A n_B) (ties count one half), averaged over scenarios; its {c} interval redraws "
         "A's and B's runs independently within each scenario. For a metric where lower is "
