@@ -248,3 +248,29 @@ def test_claim_texts_are_generated_from_the_papers_numbers() -> None:
     assert text["C1"] == "3 collisions in the whole grid (8 agents, 200 m)"
     assert text["C6"] == "LOS action shares: maintain 50 %, turn 50 %"
     assert "1.23 % < 3 %" in text["C10"]
+
+
+def test_secondary_readings_of_c4_and_c6_over_los_bearing_scenarios() -> None:
+    """Issue 28 item 7 (D91): C4 and C6 over every scenario with an LOS event, beside the
+    primary; C6 needs the n_los_* counts, which older tables lack (not comparable, why)."""
+    from aamrepro.analysis.claims import secondary_readings
+    from aamrepro.sim.actions import CLASS_NAMES
+    from aamrepro.sim.rollout import LOS_CLASS_COLUMNS
+
+    t = synth()
+    c4, c6 = secondary_readings(t, Config())
+    assert (c4.id, c6.id) == ("C4", "C6")
+    assert c4.verdict == cl.REPRODUCED  # the 1 s bin is the largest in every LOS-bearing scenario
+    assert c4.ours["scenarios"] == int((t.scenarios.query("type == 'all'")["los_events"] > 0)
+                                       .sum())
+    assert c6.verdict == cl.NOT_COMPARABLE and "n_los_" in c6.why
+    sc = t.scenarios.copy()
+    for col, cls in zip(LOS_CLASS_COLUMNS, CLASS_NAMES):  # the paper's LOS shares x 1000
+        sc[col] = np.where(sc["los_events"] > 0, round(1000 * PAPER["C6"][cls]), 0)
+    t.scenarios = sc
+    c6 = secondary_readings(t, Config())[1]
+    assert c6.verdict == cl.REPRODUCED and c6.ours["max_abs_diff_pp"] < 0.1
+    assert c6.ours["scope"] == "LOS-bearing scenarios"
+    sc["los_events"] = 0  # no LOS anywhere: both not comparable
+    t.scenarios = sc
+    assert {c.verdict for c in secondary_readings(t, Config())} == {cl.NOT_COMPARABLE}

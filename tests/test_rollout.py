@@ -162,3 +162,84 @@ def test_speed_directions_split_the_speed_group_and_speed_ratio():
     assert roll.speed is not None and not roll.speed[~roll.acted].any()
     mean = total.sum() / roll.acted.sum()
     assert 0 < mean < np.inf
+
+
+# --------------------------------------------------------------------------------------------
+# Issue 28: per-aircraft outcomes, LOS origin and actions chosen in LOS on hand-built episodes
+# --------------------------------------------------------------------------------------------
+def hand_built_episodes():
+    """Two hand-placed episodes of four UAVs (threshold 150 m) in the default corridor (lanes
+    at x = -600, -200, 200, 600 m; cruise_A and passing_A fly +y, the others -y; exit at
+    y = 2000 m). Episode 0: agents 0 and 1 fly 50 m apart in one lane (a pair in LOS at reset
+    that stays in LOS); agents 2 and 3 fly head-on 100 m apart laterally, 300 m apart along
+    y (not in LOS at reset; they meet in flight: closing at 15 m/s, d < 150 m once the y gap
+    is below 111.8 m, after about 12.6 s, for about 15 s, minimum distance about 100 m).
+    Episode 1: agent 0 lands (controlled landing at t = 0), agent 1 starts 10 m before the exit
+    in its lane (a valid exit), agents 2 and 3 fly 400 m apart to the horizon. Returns the
+    simulator, the state and the policy (maintain, but the landing)."""
+    from aamrepro.sim import safety
+
+    sim = Simulator(EnvConfig())
+    st = sim.reset(np.random.default_rng(0), np.zeros(2, int), np.full(2, 4), 150.0)
+    pos = np.array([[[-600, 500, 150], [-600, 550, 150], [-200, 800, 150], [-100, 1100, 150]],
+                    [[-600, 500, 150], [-600, 1990, 150], [-200, 300, 150],
+                     [200, 1500, 150]]], float)
+    vel = np.zeros((2, 4, 3))
+    vel[..., 1] = [7.4, 7.4, 7.5, -7.5]
+    lane = np.array([[0, 0, 1, 2], [0, 0, 1, 2]], np.int8)
+    st = st.replace(pos=pos, vel=vel, lane=lane, dist=safety.pairwise_distance(pos),
+                    vel_cmd=None if st.vel_cmd is None else vel.copy())
+
+    def act(obs, s):
+        a = np.zeros(s.shape, dtype=np.int64)
+        if s.t == 0:
+            a[1, 0] = 5  # controlled landing
+        return a
+    return sim, st, act
+
+
+def test_outcomes_origin_and_los_actions_of_hand_built_episodes():
+    from aamrepro.sim import safety
+    from aamrepro.sim.rollout import (
+        OUTCOME_COLUMNS,
+        events_at_start,
+        initial_los_pairs,
+        los_class_counts,
+        outcome_counts,
+    )
+
+    sim, st, act = hand_built_episodes()
+    roll = rollout(sim, st, act, np.random.default_rng(1))
+    out = outcome_counts(roll.final.status, roll.final.present)
+    assert list(out) == list(OUTCOME_COLUMNS)
+    got = {k: v.astype(int).tolist() for k, v in out.items()}
+    assert got["landed_controlled"] == [[0, 0, 0, 0], [1, 0, 0, 0]]
+    assert got["valid_exits"] == [[0, 0, 0, 0], [0, 1, 0, 0]]
+    assert got["flying_at_horizon"] == [[1, 1, 1, 1], [0, 0, 1, 1]]
+    for k in ("invalid_exits", "landed_emergency", "collided", "energy_depleted"):
+        assert not np.any(got[k])
+    assert np.array_equal(sum(v.astype(int) for v in out.values()), np.ones((2, 4), int))
+    e = safety.pair_events(roll.los_pair, roll.distance, dt=1.0)
+    p01, p23 = 0, 5  # pairs (0, 1) and (2, 3) of triu_indices(4, 1)
+    assert e["b"].tolist() == [0, 0] and e["p"].tolist() == [p01, p23]
+    assert events_at_start(e, initial_los_pairs(roll, 10.0)).tolist() == [True, False]
+    assert 11 <= e["start"][1] <= 14 and 13 <= e["duration"][1] <= 18  # hand-computed
+    assert 85 < e["min_distance"][1] < 115 and bool(e["open_at_end"][0])
+    cls = los_class_counts(roll, 10.0)
+    # every step of agents 0, 1 of episode 0 chose maintain in LOS; 2 and 3 while they met
+    assert cls["n_los_maintain"][0].tolist() == [50, 50, e["duration"][1], e["duration"][1]]
+    assert not cls["n_los_maintain"][1].any() and not sum(
+        v for k, v in cls.items() if k != "n_los_maintain").any()
+
+
+@settings(max_examples=60, deadline=None)
+@given(arrays(np.int8, st.tuples(st.integers(1, 4), st.integers(1, 6)),
+              elements=st.integers(0, 7)))
+def test_outcome_counts_partition_the_present_aircraft(status):
+    from aamrepro.sim.core import ABSENT
+    from aamrepro.sim.rollout import outcome_counts
+
+    present = status != ABSENT
+    out = outcome_counts(status, present)
+    total = sum(v.astype(int) for v in out.values())
+    assert np.array_equal(total, present.astype(int))  # each present aircraft exactly once

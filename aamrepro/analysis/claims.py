@@ -53,6 +53,7 @@ __all__ = [
     "aggregate_verdict",
     "t5_rows",
     "reward_bound",
+    "secondary_readings",
 ]
 
 REPRODUCED = "reproduced"
@@ -120,7 +121,9 @@ RULES: dict[str, Any] = {
     "c4_partly_share": 0.5,  # C4: share of Pareto configurations for "partly"
     "c9_partly_share": 0.5,  # C9: share of stable Pareto configurations for "partly"
     "c11_partly_share": 0.5,  # C11: share of means within reward_rel_tol for "partly"
-    "landing_caveat_share": 0.01,  # landing share of all actions above which a caveat is shown
+    "landing_caveat_share": 0.01,  # share of the aircraft that land, above which a caveat is
+    # shown (issue 28 item 1, D90: keyed to aircraft, not to actions)
+    "secondary_scope": "LOS-bearing scenarios",  # C4/C6 secondary reading (issue 28, D91)
 }
 
 RULE_TEXT: list[str] = [
@@ -150,6 +153,12 @@ RULE_TEXT: list[str] = [
     "C12: boundary violations = out-of-corridor events + invalid exits (model §11 counts them "
     "together); reproduced if they rise with N (rho >= {trend_rho_min}) and more strongly than "
     "with s; partly if the N trend is the stronger but below the threshold.",
+    "Secondary reading of C4 and C6 (declared before it was computed, issue 28, D91): the same "
+    "rules over the {secondary_scope} of the whole grid (every (N, s) with at least one LOS "
+    "event; C6 on the per-scenario counts of actions chosen in LOS) instead of our Pareto "
+    "configurations; shown beside the primary verdict, never replacing it.",
+    "Caveat: shown where more than {landing_caveat_share:.0%} of a policy's aircraft land "
+    "(per aircraft, not per action: one landing action ends a flight).",
 ]
 
 
@@ -581,6 +590,46 @@ def evaluate_claims(tables: Any, cfg: Config, rewards: np.ndarray | Sequence[flo
 
 
 _evaluate_claims = evaluate_claims  # the name report.py used before the split
+
+
+def _los_bearing(scenarios: pd.DataFrame) -> list[tuple[int, float]]:
+    """The (N, s) of the grid with at least one LOS event (``type == "all"`` rows)."""
+    sc = _all_rows(scenarios)
+    hit = sc[sc["los_events"] > 0]
+    return sorted({(int(n), float(s)) for n, s in zip(hit["n_agents"], hit["separation_m"])})
+
+
+def secondary_readings(tables: Any, cfg: Config) -> list[Claim]:
+    """C4 and C6 over the LOS-bearing scenarios of the whole grid (issue 28 item 7, D91): the
+    rules of the primary claims (``RULES``), another scope. The primary reading asks the
+    paper's question on our Pareto configurations, which may hold no LOS event at all (then
+    "not comparable"); this pre-declared secondary one says what the rest of the grid shows.
+    C6 reads the ``n_los_<class>`` counts of the scenarios table
+    (:data:`aamrepro.sim.rollout.LOS_CLASS_COLUMNS`); tables evaluated before them exist give
+    "not comparable" with that reason."""
+    from aamrepro.sim.rollout import LOS_CLASS_COLUMNS
+
+    pairs = _los_bearing(tables.scenarios)
+    c4 = (_c4(tables.events, pairs, cfg.analysis.duration_bins) if pairs else
+          Claim("C4", CLAIM_TEXT["C4"], PAPER["C4"], {}, "all LOS-bearing scenarios",
+                "no LOS event", NOT_COMPARABLE, "no LOS event anywhere in the grid"))
+    sc = _all_rows(tables.scenarios)
+    if not all(c in sc.columns for c in LOS_CLASS_COLUMNS):
+        c6 = Claim("C6", CLAIM_TEXT["C6"], PAPER["C6"], {}, "", "no counts", NOT_COMPARABLE,
+                   "the tables were evaluated before the per-scenario counts of actions in "
+                   "LOS (n_los_*) existed: evaluate again")
+    else:
+        sub = _in_pairs(sc, pairs)
+        counts = sub[list(LOS_CLASS_COLUMNS)].to_numpy(float).sum(axis=0) if len(sub) else \
+            np.zeros(len(LOS_CLASS_COLUMNS))
+        tot = counts.sum()
+        shares = pd.DataFrame({"state": "LOS", "action_class": list(CLASS_NAMES),
+                               "count": counts.astype(np.int64),
+                               "share": counts / tot if tot else np.nan})
+        c6 = _shares_claim("C6", shares, "LOS")
+    for c in (c4, c6):
+        c.ours = {**c.ours, "scope": RULES["secondary_scope"], "scenarios": len(pairs)}
+    return [c4, c6]
 
 
 # --------------------------------------------------------------------------------------------

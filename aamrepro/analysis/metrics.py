@@ -61,6 +61,7 @@ __all__ = [
     "within_group_spearman",
     "scenario_grid",
     "POLICY_COLUMNS",
+    "LATER_OUTCOME_COLUMNS",
     "LOS_SPLIT_COLUMNS",
     "policy_table",
 ]
@@ -704,7 +705,14 @@ POLICY_COLUMNS: tuple[str, ...] = (
     "zero_los_share", "out_of_corridor_per_episode", "valid_exit_share", "landing_share",
     "reward_mean", "flight_hours", "invalid_exit_share", "speed_over_v0", "evtol_speed_over_v0",
     "speed_decrease_share", "speed_increase_share", "los_at_start_share",
-    "los_in_flight_per_episode", "los_same_type_per_episode", "los_mixed_per_episode")
+    "los_in_flight_per_episode", "los_same_type_per_episode", "los_mixed_per_episode",
+    "los_in_flight_per_fh", "landed_aircraft_share", "landed_emergency_share",
+    "landed_controlled_share", "collided_share", "energy_depleted_share",
+    "flying_at_horizon_share")
+#: The per-aircraft outcomes added by issue 28 (:data:`aamrepro.sim.rollout.OUTCOME_COLUMNS`
+#: beyond the exits and depleted energy that older tables hold).
+LATER_OUTCOME_COLUMNS: tuple[str, ...] = ("landed_emergency", "landed_controlled", "collided",
+                                          "flying_at_horizon")
 #: The four LOS-event splits of the scenarios table (issue 19 item 6).
 LOS_SPLIT_COLUMNS: tuple[str, ...] = ("los_events_at_start", "los_events_in_flight",
                                       "los_events_same_type", "los_events_mixed")
@@ -729,10 +737,11 @@ def policy_table(runs: Sequence[Any], dt: float,
     cols = ["episodes", "los_events", "los_agent_steps", "collisions", "out_of_corridor_events",
             "valid_exits", *ACTION_COUNT_COLUMNS]
     # columns that older tables (and synthetic ones) may lack: their rates are NaN there
-    optional = [c for c in ("invalid_exits", *LOS_SPLIT_COLUMNS, *SPEED_DIRECTION_COLUMNS,
-                            "speed_ratio_sum") if c in allr.columns]
+    later = ("invalid_exits", *LOS_SPLIT_COLUMNS, *SPEED_DIRECTION_COLUMNS, "speed_ratio_sum",
+             "energy_depleted", *LATER_OUTCOME_COLUMNS)
+    optional = [c for c in later if c in allr.columns]
     tot = allr.groupby(keys)[cols + optional].sum().reset_index()
-    for c in ("invalid_exits", *LOS_SPLIT_COLUMNS, *SPEED_DIRECTION_COLUMNS, "speed_ratio_sum"):
+    for c in later:
         if c not in tot.columns:
             tot[c] = np.nan
     # every agent-step that acted chose exactly one action: a column, so that it stays aligned
@@ -773,6 +782,14 @@ def policy_table(runs: Sequence[Any], dt: float,
     out["los_mixed_per_episode"] = out["los_events_mixed"] / out["episodes"]
     out["landing_share"] = ((out["n_emergency_landing"] + out["n_controlled_landing"])
                             / out["agent_steps"])
+    # issue 28: outcomes per aircraft (a landing ends a flight in one action, so its share of
+    # the actions hides it) and the LOS events that arose in flight per hour flown
+    for c in ("energy_depleted", *LATER_OUTCOME_COLUMNS):
+        out[f"{c}_share"] = out[c] / out["aircraft"]
+    out["landed_aircraft_share"] = (out["landed_emergency"] + out["landed_controlled"]) \
+        / out["aircraft"]
+    out["los_in_flight_per_fh"] = out["los_events_in_flight"] / out["flight_hours"].where(
+        out["flight_hours"] > 0)
     # keep the order in which the runs were given (the main run first)
     order = {k: i for i, k in enumerate(dict.fromkeys(
         (str(p), str(v)) for r in runs for p, v in

@@ -23,7 +23,22 @@ from typing import Any
 import numpy as np
 
 from aamrepro.sim import safety
-from aamrepro.sim.actions import COUNT_GROUPS, SPEED_DECREASE_ACTIONS, SPEED_INCREASE_ACTIONS
+from aamrepro.sim.actions import (
+    ACTION_CLASS,
+    CLASS_NAMES,
+    COUNT_GROUPS,
+    SPEED_DECREASE_ACTIONS,
+    SPEED_INCREASE_ACTIONS,
+)
+from aamrepro.sim.core import (
+    ACTIVE,
+    COLLIDED,
+    CONTROLLED_LANDED,
+    EMERGENCY_LANDED,
+    ENERGY_DEPLETED,
+    INVALID_EXIT,
+    VALID_EXIT,
+)
 
 __all__ = [
     "Rollout",
@@ -38,8 +53,13 @@ __all__ = [
     "same_type_pairs",
     "speed_direction_counts",
     "speed_over_v0_sum",
+    "outcome_counts",
+    "los_before",
+    "los_class_counts",
     "ACTION_COUNT_COLUMNS",
     "SPEED_DIRECTION_COLUMNS",
+    "OUTCOME_COLUMNS",
+    "LOS_CLASS_COLUMNS",
 ]
 
 #: The per-agent action-count columns of the evaluation tables, one per group of
@@ -48,6 +68,16 @@ ACTION_COUNT_COLUMNS: tuple[str, ...] = tuple(f"n_{g}" for g, _ in COUNT_GROUPS)
 #: The speed actions split by direction (issue 19 item 3): columns of
 #: :func:`speed_direction_counts`, decreases then increases.
 SPEED_DIRECTION_COLUMNS: tuple[str, str] = ("n_speed_decrease", "n_speed_increase")
+#: The per-aircraft outcomes (issue 28 item 1): each present aircraft ends the rollout in
+#: exactly one of them (its final status, :data:`aamrepro.sim.core.STATUS_NAMES`), so their
+#: counts sum to the present aircraft; columns of :func:`outcome_counts`, in status order.
+OUTCOME_COLUMNS: tuple[str, ...] = ("valid_exits", "invalid_exits", "landed_emergency",
+                                    "landed_controlled", "collided", "energy_depleted",
+                                    "flying_at_horizon")
+#: Agent-steps per action class chosen in LOS (issue 28 item 7, the secondary reading of C6
+#: over the whole grid): ``n_los_<class>`` per class of
+#: :data:`aamrepro.sim.actions.CLASS_NAMES`, columns of :func:`los_class_counts`.
+LOS_CLASS_COLUMNS: tuple[str, ...] = tuple(f"n_los_{c}" for c in CLASS_NAMES)
 
 #: ``act(obs, state) -> actions (B, N)``: the policy of a rollout (``obs`` a
 #: :class:`~aamrepro.sim.sensing.Observation`, ``state`` the :class:`~aamrepro.sim.core.SimState`
@@ -271,3 +301,31 @@ def speed_over_v0_sum(roll: Rollout, v0: np.ndarray) -> np.ndarray:
         raise ValueError("the rollout holds no speeds (Rollout.speed is None)")
     ratio = roll.speed / np.where(v0 > 0, v0, np.nan)[None]
     return np.where(roll.acted, ratio, 0.0).sum(0)
+
+
+def outcome_counts(final_status: np.ndarray, present: np.ndarray) -> dict[str, np.ndarray]:
+    """``(B, N)`` bool per outcome of :data:`OUTCOME_COLUMNS`: the aircraft is present and its
+    final status (``Rollout.final.status``, model §9 terminations) is that outcome; an aircraft
+    still ``active`` when the rollout ends flies at the horizon. Exactly one is True for every
+    present aircraft (the statuses are exclusive), none for an absent slot."""
+    codes = (VALID_EXIT, INVALID_EXIT, EMERGENCY_LANDED, CONTROLLED_LANDED, COLLIDED,
+             ENERGY_DEPLETED, ACTIVE)
+    return {col: (final_status == code) & present for col, code in zip(OUTCOME_COLUMNS, codes)}
+
+
+def los_before(roll: Rollout, d_col_m: float) -> np.ndarray:
+    """``(t_end, B, N)`` bool: the agent was in LOS when it chose step t's action (the previous
+    step's L_i > 0; at t = 0 on the reset positions): the ``los`` column of the step records,
+    computed without them."""
+    st = roll.initial
+    los0 = safety.los_matrices(st.dist, st.dmin, st.active, d_col_m)[0].any(-1)
+    return np.concatenate([los0[None], roll.los_count[:-1] > 0], axis=0)[:roll.t_end]
+
+
+def los_class_counts(roll: Rollout, d_col_m: float) -> dict[str, np.ndarray]:
+    """Agent-steps per (B, N) whose action, chosen in LOS (:func:`los_before`), is of each class
+    (:data:`LOS_CLASS_COLUMNS`): the LOS state of model §14's action shares (C6) on every
+    scenario, not only the recorded Pareto runs."""
+    in_los = roll.acted & los_before(roll, d_col_m)
+    cls = ACTION_CLASS[roll.action]
+    return {col: (in_los & (cls == k)).sum(0) for k, col in enumerate(LOS_CLASS_COLUMNS)}
