@@ -15,6 +15,7 @@ from aamrepro.analysis import claims as cl
 from aamrepro.analysis.paper import PAPER, PAPER_T5
 from aamrepro.config import Config
 from aamrepro.evaluation.tables import SCHEMAS
+from aamrepro.sim.actions import CLASS_NAMES
 
 DENSITIES = (4, 6, 16, 18, 20, 24)
 SEPARATIONS = (150.0, 175.0, 350.0)
@@ -45,9 +46,12 @@ def synth(*, los: Callable[[int, float], float] = paper_burden, collisions: int 
           turn_red: float = 0.30, vert_red: float = 0.25, reward_cv: float = 0.05,
           ooc: Callable[[int, float], float] = lambda n, s: 2.0 * n,
           policy: str = "dqn", surveillance: str = "paper",
-          observed: float | None = None) -> Tables:
+          observed: float | None = None, later: bool = False) -> Tables:
     """Synthetic tables of one grid; ``observed`` adds the observed-LOS columns of
-    ``observed`` x the true LOS events (the count on observed distances, model §18)."""
+    ``observed`` x the true LOS events (the count on observed distances, model §18);
+    ``later`` the columns of issue 28 (the landing aircraft land, the others exit validly;
+    actions chosen in LOS in the paper's C6 shares), else the tables are those of an
+    evaluation made before them."""
     safe = safe if safe is not None else PAPER["C5"]
     los_shares = los_shares if los_shares is not None else PAPER["C6"]
     rng = np.random.default_rng(0)
@@ -116,6 +120,18 @@ def synth(*, los: Callable[[int, float], float] = paper_burden, collisions: int 
         for true_col, obs_col in (("los_agent_steps", obs_cols[0]),
                                   ("los_agent_runs", obs_cols[1])):
             sc_df[obs_col] = np.rint(observed * sc_df[true_col]).astype(int)
+    later_cols = ["landed_emergency", "landed_controlled", "collided", "flying_at_horizon",
+                  *(f"n_los_{c}" for c in CLASS_NAMES)]
+    if later:
+        land = sc_df["n_emergency_landing"]
+        sc_df["valid_exits"] -= land
+        sc_df["landed_emergency"] = land
+        for c in ("landed_controlled", "collided", "flying_at_horizon"):
+            sc_df[c] = 0
+        for c in CLASS_NAMES:
+            sc_df[f"n_los_{c}"] = np.rint(2 * sc_df["los_events"] * los_shares[c]).astype(int)
+    else:
+        sc_cols = [c for c in sc_cols if c not in later_cols]
     return Tables(sc_df[sc_cols],
                   pd.DataFrame(ep_rows)[SCHEMAS["episodes"]],
                   pd.DataFrame(ev_rows)[SCHEMAS["events"]],

@@ -18,6 +18,7 @@ from aamrepro.evaluation.grid import Scenario, grid_scenarios, scenario_rngs, si
 from aamrepro.evaluation.resolvers import GeometricResolver
 from aamrepro.evaluation.scenario import run_scenario
 from aamrepro.evaluation.tables import SCHEMAS, load_tables
+from aamrepro.sim.rollout import ACTION_COUNT_COLUMNS, LOS_CLASS_COLUMNS, OUTCOME_COLUMNS
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -89,6 +90,17 @@ def test_counts_are_consistent_across_tables(result) -> None:  # noqa: ANN001
         np.testing.assert_allclose(per_ep["reward"].sum(), e["reward"])
         cnt = s[s["t"] == 0].groupby(["episode", "type"])["agent"].nunique().unstack()
         assert (cnt["evtol"] == n // 2).all() and (cnt["uav"] == n - n // 2).all()
+    # issue 28: the outcomes partition the aircraft of each type row; the actions chosen in LOS
+    # per class are the recorded steps with los = True of that class
+    for _, row in result.scenarios.iterrows():
+        n = int(row["n_agents"])
+        per = {"all": n, "evtol": n // 2, "uav": n - n // 2}[row["type"]]
+        assert sum(int(row[c]) for c in OUTCOME_COLUMNS) == per * int(row["episodes"])
+    for n in st["n_agents"].unique():
+        s = st[(st["n_agents"] == n) & st["los"]]
+        row = sc.loc[n]
+        for col in LOS_CLASS_COLUMNS:
+            assert int(row[col]) == int((s["action_class"] == col[len("n_los_"):]).sum())
     # events: i < j, durations positive, thresholds per kind
     assert (ev["i"] < ev["j"]).all() and (ev["duration_s"] >= 1).all()
     assert (ev.loc[ev["kind"] == "los", "threshold_m"] == 150.0).all()
@@ -253,7 +265,50 @@ def test_los_origin_and_pair_type_columns(cfg: Config) -> None:
     assert not res.events.loc[res.events["kind"] == "collision", "at_start"].any()
     # maintain never changes speed; its realised speed stays near V0
     assert int(sc.loc["all", "n_speed_decrease"]) == int(sc.loc["all", "n_speed_increase"]) == 0
-    steps = sc.loc["all", [c for c in SCHEMAS["scenarios"] if c.startswith("n_")
-                           and c not in ("n_agents", "n_speed_decrease", "n_speed_increase")]]
+    steps = sc.loc["all", list(ACTION_COUNT_COLUMNS)]
     ratio = sc.loc["all", "speed_ratio_sum"] / steps.sum()
     assert 0.5 <= ratio <= 1.5
+
+
+def test_hand_built_episodes_as_tables() -> None:
+    """Issue 28 item 8: the tables of two hand-placed episodes (tests.test_rollout's
+    hand_built_episodes: a pair in LOS at reset, a pair that meets in flight, a controlled
+    landing, a valid exit), through run_scenario with the reset replaced."""
+    from tests.test_rollout import hand_built_episodes
+
+    sim, state, act = hand_built_episodes()
+
+    class Placed:  # the simulator, whose reset returns the hand-placed state
+        def __init__(self) -> None:
+            self.cfg = sim.cfg
+
+        def reset(self, *args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+            return state
+
+        def __getattr__(self, name: str):  # noqa: ANN204
+            return getattr(sim, name)
+
+    class Hand:
+        name = "hand"
+
+        def __init__(self) -> None:
+            self.calls = 0
+
+        def act(self, obs, kind, active, rng):  # noqa: ANN001, ANN201
+            a = np.zeros(kind.shape, dtype=np.int64)
+            if self.calls == 0:
+                a[1, 0] = 5  # controlled landing at t = 0
+            self.calls += 1
+            return a
+
+    out = run_scenario(Placed(), Hand(), Scenario(0, 4, 150.0), episodes=2, seed=0)
+    sc = out["scenarios"].set_index("type").loc["all"]
+    assert [int(sc[c]) for c in OUTCOME_COLUMNS] == [1, 0, 0, 1, 0, 0, 6]  # 8 aircraft
+    assert (int(sc["los_events"]), int(sc["los_events_at_start"]),
+            int(sc["los_events_in_flight"])) == (2, 1, 1)
+    ev = out["events"]
+    los = ev[ev["kind"] == "los"].set_index(["i", "j"])
+    assert bool(los.loc[(0, 1), "at_start"]) and not bool(los.loc[(2, 3), "at_start"])
+    assert 85 < los.loc[(2, 3), "min_distance_m"] < 115
+    assert int(sc["n_los_maintain"]) == 100 + 2 * int(los.loc[(2, 3), "duration_s"])
+    assert int(sc["n_controlled_landing"]) == 1

@@ -20,14 +20,18 @@ from aamrepro.evaluation.grid import Scenario, scenario_rngs
 from aamrepro.evaluation.tables import COUNT_COLUMNS, SCHEMAS
 from aamrepro.sim import safety
 from aamrepro.sim.actions import ACTION_CLASS, CLASS_NAMES
-from aamrepro.sim.core import ENERGY_DEPLETED, INVALID_EXIT, STATUS_NAMES, TYPE_NAMES, VALID_EXIT
+from aamrepro.sim.core import STATUS_NAMES, TYPE_NAMES
 from aamrepro.sim.rollout import (
+    LOS_CLASS_COLUMNS,
+    OUTCOME_COLUMNS,
     SPEED_DIRECTION_COLUMNS,
     Rollout,
     action_counts,
     agent_run_counts,
     events_at_start,
     initial_los_pairs,
+    los_class_counts,
+    outcome_counts,
     rollout,
     same_type_pairs,
     speed_direction_counts,
@@ -172,7 +176,9 @@ def events_table(batch: ScenarioBatch, frames: list[pd.DataFrame]) -> pd.DataFra
 # ------------------------------------------------------------------------------ per agent
 def agent_totals(batch: ScenarioBatch, cfg: EnvConfig) -> dict[str, np.ndarray]:
     """``(B, N)`` totals per agent and episode: action counts, speed directions, LOS steps and
-    runs, out-of-track / out-of-corridor steps and runs, reward, final status."""
+    runs, out-of-track / out-of-corridor steps and runs, reward, the outcome of the final
+    status (:data:`OUTCOME_COLUMNS`) and the classes of the actions chosen in LOS
+    (:data:`LOS_CLASS_COLUMNS`)."""
     roll, kind, present = batch.roll, batch.kind, batch.present
     acted, losc, los_obs = roll.acted, roll.los_count, roll.los_observed
     per_agent: dict[str, np.ndarray] = action_counts(roll)
@@ -192,10 +198,11 @@ def agent_totals(batch: ScenarioBatch, cfg: EnvConfig) -> dict[str, np.ndarray]:
     per_agent["out_of_corridor_steps"] = roll.out_of_corridor.sum(0)
     per_agent["out_of_corridor_events"] = agent_run_counts(roll.out_of_corridor)
     per_agent["reward"] = roll.reward.sum(0)
-    final_status = roll.final.status
-    per_agent["valid_exits"] = (final_status == VALID_EXIT) & present
-    per_agent["invalid_exits"] = (final_status == INVALID_EXIT) & present
-    per_agent["energy_depleted"] = (final_status == ENERGY_DEPLETED) & present
+    # each present aircraft's one outcome, by its final status (issue 28 item 1: valid and
+    # invalid exits, the two landings, collided, depleted, still flying at the horizon)
+    per_agent.update(outcome_counts(roll.final.status, present))
+    # the classes of the actions chosen in LOS, on every scenario (C6's secondary reading, D91)
+    per_agent.update(los_class_counts(roll, cfg.safety.d_col_m))
     return per_agent
 
 
@@ -250,8 +257,7 @@ def _scenario_row(batch: ScenarioBatch, per_agent: dict[str, np.ndarray],
     for col in ("los_agent_runs", "los_agent_steps_observed", "los_agent_runs_observed"):
         row[col] = total(col)
     row["collisions"] = np.int64(ev_counts[f"collision:{tname}"].sum())
-    for c in (*COUNT_COLUMNS, *SPEED_DIRECTION_COLUMNS, "valid_exits", "invalid_exits",
-              "energy_depleted"):
+    for c in (*COUNT_COLUMNS, *SPEED_DIRECTION_COLUMNS, *OUTCOME_COLUMNS, *LOS_CLASS_COLUMNS):
         row[c] = total(c)
     row["speed_ratio_sum"] = float(per_episode(batch, per_agent, "speed_ratio_sum", tname).sum())
     row["reward_mean"] = float(r_ep.mean())

@@ -37,7 +37,11 @@ import numpy as np
 import pandas as pd
 
 from aamrepro.files import CorruptFileError, naming_errors, publish_folder, publish_lock
-from aamrepro.sim.rollout import ACTION_COUNT_COLUMNS, SPEED_DIRECTION_COLUMNS
+from aamrepro.sim.rollout import (
+    ACTION_COUNT_COLUMNS,
+    LOS_CLASS_COLUMNS,
+    SPEED_DIRECTION_COLUMNS,
+)
 
 __all__ = [
     "SCHEMAS",
@@ -106,7 +110,11 @@ SCHEMAS: dict[str, list[str]] = {
                           "collisions",
                           *COUNT_COLUMNS, *SPEED_DIRECTION_COLUMNS, "speed_ratio_sum",
                           "valid_exits", "invalid_exits", "energy_depleted",
-                          "reward_mean", "reward_std"],
+                          "reward_mean", "reward_std",
+                          # issue 28 (D89): later columns, at the end; tables evaluated before
+                          # them load unchanged and read as NaN (analysis.outcomes)
+                          "landed_emergency", "landed_controlled", "collided",
+                          "flying_at_horizon", *LOS_CLASS_COLUMNS],
     "episodes": _KEYS + ["episode", "reward", "reward_uav", "reward_evtol", "los_events",
                          "los_agent_steps", "collisions", *COUNT_COLUMNS],
     "events": _KEYS + ["episode", "i", "j", "type_i", "type_j", "kind", "start", "duration_s",
