@@ -295,7 +295,7 @@ def _with_shield(goal: bool) -> dict[str, rp.StudyData]:
     factor = 0.25 if goal else 0.75  # geometric's burden is 0.5 x
     st["primary"].shielded = {
         s: synth(los=lambda n, s_: factor * paper_burden(n, s_), policy="dqn_shielded_s42",
-                 collisions=0) for s in SEEDS}
+                 collisions=0, later=True) for s in SEEDS}
     return st
 
 
@@ -342,8 +342,8 @@ def test_summary_across_studies_and_goal() -> None:
     shield = next(g for g in rep2["learned"]["goal"]["candidates"]
                   if g["policy"] == "dqn_shielded")
     assert shield["checks"] == {"los": False, "valid_exits": True, "invalid_exits": True,
-                                "collisions": True}
-    assert "`primary` `dqn_shielded` 3/4 (fails LOS share)" in rp.render_markdown(rep2)
+                                "collisions": True, "landings": True}
+    assert "`primary` `dqn_shielded` 4/5 (fails LOS share;" in rp.render_markdown(rep2)
 
 
 def test_los_origin_table() -> None:

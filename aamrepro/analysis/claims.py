@@ -123,6 +123,7 @@ RULES: dict[str, Any] = {
     "c11_partly_share": 0.5,  # C11: share of means within reward_rel_tol for "partly"
     "landing_caveat_share": 0.01,  # share of the aircraft that land, above which a caveat is
     # shown (issue 28 item 1, D90: keyed to aircraft, not to actions)
+    "goal_landed_share": 0.01,  # the goal of issue 19: at most this share of aircraft land
     "secondary_scope": "LOS-bearing scenarios",  # C4/C6 secondary reading (issue 28, D91)
 }
 
@@ -157,6 +158,8 @@ RULE_TEXT: list[str] = [
     "rules over the {secondary_scope} of the whole grid (every (N, s) with at least one LOS "
     "event; C6 on the per-scenario counts of actions chosen in LOS) instead of our Pareto "
     "configurations; shown beside the primary verdict, never replacing it.",
+    "Goal (issue 19, with issue 28's landing check): at most {goal_landed_share:.0%} of a "
+    "learned policy's aircraft land (mean over seeds); a landing is no resolution.",
     "Caveat: shown where more than {landing_caveat_share:.0%} of a policy's aircraft land "
     "(per aircraft, not per action: one landing action ends a flight).",
 ]

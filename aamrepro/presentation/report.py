@@ -149,7 +149,11 @@ COMPARE_METRICS: tuple[tuple[str, str, int, bool, bool | None], ...] = (
     ("los_events_per_fh", "LOS events / flight hour", 1, False, True),
     ("collisions_per_1000_fh", "collisions / 1,000 flight hours", 1, False, True),
     ("collisions", "collision events (grid)", 1, False, True),
-    ("landing_share", "landing share", 2, True, True),
+    ("landing_share", "landing actions (of all actions)", 2, True, True),
+    # issue 28: per aircraft (one landing action ends a flight, so the action share hides
+    # the landings) and the LOS events that arose in flight per hour flown
+    ("landed_aircraft_share", "aircraft that land", 1, True, True),
+    ("los_in_flight_per_fh", "in-flight LOS events / flight hour", 1, False, True),
     ("los_agent_step_share", "LOS agent-step share", 1, True, True),
     ("collisions_per_episode", "collisions / episode", 4, False, True),
     ("valid_exit_share", "valid exits", 1, True, False),
@@ -172,9 +176,31 @@ SUMMARY_BASELINES: tuple[str, ...] = ("geometric", "maintain")
 RESOLVES_METRIC: str = "los_agent_step_share"
 #: The atlas headline metrics (issue 21 item 6): (key, label, digits, percent?).
 HEADLINE_METRICS: tuple[tuple[str, str, int, bool], ...] = (
-    ("landing_share", "landing share", 2, True),
-    ("los_events_per_fh", "LOS / flight hour", 1, False),
+    ("los_agent_step_share", "LOS agent-step share", 1, True),
+    ("los_in_flight_per_fh", "in-flight LOS / flight hour", 1, False),
+    ("landed_aircraft_share", "aircraft that land", 1, True),
     ("valid_exit_share", "valid exits", 1, True))
+#: The per-aircraft outcomes of every policy (issue 28 item 1): (policy_table key, label); the
+#: shares of one policy sum to 100 % (analysis.outcomes).
+OUTCOME_METRICS: tuple[tuple[str, str], ...] = (
+    ("valid_exit_share", "valid exit"), ("invalid_exit_share", "invalid exit"),
+    ("landed_controlled_share", "controlled landing"),
+    ("landed_emergency_share", "emergency landing"), ("collided_share", "collided"),
+    ("energy_depleted_share", "energy depleted"),
+    ("flying_at_horizon_share", "flying at the horizon"))
+#: The conflict table per threshold column (issue 28 item 2): (key, label, digits); keys are
+#: ``<origin>:<pair type>:<column>`` of analysis.outcomes.conflict_table.
+CONFLICT_METRICS: tuple[tuple[str, str, int], ...] = (
+    ("at_start:all:per_episode", "at t = 0 / episode", 2),
+    ("in_flight:all:per_episode", "in flight / episode", 2),
+    ("in_flight:all:per_fh", "in flight / flight hour", 1),
+    ("in_flight:uav-uav:per_episode", "in flight UAV-UAV / ep.", 2),
+    ("in_flight:uav-evtol:per_episode", "in flight UAV-eVTOL / ep.", 2),
+    ("in_flight:evtol-evtol:per_episode", "in flight eVTOL-eVTOL / ep.", 2),
+    ("all:all:duration_s_q50", "spell median (s)", 1),
+    ("all:all:duration_s_q90", "spell q90 (s)", 1),
+    ("in_flight:all:severity_q50", "in-flight severity median", 2),
+    ("in_flight:all:severity_max", "in-flight severity max", 2))
 #: The LOS-origin table of every study (issue 19 item 6): (key, label, digits, percent?).
 LOS_ORIGIN_METRICS: tuple[tuple[str, str, int, bool], ...] = (
     ("los_events_per_episode", "LOS events / episode", 2, False),
@@ -263,8 +289,10 @@ def _over(per_seed: Mapping[int, float], confidence: float, share: bool = False
 def _goal(sec: Mapping[str, Any]) -> list[dict[str, Any]]:
     """The goal of issue 19 for each learned policy of a study (the DQN, the shielded DQN):
     its LOS agent-step share at or below geometric's with its whole 95 % interval (one seed:
-    its value), valid exits at least maintain's, invalid exits fewer than geometric's, and no
-    collision event in any seed. A condition whose baseline is missing is None (unchecked)."""
+    its value), valid exits at least maintain's, invalid exits fewer than geometric's, no
+    collision event in any seed, and (issue 28, D90) at most ``RULES["goal_landed_share"]`` of
+    its aircraft landed (mean over seeds). A condition whose baseline (or, for landings, whose
+    per-aircraft column) is missing is None (unchecked)."""
     cmp_ = {m["key"]: m for m in sec["comparison"]}
     out = []
     for who in ("dqn", "shielded"):
@@ -272,6 +300,7 @@ def _goal(sec: Mapping[str, Any]) -> list[dict[str, Any]]:
                                ("los_agent_step_share", "valid_exit_share",
                                 "invalid_exit_share"))
         coll = cmp_["collisions"].get(who)
+        landed = cmp_["landed_aircraft_share"].get(who)
         if not los:
             continue
         base = {k: cmp_[k]["baselines"] for k in ("los_agent_step_share", "valid_exit_share",
@@ -291,13 +320,23 @@ def _goal(sec: Mapping[str, Any]) -> list[dict[str, Any]]:
                               if ok(base["invalid_exit_share"].get("geometric"))
                               and ok(invalid["mean"]) else None),
             "collisions": bool(all(float(v) == 0 for v in coll["per_seed"].values())),
+            # issue 28: a landed aircraft did not resolve its conflict, it left it (D90)
+            "landings": (bool(landed["mean"] <= RULES["goal_landed_share"])
+                         if landed and ok(landed["mean"]) else None),
         }
+        # the numbers the goal line shows beside the LOS share (issue 28 item 2)
+        values = {k: cmp_[k].get(who) for k in _GOAL_VALUES if k in cmp_}
         out.append({"study": sec["name"], "policy": "dqn_shielded" if who == "shielded"
-                    else "dqn", "checks": checks,
+                    else "dqn", "checks": checks, "values": values,
                     "met": all(v is True for v in checks.values()),
                     "passed": sum(1 for v in checks.values() if v is True),
                     "interval": ok(los.get("hi"))})
     return out
+
+
+#: The metrics the goal line shows beside each candidate (keys of COMPARE_METRICS).
+_GOAL_VALUES: tuple[str, ...] = ("los_agent_step_share", "los_in_flight_per_fh",
+                                 "landed_aircraft_share")
 
 
 def _policy_rows(sd: StudyData, seeds: Sequence[int], dt: float
@@ -414,16 +453,113 @@ def _t5_over_seeds(res: Mapping[int, Any], seeds: Sequence[int], cfg: Config,
     return t5
 
 
-def _landing_caveat(dqn_rows: Mapping[int, Any], confidence: float) -> str | None:
-    """A warning when the DQN's mean landing share exceeds ``RULES["landing_caveat_share"]``:
-    landings end flights early, so low LOS and collision counts say little then."""
-    landing = ci_summary([r["landing_share"] for r in dqn_rows.values()], confidence)["mean"]
-    if np.isfinite(landing) and landing > RULES["landing_caveat_share"]:
-        return (f"{landing:.1%} of the DQN's actions are landings (mean over seeds), which "
-                "end flights early: few collisions, short LOS events and low "
-                "out-of-corridor counts then say little about conflict resolution (C1, C4, "
-                "C12 must be read with C2).")
-    return None
+def _landing_caveat(rows: Mapping[str, Mapping[int, Any]], confidence: float) -> str | None:
+    """A warning for every learned policy (``rows``: name -> seed -> policy row) whose mean
+    share of *aircraft* that land exceeds ``RULES["landing_caveat_share"]`` (issue 28, D90:
+    keyed to aircraft; one landing action ends a flight, so the share of actions hides them);
+    landings end flights early, so low LOS and collision counts say little then. Tables
+    without the per-aircraft outcomes (evaluated before them) fall back on the action share
+    and say so."""
+    parts = []
+    for who, per in rows.items():
+        if not per:
+            continue
+        landed = ci_summary([r.get("landed_aircraft_share", math.nan) for r in per.values()],
+                            confidence)["mean"]
+        if np.isfinite(landed):
+            if landed > RULES["landing_caveat_share"]:
+                parts.append(f"{landed:.1%} of the {who}'s aircraft land (mean over seeds)")
+            continue
+        actions = ci_summary([r["landing_share"] for r in per.values()], confidence)["mean"]
+        if np.isfinite(actions) and actions > 0:
+            parts.append(f"the {who}'s tables hold no per-aircraft outcome (evaluated before "
+                         f"them); {actions:.2%} of its actions are landings, each ending a "
+                         "flight")
+    if not parts:
+        return None
+    return ("; ".join(parts) + ": landings end flights early, so few collisions, short LOS "
+            "events and low out-of-corridor counts say little about conflict resolution (C1, "
+            "C4, C12 must be read with C2 and the per-aircraft outcomes).")
+
+
+def _outcomes(dqn_rows: Mapping[int, Any], shield_rows: Mapping[int, Any],
+              base_rows: Mapping[str, Any], confidence: float) -> list[dict[str, Any]]:
+    """Per-aircraft outcomes (:data:`OUTCOME_METRICS`, issue 28 item 1) per policy: the
+    learned ones as mean [CI] over seeds (logit scale), the baselines as their one value;
+    ``total`` is the sum of the mean shares (1 where every outcome was recorded)."""
+    out = []
+    for who, rows in (("dqn", dqn_rows), ("dqn_shielded", shield_rows)):
+        if rows:
+            out.append({"policy": who, "seeds": len(rows), **{
+                key: _over({s: float(r.get(key, math.nan)) for s, r in rows.items()},
+                           confidence, share=True) for key, _ in OUTCOME_METRICS}})
+    for b, r in base_rows.items():
+        out.append({"policy": b, "seeds": None, **{
+            key: {"mean": float(r.get(key, math.nan)), "lo": None, "hi": None}
+            for key, _ in OUTCOME_METRICS}})
+    for row in out:
+        row["total"] = float(sum(row[k]["mean"] for k, _ in OUTCOME_METRICS))
+    return out
+
+
+def _conflict_values(tables: Any, dt: float) -> dict[float, dict[str, float]]:
+    """threshold column s -> :data:`CONFLICT_METRICS` key -> value, of one grid."""
+    from aamrepro.analysis.outcomes import conflict_table
+
+    ct = conflict_table(tables.scenarios, tables.events, dt, by=("separation_m",))
+    out: dict[float, dict[str, float]] = {}
+    for r in ct.to_dict("records"):
+        cell = out.setdefault(float(r["separation_m"]), {})
+        for key, _, _ in CONFLICT_METRICS:
+            origin, pt, col = key.split(":")
+            if r["origin"] == origin and r["pair_type"] == pt:
+                cell[key] = float(r[col])
+    return out
+
+
+def _conflicts(sd: StudyData, seeds: Sequence[int], dt: float, confidence: float
+               ) -> list[dict[str, Any]]:
+    """LOS events by origin, pair type and threshold column (issue 28 item 2) per policy:
+    rows (policy, s) with :data:`CONFLICT_METRICS`; the DQN and the shielded DQN as mean [CI]
+    over seeds, the baselines as their value."""
+    grids = [("dqn", {s: sd.dqn[s] for s in seeds}),
+             ("dqn_shielded", {s: sd.shielded[s] for s in seeds if s in sd.shielded}),
+             *((b, {None: t}) for b, t in sd.baselines.items())]
+    out = []
+    for who, per_seed in grids:
+        if not per_seed:
+            continue
+        vals = {s: _conflict_values(t, dt) for s, t in per_seed.items()}
+        for sep in sorted(set().union(*(v.keys() for v in vals.values()))):
+            row: dict[str, Any] = {"policy": who, "separation_m": sep,
+                                   "seeds": None if None in per_seed else len(per_seed)}
+            for key, _, _ in CONFLICT_METRICS:
+                per = {s: v.get(sep, {}).get(key, math.nan) for s, v in vals.items()}
+                row[key] = (_over(per, confidence) if row["seeds"] else
+                            {"mean": next(iter(per.values())), "lo": None, "hi": None})
+            out.append(row)
+    return out
+
+
+def _secondary(sd: StudyData, seeds: Sequence[int], confidence: float) -> list[dict[str, Any]]:
+    """The pre-declared secondary reading of C4 and C6 over the LOS-bearing scenarios of the
+    grid (issue 28 item 7, D91), over seeds, shown beside the primary verdicts."""
+    from aamrepro.analysis.claims import secondary_readings
+
+    per = {s: secondary_readings(sd.dqn[s], sd.cfg) for s in seeds}
+    over = claims_over_seeds(per, confidence)
+    return [o for o in over if o["id"] in ("C4", "C6")]
+
+
+#: The config fields that define what an episode reward sums (D92): rewards, and the reward
+#: claim C10, are compared only between studies that share them.
+REWARD_FIELDS: tuple[str, ...] = ("env.reward", "env.exit_continues", "env.horizon")
+
+
+def _reward_definition(cfg: Config) -> dict[str, Any]:
+    """The reward definition of a study (:data:`REWARD_FIELDS` of its config)."""
+    env = jsonable(cfg.to_dict())["env"]
+    return {f: env.get(f.split(".", 1)[1]) for f in REWARD_FIELDS}
 
 
 def _study_section(sd: StudyData, ref: StudyData, paper_means: Any, confidence: float
@@ -459,7 +595,12 @@ def _study_section(sd: StudyData, ref: StudyData, paper_means: Any, confidence: 
         "action_shares": _action_shares(res, seeds, confidence),
         "t5": _t5_over_seeds(res, seeds, cfg, confidence),
         "reward_bound": {s: res[s]["reward_bound"] for s in seeds},
-        "caveat": _landing_caveat(dqn_rows, confidence),
+        "caveat": _landing_caveat({"DQN": dqn_rows, "shielded DQN": shield_rows},
+                                  confidence),
+        "outcomes": _outcomes(dqn_rows, shield_rows, base_rows, confidence),
+        "conflicts": _conflicts(sd, seeds, dt, confidence),
+        "secondary": _secondary(sd, seeds, confidence),
+        "reward_definition": _reward_definition(cfg),
         "audit": _audit_rows(sd.audit),
     }
 
@@ -849,9 +990,20 @@ def _study_md(sec: Mapping[str, Any], reference: str, top: str = "") -> list[str
 _GOAL_TEXT = ("a learned policy (the DQN or the shielded DQN) whose LOS agent-step share lies "
               "at or below the geometric resolver's with its whole 95 % interval (one seed: its "
               "value), with valid exits at least maintain's, invalid exits fewer than "
-              "geometric's and no collision event in any seed")
+              "geometric's, no collision event in any seed and at most "
+              f"{RULES['goal_landed_share']:.0%} of its aircraft landed (a landing is no "
+              "resolution)")
 _GOAL_CHECKS = {"los": "LOS share", "valid_exits": "valid exits",
-                "invalid_exits": "invalid exits", "collisions": "collisions"}
+                "invalid_exits": "invalid exits", "collisions": "collisions",
+                "landings": "landings"}
+
+
+def _goal_values(g: Mapping[str, Any]) -> str:
+    """The candidate's LOS share, in-flight LOS per flight hour and landed aircraft, from the
+    comparison (mean [CI] over seeds), for the goal line (issue 28 item 2)."""
+    meta = {k: (label, d, p) for k, label, d, p, _ in COMPARE_METRICS}
+    return ", ".join(f"{meta[k][0]} {_ci(v, meta[k][1], meta[k][2])}"
+                     for k, v in (g.get("values") or {}).items() if v)
 
 
 def _goal_fails(g: Mapping[str, Any]) -> str:
@@ -872,8 +1024,10 @@ def _goal_line(goal: Sequence[Mapping[str, Any]], per_study: bool = False) -> st
     where = (lambda g: f"`{g['policy']}`") if per_study else (
         lambda g: f"`{g['study']}` `{g['policy']}`")
     if met:
-        return head + "**met** by " + ", ".join(where(g) for g in met) + "."
-    parts = [f"{where(g)} {g['passed']}/4 ({_goal_fails(g)})" for g in goal]
+        return head + "**met** by " + ", ".join(
+            where(g) + (f" ({_goal_values(g)})" if g.get("values") else "") for g in met) + "."
+    parts = [f"{where(g)} {g['passed']}/{len(g['checks'])} ({_goal_fails(g)}"
+             + (f"; {_goal_values(g)})" if g.get("values") else ")") for g in goal]
     return head + "**not met**: " + "; ".join(parts) + "."
 
 
