@@ -369,3 +369,98 @@ def test_load_study_data_reads_the_shielded_grids(tmp_path: Path) -> None:
     got = load_study_data(params, data, tmp_path / "runs")
     assert list(got["primary"].shielded) == [42]
     assert rp.build_study_report(got)["sections"]["primary"]["shielded_rows"]
+
+
+# --------------------------------------------------------------------------------------------
+# Issue 28: outcomes per aircraft, conflicts by origin, words from the interval rule
+# --------------------------------------------------------------------------------------------
+def _later_studies() -> dict[str, rp.StudyData]:
+    """``studies()`` with the issue-28 columns; ``literal``'s DQN lands 5,000 aircraft-actions
+    (one per landed aircraft) and pays progress (another reward definition)."""
+    st = _with_shield(goal=True)
+    st["primary"].dqn = {42: synth(later=True), 43: synth(collisions=2, later=True),
+                         44: synth(collisions=40, later=True)}
+    lit = st["literal"]
+    lit.dqn = {42: synth(landing=500, later=True)}
+    lit.cfg = lit.cfg.replace(env=lit.cfg.env.replace(
+        reward=lit.cfg.env.reward.replace(progress=True)))
+    return st
+
+
+def test_header_sentences_use_the_interval_rule_words() -> None:
+    rep = rp.build_study_report(_later_studies())
+    md = rp.render_markdown(rep)
+    head = md[md.index("## What the tables say"):md.index("## Claims x studies")]
+    cmp_ = {m["key"]: m for m in rep["sections"]["primary"]["comparison"]}
+    # the DQN's LOS share is worse than geometric's and better than maintain's by the rule
+    assert cmp_["los_agent_step_share"]["verdicts"] == {"maintain": "better", "random": "better",
+                                                       "geometric": "worse"}
+    assert "above geometric's 2.2 %, below maintain's 8.7 %" in head
+    # equal valid exits: the interval contains the value -> never "above" / "below"
+    assert "valid exits 100.0 % [100.0, 100.0] (not distinguishable from geometric's" in head
+    # a one-seed study gets no comparison word at all
+    lit = next(line for line in head.splitlines() if line.startswith("- `literal`"))
+    assert "one seed, no interval; maintain" in lit
+    assert " above " not in lit and " below " not in lit
+    # every number of the header is in the JSON it was made from
+    share = cmp_["landed_aircraft_share"]["dqn"]["mean"]
+    assert f"aircraft that land {100 * share:.1f} %" in head
+
+
+def test_outcomes_sum_to_one_and_the_caveat_counts_aircraft() -> None:
+    rep = rp.build_study_report(_later_studies())
+    lit = rep["sections"]["literal"]
+    dqn = next(r for r in lit["outcomes"] if r["policy"] == "dqn")
+    assert dqn["total"] == pytest.approx(1.0)
+    landed = dqn["landed_emergency_share"]["mean"]
+    allr = synth().scenarios.query("type == 'all'")
+    aircraft = float((allr["n_agents"] * allr["episodes"]).sum())
+    assert landed == pytest.approx(500 / aircraft)  # per aircraft: 500 of the grid's aircraft
+    assert landed > 0.01 and "of the DQN's aircraft land" in lit["caveat"]
+    assert rep["sections"]["primary"]["caveat"] is None
+    md = _detail(rep, "literal")
+    assert "## How each aircraft's flight ends, `literal` (share of aircraft)" in md
+    # older tables: the caveat falls back on the actions and says so
+    old = rp.build_study_report(studies())["sections"]["literal"]["caveat"]
+    assert "hold no per-aircraft outcome" in old
+    # the goal counts a landing as a failure
+    goal = next(g for g in rep["learned"]["goal"]["candidates"] if g["study"] == "literal")
+    assert goal["checks"]["landings"] is False
+
+
+def test_conflicts_by_threshold_and_pair_type() -> None:
+    rep = rp.build_study_report(_later_studies())
+    rows = rep["sections"]["primary"]["conflicts"]
+    dqn150 = next(r for r in rows if r["policy"] == "dqn" and r["separation_m"] == 150.0)
+    # synth: half of the LOS events at t = 0, all UAV-UAV, severity 0.5
+    assert dqn150["at_start:all:per_episode"]["mean"] == pytest.approx(
+        dqn150["in_flight:all:per_episode"]["mean"], rel=0.2)
+    assert dqn150["in_flight:uav-evtol:per_episode"]["mean"] == 0.0
+    assert dqn150["in_flight:all:severity_q50"]["mean"] == pytest.approx(0.5)
+    assert {r["policy"] for r in rows} == {"dqn", "dqn_shielded", "maintain", "random",
+                                           "geometric"}
+    assert "## LOS events by origin, pair type and threshold, `primary`" in _detail(
+        rep, "primary")
+
+
+def test_rewards_and_c10_only_within_one_reward_definition() -> None:
+    rep = rp.build_study_report(_later_studies())
+    dep = rep["depends"]
+    assert not any(f["id"] == "C10" for f in dep["flips"])
+    assert dep["reward_incomparable"] == [{"id": "C10", "study": "literal",
+                                           "fields": ["env.reward.progress"]}]
+    assert "C10" not in dep["robust"]
+    md = rp.render_markdown(rep)
+    assert "C10 not comparable (the reward definition changes: `env.reward.progress`)" in md
+    learned = _detail(rep, "learned")
+    assert "(R1) " in learned and "(R2) " in learned
+    assert "R2 = `literal`'s (changes `env.reward.progress`)" in learned
+
+
+def test_secondary_c4_c6_beside_the_primary() -> None:
+    rep = rp.build_study_report(_later_studies())
+    cells = {r["id"]: r["cells"] for r in rep["matrix"]}
+    assert cells["C4"]["primary"] == "3/3; secondary: 3/3"
+    assert cells["C6"]["primary"].startswith("3/3; secondary: ")
+    assert "; secondary" not in cells["C5"]["primary"]
+    assert "(secondary reading)" in _detail(rep, "primary")

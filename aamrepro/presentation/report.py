@@ -168,6 +168,7 @@ COMPARE_METRICS: tuple[tuple[str, str, int, bool, bool | None], ...] = (
 )
 #: The columns of the summary across studies (issue 19 item 3): keys of COMPARE_METRICS.
 SUMMARY_METRICS: tuple[str, ...] = ("los_agent_step_share", "los_events_per_fh",
+                                    "los_in_flight_per_fh", "landed_aircraft_share",
                                     "valid_exit_share", "invalid_exit_share", "speed_over_v0",
                                     "evtol_speed_over_v0", "reward_mean")
 #: The baselines the summary and the goal compare with (issue 19 item 3).
@@ -252,6 +253,14 @@ def _cell(item: Mapping[str, Any]) -> str:
     extra = [f"{counts[v]} {short}" for v, short in ((PARTLY, "partly"),
                                                      (NOT_COMPARABLE, "n/c")) if counts.get(v)]
     return f"{item['k']}/{n}" + (f" ({', '.join(extra)})" if extra else "")
+
+
+def _matrix_cell(sec: Mapping[str, Any], cid: str) -> str:
+    """The verdict-matrix cell of claim ``cid`` in a study; C4 and C6 show their pre-declared
+    secondary reading beside the primary one (issue 28 item 7, D91), never instead of it."""
+    cell = _cell(next(o for o in sec["claims_over_seeds"] if o["id"] == cid))
+    second = next((o for o in sec.get("secondary") or [] if o["id"] == cid), None)
+    return cell + (f"; secondary: {_cell(second)}" if second else "")
 
 
 def _observed_column(tables: Any) -> str | None:
@@ -626,15 +635,48 @@ def _depends(sections: Mapping[str, dict[str, Any]], reference: str) -> dict[str
     verdict = {name: {o["id"]: o["verdict"] for o in sec["claims_over_seeds"]}
                for name, sec in sections.items()}
     ref = verdict[reference]
+    # C10 tests the training reward's scale: across reward definitions it is not comparable
+    # (issue 28 item 7, D92), so its verdict change there is no "flip"
+    same_reward = {name: sec.get("reward_definition") == sections[reference].get(
+        "reward_definition") for name, sec in sections.items()}
     flips = [{"id": cid, "reference": ref[cid], "study": name, "verdict": v[cid]}
              for cid in CLAIM_IDS for name, v in verdict.items()
-             if name != reference and v[cid] != ref[cid]]
-    robust = [cid for cid in CLAIM_IDS if len({v[cid] for v in verdict.values()}) == 1]
+             if name != reference and v[cid] != ref[cid]
+             and not (cid in REWARD_CLAIMS and not same_reward[name])]
+    incomparable = [{"id": cid, "study": name, "fields": _reward_fields_changed(
+        sections[reference], sections[name])} for cid in REWARD_CLAIMS
+        for name in verdict if not same_reward[name]]
+    robust = [cid for cid in CLAIM_IDS if len({v[cid] for v in verdict.values()}) == 1
+              and not (cid in REWARD_CLAIMS and not all(same_reward.values()))]
     seed_dependent = [{"study": name, "id": o["id"], "counts": o["counts"], "n": o["n"]}
                       for name, sec in sections.items() for o in sec["claims_over_seeds"]
                       if len(o["counts"]) > 1]
     return {"reference": reference, "verdicts": verdict, "flips": flips, "robust": robust,
-            "seed_dependent": seed_dependent}
+            "seed_dependent": seed_dependent, "reward_incomparable": incomparable}
+
+
+#: Claims on the training reward's scale, compared only within one reward definition (D92).
+REWARD_CLAIMS: tuple[str, ...] = ("C10",)
+
+
+def _reward_fields_changed(a: Mapping[str, Any], b: Mapping[str, Any]) -> list[str]:
+    """The dotted reward-definition fields (:data:`REWARD_FIELDS`) where two sections differ."""
+    fa = _flat(a.get("reward_definition") or {})
+    fb = _flat(b.get("reward_definition") or {})
+    return sorted(k for k in set(fa) | set(fb) if fa.get(k) != fb.get(k))
+
+
+def _reward_labels(sections: Mapping[str, dict[str, Any]]) -> dict[str, str]:
+    """study -> ``R1``, ``R2``, ...: one label per distinct reward definition, in study order
+    (rewards compare only within one label, D92)."""
+    seen: list[Any] = []
+    out = {}
+    for name, sec in sections.items():
+        d = sec.get("reward_definition")
+        if d not in seen:
+            seen.append(d)
+        out[name] = f"R{seen.index(d) + 1}"
+    return out
 
 
 def _learned_summary(sections: Mapping[str, dict[str, Any]]) -> dict[str, Any]:
@@ -664,8 +706,15 @@ def _learned_summary(sections: Mapping[str, dict[str, Any]]) -> dict[str, Any]:
     goal = [g for sec in sections.values() for g in sec["goal"]]
     met = [g for g in goal if g["met"]]
     best = max(goal, key=lambda g: g["passed"]) if goal else None
+    labels = _reward_labels(sections)
+    for row in rows:
+        row["reward_definition"] = labels[row["study"]]
+    first = {lab: next(n for n in sections if labels[n] == lab) for lab in labels.values()}
+    legend = {lab: {"study": n, "fields": _reward_fields_changed(sections[first["R1"]],
+                                                                  sections[n])}
+              for lab, n in first.items()}
     return {"metrics": list(SUMMARY_METRICS), "baselines": list(SUMMARY_BASELINES),
-            "resolves_metric": RESOLVES_METRIC, "rows": rows,
+            "resolves_metric": RESOLVES_METRIC, "rows": rows, "reward_definitions": legend,
             "goal": {"candidates": goal, "met": met, "closest": None if met else best}}
 
 
@@ -690,9 +739,8 @@ def build_study_report(studies: Mapping[str, StudyData], *, reference: str | Non
     for sec in sections.values():
         sec["goal"] = _goal(sec)
     matrix = [{"id": cid, "claim": CLAIM_TEXT[cid], "short": CLAIM_SHORT[cid],
-               "cells": {name: _cell(next(o for o in sec["claims_over_seeds"]
-                                          if o["id"] == cid))
-                         for name, sec in sections.items()}} for cid in CLAIM_IDS]
+               "cells": {name: _matrix_cell(sec, cid) for name, sec in sections.items()}}
+              for cid in CLAIM_IDS]
     rb = sections[reference]["reward_bound"]
     first = rb[min(rb)]
 
@@ -974,6 +1022,57 @@ def _claims_per_seed_md(sec: Mapping[str, Any]) -> list[str]:
     return L
 
 
+def _outcomes_md(sec: Mapping[str, Any]) -> list[str]:
+    """Per-aircraft outcomes of every policy (issue 28 item 1), empty without them."""
+    rows = sec.get("outcomes") or []
+    if not rows:
+        return []
+    L = [f"## How each aircraft's flight ends, `{sec['name']}` (share of aircraft)", "",
+         "Every aircraft ends in exactly one outcome (its final status), so a row sums to "
+         "100 %; a landing is no resolution of a conflict. The learned policies: mean [95 % "
+         "CI] over seeds (logit scale); baselines: one grid. n/a: tables evaluated before the "
+         "outcome was recorded.", ""]
+    body = [(r["policy"] + (f" ({r['seeds']} seeds)" if r["seeds"] else ""),
+             *[_ci(r[k], 1, True) for k, _ in OUTCOME_METRICS], _pct(r["total"], 1))
+            for r in rows]
+    return L + _md_table(["policy", *[label for _, label in OUTCOME_METRICS], "sum"],
+                         body) + [""]
+
+
+def _conflicts_md(sec: Mapping[str, Any]) -> list[str]:
+    """LOS events by origin, pair type and threshold column (issue 28 item 2)."""
+    rows = sec.get("conflicts") or []
+    if not rows:
+        return []
+    L = [f"## LOS events by origin, pair type and threshold, `{sec['name']}`", "",
+         "Per threshold column s: LOS events present at t = 0 (placed in LOS by the traffic "
+         "model) and arisen in flight, per episode and per flight hour; in-flight events by "
+         "pair type; the spell durations (median, 90th percentile; an event open at the "
+         "horizon is cut there) and the intrusion severity 1 - d_min / D_min of the in-flight "
+         "events. Learned policies: mean [95 % CI] over seeds; baselines: one grid.", ""]
+    body = [(r["policy"], _num(r["separation_m"], 0),
+             *[_ci(r[k], d, False) for k, _, d in CONFLICT_METRICS]) for r in rows]
+    return L + _md_table(["policy", "s (m)", *[label for _, label, _ in CONFLICT_METRICS]],
+                         body) + [""]
+
+
+def _secondary_md(sec: Mapping[str, Any]) -> list[str]:
+    """The pre-declared secondary reading of C4 and C6 beside the primary (D91)."""
+    sec_rows = sec.get("secondary") or []
+    if not sec_rows:
+        return []
+    primary = {o["id"]: o for o in sec["claims_over_seeds"]}
+    L = [f"## C4 and C6 over the LOS-bearing scenarios, `{sec['name']}` (secondary reading)",
+         "", "Declared before it was computed (D91): the primary rules over every (N, s) of the "
+         "grid with an LOS event, instead of our Pareto configurations; the primary verdict "
+         "stands.", ""]
+    body = [(o["id"], _cell({**primary[o["id"]]}), _cell(o),
+             ", ".join(o["verdicts"].get(str(s), o["verdicts"].get(s, "n/a"))
+                       for s in sec["seeds"])) for o in sec_rows]
+    return L + _md_table(["claim", "primary (Pareto runs)", "secondary (LOS-bearing "
+                          "scenarios)", "secondary per seed"], body) + [""]
+
+
 def _study_md(sec: Mapping[str, Any], reference: str, top: str = "") -> list[str]:
     """The details page of one study (``docs/replication_report/<study>.md``)."""
     name = sec["name"]
@@ -981,8 +1080,9 @@ def _study_md(sec: Mapping[str, Any], reference: str, top: str = "") -> list[str
     L += [f"## Does the learned policy resolve conflicts? `{name}` (whole grid)", ""]
     L += _comparison_md(sec) + [""]
     L += [_goal_line(sec.get("goal") or [], per_study=True), ""]
-    L += _los_origin_section_md(sec) + _audit_md(sec)
+    L += _outcomes_md(sec) + _los_origin_section_md(sec) + _conflicts_md(sec) + _audit_md(sec)
     L += [f"## Claim metrics per seed, `{name}`", ""] + _metrics_md(sec) + [""]
+    L += _secondary_md(sec)
     L += _degradation_md(sec) + _observed_md(sec) + _action_shares_md(sec) + _t5_md(sec)
     return L + _claims_per_seed_md(sec)
 
@@ -991,7 +1091,7 @@ _GOAL_TEXT = ("a learned policy (the DQN or the shielded DQN) whose LOS agent-st
               "at or below the geometric resolver's with its whole 95 % interval (one seed: its "
               "value), with valid exits at least maintain's, invalid exits fewer than "
               "geometric's, no collision event in any seed and at most "
-              f"{RULES['goal_landed_share']:.0%} of its aircraft landed (a landing is no "
+              f"{_pct(RULES['goal_landed_share'], 0)} of its aircraft landed (a landing is no "
               "resolution)")
 _GOAL_CHECKS = {"los": "LOS share", "valid_exits": "valid exits",
                 "invalid_exits": "invalid exits", "collisions": "collisions",
@@ -1050,8 +1150,11 @@ def _learned_md(report: Mapping[str, Any], top: str) -> list[str]:
             label, d, p = meta[k]
             m = r["metrics"][k]
             b = m["baselines"]
-            cells.append(f"{_short_ci(m['dqn'], d, p)}; S {_short_ci(m['shielded'], d, p)}; "
-                         f"G {_fmt(b.get('geometric'), d, p)}; M {_fmt(b.get('maintain'), d, p)}")
+            # rewards of different definitions are not one scale: each cell names its own
+            mark = f"({r.get('reward_definition', '?')}) " if k == "reward_mean" else ""
+            cells.append(f"{mark}{_short_ci(m['dqn'], d, p)}; S "
+                         f"{_short_ci(m['shielded'], d, p)}; G {_fmt(b.get('geometric'), d, p)}; "
+                         f"M {_fmt(b.get('maintain'), d, p)}")
         sp = r["speed_actions"]["dqn"]
         cells.append(f"{_short_ci(sp['decrease'], 1, True)} / "
                      f"{_short_ci(sp['increase'], 1, True)}")
@@ -1067,7 +1170,13 @@ def _learned_md(report: Mapping[str, Any], top: str) -> list[str]:
     L += ["", "\"better than X?\": computed from the interval of the LOS agent-step share "
           "against X's value (better = the whole interval below it, worse = wholly above, "
           "tie = it contains the value, n/i = no interval: one seed).", "",
-          _goal_line(learned["goal"]["candidates"]), ""]
+          "Mean episode rewards compare only within one reward definition (D92: "
+          + ", ".join(f"`{f}`" for f in REWARD_FIELDS) + "): "
+          + "; ".join(f"{lab} = `{v['study']}`'s"
+                      + (f" (changes {', '.join(f'`{x}`' for x in v['fields'])})"
+                         if v["fields"] else "")
+                      for lab, v in (learned.get("reward_definitions") or {}).items()) + ".",
+          "", _goal_line(learned["goal"]["candidates"]), ""]
     return L
 
 
@@ -1115,6 +1224,66 @@ def _methods_md(report: Mapping[str, Any], top: str) -> list[str]:
     return L
 
 
+#: The metrics of the generated header sentences (issue 28 item 7): keys of COMPARE_METRICS.
+HEADER_METRICS: tuple[str, ...] = ("los_agent_step_share", "los_in_flight_per_fh",
+                                   "landed_aircraft_share", "valid_exit_share")
+
+
+def _relation(verdict: str | None, lower: bool | None) -> str:
+    """The comparison word of an interval verdict (stats.interval_verdict): the only source of
+    "below / above / not distinguishable from" in the generated sentences."""
+    if verdict == BETTER:
+        return "below" if lower else "above"
+    if verdict == "worse":
+        return "above" if lower else "below"
+    if verdict == "not distinguishable":
+        return "not distinguishable from"
+    return "one seed, no interval, beside"
+
+
+def _metric_sentence(m: Mapping[str, Any], who: str) -> str:
+    """One metric of one learned policy against the baselines of :data:`SUMMARY_BASELINES`:
+    its value with its interval and, per baseline, the word its interval verdict gives."""
+    d, p = m["digits"], m["percent"]
+    ours = m["dqn" if who == "dqn" else "shielded"]
+    if ours.get("mean") is None or not np.isfinite(float(ours["mean"])):
+        return f"{m['label']} n/a (not in these tables)"
+    verdicts = m["verdicts" if who == "dqn" else "shielded_verdicts"]
+    base = {b: m["baselines"][b] for b in SUMMARY_BASELINES if b in m["baselines"]
+            and m["baselines"][b] is not None and np.isfinite(float(m["baselines"][b]))}
+    text = f"{m['label']} {_ci(ours, d, p)}"
+    if not base or m["lower_is_better"] is None:
+        return text
+    if all(verdicts.get(b, NO_INTERVAL) == NO_INTERVAL for b in base):
+        return text + " (one seed, no interval; " + ", ".join(
+            f"{b} {_fmt(v, d, p)}" for b, v in base.items()) + ")"
+    return text + " (" + ", ".join(f"{_relation(verdicts.get(b), m['lower_is_better'])} {b}'s "
+                                   f"{_fmt(v, d, p)}" for b, v in base.items()) + ")"
+
+
+def _header_sentences(report: Mapping[str, Any]) -> list[str]:
+    """The report's opening sentences, generated from its dict (issue 28 item 7): per study
+    and learned policy the :data:`HEADER_METRICS` with their intervals and the words of the
+    interval rule; no number or comparison word is written by hand."""
+    out = []
+    for name in report["studies"]:
+        cmp_ = {m["key"]: m for m in report["sections"][name]["comparison"]}
+        for who, label in (("dqn", "DQN"), ("shielded", "shielded DQN")):
+            if not cmp_[HEADER_METRICS[0]].get(who):
+                continue
+            parts = [_metric_sentence(cmp_[k], who) for k in HEADER_METRICS if k in cmp_]
+            out.append(f"- `{name}`, {label}: " + "; ".join(parts) + ".")
+    return out
+
+
+def _incomparable_text(dep: Mapping[str, Any], study: str) -> str:
+    """"; C10 not comparable (reward changed: ...)" for a study whose reward definition is not
+    the reference's (D92), else empty."""
+    rows = [r for r in dep.get("reward_incomparable") or [] if r["study"] == study]
+    return "".join(f"; {r['id']} not comparable (the reward definition changes: "
+                   + ", ".join(f"`{f}`" for f in r["fields"]) + ")" for r in rows)
+
+
 def _flip_text(flips: Sequence[Mapping[str, Any]]) -> str:
     return ", ".join(f"{f['id']} {f['reference']} -> {f['verdict']}" for f in flips) or "none"
 
@@ -1137,6 +1306,11 @@ def render_markdown(report: Mapping[str, Any], detail: str = "replication_report
           f"reward bound, verdict rules: [methods]({detail}/methods.md)"
           + (f"; deviations from the paper: [deviations]({deviations})" if deviations else "")
           + ".", ""]
+    L += ["## What the tables say", "",
+          "Generated from the report's JSON: each value with its 95 % interval over seeds, and "
+          "against a baseline the word of the interval rule (below / above = the whole "
+          "interval on that side of the baseline's value; not distinguishable = it contains "
+          "it).", ""] + _header_sentences(report) + [""]
     L += ["## Claims x studies", "",
           "k/n = reproduced in k of n training seeds (brackets: partly, n/c = not "
           "comparable); a one-seed study shows its verdict.", ""]
@@ -1159,7 +1333,8 @@ def render_markdown(report: Mapping[str, Any], detail: str = "replication_report
     L += [f"## What depends on what (against `{ref}`)", ""]
     L += _md_table(["study", "what it changes", "claims that change verdict"],
                    [(f"`{n}`", _changes_text(secs[n]["config_changes"], ref),
-                     _flip_text(by_study.get(n, []))) for n in names if n != ref]
+                     _flip_text(by_study.get(n, [])) + _incomparable_text(dep, n))
+                    for n in names if n != ref]
                    or [("-", "only the reference study", "-")])
     L += ["", "Same verdict in every study: "
           + (", ".join(dep["robust"]) if dep["robust"] else "no claim") + ".", ""]
