@@ -49,7 +49,7 @@ def synth(*, los: Callable[[int, float], float] = paper_burden, collisions: int 
           observed: float | None = None, later: bool = False) -> Tables:
     """Synthetic tables of one grid; ``observed`` adds the observed-LOS columns of
     ``observed`` x the true LOS events (the count on observed distances, model §18);
-    ``later`` the columns of issue 28 (the landing aircraft land, the others exit validly;
+    ``later`` the columns of D89-D92 (the landing aircraft land, the others exit validly;
     actions chosen in LOS in the paper's C6 shares), else the tables are those of an
     evaluation made before them."""
     safe = safe if safe is not None else PAPER["C5"]

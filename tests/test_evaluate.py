@@ -90,7 +90,7 @@ def test_counts_are_consistent_across_tables(result) -> None:  # noqa: ANN001
         np.testing.assert_allclose(per_ep["reward"].sum(), e["reward"])
         cnt = s[s["t"] == 0].groupby(["episode", "type"])["agent"].nunique().unstack()
         assert (cnt["evtol"] == n // 2).all() and (cnt["uav"] == n - n // 2).all()
-    # issue 28: the outcomes partition the aircraft of each type row; the actions chosen in LOS
+    # D89-D92: the outcomes partition the aircraft of each type row; the actions chosen in LOS
     # per class are the recorded steps with los = True of that class
     for _, row in result.scenarios.iterrows():
         n = int(row["n_agents"])

@@ -1,4 +1,4 @@
-"""Per-aircraft outcomes and LOS events by origin (aamrepro.analysis.outcomes, issue 28)."""
+"""Per-aircraft outcomes and LOS events by origin (aamrepro.analysis.outcomes, D89-D92)."""
 
 from __future__ import annotations
 

@@ -122,9 +122,9 @@ RULES: dict[str, Any] = {
     "c9_partly_share": 0.5,  # C9: share of stable Pareto configurations for "partly"
     "c11_partly_share": 0.5,  # C11: share of means within reward_rel_tol for "partly"
     "landing_caveat_share": 0.01,  # share of the aircraft that land, above which a caveat is
-    # shown (issue 28 item 1, D90: keyed to aircraft, not to actions)
+    # shown (D90: keyed to aircraft, not to actions)
     "goal_landed_share": 0.01,  # the goal of issue 19: at most this share of aircraft land
-    "secondary_scope": "LOS-bearing scenarios",  # C4/C6 secondary reading (issue 28, D91)
+    "secondary_scope": "LOS-bearing scenarios",  # C4/C6 secondary reading (D91)
 }
 
 RULE_TEXT: list[str] = [
@@ -154,11 +154,11 @@ RULE_TEXT: list[str] = [
     "C12: boundary violations = out-of-corridor events + invalid exits (model §11 counts them "
     "together); reproduced if they rise with N (rho >= {trend_rho_min}) and more strongly than "
     "with s; partly if the N trend is the stronger but below the threshold.",
-    "Secondary reading of C4 and C6 (declared before it was computed, issue 28, D91): the same "
+    "Secondary reading of C4 and C6 (declared before it was computed, D91): the same "
     "rules over the {secondary_scope} of the whole grid (every (N, s) with at least one LOS "
     "event; C6 on the per-scenario counts of actions chosen in LOS) instead of our Pareto "
     "configurations; shown beside the primary verdict, never replacing it.",
-    "Goal (issue 19, with issue 28's landing check): at most {goal_landed_share:.0%} of a "
+    "Goal (issue 19, with D90's landing check): at most {goal_landed_share:.0%} of a "
     "learned policy's aircraft land (mean over seeds); a landing is no resolution.",
     "Caveat: shown where more than {landing_caveat_share:.0%} of a policy's aircraft land "
     "(per aircraft, not per action: one landing action ends a flight).",
@@ -603,7 +603,7 @@ def _los_bearing(scenarios: pd.DataFrame) -> list[tuple[int, float]]:
 
 
 def secondary_readings(tables: Any, cfg: Config) -> list[Claim]:
-    """C4 and C6 over the LOS-bearing scenarios of the whole grid (issue 28 item 7, D91): the
+    """C4 and C6 over the LOS-bearing scenarios of the whole grid (D91): the
     rules of the primary claims (``RULES``), another scope. The primary reading asks the
     paper's question on our Pareto configurations, which may hold no LOS event at all (then
     "not comparable"); this pre-declared secondary one says what the rest of the grid shows.

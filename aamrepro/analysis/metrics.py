@@ -709,7 +709,7 @@ POLICY_COLUMNS: tuple[str, ...] = (
     "los_in_flight_per_fh", "landed_aircraft_share", "landed_emergency_share",
     "landed_controlled_share", "collided_share", "energy_depleted_share",
     "flying_at_horizon_share")
-#: The per-aircraft outcomes added by issue 28 (:data:`aamrepro.sim.rollout.OUTCOME_COLUMNS`
+#: The per-aircraft outcomes added by D89-D92 (:data:`aamrepro.sim.rollout.OUTCOME_COLUMNS`
 #: beyond the exits and depleted energy that older tables hold).
 LATER_OUTCOME_COLUMNS: tuple[str, ...] = ("landed_emergency", "landed_controlled", "collided",
                                           "flying_at_horizon")
@@ -782,7 +782,7 @@ def policy_table(runs: Sequence[Any], dt: float,
     out["los_mixed_per_episode"] = out["los_events_mixed"] / out["episodes"]
     out["landing_share"] = ((out["n_emergency_landing"] + out["n_controlled_landing"])
                             / out["agent_steps"])
-    # issue 28: outcomes per aircraft (a landing ends a flight in one action, so its share of
+    # D89-D92: outcomes per aircraft (a landing ends a flight in one action, so its share of
     # the actions hides it) and the LOS events that arose in flight per hour flown
     for c in ("energy_depleted", *LATER_OUTCOME_COLUMNS):
         out[f"{c}_share"] = out[c] / out["aircraft"]

@@ -1,4 +1,4 @@
-"""How a policy resolves: per-aircraft outcomes and conflicts by origin (issue 28 items 1, 2).
+"""How a policy resolves: per-aircraft outcomes and conflicts by origin (D89).
 
 Two families over the evaluation tables (:data:`aamrepro.evaluation.tables.SCHEMAS`):
 
@@ -40,7 +40,7 @@ __all__ = [
     "conflict_table",
 ]
 
-#: The outcome columns of the ``scenarios`` table, in report order (issue 28 item 1).
+#: The outcome columns of the ``scenarios`` table, in report order (D89).
 OUTCOMES: tuple[str, ...] = OUTCOME_COLUMNS
 #: Their labels in the report.
 OUTCOME_LABELS: dict[str, str] = {
@@ -48,7 +48,7 @@ OUTCOME_LABELS: dict[str, str] = {
     "landed_emergency": "emergency landing", "landed_controlled": "controlled landing",
     "collided": "collided", "energy_depleted": "energy depleted",
     "flying_at_horizon": "still flying at the horizon"}
-#: Pair types of an LOS event, by the two aircraft's types (issue 28 item 2).
+#: Pair types of an LOS event, by the two aircraft's types (D89).
 PAIR_TYPES: tuple[str, ...] = ("uav-uav", "uav-evtol", "evtol-evtol")
 #: Origins of an LOS event: present at t = 0 or arisen in flight (issue 19 item 6).
 ORIGINS: tuple[str, ...] = ("at_start", "in_flight")
@@ -125,7 +125,7 @@ def _spell_stats(ev: pd.DataFrame) -> dict[str, float]:
 def conflict_table(scenarios: pd.DataFrame, events: pd.DataFrame, dt: float,
                    by: Sequence[str] = (*RUN_KEYS, "separation_m")) -> pd.DataFrame:
     """LOS events by origin and pair type per group of ``by`` (default: per grid and threshold
-    column s; issue 28 item 2).
+    column s; D89).
 
     One row per group x ``origin`` (``at_start``, ``in_flight``, ``all``) x ``pair_type``
     (:data:`PAIR_TYPES` and ``all``): ``events``, ``per_episode`` (over the group's episodes),

@@ -198,7 +198,7 @@ def agent_totals(batch: ScenarioBatch, cfg: EnvConfig) -> dict[str, np.ndarray]:
     per_agent["out_of_corridor_steps"] = roll.out_of_corridor.sum(0)
     per_agent["out_of_corridor_events"] = agent_run_counts(roll.out_of_corridor)
     per_agent["reward"] = roll.reward.sum(0)
-    # each present aircraft's one outcome, by its final status (issue 28 item 1: valid and
+    # each present aircraft's one outcome, by its final status (D89: valid and
     # invalid exits, the two landings, collided, depleted, still flying at the horizon)
     per_agent.update(outcome_counts(roll.final.status, present))
     # the classes of the actions chosen in LOS, on every scenario (C6's secondary reading, D91)

@@ -111,7 +111,7 @@ SCHEMAS: dict[str, list[str]] = {
                           *COUNT_COLUMNS, *SPEED_DIRECTION_COLUMNS, "speed_ratio_sum",
                           "valid_exits", "invalid_exits", "energy_depleted",
                           "reward_mean", "reward_std",
-                          # issue 28 (D89): later columns, at the end; tables evaluated before
+                          # D89: later columns, at the end; tables evaluated before
                           # them load unchanged and read as NaN (analysis.outcomes)
                           "landed_emergency", "landed_controlled", "collided",
                           "flying_at_horizon", *LOS_CLASS_COLUMNS],

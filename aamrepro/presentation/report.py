@@ -25,7 +25,12 @@ seeds), :mod:`aamrepro.analysis.stats` (means with 95 % confidence intervals ove
   verdicts computed from the intervals (issue 19 item 3), the goal check of issue 19, and
   where the LOS events come from (present at t = 0 / arisen in flight, same-type / mixed
   pairs, issue 19 item 6);
-- one summary across studies (rows = studies, issue 19 item 3);
+- per study also (D89-D92) how each aircraft's flight ends (seven outcomes summing to 100 %),
+  the LOS events by origin, pair type and threshold column (per episode, per flight hour,
+  spell-duration and severity quantiles), and the secondary reading of C4 / C6 over the
+  LOS-bearing scenarios beside the primary one;
+- one summary across studies (rows = studies, issue 19 item 3; mean episode rewards marked by
+  reward definition), and the header's sentences generated from all of it;
 - the reward bound of model X3, the other inconsistencies X1-X6, the verdict rules, the
   interval method (logit scale for shares), and a link to ``docs/deviations.md``.
 
@@ -150,7 +155,7 @@ COMPARE_METRICS: tuple[tuple[str, str, int, bool, bool | None], ...] = (
     ("collisions_per_1000_fh", "collisions / 1,000 flight hours", 1, False, True),
     ("collisions", "collision events (grid)", 1, False, True),
     ("landing_share", "landing actions (of all actions)", 2, True, True),
-    # issue 28: per aircraft (one landing action ends a flight, so the action share hides
+    # D89, D90: per aircraft (one landing action ends a flight, so the action share hides
     # the landings) and the LOS events that arose in flight per hour flown
     ("landed_aircraft_share", "aircraft that land", 1, True, True),
     ("los_in_flight_per_fh", "in-flight LOS events / flight hour", 1, False, True),
@@ -181,7 +186,7 @@ HEADLINE_METRICS: tuple[tuple[str, str, int, bool], ...] = (
     ("los_in_flight_per_fh", "in-flight LOS / flight hour", 1, False),
     ("landed_aircraft_share", "aircraft that land", 1, True),
     ("valid_exit_share", "valid exits", 1, True))
-#: The per-aircraft outcomes of every policy (issue 28 item 1): (policy_table key, label); the
+#: The per-aircraft outcomes of every policy (D89): (policy_table key, label); the
 #: shares of one policy sum to 100 % (analysis.outcomes).
 OUTCOME_METRICS: tuple[tuple[str, str], ...] = (
     ("valid_exit_share", "valid exit"), ("invalid_exit_share", "invalid exit"),
@@ -189,7 +194,7 @@ OUTCOME_METRICS: tuple[tuple[str, str], ...] = (
     ("landed_emergency_share", "emergency landing"), ("collided_share", "collided"),
     ("energy_depleted_share", "energy depleted"),
     ("flying_at_horizon_share", "flying at the horizon"))
-#: The conflict table per threshold column (issue 28 item 2): (key, label, digits); keys are
+#: The conflict table per threshold column (D89): (key, label, digits); keys are
 #: ``<origin>:<pair type>:<column>`` of analysis.outcomes.conflict_table.
 CONFLICT_METRICS: tuple[tuple[str, str, int], ...] = (
     ("at_start:all:per_episode", "at t = 0 / episode", 2),
@@ -257,7 +262,7 @@ def _cell(item: Mapping[str, Any]) -> str:
 
 def _matrix_cell(sec: Mapping[str, Any], cid: str) -> str:
     """The verdict-matrix cell of claim ``cid`` in a study; C4 and C6 show their pre-declared
-    secondary reading beside the primary one (issue 28 item 7, D91), never instead of it."""
+    secondary reading beside the primary one (D91), never instead of it."""
     cell = _cell(next(o for o in sec["claims_over_seeds"] if o["id"] == cid))
     second = next((o for o in sec.get("secondary") or [] if o["id"] == cid), None)
     return cell + (f"; secondary: {_cell(second)}" if second else "")
@@ -299,7 +304,7 @@ def _goal(sec: Mapping[str, Any]) -> list[dict[str, Any]]:
     """The goal of issue 19 for each learned policy of a study (the DQN, the shielded DQN):
     its LOS agent-step share at or below geometric's with its whole 95 % interval (one seed:
     its value), valid exits at least maintain's, invalid exits fewer than geometric's, no
-    collision event in any seed, and (issue 28, D90) at most ``RULES["goal_landed_share"]`` of
+    collision event in any seed, and (D90) at most ``RULES["goal_landed_share"]`` of
     its aircraft landed (mean over seeds). A condition whose baseline (or, for landings, whose
     per-aircraft column) is missing is None (unchecked)."""
     cmp_ = {m["key"]: m for m in sec["comparison"]}
@@ -329,11 +334,11 @@ def _goal(sec: Mapping[str, Any]) -> list[dict[str, Any]]:
                               if ok(base["invalid_exit_share"].get("geometric"))
                               and ok(invalid["mean"]) else None),
             "collisions": bool(all(float(v) == 0 for v in coll["per_seed"].values())),
-            # issue 28: a landed aircraft did not resolve its conflict, it left it (D90)
+            # a landed aircraft did not resolve its conflict, it left it (D90)
             "landings": (bool(landed["mean"] <= RULES["goal_landed_share"])
                          if landed and ok(landed["mean"]) else None),
         }
-        # the numbers the goal line shows beside the LOS share (issue 28 item 2)
+        # the numbers the goal line shows beside the LOS share (D89)
         values = {k: cmp_[k].get(who) for k in _GOAL_VALUES if k in cmp_}
         out.append({"study": sec["name"], "policy": "dqn_shielded" if who == "shielded"
                     else "dqn", "checks": checks, "values": values,
@@ -464,7 +469,7 @@ def _t5_over_seeds(res: Mapping[int, Any], seeds: Sequence[int], cfg: Config,
 
 def _landing_caveat(rows: Mapping[str, Mapping[int, Any]], confidence: float) -> str | None:
     """A warning for every learned policy (``rows``: name -> seed -> policy row) whose mean
-    share of *aircraft* that land exceeds ``RULES["landing_caveat_share"]`` (issue 28, D90:
+    share of *aircraft* that land exceeds ``RULES["landing_caveat_share"]`` (D90:
     keyed to aircraft; one landing action ends a flight, so the share of actions hides them);
     landings end flights early, so low LOS and collision counts say little then. Tables
     without the per-aircraft outcomes (evaluated before them) fall back on the action share
@@ -493,7 +498,7 @@ def _landing_caveat(rows: Mapping[str, Mapping[int, Any]], confidence: float) ->
 
 def _outcomes(dqn_rows: Mapping[int, Any], shield_rows: Mapping[int, Any],
               base_rows: Mapping[str, Any], confidence: float) -> list[dict[str, Any]]:
-    """Per-aircraft outcomes (:data:`OUTCOME_METRICS`, issue 28 item 1) per policy: the
+    """Per-aircraft outcomes (:data:`OUTCOME_METRICS`, D89) per policy: the
     learned ones as mean [CI] over seeds (logit scale), the baselines as their one value;
     ``total`` is the sum of the mean shares (1 where every outcome was recorded)."""
     out = []
@@ -528,7 +533,7 @@ def _conflict_values(tables: Any, dt: float) -> dict[float, dict[str, float]]:
 
 def _conflicts(sd: StudyData, seeds: Sequence[int], dt: float, confidence: float
                ) -> list[dict[str, Any]]:
-    """LOS events by origin, pair type and threshold column (issue 28 item 2) per policy:
+    """LOS events by origin, pair type and threshold column (D89) per policy:
     rows (policy, s) with :data:`CONFLICT_METRICS`; the DQN and the shielded DQN as mean [CI]
     over seeds, the baselines as their value."""
     grids = [("dqn", {s: sd.dqn[s] for s in seeds}),
@@ -552,7 +557,7 @@ def _conflicts(sd: StudyData, seeds: Sequence[int], dt: float, confidence: float
 
 def _secondary(sd: StudyData, seeds: Sequence[int], confidence: float) -> list[dict[str, Any]]:
     """The pre-declared secondary reading of C4 and C6 over the LOS-bearing scenarios of the
-    grid (issue 28 item 7, D91), over seeds, shown beside the primary verdicts."""
+    grid (D91), over seeds, shown beside the primary verdicts."""
     from aamrepro.analysis.claims import secondary_readings
 
     per = {s: secondary_readings(sd.dqn[s], sd.cfg) for s in seeds}
@@ -636,7 +641,7 @@ def _depends(sections: Mapping[str, dict[str, Any]], reference: str) -> dict[str
                for name, sec in sections.items()}
     ref = verdict[reference]
     # C10 tests the training reward's scale: across reward definitions it is not comparable
-    # (issue 28 item 7, D92), so its verdict change there is no "flip"
+    # (D92), so its verdict change there is no "flip"
     same_reward = {name: sec.get("reward_definition") == sections[reference].get(
         "reward_definition") for name, sec in sections.items()}
     flips = [{"id": cid, "reference": ref[cid], "study": name, "verdict": v[cid]}
@@ -1023,7 +1028,7 @@ def _claims_per_seed_md(sec: Mapping[str, Any]) -> list[str]:
 
 
 def _outcomes_md(sec: Mapping[str, Any]) -> list[str]:
-    """Per-aircraft outcomes of every policy (issue 28 item 1), empty without them."""
+    """Per-aircraft outcomes of every policy (D89), empty without them."""
     rows = sec.get("outcomes") or []
     if not rows:
         return []
@@ -1040,7 +1045,7 @@ def _outcomes_md(sec: Mapping[str, Any]) -> list[str]:
 
 
 def _conflicts_md(sec: Mapping[str, Any]) -> list[str]:
-    """LOS events by origin, pair type and threshold column (issue 28 item 2)."""
+    """LOS events by origin, pair type and threshold column (D89)."""
     rows = sec.get("conflicts") or []
     if not rows:
         return []
@@ -1100,7 +1105,7 @@ _GOAL_CHECKS = {"los": "LOS share", "valid_exits": "valid exits",
 
 def _goal_values(g: Mapping[str, Any]) -> str:
     """The candidate's LOS share, in-flight LOS per flight hour and landed aircraft, from the
-    comparison (mean [CI] over seeds), for the goal line (issue 28 item 2)."""
+    comparison (mean [CI] over seeds), for the goal line (D89)."""
     meta = {k: (label, d, p) for k, label, d, p, _ in COMPARE_METRICS}
     return ", ".join(f"{meta[k][0]} {_ci(v, meta[k][1], meta[k][2])}"
                      for k, v in (g.get("values") or {}).items() if v)
@@ -1224,7 +1229,7 @@ def _methods_md(report: Mapping[str, Any], top: str) -> list[str]:
     return L
 
 
-#: The metrics of the generated header sentences (issue 28 item 7): keys of COMPARE_METRICS.
+#: The metrics of the generated header sentences (D92): keys of COMPARE_METRICS.
 HEADER_METRICS: tuple[str, ...] = ("los_agent_step_share", "los_in_flight_per_fh",
                                    "landed_aircraft_share", "valid_exit_share")
 
@@ -1262,7 +1267,7 @@ def _metric_sentence(m: Mapping[str, Any], who: str) -> str:
 
 
 def _header_sentences(report: Mapping[str, Any]) -> list[str]:
-    """The report's opening sentences, generated from its dict (issue 28 item 7): per study
+    """The report's opening sentences, generated from its dict (D92): per study
     and learned policy the :data:`HEADER_METRICS` with their intervals and the words of the
     interval rule; no number or comparison word is written by hand."""
     out = []

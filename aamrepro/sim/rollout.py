@@ -68,13 +68,13 @@ ACTION_COUNT_COLUMNS: tuple[str, ...] = tuple(f"n_{g}" for g, _ in COUNT_GROUPS)
 #: The speed actions split by direction (issue 19 item 3): columns of
 #: :func:`speed_direction_counts`, decreases then increases.
 SPEED_DIRECTION_COLUMNS: tuple[str, str] = ("n_speed_decrease", "n_speed_increase")
-#: The per-aircraft outcomes (issue 28 item 1): each present aircraft ends the rollout in
+#: The per-aircraft outcomes (D89): each present aircraft ends the rollout in
 #: exactly one of them (its final status, :data:`aamrepro.sim.core.STATUS_NAMES`), so their
 #: counts sum to the present aircraft; columns of :func:`outcome_counts`, in status order.
 OUTCOME_COLUMNS: tuple[str, ...] = ("valid_exits", "invalid_exits", "landed_emergency",
                                     "landed_controlled", "collided", "energy_depleted",
                                     "flying_at_horizon")
-#: Agent-steps per action class chosen in LOS (issue 28 item 7, the secondary reading of C6
+#: Agent-steps per action class chosen in LOS (D91, the secondary reading of C6
 #: over the whole grid): ``n_los_<class>`` per class of
 #: :data:`aamrepro.sim.actions.CLASS_NAMES`, columns of :func:`los_class_counts`.
 LOS_CLASS_COLUMNS: tuple[str, ...] = tuple(f"n_los_{c}" for c in CLASS_NAMES)
