@@ -482,12 +482,13 @@ def _landing_caveat(rows: Mapping[str, Mapping[int, Any]], confidence: float) ->
                             confidence)["mean"]
         if np.isfinite(landed):
             if landed > RULES["landing_caveat_share"]:
-                parts.append(f"{landed:.1%} of the {who}'s aircraft land (mean over seeds)")
+                parts.append(f"{_pct(landed, 1)} of the {who}'s aircraft land (mean over "
+                             "seeds)")
             continue
         actions = ci_summary([r["landing_share"] for r in per.values()], confidence)["mean"]
         if np.isfinite(actions) and actions > 0:
             parts.append(f"the {who}'s tables hold no per-aircraft outcome (evaluated before "
-                         f"them); {actions:.2%} of its actions are landings, each ending a "
+                         f"them); {_pct(actions, 2)} of its actions are landings, each ending a "
                          "flight")
     if not parts:
         return None
