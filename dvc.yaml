@@ -522,6 +522,7 @@ stages:
       - aamrepro/analysis/__init__.py
       - aamrepro/analysis/claims.py
       - aamrepro/analysis/metrics.py
+      - aamrepro/analysis/outcomes.py
       - aamrepro/analysis/paper.py
       - aamrepro/analysis/stats.py
       - aamrepro/analysis/text.py

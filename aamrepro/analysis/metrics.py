@@ -61,6 +61,7 @@ __all__ = [
     "within_group_spearman",
     "scenario_grid",
     "POLICY_COLUMNS",
+    "LATER_OUTCOME_COLUMNS",
     "LOS_SPLIT_COLUMNS",
     "policy_table",
 ]
@@ -73,7 +74,7 @@ RUN_KEYS: tuple[str, ...] = ("policy", "surveillance")
 STATE_NAMES: tuple[str, ...] = ("SAFE", "LOS")
 
 
-def _keys_present(df: pd.DataFrame, keys: Sequence[str] | None) -> list[str]:
+def keys_present(df: pd.DataFrame, keys: Sequence[str] | None) -> list[str]:
     """The grouping keys of ``keys`` that ``df`` actually has (hand-made tables may omit some)."""
     if keys is None:
         return []
@@ -169,7 +170,7 @@ def duration_histogram(events: pd.DataFrame, edges: Sequence[int] = (1, 3, 5),
     ev = events
     if kind is not None and "kind" in ev.columns:
         ev = ev[ev["kind"] == kind]
-    keys = _keys_present(ev, by)
+    keys = keys_present(ev, by)
     codes = duration_bin(ev["duration_s"].to_numpy(), edges)
     tmp = ev[keys].copy()
     tmp["bin"] = pd.Categorical.from_codes(codes, categories=labels)
@@ -218,7 +219,7 @@ def action_shares(steps: pd.DataFrame, by: Sequence[str] | None = None) -> pd.Da
     when the state has no agent-steps). Returns ``by`` + ``state``, ``action_class``,
     ``count``, ``share``.
     """
-    keys = _keys_present(steps, by)
+    keys = keys_present(steps, by)
     unknown = set(steps["action_class"].unique()) - set(CLASS_NAMES)
     if unknown:
         raise ValueError(f"unknown action classes {sorted(unknown)}; expected {CLASS_NAMES}")
@@ -247,7 +248,7 @@ def risk_reduction(steps: pd.DataFrame, by: Sequence[str] | None = None,
     zeros (docs/deviations.md). Returns ``by`` (+ ``state``) + ``action_class``,
     ``mean_reduction``, ``std_reduction``, ``n``.
     """
-    keys = _keys_present(steps, by)
+    keys = keys_present(steps, by)
     df = steps[np.isfinite(steps["risk_next"].to_numpy(float))]
     if at_risk_only:
         df = df[df["risk"].to_numpy(float) > 0]
@@ -317,7 +318,7 @@ def pareto_scores(scenarios: pd.DataFrame, collision_weight: float = 10.0,
     df = scenarios
     if "type" in df.columns:
         df = df[df["type"] == "all"]
-    keys = _keys_present(df, by)
+    keys = keys_present(df, by)
     cols = [k for k in SCENARIO_KEYS if k in df.columns]
     out = df[cols].copy().reset_index(drop=True)
     ep = df["episodes"].to_numpy(float)
@@ -389,7 +390,7 @@ def stability_table(episodes: pd.DataFrame, by: Sequence[str] | None = SCENARIO_
     would be negative and trivially "< 10 %", so the magnitude is the meaningful measure
     (docs/deviations.md). A zero mean gives an infinite CV (not stable); one episode gives NaN.
     """
-    keys = _keys_present(episodes, by)
+    keys = keys_present(episodes, by)
     g = episodes.groupby(keys, sort=True)[column] if keys else None
     if g is not None:
         out = pd.DataFrame({"episodes": g.size(), "mean": g.mean(), "std": g.std(ddof=1)})
@@ -567,7 +568,7 @@ def los_severity(events: pd.DataFrame) -> pd.Series:
 def zero_los_share(episodes: pd.DataFrame,
                    by: Sequence[str] | None = SCENARIO_KEYS) -> pd.DataFrame:
     """Share of episodes without any LOS event, per group of ``by``."""
-    keys = _keys_present(episodes, by)
+    keys = keys_present(episodes, by)
     z = (episodes["los_events"].to_numpy() == 0).astype(float)
     tmp = episodes[keys].copy()
     tmp["zero_los_share"] = z
@@ -604,7 +605,7 @@ def literature_metrics(scenarios: pd.DataFrame, episodes: pd.DataFrame, events: 
     Uses the ``type == "all"`` rows of ``scenarios``; pass ``by=RUN_KEYS`` for whole grids.
     """
     sc = scenarios[scenarios["type"] == "all"] if "type" in scenarios.columns else scenarios
-    keys = _keys_present(sc, by)
+    keys = keys_present(sc, by)
     tmp = sc[keys].copy()
     tmp["flight_hours"] = flight_hours(sc, dt)
     tmp["collisions"] = sc["collisions"].to_numpy(float)
@@ -620,7 +621,7 @@ def literature_metrics(scenarios: pd.DataFrame, episodes: pd.DataFrame, events: 
         out["los_events_per_fh"] = np.where(out["flight_hours"] > 0,
                                             out["los_events"] / out["flight_hours"], np.nan)
     sev_ev = events[events["kind"] == "los"]
-    sev = sev_ev[_keys_present(sev_ev, keys)].copy()
+    sev = sev_ev[keys_present(sev_ev, keys)].copy()
     sev["severity"] = los_severity(sev_ev).to_numpy()
     if keys and len(sev):
         g = sev.groupby(keys, sort=True)["severity"]
@@ -682,7 +683,7 @@ def scenario_grid(scenarios: pd.DataFrame, column: str = "los_events", per_episo
     Expects one grid (one policy and surveillance); ``per_episode`` divides by ``episodes``.
     """
     df = scenarios[scenarios["type"] == type_] if "type" in scenarios.columns else scenarios
-    run_keys = _keys_present(df, RUN_KEYS)
+    run_keys = keys_present(df, RUN_KEYS)
     if run_keys and len(df[run_keys].drop_duplicates()) > 1:
         raise ValueError("scenario_grid expects one grid, got several policy/surveillance "
                          "combinations; filter first")
@@ -704,7 +705,14 @@ POLICY_COLUMNS: tuple[str, ...] = (
     "zero_los_share", "out_of_corridor_per_episode", "valid_exit_share", "landing_share",
     "reward_mean", "flight_hours", "invalid_exit_share", "speed_over_v0", "evtol_speed_over_v0",
     "speed_decrease_share", "speed_increase_share", "los_at_start_share",
-    "los_in_flight_per_episode", "los_same_type_per_episode", "los_mixed_per_episode")
+    "los_in_flight_per_episode", "los_same_type_per_episode", "los_mixed_per_episode",
+    "los_in_flight_per_fh", "landed_aircraft_share", "landed_emergency_share",
+    "landed_controlled_share", "collided_share", "energy_depleted_share",
+    "flying_at_horizon_share")
+#: The per-aircraft outcomes added by D89-D92 (:data:`aamrepro.sim.rollout.OUTCOME_COLUMNS`
+#: beyond the exits and depleted energy that older tables hold).
+LATER_OUTCOME_COLUMNS: tuple[str, ...] = ("landed_emergency", "landed_controlled", "collided",
+                                          "flying_at_horizon")
 #: The four LOS-event splits of the scenarios table (issue 19 item 6).
 LOS_SPLIT_COLUMNS: tuple[str, ...] = ("los_events_at_start", "los_events_in_flight",
                                       "los_events_same_type", "los_events_mixed")
@@ -729,10 +737,11 @@ def policy_table(runs: Sequence[Any], dt: float,
     cols = ["episodes", "los_events", "los_agent_steps", "collisions", "out_of_corridor_events",
             "valid_exits", *ACTION_COUNT_COLUMNS]
     # columns that older tables (and synthetic ones) may lack: their rates are NaN there
-    optional = [c for c in ("invalid_exits", *LOS_SPLIT_COLUMNS, *SPEED_DIRECTION_COLUMNS,
-                            "speed_ratio_sum") if c in allr.columns]
+    later = ("invalid_exits", *LOS_SPLIT_COLUMNS, *SPEED_DIRECTION_COLUMNS, "speed_ratio_sum",
+             "energy_depleted", *LATER_OUTCOME_COLUMNS)
+    optional = [c for c in later if c in allr.columns]
     tot = allr.groupby(keys)[cols + optional].sum().reset_index()
-    for c in ("invalid_exits", *LOS_SPLIT_COLUMNS, *SPEED_DIRECTION_COLUMNS, "speed_ratio_sum"):
+    for c in later:
         if c not in tot.columns:
             tot[c] = np.nan
     # every agent-step that acted chose exactly one action: a column, so that it stays aligned
@@ -773,6 +782,14 @@ def policy_table(runs: Sequence[Any], dt: float,
     out["los_mixed_per_episode"] = out["los_events_mixed"] / out["episodes"]
     out["landing_share"] = ((out["n_emergency_landing"] + out["n_controlled_landing"])
                             / out["agent_steps"])
+    # D89-D92: outcomes per aircraft (a landing ends a flight in one action, so its share of
+    # the actions hides it) and the LOS events that arose in flight per hour flown
+    for c in ("energy_depleted", *LATER_OUTCOME_COLUMNS):
+        out[f"{c}_share"] = out[c] / out["aircraft"]
+    out["landed_aircraft_share"] = (out["landed_emergency"] + out["landed_controlled"]) \
+        / out["aircraft"]
+    out["los_in_flight_per_fh"] = out["los_events_in_flight"] / out["flight_hours"].where(
+        out["flight_hours"] > 0)
     # keep the order in which the runs were given (the main run first)
     order = {k: i for i, k in enumerate(dict.fromkeys(
         (str(p), str(v)) for r in runs for p, v in

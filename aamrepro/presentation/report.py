@@ -25,7 +25,12 @@ seeds), :mod:`aamrepro.analysis.stats` (means with 95 % confidence intervals ove
   verdicts computed from the intervals (issue 19 item 3), the goal check of issue 19, and
   where the LOS events come from (present at t = 0 / arisen in flight, same-type / mixed
   pairs, issue 19 item 6);
-- one summary across studies (rows = studies, issue 19 item 3);
+- per study also (D89-D92) how each aircraft's flight ends (seven outcomes summing to 100 %),
+  the LOS events by origin, pair type and threshold column (per episode, per flight hour,
+  spell-duration and severity quantiles), and the secondary reading of C4 / C6 over the
+  LOS-bearing scenarios beside the primary one;
+- one summary across studies (rows = studies, issue 19 item 3; mean episode rewards marked by
+  reward definition), and the header's sentences generated from all of it;
 - the reward bound of model X3, the other inconsistencies X1-X6, the verdict rules, the
   interval method (logit scale for shares), and a link to ``docs/deviations.md``.
 
@@ -148,7 +153,11 @@ COMPARE_METRICS: tuple[tuple[str, str, int, bool, bool | None], ...] = (
     ("los_events_per_fh", "LOS events / flight hour", 1, False, True),
     ("collisions_per_1000_fh", "collisions / 1,000 flight hours", 1, False, True),
     ("collisions", "collision events (grid)", 1, False, True),
-    ("landing_share", "landing share", 2, True, True),
+    ("landing_share", "landing actions (of all actions)", 2, True, True),
+    # D89, D90: per aircraft (one landing action ends a flight, so the action share hides
+    # the landings) and the LOS events that arose in flight per hour flown
+    ("landed_aircraft_share", "aircraft that land", 1, True, True),
+    ("los_in_flight_per_fh", "in-flight LOS events / flight hour", 1, False, True),
     ("los_agent_step_share", "LOS agent-step share", 1, True, True),
     ("collisions_per_episode", "collisions / episode", 4, False, True),
     ("valid_exit_share", "valid exits", 1, True, False),
@@ -163,6 +172,7 @@ COMPARE_METRICS: tuple[tuple[str, str, int, bool, bool | None], ...] = (
 )
 #: The columns of the summary across studies (issue 19 item 3): keys of COMPARE_METRICS.
 SUMMARY_METRICS: tuple[str, ...] = ("los_agent_step_share", "los_events_per_fh",
+                                    "los_in_flight_per_fh", "landed_aircraft_share",
                                     "valid_exit_share", "invalid_exit_share", "speed_over_v0",
                                     "evtol_speed_over_v0", "reward_mean")
 #: The baselines the summary and the goal compare with (issue 19 item 3).
@@ -171,9 +181,31 @@ SUMMARY_BASELINES: tuple[str, ...] = ("geometric", "maintain")
 RESOLVES_METRIC: str = "los_agent_step_share"
 #: The atlas headline metrics (issue 21 item 6): (key, label, digits, percent?).
 HEADLINE_METRICS: tuple[tuple[str, str, int, bool], ...] = (
-    ("landing_share", "landing share", 2, True),
-    ("los_events_per_fh", "LOS / flight hour", 1, False),
+    ("los_agent_step_share", "LOS agent-step share", 1, True),
+    ("los_in_flight_per_fh", "in-flight LOS / flight hour", 1, False),
+    ("landed_aircraft_share", "aircraft that land", 1, True),
     ("valid_exit_share", "valid exits", 1, True))
+#: The per-aircraft outcomes of every policy (D89): (policy_table key, label); the
+#: shares of one policy sum to 100 % (analysis.outcomes).
+OUTCOME_METRICS: tuple[tuple[str, str], ...] = (
+    ("valid_exit_share", "valid exit"), ("invalid_exit_share", "invalid exit"),
+    ("landed_controlled_share", "controlled landing"),
+    ("landed_emergency_share", "emergency landing"), ("collided_share", "collided"),
+    ("energy_depleted_share", "energy depleted"),
+    ("flying_at_horizon_share", "flying at the horizon"))
+#: The conflict table per threshold column (D89): (key, label, digits); keys are
+#: ``<origin>:<pair type>:<column>`` of analysis.outcomes.conflict_table.
+CONFLICT_METRICS: tuple[tuple[str, str, int], ...] = (
+    ("at_start:all:per_episode", "at t = 0 / episode", 2),
+    ("in_flight:all:per_episode", "in flight / episode", 2),
+    ("in_flight:all:per_fh", "in flight / flight hour", 1),
+    ("in_flight:uav-uav:per_episode", "in flight UAV-UAV / ep.", 2),
+    ("in_flight:uav-evtol:per_episode", "in flight UAV-eVTOL / ep.", 2),
+    ("in_flight:evtol-evtol:per_episode", "in flight eVTOL-eVTOL / ep.", 2),
+    ("all:all:duration_s_q50", "spell median (s)", 1),
+    ("all:all:duration_s_q90", "spell q90 (s)", 1),
+    ("in_flight:all:severity_q50", "in-flight severity median", 2),
+    ("in_flight:all:severity_max", "in-flight severity max", 2))
 #: The LOS-origin table of every study (issue 19 item 6): (key, label, digits, percent?).
 LOS_ORIGIN_METRICS: tuple[tuple[str, str, int, bool], ...] = (
     ("los_events_per_episode", "LOS events / episode", 2, False),
@@ -227,6 +259,14 @@ def _cell(item: Mapping[str, Any]) -> str:
     return f"{item['k']}/{n}" + (f" ({', '.join(extra)})" if extra else "")
 
 
+def _matrix_cell(sec: Mapping[str, Any], cid: str) -> str:
+    """The verdict-matrix cell of claim ``cid`` in a study; C4 and C6 show their pre-declared
+    secondary reading beside the primary one (D91), never instead of it."""
+    cell = _cell(next(o for o in sec["claims_over_seeds"] if o["id"] == cid))
+    second = next((o for o in sec.get("secondary") or [] if o["id"] == cid), None)
+    return cell + (f"; secondary: {_cell(second)}" if second else "")
+
+
 def _observed_column(tables: Any) -> str | None:
     cols = set(tables.scenarios.columns)
     return next((o for t, o, _ in OBSERVED_LOS_COLUMNS if t in cols and o in cols), None)
@@ -262,8 +302,10 @@ def _over(per_seed: Mapping[int, float], confidence: float, share: bool = False
 def _goal(sec: Mapping[str, Any]) -> list[dict[str, Any]]:
     """The goal of issue 19 for each learned policy of a study (the DQN, the shielded DQN):
     its LOS agent-step share at or below geometric's with its whole 95 % interval (one seed:
-    its value), valid exits at least maintain's, invalid exits fewer than geometric's, and no
-    collision event in any seed. A condition whose baseline is missing is None (unchecked)."""
+    its value), valid exits at least maintain's, invalid exits fewer than geometric's, no
+    collision event in any seed, and (D90) at most ``RULES["goal_landed_share"]`` of
+    its aircraft landed (mean over seeds). A condition whose baseline (or, for landings, whose
+    per-aircraft column) is missing is None (unchecked)."""
     cmp_ = {m["key"]: m for m in sec["comparison"]}
     out = []
     for who in ("dqn", "shielded"):
@@ -271,6 +313,7 @@ def _goal(sec: Mapping[str, Any]) -> list[dict[str, Any]]:
                                ("los_agent_step_share", "valid_exit_share",
                                 "invalid_exit_share"))
         coll = cmp_["collisions"].get(who)
+        landed = cmp_["landed_aircraft_share"].get(who)
         if not los:
             continue
         base = {k: cmp_[k]["baselines"] for k in ("los_agent_step_share", "valid_exit_share",
@@ -290,13 +333,23 @@ def _goal(sec: Mapping[str, Any]) -> list[dict[str, Any]]:
                               if ok(base["invalid_exit_share"].get("geometric"))
                               and ok(invalid["mean"]) else None),
             "collisions": bool(all(float(v) == 0 for v in coll["per_seed"].values())),
+            # a landed aircraft did not resolve its conflict, it left it (D90)
+            "landings": (bool(landed["mean"] <= RULES["goal_landed_share"])
+                         if landed and ok(landed["mean"]) else None),
         }
+        # the numbers the goal line shows beside the LOS share (D89)
+        values = {k: cmp_[k].get(who) for k in _GOAL_VALUES if k in cmp_}
         out.append({"study": sec["name"], "policy": "dqn_shielded" if who == "shielded"
-                    else "dqn", "checks": checks,
+                    else "dqn", "checks": checks, "values": values,
                     "met": all(v is True for v in checks.values()),
                     "passed": sum(1 for v in checks.values() if v is True),
                     "interval": ok(los.get("hi"))})
     return out
+
+
+#: The metrics the goal line shows beside each candidate (keys of COMPARE_METRICS).
+_GOAL_VALUES: tuple[str, ...] = ("los_agent_step_share", "los_in_flight_per_fh",
+                                 "landed_aircraft_share")
 
 
 def _policy_rows(sd: StudyData, seeds: Sequence[int], dt: float
@@ -413,16 +466,114 @@ def _t5_over_seeds(res: Mapping[int, Any], seeds: Sequence[int], cfg: Config,
     return t5
 
 
-def _landing_caveat(dqn_rows: Mapping[int, Any], confidence: float) -> str | None:
-    """A warning when the DQN's mean landing share exceeds ``RULES["landing_caveat_share"]``:
-    landings end flights early, so low LOS and collision counts say little then."""
-    landing = ci_summary([r["landing_share"] for r in dqn_rows.values()], confidence)["mean"]
-    if np.isfinite(landing) and landing > RULES["landing_caveat_share"]:
-        return (f"{landing:.1%} of the DQN's actions are landings (mean over seeds), which "
-                "end flights early: few collisions, short LOS events and low "
-                "out-of-corridor counts then say little about conflict resolution (C1, C4, "
-                "C12 must be read with C2).")
-    return None
+def _landing_caveat(rows: Mapping[str, Mapping[int, Any]], confidence: float) -> str | None:
+    """A warning for every learned policy (``rows``: name -> seed -> policy row) whose mean
+    share of *aircraft* that land exceeds ``RULES["landing_caveat_share"]`` (D90:
+    keyed to aircraft; one landing action ends a flight, so the share of actions hides them);
+    landings end flights early, so low LOS and collision counts say little then. Tables
+    without the per-aircraft outcomes (evaluated before them) fall back on the action share
+    and say so."""
+    parts = []
+    for who, per in rows.items():
+        if not per:
+            continue
+        landed = ci_summary([r.get("landed_aircraft_share", math.nan) for r in per.values()],
+                            confidence)["mean"]
+        if np.isfinite(landed):
+            if landed > RULES["landing_caveat_share"]:
+                parts.append(f"{pct_text(landed, 1)} of the {who}'s aircraft land (mean over "
+                             "seeds)")
+            continue
+        actions = ci_summary([r["landing_share"] for r in per.values()], confidence)["mean"]
+        if np.isfinite(actions) and actions > 0:
+            parts.append(f"the {who}'s tables hold no per-aircraft outcome (evaluated before "
+                         f"them); {pct_text(actions, 2)} of its actions are landings, each "
+                         "ending a flight")
+    if not parts:
+        return None
+    return ("; ".join(parts) + ": landings end flights early, so few collisions, short LOS "
+            "events and low out-of-corridor counts say little about conflict resolution (C1, "
+            "C4, C12 must be read with C2 and the per-aircraft outcomes).")
+
+
+def _outcomes(dqn_rows: Mapping[int, Any], shield_rows: Mapping[int, Any],
+              base_rows: Mapping[str, Any], confidence: float) -> list[dict[str, Any]]:
+    """Per-aircraft outcomes (:data:`OUTCOME_METRICS`, D89) per policy: the
+    learned ones as mean [CI] over seeds (logit scale), the baselines as their one value;
+    ``total`` is the sum of the mean shares (1 where every outcome was recorded)."""
+    out = []
+    for who, rows in (("dqn", dqn_rows), ("dqn_shielded", shield_rows)):
+        if rows:
+            out.append({"policy": who, "seeds": len(rows), **{
+                key: _over({s: float(r.get(key, math.nan)) for s, r in rows.items()},
+                           confidence, share=True) for key, _ in OUTCOME_METRICS}})
+    for b, r in base_rows.items():
+        out.append({"policy": b, "seeds": None, **{
+            key: {"mean": float(r.get(key, math.nan)), "lo": None, "hi": None}
+            for key, _ in OUTCOME_METRICS}})
+    for row in out:
+        row["total"] = float(sum(row[k]["mean"] for k, _ in OUTCOME_METRICS))
+    return out
+
+
+def _conflict_values(tables: Any, dt: float) -> dict[float, dict[str, float]]:
+    """threshold column s -> :data:`CONFLICT_METRICS` key -> value, of one grid."""
+    from aamrepro.analysis.outcomes import conflict_table
+
+    ct = conflict_table(tables.scenarios, tables.events, dt, by=("separation_m",))
+    out: dict[float, dict[str, float]] = {}
+    for r in ct.to_dict("records"):
+        cell = out.setdefault(float(r["separation_m"]), {})
+        for key, _, _ in CONFLICT_METRICS:
+            origin, pt, col = key.split(":")
+            if r["origin"] == origin and r["pair_type"] == pt:
+                cell[key] = float(r[col])
+    return out
+
+
+def _conflicts(sd: StudyData, seeds: Sequence[int], dt: float, confidence: float
+               ) -> list[dict[str, Any]]:
+    """LOS events by origin, pair type and threshold column (D89) per policy:
+    rows (policy, s) with :data:`CONFLICT_METRICS`; the DQN and the shielded DQN as mean [CI]
+    over seeds, the baselines as their value."""
+    grids = [("dqn", {s: sd.dqn[s] for s in seeds}),
+             ("dqn_shielded", {s: sd.shielded[s] for s in seeds if s in sd.shielded}),
+             *((b, {None: t}) for b, t in sd.baselines.items())]
+    out = []
+    for who, per_seed in grids:
+        if not per_seed:
+            continue
+        vals = {s: _conflict_values(t, dt) for s, t in per_seed.items()}
+        for sep in sorted(set().union(*(v.keys() for v in vals.values()))):
+            row: dict[str, Any] = {"policy": who, "separation_m": sep,
+                                   "seeds": None if None in per_seed else len(per_seed)}
+            for key, _, _ in CONFLICT_METRICS:
+                per = {s: v.get(sep, {}).get(key, math.nan) for s, v in vals.items()}
+                row[key] = (_over(per, confidence) if row["seeds"] else
+                            {"mean": next(iter(per.values())), "lo": None, "hi": None})
+            out.append(row)
+    return out
+
+
+def _secondary(sd: StudyData, seeds: Sequence[int], confidence: float) -> list[dict[str, Any]]:
+    """The pre-declared secondary reading of C4 and C6 over the LOS-bearing scenarios of the
+    grid (D91), over seeds, shown beside the primary verdicts."""
+    from aamrepro.analysis.claims import secondary_readings
+
+    per = {s: secondary_readings(sd.dqn[s], sd.cfg) for s in seeds}
+    over = claims_over_seeds(per, confidence)
+    return [o for o in over if o["id"] in ("C4", "C6")]
+
+
+#: The config fields that define what an episode reward sums (D92): rewards, and the reward
+#: claim C10, are compared only between studies that share them.
+REWARD_FIELDS: tuple[str, ...] = ("env.reward", "env.exit_continues", "env.horizon")
+
+
+def _reward_definition(cfg: Config) -> dict[str, Any]:
+    """The reward definition of a study (:data:`REWARD_FIELDS` of its config)."""
+    env = jsonable(cfg.to_dict())["env"]
+    return {f: env.get(f.split(".", 1)[1]) for f in REWARD_FIELDS}
 
 
 def _study_section(sd: StudyData, ref: StudyData, paper_means: Any, confidence: float
@@ -458,7 +609,12 @@ def _study_section(sd: StudyData, ref: StudyData, paper_means: Any, confidence: 
         "action_shares": _action_shares(res, seeds, confidence),
         "t5": _t5_over_seeds(res, seeds, cfg, confidence),
         "reward_bound": {s: res[s]["reward_bound"] for s in seeds},
-        "caveat": _landing_caveat(dqn_rows, confidence),
+        "caveat": _landing_caveat({"DQN": dqn_rows, "shielded DQN": shield_rows},
+                                  confidence),
+        "outcomes": _outcomes(dqn_rows, shield_rows, base_rows, confidence),
+        "conflicts": _conflicts(sd, seeds, dt, confidence),
+        "secondary": _secondary(sd, seeds, confidence),
+        "reward_definition": _reward_definition(cfg),
         "audit": _audit_rows(sd.audit),
     }
 
@@ -484,15 +640,48 @@ def _depends(sections: Mapping[str, dict[str, Any]], reference: str) -> dict[str
     verdict = {name: {o["id"]: o["verdict"] for o in sec["claims_over_seeds"]}
                for name, sec in sections.items()}
     ref = verdict[reference]
+    # C10 tests the training reward's scale: across reward definitions it is not comparable
+    # (D92), so its verdict change there is no "flip"
+    same_reward = {name: sec.get("reward_definition") == sections[reference].get(
+        "reward_definition") for name, sec in sections.items()}
     flips = [{"id": cid, "reference": ref[cid], "study": name, "verdict": v[cid]}
              for cid in CLAIM_IDS for name, v in verdict.items()
-             if name != reference and v[cid] != ref[cid]]
-    robust = [cid for cid in CLAIM_IDS if len({v[cid] for v in verdict.values()}) == 1]
+             if name != reference and v[cid] != ref[cid]
+             and not (cid in REWARD_CLAIMS and not same_reward[name])]
+    incomparable = [{"id": cid, "study": name, "fields": _reward_fields_changed(
+        sections[reference], sections[name])} for cid in REWARD_CLAIMS
+        for name in verdict if not same_reward[name]]
+    robust = [cid for cid in CLAIM_IDS if len({v[cid] for v in verdict.values()}) == 1
+              and not (cid in REWARD_CLAIMS and not all(same_reward.values()))]
     seed_dependent = [{"study": name, "id": o["id"], "counts": o["counts"], "n": o["n"]}
                       for name, sec in sections.items() for o in sec["claims_over_seeds"]
                       if len(o["counts"]) > 1]
     return {"reference": reference, "verdicts": verdict, "flips": flips, "robust": robust,
-            "seed_dependent": seed_dependent}
+            "seed_dependent": seed_dependent, "reward_incomparable": incomparable}
+
+
+#: Claims on the training reward's scale, compared only within one reward definition (D92).
+REWARD_CLAIMS: tuple[str, ...] = ("C10",)
+
+
+def _reward_fields_changed(a: Mapping[str, Any], b: Mapping[str, Any]) -> list[str]:
+    """The dotted reward-definition fields (:data:`REWARD_FIELDS`) where two sections differ."""
+    fa = _flat(a.get("reward_definition") or {})
+    fb = _flat(b.get("reward_definition") or {})
+    return sorted(k for k in set(fa) | set(fb) if fa.get(k) != fb.get(k))
+
+
+def _reward_labels(sections: Mapping[str, dict[str, Any]]) -> dict[str, str]:
+    """study -> ``R1``, ``R2``, ...: one label per distinct reward definition, in study order
+    (rewards compare only within one label, D92)."""
+    seen: list[Any] = []
+    out = {}
+    for name, sec in sections.items():
+        d = sec.get("reward_definition")
+        if d not in seen:
+            seen.append(d)
+        out[name] = f"R{seen.index(d) + 1}"
+    return out
 
 
 def _learned_summary(sections: Mapping[str, dict[str, Any]]) -> dict[str, Any]:
@@ -522,8 +711,15 @@ def _learned_summary(sections: Mapping[str, dict[str, Any]]) -> dict[str, Any]:
     goal = [g for sec in sections.values() for g in sec["goal"]]
     met = [g for g in goal if g["met"]]
     best = max(goal, key=lambda g: g["passed"]) if goal else None
+    labels = _reward_labels(sections)
+    for row in rows:
+        row["reward_definition"] = labels[row["study"]]
+    first = {lab: next(n for n in sections if labels[n] == lab) for lab in labels.values()}
+    legend = {lab: {"study": n, "fields": _reward_fields_changed(sections[first["R1"]],
+                                                                  sections[n])}
+              for lab, n in first.items()}
     return {"metrics": list(SUMMARY_METRICS), "baselines": list(SUMMARY_BASELINES),
-            "resolves_metric": RESOLVES_METRIC, "rows": rows,
+            "resolves_metric": RESOLVES_METRIC, "rows": rows, "reward_definitions": legend,
             "goal": {"candidates": goal, "met": met, "closest": None if met else best}}
 
 
@@ -548,9 +744,8 @@ def build_study_report(studies: Mapping[str, StudyData], *, reference: str | Non
     for sec in sections.values():
         sec["goal"] = _goal(sec)
     matrix = [{"id": cid, "claim": CLAIM_TEXT[cid], "short": CLAIM_SHORT[cid],
-               "cells": {name: _cell(next(o for o in sec["claims_over_seeds"]
-                                          if o["id"] == cid))
-                         for name, sec in sections.items()}} for cid in CLAIM_IDS]
+               "cells": {name: _matrix_cell(sec, cid) for name, sec in sections.items()}}
+              for cid in CLAIM_IDS]
     rb = sections[reference]["reward_bound"]
     first = rb[min(rb)]
 
@@ -832,6 +1027,57 @@ def _claims_per_seed_md(sec: Mapping[str, Any]) -> list[str]:
     return L
 
 
+def _outcomes_md(sec: Mapping[str, Any]) -> list[str]:
+    """Per-aircraft outcomes of every policy (D89), empty without them."""
+    rows = sec.get("outcomes") or []
+    if not rows:
+        return []
+    L = [f"## How each aircraft's flight ends, `{sec['name']}` (share of aircraft)", "",
+         "Every aircraft ends in exactly one outcome (its final status), so a row sums to "
+         "100 %; a landing is no resolution of a conflict. The learned policies: mean [95 % "
+         "CI] over seeds (logit scale); baselines: one grid. n/a: tables evaluated before the "
+         "outcome was recorded.", ""]
+    body = [(r["policy"] + (f" ({r['seeds']} seeds)" if r["seeds"] else ""),
+             *[_ci(r[k], 1, True) for k, _ in OUTCOME_METRICS], pct_text(r["total"], 1))
+            for r in rows]
+    return L + _md_table(["policy", *[label for _, label in OUTCOME_METRICS], "sum"],
+                         body) + [""]
+
+
+def _conflicts_md(sec: Mapping[str, Any]) -> list[str]:
+    """LOS events by origin, pair type and threshold column (D89)."""
+    rows = sec.get("conflicts") or []
+    if not rows:
+        return []
+    L = [f"## LOS events by origin, pair type and threshold, `{sec['name']}`", "",
+         "Per threshold column s: LOS events present at t = 0 (placed in LOS by the traffic "
+         "model) and arisen in flight, per episode and per flight hour; in-flight events by "
+         "pair type; the spell durations (median, 90th percentile; an event open at the "
+         "horizon is cut there) and the intrusion severity 1 - d_min / D_min of the in-flight "
+         "events. Learned policies: mean [95 % CI] over seeds; baselines: one grid.", ""]
+    body = [(r["policy"], num_text(r["separation_m"], 0),
+             *[_ci(r[k], d, False) for k, _, d in CONFLICT_METRICS]) for r in rows]
+    return L + _md_table(["policy", "s (m)", *[label for _, label, _ in CONFLICT_METRICS]],
+                         body) + [""]
+
+
+def _secondary_md(sec: Mapping[str, Any]) -> list[str]:
+    """The pre-declared secondary reading of C4 and C6 beside the primary (D91)."""
+    sec_rows = sec.get("secondary") or []
+    if not sec_rows:
+        return []
+    primary = {o["id"]: o for o in sec["claims_over_seeds"]}
+    L = [f"## C4 and C6 over the LOS-bearing scenarios, `{sec['name']}` (secondary reading)",
+         "", "Declared before it was computed (D91): the primary rules over every (N, s) of the "
+         "grid with an LOS event, instead of our Pareto configurations; the primary verdict "
+         "stands.", ""]
+    body = [(o["id"], _cell({**primary[o["id"]]}), _cell(o),
+             ", ".join(o["verdicts"].get(str(s), o["verdicts"].get(s, "n/a"))
+                       for s in sec["seeds"])) for o in sec_rows]
+    return L + _md_table(["claim", "primary (Pareto runs)", "secondary (LOS-bearing "
+                          "scenarios)", "secondary per seed"], body) + [""]
+
+
 def _study_md(sec: Mapping[str, Any], reference: str, top: str = "") -> list[str]:
     """The details page of one study (``docs/replication_report/<study>.md``)."""
     name = sec["name"]
@@ -839,8 +1085,9 @@ def _study_md(sec: Mapping[str, Any], reference: str, top: str = "") -> list[str
     L += [f"## Does the learned policy resolve conflicts? `{name}` (whole grid)", ""]
     L += _comparison_md(sec) + [""]
     L += [_goal_line(sec.get("goal") or [], per_study=True), ""]
-    L += _los_origin_section_md(sec) + _audit_md(sec)
+    L += _outcomes_md(sec) + _los_origin_section_md(sec) + _conflicts_md(sec) + _audit_md(sec)
     L += [f"## Claim metrics per seed, `{name}`", ""] + _metrics_md(sec) + [""]
+    L += _secondary_md(sec)
     L += _degradation_md(sec) + _observed_md(sec) + _action_shares_md(sec) + _t5_md(sec)
     return L + _claims_per_seed_md(sec)
 
@@ -848,9 +1095,20 @@ def _study_md(sec: Mapping[str, Any], reference: str, top: str = "") -> list[str
 _GOAL_TEXT = ("a learned policy (the DQN or the shielded DQN) whose LOS agent-step share lies "
               "at or below the geometric resolver's with its whole 95 % interval (one seed: its "
               "value), with valid exits at least maintain's, invalid exits fewer than "
-              "geometric's and no collision event in any seed")
+              "geometric's, no collision event in any seed and at most "
+              f"{pct_text(RULES['goal_landed_share'], 0)} of its aircraft landed (a landing is no "
+              "resolution)")
 _GOAL_CHECKS = {"los": "LOS share", "valid_exits": "valid exits",
-                "invalid_exits": "invalid exits", "collisions": "collisions"}
+                "invalid_exits": "invalid exits", "collisions": "collisions",
+                "landings": "landings"}
+
+
+def _goal_values(g: Mapping[str, Any]) -> str:
+    """The candidate's LOS share, in-flight LOS per flight hour and landed aircraft, from the
+    comparison (mean [CI] over seeds), for the goal line (D89)."""
+    meta = {k: (label, d, p) for k, label, d, p, _ in COMPARE_METRICS}
+    return ", ".join(f"{meta[k][0]} {_ci(v, meta[k][1], meta[k][2])}"
+                     for k, v in (g.get("values") or {}).items() if v)
 
 
 def _goal_fails(g: Mapping[str, Any]) -> str:
@@ -871,8 +1129,10 @@ def _goal_line(goal: Sequence[Mapping[str, Any]], per_study: bool = False) -> st
     where = (lambda g: f"`{g['policy']}`") if per_study else (
         lambda g: f"`{g['study']}` `{g['policy']}`")
     if met:
-        return head + "**met** by " + ", ".join(where(g) for g in met) + "."
-    parts = [f"{where(g)} {g['passed']}/4 ({_goal_fails(g)})" for g in goal]
+        return head + "**met** by " + ", ".join(
+            where(g) + (f" ({_goal_values(g)})" if g.get("values") else "") for g in met) + "."
+    parts = [f"{where(g)} {g['passed']}/{len(g['checks'])} ({_goal_fails(g)}"
+             + (f"; {_goal_values(g)})" if g.get("values") else ")") for g in goal]
     return head + "**not met**: " + "; ".join(parts) + "."
 
 
@@ -895,8 +1155,11 @@ def _learned_md(report: Mapping[str, Any], top: str) -> list[str]:
             label, d, p = meta[k]
             m = r["metrics"][k]
             b = m["baselines"]
-            cells.append(f"{_short_ci(m['dqn'], d, p)}; S {_short_ci(m['shielded'], d, p)}; "
-                         f"G {_fmt(b.get('geometric'), d, p)}; M {_fmt(b.get('maintain'), d, p)}")
+            # rewards of different definitions are not one scale: each cell names its own
+            mark = f"({r.get('reward_definition', '?')}) " if k == "reward_mean" else ""
+            cells.append(f"{mark}{_short_ci(m['dqn'], d, p)}; S "
+                         f"{_short_ci(m['shielded'], d, p)}; G {_fmt(b.get('geometric'), d, p)}; "
+                         f"M {_fmt(b.get('maintain'), d, p)}")
         sp = r["speed_actions"]["dqn"]
         cells.append(f"{_short_ci(sp['decrease'], 1, True)} / "
                      f"{_short_ci(sp['increase'], 1, True)}")
@@ -912,7 +1175,13 @@ def _learned_md(report: Mapping[str, Any], top: str) -> list[str]:
     L += ["", "\"better than X?\": computed from the interval of the LOS agent-step share "
           "against X's value (better = the whole interval below it, worse = wholly above, "
           "tie = it contains the value, n/i = no interval: one seed).", "",
-          _goal_line(learned["goal"]["candidates"]), ""]
+          "Mean episode rewards compare only within one reward definition (D92: "
+          + ", ".join(f"`{f}`" for f in REWARD_FIELDS) + "): "
+          + "; ".join(f"{lab} = `{v['study']}`'s"
+                      + (f" (changes {', '.join(f'`{x}`' for x in v['fields'])})"
+                         if v["fields"] else "")
+                      for lab, v in (learned.get("reward_definitions") or {}).items()) + ".",
+          "", _goal_line(learned["goal"]["candidates"]), ""]
     return L
 
 
@@ -976,6 +1245,66 @@ def numerics_markdown(summary: Mapping[str, Any] | None) -> list[str]:
     return lines + [""]
 
 
+#: The metrics of the generated header sentences (D92): keys of COMPARE_METRICS.
+HEADER_METRICS: tuple[str, ...] = ("los_agent_step_share", "los_in_flight_per_fh",
+                                   "landed_aircraft_share", "valid_exit_share")
+
+
+def _relation(verdict: str | None, lower: bool | None) -> str:
+    """The comparison word of an interval verdict (stats.interval_verdict): the only source of
+    "below / above / not distinguishable from" in the generated sentences."""
+    if verdict == BETTER:
+        return "below" if lower else "above"
+    if verdict == "worse":
+        return "above" if lower else "below"
+    if verdict == "not distinguishable":
+        return "not distinguishable from"
+    return "one seed, no interval, beside"
+
+
+def _metric_sentence(m: Mapping[str, Any], who: str) -> str:
+    """One metric of one learned policy against the baselines of :data:`SUMMARY_BASELINES`:
+    its value with its interval and, per baseline, the word its interval verdict gives."""
+    d, p = m["digits"], m["percent"]
+    ours = m["dqn" if who == "dqn" else "shielded"]
+    if ours.get("mean") is None or not np.isfinite(float(ours["mean"])):
+        return f"{m['label']} n/a (not in these tables)"
+    verdicts = m["verdicts" if who == "dqn" else "shielded_verdicts"]
+    base = {b: m["baselines"][b] for b in SUMMARY_BASELINES if b in m["baselines"]
+            and m["baselines"][b] is not None and np.isfinite(float(m["baselines"][b]))}
+    text = f"{m['label']} {_ci(ours, d, p)}"
+    if not base or m["lower_is_better"] is None:
+        return text
+    if all(verdicts.get(b, NO_INTERVAL) == NO_INTERVAL for b in base):
+        return text + " (one seed, no interval; " + ", ".join(
+            f"{b} {_fmt(v, d, p)}" for b, v in base.items()) + ")"
+    return text + " (" + ", ".join(f"{_relation(verdicts.get(b), m['lower_is_better'])} {b}'s "
+                                   f"{_fmt(v, d, p)}" for b, v in base.items()) + ")"
+
+
+def _header_sentences(report: Mapping[str, Any]) -> list[str]:
+    """The report's opening sentences, generated from its dict (D92): per study
+    and learned policy the :data:`HEADER_METRICS` with their intervals and the words of the
+    interval rule; no number or comparison word is written by hand."""
+    out = []
+    for name in report["studies"]:
+        cmp_ = {m["key"]: m for m in report["sections"][name]["comparison"]}
+        for who, label in (("dqn", "DQN"), ("shielded", "shielded DQN")):
+            if not cmp_[HEADER_METRICS[0]].get(who):
+                continue
+            parts = [_metric_sentence(cmp_[k], who) for k in HEADER_METRICS if k in cmp_]
+            out.append(f"- `{name}`, {label}: " + "; ".join(parts) + ".")
+    return out
+
+
+def _incomparable_text(dep: Mapping[str, Any], study: str) -> str:
+    """"; C10 not comparable (reward changed: ...)" for a study whose reward definition is not
+    the reference's (D92), else empty."""
+    rows = [r for r in dep.get("reward_incomparable") or [] if r["study"] == study]
+    return "".join(f"; {r['id']} not comparable (the reward definition changes: "
+                   + ", ".join(f"`{f}`" for f in r["fields"]) + ")" for r in rows)
+
+
 def _flip_text(flips: Sequence[Mapping[str, Any]]) -> str:
     return ", ".join(f"{f['id']} {f['reference']} -> {f['verdict']}" for f in flips) or "none"
 
@@ -998,6 +1327,11 @@ def render_markdown(report: Mapping[str, Any], detail: str = "replication_report
           f"reward bound, verdict rules: [methods]({detail}/methods.md)"
           + (f"; deviations from the paper: [deviations]({deviations})" if deviations else "")
           + ".", ""]
+    L += ["## What the tables say", "",
+          "Generated from the report's JSON: each value with its 95 % interval over seeds, and "
+          "against a baseline the word of the interval rule (below / above = the whole "
+          "interval on that side of the baseline's value; not distinguishable = it contains "
+          "it).", ""] + _header_sentences(report) + [""]
     L += ["## Claims x studies", "",
           "k/n = reproduced in k of n training seeds (brackets: partly, n/c = not "
           "comparable); a one-seed study shows its verdict.", ""]
@@ -1020,7 +1354,8 @@ def render_markdown(report: Mapping[str, Any], detail: str = "replication_report
     L += [f"## What depends on what (against `{ref}`)", ""]
     L += _md_table(["study", "what it changes", "claims that change verdict"],
                    [(f"`{n}`", _changes_text(secs[n]["config_changes"], ref),
-                     _flip_text(by_study.get(n, []))) for n in names if n != ref]
+                     _flip_text(by_study.get(n, [])) + _incomparable_text(dep, n))
+                    for n in names if n != ref]
                    or [("-", "only the reference study", "-")])
     L += ["", "Same verdict in every study: "
           + (", ".join(dep["robust"]) if dep["robust"] else "no claim") + ".", ""]
