@@ -42,6 +42,8 @@ __all__ = [
     "surveillance_preset",
     "describe",
     "PRESETS",
+    "DEGRADATION_LEVELS",
+    "degradation_level",
     "WORLDS",
     "world_overrides",
     "world_config",
@@ -347,6 +349,14 @@ class TrafficConfig(_Section):
     lane_assignment: str = param("round_robin", "how aircraft of a type are dealt to the four "
                                  "lanes of their layer: round-robin in a random lane order",
                                  "model §3 [A]", choices=("round_robin",))
+    start_separated: bool = param(False, "traffic that starts separated (ATM scenario "
+                                  "practice): after the paper's placement, every aircraft in "
+                                  "LOS with an earlier one at reset (at the episode's threshold, "
+                                  "in env.safety.volume) is re-placed uniformly along its lane's "
+                                  "usable length [l_0, L_c - L_buf] until no pair is in LOS "
+                                  "(bounded attempts, an error names this field and the density "
+                                  "where it cannot; False = the paper's placement)",
+                                  "model §3, docs/deviations.md D85 [A]")
 
     def _check(self) -> None:
         if self.train_count_min > self.train_count_max:
@@ -428,6 +438,37 @@ class SurveillanceConfig(_Section):
                              "P eq:delayed_neighbor_position", lo=0.0)
     p_dropout: float = param(0.05, "probability that a neighbour entry is dropped",
                              "P eq:dropout_probability", lo=0.0, hi=1.0)
+    burst_dropout_rate: float = param(0.0, "stationary share of time a surveillance link "
+                                      "(observer i, neighbour j) is in the bad state of a "
+                                      "two-state Markov (Gilbert-Elliott) channel; a neighbour "
+                                      "entry whose link is bad is dropped, on top of the "
+                                      "independent p_dropout (0 = no bursts, the paper)",
+                                      "model §5, docs/deviations.md D88 [A]", lo=0.0, hi=1.0,
+                                      hi_open=True)
+    burst_length_steps: float = param(4.0, "mean length of a bad-state burst (steps): the "
+                                      "bad-to-good probability per step is 1 / length",
+                                      "model §5, docs/deviations.md D88 [A]", lo=1.0, hi=1000.0)
+
+    def _check(self) -> None:
+        r, ln = self.burst_dropout_rate, self.burst_length_steps
+        if r > 0 and r / (1.0 - r) > ln:  # the good-to-bad probability r/(1-r)/L must be <= 1
+            raise ConfigError(
+                f"SurveillanceConfig.burst_dropout_rate = {r} needs burst_length_steps >= "
+                f"r / (1 - r) = {r / (1.0 - r):.3g} (the good-to-bad probability per step, "
+                f"r / ((1 - r) L), must be <= 1); got burst_length_steps = {ln}")
+
+    @property
+    def bursts(self) -> bool:
+        """Whether the Gilbert-Elliott burst dropout is on."""
+        return self.burst_dropout_rate > 0.0
+
+    def burst_transitions(self) -> tuple[float, float]:
+        """(P(good -> bad), P(bad -> good)) per step of the burst channel: with stationary bad
+        share r and mean burst length L, P(bad -> good) = 1 / L and P(good -> bad) =
+        r / ((1 - r) L), so that r = P(g->b) / (P(g->b) + P(b->g))."""
+        p_bg = 1.0 / self.burst_length_steps
+        r = self.burst_dropout_rate
+        return r / (1.0 - r) * p_bg, p_bg
 
 
 @dataclass(frozen=True)
@@ -453,6 +494,17 @@ class SafetyConfig(_Section):
                                     "P eq:training_minimum_separation", lo=0.0, lo_open=True)
     collision_ends_flight: bool = param(True, "a collided aircraft ends its flight",
                                         "model §9 [A]")
+    volume: str = param("sphere", "the protected volume of the LOS test: 'sphere' = the "
+                        "paper's d_ij < D_min (eq:pairwise_los_indicator); 'cylinder' = ATM "
+                        "practice, horizontal distance < D_min and |dz| < vertical_band_m "
+                        "(collisions stay spherical, d_ij < D_col)",
+                        "model §9, docs/deviations.md D86 [A]", choices=("sphere", "cylinder"))
+    vertical_band_m: float = param(150.0, "half-height of the cylinder (m): a pair is in LOS "
+                                   "only while |z_i - z_j| < this (half the 300 m layer gap by "
+                                   "default, so the layers are separated from each other); read "
+                                   "only with volume = 'cylinder'",
+                                   "model §9, docs/deviations.md D86 [A]", lo=0.0, lo_open=True,
+                                   hi=1000.0)
 
     def _check(self) -> None:
         if self.train_dmin_min_m > self.train_dmin_max_m:
@@ -800,12 +852,22 @@ class Config(_Section):
 
 #: The worlds of model §18: the values of the three readings the paper leaves unstated (lane
 #: spacing, what v^a is, whether gamma persists), as nested overrides of :class:`Config`.
-#: ``v2`` is the package default (the primary world); ``literal`` is the first version's world.
+#: ``v2`` is the package default (the primary world); ``literal`` is the first version's world;
+#: ``inflight`` is v2 with conflicts that arise in flight at every threshold (issue 28, D87).
 WORLDS: dict[str, dict[str, Any]] = {
     "v2": {"env": {"corridor": {"lane_gap_m": 350.0},
                    "dynamics": {"velocity_model": "commanded", "gamma_model": "pulse"}}},
     "literal": {"env": {"corridor": {"lane_gap_m": 0.0},
                         "dynamics": {"velocity_model": "state", "gamma_model": "hold"}}},
+    # issue 28 item 4 (D87): world v2's corridor (cruise and passing lanes, both directions,
+    # the vertical pulse that lets an aircraft leave its layer) with the overtaking speed
+    # spread of D60 and traffic that starts separated (D85), so that every LOS arises in
+    # flight; at most 12 aircraft per type in training (the largest test density's count:
+    # 13 or more per type do not start separated at s = 350 m in four 2 km lanes)
+    "inflight": {"env": {"corridor": {"lane_gap_m": 350.0},
+                         "dynamics": {"velocity_model": "commanded", "gamma_model": "pulse"},
+                         "traffic": {"start_separated": True, "speed_factor_min": 0.7,
+                                     "speed_factor_max": 1.3, "train_count_max": 12}}},
 }
 
 
@@ -833,6 +895,37 @@ IDEAL_SURVEILLANCE = SurveillanceConfig(
 )
 PRESETS: dict[str, SurveillanceConfig] = {"paper": SurveillanceConfig(),
                                           "ideal": IDEAL_SURVEILLANCE}
+
+
+#: The degradation axis of issue 28 item 6 (D88): the paper preset, then four levels of
+#: neighbour position noise (25-100 m), delay (tau_max 1-5 s), independent dropout and
+#: Gilbert-Elliott burst dropout, ending near half the neighbour entries dropped
+#: (1 - (1 - 0.35)(1 - 0.25) = 0.51). Evaluation only: policies are not retrained on them
+#: (:func:`aamrepro.evaluation.degradation.cost_curve`). Velocity and energy noise stay the
+#: paper's.
+DEGRADATION_LEVELS: dict[str, SurveillanceConfig] = {
+    "paper": SurveillanceConfig(),
+    "degraded-1": SurveillanceConfig(sigma_pos_self_m=10.0, sigma_pos_neighbor_m=25.0,
+                                     tau_max_s=1.0, p_dropout=0.10, burst_dropout_rate=0.05,
+                                     burst_length_steps=3.0),
+    "degraded-2": SurveillanceConfig(sigma_pos_self_m=20.0, sigma_pos_neighbor_m=50.0,
+                                     tau_max_s=2.0, p_dropout=0.20, burst_dropout_rate=0.10,
+                                     burst_length_steps=4.0),
+    "degraded-3": SurveillanceConfig(sigma_pos_self_m=30.0, sigma_pos_neighbor_m=75.0,
+                                     tau_max_s=3.5, p_dropout=0.30, burst_dropout_rate=0.15,
+                                     burst_length_steps=6.0),
+    "degraded-4": SurveillanceConfig(sigma_pos_self_m=40.0, sigma_pos_neighbor_m=100.0,
+                                     tau_max_s=5.0, p_dropout=0.35, burst_dropout_rate=0.25,
+                                     burst_length_steps=8.0),
+}
+
+
+def degradation_level(name: str) -> SurveillanceConfig:
+    """The surveillance settings of degradation level ``name`` (:data:`DEGRADATION_LEVELS`)."""
+    if name not in DEGRADATION_LEVELS:
+        raise ConfigError(f"unknown degradation level {name!r}; allowed: "
+                          f"{list(DEGRADATION_LEVELS)}")
+    return DEGRADATION_LEVELS[name]
 
 
 def surveillance_preset(name: str) -> SurveillanceConfig:
@@ -869,6 +962,10 @@ def validate(cfg: Any) -> Any:
 LATER_FIELDS: dict[str, Any] = {
     "env.exit_continues": False, "env.reward.maneuver_cost": 0.0, "dqn.double_q": False,
     "dqn.loss": "mse", "dqn.huber_delta": 1.0, "dqn.n_step": 1, "env.reward.progress": False,
+    # issue 28 (D85, D86, D88)
+    "env.traffic.start_separated": False, "env.safety.volume": "sphere",
+    "env.safety.vertical_band_m": 150.0, "env.surveillance.burst_dropout_rate": 0.0,
+    "env.surveillance.burst_length_steps": 4.0,
 }
 
 

@@ -119,6 +119,8 @@ def test_summary_has_one_row_per_world_and_policy() -> None:
     assert np.allclose(shares[summ.index[summ["world"] == "literal"]], 1.0)
     assert audit.world_name(world_config("literal")) == "literal"
     assert audit.world_name(Config()) == "v2"
+    # the most specific world wins: inflight holds every value of v2
+    assert audit.world_name(world_config("inflight")) == "inflight"
 
 
 def test_world_audit_figure() -> None:
@@ -162,15 +164,18 @@ def test_v2_maintain_keeps_lanes_and_has_no_cross_lane_los() -> None:
     assert row["speed_ratio_evtol_t50"] > 0.95 and row["speed_ratio_uav_t50"] > 0.95
 
 
-def test_audited_worlds_are_the_studys_and_literal() -> None:
+def test_audited_worlds_are_the_studys_literal_and_inflight() -> None:
     """Notebook 00 audits the study's own world (named, or by the study where it is no named
-    world) and literal beside it; a literal study is audited once."""
+    world) and literal and inflight beside it; a literal study is audited once."""
     from aamrepro.config import Config, world_config
 
     v2 = world_config("v2")
-    assert list(audit.audited_worlds(v2, "primary")) == ["v2", "literal"]
+    assert list(audit.audited_worlds(v2, "primary")) == ["v2", "literal", "inflight"]
     assert audit.audited_worlds(v2, "primary")["literal"] == world_config("literal", base=v2)
-    assert list(audit.audited_worlds(world_config("literal"), "x")) == ["literal"]
+    assert audit.audited_worlds(v2, "primary")["inflight"] == world_config("inflight", base=v2)
+    assert list(audit.audited_worlds(world_config("literal"), "x")) == ["literal", "inflight"]
+    assert list(audit.audited_worlds(world_config("inflight"), "x")) == ["inflight", "literal"]
     custom = Config.from_dict({"env": {"corridor": {"lane_gap_m": 123.0}}}, base=v2)
     worlds = audit.audited_worlds(custom, "spacing_123")
-    assert list(worlds) == ["spacing_123", "literal"] and worlds["spacing_123"] == custom
+    assert list(worlds) == ["spacing_123", "literal", "inflight"]
+    assert worlds["spacing_123"] == custom

@@ -7,6 +7,7 @@ the Pareto re-run that records steps), ``tables`` (the tables' data contract on 
 maintain, random), ``resolvers`` (classical conflict resolvers), ``trained`` (the DQN policies
 and the shield), ``registry`` (every policy by name and kind, standard library only), ``factory``
 (``make_policy``: a registered policy built by name, its provenance checked), ``audit`` (the world
-audit, model §18). Imports ``aamrepro.analysis``, ``aamrepro.learn``, ``aamrepro.sim`` and
+audit, model §18), ``degradation`` (a policy's cost curve along the degradation axis,
+D88). Imports ``aamrepro.analysis``, ``aamrepro.learn``, ``aamrepro.sim`` and
 the top level; never Ray, the data layout or the report.
 """

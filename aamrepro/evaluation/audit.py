@@ -153,7 +153,11 @@ def world_name(cfg: Config) -> str:
                 return False
         return True
 
-    for name, over in WORLDS.items():
+    def size(d: Mapping[str, Any]) -> int:
+        return sum(size(v) if isinstance(v, Mapping) else 1 for v in d.values())
+
+    # the most specific world first: inflight holds every value of v2 and more
+    for name, over in sorted(WORLDS.items(), key=lambda kv: -size(kv[1])):
         if leaves(over, cfg):
             return name
     return "custom"
@@ -162,12 +166,14 @@ def world_name(cfg: Config) -> str:
 def audited_worlds(cfg: Config, study: str) -> dict[str, Config]:
     """The worlds notebook 00 audits: the study's own config (named by :func:`world_name`, or
     by ``study`` where it is no named world) and, for comparison, the first version's world
-    ``literal`` on the same base (model §18, issue 10)."""
+    ``literal`` and the world ``inflight`` (conflicts that arise in flight, D87) on the same
+    base (model §18, issues 10, 28)."""
     name = world_name(cfg)
     name = study if name == "custom" else name
     worlds = {name: cfg}
-    if name != "literal":
-        worlds["literal"] = world_config("literal", base=cfg)
+    for other in ("literal", "inflight"):
+        if name != other:
+            worlds[other] = world_config(other, base=cfg)
     return worlds
 
 
@@ -211,14 +217,16 @@ def los_source_counts(los_pair: np.ndarray, kind: np.ndarray, lane: np.ndarray) 
     return pd.Series(counts.astype(np.int64), index=list(SOURCES))
 
 
-def start_los(state: Any, d_col: float = 10.0) -> np.ndarray:
+def start_los(state: Any, d_col: float = 10.0, volume: str = "sphere",
+              band_m: float = 150.0) -> np.ndarray:
     """``(B, N)`` bool: the aircraft is in LOS with at least one other present aircraft on the
-    true positions of ``state`` (model §9 pair rule: either side's D_min). Padding is False."""
+    true positions of ``state`` (model §9 pair rule: either side's D_min; in the LOS ``volume``
+    of ``env.safety``, D86). Padding is False."""
     from aamrepro.sim import safety
 
     dist = state.dist if state.dist is not None else safety.pairwise_distance(state.pos)
-    _, los_pair, _ = safety.los_matrices(dist, np.asarray(state.dmin, dtype=float),
-                                         state.present, d_col)
+    _, los_pair, _ = safety.los_pairs(state.pos, dist, np.asarray(state.dmin, dtype=float),
+                                      state.present, d_col, volume, band_m)
     return los_pair.any(-1) & state.present
 
 
@@ -257,7 +265,12 @@ def audit_scenario(sim: Any, policy: Any, n_agents: int, separation_m: float, ep
     from aamrepro.sim import safety
     from aamrepro.sim.actions import CONTROLLED_LANDING
     from aamrepro.sim.core import STATUS_NAMES, TYPE_NAMES
-    from aamrepro.sim.rollout import rollout, sequential_sum
+    from aamrepro.sim.rollout import (
+        events_at_start,
+        initial_los_pairs,
+        rollout,
+        sequential_sum,
+    )
     from aamrepro.sim.traffic import test_counts
 
     rng_sim, rng_pol = rngs
@@ -273,7 +286,8 @@ def audit_scenario(sim: Any, policy: Any, n_agents: int, separation_m: float, ep
     src = pair_sources(state.kind, state.lane)[:, iu, ju]  # (B, P)
 
     # t = 0: start in LOS, and the counterfactual "everyone lands at step 0" (same draws)
-    los0 = start_los(state, sim.cfg.safety.d_col_m)
+    sc = sim.cfg.safety
+    los0 = start_los(state, sc.d_col_m, sc.volume, sc.vertical_band_m)
     obs = sim.observe(state, rng_sim)
     rng_land = copy.deepcopy(rng_sim)
     _, res_land = sim.step(state, np.full((b, n), CONTROLLED_LANDING), rng_land)
@@ -304,6 +318,8 @@ def audit_scenario(sim: Any, policy: Any, n_agents: int, separation_m: float, ep
     flags = roll.los_pair
     ev = safety.pair_events(flags, dt=dt)
     eb, ep = ev["b"], ev["p"]
+    # present at t = 0 (placed in LOS) or arisen in flight (D75), in the world's volume (D86)
+    at_start = events_at_start(ev, initial_los_pairs(roll, sim.cfg.safety.d_col_m))
     labels = analysis.duration_bin_labels(duration_edges)
     bins = analysis.duration_bin(ev["duration"], duration_edges)
     pair_steps = flags.sum(0)  # (B, P)
@@ -344,6 +360,7 @@ def audit_scenario(sim: Any, policy: Any, n_agents: int, separation_m: float, ep
         "episodes": np.int64(b), "aircraft": np.int64(pb.size),
         "start_los_aircraft": np.int64(los0.sum()), "agent_steps": np.int64(acted_n.sum()),
         "los_agent_steps": np.int64(los_n.sum()), "los_events": np.int64(eb.size),
+        "in_flight_los_events": np.int64(eb.size - at_start.sum()),
     }
     bin_counts = np.bincount(bins, minlength=len(labels))
     for lab, c in zip(labels, bin_counts):
@@ -392,6 +409,9 @@ def audit_metrics(scenarios: pd.DataFrame, by: Sequence[str] | None = None) -> p
     out["start_los_share"] = _ratio(df["start_los_aircraft"], df["aircraft"])
     out["los_agent_step_share"] = _ratio(df["los_agent_steps"], df["agent_steps"])
     out["los_events_per_episode"] = _ratio(df["los_events"], df["episodes"])
+    if "in_flight_los_events" in df.columns:  # audits written before issue 28 lack it
+        out["in_flight_los_events_per_episode"] = _ratio(df["in_flight_los_events"],
+                                                         df["episodes"])
     for c in [c for c in df.columns if c.startswith("los_events_") and not _is_metric(c)]:
         out["event_share_" + c.removeprefix("los_events_")] = _ratio(df[c], df["los_events"])
     ps = [f"pair_steps_{s}" for s in SOURCES]
@@ -413,6 +433,7 @@ def audit_metrics(scenarios: pd.DataFrame, by: Sequence[str] | None = None) -> p
 
 
 _METRIC_PREFIXES = ("start_los_share", "los_agent_step_share", "los_events_per_episode",
+                    "in_flight_los_events_per_episode",
                     "event_share_", "los_pair_steps_per_episode", "source_share_",
                     "in_lane_share_", "speed_ratio_", "return_fly", "return_continuation",
                     "return_land0")
@@ -513,6 +534,7 @@ def compare_worlds(worlds: Sequence[str] = ("v2", "literal"), base: Config | Non
 
 #: The headline columns of :func:`audit_summary` (issue 10 item 3), for the metrics file.
 HEADLINE: tuple[str, ...] = ("start_los_share", "los_agent_step_share", "los_events_per_episode",
+                             "in_flight_los_events_per_episode",
                              "in_lane_share_t50", "speed_ratio_uav_t50", "speed_ratio_evtol_t50",
                              "return_fly", "return_continuation", "return_land0")
 

@@ -64,6 +64,7 @@ __all__ = [
     "table_scenario_grid",
     "table_stability",
     "scenario_label",
+    "degradation_curve",
 ]
 
 # --------------------------------------------------------------------------------------------
@@ -1133,4 +1134,29 @@ def world_audit(summary: pd.DataFrame, scenarios: pd.DataFrame | None = None, *,
         ax.legend(fontsize=8)
         ax.set_title("(f) return of flying vs landing at once")
         fig.suptitle(title or "World audit without learning (model §18)")
+    return fig
+
+
+def degradation_curve(curve: pd.DataFrame, metrics: Sequence[str] | None = None, *,
+                      title: str | None = None) -> Figure:
+    """The cost of degraded surveillance (issue 28 item 6, D88): one panel per metric of
+    :func:`aamrepro.evaluation.degradation.cost_curve`'s tidy table (``level``,
+    ``level_index``, ``policy``, ``metric``, ``mean``, ``lo``, ``hi``), the mean per episode
+    against the degradation level with its 95 % interval over episodes, one line per policy."""
+    metrics = list(metrics) if metrics is not None else list(dict.fromkeys(curve["metric"]))
+    levels = (curve[["level_index", "level"]].drop_duplicates().sort_values("level_index"))
+    with _style():
+        fig = new_figure((4.0 * len(metrics), 3.4))
+        axes = np.atleast_1d(fig.subplots(1, len(metrics)))
+        for ax, metric in zip(axes, metrics):
+            for pol, d in curve[curve["metric"] == metric].groupby("policy", sort=False):
+                d = d.sort_values("level_index")
+                ax.plot(d["level_index"], d["mean"], marker="o", label=str(pol))
+                ax.fill_between(d["level_index"], d["lo"], d["hi"], alpha=0.2)
+            ax.set_xticks(levels["level_index"], levels["level"], rotation=30)
+            ax.set_title(metric.replace("_", " ") + " / episode")
+            ax.set_xlabel("degradation level")
+        axes[0].legend(frameon=False)
+        if title:
+            fig.suptitle(title)
     return fig

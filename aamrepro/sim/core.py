@@ -67,6 +67,24 @@ def _diag_index(b: int, n: int) -> np.ndarray:
     return idx
 
 
+def _channel_rng(rng: np.random.Generator) -> np.random.Generator:
+    """A Generator for the burst channel (D88) seeded by a hash of ``rng``'s current state,
+    which it leaves unchanged: the channel's draws do not shift the simulator stream (so a
+    level with bursts meets the traffic and noise draws of the paper preset), are
+    deterministic in the seed, and differ from step to step (the state advances). Hashed
+    through a SeedSequence, so consecutive steps' blocks are unrelated even where the stream
+    advances by fewer values than a block holds."""
+    st = rng.bit_generator.state
+    inner = st.get("state")
+    if isinstance(inner, dict) and isinstance(inner.get("state"), int):
+        entropy = [inner["state"], int(inner.get("inc", 0))]  # PCG64 (numpy's default)
+    else:  # other bit generators: a hash of the whole state
+        import hashlib
+
+        entropy = [int.from_bytes(hashlib.sha256(repr(st).encode()).digest()[:16], "little")]
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence([*entropy, 0x6E11])))
+
+
 #: tau_max of the paper preset; the policy's input scaling uses it under every preset so that a
 #: policy trained under degraded surveillance sees identically scaled inputs under ``ideal``.
 PAPER_TAU_MAX_S = 0.5
@@ -94,6 +112,10 @@ class SimState:
     #: ``velocity_model = "commanded"``, model §4); None under the ``state`` reading, where the
     #: realised velocity ``vel`` is fed back as the next step's v^a
     vel_cmd: np.ndarray | None = None
+    #: (B, N, N) bool, the surveillance link (observer i, neighbour j) is in the bad state of
+    #: the burst-dropout channel (``surveillance.burst_dropout_rate``, model §5, D88); None
+    #: without bursts
+    link_bad: np.ndarray | None = None
 
     @property
     def command(self) -> np.ndarray:
@@ -216,6 +238,9 @@ class Simulator:
         self.obs_dim = sensing.obs_dim(self.cfg.sensing)
         self._commanded = self.cfg.dynamics.velocity_model == "commanded"
         self._pulse = self.cfg.dynamics.gamma_model == "pulse"
+        self._volume = self.cfg.safety.volume  # D86: the LOS volume (safety.los_distance)
+        self._band = float(self.cfg.safety.vertical_band_m)
+        self._bursts = self.cfg.surveillance.bursts  # D88: the burst-dropout channel
         self._consts: _AgentConsts | None = None
         self._sep: _SepConsts | None = None
         cor = self.corridor
@@ -348,17 +373,51 @@ class Simulator:
             pos[e, :m], vel[e, :m], energy[e, :m] = tr.pos, tr.vel, tr.energy
             kind[e, :m], lane[e, :m], status[e, :m] = tr.kind, tr.lane, ACTIVE
         dmin = np.take_along_axis(thr, kind.astype(np.intp), axis=1)
+        if self.cfg.traffic.start_separated:  # D85: drawn after the paper's, so off = unchanged
+            pos = traffic.separate_start(rng, pos, kind, lane, status != ABSENT, dmin,
+                                         self.corridor, self.cfg)
         # the initial command is the initial velocity v(0) = V(0) d_g (eq:initial_speed); the
         # arrays are never written in place, so both fields may share one
         return SimState(pos=pos, vel=vel, energy=energy, kind=kind, lane=lane, status=status,
                         dmin=dmin, t=0, dist=safety.pairwise_distance(pos),
-                        vel_cmd=vel if self._commanded else None)
+                        vel_cmd=vel if self._commanded else None,
+                        link_bad=self._links(None, rng, (b, n)) if self._bursts else None)
+
+    # ------------------------------------------------------------------ LOS and links
+    def los_matrices(self, state: SimState, present: np.ndarray | None = None
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(los_dir, los_pair, col_pair)`` (B, N, N) of ``state``'s true positions among the
+        slots ``present`` (default: the active ones), in this world's LOS volume
+        (:func:`aamrepro.sim.safety.los_pairs`, model §9, D86): what :meth:`step` counts."""
+        dist = state.dist if state.dist is not None else safety.pairwise_distance(state.pos)
+        return safety.los_pairs(state.pos, dist, np.asarray(state.dmin, dtype=float),
+                                state.active if present is None else present,
+                                self.cfg.safety.d_col_m, self._volume, self._band)
+
+    def _links(self, link_bad: np.ndarray | None, rng: np.random.Generator,
+               shape: tuple[int, int]) -> np.ndarray | None:
+        """The burst channel's link states after one step (model §5, D88): None without
+        bursts (no draw); from None, a draw of the stationary distribution (P(bad) = r); else
+        one Markov step, bad -> good with 1 / L and good -> bad with r / ((1 - r) L). One
+        (B, N, N) block of uniforms per call, from a stream seeded by ``rng``'s state without
+        drawing from it (:func:`_channel_rng`): every other draw of the episode is that of the
+        same seed without bursts, so the degradation levels share their traffic and noise."""
+        surv = self.cfg.surveillance
+        if not surv.bursts:
+            return None
+        b, n = shape
+        u = _channel_rng(rng).random((b, n, n))
+        if link_bad is None or link_bad.shape != (b, n, n):
+            return u < surv.burst_dropout_rate
+        p_gb, p_bg = surv.burst_transitions()
+        return np.where(link_bad, u >= p_bg, u < p_gb)
 
     # ------------------------------------------------------------------ observe
     def observe(self, state: SimState, rng: np.random.Generator) -> sensing.Observation:
         """Step (1): the raw d_s-vector of every slot (model §7), with noise, delay and dropout."""
         return sensing.observe(state.pos, state.vel, state.energy, state.active, state.dmin,
-                               rng, self.cfg.surveillance, self.cfg.sensing, dist=state.dist)
+                               rng, self.cfg.surveillance, self.cfg.sensing, dist=state.dist,
+                               link_bad=state.link_bad)
 
     def observe_at_exit(self, state: SimState, exited: np.ndarray, rng: np.random.Generator
                         ) -> np.ndarray:
@@ -374,7 +433,7 @@ class Simulator:
         exited = np.asarray(exited, dtype=bool)
         obs = sensing.observe(state.pos, state.vel, state.energy, state.active | exited,
                               state.dmin, rng, self.cfg.surveillance, self.cfg.sensing,
-                              dist=state.dist).obs
+                              dist=state.dist, link_bad=state.link_bad).obs
         obs[~exited] = 0.0
         return obs
 
@@ -442,12 +501,16 @@ class Simulator:
         # (7) safety on the new true positions, among the aircraft that flew this step
         dist3 = safety.distance_jmajor(pos_n, b, n)  # [j, b, i] = d_ij
         dist = dist3.reshape(n, m)
+        # the LOS test's distance: dist itself under the paper's sphere, the horizontal distance
+        # within the vertical band under the cylinder (safety.los_distance_jmajor, D86)
+        sep_d = dist if self._volume == "sphere" else safety.los_distance_jmajor(
+            pos_n, b, n, dist3, self._volume, self._band).reshape(n, m)
         # pairs that count: both flew this step and i != j. With everyone flying, the diagonal
         # is cleared by index; otherwise one (N, B, N) mask (partner side by np.repeat, which
         # is several times cheaper than an & with an operand broadcast along the inner axis),
         # rather than a copy of the distances with +inf at the aircraft that did not fly
-        los = np.less(dist, sep.row)  # los[j, i] = d_ij < D_min of i (eq:pairwise_los_indicator)
-        los_pair = los if sep.pair is None else np.less(dist, sep.pair)
+        los = np.less(sep_d, sep.row)  # los[j, i] = d_ij < D_min of i (eq:pairwise_los_indicator)
+        los_pair = los if sep.pair is None else np.less(sep_d, sep.pair)
         col = np.less(dist, k.d_col)  # eq:pairwise_collision_indicator
         flags = (los, col) if sep.pair is None else (los, los_pair, col)
         diag = _diag_index(b, n)
@@ -529,7 +592,9 @@ class Simulator:
         new = _build(SimState, pos=pos_n.T.reshape(b, n, 3), vel=vel_n.T.reshape(b, n, 3),
                      energy=energy_n.reshape(bn), kind=state.kind, lane=state.lane,
                      status=status, dmin=state.dmin, t=t, dist=dist3.transpose(1, 0, 2),
-                     vel_cmd=vel_a.T.reshape(b, n, 3) if self._commanded else None)
+                     vel_cmd=vel_a.T.reshape(b, n, 3) if self._commanded else None,
+                     link_bad=self._links(state.link_bad, rng, (b, n)) if self._bursts
+                     else None)
         res = _build(
             StepResult,
             reward=r.reshape(bn), los_count=los_count.reshape(bn),

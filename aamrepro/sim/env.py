@@ -226,8 +226,9 @@ class CorridorParallelEnv(ParallelEnv):
         ooc = corr.out_of_corridor(state.pos[0], kind) & active
         alpha = alignment(state.vel[0], corr.d[kind, lane],
                           self.sim.kp.v0[kind] if self.cfg.reward.progress else None)  # D80
-        los_dir, _, col = safety.los_matrices(state.dist[0], state.dmin[0], active,
-                                              self.cfg.safety.d_col_m)
+        los_dir, _, col = safety.los_pairs(state.pos[0], state.dist[0], state.dmin[0], active,
+                                           self.cfg.safety.d_col_m, self.cfg.safety.volume,
+                                           self.cfg.safety.vertical_band_m)  # D86
         per = {
             "in_lane": in_lane, "out_of_corridor": ooc, "alignment": alpha,
             "los_count": np.count_nonzero(los_dir, -1),
@@ -376,7 +377,9 @@ class CorridorParallelEnv(ParallelEnv):
 
             title = (f"{ENV_NAME}  t = {s.t}/{self.horizon} s, live {len(self.agents)}/"
                      f"{len(self.possible_agents)}")
-            return draw_frame(self.sim.corridor, s, self.cfg.safety.d_col_m, title=title)
+            return draw_frame(self.sim.corridor, s, self.cfg.safety.d_col_m, title=title,
+                              volume=self.cfg.safety.volume,
+                              band_m=self.cfg.safety.vertical_band_m)
         lines = [f"t = {s.t}/{self.horizon}, live {len(self.agents)}/{len(self.possible_agents)}"]
         for agent in self.possible_agents:
             i = self._slot[agent]

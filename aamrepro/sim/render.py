@@ -45,7 +45,8 @@ _COL_COLOUR = "darkred"
 
 
 def draw_frame(corridor: Corridor, state: SimState, d_col_m: float, title: str = "",
-               size_in: tuple[float, float] = FRAME_SIZE_IN, dpi: int = FRAME_DPI) -> np.ndarray:
+               size_in: tuple[float, float] = FRAME_SIZE_IN, dpi: int = FRAME_DPI,
+               volume: str = "sphere", band_m: float = 150.0) -> np.ndarray:
     """One frame, (H, W, 3) uint8, of episode 0 of ``state`` (see the module docstring).
 
     ``d_col_m`` is the collision distance D_col (model §9) used to mark collision pairs;
@@ -91,7 +92,9 @@ def draw_frame(corridor: Corridor, state: SimState, d_col_m: float, title: str =
         dist = state.dist[0]
     else:
         dist = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=-1)
-    _, los_pair, col_pair = safety.los_matrices(dist, state.dmin[0], live, d_col_m)
+    # the LOS volume of env.safety (D86): volume, band_m
+    _, los_pair, col_pair = safety.los_pairs(pos, dist, state.dmin[0], live, d_col_m, volume,
+                                             band_m)
     ii, jj = np.nonzero(np.triu(los_pair, 1))
     for i, j in zip(ii.tolist(), jj.tolist()):
         colour, lw = (_COL_COLOUR, 2.2) if col_pair[i, j] else (_LOS_COLOUR, 1.0)

@@ -92,6 +92,20 @@ class Rollout:
     distance: np.ndarray | None
     record: dict[str, np.ndarray] | None = None
     speed: np.ndarray | None = None
+    #: (B, P) bool, the pair was in LOS on the reset positions in the simulator's LOS volume
+    #: (``Simulator.los_matrices``, D86); None for a Rollout built by hand
+    initial_los: np.ndarray | None = None
+
+
+def _initial_los(sim: Any, state: Any) -> tuple[np.ndarray, np.ndarray]:
+    """``(los_dir, los_pair)`` on the reset positions among the active aircraft: through the
+    simulator's own LOS definition where it has one (its volume, D86), else the sphere."""
+    if hasattr(sim, "los_matrices"):
+        los_dir, los_pair, _ = sim.los_matrices(state)
+    else:
+        los_dir, los_pair, _ = safety.los_matrices(state.dist, state.dmin, state.active,
+                                                   sim.cfg.safety.d_col_m)
+    return los_dir, los_pair
 
 
 def rollout(sim: Any, state: Any, act: ActFn, rng: np.random.Generator, *,
@@ -129,8 +143,8 @@ def rollout(sim: Any, state: Any, act: ActFn, rng: np.random.Generator, *,
                "energy": np.zeros(shp), "risk": np.zeros(shp),
                "risk_next": np.full(shp, np.nan), "alignment": np.zeros(shp),
                "status": np.zeros(shp, dtype=np.int8), "los_before": np.zeros(shp, dtype=bool)}
-        los_dir0, _, _ = safety.los_matrices(state.dist, state.dmin, state.active,
-                                             sim.cfg.safety.d_col_m)
+    los_dir0, los_pair0 = _initial_los(sim, state)
+    if record:
         los_prev = los_dir0.any(-1)
     initial = state
     if obs is None:
@@ -184,7 +198,7 @@ def rollout(sim: Any, state: Any, act: ActFn, rng: np.random.Generator, *,
         in_lane=in_lane[sl], out_of_corridor=ooc[sl], los_pair=los_pair[sl],
         collision_pair=col_pair[sl], distance=None if dist is None else dist[sl],
         record=None if rec is None else {k: v[sl] for k, v in rec.items()},
-        speed=speed[sl])
+        speed=speed[sl], initial_los=los_pair0[:, iu, ju])
 
 
 # --------------------------------------------------------------------------------------------
@@ -232,7 +246,10 @@ def initial_los_pairs(roll: Rollout, d_col_m: float) -> np.ndarray:
     action (the symmetric "either side's threshold" flag of the events, model §9 [A]).
 
     Such an LOS is present at t = 0 whatever the policy does (issue 19 item 6): the traffic
-    model placed the pair inside the threshold."""
+    model placed the pair inside the threshold. The rollout's own flags (its simulator's LOS
+    volume, D86) where it holds them; else the sphere on ``d_col_m``."""
+    if roll.initial_los is not None:
+        return roll.initial_los
     st = roll.initial
     _, pair, _ = safety.los_matrices(st.dist, st.dmin, st.active, d_col_m)
     return pair[:, roll.iu, roll.ju]

@@ -18,7 +18,14 @@ __all__ = [
     "upper_pairs",
     "distance_jmajor",
     "count_partners",
+    "VOLUMES",
+    "los_distance",
+    "los_distance_jmajor",
+    "los_pairs",
 ]
+
+#: The protected volumes of the LOS test (``env.safety.volume``, model §9, D86).
+VOLUMES: tuple[str, ...] = ("sphere", "cylinder")
 
 
 def pairwise_distance(pos: np.ndarray) -> np.ndarray:
@@ -90,6 +97,62 @@ def los_matrices(dist: np.ndarray, dmin: np.ndarray, present: np.ndarray,
     los_pair = los_dir | np.swapaxes(los_dir, -1, -2)
     col_pair = (dist < d_col) & both
     return los_dir, los_pair, col_pair
+
+
+def los_distance(pos: np.ndarray, dist: np.ndarray | None = None, volume: str = "sphere",
+                 band_m: float = 150.0) -> np.ndarray:
+    """The distance on which the LOS test ``< D_min`` is taken, for (..., N, 3) positions.
+
+    The one home of the LOS definition (model §9, D86): under the paper's ``sphere`` it is
+    d_ij itself (eq:aircraft_pair_distance; ``dist`` when given, so the values are those of the
+    simulator's cache); under the ATM ``cylinder`` it is the horizontal distance
+    sqrt(dx^2 + dy^2) where |dz| < ``band_m`` and +inf elsewhere, so that ``< D_min`` reads
+    "horizontally within D_min and vertically within the band".
+    """
+    if volume == "sphere":
+        return dist if dist is not None else pairwise_distance(pos)
+    if volume != "cylinder":
+        raise ValueError(f"volume = {volume!r}; allowed: {VOLUMES} (env.safety.volume)")
+    x, y, z = pos[..., 0], pos[..., 1], pos[..., 2]
+    dx = x[..., None, :] - x[..., :, None]
+    dy = y[..., None, :] - y[..., :, None]
+    dz = np.abs(z[..., None, :] - z[..., :, None])
+    h = np.sqrt(dx * dx + dy * dy)
+    h[dz >= band_m] = np.inf
+    return h
+
+
+def los_distance_jmajor(pos_t: np.ndarray, b: int, n: int, dist: np.ndarray, volume: str,
+                        band_m: float) -> np.ndarray:
+    """:func:`los_distance` in the simulator's partner-major layout: ``(N, B, N)`` with
+    ``[j, b, i]`` the LOS distance of pair (i, j) of episode b; ``pos_t`` (3, B N)
+    component-major, ``dist`` the (N, B, N) output of :func:`distance_jmajor` (returned as is
+    under the sphere, so the paper's reading costs nothing)."""
+    if volume == "sphere":
+        return dist
+    p = pos_t.reshape(3, b, n)
+    dx = p[0][None, :, :] - p[0].T[:, :, None]
+    dy = p[1][None, :, :] - p[1].T[:, :, None]
+    dz = np.abs(p[2][None, :, :] - p[2].T[:, :, None])
+    dx *= dx
+    dy *= dy
+    dx += dy
+    h = np.sqrt(dx, out=dx)
+    h[dz >= band_m] = np.inf
+    return h
+
+
+def los_pairs(pos: np.ndarray, dist: np.ndarray, dmin: np.ndarray, present: np.ndarray,
+              d_col: float, volume: str = "sphere", band_m: float = 150.0
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`los_matrices` under ``volume``: LOS on :func:`los_distance`, the collision on the
+    true distance ``dist`` (model §9; D86)."""
+    los_dir, los_pair, _ = los_matrices(los_distance(pos, dist, volume, band_m), dmin, present,
+                                        d_col)
+    if volume == "sphere":
+        return los_dir, los_pair, _
+    _, _, col = los_matrices(dist, dmin, present, d_col)
+    return los_dir, los_pair, col
 
 
 def upper_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:

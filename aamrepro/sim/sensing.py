@@ -111,11 +111,15 @@ def _sort_slots(km: np.ndarray) -> np.ndarray:
 
 
 def _select(dist_j: np.ndarray, active: np.ndarray, all_active: bool, lay: _Layout, k: int,
-            r_local: float, drop: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+            r_local: float, drop: np.ndarray | None, link: np.ndarray | None = None
+            ) -> tuple[np.ndarray, np.ndarray]:
     """Neighbour slots of every observer: eq:neighbor_set, then dropout, packed.
 
     ``dist_j`` (N, M) true distances, partner-major (``dist_j[j, b N + i] = d_ij``); ``drop``
-    (K, M) bool, slot k of the K nearest dropped (eq:dropout_probability), or None. Returns
+    (K, M) bool, slot k of the K nearest dropped (eq:dropout_probability), or None; ``link``
+    (N, M) bool partner-major, the link (i, j) is in the burst channel's bad state (D88): a
+    slot whose partner's link is bad is dropped too (after the K nearest are chosen, as the
+    independent dropout), or None. Returns
     ``(cand, keep)``, both (K, M): the partner index j of each slot and whether the slot is
     filled; the filled slots come first, nearest first.
 
@@ -143,6 +147,10 @@ def _select(dist_j: np.ndarray, active: np.ndarray, all_active: bool, lay: _Layo
         if km.shape[0] < k:  # fewer aircraft than slots
             km = np.concatenate([km, np.full((k - km.shape[0], m), _ALL)])
         gone = drop
+        if link is not None:
+            bad = link.reshape(-1).take(
+                np.bitwise_and(km, lay.idx_mask).astype(np.intp) * m + lay.ar, mode="clip")
+            gone = bad if gone is None else gone | bad
     else:  # K passes of a vectorised minimum, each taking its partner out of the next one
         km = np.empty((k, m), dtype=np.uint64)
         flat = key.reshape(-1)
@@ -157,6 +165,8 @@ def _select(dist_j: np.ndarray, active: np.ndarray, all_active: bool, lay: _Layo
         gone = dist_j.reshape(-1).take(cand * m + lay.ar, mode="clip") > r_local
         if drop is not None:
             gone |= drop
+        if link is not None:
+            gone |= link.reshape(-1).take(cand * m + lay.ar, mode="clip")
     if not all_active:
         inactive = ~active.reshape(m)
         gone = inactive if gone is None else gone | inactive
@@ -191,11 +201,15 @@ def _surv_consts(surv: SurveillanceConfig, sens: SensingConfig) -> SimpleNamespa
 
 def observe(pos: np.ndarray, vel: np.ndarray, energy: np.ndarray, active: np.ndarray,
             dmin: np.ndarray, rng: np.random.Generator, surv: SurveillanceConfig,
-            sens: SensingConfig, dist: np.ndarray | None = None) -> Observation:
+            sens: SensingConfig, dist: np.ndarray | None = None,
+            link_bad: np.ndarray | None = None) -> Observation:
     """Observations of all B x N slots; inactive slots get all-zero rows.
 
     ``dist`` (B, N, N) may pass the true distance matrix of ``pos`` when the caller has it
     (symmetric; the simulator passes a view of :func:`aamrepro.sim.safety.distance_jmajor`).
+    ``link_bad`` (B, N, N) bool: the burst channel's bad links (observer i, neighbour j), whose
+    entries are dropped besides the independent dropout (``SimState.link_bad``, D88); None:
+    no bursts. It draws nothing here (the simulator advances the channel in its step).
 
     Random draws per step, one block in this fixed order, of a size that depends only on
     (B, N, K) and not on the values, the sigmas or which aircraft are active (so the stream
@@ -276,7 +290,11 @@ def observe(pos: np.ndarray, vel: np.ndarray, energy: np.ndarray, active: np.nda
     drop = None
     if cs.drop:
         drop = draws.below(u[:k], surv.p_dropout)
-    cand, keep = _select(dist_j, active, all_active, lay, k, cs.r_local, drop)
+    link = None
+    if link_bad is not None:  # partner-major, as dist_j: link[j, b N + i] = bad(i, j)
+        link = np.ascontiguousarray(np.asarray(link_bad, dtype=bool).transpose(2, 0, 1)
+                                    ).reshape(n, m)
+    cand, keep = _select(dist_j, active, all_active, lay, k, cs.r_local, drop, link)
 
     # eq:delayed_neighbor_position, eq:neighbor_position_noise (tau and noise stay per slot):
     # rel = p_j - v_hat_j tau + eps_p - p_hat_i

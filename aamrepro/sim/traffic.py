@@ -12,10 +12,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from aamrepro.config import EnvConfig
+from aamrepro.sim import safety
 from aamrepro.sim.corridor import LANE_NAMES, Corridor
 
 __all__ = ["Traffic", "InfeasibleTrafficError", "sample_training_counts", "test_counts",
-           "group_positions", "generate"]
+           "group_positions", "generate", "separate_start", "START_ATTEMPTS"]
+
+#: Rounds of re-placement of :func:`separate_start` before it gives up (D85).
+START_ATTEMPTS = 2000
+#: Every this many rounds an episode still in LOS is re-placed whole (a random restart: the
+#: sequential placement can jam, earlier aircraft leaving no room for a later one).
+RESTART_ROUNDS = 200
 
 UAV, EVTOL = 0, 1
 _TYPE_NAMES = ("uav", "evtol")
@@ -107,3 +114,47 @@ def generate(rng: np.random.Generator, cfg: EnvConfig, corridor: Corridor, n_evt
         energies.append(energy)
     return Traffic(np.concatenate(kinds), np.concatenate(lanes), np.concatenate(poss),
                    np.concatenate(vels), np.concatenate(energies))
+
+
+def separate_start(rng: np.random.Generator, pos: np.ndarray, kind: np.ndarray,
+                   lane: np.ndarray, present: np.ndarray, dmin: np.ndarray, corridor: Corridor,
+                   cfg: EnvConfig, attempts: int = START_ATTEMPTS) -> np.ndarray:
+    """Traffic that starts separated (``env.traffic.start_separated``, model §3, D85).
+
+    ``pos`` (B, N, 3) the paper's placement of B episodes; returns positions on which no pair
+    of present aircraft is in LOS at the pair's threshold (either side's D_min, model §9) in
+    ``env.safety.volume``. Each round, every aircraft in LOS with an aircraft of lower slot
+    index is re-placed on its lane's centreline at l ~ U(l_0, L_c - L_buf) (its velocity, along
+    the lane, is unchanged); the lowest offender of a conflict never moves, so the rounds are a
+    vectorised sequential rejection placement, and every :data:`RESTART_ROUNDS` rounds an
+    episode still in LOS is re-placed whole (a random restart). Every round draws one uniform
+    per slot of the batch (deterministic in ``rng``, whatever moves). Raises
+    :class:`InfeasibleTrafficError` naming the field, the density and the threshold where
+    ``attempts`` rounds do not suffice.
+    """
+    t, sc = cfg.traffic, cfg.safety
+    kk, ll = kind.astype(np.intp), lane.astype(np.intp)
+    p1, d = corridor.p1[kk, ll], corridor.d[kk, ll]
+    hi = corridor.length[kk, ll] - t.buffer_m
+    lo = np.minimum(t.start_offset_m, hi)
+    thr = np.maximum(dmin[..., :, None], dmin[..., None, :])
+    n = pos.shape[1]
+    earlier = np.tril(np.ones((n, n), dtype=bool), -1)  # [i, j]: j < i
+    both = present[:, :, None] & present[:, None, :] & earlier
+    pos = np.array(pos, dtype=float, copy=True)
+    for r in range(int(attempts)):
+        bad = (safety.los_distance(pos, None, sc.volume, sc.vertical_band_m) < thr) & both
+        move = bad.any(-1)
+        if not move.any():
+            return pos
+        if r % RESTART_ROUNDS == RESTART_ROUNDS - 1:  # jammed: re-place the whole episode
+            move = np.where(move.any(-1, keepdims=True), present, move)
+        ell = lo + rng.random(move.shape) * (hi - lo)
+        pos = np.where(move[..., None], p1 + ell[..., None] * d, pos)
+    worst = int(np.argmax(move.sum(-1)))
+    n_ep = int(present[worst].sum())
+    raise InfeasibleTrafficError(
+        f"env.traffic.start_separated: no separated start found in {attempts} rounds at "
+        f"density N = {n_ep} (threshold {float(dmin[worst][present[worst]].max()):g} m, "
+        f"volume {sc.volume!r}): the lanes cannot hold that many aircraft without a pair in "
+        f"LOS; lower the density or the threshold, or set env.traffic.start_separated: false")

@@ -1,0 +1,72 @@
+"""The cost of degraded surveillance (issue 28 item 6, D88): a policy evaluated along the
+degradation axis :data:`aamrepro.config.DEGRADATION_LEVELS`, evaluation only (no retraining).
+
+:func:`cost_curve` flies a policy on scenarios of the testing grid (model §13, the grid's seeds:
+the same traffic at every level, common random numbers) under each level's surveillance
+settings and returns a tidy table, one row per level x policy x metric, with the mean over
+episodes and a 95 % t-interval over episodes (``aamrepro.analysis.stats.mean_ci``; an
+episode is the unit, pooled over the scenarios).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from aamrepro.analysis.stats import mean_ci
+from aamrepro.config import Config, degradation_level
+
+__all__ = ["METRICS", "cost_curve", "episode_metrics"]
+
+#: Per-episode metrics of the curve (the ``episodes`` table's, and in-flight LOS events, D75).
+METRICS: tuple[str, ...] = ("los_events_in_flight", "los_events", "los_agent_steps",
+                            "collisions")
+
+
+def episode_metrics(episodes: pd.DataFrame, events: pd.DataFrame) -> pd.DataFrame:
+    """One row per (scenario, episode) of an evaluation's ``episodes`` and ``events`` tables
+    with the :data:`METRICS` columns (in-flight LOS events from the events' ``at_start``)."""
+    keys = ["n_agents", "separation_m", "episode"]
+    out = episodes[keys + ["los_events", "los_agent_steps", "collisions"]].copy()
+    los = events[(events["kind"] == "los") & ~events["at_start"].astype(bool)]
+    inflight = los.groupby(keys).size().rename("los_events_in_flight")
+    out = out.merge(inflight, left_on=keys, right_index=True, how="left")
+    out["los_events_in_flight"] = out["los_events_in_flight"].fillna(0).astype(np.int64)
+    return out
+
+
+def cost_curve(policy: Any, cfg: Config, levels: Iterable[str] | None = None, *,
+               scenarios: Sequence[tuple[int, float]] | None = None,
+               episodes: int | None = None, policy_name: str | None = None,
+               workers: int = 1) -> pd.DataFrame:
+    """``policy`` (an :mod:`aamrepro.evaluation.baselines` policy or a DQN policy) under each
+    degradation level of ``levels`` (default: every level of
+    :data:`~aamrepro.config.DEGRADATION_LEVELS`, in order) on ``scenarios`` (``(N, s)`` pairs
+    of ``cfg``'s grid; default the whole grid) with ``episodes`` each (default
+    ``cfg.evaluate.episodes``). The level replaces ``cfg.env.surveillance``; nothing else of
+    the world changes, and the policy is not retrained.
+
+    Returns the tidy table ``level, level_index, policy, metric, mean, lo, hi, episodes``
+    (:data:`METRICS`, a 95 % t-interval over episodes).
+    """
+    from aamrepro.config import DEGRADATION_LEVELS
+    from aamrepro.evaluation.evaluate import evaluate
+
+    levels = list(DEGRADATION_LEVELS) if levels is None else list(levels)
+    name = policy_name if policy_name is not None else getattr(policy, "name", "policy")
+    ev = cfg.evaluate if episodes is None else cfg.evaluate.replace(episodes=int(episodes))
+    rows = []
+    for k, level in enumerate(levels):
+        env = cfg.env.replace(surveillance=degradation_level(level))
+        res = evaluate(policy, cfg.replace(env=env, evaluate=ev), surveillance="paper",
+                       scenarios=scenarios, record_steps=None, workers=workers,
+                       progress=False, policy_name=name)
+        per_ep = episode_metrics(res.episodes, res.events)
+        for metric in METRICS:
+            mean, lo, hi = mean_ci(per_ep[metric].to_numpy(float), method="t")
+            rows.append({"level": level, "level_index": k, "policy": name, "metric": metric,
+                         "mean": mean, "lo": lo, "hi": hi, "episodes": len(per_ep)})
+    return pd.DataFrame(rows)
