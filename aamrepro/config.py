@@ -853,13 +853,13 @@ class Config(_Section):
 #: The worlds of model §18: the values of the three readings the paper leaves unstated (lane
 #: spacing, what v^a is, whether gamma persists), as nested overrides of :class:`Config`.
 #: ``v2`` is the package default (the primary world); ``literal`` is the first version's world;
-#: ``inflight`` is v2 with conflicts that arise in flight at every threshold (issue 28, D87).
+#: ``inflight`` is v2 with conflicts that arise in flight at every threshold (D87).
 WORLDS: dict[str, dict[str, Any]] = {
     "v2": {"env": {"corridor": {"lane_gap_m": 350.0},
                    "dynamics": {"velocity_model": "commanded", "gamma_model": "pulse"}}},
     "literal": {"env": {"corridor": {"lane_gap_m": 0.0},
                         "dynamics": {"velocity_model": "state", "gamma_model": "hold"}}},
-    # issue 28 item 4 (D87): world v2's corridor (cruise and passing lanes, both directions,
+    # D87: world v2's corridor (cruise and passing lanes, both directions,
     # the vertical pulse that lets an aircraft leave its layer) with the overtaking speed
     # spread of D60 and traffic that starts separated (D85), so that every LOS arises in
     # flight; at most 12 aircraft per type in training (the largest test density's count:
@@ -897,7 +897,7 @@ PRESETS: dict[str, SurveillanceConfig] = {"paper": SurveillanceConfig(),
                                           "ideal": IDEAL_SURVEILLANCE}
 
 
-#: The degradation axis of issue 28 item 6 (D88): the paper preset, then four levels of
+#: The degradation axis (D88): the paper preset, then four levels of
 #: neighbour position noise (25-100 m), delay (tau_max 1-5 s), independent dropout and
 #: Gilbert-Elliott burst dropout, ending near half the neighbour entries dropped
 #: (1 - (1 - 0.35)(1 - 0.25) = 0.51). Evaluation only: policies are not retrained on them
@@ -962,7 +962,7 @@ def validate(cfg: Any) -> Any:
 LATER_FIELDS: dict[str, Any] = {
     "env.exit_continues": False, "env.reward.maneuver_cost": 0.0, "dqn.double_q": False,
     "dqn.loss": "mse", "dqn.huber_delta": 1.0, "dqn.n_step": 1, "env.reward.progress": False,
-    # issue 28 (D85, D86, D88)
+    # the separated start, the LOS volume and the burst dropout (D85, D86, D88)
     "env.traffic.start_separated": False, "env.safety.volume": "sphere",
     "env.safety.vertical_band_m": 150.0, "env.surveillance.burst_dropout_rate": 0.0,
     "env.surveillance.burst_length_steps": 4.0,

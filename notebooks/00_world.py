@@ -22,7 +22,8 @@
 # baseline) — over a subgrid of the test grid (smallest, middle and largest N and s of
 # `evaluate`, a few episodes each, T = `env.horizon`, the test grid's seeds). It audits the
 # chosen world and, for comparison, the first version's world `literal` (adjacent lanes,
-# velocity as state, persistent γ). Everything is computed by `aamrepro.evaluation.audit`; this
+# velocity as state, persistent γ) and the world `inflight` (world v2 with a speed spread and
+# traffic that starts separated, so that every LOS arises in flight: docs/deviations.md D87). Everything is computed by `aamrepro.evaluation.audit`; this
 # notebook only calls it, writes and explains.
 #
 # How to open, run and read these notebooks (JupyterLab, working directory, parameters):
@@ -45,7 +46,7 @@ from aamrepro.orchestration.prologue import open_notebook
 from aamrepro.presentation import plots
 
 cfg, p, label = open_notebook(study, params_file=params_file, overrides=overrides)
-worlds = audit.audited_worlds(cfg, p.study)  # the study's world, and literal beside it
+worlds = audit.audited_worlds(cfg, p.study)  # the study's world; literal, inflight beside it
 densities, separations, episodes = audit.default_subgrid(cfg)
 print("audited worlds:", list(worlds), "| N:", densities, "| s (m):", separations,
       "| episodes per scenario:", episodes, "| T:", cfg.env.horizon)
@@ -65,7 +66,9 @@ summary = audit.audit_summary(result)
 #   is high, every reward signal is dominated by LOS penalties the policy did not cause.
 # - **los_agent_step_share** — share of flown agent-steps with L_i ≥ 1.
 # - **los_events_per_episode** and **event_share_*** — pair events (maximal runs per pair,
-#   model §9) and their duration bins 1 s / 2–3 s / 4–5 s / > 5 s (claim C4 is about these).
+#   model §9) and their duration bins 1 s / 2–3 s / 4–5 s / > 5 s (claim C4 is about these);
+#   **in_flight_los_events_per_episode** — those not present at t = 0 (they arose in flight,
+#   docs/deviations.md D75): the conflicts a policy can act on.
 # - **source_share_*** — where the LOS pair-steps come from: the same lane, the adjacent lane
 #   of the same direction, a lane of the opposite direction, or across layers (UAV–eVTOL).
 #   Structural LOS (from the traffic layout itself) shows here.
@@ -114,11 +117,13 @@ summary[["world", "policy", *[c for c in summary.columns
 # The start-in-LOS share and the LOS sources per (N, s) show which structural conflicts a
 # threshold creates: in world v2 (lanes 400 m apart), same-lane LOS can only come from the
 # 300 m minimum initial spacing when s > 300 m, and UAV–eVTOL LOS from the 300 m layer gap
-# when s > 300 m; in `literal` the adjacent lanes put nearly every aircraft in LOS at once.
+# when s > 300 m; in `literal` the adjacent lanes put nearly every aircraft in LOS at once; in
+# `inflight` no aircraft starts in LOS and every LOS event arises in flight, at every s.
 
 # %%
 per_scenario = result.scenarios[[*audit.AUDIT_KEYS, "start_los_share", "los_agent_step_share",
-                                 "los_events_per_episode", "source_share_same_lane",
+                                 "los_events_per_episode", "in_flight_los_events_per_episode",
+                                 "source_share_same_lane",
                                  "source_share_across_layers", "in_lane_share_t50",
                                  "return_fly", "return_continuation"]]
 pd.set_option("display.max_rows", 80)

@@ -1,4 +1,4 @@
-"""The in-flight LOS table of a world (issue 28 item 4, D87): LOS events per episode by origin
+"""The in-flight LOS table of a world (D87): LOS events per episode by origin
 (present at t = 0 / arisen in flight) per threshold column at one density, under a fixed policy,
 on the evaluation grid's seeds (``aamrepro.evaluation.evaluate.evaluate``).
 

@@ -95,7 +95,9 @@ def test_to_dict_from_dict_round_trip():
 # ------------------------------------------------------------------------------------------
 # presets
 # ------------------------------------------------------------------------------------------
-OBS_DEGRADATIONS = [f.name for f in dataclasses.fields(SurveillanceConfig)]
+# burst_length_steps is the shape of the burst dropout, not a degradation (its rate is, D88)
+OBS_DEGRADATIONS = [f.name for f in dataclasses.fields(SurveillanceConfig)
+                    if f.name != "burst_length_steps"]
 
 
 def test_paper_preset_is_degraded_default():

@@ -137,3 +137,16 @@ def test_the_two_worlds_differ_where_the_reference_says() -> None:
     lit_new, _ = literal.step(Episode(**{**ep.__dict__, "vel_cmd": None}), a, rng)
     v2_new, _ = v2.step(ep, a, rng)
     assert not np.allclose(lit_new.vel, v2_new.vel)  # drag compounds only when fed back
+
+
+@pytest.mark.parametrize("mode", ["maintain", "random"])
+def test_fast_step_equals_the_reference_in_the_cylinder(mode: str) -> None:
+    """env.safety.volume = cylinder (D86) in both implementations, on the world inflight's
+    separated start (D85) with per-type training thresholds (the "either side" pair rule)."""
+    base = noiseless("inflight")
+    sim = Simulator(base.cfg.replace(safety=base.cfg.safety.replace(
+        volume="cylinder", vertical_band_m=40.0)))
+    rng = np.random.default_rng(17)
+    state = sim.reset(rng, np.array([6, 5]), np.array([6, 6]))
+    end = compare(sim, state, mode, 40, 17)
+    assert end.t == 40

@@ -167,7 +167,7 @@ def audited_worlds(cfg: Config, study: str) -> dict[str, Config]:
     """The worlds notebook 00 audits: the study's own config (named by :func:`world_name`, or
     by ``study`` where it is no named world) and, for comparison, the first version's world
     ``literal`` and the world ``inflight`` (conflicts that arise in flight, D87) on the same
-    base (model §18, issues 10, 28)."""
+    base (model §18, issue 10, D87)."""
     name = world_name(cfg)
     name = study if name == "custom" else name
     worlds = {name: cfg}
@@ -409,7 +409,7 @@ def audit_metrics(scenarios: pd.DataFrame, by: Sequence[str] | None = None) -> p
     out["start_los_share"] = _ratio(df["start_los_aircraft"], df["aircraft"])
     out["los_agent_step_share"] = _ratio(df["los_agent_steps"], df["agent_steps"])
     out["los_events_per_episode"] = _ratio(df["los_events"], df["episodes"])
-    if "in_flight_los_events" in df.columns:  # audits written before issue 28 lack it
+    if "in_flight_los_events" in df.columns:  # audits written before D87 lack it
         out["in_flight_los_events_per_episode"] = _ratio(df["in_flight_los_events"],
                                                          df["episodes"])
     for c in [c for c in df.columns if c.startswith("los_events_") and not _is_metric(c)]:

@@ -1,4 +1,4 @@
-"""The cost of degraded surveillance (issue 28 item 6, D88): a policy evaluated along the
+"""The cost of degraded surveillance (D88): a policy evaluated along the
 degradation axis :data:`aamrepro.config.DEGRADATION_LEVELS`, evaluation only (no retraining).
 
 :func:`cost_curve` flies a policy on scenarios of the testing grid (model §13, the grid's seeds:

@@ -1139,7 +1139,7 @@ def world_audit(summary: pd.DataFrame, scenarios: pd.DataFrame | None = None, *,
 
 def degradation_curve(curve: pd.DataFrame, metrics: Sequence[str] | None = None, *,
                       title: str | None = None) -> Figure:
-    """The cost of degraded surveillance (issue 28 item 6, D88): one panel per metric of
+    """The cost of degraded surveillance (D88): one panel per metric of
     :func:`aamrepro.evaluation.degradation.cost_curve`'s tidy table (``level``,
     ``level_index``, ``policy``, ``metric``, ``mean``, ``lo``, ``hi``), the mean per episode
     against the degradation level with its 95 % interval over episodes, one line per policy."""

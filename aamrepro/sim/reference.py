@@ -288,7 +288,12 @@ class LoopSim:
                 dist[i][j] = dist[j][i] = d
                 if not (acted[i] and acted[j]):
                     continue
-                li, lj = d < ep.dmin[i], d < ep.dmin[j]  # each side's own threshold
+                dl = d  # the LOS test's distance: d under the sphere (D86)
+                if cfg.safety.volume == "cylinder":  # horizontal, within the vertical band
+                    dl = math.hypot(pos[j][0] - pos[i][0], pos[j][1] - pos[i][1])
+                    if abs(pos[j][2] - pos[i][2]) >= cfg.safety.vertical_band_m:
+                        dl = math.inf
+                li, lj = dl < ep.dmin[i], dl < ep.dmin[j]  # each side's own threshold
                 los_n[i] += li
                 los_n[j] += lj
                 los_pair[i][j] = los_pair[j][i] = li or lj  # either side (model §9 events)
