@@ -42,7 +42,13 @@ numerics.apply()  # portable numerics, before numpy and torch load (issue 18)
 
 import numpy as np  # noqa: E402
 
-from aamrepro.config import IDEAL_SURVEILLANCE, WORLDS, ProcessNoiseConfig, world_config  # noqa: E402
+from aamrepro.config import (  # noqa: E402
+    DEGRADATION_LEVELS,
+    IDEAL_SURVEILLANCE,
+    WORLDS,
+    ProcessNoiseConfig,
+    world_config,
+)
 from aamrepro.sim.core import Simulator  # noqa: E402
 from aamrepro.sim.reference import Episode, LoopSim  # the per-agent reference step  # noqa: E402
 
@@ -162,10 +168,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-check", action="store_true", help="skip the agreement check")
     ap.add_argument("--world", default="v2", choices=sorted(WORLDS),
                     help="the world simulated (model §18; default v2)")
+    ap.add_argument("--volume", default="sphere", choices=("sphere", "cylinder"),
+                    help="the LOS volume env.safety.volume (D86; default the paper's sphere)")
+    ap.add_argument("--degradation", default="paper", choices=list(DEGRADATION_LEVELS),
+                    help="the surveillance of a degradation level (D88; default paper)")
     args = ap.parse_args(argv)
 
-    sim = Simulator(world_config(args.world).env)
-    print(f"bench_env: world={args.world} cores={os.cpu_count()} numpy={np.__version__} "
+    env = world_config(args.world).env
+    env = env.replace(safety=env.safety.replace(volume=args.volume),
+                      surveillance=DEGRADATION_LEVELS[args.degradation])
+    sim = Simulator(env)
+    print(f"bench_env: world={args.world} volume={args.volume} "
+          f"degradation={args.degradation} cores={os.cpu_count()} numpy={np.__version__} "
           f"load={os.getloadavg()[0]:.2f} repeats={args.repeats} steps={args.steps} "
           "(wall clock, best of repeats; paper surveillance and process noise)")
     header = (f"{'B x N':>8} {'actions':>9} {'active':>6} {'vectorised/s':>13} {'ms/step':>8} "

@@ -16,11 +16,13 @@ from aamrepro.evaluation.evaluate import evaluate
 from aamrepro.evaluation.factory import make_policy
 
 
-def inflight_table(world: str, policy: str, n_agents: int, episodes: int) -> pd.DataFrame:
+def inflight_table(world: str, policy: str, n_agents: int, episodes: int,
+                   volume: str = "sphere") -> pd.DataFrame:
     """One row per threshold s of the grid: LOS events per episode, at t = 0 and in flight,
-    and the in-flight events of same-type and UAV-eVTOL pairs (all events of the ``all`` row
-    of the ``scenarios`` table)."""
+    and the events of same-type and UAV-eVTOL pairs (the ``all`` rows of the ``scenarios``
+    table), with the LOS volume ``volume`` (D86)."""
     cfg = world_config(world)
+    cfg = cfg.replace(env=cfg.env.replace(safety=cfg.env.safety.replace(volume=volume)))
     cfg = cfg.replace(evaluate=cfg.evaluate.replace(episodes=episodes, workers=1))
     seps = list(cfg.evaluate.separations_m)
     res = evaluate(make_policy(policy, cfg.env), cfg, scenarios=[(n_agents, s) for s in seps],
@@ -41,9 +43,11 @@ def main() -> None:
     ap.add_argument("--policy", default="maintain")
     ap.add_argument("--n-agents", type=int, default=24)
     ap.add_argument("--episodes", type=int, default=50)
+    ap.add_argument("--volume", default="sphere", choices=("sphere", "cylinder"))
     a = ap.parse_args()
-    print(f"world {a.world}, policy {a.policy}, N = {a.n_agents}, {a.episodes} episodes")
-    print(inflight_table(a.world, a.policy, a.n_agents, a.episodes).to_markdown())
+    print(f"world {a.world}, policy {a.policy}, N = {a.n_agents}, {a.episodes} episodes, "
+          f"volume {a.volume}")
+    print(inflight_table(a.world, a.policy, a.n_agents, a.episodes, a.volume).to_markdown())
 
 
 if __name__ == "__main__":

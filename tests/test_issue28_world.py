@@ -220,3 +220,24 @@ def test_cost_curve_table_and_figure() -> None:
     assert np.array_equal(wide["paper"].to_numpy(), wide["degraded-4"].to_numpy())
     fig = plots.degradation_curve(curve, ["los_events_in_flight", "los_agent_steps"])
     assert len(fig.axes) == 2
+
+
+@settings(max_examples=40, deadline=None)
+@given(xyz=st.lists(st.floats(-400.0, 400.0), min_size=6, max_size=6),
+       s=st.floats(150.0, 350.0), band=st.floats(1.0, 1000.0))
+def test_sphere_inside_cylinder_when_the_band_reaches_s(xyz: list[float], s: float,
+                                                        band: float) -> None:
+    """A pair inside the sphere is inside the cylinder whenever the band is at least s
+    (|dz| <= d < s <= band and the horizontal distance <= d); a pair inside the cylinder is
+    horizontally within s and vertically within the band."""
+    pos = np.array(xyz).reshape(1, 2, 3)
+    dist = safety.pairwise_distance(pos)
+    dmin = np.full((1, 2), s)
+    ok = np.ones((1, 2), dtype=bool)
+    sph = safety.los_pairs(pos, dist, dmin, ok, 10.0, "sphere")[1][0, 0, 1]
+    cyl = safety.los_pairs(pos, dist, dmin, ok, 10.0, "cylinder", band)[1][0, 0, 1]
+    d = pos[0, 1] - pos[0, 0]
+    if sph and band >= s:
+        assert cyl
+    if cyl:
+        assert np.hypot(d[0], d[1]) < s and abs(d[2]) < band

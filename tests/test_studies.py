@@ -45,7 +45,7 @@ def test_load_studies_reads_the_block(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("change, words", [
-    ({"world": "v3"}, ["'primary'", "world", "'v3'", "['literal', 'v2']"]),
+    ({"world": "v3"}, ["'primary'", "world", "'v3'", "['inflight', 'literal', 'v2']"]),
     ({"overrides": {"dqn": {"no_such_knob": 1}}}, ["'primary'", "no_such_knob", "allowed keys"]),
     ({"overrides": {"env": {"corridor": {"lane_gap_m": -5.0}}}},
      ["'primary'", "lane_gap_m", "allowed range"]),

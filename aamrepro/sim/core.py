@@ -18,7 +18,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from aamrepro.config import SEPARATION_MAX_M, EnvConfig, SurveillanceConfig
-from aamrepro.sim import dynamics, safety, sensing, traffic
+from aamrepro.sim import draws, dynamics, safety, sensing, traffic
 from aamrepro.sim.actions import (
     ACTION_CLASS,
     ACTION_NAMES,
@@ -65,6 +65,14 @@ def _diag_index(b: int, n: int) -> np.ndarray:
     idx = (ar % n) * (b * n) + ar
     idx.setflags(write=False)
     return idx
+
+
+_SHIFT8 = np.array(8, dtype=np.uint32)
+
+
+def _bits_threshold(p: float) -> np.ndarray:
+    """ceil(p 2**24) as a 0-d uint32: a 24-bit draw k is below it iff k 2**-24 < p."""
+    return np.array(math.ceil(p * 2**24), dtype=np.uint32)
 
 
 def _channel_rng(rng: np.random.Generator) -> np.random.Generator:
@@ -406,11 +414,14 @@ class Simulator:
         if not surv.bursts:
             return None
         b, n = shape
-        u = _channel_rng(rng).random((b, n, n))
-        if link_bad is None or link_bad.shape != (b, n, n):
-            return u < surv.burst_dropout_rate
+        # 24-bit uniforms k 2**-24 from raw words (draws.below's integer test): u < p iff
+        # k < ceil(p 2**24); a bad link stays bad with 1 - P(bad -> good)
+        k = draws.raw_bits(_channel_rng(rng), b * n * n).reshape(b, n, n) >> _SHIFT8
         p_gb, p_bg = surv.burst_transitions()
-        return np.where(link_bad, u >= p_bg, u < p_gb)
+        if link_bad is None or link_bad.shape != (b, n, n):
+            return k < _bits_threshold(surv.burst_dropout_rate)
+        thr = np.where(link_bad, _bits_threshold(1.0 - p_bg), _bits_threshold(p_gb))
+        return k < thr
 
     # ------------------------------------------------------------------ observe
     def observe(self, state: SimState, rng: np.random.Generator) -> sensing.Observation:

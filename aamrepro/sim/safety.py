@@ -130,15 +130,20 @@ def los_distance_jmajor(pos_t: np.ndarray, b: int, n: int, dist: np.ndarray, vol
     under the sphere, so the paper's reading costs nothing)."""
     if volume == "sphere":
         return dist
-    p = pos_t.reshape(3, b, n)
-    dx = p[0][None, :, :] - p[0].T[:, :, None]
-    dy = p[1][None, :, :] - p[1].T[:, :, None]
-    dz = np.abs(p[2][None, :, :] - p[2].T[:, :, None])
-    dx *= dx
-    dy *= dy
-    dx += dy
-    h = np.sqrt(dx, out=dx)
-    h[dz >= band_m] = np.inf
+    # explicit C-order buffers, as distance_jmajor: [j, b, i] = component of p_i - p_j
+    h = np.empty((n, b, n))
+    tmp = workspace.scratch("safety.cylinder", h.shape, h.dtype)
+    for c in range(2):
+        x = pos_t[c].reshape(b, n)
+        dst = h if c == 0 else tmp
+        np.subtract(x[None, :, :], x.T[:, :, None], out=dst)
+        dst *= dst
+    h += tmp
+    np.sqrt(h, out=h)
+    z = pos_t[2].reshape(b, n)
+    np.subtract(z[None, :, :], z.T[:, :, None], out=tmp)
+    np.abs(tmp, out=tmp)
+    np.copyto(h, np.inf, where=tmp >= band_m)  # outside the vertical band: never in LOS
     return h
 
 
