@@ -213,11 +213,17 @@ def test_cost_curve_table_and_figure() -> None:
     curve = cost_curve(make_policy("maintain", cfg.env), cfg, ["paper", "degraded-4"],
                        scenarios=[(8, 250.0)], episodes=3)
     assert list(curve.columns) == ["level", "level_index", "policy", "metric", "mean", "lo",
-                                   "hi", "episodes"]
+                                   "hi", "delta_mean", "delta_lo", "delta_hi", "episodes"]
+    assert (curve["delta_mean"] == 0.0).all()  # paired with the paper level, draw for draw
     assert len(curve) == 2 * len(METRICS) and (curve["episodes"] == 3).all()
     # maintain does not read its observation: its curve is flat (common random numbers)
     wide = curve.pivot(index="metric", columns="level", values="mean")
     assert np.array_equal(wide["paper"].to_numpy(), wide["degraded-4"].to_numpy())
+    geo = cost_curve(make_policy("geometric", cfg.env), cfg, ["paper", "degraded-4"],
+                     scenarios=[(8, 250.0)], episodes=3)
+    g = geo.pivot(index="metric", columns="level", values="mean")
+    d = geo[geo["level"] == "degraded-4"].set_index("metric")["delta_mean"]
+    assert np.allclose(d[g.index], (g["degraded-4"] - g["paper"]).to_numpy())
     fig = plots.degradation_curve(curve, ["los_events_in_flight", "los_agent_steps"])
     assert len(fig.axes) == 2
 

@@ -41,7 +41,7 @@ def episode_metrics(episodes: pd.DataFrame, events: pd.DataFrame) -> pd.DataFram
 def cost_curve(policy: Any, cfg: Config, levels: Iterable[str] | None = None, *,
                scenarios: Sequence[tuple[int, float]] | None = None,
                episodes: int | None = None, policy_name: str | None = None,
-               workers: int = 1) -> pd.DataFrame:
+               workers: int = 1, allow_mismatch: bool = False) -> pd.DataFrame:
     """``policy`` (an :mod:`aamrepro.evaluation.baselines` policy or a DQN policy) under each
     degradation level of ``levels`` (default: every level of
     :data:`~aamrepro.config.DEGRADATION_LEVELS`, in order) on ``scenarios`` (``(N, s)`` pairs
@@ -49,8 +49,12 @@ def cost_curve(policy: Any, cfg: Config, levels: Iterable[str] | None = None, *,
     ``cfg.evaluate.episodes``). The level replaces ``cfg.env.surveillance``; nothing else of
     the world changes, and the policy is not retrained.
 
-    Returns the tidy table ``level, level_index, policy, metric, mean, lo, hi, episodes``
-    (:data:`METRICS`, a 95 % t-interval over episodes).
+    Returns the tidy table ``level, level_index, policy, metric, mean, lo, hi, delta_mean,
+    delta_lo, delta_hi, episodes`` (:data:`METRICS`, a 95 % t-interval over episodes; the
+    ``delta`` columns are the paired difference to the first level, episode by episode: every
+    level meets the same traffic and noise draws, D88, so the pairs share everything but the
+    surveillance). ``allow_mismatch`` goes to :func:`~aamrepro.evaluation.evaluate.evaluate`
+    (a DQN trained in another world or under other settings).
     """
     from aamrepro.config import DEGRADATION_LEVELS
     from aamrepro.evaluation.evaluate import evaluate
@@ -59,14 +63,20 @@ def cost_curve(policy: Any, cfg: Config, levels: Iterable[str] | None = None, *,
     name = policy_name if policy_name is not None else getattr(policy, "name", "policy")
     ev = cfg.evaluate if episodes is None else cfg.evaluate.replace(episodes=int(episodes))
     rows = []
+    first: pd.DataFrame | None = None
     for k, level in enumerate(levels):
         env = cfg.env.replace(surveillance=degradation_level(level))
         res = evaluate(policy, cfg.replace(env=env, evaluate=ev), surveillance="paper",
                        scenarios=scenarios, record_steps=None, workers=workers,
-                       progress=False, policy_name=name)
-        per_ep = episode_metrics(res.episodes, res.events)
+                       progress=False, policy_name=name, allow_mismatch=allow_mismatch)
+        per_ep = episode_metrics(res.episodes, res.events).sort_values(
+            ["n_agents", "separation_m", "episode"], ignore_index=True)
+        first = per_ep if first is None else first
         for metric in METRICS:
-            mean, lo, hi = mean_ci(per_ep[metric].to_numpy(float), method="t")
+            x = per_ep[metric].to_numpy(float)
+            mean, lo, hi = mean_ci(x, method="t")
+            d_mean, d_lo, d_hi = mean_ci(x - first[metric].to_numpy(float), method="t")
             rows.append({"level": level, "level_index": k, "policy": name, "metric": metric,
-                         "mean": mean, "lo": lo, "hi": hi, "episodes": len(per_ep)})
+                         "mean": mean, "lo": lo, "hi": hi, "delta_mean": d_mean,
+                         "delta_lo": d_lo, "delta_hi": d_hi, "episodes": len(per_ep)})
     return pd.DataFrame(rows)
