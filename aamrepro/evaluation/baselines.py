@@ -30,6 +30,12 @@ class Policy(Protocol):
     Generator (only stochastic policies draw from it), and returns ``(B, N)`` integer actions in
     0..13 (entries of inactive slots are ignored by the simulator). ``name`` labels the result
     tables' ``policy`` column.
+
+    Stateful policies (issue 29: MVP's latch holds a resolution until past the closest point
+    of approach) may also define ``reset() -> None``; it is optional (not part of the runtime
+    check) and :func:`aamrepro.evaluation.scenario.run_scenario` calls it before every episode
+    batch, so that no state crosses from one scenario to the next. Within a batch, ``act`` is
+    called once per step, in step order, with the same (B, N) slots.
     """
 
     name: str

@@ -51,6 +51,8 @@ class PolicySpec:
 _B = "aamrepro.evaluation.baselines"
 _R = "aamrepro.evaluation.resolvers"
 _T = "aamrepro.evaluation.trained"
+_M = "aamrepro.evaluation.mvp"
+_V = "aamrepro.evaluation.vo"
 
 #: Every policy by name, in report order within each kind.
 POLICIES: dict[str, PolicySpec] = {s.name: s for s in (
@@ -59,11 +61,21 @@ POLICIES: dict[str, PolicySpec] = {s.name: s for s in (
                "uniform over the 14 actions"),
     PolicySpec("geometric", "baseline", f"{_R}:GeometricResolver", True,
                "CPA detection + MVP resolution on the degraded observation"),
+    PolicySpec("mvp", "baseline", f"{_M}:tuned_mvp", True,
+               "Modified Voltage Potential (BlueSky's mvp.py), lookahead and margin tuned on "
+               "training traffic (D95)"),
+    PolicySpec("mvp_untuned", "baseline", f"{_M}:MVPResolver", True,
+               "MVP with the untuned defaults (20 s lookahead, margin 1.05)"),
+    PolicySpec("vo", "baseline", f"{_V}:VelocityObstacleResolver", True,
+               "velocity obstacles: the conflict-free candidate action nearest the lane "
+               "velocity"),
     PolicySpec("dqn", "trained", f"{_T}:DQNPolicy.from_files", False,
                "the trained policies (--train-dir or --uav/--evtol)"),
     PolicySpec("dqn_shielded", "trained", f"{_T}:ShieldedDQNPolicy.from_files", True,
                "the trained DQN behind the geometric shield (resolver's action on a "
                "predicted conflict)"),
+    PolicySpec("dqn_shielded_mvp", "trained", f"{_T}:ShieldedDQNPolicy.from_files_mvp", True,
+               "the trained DQN behind the MVP shield (tuned MVP detector + MVP action)"),
     PolicySpec("dqn_random", "untrained", f"{_T}:DQNPolicy.random_init", True,
                "untrained networks"),
 )}

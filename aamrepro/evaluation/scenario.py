@@ -62,6 +62,11 @@ def run_scenario(sim: Any, policy: Any, sc: Scenario, episodes: int, seed: int, 
     kind = state.kind.astype(np.intp)
     present = state.present.copy()
     dmin = state.dmin
+    # a stateful policy (MVP's latch, issue 29) forgets the previous batch: the optional
+    # ``reset()`` of the Policy protocol (aamrepro.evaluation.baselines)
+    reset = getattr(policy, "reset", None)
+    if callable(reset):
+        reset()
 
     def act(obs: Any, st: Any) -> np.ndarray:
         return policy.act(obs.obs, st.kind, st.active, rng_pol)

@@ -196,3 +196,16 @@ class ShieldedDQNPolicy:
         to :meth:`DQNPolicy.from_files`, ``resolver`` to the :class:`GeometricResolver`."""
         dqn = DQNPolicy.from_files(uav_path, evtol_path, **kwargs)
         return cls(dqn, GeometricResolver(env, **(resolver or {})), env)
+
+    @classmethod
+    def from_files_mvp(cls, uav_path: str | Path, evtol_path: str | Path, *,
+                       env: EnvConfig | None = None, resolver: dict[str, Any] | None = None,
+                       **kwargs: Any) -> ShieldedDQNPolicy:
+        """The trained policy files behind the MVP shield (issue 29): the tuned MVP's detector
+        (:func:`aamrepro.evaluation.mvp.tuned_mvp`) predicts, its action resolves; without the
+        latch (the shield consults the resolver only on a predicted conflict)."""
+        from aamrepro.evaluation.mvp import tuned_mvp
+
+        dqn = DQNPolicy.from_files(uav_path, evtol_path, **kwargs)
+        res = tuned_mvp(env, **{"latch": False, **(resolver or {})})
+        return cls(dqn, res, env, name="dqn_shielded_mvp")
