@@ -12,7 +12,7 @@ STAMP  := $(VENV)/.aamrepro-installed
 .PHONY: help venv lab demo reproduce reproduce-fast atlas atlas-fast learner learner-fast test lint bench clean
 
 help:
-	@echo "make venv            create .venv and install aamrepro[pipeline,test,marl] from constraints.txt"
+	@echo "make venv            create .venv and install aamrepro[pipeline,test,marl,bluesky] from constraints.txt"
 	@echo "make demo            fly one grid scenario with the committed policies, write runs/demo/demo.gif"
 	@echo "make lab             add the pinned JupyterLab (the lab extra) to .venv"
 	@echo "make reproduce       full pipeline (dvc repro): train, evaluate, figures, report"
@@ -41,7 +41,7 @@ TORCH_FROM  := $(if $(strip $(TORCH_INDEX)),--index-url $(strip $(TORCH_INDEX)) 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -c constraints.txt $(TORCH_FROM) torch==2.13.0
-	$(BIN)/pip install -c constraints.txt -e '.[pipeline,test,marl]'
+	$(BIN)/pip install -c constraints.txt -e '.[pipeline,test,marl,bluesky]'
 	touch $@
 
 # JupyterLab, pinned (pyproject.toml's `lab` extra; its dependencies locked in constraints.txt).

@@ -23,7 +23,7 @@ MARGINS = (1.0, 1.05, 1.2, 1.5)
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--episodes", type=int, default=8)
+    ap.add_argument("--episodes", type=int, default=24)
     ap.add_argument("--out", default="docs/mvp_tuning")
     args = ap.parse_args()
     rows = sweep_mvp(LOOKAHEADS, MARGINS, episodes=args.episodes)

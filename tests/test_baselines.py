@@ -213,7 +213,7 @@ def test_policy_registry_feeds_make_policy_cli_and_report() -> None:
     from aamrepro.orchestration import study_data
     from aamrepro.orchestration.cli import build_parser
 
-    assert policies.BASELINES == ("maintain", "random", "geometric")
+    assert policies.BASELINES == ("maintain", "random", "geometric", "mvp", "mvp_untuned", "vo")
     assert study_data.BASELINES is policies.BASELINES  # read, not redefined
     for name, spec in policies.POLICIES.items():
         assert spec.name == name and callable(spec.load())
@@ -224,8 +224,10 @@ def test_policy_registry_feeds_make_policy_cli_and_report() -> None:
             assert isinstance(make_policy(name), Policy)
     ev = build_parser()._subparsers._group_actions[0].choices["evaluate"]  # type: ignore[union-attr]
     opt = next(a for a in ev._actions if a.dest == "policy")
-    assert tuple(opt.choices) == policies.NAMES
-    with pytest.raises(ValueError, match="allowed: maintain, random, geometric, dqn"):
+    # every registered name is offered (the flag also takes a user's import string, issue 29;
+    # an unknown name is refused by run_evaluate: tests/test_user_policy.py)
+    assert opt.choices is None and all(f"{n}:" in opt.help for n in policies.NAMES)
+    with pytest.raises(ValueError, match="allowed: maintain, random, geometric, mvp, "):
         policies.policy_spec("nope")
 
 

@@ -343,7 +343,20 @@ def test_summary_across_studies_and_goal() -> None:
                   if g["policy"] == "dqn_shielded")
     assert shield["checks"] == {"los": False, "valid_exits": True, "invalid_exits": True,
                                 "collisions": True}
-    assert "`primary` `dqn_shielded` 3/4 (fails LOS share)" in rp.render_markdown(rep2)
+    assert ("`primary` `dqn_shielded` 3/4 against `geometric` (fails LOS share)"
+            in rp.render_markdown(rep2))
+
+
+def test_best_classical_resolver_by_name() -> None:
+    """The goal compares against the classical resolver with the lowest LOS share (issue 29),
+    never maintain or random, and names it."""
+    sec = {"comparison": [{"key": "los_agent_step_share", "baselines": {
+        "maintain": 0.001, "random": 0.2, "geometric": 0.05, "mvp": 0.03, "vo": float("nan")}}]}
+    assert rp.best_classical(sec) == "mvp"
+    sec["comparison"][0]["baselines"]["vo"] = 0.03  # a tie: registry order (mvp first)
+    assert rp.best_classical(sec) == "mvp"
+    assert rp.best_classical({"comparison": [{"key": "los_agent_step_share",
+                                              "baselines": {"maintain": 0.1}}]}) is None
 
 
 def test_los_origin_table() -> None:

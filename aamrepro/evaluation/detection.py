@@ -23,8 +23,9 @@ Two zones:
 As in BlueSky, ``|v|^2`` is floored (at 1e-6) so that parallel tracks give finite times; a
 level pair (``|v_z| < 1e-6``) is in the vertical slab for all time or never (BlueSky floors v_z
 at +1e-6, which differs only on the boundary ``|dz| = H``, where it is one-sided, D96). A
-conflict needs the horizontal miss (the sphere: the 3-D miss) below R. Detection never resolves: :mod:`aamrepro.evaluation.mvp` and the
-shield (:class:`aamrepro.evaluation.trained.ShieldedDQNPolicy`) take its :class:`Conflicts`.
+conflict needs the horizontal miss (the sphere: the 3-D miss) below R. Detection never
+resolves: :mod:`aamrepro.evaluation.mvp` and the shield
+(:class:`aamrepro.evaluation.trained.ShieldedDQNPolicy`) take its :class:`Conflicts`.
 
 Inputs from the world: :func:`observed_pairs` (the degraded observation the DQN gets, the
 neighbour's reported delay undone as the geometric resolver does) and :func:`true_pairs`

@@ -175,6 +175,8 @@ def evaluate(policy: Any, cfg: Config | None = None, *, surveillance: str = "pap
         "encounter_scenario": list(encounter_pair) if pareto_mode and encounter_pair else None,
         "dqn": cfg.dqn.to_dict(),
         "policies": provenance,
+        # a user's policy loaded by import string (factory.load_policy, issue 29)
+        "policy_source": getattr(policy, "policy_source", None),
         "provenance_mismatches": mismatches,
         # this process's CPU, SIMD levels and portable mode; warns if the policies were
         # trained under other numerics (issue 18)

@@ -33,7 +33,8 @@ from aamrepro.evaluation.resolvers import GeometricResolver
 from aamrepro.sim.actions import MAINTAIN
 from aamrepro.sim.corridor import LANE_DIRECTION, Corridor
 
-__all__ = ["mvp_pair", "mvp_velocity_change", "lane_velocity", "MVPResolver", "TUNED", "tuned_mvp"]
+__all__ = ["mvp_pair", "mvp_velocity_change", "lane_velocity", "MVPResolver", "TUNED", "tuned_mvp",
+           "untuned_mvp"]
 
 #: BlueSky's head-on exception: a horizontal miss at most this (m) is set to it, perpendicular
 _HEAD_ON_M = 10.0
@@ -108,8 +109,9 @@ def lane_velocity(obs: np.ndarray, kind: np.ndarray, corridor: Corridor, v0: np.
     """The recovery velocity ``(B, N, 3)``: the nominal speed V0 of the type along the corridor
     axis in the own direction of travel, plus a lateral and a vertical term that bring the
     aircraft back to the nearest lane centreline of its direction and to its layer's centre in
-    ``recovery_time_s`` (each capped at V0 / 2), from the observed own position and velocity and
-    the static corridor map only."""
+    ``recovery_time_s`` (each capped at V0 / 2) once it is outside the lane's width or height
+    (within them: V0 along the axis alone), from the observed own position and velocity and the
+    static corridor map only."""
     o = np.asarray(obs, dtype=float)
     kind = np.asarray(kind, dtype=np.intp)
     c = corridor.corridor_coords(o[..., 0:3], kind)
@@ -123,8 +125,12 @@ def lane_velocity(obs: np.ndarray, kind: np.ndarray, corridor: Corridor, v0: np.
     gap = np.where(same_dir, offsets - c[..., 1:2], np.inf)
     lateral = np.take_along_axis(gap, np.argmin(np.abs(gap), axis=-1)[..., None], -1)[..., 0]
     vk = v0[kind]
+    # inside the lane (|w| <= W/2, |h| <= H/2) no correction: the observed position is noisy
+    # (model §5), and a correction there would only make the resolver weave
+    lateral = np.where(np.abs(lateral) > corridor.lane_width / 2, lateral, 0.0)
+    vertical = np.where(np.abs(c[..., 2]) > corridor.lane_height / 2, -c[..., 2], 0.0)
     lat = np.clip(lateral / recovery_time_s, -vk / 2, vk / 2)
-    vert = np.clip(-c[..., 2] / recovery_time_s, -vk / 2, vk / 2)
+    vert = np.clip(vertical / recovery_time_s, -vk / 2, vk / 2)
     return ((sign * vk)[..., None] * axis_d + lat[..., None] * axis_s
             + vert[..., None] * np.array([0.0, 0.0, 1.0]))
 
@@ -134,8 +140,12 @@ class MVPResolver(GeometricResolver):
 
     Each step, per agent: detection (:func:`aamrepro.evaluation.detection.detect`, the
     ``zone``, the lookahead) on the K observed neighbours; in conflict, the target velocity is
-    ``v + dv`` (:func:`mvp_pair`, :func:`mvp_velocity_change`; ``mode="horizontal"`` keeps the
-    own vertical speed, BlueSky's default, ``"both"`` adds the vertical term); the action is
+    ``v + dv`` (:func:`mvp_pair`, :func:`mvp_velocity_change`; ``mode="both"``, the default,
+    adds the vertical term, BlueSky's ``RMETHH OFF``; ``"horizontal"`` keeps the own vertical
+    speed, BlueSky's own default). Defaults for this world (D93): the paper's sphere as the
+    zone (what LOS counts, model §9) and the vertical term, because most losses of separation
+    under maintain are between the two layers, 300 m apart against D_min up to 350 m, which a
+    horizontal manoeuvre alone resolves poorly; the action is
     the candidate (maintain, turns, vertical pulse, speed changes; never a landing) whose
     post-action velocity is nearest the target (:meth:`candidate_velocities`).
 
@@ -152,9 +162,9 @@ class MVPResolver(GeometricResolver):
     name = "mvp"
 
     def __init__(self, env: EnvConfig | None = None, lookahead_s: float = 20.0,
-                 margin: float = 1.05, margin_v: float = 1.05, zone: Zone = "cylinder",
+                 margin: float = 1.05, margin_v: float = 1.05, zone: Zone = "sphere",
                  half_height_m: float | None = None, threshold_m: float | None = None,
-                 mode: str = "horizontal", latch: bool = True, recover: bool = True,
+                 mode: str = "both", latch: bool = True, recover: bool = True,
                  hold_factor: float = 2.0, recovery_time_s: float = 10.0,
                  name: str = "mvp") -> None:
         super().__init__(env, lookahead_s=lookahead_s, threshold_m=threshold_m, recover=recover)
@@ -247,9 +257,15 @@ class MVPResolver(GeometricResolver):
 
 #: The lookahead and zone margin chosen by ``scripts/tune_mvp.py`` on training traffic
 #: (docs/mvp_tuning.csv, D95); MVPResolver's own defaults are the untuned variant.
-TUNED: dict[str, float] = {"lookahead_s": 45.0, "margin": 1.5}
+TUNED: dict[str, float] = {"lookahead_s": 45.0, "margin": 1.2}
 
 
 def tuned_mvp(env: EnvConfig | None = None, **kwargs: object) -> MVPResolver:
     """The registry's ``mvp``: :class:`MVPResolver` with the :data:`TUNED` values (kwargs win)."""
     return MVPResolver(env, **{**TUNED, **kwargs})  # type: ignore[arg-type]
+
+
+def untuned_mvp(env: EnvConfig | None = None, **kwargs: object) -> MVPResolver:
+    """The registry's ``mvp_untuned``: :class:`MVPResolver` with its own defaults (20 s
+    lookahead, BlueSky's margin 1.05), named ``mvp_untuned``."""
+    return MVPResolver(env, **{"name": "mvp_untuned", **kwargs})  # type: ignore[arg-type]

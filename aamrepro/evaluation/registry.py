@@ -64,7 +64,7 @@ POLICIES: dict[str, PolicySpec] = {s.name: s for s in (
     PolicySpec("mvp", "baseline", f"{_M}:tuned_mvp", True,
                "Modified Voltage Potential (BlueSky's mvp.py), lookahead and margin tuned on "
                "training traffic (D95)"),
-    PolicySpec("mvp_untuned", "baseline", f"{_M}:MVPResolver", True,
+    PolicySpec("mvp_untuned", "baseline", f"{_M}:untuned_mvp", True,
                "MVP with the untuned defaults (20 s lookahead, margin 1.05)"),
     PolicySpec("vo", "baseline", f"{_V}:VelocityObstacleResolver", True,
                "velocity obstacles: the conflict-free candidate action nearest the lane "

@@ -47,7 +47,7 @@ def _fly(cfg: Config, policy: Any, episodes: int, seed: int) -> dict[str, float]
             "valid_exit_share": float((roll.final.status[present] == VALID_EXIT).mean())}
 
 
-def sweep_mvp(lookaheads_s: Sequence[float], margins: Sequence[float], *, episodes: int = 8,
+def sweep_mvp(lookaheads_s: Sequence[float], margins: Sequence[float], *, episodes: int = 24,
               cfg: Config | None = None, seed: int | None = None) -> list[dict[str, float]]:
     """One row per (lookahead, margin): the settings and :func:`_fly`'s metrics."""
     from aamrepro.evaluation.mvp import MVPResolver

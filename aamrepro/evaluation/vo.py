@@ -8,8 +8,9 @@ post-action velocity (the simulator's action formulas,
 within the lookahead: its velocity lies outside every neighbour's velocity obstacle truncated
 at the lookahead. Among the conflict-free candidates the one nearest the lane velocity
 (:func:`aamrepro.evaluation.mvp.lane_velocity`; SSD's "optimal": nearest the desired velocity)
-is chosen; when every candidate conflicts, the one whose first intrusion comes latest (largest
-minimum t_in; ties: nearest the lane velocity). Landings are never candidates.
+is chosen; when every candidate conflicts, the one with the widest predicted miss (the largest
+smallest dcpa over its conflicts: least intrusion; ties: nearest the lane velocity). Landings
+are never candidates.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ class VelocityObstacleResolver(GeometricResolver):
     name = "vo"
 
     def __init__(self, env: EnvConfig | None = None, lookahead_s: float = 20.0,
-                 margin: float = 1.05, zone: Zone = "cylinder",
+                 margin: float = 1.05, zone: Zone = "sphere",
                  half_height_m: float | None = None, threshold_m: float | None = None,
                  recovery_time_s: float = 10.0, name: str = "vo") -> None:
         super().__init__(env, lookahead_s=lookahead_s, threshold_m=threshold_m, recover=True)
@@ -48,7 +49,8 @@ class VelocityObstacleResolver(GeometricResolver):
 
     def candidate_conflicts(self, obs: np.ndarray, kind: np.ndarray, active: np.ndarray
                             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(v_after (B, N, C, 3), conflicted (B, N, C), first t_in (B, N, C))``."""
+        """``(v_after (B, N, C, 3), conflicted (B, N, C), smallest miss distance of its
+        conflicts (B, N, C); inf without conflict)``."""
         o = np.asarray(obs, dtype=float)
         rel_pos, rel_vel, valid = observed_pairs(o, active, self.k)
         v_own = o[..., 3:6]
@@ -59,8 +61,8 @@ class VelocityObstacleResolver(GeometricResolver):
         big_h = big_r if self.half_height_m is None else self.half_height_m * self.margin
         c = detect(rel_pos[..., None, :, :], rv, valid[..., None, :], big_r, self.lookahead_s,
                    zone=self.zone, half_height_m=big_h)
-        t_first = np.where(c.conflict, c.t_in, np.inf).min(-1)
-        return v_after, c.conflict.any(-1), t_first
+        miss = np.where(c.conflict, c.dcpa, np.inf).min(-1)
+        return v_after, c.conflict.any(-1), miss
 
     def resolution(self, obs: np.ndarray, active: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray]:
@@ -77,14 +79,14 @@ class VelocityObstacleResolver(GeometricResolver):
             rng: np.random.Generator) -> np.ndarray:
         kind = np.asarray(kind, dtype=np.intp)
         active = np.asarray(active, dtype=bool)
-        v_after, conflicted, t_first = self.candidate_conflicts(obs, kind, active)
+        v_after, conflicted, miss = self.candidate_conflicts(obs, kind, active)
         want = lane_velocity(obs, kind, self.corridor, self.kp.v0, self.recovery_time_s)
         err = ((v_after - want[..., None, :]) ** 2).sum(-1)
         free = ~conflicted
-        # conflict-free first (nearest the lane velocity), else the latest first intrusion
+        # conflict-free first (nearest the lane velocity), else the widest predicted miss
         score = np.where(free, err, np.inf)
         pick_free = np.argmin(score, axis=-1)
-        latest = t_first.max(-1, keepdims=True)
-        pick_late = np.argmin(np.where(t_first >= latest, err, np.inf), axis=-1)
-        pick = np.where(free.any(-1), pick_free, pick_late)
+        widest = miss.max(-1, keepdims=True)
+        pick_wide = np.argmin(np.where(miss >= widest - 1e-9, err, np.inf), axis=-1)
+        pick = np.where(free.any(-1), pick_free, pick_wide)
         return np.where(active, self.candidates[pick], MAINTAIN).astype(np.intp)

@@ -167,8 +167,10 @@ def add_evaluate_command(sub: Any) -> None:
     p.add_argument("--out", metavar="DIR", required=True,
                    help="output directory for the tables; created if missing, its parent must "
                         "exist")
-    p.add_argument("--policy", default="dqn", choices=list(POLICIES),
+    p.add_argument("--policy", default="dqn", metavar="NAME|MODULE:ATTR",
                    help="; ".join(f"{s.name}: {s.help}" for s in POLICIES.values())
+                        + "; or a policy of your own as an import string package.module:Name "
+                          "(docs/policies.md; e.g. examples.user_policy:SlowDownNearby)"
                         + " (default: dqn)")
     p.add_argument("--train-dir", metavar="DIR", default=None,
                    help="folder with policy_uav.pt and policy_evtol.pt (output of 'train')")
@@ -203,7 +205,7 @@ def add_evaluate_command(sub: Any) -> None:
 
 def run_evaluate(args: argparse.Namespace) -> int:
     from aamrepro.evaluation.evaluate import evaluate
-    from aamrepro.evaluation.factory import make_policy
+    from aamrepro.evaluation.factory import load_policy, make_policy
 
     out = _out_dir(args.out)
     cfg = load_params(args.params, args.section)
@@ -213,7 +215,10 @@ def run_evaluate(args: argparse.Namespace) -> int:
         raise InputError(f"--seed / evaluate.seed = {cfg.evaluate.seed} equals train.seed; "
                          "allowed: any seed >= 0 other than the training seed")
     uav, evtol = args.uav, args.evtol
-    trained = POLICIES[args.policy].kind == "trained"
+    if ":" not in args.policy and args.policy not in POLICIES:
+        raise InputError(f"--policy {args.policy!r}: allowed: {', '.join(POLICIES)}, or an "
+                         "import string package.module:Name")
+    trained = ":" not in args.policy and POLICIES[args.policy].kind == "trained"
     if trained:
         if args.train_dir is not None:
             from aamrepro.orchestration.layout import policy_files
@@ -224,7 +229,13 @@ def run_evaluate(args: argparse.Namespace) -> int:
             raise InputError(f"--policy {args.policy} needs --train-dir DIR or both --uav and "
                              "--evtol")
     extra = {"allow_mismatch": True} if args.allow_mismatch and trained else {}
-    policy = make_policy(args.policy, cfg.env, uav_path=uav, evtol_path=evtol, **extra)
+    if ":" in args.policy:  # a user's policy (issue 29)
+        try:
+            policy = load_policy(args.policy, cfg.env)
+        except ValueError as err:
+            raise InputError(f"--policy: {err}") from None
+    else:
+        policy = make_policy(args.policy, cfg.env, uav_path=uav, evtol_path=evtol, **extra)
     rec: Any = args.record_steps.strip().lower()
     if rec == "none":
         rec = None
@@ -234,7 +245,9 @@ def run_evaluate(args: argparse.Namespace) -> int:
     try:
         res = evaluate(policy, cfg, surveillance=args.surveillance, scenarios=scen,
                        record_steps=rec, progress=not args.no_progress,
-                       policy_name=args.policy_name or args.policy, out_dir=out,
+                       policy_name=args.policy_name or (args.policy if ":" not in args.policy
+                                                        else getattr(policy, "name", "policy")),
+                       out_dir=out,
                        allow_mismatch=bool(args.allow_mismatch))
     except ValueError as err:
         if isinstance(err, (ConfigError, *_file_errors())):

@@ -260,12 +260,29 @@ def _over(per_seed: Mapping[int, float], confidence: float, share: bool = False
                          scale="logit" if share else "linear")}
 
 
+#: The classical conflict resolvers among the baselines (issue 29): the goal compares the
+#: learned policies against the best of those a study evaluated (:func:`best_classical`).
+CLASSICAL_RESOLVERS: tuple[str, ...] = ("geometric", "mvp", "mvp_untuned", "vo")
+
+
+def best_classical(sec: Mapping[str, Any]) -> str | None:
+    """The classical resolver of a study section with the lowest LOS agent-step share (ties:
+    :data:`CLASSICAL_RESOLVERS` order); None when the study evaluated none of them."""
+    los = next((m["baselines"] for m in sec["comparison"]
+                if m["key"] == "los_agent_step_share"), {})
+    vals = {n: float(v) for n, v in los.items()
+            if n in CLASSICAL_RESOLVERS and v is not None and np.isfinite(float(v))}
+    return min(vals, key=lambda n: (vals[n], CLASSICAL_RESOLVERS.index(n))) if vals else None
+
+
 def _goal(sec: Mapping[str, Any]) -> list[dict[str, Any]]:
     """The goal of issue 19 for each learned policy of a study (the DQN, the shielded DQN):
-    its LOS agent-step share at or below geometric's with its whole 95 % interval (one seed:
-    its value), valid exits at least maintain's, invalid exits fewer than geometric's, and no
-    collision event in any seed. A condition whose baseline is missing is None (unchecked)."""
+    its LOS agent-step share at or below the best classical resolver's (:func:`best_classical`,
+    named in the result; issue 29) with its whole 95 % interval (one seed: its value), valid
+    exits at least maintain's, invalid exits fewer than that resolver's, and no collision event
+    in any seed. A condition whose baseline is missing is None (unchecked)."""
     cmp_ = {m["key"]: m for m in sec["comparison"]}
+    best = best_classical(sec) or "geometric"
     out = []
     for who in ("dqn", "shielded"):
         los, valid, invalid = (cmp_[k].get(who) for k in
@@ -280,20 +297,20 @@ def _goal(sec: Mapping[str, Any]) -> list[dict[str, Any]]:
         def ok(v: Any) -> bool:
             return v is not None and np.isfinite(float(v))
 
-        geo_los = base["los_agent_step_share"].get("geometric")
+        geo_los = base["los_agent_step_share"].get(best)
         top = los["hi"] if ok(los.get("hi")) else los["mean"]
         checks = {
             "los": bool(top <= geo_los) if ok(geo_los) and ok(top) else None,
             "valid_exits": (bool(valid["mean"] >= base["valid_exit_share"]["maintain"])
                             if ok(base["valid_exit_share"].get("maintain"))
                             and ok(valid["mean"]) else None),
-            "invalid_exits": (bool(invalid["mean"] < base["invalid_exit_share"]["geometric"])
-                              if ok(base["invalid_exit_share"].get("geometric"))
+            "invalid_exits": (bool(invalid["mean"] < base["invalid_exit_share"][best])
+                              if ok(base["invalid_exit_share"].get(best))
                               and ok(invalid["mean"]) else None),
             "collisions": bool(all(float(v) == 0 for v in coll["per_seed"].values())),
         }
         out.append({"study": sec["name"], "policy": "dqn_shielded" if who == "shielded"
-                    else "dqn", "checks": checks,
+                    else "dqn", "resolver": best, "checks": checks,
                     "met": all(v is True for v in checks.values()),
                     "passed": sum(1 for v in checks.values() if v is True),
                     "interval": ok(los.get("hi"))})
@@ -747,9 +764,9 @@ def _study_md(sec: Mapping[str, Any], reference: str, top: str = "") -> list[str
 
 
 _GOAL_TEXT = ("a learned policy (the DQN or the shielded DQN) whose LOS agent-step share lies "
-              "at or below the geometric resolver's with its whole 95 % interval (one seed: its "
-              "value), with valid exits at least maintain's, invalid exits fewer than "
-              "geometric's and no collision event in any seed")
+              "at or below the best classical resolver's (named per policy, issue 29) with its "
+              "whole 95 % interval (one seed: its value), with valid exits at least maintain's, "
+              "invalid exits fewer than that resolver's and no collision event in any seed")
 _GOAL_CHECKS = {"los": "LOS share", "valid_exits": "valid exits",
                 "invalid_exits": "invalid exits", "collisions": "collisions"}
 
@@ -772,8 +789,10 @@ def _goal_line(goal: Sequence[Mapping[str, Any]], per_study: bool = False) -> st
     where = (lambda g: f"`{g['policy']}`") if per_study else (
         lambda g: f"`{g['study']}` `{g['policy']}`")
     if met:
-        return head + "**met** by " + ", ".join(where(g) for g in met) + "."
-    parts = [f"{where(g)} {g['passed']}/4 ({_goal_fails(g)})" for g in goal]
+        return head + "**met** by " + ", ".join(
+            f"{where(g)} (against `{g.get('resolver', 'geometric')}`)" for g in met) + "."
+    parts = [f"{where(g)} {g['passed']}/4 against `{g.get('resolver', 'geometric')}` "
+             f"({_goal_fails(g)})" for g in goal]
     return head + "**not met**: " + "; ".join(parts) + "."
 
 
