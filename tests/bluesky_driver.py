@@ -36,8 +36,9 @@ def main(src: str, dst: str) -> None:
     compiled = geo.kwikqdrdist_matrix
     traf = bs.traf
     acs = spec["aircraft"]
-    for a in acs:
-        traf.cre(a["id"], "B738", a["lat"], a["lon"], a["trk"], a["alt"], 100.0)
+    col = {k: np.array([a[k] for a in acs], dtype=float) for k in ("lat", "lon", "trk", "alt")}
+    traf.cre([a["id"] for a in acs], "B738", col["lat"], col["lon"], col["trk"], col["alt"],
+             np.full(len(acs), 100.0))
     n = traf.ntraf
     gs = np.array([a["gs"] for a in acs], dtype=float)
     trk = np.array([a["trk"] for a in acs], dtype=float)

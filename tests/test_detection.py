@@ -125,3 +125,29 @@ def test_mvp_latch_holds_until_past_cpa() -> None:
     obs[0, 0, 7:14] = (20.0, -1000.0, 0.0, 0.0, -7.0, 0.0, 0.0)  # behind, receding
     pol.act(obs, kind, active, np.random.default_rng(0))
     assert not pol._latched[0, 0]
+
+
+def test_shield_with_the_mvp_detector() -> None:
+    """``dqn_shielded_mvp``: the committed primary DQNs behind the tuned MVP (no latch); an
+    overridden agent takes MVP's action, the others the DQN's."""
+    from pathlib import Path
+
+    from aamrepro.evaluation.factory import make_policy
+    from aamrepro.evaluation.mvp import TUNED
+    from aamrepro.sim.core import Simulator
+
+    root = Path(__file__).resolve().parents[1] / "policies" / "primary" / "seed42"
+    cfg = Config()
+    pol = make_policy("dqn_shielded_mvp", cfg.env, uav_path=root / "policy_uav.pt",
+                      evtol_path=root / "policy_evtol.pt")
+    assert pol.name == "dqn_shielded_mvp" and isinstance(pol.resolver, MVPResolver)
+    assert pol.resolver.lookahead_s == TUNED["lookahead_s"] and not pol.resolver.latch
+    sim = Simulator(cfg.env)
+    rng = np.random.default_rng(5)
+    st_ = sim.reset(rng, 8, 8)
+    ob = sim.observe(st_, rng)
+    a = pol.act(ob.obs, st_.kind, st_.active, np.random.default_rng(0))
+    learned = pol.dqn.act(ob.obs, st_.kind, st_.active, np.random.default_rng(0))
+    shield = pol.conflict_under(ob.obs, st_.kind, st_.active, learned) & st_.active
+    resolved = pol.resolver.act(ob.obs, st_.kind, st_.active, np.random.default_rng(0))
+    np.testing.assert_array_equal(a, np.where(shield, resolved, learned))
