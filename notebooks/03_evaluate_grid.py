@@ -24,7 +24,7 @@
 # surveillance (`dqn_s<seed>_ideal`), the same DQNs behind the geometric shield
 # (`dqn_shielded_s<seed>`, model §19: no training; where the study lets the DQN observe the
 # separation threshold, the resolver and the shield's detector read the same one, D59) and
-# the baselines (maintain, random, geometric; no training), each into `data/<study>/eval/<name>/`, all on the same test seeds
+# the baselines of `pipeline.baselines` (maintain, random, geometric, mvp, mvp_untuned, vo; no training), each into `data/<study>/eval/<name>/`, all on the same test seeds
 # (`aamrepro.orchestration.runner.evaluate_study`). F2 shows the first seed's grid. Opened by hand it
 # reads the grids already in `data/<study>/eval/` that belong to the study's config and
 # policies (`recompute=False`) and evaluates only the others.

@@ -16,7 +16,8 @@
 # # 08 — Baselines the paper never ran
 #
 # The same grid, seeds and degraded observations as `03_evaluate_grid`, with the policies of
-# `aamrepro.evaluation.baselines`: maintain-only, uniform random and the geometric (MVP-style) resolver;
+# the registry's `baseline` kind (`pipeline.baselines`): maintain-only, uniform random, the geometric
+# resolver, MVP (BlueSky's, tuned and untuned) and velocity obstacles (issue 29);
 # and the trained DQNs under the `ideal` surveillance preset, to measure what the degradation
 # costs. Literature metrics (LOS severity, zero-LOS episode share, collisions per 1,000
 # flight hours) from `aamrepro.analysis.metrics.literature_metrics`.
