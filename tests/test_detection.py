@@ -3,19 +3,22 @@ invariants."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from aamrepro.config import Config
-from aamrepro.evaluation.detection import detect, true_pairs
+from aamrepro.evaluation.detection import Conflicts, detect, true_pairs
 from aamrepro.evaluation.mvp import MVPResolver, mvp_pair, mvp_velocity_change
 from aamrepro.evaluation.vo import VelocityObstacleResolver
 from aamrepro.sim.actions import CONTROLLED_LANDING, EMERGENCY_LANDING
 
 
-def _one(r, v, radius=100.0, look=60.0, **kw):
+def _one(r: list[float], v: list[float], radius: float = 100.0, look: float = 60.0,
+         **kw: Any) -> Conflicts:
     return detect(np.array([[r]], float), np.array([[v]], float), np.ones((1, 1), bool),
                   radius, look, **kw)
 
@@ -77,11 +80,12 @@ vel = st.lists(st.floats(-40, 40, allow_nan=False), min_size=3, max_size=3)
 
 @settings(max_examples=60, deadline=None)
 @given(vec, vec, vel, vel, st.sampled_from(["sphere", "cylinder"]))
-def test_detection_symmetric_and_mvp_finite(p1, p2, v1, v2, zone) -> None:
+def test_detection_symmetric_and_mvp_finite(p1: list[float], p2: list[float], v1: list[float],
+                                            v2: list[float], zone: str) -> None:
     pos = np.array([[p1, p2]], float)
     v = np.array([[v1, v2]], float)
     rp, rv, valid = true_pairs(pos, v, np.ones((1, 2), bool))
-    c = detect(rp, rv, valid, 300.0, 30.0, zone=zone, half_height_m=100.0)
+    c = detect(rp, rv, valid, 300.0, 30.0, zone=zone, half_height_m=100.0)  # type: ignore[arg-type]
     for q in ("tcpa", "dcpa", "t_in", "t_out", "conflict", "los"):
         a = getattr(c, q)[0]
         assert a[0, 1] == pytest.approx(a[1, 0]) if a.dtype != bool else a[0, 1] == a[1, 0]
@@ -90,7 +94,7 @@ def test_detection_symmetric_and_mvp_finite(p1, p2, v1, v2, zone) -> None:
 
 
 @pytest.mark.parametrize("cls", [MVPResolver, VelocityObstacleResolver])
-def test_resolvers_never_land_and_reset(cls) -> None:
+def test_resolvers_never_land_and_reset(cls: type) -> None:
     from aamrepro.sim.core import Simulator
 
     cfg = Config()
