@@ -15,6 +15,7 @@ from aamrepro.analysis import claims as cl
 from aamrepro.analysis.paper import PAPER, PAPER_T5
 from aamrepro.config import Config
 from aamrepro.evaluation.tables import SCHEMAS
+from aamrepro.sim.actions import CLASS_NAMES
 
 DENSITIES = (4, 6, 16, 18, 20, 24)
 SEPARATIONS = (150.0, 175.0, 350.0)
@@ -45,9 +46,12 @@ def synth(*, los: Callable[[int, float], float] = paper_burden, collisions: int 
           turn_red: float = 0.30, vert_red: float = 0.25, reward_cv: float = 0.05,
           ooc: Callable[[int, float], float] = lambda n, s: 2.0 * n,
           policy: str = "dqn", surveillance: str = "paper",
-          observed: float | None = None) -> Tables:
+          observed: float | None = None, later: bool = False) -> Tables:
     """Synthetic tables of one grid; ``observed`` adds the observed-LOS columns of
-    ``observed`` x the true LOS events (the count on observed distances, model §18)."""
+    ``observed`` x the true LOS events (the count on observed distances, model §18);
+    ``later`` the columns of D89-D92 (the landing aircraft land, the others exit validly;
+    actions chosen in LOS in the paper's C6 shares), else the tables are those of an
+    evaluation made before them."""
     safe = safe if safe is not None else PAPER["C5"]
     los_shares = los_shares if los_shares is not None else PAPER["C6"]
     rng = np.random.default_rng(0)
@@ -116,6 +120,18 @@ def synth(*, los: Callable[[int, float], float] = paper_burden, collisions: int 
         for true_col, obs_col in (("los_agent_steps", obs_cols[0]),
                                   ("los_agent_runs", obs_cols[1])):
             sc_df[obs_col] = np.rint(observed * sc_df[true_col]).astype(int)
+    later_cols = ["landed_emergency", "landed_controlled", "collided", "flying_at_horizon",
+                  *(f"n_los_{c}" for c in CLASS_NAMES)]
+    if later:
+        land = sc_df["n_emergency_landing"]
+        sc_df["valid_exits"] -= land
+        sc_df["landed_emergency"] = land
+        for c in ("landed_controlled", "collided", "flying_at_horizon"):
+            sc_df[c] = 0
+        for c in CLASS_NAMES:
+            sc_df[f"n_los_{c}"] = np.rint(2 * sc_df["los_events"] * los_shares[c]).astype(int)
+    else:
+        sc_cols = [c for c in sc_cols if c not in later_cols]
     return Tables(sc_df[sc_cols],
                   pd.DataFrame(ep_rows)[SCHEMAS["episodes"]],
                   pd.DataFrame(ev_rows)[SCHEMAS["events"]],
@@ -248,3 +264,29 @@ def test_claim_texts_are_generated_from_the_papers_numbers() -> None:
     assert text["C1"] == "3 collisions in the whole grid (8 agents, 200 m)"
     assert text["C6"] == "LOS action shares: maintain 50 %, turn 50 %"
     assert "1.23 % < 3 %" in text["C10"]
+
+
+def test_secondary_readings_of_c4_and_c6_over_los_bearing_scenarios() -> None:
+    """Issue 28 item 7 (D91): C4 and C6 over every scenario with an LOS event, beside the
+    primary; C6 needs the n_los_* counts, which older tables lack (not comparable, why)."""
+    from aamrepro.analysis.claims import secondary_readings
+    from aamrepro.sim.actions import CLASS_NAMES
+    from aamrepro.sim.rollout import LOS_CLASS_COLUMNS
+
+    t = synth()
+    c4, c6 = secondary_readings(t, Config())
+    assert (c4.id, c6.id) == ("C4", "C6")
+    assert c4.verdict == cl.REPRODUCED  # the 1 s bin is the largest in every LOS-bearing scenario
+    assert c4.ours["scenarios"] == int((t.scenarios.query("type == 'all'")["los_events"] > 0)
+                                       .sum())
+    assert c6.verdict == cl.NOT_COMPARABLE and "n_los_" in c6.why
+    sc = t.scenarios.copy()
+    for col, cls in zip(LOS_CLASS_COLUMNS, CLASS_NAMES):  # the paper's LOS shares x 1000
+        sc[col] = np.where(sc["los_events"] > 0, round(1000 * PAPER["C6"][cls]), 0)
+    t.scenarios = sc
+    c6 = secondary_readings(t, Config())[1]
+    assert c6.verdict == cl.REPRODUCED and c6.ours["max_abs_diff_pp"] < 0.1
+    assert c6.ours["scope"] == "LOS-bearing scenarios"
+    sc["los_events"] = 0  # no LOS anywhere: both not comparable
+    t.scenarios = sc
+    assert {c.verdict for c in secondary_readings(t, Config())} == {cl.NOT_COMPARABLE}

@@ -25,7 +25,12 @@ seeds), :mod:`aamrepro.analysis.stats` (means with 95 % confidence intervals ove
   verdicts computed from the intervals (issue 19 item 3), the goal check of issue 19, and
   where the LOS events come from (present at t = 0 / arisen in flight, same-type / mixed
   pairs, issue 19 item 6);
-- one summary across studies (rows = studies, issue 19 item 3);
+- per study also (D89-D92) how each aircraft's flight ends (seven outcomes summing to 100 %),
+  the LOS events by origin, pair type and threshold column (per episode, per flight hour,
+  spell-duration and severity quantiles), and the secondary reading of C4 / C6 over the
+  LOS-bearing scenarios beside the primary one;
+- one summary across studies (rows = studies, issue 19 item 3; mean episode rewards marked by
+  reward definition), and the header's sentences generated from all of it;
 - the reward bound of model X3, the other inconsistencies X1-X6, the verdict rules, the
   interval method (logit scale for shares), and a link to ``docs/deviations.md``.
 
@@ -149,7 +154,11 @@ COMPARE_METRICS: tuple[tuple[str, str, int, bool, bool | None], ...] = (
     ("los_events_per_fh", "LOS events / flight hour", 1, False, True),
     ("collisions_per_1000_fh", "collisions / 1,000 flight hours", 1, False, True),
     ("collisions", "collision events (grid)", 1, False, True),
-    ("landing_share", "landing share", 2, True, True),
+    ("landing_share", "landing actions (of all actions)", 2, True, True),
+    # D89, D90: per aircraft (one landing action ends a flight, so the action share hides
+    # the landings) and the LOS events that arose in flight per hour flown
+    ("landed_aircraft_share", "aircraft that land", 1, True, True),
+    ("los_in_flight_per_fh", "in-flight LOS events / flight hour", 1, False, True),
     ("los_agent_step_share", "LOS agent-step share", 1, True, True),
     ("collisions_per_episode", "collisions / episode", 4, False, True),
     ("valid_exit_share", "valid exits", 1, True, False),
@@ -164,6 +173,7 @@ COMPARE_METRICS: tuple[tuple[str, str, int, bool, bool | None], ...] = (
 )
 #: The columns of the summary across studies (issue 19 item 3): keys of COMPARE_METRICS.
 SUMMARY_METRICS: tuple[str, ...] = ("los_agent_step_share", "los_events_per_fh",
+                                    "los_in_flight_per_fh", "landed_aircraft_share",
                                     "valid_exit_share", "invalid_exit_share", "speed_over_v0",
                                     "evtol_speed_over_v0", "reward_mean")
 #: The baselines the summary and the goal compare with (issue 19 item 3).
@@ -172,9 +182,31 @@ SUMMARY_BASELINES: tuple[str, ...] = ("geometric", "maintain")
 RESOLVES_METRIC: str = "los_agent_step_share"
 #: The atlas headline metrics (issue 21 item 6): (key, label, digits, percent?).
 HEADLINE_METRICS: tuple[tuple[str, str, int, bool], ...] = (
-    ("landing_share", "landing share", 2, True),
-    ("los_events_per_fh", "LOS / flight hour", 1, False),
+    ("los_agent_step_share", "LOS agent-step share", 1, True),
+    ("los_in_flight_per_fh", "in-flight LOS / flight hour", 1, False),
+    ("landed_aircraft_share", "aircraft that land", 1, True),
     ("valid_exit_share", "valid exits", 1, True))
+#: The per-aircraft outcomes of every policy (D89): (policy_table key, label); the
+#: shares of one policy sum to 100 % (analysis.outcomes).
+OUTCOME_METRICS: tuple[tuple[str, str], ...] = (
+    ("valid_exit_share", "valid exit"), ("invalid_exit_share", "invalid exit"),
+    ("landed_controlled_share", "controlled landing"),
+    ("landed_emergency_share", "emergency landing"), ("collided_share", "collided"),
+    ("energy_depleted_share", "energy depleted"),
+    ("flying_at_horizon_share", "flying at the horizon"))
+#: The conflict table per threshold column (D89): (key, label, digits); keys are
+#: ``<origin>:<pair type>:<column>`` of analysis.outcomes.conflict_table.
+CONFLICT_METRICS: tuple[tuple[str, str, int], ...] = (
+    ("at_start:all:per_episode", "at t = 0 / episode", 2),
+    ("in_flight:all:per_episode", "in flight / episode", 2),
+    ("in_flight:all:per_fh", "in flight / flight hour", 1),
+    ("in_flight:uav-uav:per_episode", "in flight UAV-UAV / ep.", 2),
+    ("in_flight:uav-evtol:per_episode", "in flight UAV-eVTOL / ep.", 2),
+    ("in_flight:evtol-evtol:per_episode", "in flight eVTOL-eVTOL / ep.", 2),
+    ("all:all:duration_s_q50", "spell median (s)", 1),
+    ("all:all:duration_s_q90", "spell q90 (s)", 1),
+    ("in_flight:all:severity_q50", "in-flight severity median", 2),
+    ("in_flight:all:severity_max", "in-flight severity max", 2))
 #: The LOS-origin table of every study (issue 19 item 6): (key, label, digits, percent?).
 LOS_ORIGIN_METRICS: tuple[tuple[str, str, int, bool], ...] = (
     ("los_events_per_episode", "LOS events / episode", 2, False),
@@ -228,6 +260,14 @@ def _cell(item: Mapping[str, Any]) -> str:
     return f"{item['k']}/{n}" + (f" ({', '.join(extra)})" if extra else "")
 
 
+def _matrix_cell(sec: Mapping[str, Any], cid: str) -> str:
+    """The verdict-matrix cell of claim ``cid`` in a study; C4 and C6 show their pre-declared
+    secondary reading beside the primary one (D91), never instead of it."""
+    cell = _cell(next(o for o in sec["claims_over_seeds"] if o["id"] == cid))
+    second = next((o for o in sec.get("secondary") or [] if o["id"] == cid), None)
+    return cell + (f"; secondary: {_cell(second)}" if second else "")
+
+
 def _observed_column(tables: Any) -> str | None:
     cols = set(tables.scenarios.columns)
     return next((o for t, o, _ in OBSERVED_LOS_COLUMNS if t in cols and o in cols), None)
@@ -279,8 +319,10 @@ def _goal(sec: Mapping[str, Any]) -> list[dict[str, Any]]:
     """The goal of issue 19 for each learned policy of a study (the DQN, the shielded DQN):
     its LOS agent-step share at or below the best classical resolver's (:func:`best_classical`,
     named in the result; issue 29) with its whole 95 % interval (one seed: its value), valid
-    exits at least maintain's, invalid exits fewer than that resolver's, and no collision event
-    in any seed. A condition whose baseline is missing is None (unchecked)."""
+    exits at least maintain's, invalid exits fewer than that resolver's, no collision event in
+    any seed, and (D90) at most ``RULES["goal_landed_share"]`` of its aircraft landed (mean
+    over seeds). A condition whose baseline (or, for landings, whose per-aircraft column) is
+    missing is None (unchecked)."""
     cmp_ = {m["key"]: m for m in sec["comparison"]}
     best = best_classical(sec) or "geometric"
     out = []
@@ -289,6 +331,7 @@ def _goal(sec: Mapping[str, Any]) -> list[dict[str, Any]]:
                                ("los_agent_step_share", "valid_exit_share",
                                 "invalid_exit_share"))
         coll = cmp_["collisions"].get(who)
+        landed = cmp_["landed_aircraft_share"].get(who)
         if not los:
             continue
         base = {k: cmp_[k]["baselines"] for k in ("los_agent_step_share", "valid_exit_share",
@@ -308,80 +351,112 @@ def _goal(sec: Mapping[str, Any]) -> list[dict[str, Any]]:
                               if ok(base["invalid_exit_share"].get(best))
                               and ok(invalid["mean"]) else None),
             "collisions": bool(all(float(v) == 0 for v in coll["per_seed"].values())),
+            # a landed aircraft did not resolve its conflict, it left it (D90)
+            "landings": (bool(landed["mean"] <= RULES["goal_landed_share"])
+                         if landed and ok(landed["mean"]) else None),
         }
+        # the numbers the goal line shows beside the LOS share (D89)
+        values = {k: cmp_[k].get(who) for k in _GOAL_VALUES if k in cmp_}
         out.append({"study": sec["name"], "policy": "dqn_shielded" if who == "shielded"
-                    else "dqn", "resolver": best, "checks": checks,
+                    else "dqn", "resolver": best, "checks": checks, "values": values,
                     "met": all(v is True for v in checks.values()),
                     "passed": sum(1 for v in checks.values() if v is True),
                     "interval": ok(los.get("hi"))})
     return out
 
 
-def _study_section(sd: StudyData, ref: StudyData, paper_means: Any, confidence: float
-                   ) -> dict[str, Any]:
-    cfg = sd.cfg
-    dt = cfg.env.dynamics.dt_s
-    seeds = sorted(sd.dqn)
-    res = {s: evaluate_claims(sd.dqn[s], cfg, sd.training.get(s), paper_means) for s in seeds}
-    over = claims_over_seeds({s: res[s]["claims"] for s in seeds}, confidence)
-    counts = {v: sum(1 for o in over if o["verdict"] == v) for v in VERDICTS}
+#: The metrics the goal line shows beside each candidate (keys of COMPARE_METRICS).
+_GOAL_VALUES: tuple[str, ...] = ("los_agent_step_share", "los_in_flight_per_fh",
+                                 "landed_aircraft_share")
+
+
+def _policy_rows(sd: StudyData, seeds: Sequence[int], dt: float
+                 ) -> tuple[dict[int, Any], dict[str, Any], dict[int, Any]]:
+    """The policy-table row (:func:`aamrepro.analysis.metrics.policy_table`) of the DQN per
+    seed, of each baseline, and of the shielded DQN per seed where evaluated."""
     dqn_rows = {s: _policy_row(sd.dqn[s], dt) for s in seeds}
     base_rows = {b: _policy_row(t, dt) for b, t in sd.baselines.items()}
     shield_rows = {s: _policy_row(sd.shielded[s], dt) for s in seeds if s in sd.shielded}
+    return dqn_rows, base_rows, shield_rows
 
-    comparison = []
-    for key, label, digits, pct, lower in COMPARE_METRICS:
-        dqn = _over({s: float(r[key]) for s, r in dqn_rows.items()}, confidence, share=pct)
-        shield = (_over({s: float(r[key]) for s, r in shield_rows.items()}, confidence,
-                        share=pct) if shield_rows else None)
-        base = {b: float(r[key]) for b, r in base_rows.items()}
-        worse = sorted(b for b, v in base.items() if lower is not None and np.isfinite(v)
-                       and np.isfinite(dqn["mean"])
-                       and (dqn["mean"] > v if lower else dqn["mean"] < v))
-        # computed from the interval, never asserted (issue 19 item 3; stats.interval_verdict)
-        verdicts = ({b: interval_verdict(dqn, v, lower) for b, v in base.items()}
-                    if lower is not None else {})
-        shield_verdicts = ({b: interval_verdict(shield, v, lower) for b, v in base.items()}
-                           if lower is not None and shield is not None else {})
-        comparison.append({"key": key, "label": label, "digits": digits, "percent": pct,
-                           "lower_is_better": lower, "dqn": dqn, "shielded": shield,
-                           "baselines": base, "dqn_worse_than": worse, "verdicts": verdicts,
-                           "shielded_verdicts": shield_verdicts})
 
-    los_origin = []
+def _compare_metric(metric: tuple[str, str, int, bool, bool | None],
+                    dqn_rows: Mapping[int, Any], shield_rows: Mapping[int, Any],
+                    base_rows: Mapping[str, Any], confidence: float) -> dict[str, Any]:
+    """One row of the comparison (:data:`COMPARE_METRICS`): the DQN and the shielded DQN
+    (mean [CI] over seeds) against each baseline, with verdicts from the intervals."""
+    key, label, digits, pct, lower = metric
+    dqn = _over({s: float(r[key]) for s, r in dqn_rows.items()}, confidence, share=pct)
+    shield = (_over({s: float(r[key]) for s, r in shield_rows.items()}, confidence,
+                    share=pct) if shield_rows else None)
+    base = {b: float(r[key]) for b, r in base_rows.items()}
+    worse = sorted(b for b, v in base.items() if lower is not None and np.isfinite(v)
+                   and np.isfinite(dqn["mean"])
+                   and (dqn["mean"] > v if lower else dqn["mean"] < v))
+    # computed from the interval, never asserted (D74; stats.interval_verdict)
+    verdicts = ({b: interval_verdict(dqn, v, lower) for b, v in base.items()}
+                if lower is not None else {})
+    shield_verdicts = ({b: interval_verdict(shield, v, lower) for b, v in base.items()}
+                       if lower is not None and shield is not None else {})
+    return {"key": key, "label": label, "digits": digits, "percent": pct,
+            "lower_is_better": lower, "dqn": dqn, "shielded": shield,
+            "baselines": base, "dqn_worse_than": worse, "verdicts": verdicts,
+            "shielded_verdicts": shield_verdicts}
+
+
+def _los_origin(dqn_rows: Mapping[int, Any], shield_rows: Mapping[int, Any],
+                base_rows: Mapping[str, Any], confidence: float) -> list[dict[str, Any]]:
+    """Where the LOS events come from (:data:`LOS_ORIGIN_METRICS`, D75) per policy: the
+    learned ones as mean [CI] over seeds, the baselines as their one value."""
+    out = []
     for who, rows in (("dqn", dqn_rows), ("dqn_shielded", shield_rows)):
         if rows:
-            los_origin.append({"policy": who, "seeds": len(rows), **{
+            out.append({"policy": who, "seeds": len(rows), **{
                 key: _over({s: float(r[key]) for s, r in rows.items()}, confidence, share=pct)
                 for key, _, _, pct in LOS_ORIGIN_METRICS}})
     for b, r in base_rows.items():
-        los_origin.append({"policy": b, "seeds": None, **{
+        out.append({"policy": b, "seeds": None, **{
             key: {"mean": float(r[key]), "lo": None, "hi": None}
             for key, _, _, _ in LOS_ORIGIN_METRICS}})
+    return out
 
-    degradation = None
+
+def _degradation(sd: StudyData, seeds: Sequence[int], dqn_rows: Mapping[int, Any],
+                 dt: float, confidence: float) -> list[dict[str, Any]] | None:
+    """The cost of degraded surveillance (:data:`DEGRADATION_METRICS`): the DQN under
+    ``paper`` against ``ideal`` over the seeds evaluated under both; None if none is."""
     ideal_seeds = [s for s in seeds if s in sd.dqn_ideal]
-    if ideal_seeds:
-        ideal_rows = {s: _policy_row(sd.dqn_ideal[s], dt) for s in ideal_seeds}
-        degradation = []
-        for key, digits, pct in DEGRADATION_METRICS:
-            paper = {s: float(dqn_rows[s][key]) for s in ideal_seeds}
-            ideal = {s: float(ideal_rows[s][key]) for s in ideal_seeds}
-            degradation.append({"key": key, "digits": digits, "percent": pct,
-                                "paper": _over(paper, confidence, share=pct),
-                                "ideal": _over(ideal, confidence, share=pct),
-                                "cost": _over({s: paper[s] - ideal[s] for s in ideal_seeds},
-                                              confidence)})
+    if not ideal_seeds:
+        return None
+    ideal_rows = {s: _policy_row(sd.dqn_ideal[s], dt) for s in ideal_seeds}
+    out = []
+    for key, digits, pct in DEGRADATION_METRICS:
+        paper = {s: float(dqn_rows[s][key]) for s in ideal_seeds}
+        ideal = {s: float(ideal_rows[s][key]) for s in ideal_seeds}
+        out.append({"key": key, "digits": digits, "percent": pct,
+                    "paper": _over(paper, confidence, share=pct),
+                    "ideal": _over(ideal, confidence, share=pct),
+                    "cost": _over({s: paper[s] - ideal[s] for s in ideal_seeds}, confidence)})
+    return out
 
-    observed = None
+
+def _observed_los(sd: StudyData, seeds: Sequence[int]) -> dict[str, Any] | None:
+    """LOS counted on observed distances beside true ones (:func:`_observed_row`) for the DQN
+    per seed and each baseline; None if no table has an observed column."""
     col = next((c for c in (_observed_column(sd.dqn[s]) for s in seeds) if c), None)
-    if col is not None:
-        rows = [{"policy": "dqn", "seed": s, **_observed_row(sd.dqn[s], col)} for s in seeds
-                if col in sd.dqn[s].scenarios.columns]
-        rows += [{"policy": b, "seed": None, **_observed_row(t, col)}
-                 for b, t in sd.baselines.items() if col in t.scenarios.columns]
-        observed = {"column": col, "rows": rows}
+    if col is None:
+        return None
+    rows = [{"policy": "dqn", "seed": s, **_observed_row(sd.dqn[s], col)} for s in seeds
+            if col in sd.dqn[s].scenarios.columns]
+    rows += [{"policy": b, "seed": None, **_observed_row(t, col)}
+             for b, t in sd.baselines.items() if col in t.scenarios.columns]
+    return {"column": col, "rows": rows}
 
+
+def _action_shares(res: Mapping[int, Any], seeds: Sequence[int], confidence: float
+                   ) -> list[dict[str, Any]]:
+    """Action-class shares in SAFE (claim C5) and LOS (C6) states: per class the paper's
+    value and the DQN's mean [CI] over seeds."""
     shares = []
     for cid, state in (("C5", "SAFE"), ("C6", "LOS")):
         for cls in CLASS_NAMES:
@@ -389,7 +464,13 @@ def _study_section(sd: StudyData, ref: StudyData, paper_means: Any, confidence: 
                    for s in seeds}
             shares.append({"state": state, "action_class": cls,
                            "paper": PAPER[cid][cls], **_over(per, confidence, share=True)})
+    return shares
 
+
+def _t5_over_seeds(res: Mapping[int, Any], seeds: Sequence[int], cfg: Config,
+                   confidence: float) -> list[dict[str, Any]]:
+    """Table T5 (stability per scenario of :data:`PAPER_T5`) over seeds: the paper's mean,
+    std, CV and stability beside our mean [CI], CV [CI] and the number of stable seeds."""
     t5_seed = {s: t5_rows(res[s]["stab_all"], cfg.analysis.cv_threshold) for s in seeds}
     t5 = []
     for i, ((n, sep), (pm, ps, pcv, pst)) in enumerate(sorted(PAPER_T5.items())):
@@ -400,15 +481,132 @@ def _study_section(sd: StudyData, ref: StudyData, paper_means: Any, confidence: 
                    "cv": _over({s: r["ours_cv"] for s, r in rows.items()}, confidence),
                    "stable_seeds": sum(1 for r in rows.values() if r["ours_stable"]),
                    "seeds": len(rows)})
+    return t5
 
+
+def _landing_caveat(rows: Mapping[str, Mapping[int, Any]], confidence: float) -> str | None:
+    """A warning for every learned policy (``rows``: name -> seed -> policy row) whose mean
+    share of *aircraft* that land exceeds ``RULES["landing_caveat_share"]`` (D90:
+    keyed to aircraft; one landing action ends a flight, so the share of actions hides them);
+    landings end flights early, so low LOS and collision counts say little then. Tables
+    without the per-aircraft outcomes (evaluated before them) fall back on the action share
+    and say so."""
+    parts = []
+    for who, per in rows.items():
+        if not per:
+            continue
+        landed = ci_summary([r.get("landed_aircraft_share", math.nan) for r in per.values()],
+                            confidence)["mean"]
+        if np.isfinite(landed):
+            if landed > RULES["landing_caveat_share"]:
+                parts.append(f"{_pct(landed, 1)} of the {who}'s aircraft land (mean over "
+                             "seeds)")
+            continue
+        actions = ci_summary([r["landing_share"] for r in per.values()], confidence)["mean"]
+        if np.isfinite(actions) and actions > 0:
+            parts.append(f"the {who}'s tables hold no per-aircraft outcome (evaluated before "
+                         f"them); {_pct(actions, 2)} of its actions are landings, each ending a "
+                         "flight")
+    if not parts:
+        return None
+    return ("; ".join(parts) + ": landings end flights early, so few collisions, short LOS "
+            "events and low out-of-corridor counts say little about conflict resolution (C1, "
+            "C4, C12 must be read with C2 and the per-aircraft outcomes).")
+
+
+def _outcomes(dqn_rows: Mapping[int, Any], shield_rows: Mapping[int, Any],
+              base_rows: Mapping[str, Any], confidence: float) -> list[dict[str, Any]]:
+    """Per-aircraft outcomes (:data:`OUTCOME_METRICS`, D89) per policy: the
+    learned ones as mean [CI] over seeds (logit scale), the baselines as their one value;
+    ``total`` is the sum of the mean shares (1 where every outcome was recorded)."""
+    out = []
+    for who, rows in (("dqn", dqn_rows), ("dqn_shielded", shield_rows)):
+        if rows:
+            out.append({"policy": who, "seeds": len(rows), **{
+                key: _over({s: float(r.get(key, math.nan)) for s, r in rows.items()},
+                           confidence, share=True) for key, _ in OUTCOME_METRICS}})
+    for b, r in base_rows.items():
+        out.append({"policy": b, "seeds": None, **{
+            key: {"mean": float(r.get(key, math.nan)), "lo": None, "hi": None}
+            for key, _ in OUTCOME_METRICS}})
+    for row in out:
+        row["total"] = float(sum(row[k]["mean"] for k, _ in OUTCOME_METRICS))
+    return out
+
+
+def _conflict_values(tables: Any, dt: float) -> dict[float, dict[str, float]]:
+    """threshold column s -> :data:`CONFLICT_METRICS` key -> value, of one grid."""
+    from aamrepro.analysis.outcomes import conflict_table
+
+    ct = conflict_table(tables.scenarios, tables.events, dt, by=("separation_m",))
+    out: dict[float, dict[str, float]] = {}
+    for r in ct.to_dict("records"):
+        cell = out.setdefault(float(r["separation_m"]), {})
+        for key, _, _ in CONFLICT_METRICS:
+            origin, pt, col = key.split(":")
+            if r["origin"] == origin and r["pair_type"] == pt:
+                cell[key] = float(r[col])
+    return out
+
+
+def _conflicts(sd: StudyData, seeds: Sequence[int], dt: float, confidence: float
+               ) -> list[dict[str, Any]]:
+    """LOS events by origin, pair type and threshold column (D89) per policy:
+    rows (policy, s) with :data:`CONFLICT_METRICS`; the DQN and the shielded DQN as mean [CI]
+    over seeds, the baselines as their value."""
+    grids = [("dqn", {s: sd.dqn[s] for s in seeds}),
+             ("dqn_shielded", {s: sd.shielded[s] for s in seeds if s in sd.shielded}),
+             *((b, {None: t}) for b, t in sd.baselines.items())]
+    out = []
+    for who, per_seed in grids:
+        if not per_seed:
+            continue
+        vals = {s: _conflict_values(t, dt) for s, t in per_seed.items()}
+        for sep in sorted(set().union(*(v.keys() for v in vals.values()))):
+            row: dict[str, Any] = {"policy": who, "separation_m": sep,
+                                   "seeds": None if None in per_seed else len(per_seed)}
+            for key, _, _ in CONFLICT_METRICS:
+                per = {s: v.get(sep, {}).get(key, math.nan) for s, v in vals.items()}
+                row[key] = (_over(per, confidence) if row["seeds"] else
+                            {"mean": next(iter(per.values())), "lo": None, "hi": None})
+            out.append(row)
+    return out
+
+
+def _secondary(sd: StudyData, seeds: Sequence[int], confidence: float) -> list[dict[str, Any]]:
+    """The pre-declared secondary reading of C4 and C6 over the LOS-bearing scenarios of the
+    grid (D91), over seeds, shown beside the primary verdicts."""
+    from aamrepro.analysis.claims import secondary_readings
+
+    per = {s: secondary_readings(sd.dqn[s], sd.cfg) for s in seeds}
+    over = claims_over_seeds(per, confidence)
+    return [o for o in over if o["id"] in ("C4", "C6")]
+
+
+#: The config fields that define what an episode reward sums (D92): rewards, and the reward
+#: claim C10, are compared only between studies that share them.
+REWARD_FIELDS: tuple[str, ...] = ("env.reward", "env.exit_continues", "env.horizon")
+
+
+def _reward_definition(cfg: Config) -> dict[str, Any]:
+    """The reward definition of a study (:data:`REWARD_FIELDS` of its config)."""
+    env = jsonable(cfg.to_dict())["env"]
+    return {f: env.get(f.split(".", 1)[1]) for f in REWARD_FIELDS}
+
+
+def _study_section(sd: StudyData, ref: StudyData, paper_means: Any, confidence: float
+                   ) -> dict[str, Any]:
+    """The report's section of one study (model §18): claims per seed and over seeds, the
+    learned policies against the baselines, LOS origin, the cost of degraded surveillance,
+    observed LOS, action shares, T5, the config changes against the reference study."""
+    cfg = sd.cfg
+    dt = cfg.env.dynamics.dt_s
+    seeds = sorted(sd.dqn)
+    res = {s: evaluate_claims(sd.dqn[s], cfg, sd.training.get(s), paper_means) for s in seeds}
+    over = claims_over_seeds({s: res[s]["claims"] for s in seeds}, confidence)
+    counts = {v: sum(1 for o in over if o["verdict"] == v) for v in VERDICTS}
+    dqn_rows, base_rows, shield_rows = _policy_rows(sd, seeds, dt)
     first = res[seeds[0]]["run"] if seeds else {}
-    landing = ci_summary([r["landing_share"] for r in dqn_rows.values()], confidence)["mean"]
-    caveat = None
-    if np.isfinite(landing) and landing > RULES["landing_caveat_share"]:
-        caveat = (f"{landing:.1%} of the DQN's actions are landings (mean over seeds), which "
-                  "end flights early: few collisions, short LOS events and low "
-                  "out-of-corridor counts then say little about conflict resolution (C1, C4, "
-                  "C12 must be read with C2).")
     return {
         "name": sd.name, "title": sd.title, "world": sd.world, "overrides": sd.overrides,
         "seeds": seeds, "config_changes": _config_changes(ref.cfg, cfg),
@@ -421,10 +619,20 @@ def _study_section(sd: StudyData, ref: StudyData, paper_means: Any, confidence: 
         "claims_over_seeds": over,
         "claims_per_seed": {s: [c.to_dict() for c in res[s]["claims"]] for s in seeds},
         "dqn_rows": dqn_rows, "baseline_rows": base_rows, "shielded_rows": shield_rows,
-        "comparison": comparison, "los_origin": los_origin,
-        "degradation": degradation, "observed_los": observed, "action_shares": shares,
-        "t5": t5, "reward_bound": {s: res[s]["reward_bound"] for s in seeds},
-        "caveat": caveat,
+        "comparison": [_compare_metric(m, dqn_rows, shield_rows, base_rows, confidence)
+                       for m in COMPARE_METRICS],
+        "los_origin": _los_origin(dqn_rows, shield_rows, base_rows, confidence),
+        "degradation": _degradation(sd, seeds, dqn_rows, dt, confidence),
+        "observed_los": _observed_los(sd, seeds),
+        "action_shares": _action_shares(res, seeds, confidence),
+        "t5": _t5_over_seeds(res, seeds, cfg, confidence),
+        "reward_bound": {s: res[s]["reward_bound"] for s in seeds},
+        "caveat": _landing_caveat({"DQN": dqn_rows, "shielded DQN": shield_rows},
+                                  confidence),
+        "outcomes": _outcomes(dqn_rows, shield_rows, base_rows, confidence),
+        "conflicts": _conflicts(sd, seeds, dt, confidence),
+        "secondary": _secondary(sd, seeds, confidence),
+        "reward_definition": _reward_definition(cfg),
         "audit": _audit_rows(sd.audit),
     }
 
@@ -450,15 +658,48 @@ def _depends(sections: Mapping[str, dict[str, Any]], reference: str) -> dict[str
     verdict = {name: {o["id"]: o["verdict"] for o in sec["claims_over_seeds"]}
                for name, sec in sections.items()}
     ref = verdict[reference]
+    # C10 tests the training reward's scale: across reward definitions it is not comparable
+    # (D92), so its verdict change there is no "flip"
+    same_reward = {name: sec.get("reward_definition") == sections[reference].get(
+        "reward_definition") for name, sec in sections.items()}
     flips = [{"id": cid, "reference": ref[cid], "study": name, "verdict": v[cid]}
              for cid in CLAIM_IDS for name, v in verdict.items()
-             if name != reference and v[cid] != ref[cid]]
-    robust = [cid for cid in CLAIM_IDS if len({v[cid] for v in verdict.values()}) == 1]
+             if name != reference and v[cid] != ref[cid]
+             and not (cid in REWARD_CLAIMS and not same_reward[name])]
+    incomparable = [{"id": cid, "study": name, "fields": _reward_fields_changed(
+        sections[reference], sections[name])} for cid in REWARD_CLAIMS
+        for name in verdict if not same_reward[name]]
+    robust = [cid for cid in CLAIM_IDS if len({v[cid] for v in verdict.values()}) == 1
+              and not (cid in REWARD_CLAIMS and not all(same_reward.values()))]
     seed_dependent = [{"study": name, "id": o["id"], "counts": o["counts"], "n": o["n"]}
                       for name, sec in sections.items() for o in sec["claims_over_seeds"]
                       if len(o["counts"]) > 1]
     return {"reference": reference, "verdicts": verdict, "flips": flips, "robust": robust,
-            "seed_dependent": seed_dependent}
+            "seed_dependent": seed_dependent, "reward_incomparable": incomparable}
+
+
+#: Claims on the training reward's scale, compared only within one reward definition (D92).
+REWARD_CLAIMS: tuple[str, ...] = ("C10",)
+
+
+def _reward_fields_changed(a: Mapping[str, Any], b: Mapping[str, Any]) -> list[str]:
+    """The dotted reward-definition fields (:data:`REWARD_FIELDS`) where two sections differ."""
+    fa = _flat(a.get("reward_definition") or {})
+    fb = _flat(b.get("reward_definition") or {})
+    return sorted(k for k in set(fa) | set(fb) if fa.get(k) != fb.get(k))
+
+
+def _reward_labels(sections: Mapping[str, dict[str, Any]]) -> dict[str, str]:
+    """study -> ``R1``, ``R2``, ...: one label per distinct reward definition, in study order
+    (rewards compare only within one label, D92)."""
+    seen: list[Any] = []
+    out = {}
+    for name, sec in sections.items():
+        d = sec.get("reward_definition")
+        if d not in seen:
+            seen.append(d)
+        out[name] = f"R{seen.index(d) + 1}"
+    return out
 
 
 def _learned_summary(sections: Mapping[str, dict[str, Any]]) -> dict[str, Any]:
@@ -488,8 +729,15 @@ def _learned_summary(sections: Mapping[str, dict[str, Any]]) -> dict[str, Any]:
     goal = [g for sec in sections.values() for g in sec["goal"]]
     met = [g for g in goal if g["met"]]
     best = max(goal, key=lambda g: g["passed"]) if goal else None
+    labels = _reward_labels(sections)
+    for row in rows:
+        row["reward_definition"] = labels[row["study"]]
+    first = {lab: next(n for n in sections if labels[n] == lab) for lab in labels.values()}
+    legend = {lab: {"study": n, "fields": _reward_fields_changed(sections[first["R1"]],
+                                                                  sections[n])}
+              for lab, n in first.items()}
     return {"metrics": list(SUMMARY_METRICS), "baselines": list(SUMMARY_BASELINES),
-            "resolves_metric": RESOLVES_METRIC, "rows": rows,
+            "resolves_metric": RESOLVES_METRIC, "rows": rows, "reward_definitions": legend,
             "goal": {"candidates": goal, "met": met, "closest": None if met else best}}
 
 
@@ -514,9 +762,8 @@ def build_study_report(studies: Mapping[str, StudyData], *, reference: str | Non
     for sec in sections.values():
         sec["goal"] = _goal(sec)
     matrix = [{"id": cid, "claim": CLAIM_TEXT[cid], "short": CLAIM_SHORT[cid],
-               "cells": {name: _cell(next(o for o in sec["claims_over_seeds"]
-                                          if o["id"] == cid))
-                         for name, sec in sections.items()}} for cid in CLAIM_IDS]
+               "cells": {name: _matrix_cell(sec, cid) for name, sec in sections.items()}}
+              for cid in CLAIM_IDS]
     rb = sections[reference]["reward_bound"]
     first = rb[min(rb)]
 
@@ -665,7 +912,9 @@ def _los_origin_md(sec: Mapping[str, Any]) -> list[str]:
     return _md_table(["policy", *[label for _, label, _, _ in LOS_ORIGIN_METRICS]], rows)
 
 
-def _study_md(sec: Mapping[str, Any], reference: str, top: str = "") -> list[str]:
+def _study_head_md(sec: Mapping[str, Any], reference: str, top: str) -> list[str]:
+    """Title, world, seeds, config changes against the reference study, the run's size and
+    the verdict counts of one study."""
     name = sec["name"]
     L = [f"# Study `{name}`: {sec['title']}", ""]
     if top:
@@ -684,91 +933,200 @@ def _study_md(sec: Mapping[str, Any], reference: str, top: str = "") -> list[str
           "ties to the less favourable one)", ""]
     if sec.get("caveat"):
         L += [f"**Caveat:** {sec['caveat']}", ""]
-    L += [f"## Does the learned policy resolve conflicts? `{name}` (whole grid)", ""]
-    L += _comparison_md(sec) + [""]
-    L += [_goal_line(sec.get("goal") or [], per_study=True), ""]
-    if sec.get("los_origin"):
-        L += [f"## Where the LOS events come from, `{name}`", "",
-              "Present at t = 0: the pair was in LOS on the reset positions (placed there by "
-              "the traffic model, the same under every policy); arisen in flight: every other "
-              "LOS event. Same-type: UAV-UAV or eVTOL-eVTOL; mixed: UAV-eVTOL (across the "
-              "layer gap in world v2).", ""]
-        L += _los_origin_md(sec) + [""]
-    if sec.get("audit"):
-        L += [f"## The world without learning, `{name}`", "",
-              f"The world audit (notebook `00_world`, figure `figures/{name}/X0_world_audit.png`,"
-              f" tables `data/{name}/world/`): maintain and the geometric resolver on a subgrid "
-              "of the test grid, no learning. It says what the trained policies face: how many "
-              "aircraft start in LOS, whether they stay in their lanes, and whether flying is "
-              "worth more than landing at once (return 0).", ""]
-        cols = [(c, label, pct) for c, label, pct in AUDIT_COLUMNS if c in sec["audit"][0]]
-        L += _md_table(["world", "policy", *[label for _, label, _ in cols]],
-                       [(r["world"], r["policy"],
-                         *[_pct(r[c], 1) if pct else _num(r[c], 3) for c, _, pct in cols])
-                        for r in sec["audit"]]) + [""]
-    L += [f"## Claim metrics per seed, `{name}`", ""] + _metrics_md(sec) + [""]
+    return L
+
+
+def _los_origin_section_md(sec: Mapping[str, Any]) -> list[str]:
+    """The section on where the LOS events come from (D75), empty without its rows."""
+    if not sec.get("los_origin"):
+        return []
+    L = [f"## Where the LOS events come from, `{sec['name']}`", "",
+         "Present at t = 0: the pair was in LOS on the reset positions (placed there by "
+         "the traffic model, the same under every policy); arisen in flight: every other "
+         "LOS event. Same-type: UAV-UAV or eVTOL-eVTOL; mixed: UAV-eVTOL (across the "
+         "layer gap in world v2).", ""]
+    return L + _los_origin_md(sec) + [""]
+
+
+def _audit_md(sec: Mapping[str, Any]) -> list[str]:
+    """The world audit's section (:data:`AUDIT_COLUMNS`), empty without an audit."""
+    if not sec.get("audit"):
+        return []
+    name = sec["name"]
+    L = [f"## The world without learning, `{name}`", "",
+         f"The world audit (notebook `00_world`, figure `figures/{name}/X0_world_audit.png`,"
+         f" tables `data/{name}/world/`): maintain and the geometric resolver on a subgrid "
+         "of the test grid, no learning. It says what the trained policies face: how many "
+         "aircraft start in LOS, whether they stay in their lanes, and whether flying is "
+         "worth more than landing at once (return 0).", ""]
+    cols = [(c, label, pct) for c, label, pct in AUDIT_COLUMNS if c in sec["audit"][0]]
+    return L + _md_table(["world", "policy", *[label for _, label, _ in cols]],
+                         [(r["world"], r["policy"],
+                           *[_pct(r[c], 1) if pct else _num(r[c], 3) for c, _, pct in cols])
+                          for r in sec["audit"]]) + [""]
+
+
+def _degradation_md(sec: Mapping[str, Any]) -> list[str]:
+    """What degraded surveillance costs the DQN, empty without ``ideal`` evaluations."""
     deg = sec.get("degradation")
-    if deg:
-        L += [f"## What degraded surveillance costs the DQN, `{name}` (paper preset minus "
-              "ideal)", ""]
-        L += _md_table(["metric", "paper", "ideal", "cost"],
-                       [(g["key"], _ci(g["paper"], g["digits"], g["percent"]),
-                         _ci(g["ideal"], g["digits"], g["percent"]),
-                         _ci(g["cost"], g["digits"], g["percent"])) for g in deg]) + [""]
+    if not deg:
+        return []
+    L = [f"## What degraded surveillance costs the DQN, `{sec['name']}` (paper preset minus "
+         "ideal)", ""]
+    return L + _md_table(["metric", "paper", "ideal", "cost"],
+                         [(g["key"], _ci(g["paper"], g["digits"], g["percent"]),
+                           _ci(g["ideal"], g["digits"], g["percent"]),
+                           _ci(g["cost"], g["digits"], g["percent"])) for g in deg]) + [""]
+
+
+def _observed_md(sec: Mapping[str, Any]) -> list[str]:
+    """LOS on observed distances beside true ones (model §18), or a line saying the tables
+    hold no such column."""
     obs = sec.get("observed_los")
-    if obs:
-        L += [f"## LOS on observed distances beside true ones, `{name}`", "",
-              "LOS as each aircraft itself sees it (model §18): an observed neighbour (noisy, "
-              "delayed, after dropout, the K nearest) closer than its threshold, on the "
-              "observation that chose the step's action, beside the true LOS on the "
-              "positions after the step. Per-aircraft runs are maximal runs of an aircraft's "
-              "LOS steps (not pair events, which need both aircraft to see each other).", ""]
-        rows = []
-        for r in obs["rows"]:
-            for true_col, _, label in OBSERVED_LOS_COLUMNS:
-                v = r.get(true_col)
-                if v:
-                    rows.append((r["policy"], "" if r["seed"] is None else r["seed"], label,
-                                 _num(v["true_per_episode"], 3),
-                                 _num(v["observed_per_episode"], 3),
-                                 _num(v["observed_over_true"], 3)))
-        L += _md_table(["policy", "seed", "count", "true / episode", "observed / episode",
-                        "observed / true"], rows) + [""]
-    else:
-        L += ["(These evaluation tables hold no LOS count on observed distances (columns "
-              + ", ".join(f"`{o}`" for _, o, _ in OBSERVED_LOS_COLUMNS)
-              + "): that comparison is not reported.)", ""]
+    if not obs:
+        return ["(These evaluation tables hold no LOS count on observed distances (columns "
+                + ", ".join(f"`{o}`" for _, o, _ in OBSERVED_LOS_COLUMNS)
+                + "): that comparison is not reported.)", ""]
+    L = [f"## LOS on observed distances beside true ones, `{sec['name']}`", "",
+         "LOS as each aircraft itself sees it (model §18): an observed neighbour (noisy, "
+         "delayed, after dropout, the K nearest) closer than its threshold, on the "
+         "observation that chose the step's action, beside the true LOS on the "
+         "positions after the step. Per-aircraft runs are maximal runs of an aircraft's "
+         "LOS steps (not pair events, which need both aircraft to see each other).", ""]
+    rows = []
+    for r in obs["rows"]:
+        for true_col, _, label in OBSERVED_LOS_COLUMNS:
+            v = r.get(true_col)
+            if v:
+                rows.append((r["policy"], "" if r["seed"] is None else r["seed"], label,
+                             _num(v["true_per_episode"], 3),
+                             _num(v["observed_per_episode"], 3),
+                             _num(v["observed_over_true"], 3)))
+    return L + _md_table(["policy", "seed", "count", "true / episode", "observed / episode",
+                          "observed / true"], rows) + [""]
+
+
+def _action_shares_md(sec: Mapping[str, Any]) -> list[str]:
+    """Action-class shares per seed in SAFE and LOS states (claims C5 / C6)."""
     seeds = [str(s) for s in sec["seeds"]]
-    L += [f"## Action shares per seed, `{name}` (Pareto runs, C5 / C6)", ""]
-    L += _md_table(["state", "class", "paper", *[f"seed {s}" for s in seeds], "mean [95 % CI]"],
-                   [(r["state"], r["action_class"], _pct(r["paper"], 0),
-                     *[_pct(r["per_seed"].get(s), 1) for s in seeds], _ci(r, 1, True))
-                    for r in sec["action_shares"]]) + [""]
-    L += [f"## T5: testing-reward stability, `{name}`", "",
-          "The paper's six configurations (tab:testing_reward_stability) beside ours: mean "
-          f"episode reward and |CV| over the {run['episodes_per_scenario']} test episodes, "
-          f"then mean [95 % CI] over seeds; stable if |CV| < {_pct(run['cv_threshold'], 0)}.",
-          ""]
-    L += _md_table(["N", "s (m)", "paper mean", "paper CV", "paper stable", "our mean",
-                    "our |CV|", "stable in seeds"],
-                   [(r["n_agents"], _num(r["separation_m"], 0), _num(r["paper_mean"]),
-                     _pct(r["paper_cv"], 3), _num(r["paper_stable"]), _ci(r["mean"], 1, False),
-                     _ci(r["cv"], 2, True), f"{r['stable_seeds']}/{r['seeds']}")
-                    for r in sec["t5"]]) + [""]
-    for s in seeds:
+    L = [f"## Action shares per seed, `{sec['name']}` (Pareto runs, C5 / C6)", ""]
+    return L + _md_table(
+        ["state", "class", "paper", *[f"seed {s}" for s in seeds], "mean [95 % CI]"],
+        [(r["state"], r["action_class"], _pct(r["paper"], 0),
+          *[_pct(r["per_seed"].get(s), 1) for s in seeds], _ci(r, 1, True))
+         for r in sec["action_shares"]]) + [""]
+
+
+def _t5_md(sec: Mapping[str, Any]) -> list[str]:
+    """Table T5 (testing-reward stability) of the paper beside ours over seeds."""
+    run = sec["run"]
+    L = [f"## T5: testing-reward stability, `{sec['name']}`", "",
+         "The paper's six configurations (tab:testing_reward_stability) beside ours: mean "
+         f"episode reward and |CV| over the {run['episodes_per_scenario']} test episodes, "
+         f"then mean [95 % CI] over seeds; stable if |CV| < {_pct(run['cv_threshold'], 0)}.",
+         ""]
+    return L + _md_table(
+        ["N", "s (m)", "paper mean", "paper CV", "paper stable", "our mean", "our |CV|",
+         "stable in seeds"],
+        [(r["n_agents"], _num(r["separation_m"], 0), _num(r["paper_mean"]),
+          _pct(r["paper_cv"], 3), _num(r["paper_stable"]), _ci(r["mean"], 1, False),
+          _ci(r["cv"], 2, True), f"{r['stable_seeds']}/{r['seeds']}")
+         for r in sec["t5"]]) + [""]
+
+
+def _claims_per_seed_md(sec: Mapping[str, Any]) -> list[str]:
+    """Claims C1-C12 of each seed with its Pareto set."""
+    L: list[str] = []
+    for s in (str(s) for s in sec["seeds"]):
         pareto = sec["pareto_sets"][s]
-        L += [f"## Claims C1-C12, `{name}`, seed {s}", "",
+        L += [f"## Claims C1-C12, `{sec['name']}`, seed {s}", "",
               f"Our Pareto set: {_pairs_text([tuple(p) for p in pareto])}.", ""]
         L += _claims_md(sec["claims_per_seed"][s]) + [""]
     return L
 
 
+def _outcomes_md(sec: Mapping[str, Any]) -> list[str]:
+    """Per-aircraft outcomes of every policy (D89), empty without them."""
+    rows = sec.get("outcomes") or []
+    if not rows:
+        return []
+    L = [f"## How each aircraft's flight ends, `{sec['name']}` (share of aircraft)", "",
+         "Every aircraft ends in exactly one outcome (its final status), so a row sums to "
+         "100 %; a landing is no resolution of a conflict. The learned policies: mean [95 % "
+         "CI] over seeds (logit scale); baselines: one grid. n/a: tables evaluated before the "
+         "outcome was recorded.", ""]
+    body = [(r["policy"] + (f" ({r['seeds']} seeds)" if r["seeds"] else ""),
+             *[_ci(r[k], 1, True) for k, _ in OUTCOME_METRICS], _pct(r["total"], 1))
+            for r in rows]
+    return L + _md_table(["policy", *[label for _, label in OUTCOME_METRICS], "sum"],
+                         body) + [""]
+
+
+def _conflicts_md(sec: Mapping[str, Any]) -> list[str]:
+    """LOS events by origin, pair type and threshold column (D89)."""
+    rows = sec.get("conflicts") or []
+    if not rows:
+        return []
+    L = [f"## LOS events by origin, pair type and threshold, `{sec['name']}`", "",
+         "Per threshold column s: LOS events present at t = 0 (placed in LOS by the traffic "
+         "model) and arisen in flight, per episode and per flight hour; in-flight events by "
+         "pair type; the spell durations (median, 90th percentile; an event open at the "
+         "horizon is cut there) and the intrusion severity 1 - d_min / D_min of the in-flight "
+         "events. Learned policies: mean [95 % CI] over seeds; baselines: one grid.", ""]
+    body = [(r["policy"], _num(r["separation_m"], 0),
+             *[_ci(r[k], d, False) for k, _, d in CONFLICT_METRICS]) for r in rows]
+    return L + _md_table(["policy", "s (m)", *[label for _, label, _ in CONFLICT_METRICS]],
+                         body) + [""]
+
+
+def _secondary_md(sec: Mapping[str, Any]) -> list[str]:
+    """The pre-declared secondary reading of C4 and C6 beside the primary (D91)."""
+    sec_rows = sec.get("secondary") or []
+    if not sec_rows:
+        return []
+    primary = {o["id"]: o for o in sec["claims_over_seeds"]}
+    L = [f"## C4 and C6 over the LOS-bearing scenarios, `{sec['name']}` (secondary reading)",
+         "", "Declared before it was computed (D91): the primary rules over every (N, s) of the "
+         "grid with an LOS event, instead of our Pareto configurations; the primary verdict "
+         "stands.", ""]
+    body = [(o["id"], _cell({**primary[o["id"]]}), _cell(o),
+             ", ".join(o["verdicts"].get(str(s), o["verdicts"].get(s, "n/a"))
+                       for s in sec["seeds"])) for o in sec_rows]
+    return L + _md_table(["claim", "primary (Pareto runs)", "secondary (LOS-bearing "
+                          "scenarios)", "secondary per seed"], body) + [""]
+
+
+def _study_md(sec: Mapping[str, Any], reference: str, top: str = "") -> list[str]:
+    """The details page of one study (``docs/replication_report/<study>.md``)."""
+    name = sec["name"]
+    L = _study_head_md(sec, reference, top)
+    L += [f"## Does the learned policy resolve conflicts? `{name}` (whole grid)", ""]
+    L += _comparison_md(sec) + [""]
+    L += [_goal_line(sec.get("goal") or [], per_study=True), ""]
+    L += _outcomes_md(sec) + _los_origin_section_md(sec) + _conflicts_md(sec) + _audit_md(sec)
+    L += [f"## Claim metrics per seed, `{name}`", ""] + _metrics_md(sec) + [""]
+    L += _secondary_md(sec)
+    L += _degradation_md(sec) + _observed_md(sec) + _action_shares_md(sec) + _t5_md(sec)
+    return L + _claims_per_seed_md(sec)
+
+
 _GOAL_TEXT = ("a learned policy (the DQN or the shielded DQN) whose LOS agent-step share lies "
               "at or below the best classical resolver's (named per policy, issue 29) with its "
               "whole 95 % interval (one seed: its value), with valid exits at least maintain's, "
-              "invalid exits fewer than that resolver's and no collision event in any seed")
+              "invalid exits fewer than that resolver's, no collision event in any seed and at "
+              f"most {_pct(RULES['goal_landed_share'], 0)} of its aircraft landed (a landing is "
+              "no resolution)")
 _GOAL_CHECKS = {"los": "LOS share", "valid_exits": "valid exits",
-                "invalid_exits": "invalid exits", "collisions": "collisions"}
+                "invalid_exits": "invalid exits", "collisions": "collisions",
+                "landings": "landings"}
+
+
+def _goal_values(g: Mapping[str, Any]) -> str:
+    """The candidate's LOS share, in-flight LOS per flight hour and landed aircraft, from the
+    comparison (mean [CI] over seeds), for the goal line (D89)."""
+    meta = {k: (label, d, p) for k, label, d, p, _ in COMPARE_METRICS}
+    return ", ".join(f"{meta[k][0]} {_ci(v, meta[k][1], meta[k][2])}"
+                     for k, v in (g.get("values") or {}).items() if v)
 
 
 def _goal_fails(g: Mapping[str, Any]) -> str:
@@ -790,9 +1148,11 @@ def _goal_line(goal: Sequence[Mapping[str, Any]], per_study: bool = False) -> st
         lambda g: f"`{g['study']}` `{g['policy']}`")
     if met:
         return head + "**met** by " + ", ".join(
-            f"{where(g)} (against `{g.get('resolver', 'geometric')}`)" for g in met) + "."
-    parts = [f"{where(g)} {g['passed']}/4 against `{g.get('resolver', 'geometric')}` "
-             f"({_goal_fails(g)})" for g in goal]
+            f"{where(g)} (against `{g.get('resolver', 'geometric')}`"
+            + (f"; {_goal_values(g)})" if g.get("values") else ")") for g in met) + "."
+    parts = [f"{where(g)} {g['passed']}/{len(g['checks'])} against "
+             f"`{g.get('resolver', 'geometric')}` ({_goal_fails(g)}"
+             + (f"; {_goal_values(g)})" if g.get("values") else ")") for g in goal]
     return head + "**not met**: " + "; ".join(parts) + "."
 
 
@@ -815,8 +1175,11 @@ def _learned_md(report: Mapping[str, Any], top: str) -> list[str]:
             label, d, p = meta[k]
             m = r["metrics"][k]
             b = m["baselines"]
-            cells.append(f"{_short_ci(m['dqn'], d, p)}; S {_short_ci(m['shielded'], d, p)}; "
-                         f"G {_fmt(b.get('geometric'), d, p)}; M {_fmt(b.get('maintain'), d, p)}")
+            # rewards of different definitions are not one scale: each cell names its own
+            mark = f"({r.get('reward_definition', '?')}) " if k == "reward_mean" else ""
+            cells.append(f"{mark}{_short_ci(m['dqn'], d, p)}; S "
+                         f"{_short_ci(m['shielded'], d, p)}; G {_fmt(b.get('geometric'), d, p)}; "
+                         f"M {_fmt(b.get('maintain'), d, p)}")
         sp = r["speed_actions"]["dqn"]
         cells.append(f"{_short_ci(sp['decrease'], 1, True)} / "
                      f"{_short_ci(sp['increase'], 1, True)}")
@@ -832,7 +1195,13 @@ def _learned_md(report: Mapping[str, Any], top: str) -> list[str]:
     L += ["", "\"better than X?\": computed from the interval of the LOS agent-step share "
           "against X's value (better = the whole interval below it, worse = wholly above, "
           "tie = it contains the value, n/i = no interval: one seed).", "",
-          _goal_line(learned["goal"]["candidates"]), ""]
+          "Mean episode rewards compare only within one reward definition (D92: "
+          + ", ".join(f"`{f}`" for f in REWARD_FIELDS) + "): "
+          + "; ".join(f"{lab} = `{v['study']}`'s"
+                      + (f" (changes {', '.join(f'`{x}`' for x in v['fields'])})"
+                         if v["fields"] else "")
+                      for lab, v in (learned.get("reward_definitions") or {}).items()) + ".",
+          "", _goal_line(learned["goal"]["candidates"]), ""]
     return L
 
 
@@ -880,6 +1249,66 @@ def _methods_md(report: Mapping[str, Any], top: str) -> list[str]:
     return L
 
 
+#: The metrics of the generated header sentences (D92): keys of COMPARE_METRICS.
+HEADER_METRICS: tuple[str, ...] = ("los_agent_step_share", "los_in_flight_per_fh",
+                                   "landed_aircraft_share", "valid_exit_share")
+
+
+def _relation(verdict: str | None, lower: bool | None) -> str:
+    """The comparison word of an interval verdict (stats.interval_verdict): the only source of
+    "below / above / not distinguishable from" in the generated sentences."""
+    if verdict == BETTER:
+        return "below" if lower else "above"
+    if verdict == "worse":
+        return "above" if lower else "below"
+    if verdict == "not distinguishable":
+        return "not distinguishable from"
+    return "one seed, no interval, beside"
+
+
+def _metric_sentence(m: Mapping[str, Any], who: str) -> str:
+    """One metric of one learned policy against the baselines of :data:`SUMMARY_BASELINES`:
+    its value with its interval and, per baseline, the word its interval verdict gives."""
+    d, p = m["digits"], m["percent"]
+    ours = m["dqn" if who == "dqn" else "shielded"]
+    if ours.get("mean") is None or not np.isfinite(float(ours["mean"])):
+        return f"{m['label']} n/a (not in these tables)"
+    verdicts = m["verdicts" if who == "dqn" else "shielded_verdicts"]
+    base = {b: m["baselines"][b] for b in SUMMARY_BASELINES if b in m["baselines"]
+            and m["baselines"][b] is not None and np.isfinite(float(m["baselines"][b]))}
+    text = f"{m['label']} {_ci(ours, d, p)}"
+    if not base or m["lower_is_better"] is None:
+        return text
+    if all(verdicts.get(b, NO_INTERVAL) == NO_INTERVAL for b in base):
+        return text + " (one seed, no interval; " + ", ".join(
+            f"{b} {_fmt(v, d, p)}" for b, v in base.items()) + ")"
+    return text + " (" + ", ".join(f"{_relation(verdicts.get(b), m['lower_is_better'])} {b}'s "
+                                   f"{_fmt(v, d, p)}" for b, v in base.items()) + ")"
+
+
+def _header_sentences(report: Mapping[str, Any]) -> list[str]:
+    """The report's opening sentences, generated from its dict (D92): per study
+    and learned policy the :data:`HEADER_METRICS` with their intervals and the words of the
+    interval rule; no number or comparison word is written by hand."""
+    out = []
+    for name in report["studies"]:
+        cmp_ = {m["key"]: m for m in report["sections"][name]["comparison"]}
+        for who, label in (("dqn", "DQN"), ("shielded", "shielded DQN")):
+            if not cmp_[HEADER_METRICS[0]].get(who):
+                continue
+            parts = [_metric_sentence(cmp_[k], who) for k in HEADER_METRICS if k in cmp_]
+            out.append(f"- `{name}`, {label}: " + "; ".join(parts) + ".")
+    return out
+
+
+def _incomparable_text(dep: Mapping[str, Any], study: str) -> str:
+    """"; C10 not comparable (reward changed: ...)" for a study whose reward definition is not
+    the reference's (D92), else empty."""
+    rows = [r for r in dep.get("reward_incomparable") or [] if r["study"] == study]
+    return "".join(f"; {r['id']} not comparable (the reward definition changes: "
+                   + ", ".join(f"`{f}`" for f in r["fields"]) + ")" for r in rows)
+
+
 def _flip_text(flips: Sequence[Mapping[str, Any]]) -> str:
     return ", ".join(f"{f['id']} {f['reference']} -> {f['verdict']}" for f in flips) or "none"
 
@@ -902,6 +1331,11 @@ def render_markdown(report: Mapping[str, Any], detail: str = "replication_report
           f"reward bound, verdict rules: [methods]({detail}/methods.md)"
           + (f"; deviations from the paper: [deviations]({deviations})" if deviations else "")
           + ".", ""]
+    L += ["## What the tables say", "",
+          "Generated from the report's JSON: each value with its 95 % interval over seeds, and "
+          "against a baseline the word of the interval rule (below / above = the whole "
+          "interval on that side of the baseline's value; not distinguishable = it contains "
+          "it).", ""] + _header_sentences(report) + [""]
     L += ["## Claims x studies", "",
           "k/n = reproduced in k of n training seeds (brackets: partly, n/c = not "
           "comparable); a one-seed study shows its verdict.", ""]
@@ -924,7 +1358,8 @@ def render_markdown(report: Mapping[str, Any], detail: str = "replication_report
     L += [f"## What depends on what (against `{ref}`)", ""]
     L += _md_table(["study", "what it changes", "claims that change verdict"],
                    [(f"`{n}`", _changes_text(secs[n]["config_changes"], ref),
-                     _flip_text(by_study.get(n, []))) for n in names if n != ref]
+                     _flip_text(by_study.get(n, [])) + _incomparable_text(dep, n))
+                    for n in names if n != ref]
                    or [("-", "only the reference study", "-")])
     L += ["", "Same verdict in every study: "
           + (", ".join(dep["robust"]) if dep["robust"] else "no claim") + ".", ""]
