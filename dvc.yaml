@@ -128,11 +128,16 @@ stages:
         - aamrepro/evaluation/__init__.py
         - aamrepro/evaluation/audit.py
         - aamrepro/evaluation/baselines.py
+        - aamrepro/evaluation/detection.py
         - aamrepro/evaluation/factory.py
         - aamrepro/evaluation/grid.py
+        - aamrepro/evaluation/mvp.py
         - aamrepro/evaluation/provenance.py
         - aamrepro/evaluation/registry.py
+        - aamrepro/evaluation/resolvers.py
         - aamrepro/evaluation/tables.py
+        - aamrepro/evaluation/trained.py
+        - aamrepro/evaluation/vo.py
         - aamrepro/files.py
         - aamrepro/learn
         - aamrepro/numerics.py
@@ -229,14 +234,19 @@ stages:
         - aamrepro/config.py
         - aamrepro/convergence.py
         - aamrepro/evaluation/baselines.py
+        - aamrepro/evaluation/detection.py
         - aamrepro/evaluation/evaluate.py
         - aamrepro/evaluation/factory.py
         - aamrepro/evaluation/grid.py
+        - aamrepro/evaluation/mvp.py
         - aamrepro/evaluation/pool.py
         - aamrepro/evaluation/provenance.py
         - aamrepro/evaluation/registry.py
+        - aamrepro/evaluation/resolvers.py
         - aamrepro/evaluation/scenario.py
         - aamrepro/evaluation/tables.py
+        - aamrepro/evaluation/trained.py
+        - aamrepro/evaluation/vo.py
         - aamrepro/files.py
         - aamrepro/learn
         - aamrepro/numerics.py
@@ -524,6 +534,7 @@ stages:
       - aamrepro/analysis/__init__.py
       - aamrepro/analysis/claims.py
       - aamrepro/analysis/metrics.py
+      - aamrepro/analysis/outcomes.py
       - aamrepro/analysis/paper.py
       - aamrepro/analysis/stats.py
       - aamrepro/config.py

@@ -456,6 +456,18 @@ def test_stage_module_deps_lists_subpackages_as_directories(tmp_path: Path) -> N
         set(module_closure([str(nb)], ROOT)) | {"aamrepro/numerics.py"})
 
 
+def test_stage_deps_follow_the_registry_import_strings() -> None:
+    """A stage that builds policies (the factory) depends on every registered policy's module,
+    named only by the registry's import strings (issue 29); one that reads the names does
+    not."""
+    deps = set(stage_module_deps("evaluate", ["notebooks/03_evaluate_grid.py"], ROOT))
+    assert {"aamrepro/evaluation/mvp.py", "aamrepro/evaluation/vo.py",
+            "aamrepro/evaluation/detection.py", "aamrepro/evaluation/resolvers.py",
+            "aamrepro/evaluation/trained.py"} <= deps
+    report = set(stage_module_deps("report", ["notebooks/09_report.py"], ROOT))
+    assert "aamrepro/evaluation/mvp.py" not in report
+
+
 def test_module_closure_follows_imports() -> None:
     mods = module_closure(["notebooks/04_pareto.py"], ROOT)
     assert {"aamrepro/__init__.py", "aamrepro/analysis/metrics.py",

@@ -4,6 +4,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 #: Subpackages a stage depends on as a whole, as one DVC directory dependency, as soon as it
@@ -22,6 +23,35 @@ OPTIONAL_MODULES: frozenset[str] = frozenset({"aamrepro/sim/env.py"})
 STAGE_EXCEPTIONS: dict[str, frozenset[str]] = {
     "train": frozenset({"aamrepro/presentation/plots.py"}),
 }
+
+
+#: Modules that load the import strings of another module (issue 29): ``factory.make_policy``
+#: builds the registry's policies from their ``"module:attr"`` strings, a dependency no import
+#: statement shows; a stage that loads the factory depends on every registered policy's module
+#: (a stage that only reads the registry's names does not).
+STRING_IMPORTS: dict[str, str] = {
+    "aamrepro/evaluation/factory.py": "aamrepro/evaluation/registry.py",
+}
+#: A whole string constant that names an aamrepro module, optionally with ``:attr``.
+_IMPORT_STRING = re.compile(r"aamrepro(\.[A-Za-z_]\w*)+(:[A-Za-z_][\w.]*)?")
+
+
+def import_strings(path: str | Path, root: str | Path) -> set[str]:
+    """The aamrepro module files named by the string constants of ``path`` that are import
+    strings (``"aamrepro.x.y"`` or ``"aamrepro.x.y:attr"``), as the registry names its
+    factories."""
+    import ast
+
+    root = Path(root)
+    mods: set[str] = set()
+    for node in ast.walk(ast.parse(Path(path).read_text())):
+        if isinstance(node, ast.Constant) and isinstance(node.value, str) \
+                and _IMPORT_STRING.fullmatch(node.value):
+            parts = Path(*node.value.partition(":")[0].split("."))
+            for cand in (parts.with_suffix(".py"), parts / "__init__.py"):
+                if (root / cand).is_file():
+                    mods.add(cand.as_posix())
+    return mods
 
 
 def module_imports(path: str | Path, root: str | Path) -> set[str]:
@@ -65,7 +95,8 @@ def module_imports(path: str | Path, root: str | Path) -> set[str]:
 def module_closure(paths: set[str] | list[str], root: str | Path) -> set[str]:
     """Every aamrepro module file that importing the sources ``paths`` (relative to ``root``)
     loads: their imports, transitively, plus the package ``__init__.py`` (which any import of
-    an aamrepro module runs first) and what it imports."""
+    an aamrepro module runs first) and what it imports, and the modules named by the import
+    strings that a module of :data:`STRING_IMPORTS` loads."""
     root = Path(root)
     direct: set[str] = set()
     for p in paths:
@@ -78,6 +109,8 @@ def module_closure(paths: set[str] | list[str], root: str | Path) -> set[str]:
             continue
         seen.add(p)
         todo += sorted(module_imports(root / p, root) - seen)
+        if p in STRING_IMPORTS:
+            todo += sorted(import_strings(root / STRING_IMPORTS[p], root) - seen)
     return seen
 
 
