@@ -131,9 +131,9 @@ def _pareto_steps(cfg: Config, scenarios: pd.DataFrame,
 def _eval_meta(cfg: Config, name: str, surveillance: str,
                record_steps: str | Iterable[tuple[int, float]] | None, steps: pd.DataFrame,
                pareto_pairs: list[tuple[int, float]], encounter_pair: tuple[int, float] | None,
-               provenance: Any, mismatches: list[str]) -> dict[str, Any]:
+               provenance: Any, mismatches: list[str], policy: Any) -> dict[str, Any]:
     """The evaluation's ``meta.json``: configs, what was recorded, the Pareto set, the
-    policies' provenance and the numerics of this process."""
+    policies' provenance, a user policy's import string and the numerics of this process."""
     pareto_mode = isinstance(record_steps, str)
     return {
         "policy": name, "surveillance": surveillance,
@@ -150,6 +150,8 @@ def _eval_meta(cfg: Config, name: str, surveillance: str,
         "encounter_scenario": list(encounter_pair) if pareto_mode and encounter_pair else None,
         "dqn": cfg.dqn.to_dict(),
         "policies": provenance,
+        # a user's policy loaded by import string (factory.load_policy, issue 29)
+        "policy_source": getattr(policy, "policy_source", None),
         "provenance_mismatches": mismatches,
         # this process's CPU, SIMD levels and portable mode; warns if the policies were
         # trained under other numerics (issue 18)
@@ -216,7 +218,7 @@ def evaluate(policy: Any, cfg: Config | None = None, *, surveillance: str = "pap
         pareto_pairs, encounter_pair, steps = _pareto_steps(cfg, tables["scenarios"], res,
                                                             run)
     meta = _eval_meta(cfg, name, surveillance, record_steps, steps, pareto_pairs,
-                      encounter_pair, provenance, mismatches)
+                      encounter_pair, provenance, mismatches, policy)
     result = EvalResult(tables["scenarios"], tables["episodes"], tables["events"], steps, meta)
     if _write_to is not None:
         write_tables(result, _write_to)

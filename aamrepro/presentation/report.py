@@ -299,14 +299,31 @@ def _over(per_seed: Mapping[int, float], confidence: float, share: bool = False
                          scale="logit" if share else "linear")}
 
 
+#: The classical conflict resolvers among the baselines (issue 29): the goal compares the
+#: learned policies against the best of those a study evaluated (:func:`best_classical`).
+CLASSICAL_RESOLVERS: tuple[str, ...] = ("geometric", "mvp", "mvp_untuned", "vo")
+
+
+def best_classical(sec: Mapping[str, Any]) -> str | None:
+    """The classical resolver of a study section with the lowest LOS agent-step share (ties:
+    :data:`CLASSICAL_RESOLVERS` order); None when the study evaluated none of them."""
+    los = next((m["baselines"] for m in sec["comparison"]
+                if m["key"] == "los_agent_step_share"), {})
+    vals = {n: float(v) for n, v in los.items()
+            if n in CLASSICAL_RESOLVERS and v is not None and np.isfinite(float(v))}
+    return min(vals, key=lambda n: (vals[n], CLASSICAL_RESOLVERS.index(n))) if vals else None
+
+
 def _goal(sec: Mapping[str, Any]) -> list[dict[str, Any]]:
     """The goal of issue 19 for each learned policy of a study (the DQN, the shielded DQN):
-    its LOS agent-step share at or below geometric's with its whole 95 % interval (one seed:
-    its value), valid exits at least maintain's, invalid exits fewer than geometric's, no
-    collision event in any seed, and (D90) at most ``RULES["goal_landed_share"]`` of
-    its aircraft landed (mean over seeds). A condition whose baseline (or, for landings, whose
-    per-aircraft column) is missing is None (unchecked)."""
+    its LOS agent-step share at or below the best classical resolver's (:func:`best_classical`,
+    named in the result; issue 29) with its whole 95 % interval (one seed: its value), valid
+    exits at least maintain's, invalid exits fewer than that resolver's, no collision event in
+    any seed, and (D90) at most ``RULES["goal_landed_share"]`` of its aircraft landed (mean
+    over seeds). A condition whose baseline (or, for landings, whose per-aircraft column) is
+    missing is None (unchecked)."""
     cmp_ = {m["key"]: m for m in sec["comparison"]}
+    best = best_classical(sec) or "geometric"
     out = []
     for who in ("dqn", "shielded"):
         los, valid, invalid = (cmp_[k].get(who) for k in
@@ -322,15 +339,15 @@ def _goal(sec: Mapping[str, Any]) -> list[dict[str, Any]]:
         def ok(v: Any) -> bool:
             return v is not None and np.isfinite(float(v))
 
-        geo_los = base["los_agent_step_share"].get("geometric")
+        geo_los = base["los_agent_step_share"].get(best)
         top = los["hi"] if ok(los.get("hi")) else los["mean"]
         checks = {
             "los": bool(top <= geo_los) if ok(geo_los) and ok(top) else None,
             "valid_exits": (bool(valid["mean"] >= base["valid_exit_share"]["maintain"])
                             if ok(base["valid_exit_share"].get("maintain"))
                             and ok(valid["mean"]) else None),
-            "invalid_exits": (bool(invalid["mean"] < base["invalid_exit_share"]["geometric"])
-                              if ok(base["invalid_exit_share"].get("geometric"))
+            "invalid_exits": (bool(invalid["mean"] < base["invalid_exit_share"][best])
+                              if ok(base["invalid_exit_share"].get(best))
                               and ok(invalid["mean"]) else None),
             "collisions": bool(all(float(v) == 0 for v in coll["per_seed"].values())),
             # a landed aircraft did not resolve its conflict, it left it (D90)
@@ -340,7 +357,7 @@ def _goal(sec: Mapping[str, Any]) -> list[dict[str, Any]]:
         # the numbers the goal line shows beside the LOS share (D89)
         values = {k: cmp_[k].get(who) for k in _GOAL_VALUES if k in cmp_}
         out.append({"study": sec["name"], "policy": "dqn_shielded" if who == "shielded"
-                    else "dqn", "checks": checks, "values": values,
+                    else "dqn", "resolver": best, "checks": checks, "values": values,
                     "met": all(v is True for v in checks.values()),
                     "passed": sum(1 for v in checks.values() if v is True),
                     "interval": ok(los.get("hi"))})
@@ -1093,11 +1110,11 @@ def _study_md(sec: Mapping[str, Any], reference: str, top: str = "") -> list[str
 
 
 _GOAL_TEXT = ("a learned policy (the DQN or the shielded DQN) whose LOS agent-step share lies "
-              "at or below the geometric resolver's with its whole 95 % interval (one seed: its "
-              "value), with valid exits at least maintain's, invalid exits fewer than "
-              "geometric's, no collision event in any seed and at most "
-              f"{pct_text(RULES['goal_landed_share'], 0)} of its aircraft landed (a landing is no "
-              "resolution)")
+              "at or below the best classical resolver's (named per policy, issue 29) with its "
+              "whole 95 % interval (one seed: its value), with valid exits at least maintain's, "
+              "invalid exits fewer than that resolver's, no collision event in any seed and at "
+              f"most {pct_text(RULES['goal_landed_share'], 0)} of its aircraft landed (a landing "
+              "is no resolution)")
 _GOAL_CHECKS = {"los": "LOS share", "valid_exits": "valid exits",
                 "invalid_exits": "invalid exits", "collisions": "collisions",
                 "landings": "landings"}
@@ -1130,8 +1147,10 @@ def _goal_line(goal: Sequence[Mapping[str, Any]], per_study: bool = False) -> st
         lambda g: f"`{g['study']}` `{g['policy']}`")
     if met:
         return head + "**met** by " + ", ".join(
-            where(g) + (f" ({_goal_values(g)})" if g.get("values") else "") for g in met) + "."
-    parts = [f"{where(g)} {g['passed']}/{len(g['checks'])} ({_goal_fails(g)}"
+            f"{where(g)} (against `{g.get('resolver', 'geometric')}`"
+            + (f"; {_goal_values(g)})" if g.get("values") else ")") for g in met) + "."
+    parts = [f"{where(g)} {g['passed']}/{len(g['checks'])} against "
+             f"`{g.get('resolver', 'geometric')}` ({_goal_fails(g)}"
              + (f"; {_goal_values(g)})" if g.get("values") else ")") for g in goal]
     return head + "**not met**: " + "; ".join(parts) + "."
 
