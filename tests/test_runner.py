@@ -190,3 +190,27 @@ def test_evaluation_grids_on_ray_equal_the_in_process_ones(ray_2cpu: None) -> No
                         policy_name=name, record_steps=None)
         for table in ("scenarios", "episodes", "events"):
             pd.testing.assert_frame_equal(getattr(got, table), getattr(want, table))
+
+
+def _task(seed: int, **train: object) -> tuple:
+    cfg = {"env": {"horizon": 8}, "train": {"seed": seed, "episodes": 6, **train}}
+    return (cfg, seed, f"runs/{seed}", f"k{seed}", ["s"])
+
+
+def test_stacks_are_a_config_s_seeds_split_for_idle_workers() -> None:
+    from aamrepro.orchestration.runner import plan_stacks
+
+    todo = [_task(1), _task(2), _task(3), _task(9, parallel_episodes=1)]
+    seeds = [[t[1] for t in st] for st in plan_stacks(todo, 1)]
+    assert seeds == [[1, 2, 3], [9]]  # one stack per config, input order
+    assert [[t[1] for t in st] for st in plan_stacks(todo, 2)] == [[1, 2, 3], [9]]
+    assert [[t[1] for t in st] for st in plan_stacks(todo, 3)] == [[1, 2], [3], [9]]
+    assert [[t[1] for t in st] for st in plan_stacks(todo, 8)] == [[1], [2], [3], [9]]
+    assert [[t[1] for t in st] for st in plan_stacks(todo[:3], 2)] == [[1, 2], [3]]
+    assert [[t[1] for t in st] for st in plan_stacks(todo, 1, stack_seeds=1)] == \
+        [[1], [2], [3], [9]]
+    assert [[t[1] for t in st] for st in plan_stacks(todo, 1, stack_seeds=2)] == \
+        [[1, 2], [3], [9]]
+    assert plan_stacks([], 2) == []
+    with pytest.raises(ValueError, match="stack_seeds = 0"):
+        plan_stacks(todo, 1, stack_seeds=0)

@@ -640,14 +640,19 @@ class DQNLearner:
                policies: Sequence[int]) -> None:
         """Draw one uniform mini-batch per policy in ``policies`` into the batch tensors."""
         for k in policies:
-            buf = buffers[k]
-            idx = buf.sample_indices(rng, self.cfg.batch_size)
-            # np.take with out= writes straight into the (torch-shared) batch arrays
-            np.take(buf.obs, idx, axis=0, out=self._in_np[k])
-            np.take(buf.next_obs, idx, axis=0, out=self._in_np[self.k + k])
-            np.take(buf.action, idx, out=self._act_np[k, :, 0])
-            np.take(buf.reward, idx, out=self._rew_np[k, :, 0])
-            self._disc_np[k, :, 0] = buf.discounts(idx, self.cfg.gamma)
+            self.sample_row(k, buffers[k], rng)
+
+    def sample_row(self, row: int, buf: ReplayBuffer, rng: np.random.Generator) -> None:
+        """Draw one uniform mini-batch from ``buf`` into the batch tensors of row ``row`` (the
+        stacked learner of several seeds fills each seed's rows from that seed's buffers and
+        replay stream, :mod:`aamrepro.learn.stack`)."""
+        idx = buf.sample_indices(rng, self.cfg.batch_size)
+        # np.take with out= writes straight into the (torch-shared) batch arrays
+        np.take(buf.obs, idx, axis=0, out=self._in_np[row])
+        np.take(buf.next_obs, idx, axis=0, out=self._in_np[self.k + row])
+        np.take(buf.action, idx, out=self._act_np[row, :, 0])
+        np.take(buf.reward, idx, out=self._rew_np[row, :, 0])
+        self._disc_np[row, :, 0] = buf.discounts(idx, self.cfg.gamma)
 
     def set_batch(self, k: int, obs: np.ndarray, action: np.ndarray, reward: np.ndarray,
                   next_obs: np.ndarray, terminal: np.ndarray,
@@ -686,8 +691,11 @@ class DQNLearner:
         is consumed (scaled in place); sample or set a new one before the next call.
         """
         k, last = self.k, self.n_layers - 1
-        # fixed input scaling obs * obs_scale (QNetwork.forward), in place on the batch
-        np.multiply(self._in_np, self._scale2, out=self._in_np)
+        # fixed input scaling obs * obs_scale (QNetwork.forward), in place on the batch rows
+        # of ``policies`` (S and S'): rows not stepped keep their old batch (never rescaled)
+        for row in policies:
+            for r in (row, k + row):
+                np.multiply(self._in_np[r], self._scale2[r], out=self._in_np[r])
 
         # -- forward: online rows on S, target rows on S', one baddbmm per layer
         h = self._in
@@ -783,6 +791,25 @@ class DQNLearner:
     def sync_target(self) -> None:
         """theta^- <- theta for every policy (every ``target_sync_episodes`` episodes)."""
         self.target.copy_(self.params)
+
+    # ---------------------------------------------------------------- the learner seam
+    # :class:`aamrepro.learn.seam.Learner`, the interface ``train()`` drives a learner through
+    def act(self, k: int, obs: np.ndarray, eps: float | np.ndarray,
+            rng: np.random.Generator) -> np.ndarray:
+        """The seam's action choice: :meth:`epsilon_greedy`."""
+        return self.epsilon_greedy(k, obs, eps, rng)
+
+    def sync(self) -> None:
+        """The seam's target sync: :meth:`sync_target`."""
+        self.sync_target()
+
+    def state(self) -> dict[str, Any]:
+        """The seam's checkpoint state: :meth:`state_dict`."""
+        return self.state_dict()
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        """The seam's restore: :meth:`load_state_dict`."""
+        self.load_state_dict(state)
 
     # ---------------------------------------------------------------- export / checkpoint
     def policy(self, k: int) -> QNetwork:

@@ -4,9 +4,9 @@
 per layer, a hand-written backward pass and the fused Adam kernel on packed parameter rows.
 This module is the same update written the usual way, in the style of CleanRL's ``dqn.py``:
 an ``nn.Module`` Q-network and its target copy, autograd, ``nn.MSELoss`` on the TD target and
-``torch.optim.Adam``, one policy per object. It exists to be read and to test the fast learner
-against (``tests/test_learn_reference.py``; ``benchmarks/bench_learner.py`` also times it);
-training never runs it.
+``torch.optim.Adam``, one policy per object. It exists to be read, to test the fast learner
+against (``tests/test_learn_reference.py``; ``benchmarks/bench_learner.py`` also times it) and,
+as :class:`ReferenceLearner` behind the learner seam, to train a real run (a variant first).
 
 One update of :meth:`PlainDQN.update` on a mini-batch (S, a, R, S', d, k) (paper §DQN
 Architecture, §Training Procedure; model §12, §19 A9):
@@ -38,7 +38,7 @@ from aamrepro.learn import td
 from aamrepro.learn.dqn import QNetwork, ReplayBuffer
 from aamrepro.learn.qnet import additive_mask
 
-__all__ = ["PlainDQN"]
+__all__ = ["PlainDQN", "ReferenceLearner"]
 
 
 class PlainDQN:
@@ -98,3 +98,69 @@ class PlainDQN:
     def sync_target(self) -> None:
         """theta^- <- theta (every ``target_sync_episodes`` episodes)."""
         self.target.load_state_dict(self.q.state_dict())
+
+
+class ReferenceLearner:
+    """Both policies of a run as two :class:`PlainDQN` -- the textbook learner behind the seam
+    (:class:`aamrepro.learn.seam.Learner`), so it can train a real run:
+    ``train(config, seed, out_dir, learner=ReferenceLearner)``.
+
+    Initial weights are drawn from ``generator`` policy by policy, layer by layer, as
+    :class:`~aamrepro.learn.dqn.DQNLearner` draws them, so both learners start from the same
+    networks; exploration and mini-batch draws take the same random numbers in the same order.
+    What differs is float rounding (``nn.Linear`` on (out, in) weights vs a batched matmul on
+    (in, out) rows, autograd vs the hand-written backward): tests/test_learn_reference.py
+    measures how far two trainings drift apart.
+    """
+
+    def __init__(self, obs_scales: np.ndarray, cfg: DQNConfig | None = None,
+                 generator: torch.Generator | None = None) -> None:
+        self.cfg = cfg if cfg is not None else DQNConfig()
+        scales = np.asarray(obs_scales, dtype=np.float32)
+        if generator is None:
+            generator = torch.Generator().manual_seed(0)
+        self.dqns = [PlainDQN(QNetwork(s, obs_dim=scales.shape[1], hidden=self.cfg.hidden,
+                                       n_actions=self.cfg.n_actions, generator=generator,
+                                       allowed_actions=self.cfg.allowed_actions), self.cfg)
+                     for s in scales]
+        self.allowed = np.asarray(self.dqns[0].q.allowed_actions, dtype=np.int64)
+        self.n_updates = np.zeros(len(self.dqns), dtype=np.int64)
+
+    def act(self, k: int, obs: np.ndarray, eps: float | np.ndarray,
+            rng: np.random.Generator) -> np.ndarray:
+        """eq:epsilon_greedy with the draws of ``DQNLearner.epsilon_greedy``."""
+        n = len(obs)
+        explore = rng.random(n) < eps
+        random_a = self.allowed[rng.integers(0, len(self.allowed), size=n)]
+        if n == 0 or explore.all():
+            return random_a
+        return np.where(explore, random_a, self.dqns[k].q.greedy(obs))
+
+    def update(self, buffers: list[ReplayBuffer], rng: np.random.Generator) -> np.ndarray:
+        """One :meth:`PlainDQN.train_step` per policy whose buffer is ready, UAV first."""
+        loss = np.full(len(self.dqns), np.nan)
+        for k, (dqn, buf) in enumerate(zip(self.dqns, buffers)):
+            if len(buf) >= self.cfg.learning_starts:
+                loss[k] = dqn.train_step(buf, rng)
+                self.n_updates[k] += 1
+        return loss
+
+    def sync(self) -> None:
+        for dqn in self.dqns:
+            dqn.sync_target()
+
+    def state(self) -> dict[str, object]:
+        return {"q": [d.q.state_dict() for d in self.dqns],
+                "target": [d.target.state_dict() for d in self.dqns],
+                "optimizer": [d.optimizer.state_dict() for d in self.dqns],
+                "n_updates": torch.from_numpy(self.n_updates.copy())}
+
+    def load_state(self, state: dict[str, object]) -> None:
+        for k, d in enumerate(self.dqns):
+            d.q.load_state_dict(state["q"][k])  # type: ignore[index]
+            d.target.load_state_dict(state["target"][k])  # type: ignore[index]
+            d.optimizer.load_state_dict(state["optimizer"][k])  # type: ignore[index]
+        self.n_updates[:] = state["n_updates"].numpy()  # type: ignore[union-attr]
+
+    def policy(self, k: int) -> QNetwork:
+        return copy.deepcopy(self.dqns[k].q).eval()

@@ -45,10 +45,11 @@ import functools
 import io
 import json
 import math
+import threading
 import time
 from collections import deque
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -77,6 +78,8 @@ from aamrepro.learn.dqn import (
     load_checked,
     save_policy,
 )
+from aamrepro.learn.seam import Learner, LearnerFactory, ready_policies
+from aamrepro.learn.stack import StackedLearner
 from aamrepro.sim import traffic
 from aamrepro.sim.core import (
     CONTROLLED_LANDED,
@@ -89,7 +92,7 @@ from aamrepro.sim.core import (
 )
 from aamrepro.sim.rollout import pair_event_counts, rollout, stepwise_sum
 
-__all__ = ["train", "TrainResult", "PhaseTimer", "LOG_COLUMNS", "OUTPUT_FILES",
+__all__ = ["train", "train_stack", "TrainResult", "PhaseTimer", "LOG_COLUMNS", "OUTPUT_FILES",
            "CHECKPOINT_NAME", "rng_streams", "CheckpointMismatch", "CorruptCheckpoint",
            "TrainingDiverged", "DIVERGENCE_LOSS", "load_checkpoint"]
 
@@ -119,6 +122,7 @@ _RESUMABLE_CHANGES = {"episodes", "checkpoint_every"}
 #: inf loss always does (docs/deviations.md D43).
 DIVERGENCE_LOSS = 1e12
 _LOSS_COLUMNS = ("loss_uav", "loss_evtol")
+_REWARD = LOG_COLUMNS.index("total_reward")
 
 
 class CheckpointMismatch(ConfigError):
@@ -251,7 +255,7 @@ class TrainResult:
     episodes: int
     metrics: dict[str, Any]
     paths: dict[str, Path]
-    learner: DQNLearner = field(repr=False)
+    learner: Learner = field(repr=False)
     timer: PhaseTimer | None = field(default=None, repr=False)
 
     def read_log(self) -> Any:
@@ -289,7 +293,8 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
 def train(config: Config, seed: int | None = None, out_dir: str | Path = "runs/train",
           resume: bool = False, *, overwrite: bool = False, progress: bool = True,
           profiler: PhaseTimer | None = None,
-          on_episode: Callable[[dict[str, Any]], None] | None = None) -> TrainResult:
+          on_episode: Callable[[dict[str, Any]], None] | None = None,
+          learner: LearnerFactory = DQNLearner) -> TrainResult:
     """Train the UAV and eVTOL DQN policies together (model §12) and write the outputs.
 
     Parameters
@@ -305,21 +310,109 @@ def train(config: Config, seed: int | None = None, out_dir: str | Path = "runs/t
     overwrite : with a fresh start, delete an existing checkpoint instead of setting it aside.
     progress : show a tqdm bar with the 100-episode moving-average reward.
     profiler : a :class:`PhaseTimer` that accumulates wall time per phase (benchmarks).
-    on_episode : called after each episode with ``{"episode", "row", "learner"}`` (tests,
-        notebooks); an exception raised there stops training like a kill would.
+    on_episode : called after each episode with ``{"episode", "row", "learner", "seed"}``
+        (tests, notebooks); an exception raised there stops training like a kill would.
+    learner : the learner seam (:class:`aamrepro.learn.seam.Learner`): a factory
+        ``(obs_scales, dqn_config, torch_generator) -> Learner``. The default is the fused
+        :class:`~aamrepro.learn.dqn.DQNLearner`; :class:`~aamrepro.learn.reference.
+        ReferenceLearner` trains the same run with the textbook update.
 
     Before anything of a previous run is touched: the seed is checked, the folder's lock is
-    taken (:class:`~aamrepro.files.FolderLocked` if a live process holds it,
-    :class:`~aamrepro.files.FolderNotWritable` if the folder cannot be written), stale
-    temporary files are removed, and the simulator, learner and buffers are built and one
-    probe step is taken at the largest training traffic. A loss that is not finite or above
-    :data:`DIVERGENCE_LOSS` raises :class:`TrainingDiverged` after writing ``metrics.json``.
+    taken, stale temporary files are removed, and the simulator, learner and buffers are built
+    and one probe step is taken at the largest training traffic. A loss that is not finite or
+    above :data:`DIVERGENCE_LOSS` raises :class:`TrainingDiverged` after writing
+    ``metrics.json``. Several seeds train together with :func:`train_stack`.
     """
+    config, seed = _with_seed(config, seed)
+    out, paths = _open_folder(out_dir)
+    with folder_lock(out):
+        clean_stale_temps(out, [p.name for p in paths.values()])
+        with _torch_settings(config.train.torch_threads):
+            run = _prepare(config, seed, out, paths, resume, overwrite, progress, learner)
+            _episodes(run, profiler, progress, on_episode)
+            return _finish(run, profiler)
+
+
+def train_stack(config: Config, seeds: Sequence[int], out_dirs: Sequence[str | Path],
+                resume: bool = False, *, overwrite: bool = False, progress: bool = True,
+                profilers: Sequence[PhaseTimer | None] | None = None,
+                on_episode: Callable[[dict[str, Any]], None] | None = None,
+                stack_out: list[StackedLearner] | None = None) -> list[TrainResult]:
+    """Train ``seeds`` (one run each, into ``out_dirs``) as one stack (D81).
+
+    Every seed's outputs, checkpoints and numbers are those of :func:`train` with the same
+    config, seed and folder -- bit for bit (tests/test_stack.py): the seeds share only the
+    batched gradient step of :class:`aamrepro.learn.stack.StackedLearner`. Each seed flies its
+    own episodes in its own thread; ``resume`` continues each from its own checkpoint, even at
+    different episodes. A seed that fails (divergence, a damaged checkpoint, an exception in
+    ``on_episode``) stops only itself; the first failure is raised once the others finish.
+    ``stack_out``, if given, receives the stacked learner (benchmarks read its step time).
+    """
+    seeds = [int(s) for s in seeds]
+    if len(seeds) != len(out_dirs) or not seeds:
+        raise ConfigError(f"train_stack: {len(seeds)} seeds for {len(out_dirs)} folders; give "
+                          "one folder per seed (at least one)")
+    folders = [_open_folder(d) for d in out_dirs]
+    if len({p for p, _ in folders}) != len(folders):
+        raise ConfigError(f"train_stack: out_dirs {list(map(str, out_dirs))} repeat a folder")
+    timers = list(profilers) if profilers is not None else [None] * len(seeds)
+    with ExitStack() as locks, _torch_settings(config.train.torch_threads):
+        runs = []
+        for s, (out, paths) in zip(seeds, folders):
+            locks.enter_context(folder_lock(out))
+            clean_stale_temps(out, [p.name for p in paths.values()])
+            cfg, s = _with_seed(config, s)
+            runs.append(_prepare(cfg, s, out, paths, resume, overwrite, progress, DQNLearner))
+        stack = StackedLearner([r.learner for r in runs], config.dqn)
+        for i, r in enumerate(runs):
+            r.learner = stack.seed(i)
+        if stack_out is not None:
+            stack_out.append(stack)
+        return _run_threads(runs, timers, progress, on_episode)
+
+
+def _run_threads(runs: list[_Run], timers: list[PhaseTimer | None], progress: bool,
+                 on_episode: Callable[[dict[str, Any]], None] | None) -> list[TrainResult]:
+    """One thread per seed of a stack; results in seed order, the first failure raised."""
+    results: list[TrainResult | None] = [None] * len(runs)
+    errors: list[BaseException | None] = [None] * len(runs)
+
+    def one(i: int) -> None:
+        run = runs[i]
+        try:
+            with denormals_flushed():  # a per-thread CPU flag (learn/stack.py)
+                try:
+                    _episodes(run, timers[i], progress, on_episode)
+                finally:
+                    run.learner.leave()  # type: ignore[attr-defined]
+                results[i] = _finish(run, timers[i])
+        except BaseException as err:  # noqa: BLE001 - raised in the caller's thread below
+            errors[i] = err
+
+    threads = [threading.Thread(target=one, args=(i,), name=f"seed-{r.seed}")
+               for i, r in enumerate(runs)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for err in errors:
+        if err is not None:
+            raise err
+    return [r for r in results if r is not None]
+
+
+def _with_seed(config: Config, seed: int | None) -> tuple[Config, int]:
+    """The run's seed (``None``: ``train.seed``), checked, and the config recording it."""
     seed = config.train.seed if seed is None else int(seed)
     if seed < 0:
         raise ConfigError(f"seed = {seed} is out of range; allowed range [0, inf)")
     if seed != config.train.seed:  # the saved config then records the seed actually used
         config = config.replace(train=config.train.replace(seed=seed))
+    return config, seed
+
+
+def _open_folder(out_dir: str | Path) -> tuple[Path, dict[str, Path]]:
+    """Create the output folder (its parent must exist) and name its files."""
     out = Path(out_dir)
     if not out.parent.exists():
         raise FileNotFoundError(f"the parent directory of out_dir {out} does not exist: "
@@ -333,10 +426,7 @@ def train(config: Config, seed: int | None = None, out_dir: str | Path = "runs/t
     paths = {k: out / v for k, v in OUTPUT_FILES.items()}
     paths["checkpoint"] = out / CHECKPOINT_NAME
     paths["partial_log"] = out / PARTIAL_LOG_NAME
-    with folder_lock(out):
-        clean_stale_temps(out, [p.name for p in paths.values()])
-        return _train_locked(config, seed, out, paths, resume, overwrite, progress, profiler,
-                             on_episode)
+    return out, paths
 
 
 def _first_step(sim: Simulator, config: Config) -> None:
@@ -351,156 +441,197 @@ def _first_step(sim: Simulator, config: Config) -> None:
     sim.step(state, np.full(state.shape, action, dtype=np.int64), rng)
 
 
-def _train_locked(config: Config, seed: int, out: Path, paths: dict[str, Path], resume: bool,
-                  overwrite: bool, progress: bool, profiler: PhaseTimer | None,
-                  on_episode: Callable[[dict[str, Any]], None] | None) -> TrainResult:
-    """:func:`train` once the folder is locked."""
+@dataclass
+class _Run:
+    """Everything one seed's training holds between episodes (what a checkpoint stores)."""
+
+    config: Config
+    seed: int
+    out: Path
+    paths: dict[str, Path]
+    sim: Simulator
+    rngs: dict[str, Any]
+    learner: Learner
+    buffers: list[ReplayBuffer]
+    cfg_dict: dict[str, Any]
+    rows: list[tuple[float, ...]] = field(default_factory=list)
+    start_episode: int = 0
+    wall_before: float = 0.0
+    peak: np.ndarray = field(default_factory=lambda: np.zeros(2))  # largest loss per policy
+    t0: float = field(default_factory=time.perf_counter)
+    last_checkpoint: int = -1
+
+    def elapsed(self) -> float:
+        """Wall time of every session of this run so far."""
+        return self.wall_before + (time.perf_counter() - self.t0)
+
+
+def _prepare(config: Config, seed: int, out: Path, paths: dict[str, Path], resume: bool,
+             overwrite: bool, progress: bool, make_learner: LearnerFactory) -> _Run:
+    """Build the simulator, streams, learner and buffers, take the probe step, then restore
+    the checkpoint (``resume``) or clear the previous outputs; the partial log restarts from
+    what the checkpoint knows."""
     tc, dc = config.train, config.dqn
     sim = Simulator(apply_surveillance(config.env, tc.surveillance))
     kinds = (UAV, EVTOL)  # learner row k serves aircraft type k (0 = UAV, 1 = eVTOL)
     scales = np.stack([sim.obs_scale(k) for k in kinds])
+    rngs = rng_streams(seed)
+    learner = make_learner(scales, dc, rngs["torch"])
+    buffers = [ReplayBuffer(dc.buffer_capacity, sim.obs_dim, dc.n_step) for _ in kinds]
+    _first_step(sim, config)
+    # recorded in checkpoints and policy files; the later fields only where they are used
+    # (config.LATER_FIELDS), so a run without them writes the files of the code before them
+    run = _Run(config, seed, out, paths, sim, rngs, learner, buffers,
+               without_later_defaults(config.to_dict()))
+    if resume and paths["checkpoint"].exists():
+        _restore(run, load_checkpoint(paths["checkpoint"]))
+        if progress:  # a resumed run says so (its bar starts at start_episode)
+            print(f"train: resuming {out} from its checkpoint at episode "
+                  f"{run.start_episode:,} of {tc.episodes:,}", flush=True)
+        run.last_checkpoint = run.start_episode
+    else:
+        if paths["checkpoint"].exists():  # never deleted without overwrite=True
+            if overwrite:
+                paths["checkpoint"].unlink()
+            else:
+                set_aside(paths["checkpoint"], "prev")
+        for key in ("partial_log", *OUTPUT_FILES):
+            paths[key].unlink(missing_ok=True)  # never mix files of two runs
+    atomic_write_bytes(paths["partial_log"], _csv_text(run.rows).encode())
+    run.t0 = time.perf_counter()
+    return run
 
-    with _torch_settings(tc.torch_threads):
-        rngs = rng_streams(seed)
-        learner = DQNLearner(scales, dc, generator=rngs["torch"])
-        buffers = [ReplayBuffer(dc.buffer_capacity, sim.obs_dim, dc.n_step) for _ in kinds]
-        _first_step(sim, config)
-        rows: list[tuple[float, ...]] = []
-        start_episode, wall_before = 0, 0.0
-        peak = np.zeros(len(kinds))  # the largest loss of one gradient step, per policy
-        # recorded in checkpoints and policy files; the later fields only where they are used
-        # (config.LATER_FIELDS), so a run without them writes the files of the code before them
-        cfg_dict = without_later_defaults(config.to_dict())
 
-        if resume and paths["checkpoint"].exists():
-            ck = load_checkpoint(paths["checkpoint"])
-            if ck.get("format") != _CHECKPOINT_FORMAT or ck["seed"] != seed:
-                raise CheckpointMismatch(f"checkpoint {paths['checkpoint']} is for seed "
-                                         f"{ck.get('seed')} (format {ck.get('format')}); this "
-                                         f"run has seed {seed}")
-            saved_cfg = {**ck["config"], "train": {k: v for k, v in ck["config"]["train"].items()
-                                                   if k not in _RESUMABLE_CHANGES}}
-            now_cfg = {**cfg_dict, "train": {k: v for k, v in cfg_dict["train"].items()
-                                             if k not in _RESUMABLE_CHANGES}}
-            diff = _config_diff(saved_cfg, now_cfg)
-            if diff:
-                raise CheckpointMismatch("cannot resume: the config differs from the "
-                                         "checkpoint's in " + "; ".join(diff))
-            numerics.check_same(ck.get("numerics"), f"checkpoint {paths['checkpoint']}")
-            learner.load_state_dict(ck["learner"])
-            for buf, state in zip(buffers, ck["buffers"]):
-                buf.load_state_dict(state)
-            for name in ("scenario", "flight", "explore", "replay"):
-                rngs[name].bit_generator.state = ck["rng"][name]
-            rngs["torch"].set_state(ck["rng"]["torch"])
-            start_episode = int(ck["episode"])
-            rows = [tuple(r) for r in ck["log"].tolist()]
-            wall_before = float(ck["wall_time_s"])
-            if "max_loss" in ck:
-                peak[:] = ck["max_loss"].numpy()
-            elif rows:  # a checkpoint from before D43: the episodes' mean losses
-                losses = np.array([[r[LOG_COLUMNS.index(c)] for c in _LOSS_COLUMNS]
-                                   for r in rows])
-                peak[:] = np.nan_to_num(np.nanmax(losses, axis=0, initial=0.0))
-            if start_episode > tc.episodes:
-                raise CheckpointMismatch(f"train.episodes = {tc.episodes} is below the "
-                                         f"{start_episode} episodes already in the checkpoint")
-            if progress:  # a resumed run says so (its bar starts at start_episode)
-                print(f"train: resuming {out} from its checkpoint at episode "
-                      f"{start_episode:,} of {tc.episodes:,}", flush=True)
-        else:
-            if paths["checkpoint"].exists():  # never deleted without overwrite=True
-                if overwrite:
-                    paths["checkpoint"].unlink()
-                else:
-                    set_aside(paths["checkpoint"], "prev")
-            for key in ("partial_log", *OUTPUT_FILES):
-                paths[key].unlink(missing_ok=True)  # never mix files of two runs
+def _restore(run: _Run, ck: dict[str, Any]) -> None:
+    """Continue ``run`` from checkpoint ``ck`` after checking that it is this run's."""
+    paths, tc = run.paths, run.config.train
+    if ck.get("format") != _CHECKPOINT_FORMAT or ck["seed"] != run.seed:
+        raise CheckpointMismatch(f"checkpoint {paths['checkpoint']} is for seed "
+                                 f"{ck.get('seed')} (format {ck.get('format')}); this "
+                                 f"run has seed {run.seed}")
 
-        # the partial log always restarts from what the checkpoint knows
-        atomic_write_bytes(paths["partial_log"], _csv_text(rows).encode())
-        t0 = time.perf_counter()
+    def fixed(cfg: dict[str, Any]) -> dict[str, Any]:
+        return {**cfg, "train": {k: v for k, v in cfg["train"].items()
+                                 if k not in _RESUMABLE_CHANGES}}
 
-        def elapsed() -> float:
-            return wall_before + (time.perf_counter() - t0)
+    diff = _config_diff(fixed(ck["config"]), fixed(run.cfg_dict))
+    if diff:
+        raise CheckpointMismatch("cannot resume: the config differs from the "
+                                 "checkpoint's in " + "; ".join(diff))
+    numerics.check_same(ck.get("numerics"), f"checkpoint {paths['checkpoint']}")
+    run.learner.load_state(ck["learner"])
+    for buf, state in zip(run.buffers, ck["buffers"]):
+        buf.load_state_dict(state)
+    for name in ("scenario", "flight", "explore", "replay"):
+        run.rngs[name].bit_generator.state = ck["rng"][name]
+    run.rngs["torch"].set_state(ck["rng"]["torch"])
+    run.start_episode = int(ck["episode"])
+    run.rows = [tuple(r) for r in ck["log"].tolist()]
+    run.wall_before = float(ck["wall_time_s"])
+    if "max_loss" in ck:
+        run.peak[:] = ck["max_loss"].numpy()
+    elif run.rows:  # a checkpoint from before D43: the episodes' mean losses
+        losses = np.array([[r[LOG_COLUMNS.index(c)] for c in _LOSS_COLUMNS] for r in run.rows])
+        run.peak[:] = np.nan_to_num(np.nanmax(losses, axis=0, initial=0.0))
+    if run.start_episode > tc.episodes:
+        raise CheckpointMismatch(f"train.episodes = {tc.episodes} is below the "
+                                 f"{run.start_episode} episodes already in the checkpoint")
 
-        def checkpoint(episode: int) -> None:
-            state = {
-                "format": _CHECKPOINT_FORMAT, "seed": seed, "config": cfg_dict,
-                "episode": episode,
-                "log": torch.tensor(rows, dtype=torch.float64).reshape(-1, len(LOG_COLUMNS)),
-                "learner": learner.state_dict(), "buffers": [b.state_dict() for b in buffers],
-                "rng": {**{n: rngs[n].bit_generator.state
-                           for n in ("scenario", "flight", "explore", "replay")},
-                        "torch": rngs["torch"].get_state()},
-                "wall_time_s": elapsed(),
-                "max_loss": torch.from_numpy(peak.copy()),
-                "numerics": numerics.signature(),
-            }
-            atomic_torch_save(state, paths["checkpoint"])
-            last_checkpoint[0] = episode
 
-        last_checkpoint = [start_episode if resume else -1]
-        timer: PhaseTimer | _NoTimer = profiler if profiler is not None else _NoTimer()
-        recent = deque((r[LOG_COLUMNS.index("total_reward")] for r in rows),
-                       maxlen=tc.convergence_window)
-        bar = _progress_bar(tc.episodes, start_episode, progress)
-        log_fh = paths["partial_log"].open("a", newline="")
+def _save_checkpoint(run: _Run, episode: int) -> None:
+    """Write everything needed to continue bit-identically after ``episode``."""
+    state = {
+        "format": _CHECKPOINT_FORMAT, "seed": run.seed, "config": run.cfg_dict,
+        "episode": episode,
+        "log": torch.tensor(run.rows, dtype=torch.float64).reshape(-1, len(LOG_COLUMNS)),
+        "learner": run.learner.state(), "buffers": [b.state_dict() for b in run.buffers],
+        "rng": {**{n: run.rngs[n].bit_generator.state
+                   for n in ("scenario", "flight", "explore", "replay")},
+                "torch": run.rngs["torch"].get_state()},
+        "wall_time_s": run.elapsed(),
+        "max_loss": torch.from_numpy(run.peak.copy()),
+        "numerics": numerics.signature(),
+    }
+    atomic_torch_save(state, run.paths["checkpoint"])
+    run.last_checkpoint = episode
+
+
+def _episodes(run: _Run, profiler: PhaseTimer | None, progress: bool,
+              on_episode: Callable[[dict[str, Any]], None] | None) -> None:
+    """Batch after batch of ``parallel_episodes`` episodes up to ``train.episodes``: fly,
+    log, sync the targets, checkpoint; a divergence writes its metrics and raises."""
+    tc = run.config.train
+    timer: PhaseTimer | _NoTimer = profiler if profiler is not None else _NoTimer()
+    recent = deque((r[_REWARD] for r in run.rows), maxlen=tc.convergence_window)
+    bar = _progress_bar(tc.episodes, run.start_episode, progress)
+    episode = run.start_episode
+    with run.paths["partial_log"].open("a", newline="") as log_fh:
         try:
-            episode = start_episode
             while episode < tc.episodes:
                 b = min(tc.parallel_episodes, tc.episodes - episode)
                 ep_idx = np.arange(episode + 1, episode + b + 1)  # 1-based (eq:training_ep...)
-                batch_rows = _run_batch(sim, learner, buffers, rngs, ep_idx, config, timer,
-                                        peak)
-                if not (np.isfinite(peak).all() and peak.max() <= DIVERGENCE_LOSS):
+                batch_rows = _run_batch(run.sim, run.learner, run.buffers, run.rngs, ep_idx,
+                                        run.config, timer, run.peak)
+                if not (np.isfinite(run.peak).all() and run.peak.max() <= DIVERGENCE_LOSS):
                     log_fh.write(_csv_text(batch_rows, header=False))
                     log_fh.flush()
-                    _diverged(rows + batch_rows, config, seed, elapsed(), learner,
-                              start_episode, peak, paths)
-                for e, row in zip(ep_idx.tolist(), batch_rows):
-                    rows.append(row)
-                    recent.append(row[LOG_COLUMNS.index("total_reward")])
-                    log_fh.write(_csv_text([row], header=False))
-                    if e % dc.target_sync_episodes == 0:  # theta^- <- theta every 50 episodes
-                        learner.sync_target()
-                    if on_episode is not None:
-                        on_episode({"episode": e, "row": dict(zip(LOG_COLUMNS, row)),
-                                    "learner": learner})
-                log_fh.flush()
+                    _diverged(run.rows + batch_rows, run.config, run.seed, run.elapsed(),
+                              run.learner, run.start_episode, run.peak, run.paths)
+                _log_batch(run, ep_idx, batch_rows, log_fh, recent, on_episode)
                 episode += b
-                if bar is not None:
-                    bar.update(b)
-                    # the moving average of the convergence check only once its window is full
-                    ma = (f"MA{tc.convergence_window}={np.mean(recent):.1f}"
-                          if len(recent) == tc.convergence_window else
-                          f"MA({len(recent)} of {tc.convergence_window} episodes)")
-                    bar.set_postfix_str(f"{ma} "
-                                        f"eps={batch_rows[-1][LOG_COLUMNS.index('epsilon')]:.3f}",
-                                        refresh=False)
+                _show(bar, b, recent, tc.convergence_window, batch_rows[-1])
                 if (episode // tc.checkpoint_every) > ((episode - b) // tc.checkpoint_every):
-                    checkpoint(episode)
+                    _save_checkpoint(run, episode)
                 timer.lap("log")
         finally:
-            log_fh.close()
             if bar is not None:
                 bar.close()
 
-        if last_checkpoint[0] != tc.episodes or not paths["checkpoint"].exists():
-            checkpoint(tc.episodes)  # the final state, so a longer run can resume from it
-        wall = elapsed()
-        metrics = _metrics(rows, config, seed, wall, learner, start_episode)
-        metrics.update({"status": "completed", **_loss_facts(peak)})
-        extra = {"config": cfg_dict, "seed": seed, "episodes": tc.episodes,
-                 "numerics": numerics.signature()}
-        for k in kinds:
-            save_policy(paths[f"policy_{TYPE_NAMES[k]}"], learner.policy(k),
-                        kind=TYPE_NAMES[k], **extra)
-        atomic_write_bytes(paths["log"], _csv_text(rows).encode())
-        atomic_write_bytes(paths["metrics"], (json.dumps(metrics, indent=2) + "\n").encode())
-        paths["partial_log"].unlink(missing_ok=True)
-        return TrainResult(out_dir=out, episodes=tc.episodes, metrics=metrics, paths=paths,
-                           learner=learner, timer=profiler)
+
+def _log_batch(run: _Run, ep_idx: np.ndarray, batch_rows: list[tuple[float, ...]],
+               log_fh: Any, recent: deque[float],
+               on_episode: Callable[[dict[str, Any]], None] | None) -> None:
+    """Append a batch's rows to the log; theta^- <- theta every ``target_sync_episodes``."""
+    for e, row in zip(ep_idx.tolist(), batch_rows):
+        run.rows.append(row)
+        recent.append(row[_REWARD])
+        log_fh.write(_csv_text([row], header=False))
+        if e % run.config.dqn.target_sync_episodes == 0:  # every 50 episodes in the paper
+            run.learner.sync()
+        if on_episode is not None:
+            on_episode({"episode": e, "row": dict(zip(LOG_COLUMNS, row)),
+                        "learner": run.learner, "seed": run.seed})
+    log_fh.flush()
+
+
+def _show(bar: Any, b: int, recent: deque[float], window: int, last: tuple[float, ...]) -> None:
+    """Advance the progress bar; the moving average only once its window is full."""
+    if bar is None:
+        return
+    bar.update(b)
+    ma = (f"MA{window}={np.mean(recent):.1f}" if len(recent) == window else
+          f"MA({len(recent)} of {window} episodes)")
+    bar.set_postfix_str(f"{ma} eps={last[LOG_COLUMNS.index('epsilon')]:.3f}", refresh=False)
+
+
+def _finish(run: _Run, profiler: PhaseTimer | None) -> TrainResult:
+    """The final checkpoint, policies, log and metrics of a completed run."""
+    tc = run.config.train
+    if run.last_checkpoint != tc.episodes or not run.paths["checkpoint"].exists():
+        _save_checkpoint(run, tc.episodes)  # the final state, so a longer run can resume
+    metrics = _metrics(run.rows, run.config, run.seed, run.elapsed(), run.learner,
+                       run.start_episode)
+    metrics.update({"status": "completed", **_loss_facts(run.peak)})
+    extra = {"config": run.cfg_dict, "seed": run.seed, "episodes": tc.episodes,
+             "numerics": numerics.signature()}
+    for k in (UAV, EVTOL):
+        save_policy(run.paths[f"policy_{TYPE_NAMES[k]}"], run.learner.policy(k),
+                    kind=TYPE_NAMES[k], **extra)
+    atomic_write_bytes(run.paths["log"], _csv_text(run.rows).encode())
+    atomic_write_bytes(run.paths["metrics"], (json.dumps(metrics, indent=2) + "\n").encode())
+    run.paths["partial_log"].unlink(missing_ok=True)
+    return TrainResult(out_dir=run.out, episodes=tc.episodes, metrics=metrics,
+                       paths=run.paths, learner=run.learner, timer=profiler)
 
 
 def _loss_facts(peak: np.ndarray) -> dict[str, Any]:
@@ -510,7 +641,7 @@ def _loss_facts(peak: np.ndarray) -> dict[str, Any]:
 
 
 def _diverged(rows: list[tuple[float, ...]], config: Config, seed: int, wall: float,
-              learner: DQNLearner, start_episode: int, peak: np.ndarray,
+              learner: Learner, start_episode: int, peak: np.ndarray,
               paths: dict[str, Path]) -> None:
     """Write the failed ``metrics.json`` (no policy files: a diverged policy is never used)
     and raise :class:`TrainingDiverged`."""
@@ -542,7 +673,7 @@ def _progress_bar(total: int, initial: int, enabled: bool) -> Any:
     return tqdm(total=total, initial=initial, desc="train", unit="ep", mininterval=interval)
 
 
-def _run_batch(sim: Simulator, learner: DQNLearner, buffers: list[ReplayBuffer],
+def _run_batch(sim: Simulator, learner: Learner, buffers: list[ReplayBuffer],
                rngs: dict[str, Any], ep_idx: np.ndarray, config: Config,
                timer: PhaseTimer | _NoTimer, peak: np.ndarray | None = None
                ) -> list[tuple[float, ...]]:
@@ -552,82 +683,96 @@ def _run_batch(sim: Simulator, learner: DQNLearner, buffers: list[ReplayBuffer],
     policy, epsilon-greedily with their episode's epsilon; the step is applied; every agent
     that flew writes (S, a, r, S', d) to its type's buffer, with S' the observation of the new
     state (zeros for an agent that left, which is then terminal, eq:terminal_target) and d False
-    at the horizon (truncation bootstraps, model §11 [A]); then the gradient steps. With
-    ``dqn.n_step > 1`` or ``env.exit_continues`` (model §19) the transitions are n-step ones or
-    bootstrap from the exit (:class:`aamrepro.learn.collect.TransitionWriter`).
-    ``peak`` (per policy) is raised in place to the largest loss of one gradient step; a NaN
-    loss of a policy that learned sets it to inf.
+    at the horizon (truncation bootstraps, model §11 [A]); then the gradient steps
+    (:class:`_BatchStep`). ``peak`` (per policy) is raised in place to the largest loss of one
+    gradient step; a NaN loss of a policy that learned sets it to inf.
     """
-    tc, dc = config.train, config.dqn
     b = len(ep_idx)
     timer.start()
     n_evtol, n_uav = traffic.sample_training_counts(rngs["scenario"], sim.cfg, size=b)
     state = sim.reset(rngs["scenario"], n_evtol, n_uav, separation_m=None)
-    writer = TransitionWriter(buffers, state.shape, sim.obs_dim, dc.n_step, dc.gamma)
     timer.lap("reset")
-    eps_ep = np.asarray(epsilon(ep_idx, dc), dtype=np.float64)
-    kind = state.kind
-    present = state.present
-    of_kind = [present & (kind == k) for k in (UAV, EVTOL)]
-    eps_slot = np.broadcast_to(eps_ep[:, None], kind.shape)
-    per_episode = tc.parallel_grad_steps == "per_episode"
+    eps_ep = np.asarray(epsilon(ep_idx, config.dqn), dtype=np.float64)
+    step = _BatchStep(sim, learner, buffers, rngs, state, eps_ep, config, timer, peak)
+    # the episode loop and its counters: the one rollout of aamrepro.sim.rollout
+    roll = rollout(sim, state, step.act, rngs["flight"], pair_distance=False,
+                   observe_last=True, on_step=step.learn, lap=timer.lap)
+    mean_loss = np.where(step.loss_n > 0, step.loss_sum / np.maximum(step.loss_n, 1), np.nan)
+    return _batch_rows(roll, ep_idx, n_uav, n_evtol, eps_ep, mean_loss, step.loss_n)
 
-    loss_sum = np.zeros(2)
-    loss_n = np.zeros(2, dtype=np.int64)
 
-    def act(obs: Any, st: Any) -> np.ndarray:
+class _BatchStep:
+    """The policy and the per-step learning of one batch of episodes (:func:`_run_batch`)."""
+
+    def __init__(self, sim: Simulator, learner: Learner, buffers: list[ReplayBuffer],
+                 rngs: dict[str, Any], state: Any, eps_ep: np.ndarray, config: Config,
+                 timer: PhaseTimer | _NoTimer, peak: np.ndarray | None) -> None:
+        self.sim, self.learner, self.buffers, self.rngs = sim, learner, buffers, rngs
+        self.dc, self.timer, self.peak = config.dqn, timer, peak
+        self.per_episode = config.train.parallel_grad_steps == "per_episode"
+        self.writer = TransitionWriter(buffers, state.shape, sim.obs_dim, self.dc.n_step,
+                                       self.dc.gamma)
+        self.of_kind = [state.present & (state.kind == k) for k in (UAV, EVTOL)]
+        self.eps_slot = np.broadcast_to(eps_ep[:, None], state.kind.shape)
+        self.loss_sum = np.zeros(2)
+        self.loss_n = np.zeros(2, dtype=np.int64)
+
+    def act(self, obs: Any, st: Any) -> np.ndarray:
+        """Each type's agents choose with that type's policy (eq:epsilon_greedy)."""
         actions = np.zeros(st.shape, dtype=np.int64)
-        for k, m in enumerate(of_kind):
+        for k, m in enumerate(self.of_kind):
             m = st.active & m
             if m.any():
-                actions[m] = learner.epsilon_greedy(k, obs.obs[m], eps_slot[m], rngs["explore"])
+                actions[m] = self.learner.act(k, obs.obs[m], self.eps_slot[m],
+                                              self.rngs["explore"])
         return actions
 
-    def learn(t: int, st: Any, obs: Any, actions: np.ndarray, new: Any, res: Any,
+    def learn(self, t: int, st: Any, obs: Any, actions: np.ndarray, new: Any, res: Any,
               next_obs: Any) -> None:
+        """Write the step's transitions, then take its gradient steps."""
         active = st.active
         # (S, a, r, S', d) of every agent that flew (active & type k == acted & type k) to its
         # type's buffer; n-step returns and exits that continue are the writer's
         # (learn/collect.py), which draws an exit observation only under env.exit_continues
-        masks = [active & m for m in of_kind]
-        writer.add(masks, obs.obs, actions, res, next_obs.obs,
-                   functools.partial(sim.observe_at_exit, new, rng=rngs["flight"]))
-        timer.lap("buffer")
+        masks = [active & m for m in self.of_kind]
+        self.writer.add(masks, obs.obs, actions, res, next_obs.obs,
+                        functools.partial(self.sim.observe_at_exit, new, rng=self.rngs["flight"]))
+        self.timer.lap("buffer")
         # one gradient step per policy per environment step (model §12), or per
         # dqn.train_every-th step of the episode (0-based t); with B episodes at once,
         # 'per_episode' takes one per episode still flying, keeping the paper's ratio of
         # gradient steps to environment steps
-        if t % dc.train_every == 0:
-            grad_steps = int(active.any(axis=1).sum()) if per_episode else 1
+        if t % self.dc.train_every == 0:
+            grad_steps = int(active.any(axis=1).sum()) if self.per_episode else 1
         else:
             grad_steps = 0
-        if grad_steps and peak is not None:
-            learning = np.zeros(len(buffers), dtype=bool)
-            learning[learner.ready(buffers)] = True
+        learning = np.zeros(len(self.buffers), dtype=bool)
+        if grad_steps and self.peak is not None:
+            learning[ready_policies(self.buffers, self.dc)] = True
         for _ in range(grad_steps):
-            loss = learner.update(buffers, rngs["replay"])
+            loss = self.learner.update(self.buffers, self.rngs["replay"])
             ok = ~np.isnan(loss)
-            loss_sum[ok] += loss[ok]
-            loss_n[ok] += 1
-            if peak is not None:
-                np.fmax(peak, np.where(learning & ~ok, np.inf, loss), out=peak)
-        timer.lap("learn")
+            self.loss_sum[ok] += loss[ok]
+            self.loss_n[ok] += 1
+            if self.peak is not None:
+                np.fmax(self.peak, np.where(learning & ~ok, np.inf, loss), out=self.peak)
+        self.timer.lap("learn")
 
-    # the episode loop and its counters: the one rollout of aamrepro.sim.rollout
-    roll = rollout(sim, state, act, rngs["flight"], pair_distance=False, observe_last=True,
-                   on_step=learn, lap=timer.lap)
-    state = roll.final
+
+def _batch_rows(roll: Any, ep_idx: np.ndarray, n_uav: np.ndarray, n_evtol: np.ndarray,
+                eps_ep: np.ndarray, mean_loss: np.ndarray, loss_n: np.ndarray
+                ) -> list[tuple[float, ...]]:
+    """The log rows (:data:`LOG_COLUMNS`) of one batch's rollout."""
+    b, state, kind = len(ep_idx), roll.final, roll.initial.kind
     reward_k = np.stack([stepwise_sum(roll.reward, roll.acted & (kind == k))
                          for k in (UAV, EVTOL)])
     steps = roll.acted.any(axis=2).sum(axis=0)
     los_events = pair_event_counts(roll.los_pair, b)
     col_events = pair_event_counts(roll.collision_pair, b)
     los_agent_steps = ((roll.los_count > 0) & roll.acted).sum(axis=(0, 2))
-
     status = state.status
     landings = ((status == EMERGENCY_LANDED) | (status == CONTROLLED_LANDED)).sum(axis=1)
     exits = (status == VALID_EXIT).sum(axis=1)
-    mean_loss = np.where(loss_n > 0, loss_sum / np.maximum(loss_n, 1), np.nan)
     out = []
     for j in range(b):
         nu, ne = int(n_uav[j]), int(n_evtol[j])
@@ -641,7 +786,7 @@ def _run_batch(sim: Simulator, learner: DQNLearner, buffers: list[ReplayBuffer],
 
 
 def _metrics(rows: list[tuple[float, ...]], config: Config, seed: int, wall: float,
-             learner: DQNLearner, start_episode: int) -> dict[str, Any]:
+             learner: Learner, start_episode: int) -> dict[str, Any]:
     """metrics.json: convergence check (model §12, paper §Training Convergence Check) and
     run facts. ``wall_time_s`` sums the wall time of every session of a resumed run."""
     tc = config.train

@@ -10,8 +10,10 @@ session files live in Ray's temporary folder (``/tmp/ray`` on Linux, or ``$RAY_T
 never in the repository.
 
 :func:`train_runs` trains each distinct run key of a list of
-:class:`~aamrepro.orchestration.studies. RunSpec` once, as one Ray task calling
-:func:`aamrepro.learn.train.train` with ``resume=True`` into ``runs_dir/<key>/``:
+:class:`~aamrepro.orchestration.studies. RunSpec` once, into ``runs_dir/<key>/`` with
+``resume=True``; the runs that differ only in their seed train together as one stack, one Ray
+task calling :func:`aamrepro.learn.train.train_stack` (:func:`plan_stacks`, D81; each seed
+bit-identical to :func:`aamrepro.learn.train.train` alone):
 
 * a finished run (``run.json`` with the same key and config, and every output of ``train``) is
   never recomputed;
@@ -45,7 +47,8 @@ from aamrepro.files import atomic_write_text
 from aamrepro.orchestration.reaper import reap_on_exit
 from aamrepro.orchestration.studies import RunSpec, run_index, run_key, training_config, unique_runs
 
-__all__ = ["RaySession", "ray_session", "train_runs", "evaluate_tasks", "run_finished",
+__all__ = ["RaySession", "ray_session", "train_runs", "plan_stacks", "evaluate_tasks",
+           "run_finished",
            "RUN_FILE", "INDEX_FILE", "THREAD_ENV"]
 
 RUN_FILE = "run.json"
@@ -296,13 +299,19 @@ def _train_task(cfg_dict: dict[str, Any], seed: int, out_dir: str, key: str,
 
 def train_runs(specs: Sequence[RunSpec], runs_dir: str | Path, *, address: str | None = None,
                num_cpus: int | None = None, max_parallel: int | None = None,
-               progress: bool = True, local: bool = False) -> dict[str, Path]:
-    """Train every distinct run of ``specs`` (one Ray task per key) into ``runs_dir/<key>/``
-    and write ``runs_dir/index.json``; return key -> run folder (model §18).
+               progress: bool = True, local: bool = False,
+               stack_seeds: int | None = None) -> dict[str, Path]:
+    """Train every distinct run of ``specs`` into ``runs_dir/<key>/`` and write
+    ``runs_dir/index.json``; return key -> run folder (model §18).
 
     Finished runs are skipped; unfinished ones resume from their checkpoints. Each run trains
     with :func:`~aamrepro.orchestration.studies.training_config` of its first spec (one torch
-    thread). ``max_parallel`` caps the runs in flight (default: as many as Ray schedules, one CPU
+    thread). The runs still to train are grouped into stacks (:func:`plan_stacks`, D81): the
+    runs that differ only in their seed train as one stack, one Ray task
+    (:func:`aamrepro.learn.train.train_stack`; each seed bit-identical to training alone, its
+    outputs in its own folder), split into sub-stacks while Ray has more workers than stacks;
+    ``stack_seeds`` caps the seeds of one stack (1: every run alone, as before D81).
+    ``max_parallel`` caps the stacks in flight (default: as many as Ray schedules, one CPU
     each); ``local=True`` trains them here one after the other, without Ray (the smoke study).
     """
     runs_dir = Path(runs_dir)
@@ -310,7 +319,7 @@ def train_runs(specs: Sequence[RunSpec], runs_dir: str | Path, *, address: str |
     groups = unique_runs(specs)
     index = _merged_index(runs_dir, specs)
     users = _users(index)
-    todo: list[tuple[Any, ...]] = []
+    todo: list[RunTask] = []
     out: dict[str, Path] = {}
     for key, group in groups.items():
         first = group[0]
@@ -327,16 +336,96 @@ def train_runs(specs: Sequence[RunSpec], runs_dir: str | Path, *, address: str |
         else:
             todo.append((cfg_dict, first.seed, str(run_dir), key, studies))
     if todo and local:
-        for args in todo:
-            _train_task(*args)
+        for stack in plan_stacks(todo, 1, stack_seeds):
+            _train_stack_task(stack)
     elif todo:
         import ray
 
-        with ray_session(address, num_cpus):
-            remote = ray.remote(num_cpus=1, max_retries=0)(_train_task)
-            _run_remote(remote, todo, max_parallel=max_parallel, progress=progress,
-                        desc=f"runs ({len(groups) - len(todo)} of {len(groups)} done before)")
+        with ray_session(address, num_cpus) as session:
+            workers = max(1, int(session.num_cpus))
+            if max_parallel:
+                workers = min(workers, max(1, int(max_parallel)))
+            stacks = plan_stacks(todo, workers, stack_seeds)
+            remote = ray.remote(num_cpus=1, max_retries=0)(_train_stack_task)
+            _run_remote(remote, [(st,) for st in stacks], max_parallel=max_parallel,
+                        progress=progress,
+                        desc=f"stacks of runs ({len(groups) - len(todo)} of {len(groups)} "
+                             f"done before)")
     atomic_write_text(runs_dir / INDEX_FILE, json.dumps(index, indent=2, sort_keys=True) + "\n")
+    return out
+
+
+#: One run still to train: (config dict, seed, run folder, key, studies using it).
+RunTask = tuple[dict[str, Any], int, str, str, list[str]]
+
+
+def _stack_group(cfg_dict: dict[str, Any]) -> str:
+    """Runs stack together when their configs agree but for ``train.seed``."""
+    return json.dumps({**cfg_dict, "train": {k: v for k, v in cfg_dict["train"].items()
+                                             if k != "seed"}}, sort_keys=True)
+
+
+def plan_stacks(todo: Sequence[RunTask], workers: int, stack_seeds: int | None = None
+                ) -> list[list[RunTask]]:
+    """Group the runs still to train into stacks (D81): the runs of one config but for the
+    seed form one stack, in input order, cut into pieces of at most ``stack_seeds`` seeds;
+    while there are fewer stacks than ``workers``, the largest is halved (a study's three
+    seeds on two workers: two seeds and one). ``stack_seeds = 1`` trains every run alone."""
+    if stack_seeds is not None and stack_seeds < 1:
+        raise ValueError(f"stack_seeds = {stack_seeds}; allowed: an integer >= 1 or None")
+    groups: dict[str, list[RunTask]] = {}
+    for task in todo:
+        groups.setdefault(_stack_group(task[0]), []).append(task)
+    size = stack_seeds or max([len(g) for g in groups.values()], default=1)
+    stacks = [g[i:i + size] for g in groups.values() for i in range(0, len(g), size)]
+    while len(stacks) < workers and any(len(st) > 1 for st in stacks):
+        big = max(range(len(stacks)), key=lambda i: len(stacks[i]))
+        st = stacks.pop(big)
+        half = (len(st) + 1) // 2
+        stacks[big:big] = [st[:half], st[half:]]
+    return stacks
+
+
+def _train_stack_task(stack: list[RunTask]) -> list[dict[str, Any]]:
+    """One stack of keyed runs (inside a Ray task): :func:`~aamrepro.learn.train.train_stack`
+    with resume, then each run's run.json. A damaged checkpoint
+    (:class:`~aamrepro.learn.train.CorruptCheckpoint`) is set aside as
+    ``checkpoint.corrupt-<n>.pt`` and the stack starts again (that seed afresh, the others
+    from their checkpoints). A stack of one is :func:`_train_task`."""
+    if len(stack) == 1:
+        return [_train_task(*stack[0])]
+    _one_thread()
+    from aamrepro.files import set_aside
+    from aamrepro.learn.train import CorruptCheckpoint, train_stack
+
+    cfg = Config.from_dict(stack[0][0])
+    for cfg_dict, _seed, _out, key, _studies in stack:
+        if run_key(Config.from_dict(cfg_dict)) != key:  # recomputed where the run is made
+            raise RuntimeError(f"run {key}: the config sent to the worker has another key")
+    seeds, dirs = [t[1] for t in stack], [t[2] for t in stack]
+    aside: dict[str, str] = {}
+    for _ in range(len(stack) + 1):
+        try:
+            results = train_stack(cfg, seeds, dirs, resume=True, progress=False)
+            break
+        except CorruptCheckpoint as err:
+            moved = set_aside(err.path, "corrupt")
+            aside[str(Path(err.path).parent)] = moved.name
+            print(f"stack {seeds}: {err}; set aside as {moved.name}, that seed trains afresh",
+                  file=sys.stderr)
+    else:
+        raise RuntimeError(f"stack {seeds}: checkpoints kept failing to load")
+    out = []
+    for (cfg_dict, seed, out_dir, key, studies), result in zip(stack, results):
+        m = result.metrics
+        facts: dict[str, Any] = {"episodes": m["episodes"],
+                                 "resumed_from_episode": m["resumed_from_episode"],
+                                 "wall_time_s": m["wall_time_s"], "stack_seeds": seeds}
+        if out_dir in aside:
+            facts["corrupt_checkpoint_set_aside"] = aside[out_dir]
+        atomic_write_text(Path(out_dir) / RUN_FILE, json.dumps(
+            _run_meta(key, seed, cfg_dict, studies, facts), indent=2) + "\n")
+        out.append({"key": key, **facts})
     return out
 
 
