@@ -53,8 +53,9 @@ class StackedLearner:
 
     ``learners`` are the seeds' own freshly built (or restored) two-policy learners: their
     states are copied into the stack's rows, so the initial weights are each seed's own draws.
-    :meth:`seed` gives seed i's :class:`SeedLearner`. ``step_seconds`` accumulates the wall
-    time of the stacked gradient steps (the benchmark's "update" share).
+    :meth:`seed` gives seed i's :class:`SeedLearner`. ``step_seconds`` accumulates the CPU time
+    of the process during the stacked gradient steps (every other seed thread waits then), the
+    benchmark's "update" share.
     """
 
     def __init__(self, learners: Sequence[DQNLearner], cfg: DQNConfig) -> None:
@@ -100,12 +101,12 @@ class StackedLearner:
     def _fire(self) -> None:
         """One stacked step over the rows of every waiting seed (the lock is held)."""
         rows = sorted(r for rs in self._waiting.values() for r in rs)
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         try:
             result: np.ndarray | BaseException = self.learner.step(rows)
         except Exception as err:  # noqa: BLE001 - handed to every waiting seed
             result = err
-        self.step_seconds += time.perf_counter() - t0
+        self.step_seconds += time.process_time() - t0
         self.steps += 1
         for i in self._waiting:
             self._results[i] = result

@@ -365,6 +365,9 @@ def add_sweep_command(sub: Any) -> None:
                    help="CPUs of the embedded local Ray (default: all cores)")
     p.add_argument("--max-parallel", type=int, default=None, metavar="N",
                    help="at most N runs in flight (default: one per CPU Ray offers)")
+    p.add_argument("--stack-seeds", type=int, default=None, metavar="N",
+                   help="at most N seeds of one config train together as one stack (D81; "
+                        "default: all of them, split for idle workers; 1: every run alone)")
     p.add_argument("--no-progress", action="store_true", help="no tqdm progress bar")
     p.set_defaults(func=run_sweep)
 
@@ -381,7 +384,8 @@ def run_sweep(args: argparse.Namespace) -> int:
     if args.params is None:
         raise InputError("sweep needs --params FILE (the studies block is read from it)")
     load_params(args.params, args.section)  # the shared checks of --params / --section
-    for name, value in (("--num-cpus", args.num_cpus), ("--max-parallel", args.max_parallel)):
+    for name, value in (("--num-cpus", args.num_cpus), ("--max-parallel", args.max_parallel),
+                        ("--stack-seeds", args.stack_seeds)):
         if value is not None and value < 1:
             raise InputError(f"{name} {value} must be >= 1")
     runs_dir = Path(args.runs_dir)
@@ -400,7 +404,8 @@ def run_sweep(args: argparse.Namespace) -> int:
     before = sum(run_finished(runs_dir / k, k, training_config(g[0].cfg).to_dict())
                  for k, g in groups.items())
     train_runs(specs, runs_dir, address=args.address, num_cpus=args.num_cpus,
-               max_parallel=args.max_parallel, progress=not args.no_progress)
+               max_parallel=args.max_parallel, progress=not args.no_progress,
+               stack_seeds=args.stack_seeds)
     print(f"swept {len(studies)} studies, {len(specs)} (study, seed) pairs -> {len(groups)} "
           f"runs ({before} finished before, {len(groups) - before} trained or resumed); runs in "
           f"{runs_dir}, index {runs_dir / 'index.json'}")
