@@ -1,5 +1,5 @@
 """A peer side by side: Stable-Baselines3's DQN and aamrepro's learner, gradient steps per
-second at the same network, batch and optimiser, on one core (issue 27; not a test).
+second at the same network, batch and optimiser, on one core (D81; not a test).
 
 Both train the paper's network (28 -> 128 -> 128 -> 14, ReLU), batch 64, Adam lr 1e-4,
 gamma 0.99, on full 50,000-transition replay buffers of random data, one torch thread, and
