@@ -203,7 +203,10 @@ def test_stacks_are_a_config_s_seeds_split_for_idle_workers() -> None:
     todo = [_task(1), _task(2), _task(3), _task(9, parallel_episodes=1)]
     seeds = [[t[1] for t in st] for st in plan_stacks(todo, 1)]
     assert seeds == [[1, 2, 3], [9]]  # one stack per config, input order
-    assert [[t[1] for t in st] for st in plan_stacks(todo, 2)] == [[1, 2, 3], [9]]
+    # two workers: no worker gets more than ceil(4 / 2) = 2 of the 4 runs
+    assert [[t[1] for t in st] for st in plan_stacks(todo, 2)] == [[1, 2], [3], [9]]
+    six = [_task(s) for s in range(1, 7)] + [_task(9, parallel_episodes=1)]
+    assert [[t[1] for t in st] for st in plan_stacks(six, 2)] == [[1, 2, 3], [4, 5, 6], [9]]
     assert [[t[1] for t in st] for st in plan_stacks(todo, 3)] == [[1, 2], [3], [9]]
     assert [[t[1] for t in st] for st in plan_stacks(todo, 8)] == [[1], [2], [3], [9]]
     assert [[t[1] for t in st] for st in plan_stacks(todo[:3], 2)] == [[1, 2], [3]]

@@ -389,7 +389,8 @@ def _run_threads(runs: list[_Run], timers: list[PhaseTimer | None], progress: bo
         except BaseException as err:  # noqa: BLE001 - raised in the caller's thread below
             errors[i] = err
 
-    threads = [threading.Thread(target=one, args=(i,), name=f"seed-{r.seed}")
+    # daemon: a driver interrupted while it waits here exits (the files are written atomically)
+    threads = [threading.Thread(target=one, args=(i,), name=f"seed-{r.seed}", daemon=True)
                for i, r in enumerate(runs)]
     for t in threads:
         t.start()

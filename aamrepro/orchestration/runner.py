@@ -368,9 +368,13 @@ def _stack_group(cfg_dict: dict[str, Any]) -> str:
 def plan_stacks(todo: Sequence[RunTask], workers: int, stack_seeds: int | None = None
                 ) -> list[list[RunTask]]:
     """Group the runs still to train into stacks (D81): the runs of one config but for the
-    seed form one stack, in input order, cut into pieces of at most ``stack_seeds`` seeds;
-    while there are fewer stacks than ``workers``, the largest is halved (a study's three
-    seeds on two workers: two seeds and one). ``stack_seeds = 1`` trains every run alone."""
+    seed form one stack, in input order, cut into pieces of at most ``stack_seeds`` seeds.
+    The largest stack is then halved while there are fewer stacks than ``workers`` (a study's
+    three seeds on two workers: two seeds and one) or while it holds more than a worker's fair
+    share of the runs, ceil(runs / workers): a stack trains its seeds at about the per-seed
+    speed of single runs on one core (docs/performance.md), so a worker must not be handed
+    more seeds than the others (three seeds and the literal run on two workers: 2 + 1 + 1).
+    ``stack_seeds = 1`` trains every run alone."""
     if stack_seeds is not None and stack_seeds < 1:
         raise ValueError(f"stack_seeds = {stack_seeds}; allowed: an integer >= 1 or None")
     groups: dict[str, list[RunTask]] = {}
@@ -378,7 +382,13 @@ def plan_stacks(todo: Sequence[RunTask], workers: int, stack_seeds: int | None =
         groups.setdefault(_stack_group(task[0]), []).append(task)
     size = stack_seeds or max([len(g) for g in groups.values()], default=1)
     stacks = [g[i:i + size] for g in groups.values() for i in range(0, len(g), size)]
-    while len(stacks) < workers and any(len(st) > 1 for st in stacks):
+    share = -(-len(todo) // max(1, workers))  # ceil(runs / workers)
+
+    def too_few_or_too_big() -> bool:
+        biggest = max((len(st) for st in stacks), default=0)
+        return biggest > 1 and (len(stacks) < workers or biggest > share)
+
+    while too_few_or_too_big():
         big = max(range(len(stacks)), key=lambda i: len(stacks[i]))
         st = stacks.pop(big)
         half = (len(st) + 1) // 2
