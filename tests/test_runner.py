@@ -217,3 +217,33 @@ def test_stacks_are_a_config_s_seeds_split_for_idle_workers() -> None:
     assert plan_stacks([], 2) == []
     with pytest.raises(ValueError, match="stack_seeds = 0"):
         plan_stacks(todo, 1, stack_seeds=0)
+
+
+def test_a_killed_stack_resumes_through_the_runner(params: Path, tmp_path: Path) -> None:
+    """The primary study's two seeds train as one stack (local: no Ray); a stack killed after
+    its checkpoints resumes in train_runs, and every run equals the run trained alone."""
+    from aamrepro.learn.train import train_stack
+
+    specs = [s for s in study_runs(params) if s.study == "primary"]
+    cfg = training_config(specs[0].cfg)
+    store = tmp_path / "runs"
+    store.mkdir()
+
+    class Killed(RuntimeError):
+        pass
+
+    def kill(info: dict) -> None:
+        if info["episode"] == 5:
+            raise Killed
+
+    with pytest.raises(Killed):
+        train_stack(cfg, [s.seed for s in specs], [store / s.key for s in specs],
+                    progress=False, on_episode=kill)
+    done = train_runs(specs, store, progress=False, local=True)
+    for s in specs:
+        meta = json.loads((done[s.key] / "run.json").read_text())
+        assert meta["training"]["resumed_from_episode"] == 3
+        assert meta["training"]["stack_seeds"] == [1, 2]
+        alone = train(training_config(s.cfg), s.seed, tmp_path / f"alone{s.seed}",
+                      progress=False)
+        assert files(done[s.key]) == files(alone.out_dir)
