@@ -190,3 +190,60 @@ def test_evaluation_grids_on_ray_equal_the_in_process_ones(ray_2cpu: None) -> No
                         policy_name=name, record_steps=None)
         for table in ("scenarios", "episodes", "events"):
             pd.testing.assert_frame_equal(getattr(got, table), getattr(want, table))
+
+
+def _task(seed: int, **train: object) -> tuple:
+    cfg = {"env": {"horizon": 8}, "train": {"seed": seed, "episodes": 6, **train}}
+    return (cfg, seed, f"runs/{seed}", f"k{seed}", ["s"])
+
+
+def test_stacks_are_a_config_s_seeds_split_for_idle_workers() -> None:
+    from aamrepro.orchestration.runner import plan_stacks
+
+    todo = [_task(1), _task(2), _task(3), _task(9, parallel_episodes=1)]
+    seeds = [[t[1] for t in st] for st in plan_stacks(todo, 1)]
+    assert seeds == [[1, 2, 3], [9]]  # one stack per config, input order
+    # two workers: no worker gets more than ceil(4 / 2) = 2 of the 4 runs
+    assert [[t[1] for t in st] for st in plan_stacks(todo, 2)] == [[1, 2], [3], [9]]
+    six = [_task(s) for s in range(1, 7)] + [_task(9, parallel_episodes=1)]
+    assert [[t[1] for t in st] for st in plan_stacks(six, 2)] == [[1, 2, 3], [4, 5, 6], [9]]
+    assert [[t[1] for t in st] for st in plan_stacks(todo, 3)] == [[1, 2], [3], [9]]
+    assert [[t[1] for t in st] for st in plan_stacks(todo, 8)] == [[1], [2], [3], [9]]
+    assert [[t[1] for t in st] for st in plan_stacks(todo[:3], 2)] == [[1, 2], [3]]
+    assert [[t[1] for t in st] for st in plan_stacks(todo, 1, stack_seeds=1)] == \
+        [[1], [2], [3], [9]]
+    assert [[t[1] for t in st] for st in plan_stacks(todo, 1, stack_seeds=2)] == \
+        [[1, 2], [3], [9]]
+    assert plan_stacks([], 2) == []
+    with pytest.raises(ValueError, match="stack_seeds = 0"):
+        plan_stacks(todo, 1, stack_seeds=0)
+
+
+def test_a_killed_stack_resumes_through_the_runner(params: Path, tmp_path: Path) -> None:
+    """The primary study's two seeds train as one stack (local: no Ray); a stack killed after
+    its checkpoints resumes in train_runs, and every run equals the run trained alone."""
+    from aamrepro.learn.train import train_stack
+
+    specs = [s for s in study_runs(params) if s.study == "primary"]
+    cfg = training_config(specs[0].cfg)
+    store = tmp_path / "runs"
+    store.mkdir()
+
+    class Killed(RuntimeError):
+        pass
+
+    def kill(info: dict) -> None:
+        if info["episode"] == 5:
+            raise Killed
+
+    with pytest.raises(Killed):
+        train_stack(cfg, [s.seed for s in specs], [store / s.key for s in specs],
+                    progress=False, on_episode=kill)
+    done = train_runs(specs, store, progress=False, local=True)
+    for s in specs:
+        meta = json.loads((done[s.key] / "run.json").read_text())
+        assert meta["training"]["resumed_from_episode"] == 3
+        assert meta["training"]["stack_seeds"] == [1, 2]
+        alone = train(training_config(s.cfg), s.seed, tmp_path / f"alone{s.seed}",
+                      progress=False)
+        assert files(done[s.key]) == files(alone.out_dir)
