@@ -33,6 +33,7 @@ env:
     energy_ratio_min: 0.6
     energy_ratio_max: 1.0
     lane_assignment: round_robin
+    start_separated: false   # true: no pair in LOS at reset (ATM scenario practice) (D85)
   dynamics:
     dt_s: 1.0
     speed_rates: [-0.05, -0.1, -0.15, -0.2, 0.05, 0.1, 0.15, 0.2]
@@ -54,6 +55,8 @@ env:
     sigma_energy_rel: 0.01
     tau_max_s: 0.5
     p_dropout: 0.05
+    burst_dropout_rate: 0.0  # Gilbert-Elliott burst dropout, off in the paper's preset (D88)
+    burst_length_steps: 4.0
   sensing:
     k_neighbors: 3
     r_local_m: 1500.0
@@ -63,6 +66,8 @@ env:
     train_dmin_min_m: 150.0
     train_dmin_max_m: 350.0
     collision_ends_flight: true
+    volume: sphere           # the paper's spherical LOS zone; cylinder: ATM's (D86)
+    vertical_band_m: 150.0   # the cylinder's half-height (read only with volume: cylinder)
   reward:
     w_alignment: 1.5
     in_lane: 0.2
