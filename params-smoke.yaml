@@ -27,7 +27,6 @@ studies:
     seeds: [42]
 pipeline:
   ray: false                     # train and evaluate in the notebook's process, without Ray
-  surveillance: paper
   baselines: maintain,random,geometric
   dqn_ideal: true
   shielded: true                 # also every seed's DQN behind the geometric shield (03)

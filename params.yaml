@@ -173,7 +173,6 @@ studies:
     seeds: [42]
 # Notebook-only values (not aamrepro.config fields); dvc.yaml passes them to papermill.
 pipeline:
-  surveillance: paper            # observation preset of the main evaluation grid (03)
   baselines: maintain,random,geometric   # baseline policies evaluated on the grid (08)
   dqn_ideal: true                # also evaluate the trained DQNs under ideal surveillance (08)
   shielded: true                 # also evaluate every seed's DQN behind the geometric shield (03)

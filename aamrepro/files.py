@@ -39,7 +39,7 @@ __all__ = ["atomic_write", "atomic_write_bytes", "atomic_write_text", "CorruptFi
            "seal_zip", "read_sealed", "set_aside", "clean_stale_temps", "folder_lock",
            "FolderLocked", "FolderNotWritable", "LOCK_NAME", "ALLOW_UNSEALED_ENV",
            "UnsealedFileWarning", "unsealed_allowed", "publish_lock", "publish_folder",
-           "repair_folder", "naming_errors"]
+           "repair_folder", "naming_errors", "wait_for_swap"]
 
 #: The comment that :func:`seal_zip` gives a zip archive: this prefix, then 64 hex digits.
 SEAL_PREFIX = b"aamrepro-sha256="
@@ -368,11 +368,33 @@ def publish_lock(out: str | Path) -> Iterator[Path]:
     work, so that a busy or read-only target fails first (D64)."""
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    with folder_lock(out.parent, lock_file=out.parent / f".{out.name}.lock") as lock:
+    # the refusal names the folder being published, not its parent (issue 30)
+    with folder_lock(out, lock_file=out.parent / f".{out.name}.lock") as lock:
         if out.is_dir() and not os.access(out, os.W_OK):
             raise _not_writable(out, PermissionError(errno.EACCES, "permission denied"))
         repair_folder(out)
         yield lock
+
+
+def wait_for_swap(out: str | Path, timeout_s: float = 2.0) -> Path | None:
+    """For a reader that finds no ``out``: if a fallback swap (:func:`publish_folder` without
+    ``renameat2``) is between its two renames, the previous complete set is hidden in
+    ``.<name>.old-*``. Wait up to ``timeout_s`` for ``out`` to reappear and return it; if it
+    does not, return that hidden set (complete: it was ``out`` a moment ago), so that the
+    reader is never told to run the evaluation while two complete sets exist. None when no
+    swap is under way."""
+    import time
+
+    out = Path(out)
+    deadline = time.monotonic() + timeout_s
+    while not out.exists():
+        olds = _siblings(out, "old")
+        if not olds:
+            return None
+        if time.monotonic() >= deadline:
+            return olds[0]
+        time.sleep(0.02)
+    return out
 
 
 def publish_folder(new: str | Path, out: str | Path) -> Path:

@@ -34,7 +34,6 @@ study = ""  # a study of params_file's studies: block; empty: the first (the pri
 overrides = {}  # nested config values laid over the study's config
 
 # %%
-import time
 
 import pandas as pd
 from IPython.display import Image, display
@@ -50,9 +49,8 @@ densities, separations, episodes = audit.default_subgrid(cfg)
 print("audited worlds:", list(worlds), "| N:", densities, "| s (m):", separations,
       "| episodes per scenario:", episodes, "| T:", cfg.env.horizon)
 
-start = time.perf_counter()
+# (no wall time printed: the executed notebook is a hashed output, D101)
 result = audit.concat_results([audit.audit_world(c, world=name) for name, c in worlds.items()])
-print(f"audit time: {time.perf_counter() - start:.1f} s")
 summary = audit.audit_summary(result)
 
 # %% [markdown]

@@ -72,7 +72,7 @@ if sweep:
     for sp in specs:
         m = json.loads((done[sp.key] / "metrics.json").read_text())
         print(f"{sp.study:>16} seed {sp.seed}: run {sp.key}, MA {m.get('final_moving_average')}"
-              f", converged {m.get('converged')}, {m.get('wall_time_s', 0):.0f} s")
+              f", converged {m.get('converged')}")  # wall times: timing.json (D98)
 
 # %% [markdown]
 # ## F9: training reward and its moving average
@@ -98,7 +98,7 @@ if not sweep:
     train_metrics = training_metrics(p)  # every seed's convergence check
     write_json(train_metrics, p.metrics_file("train"))
     print({k: train_metrics.get(k) for k in ("episodes", "final_moving_average", "ma_first",
-                                             "relative_change", "converged", "wall_time_s")})
+                                             "relative_change", "converged")})
 
 # %% [markdown]
 # **What this shows.** Claim C10: the moving-average training reward should climb from large

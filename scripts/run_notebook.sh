@@ -85,6 +85,60 @@ rc=0
 wait "$job" || rc=$?
 job=""
 if [ "$rc" -eq 0 ]; then
+    # An executed notebook is a hashed DVC output: drop what differs between two runs of the
+    # same inputs (issue 30, D101): papermill's and nbclient's timings, papermill's temporary
+    # paths (they carry this script's PID), the timestamps of log lines, and the intermediate
+    # frames and timing part of progress bars; consecutive stream outputs are merged, since
+    # how a stream is split into outputs depends on timing.
+    "$py" - "$tmp" <<'PY'
+import json, re, sys
+
+path = sys.argv[1]
+with open(path, encoding="utf-8") as fh:
+    nb = json.load(fh)
+VOLATILE = ("start_time", "end_time", "duration", "input_path", "output_path")
+for key in VOLATILE:
+    nb.get("metadata", {}).get("papermill", {}).pop(key, None)
+STAMP = re.compile(r"^\d{4}-\d\d-\d\d \d\d:\d\d:\d\d,\d{3}\t", re.M)
+FRAME = re.compile(r"\|\s*(\d+)/(\d+) \[")
+TIMING = re.compile(r"\s*\[\d+:\d\d(:\d\d)?<[^\]]*\]")
+
+
+def clean(text):
+    lines = []
+    for line in text.replace("\r\n", "\n").split("\n"):
+        line = line.rstrip("\r").rsplit("\r", 1)[-1]  # what a terminal shows of the line
+        m = FRAME.search(line)
+        if m and m.group(1) != m.group(2):
+            continue  # an intermediate progress frame: how many appear depends on timing
+        lines.append(TIMING.sub("", STAMP.sub("", line)) if m else STAMP.sub("", line))
+    return "\n".join(lines).strip("\n") + "\n" if any(lines) else ""
+
+
+for cell in nb.get("cells", []):
+    meta = cell.get("metadata", {})
+    meta.pop("execution", None)
+    for key in VOLATILE:
+        meta.get("papermill", {}).pop(key, None)
+    if "outputs" not in cell:
+        continue
+    outs = []
+    for o in cell["outputs"]:
+        if o.get("output_type") == "stream":
+            text = clean("".join(o.get("text", "")))
+            if not text:
+                continue
+            if outs and outs[-1].get("output_type") == "stream" \
+                    and outs[-1].get("name") == o.get("name"):
+                outs[-1]["text"] += text
+                continue
+            o = {**o, "text": text}
+        outs.append(o)
+    cell["outputs"] = outs
+with open(path, "w", encoding="utf-8") as fh:
+    json.dump(nb, fh, indent=1, ensure_ascii=False)
+    fh.write("\n")
+PY
     mv -f "$tmp" "$out"
     echo "run_notebook: $nb -> $out ($(( $(date +%s) - start )) s)"
 else

@@ -97,7 +97,7 @@ def test_params_files_are_valid_configs() -> None:
     cfg, pipe = notebook_config(ROOT / "params.yaml")
     d40 = Config().replace(train=Config().train.replace(parallel_episodes=8))
     assert cfg == d40, "params.yaml should hold the package defaults (D40 aside)"
-    for key in ("baselines", "dqn_ideal", "shielded", "surveillance", "encounter_margin_s"):
+    for key in ("baselines", "dqn_ideal", "shielded", "encounter_margin_s"):
         assert key in pipe
     assert study_config(ROOT / "params.yaml", "primary", 42) == world_config("v2", base=d40)
     # literal: the first version's world and protocol (one episode at a time), i.e. the first
@@ -255,10 +255,12 @@ def test_notebook_config(tmp_path: Path) -> None:
     from aamrepro.config import ConfigError
 
     p = tmp_path / "params.yaml"
-    p.write_text("train:\n  episodes: 9\npipeline:\n  figures_dir: figs\n")
+    p.write_text("train:\n  episodes: 9\npipeline:\n  encounter_margin_s: 4\n")
     cfg, pipe = notebook_config(p, {"dqn": {"batch_size": 8}})
     assert cfg.train.episodes == 9 and cfg.dqn.batch_size == 8
-    assert pipe == {"figures_dir": "figs"}
+    assert pipe == {"encounter_margin_s": 4}
+    with pytest.raises(ConfigError, match="pipeline.figures_dir is an unknown key"):
+        notebook_config(p, {"pipeline": {"figures_dir": "figs"}})
     cfg2, _ = notebook_config("", "train: {episodes: 3}")
     assert cfg2.train.episodes == 3
     with pytest.raises(ConfigError, match="unknown key"):

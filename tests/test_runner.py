@@ -131,10 +131,12 @@ def test_a_killed_run_resumes_from_its_checkpoint(ray_2cpu: None, params: Path,
         train(training_config(first.cfg), first.seed, cut, progress=False, on_episode=kill)
     assert (cut / CHECKPOINT_NAME).is_file() and not (cut / "metrics.json").exists()
     resumed = train_runs([first], tmp_path / "cut", progress=False)[first.key]
-    metrics = json.loads((resumed / "metrics.json").read_text())
-    assert metrics["resumed_from_episode"] == 3
-    assert json.loads((resumed / "run.json").read_text())["training"][
-        "resumed_from_episode"] == 3
+    # the session facts are in timing.json (left out of the DVC hash, D98); metrics.json and
+    # run.json are those of the uninterrupted run
+    assert json.loads((resumed / "timing.json").read_text())["resumed_from_episode"] == 3
+    assert "resumed_from_episode" not in json.loads((resumed / "metrics.json").read_text())
+    assert (resumed / "metrics.json").read_bytes() == (full / "metrics.json").read_bytes()
+    assert (resumed / "run.json").read_bytes() == (full / "run.json").read_bytes()
     assert files(resumed) == files(full)
 
 

@@ -23,7 +23,7 @@ from aamrepro.params import load_config
 BASE = {"env": {"horizon": 8, "corridor": {"lane_gap_m": 10.0}},
         "dqn": {"lr": 5e-4, "learning_starts": 16, "batch_size": 16},
         "train": {"episodes": 6, "checkpoint_every": 3},
-        "pipeline": {"surveillance": "paper"}, "atlas": {"whatever": 1}}
+        "pipeline": {"shielded": False}, "atlas": {"whatever": 1}}
 
 
 def write(tmp: Path, studies: object, **extra: object) -> Path:
@@ -121,10 +121,10 @@ def test_study_config_is_the_one_builder(tmp_path: Path) -> None:
         study_config(None, "primary")
     with pytest.raises(ConfigError, match="lr"):
         study_config(p, "primary", overrides={"dqn": {"lr": -1.0}})
-    nb, pipe = notebook_config(p, {"pipeline": {"x": 1}, "train": {"episodes": 4}},
+    nb, pipe = notebook_config(p, {"pipeline": {"ray": False}, "train": {"episodes": 4}},
                                study="primary", seed=2)
     assert nb == study_config(p, "primary", 2, overrides={"train": {"episodes": 4}})
-    assert pipe == {"surveillance": "paper", "x": 1}
+    assert pipe == {"shielded": False, "ray": False}
 
 
 def test_same_config_and_seed_share_one_run(tmp_path: Path) -> None:

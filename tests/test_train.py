@@ -19,7 +19,14 @@ import yaml
 
 from aamrepro.config import Config, ConfigError
 from aamrepro.learn.dqn import epsilon, load_policy
-from aamrepro.learn.train import CHECKPOINT_NAME, LOG_COLUMNS, CheckpointMismatch, PhaseTimer, train
+from aamrepro.learn.train import (
+    CHECKPOINT_NAME,
+    LOG_COLUMNS,
+    TIMING_KEYS,
+    CheckpointMismatch,
+    PhaseTimer,
+    train,
+)
 from aamrepro.orchestration.cli import load_params, main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -58,7 +65,7 @@ def test_train_writes_every_output(tmp_path: Path) -> None:
     out = tmp_path / "a"
     names = sorted(p.name for p in out.iterdir())
     assert names == sorted(["policy_uav.pt", "policy_evtol.pt", "train_log.csv",
-                            "metrics.json", CHECKPOINT_NAME,
+                            "metrics.json", CHECKPOINT_NAME, "timing.json",
                             ".lock"])  # no temp file; the OS lock stays (D64)
     log = pd.read_csv(out / "train_log.csv")
     assert tuple(log.columns) == LOG_COLUMNS
@@ -73,7 +80,12 @@ def test_train_writes_every_output(tmp_path: Path) -> None:
     assert (log["updates_uav"] <= log["steps"]).all()
     assert log["updates_uav"].sum() == res.learner.n_updates[0]
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics == res.metrics
+    # the session facts live in timing.json (D98), the rest as returned
+    timing = json.loads((out / "timing.json").read_text())
+    assert {k: v for k, v in res.metrics.items() if k not in TIMING_KEYS} == metrics
+    assert all(timing[k] == res.metrics[k] for k in TIMING_KEYS)
+    assert timing["checkpoint_episode"] == 6 and "wall_time_s" not in metrics
+    assert "wall_time_s" not in torch.load(out / CHECKPOINT_NAME, weights_only=True)
     assert metrics["episodes"] == 6 and metrics["converged"] in (True, False)
     ma = log["total_reward"].rolling(2).mean()
     assert metrics["final_moving_average"] == pytest.approx(ma.iloc[-1])

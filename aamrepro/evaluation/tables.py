@@ -36,7 +36,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from aamrepro.files import CorruptFileError, naming_errors, publish_folder, publish_lock
+from aamrepro.files import (
+    CorruptFileError,
+    naming_errors,
+    publish_folder,
+    publish_lock,
+    wait_for_swap,
+)
 from aamrepro.sim.rollout import ACTION_COUNT_COLUMNS, SPEED_DIRECTION_COLUMNS
 
 __all__ = [
@@ -241,6 +247,8 @@ def load_tables(out_dir: str | Path, *, cfg: Any = None) -> EvalResult:
     damaged bytes) or the table cannot be read as parquet.
     """
     d = Path(out_dir)
+    if not d.exists():  # between the two renames of a fallback swap: wait or read the old set
+        d = wait_for_swap(d) or d
     missing = [f for f in EVAL_FILES if not (d / f).is_file()]
     if missing:
         raise FileNotFoundError(f"{d} holds no complete evaluation tables (missing "

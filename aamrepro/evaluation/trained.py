@@ -8,6 +8,7 @@
 
 from __future__ import annotations
 
+import errno
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -87,6 +88,10 @@ class DQNPolicy:
         from aamrepro.learn import dqn
 
         for p in (uav_path, evtol_path):
+            if Path(p).is_dir():  # C40: a folder is not a missing file
+                raise IsADirectoryError(errno.EISDIR, "is a folder, not a policy file (give "
+                                        "policy_uav.pt / policy_evtol.pt inside it, or the "
+                                        "folder as --train-dir)", str(p))
             if not Path(p).is_file():
                 raise FileNotFoundError(f"policy file {p} does not exist")
         return cls.from_networks(dqn.load_policy(uav_path), dqn.load_policy(evtol_path), name)

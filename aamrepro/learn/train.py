@@ -60,6 +60,7 @@ from aamrepro import numerics
 from aamrepro.config import Config, ConfigError, apply_surveillance, without_later_defaults
 from aamrepro.convergence import convergence_check, moving_average
 from aamrepro.files import (
+    ALLOW_UNSEALED_ENV,
     CorruptFileError,
     FolderNotWritable,
     clean_stale_temps,
@@ -91,7 +92,8 @@ from aamrepro.sim.rollout import pair_event_counts, rollout, stepwise_sum
 
 __all__ = ["train", "TrainResult", "PhaseTimer", "LOG_COLUMNS", "OUTPUT_FILES",
            "CHECKPOINT_NAME", "rng_streams", "CheckpointMismatch", "CorruptCheckpoint",
-           "TrainingDiverged", "DIVERGENCE_LOSS", "load_checkpoint"]
+           "TrainingDiverged", "DIVERGENCE_LOSS", "load_checkpoint", "TIMING_NAME",
+           "TIMING_KEYS"]
 
 #: Per-episode log columns. Rewards are summed over the episode's agents and steps; LOS events
 #: and collisions are pair events (maximal runs of consecutive steps, model §9 [A]); losses are
@@ -107,6 +109,12 @@ _INT_COLUMNS = {"episode", "n_agents", "n_uav", "n_evtol", "steps", "los_events"
 
 CHECKPOINT_NAME = "checkpoint.pt"
 PARTIAL_LOG_NAME = "train_log.partial.csv"
+#: The session facts of a run (wall time, speed, the episode it resumed from): kept out of
+#: metrics.json, run.json and the checkpoint, so that those are a pure function of config and
+#: seed and a DVC hash of the run folder is the same on every reproduction (issue 30, D98;
+#: ``.dvcignore`` leaves this file out of the hash). ``TrainResult.metrics`` still holds them.
+TIMING_NAME = "timing.json"
+TIMING_KEYS = ("wall_time_s", "episodes_per_s", "resumed_from_episode")
 OUTPUT_FILES: dict[str, str] = {"policy_uav": "policy_uav.pt", "policy_evtol": "policy_evtol.pt",
                                 "log": "train_log.csv", "metrics": "metrics.json"}
 _CHECKPOINT_FORMAT = 1
@@ -275,6 +283,8 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     try:
         ck = load_checked(path, "checkpoint", finite_skip=("log",))
     except CorruptFileError as err:
+        if "no integrity seal" in err.problem:  # written before the seals: the opt-in exists
+            hint += f", or read it with --allow-unsealed / {ALLOW_UNSEALED_ENV}=1 (D63)"
         raise CorruptCheckpoint(err.path, err.problem, hint) from None
     log = ck.get("log") if isinstance(ck, dict) else None
     if not isinstance(log, torch.Tensor) or log.ndim != 2 or log.shape[1] != len(LOG_COLUMNS):
@@ -333,6 +343,7 @@ def train(config: Config, seed: int | None = None, out_dir: str | Path = "runs/t
     paths = {k: out / v for k, v in OUTPUT_FILES.items()}
     paths["checkpoint"] = out / CHECKPOINT_NAME
     paths["partial_log"] = out / PARTIAL_LOG_NAME
+    paths["timing"] = out / TIMING_NAME
     with folder_lock(out):
         clean_stale_temps(out, [p.name for p in paths.values()])
         return _train_locked(config, seed, out, paths, resume, overwrite, progress, profiler,
@@ -395,7 +406,7 @@ def _train_locked(config: Config, seed: int, out: Path, paths: dict[str, Path], 
             rngs["torch"].set_state(ck["rng"]["torch"])
             start_episode = int(ck["episode"])
             rows = [tuple(r) for r in ck["log"].tolist()]
-            wall_before = float(ck["wall_time_s"])
+            wall_before = _wall_before(ck, paths["timing"])
             if "max_loss" in ck:
                 peak[:] = ck["max_loss"].numpy()
             elif rows:  # a checkpoint from before D43: the episodes' mean losses
@@ -414,7 +425,7 @@ def _train_locked(config: Config, seed: int, out: Path, paths: dict[str, Path], 
                     paths["checkpoint"].unlink()
                 else:
                     set_aside(paths["checkpoint"], "prev")
-            for key in ("partial_log", *OUTPUT_FILES):
+            for key in ("partial_log", "timing", *OUTPUT_FILES):
                 paths[key].unlink(missing_ok=True)  # never mix files of two runs
 
         # the partial log always restarts from what the checkpoint knows
@@ -433,11 +444,13 @@ def _train_locked(config: Config, seed: int, out: Path, paths: dict[str, Path], 
                 "rng": {**{n: rngs[n].bit_generator.state
                            for n in ("scenario", "flight", "explore", "replay")},
                         "torch": rngs["torch"].get_state()},
-                "wall_time_s": elapsed(),
                 "max_loss": torch.from_numpy(peak.copy()),
                 "numerics": numerics.signature(),
             }
             atomic_torch_save(state, paths["checkpoint"])
+            # its wall time beside it, not inside (the checkpoint is a hashed output, D98)
+            _write_timing(paths["timing"], {"checkpoint_episode": episode,
+                                            "wall_time_s": elapsed()})
             last_checkpoint[0] = episode
 
         last_checkpoint = [start_episode if resume else -1]
@@ -497,7 +510,7 @@ def _train_locked(config: Config, seed: int, out: Path, paths: dict[str, Path], 
             save_policy(paths[f"policy_{TYPE_NAMES[k]}"], learner.policy(k),
                         kind=TYPE_NAMES[k], **extra)
         atomic_write_bytes(paths["log"], _csv_text(rows).encode())
-        atomic_write_bytes(paths["metrics"], (json.dumps(metrics, indent=2) + "\n").encode())
+        _write_metrics(paths, metrics)
         paths["partial_log"].unlink(missing_ok=True)
         return TrainResult(out_dir=out, episodes=tc.episodes, metrics=metrics, paths=paths,
                            learner=learner, timer=profiler)
@@ -521,12 +534,41 @@ def _diverged(rows: list[tuple[float, ...]], config: Config, seed: int, wall: fl
                     "diverged_policies": bad, **_loss_facts(peak)})
     for key in ("log", "policy_uav", "policy_evtol"):  # a previous session's, now stale
         paths[key].unlink(missing_ok=True)
-    atomic_write_bytes(paths["metrics"], (json.dumps(metrics, indent=2) + "\n").encode())
+    _write_metrics(paths, metrics)
     worst = ", ".join(f"{TYPE_NAMES[k]} {peak[i]:.3g}" for i, k in enumerate((UAV, EVTOL)))
     raise TrainingDiverged(f"training diverged by episode {len(rows)}: largest loss {worst} "
                            f"(bound {DIVERGENCE_LOSS:.0e}, NaN/inf never allowed); lower dqn.lr "
                            f"or check the reward scale; {paths['metrics']} marks the run "
                            f"failed", metrics)
+
+
+def _write_timing(path: Path, facts: dict[str, Any]) -> None:
+    atomic_write_bytes(path, (json.dumps(facts, indent=2) + "\n").encode())
+
+
+def _write_metrics(paths: dict[str, Path], metrics: dict[str, Any]) -> None:
+    """metrics.json without the session facts :data:`TIMING_KEYS` (they go to timing.json,
+    with ``checkpoint_episode`` so that a longer run resumed from the final checkpoint adds
+    to this wall time); ``metrics`` itself keeps them for the caller."""
+    timing = {k: metrics[k] for k in TIMING_KEYS if k in metrics}
+    _write_timing(paths["timing"], {**timing, "checkpoint_episode": metrics.get("episodes")})
+    body = {k: v for k, v in metrics.items() if k not in TIMING_KEYS}
+    atomic_write_bytes(paths["metrics"], (json.dumps(body, indent=2) + "\n").encode())
+
+
+def _wall_before(ck: dict[str, Any], timing: Path) -> float:
+    """The wall time spent up to checkpoint ``ck``: a checkpoint before D98 holds it, a later
+    one has it in timing.json (if that file is of another episode, or lost, 0: the time is a
+    session fact, the results do not depend on it)."""
+    if "wall_time_s" in ck:
+        return float(ck["wall_time_s"])
+    try:
+        facts = json.loads(timing.read_text())
+        if facts.get("checkpoint_episode") == int(ck["episode"]):
+            return float(facts["wall_time_s"])
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        pass
+    return 0.0
 
 
 def _progress_bar(total: int, initial: int, enabled: bool) -> Any:

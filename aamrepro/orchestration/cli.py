@@ -109,19 +109,42 @@ def add_train_command(sub: Any) -> None:
     p.add_argument("--resume", action="store_true",
                    help="continue from OUT/checkpoint.pt (bit-identical to an uninterrupted "
                         "run); without a checkpoint, start afresh")
+    p.add_argument("--overwrite", action="store_true",
+                   help="train afresh over a previous run in OUT, deleting its outputs and "
+                        "checkpoint; without --resume or --overwrite a previous run in OUT is "
+                        "refused")
     p.add_argument("--no-progress", action="store_true", help="no tqdm progress bar")
     p.set_defaults(func=run_train)
+
+
+def _check_previous_run(out: Path, resume: bool, overwrite: bool) -> None:
+    """C20 (issue 30): a previous run in ``out`` is never replaced silently."""
+    from aamrepro.learn.train import CHECKPOINT_NAME, OUTPUT_FILES
+
+    if resume and overwrite:
+        raise InputError("--resume and --overwrite exclude each other: --resume continues the "
+                         "run in --out, --overwrite replaces it")
+    if resume or overwrite or not out.is_dir():
+        return
+    found = [n for n in (OUTPUT_FILES["metrics"], CHECKPOINT_NAME) if (out / n).is_file()]
+    if found:
+        what = "a finished run" if found[0] == OUTPUT_FILES["metrics"] else "an unfinished run"
+        raise InputError(f"--out {out} already holds {what} ({found[0]}); give --resume to "
+                         f"continue it (or extend it with more --episodes) or --overwrite to "
+                         f"train afresh and replace it")
 
 
 def run_train(args: argparse.Namespace) -> int:
     from aamrepro.learn.train import train
 
     out = _out_dir(args.out)
+    _check_previous_run(out, args.resume, args.overwrite)
     cfg = load_params(args.params, args.section)
     cfg = _replace_section(cfg, "train", episodes=args.episodes, seed=args.seed,
                          checkpoint_every=args.checkpoint_every,
                          parallel_episodes=args.parallel_episodes, torch_threads=args.threads)
-    result = train(cfg, cfg.train.seed, out, resume=args.resume, progress=not args.no_progress)
+    result = train(cfg, cfg.train.seed, out, resume=args.resume, overwrite=args.overwrite,
+                   progress=not args.no_progress)
     m = result.metrics
     rel = m.get("relative_change")
     print(f"trained {m['episodes']} episodes in {m['wall_time_s']:.1f} s "
@@ -331,8 +354,29 @@ def _report_one_run(args: argparse.Namespace, dev: str | None) -> dict[str, Any]
         others += sorted(d for d in root.iterdir() if (d / "scenarios.parquet").is_file())
     if args.train_dir is not None and not Path(args.train_dir).is_dir():
         raise InputError(f"--train-dir {args.train_dir} is not a directory")
+    if args.train_dir is not None:
+        _check_train_log(Path(args.train_dir))
     return make_report(args.eval_dir, cfg, other_dirs=others, train_dir=args.train_dir,
                        deviations_path=dev, md_path=args.md, json_path=args.json)
+
+
+def _check_train_log(train_dir: Path) -> None:
+    """C47b/C55b (issue 30): a --train-dir whose training log is missing or unreadable is one
+    line, not a silent 'not comparable' for claim C10."""
+    from aamrepro.evaluation.tables import LOG_NAMES, load_training_rewards
+
+    if not any((train_dir / n).is_file() for n in LOG_NAMES):
+        raise InputError(f"--train-dir {train_dir} holds no training log ({', '.join(LOG_NAMES)})"
+                         f"; claim C10 needs the folder 'train' wrote, or omit --train-dir (C10 "
+                         f"is then 'not comparable')")
+    try:
+        rewards = load_training_rewards(train_dir)
+    except Exception as err:  # noqa: BLE001 - pandas/pyarrow parse errors of every kind
+        raise InputError(f"--train-dir {train_dir}: its training log is malformed "
+                         f"({_one_line(err)[:160]}); write it again with 'train'") from None
+    if rewards is None or rewards.size == 0:
+        raise InputError(f"--train-dir {train_dir}: its training log has no reward column or "
+                         f"no rows; allowed: the train_log.csv that 'train' writes")
 
 
 # --------------------------------------------------------------------------------------------
@@ -384,6 +428,10 @@ def run_sweep(args: argparse.Namespace) -> int:
     for name, value in (("--num-cpus", args.num_cpus), ("--max-parallel", args.max_parallel)):
         if value is not None and value < 1:
             raise InputError(f"{name} {value} must be >= 1")
+    from aamrepro.orchestration.runner import resolve_address
+
+    # a malformed or dead address fails here, in seconds, naming its source (issue 30)
+    address, _ = resolve_address(args.address, "--address")
     runs_dir = Path(args.runs_dir)
     if not runs_dir.parent.is_dir():
         raise InputError(f"--runs-dir {runs_dir}: the parent directory {runs_dir.parent} does "
@@ -399,7 +447,7 @@ def run_sweep(args: argparse.Namespace) -> int:
     groups = unique_runs(specs)
     before = sum(run_finished(runs_dir / k, k, training_config(g[0].cfg).to_dict())
                  for k, g in groups.items())
-    train_runs(specs, runs_dir, address=args.address, num_cpus=args.num_cpus,
+    train_runs(specs, runs_dir, address=address, num_cpus=args.num_cpus,
                max_parallel=args.max_parallel, progress=not args.no_progress)
     print(f"swept {len(studies)} studies, {len(specs)} (study, seed) pairs -> {len(groups)} "
           f"runs ({before} finished before, {len(groups) - before} trained or resumed); runs in "

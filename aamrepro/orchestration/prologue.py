@@ -22,7 +22,21 @@ from aamrepro.config import Config, ConfigError
 from aamrepro.orchestration import layout
 from aamrepro.params import read_params
 
-__all__ = ["open_notebook", "StudyValues", "training_metrics", "notebook_config", "check_params",]
+__all__ = ["open_notebook", "StudyValues", "training_metrics", "notebook_config", "check_params",
+           "PIPELINE_KEYS", "check_pipeline"]
+
+#: Every key of a params file's ``pipeline:`` block, what it must be and who reads it (issue 30,
+#: N11/N16): validated like the config sections (type, allowed values, no unread key).
+PIPELINE_KEYS: dict[str, str] = {
+    "baselines": "a string of comma-separated baseline names, e.g. maintain,random (notebook 03)",
+    "dqn_ideal": "true or false (notebook 03)",
+    "shielded": "true or false (notebook 03)",
+    "ray": "true or false (notebooks 02, 03)",
+    "encounter_margin_s": "an integer >= 0 (notebook 07)",
+    "corridor_sample_n_agents": "an integer >= 1 (notebook 01)",
+    "corridor_sample_seed": "an integer >= 0 (notebook 01)",
+}
+_INT_MIN = {"encounter_margin_s": 0, "corridor_sample_n_agents": 1, "corridor_sample_seed": 0}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,8 +67,9 @@ class StudyValues:
     @property
     def ray(self) -> bool:
         """``pipeline.ray`` (default true): the sweep and the grids run as Ray tasks; false
-        runs them in the notebook's process, one after the other (the smoke study)."""
-        return bool(self.values.get("ray", True))
+        runs them in the notebook's process, one after the other (the smoke study). A boolean
+        (:func:`check_pipeline`), so ``"false"`` is refused rather than read as true."""
+        return self.values.get("ray", True) is True
 
     @property
     def eval_root(self) -> Path:
@@ -142,6 +157,36 @@ def check_params(**flags: Any) -> None:
                             f"e.g. papermill -p {name} False or -y '{name}: false')")
 
 
+def check_pipeline(values: Mapping[str, Any], where: str = "params") -> dict[str, Any]:
+    """``values`` (a ``pipeline:`` block) checked key by key against :data:`PIPELINE_KEYS`:
+    an unknown (unread) key, a string where a boolean belongs (``"false"`` would be true under
+    ``bool()``) or an integer out of range raises :class:`~aamrepro.config.ConfigError` naming
+    ``pipeline.<key>`` and what is allowed; returns the block as a dict."""
+    if not isinstance(values, Mapping):
+        raise ConfigError(f"{where}: pipeline is a {type(values).__name__}; allowed: a mapping "
+                          f"of {', '.join(PIPELINE_KEYS)}")
+    out = dict(values)
+    for key, value in out.items():
+        if key not in PIPELINE_KEYS:
+            raise ConfigError(f"{where}: pipeline.{key} is an unknown key (read by nothing); "
+                              f"allowed keys: {', '.join(PIPELINE_KEYS)}")
+        bad = f"{where}: pipeline.{key} = {value!r} ({type(value).__name__}); allowed: " \
+              f"{PIPELINE_KEYS[key]}"
+        if key in ("dqn_ideal", "shielded", "ray"):
+            ok = isinstance(value, bool)
+        elif key in _INT_MIN:
+            ok = isinstance(value, int) and not isinstance(value, bool) \
+                and value >= _INT_MIN[key]
+        else:  # baselines: the names are checked against the registry where the grids are
+            # built (make_policy names the allowed ones); importing it here would make every
+            # stage depend on it
+            ok = isinstance(value, str) and all(b.strip().isidentifier()
+                                                for b in value.split(",") if b.strip())
+        if not ok:
+            raise ConfigError(bad)
+    return out
+
+
 def notebook_config(params_file: str | Path | None = None,
                     overrides: Mapping[str, Any] | str | None = None,
                     section: str | None = None, *, study: str | None = None,
@@ -186,6 +231,7 @@ def notebook_config(params_file: str | Path | None = None,
         pipeline.update(overrides.get("pipeline") or {})
         if study:  # the pipeline values are not config sections
             extra = {k: v for k, v in overrides.items() if k != "pipeline"}
+    pipeline = check_pipeline(pipeline, str(path or "overrides"))
     cfg = study_config(path, study or None, seed if study else None, section=section,
                        overrides=extra)
     return cfg, pipeline

@@ -5,9 +5,20 @@
 (``num_cpus``), shut down at exit only if this session started it. Local workers run the
 driver's interpreter, so they import this package from the same venv; on a cluster the package
 is shipped with ``runtime_env.py_modules`` (the cluster's Python must hold the dependencies of
-``constraints.txt``) and ``runs_dir`` must be a path every node sees (shared storage). Ray's
-session files live in Ray's temporary folder (``/tmp/ray`` on Linux, or ``$RAY_TMPDIR``),
-never in the repository.
+``constraints.txt``). Ray's session files live in Ray's temporary folder (``/tmp/ray`` on
+Linux, or ``$RAY_TMPDIR``), never in the repository.
+
+Cluster contract (issue 30, D99; docs/pipeline.md): every path handed to a task is made
+absolute on the driver, and every node must see it at that same path (a shared file system
+mounted at the same place). :func:`check_shared` checks it at submission: the driver writes a
+marker file into each output folder and a probe task on every alive node looks for it; a node
+that does not see it stops the sweep with one line (:class:`ClusterError`) before any work
+starts. An address is checked before Ray is asked (:func:`resolve_address`): a malformed one or
+a port that does not answer within :data:`CONNECT_TIMEOUT_S` is one line naming the address and
+where it came from. A cluster started while a Ray token exists (``~/.ray/auth_token``) runs
+with token authentication; the pinned Ray only enables it on a driver that connects by an
+explicit address when ``RAY_AUTH_MODE=token`` is set, so :func:`ray_session` sets it there when
+a token is available and the variable is unset (``RAY_AUTH_MODE=disabled`` opts out).
 
 :func:`train_runs` trains each distinct run key of a list of
 :class:`~aamrepro.orchestration.studies. RunSpec` once, as one Ray task calling
@@ -16,7 +27,9 @@ never in the repository.
 * a finished run (``run.json`` with the same key and config, and every output of ``train``) is
   never recomputed;
 * a killed sweep resumes each run from its last checkpoint (bit-identical to an uninterrupted
-  run, see :mod:`aamrepro.learn.train`);
+  run, see :mod:`aamrepro.learn.train`); a task lost with its node is retried by Ray
+  (:data:`MAX_RETRIES`) and so resumes the same way, and a training worker whose raylet dies
+  exits within a second (:func:`_watch_raylet`), releasing its folder's lock (D100);
 * a run's numbers do not depend on the number of workers: each run is a pure function of its
   config and seed (its own RNG streams, one torch thread, one BLAS thread, deterministic torch).
 
@@ -32,7 +45,11 @@ from __future__ import annotations
 import json
 import logging
 import os
+import socket
 import sys
+import threading
+import time
+import uuid
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
@@ -46,13 +63,31 @@ from aamrepro.orchestration.reaper import reap_on_exit
 from aamrepro.orchestration.studies import RunSpec, run_index, run_key, training_config, unique_runs
 
 __all__ = ["RaySession", "ray_session", "train_runs", "evaluate_tasks", "run_finished",
-           "RUN_FILE", "INDEX_FILE", "THREAD_ENV"]
+           "RUN_FILE", "INDEX_FILE", "THREAD_ENV", "ClusterError", "resolve_address",
+           "check_shared", "MAX_RETRIES", "CONNECT_TIMEOUT_S"]
 
 RUN_FILE = "run.json"
 INDEX_FILE = "index.json"
 #: One thread per task for every BLAS/OpenMP pool: a task is one core's worth of work, and a
 #: run's numbers must not depend on the threads (set in the workers' environment at start).
 THREAD_ENV: dict[str, str] = numerics.THREAD_ENV
+#: Ray retries a task lost with its node (or its worker) this many times; a training task then
+#: resumes from its checkpoint (D100).
+MAX_RETRIES = 3
+#: Seconds for a cluster address to answer before the connection is refused with one line.
+CONNECT_TIMEOUT_S = 10.0
+#: Seconds for every node to answer the shared-path probe (:func:`check_shared`).
+PROBE_TIMEOUT_S = 60.0
+#: How long a training task waits for the lock of its run folder, held by a worker of a node
+#: that was just lost (it exits within a second of its raylet, :func:`_watch_raylet`).
+LOCK_WAIT_S = 30.0
+_PROBE_PREFIX = ".aamrepro-probe-"
+
+
+class ClusterError(ConnectionError):
+    """A Ray cluster that cannot be used as given: a malformed or dead address, a refused
+    connection, or a node that does not see the driver's folders at the same path. An
+    ``OSError``, so command lines print it as one line."""
 
 
 @dataclass(frozen=True)
@@ -77,8 +112,60 @@ def _runtime_env(remote: bool) -> dict[str, Any]:
     return env
 
 
+def resolve_address(address: str | None, source: str = "the address argument"
+                    ) -> tuple[str | None, str]:
+    """The cluster address to use and where it came from: ``address`` (named ``source``, e.g.
+    ``--address``), else ``$RAY_ADDRESS``, else ``None`` (an embedded local Ray).
+
+    ``HOST:PORT`` and ``ray://HOST:PORT`` are checked before Ray sees them: a malformed address
+    or one whose port does not accept a connection within :data:`CONNECT_TIMEOUT_S` raises
+    :class:`ClusterError` naming the address as given and its source (the pinned Ray would
+    otherwise retry a dead address for minutes). ``auto`` is passed through.
+    """
+    if not address:
+        address, source = os.environ.get("RAY_ADDRESS") or None, "RAY_ADDRESS"
+    if address is None:
+        return None, source
+    text = str(address).strip()
+    if text == "auto":
+        return text, source
+    rest = text.split("://", 1)[1] if text.startswith("ray://") else text
+    host, _, port = rest.rpartition(":")
+    host = host.strip("[]")
+    allowed = ("allowed: HOST:PORT (e.g. 127.0.0.1:6379, the head's GCS port), "
+               "ray://HOST:PORT or auto")
+    if "://" in rest or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ClusterError(f"Ray address {address!r} (from {source}) is malformed; {allowed}")
+    try:
+        with socket.create_connection((host, int(port)), timeout=CONNECT_TIMEOUT_S):
+            pass
+    except OSError as err:
+        reason = err.strerror or type(err).__name__
+        raise ClusterError(f"Ray address {address!r} (from {source}) does not answer ({reason} "
+                           f"within {CONNECT_TIMEOUT_S:g} s): start the cluster there (ray start "
+                           f"--head --port={port}) or give the address it printed") from None
+    return text, source
+
+
+def _token_auth_for(address: str) -> None:
+    """Connect with token authentication where a Ray token is available and ``RAY_AUTH_MODE``
+    is unset: the pinned Ray turns it on for a cluster started while a token exists, yet not
+    for a driver that names the address (a driver in token mode also reaches a cluster without
+    authentication)."""
+    if os.environ.get("RAY_AUTH_MODE") is not None or address == "auto":
+        return
+    try:
+        from ray._private.authentication.authentication_token_setup import (
+            maybe_enable_token_auth_if_token_available,
+        )
+    except ImportError:  # another Ray: RAY_AUTH_MODE=token is documented (docs/pipeline.md)
+        return
+    maybe_enable_token_auth_if_token_available(warn_if_disabled=False)
+
+
 @contextmanager
-def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iterator[RaySession]:
+def ray_session(address: str | None = None, num_cpus: int | None = None, *,
+                source: str = "the address argument") -> Iterator[RaySession]:
     """Open Ray for the ``with`` block (model §18).
 
     ``address`` (or ``$RAY_ADDRESS``): connect to that running cluster. Otherwise start an
@@ -95,12 +182,20 @@ def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iter
                          num_cpus=float(ray.cluster_resources().get("CPU", 0)))
         return
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no usage reports from a replication
-    address = address or os.environ.get("RAY_ADDRESS") or None
+    address, source = resolve_address(address, source)
     common: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False,
                               "configure_logging": True, "logging_level": logging.WARNING}
     with ExitStack() as stack:
         if address:
-            ray.init(address=address, runtime_env=_runtime_env(remote=True), **common)
+            _token_auth_for(address)
+            try:
+                ray.init(address=address, runtime_env=_runtime_env(remote=True), **common)
+            except ConnectionError as err:
+                raise ClusterError(f"Ray address {address!r} (from {source}) answers but Ray "
+                                   f"could not connect ({' '.join(str(err).split())}); a "
+                                   "cluster with token authentication needs RAY_AUTH_MODE=token "
+                                   "and its token (~/.ray/auth_token or RAY_AUTH_TOKEN)"
+                                   ) from None
         else:
             n = int(num_cpus) if num_cpus else (os.cpu_count() or 1)
             if n < 1:
@@ -127,8 +222,117 @@ def _one_thread() -> None:
 
 
 def _call(fn: Callable[..., Any], args: Sequence[Any], kwargs: dict[str, Any]) -> Any:
+    _watch_raylet()
     _one_thread()
     return fn(*args, **kwargs)
+
+
+_WATCHING: list[int] = []
+
+
+def _watch_raylet(period_s: float = 0.2) -> None:
+    """In a Ray worker: exit at once when its raylet dies (the node is lost), instead of
+    training on for seconds while Ray retries the task elsewhere; the exit releases the run
+    folder's OS lock for the retry (D100). The raylet is ``$RAY_RAYLET_PID`` (set by Ray), else
+    the worker's parent. One watcher per worker process; a no-op outside Ray workers."""
+    if _WATCHING or "RAY_RAYLET_PID" not in os.environ:
+        return
+    try:
+        raylet = int(os.environ["RAY_RAYLET_PID"])
+    except ValueError:
+        raylet = os.getppid()
+    parent = os.getppid()
+    _WATCHING.append(raylet)
+
+    def watch() -> None:
+        while True:
+            time.sleep(period_s)
+            try:
+                os.kill(raylet, 0)
+            except ProcessLookupError:
+                os._exit(75)  # the node is gone: no cleanup that could touch shared files
+            except PermissionError:  # alive, another user's pid: fall back to the parent
+                pass
+            if os.getppid() != parent:
+                os._exit(75)
+
+    threading.Thread(target=watch, name="aamrepro-raylet-watch", daemon=True).start()
+
+
+def _probe(markers: list[str], token: str) -> tuple[str, list[str]]:
+    """In a task on one node: the markers of :func:`check_shared` it cannot see."""
+    missing = []
+    for m in markers:
+        try:
+            if Path(m).read_text() != token:
+                missing.append(m)
+        except OSError:
+            missing.append(m)
+    return socket.gethostname(), missing
+
+
+def check_shared(folders: Iterable[str | Path], address: str | None) -> None:
+    """Check the cluster contract (D99): every alive node sees each of ``folders`` (absolute
+    paths on the driver) at the same path. The driver writes a marker file into each and one
+    probe task per node (no CPU, pinned to the node) reads them back; a node that does not see
+    one raises :class:`ClusterError` naming the node, the folder and the contract. The markers
+    are removed again."""
+    import ray
+    from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+
+    token = uuid.uuid4().hex
+    markers: list[Path] = []
+    try:
+        for d in dict.fromkeys(Path(f) for f in folders):
+            d.mkdir(parents=True, exist_ok=True)
+            marker = d / f"{_PROBE_PREFIX}{token}"
+            marker.write_text(token)
+            markers.append(marker)
+        probe = ray.remote(num_cpus=0, max_retries=0)(_probe)
+        nodes = [n for n in ray.nodes() if n.get("Alive")]
+        refs = {probe.options(scheduling_strategy=NodeAffinitySchedulingStrategy(
+            n["NodeID"], soft=False)).remote([str(m) for m in markers], token): n for n in nodes}
+        ready, late = ray.wait(list(refs), num_returns=len(refs), timeout=PROBE_TIMEOUT_S)
+        where = f"the Ray cluster at {address}" if address else "Ray"
+        contract = ("cluster mode needs the repository on a file system shared at the same "
+                    "path on every node (docs/pipeline.md, 'Running on a Ray cluster')")
+        for ref in ready:
+            host, missing = ray.get(ref)
+            if missing:
+                node = refs[ref].get("NodeManagerAddress", "?")
+                raise ClusterError(f"node {node} ({host}) of {where} does not see "
+                                   f"{Path(missing[0]).parent} (the marker file the driver "
+                                   f"wrote there is not there): {contract}")
+        if late:
+            node = refs[late[0]].get("NodeManagerAddress", "?")
+            raise ClusterError(f"node {node} of {where} did not answer the shared-folder probe "
+                               f"within {PROBE_TIMEOUT_S:g} s; {contract}")
+    finally:
+        for m in markers:
+            m.unlink(missing_ok=True)
+
+
+def _absolute(value: Any) -> Any:
+    """A path argument made absolute on the driver (a task resolves a relative one in its
+    raylet's working directory; issue 30): ``Path`` values, and strings under keys that name
+    a folder or file (``*_dir``, ``*_path``, ``*_file``)."""
+    return str(Path(value).resolve()) if isinstance(value, str) else Path(value).resolve()
+
+
+def _absolute_kwargs(kwargs: dict[str, Any]) -> dict[str, Any]:
+    return {k: _absolute(v) if isinstance(v, Path) or (
+        isinstance(v, str) and k.endswith(("_dir", "_path", "_file"))) else v
+        for k, v in kwargs.items()}
+
+
+def _output_folders(arg_lists: Sequence[tuple[Any, ...]]) -> list[Path]:
+    """The folders the tasks of :func:`evaluate_tasks` write into (parents of their
+    ``out_dir``), for :func:`check_shared`."""
+    out = []
+    for _, _, kwargs in arg_lists:
+        if kwargs.get("out_dir") is not None:
+            out.append(Path(kwargs["out_dir"]).parent)
+    return out
 
 
 def _run_remote(remote_fn: Any, arg_lists: list[tuple[Any, ...]], *, max_parallel: int | None,
@@ -196,7 +400,8 @@ def evaluate_tasks(calls: Iterable[Callable[[], Any] | tuple[Any, ...]], *,
         if callable(c):
             arg_lists.append((c, (), {}))
         elif isinstance(c, tuple) and len(c) in (2, 3) and callable(c[0]):
-            arg_lists.append((c[0], tuple(c[1]), dict(c[2]) if len(c) == 3 else {}))
+            arg_lists.append((c[0], tuple(c[1]), _absolute_kwargs(dict(c[2]))
+                              if len(c) == 3 else {}))
         else:
             raise TypeError(f"a call must be a callable, (fn, args) or (fn, args, kwargs); got "
                             f"{c!r}")
@@ -204,8 +409,10 @@ def evaluate_tasks(calls: Iterable[Callable[[], Any] | tuple[Any, ...]], *,
         return [fn(*args, **kwargs) for fn, args, kwargs in arg_lists]
     import ray
 
-    with ray_session(address, num_cpus):
-        remote = ray.remote(num_cpus=1)(_call)
+    with ray_session(address, num_cpus) as session:
+        if session.address:  # a cluster: every node must see the output folders (D99)
+            check_shared(_output_folders(arg_lists), session.address)
+        remote = ray.remote(num_cpus=1, max_retries=MAX_RETRIES)(_call)
         return _run_remote(remote, arg_lists, max_parallel=max_parallel, progress=progress,
                            desc=desc)
 
@@ -263,35 +470,71 @@ def _run_meta(key: str, seed: int, config: dict[str, Any], studies: list[str],
 
 def _train_task(cfg_dict: dict[str, Any], seed: int, out_dir: str, key: str,
                 studies: list[str]) -> dict[str, Any]:
-    """One keyed run (inside a Ray task): train with resume, then write run.json.
+    """One keyed run (inside a Ray task, or in this process): train with resume, then write
+    run.json.
 
-    A damaged checkpoint (:class:`~aamrepro.learn.train.CorruptCheckpoint`) is set aside as
-    ``checkpoint.corrupt-<n>.pt`` (kept, for inspection) and the run trains afresh; run.json
-    records the file set aside. A diverged run raises
-    :class:`~aamrepro.learn.train.TrainingDiverged` (its metrics.json says so)."""
+    A damaged or unsealed checkpoint (:class:`~aamrepro.learn.train.CorruptCheckpoint`) is set
+    aside as ``checkpoint.corrupt-<n>.pt`` (kept, for inspection) and the run trains afresh; the
+    returned facts say so (``set_aside``, ``set_aside_reason``) and the driver prints one line
+    per such run. A diverged run raises :class:`~aamrepro.learn.train.TrainingDiverged` (its
+    metrics.json says so). run.json holds only what the config and seed determine; the session
+    facts (wall time, the episode resumed from) are in the returned dict and timing.json."""
     _one_thread()
     from aamrepro.files import set_aside
-    from aamrepro.learn.train import CorruptCheckpoint, train
+    from aamrepro.learn.train import CorruptCheckpoint
 
     cfg = Config.from_dict(cfg_dict)
     if run_key(cfg) != key:  # the key is recomputed where the run is made
         raise RuntimeError(f"run {key}: the config sent to the worker has key {run_key(cfg)}")
-    aside = None
+    aside = reason = None
     try:
-        result = train(cfg, seed, out_dir, resume=True, progress=False)
+        result = _train_when_free(cfg, seed, out_dir)
     except CorruptCheckpoint as err:
-        aside = set_aside(err.path, "corrupt")
-        print(f"run {key}: {err}; set aside as {aside.name}, training afresh", file=sys.stderr)
-        result = train(cfg, seed, out_dir, resume=True, progress=False)
+        aside, reason = set_aside(err.path, "corrupt"), err.problem
+        result = _train_when_free(cfg, seed, out_dir)
     m = result.metrics
-    facts: dict[str, Any] = {"episodes": m["episodes"],
-                             "resumed_from_episode": m["resumed_from_episode"],
-                             "wall_time_s": m["wall_time_s"]}
+    facts: dict[str, Any] = {"episodes": m["episodes"]}
     if aside is not None:
         facts["corrupt_checkpoint_set_aside"] = aside.name
     atomic_write_text(Path(out_dir) / RUN_FILE,
                       json.dumps(_run_meta(key, seed, cfg_dict, studies, facts), indent=2) + "\n")
-    return {"key": key, **facts}
+    out = {"key": key, **facts, "resumed_from_episode": m["resumed_from_episode"],
+           "wall_time_s": m["wall_time_s"]}
+    if aside is not None:
+        out.update(set_aside=str(aside), set_aside_reason=reason)
+    return out
+
+
+def _train_when_free(cfg: Config, seed: int, out_dir: str) -> Any:
+    """:func:`aamrepro.learn.train.train` with resume; a folder still locked by the worker of
+    a node just lost (it exits within a second, :func:`_watch_raylet`) is waited for up to
+    :data:`LOCK_WAIT_S`, so that Ray's retry of the lost task resumes it (D100)."""
+    from aamrepro.files import FolderLocked
+    from aamrepro.learn.train import train
+
+    deadline = time.monotonic() + LOCK_WAIT_S
+    while True:
+        try:
+            return train(cfg, seed, out_dir, resume=True, progress=False)
+        except FolderLocked:
+            if time.monotonic() >= deadline:
+                raise
+            time.sleep(0.5)
+
+
+def _train_remote(*args: Any) -> dict[str, Any]:
+    """:func:`_train_task` in a Ray worker, which exits with its raylet."""
+    _watch_raylet()
+    return _train_task(*args)
+
+
+def _report_set_aside(facts: dict[str, Any]) -> None:
+    """One line per run whose checkpoint was set aside (the driver's terminal, not only
+    run.json): retraining from episode 0 can cost a paper-scale run's time."""
+    if facts.get("set_aside"):
+        print(f"aamrepro: notice: run {facts['key']}: checkpoint set aside as "
+              f"{facts['set_aside']} ({facts['set_aside_reason']}); retrained from episode 0",
+              file=sys.stderr, flush=True)
 
 
 def train_runs(specs: Sequence[RunSpec], runs_dir: str | Path, *, address: str | None = None,
@@ -305,7 +548,7 @@ def train_runs(specs: Sequence[RunSpec], runs_dir: str | Path, *, address: str |
     thread). ``max_parallel`` caps the runs in flight (default: as many as Ray schedules, one CPU
     each); ``local=True`` trains them here one after the other, without Ray (the smoke study).
     """
-    runs_dir = Path(runs_dir)
+    runs_dir = Path(runs_dir).resolve()  # tasks get absolute paths (a cluster, issue 30)
     runs_dir.mkdir(parents=True, exist_ok=True)
     groups = unique_runs(specs)
     index = _merged_index(runs_dir, specs)
@@ -328,14 +571,17 @@ def train_runs(specs: Sequence[RunSpec], runs_dir: str | Path, *, address: str |
             todo.append((cfg_dict, first.seed, str(run_dir), key, studies))
     if todo and local:
         for args in todo:
-            _train_task(*args)
+            _report_set_aside(_train_task(*args))
     elif todo:
         import ray
 
-        with ray_session(address, num_cpus):
-            remote = ray.remote(num_cpus=1, max_retries=0)(_train_task)
+        with ray_session(address, num_cpus) as session:
+            if session.address:  # a cluster: every node must see runs_dir (D99)
+                check_shared([runs_dir], session.address)
+            remote = ray.remote(num_cpus=1, max_retries=MAX_RETRIES)(_train_remote)
             _run_remote(remote, todo, max_parallel=max_parallel, progress=progress,
-                        desc=f"runs ({len(groups) - len(todo)} of {len(groups)} done before)")
+                        desc=f"runs ({len(groups) - len(todo)} of {len(groups)} done before)",
+                        on_done=lambda _i, facts: _report_set_aside(facts))
     atomic_write_text(runs_dir / INDEX_FILE, json.dumps(index, indent=2, sort_keys=True) + "\n")
     return out
 

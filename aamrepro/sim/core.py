@@ -198,6 +198,15 @@ def _count_array(name: str, value: int | np.ndarray) -> np.ndarray:
     return arr.astype(np.int64)
 
 
+def _check_rng(rng: object, method: str) -> None:
+    """S26: an int or a legacy RandomState where a Generator belongs is a ``TypeError`` at the
+    simulator's boundary, not an ``AttributeError`` deep in :mod:`aamrepro.sim.draws`."""
+    if not isinstance(rng, np.random.Generator):
+        raise TypeError(f"Simulator.{method}: rng = {rng!r} ({type(rng).__name__}) must be a "
+                        "numpy.random.Generator (e.g. np.random.default_rng(seed)); every draw "
+                        "takes an explicit one")
+
+
 class Simulator:
     """The corridor world of model §1-11 for a batch of episodes.
 
@@ -305,9 +314,7 @@ class Simulator:
         episode (eq:training_minimum_separation); a number or a length-B array applies one
         threshold to both types (testing).
         """
-        if not isinstance(rng, np.random.Generator):
-            raise TypeError(f"rng = {rng!r} must be a numpy.random.Generator (e.g. "
-                            "np.random.default_rng(seed)); every draw takes an explicit one")
+        _check_rng(rng, "reset")
         ne = _count_array("n_evtol", n_evtol)
         nu = _count_array("n_uav", n_uav)
         if ne.ndim != 1 or nu.shape != ne.shape:
@@ -357,6 +364,7 @@ class Simulator:
     # ------------------------------------------------------------------ observe
     def observe(self, state: SimState, rng: np.random.Generator) -> sensing.Observation:
         """Step (1): the raw d_s-vector of every slot (model §7), with noise, delay and dropout."""
+        _check_rng(rng, "observe")
         return sensing.observe(state.pos, state.vel, state.energy, state.active, state.dmin,
                                rng, self.cfg.surveillance, self.cfg.sensing, dist=state.dist)
 
@@ -371,6 +379,7 @@ class Simulator:
         :meth:`observe` from ``rng`` (callers draw it only on steps with such exits, so a run
         without ``exit_continues`` never does).
         """
+        _check_rng(rng, "observe_at_exit")
         exited = np.asarray(exited, dtype=bool)
         obs = sensing.observe(state.pos, state.vel, state.energy, state.active | exited,
                               state.dmin, rng, self.cfg.surveillance, self.cfg.sensing,
@@ -389,6 +398,7 @@ class Simulator:
         ``collision_pair`` (B, N, N) views of the partner-major matrices of
         :func:`safety.distance_jmajor` (the values are those of the documented layout).
         """
+        _check_rng(rng, "step")
         a = check_actions(actions, state.shape)
         # one reduction, not an isfinite pass: a NaN or inf anywhere makes the sum non-finite
         if not math.isfinite(state.pos.sum()):
