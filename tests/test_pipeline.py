@@ -418,6 +418,29 @@ def test_fast_profile_runs_the_studies(fast_run: Path) -> None:
     assert changed == {f"{s}@literal" for s in STUDY_STAGES} | {"train", "report"}, changed
 
 
+@pytest.mark.pipeline
+def test_a_second_run_reproduces_the_lock_file(fast_run: Path,
+                                               tmp_path_factory: pytest.TempPathFactory
+                                               ) -> None:
+    """Issue 30 item 4: the fast profile run again in another scratch folder writes a
+    byte-identical dvc.lock (no PID, wall time or notebook timing inside a hashed output:
+    lock files and timing.json are in .dvcignore, executed notebooks are normalised by
+    scripts/run_notebook.sh), so `make reproduce` in a clone leaves `git status` clean."""
+    base = tmp_path_factory.mktemp("fast_again")
+    work = base / "work"
+    env = dict(os.environ, FAST_WORKDIR=str(work))
+    proc = subprocess.run(["bash", str(ROOT / "scripts" / "fast_profile.sh"), str(base / "dest")],
+                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=1200)
+    assert proc.returncode == 0, (proc.stdout + proc.stderr)[-8000:]
+    first, second = ((d / "dvc.lock").read_text() for d in (fast_run, work))
+    if first != second:  # name the outputs whose hashes differ
+        a, b = (yaml.safe_load(t)["stages"] for t in (first, second))
+        differ = sorted(f"{name}: {o['path']}" for name in a
+                        for o, p in zip(a[name].get("outs", []), b[name].get("outs", []))
+                        if o != p)
+        pytest.fail(f"dvc.lock differs between two runs of the same inputs: {differ}")
+
+
 def test_stage_deps_cover_the_modules_their_notebook_imports() -> None:
     """A stage re-runs when any aamrepro module its notebook loads (transitively) changes: every
     such module file is a dep of the stage or lies under a directory dep (``aamrepro/sim``,

@@ -243,6 +243,8 @@ def _watch_raylet(period_s: float = 0.2) -> None:
         raylet = os.getppid()
     parent = os.getppid()
     _WATCHING.append(raylet)
+    if parent == raylet:  # the kernel kills us with the raylet: no thread to schedule (Linux)
+        _die_with_parent()
 
     def watch() -> None:
         while True:
@@ -257,6 +259,21 @@ def _watch_raylet(period_s: float = 0.2) -> None:
                 os._exit(75)
 
     threading.Thread(target=watch, name="aamrepro-raylet-watch", daemon=True).start()
+
+
+def _die_with_parent() -> None:
+    """``prctl(PR_SET_PDEATHSIG, SIGKILL)``: the kernel sends SIGKILL when the parent dies,
+    however busy the machine (the watcher thread of :func:`_watch_raylet` may wait seconds for
+    the GIL on a loaded host); a no-op where the call is missing."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+    import signal
+
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
 
 
 def _probe(markers: list[str], token: str) -> tuple[str, list[str]]:
