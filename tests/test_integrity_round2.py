@@ -15,6 +15,7 @@ import contextlib
 import errno
 import io
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -196,6 +197,147 @@ def _evaluate_policies_trained_under(**env_changes: object) -> Callable[[Path], 
     return call
 
 
+# --- round 3 (issue 30): the CLI's refusals, the pipeline: block, a Generator, Ray addresses -
+def _cli(argv: list[str]) -> object:
+    """A command's handler as ``main`` runs it, the exception left to the table (``main``
+    prints it as one ``aamrepro: error:`` line)."""
+    from aamrepro.orchestration.cli import build_parser
+
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+def _train_over_finished(tmp: Path) -> object:
+    (tmp / "run").mkdir()
+    (tmp / "run" / "metrics.json").write_text("{}\n")
+    return _cli(["train", "--out", str(tmp / "run"), "--no-progress"])
+
+
+def _pipeline(tmp: Path, text: str) -> object:
+    from aamrepro.orchestration.prologue import notebook_config
+
+    return notebook_config(_params(tmp, f"pipeline:\n{text}\n"))
+
+
+def _report_train_dir(tmp: Path, log: str | None) -> object:
+    (tmp / "train").mkdir()
+    if log is not None:
+        (tmp / "train" / "train_log.csv").write_text(log)
+    return _cli(["report", "--eval", str(tmp / "eval"), "--train-dir", str(tmp / "train"),
+                 "--md", str(tmp / "r.md"), "--json", str(tmp / "r.json")])
+
+
+def _evaluate_folder_as_policy(tmp: Path) -> object:
+    (tmp / "pol").mkdir()
+    return _cli(["evaluate", "--policy", "dqn", "--uav", str(tmp / "pol"), "--evtol",
+                 str(tmp / "pol"), "--out", str(tmp / "out"), "--no-progress"])
+
+
+def _unsealed_checkpoint(tmp: Path) -> object:
+    from aamrepro.learn.train import load_checkpoint
+
+    buf = io.BytesIO()
+    torch.save({"log": torch.zeros(1, 3)}, buf)
+    (tmp / "checkpoint.pt").write_bytes(buf.getvalue())
+    with _env(**{files.ALLOW_UNSEALED_ENV: None}):
+        return load_checkpoint(tmp / "checkpoint.pt")
+
+
+def _eval_folder_locked(tmp: Path) -> object:
+    import fcntl
+
+    out = tmp / "eval" / "dqn"
+    out.parent.mkdir()
+    with open(out.parent / ".dqn.lock", "w") as fh:  # another holder of the OS lock
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        with files.publish_lock(out):
+            return None
+
+
+@contextlib.contextmanager
+def _env(**values: str | None) -> object:
+    saved = {k: os.environ.get(k) for k in values}
+    try:
+        for k, v in values.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _sweep(tmp: Path, *extra: str) -> object:
+    params = _params(tmp, "train:\n  episodes: 2\nstudies:\n  primary:\n    world: v2\n"
+                          "    seeds: [1]\n")
+    return _cli(["sweep", "--params", str(params), "--runs-dir", str(tmp / "runs"),
+                 "--no-progress", *extra])
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _sweep_dead_address(tmp: Path) -> object:
+    t0 = time.monotonic()
+    try:
+        return _sweep(tmp, "--address", f"127.0.0.1:{_free_port()}")
+    finally:
+        assert time.monotonic() - t0 < 30
+
+
+def _sweep_malformed_ray_address(tmp: Path) -> object:
+    with _env(RAY_ADDRESS="head-node-without-port"):
+        return _sweep(tmp)
+
+
+ROUND3: list[tuple[str, Callable[[Path], object], type[BaseException], str]] = [
+    ("train_over_a_finished_run", _train_over_finished, ValueError,
+     "already holds a finished run (metrics.json); give --resume"),
+    ("train_resume_and_overwrite",
+     lambda t: _cli(["train", "--out", str(t / "r"), "--resume", "--overwrite"]), ValueError,
+     "--resume and --overwrite exclude each other"),
+    ("pipeline_surveillance_read_by_nothing", lambda t: _pipeline(t, "  surveillance: paper"),
+     ConfigError, "pipeline.surveillance is an unknown key (read by nothing)"),
+    ("pipeline_dqn_ideal_string_false", lambda t: _pipeline(t, '  dqn_ideal: "false"'),
+     ConfigError, "pipeline.dqn_ideal = 'false' (str); allowed: true or false"),
+    ("pipeline_shielded_int", lambda t: _pipeline(t, "  shielded: 1"), ConfigError,
+     "pipeline.shielded = 1 (int)"),
+    ("pipeline_margin_negative", lambda t: _pipeline(t, "  encounter_margin_s: -1"),
+     ConfigError, "pipeline.encounter_margin_s = -1"),
+    ("report_train_dir_without_log", lambda t: _report_train_dir(t, None), ValueError,
+     "holds no training log"),
+    ("report_train_dir_malformed_log", lambda t: _report_train_dir(t, "a,b\n\x00\x01,\n"),
+     ValueError, "its training log has no reward column"),
+    ("evaluate_folder_as_policy_file", _evaluate_folder_as_policy, IsADirectoryError,
+     "is a folder, not a policy file"),
+    ("reset_int_for_generator", lambda t: Simulator(EnvConfig()).reset(0, 2, 2), TypeError,
+     "Simulator.reset: rng = 0 (int) must be a numpy.random.Generator"),
+    ("step_int_for_generator",
+     lambda t: _sim_state()[0].step(_sim_state()[1], np.zeros(_sim_state()[1].shape, int), 7),
+     TypeError, "Simulator.step: rng = 7 (int)"),
+    ("observe_int_for_generator", lambda t: _sim_state()[0].observe(_sim_state()[1], 3),
+     TypeError, "Simulator.observe: rng = 3 (int)"),
+    ("unsealed_checkpoint_names_the_opt_in", _unsealed_checkpoint, ValueError,
+     "--allow-unsealed"),
+    ("eval_lock_names_the_folder_itself", _eval_folder_locked, OSError,
+     os.sep.join(("eval", "dqn")) + " is in use by another process"),
+    ("sweep_dead_address", _sweep_dead_address, ConnectionError,
+     "(from --address) does not answer"),
+    ("sweep_malformed_RAY_ADDRESS", _sweep_malformed_ray_address, ConnectionError,
+     "Ray address 'head-node-without-port' (from RAY_ADDRESS) is malformed"),
+]
+
+
 #: (id, f(tmp_path) that must raise, exception type, fragment of the one-line message)
 BAD_INPUTS: list[tuple[str, Callable[[Path], object], type[BaseException], str]] = [
     ("dt_s_1000", lambda t: Config.from_dict({"env": {"dynamics": {"dt_s": 1000}}}),
@@ -240,6 +382,7 @@ BAD_INPUTS: list[tuple[str, Callable[[Path], object], type[BaseException], str]]
      _evaluate_policies_trained_under(
          reward=Config().env.reward.replace(valid_exit_in_lane=False)),
      ValueError, "env.reward.valid_exit_in_lane"),
+    *ROUND3,
 ]
 
 
@@ -423,6 +566,25 @@ def test_a_killed_swap_is_repaired_not_deleted(tmp_path: Path, point: str,
         pass
     assert (out / "meta.json").read_text() == ("new" if new_visible else "old")
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".eval.") and p.is_dir()]
+
+
+def test_a_reader_in_the_two_rename_window_reads_a_complete_set(tmp_path: Path) -> None:
+    """Without renameat2, a reader that comes between the two renames of the swap (``out``
+    gone, the previous set hidden as ``.<name>.old-*``) waits for ``out`` or reads the hidden
+    set: never "run the evaluation first" while a complete set exists (issue 30)."""
+    from aamrepro.evaluation.tables import load_tables
+
+    out = _eval(tmp_path, "maintain")
+    want = load_tables(out)
+    os.rename(out, tmp_path / ".maintain.old-1-x")
+    t0 = time.monotonic()
+    got = load_tables(out)  # the writer "died" between the renames: the hidden set is read
+    assert time.monotonic() - t0 < 5
+    assert got.scenarios.equals(want.scenarios) and got.meta == want.meta
+    os.rename(tmp_path / ".maintain.old-1-x", out)
+    shutil.rmtree(out)
+    with pytest.raises(FileNotFoundError, match="run the evaluation first"):
+        load_tables(out)  # no set anywhere: the old message
 
 
 def test_eval_folder_never_absent_during_an_exchange(tmp_path: Path) -> None:

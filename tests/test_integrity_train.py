@@ -140,9 +140,9 @@ def test_non_finite_tensors_are_refused(finished: Path, tmp_path: Path) -> None:
     assert not (tmp_path / "q.pt").exists()
 
 
-def test_runner_sets_a_corrupt_checkpoint_aside_and_retrains(finished: Path,
-                                                             tmp_path: Path) -> None:
-    from aamrepro.orchestration.runner import _train_task, run_finished
+def test_runner_sets_a_corrupt_checkpoint_aside_and_retrains(
+        finished: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    from aamrepro.orchestration.runner import _report_set_aside, _train_task, run_finished
     from aamrepro.orchestration.studies import run_key
 
     cfg = tiny_config()
@@ -153,6 +153,12 @@ def test_runner_sets_a_corrupt_checkpoint_aside_and_retrains(finished: Path,
     facts = _train_task(cfg.to_dict(), 0, str(run_dir), key, ["primary"])
     assert facts["resumed_from_episode"] == 0 and facts["episodes"] == 3
     assert (run_dir / "checkpoint.corrupt-1.pt").read_bytes() == bad  # kept, renamed
+    # the driver prints one line per run set aside, with the reason (issue 30)
+    _report_set_aside(facts)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"run {key}: checkpoint set aside as" in err[0], err
+    assert "checkpoint.corrupt-1.pt" in err[0] and "retrained from episode 0" in err[0]
+    assert "SHA-256" in err[0] or "CRC" in err[0] or "damaged" in err[0], err[0]
     for name in ("policy_uav.pt", "policy_evtol.pt", "train_log.csv"):  # as a clean run
         assert (run_dir / name).read_bytes() == (finished / name).read_bytes()
     assert run_finished(run_dir, key, cfg.to_dict())
