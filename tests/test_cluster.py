@@ -340,17 +340,28 @@ def test_a_node_lost_mid_sweep_is_retried_from_its_checkpoint(cluster: Cluster,
     worker, lost = held
     os.kill(raylet, signal.SIGKILL)
     killed = time.monotonic()
-    while _running(worker) and time.monotonic() - killed < 10:
-        time.sleep(0.05)
-    stopped_after = time.monotonic() - killed
+    raylet_gone = worker_gone = None
+    while time.monotonic() - killed < 20 and (raylet_gone is None or worker_gone is None):
+        now = time.monotonic() - killed
+        if raylet_gone is None and not _running(raylet):
+            raylet_gone = now
+        if worker_gone is None and not _running(worker):
+            worker_gone = now
+        time.sleep(0.02)
+    assert raylet_gone is not None and worker_gone is not None, (raylet_gone, worker_gone)
+    # "at once": the worker ends with its raylet (the kernel's PR_SET_PDEATHSIG), however long
+    # the raylet itself takes to exit on a loaded host
+    stopped_after = worker_gone - raylet_gone
     thread.join(timeout=240)
     assert not thread.is_alive(), "the sweep did not finish after the node was lost"
     assert "error" not in result, result.get("error")
-    assert stopped_after < 2.0, f"the lost node's worker ran on for {stopped_after:.1f} s"
+    assert stopped_after < 1.0, f"the lost node's worker ran on for {stopped_after:.1f} s " \
+                                f"after its raylet ({raylet_gone:.1f} s after the kill)"
     timing = json.loads((lost / "timing.json").read_text())
     assert timing["resumed_from_episode"] > 0  # resumed from its checkpoint, not from 0
     undisturbed = train_runs(specs, tmp_path / "local", local=True, progress=False)
     for s in specs:
         assert _same_run(runs_dir / s.key, undisturbed[s.key]) == [], s.key
     print(f"node lost: run {lost.name} resumed from episode {timing['resumed_from_episode']};"
-          f" its worker exited {stopped_after:.2f} s after the raylet")
+          f" the raylet exited {raylet_gone:.2f} s after SIGKILL, its worker "
+          f"{stopped_after:.2f} s after the raylet")

@@ -126,6 +126,7 @@ def resolve_address(address: str | None, source: str = "the address argument"
         address, source = os.environ.get("RAY_ADDRESS") or None, "RAY_ADDRESS"
     if address is None:
         return None, source
+    source = _SOURCES.setdefault(str(address).strip(), source)  # the first caller names it
     text = str(address).strip()
     if text == "auto":
         return text, source
@@ -145,6 +146,19 @@ def resolve_address(address: str | None, source: str = "the address argument"
                            f"within {CONNECT_TIMEOUT_S:g} s): start the cluster there (ray start "
                            f"--head --port={port}) or give the address it printed") from None
     return text, source
+
+
+#: address -> where it came from, as the first :func:`resolve_address` call was told (the
+#: command line checks ``--address`` before the runner opens Ray with it)
+_SOURCES: dict[str, str] = {}
+
+
+def _bounded_connect() -> None:
+    """The pinned Ray retries a port that accepts TCP but is no GCS about once a second for
+    20 s (``ray._private.node.Node._init_gcs_client``); bound it to :data:`CONNECT_TIMEOUT_S`
+    attempts through Ray's own ``RAY_gcs_server_port_wait_time_s`` (unless set), so that a
+    wrong address fails within 30 s."""
+    os.environ.setdefault("RAY_gcs_server_port_wait_time_s", f"{CONNECT_TIMEOUT_S:.0f}")
 
 
 def _token_auth_for(address: str) -> None:
@@ -188,6 +202,7 @@ def ray_session(address: str | None = None, num_cpus: int | None = None, *,
     with ExitStack() as stack:
         if address:
             _token_auth_for(address)
+            _bounded_connect()
             try:
                 ray.init(address=address, runtime_env=_runtime_env(remote=True), **common)
             except ConnectionError as err:
