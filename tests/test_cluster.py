@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -129,6 +130,8 @@ def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
             ray.shutdown()
         _stop(temp)
         leftover = _cluster_pids(temp)
+        if not leftover:
+            shutil.rmtree(temp, ignore_errors=True)
         assert not leftover, f"cluster processes still alive: {leftover}"
 
 
