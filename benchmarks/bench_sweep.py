@@ -66,7 +66,8 @@ def main() -> None:
                 t2 = time.perf_counter()
             rate[w] = len(runs) / ((t2 - t1) / 60)
             digests[w] = {k: digest(d) for k, d in runs.items()}
-            busy = sum(json.loads((d / "run.json").read_text())["training"]["wall_time_s"]
+            # a run's wall time is a session fact, in timing.json beside it (D98)
+            busy = sum(json.loads((d / "timing.json").read_text())["wall_time_s"]
                        for d in runs.values())
             print(f"{w} worker(s): {len(runs)} runs x {args.episodes} episodes in "
                   f"{t2 - t1:.1f} s = {rate[w]:.2f} runs/min (Ray start {t1 - t0:.1f} s; runs "
