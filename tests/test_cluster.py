@@ -3,7 +3,9 @@ from another folder, a sweep and the evaluation grids with relative folders thro
 notebooks' ``ray_address`` path, compared with a local run; the shared-folder probe; and a node
 lost mid-sweep (its raylet killed), whose task is retried from its checkpoint.
 
-The nodes (1 CPU each, 2 in all) are stopped by the PIDs of their processes (every process of
+The tests that need the cluster are marked ``slow`` (``pytest -m slow tests/test_cluster.py``,
+about 4-7 minutes on 2 busy cores); the watchdog test runs in the ordinary suite. The nodes (1
+CPU each, 2 in all) are stopped by the PIDs of their processes (every process of
 the cluster names its own temporary folder), never with ``ray stop``, which would also stop
 other Ray sessions of this machine.
 """
@@ -189,6 +191,7 @@ def _same_run(a: Path, b: Path) -> list[str]:
     return bad
 
 
+@pytest.mark.slow  # the cluster's start (30-80 s) and 4 runs + 6 grids: 2-4 minutes on 2 busy cores
 def test_relative_folders_on_a_cluster_match_a_local_run(cluster: Cluster, clean_env: None,
                                                          tmp_path: Path,
                                                          monkeypatch: pytest.MonkeyPatch
@@ -225,6 +228,7 @@ def test_relative_folders_on_a_cluster_match_a_local_run(cluster: Cluster, clean
                 (tmp_path / "local_eval" / name / f).read_bytes(), (name, f)
 
 
+@pytest.mark.slow  # needs the cluster (its start alone: 30-80 s)
 def test_a_node_that_does_not_see_the_folder_is_refused(cluster: Cluster, clean_env: None,
                                                         tmp_path: Path,
                                                         monkeypatch: pytest.MonkeyPatch) -> None:
@@ -308,7 +312,7 @@ def test_a_worker_exits_when_its_raylet_dies(tmp_path: Path) -> None:
                 proc.wait(timeout=10)
 
 
-@pytest.mark.slow  # about 2 minutes on 2 busy cores: a 40-episode sweep, a node lost, a retry
+@pytest.mark.slow  # 96 s measured on 2 busy cores: a 40-episode sweep, a node lost, a retry
 def test_a_node_lost_mid_sweep_is_retried_from_its_checkpoint(cluster: Cluster,
                                                               clean_env: None,
                                                               tmp_path: Path) -> None:
