@@ -86,9 +86,10 @@ wait "$job" || rc=$?
 job=""
 if [ "$rc" -eq 0 ]; then
     # An executed notebook is a hashed DVC output: drop what differs between two runs of the
-    # same inputs (issue 30, D101): papermill's and nbclient's timings, papermill's temporary
-    # paths (they carry this script's PID), the timestamps of log lines, and the intermediate
-    # frames and timing part of progress bars; consecutive stream outputs are merged, since
+    # same inputs (issue 30, D101): jupytext's random cell ids (numbered instead), papermill's
+    # and nbclient's timings, papermill's temporary paths (they carry this script's PID), the
+    # timestamps of log lines, and the intermediate frames and timing part of progress
+    # bars; consecutive stream outputs are merged, since
     # how a stream is split into outputs depends on timing.
     "$py" - "$tmp" <<'PY'
 import json, re, sys
@@ -115,7 +116,9 @@ def clean(text):
     return "\n".join(lines).strip("\n") + "\n" if any(lines) else ""
 
 
-for cell in nb.get("cells", []):
+for i, cell in enumerate(nb.get("cells", [])):
+    if "id" in cell:  # jupytext draws random cell ids: number them instead
+        cell["id"] = f"cell-{i}"
     meta = cell.get("metadata", {})
     meta.pop("execution", None)
     for key in VOLATILE:
