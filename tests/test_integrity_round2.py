@@ -764,3 +764,45 @@ def test_a_notebook_whose_parent_is_killed_stops_and_leaves_no_temporary(
     _gone, alive = psutil.wait_procs(tree, timeout=20)
     assert not alive, [" ".join(p.cmdline())[:80] for p in alive]
     assert not list(out.parent.glob(".*.ipynb")) and not out.exists()
+
+
+_VOLATILE_NOTEBOOK = """\
+# %% tags=["parameters"]
+n = 3
+# %%
+import sys, time
+print("2026-12-24 21:14:32,687\\tWARNING x.py:1 -- a log line", file=sys.stderr)
+for i in range(n + 1):
+    print(f"\\rruns: {100 * i // n}%|#| {i}/{n} [00:0{i}<00:00, 1.{i}s/task]", end="",
+          file=sys.stderr, flush=True)
+    time.sleep(0.01)
+print(file=sys.stderr)
+print("done")
+"""
+
+
+def test_executed_notebook_carries_no_volatile_metadata(tmp_path: Path) -> None:
+    """D101: what scripts/run_notebook.sh writes holds no timing, PID or random id: numbered
+    cell ids, no papermill/nbclient times or temporary paths, log lines without their
+    timestamps, only the last progress frame and without its timing part."""
+    import json
+
+    nb = tmp_path / "vol.py"
+    nb.write_text(_VOLATILE_NOTEBOOK)
+    out = tmp_path / "executed" / "vol.ipynb"
+    proc = subprocess.run(["bash", str(ROOT / "scripts" / "run_notebook.sh"), str(nb), str(out)],
+                          env={**os.environ, "PYTHON": sys.executable}, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    data = json.loads(out.read_text())
+    assert [c["id"] for c in data["cells"]] == [f"cell-{i}" for i in range(len(data["cells"]))]
+    pm = data["metadata"]["papermill"]
+    assert not {"start_time", "end_time", "duration", "input_path", "output_path"} & set(pm)
+    for cell in data["cells"]:
+        assert "execution" not in cell["metadata"]
+        assert not {"start_time", "end_time", "duration"} & set(cell["metadata"].get(
+            "papermill", {}))
+    streams = {o["name"]: o["text"] for o in data["cells"][-1]["outputs"]
+               if o["output_type"] == "stream"}
+    assert streams["stderr"] == "WARNING x.py:1 -- a log line\nruns: 100%|#| 3/3\n", streams
+    assert streams["stdout"] == "done\n"
