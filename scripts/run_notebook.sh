@@ -102,6 +102,7 @@ for key in VOLATILE:
     nb.get("metadata", {}).get("papermill", {}).pop(key, None)
 STAMP = re.compile(r"^\d{4}-\d\d-\d\d \d\d:\d\d:\d\d,\d{3}\t", re.M)
 FRAME = re.compile(r"\|\s*(\d+)/(\d+) \[")
+DONE = re.compile(r"\|\s*(\d+)/\1\s*$")  # a last frame, its timing part removed
 TIMING = re.compile(r"\s*\[\d+:\d\d(:\d\d)?<[^\]]*\]")
 
 
@@ -137,6 +138,13 @@ for i, cell in enumerate(nb.get("cells", [])):
                 continue
             o = {**o, "text": text}
         outs.append(o)
+    for o in outs:  # tqdm may print its last frame twice (on the last update and on close)
+        if o.get("output_type") == "stream":
+            kept = []
+            for line in o["text"].split("\n"):
+                if not (kept and line == kept[-1] and DONE.search(line)):
+                    kept.append(line)
+            o["text"] = "\n".join(kept)
     cell["outputs"] = outs
 with open(path, "w", encoding="utf-8") as fh:
     json.dump(nb, fh, indent=1, ensure_ascii=False)

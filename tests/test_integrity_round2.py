@@ -777,6 +777,7 @@ for i in range(n + 1):
           file=sys.stderr, flush=True)
     time.sleep(0.01)
 print(file=sys.stderr)
+print(f"runs: 100%|#| {n}/{n} [00:03<00:00, 1.1s/task]", file=sys.stderr)  # tqdm's close()
 print("done")
 """
 
