@@ -777,7 +777,8 @@ for i in range(n + 1):
           file=sys.stderr, flush=True)
     time.sleep(0.01)
 print(file=sys.stderr)
-print(f"runs: 100%|#| {n}/{n} [00:03<00:00, 1.1s/task]", file=sys.stderr)  # tqdm's close()
+print(f"runs: 100%|#| {n}/{n} [00:03<00:00, 1.1s/task]", file=sys.stderr,
+      flush=True)  # tqdm's close() may print the last frame again
 print("done")
 """
 
