@@ -97,7 +97,7 @@ def test_params_files_are_valid_configs() -> None:
     cfg, pipe = notebook_config(ROOT / "params.yaml")
     d40 = Config().replace(train=Config().train.replace(parallel_episodes=8))
     assert cfg == d40, "params.yaml should hold the package defaults (D40 aside)"
-    for key in ("baselines", "dqn_ideal", "shielded", "surveillance", "encounter_margin_s"):
+    for key in ("baselines", "dqn_ideal", "shielded", "encounter_margin_s"):
         assert key in pipe
     assert study_config(ROOT / "params.yaml", "primary", 42) == world_config("v2", base=d40)
     # literal: the first version's world and protocol (one episode at a time), i.e. the first
@@ -255,10 +255,12 @@ def test_notebook_config(tmp_path: Path) -> None:
     from aamrepro.config import ConfigError
 
     p = tmp_path / "params.yaml"
-    p.write_text("train:\n  episodes: 9\npipeline:\n  figures_dir: figs\n")
+    p.write_text("train:\n  episodes: 9\npipeline:\n  encounter_margin_s: 4\n")
     cfg, pipe = notebook_config(p, {"dqn": {"batch_size": 8}})
     assert cfg.train.episodes == 9 and cfg.dqn.batch_size == 8
-    assert pipe == {"figures_dir": "figs"}
+    assert pipe == {"encounter_margin_s": 4}
+    with pytest.raises(ConfigError, match="pipeline.figures_dir is an unknown key"):
+        notebook_config(p, {"pipeline": {"figures_dir": "figs"}})
     cfg2, _ = notebook_config("", "train: {episodes: 3}")
     assert cfg2.train.episodes == 3
     with pytest.raises(ConfigError, match="unknown key"):
@@ -414,6 +416,29 @@ def test_fast_profile_runs_the_studies(fast_run: Path) -> None:
     finally:
         params.write_text(text)
     assert changed == {f"{s}@literal" for s in STUDY_STAGES} | {"train", "report"}, changed
+
+
+@pytest.mark.pipeline
+def test_a_second_run_reproduces_the_lock_file(fast_run: Path,
+                                               tmp_path_factory: pytest.TempPathFactory
+                                               ) -> None:
+    """Issue 30 item 4: the fast profile run again in another scratch folder writes a
+    byte-identical dvc.lock (no PID, wall time or notebook timing inside a hashed output:
+    lock files and timing.json are in .dvcignore, executed notebooks are normalised by
+    scripts/run_notebook.sh), so `make reproduce` in a clone leaves `git status` clean."""
+    base = tmp_path_factory.mktemp("fast_again")
+    work = base / "work"
+    env = dict(os.environ, FAST_WORKDIR=str(work))
+    proc = subprocess.run(["bash", str(ROOT / "scripts" / "fast_profile.sh"), str(base / "dest")],
+                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=1200)
+    assert proc.returncode == 0, (proc.stdout + proc.stderr)[-8000:]
+    first, second = ((d / "dvc.lock").read_text() for d in (fast_run, work))
+    if first != second:  # name the outputs whose hashes differ
+        a, b = (yaml.safe_load(t)["stages"] for t in (first, second))
+        differ = sorted(f"{name}: {o['path']}" for name in a
+                        for o, p in zip(a[name].get("outs", []), b[name].get("outs", []))
+                        if o != p)
+        pytest.fail(f"dvc.lock differs between two runs of the same inputs: {differ}")
 
 
 def test_stage_deps_cover_the_modules_their_notebook_imports() -> None:

@@ -131,10 +131,12 @@ def test_a_killed_run_resumes_from_its_checkpoint(ray_2cpu: None, params: Path,
         train(training_config(first.cfg), first.seed, cut, progress=False, on_episode=kill)
     assert (cut / CHECKPOINT_NAME).is_file() and not (cut / "metrics.json").exists()
     resumed = train_runs([first], tmp_path / "cut", progress=False)[first.key]
-    metrics = json.loads((resumed / "metrics.json").read_text())
-    assert metrics["resumed_from_episode"] == 3
-    assert json.loads((resumed / "run.json").read_text())["training"][
-        "resumed_from_episode"] == 3
+    # the session facts are in timing.json (left out of the DVC hash, D98); metrics.json and
+    # run.json are those of the uninterrupted run
+    assert json.loads((resumed / "timing.json").read_text())["resumed_from_episode"] == 3
+    assert "resumed_from_episode" not in json.loads((resumed / "metrics.json").read_text())
+    assert (resumed / "metrics.json").read_bytes() == (full / "metrics.json").read_bytes()
+    assert (resumed / "run.json").read_bytes() == (full / "run.json").read_bytes()
     assert files(resumed) == files(full)
 
 
@@ -242,8 +244,10 @@ def test_a_killed_stack_resumes_through_the_runner(params: Path, tmp_path: Path)
     done = train_runs(specs, store, progress=False, local=True)
     for s in specs:
         meta = json.loads((done[s.key] / "run.json").read_text())
-        assert meta["training"]["resumed_from_episode"] == 3
-        assert meta["training"]["stack_seeds"] == [1, 2]
+        assert set(meta["training"]) == {"episodes"}  # session facts live in timing.json
+        timing = json.loads((done[s.key] / "timing.json").read_text())
+        assert timing["resumed_from_episode"] == 3
+        assert timing["stack_seeds"] == [1, 2]
         alone = train(training_config(s.cfg), s.seed, tmp_path / f"alone{s.seed}",
                       progress=False)
         assert files(done[s.key]) == files(alone.out_dir)

@@ -41,6 +41,7 @@ from aamrepro.files import (
     naming_errors,
     publish_folder,
     publish_lock,
+    wait_for_swap,
 )
 from aamrepro.sim.rollout import (
     ACTION_COUNT_COLUMNS,
@@ -215,6 +216,8 @@ def load_tables(out_dir: str | Path, *, cfg: Any = None) -> EvalResult:
     damaged bytes) or the table cannot be read as parquet.
     """
     d = Path(out_dir)
+    if not d.exists():  # between the two renames of a fallback swap: wait or read the old set
+        d = wait_for_swap(d) or d
     missing = [f for f in EVAL_FILES if not (d / f).is_file()]
     if missing:
         raise FileNotFoundError(f"{d} holds no complete evaluation tables (missing "

@@ -61,6 +61,7 @@ from aamrepro import numerics
 from aamrepro.config import Config, ConfigError, apply_surveillance, without_later_defaults
 from aamrepro.convergence import convergence_check, moving_average
 from aamrepro.files import (
+    ALLOW_UNSEALED_ENV,
     CorruptFileError,
     FolderNotWritable,
     clean_stale_temps,
@@ -94,7 +95,8 @@ from aamrepro.sim.rollout import pair_event_counts, rollout, stepwise_sum
 
 __all__ = ["train", "train_stack", "TrainResult", "PhaseTimer", "LOG_COLUMNS", "OUTPUT_FILES",
            "CHECKPOINT_NAME", "rng_streams", "CheckpointMismatch", "CorruptCheckpoint",
-           "TrainingDiverged", "DIVERGENCE_LOSS", "load_checkpoint"]
+           "TrainingDiverged", "DIVERGENCE_LOSS", "load_checkpoint", "TIMING_NAME",
+           "TIMING_KEYS"]
 
 #: Per-episode log columns. Rewards are summed over the episode's agents and steps; LOS events
 #: and collisions are pair events (maximal runs of consecutive steps, model §9 [A]); losses are
@@ -110,6 +112,12 @@ _INT_COLUMNS = {"episode", "n_agents", "n_uav", "n_evtol", "steps", "los_events"
 
 CHECKPOINT_NAME = "checkpoint.pt"
 PARTIAL_LOG_NAME = "train_log.partial.csv"
+#: The session facts of a run (wall time, speed, the episode it resumed from): kept out of
+#: metrics.json, run.json and the checkpoint, so that those are a pure function of config and
+#: seed and a DVC hash of the run folder is the same on every reproduction (issue 30, D98;
+#: ``.dvcignore`` leaves this file out of the hash). ``TrainResult.metrics`` still holds them.
+TIMING_NAME = "timing.json"
+TIMING_KEYS = ("wall_time_s", "episodes_per_s", "resumed_from_episode")
 OUTPUT_FILES: dict[str, str] = {"policy_uav": "policy_uav.pt", "policy_evtol": "policy_evtol.pt",
                                 "log": "train_log.csv", "metrics": "metrics.json"}
 _CHECKPOINT_FORMAT = 1
@@ -279,6 +287,8 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     try:
         ck = load_checked(path, "checkpoint", finite_skip=("log",))
     except CorruptFileError as err:
+        if "no integrity seal" in err.problem:  # written before the seals: the opt-in exists
+            hint += f", or read it with --allow-unsealed / {ALLOW_UNSEALED_ENV}=1 (D63)"
         raise CorruptCheckpoint(err.path, err.problem, hint) from None
     log = ck.get("log") if isinstance(ck, dict) else None
     if not isinstance(log, torch.Tensor) or log.ndim != 2 or log.shape[1] != len(LOG_COLUMNS):
@@ -427,6 +437,7 @@ def _open_folder(out_dir: str | Path) -> tuple[Path, dict[str, Path]]:
     paths = {k: out / v for k, v in OUTPUT_FILES.items()}
     paths["checkpoint"] = out / CHECKPOINT_NAME
     paths["partial_log"] = out / PARTIAL_LOG_NAME
+    paths["timing"] = out / TIMING_NAME
     return out, paths
 
 
@@ -496,7 +507,7 @@ def _prepare(config: Config, seed: int, out: Path, paths: dict[str, Path], resum
                 paths["checkpoint"].unlink()
             else:
                 set_aside(paths["checkpoint"], "prev")
-        for key in ("partial_log", *OUTPUT_FILES):
+        for key in ("partial_log", "timing", *OUTPUT_FILES):
             paths[key].unlink(missing_ok=True)  # never mix files of two runs
     atomic_write_bytes(paths["partial_log"], _csv_text(run.rows).encode())
     run.t0 = time.perf_counter()
@@ -528,7 +539,7 @@ def _restore(run: _Run, ck: dict[str, Any]) -> None:
     run.rngs["torch"].set_state(ck["rng"]["torch"])
     run.start_episode = int(ck["episode"])
     run.rows = [tuple(r) for r in ck["log"].tolist()]
-    run.wall_before = float(ck["wall_time_s"])
+    run.wall_before = _wall_before(ck, paths["timing"])
     if "max_loss" in ck:
         run.peak[:] = ck["max_loss"].numpy()
     elif run.rows:  # a checkpoint from before D43: the episodes' mean losses
@@ -549,11 +560,13 @@ def _save_checkpoint(run: _Run, episode: int) -> None:
         "rng": {**{n: run.rngs[n].bit_generator.state
                    for n in ("scenario", "flight", "explore", "replay")},
                 "torch": run.rngs["torch"].get_state()},
-        "wall_time_s": run.elapsed(),
         "max_loss": torch.from_numpy(run.peak.copy()),
         "numerics": numerics.signature(),
     }
     atomic_torch_save(state, run.paths["checkpoint"])
+    # its wall time beside it, not inside (the checkpoint is a hashed output, D98)
+    _write_timing(run.paths["timing"], {"checkpoint_episode": episode,
+                                        "wall_time_s": run.elapsed()})
     run.last_checkpoint = episode
 
 
@@ -629,7 +642,7 @@ def _finish(run: _Run, profiler: PhaseTimer | None) -> TrainResult:
         save_policy(run.paths[f"policy_{TYPE_NAMES[k]}"], run.learner.policy(k),
                     kind=TYPE_NAMES[k], **extra)
     atomic_write_bytes(run.paths["log"], _csv_text(run.rows).encode())
-    atomic_write_bytes(run.paths["metrics"], (json.dumps(metrics, indent=2) + "\n").encode())
+    _write_metrics(run.paths, metrics)
     run.paths["partial_log"].unlink(missing_ok=True)
     return TrainResult(out_dir=run.out, episodes=tc.episodes, metrics=metrics,
                        paths=run.paths, learner=run.learner, timer=profiler)
@@ -653,12 +666,41 @@ def _diverged(rows: list[tuple[float, ...]], config: Config, seed: int, wall: fl
                     "diverged_policies": bad, **_loss_facts(peak)})
     for key in ("log", "policy_uav", "policy_evtol"):  # a previous session's, now stale
         paths[key].unlink(missing_ok=True)
-    atomic_write_bytes(paths["metrics"], (json.dumps(metrics, indent=2) + "\n").encode())
+    _write_metrics(paths, metrics)
     worst = ", ".join(f"{TYPE_NAMES[k]} {peak[i]:.3g}" for i, k in enumerate((UAV, EVTOL)))
     raise TrainingDiverged(f"training diverged by episode {len(rows)}: largest loss {worst} "
                            f"(bound {DIVERGENCE_LOSS:.0e}, NaN/inf never allowed); lower dqn.lr "
                            f"or check the reward scale; {paths['metrics']} marks the run "
                            f"failed", metrics)
+
+
+def _write_timing(path: Path, facts: dict[str, Any]) -> None:
+    atomic_write_bytes(path, (json.dumps(facts, indent=2) + "\n").encode())
+
+
+def _write_metrics(paths: dict[str, Path], metrics: dict[str, Any]) -> None:
+    """metrics.json without the session facts :data:`TIMING_KEYS` (they go to timing.json,
+    with ``checkpoint_episode`` so that a longer run resumed from the final checkpoint adds
+    to this wall time); ``metrics`` itself keeps them for the caller."""
+    timing = {k: metrics[k] for k in TIMING_KEYS if k in metrics}
+    _write_timing(paths["timing"], {**timing, "checkpoint_episode": metrics.get("episodes")})
+    body = {k: v for k, v in metrics.items() if k not in TIMING_KEYS}
+    atomic_write_bytes(paths["metrics"], (json.dumps(body, indent=2) + "\n").encode())
+
+
+def _wall_before(ck: dict[str, Any], timing: Path) -> float:
+    """The wall time spent up to checkpoint ``ck``: a checkpoint before D98 holds it, a later
+    one has it in timing.json (if that file is of another episode, or lost, 0: the time is a
+    session fact, the results do not depend on it)."""
+    if "wall_time_s" in ck:
+        return float(ck["wall_time_s"])
+    try:
+        facts = json.loads(timing.read_text())
+        if facts.get("checkpoint_episode") == int(ck["episode"]):
+            return float(facts["wall_time_s"])
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        pass
+    return 0.0
 
 
 def _progress_bar(total: int, initial: int, enabled: bool) -> Any:
