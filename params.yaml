@@ -180,7 +180,8 @@ studies:
 pipeline:
   baselines: maintain,random,geometric,mvp,mvp_untuned,vo   # baseline policies evaluated on the grid (08)
   dqn_ideal: true                # also evaluate the trained DQNs under ideal surveillance (08)
-  shielded: true                 # also evaluate every seed's DQN behind the geometric shield (03)
+  shielded: true                 # also evaluate every seed's DQN behind the shield (03)
+  shield_detector: mvp           # the shield's detector and fallback: mvp (the field's, D93) or geometric
   encounter_margin_s: 10         # steps shown before / after the representative LOS event (07)
   corridor_sample_n_agents: 12   # aircraft of the sampled traffic drawn in F1 (01)
   corridor_sample_seed: 0        # seed of that sample (01)

@@ -61,6 +61,7 @@ print(f"grid: {len(ev.densities)} densities x {len(ev.separations_m)} thresholds
 results = evaluate_study(cfg, {sd: p.run_dir(sd) for sd in p.seeds}, p.eval_root,
                          baselines=[b.strip() for b in str(p["baselines"]).split(",") if b.strip()],
                          dqn_ideal=bool(p["dqn_ideal"]), shielded=bool(p["shielded"]),
+                         shield_detector=str(p.values.get("shield_detector", "geometric")),
                          recompute=recompute,
                          address=ray_address or None, local=not p.ray, progress=progress)
 for name in results:

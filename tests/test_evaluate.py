@@ -242,6 +242,35 @@ def test_evaluate_study_fans_out_every_grid_and_reuses_those_on_disk(tmp_path: P
     assert int(third["maintain"].scenarios["episodes"].max()) == 2  # evaluated again
 
 
+def test_the_shield_detector_is_chosen_by_name_and_recorded(tmp_path: Path, cfg: Config) -> None:
+    """pipeline.shield_detector (D93): the shielded grids are the MVP shield's or the geometric
+    one's, meta.json says which, a grid of the other shield is never reused, and a name
+    outside the allowed ones is refused naming them."""
+    import torch
+
+    from aamrepro.learn.dqn import QNetwork, save_policy
+    from aamrepro.orchestration.study_eval import evaluate_study
+    from aamrepro.sim.core import EVTOL, UAV, Simulator
+
+    small = cfg.replace(evaluate=cfg.evaluate.replace(densities=(4,), separations_m=(350.0,),
+                                                      episodes=1))
+    sim = Simulator(small.env)
+    run = tmp_path / "run"
+    for k, name in ((UAV, "uav"), (EVTOL, "evtol")):
+        net = QNetwork(sim.obs_scale(k), generator=torch.Generator().manual_seed(k))
+        save_policy(run / f"policy_{name}.pt", net, kind=name, config=small.to_dict(), seed=0,
+                    episodes=0)
+    root = tmp_path / "eval"
+    got = evaluate_study(small, {7: run}, root, dqn_ideal=False, shielded=True,
+                         shield_detector="mvp", local=True)
+    assert got["dqn_shielded_s7"].meta["policy_object"] == "dqn_shielded_mvp"
+    geo = evaluate_study(small, {7: run}, root, dqn_ideal=False, shielded=True,
+                         shield_detector="geometric", recompute=False, local=True)
+    assert geo["dqn_shielded_s7"].meta["policy_object"] == "dqn_shielded"  # not reused
+    with pytest.raises(ValueError, match="allowed: geometric, mvp"):
+        evaluate_study(small, {7: run}, root, shielded=True, shield_detector="ssd", local=True)
+
+
 def test_los_origin_and_pair_type_columns(cfg: Config) -> None:
     """Issue 19 item 6: LOS events present at t = 0 apart from those that arise in flight, and
     same-type apart from mixed pairs; the scenario counts agree with the events table."""

@@ -312,6 +312,8 @@ ROUND3: list[tuple[str, Callable[[Path], object], type[BaseException], str]] = [
      ConfigError, "pipeline.dqn_ideal = 'false' (str); allowed: true or false"),
     ("pipeline_shielded_int", lambda t: _pipeline(t, "  shielded: 1"), ConfigError,
      "pipeline.shielded = 1 (int)"),
+    ("pipeline_shield_detector_unknown", lambda t: _pipeline(t, "  shield_detector: ssd"),
+     ConfigError, "pipeline.shield_detector = 'ssd' (str); allowed: geometric or mvp"),
     ("pipeline_margin_negative", lambda t: _pipeline(t, "  encounter_margin_s: -1"),
      ConfigError, "pipeline.encounter_margin_s = -1"),
     ("report_train_dir_without_log", lambda t: _report_train_dir(t, None), ValueError,

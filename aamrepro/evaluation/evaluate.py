@@ -152,6 +152,8 @@ def _eval_meta(cfg: Config, name: str, surveillance: str,
         "policies": provenance,
         # a user's policy loaded by import string (factory.load_policy, issue 29)
         "policy_source": getattr(policy, "policy_source", None),
+        # what the policy object calls itself (a shielded DQN: which shield, D93)
+        "policy_object": getattr(policy, "name", None),
         "provenance_mismatches": mismatches,
         # this process's CPU, SIMD levels and portable mode; warns if the policies were
         # trained under other numerics (issue 18)

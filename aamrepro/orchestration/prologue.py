@@ -31,11 +31,14 @@ PIPELINE_KEYS: dict[str, str] = {
     "baselines": "a string of comma-separated baseline names, e.g. maintain,random (notebook 03)",
     "dqn_ideal": "true or false (notebook 03)",
     "shielded": "true or false (notebook 03)",
+    "shield_detector": "geometric or mvp: the shield's detector and fallback (notebook 03, D93)",
     "ray": "true or false (notebooks 02, 03)",
     "encounter_margin_s": "an integer >= 0 (notebook 07)",
     "corridor_sample_n_agents": "an integer >= 1 (notebook 01)",
     "corridor_sample_seed": "an integer >= 0 (notebook 01)",
 }
+#: The shields of ``pipeline.shield_detector``: registry name of the shielded DQN it evaluates.
+SHIELD_DETECTORS: dict[str, str] = {"geometric": "dqn_shielded", "mvp": "dqn_shielded_mvp"}
 _INT_MIN = {"encounter_margin_s": 0, "corridor_sample_n_agents": 1, "corridor_sample_seed": 0}
 
 
@@ -174,6 +177,8 @@ def check_pipeline(values: Mapping[str, Any], where: str = "params") -> dict[str
               f"{PIPELINE_KEYS[key]}"
         if key in ("dqn_ideal", "shielded", "ray"):
             ok = isinstance(value, bool)
+        elif key == "shield_detector":
+            ok = value in SHIELD_DETECTORS
         elif key in _INT_MIN:
             ok = isinstance(value, int) and not isinstance(value, bool) \
                 and value >= _INT_MIN[key]

@@ -19,6 +19,7 @@ from aamrepro.evaluation.tables import (
     load_tables,
 )
 from aamrepro.orchestration import layout
+from aamrepro.orchestration.prologue import SHIELD_DETECTORS
 
 
 # --------------------------------------------------------------------------------------------
@@ -39,13 +40,15 @@ def _dqn_policy(cfg: Config, run_dir: Path) -> Any:
 
 def evaluate_study(cfg: Config, run_dirs: Mapping[int, Path], eval_root: str | Path, *,
                    baselines: Sequence[str] = (), dqn_ideal: bool = True,
-                   shielded: bool = False, recompute: bool = True,
+                   shielded: bool = False, shield_detector: str = "geometric",
+                   recompute: bool = True,
                    address: str | None = None, local: bool = False,
                    progress: bool = False) -> dict[str, Any]:
     """Every grid of one study (model §13, §18): each seed's DQNs of ``run_dirs`` (seed ->
     run folder) under the paper's degraded surveillance and, with ``dqn_ideal``, under ideal
-    surveillance, with ``shielded`` the same DQNs behind the geometric shield
-    (``dqn_shielded_s<seed>``, under paper surveillance; its resolver is built from
+    surveillance, with ``shielded`` the same DQNs behind a shield (``shield_detector``:
+    ``geometric``, the geometric resolver's detector and action, or ``mvp``, the tuned MVP's,
+    D93; folder ``dqn_shielded_s<seed>``, under paper surveillance; its resolver is built from
     ``cfg.env``, so where the study lets the DQN observe the threshold the shield reads it too:
     the fair resolver, D59), then the ``baselines``; each into ``eval_root/<name>/`` (names by
     :func:`aamrepro.orchestration.layout.dqn_eval_name`, a baseline by its registry name), all on
@@ -60,6 +63,11 @@ def evaluate_study(cfg: Config, run_dirs: Mapping[int, Path], eval_root: str | P
     from aamrepro.evaluation.factory import make_policy
     from aamrepro.orchestration.runner import evaluate_tasks  # Ray only where grids run as tasks
 
+    if shield_detector not in SHIELD_DETECTORS:
+        raise ValueError(f"shield_detector = {shield_detector!r} (pipeline.shield_detector); "
+                         f"allowed: {', '.join(SHIELD_DETECTORS)}")
+    shield = SHIELD_DETECTORS[shield_detector]
+
     jobs: list[tuple[str, Any, str, Path | None]] = []  # (name, policy, surveillance, run)
     for seed, run in run_dirs.items():
         pol = _dqn_policy(cfg, Path(run))
@@ -68,7 +76,7 @@ def evaluate_study(cfg: Config, run_dirs: Mapping[int, Path], eval_root: str | P
         if shielded:
             uav_path, evtol_path = layout.policy_files(run)
             jobs.append((layout.dqn_eval_name(seed, policy="dqn_shielded"),
-                         make_policy("dqn_shielded", cfg.env, uav_path=uav_path,
+                         make_policy(shield, cfg.env, uav_path=uav_path,
                                      evtol_path=evtol_path), "paper", Path(run)))
     jobs += [(name, make_policy(name, cfg.env), "paper", None) for name in baselines]
     done: dict[str, Any] = {}
@@ -77,6 +85,9 @@ def evaluate_study(cfg: Config, run_dirs: Mapping[int, Path], eval_root: str | P
         try:
             done[name] = load_tables(out)
             check_belongs(done[name], cfg, out, run)
+            made_by = done[name].meta.get("policy_object") or "dqn_shielded"
+            if name.startswith("dqn_shielded") and made_by != shield:  # the other shield's grid
+                raise ProvenanceError(f"{out} holds the grid of {made_by}, not {shield}")
         except (FileNotFoundError, CorruptFileError, ProvenanceError):
             done.pop(name, None)
     todo = [j for j in jobs if j[0] not in done]

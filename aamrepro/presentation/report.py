@@ -618,6 +618,8 @@ def _study_section(sd: StudyData, ref: StudyData, paper_means: Any, confidence: 
         "claims_over_seeds": over,
         "claims_per_seed": {s: [c.to_dict() for c in res[s]["claims"]] for s in seeds},
         "dqn_rows": dqn_rows, "baseline_rows": base_rows, "shielded_rows": shield_rows,
+        # which shield the shielded grids used (meta.json's policy object, D93)
+        "shield": _shield_of(sd),
         "comparison": [_compare_metric(m, dqn_rows, shield_rows, base_rows, confidence)
                        for m in COMPARE_METRICS],
         "los_origin": _los_origin(dqn_rows, shield_rows, base_rows, confidence),
@@ -868,6 +870,18 @@ def _verdict_text(v: str | None) -> str:
     return _VERDICT_SHORT.get(v or NO_INTERVAL, str(v))
 
 
+def _shield_of(sd: StudyData) -> str | None:
+    """The registry name of the shield behind a study's shielded grids (``dqn_shielded``: the
+    geometric resolver's; ``dqn_shielded_mvp``: the tuned MVP's), from their ``meta.json``;
+    grids evaluated before it was recorded were the geometric shield's."""
+    names = {getattr(t, "meta", {}).get("policy_object") or "dqn_shielded"
+             for t in sd.shielded.values()}
+    return ",".join(sorted(names)) if names else None
+
+
+_SHIELD_LABEL = {"dqn_shielded": "geometric", "dqn_shielded_mvp": "MVP"}
+
+
 def _comparison_md(sec: Mapping[str, Any]) -> list[str]:
     """The learned-vs-baselines table of a study (issue 19 item 3): the DQN and the shielded
     DQN with their intervals over seeds, every baseline, and the verdicts computed from the
@@ -890,7 +904,9 @@ def _comparison_md(sec: Mapping[str, Any]) -> list[str]:
                     for b in vs]
         rows.append(row)
     header = ["metric", f"DQN ({_seed_word(sec['seeds'])})"]
-    header += ["shielded DQN"] if shielded else []
+    shield = _SHIELD_LABEL.get(sec.get("shield") or "", sec.get("shield"))
+    header += [f"shielded DQN ({shield} shield)" if shield else "shielded DQN"] if shielded \
+        else []
     header += names + [f"DQN vs {b}" for b in vs]
     header += [f"shielded vs {b}" for b in vs] if shielded else []
     L = _md_table(header, rows)
