@@ -519,6 +519,71 @@ stages:
             cache: false
         - notebooks/executed/${key}/08_baselines.ipynb
         - data/${key}/metrics/baselines.json
+  degradation:
+    foreach: ${studies}
+    do:
+      desc: "X2 every seed's DQN and every baseline along the surveillance-degradation axis (D88, D106; evaluation only)"
+      cmd: >-
+        bash scripts/run_notebook.sh notebooks/10_degradation.py notebooks/executed/${key}/10_degradation.ipynb
+        -p params_file params.yaml -y "overrides: {}"
+        -p study ${key}
+      deps:
+        - notebooks/10_degradation.py
+        - scripts/run_notebook.sh
+        - aamrepro/__init__.py
+        - aamrepro/analysis/__init__.py
+        - aamrepro/analysis/metrics.py
+        - aamrepro/analysis/paper.py
+        - aamrepro/analysis/stats.py
+        - aamrepro/config.py
+        - aamrepro/convergence.py
+        - aamrepro/evaluation/baselines.py
+        - aamrepro/evaluation/degradation.py
+        - aamrepro/evaluation/detection.py
+        - aamrepro/evaluation/evaluate.py
+        - aamrepro/evaluation/factory.py
+        - aamrepro/evaluation/grid.py
+        - aamrepro/evaluation/mvp.py
+        - aamrepro/evaluation/pool.py
+        - aamrepro/evaluation/provenance.py
+        - aamrepro/evaluation/registry.py
+        - aamrepro/evaluation/resolvers.py
+        - aamrepro/evaluation/scenario.py
+        - aamrepro/evaluation/tables.py
+        - aamrepro/evaluation/trained.py
+        - aamrepro/evaluation/vo.py
+        - aamrepro/files.py
+        - aamrepro/learn
+        - aamrepro/numerics.py
+        - aamrepro/orchestration/__init__.py
+        - aamrepro/orchestration/layout.py
+        - aamrepro/orchestration/prologue.py
+        - aamrepro/orchestration/reaper.py
+        - aamrepro/orchestration/runner.py
+        - aamrepro/orchestration/studies.py
+        - aamrepro/orchestration/study_degradation.py
+        - aamrepro/orchestration/study_eval.py
+        - aamrepro/params.py
+        - aamrepro/presentation/__init__.py
+        - aamrepro/presentation/plots.py
+        - aamrepro/sim
+        - aamrepro/workspace.py
+        - data/runs
+      params:
+        - env
+        - evaluate
+        - pipeline.baselines
+        - pipeline.degradation
+        - studies.${key}
+      outs:
+        - data/${key}/analysis/degradation.csv
+        - data/${key}/analysis/degradation.md
+        - figures/${key}/X2_degradation_curve.png:
+            cache: false
+        - figures/${key}/X2_degradation_curve.pdf:
+            cache: false
+        - notebooks/executed/${key}/10_degradation.ipynb
+        - data/${key}/metrics/degradation.json
   report:
     desc: "docs/replication_report.md (+ .json): claims C1-C12 over studies and seeds"
     cmd: >-
@@ -603,3 +668,4 @@ plots:
   - figures/primary/F9_training_reward.png
   - figures/primary/F10_test_reward.png
   - figures/primary/X1_policy_comparison.png
+  - figures/primary/X2_degradation_curve.png

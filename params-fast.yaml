@@ -13,6 +13,10 @@ evaluate:
   densities: [4, 12, 24]
   separations_m: [150.0, 250.0, 350.0]
   episodes: 6            # paper: 50
+pipeline:
+  degradation:           # the fast grid lacks N = 8, 16 (paper: [8, 16, 24], 50 episodes)
+    densities: [12, 24]
+    episodes: 6
 studies:                 # two seeds of the primary study (paper scale: 3)
   primary:
     seeds: [42, 43]

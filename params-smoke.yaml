@@ -34,3 +34,8 @@ pipeline:
   encounter_margin_s: 10
   corridor_sample_n_agents: 12
   corridor_sample_seed: 0
+  degradation:
+    levels: [paper, degraded-4]
+    densities: [4]
+    separations_m: [150, 350]
+    episodes: 2

@@ -180,3 +180,8 @@ pipeline:
   encounter_margin_s: 10         # steps shown before / after the representative LOS event (07)
   corridor_sample_n_agents: 12   # aircraft of the sampled traffic drawn in F1 (01)
   corridor_sample_seed: 0        # seed of that sample (01)
+  degradation:                   # every policy along config.DEGRADATION_LEVELS (10, D106)
+    levels: [paper, degraded-1, degraded-2, degraded-3, degraded-4]   # paper first
+    densities: [8, 16, 24]       # a sub-grid of evaluate: (N, s) keep their grid seeds
+    separations_m: [150, 250, 350]
+    episodes: 50                 # per scenario and level (the grid's)

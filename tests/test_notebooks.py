@@ -51,7 +51,8 @@ def test_notebook_sources_have_a_parameters_cell() -> None:
 ORDER: tuple[tuple[str, dict[str, object]], ...] = (
     ("00_world", {}), ("01_corridor", {}), ("02_train", {"sweep": True, "progress": False}),
     ("02_train", {}), ("03_evaluate_grid", {}), ("04_pareto", {}), ("05_stability", {}),
-    ("06_actions_los", {}), ("07_encounter", {}), ("08_baselines", {}), ("09_report", {}))
+    ("06_actions_los", {}), ("07_encounter", {}), ("08_baselines", {}), ("10_degradation", {}),
+    ("09_report", {}))
 
 
 def test_every_notebook_runs_in_the_pipeline_order() -> None:
@@ -85,3 +86,16 @@ def test_notebooks_run_on_the_smoke_study(tmp_path: Path) -> None:
     assert (tmp_path / "figures" / "F1_corridor.png").is_file()
     assert (tmp_path / "data" / "smoke" / "eval" / "dqn_s42_ideal" / "meta.json").is_file()
     assert "smoke" in (tmp_path / "docs" / "replication_report.md").read_text()
+    # notebook 10 (D106): every policy of the smoke study along its levels, and the report's
+    # section and sentence read from that table
+    import pandas as pd
+
+    curve = pd.read_csv(tmp_path / "data" / "smoke" / "analysis" / "degradation.csv")
+    params_smoke = yaml.safe_load(params.read_text())["pipeline"]
+    assert set(curve["policy"]) == {"dqn_s42", *params_smoke["baselines"].split(",")}
+    assert list(dict.fromkeys(curve["level"])) == params_smoke["degradation"]["levels"]
+    assert (figures / "X2_degradation_curve.png").is_file()
+    detail = (tmp_path / "docs" / "replication_report" / "smoke.md").read_text()
+    assert "## Surveillance degradation, `smoke`" in detail
+    assert "`smoke`, surveillance degradation:" in (
+        tmp_path / "docs" / "replication_report.md").read_text()

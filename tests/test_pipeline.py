@@ -182,7 +182,7 @@ def test_study_stages_are_declared_once() -> None:
     study's folders, and no study name is spelt out in dvc.yaml or in library code (a new
     study costs a params block, nothing else)."""
     assert set(STUDY_STAGES) >= {"world", "training_curve", "evaluate", "pareto", "stability",
-                                 "actions_los", "encounter", "baselines"}
+                                 "actions_los", "encounter", "baselines", "degradation"}
     for name in STUDY_STAGES:
         for key in PARAMS["studies"]:
             st = STAGES[f"{name}@{key}"]
@@ -201,7 +201,8 @@ def test_study_stages_are_declared_once() -> None:
 #: The DVC metrics file each per-study stage's notebook writes (StudyValues.metrics_file).
 STAGE_METRICS = {"world": "world", "training_curve": "train", "evaluate": "evaluate",
                  "pareto": "pareto", "stability": "stability", "actions_los": "actions_los",
-                 "encounter": "encounter", "baselines": "baselines"}
+                 "encounter": "encounter", "baselines": "baselines",
+                 "degradation": "degradation"}
 
 
 def test_stage_outputs_are_the_folders_open_notebook_derives() -> None:
@@ -224,6 +225,8 @@ def test_stage_outputs_are_the_folders_open_notebook_derives() -> None:
         assert f"{p.analysis_dir.as_posix()}/encounter.csv" in outs["encounter"]
         assert p.plots_file("training_reward").as_posix() in outs["training_curve"]
         assert p.plots_file("test_rewards").as_posix() in outs["stability"]
+        assert p.degradation_file.as_posix() in outs["degradation"]
+        assert f"{p.figures_dir.as_posix()}/X2_degradation_curve.png" in outs["degradation"]
         assert p.eval_dir.parent == p.eval_root and p.eval_dir.name == f"dqn_s{p.seeds[0]}"
     # no study: the first study of the file, the primary one, for a notebook opened by hand
     _, first, _ = open_notebook("", params_file=ROOT / "params.yaml")

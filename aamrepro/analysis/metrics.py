@@ -30,6 +30,8 @@ from aamrepro.sim.actions import CLASS_NAMES
 from aamrepro.sim.rollout import ACTION_COUNT_COLUMNS, SPEED_DIRECTION_COLUMNS
 
 __all__ = [
+    "DEGRADATION_RISE_METRIC",
+    "first_rise",
     "SCENARIO_KEYS",
     "RUN_KEYS",
     "STATE_NAMES",
@@ -798,3 +800,23 @@ def policy_table(runs: Sequence[Any], dt: float,
                              for p, v in zip(out["policy"], out["surveillance"])])
     out = out.sort_values("_order", kind="stable").drop(columns="_order").reset_index(drop=True)
     return out if columns is None else out[list(columns)]
+
+
+#: The metric of the degradation curve whose rise :func:`first_rise` reports by default (the
+#: report's degradation sentence, D106): in-flight LOS events per episode (D75).
+DEGRADATION_RISE_METRIC: str = "los_events_in_flight"
+
+
+def first_rise(curve: pd.DataFrame, metric: str = DEGRADATION_RISE_METRIC
+               ) -> dict[str, str | None]:
+    """Per policy of :func:`aamrepro.evaluation.degradation.cost_curve`'s tidy table (in order
+    of appearance), the first level (by ``level_index``) at which ``metric`` rises measurably:
+    the 95 % interval of the paired difference to the first level lies wholly above 0
+    (``delta_lo > 0``; D106); None where no level does (or ``metric`` is absent)."""
+    out: dict[str, str | None] = {}
+    d = curve[curve["metric"] == metric]
+    for pol in dict.fromkeys(curve["policy"]):
+        rows = d[d["policy"] == pol].sort_values("level_index")
+        up = rows[rows["delta_lo"].to_numpy(float) > 0]  # NaN (one episode) never counts
+        out[str(pol)] = str(up["level"].iloc[0]) if len(up) else None
+    return out

@@ -18,19 +18,27 @@ import pandas as pd
 
 from aamrepro.analysis.stats import mean_ci
 from aamrepro.config import Config, degradation_level
+from aamrepro.sim.rollout import ACTION_COUNT_COLUMNS
 
 __all__ = ["METRICS", "cost_curve", "episode_metrics"]
 
-#: Per-episode metrics of the curve (the ``episodes`` table's, and in-flight LOS events, D75).
+#: Per-episode metrics of the curve (the ``episodes`` table's, in-flight LOS events, D75, and
+#: the episode's LOS agent-step share, D106).
 METRICS: tuple[str, ...] = ("los_events_in_flight", "los_events", "los_agent_steps",
-                            "collisions")
+                            "collisions", "los_agent_step_share")
 
 
 def episode_metrics(episodes: pd.DataFrame, events: pd.DataFrame) -> pd.DataFrame:
     """One row per (scenario, episode) of an evaluation's ``episodes`` and ``events`` tables
-    with the :data:`METRICS` columns (in-flight LOS events from the events' ``at_start``)."""
+    with the :data:`METRICS` columns (in-flight LOS events from the events' ``at_start``; the
+    LOS agent-step share is the episode's LOS agent-steps over its acting agent-steps, the
+    action counts, as ``analysis.metrics.policy_table`` pools them; 0 for an episode in which
+    no aircraft acted)."""
     keys = ["n_agents", "separation_m", "episode"]
     out = episodes[keys + ["los_events", "los_agent_steps", "collisions"]].copy()
+    acted = episodes[list(ACTION_COUNT_COLUMNS)].to_numpy(float).sum(axis=1)
+    out["los_agent_step_share"] = np.divide(out["los_agent_steps"].to_numpy(float), acted,
+                                            out=np.zeros(len(out)), where=acted > 0)
     los = events[(events["kind"] == "los") & ~events["at_start"].astype(bool)]
     inflight = los.groupby(keys).size().rename("los_events_in_flight")
     out = out.merge(inflight, left_on=keys, right_index=True, how="left")
@@ -53,7 +61,9 @@ def cost_curve(policy: Any, cfg: Config, levels: Iterable[str] | None = None, *,
     delta_lo, delta_hi, episodes`` (:data:`METRICS`, a 95 % t-interval over episodes; the
     ``delta`` columns are the paired difference to the first level, episode by episode: every
     level meets the same traffic and noise draws, D88, so the pairs share everything but the
-    surveillance). ``allow_mismatch`` goes to :func:`~aamrepro.evaluation.evaluate.evaluate`
+    surveillance; ``aamrepro.analysis.metrics.first_rise`` reads the first level at which a
+    metric rises measurably). ``allow_mismatch`` goes to
+    :func:`~aamrepro.evaluation.evaluate.evaluate`
     (a DQN trained in another world or under other settings).
     """
     from aamrepro.config import DEGRADATION_LEVELS

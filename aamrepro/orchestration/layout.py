@@ -6,7 +6,8 @@ Every study writes under ``data/<study>/`` (:func:`study_dir`): its evaluation g
 surveillance, ``dqn_s<seed>_ideal`` under ideal surveillance, ``dqn_shielded_s<seed>`` for
 the same DQNs behind the geometric shield) and by the registry name
 (:data:`aamrepro.evaluation.registry.BASELINES`) for a baseline; the world audit in ``world/``;
-the analysis tables in ``analysis/``, the DVC metrics in ``metrics/<stage>.json`` and the
+the analysis tables in ``analysis/`` (among them the surveillance-degradation curve of every
+policy, :func:`degradation_file`, notebook 10), the DVC metrics in ``metrics/<stage>.json`` and the
 DVC plot series in ``plots/``; its figures under ``figures/<study>/``. The keyed training runs
 live in ``data/runs/`` (:data:`RUNS_DIR`). A training run's folder holds the two policy files
 :data:`POLICY_FILES` (written by :mod:`aamrepro.learn.train`, whose ``OUTPUT_FILES`` a test
@@ -19,7 +20,8 @@ from __future__ import annotations
 from pathlib import Path
 
 __all__ = ["DATA_DIR", "FIGURES_DIR", "RUNS_DIR", "POLICY_FILES", "SURVEILLANCE_SUFFIX",
-           "SEED_POLICIES", "dqn_eval_name", "policy_files", "study_dir", "eval_dir", "world_dir"]
+           "SEED_POLICIES", "dqn_eval_name", "policy_files", "study_dir", "eval_dir", "world_dir",
+           "degradation_file"]
 
 #: The roots of the pipeline's outputs (dvc.yaml's outs), relative to the repository root.
 DATA_DIR, FIGURES_DIR, RUNS_DIR = Path("data"), Path("figures"), Path("data/runs")
@@ -66,3 +68,10 @@ def eval_dir(data_dir: str | Path, study: str, name: str = "") -> Path:
 def world_dir(data_dir: str | Path, study: str) -> Path:
     """``<data_dir>/<study>/world/``: the world audit's tables (notebook 00)."""
     return study_dir(data_dir, study) / "world"
+
+
+def degradation_file(data_dir: str | Path, study: str) -> Path:
+    """``<data_dir>/<study>/analysis/degradation.csv``: the cost curve of every policy of the
+    study along the degradation axis (D88, D106; notebook 10 writes it beside its ``.md``,
+    the report reads it)."""
+    return study_dir(data_dir, study) / "analysis" / "degradation.csv"

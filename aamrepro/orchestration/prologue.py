@@ -22,7 +22,8 @@ from aamrepro.config import Config, ConfigError
 from aamrepro.orchestration import layout
 from aamrepro.params import read_params
 
-__all__ = ["open_notebook", "StudyValues", "training_metrics", "notebook_config", "check_params",]
+__all__ = ["open_notebook", "StudyValues", "training_metrics", "notebook_config", "check_params",
+           "DegradationPlan", "degradation_plan"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,6 +87,16 @@ class StudyValues:
     def plots_file(self, name: str) -> Path:
         """``data/<study>/plots/<name>.csv``: a DVC plot series."""
         return layout.study_dir(self.data_dir, self.study) / "plots" / f"{name}.csv"
+
+    @property
+    def degradation(self) -> DegradationPlan:
+        """``pipeline.degradation`` validated (:func:`degradation_plan`, notebook 10)."""
+        return degradation_plan(self["degradation"], f"{self.params_file}: pipeline.degradation")
+
+    @property
+    def degradation_file(self) -> Path:
+        """``data/<study>/analysis/degradation.csv`` (:func:`layout.degradation_file`)."""
+        return layout.degradation_file(self.data_dir, self.study)
 
     def run_dir(self, seed: int) -> Path:
         """The training run of (study, ``seed``): ``runs_dir/<run key>``, the key computed from
@@ -217,3 +228,76 @@ def training_metrics(values: StudyValues) -> dict[str, Any]:
     first = per_seed[str(values.seeds[0])]
     return {**{k: first.get(k) for k in keep},
             "seeds": {sd: {k: m.get(k) for k in keep} for sd, m in per_seed.items()}}
+
+
+@dataclasses.dataclass(frozen=True)
+class DegradationPlan:
+    """The degradation sub-grid of notebook 10 (``pipeline.degradation``, D106): the levels of
+    :data:`aamrepro.config.DEGRADATION_LEVELS` (``paper`` first: the paired differences are
+    to it), the densities and thresholds of the study's testing grid it flies, and the
+    episodes per scenario."""
+
+    levels: tuple[str, ...]
+    densities: tuple[int, ...]
+    separations_m: tuple[float, ...]
+    episodes: int
+
+    def scenarios(self, evaluate: Any) -> list[tuple[int, float]]:
+        """The ``(N, s)`` pairs of the plan, every one a scenario of ``evaluate``'s grid (an
+        :class:`~aamrepro.config.EvalConfig`), so that each keeps its grid seed (common random
+        numbers with notebook 03); a density or threshold outside the grid raises
+        :class:`~aamrepro.config.ConfigError` naming the grid's values."""
+        for name, mine, grid in (("densities", self.densities, evaluate.densities),
+                                 ("separations_m", self.separations_m, evaluate.separations_m)):
+            outside = [v for v in mine if float(v) not in {float(g) for g in grid}]
+            if outside:
+                raise ConfigError(f"pipeline.degradation.{name} = {list(mine)} has {outside}, "
+                                  f"which the study's testing grid lacks; allowed: values of "
+                                  f"evaluate.{name} {list(grid)}")
+        return [(n, s) for n in self.densities for s in self.separations_m]
+
+
+_PLAN_KEYS = ("levels", "densities", "separations_m", "episodes")
+
+
+def _positive_list(where: str, value: Any, kind: type) -> tuple[Any, ...]:
+    """A non-empty list of positive numbers (``kind`` int: whole numbers), without repeats."""
+    ok = isinstance(value, (list, tuple)) and len(value) > 0 and all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0
+        and (kind is float or float(v).is_integer()) for v in value)
+    if not ok or len(set(value)) != len(value):
+        what = "whole numbers" if kind is int else "numbers"
+        raise ConfigError(f"{where} = {value!r}; allowed: a non-empty list of distinct positive "
+                          f"{what}")
+    return tuple(kind(v) for v in value)
+
+
+def degradation_plan(block: Any, where: str = "pipeline.degradation") -> DegradationPlan:
+    """``pipeline.degradation`` (a mapping with exactly the keys ``levels``, ``densities``,
+    ``separations_m``, ``episodes``) as a :class:`DegradationPlan`; anything else raises
+    :class:`~aamrepro.config.ConfigError` naming the key and what is allowed."""
+    from aamrepro.config import DEGRADATION_LEVELS
+
+    if not isinstance(block, Mapping):
+        raise ConfigError(f"{where} = {block!r}; allowed: a mapping with keys "
+                          f"{', '.join(_PLAN_KEYS)}")
+    unknown = sorted(set(block) - set(_PLAN_KEYS))
+    missing = [k for k in _PLAN_KEYS if k not in block]
+    if unknown or missing:
+        raise ConfigError(f"{where}: unknown keys {unknown}, missing keys {missing}; "
+                          f"allowed: exactly {', '.join(_PLAN_KEYS)}")
+    levels = block["levels"]
+    if (not isinstance(levels, (list, tuple)) or not levels or len(set(levels)) != len(levels)
+            or any(lv not in DEGRADATION_LEVELS for lv in levels)):
+        raise ConfigError(f"{where}.levels = {levels!r}; allowed: a list of distinct names of "
+                          f"{list(DEGRADATION_LEVELS)}")
+    if levels[0] != "paper":
+        raise ConfigError(f"{where}.levels = {list(levels)} starts with {levels[0]!r}; allowed:"
+                          " 'paper' first (the paired differences are to the paper level)")
+    episodes = block["episodes"]
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ConfigError(f"{where}.episodes = {episodes!r}; allowed: a whole number >= 1")
+    return DegradationPlan(tuple(str(lv) for lv in levels),
+                           _positive_list(f"{where}.densities", block["densities"], int),
+                           _positive_list(f"{where}.separations_m", block["separations_m"],
+                                          float), episodes)

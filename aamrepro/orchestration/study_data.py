@@ -27,8 +27,10 @@ def load_study_data(params_file: str | Path, data_dir: str | Path = layout.DATA_
     ``<data_dir>/<study>/eval/dqn_s<seed>/`` (paper surveillance, required for every seed),
     ``.../dqn_s<seed>_ideal/``, ``.../dqn_shielded_s<seed>/`` and one folder per baseline (each
     optional), and the training logs ``<runs_dir>/<key>/`` with ``<runs_dir>/index.json`` = {study:
-    {seed: key}} (a seed without a log: C10 not comparable). The atlas's studies are a block laid
-    over params.yaml (``make atlas``), so they are studies of the params file like any other.
+    {seed: key}} (a seed without a log: C10 not comparable); the degradation curve of every
+    policy ``<data_dir>/<study>/analysis/degradation.csv`` (notebook 10, optional). The
+    atlas's studies are a block laid over params.yaml (``make atlas``), so they are studies of
+    the params file like any other.
     """
     from aamrepro.orchestration import studies as st
 
@@ -60,11 +62,14 @@ def load_study_data(params_file: str | Path, data_dir: str | Path = layout.DATA_
         for b, t in base.items():
             check_belongs(t, cfg, ev / b)
         audit_csv = layout.world_dir(data, name) / "audit_summary.csv"
+        curve_csv = layout.degradation_file(data, name)  # notebook 10 (D106); older runs: none
         out[name] = StudyData(name=name, title=str(study.title or name),
                               cfg=cfg, dqn=dqn,
                               dqn_ideal=ideal, training=training, baselines=base,
                               shielded=shielded,
                               world=str(study.world),
                               overrides=dict(getattr(study, "overrides", {}) or {}),
-                              audit=pd.read_csv(audit_csv) if audit_csv.is_file() else None)
+                              audit=pd.read_csv(audit_csv) if audit_csv.is_file() else None,
+                              degradation_curve=(pd.read_csv(curve_csv)
+                                                 if curve_csv.is_file() else None))
     return out

@@ -1154,9 +1154,11 @@ def degradation_curve(curve: pd.DataFrame, metrics: Sequence[str] | None = None,
                 ax.plot(d["level_index"], d["mean"], marker="o", label=str(pol))
                 ax.fill_between(d["level_index"], d["lo"], d["hi"], alpha=0.2)
             ax.set_xticks(levels["level_index"], levels["level"], rotation=30)
-            ax.set_title(metric.replace("_", " ") + " / episode")
+            # a share is already per agent-step; a count is per episode
+            ax.set_title(metric.replace("_", " ")
+                         + ("" if metric.endswith("_share") else " / episode"))
             ax.set_xlabel("degradation level")
-        axes[0].legend(frameon=False)
+        axes[0].legend(frameon=False, fontsize="small")
         if title:
             fig.suptitle(title)
     return fig

@@ -29,6 +29,10 @@ seeds), :mod:`aamrepro.analysis.stats` (means with 95 % confidence intervals ove
   the LOS events by origin, pair type and threshold column (per episode, per flight hour,
   spell-duration and severity quantiles), and the secondary reading of C4 / C6 over the
   LOS-bearing scenarios beside the primary one;
+- per study also (D106) every policy's cost curve along the surveillance-degradation axis
+  (notebook 10's ``data/<study>/analysis/degradation.csv``; in-flight LOS per episode and the
+  LOS agent-step share per level with intervals over episodes and the paired difference to
+  the paper level), where the study has one;
 - one summary across studies (rows = studies, issue 19 item 3; mean episode rewards marked by
   reward definition), and the header's sentences generated from all of it;
 - the reward bound of model X3, the other inconsistencies X1-X6, the verdict rules, the
@@ -135,6 +139,9 @@ class StudyData:
     #: the world audit's summary (``data/<study>/world/audit_summary.csv``, notebook 00), one
     #: row per (world, policy) without learning; None if the study has none
     audit: Any = None
+    #: every policy's cost curve along the degradation axis (D106, notebook 10's tidy
+    #: ``data/<study>/analysis/degradation.csv``); None if the study has none (older runs)
+    degradation_curve: Any = None
 
 
 #: Columns of the ``scenarios`` table that count LOS events on the observers' noisy distance
@@ -440,6 +447,41 @@ def _degradation(sd: StudyData, seeds: Sequence[int], dqn_rows: Mapping[int, Any
     return out
 
 
+#: The metrics of the degradation-curve table (D106): (cost_curve metric, label, digits,
+#: percent?); a curve without one of them (an older table) shows n/a there.
+DEGRADATION_CURVE_METRICS: tuple[tuple[str, str, int, bool], ...] = (
+    (an.DEGRADATION_RISE_METRIC, "in-flight LOS / episode", 2, False),
+    ("los_agent_step_share", "LOS agent-step share", 2, True))
+
+
+def _degradation_curve(curve: Any) -> dict[str, Any] | None:
+    """Notebook 10's cost curve for the JSON (D106): its levels and policies in order, one row
+    per (policy, level) with the :data:`DEGRADATION_CURVE_METRICS` (mean, 95 % interval over
+    episodes, the paired difference to the first level, the paper's, and its interval) and
+    per policy the first level at which in-flight LOS rises measurably
+    (:func:`aamrepro.analysis.metrics.first_rise`); None without a curve."""
+    if curve is None or len(curve) == 0:
+        return None
+    curve = curve.sort_values("level_index", kind="stable")
+    levels = [str(v) for v in dict.fromkeys(curve["level"])]
+    kinds = (dict(zip(curve["policy"], curve["kind"])) if "kind" in curve.columns else {})
+    cols = ("mean", "lo", "hi", "delta_mean", "delta_lo", "delta_hi")
+    by = {(str(r["policy"]), str(r["level"]), str(r["metric"])): r
+          for r in curve.to_dict("records")}
+    rows = []
+    for pol in (str(v) for v in dict.fromkeys(curve["policy"])):
+        for level in levels:
+            got = {key: by.get((pol, level, key)) for key, _, _, _ in DEGRADATION_CURVE_METRICS}
+            eps = [int(r["episodes"]) for r in got.values() if r is not None]
+            rows.append({"policy": pol, "kind": kinds.get(pol), "level": level,
+                         "episodes": eps[0] if eps else None,
+                         **{key: {c: float(r[c]) if r is not None else None for c in cols}
+                            for key, r in got.items()}})
+    return {"levels": levels, "reference_level": levels[0],
+            "rise_metric": an.DEGRADATION_RISE_METRIC, "first_rise": an.first_rise(curve),
+            "rows": rows}
+
+
 def _observed_los(sd: StudyData, seeds: Sequence[int]) -> dict[str, Any] | None:
     """LOS counted on observed distances beside true ones (:func:`_observed_row`) for the DQN
     per seed and each baseline; None if no table has an observed column."""
@@ -623,6 +665,7 @@ def _study_section(sd: StudyData, ref: StudyData, paper_means: Any, confidence: 
                        for m in COMPARE_METRICS],
         "los_origin": _los_origin(dqn_rows, shield_rows, base_rows, confidence),
         "degradation": _degradation(sd, seeds, dqn_rows, dt, confidence),
+        "degradation_curve": _degradation_curve(getattr(sd, "degradation_curve", None)),
         "observed_los": _observed_los(sd, seeds),
         "action_shares": _action_shares(res, seeds, confidence),
         "t5": _t5_over_seeds(res, seeds, cfg, confidence),
@@ -979,6 +1022,39 @@ def _degradation_md(sec: Mapping[str, Any]) -> list[str]:
                            _ci(g["cost"], g["digits"], g["percent"])) for g in deg]) + [""]
 
 
+def _degradation_curve_md(sec: Mapping[str, Any]) -> list[str]:
+    """Every policy along the surveillance-degradation axis (D106), empty without a curve:
+    per policy and level the in-flight LOS per episode and the LOS agent-step share with
+    their 95 % intervals over episodes and the paired differences to the paper level."""
+    dc = sec.get("degradation_curve")
+    if not dc:
+        return []
+    ref = dc["reference_level"]
+    L = [f"## Surveillance degradation, `{sec['name']}`: every policy along the axis", "",
+         "Notebook `10_degradation` (figure `figures/" + sec["name"] + "/X2_degradation_"
+         "curve.png`): each seed's DQN and every baseline flown, without retraining, under "
+         "the levels " + ", ".join(f"`{lv}`" for lv in dc["levels"]) + " of "
+         "`config.DEGRADATION_LEVELS` (D88) on a sub-grid of the test grid "
+         "(`pipeline.degradation`). Mean per episode [95 % t-interval over episodes]; Δ = the "
+         f"paired difference to `{ref}` (the levels share every traffic and noise draw) with "
+         "its interval; Δ of the share in percentage points. A rise is measurable where Δ's "
+         "interval lies above 0.", ""]
+    header = ["policy", "level"]
+    for _, label, _, pct in DEGRADATION_CURVE_METRICS:
+        header += [label, f"Δ {label}" + (" (pp)" if pct else "")]
+    rows = []
+    for r in dc["rows"]:
+        row = [r["policy"], r["level"]]
+        for key, _, d, pct in DEGRADATION_CURVE_METRICS:
+            v, k = r[key], 100.0 if pct else 1.0
+            row.append(ci_text(v["mean"], v["lo"], v["hi"], digits=d, percent=pct))
+            row.append("0 (reference)" if r["level"] == ref else ci_text(
+                *[v[c] * k if v[c] is not None else None for c in
+                  ("delta_mean", "delta_lo", "delta_hi")], digits=d))
+        rows.append(row)
+    return L + _md_table(header, rows) + ["", _degradation_sentence(sec), ""]
+
+
 def _observed_md(sec: Mapping[str, Any]) -> list[str]:
     """LOS on observed distances beside true ones (model §18), or a line saying the tables
     hold no such column."""
@@ -1106,7 +1182,8 @@ def _study_md(sec: Mapping[str, Any], reference: str, top: str = "") -> list[str
     L += _outcomes_md(sec) + _los_origin_section_md(sec) + _conflicts_md(sec) + _audit_md(sec)
     L += [f"## Claim metrics per seed, `{name}`", ""] + _metrics_md(sec) + [""]
     L += _secondary_md(sec)
-    L += _degradation_md(sec) + _observed_md(sec) + _action_shares_md(sec) + _t5_md(sec)
+    L += _degradation_md(sec) + _degradation_curve_md(sec)
+    L += _observed_md(sec) + _action_shares_md(sec) + _t5_md(sec)
     return L + _claims_per_seed_md(sec)
 
 
@@ -1301,6 +1378,22 @@ def _header_sentences(report: Mapping[str, Any]) -> list[str]:
     return out
 
 
+def _degradation_sentence(sec: Mapping[str, Any]) -> str:
+    """One generated sentence on a study's degradation curve (D106): per policy, the first
+    level at which its in-flight LOS per episode rises measurably (the interval of the paired
+    difference to the paper level above 0), or that it does at no level; empty without a
+    curve."""
+    dc = sec.get("degradation_curve")
+    if not dc:
+        return ""
+    rise = dc["first_rise"]
+    parts = [f"{pol} from `{lv}`" if lv else f"{pol} at no level up to `{dc['levels'][-1]}`"
+             for pol, lv in rise.items()]
+    return (f"- `{sec['name']}`, surveillance degradation: in-flight LOS per episode rises "
+            f"measurably (paired difference to `{dc['reference_level']}`, 95 % interval above"
+            " 0): " + "; ".join(parts) + ".")
+
+
 def _incomparable_text(dep: Mapping[str, Any], study: str) -> str:
     """"; C10 not comparable (reward changed: ...)" for a study whose reward definition is not
     the reference's (D92), else empty."""
@@ -1335,7 +1428,8 @@ def render_markdown(report: Mapping[str, Any], detail: str = "replication_report
           "Generated from the report's JSON: each value with its 95 % interval over seeds, and "
           "against a baseline the word of the interval rule (below / above = the whole "
           "interval on that side of the baseline's value; not distinguishable = it contains "
-          "it).", ""] + _header_sentences(report) + [""]
+          "it).", ""] + _header_sentences(report) + [
+        t for n in names if (t := _degradation_sentence(secs[n]))] + [""]
     L += ["## Claims x studies", "",
           "k/n = reproduced in k of n training seeds (brackets: partly, n/c = not "
           "comparable); a one-seed study shows its verdict.", ""]
