@@ -1146,7 +1146,7 @@ def degradation_curve(curve: pd.DataFrame, metrics: Sequence[str] | None = None,
     metrics = list(metrics) if metrics is not None else list(dict.fromkeys(curve["metric"]))
     levels = (curve[["level_index", "level"]].drop_duplicates().sort_values("level_index"))
     with _style():
-        fig = new_figure((4.0 * len(metrics), 3.4))
+        fig = new_figure((4.0 * len(metrics) + 1.4, 3.4))
         axes = np.atleast_1d(fig.subplots(1, len(metrics)))
         for ax, metric in zip(axes, metrics):
             for pol, d in curve[curve["metric"] == metric].groupby("policy", sort=False):
@@ -1158,7 +1158,9 @@ def degradation_curve(curve: pd.DataFrame, metrics: Sequence[str] | None = None,
             ax.set_title(metric.replace("_", " ")
                          + ("" if metric.endswith("_share") else " / episode"))
             ax.set_xlabel("degradation level")
-        axes[0].legend(frameon=False, fontsize="small")
+        # outside the panels: with every policy of a study the lines fill the axes
+        axes[-1].legend(frameon=False, fontsize="small", loc="upper left",
+                        bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
         if title:
             fig.suptitle(title)
     return fig
