@@ -1,4 +1,4 @@
-"""The degradation stage (issue 28 item 6, D106): ``pipeline.degradation``'s validation, the
+"""The degradation stage (Issue 28 item 6, D106): ``pipeline.degradation``'s validation, the
 per-episode LOS agent-step share of the cost curve, every policy of a study along the axis
 (``study_degradation``), the first measurable rise, and the report's section and header
 sentence read from a small hand-made curve table."""
