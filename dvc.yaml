@@ -71,7 +71,6 @@ stages:
       - aamrepro/analysis/paper.py
       - aamrepro/config.py
       - aamrepro/convergence.py
-      - aamrepro/evaluation/tables.py
       - aamrepro/files.py
       - aamrepro/learn
       - aamrepro/numerics.py
@@ -179,7 +178,6 @@ stages:
         - aamrepro/analysis/paper.py
         - aamrepro/config.py
         - aamrepro/convergence.py
-        - aamrepro/evaluation/tables.py
         - aamrepro/files.py
         - aamrepro/learn
         - aamrepro/numerics.py
@@ -602,6 +600,7 @@ stages:
       - aamrepro/analysis/outcomes.py
       - aamrepro/analysis/paper.py
       - aamrepro/analysis/stats.py
+      - aamrepro/analysis/text.py
       - aamrepro/config.py
       - aamrepro/convergence.py
       - aamrepro/evaluation/registry.py

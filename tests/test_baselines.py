@@ -209,13 +209,13 @@ def test_dqn_policy_respects_the_saved_allowed_actions(tmp_path, sim: Simulator)
 def test_policy_registry_feeds_make_policy_cli_and_report() -> None:
     """One registry (aamrepro.evaluation.registry): every name builds through make_policy, the CLI
     offers exactly its names, the report's baselines are its ``baseline`` kind (issue 17)."""
-    from aamrepro.evaluation import registry as policies
+    from aamrepro.evaluation import registry
     from aamrepro.orchestration import study_data
     from aamrepro.orchestration.cli import build_parser
 
-    assert policies.BASELINES == ("maintain", "random", "geometric", "mvp", "mvp_untuned", "vo")
-    assert study_data.BASELINES is policies.BASELINES  # read, not redefined
-    for name, spec in policies.POLICIES.items():
+    assert registry.BASELINES == ("maintain", "random", "geometric", "mvp", "mvp_untuned", "vo")
+    assert study_data.BASELINES is registry.BASELINES  # read, not redefined
+    for name, spec in registry.POLICIES.items():
         assert spec.name == name and callable(spec.load())
         if spec.kind == "trained":
             with pytest.raises(ValueError, match="needs uav_path and evtol_path"):
@@ -226,9 +226,9 @@ def test_policy_registry_feeds_make_policy_cli_and_report() -> None:
     opt = next(a for a in ev._actions if a.dest == "policy")
     # every registered name is offered (the flag also takes a user's import string, issue 29;
     # an unknown name is refused by run_evaluate: tests/test_user_policy.py)
-    assert opt.choices is None and all(f"{n}:" in opt.help for n in policies.NAMES)
+    assert opt.choices is None and all(f"{n}:" in opt.help for n in registry.NAMES)
     with pytest.raises(ValueError, match="allowed: maintain, random, geometric, mvp, "):
-        policies.policy_spec("nope")
+        registry.policy_spec("nope")
 
 
 def test_policy_registry_is_torch_free() -> None:
@@ -236,7 +236,7 @@ def test_policy_registry_is_torch_free() -> None:
     import subprocess
     import sys
 
-    code = ("import sys, aamrepro.evaluation.registry as p; p.BASELINES; "
+    code = ("import sys, aamrepro.evaluation.registry as registry; registry.BASELINES; "
             "print([m for m in ('torch', 'aamrepro.learn', 'aamrepro.sim.core', "
             "'aamrepro.evaluation.baselines') if m in sys.modules])")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

@@ -267,7 +267,7 @@ def test_claim_texts_are_generated_from_the_papers_numbers() -> None:
 
 
 def test_secondary_readings_of_c4_and_c6_over_los_bearing_scenarios() -> None:
-    """Issue 28 item 7 (D91): C4 and C6 over every scenario with an LOS event, beside the
+    """D91: C4 and C6 over every scenario with an LOS event, beside the
     primary; C6 needs the n_los_* counts, which older tables lack (not comparable, why)."""
     from aamrepro.analysis.claims import secondary_readings
     from aamrepro.sim.actions import CLASS_NAMES

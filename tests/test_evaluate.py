@@ -271,7 +271,7 @@ def test_los_origin_and_pair_type_columns(cfg: Config) -> None:
 
 
 def test_hand_built_episodes_as_tables() -> None:
-    """Issue 28 item 8: the tables of two hand-placed episodes (tests.test_rollout's
+    """The counts of D89-D92 on the tables of two hand-placed episodes (tests.test_rollout's
     hand_built_episodes: a pair in LOS at reset, a pair that meets in flight, a controlled
     landing, a valid exit), through run_scenario with the reset replaced."""
     from tests.test_rollout import hand_built_episodes

@@ -76,7 +76,7 @@ RUN_KEYS: tuple[str, ...] = ("policy", "surveillance")
 STATE_NAMES: tuple[str, ...] = ("SAFE", "LOS")
 
 
-def _keys_present(df: pd.DataFrame, keys: Sequence[str] | None) -> list[str]:
+def keys_present(df: pd.DataFrame, keys: Sequence[str] | None) -> list[str]:
     """The grouping keys of ``keys`` that ``df`` actually has (hand-made tables may omit some)."""
     if keys is None:
         return []
@@ -172,7 +172,7 @@ def duration_histogram(events: pd.DataFrame, edges: Sequence[int] = (1, 3, 5),
     ev = events
     if kind is not None and "kind" in ev.columns:
         ev = ev[ev["kind"] == kind]
-    keys = _keys_present(ev, by)
+    keys = keys_present(ev, by)
     codes = duration_bin(ev["duration_s"].to_numpy(), edges)
     tmp = ev[keys].copy()
     tmp["bin"] = pd.Categorical.from_codes(codes, categories=labels)
@@ -221,7 +221,7 @@ def action_shares(steps: pd.DataFrame, by: Sequence[str] | None = None) -> pd.Da
     when the state has no agent-steps). Returns ``by`` + ``state``, ``action_class``,
     ``count``, ``share``.
     """
-    keys = _keys_present(steps, by)
+    keys = keys_present(steps, by)
     unknown = set(steps["action_class"].unique()) - set(CLASS_NAMES)
     if unknown:
         raise ValueError(f"unknown action classes {sorted(unknown)}; expected {CLASS_NAMES}")
@@ -250,7 +250,7 @@ def risk_reduction(steps: pd.DataFrame, by: Sequence[str] | None = None,
     zeros (docs/deviations.md). Returns ``by`` (+ ``state``) + ``action_class``,
     ``mean_reduction``, ``std_reduction``, ``n``.
     """
-    keys = _keys_present(steps, by)
+    keys = keys_present(steps, by)
     df = steps[np.isfinite(steps["risk_next"].to_numpy(float))]
     if at_risk_only:
         df = df[df["risk"].to_numpy(float) > 0]
@@ -320,7 +320,7 @@ def pareto_scores(scenarios: pd.DataFrame, collision_weight: float = 10.0,
     df = scenarios
     if "type" in df.columns:
         df = df[df["type"] == "all"]
-    keys = _keys_present(df, by)
+    keys = keys_present(df, by)
     cols = [k for k in SCENARIO_KEYS if k in df.columns]
     out = df[cols].copy().reset_index(drop=True)
     ep = df["episodes"].to_numpy(float)
@@ -392,7 +392,7 @@ def stability_table(episodes: pd.DataFrame, by: Sequence[str] | None = SCENARIO_
     would be negative and trivially "< 10 %", so the magnitude is the meaningful measure
     (docs/deviations.md). A zero mean gives an infinite CV (not stable); one episode gives NaN.
     """
-    keys = _keys_present(episodes, by)
+    keys = keys_present(episodes, by)
     g = episodes.groupby(keys, sort=True)[column] if keys else None
     if g is not None:
         out = pd.DataFrame({"episodes": g.size(), "mean": g.mean(), "std": g.std(ddof=1)})
@@ -570,7 +570,7 @@ def los_severity(events: pd.DataFrame) -> pd.Series:
 def zero_los_share(episodes: pd.DataFrame,
                    by: Sequence[str] | None = SCENARIO_KEYS) -> pd.DataFrame:
     """Share of episodes without any LOS event, per group of ``by``."""
-    keys = _keys_present(episodes, by)
+    keys = keys_present(episodes, by)
     z = (episodes["los_events"].to_numpy() == 0).astype(float)
     tmp = episodes[keys].copy()
     tmp["zero_los_share"] = z
@@ -607,7 +607,7 @@ def literature_metrics(scenarios: pd.DataFrame, episodes: pd.DataFrame, events: 
     Uses the ``type == "all"`` rows of ``scenarios``; pass ``by=RUN_KEYS`` for whole grids.
     """
     sc = scenarios[scenarios["type"] == "all"] if "type" in scenarios.columns else scenarios
-    keys = _keys_present(sc, by)
+    keys = keys_present(sc, by)
     tmp = sc[keys].copy()
     tmp["flight_hours"] = flight_hours(sc, dt)
     tmp["collisions"] = sc["collisions"].to_numpy(float)
@@ -623,7 +623,7 @@ def literature_metrics(scenarios: pd.DataFrame, episodes: pd.DataFrame, events: 
         out["los_events_per_fh"] = np.where(out["flight_hours"] > 0,
                                             out["los_events"] / out["flight_hours"], np.nan)
     sev_ev = events[events["kind"] == "los"]
-    sev = sev_ev[_keys_present(sev_ev, keys)].copy()
+    sev = sev_ev[keys_present(sev_ev, keys)].copy()
     sev["severity"] = los_severity(sev_ev).to_numpy()
     if keys and len(sev):
         g = sev.groupby(keys, sort=True)["severity"]
@@ -685,7 +685,7 @@ def scenario_grid(scenarios: pd.DataFrame, column: str = "los_events", per_episo
     Expects one grid (one policy and surveillance); ``per_episode`` divides by ``episodes``.
     """
     df = scenarios[scenarios["type"] == type_] if "type" in scenarios.columns else scenarios
-    run_keys = _keys_present(df, RUN_KEYS)
+    run_keys = keys_present(df, RUN_KEYS)
     if run_keys and len(df[run_keys].drop_duplicates()) > 1:
         raise ValueError("scenario_grid expects one grid, got several policy/surveillance "
                          "combinations; filter first")

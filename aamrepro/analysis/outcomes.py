@@ -26,7 +26,7 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from aamrepro.analysis.metrics import RUN_KEYS, _keys_present, flight_hours, los_severity
+from aamrepro.analysis.metrics import RUN_KEYS, flight_hours, keys_present, los_severity
 from aamrepro.sim.rollout import OUTCOME_COLUMNS
 
 __all__ = [
@@ -78,7 +78,7 @@ def outcome_shares(scenarios: pd.DataFrame, by: Sequence[str] | None = RUN_KEYS,
     ``evtol``). An outcome column the tables lack (evaluated before it existed) is NaN, never
     0; ``missing`` names those columns (empty string when none)."""
     sc = scenarios[scenarios["type"] == type_] if "type" in scenarios.columns else scenarios
-    keys = _keys_present(sc, by)
+    keys = keys_present(sc, by)
     tmp = sc[keys].copy()
     tmp["aircraft"] = _aircraft(sc)
     missing = [c for c in OUTCOMES if c not in sc.columns]
@@ -136,7 +136,7 @@ def conflict_table(scenarios: pd.DataFrame, events: pd.DataFrame, dt: float,
     max). Groups without any event keep their rows (0 events, NaN durations).
     """
     sc = scenarios[scenarios["type"] == "all"] if "type" in scenarios.columns else scenarios
-    keys = _keys_present(sc, by)
+    keys = keys_present(sc, by)
     base = sc[keys].copy()
     base["episodes"] = sc["episodes"].to_numpy(float)
     base["flight_hours"] = flight_hours(sc, dt)

@@ -17,7 +17,7 @@ from aamrepro.config import Config
 from aamrepro.evaluation.degradation import cost_curve
 from aamrepro.orchestration import layout
 from aamrepro.orchestration.prologue import DegradationPlan
-from aamrepro.orchestration.study_eval import _dqn_policy
+from aamrepro.orchestration.study_eval import run_dqn_policy
 
 __all__ = ["degradation_study"]
 
@@ -41,7 +41,7 @@ def degradation_study(cfg: Config, run_dirs: Mapping[int, Path], plan: Degradati
     scenarios = plan.scenarios(cfg.evaluate)
     workers = cfg.evaluate.workers if workers is None else int(workers)
     jobs: list[tuple[str, str, Any]] = [(layout.dqn_eval_name(seed), "trained",
-                                         _dqn_policy(cfg, Path(run)))
+                                         run_dqn_policy(cfg, Path(run)))
                                         for seed, run in run_dirs.items()]
     jobs += [(name, "baseline", make_policy(name, cfg.env)) for name in baselines]
     parts = []

@@ -44,8 +44,9 @@ headline-metric table, "what depends on what" as one row per study, the issue-19
 links to ``docs/deviations.md`` and to the details); :func:`render_details` writes the
 details beside it (``docs/replication_report/<study>.md``, ``learned.md``: the learned
 policies against the baselines across studies, ``methods.md``); :func:`write_report` writes
-them all and the JSON atomically; :func:`load_study_data` reads the
-pipeline's data layout (``data/<study>/eval/...``, ``data/runs/index.json``). The output holds
+them all and the JSON atomically; the pipeline's data layout (``data/<study>/eval/...``,
+``data/runs/index.json``) is read into :class:`StudyData` by
+:func:`aamrepro.orchestration.study_data.load_study_data`, a floor above. The output holds
 no timestamp and every interval uses a fixed seed, so the same tables give the same report
 byte for byte. :func:`make_report` keeps the one-run entry point of the command line.
 """
@@ -72,9 +73,6 @@ from aamrepro.analysis.claims import (
     RULE_TEXT,
     RULES,
     VERDICTS,
-    _num,
-    _pairs_text,
-    _pct,
     claims_over_seeds,
     evaluate_claims,
     t5_rows,
@@ -89,15 +87,15 @@ from aamrepro.analysis.stats import (
     ci_text,
     interval_verdict,
 )
+from aamrepro.analysis.text import num_text, pairs_text, pct_text
 from aamrepro.config import Config
 from aamrepro.evaluation.tables import (  # check_belongs re-exported: report.check_belongs
     ProvenanceError,
     check_belongs,
-    jsonable,
     load_tables,
     load_training_rewards,
 )
-from aamrepro.files import atomic_write_text
+from aamrepro.files import atomic_write_text, jsonable
 from aamrepro.sim.actions import CLASS_NAMES
 
 __all__ = [
@@ -109,6 +107,7 @@ __all__ = [
     "render_details",
     "write_report",
     "make_report",
+    "numerics_markdown",
 ]
 
 
@@ -541,14 +540,14 @@ def _landing_caveat(rows: Mapping[str, Mapping[int, Any]], confidence: float) ->
                             confidence)["mean"]
         if np.isfinite(landed):
             if landed > RULES["landing_caveat_share"]:
-                parts.append(f"{_pct(landed, 1)} of the {who}'s aircraft land (mean over "
+                parts.append(f"{pct_text(landed, 1)} of the {who}'s aircraft land (mean over "
                              "seeds)")
             continue
         actions = ci_summary([r["landing_share"] for r in per.values()], confidence)["mean"]
         if np.isfinite(actions) and actions > 0:
             parts.append(f"the {who}'s tables hold no per-aircraft outcome (evaluated before "
-                         f"them); {_pct(actions, 2)} of its actions are landings, each ending a "
-                         "flight")
+                         f"them); {pct_text(actions, 2)} of its actions are landings, each "
+                         "ending a flight")
     if not parts:
         return None
     return ("; ".join(parts) + ": landings end flights early, so few collisions, short LOS "
@@ -855,7 +854,7 @@ def _md_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> list[str]
 
 
 def _fmt(x: Any, digits: int, pct: bool) -> str:
-    return _pct(x, digits) if pct else _num(x, digits)
+    return pct_text(x, digits) if pct else num_text(x, digits)
 
 
 def _ci(d: Mapping[str, Any], digits: int, pct: bool) -> str:
@@ -968,9 +967,9 @@ def _study_head_md(sec: Mapping[str, Any], reference: str, top: str) -> list[str
              else _changes_text(sec["config_changes"], reference)) + ".", ""]
     run = sec["run"]
     L += [f"Each seed's DQNs on {run['scenarios']} scenarios x {run['episodes_per_scenario']} "
-          f"episodes x {run['horizon']} steps ({_num(run['episodes'])} episodes), "
+          f"episodes x {run['horizon']} steps ({num_text(run['episodes'])} episodes), "
           f"evaluation seed {run['seed']}; training episodes per seed: "
-          + ", ".join(f"{s}: {_num(v) if v is not None else 'no log'}"
+          + ", ".join(f"{s}: {num_text(v) if v is not None else 'no log'}"
                       for s, v in sec["training_episodes"].items()) + ".", "",
           _verdict_line(sec["verdict_counts"]) + " (over seeds: the most frequent verdict, "
           "ties to the less favourable one)", ""]
@@ -1005,7 +1004,7 @@ def _audit_md(sec: Mapping[str, Any]) -> list[str]:
     cols = [(c, label, pct) for c, label, pct in AUDIT_COLUMNS if c in sec["audit"][0]]
     return L + _md_table(["world", "policy", *[label for _, label, _ in cols]],
                          [(r["world"], r["policy"],
-                           *[_pct(r[c], 1) if pct else _num(r[c], 3) for c, _, pct in cols])
+                           *[pct_text(r[c], 1) if pct else num_text(r[c], 3) for c, _, pct in cols])
                           for r in sec["audit"]]) + [""]
 
 
@@ -1075,9 +1074,9 @@ def _observed_md(sec: Mapping[str, Any]) -> list[str]:
             v = r.get(true_col)
             if v:
                 rows.append((r["policy"], "" if r["seed"] is None else r["seed"], label,
-                             _num(v["true_per_episode"], 3),
-                             _num(v["observed_per_episode"], 3),
-                             _num(v["observed_over_true"], 3)))
+                             num_text(v["true_per_episode"], 3),
+                             num_text(v["observed_per_episode"], 3),
+                             num_text(v["observed_over_true"], 3)))
     return L + _md_table(["policy", "seed", "count", "true / episode", "observed / episode",
                           "observed / true"], rows) + [""]
 
@@ -1088,8 +1087,8 @@ def _action_shares_md(sec: Mapping[str, Any]) -> list[str]:
     L = [f"## Action shares per seed, `{sec['name']}` (Pareto runs, C5 / C6)", ""]
     return L + _md_table(
         ["state", "class", "paper", *[f"seed {s}" for s in seeds], "mean [95 % CI]"],
-        [(r["state"], r["action_class"], _pct(r["paper"], 0),
-          *[_pct(r["per_seed"].get(s), 1) for s in seeds], _ci(r, 1, True))
+        [(r["state"], r["action_class"], pct_text(r["paper"], 0),
+          *[pct_text(r["per_seed"].get(s), 1) for s in seeds], _ci(r, 1, True))
          for r in sec["action_shares"]]) + [""]
 
 
@@ -1099,13 +1098,13 @@ def _t5_md(sec: Mapping[str, Any]) -> list[str]:
     L = [f"## T5: testing-reward stability, `{sec['name']}`", "",
          "The paper's six configurations (tab:testing_reward_stability) beside ours: mean "
          f"episode reward and |CV| over the {run['episodes_per_scenario']} test episodes, "
-         f"then mean [95 % CI] over seeds; stable if |CV| < {_pct(run['cv_threshold'], 0)}.",
+         f"then mean [95 % CI] over seeds; stable if |CV| < {pct_text(run['cv_threshold'], 0)}.",
          ""]
     return L + _md_table(
         ["N", "s (m)", "paper mean", "paper CV", "paper stable", "our mean", "our |CV|",
          "stable in seeds"],
-        [(r["n_agents"], _num(r["separation_m"], 0), _num(r["paper_mean"]),
-          _pct(r["paper_cv"], 3), _num(r["paper_stable"]), _ci(r["mean"], 1, False),
+        [(r["n_agents"], num_text(r["separation_m"], 0), num_text(r["paper_mean"]),
+          pct_text(r["paper_cv"], 3), num_text(r["paper_stable"]), _ci(r["mean"], 1, False),
           _ci(r["cv"], 2, True), f"{r['stable_seeds']}/{r['seeds']}")
          for r in sec["t5"]]) + [""]
 
@@ -1116,7 +1115,7 @@ def _claims_per_seed_md(sec: Mapping[str, Any]) -> list[str]:
     for s in (str(s) for s in sec["seeds"]):
         pareto = sec["pareto_sets"][s]
         L += [f"## Claims C1-C12, `{sec['name']}`, seed {s}", "",
-              f"Our Pareto set: {_pairs_text([tuple(p) for p in pareto])}.", ""]
+              f"Our Pareto set: {pairs_text([tuple(p) for p in pareto])}.", ""]
         L += _claims_md(sec["claims_per_seed"][s]) + [""]
     return L
 
@@ -1132,7 +1131,7 @@ def _outcomes_md(sec: Mapping[str, Any]) -> list[str]:
          "CI] over seeds (logit scale); baselines: one grid. n/a: tables evaluated before the "
          "outcome was recorded.", ""]
     body = [(r["policy"] + (f" ({r['seeds']} seeds)" if r["seeds"] else ""),
-             *[_ci(r[k], 1, True) for k, _ in OUTCOME_METRICS], _pct(r["total"], 1))
+             *[_ci(r[k], 1, True) for k, _ in OUTCOME_METRICS], pct_text(r["total"], 1))
             for r in rows]
     return L + _md_table(["policy", *[label for _, label in OUTCOME_METRICS], "sum"],
                          body) + [""]
@@ -1149,7 +1148,7 @@ def _conflicts_md(sec: Mapping[str, Any]) -> list[str]:
          "pair type; the spell durations (median, 90th percentile; an event open at the "
          "horizon is cut there) and the intrusion severity 1 - d_min / D_min of the in-flight "
          "events. Learned policies: mean [95 % CI] over seeds; baselines: one grid.", ""]
-    body = [(r["policy"], _num(r["separation_m"], 0),
+    body = [(r["policy"], num_text(r["separation_m"], 0),
              *[_ci(r[k], d, False) for k, _, d in CONFLICT_METRICS]) for r in rows]
     return L + _md_table(["policy", "s (m)", *[label for _, label, _ in CONFLICT_METRICS]],
                          body) + [""]
@@ -1191,8 +1190,8 @@ _GOAL_TEXT = ("a learned policy (the DQN or the shielded DQN) whose LOS agent-st
               "at or below the best classical resolver's (named per policy, issue 29) with its "
               "whole 95 % interval (one seed: its value), with valid exits at least maintain's, "
               "invalid exits fewer than that resolver's, no collision event in any seed and at "
-              f"most {_pct(RULES['goal_landed_share'], 0)} of its aircraft landed (a landing is "
-              "no resolution)")
+              f"most {pct_text(RULES['goal_landed_share'], 0)} of its aircraft landed (a landing "
+              "is no resolution)")
 _GOAL_CHECKS = {"los": "LOS share", "valid_exits": "valid exits",
                 "invalid_exits": "invalid exits", "collisions": "collisions",
                 "landings": "landings"}
@@ -1302,13 +1301,13 @@ def _methods_md(report: Mapping[str, Any], top: str) -> list[str]:
           f"With the stated reward (eq:expanded_reward) an agent earns at most "
           f"{rb['per_agent_step_bound']:g} per step (1.5 alpha + 0.2 with alpha <= 1), so a "
           f"4-agent, {rb['horizon']}-step episode cannot exceed "
-          f"{_num(rb['episode_bound_4_agents'], 0)}; the paper reports a mean of "
-          f"{_num(rb['paper_mean_4_agents'])} for 4 agents (T5). Ours (study `{ref}`, over its "
+          f"{num_text(rb['episode_bound_4_agents'], 0)}; the paper reports a mean of "
+          f"{num_text(rb['paper_mean_4_agents'])} for 4 agents (T5). Ours (study `{ref}`, over its "
           f"seeds): largest single-step reward in the step records "
-          f"{_num(rb['ours_max_step_reward'])}, largest episode reward per agent-step "
-          f"{_num(rb['ours_max_episode_reward_per_agent_step'])}, mean episode reward "
-          f"{_num(rb['ours_mean_episode_reward'], 1)} (minimum "
-          f"{_num(rb['ours_min_episode_reward'], 1)}). Nothing is rescaled to match the "
+          f"{num_text(rb['ours_max_step_reward'])}, largest episode reward per agent-step "
+          f"{num_text(rb['ours_max_episode_reward_per_agent_step'])}, mean episode reward "
+          f"{num_text(rb['ours_mean_episode_reward'], 1)} (minimum "
+          f"{num_text(rb['ours_min_episode_reward'], 1)}). Nothing is rescaled to match the "
           "paper.", ""]
     L += ["## Other inconsistencies of the paper (model §17)", "",
           "- X1/X5: 14 actions in the table, {0..13} in the equation, six outputs in the DQN "
@@ -1319,11 +1318,27 @@ def _methods_md(report: Mapping[str, Any], top: str) -> list[str]:
           "- X6: the climb and descent powers add P_hover to a term that already equals the "
           "ideal induced power at zero vertical speed (about twice the hover power at V = 0; "
           "descent costs as much as climb); implemented as written.", ""]
-    L += numerics.report_markdown(report.get("numerics"))
+    L += numerics_markdown(report.get("numerics"))
     L += ["## Verdict rules", ""] + [f"- {t}" for t in report["rule_text"]] + [""]
     L += ["## The claims in full", ""]
     L += _md_table(["id", "claim"], [(r["id"], r["claim"]) for r in report["matrix"]]) + [""]
     return L
+
+
+def numerics_markdown(summary: Mapping[str, Any] | None) -> list[str]:
+    """The report's numerics section (D55) for :func:`aamrepro.numerics.report_summary`'s dict
+    (no line without one)."""
+    if not summary or not summary.get("by_numerics"):
+        return []
+    lines = ["## Numerics (issue 18)", "",
+             "The SIMD kernels the numbers were computed with (docs/reproducibility.md, "
+             "\"Portable numerics\"): " + ("one setting for everything below." if not
+                                             summary["mixed"] else
+                                             "**the tables mix numerics**; the same seed may "
+                                             "give other bits in each."), ""]
+    lines += [f"- {r['numerics']}: {r['evaluations']} evaluations, {r['training_runs']} "
+              "policy files of training runs" for r in summary["by_numerics"]]
+    return lines + [""]
 
 
 #: The metrics of the generated header sentences (D92): keys of COMPARE_METRICS.
@@ -1520,7 +1535,7 @@ def make_report(eval_dir: str | Path, cfg: Config | None = None, *,
     training seed ``seed`` (default ``cfg.train.seed``); ``other_dirs``: further grids - a DQN
     grid under ``ideal`` surveillance becomes that seed's ideal run, any other grid a baseline
     named by its policy. Several studies are a params file's ``studies:`` block
-    (:func:`load_study_data`).
+    (:func:`aamrepro.orchestration.study_data.load_study_data`).
 
     Refused (:class:`~aamrepro.evaluation.tables.ProvenanceError`, issue 20, D78): a main run that
     is not policy ``dqn`` under ``paper`` surveillance, a folder given twice, two grids of one
