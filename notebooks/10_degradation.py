@@ -38,7 +38,7 @@ from IPython.display import Image, display
 
 from aamrepro.analysis.metrics import DEGRADATION_RISE_METRIC as RISE_METRIC
 from aamrepro.analysis.metrics import first_rise
-from aamrepro.evaluation.tables import write_json
+from aamrepro.files import write_json
 from aamrepro.orchestration.prologue import open_notebook
 from aamrepro.orchestration.study_degradation import degradation_study
 from aamrepro.presentation import plots
