@@ -25,8 +25,9 @@ from aamrepro.orchestration.prologue import SHIELD_DETECTORS
 # --------------------------------------------------------------------------------------------
 # Every grid of one study (notebook 03)
 # --------------------------------------------------------------------------------------------
-def _dqn_policy(cfg: Config, run_dir: Path) -> Any:
-    """The trained DQNs of ``run_dir``; their saved actions must be ``cfg``'s."""
+def run_dqn_policy(cfg: Config, run_dir: Path) -> Any:
+    """The trained DQNs of the training run in ``run_dir``; their saved actions must be
+    ``cfg``'s (notebook 03's grids, notebook 10's degradation curve)."""
     from aamrepro.evaluation.factory import make_policy
 
     uav_path, evtol_path = layout.policy_files(run_dir)
@@ -70,7 +71,7 @@ def evaluate_study(cfg: Config, run_dirs: Mapping[int, Path], eval_root: str | P
 
     jobs: list[tuple[str, Any, str, Path | None]] = []  # (name, policy, surveillance, run)
     for seed, run in run_dirs.items():
-        pol = _dqn_policy(cfg, Path(run))
+        pol = run_dqn_policy(cfg, Path(run))
         for surv in ("paper", "ideal") if dqn_ideal else ("paper",):
             jobs.append((layout.dqn_eval_name(seed, surv), pol, surv, Path(run)))
         if shielded:
