@@ -268,6 +268,7 @@ stages:
         - pipeline.baselines
         - pipeline.dqn_ideal
         - pipeline.shielded
+        - pipeline.shield_detector
         - studies.${key}
       outs:
         - data/${key}/eval

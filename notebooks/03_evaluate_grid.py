@@ -21,7 +21,7 @@
 # tables (`scenarios`, `episodes`, `events`, `steps` for the Pareto set) to the study's folder.
 # The pipeline runs it once per study (stage `evaluate@<study>`, model §18): every seed's
 # policies under the paper's degraded surveillance (`dqn_s<seed>`) and under ideal
-# surveillance (`dqn_s<seed>_ideal`), the same DQNs behind the geometric shield
+# surveillance (`dqn_s<seed>_ideal`), the same DQNs behind the shield (`pipeline.shield_detector`)
 # (`dqn_shielded_s<seed>`, model §19: no training; where the study lets the DQN observe the
 # separation threshold, the resolver and the shield's detector read the same one, D59) and
 # the baselines of `pipeline.baselines` (maintain, random, geometric, mvp, mvp_untuned, vo; no training), each into `data/<study>/eval/<name>/`, all on the same test seeds

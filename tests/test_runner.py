@@ -11,6 +11,7 @@ import pytest
 import torch
 import yaml
 
+from aamrepro.config import Config
 from aamrepro.learn.train import CHECKPOINT_NAME, train
 from aamrepro.orchestration.cli import main
 from aamrepro.orchestration.runner import evaluate_tasks, ray_session, run_finished, train_runs
@@ -251,3 +252,31 @@ def test_a_killed_stack_resumes_through_the_runner(params: Path, tmp_path: Path)
         alone = train(training_config(s.cfg), s.seed, tmp_path / f"alone{s.seed}",
                       progress=False)
         assert files(done[s.key]) == files(alone.out_dir)
+
+
+def test_a_diverged_seed_does_not_strand_its_stack(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A seed that diverges inside a stack: every run of the stack is then trained alone (a
+    finished one resumes from its checkpoint and gets its run.json), and the divergence is
+    raised after the others, as for lone runs."""
+    from aamrepro.learn.train import TrainingDiverged
+    from aamrepro.orchestration import runner
+
+    def diverge(*_a: object, **_k: object) -> None:
+        raise TrainingDiverged("seed 2 diverged", {})
+
+    alone: list[int] = []
+
+    def one(cfg: dict, seed: int, out: str, key: str, studies: list) -> dict:
+        alone.append(seed)
+        if seed == 2:
+            raise TrainingDiverged("seed 2 diverged", {})
+        return {"key": key}
+
+    cfg = training_config(Config()).to_dict()
+    stack = [(cfg, s, f"/nonexistent/{s}", runner.run_key(Config.from_dict(cfg)), ["p"])
+             for s in (1, 2, 3)]
+    monkeypatch.setattr(runner, "_train_stack_when_free", diverge)
+    monkeypatch.setattr(runner, "_train_task", one)
+    with pytest.raises(TrainingDiverged, match="seed 2"):
+        runner._train_stack_task(stack)
+    assert alone == [1, 2, 3]

@@ -4,7 +4,7 @@ Every study writes under ``data/<study>/`` (:func:`study_dir`): its evaluation g
 ``eval/<name>/`` (:func:`eval_dir`), one per policy and surveillance preset, named by
 :func:`dqn_eval_name` for a seed's trained DQNs (``dqn_s<seed>`` under the paper's degraded
 surveillance, ``dqn_s<seed>_ideal`` under ideal surveillance, ``dqn_shielded_s<seed>`` for
-the same DQNs behind the geometric shield) and by the registry name
+the same DQNs behind the shield of ``pipeline.shield_detector``, D93) and by the registry name
 (:data:`aamrepro.evaluation.registry.BASELINES`) for a baseline; the world audit in ``world/``;
 the analysis tables in ``analysis/`` (among them the surveillance-degradation curve of every
 policy, :func:`degradation_file`, notebook 10), the DVC metrics in ``metrics/<stage>.json`` and the
@@ -33,7 +33,7 @@ SURVEILLANCE_SUFFIX: dict[str, str] = {"paper": "", "ideal": "_ideal"}
 
 
 #: The trained policies evaluated per seed (aamrepro.evaluation.registry, kind ``trained``): the
-#: DQNs themselves and the DQNs behind the geometric shield (model §19, issue 19 item 4).
+#: DQNs themselves and the DQNs behind the shield (model §19, issue 19 item 4; D93).
 SEED_POLICIES: tuple[str, ...] = ("dqn", "dqn_shielded")
 
 

@@ -556,12 +556,6 @@ def _train_when_free(cfg: Config, seed: int, out_dir: str) -> Any:
             time.sleep(0.5)
 
 
-def _train_remote(*args: Any) -> dict[str, Any]:
-    """:func:`_train_task` in a Ray worker, which exits with its raylet."""
-    _watch_raylet()
-    return _train_task(*args)
-
-
 def _report_set_aside(facts: dict[str, Any]) -> None:
     """One line per run whose checkpoint was set aside (the driver's terminal, not only
     run.json): retraining from episode 0 can cost a paper-scale run's time."""
@@ -684,7 +678,7 @@ def _train_stack_task(stack: list[RunTask]) -> list[dict[str, Any]]:
         return [_train_task(*stack[0])]
     _one_thread()
     from aamrepro.files import set_aside
-    from aamrepro.learn.train import CorruptCheckpoint
+    from aamrepro.learn.train import CorruptCheckpoint, TrainingDiverged
 
     cfg = Config.from_dict(stack[0][0])
     for cfg_dict, _seed, _out, key, _studies in stack:
@@ -699,6 +693,10 @@ def _train_stack_task(stack: list[RunTask]) -> list[dict[str, Any]]:
         except CorruptCheckpoint as err:
             moved = set_aside(err.path, "corrupt")
             aside[str(Path(err.path).parent)] = (str(moved), err.problem)
+        except TrainingDiverged:
+            # as lone runs: a finished seed resumes at its last checkpoint (bit-identical) and
+            # gets its run.json; the diverged one raises after the others
+            return _each_alone(stack)
     else:
         raise RuntimeError(f"stack {seeds}: checkpoints kept failing to load")
     out = []
@@ -725,6 +723,22 @@ def _add_timing(run_dir: Path, facts: dict[str, Any]) -> None:
     path = run_dir / TIMING_NAME
     old = _read_json(path) or {}
     atomic_write_text(path, json.dumps({**old, **facts}, indent=2) + "\n")
+
+
+def _each_alone(stack: list[RunTask]) -> list[dict[str, Any]]:
+    """Every run of ``stack`` as :func:`_train_task`; the first divergence raised last."""
+    from aamrepro.learn.train import TrainingDiverged
+
+    out: list[dict[str, Any]] = []
+    first: TrainingDiverged | None = None
+    for task in stack:
+        try:
+            out.append(_train_task(*task))
+        except TrainingDiverged as err:
+            first = first or err
+    if first is not None:
+        raise first
+    return out
 
 
 def _train_stack_when_free(cfg: Config, seeds: list[int], dirs: list[str]) -> Any:

@@ -131,8 +131,9 @@ class StudyData:
     training: dict[int, Any] = field(default_factory=dict)
     baselines: dict[str, Any] = field(default_factory=dict)
     world: str | None = None
-    #: training seed -> tables of the same DQNs behind the geometric shield (``dqn_shielded``,
-    #: model §19, issue 19 item 4); empty where the study has none
+    #: training seed -> tables of the same DQNs behind the shield (``dqn_shielded_s<seed>``;
+    #: its detector: ``pipeline.shield_detector``, D93; model §19, issue 19 item 4); empty
+    #: where the study has none
     shielded: dict[int, Any] = field(default_factory=dict)
     overrides: dict[str, Any] = field(default_factory=dict)
     #: the world audit's summary (``data/<study>/world/audit_summary.csv``, notebook 00), one
@@ -925,6 +926,13 @@ def _shield_of(sd: StudyData) -> str | None:
 _SHIELD_LABEL = {"dqn_shielded": "geometric", "dqn_shielded_mvp": "MVP"}
 
 
+def _shield_label(shield: str | None) -> str | None:
+    """``geometric``, ``MVP`` or both joined by "/" (seeds evaluated behind different shields)."""
+    if not shield:
+        return None
+    return "/".join(_SHIELD_LABEL.get(s, s) for s in shield.split(","))
+
+
 def _comparison_md(sec: Mapping[str, Any]) -> list[str]:
     """The learned-vs-baselines table of a study (issue 19 item 3): the DQN and the shielded
     DQN with their intervals over seeds, every baseline, and the verdicts computed from the
@@ -947,7 +955,7 @@ def _comparison_md(sec: Mapping[str, Any]) -> list[str]:
                     for b in vs]
         rows.append(row)
     header = ["metric", f"DQN ({_seed_word(sec['seeds'])})"]
-    shield = _SHIELD_LABEL.get(sec.get("shield") or "", sec.get("shield"))
+    shield = _shield_label(sec.get("shield"))
     header += [f"shielded DQN ({shield} shield)" if shield else "shielded DQN"] if shielded \
         else []
     header += names + [f"DQN vs {b}" for b in vs]
