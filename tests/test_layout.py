@@ -254,3 +254,34 @@ def test_the_private_name_check_can_fail(tmp_path: Path) -> None:
                      "def f():\n    return dynamics._norm(1), dynamics.norm_t\n")
     assert _private_uses(probe) == ["1: from aamrepro.analysis.claims import _num",
                                     "5: dynamics._norm"]
+
+
+#: Parts whose functions stay short (issue 26 item 3): one job each, readable top to bottom.
+SHORT_PARTS: tuple[str, ...] = ("analysis", "evaluation", "presentation", "orchestration", "learn")
+MAX_FUNCTION_LINES = 80
+
+
+def _long_functions(paths: list[Path], limit: int) -> list[str]:
+    import ast
+
+    out = []
+    for path in paths:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                n = node.end_lineno - node.lineno + 1
+                if n > limit:
+                    out.append(f"{path.relative_to(path.parents[2]).as_posix()}:{node.name} {n}")
+    return out
+
+
+def test_no_function_over_80_lines_in_the_parts_by_role() -> None:
+    paths = [p for part in SHORT_PARTS for p in sorted((PKG / part).glob("*.py"))]
+    assert paths
+    assert not _long_functions(paths, MAX_FUNCTION_LINES)
+
+
+def test_the_function_length_check_can_fail(tmp_path: Path) -> None:
+    mod = tmp_path / "aamrepro" / "evaluation" / "long.py"
+    mod.parent.mkdir(parents=True)
+    mod.write_text("def f():\n" + "    x = 1\n" * 81)
+    assert _long_functions([mod], MAX_FUNCTION_LINES) == ["aamrepro/evaluation/long.py:f 82"]
