@@ -30,6 +30,7 @@ pipeline:
   baselines: maintain,random,geometric
   dqn_ideal: true
   shielded: true                 # also every seed's DQN behind the geometric shield (03)
+  shield_detector: geometric     # the shield's detector and fallback (03, D93): the geometric resolver's
   encounter_margin_s: 10
   corridor_sample_n_agents: 12
   corridor_sample_seed: 0

@@ -312,9 +312,9 @@ def test_learned_vs_baselines_table_with_computed_verdicts() -> None:
     assert 0.0 <= los["dqn"]["lo"] <= los["dqn"]["hi"] <= 1.0 and los["dqn"]["scale"] == "logit"
     md = _detail(rep, "primary")
     assert "## Does the learned policy resolve conflicts? `primary` (whole grid)" in md
-    assert "| metric | DQN (3 seeds (42, 43, 44)) | shielded DQN | maintain | random | " \
-           "geometric | DQN vs geometric | DQN vs maintain | shielded vs geometric | " \
-           "shielded vs maintain |" in md
+    assert "| metric | DQN (3 seeds (42, 43, 44)) | shielded DQN (geometric shield) | " \
+           "maintain | random | geometric | DQN vs geometric | DQN vs maintain | " \
+           "shielded vs geometric | shielded vs maintain |" in md
     assert "| invalid exits (lower is better) |" in md and "| mean speed / V0 |" in md
     assert "| eVTOL mean speed / V0 |" in md
 
