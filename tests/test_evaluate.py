@@ -203,25 +203,31 @@ def test_encounter_scenario_is_recorded_only_when_the_pareto_runs_hold_no_los() 
     assert _encounter_scenario(sc.assign(los_events=0), [(4, 150.0)]) is None  # no LOS at all
 
 
+def _untrained_run(cfg: Config, run: Path) -> Path:
+    """A run folder with untrained UAV and eVTOL policy files recorded under ``cfg``."""
+    import torch
+
+    from aamrepro.learn.dqn import QNetwork, save_policy
+    from aamrepro.sim.core import EVTOL, UAV, Simulator
+
+    sim = Simulator(cfg.env)
+    for k, name in ((UAV, "uav"), (EVTOL, "evtol")):
+        net = QNetwork(sim.obs_scale(k), generator=torch.Generator().manual_seed(k))
+        save_policy(run / f"policy_{name}.pt", net, kind=name, config=cfg.to_dict(), seed=0,
+                    episodes=0)
+    return run
+
+
 def test_evaluate_study_fans_out_every_grid_and_reuses_those_on_disk(tmp_path: Path,
                                                                      cfg: Config) -> None:
     """Notebook 03's fan-out (issue 17: library, not notebook): every seed's DQNs under paper
     and ideal surveillance and the baselines, each into eval_root/<name>/, in that order; with
     recompute=False a grid already on disk for this config and these policies is read back,
     and one of another config is evaluated again."""
-    import torch
-
-    from aamrepro.learn.dqn import QNetwork, save_policy
     from aamrepro.orchestration.study_eval import evaluate_study
-    from aamrepro.sim.core import EVTOL, UAV, Simulator
 
     small = cfg.replace(evaluate=cfg.evaluate.replace(densities=(4,), episodes=1))
-    sim = Simulator(small.env)
-    run = tmp_path / "run"
-    for k, name in ((UAV, "uav"), (EVTOL, "evtol")):
-        net = QNetwork(sim.obs_scale(k), generator=torch.Generator().manual_seed(k))
-        save_policy(run / f"policy_{name}.pt", net, kind=name, config=small.to_dict(), seed=0,
-                    episodes=0)
+    run = _untrained_run(small, tmp_path / "run")
     root = tmp_path / "eval"
     got = evaluate_study(small, {7: run}, root, baselines=["maintain"], shielded=True,
                          local=True)
@@ -246,20 +252,11 @@ def test_the_shield_detector_is_chosen_by_name_and_recorded(tmp_path: Path, cfg:
     """pipeline.shield_detector (D93): the shielded grids are the MVP shield's or the geometric
     one's, meta.json says which, a grid of the other shield is never reused, and a name
     outside the allowed ones is refused naming them."""
-    import torch
-
-    from aamrepro.learn.dqn import QNetwork, save_policy
     from aamrepro.orchestration.study_eval import evaluate_study
-    from aamrepro.sim.core import EVTOL, UAV, Simulator
 
     small = cfg.replace(evaluate=cfg.evaluate.replace(densities=(4,), separations_m=(350.0,),
                                                       episodes=1))
-    sim = Simulator(small.env)
-    run = tmp_path / "run"
-    for k, name in ((UAV, "uav"), (EVTOL, "evtol")):
-        net = QNetwork(sim.obs_scale(k), generator=torch.Generator().manual_seed(k))
-        save_policy(run / f"policy_{name}.pt", net, kind=name, config=small.to_dict(), seed=0,
-                    episodes=0)
+    run = _untrained_run(small, tmp_path / "run")
     root = tmp_path / "eval"
     got = evaluate_study(small, {7: run}, root, dqn_ideal=False, shielded=True,
                          shield_detector="mvp", local=True)

@@ -539,21 +539,27 @@ def _train_task(cfg_dict: dict[str, Any], seed: int, out_dir: str, key: str,
     return out
 
 
-def _train_when_free(cfg: Config, seed: int, out_dir: str) -> Any:
-    """:func:`aamrepro.learn.train.train` with resume; a folder still locked by the worker of
-    a node just lost (it exits within a second, :func:`_watch_raylet`) is waited for up to
-    :data:`LOCK_WAIT_S`, so that Ray's retry of the lost task resumes it (D100)."""
+def _when_free(call: Callable[[], Any]) -> Any:
+    """``call()``; a run folder still locked by the worker of a node just lost (it exits within
+    a second, :func:`_watch_raylet`) is waited for up to :data:`LOCK_WAIT_S`, so that Ray's
+    retry of the lost task resumes it (D100)."""
     from aamrepro.files import FolderLocked
-    from aamrepro.learn.train import train
 
     deadline = time.monotonic() + LOCK_WAIT_S
     while True:
         try:
-            return train(cfg, seed, out_dir, resume=True, progress=False)
+            return call()
         except FolderLocked:
             if time.monotonic() >= deadline:
                 raise
             time.sleep(0.5)
+
+
+def _train_when_free(cfg: Config, seed: int, out_dir: str) -> Any:
+    """:func:`aamrepro.learn.train.train` with resume, once its folder is free."""
+    from aamrepro.learn.train import train
+
+    return _when_free(lambda: train(cfg, seed, out_dir, resume=True, progress=False))
 
 
 def _report_set_aside(facts: dict[str, Any]) -> None:
@@ -742,20 +748,10 @@ def _each_alone(stack: list[RunTask]) -> list[dict[str, Any]]:
 
 
 def _train_stack_when_free(cfg: Config, seeds: list[int], dirs: list[str]) -> Any:
-    """:func:`~aamrepro.learn.train.train_stack` with resume, waiting up to
-    :data:`LOCK_WAIT_S` for run folders still locked by the worker of a node just lost
-    (as :func:`_train_when_free`; D100)."""
-    from aamrepro.files import FolderLocked
+    """:func:`~aamrepro.learn.train.train_stack` with resume, once its folders are free."""
     from aamrepro.learn.train import train_stack
 
-    deadline = time.monotonic() + LOCK_WAIT_S
-    while True:
-        try:
-            return train_stack(cfg, seeds, dirs, resume=True, progress=False)
-        except FolderLocked:
-            if time.monotonic() >= deadline:
-                raise
-            time.sleep(0.5)
+    return _when_free(lambda: train_stack(cfg, seeds, dirs, resume=True, progress=False))
 
 
 def _train_stack_remote(stack: list[RunTask]) -> list[dict[str, Any]]:
