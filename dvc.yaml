@@ -596,10 +596,12 @@ stages:
       - data
       - aamrepro/__init__.py
       - aamrepro/analysis/__init__.py
+      - aamrepro/analysis/answer.py
       - aamrepro/analysis/claims.py
       - aamrepro/analysis/metrics.py
       - aamrepro/analysis/outcomes.py
       - aamrepro/analysis/paper.py
+      - aamrepro/analysis/reliable.py
       - aamrepro/analysis/stats.py
       - aamrepro/analysis/text.py
       - aamrepro/config.py
@@ -615,6 +617,7 @@ stages:
       - aamrepro/orchestration/study_data.py
       - aamrepro/params.py
       - aamrepro/presentation/__init__.py
+      - aamrepro/presentation/answer.py
       - aamrepro/presentation/plots.py
       - aamrepro/presentation/report.py
       - aamrepro/sim

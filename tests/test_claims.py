@@ -133,7 +133,8 @@ def synth(*, los: Callable[[int, float], float] = paper_burden, collisions: int 
     else:
         sc_cols = [c for c in sc_cols if c not in later_cols]
     return Tables(sc_df[sc_cols],
-                  pd.DataFrame(ep_rows)[SCHEMAS["episodes"]],
+                  # as evaluated before D111's per-episode outcome columns
+                  pd.DataFrame(ep_rows)[[c for c in SCHEMAS["episodes"] if c in ep_rows[0]]],
                   pd.DataFrame(ev_rows)[SCHEMAS["events"]],
                   pd.DataFrame(st_rows)[SCHEMAS["steps"]], {"evaluate": {"seed": 1}})
 

@@ -70,8 +70,12 @@ def test_counts_are_consistent_across_tables(result) -> None:  # noqa: ANN001
         assert sc.loc[n, "collisions"] == ((ev["n_agents"] == n)
                                            & (ev["kind"] == "collision")).sum()
         for c in ("los_events", "collisions", "n_turn", "out_of_track_events",
-                  "out_of_corridor_steps"):
-            assert sc.loc[n, c] == ep.loc[n, c]
+                  "out_of_corridor_steps", "los_events_in_flight", *OUTCOME_COLUMNS):
+            assert sc.loc[n, c] == ep.loc[n, c], c
+        # D111: a landing action ends a flight, so an episode's landing actions are its
+        # landed aircraft (the per-episode landed share of analysis.reliable relies on it)
+        assert (sc.loc[n, "n_emergency_landing"] + sc.loc[n, "n_controlled_landing"]
+                == sc.loc[n, "landed_emergency"] + sc.loc[n, "landed_controlled"])
         assert sc.loc[n, "reward_mean"] == pytest.approx(ep.loc[n, "reward"] / 3)
     # per-type rewards add up; a per-type pair-event count is at least its share of the total
     by_type = result.scenarios.pivot(index="n_agents", columns="type", values="reward_mean")

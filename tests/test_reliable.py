@@ -4,6 +4,7 @@ the paired per-scenario comparisons on the shared evaluation seeds."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from types import SimpleNamespace
 
@@ -193,8 +194,12 @@ def test_paired_difference_refuses_unpaired_input() -> None:
         R.paired_difference(a, a, "no_such_metric")
     with pytest.raises(ValueError, match="level"):
         R.paired_difference(a, a, "collisions_per_episode", level="seeds")
-    with pytest.raises(ValueError, match="no per-episode value"):
+    # an episodes table evaluated before D111's later columns has no per-episode exits
+    with pytest.raises(ValueError, match="needs the episodes table's columns valid_exits"):
         R.episode_matrix(_episodes("x", {(4, 150.0): [1]}), "valid_exit_share")
+    no_value = R.ScoreMetric("x", "x", ("valid_exits",), "aircraft", False, False)
+    with pytest.raises(ValueError, match="no per-episode value"):
+        R.episode_matrix(_episodes("x", {(4, 150.0): [1]}), no_value)
     with pytest.raises(ValueError, match="grids"):
         R.scenario_scores(pd.concat([a, _scenarios("other", [1] * 5)]), "collisions_per_episode")
     with pytest.raises(ValueError, match="evaluate.seed"):
@@ -304,8 +309,16 @@ def test_paired_on_real_grids(two_grids) -> None:  # noqa: ANN001
     assert r["n"] == 12 and r["lo"] <= r["mean"] <= r["hi"]
     row = R.comparison_row("los_in_flight_per_fh", "geometric", [geometric], "maintain",
                            [maintain], reps=REPS)
-    # a scenarios-only metric of one grid: no IQM interval over episodes; one run on each
-    # side: P(A better) has no interval, so no verdict
-    assert row["iqm_a"]["lo"] is None and row["iqm_a"]["over"] is None
+    # one grid: the IQM's interval is over its episodes (D111's per-episode in-flight LOS);
+    # one run on each side: P(A better) has no interval, so no verdict
+    assert row["iqm_a"]["over"] == "episodes"
+    assert row["iqm_a"]["lo"] <= row["iqm_a"]["mean"] <= row["iqm_a"]["hi"]
     assert row["p_a_better"]["lo"] is None and row["verdict"] == NO_INTERVAL
+    # a table evaluated before D111 lacks the column: the IQM then has no interval
+    old = dataclasses.replace(geometric, episodes=geometric.episodes.drop(
+        columns=["los_events_in_flight"]))
+    row_old = R.comparison_row("los_in_flight_per_fh", "geometric", [old], "maintain",
+                               [maintain], reps=REPS)
+    assert row_old["iqm_a"]["lo"] is None and row_old["iqm_a"]["over"] is None
+    assert row_old["iqm_a"]["mean"] == pytest.approx(row["iqm_a"]["mean"])
     assert math.isfinite(row["paired"]["mean"])

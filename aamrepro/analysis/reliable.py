@@ -48,8 +48,9 @@ import pandas as pd
 from aamrepro.analysis.stats import BETTER, BOOTSTRAP_SEED, NO_INTERVAL, UNDECIDED, WORSE
 from aamrepro.sim.rollout import ACTION_COUNT_COLUMNS
 
-__all__ = ["IQM_TRIM", "BOOT_REPS", "PROFILE_REPS", "CONFIDENCE", "SEED", "POI_MARGIN",
-           "LEVELS", "ScoreMetric", "SCORE_METRICS", "iqm", "stratified_bootstrap", "iqm_ci",
+__all__ = ["IQM_TRIM", "BOOT_REPS", "EPISODE_REPS", "PROFILE_REPS", "CONFIDENCE", "SEED",
+           "POI_MARGIN", "LEVELS", "ScoreMetric", "SCORE_METRICS", "iqm",
+           "stratified_bootstrap", "iqm_ci",
            "probability_of_improvement", "poi_ci", "performance_profile", "scenario_scores",
            "score_matrix", "episode_matrix", "EPISODE_STATISTICS", "episode_interval",
            "check_common_grid", "paired_difference", "comparison_verdict", "comparison_row",
@@ -59,6 +60,11 @@ __all__ = ["IQM_TRIM", "BOOT_REPS", "PROFILE_REPS", "CONFIDENCE", "SEED", "POI_M
 IQM_TRIM: float = 0.25
 #: Bootstrap resamples of every interval (rliable's ``get_interval_estimates`` default).
 BOOT_REPS: int = 50_000
+#: Bootstrap resamples of an interval over one grid's episodes in the report (D112): an
+#: episodes x scenarios cube of the paper grid (50 x 90) is 1,500 times a 3-seed matrix, and
+#: 5,000 resamples put the Monte-Carlo error of a 2.5 % quantile well inside the last digit
+#: the report prints.
+EPISODE_REPS: int = 5_000
 #: Bootstrap resamples of a performance profile's band (rliable's default there).
 PROFILE_REPS: int = 2_000
 #: Coverage of every interval.
@@ -240,8 +246,9 @@ class ScoreMetric:
 #: The metrics the comparisons know (the names of :data:`aamrepro.analysis.metrics.POLICY_COLUMNS`
 #: where they exist there; ``reward_total`` is the episode reward summed over episodes).
 SCORE_METRICS: dict[str, ScoreMetric] = {m.key: m for m in (
+    # per episode since D111 (the episodes table's later columns; older tables lack them)
     ScoreMetric("los_in_flight_per_fh", "LOS events arisen in flight / flight hour",
-                ("los_events_in_flight",), "flight_hours", True, False),
+                ("los_events_in_flight",), "flight_hours", True, True),
     ScoreMetric("los_events_per_fh", "LOS events / flight hour", ("los_events",),
                 "flight_hours", True, True),
     ScoreMetric("los_agent_step_share", "LOS agent-step share", ("los_agent_steps",),
@@ -250,9 +257,13 @@ SCORE_METRICS: dict[str, ScoreMetric] = {m.key: m for m in (
                 "episodes", True, True),
     ScoreMetric("landing_share", "landing share",
                 ("n_emergency_landing", "n_controlled_landing"), "agent_steps", True, True),
-    ScoreMetric("valid_exit_share", "valid exits", ("valid_exits",), "aircraft", False, False),
+    # the aircraft that land (D89, D90): a landed aircraft left its conflict, it did not
+    # resolve it
+    ScoreMetric("landed_aircraft_share", "aircraft that land",
+                ("landed_emergency", "landed_controlled"), "aircraft", True, True),
+    ScoreMetric("valid_exit_share", "valid exits", ("valid_exits",), "aircraft", False, True),
     ScoreMetric("invalid_exit_share", "invalid exits", ("invalid_exits",), "aircraft", True,
-                False),
+                True),
     ScoreMetric("reward_per_episode", "episode reward", ("reward_total",), "episodes", False,
                 True),
 )}
@@ -503,21 +514,28 @@ def comparison_verdict(paired: Mapping[str, Any] | None, poi: Mapping[str, Any] 
 
 
 def _iqm_entry(grids: Sequence[Any], scores: np.ndarray, m: ScoreMetric, dt: float,
-               kw: Mapping[str, Any]) -> dict[str, Any]:
-    """IQM of one side: interval over seeds (2+ grids) or over episodes (one grid)."""
+               kw: Mapping[str, Any], episode_reps: int | None = None) -> dict[str, Any]:
+    """IQM of one side: interval over seeds (2+ grids) or over episodes (one grid; with
+    ``episode_reps`` resamples where given)."""
     if len(grids) >= 2:
         point, lo, hi = iqm_ci(scores, **kw)
         return {"mean": point, "lo": lo, "hi": hi, "over": "seeds", "n": len(grids)}
     episodes = getattr(grids[0], "episodes", None)
-    if m.per_episode and episodes is not None and len(episodes):
-        return episode_interval(episodes, m, dt, **kw)
+    if (m.per_episode and episodes is not None and len(episodes)
+            and all(c in episodes.columns for c in m.numerator)):
+        try:
+            return episode_interval(episodes, m, dt,
+                                    **{**kw, "reps": episode_reps or kw["reps"]})
+        except ValueError as err:  # e.g. a scenario without flight time: no interval, said why
+            return {"mean": iqm(scores), "lo": None, "hi": None, "over": None, "n": 1,
+                    "why": str(err)}
     return {"mean": iqm(scores), "lo": None, "hi": None, "over": None, "n": 1}
 
 
 def comparison_row(metric: str | ScoreMetric, name_a: str, grids_a: Sequence[Any],
                    name_b: str, grids_b: Sequence[Any], dt: float = 1.0, *,
-                   reps: int = BOOT_REPS, confidence: float = CONFIDENCE, seed: int = SEED
-                   ) -> dict[str, Any]:
+                   reps: int = BOOT_REPS, confidence: float = CONFIDENCE, seed: int = SEED,
+                   episode_reps: int | None = None) -> dict[str, Any]:
     """The report's row of one comparison of policy A (``grids_a``: one evaluation per
     training seed) with policy B (``grids_b``; a baseline: its one evaluation) on ``metric``.
 
@@ -527,7 +545,9 @@ def comparison_row(metric: str | ScoreMetric, name_a: str, grids_a: Sequence[Any
     lower-is-better metric P(-A > -B)),
     ``paired`` (:func:`paired_difference` of A's seed-mean per scenario minus B's, pairs over
     scenarios) and ``verdict`` (:func:`comparison_verdict`). The grids must share the
-    evaluation seeds (:func:`check_common_grid` on their ``meta``).
+    evaluation seeds (:func:`check_common_grid` on their ``meta``). ``episode_reps``: the
+    resamples of an interval over one grid's episodes (default ``reps``; the report uses
+    :data:`EPISODE_REPS`, those cubes being far larger than a seeds x scenarios matrix).
     """
     m = _metric(metric)
     grids_a, grids_b = list(grids_a), list(grids_b)
@@ -553,8 +573,8 @@ def comparison_row(metric: str | ScoreMetric, name_a: str, grids_a: Sequence[Any
     poi = {"mean": p, "lo": None if single else p_lo, "hi": None if single else p_hi}
     return {"metric": m.key, "label": m.label, "lower_is_better": m.lower_is_better,
             "policy_a": name_a, "policy_b": name_b, "scenarios": int(x.shape[1]),
-            "iqm_a": _iqm_entry(grids_a, x, m, dt, kw),
-            "iqm_b": _iqm_entry(grids_b, y, m, dt, kw),
+            "iqm_a": _iqm_entry(grids_a, x, m, dt, kw, episode_reps),
+            "iqm_b": _iqm_entry(grids_b, y, m, dt, kw, episode_reps),
             "p_a_better": poi, "paired": paired,
             "verdict": comparison_verdict(paired, poi, m.lower_is_better)}
 

@@ -236,6 +236,11 @@ def episodes_table(batch: ScenarioBatch, per_agent: dict[str, np.ndarray],
         "los_agent_steps": tot("los_agent_steps").astype(np.int64),
         "collisions": ev_counts["collision:all"].astype(np.int64),
         **{c: tot(c).astype(np.int64) for c in COUNT_COLUMNS},
+        # D111: per episode what the scenarios table counts per scenario, so that a baseline
+        # (one evaluation, no seeds) gets intervals over its episodes (analysis.reliable)
+        "los_events_in_flight": (ev_counts["los:all"]
+                                 - ev_counts["los_at_start:all"]).astype(np.int64),
+        **{c: tot(c).astype(np.int64) for c in OUTCOME_COLUMNS},
     })
     return ep[SCHEMAS["episodes"]]
 

@@ -46,6 +46,7 @@ from aamrepro.files import (
 from aamrepro.sim.rollout import (
     ACTION_COUNT_COLUMNS,
     LOS_CLASS_COLUMNS,
+    OUTCOME_COLUMNS,
     SPEED_DIRECTION_COLUMNS,
 )
 
@@ -90,7 +91,11 @@ SCHEMAS: dict[str, list[str]] = {
                           "landed_emergency", "landed_controlled", "collided",
                           "flying_at_horizon", *LOS_CLASS_COLUMNS],
     "episodes": _KEYS + ["episode", "reward", "reward_uav", "reward_evtol", "los_events",
-                         "los_agent_steps", "collisions", *COUNT_COLUMNS],
+                         "los_agent_steps", "collisions", *COUNT_COLUMNS,
+                         # D111: later columns, at the end (the per-episode in-flight LOS
+                         # events and aircraft outcomes, for intervals over episodes); tables
+                         # evaluated before them load unchanged and lack them
+                         "los_events_in_flight", *OUTCOME_COLUMNS],
     "events": _KEYS + ["episode", "i", "j", "type_i", "type_j", "kind", "start", "duration_s",
                        "min_distance_m", "threshold_m", "open_at_end", "at_start"],
     "steps": _KEYS + ["episode", "t", "agent", "type", "x", "y", "z", "vx", "vy", "vz", "energy",

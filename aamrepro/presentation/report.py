@@ -63,7 +63,9 @@ from typing import Any
 import numpy as np
 
 from aamrepro import numerics
+from aamrepro.analysis import answer
 from aamrepro.analysis import metrics as an
+from aamrepro.analysis.answer import CLASSICAL_RESOLVERS
 from aamrepro.analysis.claims import (
     CLAIM_IDS,
     CLAIM_SHORT,
@@ -96,6 +98,7 @@ from aamrepro.evaluation.tables import (  # check_belongs re-exported: report.ch
     load_training_rewards,
 )
 from aamrepro.files import atomic_write_text, jsonable
+from aamrepro.presentation import answer as answer_text
 from aamrepro.sim.actions import CLASS_NAMES
 
 __all__ = [
@@ -307,9 +310,6 @@ def _over(per_seed: Mapping[int, float], confidence: float, share: bool = False
                          scale="logit" if share else "linear")}
 
 
-#: The classical conflict resolvers among the baselines (issue 29): the goal compares the
-#: learned policies against the best of those a study evaluated (:func:`best_classical`).
-CLASSICAL_RESOLVERS: tuple[str, ...] = ("geometric", "mvp", "mvp_untuned", "vo")
 
 
 def best_classical(sec: Mapping[str, Any]) -> str | None:
@@ -679,7 +679,18 @@ def _study_section(sd: StudyData, ref: StudyData, paper_means: Any, confidence: 
         "secondary": _secondary(sd, seeds, confidence),
         "reward_definition": _reward_definition(cfg),
         "audit": _audit_rows(sd.audit),
+        **_strength(sd, seeds, dt),
     }
+
+
+def _strength(sd: StudyData, seeds: Sequence[int], dt: float) -> dict[str, Any]:
+    """The statistics a referee accepts (issue 31 item 3, :func:`aamrepro.analysis.answer.
+    strength`) and the surveillance levels at which the DQN has fewer in-flight conflicts
+    than the best classical resolver (:func:`~aamrepro.analysis.answer.level_verdicts`)."""
+    st = answer.strength({"dqn": sd.dqn, "shielded": sd.shielded}, sd.baselines, dt)
+    return {"strength": st,
+            "levels": answer.level_verdicts(getattr(sd, "degradation_curve", None),
+                                            st["resolver"], seeds)}
 
 
 #: Columns of the world audit shown in the report (aamrepro.evaluation.audit, model §18).
@@ -840,6 +851,8 @@ def build_study_report(studies: Mapping[str, StudyData], *, reference: str | Non
         "rules": dict(RULES),
         "rule_text": [t.format(**RULES) for t in RULE_TEXT],
         "numerics": numerics.report_summary(studies),  # issue 18
+        # issue 31 item 4: per world, fewer in-flight conflicts than the best resolver?
+        "answer": answer.world_answers(sections),
     }
     return jsonable(report)
 
@@ -1202,6 +1215,7 @@ def _study_md(sec: Mapping[str, Any], reference: str, top: str = "") -> list[str
     L += [f"## Does the learned policy resolve conflicts? `{name}` (whole grid)", ""]
     L += _comparison_md(sec) + [""]
     L += [_goal_line(sec.get("goal") or [], per_study=True), ""]
+    L += answer_text.strength_md(sec)
     L += _outcomes_md(sec) + _los_origin_section_md(sec) + _conflicts_md(sec) + _audit_md(sec)
     L += [f"## Claim metrics per seed, `{name}`", ""] + _metrics_md(sec) + [""]
     L += _secondary_md(sec)
@@ -1344,6 +1358,7 @@ def _methods_md(report: Mapping[str, Any], top: str) -> list[str]:
           "descent costs as much as climb); implemented as written.", ""]
     L += numerics_markdown(report.get("numerics"))
     L += ["## Verdict rules", ""] + [f"- {t}" for t in report["rule_text"]] + [""]
+    L += answer_text.methods_lines()
     L += ["## The claims in full", ""]
     L += _md_table(["id", "claim"], [(r["id"], r["claim"]) for r in report["matrix"]]) + [""]
     return L
@@ -1463,6 +1478,12 @@ def render_markdown(report: Mapping[str, Any], detail: str = "replication_report
           f"reward bound, verdict rules: [methods]({detail}/methods.md)"
           + (f"; deviations from the paper: [deviations]({deviations})" if deviations else "")
           + ".", ""]
+    L += ["## The answer", "",
+          "Does a learned policy have fewer conflicts (LOS events that arise in flight, per "
+          "flight hour) than the best classical resolver of its study? Generated from the "
+          "report's JSON (`answer`; method: "
+          f"[methods]({detail}/methods.md#how-the-answer-is-read)).", "",
+          *answer_text.answer_lines(report), ""]
     L += ["## What the tables say", "",
           "Generated from the report's JSON: each value with its 95 % interval over seeds, and "
           "against a baseline the word of the interval rule (below / above = the whole "

@@ -1,0 +1,167 @@
+"""Tests of aamrepro.analysis.answer and aamrepro.presentation.answer (issue 31 items 3, 4):
+the best classical resolver, the statistics rows, the one-seed and level verdicts, the answer
+per world and its text (hand-built tables where a value is checked by hand, a small real grid
+where the pieces must fit together)."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from aamrepro.analysis import answer as A
+from aamrepro.analysis.stats import BETTER, NO_INTERVAL, UNDECIDED, WORSE
+from aamrepro.presentation import answer as T
+from aamrepro.sim.rollout import ACTION_COUNT_COLUMNS
+
+REPS = 400
+
+
+def _grid(los_in_flight: list[int], maintain_steps: int = 3600, landed: int = 0,
+          valid: int = 1) -> SimpleNamespace:
+    """A scenarios table of len(los_in_flight) scenarios (N = 2, 1 episode each)."""
+    rows = []
+    for k, v in enumerate(los_in_flight):
+        rows.append({"policy": "p", "surveillance": "paper", "n_agents": 2,
+                     "separation_m": 150.0 + 25 * k, "type": "all", "episodes": 1,
+                     "los_events_in_flight": v, "los_agent_steps": v,
+                     **{c: 0 for c in ACTION_COUNT_COLUMNS}, "n_maintain": maintain_steps,
+                     "landed_emergency": landed, "landed_controlled": 0,
+                     "valid_exits": valid, "invalid_exits": 0})
+    return SimpleNamespace(scenarios=pd.DataFrame(rows), episodes=None, meta={})
+
+
+def test_pooled_value_is_the_ratio_of_totals() -> None:
+    # 2 + 4 in-flight LOS events over 2 x 3600 agent-steps of 1 s = 2 flight hours -> 3 / h
+    assert A.pooled_value(_grid([2, 4]), "los_in_flight_per_fh", 1.0) == pytest.approx(3.0)
+    # dt = 2 s doubles the hours flown
+    assert A.pooled_value(_grid([2, 4]), "los_in_flight_per_fh", 2.0) == pytest.approx(1.5)
+    # 1 of 2 aircraft landed in each of the two scenarios
+    assert A.pooled_value(_grid([0, 0], landed=1), "landed_aircraft_share", 1.0) == 0.5
+    old = _grid([1])
+    old.scenarios = old.scenarios.drop(columns=["landed_emergency"])
+    assert np.isnan(A.pooled_value(old, "landed_aircraft_share", 1.0))
+
+
+def test_best_resolver_is_the_lowest_classical_one() -> None:
+    base = {"maintain": _grid([0, 0]), "geometric": _grid([4, 4]), "mvp": _grid([2, 2]),
+            "vo": _grid([3, 1])}
+    # maintain is lowest but no resolver; mvp and vo tie at 2 / h: mvp comes first
+    assert A.best_resolver(base, 1.0) == "mvp"
+    base["vo"] = _grid([1, 1])
+    assert A.best_resolver(base, 1.0) == "vo"
+    assert A.best_resolver({"maintain": _grid([0])}, 1.0) is None
+
+
+def test_one_seed_verdict_reads_the_paired_interval() -> None:
+    v = A.one_seed_verdict
+    assert v({"lo": -2.0, "hi": -0.5}, True) == BETTER
+    assert v({"lo": 0.5, "hi": 2.0}, True) == WORSE
+    assert v({"lo": -0.5, "hi": 2.0}, True) == UNDECIDED
+    assert v({"lo": 0.5, "hi": 2.0}, False) == BETTER  # higher is better (valid exits)
+    assert v(None, True) == NO_INTERVAL and v({"lo": None, "hi": 1.0}, True) == NO_INTERVAL
+    # two seeds: the seed-level verdict decides, not the episodes
+    assert A.decided({"seeds": 2, "verdict": WORSE, "lower_is_better": True,
+                      "paired_episodes": {"lo": -2.0, "hi": -1.0}}) == WORSE
+    assert A.decided({"seeds": 1, "verdict": NO_INTERVAL, "lower_is_better": True,
+                      "paired_episodes": {"lo": -2.0, "hi": -1.0}}) == BETTER
+
+
+def _curve(rows: list[tuple[str, str, float, float, float]]) -> pd.DataFrame:
+    levels = {"paper": 0, "degraded-1": 1}
+    return pd.DataFrame([{"level": lv, "level_index": levels[lv], "policy": p,
+                          "metric": A.LEVEL_METRIC, "mean": m, "lo": lo, "hi": hi,
+                          "episodes": 10} for lv, p, m, lo, hi in rows])
+
+
+def test_level_verdicts_need_every_seed() -> None:
+    curve = _curve([("paper", "mvp", 3.0, 2.5, 3.5), ("paper", "dqn_s1", 1.0, 0.5, 2.0),
+                    ("paper", "dqn_s2", 1.5, 1.0, 2.4),
+                    ("degraded-1", "mvp", 3.0, 2.5, 3.5), ("degraded-1", "dqn_s1", 1.0, 0.5, 2.0),
+                    ("degraded-1", "dqn_s2", 2.6, 2.0, 3.0)])
+    out = A.level_verdicts(curve, "mvp", [1, 2])
+    assert [o["level"] for o in out] == ["paper", "degraded-1"]
+    assert out[0]["verdict"] == A.FEWER and out[0]["dqn_mean"] == pytest.approx(1.25)
+    # seed 2's interval [2.0, 3.0] overlaps the resolver's [2.5, 3.5]
+    assert out[1]["verdict"] == A.MIXED and out[1]["per_seed"] == {1: A.FEWER, 2: A.MIXED}
+    worse = _curve([("paper", "mvp", 1.0, 0.5, 1.5), ("paper", "dqn_s1", 3.0, 2.0, 4.0)])
+    assert A.level_verdicts(worse, "mvp", [1])[0]["verdict"] == A.MORE
+    assert A.level_verdicts(None, "mvp", [1]) == [] and A.level_verdicts(curve, None, [1]) == []
+
+
+# --------------------------------------------------------------------------- real tables
+@pytest.fixture(scope="module")
+def grids() -> dict[str, object]:
+    """maintain, the geometric resolver, MVP and two random 'seeds' that never land on 4
+    scenarios x 3 episodes of one evaluate block (the same traffic under each)."""
+    from aamrepro.config import Config, EvalConfig
+    from aamrepro.evaluation.baselines import MaintainPolicy, RandomPolicy
+    from aamrepro.evaluation.evaluate import evaluate
+    from aamrepro.evaluation.factory import make_policy
+    from aamrepro.evaluation.resolvers import GeometricResolver
+
+    cfg = Config().replace(evaluate=EvalConfig(densities=(8, 12), separations_m=(150.0, 300.0),
+                                               episodes=3, seed=7, workers=1))
+    pols = {"maintain": MaintainPolicy(), "geometric": GeometricResolver(),
+            "mvp": make_policy("mvp", cfg.env), "s1": RandomPolicy(actions=[0, 1, 2, 3]),
+            "s2": RandomPolicy(actions=[0, 6, 7, 10])}
+    return {k: evaluate(p, cfg, progress=False, record_steps=None) for k, p in pols.items()}
+
+
+def test_strength_on_real_grids(grids) -> None:  # noqa: ANN001
+    base = {k: grids[k] for k in ("maintain", "geometric", "mvp")}
+    st = A.strength({"dqn": {1: grids["s1"], 2: grids["s2"]}, "shielded": {}}, base, 1.0,
+                    reps=REPS, episode_reps=REPS)
+    assert st["resolver"] == A.best_resolver(base, 1.0) in ("geometric", "mvp")
+    assert st["resolvers"] == ["geometric", "mvp"]
+    # every metric against the resolver, the answer metric against maintain too
+    assert [(r["metric"], r["policy_b"]) for r in st["rows"]] == [
+        *[(k, st["resolver"]) for k in A.STRENGTH_METRICS], (A.ANSWER_METRIC, "maintain")]
+    for r in st["rows"]:
+        assert r["seeds"] == 2 and r["paired_episodes"] is None  # 2 seeds: no episode pairing
+        assert r["iqm_a"]["over"] == "seeds" and r["iqm_b"]["over"] == "episodes"
+    for name, row in st["baselines"].items():
+        for key in A.STRENGTH_METRICS:
+            d = row[key]
+            assert d["lo"] <= d["mean"] <= d["hi"], (name, key)
+            assert d["mean"] == pytest.approx(A.pooled_value(base[name], key, 1.0))
+    one = A.strength({"dqn": {1: grids["s1"]}}, base, 1.0, reps=REPS, episode_reps=REPS)
+    pe = one["rows"][0]["paired_episodes"]
+    assert pe["level"] == "episodes" and pe["n"] == 4 * 3 and pe["lo"] <= pe["mean"] <= pe["hi"]
+    assert A.strength({"dqn": {1: grids["s1"]}}, {"maintain": grids["maintain"]}, 1.0,
+                      reps=REPS)["resolver"] is None
+
+
+def _section(name: str, world: str, st: dict, levels: list | None = None) -> dict:
+    return {"name": name, "world": world, "strength": st, "levels": levels or []}
+
+
+def test_world_answers_and_their_text(grids) -> None:  # noqa: ANN001
+    base = {k: grids[k] for k in ("maintain", "geometric", "mvp")}
+    st = A.strength({"dqn": {1: grids["s1"], 2: grids["s2"]}}, base, 1.0, reps=REPS,
+                    episode_reps=REPS)
+    lv = [{"level": "paper", "verdict": A.FEWER, "per_seed": {1: A.FEWER}},
+          {"level": "degraded-1", "verdict": A.MIXED, "per_seed": {1: A.MIXED}}]
+    report = {"answer": A.world_answers({"a": _section("a", "v2", st, lv),
+                                         "b": _section("b", "inflight", st),
+                                         "c": _section("c", "v2", {"resolver": None})})}
+    assert [w["world"] for w in report["answer"]] == ["v2", "inflight"]
+    item = report["answer"][0]["items"][0]
+    main = next(r for r in st["rows"] if r["metric"] == A.ANSWER_METRIC
+                and r["policy_b"] == st["resolver"])
+    assert item["study"] == "a" and item["answer"] == {
+        BETTER: A.FEWER, WORSE: A.MORE, UNDECIDED: A.MIXED}[main["verdict"]]
+    lines = T.answer_lines(report)
+    assert len(lines) == 2 and lines[0].startswith("- **World `v2`**, study `a`, DQN (2 seeds")
+    word = {A.FEWER: "**fewer**", A.MORE: "**more**",
+            A.MIXED: "**not measurably fewer or more**"}[item["answer"]]
+    assert word in lines[0] and f"`{st['resolver']}`" in lines[0]
+    assert "fewer at `paper`; not distinguishable at `degraded-1`" in lines[0]
+    assert "along the surveillance" not in lines[1].lower()  # no curve for study b
+    block = T.readme_block(report)
+    assert block.startswith(T.README_BEGIN) and block.endswith(T.README_END)
+    assert T.answer_lines({"answer": []})[0].startswith("No study of this report")
+    md = "\n".join(T.strength_md({"strength": st}))
+    assert md.count("\n| dqn |") == len(st["rows"]) and "| maintain |" in md
