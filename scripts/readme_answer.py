@@ -4,8 +4,8 @@
     python scripts/readme_answer.py --check          # exit 1 if README.md's block is stale
 
 The block lies between ``aamrepro.presentation.answer.README_BEGIN`` and ``README_END``; its
-text is :func:`aamrepro.presentation.answer.readme_block` of ``docs/replication_report.json``,
-so every number and comparison word in it comes from the report's data. ``make reproduce``
+text is :func:`aamrepro.presentation.report.readme_block` of ``docs/replication_report.json``
+(the answer per world, then the header's sentences), so every number and comparison word in it comes from the report's data. ``make reproduce``
 runs it after ``dvc repro``; ``tests/test_readme_answer.py`` checks the committed pair.
 """
 
@@ -17,7 +17,8 @@ import sys
 from pathlib import Path
 
 from aamrepro.files import atomic_write_text
-from aamrepro.presentation.answer import README_BEGIN, README_END, readme_block
+from aamrepro.presentation.answer import README_BEGIN, README_END
+from aamrepro.presentation.report import readme_block
 
 
 def rewritten(readme: str, report: dict, source: str) -> str:

@@ -123,13 +123,14 @@ def answer_lines(report: Mapping[str, Any]) -> list[str]:
     return lines
 
 
-def readme_block(report: Mapping[str, Any], source: str = "docs/replication_report.json"
-                 ) -> str:
-    """The README's answer block (markers included) from the report's JSON."""
-    intro = (f"Generated from [`{source}`]({source}) (`aamrepro.presentation.answer`). Does a "
+def readme_block(report: Mapping[str, Any], source: str = "docs/replication_report.json",
+                 extra: Sequence[str] = ()) -> str:
+    """The README's answer block (markers included) from the report's JSON; ``extra``: more
+    generated lines after the answer (``report.readme_block`` adds the header sentences)."""
+    intro = (f"Generated from [`{source}`]({source}) (`aamrepro.presentation`). Does a "
              "learned policy have fewer conflicts, counted as LOS events that arise in flight "
              "per flight hour, than the best classical resolver of its study?")
-    return "\n".join([README_BEGIN, intro, "", *answer_lines(report), README_END])
+    return "\n".join([README_BEGIN, intro, "", *answer_lines(report), *extra, README_END])
 
 
 def strength_md(sec: Mapping[str, Any]) -> list[str]:

@@ -107,6 +107,7 @@ __all__ = [
     "OBSERVED_LOS_COLUMNS",
     "build_study_report",
     "render_markdown",
+    "readme_block",
     "render_details",
     "write_report",
     "make_report",
@@ -1458,6 +1459,20 @@ def _incomparable_text(dep: Mapping[str, Any], study: str) -> str:
 
 def _flip_text(flips: Sequence[Mapping[str, Any]]) -> str:
     return ", ".join(f"{f['id']} {f['reference']} -> {f['verdict']}" for f in flips) or "none"
+
+
+def readme_block(report: Mapping[str, Any], source: str = "docs/replication_report.json"
+                 ) -> str:
+    """The README's generated block (scripts/readme_answer.py): the answer per world
+    (:func:`aamrepro.presentation.answer.answer_lines`), then the header's sentences (each
+    study's headline metrics against the baselines, the degradation curve), all from the
+    report's dict."""
+    secs = report["sections"]
+    more = [*_header_sentences(report),
+            *[t for n in report["studies"] if (t := _degradation_sentence(secs[n]))]]
+    extra = (["", "What the tables say (each value with its 95 % interval over seeds; against "
+              "a baseline the word of the interval rule):", "", *more] if more else [])
+    return answer_text.readme_block(report, source, extra)
 
 
 def render_markdown(report: Mapping[str, Any], detail: str = "replication_report",
