@@ -3,10 +3,11 @@
     python scripts/readme_answer.py                  # rewrite the block in README.md
     python scripts/readme_answer.py --check          # exit 1 if README.md's block is stale
 
-The block lies between ``aamrepro.presentation.answer.README_BEGIN`` and ``README_END``; its
-text is :func:`aamrepro.presentation.report.readme_block` of ``docs/replication_report.json``
-(the answer per world, then the header's sentences), so every number and comparison word in it comes from the report's data. ``make reproduce``
-runs it after ``dvc repro``; ``tests/test_readme_answer.py`` checks the committed pair.
+The block lies between ``aamrepro.presentation.answer.README_BEGIN`` and ``README_END``;
+its text is :func:`aamrepro.presentation.report.readme_block` of the report's JSON (the
+answer per world, the header's sentences, the claims table), so every number and comparison
+word in it comes from the report's data. ``make reproduce`` runs it after ``dvc repro``;
+``tests/test_readme_answer.py`` checks the committed pair.
 """
 
 from __future__ import annotations

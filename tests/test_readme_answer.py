@@ -29,7 +29,8 @@ def test_block_is_rewritten_and_stale_blocks_are_caught(tmp_path: Path) -> None:
 
     mod = _script()
     (tmp_path / "docs").mkdir()
-    (tmp_path / "docs" / "r.json").write_text(json.dumps({"answer": [], "sections": {}, "studies": []}))
+    report = {"answer": [], "sections": {}, "studies": []}
+    (tmp_path / "docs" / "r.json").write_text(json.dumps(report))
     readme = tmp_path / "README.md"
     readme.write_text(f"# x\n\n{README_BEGIN}\nold text 12.3 % fewer\n{README_END}\n\nrest\n")
     args = ["--readme", str(readme), "--report", "docs/r.json"]

@@ -1472,6 +1472,13 @@ def readme_block(report: Mapping[str, Any], source: str = "docs/replication_repo
             *[t for n in report["studies"] if (t := _degradation_sentence(secs[n]))]]
     extra = (["", "What the tables say (each value with its 95 % interval over seeds; against "
               "a baseline the word of the interval rule):", "", *more] if more else [])
+    names = report["studies"]
+    if report.get("matrix"):
+        extra += ["", "The paper's claims C1-C12 (model §16; k/n = reproduced in k of n "
+                  "training seeds, brackets: partly):", "",
+                  *_md_table(["claim", *[f"`{n}`" for n in names]],
+                             [(f"{r['id']} {r.get('short') or r['claim']}",
+                               *[r["cells"][n] for n in names]) for r in report["matrix"]])]
     return answer_text.readme_block(report, source, extra)
 
 
