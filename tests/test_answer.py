@@ -29,7 +29,7 @@ def _grid(los_in_flight: list[int], maintain_steps: int = 3600, landed: int = 0,
                      "los_events_in_flight": v, "los_agent_steps": v,
                      **{c: 0 for c in ACTION_COUNT_COLUMNS}, "n_maintain": maintain_steps,
                      "landed_emergency": landed, "landed_controlled": 0,
-                     "valid_exits": valid, "invalid_exits": 0})
+                     "valid_exits": valid, "invalid_exits": 0, "reward_mean": 0.0})
     return SimpleNamespace(scenarios=pd.DataFrame(rows), episodes=None, meta={})
 
 
@@ -88,13 +88,52 @@ def test_level_verdicts_need_every_seed() -> None:
     assert out[1]["verdict"] == A.MIXED and out[1]["per_seed"] == {1: A.FEWER, 2: A.MIXED}
     worse = _curve([("paper", "mvp", 1.0, 0.5, 1.5), ("paper", "dqn_s1", 3.0, 2.0, 4.0)])
     assert A.level_verdicts(worse, "mvp", [1])[0]["verdict"] == A.MORE
+    # one seed below, one above: they disagree, which is not "not distinguishable"
+    split = _curve([("paper", "mvp", 3.0, 2.5, 3.5), ("paper", "dqn_s1", 1.0, 0.5, 2.0),
+                    ("paper", "dqn_s2", 5.0, 4.0, 6.0)])
+    assert A.level_verdicts(split, "mvp", [1, 2])[0]["verdict"] == A.SPLIT
+    # seed 2 missing at that level: no verdict on seed 1 alone
+    missing = curve[curve["policy"] != "dqn_s2"]
+    assert {o["verdict"] for o in A.level_verdicts(missing, "mvp", [1, 2])} == {A.INCOMPLETE}
     assert A.level_verdicts(None, "mvp", [1]) == [] and A.level_verdicts(curve, None, [1]) == []
+
+
+def test_curve_name_is_the_layouts() -> None:
+    from aamrepro.orchestration.layout import dqn_eval_name
+
+    assert A.CURVE_NAME.format(seed=43) == dqn_eval_name(43)
+
+
+def _episodes(rows: list[tuple[int, float, int, int]], policy: str) -> pd.DataFrame:
+    """An episodes table from (scenario index, in-flight LOS, maintain steps, episode)."""
+    return pd.DataFrame([{"policy": policy, "surveillance": "paper", "n_agents": 2,
+                          "separation_m": 150.0 + 25 * k, "episode": e,
+                          "los_events_in_flight": v, **{c: 0 for c in ACTION_COUNT_COLUMNS},
+                          "n_maintain": steps, "reward": 0.0} for k, v, steps, e in rows])
+
+
+def test_one_seed_pairs_ratios_of_totals_not_episode_rates() -> None:
+    """A's short episodes (1 LOS in 100 steps) would dominate a mean of per-episode rates
+    (36 / h each); its ratio of totals is 0.97 / h against B's 4.00 / h: A has fewer."""
+    from aamrepro.analysis import reliable as R
+
+    a = _episodes([(0, 1, 100, 0), (0, 0, 3600, 1)] * 1, "a")
+    b = _episodes([(0, 4, 3600, 0), (0, 4, 3600, 1)], "b")
+    a = pd.concat([a.assign(episode=a["episode"] + 2 * i) for i in range(10)])
+    b = pd.concat([b.assign(episode=b["episode"] + 2 * i) for i in range(10)])
+    r = R.paired_ratio_difference(a, b, "los_in_flight_per_fh", reps=REPS)
+    # 10 LOS over 37,000 s against 80 LOS over 72,000 s
+    assert r["mean"] == pytest.approx(10 / (37000 / 3600) - 80 / 20)
+    assert r["hi"] < 0 and r["n"] == 20
+    assert A.one_seed_verdict(r, True) == BETTER
+    rates = R.paired_difference(a, b, "los_in_flight_per_fh", level="episodes", reps=REPS)
+    assert rates["lo"] > 0  # the per-episode mean says the opposite: why it is not used
 
 
 # --------------------------------------------------------------------------- real tables
 @pytest.fixture(scope="module")
 def grids() -> dict[str, object]:
-    """maintain, the geometric resolver, MVP and two random 'seeds' that never land on 4
+    """maintain, random, the geometric resolver, MVP and two random 'seeds' that never land on 4
     scenarios x 3 episodes of one evaluate block (the same traffic under each)."""
     from aamrepro.config import Config, EvalConfig
     from aamrepro.evaluation.baselines import MaintainPolicy, RandomPolicy
@@ -104,7 +143,8 @@ def grids() -> dict[str, object]:
 
     cfg = Config().replace(evaluate=EvalConfig(densities=(8, 12), separations_m=(150.0, 300.0),
                                                episodes=3, seed=7, workers=1))
-    pols = {"maintain": MaintainPolicy(), "geometric": GeometricResolver(),
+    pols = {"maintain": MaintainPolicy(), "random": RandomPolicy(),
+            "geometric": GeometricResolver(),
             "mvp": make_policy("mvp", cfg.env), "s1": RandomPolicy(actions=[0, 1, 2, 3]),
             "s2": RandomPolicy(actions=[0, 6, 7, 10])}
     return {k: evaluate(p, cfg, progress=False, record_steps=None) for k, p in pols.items()}
@@ -130,8 +170,14 @@ def test_strength_on_real_grids(grids) -> None:  # noqa: ANN001
     one = A.strength({"dqn": {1: grids["s1"]}}, base, 1.0, reps=REPS, episode_reps=REPS)
     pe = one["rows"][0]["paired_episodes"]
     assert pe["level"] == "episodes" and pe["n"] == 4 * 3 and pe["lo"] <= pe["mean"] <= pe["hi"]
-    assert A.strength({"dqn": {1: grids["s1"]}}, {"maintain": grids["maintain"]}, 1.0,
-                      reps=REPS)["resolver"] is None
+    # its point is the seed-level paired mean (scenario ratios, A minus B)
+    two = A.strength({"dqn": {1: grids["s1"], 2: grids["s1"]}}, base, 1.0, reps=REPS,
+                     episode_reps=REPS)
+    assert pe["mean"] == pytest.approx(two["rows"][0]["paired"]["mean"])
+    only = A.strength({"dqn": {1: grids["s1"]}}, {"maintain": grids["maintain"]}, 1.0,
+                      reps=REPS, episode_reps=REPS)
+    assert only["resolver"] is None and only["rows"] == []
+    assert T.strength_md({"strength": only}) == []
 
 
 def _section(name: str, world: str, st: dict, levels: list | None = None) -> dict:
@@ -165,3 +211,46 @@ def test_world_answers_and_their_text(grids) -> None:  # noqa: ANN001
     assert T.answer_lines({"answer": []})[0].startswith("No study of this report")
     md = "\n".join(T.strength_md({"strength": st}))
     assert md.count("\n| dqn |") == len(st["rows"]) and "| maintain |" in md
+
+
+def test_a_clearly_better_policy_reads_fewer(grids) -> None:  # noqa: ANN001
+    """The geometric resolver as the 'learned' policy (two copies as seeds) against MVP and
+    maintain, and MVP as the only resolver: whatever the data say, the word follows the
+    paired interval, and a policy compared with itself is not distinguishable."""
+    base = {"maintain": grids["maintain"], "mvp": grids["mvp"]}
+    same = A.strength({"dqn": {1: grids["mvp"], 2: grids["mvp"]}}, base, 1.0, reps=REPS,
+                      episode_reps=REPS)
+    row = same["rows"][0]
+    assert row["paired"]["mean"] == 0 and row["verdict"] == UNDECIDED
+    item = A.world_answers({"s": _section("s", "v2", same)})[0]["items"][0]
+    assert item["answer"] == A.MIXED
+    assert "**not measurably fewer or more** in-flight LOS events per flight hour than `mvp`" in (
+        T.answer_lines({"answer": [{"world": "v2", "items": [item]}]})[0])
+    # a hand-made verdict: "better" on the answer metric reads "fewer", and a DQN that
+    # lands more than the resolver gets no level verdicts
+    fewer = {**same, "rows": [{**r, "verdict": BETTER} if r["metric"] == A.ANSWER_METRIC
+                              else {**r, "verdict": WORSE} for r in same["rows"]]}
+    lv = [{"level": "paper", "verdict": A.FEWER, "per_seed": {1: A.FEWER}}]
+    it = A.world_answers({"s": _section("s", "v2", fewer, lv)})[0]["items"][0]
+    assert it["answer"] == A.FEWER and it["levels"] == [] and it["levels_withheld"]
+    line = T.answer_lines({"answer": [{"world": "v2", "items": [it]}]})[0]
+    assert "**fewer** in-flight LOS events per flight hour than `mvp`" in line
+    assert "Surveillance levels not compared per episode" in line
+
+
+def test_report_carries_the_answer_and_the_table(grids) -> None:  # noqa: ANN001
+    """The report's header opens with the answer and a study's detail page has the table."""
+    from aamrepro.config import Config
+    from aamrepro.presentation import report as rp
+
+    sd = rp.StudyData("s", "a study", Config(), {1: grids["s1"], 2: grids["s2"]},
+                      baselines={k: grids[k] for k in ("maintain", "random", "geometric",
+                                                        "mvp")}, world="v2")
+    report = rp.build_study_report({"s": sd})
+    assert report["answer"][0]["world"] == "v2"
+    md = rp.render_markdown(report)
+    assert "## The answer" in md and "- **World `v2`**, study `s`, DQN (2 seeds" in md
+    assert "## Statistics a referee accepts" in rp.render_details(report)["s.md"]
+    assert "## How the answer is read" in rp.render_details(report)["methods.md"]
+    block = rp.readme_block(report)
+    assert "What the tables say" in block and "| C1 " in block

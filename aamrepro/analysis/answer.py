@@ -11,13 +11,17 @@ classical resolvers? A conflict counts here as an LOS event that *arises in flig
 policy's) per flight hour flown (a policy that lands at once looks safest per episode,
 issue 14). Its costs are the aircraft that land (a landed aircraft left its conflict, it did
 not resolve it, D90) and the valid and invalid exits (:data:`COST_METRICS`). "The best
-classical resolver" of a study is the one of :data:`CLASSICAL_RESOLVERS` it evaluated with the
-lowest :data:`ANSWER_METRIC` over the whole grid (:func:`best_resolver`, D112), so the learned
-policy meets the strongest opponent on the answer's own metric. Surveillance levels: each
-seed's DQN against that resolver along the degradation axis (D106's cost curve, a sub-grid,
-per episode, intervals over episodes): a level counts as *fewer* when every seed's interval
-lies wholly below the resolver's, *more* when wholly above (:func:`level_verdicts`; unpaired,
-so conservative).
+classical resolver" of a study here is the one of :data:`CLASSICAL_RESOLVERS` it evaluated
+with the lowest :data:`ANSWER_METRIC` over the whole grid (:func:`best_resolver`, D112), so
+the learned policy meets the strongest opponent on the answer's own metric.
+
+Verdicts: with two or more seeds the one of :func:`aamrepro.analysis.reliable.comparison_row`
+(D104); with one seed the paired difference of ratios of totals over (scenario, episode) pairs
+(:func:`aamrepro.analysis.reliable.paired_ratio_difference`), which speaks for that trained
+policy, not for the learner. Surveillance levels (:func:`level_verdicts`): each seed's DQN
+against that resolver along the degradation axis (D106's cost curve, a sub-grid, in-flight LOS
+per episode, intervals over episodes), only where the DQN does not land more aircraft than the
+resolver (per episode, landing flatters; issue 14).
 
 Every function is pure over tables and dicts; the text is written by
 :mod:`aamrepro.presentation.answer`.
@@ -33,12 +37,11 @@ import pandas as pd
 
 from aamrepro.analysis import reliable as rl
 from aamrepro.analysis.stats import BETTER, NO_INTERVAL, UNDECIDED, WORSE
-from aamrepro.sim.rollout import ACTION_COUNT_COLUMNS
 
 __all__ = ["ANSWER_METRIC", "COST_METRICS", "STRENGTH_METRICS", "CLASSICAL_RESOLVERS",
-           "LEARNED", "LEVEL_METRIC", "FEWER", "MORE", "MIXED", "pooled_value",
-           "best_resolver", "strength", "one_seed_verdict", "decided", "level_verdicts",
-           "world_answers"]
+           "LEARNED", "LEVEL_METRIC", "CURVE_NAME", "FEWER", "MORE", "MIXED", "SPLIT",
+           "INCOMPLETE", "pooled_value", "lowest", "best_resolver", "strength",
+           "one_seed_verdict", "decided", "level_verdicts", "world_answers"]
 
 #: The metric on which the answer is decided (issue 31 item 4): in-flight LOS / flight hour.
 ANSWER_METRIC: str = "los_in_flight_per_fh"
@@ -55,44 +58,42 @@ CLASSICAL_RESOLVERS: tuple[str, ...] = ("geometric", "mvp", "mvp_untuned", "vo")
 LEARNED: tuple[tuple[str, str], ...] = (("dqn", "DQN"), ("shielded", "shielded DQN"))
 #: The metric of the degradation curve the levels are read on (D106: per episode).
 LEVEL_METRIC: str = "los_events_in_flight"
-#: Level verdicts of :func:`level_verdicts`.
-FEWER, MORE, MIXED = "fewer", "more", "not distinguishable"
+#: A seed's DQN in the degradation curve (``orchestration.layout.dqn_eval_name``'s name for
+#: the paper-surveillance grid; tests/test_answer.py checks the two agree).
+CURVE_NAME: str = "dqn_s{seed}"
+#: Level verdicts of :func:`level_verdicts`: every seed's interval below / above the
+#: resolver's; some seed's overlaps it; the seeds disagree (one below, one above); some seed
+#: is missing at that level.
+FEWER, MORE, MIXED, SPLIT, INCOMPLETE = ("fewer", "more", "not distinguishable",
+                                         "seeds disagree", "not every seed evaluated")
 
 
 def pooled_value(grid: Any, metric: str, dt: float) -> float:
-    """``metric`` over the whole grid (the ratio of its scenario totals, as
-    ``analysis.metrics.policy_table`` pools them)."""
-    m = rl.SCORE_METRICS[metric]
-    df = grid.scenarios
-    df = df[df["type"] == "all"] if "type" in df.columns else df
-    ok = [c for c in m.numerator if c in df.columns]
-    if len(ok) < len(m.numerator):
-        return float("nan")
-    num = df[list(m.numerator)].to_numpy(float).sum()
-    steps = df[list(ACTION_COUNT_COLUMNS)].to_numpy(float).sum()
-    eps = df["episodes"].to_numpy(float)
-    den = {"flight_hours": steps * dt / 3600.0, "agent_steps": steps,
-           "episodes": eps.sum(), "aircraft": float((df["n_agents"] * eps).sum())
-           }[m.denominator]
-    return float(num / den) if den > 0 else float("nan")
+    """``metric`` over the whole grid (:func:`aamrepro.analysis.reliable.grid_value`)."""
+    return rl.grid_value(grid.scenarios, metric, dt)
+
+
+def lowest(values: Mapping[str, Any], order: Sequence[str] = CLASSICAL_RESOLVERS
+           ) -> str | None:
+    """The name in ``order`` with the lowest finite value of ``values`` (ties: ``order``'s
+    first); None when none has one. The one rule that picks "the best resolver"."""
+    vals = {n: float(v) for n, v in values.items()
+            if n in order and v is not None and np.isfinite(float(v))}
+    return min(vals, key=lambda n: (vals[n], list(order).index(n))) if vals else None
 
 
 def best_resolver(baselines: Mapping[str, Any], dt: float, metric: str = ANSWER_METRIC
                   ) -> str | None:
     """The classical resolver (:data:`CLASSICAL_RESOLVERS`) among ``baselines`` (name ->
-    tables) with the lowest ``metric`` over the grid (ties: that tuple's order); None when
-    none was evaluated or none has a finite value (D112)."""
-    vals = {n: pooled_value(baselines[n], metric, dt) for n in CLASSICAL_RESOLVERS
-            if n in baselines}
-    vals = {n: v for n, v in vals.items() if np.isfinite(v)}
-    return min(vals, key=lambda n: (vals[n], CLASSICAL_RESOLVERS.index(n))) if vals else None
+    tables) with the lowest ``metric`` over the grid (:func:`lowest`); None when none was
+    evaluated or none has a finite value (D112)."""
+    return lowest({n: pooled_value(g, metric, dt) for n, g in baselines.items()})
 
 
 def _baseline_intervals(baselines: Mapping[str, Any], dt: float, reps: int
                         ) -> dict[str, dict[str, Any]]:
     """Every baseline's value of each :data:`STRENGTH_METRICS` over the grid, with its 95 %
-    interval over episodes (redrawn within each scenario; none for tables evaluated before
-    D111's per-episode columns)."""
+    interval over episodes (redrawn within each scenario); without one, ``why`` says why."""
     out: dict[str, dict[str, Any]] = {}
     for name, g in baselines.items():
         row = {}
@@ -112,37 +113,6 @@ def _baseline_intervals(baselines: Mapping[str, Any], dt: float, reps: int
     return out
 
 
-def strength(learned: Mapping[str, Mapping[int, Any]], baselines: Mapping[str, Any],
-             dt: float, *, reps: int = rl.BOOT_REPS, episode_reps: int = rl.EPISODE_REPS
-             ) -> dict[str, Any]:
-    """The statistics table of one study: for each learned policy (``learned``: ``"dqn"`` /
-    ``"shielded"`` -> seed -> tables; empty ones skipped) and each :data:`STRENGTH_METRICS`,
-    :func:`aamrepro.analysis.reliable.comparison_row` against the best classical resolver
-    (:func:`best_resolver`) and, on :data:`ANSWER_METRIC`, against ``maintain`` (doing
-    nothing); and every baseline's grid value with its interval over episodes. ``resolver``
-    is None (and ``rows`` empty) when the study evaluated no classical resolver."""
-    best = best_resolver(baselines, dt)
-    rows: list[dict[str, Any]] = []
-    for who, _ in LEARNED:
-        grids = [learned.get(who, {})[s] for s in sorted(learned.get(who, {}))]
-        if not grids:
-            continue
-        against = [(best, key) for key in STRENGTH_METRICS] if best else []
-        if "maintain" in baselines:
-            against.append(("maintain", ANSWER_METRIC))
-        for base, key in against:
-            if not _has([*grids, baselines[base]], key):
-                continue  # tables evaluated before the metric's columns (D89): no row
-            row = rl.comparison_row(key, who, grids, base, [baselines[base]], dt,
-                                    reps=reps, episode_reps=episode_reps)
-            rows.append({**row, "seeds": len(grids),
-                         "paired_episodes": _paired_episodes(grids, baselines[base], key, dt,
-                                                             episode_reps)})
-    return {"metric": ANSWER_METRIC, "resolver": best, "rows": rows,
-            "resolvers": [n for n in CLASSICAL_RESOLVERS if n in baselines],
-            "baselines": _baseline_intervals(baselines, dt, episode_reps)}
-
-
 def _has(grids: Sequence[Any], key: str) -> bool:
     """Every grid's scenarios table has the columns of metric ``key``."""
     need = rl.SCORE_METRICS[key].numerator
@@ -152,16 +122,61 @@ def _has(grids: Sequence[Any], key: str) -> bool:
 def _paired_episodes(grids: Sequence[Any], base: Any, key: str, dt: float, reps: int
                      ) -> dict[str, Any] | None:
     """One seed against a baseline, paired per (scenario, episode) (the same initial traffic
-    under both, common random numbers): the interval is over episodes, so it speaks for this
-    trained policy, not for the learner over seeds; None with 2+ seeds (the seed-level
-    comparison decides) or tables without the metric's per-episode columns (before D111)."""
+    under both): :func:`aamrepro.analysis.reliable.paired_ratio_difference`. None with 2+
+    seeds (the seed-level comparison decides); ``{"why": ...}`` where it cannot be taken."""
+    if len(grids) != 1:
+        return None
     m = rl.SCORE_METRICS[key]
     a, b = getattr(grids[0], "episodes", None), getattr(base, "episodes", None)
-    if len(grids) != 1 or a is None or b is None or not len(a) or not len(b):
-        return None
-    if not all(c in t.columns for t in (a, b) for c in m.numerator):
-        return None
-    return rl.paired_difference(a, b, m, dt, level="episodes", reps=reps)
+    if (a is None or b is None or not len(a) or not len(b)
+            or not all(c in t.columns for t in (a, b) for c in m.numerator)):
+        return {"why": "one seed, and its tables have no per-episode columns (before D111)"}
+    try:
+        return rl.paired_ratio_difference(a, b, m, dt, reps=reps)
+    except ValueError as err:
+        return {"why": str(err)}
+
+
+def _comparison(key: str, who: str, grids: Sequence[Any], base: str, table: Any, dt: float,
+                reps: int, episode_reps: int) -> dict[str, Any]:
+    """One statistics row (:func:`aamrepro.analysis.reliable.comparison_row` plus the
+    one-seed pairing); a comparison the tables cannot give is a row with ``why``."""
+    try:
+        row = rl.comparison_row(key, who, grids, base, [table], dt, reps=reps,
+                                episode_reps=episode_reps)
+    except ValueError as err:  # e.g. grids of other evaluate blocks: said, not fatal
+        return {"metric": key, "label": rl.SCORE_METRICS[key].label, "policy_a": who,
+                "policy_b": base, "seeds": len(grids), "verdict": NO_INTERVAL,
+                "lower_is_better": rl.SCORE_METRICS[key].lower_is_better, "why": str(err),
+                "iqm_a": {}, "iqm_b": {}, "paired": {}, "p_a_better": {},
+                "paired_episodes": None}
+    return {**row, "seeds": len(grids),
+            "paired_episodes": _paired_episodes(grids, table, key, dt, episode_reps)}
+
+
+def strength(learned: Mapping[str, Mapping[int, Any]], baselines: Mapping[str, Any],
+             dt: float, *, reps: int = rl.BOOT_REPS, episode_reps: int = rl.EPISODE_REPS
+             ) -> dict[str, Any]:
+    """The statistics table of one study: for each learned policy (``learned``: ``"dqn"`` /
+    ``"shielded"`` -> seed -> tables; empty ones skipped) and each :data:`STRENGTH_METRICS`
+    a comparison (:func:`_comparison`) against the best classical resolver
+    (:func:`best_resolver`) and, on :data:`ANSWER_METRIC`, against ``maintain`` (doing
+    nothing); and every baseline's grid value with its interval over episodes. ``resolver``
+    is None and ``rows`` empty when the study evaluated no classical resolver."""
+    best = best_resolver(baselines, dt)
+    rows: list[dict[str, Any]] = []
+    for who, _ in LEARNED if best else ():
+        grids = [learned.get(who, {})[s] for s in sorted(learned.get(who, {}))]
+        if not grids:
+            continue
+        against = [(best, key) for key in STRENGTH_METRICS]
+        if "maintain" in baselines:
+            against.append(("maintain", ANSWER_METRIC))
+        rows += [_comparison(key, who, grids, base, baselines[base], dt, reps, episode_reps)
+                 for base, key in against if _has([*grids, baselines[base]], key)]
+    return {"metric": ANSWER_METRIC, "resolver": best, "rows": rows,
+            "resolvers": [n for n in CLASSICAL_RESOLVERS if n in baselines],
+            "baselines": _baseline_intervals(baselines, dt, episode_reps)}
 
 
 def one_seed_verdict(paired: Mapping[str, Any] | None, lower_is_better: bool) -> str:
@@ -185,17 +200,23 @@ def decided(row: Mapping[str, Any] | None) -> str:
     paired episodes (:func:`one_seed_verdict`)."""
     if row is None:
         return NO_INTERVAL
-    if row.get("seeds", 0) >= 2:
+    if row.get("seeds", 0) >= 2 or row.get("why"):
         return str(row["verdict"])
     return one_seed_verdict(row.get("paired_episodes"), bool(row["lower_is_better"]))
+
+
+def _seed_word(d: Mapping[str, Any], r: Mapping[str, Any]) -> str:
+    return FEWER if d["hi"] < r["lo"] else MORE if d["lo"] > r["hi"] else MIXED
 
 
 def level_verdicts(curve: pd.DataFrame | None, resolver: str | None,
                    seeds: Sequence[int], metric: str = LEVEL_METRIC) -> list[dict[str, Any]]:
     """Per surveillance level of a study's degradation curve (D106): each seed's DQN
-    (``dqn_s<seed>``) against ``resolver`` on ``metric`` (per episode, intervals over
-    episodes). :data:`FEWER` when every seed's interval lies wholly below the resolver's,
-    :data:`MORE` when wholly above, else :data:`MIXED`; ``[]`` without a curve or resolver."""
+    (:data:`CURVE_NAME`) against ``resolver`` on ``metric`` (per episode, intervals over
+    episodes). :data:`FEWER` / :data:`MORE` when every seed's interval lies wholly below /
+    above the resolver's, :data:`SPLIT` when some lie below and some above,
+    :data:`INCOMPLETE` when a seed is missing there, else :data:`MIXED`; ``[]`` without a
+    curve or resolver."""
     if curve is None or len(curve) == 0 or resolver is None:
         return []
     c = curve[curve["metric"] == metric]
@@ -205,18 +226,14 @@ def level_verdicts(curve: pd.DataFrame | None, resolver: str | None,
         if resolver not in at.index:
             continue
         r = at.loc[resolver]
-        per = {}
-        for s in seeds:
-            name = f"dqn_s{s}"
-            if name in at.index:
-                d = at.loc[name]
-                per[int(s)] = (FEWER if d["hi"] < r["lo"] else MORE if d["lo"] > r["hi"]
-                               else MIXED)
+        names = {int(s): CURVE_NAME.format(seed=s) for s in seeds}
+        per = {s: _seed_word(at.loc[n], r) for s, n in names.items() if n in at.index}
         if not per:
             continue
-        vals = set(per.values())
-        verdict = vals.pop() if len(vals) == 1 else MIXED
-        dq = at.loc[[f"dqn_s{s}" for s in per]]
+        words = set(per.values())
+        verdict = (INCOMPLETE if len(per) < len(names) else words.pop() if len(words) == 1
+                   else SPLIT if {FEWER, MORE} <= words else MIXED)
+        dq = at.loc[[names[s] for s in per]]
         out.append({"level": str(level), "verdict": verdict, "per_seed": per,
                     "dqn_mean": float(dq["mean"].mean()), "resolver_mean": float(r["mean"]),
                     "resolver_lo": float(r["lo"]), "resolver_hi": float(r["hi"]),
@@ -226,6 +243,7 @@ def level_verdicts(curve: pd.DataFrame | None, resolver: str | None,
 
 def _row(strength_: Mapping[str, Any], who: str, metric: str, base: str | None
          ) -> dict[str, Any] | None:
+    """The statistics row of ``who`` against ``base`` on ``metric``, if the table has it."""
     return next((r for r in strength_["rows"] if r["policy_a"] == who
                  and r["metric"] == metric and r["policy_b"] == base), None)
 
@@ -235,12 +253,22 @@ _ANSWER_WORD: dict[str, str] = {BETTER: FEWER, WORSE: MORE, UNDECIDED: MIXED,
                                 NO_INTERVAL: NO_INTERVAL}
 
 
+def _levels_or_why(sec: Mapping[str, Any], costs: Mapping[str, Any]) -> dict[str, Any]:
+    """The DQN's level verdicts, withheld (with the reason) where it lands more aircraft than
+    the resolver: per episode, an aircraft that lands at once has no conflict left to have."""
+    landed = costs.get("landed_aircraft_share")
+    if landed is not None and decided(landed) == WORSE:
+        return {"levels": [], "levels_withheld": "its aircraft land more often than the "
+                "resolver's, and per episode a landed aircraft has no conflict left"}
+    return {"levels": sec.get("levels") or [], "levels_withheld": None}
+
+
 def world_answers(sections: Mapping[str, Mapping[str, Any]]) -> list[dict[str, Any]]:
     """The answer per world (issue 31 item 4), from the report's study sections (each with
     ``strength`` and ``levels``): one entry per world in study order, one item per study of
     that world and learned policy, with the answer word (:data:`FEWER`, :data:`MORE`,
     :data:`MIXED`, or no interval), the answer metric's comparison row, the cost rows and the
-    level verdicts."""
+    level verdicts (the DQN's; the curve does not fly the shielded DQN)."""
     worlds: dict[str, list[dict[str, Any]]] = {}
     for name, sec in sections.items():
         st = sec.get("strength")
@@ -250,13 +278,13 @@ def world_answers(sections: Mapping[str, Mapping[str, Any]]) -> list[dict[str, A
             main = _row(st, who, ANSWER_METRIC, st["resolver"])
             if main is None:
                 continue
+            costs = {k: _row(st, who, k, st["resolver"]) for k in COST_METRICS}
+            levels = (_levels_or_why(sec, costs) if who == "dqn"
+                      else {"levels": [], "levels_withheld": None})
             worlds.setdefault(str(sec.get("world")), []).append({
                 "study": name, "policy": who, "label": label, "seeds": main["seeds"],
                 "resolver": st["resolver"], "answer": _ANSWER_WORD[decided(main)],
                 "over": "seeds" if main["seeds"] >= 2 else "episodes of one seed",
-                "main": main,
-                "against_maintain": _row(st, who, ANSWER_METRIC, "maintain"),
-                "costs": {k: _row(st, who, k, st["resolver"]) for k in COST_METRICS},
-                # the degradation curve flies the DQN alone, not behind the shield
-                "levels": (sec.get("levels") or []) if who == "dqn" else []})
+                "main": main, "against_maintain": _row(st, who, ANSWER_METRIC, "maintain"),
+                "costs": costs, **levels})
     return [{"world": w, "items": items} for w, items in worlds.items()]

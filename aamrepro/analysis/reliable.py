@@ -53,7 +53,8 @@ __all__ = ["IQM_TRIM", "BOOT_REPS", "EPISODE_REPS", "PROFILE_REPS", "CONFIDENCE"
            "stratified_bootstrap", "iqm_ci",
            "probability_of_improvement", "poi_ci", "performance_profile", "scenario_scores",
            "score_matrix", "episode_matrix", "EPISODE_STATISTICS", "episode_interval",
-           "check_common_grid", "paired_difference", "comparison_verdict", "comparison_row",
+           "check_common_grid", "paired_difference", "paired_ratio_difference", "grid_value",
+           "comparison_verdict", "comparison_row",
            "methods_text"]
 
 #: Share of cells cut from each end by the interquartile mean (rliable's ``aggregate_iqm``).
@@ -294,6 +295,18 @@ def _num_den(table: pd.DataFrame, m: ScoreMetric, dt: float, level: str
     return num, den
 
 
+def grid_value(scenarios: pd.DataFrame, metric: str | ScoreMetric, dt: float = 1.0) -> float:
+    """``metric`` over one whole grid: the ratio of its scenarios' totals (``type == "all"``),
+    as ``analysis.metrics.policy_table`` pools it; NaN when the table lacks the metric's
+    columns (tables evaluated before them) or the denominator is 0."""
+    m = _metric(metric)
+    df = _one_grid(scenarios, "the scenarios table")
+    if any(c not in df.columns for c in m.numerator):
+        return float("nan")
+    num, den = _num_den(df, m, dt, "scenarios")
+    return float(num.sum() / den.sum()) if den.sum() > 0 else float("nan")
+
+
 def _ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(den > 0, num / np.where(den > 0, den, 1.0), np.nan)
@@ -485,6 +498,41 @@ def paired_difference(a: pd.DataFrame, b: pd.DataFrame, metric: str | ScoreMetri
     mean, lo, hi = _mean_interval(d, method, reps, confidence, seed)
     return {"metric": m.key, "level": level, "method": method, "n": int(d.size),
             "mean": mean, "lo": lo, "hi": hi, "confidence": confidence, **_tests(d.ravel())}
+
+
+def _paired_ratio_batch(cube: np.ndarray) -> np.ndarray:
+    """(B, episodes, scenarios, 4: num A, den A, num B, den B) -> (B,): the mean over
+    scenarios of A's ratio of totals minus B's (scenarios where either has no denominator
+    left out)."""
+    tot = cube.sum(axis=1)
+    d = _ratio(tot[..., 0], tot[..., 1]) - _ratio(tot[..., 2], tot[..., 3])
+    with np.errstate(invalid="ignore"):
+        return np.nanmean(d, axis=1)
+
+
+def paired_ratio_difference(a: pd.DataFrame, b: pd.DataFrame, metric: str | ScoreMetric,
+                            dt: float = 1.0, *, reps: int = BOOT_REPS,
+                            confidence: float = CONFIDENCE, seed: int = SEED
+                            ) -> dict[str, Any]:
+    """One grid of A against one grid of B evaluated on the same seeds (two episodes tables):
+    the mean over scenarios of the difference of the scenarios' ratios of totals (the
+    quantity :func:`comparison_row` pairs over seeds), with a percentile interval of a
+    bootstrap that redraws the episodes within each scenario, *the same episodes for A and B*
+    (episode e of scenario k starts from the same traffic under both). Unlike
+    :func:`paired_difference` at ``level="episodes"`` (each episode's own rate), a short
+    episode (a landing, an early exit) weighs by its flight time, as in the IQM and the
+    report's pooled values."""
+    m = _metric(metric)
+    (ca, ia), (cb, ib) = episode_matrix(a, m, dt), episode_matrix(b, m, dt)
+    if not ia.equals(ib) or ca.shape != cb.shape:
+        raise ValueError("the two episodes tables cover other scenarios or episodes; pair "
+                         "grids of the same evaluate block")
+    cube = np.concatenate([ca, cb], axis=-1)
+    mean, lo, hi = stratified_bootstrap(cube, _paired_ratio_batch, reps=reps,
+                                        confidence=confidence, seed=seed)
+    return {"metric": m.key, "level": "episodes", "method": "bootstrap (ratios of totals)",
+            "n": int(ca.shape[0] * ca.shape[1]), "mean": mean, "lo": lo, "hi": hi,
+            "confidence": confidence}
 
 
 # --------------------------------------------------------------------------------------------

@@ -4,8 +4,9 @@ README's answer block and each study's statistics table, all generated from the 
 so that every sentence carrying a number or a comparison word comes from the data.
 
 :func:`readme_block` is what ``scripts/readme_answer.py`` writes between the README's
-:data:`README_BEGIN` and :data:`README_END` markers; ``tests/test_readme_answer.py`` checks
-that the committed README holds exactly the block of the committed report JSON.
+:data:`README_BEGIN` and :data:`README_END` markers (``report.readme_block`` adds the header's
+sentences); ``tests/test_readme_answer.py`` checks that the committed README holds exactly
+the block of the committed report JSON.
 """
 
 from __future__ import annotations
@@ -28,19 +29,22 @@ _FORMAT: dict[str, tuple[int, bool]] = {
     "los_in_flight_per_fh": (1, False), "los_agent_step_share": (1, True),
     "landed_aircraft_share": (1, True), "valid_exit_share": (1, True),
     "invalid_exit_share": (1, True)}
-#: The answer word as the sentence says it (format: the resolver).
+#: The answer word as the sentence says it (format: the resolver, the reason of "no
+#: interval").
 _ANSWER_TEXT: dict[str, str] = {
     ans.FEWER: "**fewer** in-flight LOS events per flight hour than `{0}`",
     ans.MORE: "**more** in-flight LOS events per flight hour than `{0}`",
     ans.MIXED: "**not measurably fewer or more** in-flight LOS events per flight hour than "
                "`{0}`",
-    NO_INTERVAL: "in-flight LOS events per flight hour against `{0}` **undecided** (no "
-                 "interval: tables without per-episode columns, D111)"}
+    NO_INTERVAL: "**undecided** against `{0}` on in-flight LOS events per flight hour (no "
+                 "interval: {1})"}
 _VERDICT_TEXT: dict[str, str] = {BETTER: "better", WORSE: "worse",
                                  UNDECIDED: "not distinguishable", NO_INTERVAL: "no interval"}
+_PCT: str = f"{100 * rl.CONFIDENCE:g} %"
 
 
 def _ci(d: Mapping[str, Any] | None, key: str) -> str:
+    """A value with its interval in the metric's format (``n/a`` without a value)."""
     if not d:
         return "n/a"
     digits, pct = _FORMAT.get(key, (3, False))
@@ -48,30 +52,40 @@ def _ci(d: Mapping[str, Any] | None, key: str) -> str:
 
 
 def _p(d: Mapping[str, Any] | None) -> str:
+    """A probability with its interval."""
     return ci_text(d.get("mean"), d.get("lo"), d.get("hi"), digits=2) if d else "n/a"
 
 
 def _iqm(d: Mapping[str, Any], key: str) -> str:
+    """An IQM with its interval and what the interval is over (seeds or episodes: they
+    measure different things, so the reader is told which)."""
     over = d.get("over")
-    return _ci(d, key) + (f" (interval over {over})" if over else "")
+    return _ci(d, key) + (f" ({over})" if over else "")
+
+
+def _why(row: Mapping[str, Any]) -> str:
+    """Why a row has no interval, from the row itself."""
+    pe = row.get("paired_episodes") or {}
+    return str(row.get("why") or pe.get("why") or "one run on each side")
 
 
 def _evidence(row: Mapping[str, Any], label: str) -> str:
     """The numbers behind one comparison: IQMs, the paired difference and P(better)."""
     key = row["metric"]
-    txt = (f"IQM over scenarios {_iqm(row['iqm_a'], key)} against "
-           f"{_iqm(row['iqm_b'], key)}")
+    txt = f"IQM over scenarios {_iqm(row['iqm_a'], key)} against {_iqm(row['iqm_b'], key)}"
+    pe = row.get("paired_episodes") or {}
     if row.get("seeds", 0) >= 2:
         txt += (f"; paired difference {_ci(row['paired'], key)} over "
-                f"{row['paired']['n']} scenarios, P({label} better) = "
+                f"{row['paired'].get('n', 0)} scenarios, P({label} better) = "
                 f"{_p(row['p_a_better'])}")
-    elif row.get("paired_episodes"):
-        pe = row["paired_episodes"]
-        txt += f"; paired difference {_ci(pe, key)} over {pe['n']:,} episodes"
+    elif "mean" in pe:
+        txt += (f"; paired difference {_ci(pe, key)} over {pe['n']:,} (scenario, episode) "
+                "pairs")
     return txt
 
 
 def _cost_text(item: Mapping[str, Any]) -> str:
+    """The cost rows: each with the learned policy's and the resolver's IQM and the verdict."""
     parts = []
     for key in ans.COST_METRICS:
         row = item["costs"].get(key)
@@ -79,34 +93,42 @@ def _cost_text(item: Mapping[str, Any]) -> str:
             continue
         parts.append(f"{rl.SCORE_METRICS[key].label} {_ci(row['iqm_a'], key)} against "
                      f"{_ci(row['iqm_b'], key)} ({_VERDICT_TEXT[ans.decided(row)]})")
-    return "; ".join(parts) if parts else "no cost metric"
+    return "; ".join(parts) if parts else "no cost metric evaluated"
 
 
-def _levels_text(levels: Sequence[Mapping[str, Any]], resolver: str) -> str:
+def _levels_text(item: Mapping[str, Any]) -> str:
+    """The surveillance levels sentence (or why it is withheld)."""
+    if item.get("levels_withheld"):
+        return (" Surveillance levels not compared per episode: "
+                f"{item['levels_withheld']}.")
+    levels = item.get("levels") or []
     if not levels:
         return ""
     by: dict[str, list[str]] = {}
     for lv in levels:
         by.setdefault(lv["verdict"], []).append(f"`{lv['level']}`")
-    said = "; ".join(f"{w} at {', '.join(by[w])}" for w in (ans.FEWER, ans.MORE, ans.MIXED)
-                     if w in by)
+    order = (ans.FEWER, ans.MORE, ans.MIXED, ans.SPLIT, ans.INCOMPLETE)
+    said = "; ".join(f"{w} at {', '.join(by[w])}" for w in order if w in by)
     return (f" Along the surveillance levels (in-flight LOS events per episode on the "
-            f"degradation sub-grid, every seed's interval against {resolver}'s): {said}.")
+            f"degradation sub-grid, every seed's {_PCT} interval against "
+            f"`{item['resolver']}`'s): {said}.")
 
 
 def _item_line(world: str, item: Mapping[str, Any]) -> str:
+    """One bullet of the answer: a world, a study, a learned policy."""
     seeds = item["seeds"]
     main = item["main"]
     head = (f"- **World `{world}`**, study `{item['study']}`, {item['label']} "
-            f"({seeds} seed{'s' if seeds != 1 else ''}; verdict over "
-            f"{item['over']}): {_ANSWER_TEXT[item['answer']].format(item['resolver'])}, the "
-            f"study's best classical resolver: {_evidence(main, item['label'])}.")
+            f"({seeds} seed{'s' if seeds != 1 else ''}; verdict over {item['over']}): "
+            f"{_ANSWER_TEXT[item['answer']].format(item['resolver'], _why(main))}, the "
+            "classical resolver with the fewest of them in this study: "
+            f"{_evidence(main, item['label'])}.")
     vs0 = item.get("against_maintain")
     if vs0 is not None:
         head += (f" Against doing nothing (`maintain`, IQM "
                  f"{_ci(vs0['iqm_b'], vs0['metric'])}): {_VERDICT_TEXT[ans.decided(vs0)]}.")
-    head += f" At a cost of: {_cost_text(item)}."
-    return head + _levels_text(item.get("levels") or [], item["resolver"])
+    head += f" Costs: {_cost_text(item)}."
+    return head + _levels_text(item)
 
 
 def answer_lines(report: Mapping[str, Any]) -> list[str]:
@@ -115,8 +137,7 @@ def answer_lines(report: Mapping[str, Any]) -> list[str]:
     if "answer" not in report:
         return ["This report was computed before the answer existed (issue 31): `make "
                 "reproduce` regenerates it."]
-    worlds = report["answer"] or []
-    lines = [_item_line(w["world"], it) for w in worlds for it in w["items"]]
+    lines = [_item_line(w["world"], it) for w in report["answer"] or [] for it in w["items"]]
     if not lines:
         return ["No study of this report evaluated a classical resolver, so the question "
                 "is not answered here."]
@@ -133,28 +154,41 @@ def readme_block(report: Mapping[str, Any], source: str = "docs/replication_repo
     return "\n".join([README_BEGIN, intro, "", *answer_lines(report), *extra, README_END])
 
 
+def _strength_row(r: Mapping[str, Any]) -> str:
+    """One row of the statistics table."""
+    key = r["metric"]
+    pe = r.get("paired_episodes") or {}
+    if r.get("why"):
+        diff = f"n/a ({r['why']})"
+    elif r.get("seeds", 0) >= 2 or "mean" not in pe:
+        diff = _ci(r["paired"], key)
+    else:
+        diff = f"{_ci(pe, key)} (episodes)"
+    return (f"| {r['policy_a']} | {r['label']} | {r['policy_b']} | {_iqm(r['iqm_a'], key)} | "
+            f"{_iqm(r['iqm_b'], key)} | {diff} | {_p(r['p_a_better'])} | "
+            f"{_VERDICT_TEXT[ans.decided(r)]} |")
+
+
 def strength_md(sec: Mapping[str, Any]) -> list[str]:
     """A study's statistics table (issue 31 item 3) for its detail file."""
     st = sec.get("strength")
-    if not st or not st.get("rows"):
+    if not st or not st.get("rows") or st.get("resolver") is None:
         return []
     L = ["## Statistics a referee accepts (IQM, P(better), paired differences)", "",
-         f"Against `{st['resolver']}` (the best of the classical resolvers "
-         f"{', '.join(f'`{r}`' for r in st['resolvers'])} on in-flight LOS per flight hour) "
-         "and, on that metric, against `maintain`. Method: [methods](methods.md).", "",
+         f"Against `{st['resolver']}`, of the classical resolvers "
+         f"{', '.join(f'`{r}`' for r in st['resolvers'])} the one with the fewest in-flight "
+         "LOS events per flight hour here (D112), and on that metric against `maintain`. An "
+         "IQM's interval is over seeds (the learned policy: seed to seed) or over episodes (a "
+         "baseline: traffic to traffic); they measure different things, so their overlap is "
+         "not the test: the paired difference and P(better) are. Method: "
+         "[methods](methods.md#how-the-answer-is-read).", "",
          "| policy | metric | against | IQM (policy) | IQM (baseline) | paired difference "
          "| P(policy better) | verdict |", "|---|---|---|---|---|---|---|---|"]
-    for r in st["rows"]:
-        key = r["metric"]
-        pe = r.get("paired_episodes")
-        diff = (_ci(r["paired"], key) if r.get("seeds", 0) >= 2 or not pe
-                else f"{_ci(pe, key)} (episodes)")
-        L.append(f"| {r['policy_a']} | {r['label']} | {r['policy_b']} | "
-                 f"{_ci(r['iqm_a'], key)} | {_ci(r['iqm_b'], key)} | {diff} | "
-                 f"{_p(r['p_a_better'])} | {_VERDICT_TEXT[ans.decided(r)]} |")
-    L += ["", "Every baseline over the whole grid, with its 95 % interval over episodes:", "",
-          "| baseline | " + " | ".join(rl.SCORE_METRICS[k].label for k in ans.STRENGTH_METRICS)
-          + " |", "|---|" + "---|" * len(ans.STRENGTH_METRICS)]
+    L += [_strength_row(r) for r in st["rows"]]
+    L += ["", f"Every baseline over the whole grid, with its {_PCT} interval over episodes:",
+          "", "| baseline | " + " | ".join(rl.SCORE_METRICS[k].label
+                                          for k in ans.STRENGTH_METRICS) + " |",
+          "|---|" + "---|" * len(ans.STRENGTH_METRICS)]
     for name, row in st["baselines"].items():
         L.append(f"| {name} | " + " | ".join(_ci(row.get(k), k) for k in ans.STRENGTH_METRICS)
                  + " |")
@@ -172,12 +206,17 @@ def methods_lines() -> list[str]:
             "- The opponent: of the classical resolvers "
             + ", ".join(f"`{r}`" for r in ans.CLASSICAL_RESOLVERS)
             + ", the one a study evaluated with the lowest value of that metric over the "
-            "whole grid (D112).",
+            "whole grid (D112; picked on the same tables it is compared on, which favours "
+            "the resolver slightly).",
             "- Two or more seeds: the verdict above (paired difference over scenarios and "
-            "P(better) both decided). One seed: the paired difference over (scenario, "
-            "episode) pairs alone decides, which speaks for that trained policy, not for the "
+            "P(better) both decided). One seed: the difference of the scenarios' ratios of "
+            "totals, its interval from the episodes redrawn within each scenario, the same "
+            "episodes for both policies; it speaks for that trained policy, not for the "
             "learner.",
+            "- An IQM's interval over seeds and a baseline's over episodes measure different "
+            "things (seed to seed, traffic to traffic); their overlap is not the test.",
             f"- Surveillance levels: per level of the degradation curve (D106), "
-            f"`{ans.LEVEL_METRIC}` per episode; fewer when every seed's 95 % interval lies "
+            f"`{ans.LEVEL_METRIC}` per episode; fewer when every seed's {_PCT} interval lies "
             "wholly below the resolver's, more when wholly above (unpaired, so "
-            "conservative).", ""]
+            "conservative); not compared where the DQN lands more aircraft than the "
+            "resolver (per episode a landed aircraft has no conflict left).", ""]

@@ -65,7 +65,6 @@ import numpy as np
 from aamrepro import numerics
 from aamrepro.analysis import answer
 from aamrepro.analysis import metrics as an
-from aamrepro.analysis.answer import CLASSICAL_RESOLVERS
 from aamrepro.analysis.claims import (
     CLAIM_IDS,
     CLAIM_SHORT,
@@ -311,16 +310,13 @@ def _over(per_seed: Mapping[int, float], confidence: float, share: bool = False
                          scale="logit" if share else "linear")}
 
 
-
-
 def best_classical(sec: Mapping[str, Any]) -> str | None:
-    """The classical resolver of a study section with the lowest LOS agent-step share (ties:
-    :data:`CLASSICAL_RESOLVERS` order); None when the study evaluated none of them."""
+    """The classical resolver of a study section with the lowest LOS agent-step share (the
+    goal's pick, issue 19; ties: ``analysis.answer.CLASSICAL_RESOLVERS`` order, by
+    :func:`aamrepro.analysis.answer.lowest`); None when the study evaluated none of them."""
     los = next((m["baselines"] for m in sec["comparison"]
                 if m["key"] == "los_agent_step_share"), {})
-    vals = {n: float(v) for n, v in los.items()
-            if n in CLASSICAL_RESOLVERS and v is not None and np.isfinite(float(v))}
-    return min(vals, key=lambda n: (vals[n], CLASSICAL_RESOLVERS.index(n))) if vals else None
+    return answer.lowest(los)
 
 
 def _goal(sec: Mapping[str, Any]) -> list[dict[str, Any]]:
@@ -1470,12 +1466,14 @@ def readme_block(report: Mapping[str, Any], source: str = "docs/replication_repo
     secs = report["sections"]
     more = [*_header_sentences(report),
             *[t for n in report["studies"] if (t := _degradation_sentence(secs[n]))]]
-    extra = (["", "What the tables say (each value with its 95 % interval over seeds; against "
-              "a baseline the word of the interval rule):", "", *more] if more else [])
+    pct = f"{100 * float(report.get('confidence', 0.95)):g} %"
+    extra = (["", f"What the tables say (each value with its {pct} interval over seeds; "
+              "against a baseline the word of the interval rule):", "", *more] if more else [])
     names = report["studies"]
     if report.get("matrix"):
-        extra += ["", "The paper's claims C1-C12 (model §16; k/n = reproduced in k of n "
-                  "training seeds, brackets: partly):", "",
+        ids = [r["id"] for r in report["matrix"]]
+        extra += ["", f"The paper's claims {ids[0]}-{ids[-1]} (model §16; k/n = reproduced in "
+                  "k of n training seeds, in parentheses: partly):", "",
                   *_md_table(["claim", *[f"`{n}`" for n in names]],
                              [(f"{r['id']} {r.get('short') or r['claim']}",
                                *[r["cells"][n] for n in names]) for r in report["matrix"]])]
