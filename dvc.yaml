@@ -1,18 +1,29 @@
-# The pipeline that regenerates every figure and table of the paper (model §15), per study
-# (model §18). Each stage converts its notebook (jupytext percent .py) to .ipynb and executes it
-# with papermill through scripts/run_notebook.sh; parameters come from params.yaml (config
-# sections, `studies:`, `pipeline:`); executed notebooks are stage outputs in notebooks/executed/.
-# A stage passes a notebook only params_file, overrides and (per study) `-p study <name>`: the
-# notebook derives every folder from the study (aamrepro.orchestration.prologue.open_notebook, names by
-# aamrepro.orchestration.layout), and tests/test_pipeline.py checks that they are the outs below.
-#   dvc repro                  # everything that is out of date
+# The pipeline that regenerates every report of the package (issue 31) from one params.yaml:
+# the paper's replication (stage `report`, docs/replication_report.md), the learner report
+# (`learner_report`), the sensitivity atlas (`atlas_report`) and the answer (`answer_report`),
+# each over the studies its entry of params.yaml's `reports:` block names (model §18). Each
+# stage converts its notebook (jupytext percent .py) to .ipynb and executes it with papermill
+# through scripts/run_notebook.sh; parameters come from params.yaml (config sections,
+# `studies:`, `reports:`, `publish:`, `pipeline:`); executed notebooks are stage outputs in
+# notebooks/executed/.
+# A stage passes a notebook only params_file, overrides and (per study) `-p study <name>` (per
+# report `-p report <name>`): the notebook derives every folder from the study
+# (aamrepro.orchestration.prologue.open_notebook, names by aamrepro.orchestration.layout), and
+# tests/test_pipeline.py checks that they are the outs below.
+#   make reproduce / make learner / make atlas / make answer   # one report each (Makefile)
+#   dvc repro report           # the replication and everything upstream of it
 #   dvc repro -s pareto@primary   # one stage of one study
 #   dvc metrics show / dvc plots show
-# `train` trains every run of every study on Ray into data/runs/<run key>/ (keyed by config and
-# seed). The stages with `foreach: ${studies}` run once per study (`<stage>@<study>`) into
-# data/<study>/, figures/<study>/, notebooks/executed/<study>/: a new study is a params block.
-# The analysis figures of a study use its first seed; the report uses every seed.
-# Module deps: aamrepro/sim and aamrepro/learn as directories, the study modules one by one
+# `train@<study>` trains (or finds finished) its study's runs in the keyed store
+# data/runs/<run key>/ (keyed by config and seed, shared between studies; a git-ignored cache
+# that no stage declares) and writes the study's manifest data/<study>/runs.json, what the
+# stages that read the runs depend on. The stages with `foreach: ${studies}` run once per study
+# (`<stage>@<study>`) into data/<study>/, figures/<study>/, notebooks/executed/<study>/: a new
+# study is a params block; `policies@<study>` runs for the studies of `publish:`. The report
+# stages are written out (a foreach cannot give each report its own studies' deps):
+# scripts/sync_dvc_deps.py writes them from the `reports:` block, between the two marker lines.
+# The analysis figures of a study use its first seed; the reports use every seed.
+# Module deps: aamrepro/sim and aamrepro/learn as directories, the other modules one by one
 # (scripts/sync_dvc_deps.py keeps them in step with the notebooks' imports).
 
 stages:
@@ -56,57 +67,62 @@ stages:
           cache: false
       - notebooks/executed/01_corridor.ipynb
   train:
-    desc: "every training run of every study (model §12, §18) as tasks on Ray, keyed by config and seed"
-    cmd: >-
-      bash scripts/run_notebook.sh notebooks/02_train.py notebooks/executed/02_train.ipynb
-      -p params_file params.yaml -y "overrides: {}"
-      -p sweep True -p progress True
-      --log-output
-    deps:
-      - notebooks/02_train.py
-      - scripts/run_notebook.sh
-      - aamrepro/__init__.py
-      - aamrepro/analysis/__init__.py
-      - aamrepro/analysis/metrics.py
-      - aamrepro/analysis/paper.py
-      - aamrepro/config.py
-      - aamrepro/convergence.py
-      - aamrepro/files.py
-      - aamrepro/learn
-      - aamrepro/numerics.py
-      - aamrepro/orchestration/__init__.py
-      - aamrepro/orchestration/layout.py
-      - aamrepro/orchestration/prologue.py
-      - aamrepro/orchestration/reaper.py
-      - aamrepro/orchestration/runner.py
-      - aamrepro/orchestration/studies.py
-      - aamrepro/params.py
-      - aamrepro/presentation/__init__.py
-      - aamrepro/sim
-      - aamrepro/workspace.py
-    params:
-      - env
-      - dqn
-      - train
-      - studies
-    outs:
-      - data/runs:
-          persist: true
-      - notebooks/executed/02_train.ipynb
+    foreach: ${studies}
+    do:
+      desc: "the study's training runs (model §12, §18) as tasks on Ray, keyed by config and seed; its manifest"
+      cmd: >-
+        bash scripts/run_notebook.sh notebooks/02_train.py notebooks/executed/${key}/02_train.ipynb
+        -p params_file params.yaml -y "overrides: {}"
+        -p study ${key} -p sweep True -p progress True
+        --log-output
+      deps:
+        - notebooks/02_train.py
+        - scripts/run_notebook.sh
+        - aamrepro/__init__.py
+        - aamrepro/analysis/__init__.py
+        - aamrepro/analysis/metrics.py
+        - aamrepro/analysis/paper.py
+        - aamrepro/config.py
+        - aamrepro/convergence.py
+        - aamrepro/files.py
+        - aamrepro/learn
+        - aamrepro/numerics.py
+        - aamrepro/orchestration/__init__.py
+        - aamrepro/orchestration/layout.py
+        - aamrepro/orchestration/manifest.py
+        - aamrepro/orchestration/prologue.py
+        - aamrepro/orchestration/reaper.py
+        - aamrepro/orchestration/runner.py
+        - aamrepro/orchestration/studies.py
+        - aamrepro/params.py
+        - aamrepro/presentation/__init__.py
+        - aamrepro/sim
+        - aamrepro/workspace.py
+      params:
+        - env
+        - dqn
+        - train
+        - studies.${key}
+      outs:
+        - data/${key}/runs.json
+        - notebooks/executed/${key}/02_train.ipynb
   policies:
-    # the primary study's trained policies out of the run store, committed with git so that a
-    # clone can load them without training (make demo; docs/demo.md)
-    cmd: bash scripts/run_python.sh scripts/publish_policies.py --params params.yaml --study primary --dest policies/primary
-    deps:
-      - scripts/publish_policies.py
-      - scripts/run_python.sh
-      - aamrepro/numerics.py
-      - data/runs
-    params:
-      - studies.primary
-    outs:
-      - policies/primary:
-          cache: false
+    # the trained policies of the studies of `publish:` (primary, the best learner study) out
+    # of the run store, committed with git so that a clone can load them without training
+    # (make demo; docs/demo.md, docs/policies.md)
+    foreach: ${publish}
+    do:
+      cmd: bash scripts/run_python.sh scripts/publish_policies.py --params params.yaml --study ${item} --dest policies/${item}
+      deps:
+        - scripts/publish_policies.py
+        - scripts/run_python.sh
+        - aamrepro/numerics.py
+        - data/${item}/runs.json
+      params:
+        - studies.${item}
+      outs:
+        - policies/${item}:
+            cache: false
   world:
     foreach: ${studies}
     do:
@@ -183,6 +199,7 @@ stages:
         - aamrepro/numerics.py
         - aamrepro/orchestration/__init__.py
         - aamrepro/orchestration/layout.py
+        - aamrepro/orchestration/manifest.py
         - aamrepro/orchestration/prologue.py
         - aamrepro/orchestration/reaper.py
         - aamrepro/orchestration/runner.py
@@ -192,7 +209,7 @@ stages:
         - aamrepro/presentation/plots.py
         - aamrepro/sim
         - aamrepro/workspace.py
-        - data/runs
+        - data/${key}/runs.json
       params:
         - env
         - dqn
@@ -260,7 +277,7 @@ stages:
         - aamrepro/presentation/plots.py
         - aamrepro/sim
         - aamrepro/workspace.py
-        - data/runs
+        - data/${key}/runs.json
       params:
         - env
         - evaluate
@@ -567,7 +584,7 @@ stages:
         - aamrepro/presentation/plots.py
         - aamrepro/sim
         - aamrepro/workspace.py
-        - data/runs
+        - data/${key}/runs.json
       params:
         - env
         - evaluate
@@ -583,17 +600,16 @@ stages:
             cache: false
         - notebooks/executed/${key}/10_degradation.ipynb
         - data/${key}/metrics/degradation.json
+  # --- report stages: written by scripts/sync_dvc_deps.py from params.yaml's reports: block ---
   report:
-    desc: "docs/replication_report.md (+ .json): claims C1-C12 over studies and seeds"
+    desc: "docs/replication_report.md (+ .json): claims C1-C12 over the studies primary, literal (reference primary)"
     cmd: >-
       bash scripts/run_notebook.sh notebooks/09_report.py notebooks/executed/09_report.ipynb
-      -p params_file params.yaml -y "overrides: {}"
-      -p report_md docs/replication_report.md -p report_json docs/replication_report.json
-      -p metrics_file docs/replication_metrics.json -p deviations_file docs/deviations.md
+      -p params_file params.yaml -y "overrides: {}" -p report replication
+      -p deviations_file docs/deviations.md
     deps:
       - notebooks/09_report.py
       - scripts/run_notebook.sh
-      - data
       - aamrepro/__init__.py
       - aamrepro/analysis/__init__.py
       - aamrepro/analysis/claims.py
@@ -610,7 +626,9 @@ stages:
       - aamrepro/numerics.py
       - aamrepro/orchestration/__init__.py
       - aamrepro/orchestration/layout.py
+      - aamrepro/orchestration/manifest.py
       - aamrepro/orchestration/prologue.py
+      - aamrepro/orchestration/reports.py
       - aamrepro/orchestration/studies.py
       - aamrepro/orchestration/study_data.py
       - aamrepro/params.py
@@ -619,12 +637,16 @@ stages:
       - aamrepro/presentation/report.py
       - aamrepro/sim
       - aamrepro/workspace.py
+      - data/primary
+      - data/literal
       - docs/deviations.md
     params:
       - analysis
       - env
       - train
-      - studies
+      - reports.replication
+      - studies.primary
+      - studies.literal
     outs:
       - docs/replication_report.md:
           cache: false
@@ -640,6 +662,248 @@ stages:
     metrics:
       - docs/replication_metrics.json:
           cache: false
+  learner_report:
+    desc: "docs/learner_report.md (+ .json): claims C1-C12 over the studies primary, exit_continues, maneuver_cost, threshold_observed, modern_dqn, resolvable, overtaking, overtaking_resolvable, resolvable_progress (reference primary)"
+    cmd: >-
+      bash scripts/run_notebook.sh notebooks/09_report.py notebooks/executed/09_learner_report.ipynb
+      -p params_file params.yaml -y "overrides: {}" -p report learner
+      -p deviations_file docs/deviations.md
+    deps:
+      - notebooks/09_report.py
+      - scripts/run_notebook.sh
+      - aamrepro/__init__.py
+      - aamrepro/analysis/__init__.py
+      - aamrepro/analysis/claims.py
+      - aamrepro/analysis/metrics.py
+      - aamrepro/analysis/outcomes.py
+      - aamrepro/analysis/paper.py
+      - aamrepro/analysis/stats.py
+      - aamrepro/analysis/text.py
+      - aamrepro/config.py
+      - aamrepro/convergence.py
+      - aamrepro/evaluation/registry.py
+      - aamrepro/evaluation/tables.py
+      - aamrepro/files.py
+      - aamrepro/numerics.py
+      - aamrepro/orchestration/__init__.py
+      - aamrepro/orchestration/layout.py
+      - aamrepro/orchestration/manifest.py
+      - aamrepro/orchestration/prologue.py
+      - aamrepro/orchestration/reports.py
+      - aamrepro/orchestration/studies.py
+      - aamrepro/orchestration/study_data.py
+      - aamrepro/params.py
+      - aamrepro/presentation/__init__.py
+      - aamrepro/presentation/plots.py
+      - aamrepro/presentation/report.py
+      - aamrepro/sim
+      - aamrepro/workspace.py
+      - data/primary
+      - data/exit_continues
+      - data/maneuver_cost
+      - data/threshold_observed
+      - data/modern_dqn
+      - data/resolvable
+      - data/overtaking
+      - data/overtaking_resolvable
+      - data/resolvable_progress
+      - docs/deviations.md
+    params:
+      - analysis
+      - env
+      - train
+      - reports.learner
+      - studies.primary
+      - studies.exit_continues
+      - studies.maneuver_cost
+      - studies.threshold_observed
+      - studies.modern_dqn
+      - studies.resolvable
+      - studies.overtaking
+      - studies.overtaking_resolvable
+      - studies.resolvable_progress
+    outs:
+      - docs/learner_report.md:
+          cache: false
+      - docs/learner_report.json:
+          cache: false
+      - docs/learner_report:
+          cache: false
+      - figures/learner_report/verdict_matrix.png:
+          cache: false
+      - figures/learner_report/verdict_matrix.pdf:
+          cache: false
+      - notebooks/executed/09_learner_report.ipynb
+    metrics:
+      - docs/learner_metrics.json:
+          cache: false
+  atlas_report:
+    desc: "docs/atlas_report.md (+ .json): claims C1-C12 over the studies primary, literal, spacing_50, spacing_150, spacing_250, state_velocity, hold_gamma, no_landing (reference primary)"
+    cmd: >-
+      bash scripts/run_notebook.sh notebooks/09_report.py notebooks/executed/09_atlas_report.ipynb
+      -p params_file params.yaml -y "overrides: {}" -p report atlas
+      -p deviations_file docs/deviations.md
+    deps:
+      - notebooks/09_report.py
+      - scripts/run_notebook.sh
+      - aamrepro/__init__.py
+      - aamrepro/analysis/__init__.py
+      - aamrepro/analysis/claims.py
+      - aamrepro/analysis/metrics.py
+      - aamrepro/analysis/outcomes.py
+      - aamrepro/analysis/paper.py
+      - aamrepro/analysis/stats.py
+      - aamrepro/analysis/text.py
+      - aamrepro/config.py
+      - aamrepro/convergence.py
+      - aamrepro/evaluation/registry.py
+      - aamrepro/evaluation/tables.py
+      - aamrepro/files.py
+      - aamrepro/numerics.py
+      - aamrepro/orchestration/__init__.py
+      - aamrepro/orchestration/layout.py
+      - aamrepro/orchestration/manifest.py
+      - aamrepro/orchestration/prologue.py
+      - aamrepro/orchestration/reports.py
+      - aamrepro/orchestration/studies.py
+      - aamrepro/orchestration/study_data.py
+      - aamrepro/params.py
+      - aamrepro/presentation/__init__.py
+      - aamrepro/presentation/plots.py
+      - aamrepro/presentation/report.py
+      - aamrepro/sim
+      - aamrepro/workspace.py
+      - data/primary
+      - data/literal
+      - data/spacing_50
+      - data/spacing_150
+      - data/spacing_250
+      - data/state_velocity
+      - data/hold_gamma
+      - data/no_landing
+      - docs/deviations.md
+    params:
+      - analysis
+      - env
+      - train
+      - reports.atlas
+      - studies.primary
+      - studies.literal
+      - studies.spacing_50
+      - studies.spacing_150
+      - studies.spacing_250
+      - studies.state_velocity
+      - studies.hold_gamma
+      - studies.no_landing
+    outs:
+      - docs/atlas_report.md:
+          cache: false
+      - docs/atlas_report.json:
+          cache: false
+      - docs/atlas_report:
+          cache: false
+      - figures/atlas_report/verdict_matrix.png:
+          cache: false
+      - figures/atlas_report/verdict_matrix.pdf:
+          cache: false
+      - notebooks/executed/09_atlas_report.ipynb
+    metrics:
+      - docs/atlas_metrics.json:
+          cache: false
+  answer_report:
+    desc: "docs/answer_report.md (+ .json): claims C1-C12 over the studies primary_5, threshold_observed_5, resolvable_progress_10, resolvable_progress_no_landing, primary_inflight, threshold_observed_inflight, resolvable_progress_inflight, resolvable_progress_no_landing_inflight, rp_without_exit_continues, rp_without_maneuver_cost, rp_without_include_separation, rp_without_double_q, rp_without_huber, rp_without_n_step, rp_without_progress, rp_maneuver_cost_0_05, rp_maneuver_cost_0_1, rp_maneuver_cost_0_5 (reference primary_5)"
+    cmd: >-
+      bash scripts/run_notebook.sh notebooks/09_report.py notebooks/executed/09_answer_report.ipynb
+      -p params_file params.yaml -y "overrides: {}" -p report answer
+      -p deviations_file docs/deviations.md
+    deps:
+      - notebooks/09_report.py
+      - scripts/run_notebook.sh
+      - aamrepro/__init__.py
+      - aamrepro/analysis/__init__.py
+      - aamrepro/analysis/claims.py
+      - aamrepro/analysis/metrics.py
+      - aamrepro/analysis/outcomes.py
+      - aamrepro/analysis/paper.py
+      - aamrepro/analysis/stats.py
+      - aamrepro/analysis/text.py
+      - aamrepro/config.py
+      - aamrepro/convergence.py
+      - aamrepro/evaluation/registry.py
+      - aamrepro/evaluation/tables.py
+      - aamrepro/files.py
+      - aamrepro/numerics.py
+      - aamrepro/orchestration/__init__.py
+      - aamrepro/orchestration/layout.py
+      - aamrepro/orchestration/manifest.py
+      - aamrepro/orchestration/prologue.py
+      - aamrepro/orchestration/reports.py
+      - aamrepro/orchestration/studies.py
+      - aamrepro/orchestration/study_data.py
+      - aamrepro/params.py
+      - aamrepro/presentation/__init__.py
+      - aamrepro/presentation/plots.py
+      - aamrepro/presentation/report.py
+      - aamrepro/sim
+      - aamrepro/workspace.py
+      - data/primary_5
+      - data/threshold_observed_5
+      - data/resolvable_progress_10
+      - data/resolvable_progress_no_landing
+      - data/primary_inflight
+      - data/threshold_observed_inflight
+      - data/resolvable_progress_inflight
+      - data/resolvable_progress_no_landing_inflight
+      - data/rp_without_exit_continues
+      - data/rp_without_maneuver_cost
+      - data/rp_without_include_separation
+      - data/rp_without_double_q
+      - data/rp_without_huber
+      - data/rp_without_n_step
+      - data/rp_without_progress
+      - data/rp_maneuver_cost_0_05
+      - data/rp_maneuver_cost_0_1
+      - data/rp_maneuver_cost_0_5
+      - docs/deviations.md
+    params:
+      - analysis
+      - env
+      - train
+      - reports.answer
+      - studies.primary_5
+      - studies.threshold_observed_5
+      - studies.resolvable_progress_10
+      - studies.resolvable_progress_no_landing
+      - studies.primary_inflight
+      - studies.threshold_observed_inflight
+      - studies.resolvable_progress_inflight
+      - studies.resolvable_progress_no_landing_inflight
+      - studies.rp_without_exit_continues
+      - studies.rp_without_maneuver_cost
+      - studies.rp_without_include_separation
+      - studies.rp_without_double_q
+      - studies.rp_without_huber
+      - studies.rp_without_n_step
+      - studies.rp_without_progress
+      - studies.rp_maneuver_cost_0_05
+      - studies.rp_maneuver_cost_0_1
+      - studies.rp_maneuver_cost_0_5
+    outs:
+      - docs/answer_report.md:
+          cache: false
+      - docs/answer_report.json:
+          cache: false
+      - docs/answer_report:
+          cache: false
+      - figures/answer_report/verdict_matrix.png:
+          cache: false
+      - figures/answer_report/verdict_matrix.pdf:
+          cache: false
+      - notebooks/executed/09_answer_report.ipynb
+    metrics:
+      - docs/answer_metrics.json:
+          cache: false
+  # --- end of the report stages ---
 
 # `dvc plots show` renders these (data series of the primary study, and the figures themselves).
 plots:

@@ -157,13 +157,15 @@ analysis:
   duration_bins: [1, 3, 5]
   test_ma_window: 5
 
-# Studies (model §18): a study is a world (config.WORLDS: v2, literal) + config overrides + a
-# list of training seeds. Its config is the sections above, then the world's values, then its
-# overrides, then train.seed = each seed. Runs are keyed by their config and seed
-# (aamrepro.orchestration.studies.run_key), so two studies that share a config and a seed share a run.
-# `dvc repro` runs every study of `studies:`; `make atlas` adds the studies of params-atlas.yaml
-# (in a scratch copy, outputs in runs/atlas/; see README "The sensitivity atlas").
+# Studies (model §18): a study is a world (config.WORLDS: v2, literal, inflight) + config
+# overrides + a list of training seeds. Its config is the sections above, then the world's
+# values, then its overrides, then train.seed = each seed. Runs are keyed by their config and
+# seed (aamrepro.orchestration.studies.run_key), so two studies that share a config and a seed
+# share a run (e.g. primary_5's seeds 42-44 are primary's runs). Every study of every report is
+# here (issue 31); `reports:` below says which studies each report covers, and a report's
+# make target trains and evaluates only those (docs/pipeline.md).
 studies:
+  # --- the replication (make reproduce) ---------------------------------------------------
   primary:
     title: "World v2, all 14 actions (the primary study)"
     world: v2
@@ -176,6 +178,266 @@ studies:
     # the first version's primary run bit for bit (its policies land at once: 56-80 s)
     overrides: {train: {parallel_episodes: 1}}
     seeds: [42]
+  # --- the learner studies (model §19, issue 19; make learner) ----------------------------
+  # Each varies one thing from `primary`: one reading of model §19 (A8, X7, the §7 opt-in, A9),
+  # all four together (`resolvable`), or the initial speed spread that makes conflicts arise in
+  # flight (`overtaking*`, an [A] beyond the paper's U(0.9, 1.1)); `resolvable_progress` adds to
+  # `resolvable` an alignment term that pays progress rather than direction (D80, an [A] beyond
+  # the paper, chosen after the paper-scale runs showed every learned variant flying its eVTOLs
+  # at 0.52-0.75 V0). 3 seeds each, as `primary`, so every study's DQN has an interval.
+  exit_continues:
+    title: "World v2, a valid exit bootstraps like a truncation (model §19 A8, D56)"
+    world: v2
+    overrides: {env: {exit_continues: true}}
+    seeds: [42, 43, 44]
+  maneuver_cost:
+    title: "World v2, a cost of 0.2 per non-maintain action (model §19 X7, D57)"
+    world: v2
+    overrides: {env: {reward: {maneuver_cost: 0.2}}}
+    seeds: [42, 43, 44]
+  threshold_observed:
+    title: "World v2, the separation threshold in the observation (model §7 opt-in, D59)"
+    world: v2
+    overrides: {env: {sensing: {include_separation: true}}}
+    seeds: [42, 43, 44]
+  modern_dqn:
+    title: "World v2, double-Q targets, Huber loss, 3-step returns (model §19 A9, D58)"
+    world: v2
+    overrides: {dqn: {double_q: true, loss: huber, n_step: 3}}
+    seeds: [42, 43, 44]
+  resolvable:
+    title: "World v2 with all four: exits continue, maneuver cost, threshold observed, modern DQN"
+    world: v2
+    overrides:
+      env: {exit_continues: true, reward: {maneuver_cost: 0.2}, sensing: {include_separation: true}}
+      dqn: {double_q: true, loss: huber, n_step: 3}
+    seeds: [42, 43, 44]
+  overtaking:
+    title: "World v2, initial speeds V0 U(0.7, 1.3): conflicts arise in flight (D60)"
+    world: v2
+    overrides: {env: {traffic: {speed_factor_min: 0.7, speed_factor_max: 1.3}}}
+    seeds: [42, 43, 44]
+  overtaking_resolvable:
+    title: "World v2, initial speeds V0 U(0.7, 1.3), with resolvable's learner and incentives"
+    world: v2
+    overrides:
+      env: {exit_continues: true, reward: {maneuver_cost: 0.2}, sensing: {include_separation: true},
+            traffic: {speed_factor_min: 0.7, speed_factor_max: 1.3}}
+      dqn: {double_q: true, loss: huber, n_step: 3}
+    seeds: [42, 43, 44]
+  resolvable_progress:
+    title: "World v2, resolvable with an alignment term that pays progress: v.d / max(|v|, V0) (D80)"
+    world: v2
+    overrides:
+      env: {exit_continues: true, reward: {maneuver_cost: 0.2, progress: true},
+            sensing: {include_separation: true}}
+      dqn: {double_q: true, loss: huber, n_step: 3}
+    seeds: [42, 43, 44]
+  # --- the sensitivity atlas (model §18; make atlas) ---------------------------------------
+  # One assumption varied at a time from `primary`, 1 seed each.
+  spacing_50:
+    title: "World v2 with lane centrelines 50 m apart (adjacent lanes)"
+    world: v2
+    overrides: {env: {corridor: {lane_gap_m: 0.0}}}
+    seeds: [42]
+  spacing_150:
+    title: "World v2 with lane centrelines 150 m apart"
+    world: v2
+    overrides: {env: {corridor: {lane_gap_m: 100.0}}}
+    seeds: [42]
+  spacing_250:
+    title: "World v2 with lane centrelines 250 m apart"
+    world: v2
+    overrides: {env: {corridor: {lane_gap_m: 200.0}}}
+    seeds: [42]
+  state_velocity:
+    title: "World v2 with the noisy velocity fed back as the state (velocity_model: state)"
+    world: v2
+    overrides: {env: {dynamics: {velocity_model: state}}}
+    seeds: [42]
+  hold_gamma:
+    title: "World v2 with a persistent flight-path angle (gamma_model: hold)"
+    world: v2
+    overrides: {env: {dynamics: {gamma_model: hold}}}
+    seeds: [42]
+  no_landing:
+    title: "World v2 without the landing actions 4 and 5 (docs/deviations.md D13)"
+    world: v2
+    overrides: {dqn: {allowed_actions: [0, 1, 2, 3, 6, 7, 8, 9, 10, 11, 12, 13]}}
+    seeds: [42]
+  # --- the answer (issue 31 item 2; make answer): declared, not yet run -------------------
+  # The best learner study and its references with more seeds, in world v2 and in world
+  # `inflight` (conflicts that arise in flight, start separated); the same configs as the
+  # studies above, so their first seeds are those studies' runs (shared by key). The 5- and
+  # 10-seed studies are studies of their own so that `primary` keeps its 3 seeds (its runs and
+  # report are the replication's).
+  primary_5:
+    title: "World v2, all 14 actions (primary's config), 5 seeds"
+    world: v2
+    overrides: {}
+    seeds: [42, 43, 44, 45, 46]
+  threshold_observed_5:
+    title: "World v2, the separation threshold in the observation (threshold_observed's config), 5 seeds"
+    world: v2
+    overrides: {env: {sensing: {include_separation: true}}}
+    seeds: [42, 43, 44, 45, 46]
+  resolvable_progress_10:
+    title: "World v2, resolvable_progress's config, 10 seeds"
+    world: v2
+    overrides:
+      env: {exit_continues: true, reward: {maneuver_cost: 0.2, progress: true},
+            sensing: {include_separation: true}}
+      dqn: {double_q: true, loss: huber, n_step: 3}
+    seeds: [42, 43, 44, 45, 46, 47, 48, 49, 50, 51]
+  resolvable_progress_no_landing:
+    title: "World v2, resolvable_progress without the landing actions 4 and 5 (D13), 5 seeds"
+    world: v2
+    overrides:
+      env: {exit_continues: true, reward: {maneuver_cost: 0.2, progress: true},
+            sensing: {include_separation: true}}
+      dqn: {double_q: true, loss: huber, n_step: 3,
+            allowed_actions: [0, 1, 2, 3, 6, 7, 8, 9, 10, 11, 12, 13]}
+    seeds: [42, 43, 44, 45, 46]
+  primary_inflight:
+    title: "World inflight, all 14 actions (primary's overrides), 5 seeds"
+    world: inflight
+    overrides: {}
+    seeds: [42, 43, 44, 45, 46]
+  threshold_observed_inflight:
+    title: "World inflight, the separation threshold in the observation, 5 seeds"
+    world: inflight
+    overrides: {env: {sensing: {include_separation: true}}}
+    seeds: [42, 43, 44, 45, 46]
+  resolvable_progress_inflight:
+    title: "World inflight, resolvable_progress's overrides, 10 seeds"
+    world: inflight
+    overrides:
+      env: {exit_continues: true, reward: {maneuver_cost: 0.2, progress: true},
+            sensing: {include_separation: true}}
+      dqn: {double_q: true, loss: huber, n_step: 3}
+    seeds: [42, 43, 44, 45, 46, 47, 48, 49, 50, 51]
+  resolvable_progress_no_landing_inflight:
+    title: "World inflight, resolvable_progress without the landing actions 4 and 5 (D13), 5 seeds"
+    world: inflight
+    overrides:
+      env: {exit_continues: true, reward: {maneuver_cost: 0.2, progress: true},
+            sensing: {include_separation: true}}
+      dqn: {double_q: true, loss: huber, n_step: 3,
+            allowed_actions: [0, 1, 2, 3, 6, 7, 8, 9, 10, 11, 12, 13]}
+    seeds: [42, 43, 44, 45, 46]
+  # Leave one out: resolvable_progress without one of its seven changes from primary, 3 seeds
+  # each, world v2 (rp_without_progress is resolvable's config: it shares resolvable's runs).
+  rp_without_exit_continues:
+    title: "World v2, resolvable_progress with a terminal valid exit (A8 as the paper)"
+    world: v2
+    overrides:
+      env: {reward: {maneuver_cost: 0.2, progress: true}, sensing: {include_separation: true}}
+      dqn: {double_q: true, loss: huber, n_step: 3}
+    seeds: [42, 43, 44]
+  rp_without_maneuver_cost:
+    title: "World v2, resolvable_progress without the maneuver cost (X7 cost 0, as the paper)"
+    world: v2
+    overrides:
+      env: {exit_continues: true, reward: {progress: true}, sensing: {include_separation: true}}
+      dqn: {double_q: true, loss: huber, n_step: 3}
+    seeds: [42, 43, 44]
+  rp_without_include_separation:
+    title: "World v2, resolvable_progress without the threshold in the observation"
+    world: v2
+    overrides:
+      env: {exit_continues: true, reward: {maneuver_cost: 0.2, progress: true}}
+      dqn: {double_q: true, loss: huber, n_step: 3}
+    seeds: [42, 43, 44]
+  rp_without_double_q:
+    title: "World v2, resolvable_progress with single-Q targets (A9 as the paper)"
+    world: v2
+    overrides:
+      env: {exit_continues: true, reward: {maneuver_cost: 0.2, progress: true},
+            sensing: {include_separation: true}}
+      dqn: {loss: huber, n_step: 3}
+    seeds: [42, 43, 44]
+  rp_without_huber:
+    title: "World v2, resolvable_progress with the MSE loss (A9 as the paper)"
+    world: v2
+    overrides:
+      env: {exit_continues: true, reward: {maneuver_cost: 0.2, progress: true},
+            sensing: {include_separation: true}}
+      dqn: {double_q: true, n_step: 3}
+    seeds: [42, 43, 44]
+  rp_without_n_step:
+    title: "World v2, resolvable_progress with one-step targets (A9 as the paper)"
+    world: v2
+    overrides:
+      env: {exit_continues: true, reward: {maneuver_cost: 0.2, progress: true},
+            sensing: {include_separation: true}}
+      dqn: {double_q: true, loss: huber}
+    seeds: [42, 43, 44]
+  rp_without_progress:
+    title: "World v2, resolvable_progress with the direction-only alignment term (= resolvable)"
+    world: v2
+    overrides:
+      env: {exit_continues: true, reward: {maneuver_cost: 0.2}, sensing: {include_separation: true}}
+      dqn: {double_q: true, loss: huber, n_step: 3}
+    seeds: [42, 43, 44]
+  # The maneuver cost around resolvable_progress's 0.2 (0: rp_without_maneuver_cost), 3 seeds.
+  rp_maneuver_cost_0_05:
+    title: "World v2, resolvable_progress with a maneuver cost of 0.05"
+    world: v2
+    overrides:
+      env: {exit_continues: true, reward: {maneuver_cost: 0.05, progress: true},
+            sensing: {include_separation: true}}
+      dqn: {double_q: true, loss: huber, n_step: 3}
+    seeds: [42, 43, 44]
+  rp_maneuver_cost_0_1:
+    title: "World v2, resolvable_progress with a maneuver cost of 0.1"
+    world: v2
+    overrides:
+      env: {exit_continues: true, reward: {maneuver_cost: 0.1, progress: true},
+            sensing: {include_separation: true}}
+      dqn: {double_q: true, loss: huber, n_step: 3}
+    seeds: [42, 43, 44]
+  rp_maneuver_cost_0_5:
+    title: "World v2, resolvable_progress with a maneuver cost of 0.5"
+    world: v2
+    overrides:
+      env: {exit_continues: true, reward: {maneuver_cost: 0.5, progress: true},
+            sensing: {include_separation: true}}
+      dqn: {double_q: true, loss: huber, n_step: 3}
+    seeds: [42, 43, 44]
+# The reports (issue 31): each covers the studies it names (the first is its reference) and is
+# the output of one dvc.yaml stage (`report` for the replication, `<name>_report` otherwise),
+# whose deps and params scripts/sync_dvc_deps.py writes from this block. md: the report (its
+# JSON twin beside it, its detail files in the folder of the same name); metrics: its DVC
+# metrics file (default docs/<name>_metrics.json); figures: the folder of its verdict matrix
+# (default figures/<name>_report); targets: further dvc.yaml stages its make target reproduces.
+reports:
+  replication:
+    studies: [primary, literal]
+    md: docs/replication_report.md
+    metrics: docs/replication_metrics.json
+    figures: figures
+    targets: [corridor]
+  learner:
+    studies: [primary, exit_continues, maneuver_cost, threshold_observed, modern_dqn, resolvable,
+              overtaking, overtaking_resolvable, resolvable_progress]
+    md: docs/learner_report.md
+  atlas:
+    studies: [primary, literal, spacing_50, spacing_150, spacing_250, state_velocity, hold_gamma,
+              no_landing]
+    md: docs/atlas_report.md
+  answer:
+    studies: [primary_5, threshold_observed_5, resolvable_progress_10,
+              resolvable_progress_no_landing, primary_inflight, threshold_observed_inflight,
+              resolvable_progress_inflight, resolvable_progress_no_landing_inflight,
+              rp_without_exit_continues, rp_without_maneuver_cost, rp_without_include_separation,
+              rp_without_double_q, rp_without_huber, rp_without_n_step, rp_without_progress,
+              rp_maneuver_cost_0_05, rp_maneuver_cost_0_1, rp_maneuver_cost_0_5]
+    md: docs/answer_report.md
+# The studies whose trained policies are committed under policies/<study>/ (stage
+# policies@<study>): primary (make demo, docs/demo.md) and the best learner study, today
+# resolvable_progress (docs/learner_report.md). A report's make target publishes those of its
+# studies.
+publish: [primary, resolvable_progress]
 # Notebook-only values (not aamrepro.config fields); dvc.yaml passes them to papermill.
 pipeline:
   baselines: maintain,random,geometric,mvp,mvp_untuned,vo   # baseline policies evaluated on the grid (08)

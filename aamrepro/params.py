@@ -1,6 +1,6 @@
 """Reading params files (``params.yaml`` and the profiles laid over it): YAML with duplicate keys
 refused, the config sections validated, the non-config blocks (``pipeline``, ``studies``,
-``atlas``) kept apart.
+``atlas``, ``reports``, ``publish``) kept apart.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from aamrepro.config import Config, ConfigError
 
 #: Top-level keys of a params file that are not config sections (``pipeline:`` holds the
 #: notebook-only values of the DVC pipeline, see params.yaml); :func:`load_config` skips them.
-NON_CONFIG_KEYS: tuple[str, ...] = ("pipeline", "studies", "atlas")
+NON_CONFIG_KEYS: tuple[str, ...] = ("pipeline", "studies", "atlas", "reports", "publish")
 
 
 class ParamsNotice(UserWarning):

@@ -21,20 +21,24 @@
 # target networks synced every 50 episodes. `aamrepro.learn.train.train` writes the policies, the
 # per-episode log (`train_log.csv`), `metrics.json` (convergence check) and a checkpoint.
 #
-# The pipeline runs this notebook in two roles: stage `train` (`sweep=True`) trains every
-# run of every study of params.yaml's `studies:` block (model §18) as tasks on Ray into
+# The pipeline runs this notebook in two roles per study: stage `train@<study>` (`sweep=True`)
+# trains the study's runs (model §18) as tasks on Ray into the keyed store
 # `runs_dir/<run key>/` (a run is keyed by its config and seed, so a finished run is never
-# recomputed and a killed sweep resumes from its checkpoints); stage `training_curve@<study>`
-# (`study=<name>`) draws that study's F9, T2, T3 from its runs,
-# so that restyling F9 never retrains. Opened by hand (`sweep=False`, `study` empty) it draws
-# the primary study's runs; the smoke test runs it twice on `params-smoke.yaml`, as the
+# recomputed, a run shared with another study trains once, and a killed sweep resumes from its
+# checkpoints) and writes the study's manifest `data/<study>/runs.json` (seed -> key, status,
+# SHA-256 of the run's files; issue 31), the stage's output; stage `training_curve@<study>`
+# (`sweep=False`) draws that study's F9, T2, T3 from its runs, so that restyling F9 never
+# retrains. `make learner` (and the other reports' targets) trains every run of a report first
+# in one sweep (`python -m aamrepro sweep --report learner`), so `train@<study>` then finds its
+# runs finished and only writes the manifest. Opened by hand (`sweep=False`, `study` empty) it
+# draws the primary study's runs; the smoke test runs it twice on `params-smoke.yaml`, as the
 # pipeline does (its `pipeline.ray: false` trains in this process, without Ray).
 
 # %% tags=["parameters"]
 params_file = "params.yaml"  # the pipeline's params file (smoke test: params-smoke.yaml)
 study = ""  # a study of params_file's studies: block (draw its runs); empty: the first
 overrides = {}  # nested config values laid over the study's config (not the sweep's runs)
-sweep = False  # train every run of every study (stage train); else draw the study's runs
+sweep = False  # train the study's runs, write its manifest (train@); else draw its runs
 ray_address = ""  # a running Ray cluster (empty: RAY_ADDRESS or an embedded local Ray)
 progress = True  # tqdm progress bar
 
@@ -60,19 +64,24 @@ print("allowed actions:", list(cfg.dqn.allowed_actions), f"(study {p.study})")
 
 # %%
 if sweep:
+    from aamrepro.orchestration import layout
+    from aamrepro.orchestration.manifest import build_manifest, write_manifest
     from aamrepro.orchestration.runner import train_runs
     from aamrepro.orchestration.studies import load_studies, study_runs
 
     studies = load_studies(params_file)
-    specs = study_runs(params_file, studies)
-    print(f"{len(studies)} studies, {len(specs)} (study, seed) runs, "
-          f"{len({s.key for s in specs})} distinct")
+    specs = study_runs(params_file, {p.study: studies[p.study]})  # this study's runs only
+    print(f"study {p.study}: {len(specs)} runs")
     done = train_runs(specs, p.runs_dir, address=ray_address or None, progress=progress,
                       local=not p.ray)
     for sp in specs:
         m = json.loads((done[sp.key] / "metrics.json").read_text())
         print(f"{sp.study:>16} seed {sp.seed}: run {sp.key}, MA {m.get('final_moving_average')}"
               f", converged {m.get('converged')}")  # wall times: timing.json (D98)
+    manifest = write_manifest(layout.manifest_file(p.data_dir, p.study),
+                              build_manifest(p.study, [(sp.seed, sp.key) for sp in specs],
+                                             p.runs_dir))
+    print("manifest:", manifest)
 
 # %% [markdown]
 # ## F9: training reward and its moving average

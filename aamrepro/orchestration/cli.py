@@ -406,15 +406,20 @@ def add_sweep_command(sub: Any) -> None:
                     "recomputed, an unfinished one resumes from its checkpoint.",
         epilog="Outputs: RUNS_DIR/<key>/ (what 'train' writes, plus run.json) and "
                "RUNS_DIR/index.json (study -> seed -> key). Example: python -m aamrepro sweep "
-               "--params params.yaml --runs-dir data/runs")
+               "--params params.yaml --report learner (every run of the learner report's "
+               "studies, before `dvc repro learner_report`)")
     _add_params_options(p, "the studies block and the env, dqn, train sections are used",
                         required=True)
-    p.add_argument("--runs-dir", metavar="DIR", required=True,
-                   help="folder of the keyed runs; created if missing, its parent must exist")
+    p.add_argument("--runs-dir", metavar="DIR", default="data/runs",
+                   help="folder of the keyed runs; created if missing, its parent must exist "
+                        "(default: data/runs, the pipeline's)")
     p.add_argument("--block", metavar="KEY", default="studies",
                    help="top-level key of --params holding the studies (default: studies)")
     p.add_argument("--study", metavar="NAME", action="append", default=None,
                    help="train only this study's runs (repeatable; default: every study)")
+    p.add_argument("--report", metavar="NAME", action="append", default=None,
+                   help="train every run of this report's studies (the reports: block of "
+                        "--params; repeatable, joined with --study; issue 31)")
     p.add_argument("--address", metavar="ADDR", default=None,
                    help="address of a running Ray cluster (default: $RAY_ADDRESS, else an "
                         "embedded local Ray)")
@@ -427,6 +432,20 @@ def add_sweep_command(sub: Any) -> None:
                         "default: all of them, split for idle workers; 1: every run alone)")
     p.add_argument("--no-progress", action="store_true", help="no tqdm progress bar")
     p.set_defaults(func=run_sweep)
+
+
+def _report_studies(params: str, names: list[str]) -> list[str]:
+    """The studies of the reports ``names`` of ``params``'s ``reports:`` block (``--report``)."""
+    if not names:
+        return []
+    from aamrepro.orchestration.reports import load_reports
+
+    reports = load_reports(params)
+    unknown = sorted(set(names) - set(reports))
+    if unknown:
+        raise InputError(f"--report {unknown}: not in the reports: block of {params}; allowed: "
+                         f"{', '.join(reports) or 'none'}")
+    return [s for n in names for s in reports[n].studies]
 
 
 def run_sweep(args: argparse.Namespace) -> int:
@@ -454,12 +473,13 @@ def run_sweep(args: argparse.Namespace) -> int:
         raise InputError(f"--runs-dir {runs_dir}: the parent directory {runs_dir.parent} does "
                          "not exist")
     studies = load_studies(args.params, args.block)
-    if args.study:
-        unknown = sorted(set(args.study) - set(studies))
+    wanted = list(args.study or []) + _report_studies(args.params, args.report or [])
+    if wanted:
+        unknown = sorted(set(wanted) - set(studies))
         if unknown:
             raise InputError(f"--study {unknown}: not in block {args.block!r}; allowed: "
                              f"{sorted(studies)}")
-        studies = {k: v for k, v in studies.items() if k in args.study}
+        studies = {k: v for k, v in studies.items() if k in wanted}
     specs = study_runs(args.params, studies, section=args.section)
     groups = unique_runs(specs)
     before = sum(run_finished(runs_dir / k, k, training_config(g[0].cfg).to_dict())

@@ -9,7 +9,9 @@ the same DQNs behind the shield of ``pipeline.shield_detector``, D93) and by the
 the analysis tables in ``analysis/`` (among them the surveillance-degradation curve of every
 policy, :func:`degradation_file`, notebook 10), the DVC metrics in ``metrics/<stage>.json`` and the
 DVC plot series in ``plots/``; its figures under ``figures/<study>/``. The keyed training runs
-live in ``data/runs/`` (:data:`RUNS_DIR`). A training run's folder holds the two policy files
+live in ``data/runs/`` (:data:`RUNS_DIR`, a keyed cache that no stage declares), and each
+study's manifest of its runs in ``data/<study>/runs.json`` (:func:`manifest_file`, issue 31).
+A training run's folder holds the two policy files
 :data:`POLICY_FILES` (written by :mod:`aamrepro.learn.train`, whose ``OUTPUT_FILES`` a test
 keeps in step). Standard library only: notebook 03 (which writes the folders), the report
 (which reads them) and the command line use it without importing torch or the simulator.
@@ -21,7 +23,7 @@ from pathlib import Path
 
 __all__ = ["DATA_DIR", "FIGURES_DIR", "RUNS_DIR", "POLICY_FILES", "SURVEILLANCE_SUFFIX",
            "SEED_POLICIES", "dqn_eval_name", "policy_files", "study_dir", "eval_dir", "world_dir",
-           "degradation_file"]
+           "degradation_file", "manifest_file", "MANIFEST_NAME"]
 
 #: The roots of the pipeline's outputs (dvc.yaml's outs), relative to the repository root.
 DATA_DIR, FIGURES_DIR, RUNS_DIR = Path("data"), Path("figures"), Path("data/runs")
@@ -75,3 +77,14 @@ def degradation_file(data_dir: str | Path, study: str) -> Path:
     study along the degradation axis (D88, D106; notebook 10 writes it beside its ``.md``,
     the report reads it)."""
     return study_dir(data_dir, study) / "analysis" / "degradation.csv"
+
+
+#: The file name of a study's run manifest (stage ``train@<study>``, issue 31).
+MANIFEST_NAME = "runs.json"
+
+
+def manifest_file(data_dir: str | Path, study: str) -> Path:
+    """``<data_dir>/<study>/runs.json``: the study's manifest of its training runs (seed ->
+    run key, status, SHA-256 of the run's files; :mod:`aamrepro.orchestration.manifest`), the
+    only output of ``train@<study>`` and what the stages that read the runs depend on."""
+    return study_dir(data_dir, study) / MANIFEST_NAME
