@@ -9,19 +9,20 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.aamrepro-installed
 
 .DEFAULT_GOAL := help
-.PHONY: help venv lab demo reproduce reproduce-fast atlas atlas-fast learner learner-fast test lint bench clean
+.PHONY: help venv lab demo reproduce reproduce-fast atlas atlas-fast learner learner-fast answer test lint bench clean
 
 help:
 	@echo "make venv            create .venv and install aamrepro[pipeline,test,marl,bluesky] from constraints.txt"
 	@echo "make demo            fly one grid scenario with the committed policies, write runs/demo/demo.gif"
 	@echo "make lab             add the pinned JupyterLab (the lab extra) to .venv"
-	@echo "make reproduce       full pipeline (dvc repro): train, evaluate, figures, report"
-	@echo "make reproduce-fast  the fast profile of the pipeline (scripts/fast_profile.sh)"
-	@echo "make atlas           the sensitivity atlas (params-atlas.yaml) at paper scale, in runs/atlas"
-	@echo "make atlas-fast      the atlas at the fast profile's size, in runs/atlas-fast"
-	@echo "make learner         the learner studies (params-learner.yaml, model §19) at paper scale, in runs/learner"
-	@echo "make learner-fast    the learner studies at the fast profile's size, in runs/learner-fast"
-	@echo "                     (atlas, learner: STUDIES=\"resolvable\" runs only that study beside primary)"
+	@echo "make reproduce       the paper's replication (dvc repro corridor policies@primary report), then dvc status must be clean"
+	@echo "make learner         the learner report (model §19): one sweep of its studies' runs, dvc repro, dvc status"
+	@echo "make atlas           the sensitivity atlas (model §18): one sweep, dvc repro atlas_report, dvc status"
+	@echo "make answer          the answer of issue 31 (more seeds, world inflight, leave one out): sweep, dvc repro, dvc status"
+	@echo "make reproduce-fast  the replication at the fast profile's size in a scratch copy (scripts/fast_profile.sh), runs/fast"
+	@echo "make learner-fast    the learner report at the fast profile's size, runs/learner-fast"
+	@echo "make atlas-fast      the atlas at the fast profile's size, runs/atlas-fast"
+	@echo "                     (-fast forms: STUDIES=\"resolvable\" keeps only that study beside primary)"
 	@echo "make test            the test suite (pytest, including the notebook check)"
 	@echo "make lint            ruff check aamrepro tests benchmarks notebooks scripts examples"
 	@echo "make bench           run every benchmarks/bench_*.py"
@@ -54,34 +55,52 @@ DEMO_ARGS ?=
 demo: venv
 	$(BIN)/python examples/demo.py --out runs/demo/demo.gif $(DEMO_ARGS)
 
+# Every report is a pipeline output (issue 31): params.yaml's `reports:` block names each
+# report's studies, dvc.yaml has one stage per report, and one dvc.lock locks all of them.
+# A report's target trains every run of its studies in one Ray sweep (resumable: a stop
+# resumes from the checkpoints; runs are keyed by config and seed in data/runs/, shared
+# between studies and reports), then `dvc repro` of its targets (scripts/report_targets.py:
+# its stage, the policies@ of its published studies, its extra targets), whose train@<study>
+# stages find the runs finished and write the manifests; then `dvc status --with-deps` on the
+# same targets must be clean, else the target fails.
+# $(1): a report of params.yaml's reports: block.
+define report_repro
+	targets="$$($(BIN)/python scripts/report_targets.py $(1))" && \
+	echo "dvc repro $$targets" && $(BIN)/dvc repro $$targets && \
+	$(BIN)/dvc status --with-deps $$targets && \
+	{ $(BIN)/dvc status -q --with-deps $$targets || \
+	  { echo "make: dvc status --with-deps $$targets is not clean" >&2; exit 1; }; }
+endef
+
+# The paper's replication: corridor, policies@primary, report (docs/replication_report.md).
 reproduce: venv
-	$(BIN)/dvc repro
+	$(call report_repro,replication)
 
-# The pipeline at small size (params-fast.yaml laid over params.yaml) in a scratch copy;
-# outputs land in runs/fast/ (see scripts/fast_profile.sh).
-reproduce-fast: venv
-	bash scripts/fast_profile.sh
-
-# The sensitivity atlas (model §18): params-atlas.yaml's studies beside primary and literal, in a
-# scratch copy; the finished runs of data/runs (if `make reproduce` ran) are reused by key.
-# STUDIES="resolvable" (atlas, learner and their -fast forms) keeps only the named studies of
-# the block, and primary (scripts/layer_params.py): one study at paper scale at a time.
-STUDIES ?=
-atlas: venv
-	FAST_PARAMS="params-atlas.yaml" FAST_RUNS="$(wildcard data/runs)" FAST_STUDIES="$(STUDIES)" \
-		bash scripts/fast_profile.sh runs/atlas
-
-atlas-fast: venv
-	FAST_PARAMS="params-fast.yaml params-atlas.yaml" FAST_STUDIES="$(STUDIES)" bash scripts/fast_profile.sh runs/atlas-fast
-
-# The learner block (model §19): params-learner.yaml's studies beside primary and literal, in a
-# scratch copy, reusing the finished runs of data/runs by key (as `atlas`).
 learner: venv
-	FAST_PARAMS="params-learner.yaml" FAST_RUNS="$(wildcard data/runs)" FAST_STUDIES="$(STUDIES)" \
-		bash scripts/fast_profile.sh runs/learner
+	$(BIN)/python -m aamrepro sweep --params params.yaml --report learner
+	$(call report_repro,learner)
+
+atlas: venv
+	$(BIN)/python -m aamrepro sweep --params params.yaml --report atlas
+	$(call report_repro,atlas)
+
+answer: venv
+	$(BIN)/python -m aamrepro sweep --params params.yaml --report answer
+	$(call report_repro,answer)
+
+# The same at small size (params-fast.yaml laid over params.yaml) in a scratch copy, so the
+# fast numbers never reach the committed dvc.lock; outputs land in runs/<name>-fast/ (see
+# scripts/fast_profile.sh). STUDIES="resolvable" keeps only the named studies (and primary)
+# of the merged params and of its reports (scripts/layer_params.py).
+STUDIES ?=
+reproduce-fast: venv
+	FAST_STUDIES="$(STUDIES)" bash scripts/fast_profile.sh
 
 learner-fast: venv
-	FAST_PARAMS="params-fast.yaml params-learner.yaml" FAST_STUDIES="$(STUDIES)" bash scripts/fast_profile.sh runs/learner-fast
+	FAST_REPORTS=learner FAST_STUDIES="$(STUDIES)" bash scripts/fast_profile.sh runs/learner-fast
+
+atlas-fast: venv
+	FAST_REPORTS=atlas FAST_STUDIES="$(STUDIES)" bash scripts/fast_profile.sh runs/atlas-fast
 
 test: venv
 	$(BIN)/python -m pytest -q

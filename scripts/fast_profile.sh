@@ -1,30 +1,36 @@
 #!/usr/bin/env bash
-# The fast profile of the DVC pipeline: every stage of dvc.yaml, at small size, in a scratch
-# copy of this repository, so the workspace and its paper-scale outputs stay untouched. The
-# same script runs the sensitivity atlas (`make atlas`: params-atlas.yaml's studies laid over
-# params.yaml at paper scale).
+# The fast profile of the DVC pipeline: the stages of one or more reports of dvc.yaml, at small
+# size, in a scratch copy of this repository, so the workspace, its paper-scale outputs and
+# its committed dvc.lock stay untouched (the fast numbers must never reach them).
 #
 #   bash scripts/fast_profile.sh [DEST]        # or: make reproduce-fast
-#   FAST_PARAMS="params-atlas.yaml" FAST_RUNS=data/runs bash scripts/fast_profile.sh runs/atlas
+#   FAST_REPORTS="learner" bash scripts/fast_profile.sh runs/learner-fast   # make learner-fast
 #
 # 1. copies the repository's files (tracked and untracked-but-not-ignored: your uncommitted
 #    edits are included; .venv, data/, figures/ and the DVC cache are not) to a scratch folder;
-# 2. lays params-fast.yaml over params.yaml there (a deep merge);
-# 3. runs `dvc repro` (all stages) and prints `dvc metrics show`;
-# 4. copies the outputs (data/, figures/, notebooks/executed/, the report, dvc.lock,
-#    params.yaml) to DEST (default: runs/fast) and removes the scratch folder.
+# 2. lays params-fast.yaml over params.yaml there (a deep merge) and rewrites the report
+#    stages of dvc.yaml from the merged `reports:` block (scripts/sync_dvc_deps.py);
+# 3. trains every run of the reports' studies in one sweep (python -m aamrepro sweep
+#    --report ...), runs `dvc repro` on the reports' targets (scripts/report_targets.py),
+#    checks `dvc status --with-deps` on them (exit 1 if not clean) and prints
+#    `dvc metrics show`;
+# 4. copies the outputs (data/, figures/, policies/, notebooks/executed/, the reports,
+#    dvc.yaml, dvc.lock, params.yaml) to DEST (default: runs/fast) and removes the scratch
+#    folder.
 #
 # Environment:
 #   FAST_WORKDIR  run in this folder instead of a temporary one, and keep it (it must be empty
 #                 or absent). tests/test_pipeline.py uses this to inspect every declared output.
 #   FAST_PARAMS   the overrides file(s), space-separated, laid over params.yaml in order
 #                 (default: params-fast.yaml of this repository).
+#   FAST_REPORTS  space-separated reports of the merged `reports:` block (default:
+#                 replication); their targets are reproduced and checked.
+#   FAST_TARGET   space-separated dvc.yaml targets reproduced instead of the reports' targets
+#                 (the sweep still covers FAST_REPORTS' studies).
 #   FAST_STUDIES  space-separated study names: keep only these (and `primary`, always) of the
-#                 merged `studies:` block (scripts/layer_params.py; e.g. "resolvable" runs one
-#                 learner study at paper scale beside the reference; `make learner STUDIES=...`).
+#                 merged `studies:` block and of the reports (scripts/layer_params.py).
 #   FAST_RUNS     a run store (data/runs of a finished pipeline) copied into the scratch copy
-#                 before `dvc repro`: its finished runs are keyed by config and seed, so the
-#                 train stage skips them (model §18) and only new studies' runs are trained.
+#                 first: its finished runs are keyed by config and seed, so only new runs train.
 #   PYTHON        the interpreter (default: .venv/bin/python of this repository, else python).
 set -euo pipefail
 
@@ -88,16 +94,39 @@ if [ -n "$runs_src" ]; then
     echo "fast_profile: finished runs copied from $runs_src"
 fi
 
+# the report stages follow the merged reports: block (a no-op when it is params.yaml's)
+"$PYTHON" scripts/sync_dvc_deps.py >/dev/null
+
+reports=()
+for r in ${FAST_REPORTS:-replication}; do reports+=("--report" "$r"); done
+targets=()
+if [ -n "${FAST_TARGET:-}" ]; then
+    for t in $FAST_TARGET; do targets+=("$t"); done
+else
+    for r in ${FAST_REPORTS:-replication}; do
+        for t in $("$PYTHON" scripts/report_targets.py "$r"); do
+            case " ${targets[*]-} " in *" $t "*) ;; *) targets+=("$t") ;; esac
+        done
+    done
+fi
+echo "fast_profile: targets ${targets[*]}"
+
 start=$(date +%s)
-dvc repro
+"$PYTHON" -m aamrepro sweep --params params.yaml "${reports[@]}" --no-progress
+dvc repro "${targets[@]}"
 elapsed=$(( $(date +%s) - start ))
-echo "fast_profile: dvc repro took ${elapsed} s"
+echo "fast_profile: sweep and dvc repro took ${elapsed} s"
+dvc status --with-deps "${targets[@]}"
+dvc status -q --with-deps "${targets[@]}" \
+    || { echo "fast_profile: dvc status --with-deps ${targets[*]} is not clean" >&2; exit 1; }
 dvc metrics show || true
 
 mkdir -p "$dest"
-for p in data figures notebooks/executed docs/replication_report.md docs/replication_report \
-         docs/replication_report.json \
-         dvc.lock params.yaml; do
+outputs=(data figures policies notebooks/executed dvc.yaml dvc.lock params.yaml)
+for r in ${FAST_REPORTS:-replication}; do
+    for p in $("$PYTHON" scripts/report_targets.py "$r" --paths); do outputs+=("$p"); done
+done
+for p in "${outputs[@]}"; do
     if [ -e "$p" ]; then
         mkdir -p "$dest/$(dirname "$p")"
         rm -rf "${dest:?}/$p"

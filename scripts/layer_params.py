@@ -1,17 +1,16 @@
 """Lay override files over a params.yaml, optionally keeping only some studies.
 
-scripts/fast_profile.sh calls this in its scratch copy (``make reproduce-fast``, ``make atlas``,
-``make learner``); it rewrites the params file in place:
+scripts/fast_profile.sh calls this in its scratch copy (``make reproduce-fast``,
+``make learner-fast``, ``make atlas-fast``); it rewrites the params file in place:
 
-    python scripts/layer_params.py params.yaml params-learner.yaml --studies primary resolvable
+    python scripts/layer_params.py params.yaml params-fast.yaml --studies primary resolvable
 
 Each override file is deep-merged over the params in order (``aamrepro.params.merge_params``).
-``--studies`` keeps only the named studies of the merged ``studies:`` block, so that one study
-of a block can run at paper scale beside the reference (a paper-scale learner study is three
-training runs of about 15 minutes each on 2 cores; the whole block is 18). ``primary`` is
-always kept: the ``policies`` stage publishes its policies and the report compares every
-study with it. A name the merged params do not define is an error that lists the names they
-do.
+``--studies`` keeps only the named studies of the merged ``studies:`` block (and of each
+report's list and of ``publish:``; a report left without studies is dropped), so that a few
+studies can run beside the reference. ``primary`` is always kept: ``policies@primary``
+publishes its policies and the reports compare every study with it. A name the merged params
+do not define is an error that lists the names they do.
 """
 
 from __future__ import annotations
@@ -47,7 +46,21 @@ def layer(base: dict[str, Any], overrides: list[dict[str, Any]],
             raise ValueError(f"studies: {unknown} not defined; the merged params define {known}")
         keep = {*studies, REFERENCE}
         data["studies"] = {k: v for k, v in data["studies"].items() if k in keep}
+        _keep_in_reports(data, keep)
     return data
+
+
+def _keep_in_reports(data: dict[str, Any], keep: set[str]) -> None:
+    """Drop from ``reports:`` and ``publish:`` the studies that are not kept (in place)."""
+    if isinstance(data.get("reports"), dict):
+        reports = {}
+        for name, body in data["reports"].items():
+            left = [s for s in (body or {}).get("studies") or [] if s in keep]
+            if left:
+                reports[name] = {**body, "studies": left}
+        data["reports"] = reports
+    if isinstance(data.get("publish"), list):
+        data["publish"] = [s for s in data["publish"] if s in keep]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -6,8 +6,10 @@
 `dvc repro` records every stage it runs in dvc.lock but never drops the entry of a stage that
 was renamed or removed from dvc.yaml (the `*_no_landing` stages and the pre-study names of
 2026-12-15 lingered until 2026-12-24). A `foreach` stage's entries are `<name>@<study>` for
-the studies of params.yaml. Only whole stale entries are deleted (with ruamel.yaml, as DVC
-writes the file), so `dvc status` reads the rest unchanged.
+the studies of params.yaml (`policies@<study>`: those of its `publish:` list); after issue 31
+it removes the entries `train` and `policies` (now `train@<study>`, `policies@<study>`). Only
+whole stale entries are deleted (with ruamel.yaml, as DVC writes the file), so `dvc status`
+reads the rest unchanged.
 """
 
 from __future__ import annotations
@@ -23,12 +25,17 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def stage_names(dvc_yaml: Path, params_yaml: Path) -> set[str]:
-    """The stage names dvc.yaml defines, `foreach` stages expanded over params' studies."""
+    """The stage names dvc.yaml defines, `foreach` stages expanded over the params block they
+    name (``${studies}``: the studies, ``${publish}``: the published studies)."""
     spec = yaml.safe_load(dvc_yaml.read_text())
-    studies = (yaml.safe_load(params_yaml.read_text()) or {}).get("studies") or {}
+    params = yaml.safe_load(params_yaml.read_text()) or {}
     names = set()
     for name, body in spec["stages"].items():
-        names |= {f"{name}@{s}" for s in studies} if "foreach" in body else {name}
+        if "foreach" in body:
+            block = str(body["foreach"]).removeprefix("${").removesuffix("}")
+            names |= {f"{name}@{s}" for s in params.get(block) or {}}
+        else:
+            names.add(name)
     return names
 
 

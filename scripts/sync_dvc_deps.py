@@ -39,7 +39,8 @@ from aamrepro.orchestration.reports import (  # noqa: E402
 )
 
 #: The marker lines around the report stages in dvc.yaml.
-BEGIN = "  # --- report stages: written by scripts/sync_dvc_deps.py from params.yaml's reports: block ---"
+BEGIN = ("  # --- report stages: written by scripts/sync_dvc_deps.py from params.yaml's reports: "
+         "block ---")
 END = "  # --- end of the report stages ---"
 #: The config sections every report reads (each study's config, the claims' thresholds).
 REPORT_PARAMS = ("analysis", "env", "train")

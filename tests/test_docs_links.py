@@ -32,23 +32,26 @@ def _git_files() -> frozenset[str]:
     return frozenset(out)
 
 
+#: The keyed run store (aamrepro.orchestration.layout.RUNS_DIR): a git-ignored cache that the
+#: train@<study> stages fill and no stage declares (issue 31).
+RUN_STORE = "data/runs"
+
+
 @cache
 def _dvc_outs() -> frozenset[str]:
-    """Every declared output path of dvc.yaml (foreach stages expanded over the studies of
-    params.yaml and of params-atlas.yaml)."""
+    """Every declared output path of dvc.yaml (foreach stages expanded over the block of
+    params.yaml they name: the studies, or the published studies)."""
     stages = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]
-    studies: set[str] = set()
-    for params in ("params.yaml", "params-atlas.yaml"):
-        data = yaml.safe_load((ROOT / params).read_text()) or {}
-        studies |= set((data.get("studies") or {}).keys())
+    params = yaml.safe_load((ROOT / "params.yaml").read_text()) or {}
     outs: set[str] = set()
     for stage in stages.values():
         body = stage.get("do", stage)
-        keys = sorted(studies) if "foreach" in stage else [None]
+        block = params.get(str(stage.get("foreach", ""))[2:-1]) or {}
+        keys = sorted(block) if "foreach" in stage else [None]
         for entry in [*body.get("outs", []), *body.get("metrics", []), *body.get("plots", [])]:
             path = next(iter(entry)) if isinstance(entry, dict) else entry
             for key in keys:
-                outs.add(path.replace("${key}", key) if key else path)
+                outs.add(path.replace("${key}", key).replace("${item}", key) if key else path)
     return frozenset(outs)
 
 
@@ -58,6 +61,8 @@ def _exists(rel: str) -> bool:
     rel = rel.rstrip("/")
     if rel in _git_files() or any(f.startswith(rel + "/") for f in _git_files()):
         return True
+    if rel == RUN_STORE or rel.startswith(RUN_STORE + "/"):
+        return True  # the keyed run store: written by train@<study>, no stage's output
     return any(rel == out or rel.startswith(out.rstrip("/") + "/") or out.startswith(rel + "/")
                for out in _dvc_outs())
 

@@ -1,4 +1,4 @@
-"""scripts/layer_params.py: the params layering of the fast profile, atlas and learner runs."""
+"""scripts/layer_params.py: the params layering of the fast profile and its -fast forms."""
 
 from __future__ import annotations
 
@@ -18,26 +18,42 @@ def _base() -> dict:
     return yaml.safe_load((ROOT / "params.yaml").read_text())
 
 
-def test_layering_merges_studies_and_keeps_the_base() -> None:
-    learner = yaml.safe_load((ROOT / "params-learner.yaml").read_text())
-    data = layer(_base(), [learner])
-    assert set(_base()["studies"]) < set(data["studies"])  # primary and literal stay
-    assert set(learner["studies"]) <= set(data["studies"])
-    assert data["dqn"] == _base()["dqn"]  # the block changes studies only
+def _fast() -> dict:
+    return yaml.safe_load((ROOT / "params-fast.yaml").read_text())
+
+
+def test_layering_merges_and_keeps_the_base() -> None:
+    data = layer(_base(), [_fast()])
+    assert list(data["studies"]) == list(_base()["studies"])  # every study stays
+    assert data["studies"]["primary"]["seeds"] == _fast()["studies"]["primary"]["seeds"]
+    assert data["studies"]["primary"]["world"] == "v2"  # a deep merge
+    assert data["dqn"]["hidden"] == _base()["dqn"]["hidden"]
+    assert data["train"]["episodes"] == _fast()["train"]["episodes"]
+    assert data["reports"] == _base()["reports"]
 
 
 def test_studies_filter_keeps_only_the_named_studies_in_order() -> None:
-    learner = yaml.safe_load((ROOT / "params-learner.yaml").read_text())
-    data = layer(_base(), [learner], ["resolvable", "primary"])
+    data = layer(_base(), [], ["resolvable", "primary"])
     assert list(data["studies"]) == ["primary", "resolvable"]  # params order, not argument order
-    assert data["studies"]["resolvable"] == learner["studies"]["resolvable"]
+    assert data["studies"]["resolvable"] == _base()["studies"]["resolvable"]
+
+
+def test_studies_filter_keeps_the_reports_valid() -> None:
+    """Issue 31: the reports and publish: lose the studies left out; a report left without
+    studies is dropped, so the filtered params still validate."""
+    data = layer(_base(), [], ["resolvable", "literal"])
+    assert data["reports"]["replication"]["studies"] == ["primary", "literal"]
+    assert data["reports"]["learner"]["studies"] == ["primary", "resolvable"]
+    assert data["reports"]["atlas"]["studies"] == ["primary", "literal"]
+    assert "answer" not in data["reports"]  # none of its studies is kept
+    assert data["publish"] == ["primary"]
+    assert data["reports"]["learner"]["md"] == "docs/learner_report.md"
 
 
 def test_primary_is_always_kept() -> None:
-    """dvc.yaml's `policies` stage reads studies.primary: a run without it failed at that
-    stage ("Parameters 'studies.primary' are missing")."""
-    learner = yaml.safe_load((ROOT / "params-learner.yaml").read_text())
-    data = layer(_base(), [learner], ["resolvable"])
+    """policies@primary reads studies.primary: a run without it failed at that stage
+    ("Parameters 'studies.primary' are missing")."""
+    data = layer(_base(), [], ["resolvable"])
     assert list(data["studies"]) == ["primary", "resolvable"]
 
 
@@ -59,8 +75,8 @@ def test_cli_rewrites_the_file_with_a_header(tmp_path: Path) -> None:
     params = tmp_path / "params.yaml"
     params.write_text((ROOT / "params.yaml").read_text())
     subprocess.run([sys.executable, str(ROOT / "scripts" / "layer_params.py"), str(params),
-                    str(ROOT / "params-learner.yaml"), "--studies", "primary", "resolvable"],
+                    str(ROOT / "params-fast.yaml"), "--studies", "primary", "resolvable"],
                    check=True, env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
     text = params.read_text()
-    assert text.startswith("# params.yaml with params-learner.yaml (studies: primary, resolvable)")
+    assert text.startswith("# params.yaml with params-fast.yaml (studies: primary, resolvable)")
     assert list(yaml.safe_load(text)["studies"]) == ["primary", "resolvable"]

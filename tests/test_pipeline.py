@@ -4,6 +4,7 @@ to end in a scratch copy of the repository with every declared output present an
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import struct
@@ -30,34 +31,45 @@ PARAMS = yaml.safe_load((ROOT / "params.yaml").read_text())
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
-def _expand(node: Any, key: str, item: dict[str, Any]) -> Any:
-    """DVC's foreach interpolation of ``${key}``, ``${item.world}``, ``${item.seeds[0]}``."""
+def _expand(node: Any, key: str, item: Any) -> Any:
+    """DVC's foreach interpolation of ``${key}``, ``${item}`` (a list's entry),
+    ``${item.world}``, ``${item.seeds[0]}``."""
     if isinstance(node, dict):
         return {_expand(k, key, item): _expand(v, key, item) for k, v in node.items()}
     if isinstance(node, list):
         return [_expand(v, key, item) for v in node]
     if isinstance(node, str):
-        return (node.replace("${key}", key).replace("${item.world}", str(item["world"]))
-                .replace("${item.seeds[0]}", str(item["seeds"][0])))
+        node = node.replace("${key}", key)
+        if isinstance(item, dict):
+            return (node.replace("${item.world}", str(item["world"]))
+                    .replace("${item.seeds[0]}", str(item["seeds"][0])))
+        return node.replace("${item}", str(item))
     return node
 
 
-def expand_stages(studies: dict[str, Any]) -> dict[str, Any]:
-    """Every stage of dvc.yaml, the ``foreach: ${studies}`` ones as ``<stage>@<study>``."""
+def expand_stages(params: dict[str, Any], spec: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Every stage of dvc.yaml (or ``spec``), the ``foreach: ${studies}`` ones as
+    ``<stage>@<study>``, the ``foreach: ${publish}`` one over the published studies."""
     out: dict[str, Any] = {}
-    for name, st in DVC_YAML["stages"].items():
+    for name, st in (spec or DVC_YAML)["stages"].items():
         if "foreach" in st:
-            assert st["foreach"] == "${studies}", name
-            for key, item in studies.items():
+            assert st["foreach"] in ("${studies}", "${publish}"), name
+            block = params[st["foreach"][2:-1]]
+            items = block.items() if isinstance(block, dict) else ((s, s) for s in block)
+            for key, item in items:
                 out[f"{name}@{key}"] = _expand(st["do"], key, item)
         else:
             out[name] = st
     return out
 
 
-STAGES: dict[str, Any] = expand_stages(PARAMS["studies"])
-#: the foreach stages: the per-study part of the pipeline
-STUDY_STAGES = tuple(n for n, st in DVC_YAML["stages"].items() if "foreach" in st)
+STAGES: dict[str, Any] = expand_stages(PARAMS)
+#: the foreach stages over the studies: the per-study part of the pipeline
+STUDY_STAGES = tuple(n for n, st in DVC_YAML["stages"].items()
+                     if st.get("foreach") == "${studies}")
+#: the report stages, one per entry of params.yaml's reports: block (issue 31)
+REPORT_STAGES = {"report": "replication", "learner_report": "learner",
+                 "atlas_report": "atlas", "answer_report": "answer"}
 
 
 def _paths(entries: list[Any] | None) -> list[str]:
@@ -140,41 +152,85 @@ def _leaves(d: dict[str, Any], pre: str = "") -> dict[str, Any]:
 
 
 def test_studies_params() -> None:
-    """The default studies (model §18, issue 13): primary = world v2, all 14 actions, 3 seeds;
-    literal = the first version's world, 1 seed. Each atlas study of params-atlas.yaml varies
-    exactly one assumption from primary."""
-    from aamrepro.orchestration.studies import load_studies, study_config
-    from aamrepro.params import merge_params
+    """The studies (model §18, issue 13, issue 31): primary = world v2, all 14 actions, 3 seeds
+    (its runs are the replication's); literal = the first version's world, 1 seed; each atlas
+    study varies exactly one assumption from primary; the answer's 5- and 10-seed studies
+    share their first seeds' runs with the 3-seed studies of the same config."""
+    from aamrepro.orchestration.studies import load_studies, study_config, study_runs
 
-    studies = load_studies(ROOT / "params.yaml")
-    assert list(studies) == ["primary", "literal"]
-    assert studies["primary"].world == "v2" and studies["primary"].seeds == (42, 43, 44)
-    assert studies["literal"].world == "literal" and studies["literal"].seeds == (42,)
-    primary = study_config(ROOT / "params.yaml", "primary", 42)
-    assert primary.dqn.allowed_actions == tuple(range(14))
-    atlas = yaml.safe_load((ROOT / "params-atlas.yaml").read_text())
-    merged = merge_params(PARAMS, atlas)
     path = ROOT / "params.yaml"
-    import tempfile
+    studies = load_studies(path)
+    assert list(studies)[:2] == ["primary", "literal"]
+    assert studies["primary"].world == "v2" and studies["primary"].seeds == (42, 43, 44)
+    assert studies["primary"].overrides == {}
+    assert studies["literal"].world == "literal" and studies["literal"].seeds == (42,)
+    primary = study_config(path, studies["primary"], 42)
+    assert primary.dqn.allowed_actions == tuple(range(14))
+    expect = {"spacing_50": "env.corridor.lane_gap_m", "spacing_150": "env.corridor.lane_gap_m",
+              "spacing_250": "env.corridor.lane_gap_m",
+              "state_velocity": "env.dynamics.velocity_model",
+              "hold_gamma": "env.dynamics.gamma_model", "no_landing": "dqn.allowed_actions"}
+    assert set(PARAMS["reports"]["atlas"]["studies"]) == {"primary", "literal", *expect}
+    base = _leaves(primary.to_dict())
+    for name, field in expect.items():
+        got = _leaves(study_config(path, studies[name], 42).to_dict())
+        diff = sorted(k for k in base if base[k] != got[k])
+        assert diff == [field], (name, diff)
+    gaps = {n: study_config(path, studies[n], 42).env.corridor
+            for n in ("spacing_50", "spacing_150", "spacing_250")}
+    assert [g.lane_width_m + g.lane_gap_m for g in gaps.values()] == [50.0, 150.0, 250.0]
+    keys = {(sp.study, sp.seed): sp.key for sp in study_runs(path, studies)}
+    for more, fewer in (("primary_5", "primary"), ("threshold_observed_5", "threshold_observed"),
+                        ("resolvable_progress_10", "resolvable_progress"),
+                        ("rp_without_progress", "resolvable")):
+        assert studies[more].seeds[:3] == studies[fewer].seeds, more
+        assert all(keys[(more, s)] == keys[(fewer, s)] for s in studies[fewer].seeds), more
+    assert studies["resolvable_progress_10"].seeds == tuple(range(42, 52))
+    assert studies["resolvable_progress_inflight"].world == "inflight"
+    # leave one out: each rp_without_* differs from resolvable_progress in one field
+    rp = _leaves(study_config(path, studies["resolvable_progress"], 42).to_dict())
+    for name in (n for n in studies if n.startswith("rp_without_")):
+        got = _leaves(study_config(path, studies[name], 42).to_dict())
+        assert len([k for k in rp if rp[k] != got[k]]) == 1, name
 
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "params.yaml"
-        path.write_text(yaml.safe_dump(merged, sort_keys=False))
-        all_studies = load_studies(path)
-        assert {"primary", "literal"} < set(all_studies)
-        expect = {"spacing_50": "env.corridor.lane_gap_m", "spacing_150": "env.corridor.lane_gap_m",
-                  "spacing_250": "env.corridor.lane_gap_m",
-                  "state_velocity": "env.dynamics.velocity_model",
-                  "hold_gamma": "env.dynamics.gamma_model", "no_landing": "dqn.allowed_actions"}
-        assert set(all_studies) - {"primary", "literal"} == set(expect)
-        base = _leaves(study_config(path, "primary", 42).to_dict())
-        for name, field in expect.items():
-            got = _leaves(study_config(path, name, 42).to_dict())
-            diff = sorted(k for k in base if base[k] != got[k])
-            assert diff == [field], (name, diff)
-        gaps = {n: study_config(path, n, 42).env.corridor for n in ("spacing_50", "spacing_150",
-                                                                     "spacing_250")}
-        assert [g.lane_width_m + g.lane_gap_m for g in gaps.values()] == [50.0, 150.0, 250.0]
+
+def test_reports_block_names_its_studies_and_stages() -> None:
+    """Issue 31: every report of params.yaml's reports: block is a stage of dvc.yaml over
+    exactly its studies (deps data/<study>, params studies.<study>), as
+    scripts/sync_dvc_deps.py writes them (its --check passes); the replication keeps today's
+    paths; the published studies are primary and the best learner study."""
+    assert {k: v for k, v in REPORT_STAGES.items()} == {
+        stage: name for name in PARAMS["reports"]
+        for stage in [("report" if name == "replication" else f"{name}_report")]}
+    assert PARAMS["reports"]["replication"]["studies"] == ["primary", "literal"]
+    for stage, name in REPORT_STAGES.items():
+        st = STAGES[stage]
+        studies = PARAMS["reports"][name]["studies"]
+        data = [d for d in st["deps"] if d.startswith("data/")]
+        assert data == [f"data/{s}" for s in studies], stage
+        assert [p for p in st["params"] if p.startswith("studies.")] == [
+            f"studies.{s}" for s in studies]
+        assert f"reports.{name}" in st["params"] and f"-p report {name}" in st["cmd"]
+        assert PARAMS["reports"][name]["md"] in _paths(st["outs"])
+    assert {"docs/replication_report.md", "docs/replication_report.json",
+            "figures/verdict_matrix.png"} <= set(_paths(STAGES["report"]["outs"]))
+    assert _paths(STAGES["report"]["metrics"]) == ["docs/replication_metrics.json"]
+    assert PARAMS["publish"] == ["primary", "resolvable_progress"]
+    assert "resolvable_progress" in PARAMS["reports"]["learner"]["studies"]
+    assert _paths(STAGES["policies@resolvable_progress"]["outs"]) == [
+        "policies/resolvable_progress"]
+    # what scripts/sync_dvc_deps.py writes, but for the module deps (checked above)
+    import runpy
+
+    sync = runpy.run_path(str(ROOT / "scripts" / "sync_dvc_deps.py"))
+    text = (ROOT / "dvc.yaml").read_text()
+
+    def without_modules(t: str) -> list[str]:
+        return [ln for ln in sync["_report_part"](t).split("\n") if "- aamrepro/" not in ln]
+
+    assert without_modules(text) == without_modules(
+        sync["with_report_stages"](text, ROOT / "params.yaml"))
+    assert len(without_modules(text)) > 40 * len(REPORT_STAGES) // 2
 
 
 def test_study_stages_are_declared_once() -> None:
@@ -190,16 +246,21 @@ def test_study_stages_are_declared_once() -> None:
             roots = (f"data/{key}/", f"figures/{key}/", f"notebooks/executed/{key}/")
             assert outs and all(o.startswith(roots) for o in outs), (name, key, outs)
             assert f"-p study {key}" in st["cmd"] and f"studies.{key}" in st["params"]
+            # the keyed run store is no stage's output nor dependency (issue 31)
+            assert not any(d.startswith("data/runs") for d in st.get("deps", [])), (name, key)
     text = (ROOT / "dvc.yaml").read_text()
-    body = text[text.index("stages:"):text.index("\nplots:")]
+    # the report stages (written by scripts/sync_dvc_deps.py) name their studies: a foreach
+    # cannot give each report its own deps
+    body = text[text.index("stages:"):text.index("  # --- report stages")]
     for key in PARAMS["studies"]:
         assert f"/{key}/" not in body and f"@{key}" not in body, key
     for py in (ROOT / "aamrepro").rglob("*.py"):
         assert '"primary"' not in py.read_text(), f"{py} names the study primary"
 
 
-#: The DVC metrics file each per-study stage's notebook writes (StudyValues.metrics_file).
-STAGE_METRICS = {"world": "world", "training_curve": "train", "evaluate": "evaluate",
+#: The DVC metrics file each per-study stage's notebook writes (StudyValues.metrics_file);
+#: train@<study> writes the study's run manifest instead.
+STAGE_METRICS = {"train": None, "world": "world", "training_curve": "train", "evaluate": "evaluate",
                  "pareto": "pareto", "stability": "stability", "actions_los": "actions_los",
                  "encounter": "encounter", "baselines": "baselines",
                  "degradation": "degradation"}
@@ -211,14 +272,23 @@ def test_stage_outputs_are_the_folders_open_notebook_derives() -> None:
     from aamrepro.orchestration.prologue import open_notebook
 
     assert set(STAGE_METRICS) == set(STUDY_STAGES)
-    for key in PARAMS["studies"]:
+    # every study's stages come from one foreach declaration: a study of each world and of
+    # each report stands for all (open_notebook validates every study: 34 of them are slow)
+    for key in ("primary", "literal", "spacing_50", "resolvable_progress_inflight"):
         _, p, label = open_notebook(key, params_file=ROOT / "params.yaml")
         assert label.startswith(f"study {key}: ")
         outs = {name: set(_paths(STAGES[f"{name}@{key}"].get("outs"))) for name in STUDY_STAGES}
         for name, metrics in STAGE_METRICS.items():
-            assert p.metrics_file(metrics).as_posix() in outs[name], name
+            if metrics is not None:
+                assert p.metrics_file(metrics).as_posix() in outs[name], name
             cmd = STAGES[f"{name}@{key}"]["cmd"]
             assert "_dir " not in cmd and "_file " not in cmd.replace("params_file ", ""), cmd
+        from aamrepro.orchestration.layout import manifest_file
+
+        assert outs["train"] == {manifest_file(p.data_dir, key).as_posix(),
+                                 f"notebooks/executed/{key}/02_train.ipynb"}
+        for name in ("training_curve", "evaluate", "degradation"):
+            assert manifest_file(p.data_dir, key).as_posix() in STAGES[f"{name}@{key}"]["deps"]
         assert p.eval_root.as_posix() in outs["evaluate"]
         assert p.world_dir.as_posix() in outs["world"]
         assert f"{p.figures_dir.as_posix()}/F3_pareto.png" in outs["pareto"]
@@ -284,9 +354,10 @@ def test_stage_params_exist_in_params_yaml() -> None:
 
 def test_stage_dependencies_exist_or_are_produced() -> None:
     produced = set(declared_outputs())
+    above = {str(q) for o in produced for q in Path(o).parents}  # e.g. data/primary
     for name, st in STAGES.items():
         for dep in st.get("deps", []):
-            inside = any(o.startswith(dep.rstrip("/") + "/") for o in produced)  # e.g. data
+            inside = dep.rstrip("/") in above
             assert (ROOT / dep).exists() or dep in produced or inside, \
                 f"{name}: missing dependency {dep}"
 
@@ -320,22 +391,66 @@ def test_png_size_reader(tmp_path: Path) -> None:
 # --------------------------------------------------------------------------------------------
 # the fast profile, end to end
 # --------------------------------------------------------------------------------------------
+#: The fast profile's second report (issue 31): a two-report reports: block laid over
+#: params-fast.yaml, whose second report covers the replication's studies, so the profile
+#: checks two report targets sharing one lock (and policies@ over a two-study publish: list)
+#: for the cost of one more report stage; no further training or evaluation.
+TWO_REPORTS = {"reports": {"learner": {"studies": ["primary", "literal"],
+                                       "md": "docs/learner_report.md"}},
+               "publish": ["primary", "literal"]}
+FAST_REPORTS = ("replication", "learner")
+
+
+def _run_fast_profile(base: Path) -> subprocess.CompletedProcess[str]:
+    """scripts/fast_profile.sh into ``base/dest`` with its scratch copy kept in ``base/work``:
+    params-fast.yaml and :data:`TWO_REPORTS` over params.yaml, the two reports' targets."""
+    over = base / "two-reports.yaml"
+    over.write_text(yaml.safe_dump(TWO_REPORTS))
+    env = dict(os.environ, FAST_WORKDIR=str(base / "work"),
+               FAST_PARAMS=f"{ROOT / 'params-fast.yaml'} {over}",
+               FAST_REPORTS=" ".join(FAST_REPORTS))
+    return subprocess.run(["bash", str(ROOT / "scripts" / "fast_profile.sh"), str(base / "dest")],
+                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=1200)
+
+
+def _fast_targets(work: Path) -> list[str]:
+    env = dict(os.environ, PYTHONPATH=str(work))
+    out: list[str] = []
+    for r in FAST_REPORTS:
+        proc = subprocess.run(["python", "scripts/report_targets.py", r], cwd=work, env=env,
+                              capture_output=True, text=True, check=True)
+        out += [t for t in proc.stdout.split() if t not in out]
+    return out
+
+
 @pytest.fixture(scope="module")
 def fast_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     base = tmp_path_factory.mktemp("fast")
-    work, dest = base / "work", base / "dest"
-    env = dict(os.environ, FAST_WORKDIR=str(work))
-    proc = subprocess.run(["bash", str(ROOT / "scripts" / "fast_profile.sh"), str(dest)],
-                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=1200)
+    proc = _run_fast_profile(base)
     log = proc.stdout + proc.stderr
     assert proc.returncode == 0, f"fast profile failed:\n{log[-8000:]}"
     print([ln for ln in log.splitlines() if "dvc repro took" in ln])
-    return work
+    return base / "work"
+
+
+def _locked_stages(work: Path) -> dict[str, Any]:
+    return yaml.safe_load((work / "dvc.lock").read_text())["stages"]
 
 
 @pytest.mark.pipeline
 def test_fast_profile_produces_every_declared_output(fast_run: Path) -> None:
-    for rel in declared_outputs():
+    """The two reports' targets ran every stage upstream of them, and only those: the
+    replication's studies' stages, corridor, policies@ of both published studies and both
+    report stages; every output those stages declare (in the scratch copy's dvc.yaml,
+    rewritten for its reports: block) is present and sound."""
+    params = yaml.safe_load((fast_run / "params.yaml").read_text())
+    stages = expand_stages(params, yaml.safe_load((fast_run / "dvc.yaml").read_text()))
+    ran = {n for n in _locked_stages(fast_run) if n in stages}
+    expect = {f"{s}@{k}" for s in STUDY_STAGES for k in ("primary", "literal")} | {
+        "corridor", "report", "learner_report", "policies@primary", "policies@literal"}
+    assert ran == expect, sorted(ran ^ expect)
+    for rel in (o for n in ran for o in _paths(stages[n].get("outs"))
+                + _paths(stages[n].get("metrics"))):
         p = fast_run / rel
         assert p.exists(), f"declared output {rel} is missing"
         if p.is_dir():
@@ -358,6 +473,9 @@ def test_fast_profile_produces_every_declared_output(fast_run: Path) -> None:
 
 @pytest.mark.pipeline
 def test_fast_profile_is_up_to_date_and_reports(fast_run: Path) -> None:
+    """After the profile, `dvc status --with-deps` on the two reports' targets is clean (one
+    dvc.lock locks both graphs), and each report is its own: the learner report of the test's
+    block has its own files, verdict matrix and metrics."""
     env = dict(os.environ, PATH=f"{ROOT / '.venv' / 'bin'}{os.pathsep}{os.environ['PATH']}")
 
     def dvc(*args: str) -> str:
@@ -366,31 +484,41 @@ def test_fast_profile_is_up_to_date_and_reports(fast_run: Path) -> None:
         assert proc.returncode == 0, proc.stdout + proc.stderr
         return proc.stdout
 
-    assert "up to date" in dvc("status")
+    assert "up to date" in dvc("status", "--with-deps", *_fast_targets(fast_run))
     shown = dvc("metrics", "show", "--json")
     metrics = json.loads(shown)
     assert metrics, "dvc metrics show found nothing"
     dvc("plots", "show", "-o", "plots_html")
     assert (fast_run / "plots_html" / "index.html").stat().st_size > 0
-
+    learner = json.loads((fast_run / "docs/learner_report.json").read_text())
+    assert learner["studies"] == ["primary", "literal"]
+    assert (fast_run / "figures/learner_report/verdict_matrix.png").is_file()
+    assert set(json.loads((fast_run / "docs/learner_metrics.json").read_text())) == {
+        "primary", "literal"}
+    assert json.loads((fast_run / "policies/literal/runs.json").read_text())["study"] == "literal"
 
 
 @pytest.mark.pipeline
 def test_fast_profile_runs_the_studies(fast_run: Path) -> None:
     """Both default studies run end to end: every seed's DQN and the baselines are evaluated,
     the literal world's policies land (the artefact it keeps), the report's verdict matrix has
-    a column per study, and changing one study's seeds re-runs only that study's stages,
-    the training sweep and the report."""
+    a column per study, and changing one study's seeds re-runs only that study's stages (its
+    train@ included), its published policies and the reports over it, not the other study's
+    evaluation (issue 31: the run store is no stage's output)."""
     import pandas as pd
+
+    from aamrepro.orchestration.manifest import read_manifest
 
     fast = yaml.safe_load((ROOT / "params-fast.yaml").read_text())
     seeds = fast["studies"]["primary"]["seeds"]
     names = {d.name for d in (fast_run / "data/primary/eval").iterdir()}
     assert {f"dqn_s{s}" for s in seeds} | {f"dqn_s{s}_ideal" for s in seeds} | {
         f"dqn_shielded_s{s}" for s in seeds} | {"maintain", "random", "geometric"} <= names
-    index = json.loads((fast_run / "data/runs/index.json").read_text())
-    assert set(index["primary"]) == {str(s) for s in seeds}
-    assert len({*index["primary"].values(), *index["literal"].values()}) == len(seeds) + 1
+    primary = read_manifest(fast_run / "data/primary/runs.json")
+    literal = read_manifest(fast_run / "data/literal/runs.json")
+    assert set(primary) == {str(s) for s in seeds}
+    assert len({*primary.values(), *literal.values()}) == len(seeds) + 1
+    assert all((fast_run / "data/runs" / k / "policy_uav.pt").is_file() for k in primary.values())
     sc = pd.read_parquet(fast_run / "data/literal/eval/maintain/scenarios.parquet")
     assert set(sc["policy"]) == {"maintain"}
     report = json.loads((fast_run / "docs/replication_report.json").read_text())
@@ -412,13 +540,15 @@ def test_fast_profile_runs_the_studies(fast_run: Path) -> None:
         data = yaml.safe_load(text)
         data["studies"]["literal"]["seeds"] = [7]
         params.write_text(yaml.safe_dump(data, sort_keys=False))
-        proc = subprocess.run(["dvc", "status", "--json"], cwd=fast_run, env=env,
+        proc = subprocess.run(["dvc", "status", "--json", "--with-deps",
+                               *_fast_targets(fast_run)], cwd=fast_run, env=env,
                               capture_output=True, text=True, timeout=300)
         assert proc.returncode == 0, proc.stdout + proc.stderr
         changed = set(json.loads(proc.stdout))
     finally:
         params.write_text(text)
-    assert changed == {f"{s}@literal" for s in STUDY_STAGES} | {"train", "report"}, changed
+    assert changed == {f"{s}@literal" for s in STUDY_STAGES} | {
+        "policies@literal", "report", "learner_report"}, changed
 
 
 @pytest.mark.pipeline
@@ -428,14 +558,12 @@ def test_a_second_run_reproduces_the_lock_file(fast_run: Path,
     """Issue 30 item 4: the fast profile run again in another scratch folder writes a
     byte-identical dvc.lock (no PID, wall time or notebook timing inside a hashed output:
     lock files and timing.json are in .dvcignore, executed notebooks are normalised by
-    scripts/run_notebook.sh), so `make reproduce` in a clone leaves `git status` clean."""
+    scripts/run_notebook.sh; the run manifests hold no wall time), so `make reproduce` in a
+    clone leaves `git status` clean."""
     base = tmp_path_factory.mktemp("fast_again")
-    work = base / "work"
-    env = dict(os.environ, FAST_WORKDIR=str(work))
-    proc = subprocess.run(["bash", str(ROOT / "scripts" / "fast_profile.sh"), str(base / "dest")],
-                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=1200)
+    proc = _run_fast_profile(base)
     assert proc.returncode == 0, (proc.stdout + proc.stderr)[-8000:]
-    first, second = ((d / "dvc.lock").read_text() for d in (fast_run, work))
+    first, second = ((d / "dvc.lock").read_text() for d in (fast_run, base / "work"))
     if first != second:  # name the outputs whose hashes differ
         a, b = (yaml.safe_load(t)["stages"] for t in (first, second))
         differ = sorted(f"{name}: {o['path']}" for name in a
@@ -451,14 +579,26 @@ def test_stage_deps_cover_the_modules_their_notebook_imports() -> None:
     for name, st in STAGES.items():
         deps = _paths(st.get("deps"))
         nbs = [d for d in deps if d.startswith("notebooks/")]
-        need = module_closure(nbs, ROOT) - OPTIONAL_MODULES - STAGE_EXCEPTIONS.get(
-            name, frozenset())
+        base = name.split("@")[0]  # a foreach stage's exceptions are its declaration's
+        need = _closure(tuple(nbs)) - OPTIONAL_MODULES - STAGE_EXCEPTIONS.get(
+            base, frozenset())
         missing = sorted(m for m in need if not any(dep_covers(d, m) for d in deps))
         assert not missing, (f"stage {name}: add {missing} to its deps in dvc.yaml "
                              "(python scripts/sync_dvc_deps.py)")
         # and what the script would write covers them too
-        wanted = stage_module_deps(name, nbs, ROOT)
+        wanted = _wanted(base, tuple(nbs))
         assert all(any(dep_covers(d, m) for d in wanted) for m in need), name
+
+
+@functools.cache
+def _closure(notebooks: tuple[str, ...]) -> frozenset[str]:
+    """module_closure, once per set of notebooks (every study's stages share their notebook)."""
+    return frozenset(module_closure(list(notebooks), ROOT))
+
+
+@functools.cache
+def _wanted(stage: str, notebooks: tuple[str, ...]) -> tuple[str, ...]:
+    return tuple(stage_module_deps(stage, list(notebooks), ROOT))
 
 
 def test_stage_module_deps_lists_subpackages_as_directories(tmp_path: Path) -> None:
@@ -513,7 +653,7 @@ def test_dvcignored_modules_are_not_imported_by_any_stage() -> None:
     assert ignored
     for name, st in STAGES.items():
         nbs = [d for d in _paths(st.get("deps")) if d.startswith("notebooks/")]
-        loaded = module_closure(nbs, ROOT)
+        loaded = _closure(tuple(nbs))
         assert not set(ignored) & loaded, (name, sorted(set(ignored) & loaded))
 
 
@@ -555,14 +695,17 @@ def test_dvc_plots_page_declares_its_character_set() -> None:
 
 def test_dvc_lock_holds_only_stages_of_dvc_yaml() -> None:
     """Issue 21 item 8: dvc.lock kept the entries of removed stages (`*_no_landing`, the
-    pre-study names); `python scripts/prune_dvc_lock.py` removes them."""
+    pre-study names; after issue 31 `train` and `policies`, now per study);
+    `python scripts/prune_dvc_lock.py` removes them."""
     import runpy
 
     mod = runpy.run_path(str(ROOT / "scripts" / "prune_dvc_lock.py"))
     names = mod["stage_names"](ROOT / "dvc.yaml", ROOT / "params.yaml")
-    assert {"train", "report", "evaluate@primary"} <= names
+    assert {"train@primary", "report", "evaluate@primary", "policies@primary",
+            "learner_report"} <= names
     assert names == set(STAGES)  # the script expands foreach as this module does
-    assert mod["stale_entries"]((ROOT / "dvc.lock").read_text(), names) == []
+    stale = mod["stale_entries"]((ROOT / "dvc.lock").read_text(), names)
+    assert stale == [], f"dvc.lock holds {stale}: run python scripts/prune_dvc_lock.py"
     # the check can fail: an entry of a stage dvc.yaml does not define is found
     lock = "schema: '2.0'\nstages:\n  train: {cmd: x}\n  train_no_landing: {cmd: y}\n"
     assert mod["stale_entries"](lock, names) == ["train_no_landing"]

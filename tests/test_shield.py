@@ -124,9 +124,9 @@ def test_every_observed_threshold_study_gets_the_fair_resolver() -> None:
     from aamrepro.evaluation.factory import make_policy
     from aamrepro.orchestration.studies import load_studies, study_config
 
-    params = Path(__file__).resolve().parents[1] / "params-learner.yaml"
+    params = Path(__file__).resolve().parents[1] / "params.yaml"
     seen = 0
-    for name in load_studies(params):
+    for name in load_studies(params):  # every study of every report (issue 31)
         env = study_config(params, name, 42).env
         geo = make_policy("geometric", env)
         shield = ShieldedDQNPolicy(MaintainPolicy(), env=env)
