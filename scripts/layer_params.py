@@ -28,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from aamrepro.params import merge_params  # noqa: E402
 
-#: The study every run keeps (dvc.yaml's `policies` stage and the report's reference).
+#: The study every run keeps (dvc.yaml's `policies@primary` and the reports' reference).
 REFERENCE = "primary"
 
 
