@@ -8,8 +8,9 @@
 #
 # 1. copies the repository's files (tracked and untracked-but-not-ignored: your uncommitted
 #    edits are included; .venv, data/, figures/ and the DVC cache are not) to a scratch folder;
-# 2. lays params-fast.yaml over params.yaml there (a deep merge) and rewrites the report
-#    stages of dvc.yaml from the merged `reports:` block (scripts/sync_dvc_deps.py);
+# 2. lays params-fast.yaml over params.yaml there (a deep merge), rewrites the report stages
+#    of dvc.yaml from the merged `reports:` block (scripts/sync_dvc_deps.py) and removes the
+#    copied dvc.lock (the scratch lock holds the stages this run ran, and only those);
 # 3. trains every run of the reports' studies in one sweep (python -m aamrepro sweep
 #    --report ...), runs `dvc repro` on the reports' targets (scripts/report_targets.py),
 #    checks `dvc status --with-deps` on them (exit 1 if not clean) and prints
@@ -96,6 +97,8 @@ fi
 
 # the report stages follow the merged reports: block (a no-op when it is params.yaml's)
 "$PYTHON" scripts/sync_dvc_deps.py >/dev/null
+# the scratch lock describes this run only: no paper-scale entry of a stage it does not run
+rm -f dvc.lock
 
 reports=()
 for r in ${FAST_REPORTS:-replication}; do reports+=("--report" "$r"); done
