@@ -227,3 +227,7 @@ def test_sweep_report_trains_the_report_studies(tmp_path: Path,
     assert seen == [("literal", 42), ("wide", 42)]  # params order
     assert main([*argv, "--report", "nosuch"]) == 2
     assert "--report ['nosuch']: not in the reports: block" in capsys.readouterr().err
+    monkeypatch.chdir(tmp_path)  # a fresh clone: no data/ yet; the default store is made
+    seen.clear()
+    assert main(["sweep", "--params", str(path), "--report", "b", "--no-progress"]) == 0
+    assert seen == [("literal", 42)] and "runs in data/runs" in capsys.readouterr().out

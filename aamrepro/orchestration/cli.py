@@ -410,9 +410,9 @@ def add_sweep_command(sub: Any) -> None:
                "studies, before `dvc repro learner_report`)")
     _add_params_options(p, "the studies block and the env, dqn, train sections are used",
                         required=True)
-    p.add_argument("--runs-dir", metavar="DIR", default="data/runs",
+    p.add_argument("--runs-dir", metavar="DIR", default=None,
                    help="folder of the keyed runs; created if missing, its parent must exist "
-                        "(default: data/runs, the pipeline's)")
+                        "(default: data/runs, the pipeline's, created with its parent)")
     p.add_argument("--block", metavar="KEY", default="studies",
                    help="top-level key of --params holding the studies (default: studies)")
     p.add_argument("--study", metavar="NAME", action="append", default=None,
@@ -468,8 +468,9 @@ def run_sweep(args: argparse.Namespace) -> int:
 
     # a malformed or dead address fails here, in seconds, naming its source (issue 30)
     address, _ = resolve_address(args.address, "--address")
-    runs_dir = Path(args.runs_dir)
-    if not runs_dir.parent.is_dir():
+    runs_dir = Path(args.runs_dir or "data/runs")
+    # the pipeline's store is made with its parent (a fresh clone has no data/ yet)
+    if args.runs_dir is not None and not runs_dir.parent.is_dir():
         raise InputError(f"--runs-dir {runs_dir}: the parent directory {runs_dir.parent} does "
                          "not exist")
     studies = load_studies(args.params, args.block)
