@@ -61,12 +61,16 @@ demo: venv
 # resumes from the checkpoints; runs are keyed by config and seed in data/runs/, shared
 # between studies and reports), then `dvc repro` of its targets (scripts/report_targets.py:
 # its stage, the policies@ of its published studies, its extra targets), whose train@<study>
-# stages find the runs finished and write the manifests; then `dvc status --with-deps` on the
-# same targets must be clean, else the target fails.
+# stages find the runs finished and write the manifests; dvc.lock's entries are put in
+# dvc.yaml's order (DVC appends them in the order the stages ran, which varies: the lock
+# must not change with it; scripts/prune_dvc_lock.py --sort, which also drops the entries of
+# removed stages); then `dvc status --with-deps` on the same targets must be clean, else the
+# target fails.
 # $(1): a report of params.yaml's reports: block.
 define report_repro
 	targets="$$($(BIN)/python scripts/report_targets.py $(1))" && \
 	echo "dvc repro $$targets" && $(BIN)/dvc repro $$targets && \
+	$(BIN)/python scripts/prune_dvc_lock.py --sort && \
 	$(BIN)/dvc status --with-deps $$targets && \
 	{ $(BIN)/dvc status -q --with-deps $$targets || \
 	  { echo "make: dvc status --with-deps $$targets is not clean" >&2; exit 1; }; }

@@ -13,6 +13,7 @@
 #    copied dvc.lock (the scratch lock holds the stages this run ran, and only those);
 # 3. trains every run of the reports' studies in one sweep (python -m aamrepro sweep
 #    --report ...), runs `dvc repro` on the reports' targets (scripts/report_targets.py),
+#    orders dvc.lock's entries as dvc.yaml defines them (scripts/prune_dvc_lock.py --sort),
 #    checks `dvc status --with-deps` on them (exit 1 if not clean) and prints
 #    `dvc metrics show`;
 # 4. copies the outputs (data/, figures/, policies/, notebooks/executed/, the reports,
@@ -117,6 +118,9 @@ echo "fast_profile: targets ${targets[*]}"
 start=$(date +%s)
 "$PYTHON" -m aamrepro sweep --params params.yaml "${reports[@]}" --no-progress
 dvc repro "${targets[@]}"
+# DVC appends a stage's lock entry in the order the stages ran, which `dvc repro <targets>`
+# varies from run to run: the entries in dvc.yaml's order make the lock reproducible
+"$PYTHON" scripts/prune_dvc_lock.py --sort >/dev/null
 elapsed=$(( $(date +%s) - start ))
 echo "fast_profile: sweep and dvc repro took ${elapsed} s"
 dvc status --with-deps "${targets[@]}"
