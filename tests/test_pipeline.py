@@ -709,3 +709,19 @@ def test_dvc_lock_holds_only_stages_of_dvc_yaml() -> None:
     # the check can fail: an entry of a stage dvc.yaml does not define is found
     lock = "schema: '2.0'\nstages:\n  train: {cmd: x}\n  train_no_landing: {cmd: y}\n"
     assert mod["stale_entries"](lock, names) == ["train_no_landing"]
+
+
+def test_sorted_lock_follows_dvc_yaml(tmp_path: Path) -> None:
+    """`prune_dvc_lock.py --sort` orders the entries as dvc.yaml defines the stages (dvc
+    repro <targets> appends them in a varying order) and drops the stale ones."""
+    import runpy
+
+    mod = runpy.run_path(str(ROOT / "scripts" / "prune_dvc_lock.py"))
+    order = mod["stage_order"](ROOT / "dvc.yaml", ROOT / "params.yaml")
+    assert order == list(STAGES)
+    lock = tmp_path / "dvc.lock"
+    lock.write_text("schema: '2.0'\nstages:\n  report:\n    cmd: r\n  gone:\n    cmd: g\n"
+                    "  train@literal:\n    cmd: l\n  train@primary:\n    cmd: p\n")
+    mod["sort_lock"](lock, order)
+    assert lock.read_text() == ("schema: '2.0'\nstages:\n  train@primary:\n    cmd: p\n"
+                                "  train@literal:\n    cmd: l\n  report:\n    cmd: r\n")
