@@ -76,9 +76,11 @@ define report_repro
 	  { echo "make: dvc status --with-deps $$targets is not clean" >&2; exit 1; }; }
 endef
 
-# The paper's replication: corridor, policies@primary, report (docs/replication_report.md).
+# The paper's replication: corridor, policies@primary, report (docs/replication_report.md),
+# then the README's answer block from the report's JSON (scripts/readme_answer.py).
 reproduce: venv
 	$(call report_repro,replication)
+	$(BIN)/python scripts/readme_answer.py
 
 learner: venv
 	$(BIN)/python -m aamrepro sweep --params params.yaml --report learner

@@ -676,10 +676,12 @@ stages:
       - scripts/run_notebook.sh
       - aamrepro/__init__.py
       - aamrepro/analysis/__init__.py
+      - aamrepro/analysis/answer.py
       - aamrepro/analysis/claims.py
       - aamrepro/analysis/metrics.py
       - aamrepro/analysis/outcomes.py
       - aamrepro/analysis/paper.py
+      - aamrepro/analysis/reliable.py
       - aamrepro/analysis/stats.py
       - aamrepro/analysis/text.py
       - aamrepro/config.py
@@ -697,6 +699,7 @@ stages:
       - aamrepro/orchestration/study_data.py
       - aamrepro/params.py
       - aamrepro/presentation/__init__.py
+      - aamrepro/presentation/answer.py
       - aamrepro/presentation/plots.py
       - aamrepro/presentation/report.py
       - aamrepro/sim
@@ -751,10 +754,12 @@ stages:
       - scripts/run_notebook.sh
       - aamrepro/__init__.py
       - aamrepro/analysis/__init__.py
+      - aamrepro/analysis/answer.py
       - aamrepro/analysis/claims.py
       - aamrepro/analysis/metrics.py
       - aamrepro/analysis/outcomes.py
       - aamrepro/analysis/paper.py
+      - aamrepro/analysis/reliable.py
       - aamrepro/analysis/stats.py
       - aamrepro/analysis/text.py
       - aamrepro/config.py
@@ -772,6 +777,7 @@ stages:
       - aamrepro/orchestration/study_data.py
       - aamrepro/params.py
       - aamrepro/presentation/__init__.py
+      - aamrepro/presentation/answer.py
       - aamrepro/presentation/plots.py
       - aamrepro/presentation/report.py
       - aamrepro/sim
@@ -824,10 +830,12 @@ stages:
       - scripts/run_notebook.sh
       - aamrepro/__init__.py
       - aamrepro/analysis/__init__.py
+      - aamrepro/analysis/answer.py
       - aamrepro/analysis/claims.py
       - aamrepro/analysis/metrics.py
       - aamrepro/analysis/outcomes.py
       - aamrepro/analysis/paper.py
+      - aamrepro/analysis/reliable.py
       - aamrepro/analysis/stats.py
       - aamrepro/analysis/text.py
       - aamrepro/config.py
@@ -845,6 +853,7 @@ stages:
       - aamrepro/orchestration/study_data.py
       - aamrepro/params.py
       - aamrepro/presentation/__init__.py
+      - aamrepro/presentation/answer.py
       - aamrepro/presentation/plots.py
       - aamrepro/presentation/report.py
       - aamrepro/sim
