@@ -228,11 +228,18 @@ def test_a_clearly_better_policy_reads_fewer(grids) -> None:  # noqa: ANN001
         T.answer_lines({"answer": [{"world": "v2", "items": [item]}]})[0])
     # a hand-made verdict: "better" on the answer metric reads "fewer", and a DQN that
     # lands more than the resolver gets no level verdicts
-    fewer = {**same, "rows": [{**r, "verdict": BETTER} if r["metric"] == A.ANSWER_METRIC
-                              else {**r, "verdict": WORSE} for r in same["rows"]]}
+    def landing(excess: float) -> dict:
+        return {**same, "rows": [
+            {**r, "verdict": BETTER} if r["metric"] == A.ANSWER_METRIC
+            else {**r, "verdict": WORSE, "paired": {**r["paired"], "mean": excess}}
+            for r in same["rows"]]}
+
     lv = [{"level": "paper", "verdict": A.FEWER, "per_seed": {1: A.FEWER}}]
-    it = A.world_answers({"s": _section("s", "v2", fewer, lv)})[0]["items"][0]
-    assert it["answer"] == A.FEWER and it["levels"] == [] and it["levels_withheld"]
+    # 0.5 points more landings than the resolver: below the 1 % margin, levels kept
+    kept = A.world_answers({"s": _section("s", "v2", landing(0.005), lv)})[0]["items"][0]
+    assert kept["levels"] == lv and kept["levels_withheld"] is None
+    it = A.world_answers({"s": _section("s", "v2", landing(0.05), lv)})[0]["items"][0]
+    assert it["answer"] == A.FEWER and it["levels"] == [] and "5.0 points" in it["levels_withheld"]
     line = T.answer_lines({"answer": [{"world": "v2", "items": [it]}]})[0]
     assert "**fewer** in-flight LOS events per flight hour than `mvp`" in line
     assert "Surveillance levels not compared per episode" in line

@@ -21,7 +21,7 @@ Verdicts: with two or more seeds the one of :func:`aamrepro.analysis.reliable.co
 policy, not for the learner. Surveillance levels (:func:`level_verdicts`): each seed's DQN
 against that resolver along the degradation axis (D106's cost curve, a sub-grid, in-flight LOS
 per episode, intervals over episodes), only where the DQN does not land more aircraft than the
-resolver (per episode, landing flatters; issue 14).
+resolver by more than :data:`LEVELS_LANDED_MARGIN` (per episode, landing flatters; issue 14).
 
 Every function is pure over tables and dicts; the text is written by
 :mod:`aamrepro.presentation.answer`.
@@ -36,10 +36,12 @@ import numpy as np
 import pandas as pd
 
 from aamrepro.analysis import reliable as rl
+from aamrepro.analysis.claims import RULES
 from aamrepro.analysis.stats import BETTER, NO_INTERVAL, UNDECIDED, WORSE
 
 __all__ = ["ANSWER_METRIC", "COST_METRICS", "STRENGTH_METRICS", "CLASSICAL_RESOLVERS",
-           "LEARNED", "LEVEL_METRIC", "CURVE_NAME", "FEWER", "MORE", "MIXED", "SPLIT",
+           "LEARNED", "LEVEL_METRIC", "CURVE_NAME", "LEVELS_LANDED_MARGIN", "FEWER", "MORE",
+           "MIXED", "SPLIT",
            "INCOMPLETE", "pooled_value", "lowest", "best_resolver", "strength",
            "one_seed_verdict", "decided", "level_verdicts", "world_answers"]
 
@@ -61,6 +63,10 @@ LEVEL_METRIC: str = "los_events_in_flight"
 #: A seed's DQN in the degradation curve (``orchestration.layout.dqn_eval_name``'s name for
 #: the paper-surveillance grid; tests/test_answer.py checks the two agree).
 CURVE_NAME: str = "dqn_s{seed}"
+#: The surveillance levels are read per episode, so they are withheld where the learned
+#: policy lands more of its aircraft than the resolver by more than this share (the goal's
+#: landing bound of issue 19, D90).
+LEVELS_LANDED_MARGIN: float = RULES["goal_landed_share"]
 #: Level verdicts of :func:`level_verdicts`: every seed's interval below / above the
 #: resolver's; some seed's overlaps it; the seeds disagree (one below, one above); some seed
 #: is missing at that level.
@@ -253,13 +259,26 @@ _ANSWER_WORD: dict[str, str] = {BETTER: FEWER, WORSE: MORE, UNDECIDED: MIXED,
                                 NO_INTERVAL: NO_INTERVAL}
 
 
+def _excess_landing(row: Mapping[str, Any] | None) -> float:
+    """How many more of its aircraft the learned policy lands than the resolver (the paired
+    mean difference of the landed share; over one seed's episodes with one seed)."""
+    if row is None:
+        return float("nan")
+    d = row.get("paired") if row.get("seeds", 0) >= 2 else row.get("paired_episodes")
+    return float((d or {}).get("mean", float("nan")))
+
+
 def _levels_or_why(sec: Mapping[str, Any], costs: Mapping[str, Any]) -> dict[str, Any]:
-    """The DQN's level verdicts, withheld (with the reason) where it lands more aircraft than
-    the resolver: per episode, an aircraft that lands at once has no conflict left to have."""
+    """The DQN's level verdicts, withheld (with the reason) where it lands measurably more
+    aircraft than the resolver, by more than :data:`LEVELS_LANDED_MARGIN`: per episode, an
+    aircraft that lands at once has no conflict left to have."""
     landed = costs.get("landed_aircraft_share")
-    if landed is not None and decided(landed) == WORSE:
-        return {"levels": [], "levels_withheld": "its aircraft land more often than the "
-                "resolver's, and per episode a landed aircraft has no conflict left"}
+    excess = _excess_landing(landed)
+    if landed is not None and decided(landed) == WORSE and excess > LEVELS_LANDED_MARGIN:
+        return {"levels": [], "levels_withheld": (
+            f"its aircraft land more often than the resolver's (by {100 * excess:.1f} "
+            f"points, above {100 * LEVELS_LANDED_MARGIN:g}), and per episode a landed "
+            "aircraft has no conflict left")}
     return {"levels": sec.get("levels") or [], "levels_withheld": None}
 
 

@@ -27,7 +27,8 @@ README_END: str = "<!-- answer:end -->"
 #: How each metric prints: (digits, percent?).
 _FORMAT: dict[str, tuple[int, bool]] = {
     "los_in_flight_per_fh": (1, False), "los_agent_step_share": (1, True),
-    "landed_aircraft_share": (1, True), "valid_exit_share": (1, True),
+    # landings are rare where a policy flies: two decimals, so that "worse" is visible
+    "landed_aircraft_share": (2, True), "valid_exit_share": (1, True),
     "invalid_exit_share": (1, True)}
 #: The answer word as the sentence says it (format: the resolver, the reason of "no
 #: interval").
@@ -218,5 +219,6 @@ def methods_lines() -> list[str]:
             f"- Surveillance levels: per level of the degradation curve (D106), "
             f"`{ans.LEVEL_METRIC}` per episode; fewer when every seed's {_PCT} interval lies "
             "wholly below the resolver's, more when wholly above (unpaired, so "
-            "conservative); not compared where the DQN lands more aircraft than the "
-            "resolver (per episode a landed aircraft has no conflict left).", ""]
+            "conservative); not compared where the DQN lands more of its aircraft than the "
+            f"resolver by more than {100 * ans.LEVELS_LANDED_MARGIN:g} points (per episode a "
+            "landed aircraft has no conflict left).", ""]
