@@ -277,8 +277,8 @@ def _levels_or_why(sec: Mapping[str, Any], costs: Mapping[str, Any]) -> dict[str
     if landed is not None and decided(landed) == WORSE and excess > LEVELS_LANDED_MARGIN:
         return {"levels": [], "levels_withheld": (
             f"its aircraft land more often than the resolver's (by {100 * excess:.1f} "
-            f"points, above {100 * LEVELS_LANDED_MARGIN:g}), and per episode a landed "
-            "aircraft has no conflict left")}
+            f"points, above the margin of {100 * LEVELS_LANDED_MARGIN:g}), and per episode a "
+            "landed aircraft has no conflict left")}
     return {"levels": sec.get("levels") or [], "levels_withheld": None}
 
 
