@@ -260,4 +260,5 @@ def test_report_carries_the_answer_and_the_table(grids) -> None:  # noqa: ANN001
     assert "## Statistics a referee accepts" in rp.render_details(report)["s.md"]
     assert "## How the answer is read" in rp.render_details(report)["methods.md"]
     block = rp.readme_block(report)
-    assert "What the tables say" in block and "| C1 " in block
+    assert "| C1 " in block and "- **World `v2`**, `s`, DQN (2 seeds): **" in block
+    assert "Costs (IQM over scenarios): aircraft that land" in block

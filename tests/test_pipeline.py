@@ -707,8 +707,9 @@ def test_dvc_lock_holds_only_stages_of_dvc_yaml() -> None:
     stale = mod["stale_entries"]((ROOT / "dvc.lock").read_text(), names)
     assert stale == [], f"dvc.lock holds {stale}: run python scripts/prune_dvc_lock.py"
     # the check can fail: an entry of a stage dvc.yaml does not define is found
-    lock = "schema: '2.0'\nstages:\n  train: {cmd: x}\n  train_no_landing: {cmd: y}\n"
-    assert mod["stale_entries"](lock, names) == ["train_no_landing"]
+    lock = ("schema: '2.0'\nstages:\n  train@primary: {cmd: x}\n  train: {cmd: x}\n"
+            "  train_no_landing: {cmd: y}\n")
+    assert mod["stale_entries"](lock, names) == ["train", "train_no_landing"]
 
 
 def test_sorted_lock_follows_dvc_yaml(tmp_path: Path) -> None:

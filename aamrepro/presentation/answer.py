@@ -132,13 +132,40 @@ def _item_line(world: str, item: Mapping[str, Any]) -> str:
     return head + _levels_text(item)
 
 
-def answer_lines(report: Mapping[str, Any]) -> list[str]:
+def _short_line(world: str, item: Mapping[str, Any]) -> str:
+    """One bullet of the README's compact answer (the report's header has the full one)."""
+    main, label = item["main"], item["label"]
+    pe = main.get("paired_episodes") or {}
+    if main.get("seeds", 0) >= 2:
+        diff = (f"paired difference {_ci(main['paired'], ANS_KEY)} per flight hour, "
+                f"P(better) {_p(main['p_a_better'])}")
+    elif "mean" in pe:
+        diff = f"paired difference {_ci(pe, ANS_KEY)} per flight hour over one seed's episodes"
+    else:
+        diff = f"no interval ({_why(main)})"
+    costs = "; ".join(
+        f"{rl.SCORE_METRICS[k].label} {_ci(r['iqm_a'], k)} vs {_ci(r['iqm_b'], k)} "
+        f"({_VERDICT_TEXT[ans.decided(r)]})" for k in ans.COST_METRICS
+        if (r := item["costs"].get(k)) is not None)
+    seeds = item["seeds"]
+    return (f"- **World `{world}`**, `{item['study']}`, {label} ({seeds} seed"
+            f"{'s' if seeds != 1 else ''}): "
+            f"{_ANSWER_TEXT[item['answer']].format(item['resolver'], _why(main))}: {diff}. "
+            f"Costs (IQM over scenarios): {costs}.{_levels_text(item)}")
+
+
+#: The answer metric's key (the format of its numbers).
+ANS_KEY: str = ans.ANSWER_METRIC
+
+
+def answer_lines(report: Mapping[str, Any], short: bool = False) -> list[str]:
     """The header's answer: one bullet per world, study and learned policy (paper
     surveillance), or one line saying why there is none."""
     if "answer" not in report:
         return ["This report was computed before the answer existed (issue 31): `make "
                 "reproduce` regenerates it."]
-    lines = [_item_line(w["world"], it) for w in report["answer"] or [] for it in w["items"]]
+    line = _short_line if short else _item_line
+    lines = [line(w["world"], it) for w in report["answer"] or [] for it in w["items"]]
     if not lines:
         return ["No study of this report evaluated a classical resolver, so the question "
                 "is not answered here."]
@@ -152,7 +179,8 @@ def readme_block(report: Mapping[str, Any], source: str = "docs/replication_repo
     intro = (f"Generated from [`{source}`]({source}) (`aamrepro.presentation`). Does a "
              "learned policy have fewer conflicts, counted as LOS events that arise in flight "
              "per flight hour, than the best classical resolver of its study?")
-    return "\n".join([README_BEGIN, intro, "", *answer_lines(report), *extra, README_END])
+    return "\n".join([README_BEGIN, intro, "", *answer_lines(report, short=True), *extra,
+                      README_END])
 
 
 def _strength_row(r: Mapping[str, Any]) -> str:

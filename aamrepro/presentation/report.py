@@ -1459,17 +1459,11 @@ def _flip_text(flips: Sequence[Mapping[str, Any]]) -> str:
 
 def readme_block(report: Mapping[str, Any], source: str = "docs/replication_report.json"
                  ) -> str:
-    """The README's generated block (scripts/readme_answer.py): the answer per world
-    (:func:`aamrepro.presentation.answer.answer_lines`), then the header's sentences (each
-    study's headline metrics against the baselines, the degradation curve), all from the
-    report's dict."""
-    secs = report["sections"]
-    more = [*_header_sentences(report),
-            *[t for n in report["studies"] if (t := _degradation_sentence(secs[n]))]]
-    pct = f"{100 * float(report.get('confidence', 0.95)):g} %"
-    extra = (["", f"What the tables say (each value with its {pct} interval over seeds; "
-              "against a baseline the word of the interval rule):", "", *more] if more else [])
+    """The README's generated block (scripts/readme_answer.py): the answer per world in short
+    (:func:`aamrepro.presentation.answer.answer_lines`), then the claims table, both from the
+    report's dict (the header sentences stay in the report: the README has a length budget)."""
     names = report["studies"]
+    extra: list[str] = []
     if report.get("matrix"):
         ids = [r["id"] for r in report["matrix"]]
         extra += ["", f"The paper's claims {ids[0]}-{ids[-1]} (model §16; k/n = reproduced in "
