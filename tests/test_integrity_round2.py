@@ -24,6 +24,7 @@ import time
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
+from unittest import mock
 
 import numpy as np
 import pytest
@@ -256,20 +257,14 @@ def _eval_folder_locked(tmp: Path) -> object:
 
 @contextlib.contextmanager
 def _env(**values: str | None) -> object:
-    saved = {k: os.environ.get(k) for k in values}
-    try:
+    """os.environ with ``values`` set (None: removed), restored on exit (mock.patch.dict)."""
+    with mock.patch.dict(os.environ):
         for k, v in values.items():
             if v is None:
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
         yield
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
 
 
 def _sweep(tmp: Path, *extra: str) -> object:
