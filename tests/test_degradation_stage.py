@@ -114,9 +114,14 @@ def test_episode_metrics_share_is_los_agent_steps_over_acting_agent_steps() -> N
     ep.loc[0, first], ep.loc[0, second] = 10, 2
     ev = pd.DataFrame({"n_agents": [4, 4], "separation_m": [150.0, 150.0], "episode": [0, 0],
                        "kind": ["los", "los"], "at_start": [True, False]})
+    ep["los_events_in_flight"] = [1, 0]  # D111: the episodes table's own count, as the events
     got = episode_metrics(ep, ev)
     assert got["los_agent_step_share"].tolist() == [0.25, 0.0]
     assert got["los_events_in_flight"].tolist() == [1, 0]
+    # a table evaluated before D111 has no such column: counted from the events instead
+    old = episode_metrics(ep.drop(columns=["los_events_in_flight"]), ev)
+    assert old["los_events_in_flight"].tolist() == [1, 0]
+    assert list(old.columns) == list(got.columns)
 
 
 def test_degradation_study_flies_every_policy_on_the_grid_seeds() -> None:

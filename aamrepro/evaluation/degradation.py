@@ -30,15 +30,22 @@ METRICS: tuple[str, ...] = ("los_events_in_flight", "los_events", "los_agent_ste
 
 def episode_metrics(episodes: pd.DataFrame, events: pd.DataFrame) -> pd.DataFrame:
     """One row per (scenario, episode) of an evaluation's ``episodes`` and ``events`` tables
-    with the :data:`METRICS` columns (in-flight LOS events from the events' ``at_start``; the
-    LOS agent-step share is the episode's LOS agent-steps over its acting agent-steps, the
-    action counts, as ``analysis.metrics.policy_table`` pools them; 0 for an episode in which
-    no aircraft acted)."""
+    with the :data:`METRICS` columns (in-flight LOS events: the episodes table's own column
+    since D111, from the events' ``at_start`` for tables evaluated before it; the LOS
+    agent-step share is the episode's LOS agent-steps over its acting agent-steps, the action
+    counts, as ``analysis.metrics.policy_table`` pools them; 0 for an episode in which no
+    aircraft acted)."""
     keys = ["n_agents", "separation_m", "episode"]
-    out = episodes[keys + ["los_events", "los_agent_steps", "collisions"]].copy()
+    cols = ["los_events", "los_agent_steps", "collisions"]
+    if "los_events_in_flight" in episodes.columns:
+        cols.append("los_events_in_flight")
+    out = episodes[keys + cols].copy()
     acted = episodes[list(ACTION_COUNT_COLUMNS)].to_numpy(float).sum(axis=1)
     out["los_agent_step_share"] = np.divide(out["los_agent_steps"].to_numpy(float), acted,
                                             out=np.zeros(len(out)), where=acted > 0)
+    if "los_events_in_flight" in out.columns:  # last, as the events' count below lands
+        out["los_events_in_flight"] = out.pop("los_events_in_flight").astype(np.int64)
+        return out
     los = events[(events["kind"] == "los") & ~events["at_start"].astype(bool)]
     inflight = los.groupby(keys).size().rename("los_events_in_flight")
     out = out.merge(inflight, left_on=keys, right_index=True, how="left")
