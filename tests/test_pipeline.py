@@ -4,11 +4,14 @@ to end in a scratch copy of the repository with every declared output present an
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import os
+import signal
 import struct
 import subprocess
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -401,16 +404,45 @@ TWO_REPORTS = {"reports": {"learner": {"studies": ["primary", "literal"],
 FAST_REPORTS = ("replication", "learner")
 
 
-def _run_fast_profile(base: Path) -> subprocess.CompletedProcess[str]:
-    """scripts/fast_profile.sh into ``base/dest`` with its scratch copy kept in ``base/work``:
-    params-fast.yaml and :data:`TWO_REPORTS` over params.yaml, the two reports' targets."""
+def _start_fast_profile(base: Path) -> subprocess.Popen[bytes]:
+    """Start scripts/fast_profile.sh into ``base/dest`` with its scratch copy kept in
+    ``base/work`` and its output in ``base/log.txt``: params-fast.yaml and
+    :data:`TWO_REPORTS` over params.yaml, the two reports' targets. In its own session, so
+    that a failed test can stop it and everything it started."""
     over = base / "two-reports.yaml"
     over.write_text(yaml.safe_dump(TWO_REPORTS))
     env = dict(os.environ, FAST_WORKDIR=str(base / "work"),
                FAST_PARAMS=f"{ROOT / 'params-fast.yaml'} {over}",
                FAST_REPORTS=" ".join(FAST_REPORTS))
-    return subprocess.run(["bash", str(ROOT / "scripts" / "fast_profile.sh"), str(base / "dest")],
-                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=1200)
+    with open(base / "log.txt", "wb") as log:
+        return subprocess.Popen(["bash", str(ROOT / "scripts" / "fast_profile.sh"),
+                                 str(base / "dest")], cwd=ROOT, env=env, stdout=log,
+                                stderr=subprocess.STDOUT, start_new_session=True)
+
+
+def _finish(proc: subprocess.Popen[bytes], base: Path, timeout_s: float = 1500) -> str:
+    """Wait for a fast-profile run; its log. Fails (and stops the run) if it fails or
+    overruns ``timeout_s``."""
+    try:
+        rc = proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        _stop(proc)
+        pytest.fail(f"fast profile in {base} ran over {timeout_s} s")
+    log = (base / "log.txt").read_text(errors="replace")
+    assert rc == 0, f"fast profile in {base} failed (exit {rc}):\n{log[-8000:]}"
+    return log
+
+
+def _stop(proc: subprocess.Popen[bytes]) -> None:
+    if proc.poll() is None:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
 
 
 def _fast_targets(work: Path) -> list[str]:
@@ -424,11 +456,26 @@ def _fast_targets(work: Path) -> list[str]:
 
 
 @pytest.fixture(scope="module")
-def fast_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    base = tmp_path_factory.mktemp("fast")
-    proc = _run_fast_profile(base)
-    log = proc.stdout + proc.stderr
-    assert proc.returncode == 0, f"fast profile failed:\n{log[-8000:]}"
+def fast_profiles(tmp_path_factory: pytest.TempPathFactory
+                  ) -> Iterator[list[tuple[Path, subprocess.Popen[bytes]]]]:
+    """Two runs of the same fast profile in two scratch folders, started together: most of a
+    run is one notebook at a time, so on 2 cores the pair takes little longer than one run
+    (the second run is what :func:`test_a_second_run_reproduces_the_lock_file` compares)."""
+    runs = []
+    try:
+        for name in ("fast", "fast_again"):
+            base = tmp_path_factory.mktemp(name)
+            runs.append((base, _start_fast_profile(base)))
+        yield runs
+    finally:
+        for _, proc in runs:
+            _stop(proc)
+
+
+@pytest.fixture(scope="module")
+def fast_run(fast_profiles: list[tuple[Path, subprocess.Popen[bytes]]]) -> Path:
+    base, proc = fast_profiles[0]
+    log = _finish(proc, base)
     print([ln for ln in log.splitlines() if "dvc repro took" in ln])
     return base / "work"
 
@@ -552,17 +599,15 @@ def test_fast_profile_runs_the_studies(fast_run: Path) -> None:
 
 
 @pytest.mark.pipeline
-def test_a_second_run_reproduces_the_lock_file(fast_run: Path,
-                                               tmp_path_factory: pytest.TempPathFactory
-                                               ) -> None:
+def test_a_second_run_reproduces_the_lock_file(
+        fast_run: Path, fast_profiles: list[tuple[Path, subprocess.Popen[bytes]]]) -> None:
     """Issue 30 item 4: the fast profile run again in another scratch folder writes a
     byte-identical dvc.lock (no PID, wall time or notebook timing inside a hashed output:
     lock files and timing.json are in .dvcignore, executed notebooks are normalised by
     scripts/run_notebook.sh; the run manifests hold no wall time), so `make reproduce` in a
     clone leaves `git status` clean."""
-    base = tmp_path_factory.mktemp("fast_again")
-    proc = _run_fast_profile(base)
-    assert proc.returncode == 0, (proc.stdout + proc.stderr)[-8000:]
+    base, proc = fast_profiles[1]  # started beside the first run
+    _finish(proc, base)
     first, second = ((d / "dvc.lock").read_text() for d in (fast_run, base / "work"))
     if first != second:  # name the outputs whose hashes differ
         a, b = (yaml.safe_load(t)["stages"] for t in (first, second))

@@ -222,6 +222,114 @@ def test_stacks_are_a_config_s_seeds_split_for_idle_workers() -> None:
         plan_stacks(todo, 1, stack_seeds=0)
 
 
+class _FakeRay:
+    """Just enough of ray for :func:`runner._run_stacks`: a lone run finishes at once; a stack
+    finishes only once it has been asked to split, with the facts _train_stack_task returns."""
+
+    def __init__(self) -> None:
+        self.submitted: list[list[int]] = []
+
+    class Ref:  # an object reference: hashed by identity, as Ray's
+        def __init__(self, stack: list) -> None:
+            self.stack = stack
+
+    def remote(self, stack: list) -> Ref:
+        self.submitted.append([t[1] for t in stack])
+        return self.Ref(stack)
+
+    def _ready(self, ref: Ref) -> bool:
+        from aamrepro.orchestration.runner import SPLIT_FLAG
+
+        return len(ref.stack) == 1 or all((Path(t[2]) / SPLIT_FLAG).exists() for t in ref.stack)
+
+    def wait(self, refs: list, num_returns: int) -> tuple[list, list]:
+        ready = [r for r in refs if self._ready(r)]
+        assert ready, "every task in flight waits: the scheduler left a worker idle"
+        return ready[:1], [r for r in refs if r is not ready[0]]
+
+    def get(self, ref: Ref) -> list[dict]:
+        stack = ref.stack
+        if len(stack) == 1:
+            return [{"key": stack[0][3], "episodes": 6}]
+        seeds = [t[1] for t in stack]
+        return [{"key": t[3], "split": True, "stack_seeds": seeds, "after_episode": 4}
+                for t in stack]
+
+    def cancel(self, ref: Ref, force: bool = False) -> None:
+        pass
+
+
+def test_a_stack_splits_when_a_worker_would_idle(tmp_path: Path,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    """D113: on 2 workers, [1, 2] and [9]: while both run, nothing is split; once [9] is done
+    and nothing waits, the stack is asked to split (a flag in each of its folders), and its
+    seeds go on alone, each on a worker; their timing.json says so."""
+    import sys
+
+    from aamrepro.orchestration import runner
+
+    fake = _FakeRay()
+    monkeypatch.setitem(sys.modules, "ray", fake)
+    todo = [(*_task(s)[:2], str(tmp_path / f"r{s}"), f"k{s}", ["s"]) for s in (1, 2)]
+    todo.append((*_task(9, parallel_episodes=1)[:2], str(tmp_path / "r9"), "k9", ["s"]))
+    for t in todo:
+        Path(t[2]).mkdir()
+    stacks = runner.plan_stacks(todo, 2)
+    assert [[t[1] for t in st] for st in stacks] == [[1, 2], [9]]
+    runner._run_stacks(fake, stacks, workers=2, progress=False, desc="runs")
+    assert fake.submitted == [[1, 2], [9], [1], [2]]
+    for s in (1, 2):
+        timing = json.loads((tmp_path / f"r{s}" / "timing.json").read_text())
+        assert timing == {"split_from_stack": [1, 2], "split_after_episode": 4}
+    assert not (tmp_path / "r9" / "timing.json").exists()
+    # one worker: the stack is never split (no worker idles while it runs)
+    fake = _FakeRay()
+    monkeypatch.setitem(sys.modules, "ray", fake)
+    for t in todo:
+        (Path(t[2]) / runner.SPLIT_FLAG).unlink(missing_ok=True)
+    with pytest.raises(AssertionError, match="left a worker idle"):
+        runner._run_stacks(fake, [todo[:2]], workers=1, progress=False, desc="runs")
+    assert not any((Path(t[2]) / runner.SPLIT_FLAG).exists() for t in todo)
+
+
+def test_a_split_stack_stops_at_a_checkpoint_and_each_seed_goes_on_alone(
+        params: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """D113 with real training: each seed of a 2-seed stack sees its split flag at episode 3
+    and stops right after its checkpoint at episode 2 (batches of 2); _train_task then resumes
+    each alone, and every run equals the seed trained alone from the start."""
+    from aamrepro.orchestration import runner
+
+    over = yaml.safe_load(params.read_text())
+    over["train"].update(parallel_episodes=2, checkpoint_every=2)
+    params.write_text(yaml.safe_dump(over, sort_keys=False))
+    specs = [s for s in study_runs(params) if s.study == "primary"]
+    stack = [(training_config(s.cfg).to_dict(), s.seed, str(tmp_path / s.key), s.key,
+              ["primary"]) for s in specs]
+    real = runner._split_watch
+
+    def watch(c: Config, seeds: list[int], dirs: list[str]):  # noqa: ANN202
+        inner = real(c, seeds, dirs)
+        by_seed = dict(zip(seeds, dirs))
+
+        def on_episode(info: dict) -> None:
+            if info["episode"] == 3:  # the sweep asks while the seed flies episodes 3-4
+                (Path(by_seed[info["seed"]]) / runner.SPLIT_FLAG).write_text("split\n")
+            inner(info)
+        return on_episode
+
+    monkeypatch.setattr(runner, "_split_watch", watch)
+    facts = runner._train_stack_task(stack)
+    assert [(f["split"], f["after_episode"]) for f in facts] == [(True, 2), (True, 2)]
+    assert not any((Path(t[2]) / runner.SPLIT_FLAG).exists() for t in stack)
+    assert not any((Path(t[2]) / "run.json").exists() for t in stack)
+    for task, s in zip(stack, specs):
+        done = runner._train_task(*task)
+        assert done["resumed_from_episode"] == 2
+        alone = train(training_config(s.cfg), s.seed, tmp_path / f"alone{s.seed}",
+                      progress=False)
+        assert files(Path(task[2])) == files(alone.out_dir), s.seed
+
+
 def test_a_killed_stack_resumes_through_the_runner(params: Path, tmp_path: Path) -> None:
     """The primary study's two seeds train as one stack (local: no Ray); a stack killed after
     its checkpoints resumes in train_runs, and every run equals the run trained alone."""

@@ -485,6 +485,7 @@ def run_sweep(args: argparse.Namespace) -> int:
     groups = unique_runs(specs)
     before = sum(run_finished(runs_dir / k, k, training_config(g[0].cfg).to_dict())
                  for k, g in groups.items())
+    _runner_notices()
     train_runs(specs, runs_dir, address=address, num_cpus=args.num_cpus,
                max_parallel=args.max_parallel, progress=not args.no_progress,
                stack_seeds=args.stack_seeds)
@@ -492,6 +493,19 @@ def run_sweep(args: argparse.Namespace) -> int:
           f"runs ({before} finished before, {len(groups) - before} trained or resumed); runs in "
           f"{runs_dir}, index {runs_dir / 'index.json'}")
     return 0
+
+
+def _runner_notices() -> None:
+    """The sweep's scheduling notices (a stack split for an idle worker, D113) on stderr; the
+    runner only logs them, so that no notebook output depends on timing."""
+    import logging
+
+    log = logging.getLogger("aamrepro.orchestration.runner")
+    if not log.handlers:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("aamrepro: %(message)s"))
+        log.addHandler(handler)
+        log.setLevel(logging.INFO)
 
 
 # --------------------------------------------------------------------------------------------

@@ -52,6 +52,7 @@ import sys
 import threading
 import time
 import uuid
+from collections import deque
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
@@ -63,6 +64,8 @@ from aamrepro.config import Config
 from aamrepro.files import atomic_write_text
 from aamrepro.orchestration.reaper import reap_on_exit
 from aamrepro.orchestration.studies import RunSpec, run_index, run_key, training_config, unique_runs
+
+_LOG = logging.getLogger(__name__)
 
 __all__ = ["RaySession", "ray_session", "train_runs", "plan_stacks", "evaluate_tasks",
            "run_finished", "RUN_FILE", "INDEX_FILE", "THREAD_ENV", "ClusterError",
@@ -608,6 +611,7 @@ def train_runs(specs: Sequence[RunSpec], runs_dir: str | Path, *, address: str |
         if run_finished(run_dir, key, cfg_dict):
             _update_studies(run_dir, studies)
         else:
+            (run_dir / SPLIT_FLAG).unlink(missing_ok=True)  # a killed sweep's request
             todo.append((cfg_dict, first.seed, str(run_dir), key, studies))
     if todo and local:
         for stack in plan_stacks(todo, 1, stack_seeds):
@@ -624,11 +628,8 @@ def train_runs(specs: Sequence[RunSpec], runs_dir: str | Path, *, address: str |
             if session.address:  # a cluster: every node must see runs_dir (D99)
                 check_shared([runs_dir], session.address)
             remote = ray.remote(num_cpus=1, max_retries=MAX_RETRIES)(_train_stack_remote)
-            _run_remote(remote, [(st,) for st in stacks], max_parallel=max_parallel,
-                        progress=progress,
-                        desc=f"stacks of runs ({len(groups) - len(todo)} of {len(groups)} "
-                             f"done before)",
-                        on_done=lambda _i, facts: [_report_set_aside(f) for f in facts])
+            _run_stacks(remote, stacks, workers=workers, progress=progress,
+                        desc=f"runs ({len(groups) - len(todo)} of {len(groups)} done before)")
     atomic_write_text(runs_dir / INDEX_FILE, json.dumps(index, indent=2, sort_keys=True) + "\n")
     return out
 
@@ -652,7 +653,8 @@ def plan_stacks(todo: Sequence[RunTask], workers: int, stack_seeds: int | None =
     share of the runs, ceil(runs / workers): a stack trains its seeds at about the per-seed
     speed of single runs on one core (docs/performance.md), so a worker must not be handed
     more seeds than the others (three seeds and the literal run on two workers: 2 + 1 + 1).
-    ``stack_seeds = 1`` trains every run alone."""
+    ``stack_seeds = 1`` trains every run alone. Runs of unequal length still leave a worker
+    idle beside a stack; :func:`_run_stacks` then splits the stack at its checkpoints (D113)."""
     if stack_seeds is not None and stack_seeds < 1:
         raise ValueError(f"stack_seeds = {stack_seeds}; allowed: an integer >= 1 or None")
     groups: dict[str, list[RunTask]] = {}
@@ -672,6 +674,103 @@ def plan_stacks(todo: Sequence[RunTask], workers: int, stack_seeds: int | None =
         half = (len(st) + 1) // 2
         stacks[big:big] = [st[:half], st[half:]]
     return stacks
+
+
+#: A file in a stacked run's folder by which the sweep asks the run's stack to stop right after
+#: its next checkpoint, so that its seeds go on alone on the workers that went idle (D113).
+SPLIT_FLAG = ".split-requested"
+
+
+class _SplitRequested(Exception):
+    """A stacked seed stopped right after a checkpoint: its stack is to be split (D113)."""
+
+
+def _run_stacks(remote_fn: Any, stacks: list[list[RunTask]], *, workers: int, progress: bool,
+                desc: str) -> None:
+    """Train the planned stacks on ``workers`` Ray workers, never leaving one idle while a
+    stack could be split (D113, issue 27 item 3).
+
+    :func:`plan_stacks` balances the seeds, but runs of unequal length (a 2-seed stack of
+    primary beside seed 44 and the short literal run) still leave a worker idle for the stack's
+    second half. Once no stack is waiting and a worker is free, the largest stack in flight is
+    asked (:data:`SPLIT_FLAG`) to stop each seed right after its next checkpoint; its seeds
+    then resume alone (bit-identical: a seed's checkpoint is that of its lone run, D81), one
+    per free worker. A failed task raises once the others have finished."""
+    import ray
+
+    queue = deque(stacks)
+    pending: dict[Any, list[RunTask]] = {}
+    asked: set[Any] = set()
+    split: dict[str, dict[str, Any]] = {}  # run folder -> how its stack was split
+    errors: list[BaseException] = []
+    bar = None
+    if progress and stacks:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=sum(len(st) for st in stacks), desc=desc, unit="run")
+    try:
+        while queue or pending:
+            while queue and len(pending) < workers:
+                st = queue.popleft()
+                pending[remote_fn.remote(st)] = st
+            splittable = [r for r, st in pending.items() if len(st) > 1 and r not in asked]
+            if not queue and len(pending) < workers and splittable:
+                ref = max(splittable, key=lambda r: len(pending[r]))
+                for task in pending[ref]:
+                    atomic_write_text(Path(task[2]) / SPLIT_FLAG, "split at the next "
+                                      "checkpoint: a worker is idle\n")
+                asked.add(ref)
+            done, _ = ray.wait(list(pending), num_returns=1)
+            for ref in done:
+                st = pending.pop(ref)
+                asked.discard(ref)
+                try:
+                    facts = ray.get(ref)
+                except Exception as err:  # noqa: BLE001 - reported below, after the others
+                    errors.append(err)
+                    continue
+                if facts and all(f.get("split") for f in facts):
+                    queue.extend([task] for task in st)  # each seed alone, from its checkpoint
+                    for task, f in zip(st, facts):
+                        split[task[2]] = {"split_from_stack": f["stack_seeds"],
+                                          "split_after_episode": f["after_episode"]}
+                    # not printed: a notebook's output is hashed, and a split depends on timing
+                    _LOG.info("stack of seeds %s split after episode %s: a worker was idle",
+                              facts[0]["stack_seeds"], min(f["after_episode"] for f in facts))
+                    continue
+                for task, f in zip(st, facts):
+                    if task[2] in split:  # a session fact, beside the run (D98)
+                        _add_timing(Path(task[2]), split.pop(task[2]))
+                    _report_set_aside(f)
+                if bar is not None:
+                    bar.update(len(facts))
+    except BaseException:
+        for ref in pending:  # interrupted: stop what is still running (checkpoints remain)
+            ray.cancel(ref, force=True)
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+    if errors:
+        raise RuntimeError(f"{len(errors)} training task(s) failed; the first: {errors[0]}"
+                           ) from errors[0]
+
+
+def _split_watch(cfg: Config, seeds: Sequence[int], dirs: Sequence[str]
+                 ) -> Callable[[dict[str, Any]], None]:
+    """``train_stack``'s ``on_episode``: raise :class:`_SplitRequested` in a seed's thread at
+    the first episode after one of its checkpoints once its folder holds :data:`SPLIT_FLAG`
+    (its batch is then flown again on resume; nothing written after the checkpoint is kept)."""
+    pe, ce = cfg.train.parallel_episodes, cfg.train.checkpoint_every
+    flags = {int(s): Path(d) / SPLIT_FLAG for s, d in zip(seeds, dirs)}
+
+    def on_episode(info: dict[str, Any]) -> None:
+        before = int(info["episode"]) - 1  # batches end on multiples of parallel_episodes
+        if before % pe == 0 and before // ce > (before - pe) // ce \
+                and flags[int(info["seed"])].exists():
+            raise _SplitRequested(f"seed {info['seed']}: split after episode {before}")
+
+    return on_episode
 
 
 def _train_stack_task(stack: list[RunTask]) -> list[dict[str, Any]]:
@@ -703,6 +802,14 @@ def _train_stack_task(stack: list[RunTask]) -> list[dict[str, Any]]:
             # as lone runs: a finished seed resumes at its last checkpoint (bit-identical) and
             # gets its run.json; the diverged one raises after the others
             return _each_alone(stack)
+        except _SplitRequested:  # the sweep runs each seed alone from here (D113)
+            from aamrepro.learn.train import TIMING_NAME
+
+            for d in dirs:
+                (Path(d) / SPLIT_FLAG).unlink(missing_ok=True)
+            return [{"key": t[3], "split": True, "stack_seeds": seeds, "after_episode":
+                     (_read_json(Path(t[2]) / TIMING_NAME) or {}).get("checkpoint_episode", 0)}
+                    for t in stack]
     else:
         raise RuntimeError(f"stack {seeds}: checkpoints kept failing to load")
     out = []
@@ -751,7 +858,8 @@ def _train_stack_when_free(cfg: Config, seeds: list[int], dirs: list[str]) -> An
     """:func:`~aamrepro.learn.train.train_stack` with resume, once its folders are free."""
     from aamrepro.learn.train import train_stack
 
-    return _when_free(lambda: train_stack(cfg, seeds, dirs, resume=True, progress=False))
+    return _when_free(lambda: train_stack(cfg, seeds, dirs, resume=True, progress=False,
+                                          on_episode=_split_watch(cfg, seeds, dirs)))
 
 
 def _train_stack_remote(stack: list[RunTask]) -> list[dict[str, Any]]:
