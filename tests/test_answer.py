@@ -261,4 +261,7 @@ def test_report_carries_the_answer_and_the_table(grids) -> None:  # noqa: ANN001
     assert "## How the answer is read" in rp.render_details(report)["methods.md"]
     block = rp.readme_block(report)
     assert "| C1 " in block and "- **World `v2`**, `s`, DQN (2 seeds): **" in block
-    assert "Costs (IQM over scenarios): aircraft that land" in block
+    assert "Costs (shares of all aircraft over the grid): aircraft that land" in block
+    costs = [r for r in report["sections"]["s"]["strength"]["rows"]
+             if r["metric"] in A.COST_METRICS]
+    assert costs and all(r["pooled_a"]["statistic"] == "pooled" for r in costs)

@@ -241,6 +241,28 @@ def test_comparison_row_better_worse_tie() -> None:
         R.comparison_row("collisions_per_episode", "dqn", a, "m", [_grid("m", [1] * 5, 8)])
 
 
+def test_pooled_ci_hand_computed() -> None:
+    """D114: the grid's ratio of totals over seeds; the IQM trims what the pool keeps. Seed 1
+    has 4 collisions per episode in the last scenario only, seed 2 none: the 10 cells' IQM is
+    0, the pool 8 collisions / 20 episodes = 0.4; redrawing the 2 seeds within that scenario
+    gives 0, 8 or 16 collisions (probabilities 1/4, 1/2, 1/4), so the interval is [0, 0.8]."""
+    a1, a2 = _grid("dqn", [0.0, 0.0, 0.0, 0.0, 4.0]), _grid("dqn", [0.0] * 5)
+    x, _ = R.score_matrix([a1, a2], "collisions_per_episode")
+    assert R.iqm(x) == 0.0
+    got = R.pooled_ci([a1, a2], "collisions_per_episode", reps=REPS)
+    assert (got["mean"], got["lo"], got["hi"]) == (pytest.approx(0.4), 0.0, pytest.approx(0.8))
+    assert (got["over"], got["statistic"], got["n"]) == ("seeds", "pooled", 2)
+    one = R.pooled_ci([a1], "collisions_per_episode", reps=REPS)  # over its two episodes
+    assert (one["mean"], one["lo"], one["hi"], one["over"]) == (
+        pytest.approx(0.8), pytest.approx(0.8), pytest.approx(0.8), "episodes")
+    other = _grid("dqn", [0.0] * 5)
+    other.scenarios = other.scenarios.assign(separation_m=other.scenarios["separation_m"] + 1)
+    with pytest.raises(ValueError, match="other scenarios"):
+        R.pooled_ci([a1, other], "collisions_per_episode", reps=REPS)
+    with pytest.raises(ValueError, match="at least one grid"):
+        R.pooled_ci([], "collisions_per_episode")
+
+
 def test_comparison_verdict_needs_both_intervals() -> None:
     paired = {"lo": -2.0, "hi": -1.0}
     assert R.comparison_verdict(paired, {"lo": 0.6, "hi": 0.9}, True) == BETTER

@@ -180,9 +180,16 @@ def strength(learned: Mapping[str, Mapping[int, Any]], baselines: Mapping[str, A
             against.append(("maintain", ANSWER_METRIC))
         rows += [_comparison(key, who, grids, base, baselines[base], dt, reps, episode_reps)
                  for base, key in against if _has([*grids, baselines[base]], key)]
+    intervals = _baseline_intervals(baselines, dt, episode_reps)
+    for row in rows:  # the costs pooled over the grid, where they gather (D114)
+        if row["metric"] in COST_METRICS:
+            grids = [learned[row["policy_a"]][s] for s in sorted(learned[row["policy_a"]])]
+            row["pooled_a"] = rl.pooled_ci(grids, row["metric"], dt, reps=(
+                reps if len(grids) >= 2 else episode_reps))
+            row["pooled_b"] = intervals[row["policy_b"]][row["metric"]]
     return {"metric": ANSWER_METRIC, "resolver": best, "rows": rows,
             "resolvers": [n for n in CLASSICAL_RESOLVERS if n in baselines],
-            "baselines": _baseline_intervals(baselines, dt, episode_reps)}
+            "baselines": intervals}
 
 
 def one_seed_verdict(paired: Mapping[str, Any] | None, lower_is_better: bool) -> str:

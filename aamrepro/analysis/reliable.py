@@ -54,6 +54,7 @@ __all__ = ["IQM_TRIM", "BOOT_REPS", "EPISODE_REPS", "PROFILE_REPS", "CONFIDENCE"
            "probability_of_improvement", "poi_ci", "performance_profile", "scenario_scores",
            "score_matrix", "episode_matrix", "EPISODE_STATISTICS", "episode_interval",
            "check_common_grid", "paired_difference", "paired_ratio_difference", "grid_value",
+           "pooled_ci",
            "comparison_verdict", "comparison_row",
            "methods_text"]
 
@@ -381,8 +382,8 @@ def _pooled_iqm(cube: np.ndarray) -> np.ndarray:
 
 
 def _pooled_grid(cube: np.ndarray) -> np.ndarray:
-    """The whole grid's ratio of totals (as ``policy_table``): (B, episodes, scenarios, 2) ->
-    (B,)."""
+    """The whole grid's ratio of totals (as ``policy_table``): (B, episodes or seeds,
+    scenarios, 2) -> (B,)."""
     tot = cube.sum(axis=(1, 2))
     return _ratio(tot[..., 0], tot[..., 1])
 
@@ -409,6 +410,43 @@ def episode_interval(episodes: pd.DataFrame, metric: str | ScoreMetric, dt: floa
                                          confidence=confidence, seed=seed)
     return {"mean": point, "lo": lo, "hi": hi, "over": "episodes", "statistic": statistic,
             "n": int(cube.shape[0])}
+
+
+def pooled_ci(grids: Sequence[Any], metric: str | ScoreMetric, dt: float = 1.0, *,
+              reps: int = BOOT_REPS, confidence: float = CONFIDENCE, seed: int = SEED
+              ) -> dict[str, Any]:
+    """One policy's metric over the whole grid as the report's policy row pools it (the ratio
+    of totals, :func:`grid_value`) with its interval: with 2+ grids (one per training seed)
+    over seeds, the seeds redrawn within each scenario (stratified) and the totals pooled;
+    with one grid over its episodes (:func:`episode_interval`, ``statistic="pooled"``).
+
+    The answer's costs use it (D114): an aircraft that lands is a cost wherever it happens,
+    and the IQM over scenarios trims the scenarios where landings gather."""
+    m = _metric(metric)
+    grids = list(grids)
+    if not grids:
+        raise ValueError("pooled_ci needs at least one grid")
+    if len(grids) == 1:
+        eps = getattr(grids[0], "episodes", None)
+        if eps is None or not len(eps) or any(c not in eps.columns for c in m.numerator):
+            return {"mean": grid_value(grids[0].scenarios, m, dt), "lo": None, "hi": None,
+                    "over": None, "statistic": "pooled", "n": 1,
+                    "why": "no per-episode columns (tables before D111)"}
+        return episode_interval(eps, m, dt, statistic="pooled", reps=reps,
+                                confidence=confidence, seed=seed)
+    cells = []
+    for g in grids:
+        df = _one_grid(g.scenarios, "the scenarios table").sort_values(_KEYS)
+        num, den = _num_den(df, m, dt, "scenarios")
+        cells.append(pd.DataFrame({"num": num, "den": den},
+                                  index=pd.MultiIndex.from_frame(df[_KEYS])))
+    if any(not c.index.equals(cells[0].index) for c in cells[1:]):
+        raise ValueError("the grids were evaluated on other scenarios")
+    cube = np.stack([c.to_numpy(float) for c in cells])  # (seeds, scenarios, 2)
+    point, lo, hi = stratified_bootstrap(cube, _pooled_grid, reps=reps, confidence=confidence,
+                                         seed=seed)
+    return {"mean": point, "lo": lo, "hi": hi, "over": "seeds", "statistic": "pooled",
+            "n": len(grids)}
 
 
 # --------------------------------------------------------------------------------------------

@@ -85,16 +85,23 @@ def _evidence(row: Mapping[str, Any], label: str) -> str:
     return txt
 
 
+def _cost(row: Mapping[str, Any], side: str) -> Mapping[str, Any]:
+    """A cost's value for side ``"a"`` / ``"b"``: pooled over the grid (D114), or the IQM
+    for a report written before it."""
+    return row.get(f"pooled_{side}") or row[f"iqm_{side}"]
+
+
+def _cost_parts(item: Mapping[str, Any], vs: str) -> list[str]:
+    """Each cost with the learned policy's and the resolver's share of all aircraft over the
+    grid (D114) and the verdict."""
+    return [f"{rl.SCORE_METRICS[k].label} {_ci(_cost(r, 'a'), k)} {vs} {_ci(_cost(r, 'b'), k)}"
+            f" ({_VERDICT_TEXT[ans.decided(r)]})" for k in ans.COST_METRICS
+            if (r := item["costs"].get(k)) is not None]
+
+
 def _cost_text(item: Mapping[str, Any]) -> str:
-    """The cost rows: each with the learned policy's and the resolver's IQM and the verdict."""
-    parts = []
-    for key in ans.COST_METRICS:
-        row = item["costs"].get(key)
-        if row is None:
-            continue
-        parts.append(f"{rl.SCORE_METRICS[key].label} {_ci(row['iqm_a'], key)} against "
-                     f"{_ci(row['iqm_b'], key)} ({_VERDICT_TEXT[ans.decided(row)]})")
-    return "; ".join(parts) if parts else "no cost metric evaluated"
+    """The cost rows of the report's header."""
+    return "; ".join(_cost_parts(item, "against")) or "no cost metric evaluated"
 
 
 def _levels_text(item: Mapping[str, Any]) -> str:
@@ -128,7 +135,7 @@ def _item_line(world: str, item: Mapping[str, Any]) -> str:
     if vs0 is not None:
         head += (f" Against doing nothing (`maintain`, IQM "
                  f"{_ci(vs0['iqm_b'], vs0['metric'])}): {_VERDICT_TEXT[ans.decided(vs0)]}.")
-    head += f" Costs: {_cost_text(item)}."
+    head += f" Costs (shares of all aircraft over the grid): {_cost_text(item)}."
     return head + _levels_text(item)
 
 
@@ -143,15 +150,12 @@ def _short_line(world: str, item: Mapping[str, Any]) -> str:
         diff = f"paired difference {_ci(pe, ANS_KEY)} per flight hour over one seed's episodes"
     else:
         diff = f"no interval ({_why(main)})"
-    costs = "; ".join(
-        f"{rl.SCORE_METRICS[k].label} {_ci(r['iqm_a'], k)} vs {_ci(r['iqm_b'], k)} "
-        f"({_VERDICT_TEXT[ans.decided(r)]})" for k in ans.COST_METRICS
-        if (r := item["costs"].get(k)) is not None)
+    costs = "; ".join(_cost_parts(item, "vs"))
     seeds = item["seeds"]
     return (f"- **World `{world}`**, `{item['study']}`, {label} ({seeds} seed"
             f"{'s' if seeds != 1 else ''}): "
             f"{_ANSWER_TEXT[item['answer']].format(item['resolver'], _why(main))}: {diff}. "
-            f"Costs (IQM over scenarios): {costs}.{_levels_text(item)}")
+            f"Costs (shares of all aircraft over the grid): {costs}.{_levels_text(item)}")
 
 
 #: The answer metric's key (the format of its numbers).
@@ -231,7 +235,12 @@ def methods_lines() -> list[str]:
             "## How the answer is read", "",
             f"- The metric: `{ans.ANSWER_METRIC}`, LOS events that arise in flight (not "
             "present at t = 0) per flight hour flown; its costs: "
-            + ", ".join(f"`{k}`" for k in ans.COST_METRICS) + ".",
+            + ", ".join(f"`{k}`" for k in ans.COST_METRICS) + ", each the share of all "
+            "aircraft of the grid (the ratio of totals, as the policy rows; D114), with its "
+            "interval over seeds (the seeds redrawn within each scenario) or, for one seed "
+            "and for a baseline, over episodes. Not the IQM: an aircraft that lands is a "
+            "cost wherever it happens, and the IQM trims the scenarios where landings gather. "
+            "A cost's verdict is that of its comparison row (paired difference and P(better)).",
             "- The opponent: of the classical resolvers "
             + ", ".join(f"`{r}`" for r in ans.CLASSICAL_RESOLVERS)
             + ", the one a study evaluated with the lowest value of that metric over the "
