@@ -421,10 +421,12 @@ reports:
     studies: [primary, exit_continues, maneuver_cost, threshold_observed, modern_dqn, resolvable,
               overtaking, overtaking_resolvable, resolvable_progress]
     md: docs/learner_report.md
+    title: "Learner report: the readings of model §19 and the incentives, beside the primary study"
   atlas:
     studies: [primary, literal, spacing_50, spacing_150, spacing_250, state_velocity, hold_gamma,
               no_landing]
     md: docs/atlas_report.md
+    title: "Sensitivity atlas: one assumption of the model varied at a time (model §18)"
   answer:
     studies: [primary_5, threshold_observed_5, resolvable_progress_10,
               resolvable_progress_no_landing, primary_inflight, threshold_observed_inflight,
@@ -433,6 +435,7 @@ reports:
               rp_without_double_q, rp_without_huber, rp_without_n_step, rp_without_progress,
               rp_maneuver_cost_0_05, rp_maneuver_cost_0_1, rp_maneuver_cost_0_5]
     md: docs/answer_report.md
+    title: "The answer at strength: more seeds, world inflight, leave one out (issue 31)"
 # The studies whose trained policies are committed under policies/<study>/ (stage
 # policies@<study>): primary (make demo, docs/demo.md) and the best learner study, today
 # resolvable_progress (docs/learner_report.md). A report's make target publishes those of its

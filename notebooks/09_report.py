@@ -75,7 +75,7 @@ studies = load_study_data(params_file, p.data_dir, p.runs_dir,
 if overrides:
     for sd in studies.values():
         sd.cfg = Config.from_dict(overrides, base=sd.cfg)
-built = rp.build_study_report(studies)
+built = rp.build_study_report(studies, title=entry.title if entry else "Replication report")
 rp.write_report(built, report_md, report_json, deviations=deviations)
 print("report:", report or "(first)", "studies:", built["studies"], "reference:",
       built["reference"])

@@ -57,9 +57,13 @@ def test_reports_read_with_their_defaults(tmp_path: Path) -> None:
         "replication": {"studies": ["primary", "literal"], "md": "docs/replication_report.md",
                         "metrics": "docs/replication_metrics.json", "figures": "figures",
                         "targets": ["corridor"]},
-        "atlas": {"studies": ["primary", "wide"], "md": "docs/atlas_report.md"}},
+        "atlas": {"studies": ["primary", "wide"], "md": "docs/atlas_report.md"},
+        "wide": {"studies": ["wide"], "md": "docs/w.md", "title": "Wide lanes"}},
         publish=["primary"])
     reports = load_reports(path)
+    assert [r.title for r in reports.values()] == ["Replication report", "Atlas report",
+                                                   "Wide lanes"]
+    del reports["wide"]
     assert list(reports) == ["replication", "atlas"]
     atlas = reports["atlas"]
     assert atlas.studies == ("primary", "wide")
@@ -87,6 +91,8 @@ def test_reports_read_with_their_defaults(tmp_path: Path) -> None:
     ({"a": {"studies": ["primary"], "md": "a.md", "colour": 1}}, None,
      r"unknown key\(s\) \['colour'\]"),
     ({}, None, "non-empty mapping"),
+    ({"a": {"studies": ["primary"], "md": "a.md", "title": 3}}, None,
+     r"reports.a.title = 3 must be a string"),
     ({"a": {"studies": ["primary"], "md": "a.md"}}, ["ghost"], r"publish: \['ghost'\]"),
 ])
 def test_bad_reports_are_errors_naming_the_field(tmp_path: Path, reports: object,

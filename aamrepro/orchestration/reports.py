@@ -35,7 +35,7 @@ __all__ = ["Report", "REPLICATION", "REPORT_KEYS", "load_reports", "load_publish
 #: The report whose stage keeps the name ``report`` and today's paths (the paper's replication).
 REPLICATION = "replication"
 #: The keys of one report entry (``studies`` and ``md`` required).
-REPORT_KEYS: tuple[str, ...] = ("studies", "md", "metrics", "figures", "targets")
+REPORT_KEYS: tuple[str, ...] = ("studies", "md", "title", "metrics", "figures", "targets")
 
 
 @dataclass(frozen=True)
@@ -48,6 +48,9 @@ class Report:
     metrics: Path
     figures: Path
     targets: tuple[str, ...] = ()
+    #: The report's heading (default: "Replication report" for the replication, else
+    #: "<Name> report").
+    title: str = ""
 
     @property
     def json(self) -> Path:
@@ -83,6 +86,10 @@ def _report(name: str, body: Any, studies: Mapping[str, Any], where: str) -> Rep
     md = body.get("md")
     if not isinstance(md, str) or not md.endswith(".md"):
         raise ConfigError(f"{where}.{name}.md = {md!r} must be the path of a .md file")
+    title = body.get("title") or ("Replication report" if name == REPLICATION
+                                  else f"{name.capitalize()} report")
+    if not isinstance(title, str):
+        raise ConfigError(f"{where}.{name}.title = {title!r} must be a string")
     targets = body.get("targets") or []
     if not isinstance(targets, list) or not all(isinstance(t, str) for t in targets):
         raise ConfigError(f"{where}.{name}.targets = {targets!r} must be a list of stage names")
@@ -90,7 +97,7 @@ def _report(name: str, body: Any, studies: Mapping[str, Any], where: str) -> Rep
                                             studies),
                   md=Path(md), metrics=Path(body.get("metrics") or f"docs/{name}_metrics.json"),
                   figures=Path(body.get("figures") or f"figures/{name}_report"),
-                  targets=tuple(targets))
+                  targets=tuple(targets), title=title)
 
 
 def load_reports(params_file: str | Path) -> dict[str, Report]:

@@ -796,9 +796,11 @@ def _learned_summary(sections: Mapping[str, dict[str, Any]]) -> dict[str, Any]:
 
 def build_study_report(studies: Mapping[str, StudyData], *, reference: str | None = None,
                        paper_means: dict[tuple[int, float], float] | None = None,
-                       confidence: float = 0.95) -> dict[str, Any]:
+                       confidence: float = 0.95, title: str = "Replication report"
+                       ) -> dict[str, Any]:
     """The report over ``studies`` (name -> :class:`StudyData`, in report order) as a JSON-able
-    dict (see the module docstring). ``reference`` is the study the others are compared with
+    dict (see the module docstring), headed ``title`` (the ``reports:`` entry's). ``reference``
+    is the study the others are compared with
     (default ``primary`` if present, else the first); ``paper_means`` overrides the paper's T5
     means for C11 (tests)."""
     if not studies:
@@ -825,7 +827,7 @@ def build_study_report(studies: Mapping[str, StudyData], *, reference: str | Non
         return float(how(vals)) if vals else math.nan
 
     report = {
-        "title": "Replication report",
+        "title": title,
         "reference": reference,
         "studies": list(studies),
         "verdict_counts": sections[reference]["verdict_counts"],
