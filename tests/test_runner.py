@@ -282,6 +282,7 @@ def test_a_stack_splits_when_a_worker_would_idle(tmp_path: Path,
         timing = json.loads((tmp_path / f"r{s}" / "timing.json").read_text())
         assert timing == {"split_from_stack": [1, 2], "split_after_episode": 4}
     assert not (tmp_path / "r9" / "timing.json").exists()
+    assert not any((Path(t[2]) / runner.SPLIT_FLAG).exists() for t in todo)  # none left
     # one worker: the stack is never split (no worker idles while it runs)
     fake = _FakeRay()
     monkeypatch.setitem(sys.modules, "ray", fake)

@@ -723,7 +723,10 @@ def _run_stacks(remote_fn: Any, stacks: list[list[RunTask]], *, workers: int, pr
             done, _ = ray.wait(list(pending), num_returns=1)
             for ref in done:
                 st = pending.pop(ref)
-                asked.discard(ref)
+                if ref in asked:  # a stack that finished before it could split keeps no flag
+                    asked.discard(ref)
+                    for task in st:
+                        (Path(task[2]) / SPLIT_FLAG).unlink(missing_ok=True)
                 try:
                     facts = ray.get(ref)
                 except Exception as err:  # noqa: BLE001 - reported below, after the others
