@@ -577,7 +577,7 @@ def _report_set_aside(facts: dict[str, Any]) -> None:
 def train_runs(specs: Sequence[RunSpec], runs_dir: str | Path, *, address: str | None = None,
                num_cpus: int | None = None, max_parallel: int | None = None,
                progress: bool = True, local: bool = False,
-               stack_seeds: int | None = None) -> dict[str, Path]:
+               stack_seeds: int | None = None, split_stacks: bool = True) -> dict[str, Path]:
     """Train every distinct run of ``specs`` into ``runs_dir/<key>/`` and write
     ``runs_dir/index.json``; return key -> run folder (model §18).
 
@@ -587,7 +587,9 @@ def train_runs(specs: Sequence[RunSpec], runs_dir: str | Path, *, address: str |
     runs that differ only in their seed train as one stack, one Ray task
     (:func:`aamrepro.learn.train.train_stack`; each seed bit-identical to training alone, its
     outputs in its own folder), split into sub-stacks while Ray has more workers than stacks;
-    ``stack_seeds`` caps the seeds of one stack (1: every run alone, as before D81).
+    ``stack_seeds`` caps the seeds of one stack (1: every run alone, as before D81);
+    ``split_stacks`` lets the sweep split a stack when a worker would idle (D113; False: the
+    scheduler before it, for benchmarks/bench_split.py).
     ``max_parallel`` caps the stacks in flight (default: as many as Ray schedules, one CPU
     each); ``local=True`` trains them here one after the other, without Ray (the smoke study).
     """
@@ -628,7 +630,7 @@ def train_runs(specs: Sequence[RunSpec], runs_dir: str | Path, *, address: str |
             if session.address:  # a cluster: every node must see runs_dir (D99)
                 check_shared([runs_dir], session.address)
             remote = ray.remote(num_cpus=1, max_retries=MAX_RETRIES)(_train_stack_remote)
-            _run_stacks(remote, stacks, workers=workers, progress=progress,
+            _run_stacks(remote, stacks, workers=workers, progress=progress, split=split_stacks,
                         desc=f"runs ({len(groups) - len(todo)} of {len(groups)} done before)")
     atomic_write_text(runs_dir / INDEX_FILE, json.dumps(index, indent=2, sort_keys=True) + "\n")
     return out
@@ -686,7 +688,7 @@ class _SplitRequested(Exception):
 
 
 def _run_stacks(remote_fn: Any, stacks: list[list[RunTask]], *, workers: int, progress: bool,
-                desc: str) -> None:
+                desc: str, split: bool = True) -> None:
     """Train the planned stacks on ``workers`` Ray workers, never leaving one idle while a
     stack could be split (D113, issue 27 item 3).
 
@@ -714,7 +716,7 @@ def _run_stacks(remote_fn: Any, stacks: list[list[RunTask]], *, workers: int, pr
                 st = queue.popleft()
                 pending[remote_fn.remote(st)] = st
             splittable = [r for r, st in pending.items() if len(st) > 1 and r not in asked]
-            if not queue and len(pending) < workers and splittable:
+            if split and not queue and len(pending) < workers and splittable:
                 ref = max(splittable, key=lambda r: len(pending[r]))
                 for task in pending[ref]:
                     atomic_write_text(Path(task[2]) / SPLIT_FLAG, "split at the next "
