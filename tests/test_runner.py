@@ -290,6 +290,10 @@ def test_a_stack_splits_when_a_worker_would_idle(tmp_path: Path,
         (Path(t[2]) / runner.SPLIT_FLAG).unlink(missing_ok=True)
     with pytest.raises(AssertionError, match="left a worker idle"):
         runner._run_stacks(fake, [todo[:2]], workers=1, progress=False, desc="runs")
+    # split=False (benchmarks/bench_split.py's "no split"): the idle worker stays idle
+    with pytest.raises(AssertionError, match="left a worker idle"):
+        runner._run_stacks(_FakeRay(), stacks, workers=2, progress=False, desc="runs",
+                           split=False)
     assert not any((Path(t[2]) / runner.SPLIT_FLAG).exists() for t in todo)
 
 

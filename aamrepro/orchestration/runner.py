@@ -703,7 +703,7 @@ def _run_stacks(remote_fn: Any, stacks: list[list[RunTask]], *, workers: int, pr
     queue = deque(stacks)
     pending: dict[Any, list[RunTask]] = {}
     asked: set[Any] = set()
-    split: dict[str, dict[str, Any]] = {}  # run folder -> how its stack was split
+    how: dict[str, dict[str, Any]] = {}  # run folder -> how its stack was split
     errors: list[BaseException] = []
     bar = None
     if progress and stacks:
@@ -737,15 +737,15 @@ def _run_stacks(remote_fn: Any, stacks: list[list[RunTask]], *, workers: int, pr
                 if facts and all(f.get("split") for f in facts):
                     queue.extend([task] for task in st)  # each seed alone, from its checkpoint
                     for task, f in zip(st, facts):
-                        split[task[2]] = {"split_from_stack": f["stack_seeds"],
-                                          "split_after_episode": f["after_episode"]}
+                        how[task[2]] = {"split_from_stack": f["stack_seeds"],
+                                        "split_after_episode": f["after_episode"]}
                     # not printed: a notebook's output is hashed, and a split depends on timing
                     _LOG.info("stack of seeds %s split after episode %s: a worker was idle",
                               facts[0]["stack_seeds"], min(f["after_episode"] for f in facts))
                     continue
                 for task, f in zip(st, facts):
-                    if task[2] in split:  # a session fact, beside the run (D98)
-                        _add_timing(Path(task[2]), split.pop(task[2]))
+                    if task[2] in how:  # a session fact, beside the run (D98)
+                        _add_timing(Path(task[2]), how.pop(task[2]))
                     _report_set_aside(f)
                 if bar is not None:
                     bar.update(len(facts))
