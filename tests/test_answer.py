@@ -206,6 +206,11 @@ def test_world_answers_and_their_text(grids) -> None:  # noqa: ANN001
     assert word in lines[0] and f"`{st['resolver']}`" in lines[0]
     assert "fewer at `paper`; not distinguishable at `degraded-1`" in lines[0]
     assert "along the surveillance" not in lines[1].lower()  # no curve for study b
+    # the costs (D114): pooled shares of all aircraft, the seeds' range beside the interval
+    land = next(r for r in st["rows"] if r["metric"] == "landed_aircraft_share")
+    lo, hi = (f"{100 * v:.2f}" for v in sorted(land["pooled_a"]["per_seed"]))
+    assert "Costs (shares of all aircraft over the grid): aircraft that land " in lines[0]
+    assert f"(seeds {lo}-{hi} %) against" in lines[0]
     block = T.readme_block(report)
     assert block.startswith(T.README_BEGIN) and block.endswith(T.README_END)
     assert T.answer_lines({"answer": []})[0].startswith("No study of this report")

@@ -252,6 +252,7 @@ def test_pooled_ci_hand_computed() -> None:
     got = R.pooled_ci([a1, a2], "collisions_per_episode", reps=REPS)
     assert (got["mean"], got["lo"], got["hi"]) == (pytest.approx(0.4), 0.0, pytest.approx(0.8))
     assert (got["over"], got["statistic"], got["n"]) == ("seeds", "pooled", 2)
+    assert got["per_seed"] == [pytest.approx(0.8), 0.0]  # each seed's own grid value
     one = R.pooled_ci([a1], "collisions_per_episode", reps=REPS)  # over its two episodes
     assert (one["mean"], one["lo"], one["hi"], one["over"]) == (
         pytest.approx(0.8), pytest.approx(0.8), pytest.approx(0.8), "episodes")

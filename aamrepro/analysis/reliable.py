@@ -445,8 +445,11 @@ def pooled_ci(grids: Sequence[Any], metric: str | ScoreMetric, dt: float = 1.0, 
     cube = np.stack([c.to_numpy(float) for c in cells])  # (seeds, scenarios, 2)
     point, lo, hi = stratified_bootstrap(cube, _pooled_grid, reps=reps, confidence=confidence,
                                          seed=seed)
+    # the strata are scenarios: a seed that lands more everywhere is redrawn scenario by
+    # scenario, so the interval is narrower than the seeds' spread, which is given beside it
+    per_seed = _ratio(cube[..., 0].sum(axis=1), cube[..., 1].sum(axis=1))
     return {"mean": point, "lo": lo, "hi": hi, "over": "seeds", "statistic": "pooled",
-            "n": len(grids)}
+            "n": len(grids), "per_seed": [float(v) for v in per_seed]}
 
 
 # --------------------------------------------------------------------------------------------

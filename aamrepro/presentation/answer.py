@@ -14,6 +14,8 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import numpy as np
+
 from aamrepro.analysis import answer as ans
 from aamrepro.analysis import reliable as rl
 from aamrepro.analysis.stats import BETTER, NO_INTERVAL, UNDECIDED, WORSE, ci_text
@@ -91,12 +93,23 @@ def _cost(row: Mapping[str, Any], side: str) -> Mapping[str, Any]:
     return row.get(f"pooled_{side}") or row[f"iqm_{side}"]
 
 
+def _spread(d: Mapping[str, Any], key: str) -> str:
+    """`` (seeds lo-hi)``: the range of the per-seed values of a pooled cost (D114)."""
+    vals = [v for v in d.get("per_seed") or [] if v is not None and np.isfinite(v)]
+    if len(vals) < 2:
+        return ""
+    digits, pct = _FORMAT.get(key, (3, False))
+    lo, hi = (ci_text(v, digits=digits, percent=pct).removesuffix(" %") for v in
+              (min(vals), max(vals)))
+    return f" (seeds {lo}-{hi}{' %' if pct else ''})"
+
+
 def _cost_parts(item: Mapping[str, Any], vs: str) -> list[str]:
     """Each cost with the learned policy's and the resolver's share of all aircraft over the
-    grid (D114) and the verdict."""
-    return [f"{rl.SCORE_METRICS[k].label} {_ci(_cost(r, 'a'), k)} {vs} {_ci(_cost(r, 'b'), k)}"
-            f" ({_VERDICT_TEXT[ans.decided(r)]})" for k in ans.COST_METRICS
-            if (r := item["costs"].get(k)) is not None]
+    grid (D114), the seeds' range, and the verdict."""
+    return [f"{rl.SCORE_METRICS[k].label} {_ci(_cost(r, 'a'), k)}{_spread(_cost(r, 'a'), k)} "
+            f"{vs} {_ci(_cost(r, 'b'), k)} ({_VERDICT_TEXT[ans.decided(r)]})"
+            for k in ans.COST_METRICS if (r := item["costs"].get(k)) is not None]
 
 
 def _cost_text(item: Mapping[str, Any]) -> str:
@@ -240,6 +253,9 @@ def methods_lines() -> list[str]:
             "interval over seeds (the seeds redrawn within each scenario) or, for one seed "
             "and for a baseline, over episodes. Not the IQM: an aircraft that lands is a "
             "cost wherever it happens, and the IQM trims the scenarios where landings gather. "
+            "The stratified bootstrap redraws the seeds scenario by scenario, so a seed that "
+            "lands more in every scenario widens the interval less than the seeds' own spread; "
+            "that range (\"seeds lo-hi\") is printed beside it. "
             "A cost's verdict is that of its comparison row (paired difference and P(better)).",
             "- The opponent: of the classical resolvers "
             + ", ".join(f"`{r}`" for r in ans.CLASSICAL_RESOLVERS)
