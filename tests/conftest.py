@@ -23,3 +23,24 @@ def one_torch_thread() -> Iterator[None]:
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(before)
+
+
+def pytest_collection_finish(session: pytest.Session) -> None:
+    """Start the two fast-profile runs of tests/test_pipeline.py (tests/fast_runs.py) as soon
+    as a selected test needs them, so that they run beside the rest of the suite instead of
+    after it (the unit tests are one process; on 2 cores the three share the machine)."""
+    if session.config.option.collectonly:
+        return
+    if any("fast_profiles" in getattr(item, "fixturenames", ()) for item in session.items):
+        from tests import fast_runs
+
+        fast_runs.ensure_started()
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    """Stop any fast-profile run still running and remove their folders."""
+    import sys
+
+    runs = sys.modules.get("tests.fast_runs")
+    if runs is not None:
+        runs.stop_all()

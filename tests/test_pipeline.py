@@ -4,14 +4,11 @@ to end in a scratch copy of the repository with every declared output present an
 
 from __future__ import annotations
 
-import contextlib
 import functools
 import json
 import os
-import signal
 import struct
 import subprocess
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +24,7 @@ from aamrepro.orchestration.dvcdeps import (
 )
 from aamrepro.orchestration.prologue import notebook_config
 from aamrepro.presentation import plots
+from tests import fast_runs
 
 ROOT = Path(__file__).resolve().parents[1]
 DVC_YAML = yaml.safe_load((ROOT / "dvc.yaml").read_text())
@@ -394,61 +392,10 @@ def test_png_size_reader(tmp_path: Path) -> None:
 # --------------------------------------------------------------------------------------------
 # the fast profile, end to end
 # --------------------------------------------------------------------------------------------
-#: The fast profile's second report (issue 31): a two-report reports: block laid over
-#: params-fast.yaml, whose second report covers the replication's studies, so the profile
-#: checks two report targets sharing one lock (and policies@ over a two-study publish: list)
-#: for the cost of one more report stage; no further training or evaluation.
-TWO_REPORTS = {"reports": {"learner": {"studies": ["primary", "literal"],
-                                       "md": "docs/learner_report.md"}},
-               "publish": ["primary", "literal"]}
-FAST_REPORTS = ("replication", "learner")
-
-
-def _start_fast_profile(base: Path) -> subprocess.Popen[bytes]:
-    """Start scripts/fast_profile.sh into ``base/dest`` with its scratch copy kept in
-    ``base/work`` and its output in ``base/log.txt``: params-fast.yaml and
-    :data:`TWO_REPORTS` over params.yaml, the two reports' targets. In its own session, so
-    that a failed test can stop it and everything it started."""
-    over = base / "two-reports.yaml"
-    over.write_text(yaml.safe_dump(TWO_REPORTS))
-    env = dict(os.environ, FAST_WORKDIR=str(base / "work"),
-               FAST_PARAMS=f"{ROOT / 'params-fast.yaml'} {over}",
-               FAST_REPORTS=" ".join(FAST_REPORTS))
-    with open(base / "log.txt", "wb") as log:
-        return subprocess.Popen(["bash", str(ROOT / "scripts" / "fast_profile.sh"),
-                                 str(base / "dest")], cwd=ROOT, env=env, stdout=log,
-                                stderr=subprocess.STDOUT, start_new_session=True)
-
-
-def _finish(proc: subprocess.Popen[bytes], base: Path, timeout_s: float = 1500) -> str:
-    """Wait for a fast-profile run; its log. Fails (and stops the run) if it fails or
-    overruns ``timeout_s``."""
-    try:
-        rc = proc.wait(timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        _stop(proc)
-        pytest.fail(f"fast profile in {base} ran over {timeout_s} s")
-    log = (base / "log.txt").read_text(errors="replace")
-    assert rc == 0, f"fast profile in {base} failed (exit {rc}):\n{log[-8000:]}"
-    return log
-
-
-def _stop(proc: subprocess.Popen[bytes]) -> None:
-    if proc.poll() is None:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-
-
 def _fast_targets(work: Path) -> list[str]:
     env = dict(os.environ, PYTHONPATH=str(work))
     out: list[str] = []
-    for r in FAST_REPORTS:
+    for r in fast_runs.FAST_REPORTS:
         proc = subprocess.run(["python", "scripts/report_targets.py", r], cwd=work, env=env,
                               capture_output=True, text=True, check=True)
         out += [t for t in proc.stdout.split() if t not in out]
@@ -456,26 +403,18 @@ def _fast_targets(work: Path) -> list[str]:
 
 
 @pytest.fixture(scope="module")
-def fast_profiles(tmp_path_factory: pytest.TempPathFactory
-                  ) -> Iterator[list[tuple[Path, subprocess.Popen[bytes]]]]:
-    """Two runs of the same fast profile in two scratch folders, started together: most of a
-    run is one notebook at a time, so on 2 cores the pair takes little longer than one run
-    (the second run is what :func:`test_a_second_run_reproduces_the_lock_file` compares)."""
-    runs = []
-    try:
-        for name in ("fast", "fast_again"):
-            base = tmp_path_factory.mktemp(name)
-            runs.append((base, _start_fast_profile(base)))
-        yield runs
-    finally:
-        for _, proc in runs:
-            _stop(proc)
+def fast_profiles() -> list[tuple[Path, subprocess.Popen[bytes]]]:
+    """Two runs of the same fast profile in two scratch folders (tests/fast_runs.py): started
+    by tests/conftest.py as soon as a test that needs them is collected, so that they run
+    beside the rest of the suite; the second run is what
+    :func:`test_a_second_run_reproduces_the_lock_file` compares."""
+    return fast_runs.ensure_started()
 
 
 @pytest.fixture(scope="module")
 def fast_run(fast_profiles: list[tuple[Path, subprocess.Popen[bytes]]]) -> Path:
     base, proc = fast_profiles[0]
-    log = _finish(proc, base)
+    log = fast_runs.finish(proc, base)
     print([ln for ln in log.splitlines() if "dvc repro took" in ln])
     return base / "work"
 
@@ -607,7 +546,7 @@ def test_a_second_run_reproduces_the_lock_file(
     scripts/run_notebook.sh; the run manifests hold no wall time), so `make reproduce` in a
     clone leaves `git status` clean."""
     base, proc = fast_profiles[1]  # started beside the first run
-    _finish(proc, base)
+    fast_runs.finish(proc, base)
     first, second = ((d / "dvc.lock").read_text() for d in (fast_run, base / "work"))
     if first != second:  # name the outputs whose hashes differ
         a, b = (yaml.safe_load(t)["stages"] for t in (first, second))
