@@ -20,7 +20,6 @@ With a lone run of T seconds the spans are about 2T (no split), 2T (alone) and 1
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import sys
 import tempfile
@@ -34,16 +33,10 @@ from aamrepro import numerics  # noqa: E402
 numerics.apply()  # portable numerics, before numpy and torch load (issue 18)
 
 import yaml  # noqa: E402
+from bench_sweep import digest  # noqa: E402  (the same run digest as the sweep benchmark)
 
 from aamrepro.orchestration import runner  # noqa: E402
 from aamrepro.orchestration.studies import study_runs  # noqa: E402
-
-
-def digest(run_dir: Path) -> str:
-    h = hashlib.sha256()
-    for name in ("policy_uav.pt", "policy_evtol.pt", "train_log.csv"):
-        h.update((run_dir / name).read_bytes())
-    return h.hexdigest()[:16]
 
 
 def main() -> None:
