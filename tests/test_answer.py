@@ -245,6 +245,11 @@ def test_a_clearly_better_policy_reads_fewer(grids) -> None:  # noqa: ANN001
     assert kept["levels"] == lv and kept["levels_withheld"] is None
     it = A.world_answers({"s": _section("s", "v2", landing(0.05), lv)})[0]["items"][0]
     assert it["answer"] == A.FEWER and it["levels"] == [] and "5.0 points" in it["levels_withheld"]
+    # 1.04 points over the margin of 1 shows its second decimal (atlas state_velocity read
+    # "by 1.0 points, above the margin of 1" before)
+    near = A.world_answers({"s": _section("s", "v2", landing(0.0104), lv)})[0]["items"][0]
+    assert "on average 1.04 points more per episode, above the margin of 1 point)" in (
+        near["levels_withheld"])
     line = T.answer_lines({"answer": [{"world": "v2", "items": [it]}]})[0]
     assert "**fewer** in-flight LOS events per flight hour than `mvp`" in line
     assert "Surveillance levels not compared per episode" in line

@@ -282,11 +282,23 @@ def _levels_or_why(sec: Mapping[str, Any], costs: Mapping[str, Any]) -> dict[str
     landed = costs.get("landed_aircraft_share")
     excess = _excess_landing(landed)
     if landed is not None and decided(landed) == WORSE and excess > LEVELS_LANDED_MARGIN:
+        margin = 100 * LEVELS_LANDED_MARGIN
         return {"levels": [], "levels_withheld": (
-            f"its aircraft land more often than the resolver's (by {100 * excess:.1f} "
-            f"points, above the margin of {100 * LEVELS_LANDED_MARGIN:g}), and per episode a "
-            "landed aircraft has no conflict left")}
+            "its aircraft land more often than the resolver's (on average "
+            f"{_points_above(100 * excess, margin)} points more per episode, above the margin "
+            f"of {margin:g} point{'' if margin == 1 else 's'}), and per episode a landed "
+            "aircraft has no conflict left")}
     return {"levels": sec.get("levels") or [], "levels_withheld": None}
+
+
+def _points_above(value: float, margin: float) -> str:
+    """``value`` (> ``margin``) with the fewest decimals, one at least, that still read above
+    the margin: 1.04 over a margin of 1 prints "1.04", not "1.0" (a sentence that says
+    "above" must show it)."""
+    for digits in range(1, 5):
+        if round(value, digits) > margin:
+            return f"{value:.{digits}f}"
+    return f"{value:.4g}"
 
 
 def world_answers(sections: Mapping[str, Mapping[str, Any]]) -> list[dict[str, Any]]:
