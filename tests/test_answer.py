@@ -250,6 +250,10 @@ def test_a_clearly_better_policy_reads_fewer(grids) -> None:  # noqa: ANN001
     near = A.world_answers({"s": _section("s", "v2", landing(0.0104), lv)})[0]["items"][0]
     assert "on average 1.04 points more per episode, above the margin of 1 point)" in (
         near["levels_withheld"])
+    # a value a hair above the margin still reads above it, and another margin is plural
+    assert A._points_above(1.00004, 1.0) == "1.00004"
+    assert A._points_above(1 + 1e-12, 1.0) == repr(1 + 1e-12)
+    assert A.points_text(1.0) == "1 point" and A.points_text(2.5) == "2.5 points"
     line = T.answer_lines({"answer": [{"world": "v2", "items": [it]}]})[0]
     assert "**fewer** in-flight LOS events per flight hour than `mvp`" in line
     assert "Surveillance levels not compared per episode" in line

@@ -42,7 +42,7 @@ from aamrepro.analysis.stats import BETTER, NO_INTERVAL, UNDECIDED, WORSE
 __all__ = ["ANSWER_METRIC", "COST_METRICS", "STRENGTH_METRICS", "CLASSICAL_RESOLVERS",
            "LEARNED", "LEVEL_METRIC", "CURVE_NAME", "LEVELS_LANDED_MARGIN", "FEWER", "MORE",
            "MIXED", "SPLIT",
-           "INCOMPLETE", "pooled_value", "lowest", "best_resolver", "strength",
+           "INCOMPLETE", "points_text", "pooled_value", "lowest", "best_resolver", "strength",
            "one_seed_verdict", "decided", "level_verdicts", "world_answers"]
 
 #: The metric on which the answer is decided (issue 31 item 4): in-flight LOS / flight hour.
@@ -286,19 +286,24 @@ def _levels_or_why(sec: Mapping[str, Any], costs: Mapping[str, Any]) -> dict[str
         return {"levels": [], "levels_withheld": (
             "its aircraft land more often than the resolver's (on average "
             f"{_points_above(100 * excess, margin)} points more per episode, above the margin "
-            f"of {margin:g} point{'' if margin == 1 else 's'}), and per episode a landed "
-            "aircraft has no conflict left")}
+            f"of {points_text(margin)}), and per episode a landed aircraft has no conflict "
+            "left")}
     return {"levels": sec.get("levels") or [], "levels_withheld": None}
+
+
+def points_text(points: float) -> str:
+    """``"1 point"``, ``"2.5 points"``: a margin in percentage points, in words."""
+    return f"{points:g} point{'' if points == 1 else 's'}"
 
 
 def _points_above(value: float, margin: float) -> str:
     """``value`` (> ``margin``) with the fewest decimals, one at least, that still read above
     the margin: 1.04 over a margin of 1 prints "1.04", not "1.0" (a sentence that says
-    "above" must show it)."""
-    for digits in range(1, 5):
+    "above" must show it); a value closer to the margin than 1e-8 prints in full."""
+    for digits in range(1, 9):
         if round(value, digits) > margin:
             return f"{value:.{digits}f}"
-    return f"{value:.4g}"
+    return repr(float(value))
 
 
 def world_answers(sections: Mapping[str, Mapping[str, Any]]) -> list[dict[str, Any]]:

@@ -273,5 +273,6 @@ def methods_lines() -> list[str]:
             f"`{ans.LEVEL_METRIC}` per episode; fewer when every seed's {_PCT} interval lies "
             "wholly below the resolver's, more when wholly above (unpaired, so "
             "conservative); not compared where the DQN lands more of its aircraft than the "
-            f"resolver by more than {100 * ans.LEVELS_LANDED_MARGIN:g} points (per episode a "
+            f"resolver by more than {ans.points_text(100 * ans.LEVELS_LANDED_MARGIN)} (per "
+            "episode a "
             "landed aircraft has no conflict left).", ""]
