@@ -248,8 +248,8 @@ def test_a_clearly_better_policy_reads_fewer(grids) -> None:  # noqa: ANN001
     # 1.04 points over the margin of 1 shows its second decimal (atlas state_velocity read
     # "by 1.0 points, above the margin of 1" before)
     near = A.world_answers({"s": _section("s", "v2", landing(0.0104), lv)})[0]["items"][0]
-    assert "on average 1.04 points more per episode, above the margin of 1 point)" in (
-        near["levels_withheld"])
+    assert ("1.04 points more of its aircraft, averaged over the scenarios, above the margin "
+            "of 1 point)") in near["levels_withheld"]
     # a value a hair above the margin still reads above it, and another margin is plural
     assert A._points_above(1.00004, 1.0) == "1.00004"
     assert A._points_above(1 + 1e-12, 1.0) == repr(1 + 1e-12)

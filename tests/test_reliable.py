@@ -30,6 +30,7 @@ def test_iqm_hand_computed() -> None:
     # 10 cells: 2 cut from each end -> mean(2..7); 5 cells: 1 cut -> mean(2, 3, 4)
     assert R.iqm(np.arange(10).reshape(2, 5)) == 4.5
     assert R.iqm([[1, 2, 3, 4, 100]]) == 3.0
+    assert R.iqm([1, 2, 3, 4]) == 2.5  # a 1-D list is one run's cells (it raised IndexError)
 
 
 def test_rliable_published_values() -> None:
@@ -244,8 +245,8 @@ def test_comparison_row_better_worse_tie() -> None:
 def test_pooled_ci_hand_computed() -> None:
     """D114: the grid's ratio of totals over seeds; the IQM trims what the pool keeps. Seed 1
     has 4 collisions per episode in the last scenario only, seed 2 none: the 10 cells' IQM is
-    0, the pool 8 collisions / 20 episodes = 0.4; redrawing the 2 seeds within that scenario
-    gives 0, 8 or 16 collisions (probabilities 1/4, 1/2, 1/4), so the interval is [0, 0.8]."""
+    0, the pool 8 collisions / 20 episodes = 0.4; redrawing the 2 seeds (whole, D115) gives 0,
+    8 or 16 collisions (probabilities 1/4, 1/2, 1/4), so the interval is [0, 0.8]."""
     a1, a2 = _grid("dqn", [0.0, 0.0, 0.0, 0.0, 4.0]), _grid("dqn", [0.0] * 5)
     x, _ = R.score_matrix([a1, a2], "collisions_per_episode")
     assert R.iqm(x) == 0.0
@@ -262,6 +263,71 @@ def test_pooled_ci_hand_computed() -> None:
         R.pooled_ci([a1, other], "collisions_per_episode", reps=REPS)
     with pytest.raises(ValueError, match="at least one grid"):
         R.pooled_ci([], "collisions_per_episode")
+
+
+def test_whole_runs_redraw_every_task_with_the_same_rows() -> None:
+    """D115: two runs x two tasks as in the stratified test above, but a run spans the tasks:
+    a resample is (row 0, row 0), (0, 1), (1, 0) or (1, 1), so the mean takes 5 (weight 1/4),
+    5.5 (1/2) or 6 (1/4), never 5.25 or 5.75."""
+    s = np.array([[0.0, 10.0], [1.0, 11.0]])
+
+    seen: list[np.ndarray] = []
+
+    def mean(b: np.ndarray) -> np.ndarray:
+        seen.append(b.reshape(len(b), -1).mean(axis=1))
+        return seen[-1]
+
+    assert R.stratified_bootstrap(s, mean, reps=20_000, whole_runs=True) == (5.5, 5.0, 6.0)
+    values, counts = np.unique(np.concatenate(seen[:-1]), return_counts=True)
+    assert values.tolist() == [5.0, 5.5, 6.0]
+    assert counts / counts.sum() == pytest.approx([0.25, 0.5, 0.25], abs=0.02)
+
+
+def _shared_seeds() -> tuple[np.ndarray, np.ndarray]:
+    """3 seeds x 90 scenarios: seeds 0 and 1 fly 1 LOS/h fewer than the baseline in every
+    scenario, seed 2 1/h more (the reviewer's case: one network per seed flies every scenario)."""
+    y = np.random.default_rng(0).normal(5.0, 0.5, size=(1, 90))
+    return np.vstack([y[0] - 1.0, y[0] - 1.0, y[0] + 1.0]), y
+
+
+def test_a_seed_effect_is_not_averaged_away_over_the_scenarios() -> None:
+    """Redrawn scenario by scenario (rliable's stratified bootstrap), seed 2's effect averages
+    away and P(A better) = 2/3 gets [0.61, 0.72], a verdict; redrawn whole, seeds all better or
+    all worse are possible resamples, so the interval reaches 0 and 1 and no verdict is given."""
+    x, y = _shared_seeds()
+    assert R.poi_ci(-x, -y, reps=REPS)[1] > 0.6
+    p, lo, hi = R.poi_ci(-x, -y, reps=REPS, whole_runs=True)
+    assert (p, lo, hi) == (pytest.approx(2 / 3), 0.0, 1.0)
+    # each seed's mean difference is -1, -1, +1: mean -1/3, t-interval over 3 seeds
+    d = R.seed_differences(x, y)
+    assert d["per_seed"] == [pytest.approx(-1.0), pytest.approx(-1.0), pytest.approx(1.0)]
+    half = 4.302652729911275 * np.std([-1.0, -1.0, 1.0], ddof=1) / np.sqrt(3)
+    assert (d["mean"], d["lo"], d["hi"]) == (pytest.approx(-1 / 3), pytest.approx(-1 / 3 - half),
+                                             pytest.approx(-1 / 3 + half))
+    assert (d["level"], d["method"], d["n"], d["scenarios"]) == ("seeds", "t", 3, 90)
+
+
+def test_comparison_row_pairs_over_seeds() -> None:
+    """The report's row (D115): A's three seeds against one baseline evaluation. Seed
+    differences (mean over the 5 scenarios of A - B): 1, 3 and 6.5; their mean 3.5 with the
+    t-interval 3.5 +- t(0.975, 2) sd / sqrt(3) = 3.5 +- 6.9155 covers 0: no verdict, though
+    every seed has more collisions than the baseline in most scenarios."""
+    base = [1.0, 1.0, 1.0, 1.0, 1.0]
+    a = [_grid("dqn", [v + 1.0 for v in base]), _grid("dqn", [v + 3.0 for v in base]),
+         _grid("dqn", [2.0, 2.0, 2.0, 12.0, 19.5])]
+    row = R.comparison_row("collisions_per_episode", "dqn", a, "m", [_grid("m", base)],
+                           reps=REPS)
+    p = row["paired"]
+    assert p["per_seed"] == [pytest.approx(1.0), pytest.approx(3.0), pytest.approx(6.5)]
+    assert (p["mean"], p["lo"], p["hi"]) == (pytest.approx(3.5), pytest.approx(-3.4155, abs=1e-4),
+                                             pytest.approx(10.4155, abs=1e-4))
+    # P(dqn better) = 0 in every resample, but the paired interval covers 0: not decided
+    assert row["p_a_better"]["hi"] == 0.0 and row["verdict"] == UNDECIDED
+    with pytest.raises(ValueError, match="as many on both"):
+        R.seed_differences(np.ones((3, 5)), np.ones((2, 5)))
+    # one seed against one evaluation: no interval over seeds
+    one = R.seed_differences(np.ones((1, 5)), np.zeros((1, 5)))
+    assert (one["mean"], one["lo"], one["hi"]) == (1.0, None, None)
 
 
 def test_comparison_verdict_needs_both_intervals() -> None:

@@ -267,8 +267,9 @@ _ANSWER_WORD: dict[str, str] = {BETTER: FEWER, WORSE: MORE, UNDECIDED: MIXED,
 
 
 def _excess_landing(row: Mapping[str, Any] | None) -> float:
-    """How many more of its aircraft the learned policy lands than the resolver (the paired
-    mean difference of the landed share; over one seed's episodes with one seed)."""
+    """How many more of its aircraft the learned policy lands than the resolver: the paired
+    mean difference of the landed share, the mean over scenarios (and over seeds with 2+,
+    D115; over one seed's (scenario, episode) pairs with one seed)."""
     if row is None:
         return float("nan")
     d = row.get("paired") if row.get("seeds", 0) >= 2 else row.get("paired_episodes")
@@ -284,10 +285,10 @@ def _levels_or_why(sec: Mapping[str, Any], costs: Mapping[str, Any]) -> dict[str
     if landed is not None and decided(landed) == WORSE and excess > LEVELS_LANDED_MARGIN:
         margin = 100 * LEVELS_LANDED_MARGIN
         return {"levels": [], "levels_withheld": (
-            "its aircraft land more often than the resolver's (on average "
-            f"{_points_above(100 * excess, margin)} points more per episode, above the margin "
-            f"of {points_text(margin)}), and per episode a landed aircraft has no conflict "
-            "left")}
+            "its aircraft land more often than the resolver's ("
+            f"{_points_above(100 * excess, margin)} points more of its aircraft, averaged "
+            f"over the scenarios, above the margin of {points_text(margin)}), and per "
+            "episode a landed aircraft has no conflict left")}
     return {"levels": sec.get("levels") or [], "levels_withheld": None}
 
 

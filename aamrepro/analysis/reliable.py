@@ -14,13 +14,24 @@ definitions and defaults (``rliable/metrics.py``, ``rliable/library.py``, versio
   are, with replacement (rliable's ``StratifiedBootstrap`` without task bootstrap); the
   interval is the percentile interval of :data:`BOOT_REPS` resamples (rliable's default
   ``reps``) with a fixed ``numpy.random.Generator`` (:data:`SEED`), so a report is byte
-  identical for the same tables;
+  identical for the same tables. ``whole_runs=True`` draws the run indices once per resample
+  for every task (a cluster bootstrap over runs): rliable's per-task draw assumes independent
+  runs per task (one agent trained per Atari game); here one trained network per seed flies
+  every scenario, so the report's intervals over seeds redraw whole seeds (D115,
+  :data:`WHOLE_SEEDS`);
 - :func:`probability_of_improvement`: P(X > Y), per task the Mann-Whitney U statistic of
   X's runs against Y's over (n_x n_y) (ties count one half), averaged over tasks; its interval
   (:func:`poi_ci`) resamples X's and Y's runs independently within each task (rliable's
   ``StratifiedIndependentBootstrap``);
 - :func:`performance_profile`: the share of runs x tasks cells above each threshold tau, with
   a stratified bootstrap band (:data:`PROFILE_REPS` resamples, rliable's default).
+
+The unit of replication (D115): a learned policy's run is a training seed, and that seed's
+network flies all 90 scenarios, so its scenarios are not independent runs. Redrawing seeds
+scenario by scenario would mix networks and average a seed's effect away over the scenarios
+(3 seeds, one of them worse everywhere: a "better" verdict with an interval far narrower than
+the seeds' spread). Every interval over seeds here therefore redraws whole seeds, and the paired
+difference's interval is taken over the seeds' own mean differences (:func:`comparison_row`).
 
 Paired comparisons (common random numbers): scenario k of the grid draws its initial traffic
 from ``SeedSequence([evaluate.seed, k])`` before any policy acts (``evaluation/grid.py``), so
@@ -49,12 +60,12 @@ from aamrepro.analysis.stats import BETTER, BOOTSTRAP_SEED, NO_INTERVAL, UNDECID
 from aamrepro.sim.rollout import ACTION_COUNT_COLUMNS
 
 __all__ = ["IQM_TRIM", "BOOT_REPS", "EPISODE_REPS", "PROFILE_REPS", "CONFIDENCE", "SEED",
-           "POI_MARGIN", "LEVELS", "ScoreMetric", "SCORE_METRICS", "iqm",
+           "POI_MARGIN", "WHOLE_SEEDS", "LEVELS", "ScoreMetric", "SCORE_METRICS", "iqm",
            "stratified_bootstrap", "iqm_ci",
            "probability_of_improvement", "poi_ci", "performance_profile", "scenario_scores",
            "score_matrix", "episode_matrix", "EPISODE_STATISTICS", "episode_interval",
-           "check_common_grid", "paired_difference", "paired_ratio_difference", "grid_value",
-           "pooled_ci",
+           "check_common_grid", "paired_difference", "seed_differences",
+           "paired_ratio_difference", "grid_value", "pooled_ci",
            "comparison_verdict", "comparison_row",
            "methods_text"]
 
@@ -75,6 +86,9 @@ CONFIDENCE: float = 0.95
 SEED: int = BOOTSTRAP_SEED
 #: P(A better) must clear one half by its whole interval for a verdict (comparison_verdict).
 POI_MARGIN: float = 0.5
+#: The report's intervals over training seeds redraw whole seeds (D115): one seed's network
+#: flies every scenario, so its scenario cells are one run, not independent runs per task.
+WHOLE_SEEDS: bool = True
 #: Pairing levels of :func:`paired_difference`.
 LEVELS: tuple[str, ...] = ("scenarios", "episodes")
 #: Resampled values held at once (memory bound of one block of resamples, not a result).
@@ -88,7 +102,7 @@ _KEYS: list[str] = ["n_agents", "separation_m"]
 def _checked(scores: Any, name: str = "scores", ndim: int = 2) -> np.ndarray:
     """``scores`` as a float array of at least ``ndim`` dimensions, every cell finite."""
     x = np.asarray(scores, dtype=float)
-    if x.ndim < ndim or x.shape[0] < 1 or x.shape[1] < 1:
+    if x.ndim < ndim or x.size < 1 or (x.ndim >= 2 and x.shape[1] < 1):
         raise ValueError(f"{name} must be a (runs x tasks) matrix with at least one run and "
                          f"one task; got shape {x.shape}")
     if not np.all(np.isfinite(x)):
@@ -132,21 +146,23 @@ def _percentile(dist: np.ndarray, confidence: float) -> tuple[np.ndarray, np.nda
 
 def stratified_bootstrap(scores: Any, statistic: Callable[[np.ndarray], np.ndarray], *,
                          reps: int = BOOT_REPS, confidence: float = CONFIDENCE,
-                         seed: int = SEED) -> tuple[Any, Any, Any]:
+                         seed: int = SEED, whole_runs: bool = False) -> tuple[Any, Any, Any]:
     """``(point, lo, hi)`` of ``statistic`` with a stratified bootstrap percentile interval.
 
     ``scores`` has shape (runs, tasks, ...) (trailing axes travel with their cell, e.g. a
     numerator and a denominator); each resample draws, independently in each task (stratum),
-    ``runs`` row indices with replacement. ``statistic`` maps a block (B, runs, tasks, ...) to
-    (B,) or (B, k); floats are returned for (B,).
+    ``runs`` row indices with replacement; ``whole_runs``: one draw of ``runs`` row indices per
+    resample, the same for every task (a run that spans the tasks stays whole, D115).
+    ``statistic`` maps a block (B, runs, tasks, ...) to (B,) or (B, k); floats are returned
+    for (B,).
     """
     _check_opts(reps, confidence)
     x = _checked(scores)
     n_runs, n_tasks = x.shape[:2]
     rng = np.random.default_rng(seed)
     cols = np.arange(n_tasks)
-    dist = np.concatenate([statistic(x[rng.integers(0, n_runs, size=(b, n_runs, n_tasks)),
-                                       cols]) for b in _blocks(int(reps), x.size)], axis=0)
+    dist = np.concatenate([statistic(x[_draw(rng, b, n_runs, n_tasks, whole_runs), cols])
+                           for b in _blocks(int(reps), x.size)], axis=0)
     point = statistic(x[None])[0]
     lo, hi = _percentile(dist, confidence)
     if np.ndim(point) == 0:
@@ -154,11 +170,21 @@ def stratified_bootstrap(scores: Any, statistic: Callable[[np.ndarray], np.ndarr
     return np.asarray(point), lo, hi
 
 
+def _draw(rng: np.random.Generator, b: int, n_runs: int, n_tasks: int, whole_runs: bool
+          ) -> np.ndarray:
+    """(b, runs, tasks) row indices: drawn per task, or once per resample for every task."""
+    if whole_runs:
+        return np.broadcast_to(rng.integers(0, n_runs, size=(b, n_runs, 1)),
+                               (b, n_runs, n_tasks))
+    return rng.integers(0, n_runs, size=(b, n_runs, n_tasks))
+
+
 def iqm_ci(scores: Any, *, reps: int = BOOT_REPS, confidence: float = CONFIDENCE,
-           seed: int = SEED) -> tuple[float, float, float]:
-    """``(iqm, lo, hi)``: :func:`iqm` with its stratified bootstrap interval (over runs)."""
+           seed: int = SEED, whole_runs: bool = False) -> tuple[float, float, float]:
+    """``(iqm, lo, hi)``: :func:`iqm` with its stratified bootstrap interval (over runs;
+    ``whole_runs`` as :func:`stratified_bootstrap`)."""
     return stratified_bootstrap(scores, _iqm_batch, reps=reps, confidence=confidence,
-                                seed=seed)
+                                seed=seed, whole_runs=whole_runs)
 
 
 def _poi_batch(x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -192,9 +218,11 @@ def probability_of_improvement(scores_x: Any, scores_y: Any) -> float:
 
 
 def poi_ci(scores_x: Any, scores_y: Any, *, reps: int = BOOT_REPS,
-           confidence: float = CONFIDENCE, seed: int = SEED) -> tuple[float, float, float]:
+           confidence: float = CONFIDENCE, seed: int = SEED, whole_runs: bool = False
+           ) -> tuple[float, float, float]:
     """``(P(X > Y), lo, hi)``; the interval resamples X's and Y's runs independently within
-    each task (stratified independent bootstrap, percentile interval)."""
+    each task (stratified independent bootstrap, percentile interval); ``whole_runs``: X's
+    and Y's runs each redrawn whole, the same rows in every task (D115)."""
     _check_opts(reps, confidence)
     x, y = _pair_shapes(scores_x, scores_y)
     (nx, n_tasks), ny = x.shape, y.shape[0]
@@ -202,8 +230,8 @@ def poi_ci(scores_x: Any, scores_y: Any, *, reps: int = BOOT_REPS,
     cols = np.arange(n_tasks)
     dist = []
     for b in _blocks(int(reps), nx * ny * n_tasks):
-        dist.append(_poi_batch(x[rng.integers(0, nx, size=(b, nx, n_tasks)), cols],
-                               y[rng.integers(0, ny, size=(b, ny, n_tasks)), cols]))
+        dist.append(_poi_batch(x[_draw(rng, b, nx, n_tasks, whole_runs), cols],
+                               y[_draw(rng, b, ny, n_tasks, whole_runs), cols]))
     lo, hi = _percentile(np.concatenate(dist), confidence)
     return probability_of_improvement(x, y), float(lo), float(hi)
 
@@ -417,7 +445,7 @@ def pooled_ci(grids: Sequence[Any], metric: str | ScoreMetric, dt: float = 1.0, 
               ) -> dict[str, Any]:
     """One policy's metric over the whole grid as the report's policy row pools it (the ratio
     of totals, :func:`grid_value`) with its interval: with 2+ grids (one per training seed)
-    over seeds, the seeds redrawn within each scenario (stratified) and the totals pooled;
+    over seeds, whole seeds redrawn (D115) and the totals pooled;
     with one grid over its episodes (:func:`episode_interval`, ``statistic="pooled"``).
 
     The answer's costs use it (D114): an aircraft that lands is a cost wherever it happens,
@@ -444,9 +472,9 @@ def pooled_ci(grids: Sequence[Any], metric: str | ScoreMetric, dt: float = 1.0, 
         raise ValueError("the grids were evaluated on other scenarios")
     cube = np.stack([c.to_numpy(float) for c in cells])  # (seeds, scenarios, 2)
     point, lo, hi = stratified_bootstrap(cube, _pooled_grid, reps=reps, confidence=confidence,
-                                         seed=seed)
-    # the strata are scenarios: a seed that lands more everywhere is redrawn scenario by
-    # scenario, so the interval is narrower than the seeds' spread, which is given beside it
+                                         seed=seed, whole_runs=WHOLE_SEEDS)
+    # with 3 seeds a bootstrap over whole seeds has 10 distinct resamples: the interval is at
+    # most the seeds' range, which is given beside it
     per_seed = _ratio(cube[..., 0].sum(axis=1), cube[..., 1].sum(axis=1))
     return {"mean": point, "lo": lo, "hi": hi, "over": "seeds", "statistic": "pooled",
             "n": len(grids), "per_seed": [float(v) for v in per_seed]}
@@ -607,7 +635,7 @@ def _iqm_entry(grids: Sequence[Any], scores: np.ndarray, m: ScoreMetric, dt: flo
     """IQM of one side: interval over seeds (2+ grids) or over episodes (one grid; with
     ``episode_reps`` resamples where given)."""
     if len(grids) >= 2:
-        point, lo, hi = iqm_ci(scores, **kw)
+        point, lo, hi = iqm_ci(scores, **kw, whole_runs=WHOLE_SEEDS)
         return {"mean": point, "lo": lo, "hi": hi, "over": "seeds", "n": len(grids)}
     episodes = getattr(grids[0], "episodes", None)
     if (m.per_episode and episodes is not None and len(episodes)
@@ -621,6 +649,34 @@ def _iqm_entry(grids: Sequence[Any], scores: np.ndarray, m: ScoreMetric, dt: flo
     return {"mean": iqm(scores), "lo": None, "hi": None, "over": None, "n": 1}
 
 
+def seed_differences(x: Any, y: Any, *, confidence: float = CONFIDENCE, seed: int = SEED
+                     ) -> dict[str, Any]:
+    """A's runs (training seeds, rows of ``x``) against B's (rows of ``y``) over the same
+    scenarios (columns), paired by scenario (common random numbers): with one run on one side
+    (a baseline's one evaluation), each seed s of the other side gives the difference
+    ``mean over scenarios of x[s] - y`` (or ``x - y[s]``); with as many runs on both sides,
+    row s of each is seed s, paired. The interval is over those seed differences with the
+    package's rule for seeds (:func:`aamrepro.analysis.stats.mean_ci`: Student t below
+    ``T_BELOW`` seeds, BCa from there; none for one seed). The seed is the unit (D115):
+    pairing removes the scenarios' and the traffic's variation, and the interval is
+    conditional on the evaluation's episodes, which every policy meets alike. The Wilcoxon
+    and sign-test p-values are over the seed differences (with 3 seeds the smallest
+    two-sided p-value is 0.25: they say little at that size)."""
+    from aamrepro.analysis.stats import ci_method, mean_ci
+
+    xs, ys = _pair_shapes(x, y)
+    if min(xs.shape[0], ys.shape[0]) > 1 and xs.shape[0] != ys.shape[0]:
+        raise ValueError(f"seed differences need one run on a side or as many on both (seed "
+                         f"s against seed s); got {xs.shape[0]} and {ys.shape[0]} runs")
+    d = (xs - ys).mean(axis=1)
+    mean, lo, hi = mean_ci(d, confidence, "auto", seed=seed)
+    ok = math.isfinite(lo) and math.isfinite(hi)
+    return {"level": "seeds", "method": ci_method(d.size), "n": int(d.size),
+            "scenarios": int(xs.shape[1]), "mean": mean, "lo": lo if ok else None,
+            "hi": hi if ok else None, "confidence": confidence,
+            "per_seed": [float(v) for v in d], **_tests(d)}
+
+
 def comparison_row(metric: str | ScoreMetric, name_a: str, grids_a: Sequence[Any],
                    name_b: str, grids_b: Sequence[Any], dt: float = 1.0, *,
                    reps: int = BOOT_REPS, confidence: float = CONFIDENCE, seed: int = SEED,
@@ -632,8 +688,8 @@ def comparison_row(metric: str | ScoreMetric, name_a: str, grids_a: Sequence[Any
     ``iqm_b`` (``mean``, ``lo``, ``hi``, ``over``: "seeds" or "episodes"), ``p_a_better``
     (P(A better than B) with its interval, none with one run on each side; for a
     lower-is-better metric P(-A > -B)),
-    ``paired`` (:func:`paired_difference` of A's seed-mean per scenario minus B's, pairs over
-    scenarios) and ``verdict`` (:func:`comparison_verdict`). The grids must share the
+    ``paired`` (:func:`seed_differences`: each seed's mean over scenarios of A minus B, the
+    interval over seeds) and ``verdict`` (:func:`comparison_verdict`). The grids must share the
     evaluation seeds (:func:`check_common_grid` on their ``meta``). ``episode_reps``: the
     resamples of an interval over one grid's episodes (default ``reps``; the report uses
     :data:`EPISODE_REPS`, those cubes being far larger than a seeds x scenarios matrix).
@@ -650,12 +706,8 @@ def comparison_row(metric: str | ScoreMetric, name_a: str, grids_a: Sequence[Any
         raise ValueError(f"{name_a} and {name_b} were evaluated on other scenarios")
     kw = {"reps": reps, "confidence": confidence, "seed": seed}
     sign = -1.0 if m.lower_is_better else 1.0
-    p, p_lo, p_hi = poi_ci(sign * x, sign * y, **kw)
-    d = _checked((x.mean(axis=0) - y.mean(axis=0))[:, None], "the paired differences")
-    mean, lo, hi = _mean_interval(d, "bootstrap", reps, confidence, seed)
-    paired = {"metric": m.key, "level": "scenarios", "method": "bootstrap", "n": int(d.size),
-              "mean": mean, "lo": lo, "hi": hi, "confidence": confidence,
-              **_tests(d.ravel())}
+    p, p_lo, p_hi = poi_ci(sign * x, sign * y, **kw, whole_runs=WHOLE_SEEDS)
+    paired = {"metric": m.key, **seed_differences(x, y, confidence=confidence, seed=seed)}
     # one run on each side: the "interval" of P(A better) has zero width and says nothing
     # about seeds, so it is withheld (and with it the verdict), as stats gives one seed none
     single = len(grids_a) == 1 and len(grids_b) == 1
@@ -681,24 +733,37 @@ def methods_text() -> list[str]:
         f"- Interquartile mean (IQM): the {100 * IQM_TRIM:g} % trimmed mean of all cells "
         f"(`scipy.stats.trim_mean(cells, {IQM_TRIM:g})`: int({IQM_TRIM:g} n) cells cut from "
         "each end), as rliable's `aggregate_iqm`.",
-        f"- Intervals: {c} percentile intervals of a stratified bootstrap, "
-        f"{BOOT_REPS:,} resamples (rliable's default) with a fixed Generator (seed {SEED}): "
-        "each resample redraws the runs within each scenario. A baseline (one evaluation) "
-        "gets its interval from its episodes, redrawn within each scenario, its ratios "
-        "pooled over the redrawn episodes (for the IQM and for the whole grid's value).",
+        f"- Intervals: {c} percentile intervals of a bootstrap, {BOOT_REPS:,} resamples "
+        f"(rliable's default) with a fixed Generator (seed {SEED}). Over training seeds each "
+        "resample redraws *whole seeds* (D115): one seed's network flies every scenario, so "
+        "its scenarios are one run, not independent runs per task as rliable's stratified "
+        "bootstrap assumes (one agent trained per Atari game); redrawn scenario by scenario, "
+        "a seed's effect would average away over the scenarios and the interval would be "
+        "far narrower than the seeds' spread. With 3 seeds a bootstrap over seeds has 10 "
+        "distinct resamples, so such an interval is at most the seeds' range. A baseline "
+        "(one evaluation) gets its interval from its episodes, redrawn within each scenario "
+        "(the scenarios' episodes are independent draws), its ratios pooled over the "
+        "redrawn episodes (for the IQM and for the whole grid's value).",
         f"- P(A better than B): per scenario the Mann-Whitney U of A's runs against B's over "
         f"(n_A n_B) (ties count one half), averaged over scenarios; its {c} interval redraws "
-        "A's and B's runs independently within each scenario. For a metric where lower is "
-        "better, A is better where its value is lower.",
+        "A's and B's seeds whole. For a metric where lower is better, A is better where its "
+        "value is lower.",
         "- Paired differences: every policy evaluated with the same `evaluate` block meets the "
         "same initial traffic in each scenario (common random numbers), so A - B is taken per "
-        "scenario (A's mean over its seeds) or per (scenario, episode) of one seed; the mean "
-        f"difference gets a {c} bootstrap interval over the pairs (over episodes stratified by "
-        "scenario), with the two-sided Wilcoxon signed-rank and sign-test p-values.",
+        "scenario; each seed's difference is its mean over the scenarios, and the mean "
+        f"difference gets a {c} interval over the seeds (Student t below 5 seeds, BCa from "
+        "there), conditional on the evaluation's episodes, which every policy meets alike; "
+        "with the two-sided Wilcoxon signed-rank and sign-test p-values over the seeds. One "
+        "seed: the difference per (scenario, episode) pair, its interval from the episodes "
+        "redrawn within each scenario; it speaks for that trained network only.",
         f"- Verdict: better when the paired difference's interval lies wholly on A's better "
         f"side of 0 and P(A better)'s interval wholly above {POI_MARGIN:g}; worse when both "
         "lie wholly on the other side; otherwise not distinguishable; no verdict with one "
         "run on each side (P(A better) then has no interval).",
-        "- With few seeds the IQM's interval over seeds is wide (3 seeds: only a handful of "
-        "distinct resamples per scenario); the paired difference then carries the comparison, "
-        "P(A better) guards against a difference made by one seed.", ""]
+        "- With 3 seeds the t-interval of the paired difference (t(0.975, 2) = 4.30) carries "
+        "the comparison, and P(A better) redrawn over whole seeds guards against a difference "
+        "made by one seed.",
+        "- Many comparisons: every row is a 95 % interval of its own, with no correction for "
+        "the number of rows; the answer is decided on one metric fixed in advance "
+        "(in-flight LOS per flight hour against the best classical resolver), the other "
+        "rows describe its costs.", ""]

@@ -79,12 +79,20 @@ def _evidence(row: Mapping[str, Any], label: str) -> str:
     pe = row.get("paired_episodes") or {}
     if row.get("seeds", 0) >= 2:
         txt += (f"; paired difference {_ci(row['paired'], key)} over "
-                f"{row['paired'].get('n', 0)} scenarios, P({label} better) = "
+                f"{_seeds_text(row['paired'])}, P({label} better) = "
                 f"{_p(row['p_a_better'])}")
     elif "mean" in pe:
         txt += (f"; paired difference {_ci(pe, key)} over {pe['n']:,} (scenario, episode) "
                 "pairs")
     return txt
+
+
+def _seeds_text(paired: Mapping[str, Any]) -> str:
+    """What a paired difference's interval is over: "3 seeds (90 scenarios each)" (D115),
+    or "90 scenarios" for a report written before it."""
+    if paired.get("level") != "seeds":
+        return f"{paired.get('n', 0)} scenarios"
+    return f"{paired.get('n', 0)} seeds ({paired.get('scenarios', 0)} scenarios each)"
 
 
 def _cost(row: Mapping[str, Any], side: str) -> Mapping[str, Any]:
@@ -250,19 +258,18 @@ def methods_lines() -> list[str]:
             "present at t = 0) per flight hour flown; its costs: "
             + ", ".join(f"`{k}`" for k in ans.COST_METRICS) + ", each the share of all "
             "aircraft of the grid (the ratio of totals, as the policy rows; D114), with its "
-            "interval over seeds (the seeds redrawn within each scenario) or, for one seed "
+            "interval over seeds (whole seeds redrawn, D115) or, for one seed "
             "and for a baseline, over episodes. Not the IQM: an aircraft that lands is a "
             "cost wherever it happens, and the IQM trims the scenarios where landings gather. "
-            "The stratified bootstrap redraws the seeds scenario by scenario, so a seed that "
-            "lands more in every scenario widens the interval less than the seeds' own spread; "
-            "that range (\"seeds lo-hi\") is printed beside it. "
+            "With 3 seeds that interval is at most the seeds' range, which is printed beside "
+            "it (\"seeds lo-hi\"). "
             "A cost's verdict is that of its comparison row (paired difference and P(better)).",
             "- The opponent: of the classical resolvers "
             + ", ".join(f"`{r}`" for r in ans.CLASSICAL_RESOLVERS)
             + ", the one a study evaluated with the lowest value of that metric over the "
             "whole grid (D112; picked on the same tables it is compared on, which favours "
             "the resolver slightly).",
-            "- Two or more seeds: the verdict above (paired difference over scenarios and "
+            "- Two or more seeds: the verdict above (paired difference over seeds and "
             "P(better) both decided). One seed: the difference of the scenarios' ratios of "
             "totals, its interval from the episodes redrawn within each scenario, the same "
             "episodes for both policies; it speaks for that trained policy, not for the "
