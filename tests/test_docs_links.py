@@ -149,6 +149,14 @@ _ITEM_REF = re.compile(r"\bissues?\s+(\d+)(?:\]\([^)]*\))?,?\s+items?\s+"
                        r"(\d+(?:(?:,\s*|\s+and\s+)\d+)*)", re.IGNORECASE)
 
 
+def _citing_files() -> list[tuple[str, str]]:
+    """(path, text) of every tracked file that may cite "model §N" or "issue N" (all but
+    docs/history.md, where the issues are)."""
+    return [(rel, (ROOT / rel).read_text(errors="replace")) for rel in sorted(_git_files())
+            if rel.endswith((".py", ".md", ".yaml", ".sh", ".toml", ".cff"))
+            and not rel.startswith("docs/history.md")]
+
+
 def test_model_and_issue_references_resolve() -> None:
     """Every "model §N" in the repository names a section of docs/model.md (anchor #N), and
     every "issue N" an entry of docs/history.md (anchor #issue-N): the references the code
@@ -158,11 +166,7 @@ def test_model_and_issue_references_resolve() -> None:
     issues = _anchors(ROOT / "docs" / "history.md")
     bad: list[str] = []
     n_model = n_issue = n_item = 0
-    for rel in sorted(_git_files()):
-        if not rel.endswith((".py", ".md", ".yaml", ".sh", ".toml", ".cff")) or \
-                rel.startswith("docs/history.md"):
-            continue
-        text = (ROOT / rel).read_text(errors="replace")
+    for rel, text in _citing_files():
         for m in _MODEL_REF.finditer(text):
             for n in filter(None, m.groups()):
                 n_model += 1
@@ -180,3 +184,19 @@ def test_model_and_issue_references_resolve() -> None:
     # the rewrite happened and the patterns still match
     assert n_model > 100 and n_issue > 20 and n_item > 40
     assert not bad, bad[:20]
+
+
+def test_every_cited_item_is_in_the_history_index() -> None:
+    """Every "issue N item M" cited outside docs/history.md has its line in the index at the
+    top of docs/history.md ("Every item the code and docs cite"), linked to the item, and the
+    index lists no item that is not in its issue's entry."""
+    history = (ROOT / "docs" / "history.md").read_text()
+    top, _, entries = history.partition('<a id="issue-1"></a>')
+    listed = set(re.findall(r"\| \[issue (\d+) item (\d+)\]\(#issue-\1-item-\2\) \|", top))
+    missing: set[tuple[str, str]] = set()
+    for _, text in _citing_files():
+        for m in _ITEM_REF.finditer(text):
+            missing |= {(m.group(1), i) for i in re.findall(r"\d+", m.group(2))} - listed
+    assert not missing, sorted(missing)[:20]
+    in_entries = set(re.findall(r'<a id="issue-(\d+)-item-(\d+)"></a>', entries))
+    assert listed and listed == in_entries, sorted(listed ^ in_entries)[:20]
