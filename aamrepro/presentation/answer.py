@@ -79,20 +79,13 @@ def _evidence(row: Mapping[str, Any], label: str) -> str:
     pe = row.get("paired_episodes") or {}
     if row.get("seeds", 0) >= 2:
         txt += (f"; paired difference {_ci(row['paired'], key)} over "
-                f"{_seeds_text(row['paired'])}, P({label} better) = "
+                f"{row['paired']['n']} seeds ({row['paired']['scenarios']} scenarios each), "
+                f"P({label} better) = "
                 f"{_p(row['p_a_better'])}")
     elif "mean" in pe:
         txt += (f"; paired difference {_ci(pe, key)} over {pe['n']:,} (scenario, episode) "
                 "pairs")
     return txt
-
-
-def _seeds_text(paired: Mapping[str, Any]) -> str:
-    """What a paired difference's interval is over: "3 seeds (90 scenarios each)" (D115),
-    or "90 scenarios" for a report written before it."""
-    if paired.get("level") != "seeds":
-        return f"{paired.get('n', 0)} scenarios"
-    return f"{paired.get('n', 0)} seeds ({paired.get('scenarios', 0)} scenarios each)"
 
 
 def _cost(row: Mapping[str, Any], side: str) -> Mapping[str, Any]:
