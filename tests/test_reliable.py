@@ -344,8 +344,11 @@ def test_comparison_verdict_needs_both_intervals() -> None:
 def test_methods_text_follows_the_constants(monkeypatch: pytest.MonkeyPatch) -> None:
     text = "\n".join(R.methods_text())
     assert f"{R.BOOT_REPS:,}" in text and str(R.SEED) in text and "trim_mean(cells, 0.25)" in text
+    assert "Student t below 5 seeds" in text and "t(0.975, 2) = 4.30" in text
     monkeypatch.setattr(R, "BOOT_REPS", 1_234)
     assert "1,234 resamples" in "\n".join(R.methods_text())
+    monkeypatch.setattr(R, "CONFIDENCE", 0.9)
+    assert "t(0.95, 2) = 2.92" in "\n".join(R.methods_text())
 
 
 # --------------------------------------------------------------------------- real tables

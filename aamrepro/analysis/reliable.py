@@ -723,7 +723,11 @@ def comparison_row(metric: str | ScoreMetric, name_a: str, grids_a: Sequence[Any
 def methods_text() -> list[str]:
     """The method of this module as Markdown lines for the report's methods page, generated
     from the constants above (so text and computation cannot drift apart)."""
-    c = f"{100 * CONFIDENCE:g} %"
+    from scipy.stats import t as student_t
+
+    from aamrepro.analysis.stats import T_BELOW
+
+    c, q, t_ppf = f"{100 * CONFIDENCE:g} %", (1.0 + CONFIDENCE) / 2.0, student_t.ppf
     return [
         "## Aggregate statistics and paired comparisons (Agarwal et al., NeurIPS 2021)", "",
         "A score matrix has one row per run (a training seed; a baseline's one evaluation) "
@@ -751,19 +755,19 @@ def methods_text() -> list[str]:
         "- Paired differences: every policy evaluated with the same `evaluate` block meets the "
         "same initial traffic in each scenario (common random numbers), so A - B is taken per "
         "scenario; each seed's difference is its mean over the scenarios, and the mean "
-        f"difference gets a {c} interval over the seeds (Student t below 5 seeds, BCa from "
-        "there), conditional on the evaluation's episodes, which every policy meets alike; "
-        "with the two-sided Wilcoxon signed-rank and sign-test p-values over the seeds. One "
-        "seed: the difference per (scenario, episode) pair, its interval from the episodes "
-        "redrawn within each scenario; it speaks for that trained network only.",
+        f"difference gets a {c} interval over the seeds (Student t below {T_BELOW} seeds, "
+        "BCa from there), conditional on the evaluation's episodes, which every policy "
+        "meets alike; with the two-sided Wilcoxon signed-rank and sign-test p-values over "
+        "the seeds. One seed: the difference per (scenario, episode) pair, its interval from "
+        "the episodes redrawn within each scenario; it speaks for that trained network only.",
         f"- Verdict: better when the paired difference's interval lies wholly on A's better "
         f"side of 0 and P(A better)'s interval wholly above {POI_MARGIN:g}; worse when both "
         "lie wholly on the other side; otherwise not distinguishable; no verdict with one "
         "run on each side (P(A better) then has no interval).",
-        "- With 3 seeds the t-interval of the paired difference (t(0.975, 2) = 4.30) carries "
-        "the comparison, and P(A better) redrawn over whole seeds guards against a difference "
-        "made by one seed.",
-        "- Many comparisons: every row is a 95 % interval of its own, with no correction for "
+        f"- With 3 seeds the t-interval of the paired difference (t({q:g}, 2) = "
+        f"{t_ppf(q, 2):.2f}) carries the comparison, and P(A better) redrawn over whole seeds "
+        "guards against a difference made by one seed.",
+        f"- Many comparisons: every row is a {c} interval of its own, with no correction for "
         "the number of rows; the answer is decided on one metric fixed in advance "
         "(in-flight LOS per flight hour against the best classical resolver), the other "
         "rows describe its costs.", ""]
