@@ -29,7 +29,7 @@ import pytest
 import yaml
 
 from aamrepro.orchestration import runner
-from aamrepro.orchestration.runner import ClusterError, train_runs
+from aamrepro.orchestration.runner import LOCK_WAIT_S, ClusterError, train_runs
 from aamrepro.orchestration.studies import study_config, study_runs
 
 ray = pytest.importorskip("ray")
@@ -288,8 +288,9 @@ def _children(pid: int) -> list[int]:
 
 def test_a_worker_exits_when_its_raylet_dies(tmp_path: Path) -> None:
     """The watchdog alone, without Ray: a process running a long loop after
-    ``_watch_raylet()`` exits (code 75) within a second of the death of the process named by
-    ``RAY_RAYLET_PID``."""
+    ``_watch_raylet()`` exits with the watcher's code 75, not at the end of its 30 s loop, after
+    the death of the process named by ``RAY_RAYLET_PID`` (the 10 s wait is the bound: a
+    wall-clock bound near the watcher's period would fail on a loaded host)."""
     raylet = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
     code = ("from aamrepro.orchestration.runner import _watch_raylet\n"
             "_watch_raylet()\nimport time\nprint('watching', flush=True)\n"
@@ -302,9 +303,7 @@ def test_a_worker_exits_when_its_raylet_dies(tmp_path: Path) -> None:
         assert worker.stdout is not None and worker.stdout.readline().strip() == "watching"
         raylet.kill()
         raylet.wait(timeout=10)
-        t0 = time.monotonic()
-        rc = worker.wait(timeout=10)
-        assert rc == 75 and time.monotonic() - t0 < 1.0
+        assert worker.wait(timeout=10) == 75
     finally:
         for proc in (worker, raylet):
             if proc.poll() is None:
@@ -312,14 +311,51 @@ def test_a_worker_exits_when_its_raylet_dies(tmp_path: Path) -> None:
                 proc.wait(timeout=10)
 
 
+def test_a_worker_is_killed_by_the_kernel_when_its_parent_dies(tmp_path: Path) -> None:
+    """``_die_with_parent()`` alone: a grandchild that set it and then loops for 30 s (with no
+    watcher thread) is gone within 10 s of its parent's SIGKILL, so it was the kernel's
+    ``PR_SET_PDEATHSIG`` that ended it."""
+    if not sys.platform.startswith("linux"):
+        pytest.skip("PR_SET_PDEATHSIG is Linux's")
+    pid_file = tmp_path / "grandchild.pid"
+    grandchild = ("from aamrepro.orchestration.runner import _die_with_parent\n"
+                  "import os, sys, time\n_die_with_parent()\n"
+                  f"open({str(pid_file)!r}, 'w').write(str(os.getpid()))\n"
+                  "t = time.monotonic()\nwhile time.monotonic() - t < 30: sum(range(10000))\n")
+    parent = ("import subprocess, sys, time\n"
+              f"subprocess.Popen([sys.executable, '-c', {grandchild!r}])\ntime.sleep(60)\n")
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    proc = subprocess.Popen([sys.executable, "-c", parent], env=env)
+    pid = None
+    try:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and not pid_file.is_file():
+            time.sleep(0.05)
+        time.sleep(0.1)  # the pid is written in full
+        pid = int(pid_file.read_text())
+        assert _running(pid)
+        proc.kill()
+        proc.wait(timeout=10)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and _running(pid):
+            time.sleep(0.05)
+        assert not _running(pid), "the grandchild outlived its parent"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+        if pid is not None and _running(pid):
+            os.kill(pid, signal.SIGKILL)
+
+
 @pytest.mark.slow  # 96 s measured on 2 busy cores: a 40-episode sweep, a node lost, a retry
 def test_a_node_lost_mid_sweep_is_retried_from_its_checkpoint(cluster: Cluster,
                                                               clean_env: None,
                                                               tmp_path: Path) -> None:
     """The second node's raylet is killed while it trains a run past its first checkpoint:
-    its worker exits at once, Ray retries the task on the head, the run resumes from the
-    checkpoint and the sweep ends with the files of an undisturbed (local) sweep. Last in
-    this module: the cluster has one node after it."""
+    its worker exits before the retry's lock wait runs out, Ray retries the task on the head,
+    the run resumes from the checkpoint and the sweep ends with the files of an undisturbed
+    (local) sweep. Last in this module: the cluster has one node after it."""
     params = _params(tmp_path, {"episodes": 40, "checkpoint_every": 4})
     specs = study_runs(params)
     runs_dir = tmp_path / "runs"
@@ -348,7 +384,8 @@ def test_a_node_lost_mid_sweep_is_retried_from_its_checkpoint(cluster: Cluster,
     os.kill(raylet, signal.SIGKILL)
     killed = time.monotonic()
     raylet_gone = worker_gone = None
-    while time.monotonic() - killed < 20 and (raylet_gone is None or worker_gone is None):
+    while (time.monotonic() - killed < LOCK_WAIT_S
+           and (raylet_gone is None or worker_gone is None)):
         now = time.monotonic() - killed
         if raylet_gone is None and not _running(raylet):
             raylet_gone = now
@@ -356,14 +393,18 @@ def test_a_node_lost_mid_sweep_is_retried_from_its_checkpoint(cluster: Cluster,
             worker_gone = now
         time.sleep(0.02)
     assert raylet_gone is not None and worker_gone is not None, (raylet_gone, worker_gone)
-    # "at once": the worker ends with its raylet (the kernel's PR_SET_PDEATHSIG), however long
-    # the raylet itself takes to exit on a loaded host
+    # The contract (D100) is that the lost worker is gone before the retried task's wait for
+    # its folder lock (LOCK_WAIT_S) runs out; the kernel's PR_SET_PDEATHSIG makes that "at
+    # once" (0.0-0.1 s on an idle host), but a SIGKILLed torch process takes a loaded host
+    # over a second to tear down (1.2 s and 1.6 s in CI), so the wall-clock figure is printed,
+    # not bounded, and the bound is the one the retry depends on.
     stopped_after = worker_gone - raylet_gone
     thread.join(timeout=240)
     assert not thread.is_alive(), "the sweep did not finish after the node was lost"
     assert "error" not in result, result.get("error")
-    assert stopped_after < 1.0, f"the lost node's worker ran on for {stopped_after:.1f} s " \
-                                f"after its raylet ({raylet_gone:.1f} s after the kill)"
+    assert stopped_after < LOCK_WAIT_S, f"the lost node's worker ran on for " \
+        f"{stopped_after:.1f} s after its raylet ({raylet_gone:.1f} s after the kill), " \
+        f"past the retry's lock wait of {LOCK_WAIT_S} s"
     timing = json.loads((lost / "timing.json").read_text())
     assert timing["resumed_from_episode"] > 0  # resumed from its checkpoint, not from 0
     undisturbed = train_runs(specs, tmp_path / "local", local=True, progress=False)
