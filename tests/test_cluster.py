@@ -312,27 +312,30 @@ def test_a_worker_exits_when_its_raylet_dies(tmp_path: Path) -> None:
 
 
 def test_a_worker_is_killed_by_the_kernel_when_its_parent_dies(tmp_path: Path) -> None:
-    """``_die_with_parent()`` alone: a grandchild that set it and then loops for 30 s (with no
-    watcher thread) is gone within 10 s of its parent's SIGKILL, so it was the kernel's
-    ``PR_SET_PDEATHSIG`` that ended it."""
+    """``_watch_raylet()`` in a worker whose parent is its raylet, with the watcher thread
+    disabled: the grandchild, looping for 120 s, is gone within 10 s of its parent's SIGKILL,
+    so it was the kernel's ``PR_SET_PDEATHSIG`` (``_die_with_parent``) that ended it."""
     if not sys.platform.startswith("linux"):
         pytest.skip("PR_SET_PDEATHSIG is Linux's")
     pid_file = tmp_path / "grandchild.pid"
-    grandchild = ("from aamrepro.orchestration.runner import _die_with_parent\n"
-                  "import os, sys, time\n_die_with_parent()\n"
-                  f"open({str(pid_file)!r}, 'w').write(str(os.getpid()))\n"
-                  "t = time.monotonic()\nwhile time.monotonic() - t < 30: sum(range(10000))\n")
+    grandchild = ("import os, threading, time\n"
+                  "os.environ['RAY_RAYLET_PID'] = str(os.getppid())\n"
+                  "threading.Thread.start = lambda self: None  # no watcher thread\n"
+                  "from aamrepro.orchestration.runner import _watch_raylet\n_watch_raylet()\n"
+                  f"open({str(pid_file)!r} + '.tmp', 'w').write(str(os.getpid()))\n"
+                  f"os.replace({str(pid_file)!r} + '.tmp', {str(pid_file)!r})\n"
+                  "t = time.monotonic()\nwhile time.monotonic() - t < 120: sum(range(10000))\n")
     parent = ("import subprocess, sys, time\n"
-              f"subprocess.Popen([sys.executable, '-c', {grandchild!r}])\ntime.sleep(60)\n")
+              f"subprocess.Popen([sys.executable, '-c', {grandchild!r}])\ntime.sleep(180)\n")
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    env.pop("RAY_RAYLET_PID", None)
     proc = subprocess.Popen([sys.executable, "-c", parent], env=env)
     pid = None
     try:
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + 60
         while time.monotonic() < deadline and not pid_file.is_file():
             time.sleep(0.05)
-        time.sleep(0.1)  # the pid is written in full
-        pid = int(pid_file.read_text())
+        pid = int(pid_file.read_text())  # written whole: renamed into place
         assert _running(pid)
         proc.kill()
         proc.wait(timeout=10)
@@ -392,19 +395,18 @@ def test_a_node_lost_mid_sweep_is_retried_from_its_checkpoint(cluster: Cluster,
         if worker_gone is None and not _running(worker):
             worker_gone = now
         time.sleep(0.02)
-    assert raylet_gone is not None and worker_gone is not None, (raylet_gone, worker_gone)
     # The contract (D100) is that the lost worker is gone before the retried task's wait for
-    # its folder lock (LOCK_WAIT_S) runs out; the kernel's PR_SET_PDEATHSIG makes that "at
-    # once" (0.0-0.1 s on an idle host), but a SIGKILLed torch process takes a loaded host
-    # over a second to tear down (1.2 s and 1.6 s in CI), so the wall-clock figure is printed,
-    # not bounded, and the bound is the one the retry depends on.
+    # its folder lock (LOCK_WAIT_S) runs out (a worker that ran on would also make the retry
+    # raise FolderLocked, caught below); the kernel's PR_SET_PDEATHSIG makes that "at once"
+    # (0.0-0.1 s on an idle host), but a SIGKILLed torch process takes a loaded host over a
+    # second to tear down (1.2 s and 1.6 s in CI), so that figure is printed, not bounded.
+    assert raylet_gone is not None and worker_gone is not None, \
+        f"the lost node's raylet ({raylet_gone}) or worker ({worker_gone}) was still running " \
+        f"{LOCK_WAIT_S} s after the kill, the retry's lock wait"
     stopped_after = worker_gone - raylet_gone
     thread.join(timeout=240)
     assert not thread.is_alive(), "the sweep did not finish after the node was lost"
     assert "error" not in result, result.get("error")
-    assert stopped_after < LOCK_WAIT_S, f"the lost node's worker ran on for " \
-        f"{stopped_after:.1f} s after its raylet ({raylet_gone:.1f} s after the kill), " \
-        f"past the retry's lock wait of {LOCK_WAIT_S} s"
     timing = json.loads((lost / "timing.json").read_text())
     assert timing["resumed_from_episode"] > 0  # resumed from its checkpoint, not from 0
     undisturbed = train_runs(specs, tmp_path / "local", local=True, progress=False)
