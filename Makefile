@@ -77,7 +77,8 @@ define report_repro
 endef
 
 # The paper's replication: corridor, policies@primary, report (docs/replication_report.md),
-# then the README's answer block from the report's JSON (scripts/readme_answer.py).
+# then the README's answer block from the report's JSON (scripts/readme_answer.py; `make
+# learner` writes its table the same way, --block learner).
 reproduce: venv
 	$(call report_repro,replication)
 	$(BIN)/python scripts/readme_answer.py
@@ -85,6 +86,7 @@ reproduce: venv
 learner: venv
 	$(BIN)/python -m aamrepro sweep --params params.yaml --report learner
 	$(call report_repro,learner)
+	$(BIN)/python scripts/readme_answer.py --block learner
 
 atlas: venv
 	$(BIN)/python -m aamrepro sweep --params params.yaml --report atlas

@@ -43,3 +43,88 @@ def test_block_is_rewritten_and_stale_blocks_are_caught(tmp_path: Path) -> None:
     readme.write_text("# no markers\n")
     with pytest.raises(SystemExit, match="no block between"):
         mod.main(args)
+
+
+def test_committed_readme_holds_the_learner_reports_table() -> None:
+    assert _script().main(["--readme", str(ROOT / "README.md"), "--block", "learner",
+                           "--check"]) == 0
+
+
+def test_learner_table_has_one_row_per_dqn_from_the_reports_numbers(tmp_path: Path) -> None:
+    """One row per world and study for the DQN (the shielded DQN stays in the report), every
+    number and verdict of a row also in the long-form sentence of the same item (the table
+    cannot contradict the report's answer): the replication report's items stand in for the
+    learner's (the same structure; one with 3 seeds, one with 1)."""
+    import re
+
+    from aamrepro.presentation import answer as text
+
+    mod = _script()
+    report = json.loads((ROOT / "docs" / "replication_report.json").read_text())
+    items = [(w["world"], it) for w in report["answer"] for it in w["items"]]
+    dqn = [(w, it) for w, it in items if it["policy"] == "dqn"]
+    assert len(dqn) < len(items)  # the shielded DQN is there to be left out
+    assert {it["seeds"] >= 2 for _, it in dqn} == {True, False}  # both branches are exercised
+    block = mod.learner_block(report, "docs/r.json")
+    rows = [ln for ln in block.splitlines() if ln.startswith("| `")]
+    assert len(rows) == len(dqn)
+    number = re.compile(r"-?[\d,]+\.\d+(?: %)?(?: \[-?[\d,]+\.\d+, -?[\d,]+\.\d+\])?")
+    for row, (world, it) in zip(rows, dqn):
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        assert cells[:4] == [f"`{world}`", f"`{it['study']}`", str(it["seeds"]),
+                             f"`{it['resolver']}`"]
+        long = text._short_line(world, it)
+        for cell in cells[4:]:
+            for num in number.findall(cell):
+                assert num in long, (num, long)
+        for cell, key in zip(cells[5:], ("landed_aircraft_share", "valid_exit_share")):
+            verdict = text._VERDICT_TEXT[mod.ans.decided(it["costs"][key])]
+            assert cell.endswith(f"({verdict})"), cell
+        paired = it["main"]["paired"] if it["seeds"] >= 2 else it["main"]["paired_episodes"]
+        assert text._ci(paired, "los_in_flight_per_fh") in cells[4]
+        assert ("P(better)" in cells[4]) == (it["seeds"] >= 2)
+        land = it["costs"]["landed_aircraft_share"]
+        assert cells[5].startswith(f"{100 * land['pooled_a']['mean']:,.2f} % ["), cells[5]
+    readme = tmp_path / "README.md"
+    readme.write_text(f"a\n{mod.LEARNER_BEGIN}\nold 1.6 %\n{mod.LEARNER_END}\nb\n")
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "docs" / "r.json").write_text(json.dumps(report))
+    args = ["--readme", str(readme), "--block", "learner", "--report", "docs/r.json"]
+    assert mod.main([*args, "--check"]) == 1
+    assert mod.main(args) == 0 and mod.main([*args, "--check"]) == 0
+    assert readme.read_text() == f"a\n{block}\nb\n"
+    assert "No study of this report evaluated a classical resolver" in \
+        mod.learner_block({"answer": []})
+    assert "computed before the answer existed" in mod.learner_block({})
+
+
+def test_learner_table_says_why_a_row_has_no_interval() -> None:
+    """A comparison that failed, or one run on each side without episodes, prints its reason
+    once, beside the answer word of the replication block ("undecided")."""
+    mod = _script()
+    item = {"study": "s", "policy": "dqn", "seeds": 1, "resolver": "mvp",
+            "answer": "no interval", "main": {"why": "one run on each side", "seeds": 1},
+            "costs": {}}
+    row = [ln for ln in mod.learner_block({"answer": [{"world": "v2", "items": [item]}]})
+           .splitlines() if ln.startswith("| `")][0]
+    assert "**undecided** (one run on each side)" in row and row.count("no interval") == 0
+    assert row.endswith("| n/a | n/a |")
+
+
+def test_learner_block_comes_from_the_pipelines_report_once_it_exists(tmp_path: Path) -> None:
+    """Until `make learner` has written docs/learner_report.json the block is the 2026-12-24
+    snapshot's, which says it predates the answer; once the report exists it is the report's."""
+    mod = _script()
+    (tmp_path / "docs" / "snapshots").mkdir(parents=True)
+    assert mod.default_report(tmp_path, "learner") == "docs/learner_report.json"  # neither
+    (tmp_path / "docs" / "snapshots" / "learner_report.json").write_text(json.dumps({}))
+    readme = tmp_path / "README.md"
+    readme.write_text(f"{mod.LEARNER_BEGIN}\n{mod.LEARNER_END}\n")
+    assert mod.main(["--readme", str(readme), "--block", "learner"]) == 0
+    assert "snapshots/learner_report.json`](docs/snapshots/learner_report.json) was computed " \
+        "before the answer existed" in readme.read_text()
+    (tmp_path / "docs" / "learner_report.json").write_text(json.dumps({"answer": []}))
+    assert mod.default_report(tmp_path, "learner") == "docs/learner_report.json"
+    assert mod.main(["--readme", str(readme), "--block", "learner", "--check"]) == 1
+    assert mod.main(["--readme", str(readme), "--block", "learner"]) == 0
+    assert "No study of this report evaluated a classical resolver" in readme.read_text()
