@@ -60,6 +60,8 @@ def test_learner_table_has_one_row_per_dqn_from_the_reports_numbers(tmp_path: Pa
     from aamrepro.presentation import answer as text
 
     mod = _script()
+    words = {mod.ans.FEWER: "fewer", mod.ans.MORE: "more",
+             mod.ans.MIXED: "not measurably fewer or more"}  # as the answer block says them
     report = json.loads((ROOT / "docs" / "replication_report.json").read_text())
     items = [(w["world"], it) for w in report["answer"] for it in w["items"]]
     dqn = [(w, it) for w, it in items if it["policy"] == "dqn"]
@@ -75,8 +77,9 @@ def test_learner_table_has_one_row_per_dqn_from_the_reports_numbers(tmp_path: Pa
                              f"`{it['resolver']}`"]
         long = text._short_line(world, it)
         for cell in cells[4:]:
-            for num in number.findall(cell):
-                assert num in long, (num, long)
+            for num in number.findall(cell):  # whole numbers: "1.0 %" is not in "11.0 %"
+                assert re.search(rf"(?<![\d.,]){re.escape(num)}", long), (num, long)
+        assert cells[4].startswith(f"**{words[it['answer']]}**"), cells[4]
         for cell, key in zip(cells[5:], ("landed_aircraft_share", "valid_exit_share")):
             verdict = text._VERDICT_TEXT[mod.ans.decided(it["costs"][key])]
             assert cell.endswith(f"({verdict})"), cell
@@ -128,3 +131,45 @@ def test_learner_block_comes_from_the_pipelines_report_once_it_exists(tmp_path: 
     assert mod.main(["--readme", str(readme), "--block", "learner", "--check"]) == 1
     assert mod.main(["--readme", str(readme), "--block", "learner"]) == 0
     assert "No study of this report evaluated a classical resolver" in readme.read_text()
+
+
+def test_learner_table_prints_each_answer_word_as_the_answer_block_does() -> None:
+    """The replication's items all answer "more"; the other words are set here, and each
+    must be the word of the README's answer block (aamrepro.presentation.answer)."""
+    from aamrepro.presentation import answer as text
+
+    mod = _script()
+    report = json.loads((ROOT / "docs" / "replication_report.json").read_text())
+    item = next(it for w in report["answer"] for it in w["items"]
+                if it["policy"] == "dqn" and it["seeds"] >= 2)
+    for answer in (mod.ans.FEWER, mod.ans.MORE, mod.ans.MIXED):
+        row = next(ln for ln in mod.learner_block(
+            {"answer": [{"world": "v2", "items": [{**item, "answer": answer}]}]}).splitlines()
+            if ln.startswith("| `"))
+        word = text._ANSWER_TEXT[answer].split("**")[1]
+        assert f"| **{word}**: " in row, (answer, row)
+    failed = {**item, "answer": "no interval", "main": {**item["main"], "why": "a seed failed"}}
+    row = mod.learner_block({"answer": [{"world": "v2", "items": [failed]}]})
+    assert "**undecided** (a seed failed)" in row and "P(better)" not in row
+
+
+def test_learner_block_errors_name_its_stage_and_flag(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    mod = _script()
+    readme = tmp_path / "README.md"
+    readme.write_text(f"{mod.LEARNER_BEGIN}\nold\n{mod.LEARNER_END}\n")
+    with pytest.raises(SystemExit, match=r"no report JSON at .*learner_report.json \(run `dvc "
+                       r"repro learner_report`\)"):
+        mod.main(["--readme", str(readme), "--block", "learner"])
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "docs" / "learner_report.json").write_text(json.dumps({"answer": []}))
+    assert mod.main(["--readme", str(readme), "--block", "learner", "--check"]) == 1
+    assert "learner block is not" in capsys.readouterr().err
+    assert mod.main(["--readme", str(readme), "--block", "learner"]) == 0
+    assert "python scripts/readme_answer.py --block learner" in _check_hint(mod, readme, capsys)
+
+
+def _check_hint(mod, readme: Path, capsys) -> str:  # noqa: ANN001
+    """The --check message after the block went stale: it names the command that mends it."""
+    readme.write_text(readme.read_text().replace("No study", "A study"))
+    assert mod.main(["--readme", str(readme), "--block", "learner", "--check"]) == 1
+    return capsys.readouterr().err
